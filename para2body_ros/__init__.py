@@ -1,0 +1,1 @@
+"""Two-body parachute-cargo airdrop simulator for ROS 2."""
