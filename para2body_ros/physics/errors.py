@@ -1,0 +1,47 @@
+"""Exceptions raised by the para2body_ros physics core (and reused by the layers above it)."""
+
+
+class Para2BodyError(Exception):
+    """Base class of every error that para2body_ros raises on purpose."""
+
+
+class InvalidConfigError(Para2BodyError, ValueError):
+    """A configuration value is missing, non-finite or outside its accepted range."""
+
+    def __init__(self, field, value, unit, accepted):
+        """
+        Build the message from its parts, so that every such error reads the same.
+
+        :param field: name of the offending configuration field.
+        :param value: the rejected value.
+        :param unit: unit of the value ('' when dimensionless).
+        :param accepted: the accepted range, as a phrase ('> 0', 'in [0, 10]').
+        """
+        self.field = field
+        self.value = value
+        self.unit = unit
+        self.accepted = accepted
+        shown = f'{value!r} {unit}'.rstrip()
+        super().__init__(f'{field} = {shown} is out of range: accepted {accepted}')
+
+
+class CommandRejectedError(Para2BodyError):
+    """A command (release, reefing cut) does not apply in the simulator's current phase."""
+
+
+class SimulationError(Para2BodyError):
+    """The integrated state became non-finite or diverged; carries the time and the state."""
+
+    def __init__(self, reason, t, state):
+        """
+        Describe a failed step.
+
+        :param reason: what went wrong, as a phrase.
+        :param t: simulated time of the last good state, in s.
+        :param state: the offending state (sequence of floats).
+        """
+        self.reason = reason
+        self.t = t
+        self.state = tuple(float(v) for v in state)
+        shown = ', '.join(f'{v:.6g}' for v in self.state)
+        super().__init__(f'{reason} at t = {t:.6f} s; state = [{shown}]')

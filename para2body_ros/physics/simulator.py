@@ -1,0 +1,486 @@
+"""
+The two-body simulator: phases, commands, the Runge-Kutta-Gill stepper and events.
+
+A :class:`Simulator` owns one run. ``step(dt)`` advances it by one fixed step (what a ROS node
+calls from its timer); :meth:`Simulator.run` steps until an event or a time for batch use and
+returns a :class:`Trajectory`. Commands (:meth:`Simulator.release`,
+:meth:`Simulator.reefing_cut`) apply at the current step boundary and are refused, with the
+reason, in a phase where they make no sense.
+
+Phases: ``carried`` (cargo in the aircraft, moving with it at V_a along Phi_0), ``reefed``
+(released, canopy at its reefed area), ``inflating`` (after the cut, eq 1), ``open``,
+``equilibrium`` (reached; the motion goes on) and ``landed`` (ground contact; the state holds).
+The report's t = 0 is release and cut together, which is the default.
+
+Events are located inside the step: equilibrium (D7) and ground contact by bisection on the
+step's cubic Hermite interpolant; full open is a step breakpoint (the area law has a kink there,
+and stepping across it would cost the method its fourth order).
+"""
+
+from dataclasses import dataclass
+import enum
+import math
+
+import numpy as np
+
+from . import canopy
+from .dynamics import CanopyState, constants, derivatives, STATE_NAMES, tension
+from .errors import CommandRejectedError, SimulationError
+from .integrator import hermite, rk_gill_step
+
+_BISECTIONS = 48
+_TIME_EPS = 1e-9
+
+
+class Phase(enum.Enum):
+    """The phase of a run (see the module docstring)."""
+
+    CARRIED = 'carried'
+    REEFED = 'reefed'
+    INFLATING = 'inflating'
+    OPEN = 'open'
+    EQUILIBRIUM = 'equilibrium'
+    LANDED = 'landed'
+
+
+class EventKind(enum.Enum):
+    """Things that happen once in a run."""
+
+    RELEASE = 'release'
+    REEFING_CUT = 'reefing_cut'
+    FULL_OPEN = 'full_open'
+    EQUILIBRIUM = 'equilibrium'
+    GROUND = 'ground'
+
+
+@dataclass(frozen=True)
+class Sample:
+    """
+    Everything the model knows at one instant, in SI and the report's frame (z down).
+
+    Angles in rad; ``theta`` is the angle from the horizontal of the line from parachute to
+    cargo (pi/2: parachute straight above), ``phi_*`` the flight-path angles below the
+    horizontal, ``alpha_* = phi_* - theta``. ``altitude_c``/``altitude_p`` are above ground
+    (NaN when the run has no ground). ``canopy_radius`` is the projected radius r.
+    """
+
+    t: float
+    phase: Phase
+    x_c: float
+    z_c: float
+    u_c: float
+    w_c: float
+    x_p: float
+    z_p: float
+    u_p: float
+    w_p: float
+    speed_c: float
+    speed_p: float
+    phi_c: float
+    phi_p: float
+    theta: float
+    alpha_c: float
+    alpha_p: float
+    distance: float
+    stretch: float
+    tension: float
+    projected_area: float
+    canopy_radius: float
+    drag_area: float
+    included_mass: float
+    parachute_mass: float
+    altitude_c: float
+    altitude_p: float
+
+    @property
+    def state(self):
+        """The state vector ``[x_c, z_c, u_c, w_c, x_p, z_p, u_p, w_p]``."""
+        return np.array([getattr(self, name) for name in STATE_NAMES])
+
+
+@dataclass(frozen=True)
+class Event:
+    """One event: its kind, its (located) time and the sample there."""
+
+    kind: EventKind
+    t: float
+    sample: Sample
+
+
+def _wrap(angle):
+    return (angle + math.pi) % (2.0 * math.pi) - math.pi
+
+
+class Simulator:
+    """
+    One run of the two-body model.
+
+    :param config: an :class:`~.config.AirdropConfig`.
+    :param released: start released with the reefing line cut at t = 0, as the report does;
+        ``False`` starts ``carried`` and waits for :meth:`release` and :meth:`reefing_cut`.
+    :param initial_altitude: altitude above ground of the aircraft (and the cargo in it) at
+        t = 0, in m; ``None`` for no ground.
+    :param divergence_speed: a speed, in m/s, that no body can reach in a sane run; the step
+        that exceeds it raises. Default 20 times the larger of V_a and V_e.
+    """
+
+    def __init__(self, config, *, released=True, initial_altitude=None, divergence_speed=None):
+        self.config = config
+        self.initial_altitude = initial_altitude
+        self.divergence_speed = divergence_speed or 20.0 * max(
+            config.aircraft_speed, config.equilibrium_test_speed)
+        self._c = constants(config)
+        self._conservative = config.momentum_form == 'conservative'
+        self._v_eq = config.equilibrium_speed_factor * config.equilibrium_test_speed
+        self._t_base = 0.0
+        self._n = 0
+        self._dt = None
+        self._y = self._carried_state(0.0)
+        self._k1 = None
+        self._cache = {}
+        self.release_time = None
+        self.cut_time = None
+        self.open_time = None
+        self.equilibrium = None
+        self.landing = None
+        self.events = []
+        if released:
+            self.release()
+            self.reefing_cut()
+
+    # Time, phase and state.
+
+    @property
+    def t(self):
+        """Simulated time, in s."""
+        return self._t_base + self._n * self._dt if self._dt else self._t_base
+
+    @property
+    def phase(self):
+        """The current :class:`Phase`."""
+        if self.landing is not None:
+            return Phase.LANDED
+        if self.release_time is None:
+            return Phase.CARRIED
+        if self.cut_time is None:
+            return Phase.REEFED
+        if self.open_time is None:
+            return Phase.INFLATING
+        if self.equilibrium is not None:
+            return Phase.EQUILIBRIUM
+        return Phase.OPEN
+
+    @property
+    def state(self):
+        """A copy of the state ``[x_c, z_c, u_c, w_c, x_p, z_p, u_p, w_p]`` (m, m/s)."""
+        return np.array(self._y, dtype=float)
+
+    def sample(self):
+        """Return the :class:`Sample` at the current time."""
+        return self._sample(self.t, self._y, self.phase)
+
+    # Commands.
+
+    def release(self):
+        """
+        Release the cargo from the aircraft now (D5), reefed.
+
+        The cargo leaves at V_a - V_r along Phi_0; the parachute trails on the flight-path line,
+        at the separation l + T_0/k where both bodies have the same acceleration.
+
+        :raises CommandRejectedError: if the cargo has already been released.
+        """
+        if self.release_time is not None:
+            raise CommandRejectedError(
+                f'release refused at t = {self.t:.3f} s: the cargo was already released at '
+                f't = {self.release_time:.3f} s (phase {self.phase.value})')
+        t = self.t
+        cfg = self.config
+        x, z, _, _, _, _, _, _ = self._carried_state(t)
+        speed = cfg.aircraft_speed - cfg.release_speed
+        cos, sin = math.cos(cfg.flight_path_angle), math.sin(cfg.flight_path_angle)
+        separation = cfg.line_length + self.initial_tension() / cfg.line_stiffness
+        self._y = [x, z, speed * cos, speed * sin,
+                   x - separation * cos, z - separation * sin, speed * cos, speed * sin]
+        self.release_time = t
+        self._invalidate()
+        self._record(EventKind.RELEASE, t)
+
+    def reefing_cut(self):
+        """
+        Cut the reefing line now: the canopy inflates from its reefed area by eq 1.
+
+        :raises CommandRejectedError: before release, or if the line was already cut.
+        """
+        if self.release_time is None:
+            raise CommandRejectedError(
+                f'reefing_cut refused at t = {self.t:.3f} s: the cargo has not been released '
+                '(phase carried)')
+        if self.cut_time is not None:
+            raise CommandRejectedError(
+                f'reefing_cut refused at t = {self.t:.3f} s: the reefing line was already cut '
+                f'at t = {self.cut_time:.3f} s (phase {self.phase.value})')
+        self.cut_time = self.t
+        self._invalidate()
+        self._record(EventKind.REEFING_CUT, self.t)
+
+    def initial_tension(self):
+        """
+        Return T_0, the line tension at release, in N (D5).
+
+        Both bodies have the same acceleration a along the flight path:
+        m_c a = -D_c - T_0 + m_c g sin(Phi_0), m_p a = -D_p,reef + T_0 + m'_p g sin(Phi_0).
+        """
+        cfg = self.config
+        speed = cfg.aircraft_speed - cfg.release_speed
+        area, _ = canopy.projected_area(0.0, cfg.nominal_area, cfg.filling_time, cfg.reef_time)
+        _, m_p, _ = canopy.canopy_mass(area, 0.0, cfg)
+        drag_c = self._c.cargo_drag * speed**2
+        drag_p = self._c.half_rho * canopy.drag_area(area, cfg.canopy_drag_coefficient) * speed**2
+        g_sin = cfg.gravity * math.sin(cfg.flight_path_angle)
+        m_c = cfg.cargo_mass
+        t0 = (drag_p / m_p - drag_c / m_c + g_sin * (1.0 - cfg.canopy_mass / m_p)) \
+            / (1.0 / m_c + 1.0 / m_p)
+        return max(t0, 0.0)
+
+    # Stepping.
+
+    def step(self, dt):
+        """
+        Advance the run by ``dt`` seconds and return the events that happened in the step.
+
+        :raises SimulationError: if the state becomes non-finite or diverges; the simulator
+            keeps its last good state and refuses further steps.
+        """
+        if not (dt > 0.0 and math.isfinite(dt)):
+            raise ValueError(f'dt = {dt!r} s is out of range: accepted (0, inf) s')
+        if getattr(self, '_failed', None):
+            raise self._failed
+        if dt != self._dt:
+            self._t_base = self.t
+            self._n = 0
+            self._dt = dt
+        t0 = self.t
+        t1 = self._t_base + (self._n + 1) * dt
+        before = len(self.events)
+        phase = self.phase
+        if phase is Phase.CARRIED:
+            self._y = self._carried_state(t1)
+        elif phase is not Phase.LANDED:
+            self._integrate(t0, t1)
+        self._n += 1
+        return self.events[before:]
+
+    def run(self, dt, *, t_end=math.inf, stop_on=(EventKind.EQUILIBRIUM,)):
+        """
+        Step until ``t_end`` or until an event of a kind in ``stop_on``, recording every step.
+
+        :param dt: the fixed step, in s.
+        :param t_end: the latest time to run to, in s.
+        :param stop_on: event kinds that end the run (after the step in which they occur).
+        :returns: a :class:`Trajectory`.
+        """
+        stop = set(stop_on)
+        times = [self.t]
+        states = [list(self._y)]
+        # Stop exactly at t_end when it is a whole number of steps away.
+        n_end = (t_end - self.t) / dt
+        n_steps = round(n_end) if abs(n_end - round(n_end)) < 1e-6 else math.ceil(n_end) \
+            if math.isfinite(n_end) else None
+        count = 0
+        while n_steps is None or count < n_steps:
+            events = self.step(dt)
+            count += 1
+            times.append(self.t)
+            states.append(list(self._y))
+            if any(event.kind in stop for event in events):
+                break
+        return Trajectory(self.config, np.array(times), np.array(states).T, list(self.events),
+                          self)
+
+    def _integrate(self, t0, t1):
+        breakpoint = self._breakpoint()
+        if breakpoint is not None and t0 + _TIME_EPS < breakpoint < t1 - _TIME_EPS:
+            self._substep(t0, breakpoint)
+            self._substep(breakpoint, t1)
+        else:
+            self._substep(t0, t1)
+        if breakpoint is not None and self.open_time is None and breakpoint <= t1 + _TIME_EPS:
+            self.open_time = breakpoint
+            self._invalidate()
+            self._record(EventKind.FULL_OPEN, breakpoint)
+
+    def _substep(self, t0, t1):
+        if self.landing is not None:
+            return
+        h = t1 - t0
+        y0 = self._y
+        y1, f0 = rk_gill_step(self._rhs, t0, y0, h, self._k1)
+        self._check(t0, y1)
+        self._y = y1
+        self._k1 = None
+        if self.equilibrium is None and self.cut_time is not None and self._at_equilibrium(y1):
+            f1 = self._k1 = self._rhs(t1, y1)
+            s = self._first_true(self._at_equilibrium, h, y0, f0, y1, f1)
+            t_eq = t0 + s * h
+            self.equilibrium = t_eq
+            self._record(EventKind.EQUILIBRIUM, t_eq, hermite(s, h, y0, f0, y1, f1))
+        if self.initial_altitude is not None and y1[1] >= self.initial_altitude:
+            f1 = self._k1 if self._k1 is not None else self._rhs(t1, y1)
+            s = self._first_true(lambda y: y[1] >= self.initial_altitude, h, y0, f0, y1, f1)
+            y_ground = hermite(s, h, y0, f0, y1, f1)
+            t_ground = t0 + s * h
+            self.landing = t_ground
+            self._record(EventKind.GROUND, t_ground, y_ground, Phase.LANDED)
+            self._y = y_ground[:2] + [0.0, 0.0] + y_ground[4:6] + [0.0, 0.0]
+            self._k1 = None
+
+    @staticmethod
+    def _first_true(predicate, h, y0, f0, y1, f1):
+        """Bisect for the first fraction of the step where ``predicate`` turns true."""
+        lo, hi = 0.0, 1.0
+        for _ in range(_BISECTIONS):
+            mid = 0.5 * (lo + hi)
+            if predicate(hermite(mid, h, y0, f0, y1, f1)):
+                hi = mid
+            else:
+                lo = mid
+        return hi
+
+    def _at_equilibrium(self, y):
+        theta = math.atan2(y[1] - y[5], y[0] - y[4])
+        return (abs(theta - 0.5 * math.pi) < self.config.equilibrium_band
+                and (y[2] * y[2] + y[3] * y[3]) ** 0.5 < self._v_eq)
+
+    def _check(self, t0, y):
+        if not all(math.isfinite(v) for v in y):
+            self._failed = SimulationError('non-finite state after the step', t0, y)
+            raise self._failed
+        limit = self.divergence_speed
+        if max(y[2] * y[2] + y[3] * y[3], y[6] * y[6] + y[7] * y[7]) > limit * limit:
+            self._failed = SimulationError(
+                f'diverging state (a body faster than {limit:.6g} m/s) after the step', t0, y)
+            raise self._failed
+
+    # The right-hand side and the canopy.
+
+    def _breakpoint(self):
+        if self.cut_time is None or self.open_time is not None:
+            return None
+        return self.cut_time + self.config.opening_duration
+
+    def _invalidate(self):
+        self._cache.clear()
+        self._k1 = None
+
+    def _canopy(self, t):
+        """Return (area, rate, m_ia, m_p, dm_p/dt) at time ``t``, memoised per time."""
+        hit = self._cache.get(t)
+        if hit is not None:
+            return hit
+        cfg = self.config
+        if self.cut_time is None or self.open_time is not None:
+            since = 0.0 if self.cut_time is None else cfg.opening_duration
+        else:
+            since = t - self.cut_time
+        area, rate = canopy.projected_area(since, cfg.nominal_area, cfg.filling_time,
+                                           cfg.reef_time)
+        values = (area, rate) + canopy.canopy_mass(area, rate, cfg)
+        if len(self._cache) > 4:
+            self._cache.clear()
+        self._cache[t] = values
+        return values
+
+    def _rhs(self, t, y):
+        area, _, _, m_p, m_rate = self._canopy(t)
+        state = CanopyState(m_p, m_rate if self._conservative else 0.0,
+                            canopy.drag_area(area, self.config.canopy_drag_coefficient))
+        return derivatives(y, self._c, state)
+
+    def _carried_state(self, t):
+        cfg = self.config
+        cos, sin = math.cos(cfg.flight_path_angle), math.sin(cfg.flight_path_angle)
+        s = cfg.aircraft_speed * t
+        v = cfg.aircraft_speed
+        return [s * cos, s * sin, v * cos, v * sin, s * cos, s * sin, v * cos, v * sin]
+
+    def _record(self, kind, t, y=None, phase=None):
+        y = self._y if y is None else y
+        self.events.append(Event(kind, t, self._sample(t, y, phase or self.phase)))
+
+    def _sample(self, t, y, phase):
+        cfg = self.config
+        area, _, m_ia, m_p, _ = self._canopy(t) if self.release_time is not None else \
+            self._canopy_reefed()
+        x_c, z_c, u_c, w_c, x_p, z_p, u_p, w_p = (float(v) for v in y)
+        dx, dz = x_c - x_p, z_c - z_p
+        distance = math.hypot(dx, dz)
+        theta = math.atan2(dz, dx)
+        phi_c = math.atan2(w_c, u_c)
+        phi_p = math.atan2(w_p, u_p)
+        h0 = math.nan if self.initial_altitude is None else self.initial_altitude
+        return Sample(
+            t=t, phase=phase, x_c=x_c, z_c=z_c, u_c=u_c, w_c=w_c, x_p=x_p, z_p=z_p, u_p=u_p,
+            w_p=w_p, speed_c=math.hypot(u_c, w_c), speed_p=math.hypot(u_p, w_p), phi_c=phi_c,
+            phi_p=phi_p, theta=theta, alpha_c=_wrap(phi_c - theta), alpha_p=_wrap(phi_p - theta),
+            distance=distance, stretch=distance - cfg.line_length,
+            tension=tension(distance, cfg.line_stiffness, cfg.line_length)
+            if self.release_time is not None and phase is not Phase.LANDED else 0.0,
+            projected_area=area, canopy_radius=math.sqrt(area / math.pi),
+            drag_area=canopy.drag_area(area, cfg.canopy_drag_coefficient),
+            included_mass=m_ia, parachute_mass=m_p, altitude_c=h0 - z_c, altitude_p=h0 - z_p)
+
+    def _canopy_reefed(self):
+        cfg = self.config
+        area, _ = canopy.projected_area(0.0, cfg.nominal_area, cfg.filling_time, cfg.reef_time)
+        return (area, 0.0) + canopy.canopy_mass(area, 0.0, cfg)
+
+
+class Trajectory:
+    """
+    A recorded run: times, states and events, with derived quantities computed on demand.
+
+    :ivar t: times, shape (N,), in s.
+    :ivar y: states, shape (8, N) (see :mod:`.dynamics`).
+    :ivar events: the run's :class:`Event` list.
+    """
+
+    def __init__(self, config, t, y, events, simulator):
+        self.config = config
+        self.t = t
+        self.y = y
+        self.events = events
+        self.simulator = simulator
+
+    def event(self, kind):
+        """Return the first event of ``kind``, or ``None``."""
+        return next((e for e in self.events if e.kind is kind), None)
+
+    def __getitem__(self, name):
+        """Return a state component by name (``'x_c'`` ... ``'w_p'``)."""
+        return self.y[STATE_NAMES.index(name)]
+
+    @property
+    def distance(self):
+        """Distance between the bodies, in m."""
+        return np.hypot(self['x_c'] - self['x_p'], self['z_c'] - self['z_p'])
+
+    @property
+    def tension(self):
+        """Line tension, in N."""
+        cfg = self.config
+        return tension(self.distance, cfg.line_stiffness, cfg.line_length)
+
+    @property
+    def theta(self):
+        """Line angle from the horizontal, in rad (pi/2: parachute straight above the cargo)."""
+        return np.arctan2(self['z_c'] - self['z_p'], self['x_c'] - self['x_p'])
+
+    @property
+    def speed_c(self):
+        """Cargo speed, in m/s."""
+        return np.hypot(self['u_c'], self['w_c'])
+
+    def at(self, t):
+        """Return the state at the recorded time nearest ``t``."""
+        return self.y[:, int(np.argmin(np.abs(self.t - t)))]
