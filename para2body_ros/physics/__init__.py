@@ -11,6 +11,7 @@ Import what you need from here::
 Everything is SI in the report's frame (x forward, z down); :mod:`.units` converts.
 """
 
+from . import table1
 from .config import AirdropConfig, FIELDS, MOMENTUM_FORMS
 from .errors import (CommandRejectedError, InvalidConfigError, Para2BodyError,
                      SimulationError)
@@ -19,5 +20,5 @@ from .simulator import Event, EventKind, Phase, Sample, Simulator, Trajectory
 __all__ = [
     'AirdropConfig', 'CommandRejectedError', 'Event', 'EventKind', 'FIELDS',
     'InvalidConfigError', 'MOMENTUM_FORMS', 'Para2BodyError', 'Phase', 'Sample',
-    'SimulationError', 'Simulator', 'Trajectory',
+    'SimulationError', 'Simulator', 'Trajectory', 'table1',
 ]
