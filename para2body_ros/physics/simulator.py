@@ -158,15 +158,21 @@ class Simulator:
     @property
     def phase(self):
         """The current :class:`Phase`."""
-        if self.landing is not None:
+        return self.phase_at(self.t)
+
+    def phase_at(self, t):
+        """Return the :class:`Phase` of this run at time ``t`` (up to the current time)."""
+        def before(event_time):
+            return event_time is None or t < event_time
+        if not before(self.landing):
             return Phase.LANDED
-        if self.release_time is None:
+        if before(self.release_time):
             return Phase.CARRIED
-        if self.cut_time is None:
+        if before(self.cut_time):
             return Phase.REEFED
-        if self.open_time is None:
+        if before(self.open_time):
             return Phase.INFLATING
-        if self.equilibrium is not None:
+        if not before(self.equilibrium):
             return Phase.EQUILIBRIUM
         return Phase.OPEN
 
@@ -271,29 +277,35 @@ class Simulator:
         self._n += 1
         return self.events[before:]
 
-    def run(self, dt, *, t_end=math.inf, stop_on=(EventKind.EQUILIBRIUM,)):
+    def run(self, dt, *, t_end=math.inf, stop_on=(EventKind.EQUILIBRIUM,), t_min=None):
         """
-        Step until ``t_end`` or until an event of a kind in ``stop_on``, recording every step.
+        Step until ``t_end``, or until an event of a kind in ``stop_on``, recording every step.
 
         :param dt: the fixed step, in s.
-        :param t_end: the latest time to run to, in s.
-        :param stop_on: event kinds that end the run (after the step in which they occur).
-        :returns: a :class:`Trajectory`.
+        :param t_end: the latest time to run to, in s (reached exactly when it is a whole
+            number of steps away, else passed by less than one step).
+        :param stop_on: event kinds that end the run, after the step in which they occur.
+        :param t_min: do not stop on an event before this time, in s.
+        :returns: a :class:`Trajectory` of the steps of this call.
         """
         stop = set(stop_on)
         times = [self.t]
         states = [list(self._y)]
-        # Stop exactly at t_end when it is a whole number of steps away.
-        n_end = (t_end - self.t) / dt
-        n_steps = round(n_end) if abs(n_end - round(n_end)) < 1e-6 else math.ceil(n_end) \
-            if math.isfinite(n_end) else None
+        remaining = (t_end - self.t) / dt
+        if math.isfinite(remaining):
+            whole = round(remaining)
+            n_steps = whole if abs(remaining - whole) < 1e-6 else math.ceil(remaining)
+        else:
+            n_steps = math.inf
+        stopping = False
         count = 0
-        while n_steps is None or count < n_steps:
+        while count < n_steps:
             events = self.step(dt)
             count += 1
             times.append(self.t)
             states.append(list(self._y))
-            if any(event.kind in stop for event in events):
+            stopping = stopping or any(event.kind in stop for event in events)
+            if stopping and (t_min is None or self.t >= t_min - _TIME_EPS):
                 break
         return Trajectory(self.config, np.array(times), np.array(states).T, list(self.events),
                           self)
@@ -481,6 +493,12 @@ class Trajectory:
         """Cargo speed, in m/s."""
         return np.hypot(self['u_c'], self['w_c'])
 
-    def at(self, t):
-        """Return the state at the recorded time nearest ``t``."""
-        return self.y[:, int(np.argmin(np.abs(self.t - t)))]
+    def index(self, t):
+        """Return the index of the recorded time nearest ``t``."""
+        return int(np.argmin(np.abs(self.t - t)))
+
+    def sample(self, index):
+        """Return the :class:`Sample` at recorded step ``index``."""
+        t = float(self.t[index])
+        sim = self.simulator
+        return sim._sample(t, self.y[:, index], sim.phase_at(t))

@@ -1,0 +1,189 @@
+"""
+``sweep``: run Table I cases of the two-body model to equilibrium, without ROS.
+
+Examples::
+
+    sweep --cases 1,26,52
+    sweep --cases all --dt 0.001 --json runs/table1.jsonl
+    python -m para2body_ros.sweep --cases 11-16 --momentum-form conservative
+
+Prints one row per case (the report's imperial units) and, with ``--json PATH``, writes one
+JSON object per case per line. Exit status: 0 on success, 1 when a run fails (its error on one
+line), 2 for a bad option or an unknown case.
+"""
+
+import argparse
+import json
+import math
+import sys
+
+from .physics import EventKind, InvalidConfigError, Para2BodyError, Simulator, table1
+from .physics.config import MOMENTUM_FORMS
+from .physics.summary import summarize
+from .physics.units import FT, LBF
+
+STATE_TIME = 5.0
+"""The time, in s, of the state each JSON object reports (``state_5s``)."""
+
+
+class _Parser(argparse.ArgumentParser):
+    """An argument parser whose errors are one line on stderr, exit status 2."""
+
+    def error(self, message):
+        """Print ``sweep: error: <message>`` and exit 2."""
+        self.exit(2, f'{self.prog}: error: {message}\n')
+
+
+def parse_cases(text):
+    """
+    Parse ``all``, ``N``, ``N-M`` and comma lists of them into sorted unique case numbers.
+
+    :raises ValueError: naming the bad item and the accepted range.
+    """
+    if text.strip() == 'all':
+        return list(table1.CASES)
+    cases = set()
+    for item in text.split(','):
+        item = item.strip()
+        try:
+            if '-' in item[1:]:
+                first, last = (int(part) for part in item.split('-', 1))
+                numbers = range(first, last + 1) if first <= last else []
+            else:
+                numbers = [int(item)]
+        except ValueError:
+            raise ValueError(f'case {item!r} is not a number: accepted 1 to 58, N-M, or all')
+        if not numbers:
+            raise ValueError(f'case range {item!r} is empty: accepted N-M with N <= M')
+        for number in numbers:
+            if number not in table1.CASES:
+                raise ValueError(f'case {number} is out of range: accepted 1 to 58')
+            cases.add(number)
+    return sorted(cases)
+
+
+def _positive(text):
+    value = float(text)
+    if not (value > 0 and math.isfinite(value)):
+        raise argparse.ArgumentTypeError(f'{text!r} is out of range: accepted (0, inf)')
+    return value
+
+
+def build_parser():
+    """Return the command-line parser."""
+    parser = _Parser(prog='sweep', description=__doc__.split('\n\n')[0].split('``: ')[-1])
+    parser.add_argument('--cases', default='1',
+                        help="case numbers: 'all', N, N-M or a comma list (default 1)")
+    parser.add_argument('--dt', type=_positive, default=1e-3,
+                        help='integration step in s (default 0.001)')
+    parser.add_argument('--momentum-form', choices=MOMENTUM_FORMS, default='paper',
+                        help="'paper': m_p dV_p/dt = F (eq 4); 'conservative': "
+                             'd(m_p V_p)/dt = F (default paper)')
+    parser.add_argument('--t-end', type=_positive, default=300.0,
+                        help='give up on equilibrium after this many s (default 300)')
+    parser.add_argument('--json', metavar='PATH',
+                        help='write one JSON object per case per line to PATH')
+    return parser
+
+
+def run_case(number, *, dt=1e-3, momentum_form='paper', t_end=300.0):
+    """
+    Run one Table I case to equilibrium (and at least to 5 s) and return its JSON object.
+
+    Imperial units, as in the report; ``S_De_ft``, ``V_e_fps`` and ``L`` are the model's own
+    (S_De = 2 (m_c + m'_p + m_iae) / (rho C_Dp S0), V_e = sqrt(g eps S_De)), next to the
+    table's printed values.
+    """
+    config = table1.case(number, momentum_form=momentum_form)
+    trajectory = Simulator(config).run(dt, t_end=t_end, t_min=STATE_TIME)
+    state = trajectory.sample(trajectory.index(STATE_TIME))
+    summary = summarize(trajectory)
+    s_de_table, v_e_table = table1.reference(number)
+    s_de = config.penetration
+    return {
+        'case': number,
+        'L': config.line_length / s_de,
+        't_f_s': config.filling_time,
+        'momentum_form': momentum_form,
+        'dt_s': dt,
+        'S_De_ft': s_de / FT,
+        'V_e_fps': config.model_equilibrium_speed / FT,
+        'S_De_table_ft': s_de_table,
+        'V_e_table_fps': v_e_table,
+        'reef_time_s': config.reef_time,
+        'reef_time_clamped': config.reef_time_clamped,
+        'initial_tension_over_W_c': summary.initial_tension / (config.cargo_mass
+                                                               * config.gravity),
+        'z_eq_ft': _finite(summary.altitude_loss / FT),
+        'z_eq_over_SDe': _finite(summary.altitude_loss / s_de),
+        't_eq_s': _finite(summary.equilibrium_time),
+        'theta_max_deg': math.degrees(summary.theta_max),
+        'peak_tension_lbf': summary.peak_tension / LBF,
+        'peak_tension_time_s': summary.peak_tension_time,
+        'class': summary.approach,
+        'state_5s': {
+            't_s': state.t, 'x_c_ft': state.x_c / FT, 'z_c_ft': state.z_c / FT,
+            'V_c_fps': state.speed_c / FT, 'phi_c_deg': math.degrees(state.phi_c),
+            'x_p_ft': state.x_p / FT, 'z_p_ft': state.z_p / FT, 'V_p_fps': state.speed_p / FT,
+            'phi_p_deg': math.degrees(state.phi_p), 'theta_deg': math.degrees(state.theta),
+            'tension_lbf': state.tension / LBF,
+        },
+    }
+
+
+def _finite(value):
+    return value if math.isfinite(value) else None
+
+
+def format_row(result):
+    """Return one line of the printed table for a :func:`run_case` result."""
+    def num(value, spec):
+        return format(value, spec) if value is not None else '-'.rjust(len(format(0.0, spec)))
+    return (f"{result['case']:>4} {result['L']:6.2f} {result['t_f_s']:6.1f} "
+            f"{num(result['z_eq_ft'], '9.1f')} {num(result['z_eq_over_SDe'], '7.2f')} "
+            f"{num(result['t_eq_s'], '7.2f')} {result['theta_max_deg']:7.1f} "
+            f"{result['peak_tension_lbf']:9.0f} {result['peak_tension_time_s']:6.2f}  "
+            f"{result['class']}")
+
+
+HEADER = (f"{'case':>4} {'L':>6} {'t_f s':>6} {'z_eq ft':>9} {'z/S_De':>7} {'t_eq s':>7} "
+          f"{'th_max':>7} {'T_pk lbf':>9} {'t_pk s':>6}  class")
+
+
+def main(argv=None):
+    """Run the command line; return the exit status."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        cases = parse_cases(args.cases)
+    except ValueError as error:
+        parser.error(f'--cases: {error}')
+    out = None
+    if args.json:
+        try:
+            out = open(args.json, 'w')
+        except OSError as error:
+            parser.error(f'--json: cannot write {args.json!r}: {error.strerror}')
+    print(HEADER)
+    try:
+        for number in cases:
+            result = run_case(number, dt=args.dt, momentum_form=args.momentum_form,
+                              t_end=args.t_end)
+            print(format_row(result), flush=True)
+            if out:
+                out.write(json.dumps(result) + '\n')
+                out.flush()
+    except InvalidConfigError as error:
+        print(f'sweep: error: {error}', file=sys.stderr)
+        return 2
+    except Para2BodyError as error:
+        print(f'sweep: case {number} failed: {error}', file=sys.stderr)
+        return 1
+    finally:
+        if out:
+            out.close()
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
