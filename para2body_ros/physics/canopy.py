@@ -71,14 +71,16 @@ def unclamped_reef_time(reefed_area, diameter, filling_time):
     return filling_time * math.log(argument) / _LN_BASE
 
 
-def projected_area(t_since_cut, s0, filling_time, reef_time):
+def projected_area(t_since_cut, s0, filling_time, reef_time, closed_end=False):
     """
     Return the projected area S_p and its rate dS_p/dt at ``t_since_cut`` after the reefing cut.
 
     Eq 1 with S_p0 = S0 (D1) and the reefed offset t_r (D2):
     S_p = S0 [0.0020 + 0.0034 * 118.4^((min(t, t_f - t_r) + t_r) / t_f)]. Before the cut
-    (``t_since_cut <= 0``) the canopy holds its reefed area and the rate is 0; from
-    ``t_f - t_r`` on it holds the full-open area.
+    (``t_since_cut < 0``) the canopy holds its reefed area and the rate is 0; at the cut the
+    rate is eq 1's right-hand derivative; from ``t_f - t_r`` on the canopy holds its full-open
+    area. ``closed_end`` gives the left-hand rate at the full-open instant itself, for a step
+    that ends there.
 
     :returns: ``(area, rate)`` in m^2 and m^2/s.
     """
@@ -86,7 +88,8 @@ def projected_area(t_since_cut, s0, filling_time, reef_time):
     t = _minimum(_maximum(t_since_cut, 0.0), opening)
     power = AREA_LAW_BASE ** ((t + reef_time) / filling_time)
     area = s0 * (AREA_LAW_OFFSET + AREA_LAW_GAIN * power)
-    inflating = (t_since_cut > 0.0) * (t_since_cut < opening)
+    before_open = t_since_cut <= opening if closed_end else t_since_cut < opening
+    inflating = (t_since_cut >= 0.0) * before_open
     rate = inflating * (s0 * AREA_LAW_GAIN * _LN_BASE / filling_time) * power
     return area, rate
 

@@ -60,19 +60,23 @@ class NondimensionalModel:
         self.conservative = config.momentum_form == 'conservative'
         self.tau_open = config.opening_duration / self.time
 
-    def canopy(self, tau):
-        """Return the non-dimensional (M_p, dM_p/dtau, (C_D S)_p) at tau after the cut."""
+    def canopy(self, tau, closing=False):
+        """
+        Return the non-dimensional (M_p, dM_p/dtau, (C_D S)_p) at tau after the cut.
+
+        ``closing``: the left-hand rate at full open, for a step that ends there.
+        """
         cfg = self.config
         area, rate = canopy.projected_area(tau * self.time, cfg.nominal_area, cfg.filling_time,
-                                           cfg.reef_time)
+                                           cfg.reef_time, closing)
         _, m_p, m_rate = canopy.canopy_mass(area, rate, cfg)
         drag = canopy.drag_area(area, cfg.canopy_drag_coefficient)
         return m_p / self.mass, m_rate * self.time / self.mass, drag / self.length**2
 
-    def rhs(self, tau, y):
+    def rhs(self, tau, y, closing=False):
         """Return dY/dtau (see the module docstring)."""
         v_c, a_c, v_p, a_p, theta, x_c, z_c, x_p, z_p = y
-        m_p, m_rate, drag_p = self.canopy(tau)
+        m_p, m_rate, drag_p = self.canopy(tau, closing)
         phi_c = theta + a_c
         phi_p = theta + a_p
         stretch = math.hypot(x_c - x_p, z_c - z_p) - self.L
@@ -123,7 +127,8 @@ class NondimensionalModel:
         for i in range(n):
             tau0, tau1 = i * h, (i + 1) * h
             if tau0 < self.tau_open < tau1:
-                y, _ = rk_gill_step(self.rhs, tau0, y, self.tau_open - tau0)
+                y, _ = rk_gill_step(lambda tau, y: self.rhs(tau, y, True), tau0, y,
+                                    self.tau_open - tau0)
                 y, _ = rk_gill_step(self.rhs, self.tau_open, y, tau1 - self.tau_open)
             else:
                 y, _ = rk_gill_step(self.rhs, tau0, y, h)

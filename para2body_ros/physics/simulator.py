@@ -138,6 +138,7 @@ class Simulator:
         self._y = self._carried_state(0.0)
         self._k1 = None
         self._cache = {}
+        self._closing = False
         self.release_time = None
         self.cut_time = None
         self.open_time = None
@@ -312,22 +313,26 @@ class Simulator:
 
     def _integrate(self, t0, t1):
         breakpoint = self._breakpoint()
+        # The step (or part of it) that ends at full open sees the left-hand rate of eq 1.
         if breakpoint is not None and t0 + _TIME_EPS < breakpoint < t1 - _TIME_EPS:
-            self._substep(t0, breakpoint)
+            self._substep(t0, breakpoint, closing=True)
             self._substep(breakpoint, t1)
         else:
-            self._substep(t0, t1)
+            closing = breakpoint is not None and breakpoint <= t1 + _TIME_EPS
+            self._substep(t0, t1, closing=closing)
         if breakpoint is not None and self.open_time is None and breakpoint <= t1 + _TIME_EPS:
             self.open_time = breakpoint
             self._invalidate()
             self._record(EventKind.FULL_OPEN, breakpoint)
 
-    def _substep(self, t0, t1):
+    def _substep(self, t0, t1, closing=False):
         if self.landing is not None:
             return
         h = t1 - t0
         y0 = self._y
+        self._closing = closing
         y1, f0 = rk_gill_step(self._rhs, t0, y0, h, self._k1)
+        self._closing = False
         self._check(t0, y1)
         self._y = y1
         self._k1 = None
@@ -385,26 +390,33 @@ class Simulator:
         self._cache.clear()
         self._k1 = None
 
-    def _canopy(self, t):
-        """Return (area, rate, m_ia, m_p, dm_p/dt) at time ``t``, memoised per time."""
-        hit = self._cache.get(t)
+    def canopy_at(self, t):
+        """
+        Return the canopy at time ``t`` of this run (up to the current time).
+
+        :returns: ``(area, area_rate, included_mass, parachute_mass, mass_rate)``: S_p (m^2),
+            dS_p/dt (m^2/s), m_ia (kg), m_p (kg) and dm_p/dt (kg/s).
+        """
+        return self._canopy(t, False)
+
+    def _canopy(self, t, closing):
+        key = (t, closing)
+        hit = self._cache.get(key)
         if hit is not None:
             return hit
         cfg = self.config
-        if self.cut_time is None or self.open_time is not None:
-            since = 0.0 if self.cut_time is None else cfg.opening_duration
-        else:
-            since = t - self.cut_time
+        # Before the cut: any negative time holds the reefed area (canopy.projected_area).
+        since = -1.0 if self.cut_time is None or t < self.cut_time else t - self.cut_time
         area, rate = canopy.projected_area(since, cfg.nominal_area, cfg.filling_time,
-                                           cfg.reef_time)
+                                           cfg.reef_time, closing)
         values = (area, rate) + canopy.canopy_mass(area, rate, cfg)
         if len(self._cache) > 4:
             self._cache.clear()
-        self._cache[t] = values
+        self._cache[key] = values
         return values
 
     def _rhs(self, t, y):
-        area, _, _, m_p, m_rate = self._canopy(t)
+        area, _, _, m_p, m_rate = self._canopy(t, self._closing)
         state = CanopyState(m_p, m_rate if self._conservative else 0.0,
                             canopy.drag_area(area, self.config.canopy_drag_coefficient))
         return derivatives(y, self._c, state)
@@ -422,8 +434,7 @@ class Simulator:
 
     def _sample(self, t, y, phase):
         cfg = self.config
-        area, _, m_ia, m_p, _ = self._canopy(t) if self.release_time is not None else \
-            self._canopy_reefed()
+        area, _, m_ia, m_p, _ = self.canopy_at(t)
         x_c, z_c, u_c, w_c, x_p, z_p, u_p, w_p = (float(v) for v in y)
         dx, dz = x_c - x_p, z_c - z_p
         distance = math.hypot(dx, dz)
@@ -441,11 +452,6 @@ class Simulator:
             projected_area=area, canopy_radius=math.sqrt(area / math.pi),
             drag_area=canopy.drag_area(area, cfg.canopy_drag_coefficient),
             included_mass=m_ia, parachute_mass=m_p, altitude_c=h0 - z_c, altitude_p=h0 - z_p)
-
-    def _canopy_reefed(self):
-        cfg = self.config
-        area, _ = canopy.projected_area(0.0, cfg.nominal_area, cfg.filling_time, cfg.reef_time)
-        return (area, 0.0) + canopy.canopy_mass(area, 0.0, cfg)
 
 
 class Trajectory:
