@@ -43,6 +43,7 @@ Example::
 import atexit
 import collections
 from dataclasses import dataclass
+import errno
 import os
 from pathlib import Path
 import threading
@@ -65,6 +66,11 @@ ROSBAG2_METADATA_NAME = 'rosbag2'
 # Bytes of an MCAP Message record besides its payload: opcode, length, channel id, sequence,
 # log time, publish time.
 _MESSAGE_OVERHEAD = 1 + 8 + 2 + 4 + 8 + 8
+
+#: Disk space held in the bag directory while recording, freed to finish the file on a full
+#: disk (and removed by ``recover`` if a crash left it behind).
+RESERVE_NAME = '.recording-reserve'
+RESERVE_BYTES = 64 * 1024
 
 _MESSAGE, _TOPIC, _METADATA, _FLUSH = range(4)
 
@@ -169,6 +175,7 @@ class RunRecorder:
         self.run_name = run_name
         self.bag_dir = self.record_dir / run_name
         self.mcap_path = self.bag_dir / f'{run_name}_0.mcap'
+        self.reserve_path = self.bag_dir / RESERVE_NAME
         self._chunk_duration_ns = int(chunk_duration_ns)
         self._chunk_bytes = int(chunk_bytes)
         self._chunk_wall_s = float(chunk_wall_s)
@@ -246,13 +253,36 @@ class RunRecorder:
             raise RecordingError(
                 f"cannot record into '{self.record_dir}': {_reason(err)}") from None
         try:
+            self._reserve()
             return _FileSink(self.mcap_path)
         except OSError as err:
             self._remove_partial()
             raise RecordingError(
                 f"cannot record into '{self.bag_dir}': {_reason(err)}") from None
 
+    def _reserve(self):
+        # Disk space set aside so that, when the disk fills up, the summary and metadata.yaml
+        # can still be written: it is freed first whenever the file is finished.
+        fd = os.open(self.reserve_path, os.O_WRONLY | os.O_CREAT | os.O_EXCL | os.O_CLOEXEC,
+                     0o644)
+        try:
+            os.posix_fallocate(fd, 0, RESERVE_BYTES)
+        except OSError as err:
+            if err.errno not in (errno.EOPNOTSUPP, errno.EINVAL):
+                raise
+            os.write(fd, bytes(RESERVE_BYTES))
+            os.fsync(fd)
+        finally:
+            os.close(fd)
+
+    def _release_reserve(self):
+        try:
+            self.reserve_path.unlink()
+        except OSError:
+            pass
+
     def _remove_partial(self):
+        self._release_reserve()
         for path in (self.mcap_path, self.bag_dir):
             try:
                 path.unlink() if path is self.mcap_path else path.rmdir()
@@ -499,6 +529,7 @@ class RunRecorder:
         )
 
     def _finish(self):
+        self._release_reserve()
         if self._fault is None:
             try:
                 self._close_chunk()

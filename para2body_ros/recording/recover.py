@@ -65,6 +65,8 @@ from para2body_ros.recording.bag import (
 )
 from para2body_ros.recording.errors import RecordingError
 
+RESERVE_NAME = '.recording-reserve'  # the recorder's spare-space file (see recorder.py)
+
 MAGIC = b'\x89MCAP0\r\n'
 _ROSBAG2 = 'rosbag2'
 _VALID_OPCODES = frozenset(int(op) for op in Opcode)
@@ -415,12 +417,11 @@ class RecoveryResult:
 
 def _rewrite(scan, out_path, chunk_duration_ns, chunk_bytes):
     """Write the scanned content as a new finished MCAP file; return its BagSummary."""
-    from para2body_ros.recording.recorder import LIBRARY
     summary = _bag_summary(scan, out_path.name)
     with open(out_path, 'xb') as f:
         writer = Writer(f, chunk_size=1 << 62, compression=CompressionType.ZSTD,
                         index_types=IndexType.ALL)
-        writer.start(profile=scan.header.profile, library=f'{LIBRARY} (recovered)')
+        writer.start(profile=scan.header.profile, library=f'{_library()} (recovered)')
         schema_ids = {}
         for old_id, schema in sorted(scan.schemas.items()):
             schema_ids[old_id] = writer.register_schema(schema.name, schema.encoding,
@@ -458,6 +459,11 @@ def _rewrite(scan, out_path, chunk_duration_ns, chunk_bytes):
         f.flush()
         os.fsync(f.fileno())
     return summary
+
+
+def _library():
+    from para2body_ros.recording.recorder import LIBRARY
+    return LIBRARY
 
 
 def _bag_mcap(bag_dir):
@@ -516,6 +522,8 @@ def recover(source, destination=None, *, chunk_duration_ns=1_000_000_000, chunk_
             summary.file_name = in_file.name
         if bag_in:
             write_metadata_yaml(out_file.parent, summary)
+            if destination is None:
+                (source / RESERVE_NAME).unlink(missing_ok=True)
     except OSError as err:
         raise RecordingError(f"cannot write '{out_file}': {err.strerror or err}") from None
     return RecoveryResult(output=out_file, messages=summary.message_count,
