@@ -1,0 +1,74 @@
+# para2body_ros: set-up, run, test, lint and benchmark targets (see README.md).
+#
+#   make run    create the venv if needed, install the package, run the main job
+#   make test   create the venv if needed, install the package, run the whole test suite
+#   make lint   ruff, configured to the ament style (ruff.toml)
+#   make bench  run every bench/*.py
+#
+# The venv is rebuilt from requirements.txt whenever that file changes. VENV=... and
+# PYTHON=... override where it lives and which interpreter creates it.
+
+SHELL := /bin/bash
+.SHELLFLAGS := -euo pipefail -c
+.DEFAULT_GOAL := help
+
+PYTHON ?= python3
+VENV ?= .venv
+BIN := $(VENV)/bin
+STAMP := $(VENV)/.para2body_ros-requirements.stamp
+LINT_PATHS = $(wildcard para2body_ros test bench setup.py)
+
+# DDS stays on this machine; tests give each test its own ROS_DOMAIN_ID on top of this.
+export ROS_AUTOMATIC_DISCOVERY_RANGE := LOCALHOST
+export ROS_DOMAIN_ID ?= 42
+unexport ROS_LOCALHOST_ONLY
+# Keep the source tree free of __pycache__ while testing the installed package.
+export PYTHONDONTWRITEBYTECODE := 1
+export PIP_DISABLE_PIP_VERSION_CHECK := 1
+
+.PHONY: help venv install run test lint bench clean
+
+help:
+	@sed -n '3,6p' Makefile
+
+$(STAMP): requirements.txt
+	@if [ ! -x $(BIN)/python ]; then \
+	  $(PYTHON) -m venv $(VENV) || { \
+	    echo 'error: "$(PYTHON) -m venv" failed; on Debian/Ubuntu: apt-get install python3-venv' >&2; \
+	    exit 1; }; \
+	fi
+	$(BIN)/python -m pip install -r requirements.txt
+	touch $@
+
+venv: $(STAMP)
+
+# Non-editable: `pip install -e .` installs no data files, so the ament index, share/ and
+# lib/para2body_ros/ would be missing. The setuptools build tree is wiped first so that a file
+# deleted from the source cannot survive in build/lib.
+install: $(STAMP)
+	rm -rf build/lib build/bdist.* build/ros_lib_wrappers para2body_ros.egg-info
+	$(BIN)/python -m pip install --no-build-isolation --no-deps --force-reinstall --quiet .
+	rm -rf build/lib build/bdist.* build/ros_lib_wrappers para2body_ros.egg-info
+	@rmdir build 2>/dev/null || true
+
+run: install
+	$(BIN)/sweep --cases 1
+
+lint: $(STAMP)
+	$(BIN)/ruff check --no-cache $(LINT_PATHS)
+
+# pytest from the repository root via the venv's script: the root is not on sys.path, so the
+# tests import the installed package. Exit 5 (nothing collected) is a failure here.
+test: install
+	@rc=0; $(BIN)/pytest || rc=$$?; \
+	if [ $$rc -eq 5 ]; then echo 'error: pytest collected no tests' >&2; fi; \
+	exit $$rc
+
+bench: install
+	@shopt -s nullglob; scripts=(bench/*.py); \
+	if [ $${#scripts[@]} -eq 0 ]; then echo 'no bench/*.py yet'; exit 0; fi; \
+	for script in "$${scripts[@]}"; do echo "== $$script"; $(BIN)/python "$$script"; done
+
+# Only what `make install` may leave behind; a colcon build tree is left alone.
+clean:
+	rm -rf build/lib build/bdist.* build/ros_lib_wrappers para2body_ros.egg-info

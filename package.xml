@@ -1,0 +1,34 @@
+<?xml version="1.0"?>
+<?xml-model href="http://download.ros.org/schema/package_format3.xsd" schematypens="http://www.w3.org/2001/XMLSchema"?>
+<package format="3">
+  <name>para2body_ros</name>
+  <version>0.1.0</version>
+  <description>
+    Two-body parachute-cargo airdrop simulator (Gionfriddo, TR 69-80-AD, 1969) for ROS 2 Jazzy:
+    canopy inflation, elastic suspension line, Table I cases, sweeps and MCAP recording.
+  </description>
+  <maintainer email="maintainers@para2body-ros.invalid">para2body_ros maintainers</maintainer>
+  <license>Apache-2.0</license>
+
+  <exec_depend>rclpy</exec_depend>
+  <exec_depend>std_msgs</exec_depend>
+  <exec_depend>geometry_msgs</exec_depend>
+  <exec_depend>visualization_msgs</exec_depend>
+  <exec_depend>nav_msgs</exec_depend>
+  <exec_depend>rosgraph_msgs</exec_depend>
+  <exec_depend>std_srvs</exec_depend>
+  <exec_depend>diagnostic_msgs</exec_depend>
+  <exec_depend>ament_index_python</exec_depend>
+  <exec_depend>python3-numpy</exec_depend>
+  <exec_depend>python3-matplotlib</exec_depend>
+  <!-- The mcap Python library (PyPI "mcap") has no Debian/Ubuntu package. "python3-mcap-pip"
+       follows rosdep's naming for pip-installed keys; if your rosdep sources lack it, install
+       the pinned version from requirements.txt with pip (see README.md). -->
+  <exec_depend>python3-mcap-pip</exec_depend>
+
+  <test_depend>python3-pytest</test_depend>
+
+  <export>
+    <build_type>ament_python</build_type>
+  </export>
+</package>
