@@ -17,7 +17,7 @@ import json
 import math
 import sys
 
-from .physics import EventKind, InvalidConfigError, Para2BodyError, Simulator, table1
+from .physics import InvalidConfigError, Para2BodyError, Simulator, table1
 from .physics.config import MOMENTUM_FORMS
 from .physics.summary import summarize
 from .physics.units import FT, LBF

@@ -6,8 +6,7 @@ import math
 import numpy as np
 import pytest
 
-from para2body_ros.physics import AirdropConfig, FIELDS, InvalidConfigError, table1
-from para2body_ros.physics import canopy
+from para2body_ros.physics import AirdropConfig, canopy, FIELDS, InvalidConfigError, table1
 from para2body_ros.physics.units import FT, LBF, SLUG
 
 

@@ -9,8 +9,7 @@ import sys
 import numpy as np
 import pytest
 
-from para2body_ros.physics import EventKind, Simulator, table1
-from para2body_ros.physics import canopy
+from para2body_ros.physics import canopy, EventKind, Simulator, table1
 from para2body_ros.physics.dynamics import CanopyState, constants, derivatives, polar_rates
 from para2body_ros.physics.integrator import rk_gill_step
 from para2body_ros.physics.nondim import NondimensionalModel

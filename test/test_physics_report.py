@@ -57,7 +57,7 @@ def test_oscillation_grows_with_line_length(results):
     assert swing == sorted(swing)
 
 
-def test_interior_optimum_filling_time_for_L_1_9(results):
+def test_interior_optimum_filling_time_for_l_1_9(results):
     group = sorted((table1.case(n).filling_time, results[n].altitude_loss)
                    for n in (11, 12, 13, 14, 15, 16))
     losses = [loss for _, loss in group]
@@ -67,7 +67,7 @@ def test_interior_optimum_filling_time_for_L_1_9(results):
     assert results[11].approach == 'slight'  # "just a slight oscillation" at the optimum
 
 
-def test_L_1_0_group_has_no_interior_optimum_in_the_table(results):
+def test_l_1_0_group_has_no_interior_optimum_in_the_table(results):
     # Our reading: for L = 1.0 the shortest printed t_f is best (see doc/).
     group = sorted((table1.case(n).filling_time, results[n].altitude_loss)
                    for n in (46, 47, 48, 52, 53, 55))

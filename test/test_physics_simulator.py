@@ -6,8 +6,14 @@ import math
 import numpy as np
 import pytest
 
-from para2body_ros.physics import (CommandRejectedError, EventKind, Phase, SimulationError,
-                                   Simulator, table1)
+from para2body_ros.physics import (
+    CommandRejectedError,
+    EventKind,
+    Phase,
+    SimulationError,
+    Simulator,
+    table1,
+)
 from para2body_ros.physics.units import FT, LBF
 
 

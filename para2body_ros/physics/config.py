@@ -185,7 +185,7 @@ class AirdropConfig:
                 'than the full-open one (2 pi r_i)')
 
     @classmethod
-    def from_imperial(cls, *, W_c, CDS_c, W_p, D_p0, V_a, V_r, l_r, k, l, t_f, f,  # noqa: N803
+    def from_imperial(cls, *, W_c, CDS_c, W_p, D_p0, V_a, V_r, l_r, k, l, t_f, f,  # noqa: E741
                       mu=0.0, C_Dp=0.7, Phi_0=0.0, V_e=None, **si):
         """
         Build a configuration from the report's imperial inputs (keyword names as in Table I).
@@ -284,7 +284,7 @@ class AirdropConfig:
 
     @functools.cached_property
     def mass_ratio(self):
-        """eps = m_c / (m_c + m_iae)."""
+        """Eps = m_c / (m_c + m_iae)."""
         return self.cargo_mass / (self.cargo_mass + self.full_open_included_mass)
 
     @functools.cached_property

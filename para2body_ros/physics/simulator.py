@@ -312,18 +312,18 @@ class Simulator:
                           self)
 
     def _integrate(self, t0, t1):
-        breakpoint = self._breakpoint()
+        t_open = self._breakpoint()
         # The step (or part of it) that ends at full open sees the left-hand rate of eq 1.
-        if breakpoint is not None and t0 + _TIME_EPS < breakpoint < t1 - _TIME_EPS:
-            self._substep(t0, breakpoint, closing=True)
-            self._substep(breakpoint, t1)
+        if t_open is not None and t0 + _TIME_EPS < t_open < t1 - _TIME_EPS:
+            self._substep(t0, t_open, closing=True)
+            self._substep(t_open, t1)
         else:
-            closing = breakpoint is not None and breakpoint <= t1 + _TIME_EPS
+            closing = t_open is not None and t_open <= t1 + _TIME_EPS
             self._substep(t0, t1, closing=closing)
-        if breakpoint is not None and self.open_time is None and breakpoint <= t1 + _TIME_EPS:
-            self.open_time = breakpoint
+        if t_open is not None and self.open_time is None and t_open <= t1 + _TIME_EPS:
+            self.open_time = t_open
             self._invalidate()
-            self._record(EventKind.FULL_OPEN, breakpoint)
+            self._record(EventKind.FULL_OPEN, t_open)
 
     def _substep(self, t0, t1, closing=False):
         if self.landing is not None:
