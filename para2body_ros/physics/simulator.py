@@ -139,6 +139,7 @@ class Simulator:
         self._k1 = None
         self._cache = {}
         self._closing = False
+        self._failed = None
         self.release_time = None
         self.cut_time = None
         self.open_time = None
@@ -261,7 +262,7 @@ class Simulator:
         """
         if not (dt > 0.0 and math.isfinite(dt)):
             raise ValueError(f'dt = {dt!r} s is out of range: accepted (0, inf) s')
-        if getattr(self, '_failed', None):
+        if self._failed is not None:
             raise self._failed
         if dt != self._dt:
             self._t_base = self.t
