@@ -23,7 +23,9 @@ CHILD = textwrap.dedent("""
 
     def stop(signum, frame):
         clean = rec.close()
-        print(json.dumps({'clean': clean, 'queued': rec.stats().queued}), flush=True)
+        s = rec.stats()
+        print(json.dumps({'clean': clean, 'queued': s.queued, 'written': s.written,
+                          'left': len(rec._queue)}), flush=True)
         sys.exit(0)
 
     signal.signal(signal.SIGINT, stop)
@@ -54,12 +56,14 @@ def test_close_in_a_signal_handler_finishes_the_file(tmp_path, ros_env, signum):
             child.communicate()
     assert child.returncode == 0, err
     result = json.loads(out.strip().splitlines()[-1])
-    assert result['clean'] is True
+    assert result['clean'] is True and result['left'] == 0
+    # The handler may interrupt write() between queueing a message and counting it.
+    assert result['written'] - result['queued'] in (0, 1)
     bag = tmp_path / 'runs' / 'signalled'
     with open(bag / 'signalled_0.mcap', 'rb') as f:
         reader = make_reader(f)
-        assert reader.get_summary().statistics.message_count == result['queued']
-        assert sum(1 for _ in reader.iter_messages()) == result['queued']
-    assert read_metadata_yaml(bag)['message_count'] == result['queued']
+        assert reader.get_summary().statistics.message_count == result['written']
+        assert sum(1 for _ in reader.iter_messages()) == result['written']
+    assert read_metadata_yaml(bag)['message_count'] == result['written']
     with AnyReader([bag]) as reader:
-        assert sum(1 for _ in reader.messages()) == result['queued']
+        assert sum(1 for _ in reader.messages()) == result['written']

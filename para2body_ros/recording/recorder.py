@@ -123,7 +123,8 @@ class RecorderStats:
     """
     A snapshot of a recorder's counters.
 
-    :param queued: messages accepted by :meth:`RunRecorder.write`.
+    :param queued: messages accepted by :meth:`RunRecorder.write` (one less than ``written``
+        when a signal handler closed the recorder in the middle of a write).
     :param written: messages handed to the MCAP writer.
     :param durable: messages in closed chunks (on disk, recoverable after a crash).
     :param dropped: messages refused (queue full, after a fault, or after close).
