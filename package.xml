@@ -21,12 +21,16 @@
   <exec_depend>ament_index_python</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
+  <exec_depend>python3-yaml</exec_depend>
+  <exec_depend>python3-zstandard</exec_depend>
   <!-- The mcap Python library (PyPI "mcap") has no Debian/Ubuntu package. "python3-mcap-pip"
        follows rosdep's naming for pip-installed keys; if your rosdep sources lack it, install
        the pinned version from requirements.txt with pip (see README.md). -->
   <exec_depend>python3-mcap-pip</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
+  <!-- The rosbags reader (PyPI "rosbags") opens our logs without ROS in the tests. -->
+  <test_depend>python3-rosbags-pip</test_depend>
 
   <export>
     <build_type>ament_python</build_type>
