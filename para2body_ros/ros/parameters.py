@@ -1,0 +1,218 @@
+"""
+The parameter table of ``sim_node``: names, defaults, units, ranges and when each may change.
+
+Three kinds of parameters:
+
+* **node** parameters (:data:`NODE_PARAMS`): time, rates, lockstep and automatic commands;
+* **run** parameters (:data:`RUN_PARAMS`): ``case`` (read-only: the Table I case the physics
+  starts from) and ``release_altitude_m``;
+* **physics** parameters: one per field of :class:`~para2body_ros.physics.AirdropConfig`,
+  with the same name, SI unit and range (built from :data:`~para2body_ros.physics.FIELDS`, so
+  the ranges live in one place), plus ``momentum_form``. Their defaults are the values of the
+  Table I case ``case``.
+
+``release_altitude_m`` and the physics parameters describe a drop: they may change only while
+the cargo is ``carried``, and a change starts a new run with the new configuration. Ranges are
+given to rclpy as ``FloatingPointRange``/``IntegerRange`` with step 0 (closed; rclpy cannot
+express an open end) and checked exactly, open ends and cross-field rules included, by
+:func:`check` and :func:`config_with`.
+"""
+
+import dataclasses
+from dataclasses import dataclass
+import math
+import numbers
+
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+
+from para2body_ros.physics import FIELDS, MOMENTUM_FORMS, table1
+from para2body_ros.physics.units import FT
+
+DEFAULT_RELEASE_ALTITUDE_M = 1500.0 * FT
+"""1500 ft (457.2 m), the default altitude of the aircraft at the start of a run."""
+
+
+@dataclass(frozen=True)
+class ParamSpec:
+    """
+    One ROS parameter of ``sim_node``.
+
+    :ivar name: the parameter name.
+    :ivar default: the default value; its Python type (bool, int, float, str) is the type.
+    :ivar unit: the SI unit ('' when dimensionless).
+    :ivar description: one line for ``ros2 param describe`` and the README.
+    :ivar low: lower end of the range (``None``: no range).
+    :ivar high: upper end of the range.
+    :ivar low_closed: whether ``low`` itself is accepted.
+    :ivar high_closed: whether ``high`` itself is accepted.
+    :ivar read_only: set once at start-up (``--ros-args -p`` or a params file).
+    :ivar carried_only: may change only while the cargo is carried; a change starts a new run.
+    :ivar choices: the accepted strings of a string parameter.
+    """
+
+    name: str
+    default: object
+    unit: str
+    description: str
+    low: float | None = None
+    high: float | None = None
+    low_closed: bool = True
+    high_closed: bool = True
+    read_only: bool = False
+    carried_only: bool = False
+    choices: tuple = ()
+
+    def accepted(self):
+        """Return the accepted values as a phrase, e.g. ``'in (0, 1] s'``."""
+        if self.choices:
+            return 'one of ' + ', '.join(repr(c) for c in self.choices)
+        if self.low is None:
+            return 'true or false' if isinstance(self.default, bool) else 'any value'
+        lo = '[' if self.low_closed else '('
+        hi = ']' if self.high_closed else ')'
+        return f'{lo}{self.low:g}, {self.high:g}{hi} {self.unit}'.rstrip()
+
+    def descriptor(self):
+        """Return the ``ParameterDescriptor`` (description, range with step 0, read-only)."""
+        text = self.description
+        if self.unit:
+            text += f' [{self.unit}]'
+        text += f'; accepted {self.accepted()}'
+        if self.carried_only:
+            text += '; changes only while carried (starts a new run)'
+        descriptor = ParameterDescriptor(description=text, read_only=self.read_only)
+        if self.low is None or isinstance(self.default, bool):
+            pass
+        elif isinstance(self.default, int):
+            descriptor.integer_range = [IntegerRange(
+                from_value=int(self.low), to_value=int(self.high), step=0)]
+        else:
+            descriptor.floating_point_range = [FloatingPointRange(
+                from_value=float(self.low), to_value=float(self.high), step=0.0)]
+        return descriptor
+
+
+NODE_PARAMS = (
+    ParamSpec('step_size_s', 0.001, 's', 'physics step (fixed; sim time advances by it)',
+              0.0, 1.0, low_closed=False),
+    ParamSpec('real_time_factor', 1.0, '',
+              'sim time per wall time; 0 runs as fast as possible', 0.0, 1000.0),
+    ParamSpec('publish_rate_hz', 50.0, 'Hz',
+              'rate, in sim time, of the state topics (poses, twists, line, markers)',
+              0.0, 1.0e6, low_closed=False),
+    ParamSpec('clock_rate_hz', 1000.0, 'Hz',
+              'rate, in sim time, of /clock (at most once per step)', 0.0, 1.0e6,
+              low_closed=False),
+    ParamSpec('path_interval_s', 0.5, 's', 'sim time between two poses of cargo/path',
+              0.0, 3600.0, low_closed=False),
+    ParamSpec('steps_per_trigger', 1, '',
+              'steps that one call of the step service advances (while paused)', 1, 1_000_000),
+    ParamSpec('start_paused', False, '',
+              'start paused (lockstep: advance with the step service, resume with pause)',
+              read_only=True),
+    ParamSpec('pause_at_landing', False, '', 'pause when the cargo lands'),
+    ParamSpec('auto_release_time', 1.0, 's',
+              'run time of an automatic release; negative: wait for the release command',
+              -1.0e6, 1.0e6),
+    ParamSpec('reefing_cut_delay', 0.0, 's',
+              'delay from release to an automatic reefing cut (0: with the release, as in the '
+              'report); negative: wait for the reefing_cut command', -1.0e6, 1.0e6),
+)
+"""Parameters of the node itself (time, rates, lockstep, automatic commands)."""
+
+RUN_PARAMS = (
+    ParamSpec('case', 1, '', 'Table I case the physics parameters start from',
+              min(table1.CASES), max(table1.CASES), read_only=True),
+    ParamSpec('release_altitude_m', DEFAULT_RELEASE_ALTITUDE_M, 'm',
+              'altitude above ground of the aircraft (and the cargo in it) at the start of a '
+              'run; with Phi_0 = 0 it is the release altitude', 0.0, 1.0e5, low_closed=False,
+              carried_only=True),
+)
+"""Parameters that choose the drop: the Table I case and the altitude."""
+
+EQUILIBRIUM_SPEED_MODEL = 0.0
+"""The ``equilibrium_speed`` parameter value meaning "the model's V_e" (the core's ``None``)."""
+
+
+def _physics_spec(field):
+    description = field.description
+    if field.name == 'equilibrium_speed':
+        description = ('V_e of the equilibrium test (D7); 0: the model value sqrt(g eps S_De)')
+        return ParamSpec(field.name, 0.0, field.unit, description, 0.0, field.high,
+                         high_closed=field.high_closed, carried_only=True)
+    return ParamSpec(field.name, 0.0, field.unit, description, field.low, field.high,
+                     field.low_closed, field.high_closed, carried_only=True)
+
+
+PHYSICS_PARAMS = tuple(_physics_spec(field) for field in FIELDS.values()) + (
+    ParamSpec('momentum_form', 'paper', '',
+              "parachute momentum equation: 'paper' m_p dV_p/dt (eq 4), 'conservative' "
+              'd(m_p V_p)/dt (D6)', carried_only=True, choices=MOMENTUM_FORMS),
+)
+"""One parameter per :class:`AirdropConfig` field, same name; defaults from ``case``."""
+
+SPECS = {spec.name: spec for spec in NODE_PARAMS + RUN_PARAMS + PHYSICS_PARAMS}
+"""Every parameter of ``sim_node`` by name."""
+
+PHYSICS_NAMES = frozenset(spec.name for spec in PHYSICS_PARAMS)
+"""The names of the physics parameters (the :class:`AirdropConfig` fields)."""
+
+
+def check(spec, value):
+    """
+    Check one value against its parameter's type and exact range.
+
+    :returns: ``None`` when the value is accepted, else the reason, naming the parameter, the
+        value and the accepted range.
+    """
+    shown = f'{value!r} {spec.unit}'.rstrip()
+    expected = type(spec.default)
+    if expected is float and isinstance(value, numbers.Real) and not isinstance(value, bool):
+        value = float(value)
+    elif not isinstance(value, expected) or (expected is int and isinstance(value, bool)):
+        return (f'{spec.name} = {shown} has the wrong type: expected {expected.__name__}, '
+                f'accepted {spec.accepted()}')
+    if spec.choices and value not in spec.choices:
+        return f'{spec.name} = {shown} is not accepted: accepted {spec.accepted()}'
+    if spec.low is None or expected is bool:
+        return None
+    if isinstance(value, float) and not math.isfinite(value):
+        return f'{spec.name} = {shown} is not finite: accepted {spec.accepted()}'
+    above = value >= spec.low if spec.low_closed else value > spec.low
+    below = value <= spec.high if spec.high_closed else value < spec.high
+    if not (above and below):
+        return f'{spec.name} = {shown} is out of range: accepted {spec.accepted()}'
+    return None
+
+
+def physics_values(config):
+    """Return ``{name: ROS parameter value}`` of a configuration (SI; V_e None -> 0)."""
+    values = {}
+    for spec in PHYSICS_PARAMS:
+        value = getattr(config, spec.name)
+        if spec.name == 'equilibrium_speed' and value is None:
+            value = EQUILIBRIUM_SPEED_MODEL
+        values[spec.name] = value
+    return values
+
+
+def config_with(config, changes):
+    """
+    Return ``config`` with physics parameter values applied, validated by the core.
+
+    :param changes: ``{name: ROS parameter value}`` of physics parameters.
+    :raises InvalidConfigError: naming the field, the value and the accepted range, for a value
+        or a combination (e.g. ``release_speed >= aircraft_speed``) the core refuses.
+    """
+    fields = {}
+    for name, value in changes.items():
+        if name == 'equilibrium_speed' and value == EQUILIBRIUM_SPEED_MODEL:
+            value = None
+        fields[name] = value
+    return dataclasses.replace(config, **fields)
+
+
+def case_config(number):
+    """Return the :class:`AirdropConfig` of Table I case ``number``."""
+    return table1.case(number)
+

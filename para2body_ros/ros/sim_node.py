@@ -1,0 +1,701 @@
+"""
+``sim_node``: the two-body parachute-cargo model as a ROS 2 node that owns simulated time.
+
+The node wraps one :class:`~para2body_ros.physics.Simulator` per *run*. It steps it by the fixed
+``step_size_s``, publishes ``/clock`` and the state in the ``map`` frame (REP-103, see
+:mod:`.conversions`) and takes ``release`` and ``reefing_cut`` commands on topics and services.
+Peers run with ``use_sim_time:=true``.
+
+Time. Stepping is driven by a timer on the **steady** (wall) clock, never by a timer on the sim
+time the node itself publishes. With ``real_time_factor`` > 0 each tick catches up with the
+wall-clock schedule (step k is due ``k * step_size_s / real_time_factor`` after the schedule's
+anchor); with 0 the timer is always ready and each tick runs a bounded batch of steps, so
+subscriptions, services and parameter requests are served between batches. ``pause`` stops the
+timer; ``step`` then advances ``steps_per_trigger`` steps per call (lockstep). Sim time never
+goes back: ``reset`` starts a new run at the current sim time.
+
+Commands. The executor is single-threaded and steps happen inside one callback, so every other
+callback sees the simulator *between* two steps: a command is applied at that step boundary
+(while paused: at once), its sim time is published on ``events``, and a command that does not
+apply in the current phase is refused with the reason (on ``events``, in the log and in the
+service answer) and changes nothing.
+
+Recording (issue 4) hooks in at one place: every message goes out through
+:meth:`SimNode._publish`, which hands ``(topic, message, sim time in ns)`` to the callables
+registered with :meth:`SimNode.add_publish_hook`; :data:`OUTPUTS` lists every output topic
+with its type and QoS.
+"""
+
+import collections
+import json
+import math
+import sys
+import time
+
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import PoseStamped, TwistStamped, WrenchStamped
+from nav_msgs.msg import Path
+from rcl_interfaces.msg import SetParametersResult
+import rclpy
+from rclpy.clock import Clock, ClockType
+from rclpy.exceptions import (
+    InvalidParameterTypeException,
+    InvalidParameterValueException,
+    ParameterException,
+)
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock as ClockMsg
+from std_msgs.msg import Empty, Float64, String
+from std_srvs.srv import SetBool, Trigger
+from visualization_msgs.msg import MarkerArray
+
+from para2body_ros.physics import (
+    CommandRejectedError,
+    EventKind,
+    InvalidConfigError,
+    Phase,
+    SimulationError,
+    Simulator,
+    table1,
+)
+from para2body_ros.ros import conversions, parameters
+from para2body_ros.ros.qos import CLOCK_QOS, COMMAND_QOS, EVENTS_QOS, LATCHED_QOS, STATE_QOS
+
+NODE_NAME = 'sim_node'
+
+OUTPUTS = {
+    '/clock': (ClockMsg, CLOCK_QOS),
+    'cargo/pose': (PoseStamped, STATE_QOS),
+    'parachute/pose': (PoseStamped, STATE_QOS),
+    'cargo/twist': (TwistStamped, STATE_QOS),
+    'parachute/twist': (TwistStamped, STATE_QOS),
+    'line/tension': (Float64, STATE_QOS),
+    'line/wrench': (WrenchStamped, STATE_QOS),
+    'aircraft/pose': (PoseStamped, STATE_QOS),
+    'markers': (MarkerArray, STATE_QOS),
+    'cargo/path': (Path, STATE_QOS),
+    'phase': (String, LATCHED_QOS),
+    'events': (String, EVENTS_QOS),
+    '/diagnostics': (DiagnosticArray, STATE_QOS),
+}
+"""Every topic ``sim_node`` publishes: ``{name: (message type, QoS profile)}``."""
+
+COMMANDS = ('release', 'reefing_cut')
+"""The command topics (``std_msgs/Empty``) and Trigger services of the same names."""
+
+MIN_TIMER_PERIOD_S = 0.001
+"""Shortest period of the stepping timer in real-time mode; faster schedules step in batches."""
+
+BATCH_WALL_NS = 5_000_000
+"""Wall time one timer tick may step for (as fast as possible, or catching up), in ns."""
+
+MAX_LAG_S = 0.5
+"""Wall time the real-time schedule may lag before it is re-anchored (with a warning)."""
+
+PATH_MAX_POSES = 10_000
+"""Longest ``cargo/path``; older poses are dropped."""
+
+DIAGNOSTICS_PERIOD_S = 1.0
+"""Wall-clock period of ``/diagnostics``."""
+
+LATENCY_WINDOW = 4096
+"""Number of recent real-time steps whose lateness ``/diagnostics`` summarises."""
+
+_NS = 1_000_000_000
+
+USAGE = """\
+usage: sim_node [-h] [--ros-args ARGS...]
+
+Simulate a parachute and its cargo (Natick TR 69-80-AD two-body model) in simulated time:
+publishes /clock and the state in the map frame, takes release and reefing_cut commands
+(topics std_msgs/Empty and services std_srvs/Trigger), and pause, step and reset services.
+Peers run with use_sim_time:=true.
+
+options:
+  -h, --help   show this help and exit
+  --ros-args   ROS arguments, e.g.
+               --ros-args --params-file config/sim_node.yaml
+               --ros-args -p case:=26 -p auto_release_time:=-1.0 -r __ns:=/drop1
+
+The parameters, topics and services are listed in the README, section "sim_node".
+"""
+
+
+def _fmt(value, spec='.3f', unit=''):
+    if value is None or (isinstance(value, float) and math.isnan(value)):
+        return 'n/a'
+    return f'{value:{spec}}{unit}'.rstrip()
+
+
+def summary_line(summary):
+    """Return the one-line text of a :meth:`SimNode.summary` (``n/a`` for what is missing)."""
+    return (f'release t = {_fmt(summary["release_time_s"], unit=" s")}, '
+            f'cut t = {_fmt(summary["cut_time_s"], unit=" s")}, '
+            'altitude loss to equilibrium '
+            f'{_fmt(summary["altitude_loss_to_equilibrium_m"], ".2f", " m")}, '
+            f'time to equilibrium {_fmt(summary["time_to_equilibrium_s"], unit=" s")}, '
+            f'peak tension {_fmt(summary["peak_tension_n"], ".0f", " N")}, '
+            f'landing speed {_fmt(summary["landing_speed_m_s"], ".3f", " m/s")}')
+
+
+class SimNode(Node):
+    """
+    The simulator node (see the module docstring).
+
+    :param node_name: the node's name.
+    :param kwargs: passed to :class:`rclpy.node.Node` (namespace, parameter_overrides, ...).
+    :raises InvalidConfigError: if the parameters give an invalid configuration.
+    """
+
+    def __init__(self, node_name=NODE_NAME, **kwargs):
+        super().__init__(node_name, **kwargs)
+        self._values, self._config = self._declare_parameters()
+        self._publish_hooks = []
+        self._outputs = {topic: self.create_publisher(msg_type, topic, qos)
+                            for topic, (msg_type, qos) in OUTPUTS.items()}
+        for kind in COMMANDS:
+            self.create_subscription(
+                Empty, kind, lambda _msg, kind=kind: self._command(kind, 'topic'), COMMAND_QOS)
+            self.create_service(
+                Trigger, kind,
+                lambda _req, resp, kind=kind: self._answer(resp, *self._command(kind, 'service')))
+        self.create_service(Trigger, 'reset', self._on_reset)
+        self.create_service(Trigger, 'step', self._on_step)
+        self.create_service(SetBool, 'pause', self._on_pause)
+
+        self._steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self._step_timer = None
+        self._paused = self._values['start_paused']
+        self._stop_batch = False
+        self._failure = None
+        self._lagging = False
+        self._lateness_ns = collections.deque(maxlen=LATENCY_WINDOW)
+        self._last_clock_ns = -1
+        self._run = 0
+        self._run_offset_ns = 0
+        self._sim = None
+        self._update_rates()
+        self._new_run('start')
+        self._rtf_mark = (time.monotonic_ns(), self.now_ns)
+        self.create_timer(DIAGNOSTICS_PERIOD_S, self._publish_diagnostics, clock=self._steady)
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+        self.add_post_set_parameters_callback(self._after_set_parameters)
+        self._reschedule()
+        self.get_logger().info(
+            f'case {self._values["case"]}, release altitude '
+            f'{self._values["release_altitude_m"]:.1f} m, step {self._dt:g} s, '
+            + ('paused (lockstep: call step)' if self._paused else
+               f'real_time_factor {self._values["real_time_factor"]:g}'))
+
+    # Public API.
+
+    @property
+    def simulator(self):
+        """The :class:`~para2body_ros.physics.Simulator` of the current run."""
+        return self._sim
+
+    @property
+    def config(self):
+        """The :class:`~para2body_ros.physics.AirdropConfig` of the current run."""
+        return self._config
+
+    @property
+    def run(self):
+        """The number of the current run (1 for the first)."""
+        return self._run
+
+    @property
+    def paused(self):
+        """Whether stepping is paused (lockstep: advance with the ``step`` service)."""
+        return self._paused
+
+    @property
+    def now_ns(self):
+        """The sim time of the current step boundary, in ns (what ``/clock`` shows)."""
+        return self._run_offset_ns + round(self._sim.t * _NS)
+
+    def step_lateness_ns(self):
+        """Return the lateness of recent real-time steps against their schedule, in ns."""
+        return list(self._lateness_ns)
+
+    def add_publish_hook(self, hook):
+        """
+        Call ``hook(topic, message, time_ns)`` for every message the node publishes.
+
+        ``topic`` is a key of :data:`OUTPUTS`; ``time_ns`` the sim time of the message (the
+        recorder's log time). Hooks run in the executor thread, right after the publish. The
+        state messages are reused for the next publish: serialise the message in the hook
+        (``rclpy.serialization.serialize_message``), do not keep it.
+        """
+        self._publish_hooks.append(hook)
+
+    def remove_publish_hook(self, hook):
+        """Stop calling a hook added with :meth:`add_publish_hook`."""
+        self._publish_hooks.remove(hook)
+
+    # Parameters.
+
+    def _declare_parameters(self):
+        values = {}
+        for spec in parameters.NODE_PARAMS + parameters.RUN_PARAMS:
+            values[spec.name] = self.declare_parameter(
+                spec.name, spec.default, spec.descriptor()).value
+        number = values['case']
+        base = table1.case(number)
+        defaults = parameters.physics_values(base)
+        for spec in parameters.PHYSICS_PARAMS:
+            values[spec.name] = self.declare_parameter(
+                spec.name, defaults[spec.name], spec.descriptor()).value
+        for name, value in values.items():
+            spec = parameters.SPECS[name]
+            reason = parameters.check(spec, value)
+            if reason is not None:
+                raise InvalidConfigError(name, value, spec.unit, spec.accepted())
+        changes = {name: values[name] for name in parameters.PHYSICS_NAMES
+                   if values[name] != defaults[name]}
+        return values, parameters.config_with(base, changes)
+
+    def _on_set_parameters(self, params):
+        physics = {}
+        for param in params:
+            spec = parameters.SPECS.get(param.name)
+            if spec is None:
+                continue
+            reason = parameters.check(spec, param.value)
+            if reason is None and spec.carried_only and self._sim.phase is not Phase.CARRIED:
+                shown = f'{param.value!r} {spec.unit}'.rstrip()
+                reason = (f'{param.name} = {shown} is not accepted in phase '
+                          f'{self._sim.phase.value}: it may change only while the cargo is '
+                          f'carried (accepted {spec.accepted()}); call the reset service first')
+            if reason is not None:
+                return SetParametersResult(successful=False, reason=reason)
+            if param.name in parameters.PHYSICS_NAMES:
+                physics[param.name] = param.value
+        if physics:
+            try:
+                parameters.config_with(self._config, physics)
+            except InvalidConfigError as exc:
+                return SetParametersResult(successful=False, reason=str(exc))
+        return SetParametersResult(successful=True)
+
+    def _after_set_parameters(self, params):
+        names = set()
+        for param in params:
+            if param.name in parameters.SPECS:
+                self._values[param.name] = param.value
+                names.add(param.name)
+        physics = names & parameters.PHYSICS_NAMES
+        if physics:
+            self._config = parameters.config_with(
+                self._config, {name: self._values[name] for name in physics})
+        if physics or 'release_altitude_m' in names:
+            self._new_run('parameters changed: ' + ', '.join(sorted(
+                physics | (names & {'release_altitude_m'}))))
+        if names & {'step_size_s', 'publish_rate_hz', 'clock_rate_hz'}:
+            self._update_rates()
+        if names & {'step_size_s', 'real_time_factor'}:
+            self._reschedule()
+
+    def _update_rates(self):
+        self._dt = self._values['step_size_s']
+        self._publish_every = max(1, round(1.0 / (self._values['publish_rate_hz'] * self._dt)))
+        self._clock_every = max(1, round(1.0 / (self._values['clock_rate_hz'] * self._dt)))
+
+    # Runs and time.
+
+    def _new_run(self, reason):
+        """Start a new run (``carried``) at the current sim time."""
+        start_ns = 0 if self._sim is None else self.now_ns
+        self._run += 1
+        self._run_offset_ns = start_ns
+        self._sim = Simulator(self._config, released=False,
+                              initial_altitude=self._values['release_altitude_m'])
+        self._run_steps = 0
+        self._consumed = 0
+        self._peak_tension = 0.0
+        self._failure = None
+        self._path = collections.deque(maxlen=PATH_MAX_POSES)
+        self._next_path_time = 0.0
+        self._phase = None
+        self._messages = conversions.StateMessages(self._config,
+                                                   self._values['release_altitude_m'])
+        self._emit({'event': 'run', 'run': self._run, 't': start_ns / _NS, 'reason': reason,
+                    'case': self._values['case']})
+        if self._run > 1:
+            self.get_logger().info(f'run {self._run} started at t = {start_ns / _NS:.3f} s '
+                                   f'({reason})')
+        self._publish_phase()
+        self._publish_clock()
+        self._publish_state()
+
+    def _reschedule(self):
+        """(Re)create the stepping timer for the current rate, anchoring the schedule now."""
+        if self._step_timer is not None:
+            self.destroy_timer(self._step_timer)
+            self._step_timer = None
+        if self._paused:
+            return
+        rtf = self._values['real_time_factor']
+        period = 0.0 if rtf == 0.0 else max(self._dt / rtf, MIN_TIMER_PERIOD_S)
+        self._anchor_wall_ns = time.monotonic_ns()
+        self._anchor_steps = 0
+        self._lagging = False
+        self._step_timer = self.create_timer(period, self._on_step_timer, clock=self._steady)
+
+    def _on_step_timer(self):
+        if self._paused or self._failure is not None:
+            return
+        now = time.monotonic_ns()
+        deadline = now + BATCH_WALL_NS
+        rtf = self._values['real_time_factor']
+        if rtf == 0.0:
+            while not self._paused and time.monotonic_ns() < deadline:
+                if self._advance(self._publish_every) < self._publish_every:
+                    break
+            return
+        step_ns = self._dt * _NS / rtf
+        behind = int((now - self._anchor_wall_ns) / step_ns) - self._anchor_steps
+        if behind * step_ns > MAX_LAG_S * _NS:
+            if not self._lagging:
+                self.get_logger().warning(
+                    f'cannot keep up with real_time_factor {rtf:g} (step {self._dt:g} s): '
+                    'the schedule is re-anchored and sim time runs slower')
+            self._lagging = True
+            self._anchor_wall_ns = now
+            self._anchor_steps = 0
+            return
+        while behind > 0 and not self._paused:
+            target = self._anchor_wall_ns + (self._anchor_steps + 1) * step_ns
+            self._lateness_ns.append(time.monotonic_ns() - target)
+            if self._advance(1) < 1:
+                break
+            self._anchor_steps += 1
+            behind -= 1
+            if time.monotonic_ns() >= deadline:
+                break
+
+    def _advance(self, count):
+        """
+        Step up to ``count`` times, publishing on the rate grids; return the steps done.
+
+        Stops early at a failure, or at landing with ``pause_at_landing``.
+        """
+        sim = self._sim
+        dt = self._dt
+        self._stop_batch = False
+        for done in range(count):
+            self._check_automatic()
+            try:
+                sim.step(dt)
+            except SimulationError as exc:
+                self._fail(exc)
+                return done
+            self._run_steps += 1
+            if sim.release_time is not None and sim.landing is None:
+                y = sim.state.tolist()
+                stretch = math.hypot(y[0] - y[4], y[1] - y[5]) - self._config.line_length
+                if stretch > 0.0:
+                    self._peak_tension = max(self._peak_tension,
+                                             self._config.line_stiffness * stretch)
+            if len(sim.events) > self._consumed:
+                self._drain_events()
+            n = self._run_steps
+            if n % self._clock_every == 0:
+                self._publish_clock()
+            if n % self._publish_every == 0:
+                self._publish_state()
+            if self._stop_batch:
+                return done + 1
+        return count
+
+    def _check_automatic(self):
+        """Apply the automatic release and reefing cut that are due at this step boundary."""
+        sim = self._sim
+        if sim.cut_time is not None or sim.landing is not None:
+            return
+        due = sim.t + 0.5 * self._dt
+        if sim.release_time is None:
+            release_at = self._values['auto_release_time']
+            if 0.0 <= release_at <= due:
+                self._command('release', 'auto')  # which checks the cut in turn
+            return
+        delay = self._values['reefing_cut_delay']
+        if 0.0 <= delay and sim.release_time + delay <= due:
+            self._command('reefing_cut', 'auto')
+
+    def _fail(self, exc):
+        self._failure = exc
+        self.get_logger().error(f'run {self._run}: simulation failed: {exc}; call reset')
+        self._emit({'event': 'failed', 'run': self._run, 't': self.now_ns / _NS,
+                    'reason': str(exc)})
+        self._stop_batch = True
+
+    # Commands and services.
+
+    def _command(self, kind, source):
+        """
+        Apply ``release`` or ``reefing_cut`` now, at the current step boundary.
+
+        :returns: ``(success, message)``.
+        """
+        sim = self._sim
+        t = self.now_ns / _NS
+        reason = None
+        if self._failure is not None:
+            reason = (f'{kind} refused at t = {t:.3f} s: the simulation failed '
+                      f'({self._failure}); call reset')
+        elif sim.phase is Phase.LANDED:
+            reason = f'{kind} refused at t = {t:.3f} s: the cargo has landed (phase landed)'
+        else:
+            try:
+                getattr(sim, kind)()
+            except CommandRejectedError as exc:
+                reason = str(exc)
+        if reason is not None:
+            self.get_logger().warning(f'{kind} ({source}) refused: {reason}')
+            self._emit({'event': 'refused', 'command': kind, 'source': source,
+                        'run': self._run, 't': t, 'phase': sim.phase.value, 'reason': reason})
+            return False, reason
+        self._drain_events(source)
+        self._check_automatic()
+        return True, (f'{kind} applied at t = {t:.6f} s (run {self._run}, run time '
+                      f'{sim.t:.6f} s); phase {sim.phase.value}')
+
+    @staticmethod
+    def _answer(response, success, message):
+        response.success = success
+        response.message = message
+        return response
+
+    def _on_reset(self, _request, response):
+        self._new_run('reset')
+        self._reschedule()
+        return self._answer(response, True, f'run {self._run} started at t = '
+                            f'{self.now_ns / _NS:.6f} s (phase carried)')
+
+    def _on_step(self, _request, response):
+        if not self._paused:
+            return self._answer(response, False, 'step refused: the simulation is running; '
+                                'pause it first (service pause, data: true)')
+        if self._failure is not None:
+            return self._answer(response, False, f'step refused: the simulation failed '
+                                f'({self._failure}); call reset')
+        wanted = self._values['steps_per_trigger']
+        done = self._advance(wanted)
+        self._publish_clock()
+        return self._answer(response, True, f'advanced {done} of {wanted} step(s) to t = '
+                            f'{self.now_ns / _NS:.6f} s (phase {self._sim.phase.value})')
+
+    def _on_pause(self, request, response):
+        t = self.now_ns / _NS
+        if bool(request.data) == self._paused:
+            state = 'paused' if self._paused else 'running'
+            return self._answer(response, True, f'already {state} at t = {t:.6f} s')
+        self._set_paused(bool(request.data))
+        state = 'paused' if self._paused else 'resumed'
+        return self._answer(response, True, f'{state} at t = {t:.6f} s')
+
+    def _set_paused(self, paused):
+        self._paused = paused
+        if paused:
+            self._stop_batch = True
+            if self._step_timer is not None:
+                self._step_timer.cancel()
+            self._publish_clock()
+        else:
+            self._reschedule()
+
+    # Events and outputs.
+
+    def _drain_events(self, source=None):
+        events = self._sim.events
+        while self._consumed < len(events):
+            event = events[self._consumed]
+            self._consumed += 1
+            self._on_event(event, source)
+        self._publish_phase()
+
+    def _on_event(self, event, source):
+        sample = event.sample
+        kind = event.kind
+        if kind is not EventKind.GROUND:
+            self._peak_tension = max(self._peak_tension, sample.tension)
+        t = (self._run_offset_ns + round(event.t * _NS)) / _NS
+        fields = {'event': kind.value, 'run': self._run, 't': t, 'run_time': event.t,
+                  'phase': sample.phase.value}
+        if kind in (EventKind.RELEASE, EventKind.REEFING_CUT):
+            fields['source'] = source or 'auto'
+        if kind is EventKind.RELEASE:
+            fields['altitude_m'] = sample.altitude_c
+        summary = None
+        if kind is EventKind.EQUILIBRIUM or kind is EventKind.GROUND:
+            summary = self.summary()
+            fields.update(summary)
+        self._emit(fields)
+        if summary is None:
+            self.get_logger().info(f'{kind.value} at t = {t:.3f} s (run {self._run})')
+            return
+        label = 'equilibrium' if kind is EventKind.EQUILIBRIUM else 'landed'
+        self.get_logger().info(f'{label} (run {self._run}): ' + summary_line(summary))
+        if kind is EventKind.GROUND and self._values['pause_at_landing'] and not self._paused:
+            self._set_paused(True)
+        self._stop_batch = self._stop_batch or kind is EventKind.GROUND
+
+    def summary(self):
+        """
+        Return the current run's summary so far (``None`` for what has not happened).
+
+        Keys: ``release_time_s`` and ``cut_time_s`` (sim time), ``altitude_loss_to_equilibrium_m``
+        (cargo altitude at release minus at equilibrium), ``time_to_equilibrium_s`` (from
+        release), ``peak_tension_n`` (largest step-end or event tension) and
+        ``landing_speed_m_s`` (cargo speed at ground contact).
+        """
+        sim = self._sim
+        found = {e.kind: e for e in sim.events}
+
+        def sim_time(run_time):
+            if run_time is None:
+                return None
+            return (self._run_offset_ns + round(run_time * _NS)) / _NS
+
+        release, equilibrium = found.get(EventKind.RELEASE), found.get(EventKind.EQUILIBRIUM)
+        ground = found.get(EventKind.GROUND)
+        loss = to_eq = None
+        if release is not None and equilibrium is not None:
+            loss = release.sample.altitude_c - equilibrium.sample.altitude_c
+            to_eq = equilibrium.t - release.t
+        return {
+            'release_time_s': sim_time(sim.release_time),
+            'cut_time_s': sim_time(sim.cut_time),
+            'altitude_loss_to_equilibrium_m': loss,
+            'time_to_equilibrium_s': to_eq,
+            'peak_tension_n': self._peak_tension,
+            'landing_speed_m_s': None if ground is None else ground.sample.speed_c,
+        }
+
+    def _emit(self, fields):
+        self._publish('events', String(data=json.dumps(fields)))
+
+    def _publish_phase(self):
+        phase = self._sim.phase
+        if phase is not self._phase:
+            self._phase = phase
+            self._publish('phase', String(data=phase.value))
+
+    def _publish_clock(self):
+        now = self.now_ns
+        if now > self._last_clock_ns:
+            self._last_clock_ns = now
+            self._publish('/clock', conversions.clock(now))
+
+    def _publish_state(self):
+        now = self.now_ns
+        sample = self._sim.sample()
+        carried = sample.phase is Phase.CARRIED
+        out = self._messages
+        out.fill(now, sample, carried)
+        self._publish('cargo/pose', out.cargo_pose)
+        self._publish('parachute/pose', out.parachute_pose)
+        self._publish('cargo/twist', out.cargo_twist)
+        self._publish('parachute/twist', out.parachute_twist)
+        self._publish('line/tension', out.tension)
+        self._publish('line/wrench', out.wrench)
+        if carried:
+            self._publish('aircraft/pose', out.aircraft_pose)
+        self._publish('markers', out.markers)
+        if sample.t + 0.5 * self._dt >= self._next_path_time:
+            cargo = out.cargo_pose
+            self._path.append(conversions.pose(
+                now, sample.x_c, sample.z_c, out.release_altitude,
+                (cargo.pose.orientation.y, cargo.pose.orientation.w)))
+            self._next_path_time = sample.t + self._values['path_interval_s']
+            self._publish('cargo/path', conversions.path(now, self._path))
+
+    def _publish_diagnostics(self):
+        wall, now = time.monotonic_ns(), self.now_ns
+        wall0, now0 = self._rtf_mark
+        self._rtf_mark = (wall, now)
+        measured = (now - now0) / (wall - wall0) if wall > wall0 else 0.0
+        summary = self.summary()
+        status = DiagnosticStatus(name=f'{self.get_name()}: simulation',
+                                  hardware_id='para2body_ros')
+        if self._failure is not None:
+            status.level, status.message = DiagnosticStatus.ERROR, f'failed: {self._failure}'
+        elif self._lagging:
+            status.level = DiagnosticStatus.WARN
+            status.message = f'{self._sim.phase.value}; cannot keep up with real_time_factor'
+        else:
+            status.level = DiagnosticStatus.OK
+            status.message = self._sim.phase.value + (' (paused)' if self._paused else '')
+        lateness = sorted(self._lateness_ns)
+        values = {
+            'phase': self._sim.phase.value,
+            'run': self._run,
+            'paused': self._paused,
+            'sim_time_s': now / _NS,
+            'run_time_s': self._sim.t,
+            'real_time_factor': self._values['real_time_factor'],
+            'measured_real_time_factor': measured,
+            'step_lateness_p50_ms': lateness[len(lateness) // 2] / 1e6 if lateness else None,
+            'step_lateness_p99_ms': lateness[int(0.99 * (len(lateness) - 1))] / 1e6
+            if lateness else None,
+        }
+        values.update(summary)
+        status.values = [KeyValue(key=key, value=_fmt(value, 'g') if isinstance(value, float)
+                                  else ('n/a' if value is None else str(value)).lower())
+                         for key, value in values.items()]
+        array = DiagnosticArray(status=[status])
+        array.header.stamp = conversions.stamp(now)
+        self._publish('/diagnostics', array)
+
+    def _publish(self, topic, msg):
+        """Publish ``msg`` on ``topic`` (a key of :data:`OUTPUTS`) and call the hooks."""
+        self._outputs[topic].publish(msg)
+        if self._publish_hooks:
+            time_ns = self.now_ns
+            for hook in self._publish_hooks:
+                hook(topic, msg, time_ns)
+
+
+def wants_help(argv):
+    """Return whether the non-ROS part of ``argv`` (program name excluded) asks for help."""
+    for arg in argv:
+        if arg == '--ros-args':
+            return False
+        if arg in ('-h', '--help'):
+            return True
+    return False
+
+
+def main(args=None):
+    """
+    Run ``sim_node`` until shut down (``--help`` prints the usage without starting ROS).
+
+    :param args: command-line arguments, ``sys.argv`` when ``None``.
+    :returns: the exit code: 0, or 2 for an invalid configuration.
+    """
+    argv = sys.argv if args is None else args
+    if wants_help(argv[1:]):
+        print(USAGE, end='')
+        return 0
+    rclpy.init(args=argv)
+    try:
+        node = SimNode()
+    except (InvalidConfigError, InvalidParameterValueException, InvalidParameterTypeException,
+            ParameterException) as exc:
+        rclpy.logging.get_logger(NODE_NAME).fatal(f'invalid configuration: {exc}')
+        rclpy.try_shutdown()
+        return 2
+    try:
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
