@@ -6,18 +6,31 @@ Examples::
     sweep --cases 1,26,52
     sweep --cases all --dt 0.001 --json runs/table1.jsonl
     python -m para2body_ros.sweep --cases 11-16 --momentum-form conservative
+    sweep --cases 1 --scan l=20:220:5 --scan t_f=1:30:0.25 --dt 0.02 --workers 2 \
+        --json runs/scan.jsonl --csv runs/scan.csv
+    sweep --params-file config/sim_node_case26.yaml --scan t_f=5:40:1
 
 Prints one row per case (the report's imperial units) and, with ``--json PATH``, writes one
 JSON object per case per line. Exit status: 0 on success, 1 when a run fails (its error on one
 line), 2 for a bad option or an unknown case.
+
+Scans (``--scan NAME=SPEC``, repeatable; see :mod:`para2body_ros.scans` for names, units and
+ranges) run the grid of every ``--cases`` case (or the ``--params-file`` configuration) crossed
+with every scan, on the batch engine (:mod:`para2body_ros.physics.batch`), with ``--workers``
+processes, a progress bar on stderr and ``--csv``. Without a scan, a params file or
+``--engine batch``, cases run one by one on the single-case core, as before.
 """
 
 import argparse
+import csv
+import dataclasses
 import json
 import math
 import sys
+import time
 
-from .physics import InvalidConfigError, Para2BodyError, Simulator, table1
+from . import scans as scanning
+from .physics import batch, InvalidConfigError, Para2BodyError, Simulator, table1
 from .physics.config import MOMENTUM_FORMS
 from .physics.summary import summarize
 from .physics.units import FT, LBF
@@ -72,18 +85,44 @@ def _positive(text):
 def build_parser():
     """Return the command-line parser."""
     parser = _Parser(prog='sweep', description=__doc__.split('\n\n')[0].split('``: ')[-1])
-    parser.add_argument('--cases', default='1',
+    parser.add_argument('--cases', default=None,
                         help="case numbers: 'all', N, N-M or a comma list (default 1)")
     parser.add_argument('--dt', type=_positive, default=1e-3,
                         help='integration step in s (default 0.001)')
-    parser.add_argument('--momentum-form', choices=MOMENTUM_FORMS, default='paper',
+    parser.add_argument('--momentum-form', choices=MOMENTUM_FORMS, default=None,
                         help="'paper': m_p dV_p/dt = F (eq 4); 'conservative': "
-                             'd(m_p V_p)/dt = F (default paper)')
+                             "d(m_p V_p)/dt = F (default paper, or the params file's)")
     parser.add_argument('--t-end', type=_positive, default=300.0,
                         help='give up on equilibrium after this many s (default 300)')
     parser.add_argument('--json', metavar='PATH',
                         help='write one JSON object per case per line to PATH')
+    parser.add_argument('--scan', action='append', default=[], metavar='NAME=SPEC',
+                        help='scan a field: start:stop:step (inclusive), a,b,c or one value; '
+                             'NAME a report symbol (l, t_f, Phi_0 ...: imperial units) or an '
+                             'SI field name (line_length ...: SI); repeat for a grid')
+    parser.add_argument('--params-file', metavar='PATH',
+                        help='start from a ROS params file of sim_node or a YAML of SI fields '
+                             'instead of --cases')
+    parser.add_argument('--csv', metavar='PATH', help='also write a CSV table to PATH')
+    parser.add_argument('--workers', type=_workers, default=1,
+                        help='processes for the batch engine (0: one per CPU; default 1)')
+    parser.add_argument('--progress', choices=('auto', 'on', 'off'), default='auto',
+                        help='progress bar on stderr (auto: on a terminal, for 100 or more '
+                             'configurations)')
+    parser.add_argument('--engine', choices=('auto', 'single', 'batch'), default='auto',
+                        help='auto: the batch engine for scans and params files, the '
+                             'single-case core otherwise')
     return parser
+
+
+def _workers(text):
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f'{text!r} is not an integer: accepted 0 or more')
+    if value < 0:
+        raise argparse.ArgumentTypeError(f'{text!r} is out of range: accepted 0 or more')
+    return value
 
 
 def run_case(number, *, dt=1e-3, momentum_form='paper', t_end=300.0):
@@ -154,10 +193,17 @@ def main(argv=None):
     """Run the command line; return the exit status."""
     parser = build_parser()
     args = parser.parse_args(argv)
+    if args.params_file and args.cases is not None:
+        parser.error('--cases and --params-file exclude each other: give one')
     try:
-        cases = parse_cases(args.cases)
+        cases = parse_cases(args.cases or '1')
     except ValueError as error:
         parser.error(f'--cases: {error}')
+    if args.scan or args.params_file or args.engine == 'batch':
+        return _main_batch(parser, args, cases)
+    if args.csv:
+        parser.error('--csv needs the batch engine: add --engine batch (or a --scan)')
+    args.momentum_form = args.momentum_form or 'paper'
     out = None
     if args.json:
         try:
@@ -182,6 +228,126 @@ def main(argv=None):
     finally:
         if out:
             out.close()
+    return 0
+
+
+
+class ProgressBar:
+    """A one-line progress bar on a stream: ``[#####-----]  512/10000   5%  3.1 s``."""
+
+    WIDTH = 30
+
+    def __init__(self, stream, enabled):
+        """Draw on ``stream`` when ``enabled``."""
+        self.stream = stream
+        self.enabled = enabled
+        self.start = time.monotonic()
+        self.drawn = False
+
+    def __call__(self, done, total):
+        """Redraw with ``done`` of ``total`` finished."""
+        if not self.enabled:
+            return
+        filled = round(self.WIDTH * done / total) if total else self.WIDTH
+        bar = '#' * filled + '-' * (self.WIDTH - filled)
+        self.stream.write(f'\r[{bar}] {done:>{len(str(total))}}/{total} '
+                          f'{100 * done / total:3.0f}% {time.monotonic() - self.start:6.1f} s')
+        self.stream.flush()
+        self.drawn = True
+
+    def close(self):
+        """End the bar's line."""
+        if self.drawn:
+            self.stream.write('\n')
+            self.stream.flush()
+
+
+def _scan_header(scan_list):
+    names = ''.join(f' {s.label[:9]:>9}' for s in scan_list)
+    return HEADER[:4] + names + HEADER[4:]
+
+
+def _scan_row(obj, scan_list):
+    def num(value, spec):
+        return format(value, spec) if value is not None else '-'.rjust(len(format(0.0, spec)))
+    case = '-' if obj['case'] is None else obj['case']
+    values = ''.join(f' {obj["scan"][s.label]:9.4g}' for s in scan_list)
+    return (f"{case:>4}{values} {obj['L']:6.2f} {obj['t_f_s']:6.1f} "
+            f"{num(obj['z_eq_ft'], '9.1f')} {num(obj['z_eq_over_SDe'], '7.2f')} "
+            f"{num(obj['t_eq_s'], '7.2f')} {num(obj['theta_max_deg'], '7.1f')} "
+            f"{num(obj['peak_tension_lbf'], '9.0f')} {num(obj['peak_tension_time_s'], '6.2f')}  "
+            f"{obj['class'] or obj['status']}")
+
+
+def _open(parser, option, path):
+    try:
+        return open(path, 'w', newline='' if option == '--csv' else None)
+    except OSError as error:
+        parser.error(f'{option}: cannot write {path!r}: {error.strerror}')
+
+
+def _main_batch(parser, args, cases):
+    """Run the grid of ``--scan`` over the cases or the params file on the batch engine."""
+    try:
+        scan_list = [scanning.parse_scan(text) for text in args.scan]
+    except scanning.ScanError as error:
+        parser.error(f'--scan: {error}')
+    form = args.momentum_form
+    if args.params_file:
+        try:
+            case, config = scanning.base_from_params(args.params_file)
+        except scanning.ScanError as error:
+            parser.error(f'--params-file: {error}')
+        bases = [(case, dataclasses.replace(config, momentum_form=form) if form else config)]
+    else:
+        bases = [(n, table1.case(n, momentum_form=form or 'paper')) for n in cases]
+    try:
+        points = scanning.grid(bases, scan_list)
+    except scanning.ScanError as error:
+        parser.error(f'--scan: {error}')
+    outputs = [_open(parser, '--json', args.json) if args.json else None,
+               _open(parser, '--csv', args.csv) if args.csv else None]
+    show = args.progress == 'on' or (args.progress == 'auto' and len(points) >= 100
+                                     and sys.stderr.isatty())
+    bar = ProgressBar(sys.stderr, show)
+    try:
+        result = batch.run([p.config for p in points], args.dt, t_end=args.t_end,
+                           t_min=STATE_TIME, probe_time=STATE_TIME, workers=args.workers,
+                           progress=bar)
+    finally:
+        bar.close()
+    json_out, csv_out = outputs
+    writer = None
+    if csv_out:
+        writer = csv.writer(csv_out)
+        writer.writerow(scanning.csv_header(scan_list))
+    scanned = {s.field.name for s in scan_list}
+    failed = []
+    print(_scan_header(scan_list))
+    try:
+        for i, point in enumerate(points):
+            reference = None
+            if point.case is not None and not scanned and not args.params_file:
+                reference = table1.reference(point.case)
+            obj = scanning.record(point, scan_list, result, i, args.dt, reference)
+            print(_scan_row(obj, scan_list))
+            if json_out:
+                json_out.write(json.dumps(obj) + '\n')
+            if writer:
+                writer.writerow(scanning.csv_row(obj, scan_list))
+            if obj['status'] == 'failed':
+                failed.append((point, obj))
+    finally:
+        for stream in outputs:
+            if stream:
+                stream.close()
+    if failed:
+        point, obj = failed[0]
+        where = ', '.join(f'{k} = {v:g}' for k, v in obj['scan'].items())
+        label = f'case {point.case}' if point.case is not None else 'params file'
+        print(f'sweep: {len(failed)} of {len(points)} configurations failed; first: {label}'
+              f'{", " + where if where else ""}: {obj["error"]}', file=sys.stderr)
+        return 1
     return 0
 
 

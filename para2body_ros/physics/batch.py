@@ -159,34 +159,41 @@ def run(configs, dt, *, t_end=DEFAULT_T_END, t_min=None, probe_time=None, worker
     args = (dt, t_end, n_steps, t_min, probe_time)
     if workers == 1:
         return _Chunk(configs, *args).run(progress, len(configs))
-    # Interleave the cases over the chunks so that each gets a mix of short and long runs;
-    # more chunks than workers on big scans, so that progress can be reported between them.
-    n_chunks = workers if len(configs) < 256 * workers else 4 * workers
+    # Interleave the cases over the chunks so that each gets a mix of short and long runs.
+    n_chunks = workers
     order = [np.arange(k, len(configs), n_chunks) for k in range(n_chunks)]
     global _SHARED
-    _SHARED = (configs, args)
-    parts = [None] * n_chunks
-    done = 0
     context = multiprocessing.get_context('fork')
+    counter = context.Value('q', 0)
+    _SHARED = (configs, args, counter)
     try:
         with context.Pool(workers) as pool:
-            for k, part in pool.imap_unordered(_run_shared, list(enumerate(order))):
-                parts[k] = part
-                done += len(order[k])
+            pending = pool.map_async(_run_shared, order)
+            while not pending.ready():
+                pending.wait(0.2)
                 if progress:
-                    progress(done, len(configs))
+                    progress(min(counter.value, len(configs)), len(configs))
+            parts = pending.get()
     finally:
         _SHARED = None
+    if progress:
+        progress(len(configs), len(configs))
     return BatchResult.merge(parts, order, configs)
 
 
 _SHARED = None
+"""What forked workers inherit: the configurations, the run arguments and a done counter."""
 
 
-def _run_shared(job):
-    k, index = job
-    configs, args = _SHARED
-    return k, _Chunk([configs[i] for i in index], *args).run(None, None)
+def _run_shared(index):
+    configs, args, counter = _SHARED
+    reported = [0]
+
+    def progress(done, total):
+        with counter.get_lock():
+            counter.value += done - reported[0]
+        reported[0] = done
+    return _Chunk([configs[i] for i in index], *args).run(progress, len(index))
 
 
 def _stack(configs, getter):
