@@ -90,7 +90,8 @@ class SimNodeProcess:
 
     def log(self):
         """Return what the node logged so far."""
-        self._log.flush()
+        if not self._log.closed:
+            self._log.flush()
         return self.log_path.read_text()
 
     def wait_for_log(self, text, timeout):

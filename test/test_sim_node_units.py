@@ -1,0 +1,92 @@
+"""``sim_node``'s building blocks without DDS: REP-103 conversions, the parameter table, --help."""
+
+import math
+
+import pytest
+
+from para2body_ros.physics import FIELDS, Simulator, table1
+from para2body_ros.ros import conversions, parameters, sim_node
+
+
+def rotate(rotation, vector):
+    """Rotate ``vector`` by the rotation about y given as ``(qy, qw)``."""
+    qy, qw = rotation
+    beta = 2.0 * math.atan2(qy, qw)
+    x, y, z = vector
+    return (math.cos(beta) * x + math.sin(beta) * z, y, -math.sin(beta) * x + math.cos(beta) * z)
+
+
+@pytest.mark.parametrize('theta, direction', [
+    (math.pi / 2, (0.0, 0.0, 1.0)),  # parachute straight above: identity
+    (0.0, (-1.0, 0.0, 0.0)),  # parachute trailing behind on the flight path
+    (math.pi / 4, (-math.sqrt(0.5), 0.0, math.sqrt(0.5))),
+])
+def test_orientation_along_the_line(theta, direction):
+    """The body z axis points from the cargo to the parachute."""
+    rotated = rotate(conversions.along_line(theta), (0.0, 0.0, 1.0))
+    assert rotated == pytest.approx(direction, abs=1e-12)
+
+
+def test_map_frame_of_a_released_sample():
+    """Map point (x, 0, altitude), velocity (u, 0, -w), force on the cargo towards the canopy."""
+    sim = Simulator(table1.case(1), released=True, initial_altitude=457.2)
+    for _ in range(500):
+        sim.step(0.002)
+    s = sim.sample()
+    messages = conversions.StateMessages(sim.config, 457.2)
+    messages.fill(7, s, carried=False)
+    p = messages.cargo_pose.pose.position
+    assert (p.x, p.y, p.z) == (s.x_c, 0.0, 457.2 - s.z_c) == (s.x_c, 0.0, s.altitude_c)
+    v = messages.parachute_twist.twist.linear
+    assert (v.x, v.y, v.z) == (s.u_p, 0.0, -s.w_p)
+    f = messages.wrench.wrench.force
+    assert math.hypot(f.x, f.z) == pytest.approx(s.tension, rel=1e-12)
+    up = messages.parachute_pose.pose.position
+    along = (up.x - p.x, up.z - p.z)
+    assert f.x * along[0] + f.z * along[1] == pytest.approx(s.tension * s.distance, rel=1e-12)
+    assert messages.tension.data == s.tension
+    assert messages.cargo_pose.header.stamp.nanosec == 7
+    assert messages.cargo_pose.header.frame_id == 'map'
+    canopy = messages.markers.markers[conversions.CANOPY_ID]
+    assert canopy.scale.x == 2.0 * s.canopy_radius
+    # Carried -> released: the aircraft marker is deleted once, then left out.
+    assert [m.action for m in messages.markers.markers][-1] == conversions.Marker.DELETE
+    messages.fill(8, s, carried=False)
+    assert len(messages.markers.markers) == 3
+
+
+def test_physics_parameters_come_from_the_core_fields():
+    """One parameter per AirdropConfig field with its range (step 0), changeable while carried."""
+    specs = {spec.name: spec for spec in parameters.PHYSICS_PARAMS}
+    assert set(specs) == set(FIELDS) | {'momentum_form'}
+    for name, field in FIELDS.items():
+        descriptor = specs[name].descriptor()
+        fp_range, = descriptor.floating_point_range
+        assert fp_range.step == 0.0
+        assert fp_range.to_value == field.high
+        assert fp_range.from_value == field.low
+        assert field.unit in descriptor.description
+        assert specs[name].carried_only and not descriptor.read_only
+    assert parameters.SPECS['case'].descriptor().read_only
+    config = table1.case(26)
+    values = parameters.physics_values(config)
+    assert parameters.config_with(table1.case(1), values) == config
+
+
+def test_exact_range_checks():
+    """Open ends, non-finite values and types are refused with value and range named."""
+    spec = parameters.SPECS['step_size_s']
+    assert parameters.check(spec, 0.001) is None
+    assert parameters.check(spec, 1.0) is None
+    assert parameters.check(spec, 0.0) == 'step_size_s = 0.0 s is out of range: accepted (0, 1] s'
+    assert 'not finite' in parameters.check(parameters.SPECS['cargo_mass'], math.inf)
+    assert 'wrong type' in parameters.check(parameters.SPECS['steps_per_trigger'], True)
+    assert parameters.check(parameters.SPECS['momentum_form'], 'conservative') is None
+
+
+def test_help_exits_before_ros(capsys):
+    """``sim_node --help`` prints the usage (with --ros-args) and returns 0 without rclpy.init."""
+    assert sim_node.main(['sim_node', '--help']) == 0
+    out = capsys.readouterr().out
+    assert out.startswith('usage: sim_node') and '--ros-args' in out
+    assert not sim_node.wants_help(['--ros-args', '-p', 'x:=-h'])
