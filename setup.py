@@ -26,6 +26,7 @@ PACKAGE_NAME = 'para2body_ros'
 # source of truth for bin/, lib/para2body_ros/ and ``ros2 run``. List a module only once it
 # exists.
 CONSOLE_SCRIPTS = [
+    'figures = para2body_ros.figures:main',
     'recover = para2body_ros.recording.recover:main',
     'sim_node = para2body_ros.ros.sim_node:main',
     'sweep = para2body_ros.sweep:main',
