@@ -172,6 +172,7 @@ class SimNode(Node):
         self._lagging = False
         self._lateness_ns = collections.deque(maxlen=LATENCY_WINDOW)
         self._last_clock_ns = -1
+        self._clock_msg = conversions.clock(0)
         self._run = 0
         self._run_offset_ns = 0
         self._sim = None
@@ -587,7 +588,9 @@ class SimNode(Node):
         now = self.now_ns
         if now > self._last_clock_ns:
             self._last_clock_ns = now
-            self._publish('/clock', conversions.clock(now))
+            stamp = self._clock_msg.clock
+            stamp.sec, stamp.nanosec = divmod(now, _NS)
+            self._publish('/clock', self._clock_msg)
 
     def _publish_state(self):
         now = self.now_ns
