@@ -27,6 +27,7 @@ PACKAGE_NAME = 'para2body_ros'
 # exists.
 CONSOLE_SCRIPTS = [
     'figures = para2body_ros.figures:main',
+    'optimize = para2body_ros.optimize:main',
     'recover = para2body_ros.recording.recover:main',
     'sim_node = para2body_ros.ros.sim_node:main',
     'sweep = para2body_ros.sweep:main',

@@ -1,0 +1,266 @@
+"""
+``optimize``: the opening time (and optionally the line length) of least altitude loss.
+
+Examples::
+
+    optimize --case 11                           # t_f in [1, 30] s for case 11's line
+    optimize --case 1 --t-f 2:20 --step 0.1
+    optimize --params-file config/sim_node_case26.yaml --t-f 5:60
+    optimize --case 1 --line-length 40:220:10    # t_f and l together, l within bounds (ft)
+
+Altitude loss to equilibrium is a discontinuous function of t_f (and of l): each extra cargo
+oscillation before the equilibrium test (D7) passes adds a step, and within one oscillation
+count the loss changes smoothly. A minimum therefore usually sits at the edge of a step, with
+a jump of tens of feet one step further on. The optimiser does not pretend otherwise: it scans
+the whole range, then refines inside the bracket around the best scan point (a finer scan,
+several times), and prints the optimum with its neighbouring steps on both the coarse and the
+finest grid, so that the sharpness of the optimum is plain. All runs use the batch engine.
+"""
+
+import argparse
+import dataclasses
+import json
+import math
+import sys
+
+import numpy as np
+
+from . import scans as scanning
+from .physics import batch, table1
+from .physics.units import FT
+
+REFINEMENTS = 3
+"""How many times the bracket around the best point is rescanned."""
+
+FINE_POINTS = 21
+"""Points of each refinement scan across the bracket."""
+
+
+def _losses(configs, dt, t_end, workers):
+    result = batch.run(configs, dt, t_end=t_end, workers=workers)
+    loss = result.altitude_loss
+    return np.where(np.isnan(loss), np.inf, loss), result
+
+
+def _grid(lo, hi, step):
+    count = math.floor((hi - lo) / step + 1e-9) + 1
+    return [float(f'{lo + k * step:.12g}') for k in range(count)]
+
+
+def optimize(base, t_range, t_step, *, l_range=None, l_step=None, dt=0.01, t_end=300.0,
+             workers=1, refinements=REFINEMENTS, fine_points=FINE_POINTS):
+    """
+    Find the t_f (and, with ``l_range``, the l) of least altitude loss to equilibrium.
+
+    :param base: the :class:`~.physics.AirdropConfig` to vary.
+    :param t_range: ``(low, high)`` bounds of t_f, in s.
+    :param t_step: the coarse scan step of t_f, in s.
+    :param l_range: ``(low, high)`` bounds of l in m, or ``None`` to keep the base's.
+    :param l_step: the coarse scan step of l, in m.
+    :returns: a dict: the optimum, whether it is interior, the coarse and fine neighbours.
+    """
+    t_lo, t_hi = t_range
+    t_values = _grid(t_lo, t_hi, t_step)
+    l_values = [base.line_length] if l_range is None else _grid(l_range[0], l_range[1], l_step)
+
+    def evaluate(pairs):
+        configs = [dataclasses.replace(base, line_length=length, filling_time=t)
+                   for length, t in pairs]
+        loss, result = _losses(configs, dt, t_end, workers)
+        return loss, result
+
+    coarse_pairs = [(length, t) for length in l_values for t in t_values]
+    coarse, _ = evaluate(coarse_pairs)
+    if not np.isfinite(coarse).any():
+        raise ValueError('no configuration of the scan reaches equilibrium before t_end')
+    k = int(np.argmin(coarse))
+    best_l, best_t = coarse_pairs[k]
+    table = coarse.reshape(len(l_values), len(t_values))
+    i, j = divmod(k, len(t_values))
+    coarse_neighbours = _neighbours(t_values, table[i], j)
+    # Refine: rescan the bracket around the best point, several times.
+    t_width, l_width = t_step, (l_step or 0.0)
+    best = float(coarse[k])
+    fine_step_t = t_width
+    for _ in range(refinements):
+        t_fine = np.linspace(max(best_t - t_width, t_lo), min(best_t + t_width, t_hi),
+                             fine_points)
+        if l_range is None:
+            l_fine = [best_l]
+        else:
+            l_fine = np.linspace(max(best_l - l_width, l_range[0]),
+                                 min(best_l + l_width, l_range[1]), 5)
+        pairs = [(float(lv), float(tv)) for lv in l_fine for tv in t_fine]
+        loss, _ = evaluate(pairs)
+        m = int(np.argmin(loss))
+        if loss[m] <= best:
+            best = float(loss[m])
+            best_l, best_t = pairs[m]
+            fine_row = loss.reshape(len(l_fine), len(t_fine))[m // len(t_fine)]
+            fine_neighbours = _neighbours(list(t_fine), fine_row, m % len(t_fine))
+        fine_step_t = float(t_fine[1] - t_fine[0])
+        t_width = 2.0 * fine_step_t
+        l_width = l_width / 4.0
+    if 'fine_neighbours' not in locals():
+        fine_neighbours = coarse_neighbours
+    optimum = dataclasses.replace(base, line_length=best_l, filling_time=best_t)
+    _, result = _losses([optimum], dt, t_end, 1)
+    margins = []
+    for delta in (-0.5, -0.25, -0.1, 0.1, 0.25, 0.5):
+        t = best_t + delta
+        if t_lo <= t <= t_hi:
+            margins.append(t)
+    margin_loss, _ = evaluate([(best_l, t) for t in margins]) if margins else ([], None)
+    s_de = optimum.penetration
+    edge = 1e-9 + fine_step_t
+    return {
+        't_f_s': best_t, 'l_ft': best_l / FT, 'L': optimum.dimensionless_line_length,
+        'z_eq_ft': best / FT, 'z_eq_over_SDe': best / s_de, 't_eq_s': float(result.t_eq[0]),
+        'class': result.approach[0], 'S_De_ft': s_de / FT,
+        't_f_interior': t_lo + edge < best_t < t_hi - edge,
+        'l_interior': None if l_range is None else
+        l_range[0] + 1e-9 < best_l < l_range[1] - 1e-9,
+        't_f_range_s': [t_lo, t_hi], 'coarse_step_s': t_step, 'fine_step_s': fine_step_t,
+        'l_range_ft': None if l_range is None else [v / FT for v in l_range],
+        'coarse_best': {'t_f_s': coarse_pairs[k][1], 'l_ft': coarse_pairs[k][0] / FT,
+                        'z_eq_ft': float(coarse[k]) / FT},
+        'coarse_neighbours': coarse_neighbours, 'fine_neighbours': fine_neighbours,
+        'margins': [[t, _ft(z)] for t, z in zip(margins, margin_loss)],
+        'dt_s': dt, 'configurations': len(coarse_pairs) + refinements * fine_points
+        * (1 if l_range is None else 5),
+    }
+
+
+def _ft(value):
+    return float(value) / FT if math.isfinite(value) else None
+
+
+def _neighbours(x, loss, k, span=3):
+    lo, hi = max(k - span, 0), min(k + span + 1, len(x))
+    return [[float(x[i]), _ft(loss[i]), i == k] for i in range(lo, hi)]
+
+
+def format_report(label, report):
+    """Return the printed report of :func:`optimize`."""
+    lines = [f"optimize: {label}, t_f in [{report['t_f_range_s'][0]:g}, "
+             f"{report['t_f_range_s'][1]:g}] s, dt = {report['dt_s']:g} s, "
+             f"{report['configurations']} runs"]
+    if report['l_range_ft']:
+        lines[0] += f", l in [{report['l_range_ft'][0]:g}, {report['l_range_ft'][1]:g}] ft"
+    c = report['coarse_best']
+    lines.append(f"coarse scan (step {report['coarse_step_s']:g} s): best t_f = "
+                 f"{c['t_f_s']:g} s, l = {c['l_ft']:.1f} ft, z_eq = {c['z_eq_ft']:.1f} ft")
+    lines.append(f"optimum: t_f = {report['t_f_s']:.4f} s, l = {report['l_ft']:.1f} ft "
+                 f"(L = {report['L']:.3f}): z_eq = {report['z_eq_ft']:.1f} ft "
+                 f"(z/S_De = {report['z_eq_over_SDe']:.2f}), t_eq = {report['t_eq_s']:.2f} s, "
+                 f"{report['class']}")
+    interior = 'interior' if report['t_f_interior'] else 'AT A BOUND of the range'
+    lines.append(f't_f optimum is {interior}'
+                 + ('' if report['l_interior'] is None else
+                    f"; l optimum is {'interior' if report['l_interior'] else 'at a bound'}"))
+    for title, rows, fmt in (
+            (f"finest grid (step {report['fine_step_s']:.4g} s)", report['fine_neighbours'],
+             '.4f'),
+            (f"coarse grid (step {report['coarse_step_s']:g} s)", report['coarse_neighbours'],
+             'g'),
+            ('design margins', [[t, z, False] for t, z in report['margins']], '.4f')):
+        lines.append(f'  {title}:')
+        for t, z, mark in rows:
+            shown = '-' if z is None else f'{z:8.1f} ft ({z - report["z_eq_ft"]:+7.1f})'
+            lines.append(f'    t_f = {format(t, fmt):>8} s  {shown}'
+                         + ('  <- best' if mark else ''))
+    best_t, best_z = report['t_f_s'], report['z_eq_ft']
+    for side, rows in (('shorter', [r for r in report['fine_neighbours'] if r[0] < best_t]),
+                       ('longer', [r for r in report['fine_neighbours'] if r[0] > best_t])):
+        jumps = [(t, z) for t, z, _ in rows if z is not None and z - best_z > 10.0]
+        if jumps:
+            t, z = min(jumps, key=lambda tz: abs(tz[0] - best_t))
+            lines.append(f'  note: a t_f {abs(t - best_t):.4g} s {side} costs {z - best_z:+.1f} '
+                         'ft (one oscillation more before equilibrium): the optimum is the '
+                         'edge of a step; leave a margin on the other side.')
+    return '\n'.join(lines)
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message):
+        self.exit(2, f'{self.prog}: error: {message}\n')
+
+
+def _range(text, option):
+    try:
+        values = [float(v) for v in text.split(':')]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f'{text!r} is not LOW:HIGH[:STEP] in numbers')
+    if len(values) not in (2, 3) or not all(math.isfinite(v) for v in values):
+        raise argparse.ArgumentTypeError(f'{text!r} is not LOW:HIGH[:STEP]')
+    if not 0.0 < values[0] < values[1]:
+        raise argparse.ArgumentTypeError(f'{text!r}: accepted 0 < LOW < HIGH')
+    if len(values) == 3 and values[2] <= 0.0:
+        raise argparse.ArgumentTypeError(f'{text!r}: step {values[2]:g} is out of range: '
+                                         'accepted > 0')
+    return values
+
+
+def build_parser():
+    """Return the command-line parser."""
+    parser = _Parser(prog='optimize', description='The opening time of least altitude loss to '
+                                                  'equilibrium (scan, then refine).')
+    parser.add_argument('--case', type=int, default=None, help='Table I case (default 11)')
+    parser.add_argument('--params-file', metavar='PATH',
+                        help='start from a ROS params file of sim_node or a YAML of SI fields')
+    parser.add_argument('--t-f', type=lambda t: _range(t, '--t-f'), default=[1.0, 30.0],
+                        metavar='LOW:HIGH', help='bounds of t_f in s (default 1:30)')
+    parser.add_argument('--step', type=float, default=0.25,
+                        help='coarse scan step of t_f in s (default 0.25)')
+    parser.add_argument('--line-length', type=lambda t: _range(t, '--line-length'),
+                        default=None, metavar='LOW:HIGH[:STEP]',
+                        help='also vary l within these bounds, in ft (default step 10 ft)')
+    parser.add_argument('--dt', type=float, default=0.01, help='integration step (0.01 s)')
+    parser.add_argument('--workers', type=int, default=1, help='processes (0: one per CPU)')
+    parser.add_argument('--json', metavar='PATH', help='write the report as JSON to PATH')
+    return parser
+
+
+def main(argv=None):
+    """Run the command line; return the exit status."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if args.case is not None and args.params_file:
+        parser.error('--case and --params-file exclude each other: give one')
+    if not (args.step > 0 and math.isfinite(args.step)):
+        parser.error(f'--step: {args.step!r} is out of range: accepted (0, inf) s')
+    if not (args.dt > 0 and math.isfinite(args.dt)):
+        parser.error(f'--dt: {args.dt!r} is out of range: accepted (0, inf) s')
+    if args.workers < 0:
+        parser.error(f'--workers: {args.workers} is out of range: accepted 0 or more')
+    if args.params_file:
+        try:
+            case, base = scanning.base_from_params(args.params_file)
+        except scanning.ScanError as error:
+            parser.error(f'--params-file: {error}')
+        label = f'{args.params_file}' + (f' (case {case})' if case else '')
+    else:
+        number = 11 if args.case is None else args.case
+        if number not in table1.CASES:
+            parser.error(f'--case: {number} is out of range: accepted 1 to 58')
+        base = table1.case(number)
+        label = f'case {number}'
+    l_range = l_step = None
+    if args.line_length:
+        l_range = (args.line_length[0] * FT, args.line_length[1] * FT)
+        l_step = (args.line_length[2] if len(args.line_length) == 3 else 10.0) * FT
+    try:
+        report = optimize(base, tuple(args.t_f), args.step, l_range=l_range, l_step=l_step,
+                          dt=args.dt, workers=args.workers)
+    except (ValueError, scanning.ScanError) as error:
+        print(f'optimize: error: {error}', file=sys.stderr)
+        return 1
+    print(format_report(label, report))
+    if args.json:
+        with open(args.json, 'w') as stream:
+            json.dump(report, stream, indent=1)
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
