@@ -26,9 +26,11 @@ PACKAGE_NAME = 'para2body_ros'
 # source of truth for bin/, lib/para2body_ros/ and ``ros2 run``. List a module only once it
 # exists.
 CONSOLE_SCRIPTS = [
+    'analyze = para2body_ros.tools.analyze:main',
     'figures = para2body_ros.figures:main',
     'optimize = para2body_ros.optimize:main',
     'recover = para2body_ros.recording.recover:main',
+    'replay = para2body_ros.tools.replay:main',
     'sim_node = para2body_ros.ros.sim_node:main',
     'sweep = para2body_ros.sweep:main',
 ]

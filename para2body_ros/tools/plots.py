@@ -1,0 +1,159 @@
+"""
+PNG plots of a recorded run (matplotlib with the Agg backend, imported inside the functions).
+
+* :func:`plot_trajectory`: both bodies in the vertical plane, x along the release heading
+  against altitude, with the suspension line drawn at regular time intervals;
+* :func:`plot_time_series`: speeds, line angle theta and line tension against sim time, with
+  release, reefing cut and equilibrium marked.
+"""
+
+import math
+
+LINE_INTERVAL_S = 1.0
+"""Sim time between two drawings of the line in :func:`plot_trajectory`, in s."""
+
+_MARKS = (('release_time_s', 'release', 'tab:green'),
+          ('cut_time_s', 'reefing cut', 'tab:purple'),
+          ('equilibrium_time_s', 'equilibrium', 'tab:red'),
+          ('landing_time_s', 'landing', 'black'))
+
+
+def _marks(summary, keys):
+    """Return ``[(t, label, color)]`` of the events in ``keys``, those at one time merged."""
+    marks = []
+    for key, label, color in _MARKS:
+        t = summary.get(key)
+        if key not in keys or t is None:
+            continue
+        for i, (t_other, label_other, color_other) in enumerate(marks):
+            if abs(t - t_other) < 1e-6:
+                marks[i] = (t_other, f'{label_other} + {label}', color_other)
+                break
+        else:
+            marks.append((t, label, color))
+    return marks
+
+
+def _pyplot():
+    import matplotlib
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+    return plt
+
+
+def plot_trajectory(run, summary, *, filename, line_interval=LINE_INTERVAL_S):
+    """
+    Write the trajectory plot (x against altitude of cargo and parachute, line at intervals).
+
+    :param run: an :class:`~para2body_ros.tools.analyze.Run`.
+    :param summary: its :func:`~para2body_ros.tools.analyze.summarize` result.
+    :param filename: the PNG file to write.
+    :param line_interval: sim time between two drawings of the line, in s.
+    :returns: ``filename``.
+    """
+    plt = _pyplot()
+    times = run.times()
+    fig, ax = plt.subplots(figsize=(10, 6.5), dpi=100)
+    try:
+        t_rel = summary['release_time_s']
+        start = t_rel if t_rel is not None else (times[0] if times else 0.0)
+        carried = [t for t in times if t <= start]
+        if len(carried) > 1:
+            ax.plot([run.cargo[t][0] for t in carried], [run.cargo[t][1] for t in carried],
+                    color='0.6', lw=1.2, ls='--', label='carried (in the aircraft)')
+        times = [t for t in times if t >= start]
+        ptimes = [t for t in times if t in run.parachute]
+        ax.plot([run.cargo[t][0] for t in times], [run.cargo[t][1] for t in times],
+                color='tab:blue', lw=1.6, label='cargo')
+        ax.plot([run.parachute[t][0] for t in ptimes], [run.parachute[t][1] for t in ptimes],
+                color='tab:orange', lw=1.6, label='parachute')
+        next_t = start
+        drawn = False
+        for t in ptimes:
+            if t + 1e-9 < next_t:
+                continue
+            (x0, z0), (x1, z1) = run.cargo[t], run.parachute[t]
+            ax.plot([x0, x1], [z0, z1], color='0.35', lw=0.9,
+                    label=None if drawn else f'line every {line_interval:g} s')
+            drawn = True
+            next_t = t + line_interval
+        all_times = run.times()
+        for t, label, color in _marks(summary, ('release_time_s', 'cut_time_s',
+                                                 'equilibrium_time_s', 'landing_time_s')):
+            x, z = _at(run.cargo, all_times, t)
+            ax.plot([x], [z], 'o', color=color, ms=6, label=f'{label} (t = {t:.2f} s)')
+        ax.set_xlabel('x along the release heading [m]')
+        ax.set_ylabel('altitude above ground [m]')
+        ax.set_title('Trajectory of cargo and parachute (map frame)')
+        ax.set_aspect('equal', adjustable='datalim')
+        ax.grid(True, alpha=0.3)
+        ax.legend(loc='upper right', fontsize=8)
+        fig.tight_layout()
+        fig.savefig(filename)
+    finally:
+        plt.close(fig)
+    return filename
+
+
+def _at(series, times, t):
+    import bisect
+    i = min(max(bisect.bisect_left(times, t), 0), len(times) - 1)
+    return series[times[i]]
+
+
+def plot_time_series(run, summary, *, filename):
+    """
+    Write speeds, theta and tension against time, with release, cut and equilibrium marked.
+
+    :param run: an :class:`~para2body_ros.tools.analyze.Run`.
+    :param summary: its :func:`~para2body_ros.tools.analyze.summarize` result.
+    :param filename: the PNG file to write.
+    :returns: ``filename``.
+    """
+    plt = _pyplot()
+    fig, (ax_v, ax_th, ax_t) = plt.subplots(3, 1, sharex=True, figsize=(10, 9), dpi=100)
+    try:
+        for series, label, color in ((run.cargo_velocity, 'cargo', 'tab:blue'),
+                                     (run.parachute_velocity, 'parachute', 'tab:orange')):
+            ts = sorted(series)
+            ax_v.plot(ts, [math.hypot(*series[t]) for t in ts], color=color, lw=1.3,
+                      label=label)
+        ax_v.set_ylabel('speed [m/s]')
+        ts = sorted(run.theta)
+        ax_th.plot(ts, [math.degrees(run.theta[t]) for t in ts], color='tab:blue', lw=1.3,
+                   label='theta (line angle from horizontal)')
+        ax_th.axhline(90.0, color='0.5', lw=0.8, ls=':', label='vertical (90 deg)')
+        ax_th.set_ylabel('theta [deg]')
+        tension = sorted(run.tension)
+        ax_t.plot([t for t, _ in tension], [f / 1000.0 for _, f in tension], color='tab:brown',
+                  lw=1.3, label='line tension')
+        if summary.get('peak_tension_time_s') is not None:
+            ax_t.plot([summary['peak_tension_time_s']],
+                      [summary['peak_tension_sample_n'] / 1000.0], 'v', color='black', ms=6,
+                      label=f'peak sample {summary["peak_tension_sample_n"] / 1000.0:.1f} kN')
+        ax_t.set_ylabel('tension [kN]')
+        ax_t.set_xlabel('sim time [s]')
+        marks = _marks(summary, ('release_time_s', 'cut_time_s', 'equilibrium_time_s'))
+        for ax in (ax_v, ax_th, ax_t):
+            for t, label, color in marks:
+                # Label the event lines once, in the top panel.
+                ax.axvline(t, color=color, lw=1.0, ls='--',
+                           label=f'{label} (t = {t:.2f} s)' if ax is ax_v else None)
+            ax.grid(True, alpha=0.3)
+            ax.legend(loc='upper right', fontsize=8)
+        ax_v.set_title('Speeds, line angle and line tension')
+        fig.tight_layout()
+        fig.savefig(filename)
+    finally:
+        plt.close(fig)
+    return filename
+
+
+def plot_run(run, summary, directory):
+    """
+    Write every plot of a run into ``directory``.
+
+    :returns: the paths written.
+    """
+    return [plot_trajectory(run, summary, filename=directory / 'trajectory.png'),
+            plot_time_series(run, summary, filename=directory / 'time_series.png')]

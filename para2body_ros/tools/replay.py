@@ -1,0 +1,347 @@
+"""
+``replay``: publish a recorded run back onto its topics, with the original timing.
+
+Every selected topic gets a publisher with the QoS its recording offered (from the channel's
+``offered_qos_profiles``, combined as ``ros2 bag play`` does when several publishers offered
+different ones), so a ``transient_local`` topic such as ``phase`` latches again; a topic
+recorded without QoS gets reliable, volatile, depth 10. Messages are published as the raw CDR
+bytes of the log (``Publisher.publish(bytes)``), never deserialised, so what a subscriber
+receives is byte for byte what was recorded. The message type must be installed (rclpy needs
+its type support to create a publisher); topics of other types are skipped with a warning.
+
+Timing: message k goes out ``(log_time_k - log_time_first) / rate`` after playback starts.
+``/clock`` is driven by the log, so ``use_sim_time`` peers follow it: the log's own ``/clock``
+messages when it has that topic (published like any other topic), else a
+``rosgraph_msgs/Clock`` synthesised at the log time of every message that advances time.
+``--start-offset`` skips the first seconds of the log; the last message before the offset of
+every transient-local topic is published first, so late latches hold the state at the offset.
+``--loop`` starts over at the end (sim time then jumps back, as with ``ros2 bag play --loop``).
+Before anything is published the whole log is read once (chunk CRCs, message count), so a
+damaged log is refused up front; ``--skip-check`` skips that for very large logs.
+
+The process is a plain node (``replay``, ``--ros-args`` after the options); ``--help`` works
+without starting ROS. Exit status: 0 when played to the end (or interrupted with Ctrl-C), 1
+when the log cannot be read or nothing in it can be played, 2 for bad command-line arguments.
+"""
+
+import argparse
+import fnmatch
+import importlib
+import sys
+import time
+
+from para2body_ros.recording.errors import RecordingError
+from para2body_ros.recording.qos import QosProfile
+from para2body_ros.tools.runlog import RunLog
+
+NODE_NAME = 'replay'
+CLOCK_TOPIC = '/clock'
+CLOCK_TYPE = 'rosgraph_msgs/msg/Clock'
+CLOCK_QOS = QosProfile(depth=1, reliability='best_effort')
+"""QoS of a synthesised ``/clock`` (as ``rclcpp::ClockQoS`` and rclpy's time source)."""
+
+_NS = 1_000_000_000
+_MAX_SLEEP_S = 0.1  # sleep in slices so Ctrl-C and shutdown are served promptly
+_ACK_TIMEOUT_S = 2.0
+
+
+class ReplayError(RecordingError):
+    """The log holds nothing to replay, or an option does not fit it."""
+
+
+def combine_offers(profiles):
+    """
+    Return the QoS to offer on replay for the profiles recorded for one topic.
+
+    One profile, or several equal ones: that profile. Several different ones: as rosbag2's
+    player adapts them, reliable only if all were reliable, transient local only if all were,
+    keep last with the largest depth. None recorded: reliable, volatile, keep last 10.
+
+    :param profiles: a list of :class:`~para2body_ros.recording.QosProfile`.
+    """
+    if not profiles:
+        return QosProfile()
+    if all(p == profiles[0] for p in profiles):
+        return profiles[0]
+    reliable = all(p.reliability == 'reliable' for p in profiles)
+    latched = all(p.durability == 'transient_local' for p in profiles)
+    return QosProfile(
+        depth=max(max(p.depth for p in profiles), 1),
+        reliability='reliable' if reliable else 'best_effort',
+        durability='transient_local' if latched else 'volatile')
+
+
+def _normalise(name):
+    return name if name.startswith('/') else '/' + name
+
+
+def select_topics(topics, include=None, exclude=None):
+    """
+    Return the topic names that pass the filter, in sorted order.
+
+    :param topics: the log's topic names.
+    :param include: patterns (``fnmatch``; a leading ``/`` may be left out); ``None``: all.
+    :param exclude: patterns to leave out.
+    :raises ReplayError: if an include pattern matches no topic of the log.
+    """
+    selected = set(topics) if include is None else set()
+    for pattern in include or ():
+        matched = fnmatch.filter(topics, _normalise(pattern))
+        if not matched:
+            raise ReplayError(f"--topics {pattern}: the log has no such topic (topics: "
+                              f"{', '.join(sorted(topics))})")
+        selected.update(matched)
+    for pattern in exclude or ():
+        selected.difference_update(fnmatch.filter(topics, _normalise(pattern)))
+    return sorted(selected)
+
+
+def message_class(type_name):
+    """
+    Return the installed Python class of a message type, or ``None``.
+
+    :param type_name: ``pkg/msg/Type``.
+    """
+    parts = type_name.split('/')
+    if len(parts) != 3 or parts[1] != 'msg':
+        return None
+    try:
+        module = importlib.import_module(f'{parts[0]}.msg')
+    except ImportError:
+        return None
+    return getattr(module, parts[2], None)
+
+
+class Player:
+    """
+    Publish a :class:`~para2body_ros.tools.runlog.RunLog` from an rclpy node.
+
+    :param node: the rclpy node to publish from.
+    :param log: the open log.
+    :param topics: topic names to play (a subset of ``log.topics``).
+    :param rate: playback rate factor (> 0).
+    :param start_offset: seconds of the log to skip.
+    :param clock: publish ``/clock`` (the log's, or synthesised).
+    """
+
+    def __init__(self, node, log, topics, *, rate=1.0, start_offset=0.0, clock=True):
+        self.node = node
+        self.log = log
+        self.rate = rate
+        self.start_ns = log.start_ns + round(start_offset * _NS)
+        self.publishers = {}
+        self.skipped = {}
+        logger = node.get_logger()
+        for topic in topics:
+            if topic == CLOCK_TOPIC and not clock:
+                continue
+            info = log.topics[topic]
+            cls = message_class(info.type_name)
+            if cls is None:
+                self.skipped[topic] = info.type_name
+                logger.warning(f'{topic}: message type {info.type_name} is not installed; '
+                               'topic skipped')
+                continue
+            qos = combine_offers(list(info.offered_qos_profiles))
+            self.publishers[topic] = node.create_publisher(cls, topic, qos.to_rclpy())
+        self.latched = [t for t in self.publishers
+                        if combine_offers(list(log.topics[t].offered_qos_profiles)).durability
+                        == 'transient_local']
+        self.clock_publisher = None
+        self.clock_msg = None
+        if clock and CLOCK_TOPIC not in log.topics:
+            from rosgraph_msgs.msg import Clock
+            self.clock_msg = Clock()
+            self.clock_publisher = node.create_publisher(Clock, CLOCK_TOPIC, CLOCK_QOS.to_rclpy())
+        self.played = 0
+
+    def _publish_clock(self, time_ns):
+        stamp = self.clock_msg.clock
+        stamp.sec, stamp.nanosec = divmod(time_ns, _NS)
+        self.clock_publisher.publish(self.clock_msg)
+
+    def play_once(self, ok):
+        """
+        Play the log once from the start offset, in real time scaled by the rate.
+
+        :param ok: a callable returning ``False`` to stop (``rclpy.ok``).
+        :returns: ``True`` if played to the end.
+        """
+        if self.start_ns > self.log.start_ns and self.latched:
+            last = {}
+            for message in self.log.messages(topics=self.latched, end_ns=self.start_ns):
+                last[message.topic] = message
+            for message in sorted(last.values(), key=lambda m: m.log_time_ns):
+                self.publishers[message.topic].publish(message.data)
+        wall0 = time.monotonic()
+        clock_ns = -1
+        for message in self.log.messages(topics=list(self.publishers), start_ns=self.start_ns):
+            due = wall0 + (message.log_time_ns - self.start_ns) / _NS / self.rate
+            while True:
+                if not ok():
+                    return False
+                wait = due - time.monotonic()
+                if wait <= 0.0:
+                    break
+                time.sleep(min(wait, _MAX_SLEEP_S))
+            if self.clock_publisher is not None and message.log_time_ns > clock_ns:
+                clock_ns = message.log_time_ns
+                self._publish_clock(clock_ns)
+            self.publishers[message.topic].publish(message.data)
+            self.played += 1
+        return True
+
+    def wait_for_acks(self, timeout=_ACK_TIMEOUT_S):
+        """Wait (bounded) until reliable subscribers acknowledged what was published."""
+        from rclpy.duration import Duration
+        deadline = time.monotonic() + timeout
+        for publisher in list(self.publishers.values()):
+            remaining = max(deadline - time.monotonic(), 0.0)
+            publisher.wait_for_all_acked(Duration(nanoseconds=round(remaining * _NS)))
+
+
+def _positive(text):
+    value = float(text)
+    if not value > 0.0 or value == float('inf'):
+        raise argparse.ArgumentTypeError(f'{text} is not a finite number > 0')
+    return value
+
+
+def _non_negative(text):
+    value = float(text)
+    if not value >= 0.0 or value == float('inf'):
+        raise argparse.ArgumentTypeError(f'{text} is not a finite number >= 0')
+    return value
+
+
+def build_parser():
+    """Return the command-line parser."""
+    parser = argparse.ArgumentParser(
+        prog='replay',
+        description='Publish a recorded run (a bag directory or a ROS 2 .mcap) back onto its '
+                    'topics with the original timing and recorded QoS, and /clock from the '
+                    'log so use_sim_time peers follow. ROS arguments go after --ros-args.')
+    parser.add_argument('log', help='a bag directory (with metadata.yaml) or an .mcap file')
+    parser.add_argument('-r', '--rate', type=_positive, default=1.0, metavar='FACTOR',
+                        help='playback rate factor: 2 plays twice as fast (default 1)')
+    parser.add_argument('-s', '--start-offset', type=_non_negative, default=0.0, metavar='S',
+                        help='skip the first S seconds of the log (default 0)')
+    parser.add_argument('-l', '--loop', action='store_true',
+                        help='start over at the end, until interrupted')
+    parser.add_argument('--topics', nargs='+', metavar='TOPIC',
+                        help='play only these topics (fnmatch patterns, e.g. "/cargo/*")')
+    parser.add_argument('--exclude', nargs='+', metavar='TOPIC',
+                        help='do not play these topics (fnmatch patterns)')
+    parser.add_argument('--no-clock', action='store_true',
+                        help="publish no /clock (by default the log's /clock messages, or a "
+                             '/clock synthesised from the log times, are published whatever '
+                             'the topic filter)')
+    parser.add_argument('--skip-check', action='store_true',
+                        help='do not read the whole log for corrupt data before playing '
+                             '(by default a damaged log is refused before anything is '
+                             'published)')
+    parser.add_argument('--delay', type=_non_negative, default=0.0, metavar='S',
+                        help='wait S seconds after creating the publishers before playing, '
+                             'for discovery (default 0)')
+    parser.add_argument('--wait-for-subscribers', type=_non_negative, default=0.0,
+                        metavar='S', help='before playing, wait up to S seconds until every '
+                                          'played topic has a subscriber (default 0: do not '
+                                          'wait)')
+    return parser
+
+
+def _split_ros_args(argv):
+    if '--ros-args' in argv:
+        i = argv.index('--ros-args')
+        return argv[:i], argv[i:]
+    return argv, []
+
+
+def _error(text):
+    print(f'replay: error: {text}', file=sys.stderr)
+    return 1
+
+
+def main(argv=None):
+    """
+    Run ``replay``.
+
+    :param argv: arguments without the program name (default ``sys.argv[1:]``).
+    :returns: the exit status.
+    """
+    argv = sys.argv[1:] if argv is None else list(argv)
+    own, ros_args = _split_ros_args(argv)
+    args = build_parser().parse_args(own)
+    try:
+        log = RunLog(args.log)
+    except RecordingError as err:
+        return _error(err)
+    with log:
+        try:
+            topics = select_topics(list(log.topics), args.topics, args.exclude)
+            if args.start_offset and log.start_ns is not None \
+                    and log.start_ns + args.start_offset * _NS > log.end_ns:
+                raise ReplayError(f'--start-offset {args.start_offset:g} s is past the end of '
+                                  f'the log ({(log.end_ns - log.start_ns) / _NS:.3f} s)')
+            if not topics or not log.message_count:
+                raise ReplayError(f'{log.path}: nothing to play (no message on the selected '
+                                  'topics)')
+            if not args.skip_check:
+                log.check()
+        except RecordingError as err:
+            return _error(err)
+        if CLOCK_TOPIC not in topics and CLOCK_TOPIC in log.topics and not args.no_clock:
+            topics.append(CLOCK_TOPIC)  # the clock follows the log whatever the filter
+        return _play(log, topics, args, ros_args)
+
+
+def _play(log, topics, args, ros_args):
+    import rclpy
+    from rclpy.executors import ExternalShutdownException
+
+    rclpy.init(args=['replay'] + ros_args)
+    node = rclpy.create_node(NODE_NAME)
+    status = 0
+    try:
+        player = Player(node, log, topics, rate=args.rate, start_offset=args.start_offset,
+                        clock=not args.no_clock)
+        if not player.publishers:
+            raise ReplayError('no selected topic has an installed message type: nothing to '
+                              'play')
+        _wait_for_subscribers(player, args.wait_for_subscribers, rclpy.ok)
+        if args.delay:
+            time.sleep(args.delay)
+        node.get_logger().info(
+            f'playing {log.path} ({len(player.publishers)} topics, rate {args.rate:g}'
+            + (', loop' if args.loop else '') + ')')
+        while player.play_once(rclpy.ok) and args.loop:
+            pass
+        if rclpy.ok():
+            player.wait_for_acks()
+        node.get_logger().info(f'played {player.played} messages')
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except RecordingError as err:
+        status = _error(err)
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return status
+
+
+def _wait_for_subscribers(player, timeout, ok):
+    if timeout <= 0.0:
+        return
+    deadline = time.monotonic() + timeout
+    while ok() and time.monotonic() < deadline:
+        if all(p.get_subscription_count() > 0 for p in player.publishers.values()):
+            return
+        time.sleep(0.02)
+    missing = sorted(t for t, p in player.publishers.items() if p.get_subscription_count() == 0)
+    if missing:
+        player.node.get_logger().warning(
+            f'no subscriber after {timeout:g} s on {", ".join(missing)}; playing anyway')
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,293 @@
+"""
+Read a ROS 2 MCAP run log without ROS: topics, recorded QoS, messages and their decoding.
+
+A log is given as a rosbag2 bag directory (``metadata.yaml`` beside ``<bag>_0.mcap``; a
+directory holding exactly one ``.mcap`` and no ``metadata.yaml`` is accepted too) or as a bare
+``.mcap`` file. :class:`RunLog` opens it and checks, with a one-line reason on failure
+(:class:`~para2body_ros.recording.RecordingError`), that it is an MCAP file with the ``ros2``
+profile and a summary section (a log cut short by a crash has none: ``recover`` repairs it).
+
+Messages come out in log-time order as :class:`LogMessage` (raw CDR bytes, as recorded).
+:class:`MessageDecoder` turns them into message objects with the ``rosbags`` type system,
+built from the schema texts stored in the file, so a log decodes on a machine without ROS and
+without the message packages. The objects have the ROS field names
+(``msg.pose.position.z``); :meth:`MessageDecoder.decode` also checks that the CDR payload is
+consumed exactly, since a wrong schema can otherwise decode silently.
+
+Example::
+
+    with RunLog('runs/case1_0001') as log:
+        decoder = MessageDecoder(log)
+        for message in log.messages(topics=['/cargo/pose']):
+            pose = decoder.decode(message)
+            print(message.log_time_ns, pose.pose.position.z)
+"""
+
+from dataclasses import dataclass
+from pathlib import Path
+import struct
+
+from mcap.exceptions import McapError
+from mcap.reader import make_reader
+import zstandard
+
+from para2body_ros.recording.bag import METADATA_FILENAME, read_metadata_yaml, TopicInfo
+from para2body_ros.recording.errors import RecordingError
+
+MAGIC = b'\x89MCAP0\r\n'
+"""The 8 bytes every MCAP file starts with."""
+
+ROS2_PROFILE = 'ros2'
+"""The MCAP header profile of ROS 2 logs."""
+
+# What the mcap reader raises on damaged input (it has no single base class for all of them).
+READ_ERRORS = (McapError, zstandard.ZstdError, struct.error, ValueError, EOFError, KeyError,
+               IndexError, UnicodeDecodeError, OSError)
+
+
+def _first_line(err):
+    text = str(err).strip() or type(err).__name__
+    return text.splitlines()[0]
+
+
+@dataclass(frozen=True)
+class LogMessage:
+    """
+    One recorded message.
+
+    :param topic: the topic name.
+    :param type_name: the message type, ``pkg/msg/Type`` (the schema name).
+    :param log_time_ns: log time, in ns (sim time in our logs).
+    :param publish_time_ns: publish time, in ns.
+    :param data: the serialised message (CDR), as recorded.
+    :param channel_id: the MCAP channel id.
+    """
+
+    topic: str
+    type_name: str
+    log_time_ns: int
+    publish_time_ns: int
+    data: bytes
+    channel_id: int
+
+
+def resolve_mcap(path):
+    """
+    Return the MCAP file of a log given as a bag directory or a file.
+
+    :param path: a bag directory or an ``.mcap`` file.
+    :returns: ``(mcap_path, bag_dir)``; ``bag_dir`` is ``None`` for a bare file.
+    :raises RecordingError: if there is no such file, or the directory holds no single log.
+    """
+    path = Path(path)
+    if path.is_dir():
+        if (path / METADATA_FILENAME).exists():
+            info = read_metadata_yaml(path)
+            files = info.get('relative_file_paths') if isinstance(info, dict) else None
+            if not isinstance(files, list) or not files:
+                raise RecordingError(f'{path / METADATA_FILENAME} lists no storage file')
+            if len(files) > 1:
+                raise RecordingError(
+                    f'{path} is split over {len(files)} files; only one-file bags are supported')
+            mcap_path = path / str(files[0])
+            if info.get('storage_identifier', 'mcap') != 'mcap' or mcap_path.suffix != '.mcap':
+                raise RecordingError(
+                    f'{path} is not an MCAP bag (storage {info.get("storage_identifier")!r})')
+            if not mcap_path.is_file():
+                raise RecordingError(f'{mcap_path} (listed in {METADATA_FILENAME}) is missing')
+            return mcap_path, path
+        candidates = sorted(path.glob('*.mcap'))
+        if len(candidates) != 1:
+            raise RecordingError(
+                f'{path} has no {METADATA_FILENAME} and {len(candidates)} .mcap files '
+                '(expected a bag directory or an .mcap file)')
+        return candidates[0], path
+    if not path.exists():
+        raise RecordingError(f'{path}: no such file or directory')
+    if not path.is_file():
+        raise RecordingError(f'{path} is not a file or a directory')
+    return path, None
+
+
+class RunLog:
+    """
+    A run log opened for reading (see the module docstring).
+
+    :param path: a bag directory or an ``.mcap`` file.
+    :raises RecordingError: if the log cannot be opened, is not a ROS 2 MCAP file, or has no
+        summary (truncated or unfinished).
+    """
+
+    def __init__(self, path):
+        self.path, self.bag_dir = resolve_mcap(path)
+        try:
+            self._file = open(self.path, 'rb')
+        except OSError as err:
+            raise RecordingError(f'cannot open {self.path}: {err.strerror or err}') from None
+        try:
+            self._open()
+        except BaseException:
+            self._file.close()
+            raise
+
+    def _open(self):
+        name = self.path
+        magic = self._file.read(len(MAGIC))
+        if magic != MAGIC:
+            raise RecordingError(f'{name} is not an MCAP file (it does not start with the '
+                                 'MCAP magic bytes)')
+        self._file.seek(0)
+        try:
+            self._reader = make_reader(self._file, validate_crcs=True)
+            self.header = self._reader.get_header()
+        except READ_ERRORS as err:
+            raise RecordingError(f'{name}: unreadable MCAP header: {_first_line(err)}') from None
+        try:
+            summary = self._reader.get_summary()
+        except READ_ERRORS:
+            summary = None
+        if summary is None:
+            raise RecordingError(
+                f'{name} is truncated or unfinished (no MCAP footer and summary); '
+                f'run `recover {name}` to repair it')
+        if self.header.profile != ROS2_PROFILE:
+            raise RecordingError(
+                f"{name} is not a ROS 2 log: MCAP profile {self.header.profile!r}, not 'ros2'")
+        self.summary = summary
+        self.topics = {}
+        self.schemas = {}
+        for channel in summary.channels.values():
+            schema = summary.schemas.get(channel.schema_id)
+            if schema is None or channel.message_encoding != 'cdr':
+                continue  # not a ROS 2 message channel; nothing here can use it
+            try:
+                info = TopicInfo.from_channel(channel.topic, schema.name,
+                                              channel.message_encoding, channel.metadata)
+            except RecordingError as err:
+                raise RecordingError(f'{name}: topic {channel.topic}: {err}') from None
+            self.topics[channel.topic] = info
+            self.schemas[schema.name] = schema
+        stats = summary.statistics
+        self.message_count = stats.message_count if stats is not None else None
+        self.start_ns = stats.message_start_time if stats is not None else None
+        self.end_ns = stats.message_end_time if stats is not None else None
+        self.channel_message_counts = {}
+        if stats is not None:
+            for channel_id, count in stats.channel_message_counts.items():
+                channel = summary.channels.get(channel_id)
+                if channel is not None:
+                    self.channel_message_counts[channel.topic] = count
+
+    # Context manager and closing.
+
+    def close(self):
+        """Close the file (idempotent)."""
+        self._file.close()
+
+    def __enter__(self):
+        """Return the log."""
+        return self
+
+    def __exit__(self, exc_type, exc, tb):
+        """Close the log."""
+        self.close()
+
+    # Contents.
+
+    def metadata(self):
+        """
+        Return the MCAP metadata records.
+
+        :returns: ``{name: {key: value}}`` (a later record of the same name wins).
+        :raises RecordingError: if a metadata record cannot be read.
+        """
+        try:
+            return {record.name: dict(record.metadata) for record in self._reader.iter_metadata()}
+        except READ_ERRORS as err:
+            raise RecordingError(f'{self.path}: corrupt metadata record: {_first_line(err)}') \
+                from None
+
+    def messages(self, topics=None, start_ns=None, end_ns=None):
+        """
+        Iterate over the recorded messages in log-time order.
+
+        :param topics: topic names to read (default: every ROS 2 topic of :attr:`topics`).
+        :param start_ns: first log time to read, in ns (inclusive).
+        :param end_ns: log time to stop at, in ns (exclusive).
+        :returns: an iterator of :class:`LogMessage`.
+        :raises RecordingError: when corrupt data is met (after the messages before it).
+        """
+        wanted = list(self.topics) if topics is None else [t for t in topics if t in self.topics]
+        if not wanted:
+            return
+        try:
+            for schema, channel, message in self._reader.iter_messages(
+                    topics=wanted, start_time=start_ns, end_time=end_ns, log_time_order=True):
+                yield LogMessage(channel.topic, schema.name, message.log_time,
+                                 message.publish_time, message.data, channel.id)
+        except READ_ERRORS as err:
+            raise RecordingError(f'{self.path}: corrupt data: {_first_line(err)}') from None
+
+
+    def check(self):
+        """
+        Read every message once (chunk CRCs checked) and compare the count with the summary.
+
+        :returns: the number of messages read.
+        :raises RecordingError: on corrupt data, or if the count disagrees with the statistics.
+        """
+        count = 0
+        try:
+            for _ in self._reader.iter_messages(log_time_order=False):
+                count += 1
+        except READ_ERRORS as err:
+            raise RecordingError(f'{self.path}: corrupt data: {_first_line(err)}') from None
+        if self.message_count is not None and count != self.message_count:
+            raise RecordingError(f'{self.path}: {count} messages found, but the summary '
+                                 f'counts {self.message_count}')
+        return count
+
+
+class MessageDecoder:
+    """
+    Decode the messages of a log without ROS, from the schema texts stored in it.
+
+    :param log: a :class:`RunLog`.
+    :raises RecordingError: if a schema text cannot be parsed.
+    """
+
+    def __init__(self, log):
+        from rosbags.typesys import get_types_from_idl, get_types_from_msg, get_typestore, Stores
+
+        self._store = get_typestore(Stores.EMPTY)
+        self._failed = {}
+        for name, schema in log.schemas.items():
+            try:
+                text = schema.data.decode('utf-8')
+                if schema.encoding == 'ros2msg':
+                    types = get_types_from_msg(text, name)
+                elif schema.encoding == 'ros2idl':
+                    types = get_types_from_idl(text)
+                else:
+                    raise RecordingError(f'unknown schema encoding {schema.encoding!r}')
+                self._store.register(types)
+            except Exception as err:  # noqa: BLE001 - rosbags raises many kinds; report them
+                self._failed[name] = _first_line(err)
+
+    def decode(self, message):
+        """
+        Return the message object of a :class:`LogMessage`.
+
+        :raises RecordingError: if the type's schema was unusable or the bytes do not decode
+            to exactly one message.
+        """
+        name = message.type_name
+        if name in self._failed:
+            raise RecordingError(f'schema {name} cannot be parsed: {self._failed[name]}')
+        try:
+            msg = self._store.deserialize_cdr(message.data, name)
+        except Exception as err:  # noqa: BLE001 - a damaged payload fails in many ways
+            raise RecordingError(
+                f'{message.topic} at {message.log_time_ns} ns does not decode as {name}: '
+                f'{_first_line(err)}') from None
+        return msg

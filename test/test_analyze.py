@@ -1,0 +1,154 @@
+"""
+``analyze`` on recorded case-1 runs, against the physics core's own numbers.
+
+Tolerances: the events topic carries the located event times, so release, cut, equilibrium and
+landing times agree to 1e-9 s, and so do the peak tension the node tracks every physics step
+and the opening-shock factor. What analyze reads from the 50 Hz state topics is good to what
+that sampling allows: the peak-tension time to 1/50 s, altitudes interpolated at an event time
+to 5 cm, the line angle maximum to 0.05 deg, the landing speed to 1 cm/s. Without events,
+times come from the phase topic, exact to one physics step (1 ms).
+"""
+
+import csv
+import json
+import math
+
+import pytest
+from run_log_samples import record_case
+
+from para2body_ros.physics import EventKind
+from para2body_ros.tools import analyze
+
+PUBLISH_PERIOD_S = 1.0 / 50.0
+STEP_S = 0.001
+PNG_MAGIC = b'\x89PNG\r\n\x1a\n'
+
+
+@pytest.fixture(scope='module')
+def case1(tmp_path_factory):
+    """Record a full case-1 run (carried 1 s, release and cut at 1 s, to the ground)."""
+    rec, truth = record_case(tmp_path_factory.mktemp('runs'), 'case1')
+    return rec, truth
+
+
+@pytest.fixture(scope='module')
+def case1_bare(tmp_path_factory):
+    """Record case 1 up to 30 s with neither events nor configuration (the fallbacks)."""
+    rec, truth = record_case(tmp_path_factory.mktemp('runs'), 'bare', t_end=30.0,
+                             config_record=False, events=False)
+    return rec, truth
+
+
+def _summary(rec, *args, run_exe):
+    result = run_exe(['analyze', rec.bag_dir, '--json', *args]).check()
+    return json.loads(result.stdout)
+
+
+def test_summary_agrees_with_the_physics_core(case1, run_exe):
+    rec, truth = case1
+    s = _summary(rec, run_exe=run_exe)
+    ev = truth.events
+    release, equilibrium = ev[EventKind.RELEASE], ev[EventKind.EQUILIBRIUM]
+    ground = ev[EventKind.GROUND]
+    assert s['release_time_s'] == pytest.approx(release.t, abs=1e-9)
+    assert s['cut_time_s'] == pytest.approx(ev[EventKind.REEFING_CUT].t, abs=1e-9)
+    assert s['equilibrium_time_s'] == pytest.approx(equilibrium.t, abs=1e-9)
+    assert s['landing_time_s'] == pytest.approx(ground.t, abs=1e-9)
+    assert s['time_to_equilibrium_s'] == pytest.approx(equilibrium.t - release.t, abs=1e-9)
+    loss = release.sample.altitude_c - equilibrium.sample.altitude_c
+    assert s['altitude_loss_to_equilibrium_m'] == pytest.approx(loss, abs=0.05)
+    assert s['peak_tension_n'] == pytest.approx(truth.peak_tension, rel=1e-9)
+    assert abs(s['peak_tension_time_s'] - truth.peak_tension_time) <= PUBLISH_PERIOD_S + 1e-9
+    assert s['cargo_weight_n'] == pytest.approx(truth.cargo_weight, rel=1e-12)
+    assert s['opening_shock_factor'] == pytest.approx(truth.peak_tension / truth.cargo_weight,
+                                                      rel=1e-9)
+    assert s['landing_speed_m_s'] == pytest.approx(ground.sample.speed_c, abs=0.01)
+    assert s['theta_max_deg'] == pytest.approx(math.degrees(truth.theta_max), abs=0.05)
+    assert 0.0 < s['max_swing_deg'] <= s['theta_max_deg'] - 90.0 + 1e-9
+    # What the node itself reported (events) agrees with analyze's own reading of the log.
+    node = s['node_reported']
+    assert node['altitude_loss_to_equilibrium_m'] == pytest.approx(
+        s['altitude_loss_to_equilibrium_m'], abs=0.05)
+    assert node['landing_speed_m_s'] == pytest.approx(s['landing_speed_m_s'], abs=0.01)
+
+
+def test_text_summary_names_every_figure(case1, run_exe):
+    rec, _ = case1
+    out = run_exe(['analyze', rec.mcap_path]).check().stdout  # the bare .mcap works too
+    for words in ('release:', 'reefing cut:', 'equilibrium:', 'time to equilibrium:',
+                  'altitude loss', 'peak tension:', 'opening-shock factor:', 'landing:',
+                  'theta max', 'max swing'):
+        assert words in out, out
+    assert 'unknown' not in out
+
+
+def test_fallbacks_without_events_or_configuration(case1_bare, run_exe):
+    rec, truth = case1_bare
+    s = _summary(rec, run_exe=run_exe)
+    ev = truth.events
+    assert s['time_sources']['release'] == 'phase'
+    for key, kind in (('release_time_s', EventKind.RELEASE),
+                      ('cut_time_s', EventKind.REEFING_CUT),
+                      ('equilibrium_time_s', EventKind.EQUILIBRIUM)):
+        assert abs(s[key] - ev[kind].t) <= STEP_S + 1e-9, key
+    assert s['landing_time_s'] is None and s['landing_speed_m_s'] is None
+    loss = ev[EventKind.RELEASE].sample.altitude_c - ev[EventKind.EQUILIBRIUM].sample.altitude_c
+    # One step of time error at ~7.3 m/s of descent, plus interpolation.
+    assert s['altitude_loss_to_equilibrium_m'] == pytest.approx(loss, abs=0.05)
+    # Only the 50 Hz samples: the peak is the largest sample, not above the true peak.
+    assert s['peak_tension_source'] == 'line/tension samples'
+    assert truth.peak_tension * 0.99 <= s['peak_tension_n'] <= truth.peak_tension
+    assert abs(s['peak_tension_time_s'] - truth.peak_tension_time) <= PUBLISH_PERIOD_S + 1e-9
+    assert s['opening_shock_factor'] is None and s['cargo_weight_n'] is None
+    text = run_exe(['analyze', rec.bag_dir]).check().stdout
+    assert 'opening-shock factor:     unknown' in text and '--cargo-weight' in text
+    s = _summary(rec, '--cargo-weight', '14456.7', run_exe=run_exe)
+    assert s['opening_shock_factor'] == pytest.approx(s['peak_tension_n'] / 14456.7)
+
+
+def test_csv_and_plots(case1, tmp_path):
+    rec, truth = case1
+    plots, table = tmp_path / 'plots', tmp_path / 'run.csv'
+    assert analyze.main([str(rec.bag_dir), '--plots', str(plots), '--csv', str(table)]) == 0
+    with open(table, newline='') as stream:
+        rows = list(csv.DictReader(stream))
+    assert tuple(rows[0]) == analyze.CSV_COLUMNS
+    assert len(rows) == truth.written['/cargo/pose']
+    assert rows[0]['phase'] == 'carried' and rows[-1]['phase'] == 'landed'
+    assert float(rows[0]['cargo_altitude_m']) == pytest.approx(457.2)
+    assert max(float(r['tension_n']) for r in rows) <= truth.peak_tension
+    times = [float(r['t_s']) for r in rows]
+    assert times == sorted(times)
+    for name in ('trajectory.png', 'time_series.png'):
+        data = (plots / name).read_bytes()
+        assert data.startswith(PNG_MAGIC) and len(data) > 20_000, name
+
+
+def _corrupt_inputs(rec, tmp_path):
+    data = rec.mcap_path.read_bytes()
+    inputs = {}
+    inputs['not mcap'] = tmp_path / 'notes.mcap'
+    inputs['not mcap'].write_text('this is not an MCAP file\n')
+    inputs['empty'] = tmp_path / 'empty.mcap'
+    inputs['empty'].write_bytes(b'')
+    inputs['truncated'] = tmp_path / 'truncated.mcap'
+    inputs['truncated'].write_bytes(data[:len(data) // 2])
+    flipped = bytearray(data)
+    for i in range(len(data) // 3, len(data) // 3 + 64):
+        flipped[i] ^= 0xA5  # inside a compressed chunk
+    inputs['corrupt'] = tmp_path / 'corrupt.mcap'
+    inputs['corrupt'].write_bytes(bytes(flipped))
+    inputs['missing'] = tmp_path / 'missing.mcap'
+    return inputs
+
+
+@pytest.mark.parametrize('tool', ['analyze', 'replay'])
+def test_bad_inputs_fail_with_one_line(tool, case1, tmp_path, run_exe):
+    rec, _ = case1
+    for kind, path in _corrupt_inputs(rec, tmp_path).items():
+        result = run_exe([tool, path])
+        assert result.returncode == 1, f'{kind}\n{result}'
+        assert 'Traceback' not in result.stderr, f'{kind}\n{result}'
+        errors = [line for line in result.stderr.splitlines() if f'{tool}: error:' in line]
+        assert len(errors) == 1, f'{kind}\n{result}'
+        assert str(path) in errors[0], f'{kind}\n{result}'
