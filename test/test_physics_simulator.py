@@ -179,3 +179,34 @@ def test_state_at_5_s_regression_for_case_1():
         pytest.approx(58.1312653, rel=1e-7))
     assert s.tension / LBF == pytest.approx(5195.13601, rel=1e-7)
     assert math.degrees(s.theta) == pytest.approx(65.2650428, rel=1e-7)
+
+
+def test_a_run_can_start_at_any_time():
+    cfg = table1.case(1)
+    zero = Simulator(cfg).run(1e-3, t_end=2.0, stop_on=())
+    later = Simulator(cfg, t0=100.0).run(1e-3, t_end=102.0, stop_on=())
+    assert later.t[0] == 100.0 and later.t[-1] == pytest.approx(102.0)
+    assert later.event(EventKind.RELEASE).t == 100.0
+    np.testing.assert_allclose(later.y, zero.y, rtol=1e-9, atol=1e-9)
+    carried = Simulator(cfg, released=False, t0=50.0)
+    carried.step(0.5)
+    assert carried.state[0] == pytest.approx(0.5 * cfg.aircraft_speed)
+
+
+def test_no_reefing_cut_after_landing():
+    sim = Simulator(table1.case(1), released=False, initial_altitude=30.0)
+    sim.release()
+    while sim.phase is not Phase.LANDED:
+        sim.step(0.01)
+    with pytest.raises(CommandRejectedError, match='landed at t = '):
+        sim.reefing_cut()
+    assert sim.cut_time is None
+
+
+def test_tension_property_matches_the_sample():
+    sim = Simulator(table1.case(1), released=False)
+    assert sim.tension == 0.0
+    sim.release()
+    for _ in range(300):
+        sim.step(0.01)
+        assert sim.tension == sim.sample().tension

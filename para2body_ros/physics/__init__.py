@@ -13,8 +13,7 @@ Everything is SI in the report's frame (x forward, z down); :mod:`.units` conver
 
 from . import table1
 from .config import AirdropConfig, FIELDS, MOMENTUM_FORMS
-from .errors import (CommandRejectedError, InvalidConfigError, Para2BodyError,
-                     SimulationError)
+from .errors import CommandRejectedError, InvalidConfigError, Para2BodyError, SimulationError
 from .simulator import Event, EventKind, Phase, Sample, Simulator, Trajectory
 
 __all__ = [

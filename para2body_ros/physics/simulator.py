@@ -116,29 +116,34 @@ class Simulator:
     One run of the two-body model.
 
     :param config: an :class:`~.config.AirdropConfig`.
-    :param released: start released with the reefing line cut at t = 0, as the report does;
+    :param released: start released with the reefing line cut at the start, as the report does;
         ``False`` starts ``carried`` and waits for :meth:`release` and :meth:`reefing_cut`.
     :param initial_altitude: altitude above ground of the aircraft (and the cargo in it) at
-        t = 0, in m; ``None`` for no ground.
+        the start, in m; ``None`` for no ground.
     :param divergence_speed: a speed, in m/s, that no body can reach in a sane run; the step
         that exceeds it raises. Default 20 times the larger of V_a and V_e.
+    :param t0: the simulated time at the start, in s (a node's clock keeps running across
+        runs); the frame's origin is the aircraft's position then.
     """
 
-    def __init__(self, config, *, released=True, initial_altitude=None, divergence_speed=None):
+    def __init__(self, config, *, released=True, initial_altitude=None, divergence_speed=None,
+                 t0=0.0):
         self.config = config
         self.initial_altitude = initial_altitude
+        self.t0 = t0
         self.divergence_speed = divergence_speed or 20.0 * max(
             config.aircraft_speed, config.equilibrium_test_speed)
         self._c = constants(config)
         self._conservative = config.momentum_form == 'conservative'
         self._v_eq = config.equilibrium_speed_factor * config.equilibrium_test_speed
-        self._t_base = 0.0
+        self._t_base = t0
         self._n = 0
         self._dt = None
-        self._y = self._carried_state(0.0)
+        self._y = self._carried_state(t0)
         self._k1 = None
         self._cache = {}
         self._closing = False
+        self._steady = None
         self._failed = None
         self.release_time = None
         self.cut_time = None
@@ -183,6 +188,15 @@ class Simulator:
         """A copy of the state ``[x_c, z_c, u_c, w_c, x_p, z_p, u_p, w_p]`` (m, m/s)."""
         return np.array(self._y, dtype=float)
 
+    @property
+    def tension(self):
+        """The line tension now, in N (cheaper than :meth:`sample`)."""
+        if self.release_time is None or self.landing is not None:
+            return 0.0
+        y = self._y
+        return tension(math.hypot(y[0] - y[4], y[1] - y[5]), self.config.line_stiffness,
+                       self.config.line_length)
+
     def sample(self):
         """Return the :class:`Sample` at the current time."""
         return self._sample(self.t, self._y, self.phase)
@@ -224,6 +238,10 @@ class Simulator:
             raise CommandRejectedError(
                 f'reefing_cut refused at t = {self.t:.3f} s: the cargo has not been released '
                 '(phase carried)')
+        if self.landing is not None:
+            raise CommandRejectedError(
+                f'reefing_cut refused at t = {self.t:.3f} s: the cargo landed at '
+                f't = {self.landing:.3f} s (phase landed)')
         if self.cut_time is not None:
             raise CommandRejectedError(
                 f'reefing_cut refused at t = {self.t:.3f} s: the reefing line was already cut '
@@ -371,7 +389,7 @@ class Simulator:
                 and (y[2] * y[2] + y[3] * y[3]) ** 0.5 < self._v_eq)
 
     def _check(self, t0, y):
-        if not all(math.isfinite(v) for v in y):
+        if not math.isfinite(sum(y)):  # any NaN or inf (or an overflowing state)
             self._failed = SimulationError('non-finite state after the step', t0, y)
             raise self._failed
         limit = self.divergence_speed
@@ -388,8 +406,15 @@ class Simulator:
         return self.cut_time + self.config.opening_duration
 
     def _invalidate(self):
+        """Forget cached canopy values and derivatives: the canopy's phase has changed."""
         self._cache.clear()
         self._k1 = None
+        # Reefed and fully open, the canopy does not change: one CanopyState serves every step.
+        self._steady = None
+        if self.release_time is not None and self.cut_time is None:
+            self._steady = self._canopy_state(self.t)
+        elif self.open_time is not None:
+            self._steady = self._canopy_state(self.open_time)
 
     def canopy_at(self, t):
         """
@@ -417,15 +442,21 @@ class Simulator:
         return values
 
     def _rhs(self, t, y):
-        area, _, _, m_p, m_rate = self._canopy(t, self._closing)
-        state = CanopyState(m_p, m_rate if self._conservative else 0.0,
-                            canopy.drag_area(area, self.config.canopy_drag_coefficient))
+        state = self._steady
+        if state is None:
+            state = self._canopy_state(t)
         return derivatives(y, self._c, state)
+
+    def _canopy_state(self, t):
+        """Return the :class:`CanopyState` at ``t`` for the step being taken."""
+        area, _, _, m_p, m_rate = self._canopy(t, self._closing)
+        return CanopyState(m_p, m_rate if self._conservative else 0.0,
+                           canopy.drag_area(area, self.config.canopy_drag_coefficient))
 
     def _carried_state(self, t):
         cfg = self.config
         cos, sin = math.cos(cfg.flight_path_angle), math.sin(cfg.flight_path_angle)
-        s = cfg.aircraft_speed * t
+        s = cfg.aircraft_speed * (t - self.t0)
         v = cfg.aircraft_speed
         return [s * cos, s * sin, v * cos, v * sin, s * cos, s * sin, v * cos, v * sin]
 
