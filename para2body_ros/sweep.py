@@ -18,7 +18,8 @@ Scans (``--scan NAME=SPEC``, repeatable; see :mod:`para2body_ros.scans` for name
 ranges) run the grid of every ``--cases`` case (or the ``--params-file`` configuration) crossed
 with every scan, on the batch engine (:mod:`para2body_ros.physics.batch`), with ``--workers``
 processes, a progress bar on stderr and ``--csv``. Without a scan, a params file or
-``--engine batch``, cases run one by one on the single-case core, as before.
+``--csv``, ``--workers`` or ``--engine batch``, cases run one by one on the single-case core,
+as before (its numbers equal the batch engine's to 1e-9, not bit for bit).
 """
 
 import argparse
@@ -110,8 +111,8 @@ def build_parser():
                         help='progress bar on stderr (auto: on a terminal, for 100 or more '
                              'configurations)')
     parser.add_argument('--engine', choices=('auto', 'single', 'batch'), default='auto',
-                        help='auto: the batch engine for scans and params files, the '
-                             'single-case core otherwise')
+                        help='auto: the batch engine for scans, params files, CSV and '
+                             'workers, the single-case core otherwise')
     return parser
 
 
@@ -199,10 +200,12 @@ def main(argv=None):
         cases = parse_cases(args.cases or '1')
     except ValueError as error:
         parser.error(f'--cases: {error}')
-    if args.scan or args.params_file or args.engine == 'batch':
+    wants_batch = bool(args.scan or args.params_file or args.csv or args.workers != 1)
+    if args.engine == 'single' and wants_batch:
+        parser.error('--engine single runs plain --cases only: --scan, --params-file, --csv '
+                     'and --workers need the batch engine')
+    if wants_batch or args.engine == 'batch':
         return _main_batch(parser, args, cases)
-    if args.csv:
-        parser.error('--csv needs the batch engine: add --engine batch (or a --scan)')
     args.momentum_form = args.momentum_form or 'paper'
     out = None
     if args.json:

@@ -54,7 +54,7 @@ def test_ranges_lists_symbols_and_si_names():
     (['--cases', '1', '--params-file', 'x.yaml'], '--cases and --params-file exclude each'),
     (['--params-file', '/nonexistent.yaml'], "--params-file: cannot read '/nonexistent.yaml'"),
     (['--workers', '-1', '--scan', 'l=80'], "argument --workers: '-1' is out of range"),
-    (['--csv', 'x.csv'], '--csv needs the batch engine'),
+    (['--engine', 'single', '--scan', 'l=80'], '--engine single runs plain --cases only'),
 ])
 def test_bad_scans_exit_2_with_one_line(args, message):
     result = _sweep(*args)
