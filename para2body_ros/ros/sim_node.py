@@ -393,12 +393,9 @@ class SimNode(Node):
                 self._fail(exc)
                 return done
             self._run_steps += 1
-            if sim.release_time is not None and sim.landing is None:
-                y = sim.state.tolist()
-                stretch = math.hypot(y[0] - y[4], y[1] - y[5]) - self._config.line_length
-                if stretch > 0.0:
-                    self._peak_tension = max(self._peak_tension,
-                                             self._config.line_stiffness * stretch)
+            tension = sim.tension
+            if tension > self._peak_tension:
+                self._peak_tension = tension
             if len(sim.events) > self._consumed:
                 self._drain_events()
             n = self._run_steps
