@@ -1,0 +1,80 @@
+"""The Foxglove layout in config/ refers to topics and fields sim_node really publishes."""
+
+import json
+from pathlib import Path
+
+import pytest
+
+from para2body_ros.ros.sim_node import OUTPUTS
+
+LAYOUT = Path(__file__).resolve().parent.parent / 'config' / 'foxglove_layout.json'
+
+
+@pytest.fixture(scope='module')
+def layout():
+    return json.loads(LAYOUT.read_text(encoding='utf-8'))
+
+
+def _panels(node):
+    if isinstance(node, str):
+        return [node]
+    return _panels(node['first']) + _panels(node['second'])
+
+
+def _topic_and_fields(path):
+    """Split a FoxQL path ``/a/b.f.g.@fn`` into ``('/a/b', ['f', 'g'])``."""
+    topic, _, rest = path.partition('.')
+    fields = []
+    for part in rest.split('.') if rest else []:
+        if part.startswith('@'):
+            break
+        fields.append(part)
+    return topic, fields
+
+
+def _check_fields(msg_type, fields, path):
+    msg = msg_type()
+    for name in fields:
+        assert name in msg.get_fields_and_field_types(), f'{path}: no field {name!r}'
+        msg = getattr(msg, name)
+    return msg
+
+
+def _published(topic):
+    outputs = {('/' + name.lstrip('/')): msg_type for name, (msg_type, _) in OUTPUTS.items()}
+    assert topic in outputs, f'{topic} is not published by sim_node'
+    return outputs[topic]
+
+
+def test_layout_tree_and_panels_match(layout):
+    assert set(layout) >= {'configById', 'layout', 'globalVariables', 'userNodes',
+                           'playbackConfig'}
+    assert sorted(_panels(layout['layout'])) == sorted(layout['configById'])
+
+
+def test_3d_panel_shows_markers_poses_and_path_on_map(layout):
+    (panel,) = [c for k, c in layout['configById'].items() if k.startswith('3D!')]
+    assert panel['followTf'] == 'map'
+    visible = {t for t, cfg in panel['topics'].items() if cfg.get('visible')}
+    assert visible >= {'/markers', '/cargo/pose', '/parachute/pose', '/cargo/path'}
+    for topic in panel['topics']:
+        _published(topic)
+
+
+def test_plot_paths_resolve_on_the_node_types(layout):
+    plotted = set()
+    for key, config in layout['configById'].items():
+        paths = [p['value'] for p in config.get('paths', ())]
+        if 'topicPath' in config:
+            paths.append(config['topicPath'])
+        for path in paths:
+            topic, fields = _topic_and_fields(path)
+            leaf = _check_fields(_published(topic), fields, path)
+            if key.startswith('Plot!'):
+                plotted.add((topic, '.'.join(fields)))
+                if '@norm' not in path and '@rpy' not in path:
+                    assert isinstance(leaf, float), f'{path} is not a number'
+    assert {('/line/tension', 'data'), ('/cargo/twist', 'twist.linear'),
+            ('/parachute/twist', 'twist.linear'), ('/cargo/pose', 'pose.orientation'),
+            ('/cargo/pose', 'pose.position.z'), ('/parachute/pose', 'pose.position.z')} \
+        <= plotted
