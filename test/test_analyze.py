@@ -12,6 +12,7 @@ times come from the phase topic, exact to one physics step (1 ms).
 import csv
 import json
 import math
+import time
 
 import pytest
 from run_log_samples import record_case
@@ -152,3 +153,51 @@ def test_bad_inputs_fail_with_one_line(tool, case1, tmp_path, run_exe):
         errors = [line for line in result.stderr.splitlines() if f'{tool}: error:' in line]
         assert len(errors) == 1, f'{kind}\n{result}'
         assert str(path) in errors[0], f'{kind}\n{result}'
+
+
+def test_on_a_log_of_the_real_node(tmp_path, run_exe):
+    """Record sim_node through its publish hook; analyze agrees with the node's summary."""
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.parameter import Parameter
+    from rclpy.serialization import serialize_message
+
+    from para2body_ros.recording import QosProfile, RunRecorder
+    from para2body_ros.ros.sim_node import OUTPUTS, SimNode
+
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    rec = RunRecorder(tmp_path, 'node')
+    for topic, (msg_type, qos) in OUTPUTS.items():
+        package = msg_type.__module__.split('.')[0]
+        rec.add_topic('/' + topic.lstrip('/'), f'{package}/msg/{msg_type.__name__}',
+                      QosProfile.from_rclpy(qos))
+    node = SimNode(context=context, parameter_overrides=[
+        Parameter('real_time_factor', value=0.0), Parameter('pause_at_landing', value=True)])
+    config = node.config
+    rec.add_metadata('para2body_ros/config', {'cargo_mass': repr(config.cargo_mass),
+                                              'gravity': repr(config.gravity)})
+    node.add_publish_hook(
+        lambda topic, msg, t: rec.write('/' + topic.lstrip('/'), serialize_message(msg), t))
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(node)
+    try:
+        deadline = time.monotonic() + 60.0
+        while node.simulator.landing is None and time.monotonic() < deadline:
+            executor.spin_once(timeout_sec=0.1)
+        assert node.simulator.landing is not None, 'the node did not land in 60 s'
+        reported = node.summary()
+    finally:
+        executor.shutdown()
+        node.destroy_node()
+        rclpy.shutdown(context=context)
+        assert rec.close()
+    s = _summary(rec, run_exe=run_exe)
+    for key in ('release_time_s', 'cut_time_s', 'time_to_equilibrium_s'):
+        assert s[key] == pytest.approx(reported[key], abs=1e-9), key
+    assert s['altitude_loss_to_equilibrium_m'] == pytest.approx(
+        reported['altitude_loss_to_equilibrium_m'], abs=0.05)
+    assert s['peak_tension_n'] == pytest.approx(reported['peak_tension_n'], rel=1e-9)
+    assert s['landing_speed_m_s'] == pytest.approx(reported['landing_speed_m_s'], abs=0.01)
+    assert s['opening_shock_factor'] == pytest.approx(
+        reported['peak_tension_n'] / (config.cargo_mass * config.gravity), rel=1e-9)
