@@ -192,7 +192,9 @@ def test_automatic_release_and_cut_and_diagnostics(tmp_path):
         assert release['source'] == 'auto' and release['t'] == 0.25
         assert cut['source'] == 'auto' and cut['t'] == 0.75
         peer.spin_until(lambda: peer.received['/diagnostics'], 5.0, 'diagnostics')
-        status, = peer.received['/diagnostics'][-1].status
+        # One status for the simulation, one for the recording (issue 4).
+        status, recording = peer.received['/diagnostics'][-1].status
+        assert status.name == 'sim_node: simulation' and recording.name == 'sim_node: recording'
         values = {kv.key: kv.value for kv in status.values}
         assert values['phase'] == 'inflating' and values['paused'] == 'true'
         assert values['release_time_s'] == '0.25' and values['cut_time_s'] == '0.75'

@@ -111,6 +111,13 @@ NODE_PARAMS = (
               'start paused (lockstep: advance with the step service, resume with pause)',
               read_only=True),
     ParamSpec('pause_at_landing', False, '', 'pause when the cargo lands'),
+    ParamSpec('exit_on_landing', False, '',
+              'shut the node down (log closed, exit code 0) when the cargo lands'),
+    ParamSpec('record', True, '',
+              'record every run as a rosbag2 MCAP log in record_dir', read_only=True),
+    ParamSpec('record_dir', 'runs/', '',
+              'directory of the run logs (<record_dir>/<run name>/<run name>_0.mcap)',
+              read_only=True),
     ParamSpec('auto_release_time', 1.0, 's',
               'run time of an automatic release; negative: wait for the release command',
               -1.0e6, 1.0e6),
@@ -118,7 +125,7 @@ NODE_PARAMS = (
               'delay from release to an automatic reefing cut (0: with the release, as in the '
               'report); negative: wait for the reefing_cut command', -1.0e6, 1.0e6),
 )
-"""Parameters of the node itself (time, rates, lockstep, automatic commands)."""
+"""Parameters of the node itself (time, rates, lockstep, automatic commands, recording)."""
 
 RUN_PARAMS = (
     ParamSpec('case', 1, '', 'Table I case the physics parameters start from',

@@ -20,15 +20,27 @@ callback sees the simulator *between* two steps: a command is applied at that st
 apply in the current phase is refused with the reason (on ``events``, in the log and in the
 service answer) and changes nothing.
 
-Recording (issue 4) hooks in at one place: every message goes out through
-:meth:`SimNode._publish`, which hands ``(topic, message, sim time in ns)`` to the callables
-registered with :meth:`SimNode.add_publish_hook`; :data:`OUTPUTS` lists every output topic
-with its type and QoS.
+Recording (issue 4; :mod:`.run_log`). With ``record`` (default true) every run is written to
+``<record_dir>/<run name>/<run name>_0.mcap`` with a rosbag2 ``metadata.yaml``; ``reset`` (or an
+accepted physics parameter change) closes the log and starts the next one. The log holds every
+message of :data:`OUTPUTS` (through :meth:`SimNode._publish`, which hands ``(topic, message, sim
+time in ns)`` to the hooks registered with :meth:`SimNode.add_publish_hook`; the recorder is one
+such hook) on its resolved name with its QoS, every ``release``/``reefing_cut`` command received
+on a topic or a service (as ``std_msgs/msg/Empty`` on the command's resolved name, at the sim
+time it was handled) and the run configuration as the MCAP metadata record
+``para2body_ros.config`` (:data:`.run_log.CONFIG_METADATA_NAME`; keys in :mod:`.run_log`).
+``record`` and ``record_dir`` are read-only. An unusable ``record_dir`` stops the node at
+start-up (exit code 2, one line); a write fault later (disk full) is logged once and reported
+on ``/diagnostics`` (status ``<node>: recording``, level ERROR, reason and dropped count) while
+the simulation goes on. :func:`main` turns SIGINT and SIGTERM into a clean shutdown that
+finishes the log; after a SIGKILL, ``recover`` restores every closed chunk (at most about 1 s of
+sim time is lost). ``exit_on_landing`` ends :func:`main` when the cargo lands.
 """
 
 import collections
 import json
 import math
+import signal
 import sys
 import time
 
@@ -43,8 +55,10 @@ from rclpy.exceptions import (
     InvalidParameterValueException,
     ParameterException,
 )
-from rclpy.executors import ExternalShutdownException
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
+from rclpy.serialization import serialize_message
+from rclpy.signals import SignalHandlerOptions
 from rosgraph_msgs.msg import Clock as ClockMsg
 from std_msgs.msg import Empty, Float64, String
 from std_srvs.srv import SetBool, Trigger
@@ -59,7 +73,8 @@ from para2body_ros.physics import (
     Simulator,
     table1,
 )
-from para2body_ros.ros import conversions, parameters
+from para2body_ros.recording import RecordingError
+from para2body_ros.ros import conversions, parameters, run_log
 from para2body_ros.ros.qos import CLOCK_QOS, COMMAND_QOS, EVENTS_QOS, LATCHED_QOS, STATE_QOS
 
 NODE_NAME = 'sim_node'
@@ -103,6 +118,7 @@ LATENCY_WINDOW = 4096
 """Number of recent real-time steps whose lateness ``/diagnostics`` summarises."""
 
 _NS = 1_000_000_000
+_EMPTY_CDR = serialize_message(Empty())
 
 USAGE = """\
 usage: sim_node [-h] [--ros-args ARGS...]
@@ -154,12 +170,24 @@ class SimNode(Node):
         self._publish_hooks = []
         self._outputs = {topic: self.create_publisher(msg_type, topic, qos)
                             for topic, (msg_type, qos) in OUTPUTS.items()}
+        command_names = {}
         for kind in COMMANDS:
-            self.create_subscription(
-                Empty, kind, lambda _msg, kind=kind: self._command(kind, 'topic'), COMMAND_QOS)
+            subscription = self.create_subscription(
+                Empty, kind, lambda _msg, kind=kind: self._received(kind, 'topic'), COMMAND_QOS)
+            command_names[kind] = subscription.topic_name
             self.create_service(
                 Trigger, kind,
-                lambda _req, resp, kind=kind: self._answer(resp, *self._command(kind, 'service')))
+                lambda _req, resp, kind=kind: self._answer(resp, *self._received(kind, 'service')))
+        self._run_log = None
+        if self._values['record']:
+            topics = {topic: (self._outputs[topic].topic_name, msg_type, qos)
+                      for topic, (msg_type, qos) in OUTPUTS.items()}
+            topics.update({kind: (name, Empty, COMMAND_QOS)
+                           for kind, name in command_names.items()})
+            self._run_log = run_log.RunLog(
+                self._values['record_dir'], run_log.node_prefix(self.get_fully_qualified_name()),
+                topics, self.get_logger())
+            self.add_publish_hook(self._run_log.write)
         self.create_service(Trigger, 'reset', self._on_reset)
         self.create_service(Trigger, 'step', self._on_step)
         self.create_service(SetBool, 'pause', self._on_pause)
@@ -169,6 +197,9 @@ class SimNode(Node):
         self._paused = self._values['start_paused']
         self._stop_batch = False
         self._failure = None
+        self._finished = False
+        self._exit_pending = False
+        self._state_ns = -1
         self._lagging = False
         self._lateness_ns = collections.deque(maxlen=LATENCY_WINDOW)
         self._last_clock_ns = -1
@@ -210,6 +241,32 @@ class SimNode(Node):
     def paused(self):
         """Whether stepping is paused (lockstep: advance with the ``step`` service)."""
         return self._paused
+
+    @property
+    def finished(self):
+        """Whether the node is done (``exit_on_landing`` and the cargo has landed)."""
+        return self._finished
+
+    @property
+    def run_log(self):
+        """The :class:`~.run_log.RunLog` (``None`` with ``record: false``)."""
+        return self._run_log
+
+    def close_run_log(self):
+        """
+        Finish the current run log (idempotent; also done by :meth:`destroy_node`).
+
+        :returns: ``True`` if nothing is recorded or every run's log was finished without fault.
+        """
+        if self._run_log is None:
+            return True
+        self._run_log.close()
+        return self._run_log.faults == 0
+
+    def destroy_node(self):
+        """Finish the run log, then destroy the node."""
+        self.close_run_log()
+        return super().destroy_node()
 
     @property
     def now_ns(self):
@@ -312,6 +369,11 @@ class SimNode(Node):
         self._run_offset_ns = start_ns
         self._sim = Simulator(self._config, released=False,
                               initial_altitude=self._values['release_altitude_m'])
+        if self._run_log is not None:
+            config, values, run = self._config, dict(self._values), self._run
+            self._run_log.start(run, lambda name: run_log.config_metadata(
+                config, values, name, run=run, node=self.get_fully_qualified_name(),
+                start_time_ns=start_ns), strict=run == 1)
         self._run_steps = 0
         self._consumed = 0
         self._peak_tension = 0.0
@@ -345,7 +407,7 @@ class SimNode(Node):
         self._step_timer = self.create_timer(period, self._on_step_timer, clock=self._steady)
 
     def _on_step_timer(self):
-        if self._paused or self._failure is not None:
+        if self._paused or self._failure is not None or self._finished:
             return
         now = time.monotonic_ns()
         deadline = now + BATCH_WALL_NS
@@ -404,6 +466,8 @@ class SimNode(Node):
             if n % self._publish_every == 0:
                 self._publish_state()
             if self._stop_batch:
+                if self._exit_pending:
+                    self._finish()
                 return done + 1
         return count
 
@@ -429,7 +493,23 @@ class SimNode(Node):
                     'reason': str(exc)})
         self._stop_batch = True
 
+    def _finish(self):
+        """End the session at landing (``exit_on_landing``): last state, then stop stepping."""
+        self._exit_pending = False
+        self._publish_clock()
+        if self._state_ns != self.now_ns:
+            self._publish_state()
+        self._finished = True
+        self.get_logger().info(f'landed at t = {self.now_ns / _NS:.3f} s: exit_on_landing, '
+                               'shutting down')
+
     # Commands and services.
+
+    def _received(self, kind, source):
+        """Record a received command (topic or service) at this step boundary, then apply it."""
+        if self._run_log is not None:
+            self._run_log.write_serialized(kind, _EMPTY_CDR, self.now_ns)
+        return self._command(kind, source)
 
     def _command(self, kind, source):
         """
@@ -538,6 +618,8 @@ class SimNode(Node):
         self.get_logger().info(f'{label} (run {self._run}): ' + summary_line(summary))
         if kind is EventKind.GROUND and self._values['pause_at_landing'] and not self._paused:
             self._set_paused(True)
+        if kind is EventKind.GROUND and self._values['exit_on_landing']:
+            self._exit_pending = True
         self._stop_batch = self._stop_batch or kind is EventKind.GROUND
 
     def summary(self):
@@ -594,6 +676,7 @@ class SimNode(Node):
         sample = self._sim.sample()
         carried = sample.phase is Phase.CARRIED
         out = self._messages
+        self._state_ns = now
         out.fill(now, sample, carried)
         self._publish('cargo/pose', out.cargo_pose)
         self._publish('parachute/pose', out.parachute_pose)
@@ -645,7 +728,12 @@ class SimNode(Node):
         status.values = [KeyValue(key=key, value=_fmt(value, 'g') if isinstance(value, float)
                                   else ('n/a' if value is None else str(value)).lower())
                          for key, value in values.items()]
-        array = DiagnosticArray(status=[status])
+        if self._run_log is None:
+            recording = run_log.off_status(self.get_name())
+        else:
+            self._run_log.check()
+            recording = self._run_log.status(self.get_name())
+        array = DiagnosticArray(status=[status, recording])
         array.header.stamp = conversions.stamp(now)
         self._publish('/diagnostics', array)
 
@@ -668,18 +756,46 @@ def wants_help(argv):
     return False
 
 
+class _Stop:
+    """SIGINT/SIGTERM handling of :func:`main`: the first signal asks for a clean shutdown."""
+
+    def __init__(self):
+        self.signal = None
+        self.node = None
+
+    def install(self):
+        for signum in (signal.SIGINT, signal.SIGTERM):
+            signal.signal(signum, self._handle)
+
+    def _handle(self, signum, _frame):
+        # Runs in the main thread between two bytecodes: only set flags here. A second signal
+        # terminates at once (the log can then be repaired with `recover`).
+        self.signal = signum
+        if self.node is not None:
+            self.node._stop_batch = True
+        signal.signal(signal.SIGINT, signal.SIG_DFL)
+        signal.signal(signal.SIGTERM, signal.SIG_DFL)
+
+
 def main(args=None):
     """
     Run ``sim_node`` until shut down (``--help`` prints the usage without starting ROS).
 
+    SIGINT and SIGTERM stop the executor between two callbacks and finish the run log (rclpy's
+    own signal handlers are not installed: they invalidate the context while a batch of steps
+    is still publishing). With ``exit_on_landing`` the node also stops when the cargo lands.
+
     :param args: command-line arguments, ``sys.argv`` when ``None``.
-    :returns: the exit code: 0, or 2 for an invalid configuration.
+    :returns: the exit code: 0; 1 if a run could not be recorded completely; 2 for an invalid
+        configuration or an unusable ``record_dir``.
     """
     argv = sys.argv if args is None else args
     if wants_help(argv[1:]):
         print(USAGE, end='')
         return 0
-    rclpy.init(args=argv)
+    stop = _Stop()
+    stop.install()
+    rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
     try:
         node = SimNode()
     except (InvalidConfigError, InvalidParameterValueException, InvalidParameterTypeException,
@@ -687,14 +803,27 @@ def main(args=None):
         rclpy.logging.get_logger(NODE_NAME).fatal(f'invalid configuration: {exc}')
         rclpy.try_shutdown()
         return 2
+    except RecordingError as exc:
+        rclpy.logging.get_logger(NODE_NAME).fatal(
+            f'cannot start: {exc} (set record_dir to a writable directory, or record:=false)')
+        rclpy.try_shutdown()
+        return 2
+    stop.node = node
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
     try:
-        rclpy.spin(node)
+        while stop.signal is None and not node.finished:
+            executor.spin_once(timeout_sec=0.1)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
+        if stop.signal is not None:
+            node.get_logger().info(f'{signal.Signals(stop.signal).name}: shutting down')
+        clean = node.close_run_log()
+        executor.shutdown(timeout_sec=1.0)
         node.destroy_node()
         rclpy.try_shutdown()
-    return 0
+    return 0 if clean else 1
 
 
 if __name__ == '__main__':

@@ -1,0 +1,340 @@
+"""
+Recording of ``sim_node``: one rosbag2 MCAP run log per run (issue 4).
+
+:class:`RunLog` keeps one :class:`~para2body_ros.recording.RunRecorder` open for the node's
+current run: :meth:`RunLog.start` opens the next log (closing the one before), the node hands
+every message it publishes and every command it receives to :meth:`RunLog.write` in the
+executor thread, and :meth:`RunLog.close` finishes the file.
+
+Layout: ``<record_dir>/<run name>/<run name>_0.mcap`` and ``metadata.yaml`` (a rosbag2 bag
+directory, see :mod:`para2body_ros.recording.recorder`). The run name is
+``<node>_<UTC start of the node yyyymmdd_HHMMSS>_<run number, 4 digits>``, ``<node>`` being the
+fully qualified node name without the leading ``/`` and with ``/`` replaced by ``_``
+(``sim_node``, ``drop1_sim_node``), so the runs of one node sort by start and run number; an
+existing name gets a ``-2``, ``-3`` ... suffix.
+
+Topics are recorded under their fully resolved names (namespace and remaps applied), with the
+QoS the node offers (``phase`` is transient local), log time = publish time = the sim time in ns
+at which the message was published or the command took effect.
+
+Commands: a ``release`` or ``reefing_cut`` the node receives, on its topic *or* through its
+Trigger service, is recorded as a ``std_msgs/msg/Empty`` on the resolved command name
+(``/release``, ``/reefing_cut``), stamped with the sim time of the step boundary where the node
+handled it, and written before the messages it causes. What came of it (applied or refused, the
+reason, and the source ``topic`` or ``service``) is on the recorded ``events`` topic. Automatic
+commands (``auto_release_time``, ``reefing_cut_delay``) are not received and appear in
+``events`` only (``"source": "auto"``). ``pause`` and ``step`` calls change only the wall-clock
+pacing, not the simulation, and are not recorded; ``reset`` and accepted physics parameter
+changes end the log and start the next one.
+
+Configuration: the MCAP metadata record :data:`CONFIG_METADATA_NAME`
+(``para2body_ros.config``), all values strings: every
+:class:`~para2body_ros.physics.AirdropConfig` field under its own name in SI (floats as
+``repr``, so they read back exactly; ``equilibrium_speed`` is ``None`` for the model's V_e),
+plus ``case``, ``release_altitude_m``, ``step_size_s``, ``package_version``, ``run_name``,
+``cargo_weight_n`` (m_c g), ``run`` (the run number), ``node`` (fully qualified name),
+``start_time_ns`` (sim time of the run's start) and the node's timing parameters at the start
+of the run (``real_time_factor``, ``publish_rate_hz``, ``clock_rate_hz``, ``path_interval_s``,
+``auto_release_time``, ``reefing_cut_delay``).
+
+Faults: a log that cannot be created at start-up raises
+:class:`~para2body_ros.recording.RecordingError` (the node refuses to start). Later (a full
+disk, a log that cannot be created at a reset) the fault is logged once, :meth:`RunLog.status`
+turns ERROR with the reason and the dropped count, and the simulation goes on; what was
+written stays readable (the recorder cuts the file back to its last complete chunk and seals
+it).
+"""
+
+from dataclasses import fields
+from importlib import metadata as importlib_metadata
+import os
+import time
+
+from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
+from rclpy.serialization import serialize_message
+
+from para2body_ros.physics import AirdropConfig
+from para2body_ros.recording import RecordingError, RunRecorder
+
+CONFIG_METADATA_NAME = 'para2body_ros.config'
+"""Name of the MCAP metadata record with the run configuration (keys: module docstring)."""
+
+TIMING_KEYS = ('real_time_factor', 'publish_rate_hz', 'clock_rate_hz', 'path_interval_s',
+               'auto_release_time', 'reefing_cut_delay')
+"""Node parameters recorded in the configuration record besides the drop itself."""
+
+
+def type_name(msg_type):
+    """Return ``pkg/msg/Type`` of a generated ROS 2 message class."""
+    package, kind = msg_type.__module__.split('.')[:2]
+    return f'{package}/{kind}/{msg_type.__name__}'
+
+
+def package_version():
+    """Return the installed version of para2body_ros (``unknown`` when not installed)."""
+    try:
+        return importlib_metadata.version('para2body_ros')
+    except importlib_metadata.PackageNotFoundError:
+        return 'unknown'
+
+
+def _text(value):
+    if isinstance(value, bool):
+        return 'true' if value else 'false'
+    if isinstance(value, float):
+        return repr(value)
+    return str(value)
+
+
+def config_metadata(config, values, run_name, **extra):
+    """
+    Return the :data:`CONFIG_METADATA_NAME` record of a run (``str`` to ``str``).
+
+    :param config: the run's :class:`~para2body_ros.physics.AirdropConfig`.
+    :param values: the node's parameter values (``case``, ``release_altitude_m``,
+        ``step_size_s`` and :data:`TIMING_KEYS` are taken from it).
+    :param run_name: the log's run name.
+    :param extra: further keys (``run``, ``node``, ``start_time_ns``).
+    """
+    record = {f.name: _text(getattr(config, f.name)) for f in fields(AirdropConfig)}
+    record.update(
+        case=_text(values['case']),
+        release_altitude_m=_text(float(values['release_altitude_m'])),
+        step_size_s=_text(float(values['step_size_s'])),
+        package_version=package_version(),
+        run_name=run_name,
+        cargo_weight_n=_text(config.cargo_mass * config.gravity),
+    )
+    for key in TIMING_KEYS:
+        record[key] = _text(values[key])
+    for key, value in extra.items():
+        record[key] = _text(value)
+    return record
+
+
+def node_prefix(fully_qualified_name):
+    """Return the run-name prefix of a node: ``/drop1/sim_node`` -> ``drop1_sim_node``."""
+    return fully_qualified_name.strip('/').replace('/', '_') or 'sim_node'
+
+
+def _size(n):
+    return f'{n / 1e6:.2f} MB' if n >= 100_000 else f'{n / 1e3:.1f} kB'
+
+
+class RunLog:
+    """
+    The node's recording: one :class:`RunRecorder` per run (see the module docstring).
+
+    :param record_dir: the directory the run logs go to (created if missing).
+    :param prefix: run-name prefix (:func:`node_prefix`).
+    :param topics: ``{key: (resolved topic name, message class, rclpy QoSProfile)}``; ``key`` is
+        what :meth:`write` is called with.
+    :param logger: the node's rclpy logger.
+    :param recorder_options: passed to every :class:`RunRecorder` (chunking, queue limit).
+    :raises RecordingError: if ``record_dir`` is empty.
+    """
+
+    def __init__(self, record_dir, prefix, topics, logger, **recorder_options):
+        """Prepare the topic table; no file is opened before :meth:`start`."""
+        if not str(record_dir):
+            raise RecordingError('record_dir is empty: give a directory (or set record false)')
+        self.record_dir = os.fspath(record_dir)
+        self._prefix = prefix
+        self._session = time.strftime('%Y%m%d_%H%M%S', time.gmtime())
+        self._topics = {key: (name, type_name(msg_type), qos)
+                        for key, (name, msg_type, qos) in topics.items()}
+        self._names = {key: name for key, (name, _, _) in self._topics.items()}
+        self._logger = logger
+        self._options = recorder_options
+        self._recorder = None
+        self._run = 0
+        self._handed = 0
+        self._skipped = 0
+        self._fault = None
+        self._fault_logged = False
+        self._faults = 0
+        self._last = None
+
+    # Properties.
+
+    @property
+    def recorder(self):
+        """The :class:`RunRecorder` of the current run (``None`` before start or on a fault)."""
+        return self._recorder
+
+    @property
+    def bag_dir(self):
+        """The bag directory of the current run, or ``None``."""
+        return None if self._recorder is None else self._recorder.bag_dir
+
+    @property
+    def handed(self):
+        """Messages the node handed to the current run's log (published and received)."""
+        return self._handed
+
+    @property
+    def faults(self):
+        """Number of runs whose recording failed in this session."""
+        return self._faults
+
+    @property
+    def fault(self):
+        """The current run's recording fault (a :class:`RecordingError`), or ``None``."""
+        if self._fault is None and self._recorder is not None:
+            self._fault = self._recorder.fault
+        return self._fault
+
+    # Runs.
+
+    def run_name(self, run):
+        """Return the run name for run number ``run`` (before any collision suffix)."""
+        return f'{self._prefix}_{self._session}_{run:04d}'
+
+    def start(self, run, make_metadata, strict=False):
+        """
+        Close the current log and open the log of run ``run``.
+
+        :param make_metadata: ``callable(run_name)`` returning the configuration record.
+        :param strict: raise instead of recording the fault (the node's first run).
+        :raises RecordingError: with ``strict``, if the log cannot be created.
+        :returns: the bag directory, or ``None`` on a fault.
+        """
+        self.close()
+        self._run = run
+        self._handed = 0
+        self._skipped = 0
+        self._fault = None
+        self._fault_logged = False
+        base = self.run_name(run)
+        name = base
+        for attempt in range(2, 100):
+            if not os.path.lexists(os.path.join(self.record_dir, name)):
+                break
+            name = f'{base}-{attempt}'
+        recorder = None
+        try:
+            recorder = RunRecorder(self.record_dir, name, **self._options)
+            for resolved, type_name_, qos in self._topics.values():
+                recorder.add_topic(resolved, type_name_, qos)
+            recorder.add_metadata(CONFIG_METADATA_NAME, make_metadata(name))
+        except RecordingError as err:
+            if recorder is not None:
+                recorder.close()
+            if strict:
+                raise
+            self._fault = err
+            self._faults += 1
+            self._fault_logged = True
+            self._logger.error(f'run {run}: not recorded: {err}')
+            return None
+        self._recorder = recorder
+        self._logger.info(f'run {run}: recording to {recorder.mcap_path}')
+        return recorder.bag_dir
+
+    def write(self, key, msg, time_ns):
+        """Serialise ``msg`` and queue it on ``key``'s topic at sim time ``time_ns``."""
+        recorder = self._recorder
+        if recorder is None:
+            return
+        self._handed += 1
+        if self._fault is not None or recorder.fault is not None:
+            self._skipped += 1
+            if not self._fault_logged:
+                self._log_fault()
+            return
+        recorder.write(self._names[key], serialize_message(msg), time_ns)
+
+    def write_serialized(self, key, data, time_ns):
+        """Queue already serialised bytes on ``key``'s topic at sim time ``time_ns``."""
+        recorder = self._recorder
+        if recorder is None:
+            return
+        self._handed += 1
+        if self._fault is not None or recorder.fault is not None:
+            self._skipped += 1
+            if not self._fault_logged:
+                self._log_fault()
+            return
+        recorder.write(self._names[key], data, time_ns)
+
+    def check(self):
+        """Log a fault of the background writer once (call periodically, executor thread)."""
+        if not self._fault_logged and self.fault is not None:
+            self._log_fault()
+
+    def _log_fault(self):
+        self._fault = self._recorder.fault
+        self._fault_logged = True
+        self._faults += 1
+        self._logger.error(f'run {self._run}: recording failed, the simulation goes on: '
+                           f'{self._fault}')
+
+    def dropped(self):
+        """Messages of the current run that are not in its log (refused or lost on a fault)."""
+        recorder = self._recorder
+        if recorder is None:
+            return self._handed
+        stats = recorder.stats()
+        if self.fault is not None:
+            return self._handed - stats.durable
+        return stats.dropped + self._skipped
+
+    def close(self):
+        """
+        Finish the current log (idempotent) and log what it holds.
+
+        :returns: ``True`` if there was no log or it was finished without fault.
+        """
+        recorder = self._recorder
+        if recorder is None:
+            return self._fault is None
+        self._recorder = None
+        clean = recorder.close()
+        stats = recorder.stats()
+        kept = stats.written if clean else (
+            recorder.summary.message_count if recorder.summary is not None else stats.durable)
+        self._last = (recorder.bag_dir, self._handed, kept)
+        where = recorder.bag_dir
+        if clean and kept == self._handed:
+            self._logger.info(f'run {self._run}: log closed: {where} ({kept} messages, '
+                              f'{_size(stats.bytes)}, {stats.chunks} chunks)')
+        else:
+            fault = recorder.fault
+            if fault is not None and not self._fault_logged:
+                self._fault = fault
+                self._log_fault()
+            self._logger.error(
+                f'run {self._run}: log closed: {where} holds {kept} of {self._handed} messages'
+                + (f' ({fault})' if fault is not None else ''))
+        return clean and kept == self._handed
+
+    # Diagnostics.
+
+    def status(self, node_name):
+        """Return the ``DiagnosticStatus`` of the recording (ERROR with the reason on a fault)."""
+        status = DiagnosticStatus(name=f'{node_name}: recording', hardware_id='para2body_ros')
+        recorder = self._recorder
+        fault = self.fault
+        values = {'run': self._run, 'record_dir': self.record_dir,
+                  'log': '' if recorder is None else str(recorder.mcap_path),
+                  'messages': self._handed, 'dropped': self.dropped()}
+        if recorder is not None:
+            stats = recorder.stats()
+            values.update(on_disk=stats.durable, bytes=stats.bytes, chunks=stats.chunks)
+        if fault is not None:
+            status.level = DiagnosticStatus.ERROR
+            status.message = (f'recording failed: {fault}; {values["dropped"]} messages '
+                              'dropped; the simulation goes on')
+        else:
+            status.level = DiagnosticStatus.OK
+            status.message = f'recording to {values["log"]}'
+        values['fault'] = '' if fault is None else str(fault)
+        status.values = [KeyValue(key=key, value=str(value)) for key, value in values.items()]
+        return status
+
+
+def off_status(node_name):
+    """Return the ``DiagnosticStatus`` of a node that does not record."""
+    return DiagnosticStatus(name=f'{node_name}: recording', hardware_id='para2body_ros',
+                            level=DiagnosticStatus.OK, message='off (record: false)',
+                            values=[KeyValue(key='record', value='false')])
