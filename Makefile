@@ -1,7 +1,7 @@
 # para2body_ros: set-up, run, test, lint and benchmark targets (see README.md).
 #
 #   make run    create the venv if needed, install the package, run the main job
-#   make test   create the venv if needed, install the package, run the whole test suite
+#   make test   create the venv if needed, install the package, lint, run the whole test suite
 #   make lint   ruff, configured to the ament style (ruff.toml)
 #   make bench  run every bench/*.py
 #
@@ -59,7 +59,7 @@ lint: $(STAMP)
 
 # pytest from the repository root via the venv's script: the root is not on sys.path, so the
 # tests import the installed package. Exit 5 (nothing collected) is a failure here.
-test: install
+test: install lint
 	@rc=0; $(BIN)/pytest || rc=$$?; \
 	if [ $$rc -eq 5 ]; then echo 'error: pytest collected no tests' >&2; fi; \
 	exit $$rc
