@@ -12,7 +12,8 @@ Benchmark of ``sim_node``: real-time factor flat out, and step timing jitter in 
    timer on the steady clock at 1 kHz with an empty callback. Goal: p99 <= 2 ms.
 
 The node runs in this process on a SingleThreadedExecutor, with no subscribers (DDS on
-loopback). Run ``python bench/bench_sim_node.py`` (``--quick``: shorter real-time window).
+loopback) and without recording (``bench_recording_node.py`` measures the recording). Run
+``python bench/bench_sim_node.py`` (``--quick``: shorter real-time window).
 """
 
 import argparse
@@ -52,7 +53,7 @@ def node_flat_out(clock_rate_hz, dt=DT):
     node = SimNode(parameter_overrides=[
         Parameter('real_time_factor', value=0.0), Parameter('pause_at_landing', value=True),
         Parameter('publish_rate_hz', value=50.0), Parameter('clock_rate_hz', value=clock_rate_hz),
-        Parameter('step_size_s', value=dt)])
+        Parameter('step_size_s', value=dt), Parameter('record', value=False)])
     executor = SingleThreadedExecutor()
     executor.add_node(node)
     try:
@@ -70,7 +71,7 @@ def node_real_time(duration):
     """Run the node in real time; return the lateness of its steps (ns), after a warm-up."""
     node = SimNode(parameter_overrides=[
         Parameter('real_time_factor', value=1.0), Parameter('step_size_s', value=DT),
-        Parameter('auto_release_time', value=0.5)])
+        Parameter('auto_release_time', value=0.5), Parameter('record', value=False)])
     executor = SingleThreadedExecutor()
     executor.add_node(node)
     try:

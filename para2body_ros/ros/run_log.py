@@ -4,7 +4,10 @@ Recording of ``sim_node``: one rosbag2 MCAP run log per run (issue 4).
 :class:`RunLog` keeps one :class:`~para2body_ros.recording.RunRecorder` open for the node's
 current run: :meth:`RunLog.start` opens the next log (closing the one before), the node hands
 every message it publishes and every command it receives to :meth:`RunLog.write` in the
-executor thread, and :meth:`RunLog.close` finishes the file.
+executor thread, and :meth:`RunLog.close` finishes the file. While recording, the node
+serialises each message once (``rclpy.serialization.serialize_message``), publishes those bytes
+(``Publisher.publish`` takes serialised messages) and records the same bytes, so the log holds
+exactly what went on the wire and recording costs no second serialisation.
 
 Layout: ``<record_dir>/<run name>/<run name>_0.mcap`` and ``metadata.yaml`` (a rosbag2 bag
 directory, see :mod:`para2body_ros.recording.recorder`). The run name is
@@ -51,7 +54,6 @@ import os
 import time
 
 from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
-from rclpy.serialization import serialize_message
 
 from para2body_ros.physics import AirdropConfig
 from para2body_ros.recording import RecordingError, RunRecorder
@@ -231,28 +233,28 @@ class RunLog:
         self._logger.info(f'run {run}: recording to {recorder.mcap_path}')
         return recorder.bag_dir
 
-    def write(self, key, msg, time_ns):
-        """Serialise ``msg`` and queue it on ``key``'s topic at sim time ``time_ns``."""
+    @property
+    def active(self):
+        """Whether the current run is being recorded (a log is open and has no fault)."""
         recorder = self._recorder
-        if recorder is None:
-            return
-        self._handed += 1
-        if self._fault is not None or recorder.fault is not None:
-            self._skipped += 1
-            if not self._fault_logged:
-                self._log_fault()
-            return
-        recorder.write(self._names[key], serialize_message(msg), time_ns)
+        return recorder is not None and self._fault is None and recorder.fault is None
 
-    def write_serialized(self, key, data, time_ns):
-        """Queue already serialised bytes on ``key``'s topic at sim time ``time_ns``."""
+    def write(self, key, data, time_ns):
+        """
+        Queue one serialised message on ``key``'s topic at sim time ``time_ns``.
+
+        :param data: the CDR bytes, or ``None`` for a message that was not serialised because
+            the log is not :attr:`active` (it is counted as dropped).
+        """
         recorder = self._recorder
         if recorder is None:
+            if self._fault is not None:
+                self._handed += 1  # the run's log could not be created
             return
         self._handed += 1
-        if self._fault is not None or recorder.fault is not None:
+        if data is None or self._fault is not None or recorder.fault is not None:
             self._skipped += 1
-            if not self._fault_logged:
+            if not self._fault_logged and recorder.fault is not None:
                 self._log_fault()
             return
         recorder.write(self._names[key], data, time_ns)

@@ -23,18 +23,19 @@ service answer) and changes nothing.
 Recording (issue 4; :mod:`.run_log`). With ``record`` (default true) every run is written to
 ``<record_dir>/<run name>/<run name>_0.mcap`` with a rosbag2 ``metadata.yaml``; ``reset`` (or an
 accepted physics parameter change) closes the log and starts the next one. The log holds every
-message of :data:`OUTPUTS` (through :meth:`SimNode._publish`, which hands ``(topic, message, sim
-time in ns)`` to the hooks registered with :meth:`SimNode.add_publish_hook`; the recorder is one
-such hook) on its resolved name with its QoS, every ``release``/``reefing_cut`` command received
-on a topic or a service (as ``std_msgs/msg/Empty`` on the command's resolved name, at the sim
-time it was handled) and the run configuration as the MCAP metadata record
-``para2body_ros.config`` (:data:`.run_log.CONFIG_METADATA_NAME`; keys in :mod:`.run_log`).
-``record`` and ``record_dir`` are read-only. An unusable ``record_dir`` stops the node at
-start-up (exit code 2, one line); a write fault later (disk full) is logged once and reported
-on ``/diagnostics`` (status ``<node>: recording``, level ERROR, reason and dropped count) while
-the simulation goes on. :func:`main` turns SIGINT and SIGTERM into a clean shutdown that
-finishes the log; after a SIGKILL, ``recover`` restores every closed chunk (at most about 1 s of
-sim time is lost). ``exit_on_landing`` ends :func:`main` when the cargo lands.
+message of :data:`OUTPUTS` on its resolved name with its QoS (all go out through
+:meth:`SimNode._publish`, which serialises each once, publishes and records those bytes, then
+hands ``(topic, message, sim time in ns)`` to the hooks of :meth:`SimNode.add_publish_hook`),
+every ``release``/``reefing_cut`` command received on a topic or a service (as
+``std_msgs/msg/Empty`` on the command's resolved name, at the sim time it was handled) and the
+run configuration as the MCAP metadata record ``para2body_ros.config``
+(:data:`.run_log.CONFIG_METADATA_NAME`; keys in :mod:`.run_log`). ``record`` and
+``record_dir`` are read-only. An unusable ``record_dir`` stops the node at start-up (exit code
+2, one line); a write fault later (disk full) is logged once and reported on ``/diagnostics``
+(status ``<node>: recording``, level ERROR, reason and dropped count) while the simulation goes
+on. :func:`main` turns SIGINT and SIGTERM into a clean shutdown that finishes the log; after a
+SIGKILL, ``recover`` restores every closed chunk (at most about 1 s of sim time is lost).
+``exit_on_landing`` ends :func:`main` when the cargo lands.
 """
 
 import collections
@@ -187,7 +188,6 @@ class SimNode(Node):
             self._run_log = run_log.RunLog(
                 self._values['record_dir'], run_log.node_prefix(self.get_fully_qualified_name()),
                 topics, self.get_logger())
-            self.add_publish_hook(self._run_log.write)
         self.create_service(Trigger, 'reset', self._on_reset)
         self.create_service(Trigger, 'step', self._on_step)
         self.create_service(SetBool, 'pause', self._on_pause)
@@ -508,7 +508,7 @@ class SimNode(Node):
     def _received(self, kind, source):
         """Record a received command (topic or service) at this step boundary, then apply it."""
         if self._run_log is not None:
-            self._run_log.write_serialized(kind, _EMPTY_CDR, self.now_ns)
+            self._run_log.write(kind, _EMPTY_CDR, self.now_ns)
         return self._command(kind, source)
 
     def _command(self, kind, source):
@@ -738,8 +738,22 @@ class SimNode(Node):
         self._publish('/diagnostics', array)
 
     def _publish(self, topic, msg):
-        """Publish ``msg`` on ``topic`` (a key of :data:`OUTPUTS`) and call the hooks."""
-        self._outputs[topic].publish(msg)
+        """
+        Publish ``msg`` on ``topic`` (a key of :data:`OUTPUTS`), record it, call the hooks.
+
+        While recording, the message is serialised once and those bytes are both published and
+        recorded.
+        """
+        log = self._run_log
+        if log is None:
+            self._outputs[topic].publish(msg)
+        elif log.active:
+            data = serialize_message(msg)
+            self._outputs[topic].publish(data)
+            log.write(topic, data, self.now_ns)
+        else:
+            self._outputs[topic].publish(msg)
+            log.write(topic, None, self.now_ns)
         if self._publish_hooks:
             time_ns = self.now_ns
             for hook in self._publish_hooks:
