@@ -51,8 +51,10 @@ install: $(STAMP)
 	rm -rf build/lib build/bdist.* build/ros_lib_wrappers para2body_ros.egg-info
 	@rmdir build 2>/dev/null || true
 
+# The main job: sim_node on the default drop (config/sim_node.yaml, real time), recorded to
+# runs/<run>/; it exits by itself when the cargo lands (about a minute).
 run: install
-	$(BIN)/sweep --cases 1
+	$(BIN)/sim_node --ros-args --params-file config/sim_node.yaml -p exit_on_landing:=true
 
 lint: $(STAMP)
 	$(BIN)/ruff check --no-cache $(LINT_PATHS)
