@@ -46,8 +46,9 @@ def ros_isolation(monkeypatch, tmp_path):
     """
     Keep DDS on loopback and give this test a ROS_DOMAIN_ID of its own.
 
-    Also points ``ROS_LOG_DIR`` at the test's temporary directory, so ROS logs stay out of the
-    home directory. The previous environment is restored after the test.
+    Also makes the test's temporary directory the working directory and points ``ROS_LOG_DIR``
+    there, so nothing a test writes to a relative path (run logs, ROS logs) lands in the source
+    tree or the home directory. Environment and working directory are restored afterwards.
 
     :returns: the ROS_DOMAIN_ID of this test (an int).
     """
@@ -57,6 +58,7 @@ def ros_isolation(monkeypatch, tmp_path):
     monkeypatch.delenv('ROS_LOCALHOST_ONLY', raising=False)  # deprecated; conflicts with range
     monkeypatch.delenv('ROS_STATIC_PEERS', raising=False)
     monkeypatch.setenv('ROS_LOG_DIR', str(tmp_path / 'ros_log'))
+    monkeypatch.chdir(tmp_path)
     return domain_id
 
 
