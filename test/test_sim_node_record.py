@@ -462,3 +462,62 @@ def test_exit_on_landing_ends_the_node_with_a_complete_log(tmp_path):
     assert max(t for _, t, _ in messages) <= ground[0] + STEP_NS
     assert by_topic(messages, '/phase')[-1][1].data == 'landed'
     assert os.path.exists(tmp_path / path / 'metadata.yaml')
+
+
+class _Logger:
+    def __init__(self):
+        self.lines = []
+
+    def info(self, text):
+        self.lines.append(('info', text))
+
+    def error(self, text):
+        self.lines.append(('error', text))
+
+
+def test_run_names_sort_by_run_and_never_collide(tmp_path):
+    from std_msgs.msg import Float64
+
+    from para2body_ros.ros.run_log import RunLog
+    log = RunLog(tmp_path / 'runs', 'drop1_sim_node',
+                 {'line/tension': ('/drop1/line/tension', Float64, COMMAND_QOS)}, _Logger())
+    names = [log.run_name(run) for run in (1, 9, 10, 123)]
+    assert names == sorted(names)
+    assert re.fullmatch(r'drop1_sim_node_\d{8}_\d{6}_0001', names[0])
+    (tmp_path / 'runs' / log.run_name(2)).mkdir(parents=True)  # e.g. a node of the same name
+    bag = log.start(2, lambda name: {'run_name': name})
+    assert bag.name == log.run_name(2) + '-2'
+    log.write('line/tension', b'\0\1\0\0' + bytes(8), 5)
+    assert log.close()
+    with open(bag / f'{bag.name}_0.mcap', 'rb') as f:
+        reader = make_reader(f)
+        assert [m.log_time for _, _, m in reader.iter_messages()] == [5]
+        assert {m.name: m.metadata for m in reader.iter_metadata()}[CONFIG_METADATA_NAME] == {
+            'run_name': bag.name}
+
+
+def test_record_false_and_read_only_record_parameters(tmp_path):
+    import rclpy
+    from rclpy.parameter import Parameter
+
+    from para2body_ros.ros.sim_node import SimNode
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    try:
+        node = SimNode(context=context, parameter_overrides=[
+            Parameter('record', value=False), Parameter('start_paused', value=True)])
+        assert node.run_log is None and node.close_run_log()
+        node.destroy_node()
+        node = SimNode(context=context, parameter_overrides=[
+            Parameter('record_dir', value=str(tmp_path / 'logs')),
+            Parameter('start_paused', value=True)])
+        for name, value in (('record', False), ('record_dir', 'elsewhere')):
+            result, = node.set_parameters([Parameter(name, value=value)])
+            assert not result.successful and 'read-only' in result.reason, result.reason
+        bag = node.run_log.bag_dir
+        node.destroy_node()
+    finally:
+        rclpy.shutdown(context=context)
+    assert not (tmp_path / 'runs').exists()
+    assert bag.parent == tmp_path / 'logs'
+    check_log(bag, read_metadata_yaml(bag)['message_count'])

@@ -127,7 +127,8 @@ usage: sim_node [-h] [--ros-args ARGS...]
 Simulate a parachute and its cargo (Natick TR 69-80-AD two-body model) in simulated time:
 publishes /clock and the state in the map frame, takes release and reefing_cut commands
 (topics std_msgs/Empty and services std_srvs/Trigger), and pause, step and reset services.
-Peers run with use_sim_time:=true.
+Peers run with use_sim_time:=true. Every run is recorded as a rosbag2 MCAP log in
+runs/<run name>/ (parameters record, record_dir); SIGINT and SIGTERM finish the log.
 
 options:
   -h, --help   show this help and exit
