@@ -521,3 +521,20 @@ def test_record_false_and_read_only_record_parameters(tmp_path):
     assert not (tmp_path / 'runs').exists()
     assert bag.parent == tmp_path / 'logs'
     check_log(bag, read_metadata_yaml(bag)['message_count'])
+
+
+def test_a_fault_found_only_at_close_is_logged_once(tmp_path):
+    from std_msgs.msg import Float64
+
+    from para2body_ros.recording import RecordingError
+    from para2body_ros.ros.run_log import RunLog
+    logger = _Logger()
+    log = RunLog(tmp_path / 'runs', 'sim_node',
+                 {'line/tension': ('/line/tension', Float64, COMMAND_QOS)}, logger)
+    log.start(1, lambda name: {'run_name': name})
+    log.write('line/tension', b'\0\1\0\0' + bytes(8), 5)
+    log.recorder._fault = RecordingError('disk gone')  # as the writer thread sets it
+    assert not log.close()
+    errors = [text for level, text in logger.lines if level == 'error']
+    assert len(errors) == 2 and 'recording failed' in errors[0] and 'disk gone' in errors[1]
+    assert log.faults == 1

@@ -155,7 +155,6 @@ class RunLog:
         self._fault = None
         self._fault_logged = False
         self._faults = 0
-        self._last = None
 
     # Properties.
 
@@ -264,8 +263,8 @@ class RunLog:
         if not self._fault_logged and self.fault is not None:
             self._log_fault()
 
-    def _log_fault(self):
-        self._fault = self._recorder.fault
+    def _log_fault(self, fault=None):
+        self._fault = fault or self._recorder.fault
         self._fault_logged = True
         self._faults += 1
         self._logger.error(f'run {self._run}: recording failed, the simulation goes on: '
@@ -295,7 +294,6 @@ class RunLog:
         stats = recorder.stats()
         kept = stats.written if clean else (
             recorder.summary.message_count if recorder.summary is not None else stats.durable)
-        self._last = (recorder.bag_dir, self._handed, kept)
         where = recorder.bag_dir
         if clean and kept == self._handed:
             self._logger.info(f'run {self._run}: log closed: {where} ({kept} messages, '
@@ -303,8 +301,7 @@ class RunLog:
         else:
             fault = recorder.fault
             if fault is not None and not self._fault_logged:
-                self._fault = fault
-                self._log_fault()
+                self._log_fault(fault)
             self._logger.error(
                 f'run {self._run}: log closed: {where} holds {kept} of {self._handed} messages'
                 + (f' ({fault})' if fault is not None else ''))
