@@ -20,7 +20,7 @@ from rclpy.serialization import serialize_message
 from std_msgs.msg import String
 
 from para2body_ros.physics import EventKind, Phase, Simulator, table1
-from para2body_ros.recording import QosProfile, RunRecorder
+from para2body_ros.recording import CONFIG_METADATA_NAME, QosProfile, RunRecorder
 from para2body_ros.ros import conversions
 
 NS = 1_000_000_000
@@ -47,7 +47,7 @@ TOPICS = {
     '/diagnostics': ('diagnostic_msgs/msg/DiagnosticArray', STATE),
 }
 
-CONFIG_METADATA = 'para2body_ros/config'
+CONFIG_METADATA = CONFIG_METADATA_NAME
 """The metadata record name proposed to the node for the run configuration."""
 
 

@@ -446,7 +446,7 @@ def test_full_disk_mid_run_keeps_simulating_and_reports_on_diagnostics(tmp_path)
         assert by_topic(messages, '/clock')[-1][0] > 0
 
 
-def test_exit_on_landing_ends_the_node_with_a_complete_log(tmp_path):
+def test_exit_on_landing_ends_the_node_with_a_complete_log(tmp_path, run_exe):
     process, log_path = start_node(tmp_path, {**FLAT_OUT, 'exit_on_landing': True,
                                               'release_altitude_m': 150.0})
     with stopped(process):
@@ -462,6 +462,21 @@ def test_exit_on_landing_ends_the_node_with_a_complete_log(tmp_path):
     assert max(t for _, t, _ in messages) <= ground[0] + STEP_NS
     assert by_topic(messages, '/phase')[-1][1].data == 'landed'
     assert os.path.exists(tmp_path / path / 'metadata.yaml')
+    # analyze reads the node's own log, configuration record included.
+    result = run_exe(['analyze', '--json', tmp_path / path])
+    assert result.returncode == 0, str(result)
+    summary = json.loads(result.stdout)
+    config = table1.case(1)
+    assert summary['cargo_weight_n'] == pytest.approx(config.cargo_mass * config.gravity,
+                                                      rel=1e-12)
+    assert summary['cargo_weight_source'] == f'{CONFIG_METADATA_NAME} cargo_weight_n'
+    landed = re.search(r'landed \(run 1\):.* peak tension (\d+) N, landing speed ([\d.]+) m/s',
+                       log)
+    assert round(summary['peak_tension_n']) == int(landed.group(1))
+    assert summary['opening_shock_factor'] == pytest.approx(
+        summary['peak_tension_n'] / summary['cargo_weight_n'], rel=1e-12)
+    assert f"{summary['landing_speed_m_s']:.3f}" == landed.group(2)
+    assert summary['landing_time_s'] * 1e9 == pytest.approx(ground[0], abs=STEP_NS)
 
 
 class _Logger:

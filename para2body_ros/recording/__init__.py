@@ -10,6 +10,8 @@ Public API:
 * :func:`.recover.recover` (:mod:`.recover`, also ``python -m``): make a truncated log
   valid again.
 * :class:`RecordingError` (:mod:`.errors`).
+* :data:`CONFIG_METADATA_NAME`: the metadata record that carries a run's configuration, which
+  ``sim_node`` writes and ``analyze`` reads.
 """
 
 from para2body_ros.recording.errors import RecordingError
@@ -17,7 +19,10 @@ from para2body_ros.recording.qos import DEFAULT, LATCHED, QosProfile, SENSOR_DAT
 from para2body_ros.recording.recorder import RecorderStats, RunRecorder
 from para2body_ros.recording.schemas import message_definition, MessageDefinition
 
+CONFIG_METADATA_NAME = 'para2body_ros/config'
+"""Name of the MCAP metadata record holding a run's configuration (keys: ``ros.run_log``)."""
+
 __all__ = [
-    'DEFAULT', 'LATCHED', 'MessageDefinition', 'QosProfile', 'RecorderStats', 'RecordingError',
-    'RunRecorder', 'SENSOR_DATA', 'message_definition',
+    'CONFIG_METADATA_NAME', 'DEFAULT', 'LATCHED', 'MessageDefinition', 'QosProfile',
+    'RecorderStats', 'RecordingError', 'RunRecorder', 'SENSOR_DATA', 'message_definition',
 ]

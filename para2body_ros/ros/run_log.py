@@ -31,7 +31,7 @@ pacing, not the simulation, and are not recorded; ``reset`` and accepted physics
 changes end the log and start the next one.
 
 Configuration: the MCAP metadata record :data:`CONFIG_METADATA_NAME`
-(``para2body_ros.config``), all values strings: every
+(``para2body_ros/config``), all values strings: every
 :class:`~para2body_ros.physics.AirdropConfig` field under its own name in SI (floats as
 ``repr``, so they read back exactly; ``equilibrium_speed`` is ``None`` for the model's V_e),
 plus ``case``, ``release_altitude_m``, ``step_size_s``, ``package_version``, ``run_name``,
@@ -56,10 +56,7 @@ import time
 from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
 
 from para2body_ros.physics import AirdropConfig
-from para2body_ros.recording import RecordingError, RunRecorder
-
-CONFIG_METADATA_NAME = 'para2body_ros.config'
-"""Name of the MCAP metadata record with the run configuration (keys: module docstring)."""
+from para2body_ros.recording import CONFIG_METADATA_NAME, RecordingError, RunRecorder
 
 TIMING_KEYS = ('real_time_factor', 'publish_rate_hz', 'clock_rate_hz', 'path_interval_s',
                'auto_release_time', 'reefing_cut_delay')

@@ -28,7 +28,7 @@ message of :data:`OUTPUTS` on its resolved name with its QoS (all go out through
 hands ``(topic, message, sim time in ns)`` to the hooks of :meth:`SimNode.add_publish_hook`),
 every ``release``/``reefing_cut`` command received on a topic or a service (as
 ``std_msgs/msg/Empty`` on the command's resolved name, at the sim time it was handled) and the
-run configuration as the MCAP metadata record ``para2body_ros.config``
+run configuration as the MCAP metadata record ``para2body_ros/config``
 (:data:`.run_log.CONFIG_METADATA_NAME`; keys in :mod:`.run_log`). ``record`` and
 ``record_dir`` are read-only. An unusable ``record_dir`` stops the node at start-up (exit code
 2, one line); a write fault later (disk full) is logged once and reported on ``/diagnostics``

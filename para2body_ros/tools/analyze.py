@@ -41,10 +41,11 @@ import math
 from pathlib import Path
 import sys
 
+from para2body_ros.recording import CONFIG_METADATA_NAME
 from para2body_ros.recording.errors import RecordingError
 from para2body_ros.tools.runlog import MessageDecoder, RunLog
 
-CONFIG_METADATA = 'para2body_ros/config'
+CONFIG_METADATA = CONFIG_METADATA_NAME
 """Name of the MCAP metadata record holding the run configuration."""
 
 STANDARD_GRAVITY = 9.80665
