@@ -286,13 +286,12 @@ class Simulator:
             self._t_base = self.t
             self._n = 0
             self._dt = dt
-        t0 = self.t
+        t0 = self._t_base + self._n * dt
         t1 = self._t_base + (self._n + 1) * dt
         before = len(self.events)
-        phase = self.phase
-        if phase is Phase.CARRIED:
+        if self.release_time is None:
             self._y = self._carried_state(t1)
-        elif phase is not Phase.LANDED:
+        elif self.landing is None:
             self._integrate(t0, t1)
         self._n += 1
         return self.events[before:]
