@@ -281,3 +281,36 @@ def test_select_topics_and_qos_rules():
     assert (mixed.reliability, mixed.durability, mixed.depth) == ('best_effort', 'volatile', 5)
     # The test helper's table matches what replay will offer: phase latches.
     assert combine_offers([TOPICS['/phase'][1]]).durability == 'transient_local'
+
+
+def test_replay_of_a_sim_node_log(tmp_path, listener_factory):
+    """A log recorded by sim_node itself plays back byte for byte, in order, with its /clock."""
+    params = tmp_path / 'drop.yaml'
+    params.write_text(
+        '/**:\n  ros__parameters:\n    real_time_factor: 0.0\n    clock_rate_hz: 50.0\n'
+        '    release_altitude_m: 60.0\n    exit_on_landing: true\n'
+        f'    record_dir: {tmp_path / "runs"}\n')
+    node = subprocess.run(
+        [str(VENV_BIN / 'sim_node'), '--ros-args', '--params-file', str(params)],
+        env=make_ros_env(), capture_output=True, text=True, timeout=120, cwd=tmp_path)
+    assert node.returncode == 0, node.stdout + node.stderr
+    (bag,) = (tmp_path / 'runs').iterdir()
+    (path,) = bag.glob('*.mcap')
+    recorded, types = read_log(path)
+    assert {'/cargo/pose', '/line/tension', '/markers', '/phase', '/clock'} <= set(types)
+    listener = listener_factory(types)
+    process = start_replay(bag, '--rate', '4', '--wait-for-subscribers', '30')
+    code, out, err = finish(process)
+    assert code == 0, f'{out}\n{err}'
+    assert listener.wait_for(lambda r: all(
+        len(r.get(topic, ())) == len(recorded[topic]) for topic in recorded
+        if topic != '/clock'), timeout=10.0), {t: len(listener.get(t)) for t in recorded}
+    for topic, messages in recorded.items():
+        if topic != '/clock':
+            assert same_payloads(listener.get(topic), [data for _, data in messages]), topic
+    clock_ns = [c.sec * NS + c.nanosec for c in
+                (deserialize_message(d, Clock).clock for d in listener.get('/clock'))]
+    recorded_ns = [c.sec * NS + c.nanosec for c in
+                   (deserialize_message(d, Clock).clock for _, d in recorded['/clock'])]
+    assert clock_ns == sorted(set(clock_ns)) and set(clock_ns) <= set(recorded_ns)
+    assert clock_ns[-1] == recorded_ns[-1]
