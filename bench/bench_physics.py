@@ -21,7 +21,7 @@ def bare_loop(config, steps, dt):
     c = constants(config)
     _, m_p, _ = canopy.canopy_mass(config.full_open_area, 0.0, config)
     p = CanopyState(m_p, 0.0, config.canopy_drag_coefficient * config.nominal_area)
-    y = list(Simulator(config).state)
+    y = Simulator(config).state.tolist()
 
     def fun(t, y):
         return derivatives(y, c, p)

@@ -65,21 +65,26 @@ def derivatives(y, c, p):
     :param p: :class:`CanopyState`.
     """
     x_c, z_c, u_c, w_c, x_p, z_p, u_p, w_p = y
+    # Unpacked once: this is the innermost loop of every run (tuple unpacking beats
+    # attribute lookups on a namedtuple).
+    stiffness, length, m_c, cargo_drag, gravity, canopy_weight, half_rho = c
+    m_p, mass_rate, drag_area = p
     dx = x_c - x_p
     dz = z_c - z_p
     distance = (dx * dx + dz * dz) ** 0.5
-    force = tension(distance, c.line_stiffness, c.line_length) / distance
+    stretch = distance - length
+    force = stiffness * 0.5 * (stretch + abs(stretch)) / distance  # tension(distance) / d
     speed_c = (u_c * u_c + w_c * w_c) ** 0.5
     speed_p = (u_p * u_p + w_p * w_p) ** 0.5
-    drag_c = c.cargo_drag * speed_c
-    drag_p = c.half_rho * p.drag_area * speed_p + p.mass_rate
+    drag_c = cargo_drag * speed_c
+    drag_p = half_rho * drag_area * speed_p + mass_rate
     return [
         u_c, w_c,
-        (-drag_c * u_c - force * dx) / c.cargo_mass,
-        (-drag_c * w_c - force * dz) / c.cargo_mass + c.gravity,
+        (-drag_c * u_c - force * dx) / m_c,
+        (-drag_c * w_c - force * dz) / m_c + gravity,
         u_p, w_p,
-        (-drag_p * u_p + force * dx) / p.mass,
-        (-drag_p * w_p + force * dz + c.canopy_weight) / p.mass,
+        (-drag_p * u_p + force * dx) / m_p,
+        (-drag_p * w_p + force * dz + canopy_weight) / m_p,
     ]
 
 
