@@ -210,3 +210,25 @@ def test_tension_property_matches_the_sample():
     for _ in range(300):
         sim.step(0.01)
         assert sim.tension == sim.sample().tension
+
+
+@pytest.mark.parametrize('form', ['paper', 'conservative'])
+def test_a_late_start_is_the_same_run_through_full_open(form):
+    """A cut time an ulp off full open neither leaves eq 1 inflating nor loses its left rate."""
+    cfg = table1.case(1, momentum_form=form)
+    zero = Simulator(cfg).run(1e-3, t_end=12.0, stop_on=())
+    for t0 in (100.0, 37.3):
+        sim = Simulator(cfg, t0=t0)
+        later = sim.run(1e-3, t_end=t0 + 12.0, stop_on=())
+        assert sim.open_time is not None and sim.canopy_at(sim.t)[4] == 0.0  # no mass rate
+        np.testing.assert_allclose(later.y, zero.y, rtol=1e-9, atol=1e-8)
+
+
+def test_full_open_event_carries_the_state_at_full_open():
+    sim = Simulator(table1.case(1))
+    trajectory = sim.run(1e-3, t_end=7.0, stop_on=())
+    event = trajectory.event(EventKind.FULL_OPEN)
+    assert event.t == pytest.approx(table1.case(1).opening_duration)
+    i = int(np.searchsorted(trajectory.t, event.t))
+    before, after = trajectory.y[:, i - 1], trajectory.y[:, i]
+    assert np.all((event.sample.state - before) * (event.sample.state - after) <= 1e-12)

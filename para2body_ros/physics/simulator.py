@@ -331,17 +331,22 @@ class Simulator:
 
     def _integrate(self, t0, t1):
         t_open = self._breakpoint()
-        # The step (or part of it) that ends at full open sees the left-hand rate of eq 1.
+        # The step (or part of it) that ends at full open sees the left-hand rate of eq 1; the
+        # canopy is open, with its steady full-open state, from the breakpoint on.
         if t_open is not None and t0 + _TIME_EPS < t_open < t1 - _TIME_EPS:
             self._substep(t0, t_open, closing=True)
+            self._open(t_open)
             self._substep(t_open, t1)
         else:
             closing = t_open is not None and t_open <= t1 + _TIME_EPS
             self._substep(t0, t1, closing=closing)
-        if t_open is not None and self.open_time is None and t_open <= t1 + _TIME_EPS:
-            self.open_time = t_open
-            self._invalidate()
-            self._record(EventKind.FULL_OPEN, t_open)
+            if closing:
+                self._open(t_open)
+
+    def _open(self, t_open):
+        self.open_time = t_open
+        self._invalidate()
+        self._record(EventKind.FULL_OPEN, t_open)
 
     def _substep(self, t0, t1, closing=False):
         if self.landing is not None:
@@ -430,8 +435,16 @@ class Simulator:
         if hit is not None:
             return hit
         cfg = self.config
-        # Before the cut: any negative time holds the reefed area (canopy.projected_area).
-        since = -1.0 if self.cut_time is None or t < self.cut_time else t - self.cut_time
+        # Before the cut: any negative time holds the reefed area (canopy.projected_area). From
+        # the full-open breakpoint on, exactly the opening duration: t - t_cut can miss it by an
+        # ulp either way, and eq 1 would then be inflating after full open, or (at the end of
+        # the step that closes on it) lose its left-hand rate.
+        if self.cut_time is None or t < self.cut_time:
+            since = -1.0
+        elif t >= self.cut_time + cfg.opening_duration:
+            since = cfg.opening_duration
+        else:
+            since = t - self.cut_time
         area, rate = canopy.projected_area(since, cfg.nominal_area, cfg.filling_time,
                                            cfg.reef_time, closing)
         values = (area, rate) + canopy.canopy_mass(area, rate, cfg)
