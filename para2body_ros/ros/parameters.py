@@ -11,8 +11,9 @@ Three kinds of parameters:
   the ranges live in one place), plus ``momentum_form``. Their defaults are the values of the
   Table I case ``case``.
 
-``release_altitude_m`` and the physics parameters describe a drop: they may change only while
-the cargo is ``carried``, and a change starts a new run with the new configuration. Ranges are
+``release_altitude_m``, ``step_size_s`` and the physics parameters describe a drop: they may
+change only while the cargo is ``carried``, and a change starts a new run with the new
+configuration. Ranges are
 given to rclpy as ``FloatingPointRange``/``IntegerRange`` with step 0 (closed; rclpy cannot
 express an open end) and checked exactly, open ends and cross-field rules included, by
 :func:`check` and :func:`config_with`.
@@ -94,7 +95,7 @@ class ParamSpec:
 
 NODE_PARAMS = (
     ParamSpec('step_size_s', 0.001, 's', 'physics step (fixed; sim time advances by it)',
-              0.0, 1.0, low_closed=False),
+              0.0, 1.0, low_closed=False, carried_only=True),
     ParamSpec('real_time_factor', 1.0, '',
               'sim time per wall time; 0 runs as fast as possible', 0.0, 1000.0),
     ParamSpec('publish_rate_hz', 50.0, 'Hz',

@@ -27,8 +27,11 @@ handled it, and written before the messages it causes. What came of it (applied 
 reason, and the source ``topic`` or ``service``) is on the recorded ``events`` topic. Automatic
 commands (``auto_release_time``, ``reefing_cut_delay``) are not received and appear in
 ``events`` only (``"source": "auto"``). ``pause`` and ``step`` calls change only the wall-clock
-pacing, not the simulation, and are not recorded; ``reset`` and accepted physics parameter
-changes end the log and start the next one.
+pacing, not the simulation, and are not recorded; ``reset`` and accepted changes of the
+parameters that describe the drop (physics, ``release_altitude_m``, ``step_size_s``) end the log
+and start the next one. Every accepted parameter set is an ``events`` entry
+``{"event": "parameters", "t", "run", "phase", "changes": {name: value}}``, in the log of the run
+it applies to.
 
 Configuration: the MCAP metadata record :data:`CONFIG_METADATA_NAME`
 (``para2body_ros/config``), all values strings: every

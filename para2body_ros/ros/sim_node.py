@@ -22,7 +22,9 @@ service answer) and changes nothing.
 
 Recording (issue 4; :mod:`.run_log`). With ``record`` (default true) every run is written to
 ``<record_dir>/<run name>/<run name>_0.mcap`` with a rosbag2 ``metadata.yaml``; ``reset`` (or an
-accepted physics parameter change) closes the log and starts the next one. The log holds every
+accepted change of a parameter that describes the drop: physics, ``release_altitude_m``,
+``step_size_s``) closes the log and starts the next one. Every accepted parameter set is also
+an ``events`` entry (``"event": "parameters"``, ``changes``). The log holds every
 message of :data:`OUTPUTS` on its resolved name with its QoS (all go out through
 :meth:`SimNode._publish`, which serialises each once, publishes and records those bytes, then
 hands ``(topic, message, sim time in ns)`` to the hooks of :meth:`SimNode.add_publish_hook`),
@@ -96,6 +98,11 @@ OUTPUTS = {
     '/diagnostics': (DiagnosticArray, STATE_QOS),
 }
 """Every topic ``sim_node`` publishes: ``{name: (message type, QoS profile)}``."""
+
+NEW_RUN_NODE_PARAMS = frozenset(
+    spec.name for spec in parameters.NODE_PARAMS + parameters.RUN_PARAMS if spec.carried_only)
+"""The non-physics parameters that describe the drop (``release_altitude_m``, ``step_size_s``):
+changeable only while carried, an accepted change starts a new run."""
 
 COMMANDS = ('release', 'reefing_cut')
 """The command topics (``std_msgs/Empty``) and Trigger services of the same names."""
@@ -339,20 +346,25 @@ class SimNode(Node):
         return SetParametersResult(successful=True)
 
     def _after_set_parameters(self, params):
-        names = set()
+        changes = {}
         for param in params:
             if param.name in parameters.SPECS:
                 self._values[param.name] = param.value
-                names.add(param.name)
+                changes[param.name] = param.value
+        names = set(changes)
         physics = names & parameters.PHYSICS_NAMES
         if physics:
             self._config = parameters.config_with(
                 self._config, {name: self._values[name] for name in physics})
-        if physics or 'release_altitude_m' in names:
-            self._new_run('parameters changed: ' + ', '.join(sorted(
-                physics | (names & {'release_altitude_m'}))))
         if names & {'step_size_s', 'publish_rate_hz', 'clock_rate_hz'}:
             self._update_rates()
+        drop = physics | (names & NEW_RUN_NODE_PARAMS)
+        if drop:
+            self._new_run('parameters changed: ' + ', '.join(sorted(drop)))
+        if changes:
+            # After the new run's 'run' event, so that the log of the run it applies to says so.
+            self._emit({'event': 'parameters', 'run': self._run, 't': self.now_ns / _NS,
+                        'phase': self._sim.phase.value, 'changes': changes})
         if names & {'step_size_s', 'real_time_factor'}:
             self._reschedule()
 

@@ -1,0 +1,108 @@
+"""
+``sim_node`` in this process, without an executor: parameter sets, events and diagnostics.
+
+The node is built in a private rclpy context, paused, and driven by calling its parameter API
+and its service callbacks directly, so these tests are fast and deterministic. What it
+publishes is seen through :meth:`SimNode.add_publish_hook`.
+"""
+
+import json
+
+import pytest
+import rclpy
+from rclpy.parameter import Parameter
+from std_srvs.srv import Trigger
+
+from para2body_ros.ros.sim_node import SimNode
+
+LOCKSTEP = {'start_paused': True, 'auto_release_time': -1.0, 'reefing_cut_delay': -1.0,
+            'step_size_s': 0.01, 'steps_per_trigger': 10, 'record': False}
+
+
+class Seen:
+    """Everything a node published, as ``(topic, time_ns, payload)``; events decoded."""
+
+    def __init__(self, node):
+        self.messages = []
+        node.add_publish_hook(self._hook)
+
+    def _hook(self, topic, msg, time_ns):
+        payload = json.loads(msg.data) if topic == 'events' else msg
+        if topic == '/diagnostics':
+            payload = {s.name.split(': ')[1]: {kv.key: kv.value for kv in s.values}
+                       for s in msg.status}
+        self.messages.append((topic, time_ns, payload))
+
+    def events(self, kind=None):
+        return [p for t, _, p in self.messages
+                if t == 'events' and (kind is None or p['event'] == kind)]
+
+    def of(self, topic):
+        return [p for t, _, p in self.messages if t == topic]
+
+
+@pytest.fixture
+def make_node(tmp_path):
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    made = []
+
+    def make(**params):
+        values = {**LOCKSTEP, 'record_dir': str(tmp_path / 'runs'), **params}
+        node = SimNode(context=context, parameter_overrides=[
+            Parameter(name, value=value) for name, value in values.items()])
+        made.append(node)
+        return node, Seen(node)
+    yield make
+    for node in made:
+        node.destroy_node()
+    rclpy.shutdown(context=context)
+
+
+def call(node, service):
+    """Call one of the node's Trigger services in-process; return ``(success, message)``."""
+    handler = {'step': node._on_step, 'reset': node._on_reset}.get(service)
+    if handler is not None:
+        response = handler(None, Trigger.Response())
+        return response.success, response.message
+    return node._received(service, 'service')
+
+
+def test_step_size_changes_only_while_carried_and_starts_a_new_run(make_node):
+    node, seen = make_node()
+    assert call(node, 'step')[0]
+    result, = node.set_parameters([Parameter('step_size_s', value=0.005)])
+    assert result.successful, result.reason
+    assert node.run == 2
+    run, = [e for e in seen.events('run') if e['run'] == 2]
+    assert 'step_size_s' in run['reason'] and run['t'] == 0.1
+    ok, message = call(node, 'step')
+    assert ok and 't = 0.150000 s' in message, message  # 10 steps of 5 ms
+    assert call(node, 'release')[0]
+    result, = node.set_parameters([Parameter('step_size_s', value=0.002)])
+    assert not result.successful
+    for word in ('step_size_s = 0.002 s', 'phase reefed', 'accepted (0, 1] s', 'reset'):
+        assert word in result.reason, result.reason
+    assert node.get_parameter('step_size_s').value == 0.005 and node.run == 2
+    ok, message = call(node, 'step')
+    assert ok and 't = 0.200000 s' in message, message
+
+
+def test_every_accepted_parameter_change_is_an_event(make_node):
+    node, seen = make_node()
+    result = node.set_parameters_atomically([
+        Parameter('auto_release_time', value=2.5), Parameter('publish_rate_hz', value=20.0)])
+    assert result.successful, result.reason
+    changed, = seen.events('parameters')
+    assert changed['run'] == 1 and changed['t'] == 0.0
+    assert changed['changes'] == {'auto_release_time': 2.5, 'publish_rate_hz': 20.0}
+    # A change that starts a new run is recorded in that run, after its 'run' event.
+    result, = node.set_parameters([Parameter('cargo_mass', value=2000.0)])
+    assert result.successful, result.reason
+    assert [e['event'] for e in seen.events()][-2:] == ['run', 'parameters']
+    assert seen.events('parameters')[-1]['changes'] == {'cargo_mass': 2000.0}
+    assert seen.events('parameters')[-1]['run'] == 2
+    # A refused set is not an accepted change.
+    result, = node.set_parameters([Parameter('publish_rate_hz', value=-1.0)])
+    assert not result.successful
+    assert len(seen.events('parameters')) == 2
