@@ -53,17 +53,22 @@ def test_bad_parameters_are_rejected_with_a_reason(tmp_path):
     node, peer = start(tmp_path)
     try:
         cases = [
-            # rclpy's own range check (descriptor), then the exact check (open ends, finite)
-            ('cargo_mass', -1.0, ['cargo_mass', '-1.0', 'inf']),
+            # The node's own answer, before rclpy's descriptor check: value, range and unit.
+            ('cargo_mass', -1.0, ['cargo_mass = -1.0 kg', 'accepted (0, inf) kg']),
             ('line_length', 0.0, ['line_length = 0.0 m', 'accepted (0, inf) m']),
             ('line_stiffness', math.nan, ['line_stiffness', 'nan']),
             ('canopy_diameter', math.inf, ['canopy_diameter = inf m', 'not finite']),
             ('step_size_s', 0.0, ['step_size_s = 0.0 s', 'accepted (0, 1] s']),
-            ('real_time_factor', -1.0, ['real_time_factor', '-1.0', '1000']),
-            ('steps_per_trigger', 0, ['steps_per_trigger', '0', '1000000']),
+            ('real_time_factor', -1.0, ['real_time_factor = -1.0', 'accepted [0, 1000]']),
+            ('steps_per_trigger', 0, ['steps_per_trigger = 0', 'accepted [1, 1e+06]']),
+            ('steps_per_trigger', 2.5, ['steps_per_trigger = 2.5', 'expected integer',
+                                        'accepted [1, 1e+06]']),
             ('momentum_form', 'bogus', ["'bogus'", "'paper', 'conservative'"]),
             ('release_speed', 100.0, ['release_speed = 100.0 m/s', 'aircraft_speed']),
-            ('cargo_mass', 'heavy', ['type']),
+            ('cargo_mass', 'heavy', ["cargo_mass = 'heavy' kg", 'wrong type',
+                                     'expected double', 'accepted (0, inf) kg']),
+            ('release_altitude_m', -600, ['release_altitude_m = -600.0 m',
+                                          'accepted (0, 100000] m']),
             ('case', 2, ['read-only', 'case']),
             ('start_paused', False, ['read-only', 'start_paused']),
         ]
@@ -84,8 +89,9 @@ def test_bad_parameters_are_rejected_with_a_reason(tmp_path):
             core.step(0.01)
         assert pose.pose.position.x == core.sample().x_c
 
-        # A valid change while carried starts a new run with the new configuration.
-        result, = peer.set_parameters(cargo_mass=2000.0)
+        # A valid change while carried starts a new run with the new configuration; an integer
+        # (as `ros2 param set ... cargo_mass 2000` sends it) is taken as the double.
+        result, = peer.set_parameters(cargo_mass=2000)
         assert result.successful, result.reason
         run = wait_run(peer, 2)
         assert 'cargo_mass' in run['reason']

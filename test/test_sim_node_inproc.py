@@ -106,3 +106,41 @@ def test_every_accepted_parameter_change_is_an_event(make_node):
     result, = node.set_parameters([Parameter('publish_rate_hz', value=-1.0)])
     assert not result.successful
     assert len(seen.events('parameters')) == 2
+
+
+def test_an_integer_for_a_double_is_taken_and_bad_values_are_named(make_node):
+    node, seen = make_node(release_altitude_m=100)  # as `-p release_altitude_m:=100` gives it
+    assert node.get_parameter('release_altitude_m').value == 100.0
+    assert node.simulator.sample().altitude_c == 100.0
+    result, = node.set_parameters([Parameter('release_altitude_m', value=600)])
+    assert result.successful, result.reason
+    assert node.get_parameter('release_altitude_m').value == 600.0
+    assert node.get_parameter('release_altitude_m').type_ is Parameter.Type.DOUBLE
+    for value, words in (('high', ["release_altitude_m = 'high' m", 'expected double',
+                                   'accepted (0, 100000] m']),
+                         (0, ['release_altitude_m = 0.0 m', 'accepted (0, 100000] m']),
+                         (float('nan'), ['nan m', 'not finite', 'accepted (0, 100000] m'])):
+        result, = node.set_parameters([Parameter('release_altitude_m', value=value)])
+        assert not result.successful
+        for word in words:
+            assert word in result.reason, result.reason
+    # One refused parameter refuses an atomic set; the next set is judged on its own.
+    result = node.set_parameters_atomically([Parameter('publish_rate_hz', value=10.0),
+                                             Parameter('clock_rate_hz', value=0.0)])
+    assert not result.successful and 'clock_rate_hz = 0.0 Hz' in result.reason
+    assert node.get_parameter('publish_rate_hz').value == 50.0
+    result, = node.set_parameters([Parameter('publish_rate_hz', value=10)])
+    assert result.successful, result.reason
+    assert node.get_parameter('release_altitude_m').value == 600.0
+
+
+@pytest.mark.parametrize('value, words', [
+    ('high', ["release_altitude_m = 'high' m", 'expected double', 'accepted (0, 100000] m']),
+    (-5, ['release_altitude_m = -5.0 m', 'accepted (0, 100000] m']),
+])
+def test_a_bad_start_up_value_is_named(make_node, value, words):
+    from para2body_ros.ros.sim_node import ParameterConfigError
+    with pytest.raises(ParameterConfigError) as raised:
+        make_node(release_altitude_m=value)
+    for word in words:
+        assert word in str(raised.value), str(raised.value)

@@ -166,6 +166,24 @@ PHYSICS_NAMES = frozenset(spec.name for spec in PHYSICS_PARAMS)
 """The names of the physics parameters (the :class:`AirdropConfig` fields)."""
 
 
+ROS_TYPE_NAMES = {bool: 'bool', int: 'integer', float: 'double', str: 'string'}
+"""The ROS parameter type name of each Python type of a default."""
+
+
+def coerce(spec, value):
+    """
+    Return ``value`` as the parameter's type where that loses nothing: an int for a double.
+
+    ``ros2 param set /sim_node release_altitude_m 600`` and ``-p release_altitude_m:=600`` send
+    an integer; a double parameter takes it as 600.0. Anything else is returned unchanged
+    (:func:`check` then names the type).
+    """
+    if (isinstance(spec.default, float) and isinstance(value, int)
+            and not isinstance(value, bool)):
+        return float(value)
+    return value
+
+
 def check(spec, value):
     """
     Check one value against its parameter's type and exact range.
@@ -178,8 +196,8 @@ def check(spec, value):
     if expected is float and isinstance(value, numbers.Real) and not isinstance(value, bool):
         value = float(value)
     elif not isinstance(value, expected) or (expected is int and isinstance(value, bool)):
-        return (f'{spec.name} = {shown} has the wrong type: expected {expected.__name__}, '
-                f'accepted {spec.accepted()}')
+        return (f'{spec.name} = {shown} has the wrong type: expected '
+                f'{ROS_TYPE_NAMES[expected]}, accepted {spec.accepted()}')
     if spec.choices and value not in spec.choices:
         return f'{spec.name} = {shown} is not accepted: accepted {spec.accepted()}'
     if spec.low is None or expected is bool:

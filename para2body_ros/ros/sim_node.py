@@ -60,6 +60,7 @@ from rclpy.exceptions import (
 )
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 from rclpy.serialization import serialize_message
 from rclpy.signals import SignalHandlerOptions
 from rosgraph_msgs.msg import Clock as ClockMsg
@@ -147,6 +148,10 @@ The parameters, topics and services are listed in the README, section "sim_node"
 """
 
 
+class ParameterConfigError(ValueError):
+    """A start-up parameter value (params file, ``-p``) of the wrong type or out of range."""
+
+
 def _fmt(value, spec='.3f', unit=''):
     if value is None or (isinstance(value, float) and math.isnan(value)):
         return 'n/a'
@@ -219,6 +224,8 @@ class SimNode(Node):
         self._new_run('start')
         self._rtf_mark = (time.monotonic_ns(), self.now_ns)
         self.create_timer(DIAGNOSTICS_PERIOD_S, self._publish_diagnostics, clock=self._steady)
+        self._refused = {}
+        self.add_pre_set_parameters_callback(self._pre_set_parameters)
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.add_post_set_parameters_callback(self._after_set_parameters)
         self._reschedule()
@@ -303,6 +310,22 @@ class SimNode(Node):
     # Parameters.
 
     def _declare_parameters(self):
+        # rclpy applies overrides (params files, -p, parameter_overrides) inside
+        # declare_parameter, where a mismatch raises with neither range nor unit. Check them
+        # first: an int for a double is taken as that double, anything else refused with the
+        # parameter, the value, the expected type and the accepted range. Node keeps the
+        # overrides in _parameter_overrides (Jazzy has no public accessor).
+        overrides = self._parameter_overrides
+        for name, param in list(overrides.items()):
+            spec = parameters.SPECS.get(name)
+            if spec is None:
+                continue
+            value = parameters.coerce(spec, param.value)
+            if value is not param.value:
+                overrides[name] = Parameter(name, value=value)
+            reason = parameters.check(spec, value)
+            if reason is not None:
+                raise ParameterConfigError(reason)
         values = {}
         for spec in parameters.NODE_PARAMS + parameters.RUN_PARAMS:
             values[spec.name] = self.declare_parameter(
@@ -322,18 +345,50 @@ class SimNode(Node):
                    if values[name] != defaults[name]}
         return values, parameters.config_with(base, changes)
 
+    def _refusal(self, spec, value):
+        """Return why ``value`` is refused for ``spec`` now (type, range, phase), or ``None``."""
+        reason = parameters.check(spec, value)
+        if reason is None and spec.carried_only and self._sim.phase is not Phase.CARRIED:
+            shown = f'{value!r} {spec.unit}'.rstrip()
+            reason = (f'{spec.name} = {shown} is not accepted in phase '
+                      f'{self._sim.phase.value}: it may change only while the cargo is '
+                      f'carried (accepted {spec.accepted()}); call the reset service first')
+        return reason
+
+    def _pre_set_parameters(self, params):
+        """
+        Coerce and pre-check a set before rclpy's descriptor checks (pre-set callback).
+
+        An int for a double parameter becomes that double (``ros2 param set ... 600``). A value
+        the node refuses (type, exact range, NaN, phase) is replaced by the current value,
+        which passes rclpy's type and range checks, and its reason kept for
+        :meth:`_on_set_parameters` to return: so the answer is always the node's own, naming
+        the value, the accepted range and the unit, and nothing changes. Read-only parameters
+        are left to rclpy (``Trying to set a read-only parameter``).
+        """
+        self._refused = {}
+        out = []
+        for param in params:
+            spec = parameters.SPECS.get(param.name)
+            if spec is None or spec.read_only:
+                out.append(param)
+                continue
+            value = parameters.coerce(spec, param.value)
+            reason = self._refusal(spec, value)
+            if reason is not None:
+                self._refused[param.name] = reason
+                value = self._values[param.name]
+            out.append(param if value is param.value else Parameter(param.name, value=value))
+        return out
+
     def _on_set_parameters(self, params):
+        refused, self._refused = self._refused, {}
         physics = {}
         for param in params:
             spec = parameters.SPECS.get(param.name)
             if spec is None:
                 continue
-            reason = parameters.check(spec, param.value)
-            if reason is None and spec.carried_only and self._sim.phase is not Phase.CARRIED:
-                shown = f'{param.value!r} {spec.unit}'.rstrip()
-                reason = (f'{param.name} = {shown} is not accepted in phase '
-                          f'{self._sim.phase.value}: it may change only while the cargo is '
-                          f'carried (accepted {spec.accepted()}); call the reset service first')
+            reason = refused.get(param.name) or self._refusal(spec, param.value)
             if reason is not None:
                 return SetParametersResult(successful=False, reason=reason)
             if param.name in parameters.PHYSICS_NAMES:
@@ -825,8 +880,8 @@ def main(args=None):
     rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
     try:
         node = SimNode()
-    except (InvalidConfigError, InvalidParameterValueException, InvalidParameterTypeException,
-            ParameterException) as exc:
+    except (InvalidConfigError, ParameterConfigError, InvalidParameterValueException,
+            InvalidParameterTypeException, ParameterException) as exc:
         rclpy.logging.get_logger(NODE_NAME).fatal(f'invalid configuration: {exc}')
         rclpy.try_shutdown()
         return 2
