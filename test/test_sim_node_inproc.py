@@ -144,3 +144,15 @@ def test_a_bad_start_up_value_is_named(make_node, value, words):
         make_node(release_altitude_m=value)
     for word in words:
         assert word in str(raised.value), str(raised.value)
+
+
+def test_an_unknown_parameter_refuses_to_start(make_node):
+    from para2body_ros.ros.sim_node import UnknownParameterError
+    with pytest.raises(UnknownParameterError) as raised:
+        make_node(relase_altitude_m=100.0, bogus=1)
+    text = str(raised.value)
+    assert raised.value.unknown == ['bogus', 'relase_altitude_m']
+    assert 'relase_altitude_m -> release_altitude_m?' in text and 'README' in text, text
+    # rclpy's own parameters are known.
+    node, _ = make_node(use_sim_time=False)
+    assert node.get_parameter('use_sim_time').value is False

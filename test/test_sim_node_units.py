@@ -1,4 +1,4 @@
-"""``sim_node``'s building blocks without DDS: REP-103 conversions, the parameter table, --help."""
+"""``sim_node``'s building blocks without DDS: conversions, the parameter table, --help, bad -p."""
 
 import math
 
@@ -90,3 +90,20 @@ def test_help_exits_before_ros(capsys):
     out = capsys.readouterr().out
     assert out.startswith('usage: sim_node') and '--ros-args' in out
     assert not sim_node.wants_help(['--ros-args', '-p', 'x:=-h'])
+
+
+@pytest.mark.parametrize('args, words', [
+    (['-p', 'relase_altitude_m:=100.0'], ['unknown parameter relase_altitude_m',
+                                          'release_altitude_m?', 'README']),
+    (['-p', 'release_altitude_m:=high'], ["release_altitude_m = 'high' m", 'expected double',
+                                          'accepted (0, 100000] m']),
+])
+def test_a_bad_override_stops_sim_node_with_one_line(run_exe, tmp_path, args, words):
+    """A misspelt or mistyped ``-p`` exits 2 with one line, before anything is recorded."""
+    done = run_exe(['sim_node', '--ros-args', *args], timeout=60)
+    assert done.returncode == 2, str(done)
+    lines = [line for line in (done.stdout + done.stderr).splitlines() if line.strip()]
+    assert len(lines) == 1 and 'invalid configuration' in lines[0], str(done)
+    for word in words:
+        assert word in lines[0], lines[0]
+    assert not (tmp_path / 'runs').exists()

@@ -41,6 +41,7 @@ SIGKILL, ``recover`` restores every closed chunk (at most about 1 s of sim time 
 """
 
 import collections
+import difflib
 import json
 import math
 import signal
@@ -150,6 +151,27 @@ The parameters, topics and services are listed in the README, section "sim_node"
 
 class ParameterConfigError(ValueError):
     """A start-up parameter value (params file, ``-p``) of the wrong type or out of range."""
+
+
+class UnknownParameterError(ParameterConfigError):
+    """
+    An override (params file, ``-p``) names a parameter the node does not have.
+
+    rclpy would ignore it silently, so a misspelt name would run with the default.
+    """
+
+    def __init__(self, unknown, known):
+        hints = []
+        for name in unknown:
+            close = difflib.get_close_matches(name, known, n=1)
+            if close:
+                hints.append(f'{name} -> {close[0]}?')
+        self.unknown = list(unknown)
+        super().__init__(
+            f'unknown parameter{"s" if len(unknown) > 1 else ""} {", ".join(unknown)}'
+            + (f' (did you mean: {"; ".join(hints)})' if hints else '')
+            + ': sim_node has no such parameter; see the parameter table in README.md, '
+            'section "sim_node" (a params file\'s /** section is given to every node)')
 
 
 def _fmt(value, spec='.3f', unit=''):
@@ -341,6 +363,9 @@ class SimNode(Node):
             reason = parameters.check(spec, value)
             if reason is not None:
                 raise InvalidConfigError(name, value, spec.unit, spec.accepted())
+        unknown = sorted(set(overrides) - set(self._parameters))
+        if unknown:
+            raise UnknownParameterError(unknown, self._parameters)
         changes = {name: values[name] for name in parameters.PHYSICS_NAMES
                    if values[name] != defaults[name]}
         return values, parameters.config_with(base, changes)
