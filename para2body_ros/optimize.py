@@ -186,13 +186,14 @@ class _Parser(argparse.ArgumentParser):
         self.exit(2, f'{self.prog}: error: {message}\n')
 
 
-def _range(text, option):
+def _range(text, counts=(2, 3)):
+    form = 'LOW:HIGH' if counts == (2,) else 'LOW:HIGH[:STEP]'
     try:
         values = [float(v) for v in text.split(':')]
     except ValueError:
-        raise argparse.ArgumentTypeError(f'{text!r} is not LOW:HIGH[:STEP] in numbers')
-    if len(values) not in (2, 3) or not all(math.isfinite(v) for v in values):
-        raise argparse.ArgumentTypeError(f'{text!r} is not LOW:HIGH[:STEP]')
+        raise argparse.ArgumentTypeError(f'{text!r} is not {form} in numbers')
+    if len(values) not in counts or not all(math.isfinite(v) for v in values):
+        raise argparse.ArgumentTypeError(f'{text!r} is not {form}')
     if not 0.0 < values[0] < values[1]:
         raise argparse.ArgumentTypeError(f'{text!r}: accepted 0 < LOW < HIGH')
     if len(values) == 3 and values[2] <= 0.0:
@@ -208,11 +209,11 @@ def build_parser():
     parser.add_argument('--case', type=int, default=None, help='Table I case (default 11)')
     parser.add_argument('--params-file', metavar='PATH',
                         help='start from a ROS params file of sim_node or a YAML of SI fields')
-    parser.add_argument('--t-f', type=lambda t: _range(t, '--t-f'), default=[1.0, 30.0],
+    parser.add_argument('--t-f', type=lambda t: _range(t, (2,)), default=[1.0, 30.0],
                         metavar='LOW:HIGH', help='bounds of t_f in s (default 1:30)')
     parser.add_argument('--step', type=float, default=0.25,
                         help='coarse scan step of t_f in s (default 0.25)')
-    parser.add_argument('--line-length', type=lambda t: _range(t, '--line-length'),
+    parser.add_argument('--line-length', type=_range,
                         default=None, metavar='LOW:HIGH[:STEP]',
                         help='also vary l within these bounds, in ft (default step 10 ft)')
     parser.add_argument('--dt', type=float, default=0.01, help='integration step (0.01 s)')

@@ -89,9 +89,9 @@ def resolve(name):
         return _BY_SYMBOL[name], True
     if name in FIELDS:
         return FIELDS[name], False
-    folded = [s for s in _BY_SYMBOL if s.lower() == name.lower()]
-    if len(folded) == 1:
-        return _BY_SYMBOL[folded[0]], True
+    if name == 'L':
+        raise ScanError("unknown field 'L': L = l / S_De is a result, not an input; scan l "
+                        '(ft) or line_length (m)')
     symbols = ', '.join(spec.symbol for spec in FIELDS.values())
     raise ScanError(f'unknown field {name!r}: accepted report symbols ({symbols}; imperial '
                     f'units) or SI names ({", ".join(FIELDS)})')
@@ -302,7 +302,7 @@ def record(point, scans, result, i, dt, reference=None):
         'theta_max_deg': finite(math.degrees(result.theta_max[i])),
         'peak_tension_lbf': finite(result.peak_tension[i], LBF),
         'peak_tension_time_s': finite(result.peak_tension_time[i]),
-        'class': result.approach[i] if status != 'failed' else None,
+        'class': result.approach[i] if status == 'equilibrium' else None,
         'state_5s': state,
     }
 

@@ -77,7 +77,10 @@ def parse_cases(text):
 
 
 def _positive(text):
-    value = float(text)
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f'{text!r} is not a number: accepted (0, inf)')
     if not (value > 0 and math.isfinite(value)):
         raise argparse.ArgumentTypeError(f'{text!r} is out of range: accepted (0, inf)')
     return value
@@ -94,7 +97,8 @@ def build_parser():
                         help="'paper': m_p dV_p/dt = F (eq 4); 'conservative': "
                              "d(m_p V_p)/dt = F (default paper, or the params file's)")
     parser.add_argument('--t-end', type=_positive, default=300.0,
-                        help='give up on equilibrium after this many s (default 300)')
+                        help='give up on equilibrium after this many s, at least 5 '
+                             '(default 300)')
     parser.add_argument('--json', metavar='PATH',
                         help='write one JSON object per case per line to PATH')
     parser.add_argument('--scan', action='append', default=[], metavar='NAME=SPEC',
@@ -160,7 +164,7 @@ def run_case(number, *, dt=1e-3, momentum_form='paper', t_end=300.0):
         'theta_max_deg': math.degrees(summary.theta_max),
         'peak_tension_lbf': summary.peak_tension / LBF,
         'peak_tension_time_s': summary.peak_tension_time,
-        'class': summary.approach,
+        'class': summary.approach if math.isfinite(summary.equilibrium_time) else None,
         'state_5s': {
             't_s': state.t, 'x_c_ft': state.x_c / FT, 'z_c_ft': state.z_c / FT,
             'V_c_fps': state.speed_c / FT, 'phi_c_deg': math.degrees(state.phi_c),
@@ -183,7 +187,7 @@ def format_row(result):
             f"{num(result['z_eq_ft'], '9.1f')} {num(result['z_eq_over_SDe'], '7.2f')} "
             f"{num(result['t_eq_s'], '7.2f')} {result['theta_max_deg']:7.1f} "
             f"{result['peak_tension_lbf']:9.0f} {result['peak_tension_time_s']:6.2f}  "
-            f"{result['class']}")
+            f"{result['class'] or 'no equilibrium'}")
 
 
 HEADER = (f"{'case':>4} {'L':>6} {'t_f s':>6} {'z_eq ft':>9} {'z/S_De':>7} {'t_eq s':>7} "
@@ -194,6 +198,9 @@ def main(argv=None):
     """Run the command line; return the exit status."""
     parser = build_parser()
     args = parser.parse_args(argv)
+    if args.t_end < STATE_TIME:
+        parser.error(f'--t-end: {args.t_end:g} s is out of range: accepted [{STATE_TIME:g}, '
+                     f'inf) s (every run reports its state at {STATE_TIME:g} s)')
     if args.params_file and args.cases is not None:
         parser.error('--cases and --params-file exclude each other: give one')
     try:
@@ -232,7 +239,6 @@ def main(argv=None):
         if out:
             out.close()
     return 0
-
 
 
 class ProgressBar:

@@ -38,3 +38,7 @@ def test_cli_prints_the_optimum_and_rejects_bad_bounds():
                          capture_output=True, text=True, timeout=60)
     assert bad.returncode == 2
     assert "argument --t-f: '8:4': accepted 0 < LOW < HIGH" in bad.stderr
+    steps = subprocess.run([sys.executable, '-m', 'para2body_ros.optimize', '--t-f', '1:5:1'],
+                           capture_output=True, text=True, timeout=60)
+    assert steps.returncode == 2
+    assert steps.stderr.strip() == "optimize: error: argument --t-f: '1:5:1' is not LOW:HIGH"

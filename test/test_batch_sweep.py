@@ -45,6 +45,8 @@ def test_ranges_lists_symbols_and_si_names():
     (['--scan', 'l=20:220:-5'], 'step -5 is out of range: accepted > 0'),
     (['--scan', 'l=220:20:5'], 'stop 20 is below start 220: accepted start <= stop'),
     (['--scan', 'zeta=1:2:1'], "--scan: unknown field 'zeta': accepted report symbols"),
+    (['--scan', 'L=1:3:1'], "unknown field 'L': L = l / S_De is a result, not an input"),
+    (['--scan', 'T_F=3'], "--scan: unknown field 'T_F'"),
     (['--scan', 't_f=0:3:1'], '--scan: t_f = 0 s is out of range: accepted (0, inf) s'),
     (['--scan', 'Phi_0=-90,0'], 'Phi_0 = -90 deg is out of range: accepted (-90, 90) deg'),
     (['--scan', 'filling_time=-1'], 'filling_time = -1 s is out of range: accepted (0, inf) s'),

@@ -117,7 +117,7 @@ def test_every_field_rejects_nan_with_its_range(field):
     ('crown_ratio', 1.5, r'\(0, 1\]'),
     ('release_speed', 67.06, r'aircraft_speed = 67.056'),
     ('reefing_line_length', 60.0, r'in \(0, 56.16\d*\) m'),
-    ('suspension_line_length', 2.0, r'> the full-open inlet radius'),
+    ('suspension_line_length', 2.0, r'accepted > 7.2487\d* m \(= 2.32 r - R fully open'),
     ('momentum_form', 'newton', r"'paper' or 'conservative'"),
     ('cargo_mass', '3', r'a finite number'),
     ('line_length', True, r'a finite number'),
@@ -128,10 +128,16 @@ def test_range_and_geometry_errors_name_value_and_range(field, value, accepted):
     assert str(caught.value).startswith(f'{field} = {value!r}')
 
 
-def test_inlet_radius_not_below_projected_radius_is_refused():
-    # A canopy on short suspension lines whose full-open inlet would exceed its radius.
-    with pytest.raises(InvalidConfigError, match='canopy_diameter|suspension_line_length'):
-        dataclasses.replace(table1.case(1), suspension_line_length=1.0)
+def test_suspension_lines_must_outreach_the_inlet_radius():
+    # f > 2.32 r - R fully open (r_i < f): 7.2487 m for the 100-ft canopy of case 1.
+    cfg = table1.case(1)
+    bound = 2.32 * cfg.full_open_radius - cfg.nominal_radius
+    dataclasses.replace(cfg, suspension_line_length=bound * 1.001)
+    with pytest.raises(InvalidConfigError, match='^suspension_line_length = '):
+        dataclasses.replace(cfg, suspension_line_length=bound * 0.999)
+    # r_i < r always holds (r <= 0.636 R < R / 1.32), so no diameter is refused for it.
+    for diameter in (1.0, 10.0, 100.0):
+        dataclasses.replace(cfg, canopy_diameter=diameter, reefing_line_length=0.1)
 
 
 def test_area_law_ends_and_rate():
@@ -164,3 +170,16 @@ def test_included_volume_derivative_and_array_form():
         numeric = (canopy.included_volume(r + h, *args)[0]
                    - canopy.included_volume(r - h, *args)[0]) / (2 * h)
         assert dv == pytest.approx(numeric, rel=1e-6)
+
+
+def test_imperial_inputs_are_named_in_errors():
+    row = {'W_c': 3250, 'CDS_c': 72, 'W_p': 250, 'D_p0': 100, 'V_a': 220, 'V_r': 40,
+           'l_r': 19, 'k': 1110, 'l': 140, 't_f': 7.0, 'f': 95}
+    with pytest.raises(InvalidConfigError,
+                       match=r'^cargo_mass = -45.35\d* kg \(W_c = -100 lbf\) is out of range: '
+                             r'accepted \(0, inf\) kg'):
+        AirdropConfig.from_imperial(**{**row, 'W_c': -100})
+    with pytest.raises(InvalidConfigError, match=r"^W_c = 'x' lbf .* a finite number in \(0"):
+        AirdropConfig.from_imperial(**{**row, 'W_c': 'x'})
+    with pytest.raises(InvalidConfigError, match=r'\(V_r = 300 fps\)'):
+        AirdropConfig.from_imperial(**{**row, 'V_r': 300})

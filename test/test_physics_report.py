@@ -2,8 +2,8 @@
 The report's qualitative findings, reproduced by the model.
 
 Altitude loss to equilibrium is discontinuous in every parameter (physics.md, fragility): the
-assertions below are on orderings and bands that hold with margin, at dt = 2 ms, where every
-altitude loss is within 0.1 ft of its dt -> 0 limit.
+assertions below are on orderings and bands that hold with margin, at dt = 2 ms (case 1's
+altitude loss there is within 0.1 ft of its dt -> 0 limit: the last test).
 """
 
 import math

@@ -56,6 +56,8 @@ def test_momentum_form_option_changes_the_result():
     (['--cases', '5-3'], "case range '5-3' is empty"),
     (['--dt', '0'], "argument --dt: '0' is out of range: accepted (0, inf)"),
     (['--dt', 'nan'], "argument --dt: 'nan' is out of range"),
+    (['--dt', 'abc'], "argument --dt: 'abc' is not a number: accepted (0, inf)"),
+    (['--t-end', '1'], '--t-end: 1 s is out of range: accepted [5, inf) s'),
     (['--momentum-form', 'newton'], "invalid choice: 'newton'"),
     (['--bogus'], 'unrecognized arguments: --bogus'),
     (['--json', '/nonexistent/dir/x.jsonl'], "--json: cannot write '/nonexistent/dir/x.jsonl'"),
@@ -66,3 +68,9 @@ def test_bad_options_exit_2_with_one_line(args, message):
     lines = result.stderr.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith('sweep: error: '), result.stderr
     assert message in lines[0]
+
+
+def test_a_run_without_equilibrium_has_no_class():
+    result = run_case(1, dt=0.01, t_end=10.0)
+    assert result['t_eq_s'] is None and result['z_eq_ft'] is None
+    assert result['class'] is None

@@ -507,7 +507,7 @@ class _Chunk:
                 if not np.isfinite(state).all():
                     reason = 'non-finite state after the step'
                 else:
-                    reason = (f"diverging state (a body faster than "
+                    reason = (f'diverging state (a body faster than '
                               f"{math.sqrt(p['limit2'][row]):.6g} m/s) after the step")
                 t_fail = float(np.broadcast_to(t_sub, bad.shape)[k])
                 self.live[row] = False

@@ -163,25 +163,22 @@ class AirdropConfig:
 
     def _check_geometry(self):
         r_max = self.full_open_radius
-        # r_i < r needs R - 1.32 r + f > f, i.e. r < R / 1.32; it also keeps r_i positive.
-        if r_max >= self.nominal_radius / canopy.INLET_SLOPE:
-            raise InvalidConfigError(
-                'canopy_diameter', self.canopy_diameter, 'm', 'a canopy whose inlet radius '
-                'stays below its projected radius (r_i < r)')
-        r_i_max = canopy.inlet_radius(r_max, self.nominal_radius, self.suspension_line_length)
-        if r_i_max >= self.suspension_line_length:
+        # r_i < r holds for every canopy: it needs r < R / 1.32 (R - 1.32 r + f > f), and the
+        # largest r is sqrt(0.40456) R = 0.636 R < 0.758 R (D1). So r_i >= r cannot happen.
+        # The frustum of eq 12 needs f > r_i at full open, i.e. f r / (R - 1.32 r + f) < f,
+        # i.e. f > 2.32 r_max - R.
+        f_min = (1.0 + canopy.INLET_SLOPE) * r_max - self.nominal_radius
+        if not self.suspension_line_length > f_min:
             raise InvalidConfigError(
                 'suspension_line_length', self.suspension_line_length, 'm',
-                f'> the full-open inlet radius r_i = {r_i_max:.6g} m (the frustum of eq 12 '
-                'needs f > r_i)')
-        r_reef = self.reefed_radius
-        if not r_reef < r_max:
+                f'> {f_min:.6g} m (= 2.32 r - R fully open: the frustum of eq 12 needs the '
+                'suspension lines longer than the inlet radius)')
+        r_i_max = canopy.inlet_radius(r_max, self.nominal_radius, self.suspension_line_length)
+        if not self.reefed_radius < r_max:
             # The reefed skirt must be smaller than the full-open skirt.
-            r_i_open = canopy.inlet_radius(r_max, self.nominal_radius,
-                                           self.suspension_line_length)
             raise InvalidConfigError(
                 'reefing_line_length', self.reefing_line_length, 'm',
-                f'in (0, {2 * math.pi * r_i_open:.6g}) m: the reefed skirt must be smaller '
+                f'in (0, {2 * math.pi * r_i_max:.6g}) m: the reefed skirt must be smaller '
                 'than the full-open one (2 pi r_i)')
 
     @classmethod
@@ -198,12 +195,20 @@ class AirdropConfig:
                   'V_r': V_r, 'l_r': l_r, 'k': k, 'l': l, 't_f': t_f, 'f': f, 'mu': mu,
                   'C_Dp': C_Dp, 'Phi_0': Phi_0, 'V_e': V_e}
         kwargs = {}
+        given = {}
         for spec in FIELDS.values():
             if spec.symbol in values:
                 value = values[spec.symbol]
                 kwargs[spec.name] = None if value is None else _scaled(spec, value)
+                given[spec.name] = f'{spec.symbol} = {value!r} {spec.imperial_unit}'.rstrip()
         kwargs.update(si)
-        return cls(**kwargs)
+        try:
+            return cls(**kwargs)
+        except InvalidConfigError as error:
+            if error.field not in given or error.field in si:
+                raise
+            raise InvalidConfigError(error.field, error.value, error.unit, error.accepted,
+                                     given=given[error.field]) from None
 
     def to_dict(self):
         """Return the fields as a plain ``dict`` (SI), suitable for JSON or YAML."""
@@ -314,5 +319,10 @@ class AirdropConfig:
 
 def _scaled(spec, value):
     if isinstance(value, bool) or not isinstance(value, numbers.Real):
-        raise InvalidConfigError(spec.name, value, spec.imperial_unit, 'a finite number')
+        low, high = spec.low / spec.imperial, spec.high / spec.imperial
+        lo = '[' if spec.low_closed else '('
+        hi = ']' if spec.high_closed else ')'
+        raise InvalidConfigError(spec.symbol, value, spec.imperial_unit,
+                                 f'a finite number in {lo}{low:g}, {high:g}{hi} '
+                                 f'{spec.imperial_unit}'.rstrip())
     return float(value) * spec.imperial

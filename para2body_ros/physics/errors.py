@@ -8,7 +8,7 @@ class Para2BodyError(Exception):
 class InvalidConfigError(Para2BodyError, ValueError):
     """A configuration value is missing, non-finite or outside its accepted range."""
 
-    def __init__(self, field, value, unit, accepted):
+    def __init__(self, field, value, unit, accepted, given=None):
         """
         Build the message from its parts, so that every such error reads the same.
 
@@ -16,12 +16,16 @@ class InvalidConfigError(Para2BodyError, ValueError):
         :param value: the rejected value.
         :param unit: unit of the value ('' when dimensionless).
         :param accepted: the accepted range, as a phrase ('> 0', 'in [0, 10]').
+        :param given: what the user wrote when it was converted first ('W_c = -100 lbf').
         """
         self.field = field
         self.value = value
         self.unit = unit
         self.accepted = accepted
+        self.given = given
         shown = f'{value!r} {unit}'.rstrip()
+        if given:
+            shown += f' ({given})'
         super().__init__(f'{field} = {shown} is out of range: accepted {accepted}')
 
 

@@ -228,7 +228,6 @@ class RunLog:
         except READ_ERRORS as err:
             raise RecordingError(f'{self.path}: corrupt data: {_first_line(err)}') from None
 
-
     def check(self):
         """
         Read every message once (chunk CRCs checked) and compare the count with the summary.
