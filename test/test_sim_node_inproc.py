@@ -156,3 +156,34 @@ def test_an_unknown_parameter_refuses_to_start(make_node):
     # rclpy's own parameters are known.
     node, _ = make_node(use_sim_time=False)
     assert node.get_parameter('use_sim_time').value is False
+
+
+def test_the_lag_warning_clears_once_back_on_schedule(make_node, monkeypatch):
+    """WARN on /diagnostics after a stall; OK again after 1 s of wall time on schedule."""
+    import time
+
+    from diagnostic_msgs.msg import DiagnosticStatus
+    node, _ = make_node(start_paused=False, real_time_factor=1.0)
+    wall = [node._anchor_wall_ns]
+    monkeypatch.setattr(time, 'monotonic_ns', lambda: wall[0])
+
+    def tick(dt_s):
+        wall[0] += round(dt_s * 1e9)
+        node._on_step_timer()
+
+    arrays = []
+    node.add_publish_hook(lambda topic, msg, _t: topic == '/diagnostics' and arrays.append(
+        (msg.status[0].level, msg.status[0].message)))
+    tick(0.01)
+    tick(0.6)  # a stall longer than MAX_LAG_S: re-anchored, WARN
+    node._publish_diagnostics()
+    assert arrays[-1][0] == DiagnosticStatus.WARN and 'cannot keep up' in arrays[-1][1]
+    for _ in range(50):  # 0.5 s on schedule: still WARN
+        tick(0.01)
+    node._publish_diagnostics()
+    assert arrays[-1][0] == DiagnosticStatus.WARN
+    for _ in range(60):  # 1.1 s on schedule in all
+        tick(0.01)
+    node._publish_diagnostics()
+    assert arrays[-1] == (DiagnosticStatus.OK, 'carried'), arrays[-1]
+    assert node.simulator.t == pytest.approx(1.11)

@@ -118,6 +118,10 @@ BATCH_WALL_NS = 5_000_000
 MAX_LAG_S = 0.5
 """Wall time the real-time schedule may lag before it is re-anchored (with a warning)."""
 
+ON_SCHEDULE_S = 1.0
+"""Wall time the schedule must be kept (every due step done in its tick) to clear the lag
+warning on ``/diagnostics``."""
+
 PATH_MAX_POSES = 10_000
 """Longest ``cargo/path``; older poses are dropped."""
 
@@ -236,6 +240,7 @@ class SimNode(Node):
         self._exit_pending = False
         self._state_ns = -1
         self._lagging = False
+        self._on_schedule_since_ns = None
         self._lateness_ns = collections.deque(maxlen=LATENCY_WINDOW)
         self._last_clock_ns = -1
         self._clock_msg = conversions.clock(0)
@@ -497,6 +502,7 @@ class SimNode(Node):
         self._anchor_wall_ns = time.monotonic_ns()
         self._anchor_steps = 0
         self._lagging = False
+        self._on_schedule_since_ns = None
         self._step_timer = self.create_timer(period, self._on_step_timer, clock=self._steady)
 
     def _on_step_timer(self):
@@ -518,6 +524,7 @@ class SimNode(Node):
                     f'cannot keep up with real_time_factor {rtf:g} (step {self._dt:g} s): '
                     'the schedule is re-anchored and sim time runs slower')
             self._lagging = True
+            self._on_schedule_since_ns = None
             self._anchor_wall_ns = now
             self._anchor_steps = 0
             return
@@ -530,6 +537,21 @@ class SimNode(Node):
             behind -= 1
             if time.monotonic_ns() >= deadline:
                 break
+        if self._lagging:
+            self._check_back_on_schedule(now, behind)
+
+    def _check_back_on_schedule(self, now, behind):
+        """Clear the lag warning once every tick has done all its due steps for a while."""
+        if behind > 0:
+            self._on_schedule_since_ns = None
+        elif self._on_schedule_since_ns is None:
+            self._on_schedule_since_ns = now
+        elif now - self._on_schedule_since_ns >= ON_SCHEDULE_S * _NS:
+            self._lagging = False
+            self._on_schedule_since_ns = None
+            self.get_logger().info(
+                f'back on schedule with real_time_factor {self._values["real_time_factor"]:g} '
+                f'for {ON_SCHEDULE_S:g} s of wall time')
 
     def _advance(self, count):
         """
