@@ -48,17 +48,22 @@ def choose_dt():
     print(f'Step for {ACCURACY_FT} ft in altitude loss '
           f'(reference dt = {DT_REFERENCE * 1e3:g} ms):')
     robust = largest = None
+    all_finer_ok = True
     for dt in sorted(DT_GRID):
         worst = int(np.nanargmax(errors[dt]))
         ok = np.nanmax(errors[dt]) <= ACCURACY_FT and not np.isnan(errors[dt]).any()
         if ok:
             largest = dt
-            if robust is None or robust == max(d for d in DT_GRID if d < dt):
-                robust = dt
+        all_finer_ok = all_finer_ok and ok
+        if all_finer_ok:
+            robust = dt
         print(f'  dt = {dt * 1e3:6.2f} ms  max error {errors[dt][worst]:9.4f} ft (case '
               f'{worst + 1}){"" if ok else "  > 0.1 ft"}')
-    print(f'  largest step within {ACCURACY_FT} ft: {largest * 1e3:g} ms; largest with every '
-          f'finer grid step within it too: {robust * 1e3:g} ms')
+    if robust is None:
+        raise SystemExit(f'no grid step reaches {ACCURACY_FT} ft; refine DT_GRID')
+    print(f'  largest step within {ACCURACY_FT} ft: {largest * 1e3:g} ms (a lucky one when a '
+          f'finer step misses); largest with every finer grid step within it too: '
+          f'{robust * 1e3:g} ms (the one to trust)')
     return largest, robust
 
 
