@@ -22,6 +22,7 @@ import time
 
 os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'  # never leave this machine
 os.environ.pop('ROS_LOCALHOST_ONLY', None)
+os.environ.setdefault('ROS_DOMAIN_ID', '97')  # a domain of its own, clear of the default 0
 
 import numpy as np  # noqa: E402
 import rclpy  # noqa: E402
