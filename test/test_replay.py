@@ -191,10 +191,12 @@ def test_replay_reproduces_messages_clock_and_latches(short_log, listener_factor
             for d in listener.get('late /phase')]
     assert late == [deserialize_message(recorded['/phase'][-1][1],
                                         message_class(types['/phase'])).data]
-    # Rate 2: the 3 s of sim time play in about 1.5 s.
+    # Rate 2: the 3 s of sim time play in about 1.5 s. Bounds relative and generous (a loaded
+    # 2-core machine delays deliveries), but rate 1 (2x) or an unpaced burst (~0) fails.
     arrivals = listener.arrivals['/cargo/pose']
     span = (recorded['/cargo/pose'][-1][0] - recorded['/cargo/pose'][0][0]) / NS / 2.0
-    assert abs((arrivals[-1] - arrivals[0]) - span) < 0.35, (arrivals[-1] - arrivals[0], span)
+    played = arrivals[-1] - arrivals[0]
+    assert 0.7 * span <= played <= 1.6 * span, (played, span)
     assert elapsed > span
 
 

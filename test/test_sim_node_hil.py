@@ -19,6 +19,12 @@ from para2body_ros.physics import EventKind, Simulator, table1
 
 DT = 0.01
 DT_NS = round(DT * NS)
+COMMAND_RTF = 0.1
+"""Real-time factor while the peer sends commands: one step is 100 ms of wall time, ample for
+a DDS round trip (clock to the peer, command back) on a loaded 2-core machine, so "applied
+within one step of the sim time it was sent at" can stay strict."""
+RELEASE_AT_S = 0.2
+CUT_AFTER_S = 0.3
 ALTITUDE = 457.2
 STATE_TOPICS = ('cargo/pose', 'parachute/pose', 'cargo/twist', 'parachute/twist',
                 'line/wrench')
@@ -78,20 +84,21 @@ def received_state(topic, msg):
 
 
 def test_hil_commands_at_sim_times_follow_the_core(tmp_path):
-    """Release and cut from a use_sim_time peer, real time, then as fast as possible."""
+    """Release and cut from a use_sim_time peer, slow real time, then as fast as possible."""
     node = SimNodeProcess(tmp_path, {
         'auto_release_time': -1.0, 'reefing_cut_delay': -1.0, 'step_size_s': DT,
-        'real_time_factor': 0.5, 'clock_rate_hz': 100.0, 'publish_rate_hz': 50.0,
+        'real_time_factor': COMMAND_RTF, 'clock_rate_hz': 100.0, 'publish_rate_hz': 50.0,
         'pause_at_landing': True}, params_files=[SOURCE_CONFIG / 'sim_node.yaml'])
     peer = Peer()
     try:
         peer.wait_for_node(node)
-        # Release when the peer's sim clock reads 0.3 s, cut when it reads 0.5 s later.
-        peer.spin_until(lambda: peer.now_ns() >= round(0.3 * NS), 30.0, 'sim time 0.3 s')
+        # Release when the peer's sim clock reads 0.2 s, cut when it reads 0.3 s later.
+        peer.spin_until(lambda: peer.now_ns() >= round(RELEASE_AT_S * NS), 30.0,
+                        f'sim time {RELEASE_AT_S} s')
         release_sent = peer.now_ns()
         peer.commands['release'].publish(peer.commands['release'].msg_type())
         release = peer.wait_event('release')
-        cut_at = round((release['t'] + 0.5) * NS)
+        cut_at = round((release['t'] + CUT_AFTER_S) * NS)
         peer.spin_until(lambda: peer.now_ns() >= cut_at, 30.0, 'cut time')
         cut_sent = peer.now_ns()
         peer.commands['reefing_cut'].publish(peer.commands['reefing_cut'].msg_type())
@@ -111,7 +118,7 @@ def test_hil_commands_at_sim_times_follow_the_core(tmp_path):
         assert event['source'] == 'topic'
         applied = round(event['t'] * NS)
         assert sent <= applied <= sent + DT_NS, (event, sent)
-    assert release_sent >= round(0.3 * NS)
+    assert release_sent >= round(RELEASE_AT_S * NS)
 
     # The core, run with the same commands at the same step indices.
     release_index = round(release['run_time'] / DT)
