@@ -4,11 +4,13 @@ Test harness of ``sim_node``: the node in a subprocess, and a peer node talking 
 :class:`SimNodeProcess` starts ``python -m para2body_ros.ros.sim_node`` with a params file and
 captures its log; :class:`Peer` is the test's own node (``use_sim_time``, its own
 ``Context``) with subscriptions to every output, the command publishers and clients for every
-service. Everything is bounded by timeouts, and both clean up in ``close()``. The caller's
+service. Everything is bounded by timeouts, and both clean up in ``close()``;
+:func:`node_and_peer` starts both and always closes both. The caller's
 environment must already keep DDS on loopback with a per-test ``ROS_DOMAIN_ID`` (the autouse
 fixture of ``conftest.py``).
 """
 
+import contextlib
 import copy
 import json
 import os
@@ -219,10 +221,32 @@ class Peer:
         return self.events(kind)[count - 1]
 
     def close(self):
-        """Destroy the node, the executor and the context."""
+        """Destroy the node, the executor and the context (idempotent)."""
+        if self.context is None:
+            return
         self.executor.shutdown(timeout_sec=1.0)
         self.node.destroy_node()
         rclpy.shutdown(context=self.context)
+        self.context = None
+
+
+@contextlib.contextmanager
+def node_and_peer(tmp_path, params, params_files=(), **peer_options):
+    """
+    Start a :class:`SimNodeProcess` and a :class:`Peer`; always close both, node last.
+
+    The node is stopped even when the peer cannot be created. ``node.close()`` is idempotent,
+    so the body may call it for the exit code.
+    """
+    node = SimNodeProcess(tmp_path, params, params_files)
+    try:
+        peer = Peer(**peer_options)
+        try:
+            yield node, peer
+        finally:
+            peer.close()
+    finally:
+        node.close()
 
 
 def _named(name, value):

@@ -16,11 +16,13 @@ PAUSED = {'start_paused': True, 'auto_release_time': -1.0, 'reefing_cut_delay': 
 
 def start(tmp_path, **params):
     node = SimNodeProcess(tmp_path, {**PAUSED, **params})
-    peer = Peer()
+    peer = None
     try:
+        peer = Peer()
         peer.wait_for_node(node)
     except BaseException:
-        peer.close()
+        if peer is not None:
+            peer.close()
         node.close()
         raise
     return node, peer
@@ -219,3 +221,25 @@ def test_invalid_configuration_exits_with_a_reason(tmp_path):
         code = node.close()
     assert code == 2
     assert 'invalid configuration' in node.log() and 'release_speed' in node.log()
+
+
+def test_the_harness_stops_the_node_when_the_peer_cannot_start(tmp_path, monkeypatch):
+    """A test never leaves a sim_node subprocess behind, even if its peer fails to start."""
+    import pytest
+    import sim_node_harness
+    started = []
+
+    class Recorded(sim_node_harness.SimNodeProcess):
+        def __init__(self, *args, **kwargs):
+            super().__init__(*args, **kwargs)
+            started.append(self)
+
+    def broken_peer(**_options):
+        raise RuntimeError('no peer')
+    monkeypatch.setattr(sim_node_harness, 'SimNodeProcess', Recorded)
+    monkeypatch.setattr(sim_node_harness, 'Peer', broken_peer)
+    with pytest.raises(RuntimeError, match='no peer'):
+        with sim_node_harness.node_and_peer(tmp_path, PAUSED):
+            pass
+    node, = started
+    assert node.process.poll() is not None

@@ -13,7 +13,7 @@ bit-identical outputs in two runs.
 import math
 import re
 
-from sim_node_harness import NS, Peer, SimNodeProcess, SOURCE_CONFIG, stamp_ns
+from sim_node_harness import node_and_peer, NS, SOURCE_CONFIG, stamp_ns
 
 from para2body_ros.physics import EventKind, Simulator, table1
 
@@ -85,12 +85,10 @@ def received_state(topic, msg):
 
 def test_hil_commands_at_sim_times_follow_the_core(tmp_path):
     """Release and cut from a use_sim_time peer, slow real time, then as fast as possible."""
-    node = SimNodeProcess(tmp_path, {
-        'auto_release_time': -1.0, 'reefing_cut_delay': -1.0, 'step_size_s': DT,
-        'real_time_factor': COMMAND_RTF, 'clock_rate_hz': 100.0, 'publish_rate_hz': 50.0,
-        'pause_at_landing': True}, params_files=[SOURCE_CONFIG / 'sim_node.yaml'])
-    peer = Peer()
-    try:
+    params = {'auto_release_time': -1.0, 'reefing_cut_delay': -1.0, 'step_size_s': DT,
+              'real_time_factor': COMMAND_RTF, 'clock_rate_hz': 100.0,
+              'publish_rate_hz': 50.0, 'pause_at_landing': True}
+    with node_and_peer(tmp_path, params, [SOURCE_CONFIG / 'sim_node.yaml']) as (node, peer):
         peer.wait_for_node(node)
         # Release when the peer's sim clock reads 0.2 s, cut when it reads 0.3 s later.
         peer.spin_until(lambda: peer.now_ns() >= round(RELEASE_AT_S * NS), 30.0,
@@ -109,9 +107,6 @@ def test_hil_commands_at_sim_times_follow_the_core(tmp_path):
         ground = peer.wait_event('ground', timeout=60.0)
         log = node.wait_for_log('landed (run 1)', timeout=10.0)
         peer.spin_for(0.3)
-    finally:
-        peer.close()
-        node.close()
 
     # The commands took effect at the sim time the peer sent them, within one step.
     for event, sent in ((release, release_sent), (cut, cut_sent)):
@@ -192,9 +187,7 @@ LOCKSTEP_TOPICS = ('cargo/pose', 'parachute/pose', 'cargo/twist', 'parachute/twi
 
 def lockstep_run(tmp_path):
     """Drive one run in lockstep: release by topic at 1.5 s, cut by service at 2.0 s."""
-    node = SimNodeProcess(tmp_path, LOCKSTEP_PARAMS)
-    peer = Peer()
-    try:
+    with node_and_peer(tmp_path, LOCKSTEP_PARAMS) as (node, peer):
         peer.wait_for_node(node)
         # What the node published at start-up may or may not have reached the peer (volatile
         # topics, discovery still going on): compare from the first step on.
@@ -224,9 +217,6 @@ def lockstep_run(tmp_path):
         clock = peer.now_ns()
         peer.spin_for(0.2)
         assert peer.now_ns() == clock
-    finally:
-        peer.close()
-        node.close()
     assert 'phase landed' in answer.message
     return {topic: [canonical(m) for m in peer.received[topic]]
             for topic in LOCKSTEP_TOPICS}, peer

@@ -27,7 +27,7 @@ import pytest
 from rclpy.serialization import deserialize_message
 from rosbags.highlevel import AnyReader
 from rosbags.typesys import get_types_from_msg, get_typestore, Stores
-from sim_node_harness import NS, Peer, SimNodeProcess, stamp_ns
+from sim_node_harness import node_and_peer, NS, Peer, stamp_ns
 import yaml
 
 from para2body_ros.physics import AirdropConfig, table1
@@ -184,9 +184,7 @@ def events(messages, namespace='/'):
 
 def test_lockstep_runs_are_recorded_completely(tmp_path):
     """Three runs (start, a drop to the ground with commands, a short one) -> three logs."""
-    node = SimNodeProcess(tmp_path, LOCKSTEP)
-    peer = Peer()
-    try:
+    with node_and_peer(tmp_path, LOCKSTEP) as (node, peer):
         peer.wait_for_node(node)
         # Run 1 holds only what the node published at start-up; run 2 is seen whole by the peer.
         for topic in peer.received:
@@ -226,9 +224,7 @@ def test_lockstep_runs_are_recorded_completely(tmp_path):
             step()
         peer.spin_for(0.3)
         received = {topic: len(msgs) for topic, msgs in peer.received.items()}
-    finally:
-        peer.close()
-        code = node.close()
+        code = node.close()  # the exit code (the context manager's close is then a no-op)
     log = node.log()
     assert code == 0, log
     logs = closed_logs(log)
@@ -403,9 +399,9 @@ def test_full_disk_mid_run_keeps_simulating_and_reports_on_diagnostics(tmp_path)
     with tmpfs(tmp_path / 'full', '256k') as full:
         process, log_path = start_node(tmp_path, {'real_time_factor': 0.0,
                                                   'record_dir': str(full)})
-        peer = Peer(use_sim_time=False)
-        try:
-            with stopped(process):
+        with stopped(process):
+            peer = Peer(use_sim_time=False)
+            try:
                 def fault():
                     for array in peer.received['/diagnostics']:
                         for status in array.status:
@@ -430,8 +426,8 @@ def test_full_disk_mid_run_keeps_simulating_and_reports_on_diagnostics(tmp_path)
                                 and sim_times()[-1] > before, 10.0, 'sim time advancing')
                 process.send_signal(signal.SIGINT)
                 code = process.wait(timeout=30)
-        finally:
-            peer.close()
+            finally:
+                peer.close()
         log = log_path.read_text()
         assert code == 1, log
         assert log.count('recording failed') == 1, log
