@@ -22,7 +22,13 @@ from rosgraph_msgs.msg import Clock
 from run_log_samples import record_case, TOPICS
 
 from para2body_ros.recording import QosProfile as RecordedQos
-from para2body_ros.tools.replay import combine_offers, message_class, select_topics
+from para2body_ros.tools.replay import (
+    build_parser,
+    combine_offers,
+    leave_out_commands,
+    message_class,
+    select_topics,
+)
 
 NS = 1_000_000_000
 TIMEOUT_S = 60.0
@@ -316,3 +322,42 @@ def test_replay_of_a_sim_node_log(tmp_path, listener_factory):
                    (deserialize_message(d, Clock).clock for _, d in recorded['/clock'])]
     assert clock_ns == sorted(set(clock_ns)) and set(clock_ns) <= set(recorded_ns)
     assert clock_ns[-1] == recorded_ns[-1]
+
+
+def test_recorded_commands_are_left_out_by_default(tmp_path, listener_factory):
+    """A replay next to a live system never releases or cuts unless asked to."""
+    from rosbags.rosbag2 import StoragePlugin, Writer
+    from rosbags.typesys import get_typestore, Stores
+    store = get_typestore(Stores.ROS2_JAZZY)
+    string, empty = store.types['std_msgs/msg/String'], store.types['std_msgs/msg/Empty']
+    bag = tmp_path / 'with_commands'
+    with Writer(bag, version=9, storage_plugin=StoragePlugin.MCAP) as writer:
+        chatter = writer.add_connection('/chatter', string.__msgtype__, typestore=store)
+        commands = [writer.add_connection(name, empty.__msgtype__, typestore=store)
+                    for name in ('/drop1/release', '/reefing_cut')]
+        for k in range(10):
+            t = NS + k * NS // 20
+            writer.write(chatter, t, store.serialize_cdr(string(data=f'hi {k}'),
+                                                         string.__msgtype__))
+            if k == 5:
+                for conn in commands:
+                    writer.write(conn, t, store.serialize_cdr(empty(), empty.__msgtype__))
+    listener = listener_factory({'/chatter': 'std_msgs/msg/String',
+                                 '/drop1/release': 'std_msgs/msg/Empty',
+                                 '/reefing_cut': 'std_msgs/msg/Empty'})
+    code, out, err = finish(start_replay(bag, '--rate', '4', '--wait-for-subscribers', '30'))
+    assert code == 0, f'{out}\n{err}'
+    assert 'not playing the commands /drop1/release, /reefing_cut' in out + err, out + err
+    assert listener.wait_for(lambda r: len(r.get('/chatter', ())) == 10, timeout=10.0)
+    time.sleep(0.3)
+    assert set(listener.received) == {'/chatter'}, set(listener.received)
+
+
+def test_command_selection_rules():
+    types = {'/release': 'std_msgs/msg/Empty', '/a/b/reefing_cut': 'std_msgs/msg/Empty',
+             '/cargo/release': 'std_msgs/msg/String', '/release_x': 'std_msgs/msg/Empty'}
+    kept, left = leave_out_commands(sorted(types), types)
+    assert left == ['/a/b/reefing_cut', '/release']
+    assert kept == ['/cargo/release', '/release_x']
+    assert build_parser().parse_args(['x.mcap', '--include-commands']).include_commands
+    assert not build_parser().parse_args(['x.mcap']).include_commands

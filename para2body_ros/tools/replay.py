@@ -15,6 +15,9 @@ messages when it has that topic (published like any other topic), else a
 ``rosgraph_msgs/Clock`` synthesised at the log time of every message that advances time.
 ``--start-offset`` skips the first seconds of the log; the last message before the offset of
 every transient-local topic is published first, so late latches hold the state at the offset.
+Commands: the recorded ``sim_node`` commands (``release`` and ``reefing_cut``, std_msgs/Empty,
+in any namespace) are left out unless ``--include-commands`` is given, so that replaying a
+log next to a live simulator or a real system never injects a release or a cut.
 ``--loop`` starts over at the end (sim time then jumps back, as with ``ros2 bag play --loop``).
 Before anything is published the whole log is read once (chunk CRCs, message count), so a
 damaged log is refused up front; ``--skip-check`` skips that for very large logs.
@@ -37,6 +40,9 @@ from para2body_ros.tools.runlog import RunLog
 NODE_NAME = 'replay'
 CLOCK_TOPIC = '/clock'
 CLOCK_TYPE = 'rosgraph_msgs/msg/Clock'
+COMMAND_NAMES = ('release', 'reefing_cut')
+"""The last name component of ``sim_node``'s command topics (its ``COMMANDS``)."""
+COMMAND_TYPE = 'std_msgs/msg/Empty'
 CLOCK_QOS = QosProfile(depth=1, reliability='best_effort')
 """QoS of a synthesised ``/clock`` (as ``rclcpp::ClockQoS`` and rclpy's time source)."""
 
@@ -94,6 +100,26 @@ def select_topics(topics, include=None, exclude=None):
     for pattern in exclude or ():
         selected.difference_update(fnmatch.filter(topics, _normalise(pattern)))
     return sorted(selected)
+
+
+def is_command(topic, type_name):
+    """
+    Return whether a recorded topic is a ``sim_node`` command (``release``, ``reefing_cut``).
+
+    Any namespace (``/drop1/release``); only ``std_msgs/msg/Empty``, the commands' type.
+    """
+    return type_name == COMMAND_TYPE and topic.rsplit('/', 1)[-1] in COMMAND_NAMES
+
+
+def leave_out_commands(topics, type_names):
+    """
+    Split selected topics into ``(to play, command topics left out)``.
+
+    :param topics: the selected topic names.
+    :param type_names: ``{topic: pkg/msg/Type}``.
+    """
+    commands = [t for t in topics if is_command(t, type_names[t])]
+    return [t for t in topics if t not in commands], commands
 
 
 def message_class(type_name):
@@ -232,6 +258,11 @@ def build_parser():
                         help='play only these topics (fnmatch patterns, e.g. "/cargo/*")')
     parser.add_argument('--exclude', nargs='+', metavar='TOPIC',
                         help='do not play these topics (fnmatch patterns)')
+    parser.add_argument('--include-commands', action='store_true',
+                        help='also play the recorded commands (the std_msgs/Empty topics '
+                             'release and reefing_cut, in any namespace). By default they are '
+                             'left out, so that a replay never releases or cuts in a live '
+                             'system')
     parser.add_argument('--no-clock', action='store_true',
                         help="publish no /clock (by default the log's /clock messages, or a "
                              '/clock synthesised from the log times, are published whatever '
@@ -279,23 +310,28 @@ def main(argv=None):
     with log:
         try:
             topics = select_topics(list(log.topics), args.topics, args.exclude)
+            commands = []
+            if not args.include_commands:
+                topics, commands = leave_out_commands(
+                    topics, {t: log.topics[t].type_name for t in topics})
             if args.start_offset and log.start_ns is not None \
                     and log.start_ns + args.start_offset * _NS > log.end_ns:
                 raise ReplayError(f'--start-offset {args.start_offset:g} s is past the end of '
                                   f'the log ({(log.end_ns - log.start_ns) / _NS:.3f} s)')
             if not topics or not log.message_count:
                 raise ReplayError(f'{log.path}: nothing to play (no message on the selected '
-                                  'topics)')
+                                  'topics' + (', command topics left out without '
+                                              '--include-commands' if commands else '') + ')')
             if not args.skip_check:
                 log.check()
         except RecordingError as err:
             return _error(err)
         if CLOCK_TOPIC not in topics and CLOCK_TOPIC in log.topics and not args.no_clock:
             topics.append(CLOCK_TOPIC)  # the clock follows the log whatever the filter
-        return _play(log, topics, args, ros_args)
+        return _play(log, topics, args, ros_args, commands)
 
 
-def _play(log, topics, args, ros_args):
+def _play(log, topics, args, ros_args, commands=()):
     import rclpy
     from rclpy.executors import ExternalShutdownException
 
@@ -308,6 +344,9 @@ def _play(log, topics, args, ros_args):
         if not player.publishers:
             raise ReplayError('no selected topic has an installed message type: nothing to '
                               'play')
+        if commands:
+            node.get_logger().info(f'not playing the commands {", ".join(commands)} '
+                                   '(--include-commands plays them)')
         _wait_for_subscribers(player, args.wait_for_subscribers, rclpy.ok)
         if args.delay:
             time.sleep(args.delay)
