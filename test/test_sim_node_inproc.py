@@ -187,3 +187,41 @@ def test_the_lag_warning_clears_once_back_on_schedule(make_node, monkeypatch):
     node._publish_diagnostics()
     assert arrays[-1] == (DiagnosticStatus.OK, 'carried'), arrays[-1]
     assert node.simulator.t == pytest.approx(1.11)
+
+
+def diagnostics_in_log(bag_dir):
+    """Return the ``sim_node: simulation`` values of every /diagnostics in a run log."""
+    from diagnostic_msgs.msg import DiagnosticArray
+    from mcap.reader import make_reader
+    from rclpy.serialization import deserialize_message
+    (path,) = bag_dir.glob('*.mcap')
+    found = []
+    with open(path, 'rb') as f:
+        for _, channel, message in make_reader(f).iter_messages():
+            if channel.topic == '/diagnostics':
+                array = deserialize_message(message.data, DiagnosticArray)
+                found.append({kv.key: kv.value for kv in array.status[0].values})
+    return found
+
+
+def test_a_short_flat_out_run_records_its_final_diagnostics(make_node):
+    """No 1 s wall-clock tick happens, yet the log has /diagnostics with the final values."""
+    node, seen = make_node(start_paused=False, real_time_factor=0.0, record=True,
+                           release_altitude_m=60.0, auto_release_time=0.0,
+                           reefing_cut_delay=0.0)
+    while node.simulator.landing is None:
+        node._on_step_timer()  # what the executor would call, flat out
+    bag = node.run_log.bag_dir
+    assert node.close_run_log()
+    found = diagnostics_in_log(bag)
+    assert found, 'no /diagnostics in the log'
+    final = found[-1]
+    summary = node.summary()
+    assert final['phase'] == 'landed'
+    assert float(final['landing_speed_m_s']) == pytest.approx(summary['landing_speed_m_s'],
+                                                             rel=1e-5)
+    assert float(final['peak_tension_n']) == pytest.approx(summary['peak_tension_n'], rel=1e-5)
+    assert float(final['sim_time_s']) == pytest.approx(node.now_ns / 1e9, abs=0.01)
+    # At equilibrium and at ground contact, once each: no duplicate for the same state.
+    phases = [d['phase'] for d in found]
+    assert phases.count('landed') == 1 and len(phases) <= 3, phases

@@ -241,6 +241,7 @@ class SimNode(Node):
         self._state_ns = -1
         self._lagging = False
         self._on_schedule_since_ns = None
+        self._diagnostics_key = None
         self._lateness_ns = collections.deque(maxlen=LATENCY_WINDOW)
         self._last_clock_ns = -1
         self._clock_msg = conversions.clock(0)
@@ -302,6 +303,8 @@ class SimNode(Node):
         """
         if self._run_log is None:
             return True
+        if self._run_log.recorder is not None:
+            self._publish_diagnostics_once()  # the final values, into the log
         self._run_log.close()
         return self._run_log.faults == 0
 
@@ -462,6 +465,8 @@ class SimNode(Node):
 
     def _new_run(self, reason):
         """Start a new run (``carried``) at the current sim time."""
+        if self._sim is not None:
+            self._publish_diagnostics_once()  # the last values of the run, into its log
         start_ns = 0 if self._sim is None else self.now_ns
         self._run += 1
         self._run_offset_ns = start_ns
@@ -606,6 +611,7 @@ class SimNode(Node):
         self.get_logger().error(f'run {self._run}: simulation failed: {exc}; call reset')
         self._emit({'event': 'failed', 'run': self._run, 't': self.now_ns / _NS,
                     'reason': str(exc)})
+        self._publish_diagnostics_once()
         self._stop_batch = True
 
     def _finish(self):
@@ -696,6 +702,7 @@ class SimNode(Node):
             if self._step_timer is not None:
                 self._step_timer.cancel()
             self._publish_clock()
+            self._publish_diagnostics_once()
         else:
             self._reschedule()
 
@@ -731,6 +738,7 @@ class SimNode(Node):
             return
         label = 'equilibrium' if kind is EventKind.EQUILIBRIUM else 'landed'
         self.get_logger().info(f'{label} (run {self._run}): ' + summary_line(summary))
+        self._publish_diagnostics_once()
         if kind is EventKind.GROUND and self._values['pause_at_landing'] and not self._paused:
             self._set_paused(True)
         if kind is EventKind.GROUND and self._values['exit_on_landing']:
@@ -810,8 +818,21 @@ class SimNode(Node):
             self._next_path_time = sample.t + self._values['path_interval_s']
             self._publish('cargo/path', conversions.path(now, self._path))
 
+    def _publish_diagnostics_once(self):
+        """
+        Publish ``/diagnostics`` now, unless already done for this run, sim time and state.
+
+        Called at equilibrium, at ground contact, at a failure, at pause and before a run's log
+        closes, so that a short run (flat out, shorter than the 1 s wall-clock period) still
+        has its final values on the topic and in its log.
+        """
+        key = (self._run, self.now_ns, self._sim.phase, self._paused, self._lagging)
+        if key != self._diagnostics_key:
+            self._publish_diagnostics()
+
     def _publish_diagnostics(self):
         wall, now = time.monotonic_ns(), self.now_ns
+        self._diagnostics_key = (self._run, now, self._sim.phase, self._paused, self._lagging)
         wall0, now0 = self._rtf_mark
         self._rtf_mark = (wall, now)
         measured = (now - now0) / (wall - wall0) if wall > wall0 else 0.0
