@@ -225,3 +225,20 @@ def test_a_short_flat_out_run_records_its_final_diagnostics(make_node):
     # At equilibrium and at ground contact, once each: no duplicate for the same state.
     phases = [d['phase'] for d in found]
     assert phases.count('landed') == 1 and len(phases) <= 3, phases
+
+
+def test_every_event_carries_the_phase_after_it(make_node):
+    """Each event names the phase after it: release reefed, full_open open; refused unchanged."""
+    node, seen = make_node(start_paused=False, real_time_factor=0.0,
+                           auto_release_time=0.5, reefing_cut_delay=1.0)
+    assert not call(node, 'reefing_cut')[0]  # refused while carried
+    while node.simulator.landing is None:
+        node._on_step_timer()
+    assert call(node, 'reset')[0]
+    after = {'refused': 'carried', 'release': 'reefed', 'reefing_cut': 'inflating',
+             'full_open': 'open', 'equilibrium': 'equilibrium', 'ground': 'landed',
+             'run': 'carried'}
+    events = seen.events()
+    assert [e['event'] for e in events] == list(after), events
+    for event in events:
+        assert event['phase'] == after[event['event']], event

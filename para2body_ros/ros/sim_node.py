@@ -486,7 +486,8 @@ class SimNode(Node):
         self._phase = None
         self._messages = conversions.StateMessages(self._config,
                                                    self._values['release_altitude_m'])
-        self._emit({'event': 'run', 'run': self._run, 't': start_ns / _NS, 'reason': reason,
+        self._emit({'event': 'run', 'run': self._run, 't': start_ns / _NS,
+                    'phase': self._sim.phase.value, 'reason': reason,
                     'case': self._values['case']})
         if self._run > 1:
             self.get_logger().info(f'run {self._run} started at t = {start_ns / _NS:.3f} s '
@@ -610,7 +611,7 @@ class SimNode(Node):
         self._failure = exc
         self.get_logger().error(f'run {self._run}: simulation failed: {exc}; call reset')
         self._emit({'event': 'failed', 'run': self._run, 't': self.now_ns / _NS,
-                    'reason': str(exc)})
+                    'phase': self._sim.phase.value, 'reason': str(exc)})
         self._publish_diagnostics_once()
         self._stop_batch = True
 
@@ -722,8 +723,10 @@ class SimNode(Node):
         if kind is not EventKind.GROUND:
             self._peak_tension = max(self._peak_tension, sample.tension)
         t = (self._run_offset_ns + round(event.t * _NS)) / _NS
+        # The phase after the event, as for every event (the sample's own phase is the one
+        # before a full open or an equilibrium, the one after a release).
         fields = {'event': kind.value, 'run': self._run, 't': t, 'run_time': event.t,
-                  'phase': sample.phase.value}
+                  'phase': self._sim.phase_at(event.t).value}
         if kind in (EventKind.RELEASE, EventKind.REEFING_CUT):
             fields['source'] = source or 'auto'
         if kind is EventKind.RELEASE:
