@@ -149,7 +149,7 @@ def record_case(record_dir, name, *, case=1, release_altitude=457.2, release_tim
             truth.peak_tension = event.sample.tension
             truth.peak_tension_time = event.t
         fields = {'event': kind.value, 'run': 1, 't': event.t, 'run_time': event.t,
-                  'phase': event.sample.phase.value}
+                  'phase': sim.phase_at(event.t).value}  # the phase after, as the node
         if kind in (EventKind.RELEASE, EventKind.REEFING_CUT):
             fields['source'] = 'auto'
         if kind is EventKind.RELEASE:
@@ -218,5 +218,6 @@ def summary(sim, truth):
         'altitude_loss_to_equilibrium_m': loss,
         'time_to_equilibrium_s': to_eq,
         'peak_tension_n': truth.peak_tension,
+        'peak_tension_time_s': truth.peak_tension_time,
         'landing_speed_m_s': None if ground is None else ground.sample.speed_c,
     }

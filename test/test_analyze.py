@@ -59,7 +59,10 @@ def test_summary_agrees_with_the_physics_core(case1, run_exe):
     loss = release.sample.altitude_c - equilibrium.sample.altitude_c
     assert s['altitude_loss_to_equilibrium_m'] == pytest.approx(loss, abs=0.05)
     assert s['peak_tension_n'] == pytest.approx(truth.peak_tension, rel=1e-9)
-    assert abs(s['peak_tension_time_s'] - truth.peak_tension_time) <= PUBLISH_PERIOD_S + 1e-9
+    # The node's peak comes with the sim time of its step (not a 50 Hz sample's time).
+    assert s['peak_tension_time_s'] == pytest.approx(truth.peak_tension_time, abs=1e-9)
+    assert abs(s['peak_tension_sample_time_s'] - truth.peak_tension_time) \
+        <= PUBLISH_PERIOD_S + 1e-9
     assert s['cargo_weight_n'] == pytest.approx(truth.cargo_weight, rel=1e-12)
     assert s['opening_shock_factor'] == pytest.approx(truth.peak_tension / truth.cargo_weight,
                                                       rel=1e-9)
@@ -201,3 +204,15 @@ def test_on_a_log_of_the_real_node(tmp_path, run_exe):
     assert s['landing_speed_m_s'] == pytest.approx(reported['landing_speed_m_s'], abs=0.01)
     assert s['opening_shock_factor'] == pytest.approx(
         reported['peak_tension_n'] / (config.cargo_mass * config.gravity), rel=1e-9)
+
+
+def test_peak_time_falls_back_to_the_sample_without_the_node_time(case1):
+    """A log whose events have the node's peak but not its time keeps the sample's time."""
+    rec, truth = case1
+    run = analyze.read_run(rec.bag_dir)
+    for fields in run.events:
+        fields.pop('peak_tension_time_s', None)
+    s = analyze.summarize(run)
+    assert s['peak_tension_n'] == pytest.approx(truth.peak_tension, rel=1e-9)
+    assert s['peak_tension_time_s'] == s['peak_tension_sample_time_s']
+    assert abs(s['peak_tension_time_s'] - truth.peak_tension_time) <= PUBLISH_PERIOD_S + 1e-9

@@ -242,3 +242,7 @@ def test_every_event_carries_the_phase_after_it(make_node):
     assert [e['event'] for e in events] == list(after), events
     for event in events:
         assert event['phase'] == after[event['event']], event
+    # The node's peak tension comes with the sim time of its step.
+    ground, release = seen.events('ground')[0], seen.events('release')[0]
+    assert release['t'] < ground['peak_tension_time_s'] < ground['t']
+    assert ground['peak_tension_n'] > 0.0

@@ -480,6 +480,7 @@ class SimNode(Node):
         self._run_steps = 0
         self._consumed = 0
         self._peak_tension = 0.0
+        self._peak_tension_run_time = None
         self._failure = None
         self._path = collections.deque(maxlen=PATH_MAX_POSES)
         self._next_path_time = 0.0
@@ -579,6 +580,7 @@ class SimNode(Node):
             tension = sim.tension
             if tension > self._peak_tension:
                 self._peak_tension = tension
+                self._peak_tension_run_time = sim.t
             if len(sim.events) > self._consumed:
                 self._drain_events()
             n = self._run_steps
@@ -720,8 +722,9 @@ class SimNode(Node):
     def _on_event(self, event, source):
         sample = event.sample
         kind = event.kind
-        if kind is not EventKind.GROUND:
-            self._peak_tension = max(self._peak_tension, sample.tension)
+        if kind is not EventKind.GROUND and sample.tension > self._peak_tension:
+            self._peak_tension = sample.tension
+            self._peak_tension_run_time = event.t
         t = (self._run_offset_ns + round(event.t * _NS)) / _NS
         # The phase after the event, as for every event (the sample's own phase is the one
         # before a full open or an equilibrium, the one after a release).
@@ -754,8 +757,9 @@ class SimNode(Node):
 
         Keys: ``release_time_s`` and ``cut_time_s`` (sim time), ``altitude_loss_to_equilibrium_m``
         (cargo altitude at release minus at equilibrium), ``time_to_equilibrium_s`` (from
-        release), ``peak_tension_n`` (largest step-end or event tension) and
-        ``landing_speed_m_s`` (cargo speed at ground contact).
+        release), ``peak_tension_n`` (largest step-end or event tension),
+        ``peak_tension_time_s`` (sim time of that step end or event) and ``landing_speed_m_s``
+        (cargo speed at ground contact).
         """
         sim = self._sim
         found = {e.kind: e for e in sim.events}
@@ -777,6 +781,7 @@ class SimNode(Node):
             'altitude_loss_to_equilibrium_m': loss,
             'time_to_equilibrium_s': to_eq,
             'peak_tension_n': self._peak_tension,
+            'peak_tension_time_s': sim_time(self._peak_tension_run_time),
             'landing_speed_m_s': None if ground is None else ground.sample.speed_c,
         }
 

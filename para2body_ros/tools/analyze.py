@@ -18,8 +18,9 @@ Where the numbers come from:
   interpolated) minus the cargo altitude interpolated at the equilibrium time;
 * peak tension: the largest published ``line/tension`` sample after release, with its time
   (resolution: one publish period, 1/50 s for the node's default); when the node's events
-  report a larger ``peak_tension_n`` (tracked every physics step), that value is the peak and
-  the sample time stays the time;
+  report a larger ``peak_tension_n`` (tracked every physics step), that value is the peak, at
+  the events' ``peak_tension_time_s`` (the sim time of that step; a log without it keeps the
+  sample's time);
 * opening-shock factor: peak tension / W_c, W_c (cargo weight) from the run-configuration
   metadata record (``para2body_ros/config``: ``cargo_weight_n``, or ``cargo_mass`` times
   ``gravity``) or ``--cargo-weight``; unknown otherwise, and the output says so;
@@ -221,7 +222,7 @@ def _node_reported(run):
             reported = {k: v for k, v in fields.items()
                         if k in ('release_time_s', 'cut_time_s', 'altitude_loss_to_equilibrium_m',
                                  'time_to_equilibrium_s', 'peak_tension_n',
-                                 'landing_speed_m_s')}
+                                 'peak_tension_time_s', 'landing_speed_m_s')}
     return reported
 
 
@@ -303,12 +304,17 @@ def summarize(run, weight_override=None):
         t_peak = sample_peak = None
     peak, peak_source = sample_peak, 'line/tension samples'
     node_peak = reported.get('peak_tension_n')
+    t_sample = t_peak
     if isinstance(node_peak, (int, float)) and (peak is None or node_peak > peak):
         peak, peak_source = float(node_peak), 'events (every physics step)'
+        node_time = reported.get('peak_tension_time_s')
+        if isinstance(node_time, (int, float)):
+            t_peak = float(node_time)  # the step of the peak, not a 50 Hz sample's time
     out['peak_tension_n'] = peak
     out['peak_tension_source'] = peak_source if peak is not None else None
     out['peak_tension_sample_n'] = sample_peak
     out['peak_tension_time_s'] = t_peak
+    out['peak_tension_sample_time_s'] = t_sample
     weight, weight_source = cargo_weight(run.metadata, weight_override)
     out['cargo_weight_n'] = weight
     out['cargo_weight_source'] = weight_source
