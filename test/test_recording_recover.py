@@ -169,21 +169,31 @@ def test_missing_input_exits_non_zero(tmp_path, run_exe):
     assert 'does not exist' in line
 
 
-def test_corrupt_chunk_keeps_what_precedes_and_exits_2(tmp_path, run_exe):
+def test_a_corrupt_middle_chunk_is_skipped_and_the_rest_kept(tmp_path, run_exe):
+    """A bad chunk is skipped by its record length; every other chunk is kept; exit 2."""
     rec = _record_run(tmp_path / 'runs')
     summary, messages = _read_all(rec.mcap_path)
     chunks = sorted(summary.chunk_indexes, key=lambda c: c.chunk_start_offset)
+    assert len(chunks) > 6
     data = bytearray(rec.mcap_path.read_bytes())
     bad = chunks[4]
     middle = bad.chunk_start_offset + bad.chunk_length // 2
     data[middle] ^= 0xFF
+    data = data[:chunks[-1].chunk_start_offset + 20]  # and killed inside the last chunk
     path = tmp_path / 'corrupt.mcap'
     path.write_bytes(bytes(data))
     out = tmp_path / 'out.mcap'
     line = _one_line_error(_recover_cli(run_exe, path, out), 2)
-    assert 'corrupt' in line
+    in_bad = [m for m in messages
+              if bad.message_start_time <= m[1] <= bad.message_end_time]
+    kept = [m for m in messages if m[1] < chunks[-1].message_start_time and m not in in_bad]
+    assert f'kept {len(kept)} messages' in line, line
+    assert f'skipped 1 corrupt chunk ({len(in_bad)} messages lost)' in line, line
     _, got = _read_all(out)
-    assert len(got) == sum(1 for m in messages if m[1] <= chunks[3].message_end_time)
+    assert got == kept
+    result = recover(path, tmp_path / 'again.mcap')
+    assert (result.skipped_chunks, result.skipped_messages) == (1, len(in_bad))
+    assert not result.corrupt and result.messages == len(kept)
 
 
 KILL_CHILD = textwrap.dedent("""
@@ -239,3 +249,20 @@ def test_sigkill_then_recover_keeps_every_closed_chunk(tmp_path, ros_env):
     assert len(values) == result.messages
     assert _rosbags_count(bag) == result.messages
     shutil.rmtree(record_dir)
+
+
+def test_a_corrupt_first_chunk_loses_only_what_needs_it(tmp_path):
+    """Messages whose channel was defined only in a skipped chunk are counted as lost."""
+    rec = _record_run(tmp_path / 'runs')
+    summary, messages = _read_all(rec.mcap_path)
+    chunks = sorted(summary.chunk_indexes, key=lambda c: c.chunk_start_offset)
+    data = bytearray(rec.mcap_path.read_bytes())
+    data[chunks[0].chunk_start_offset + chunks[0].chunk_length // 2] ^= 0xFF
+    path = tmp_path / 'corrupt.mcap'
+    path.write_bytes(bytes(data))
+    result = recover(path, tmp_path / 'out.mcap')
+    _, got = _read_all(result.output)
+    assert result.skipped_chunks == 1 and not result.corrupt
+    assert result.messages == len(got) and result.messages + result.skipped_messages == len(
+        messages)
+    assert _rosbags_count(result.output) == len(got)

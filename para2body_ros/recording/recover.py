@@ -21,9 +21,13 @@ Command line::
 ``IN`` is a ``.mcap`` file or a bag directory. Without ``OUT`` the file is recovered in
 place and the original is kept beside it as ``<name>.mcap.orig``. With ``OUT``, a bag
 directory ``IN`` is written as the bag directory ``OUT`` and a file as the file ``OUT``. It
-prints how many messages it kept. Exit status: 0 when recovered (also when the input was
-already complete); 1 when the input is not an MCAP file, is empty, or cannot be read;
-2 when corrupt data was found: what preceded it was kept and written, the rest is lost.
+prints how many messages it kept. A chunk whose CRC or compression is bad is skipped (its
+record header gives its length) and the scan goes on after it; the line says how many chunks,
+and how many messages by their message indexes, were skipped. A bad record header stops the
+scan. Exit status: 0 when recovered (also when the input was already complete); 1 when the
+input is not an MCAP file, is empty, or cannot be read; 2 when corrupt data was found: every
+readable chunk was kept and written, the skipped chunks (or, after a bad record header, the
+rest of the file) are lost.
 """
 
 import argparse
@@ -109,7 +113,9 @@ class _Scan:
     end_offset: int = 8  # end of the last complete data record
     finished: bool = False  # a DataEnd record was found (the file was finished)
     problem: str = ''  # why scanning stopped early: '' (end or DataEnd), truncated, corrupt
-    corrupt: bool = False
+    corrupt: bool = False  # scanning stopped at corrupt data
+    skipped: list = field(default_factory=list)  # (offset, reason) of skipped corrupt chunks
+    skipped_messages: int = 0  # messages of the skipped chunks, per their message indexes
 
     @property
     def message_count(self):
@@ -157,8 +163,14 @@ def _chunk_records(data):
         position = end
 
 
-def _scan(path):
-    """Read a possibly truncated MCAP file; raise RecordingError if it is not MCAP at all."""
+def _scan(path, skip_corrupt_chunks=False):
+    """
+    Read a possibly truncated MCAP file; raise RecordingError if it is not MCAP at all.
+
+    :param skip_corrupt_chunks: skip a chunk whose CRC, compression or content is bad (its
+        record header gives its length, so the scan goes on after it) instead of stopping
+        there. A bad record header still stops the scan: nothing after it can be located.
+    """
     path = Path(path)
     try:
         f = open(path, 'rb')
@@ -176,6 +188,7 @@ def _scan(path):
         scan = _Scan()
         position = 8
         pending = None  # the last chunk, still collecting its message indexes
+        skipping = False  # the message indexes that follow belong to a skipped chunk
         while True:
             if position + 9 > size:
                 if position < size:
@@ -210,18 +223,32 @@ def _scan(path):
                         pending.index_offsets[MessageIndex.read(_stream(body)).channel_id] = (
                             position)
                         pending.index_length += 9 + length
+                    elif skipping:
+                        scan.skipped_messages += _index_count(body)
                 else:
+                    skipping = False
                     pending = _scan_data_record(scan, opcode, body, position, length)
             except (CorruptMcapError, zstandard.ZstdError, struct.error, UnicodeDecodeError,
                     ValueError) as err:
-                scan.problem = f'corrupt record at byte {position}: {err}'
-                scan.corrupt = True
-                break
+                if not (skip_corrupt_chunks and opcode == Opcode.CHUNK):
+                    scan.problem = f'corrupt record at byte {position}: {err}'
+                    scan.corrupt = True
+                    break
+                scan.skipped.append((position, str(err) or type(err).__name__))
+                pending, skipping = None, True
             position += 9 + length
             scan.end_offset = position
         if scan.header is None:
             raise RecordingError(f"'{path}' is truncated before its MCAP header")
         return scan
+
+
+def _index_count(body):
+    """Return the number of entries of a message index record (0 if it is unreadable)."""
+    try:
+        return len(MessageIndex.read(_stream(body)).records)
+    except (struct.error, ValueError):
+        return 0
 
 
 def _scan_data_record(scan, opcode, body, position, length):
@@ -403,8 +430,12 @@ class RecoveryResult:
     :param messages: messages kept.
     :param chunks_in: complete chunks found in the input.
     :param problem: why the input ended early ('' if it was complete).
-    :param corrupt: whether corrupt data was found (the rest of the input was lost).
+    :param corrupt: whether scanning stopped at corrupt data (the rest of the input was lost).
     :param summary: the :class:`~para2body_ros.recording.bag.BagSummary` of the output.
+    :param skipped_chunks: corrupt chunks (bad CRC or compression) skipped; the scan went on
+        after each.
+    :param skipped_messages: messages in the skipped chunks, as their message indexes count
+        them (0 where those are missing too).
     """
 
     output: Path
@@ -413,6 +444,8 @@ class RecoveryResult:
     problem: str
     corrupt: bool
     summary: BagSummary
+    skipped_chunks: int = 0
+    skipped_messages: int = 0
 
 
 def _rewrite(scan, out_path, chunk_duration_ns, chunk_bytes):
@@ -494,7 +527,9 @@ def recover(source, destination=None, *, chunk_duration_ns=1_000_000_000, chunk_
         raise RecordingError(f"'{source}' does not exist")
     bag_in = source.is_dir()
     in_file = _bag_mcap(source) if bag_in else source
-    scan = _scan(in_file)
+    scan = _scan(in_file, skip_corrupt_chunks=True)
+    if scan.skipped:
+        _drop_orphans(scan)
     if destination is None:
         out_file = in_file.with_name(f'.{in_file.name}.recovering')
         backup = in_file.with_name(f'{in_file.name}.orig')
@@ -528,7 +563,32 @@ def recover(source, destination=None, *, chunk_duration_ns=1_000_000_000, chunk_
         raise RecordingError(f"cannot write '{out_file}': {err.strerror or err}") from None
     return RecoveryResult(output=out_file, messages=summary.message_count,
                           chunks_in=len(scan.chunks), problem=scan.problem,
-                          corrupt=scan.corrupt, summary=summary)
+                          corrupt=scan.corrupt, summary=summary,
+                          skipped_chunks=len(scan.skipped),
+                          skipped_messages=scan.skipped_messages)
+
+
+def _drop_orphans(scan):
+    """
+    Leave out messages whose channel was defined only in a skipped chunk, and recount.
+
+    They cannot be written without their channel; they are counted as skipped.
+    """
+    def known(message):
+        return message.channel_id in scan.channels
+    lost = 0
+    for chunk in scan.chunks:
+        kept = [m for m in chunk.messages if known(m)]
+        lost += len(chunk.messages) - len(kept)
+        chunk.messages = kept
+    kept = [m for m in scan.loose_messages if known(m)]
+    lost += len(scan.loose_messages) - len(kept)
+    scan.loose_messages = kept
+    if lost:
+        scan.skipped_messages += lost
+        scan.counts, scan.start_ns, scan.end_ns = {}, None, None
+        for message in [m for c in scan.chunks for m in c.messages] + scan.loose_messages:
+            scan.count(message.channel_id, message.log_time)
 
 
 def main(argv=None):
@@ -558,8 +618,15 @@ def main(argv=None):
             f'({state}); wrote {where}')
     if Path(args.input).is_dir():
         line += f' with {METADATA_FILENAME}'
+    if result.skipped_chunks:
+        line += (f'; skipped {result.skipped_chunks} corrupt '
+                 f'chunk{"s" if result.skipped_chunks > 1 else ""} '
+                 f'({result.skipped_messages} messages lost)')
     if result.corrupt:
         print(f'{line}; the rest of the input is corrupt and was lost', file=sys.stderr)
+        return 2
+    if result.skipped_chunks:
+        print(line, file=sys.stderr)
         return 2
     print(line)
     return 0
