@@ -3,7 +3,7 @@
 
 Examples::
 
-    figures --out doc/figures                 # everything, dt = 10 ms (about a minute)
+    figures --out doc/figures                 # everything, dt = 10 ms (about 15-20 s on 2 cores)
     figures --out /tmp/figs --quick           # coarse scans and dt = 40 ms, for a look
     figures --only fig5,fig7 --workers 2
 
@@ -416,7 +416,7 @@ def build_parser():
     parser.add_argument('--only', default=','.join(FIGURES),
                         help=f'comma list of figures (default all: {",".join(FIGURES)})')
     parser.add_argument('--quick', action='store_true',
-                        help='coarse scans and dt = 40 ms (seconds instead of a minute)')
+                        help='coarse scans and dt = 40 ms (a few seconds)')
     parser.add_argument('--dt', type=float, default=None, help='integration step in s')
     parser.add_argument('--workers', type=int, default=1,
                         help='processes for the scans (0: one per CPU)')
