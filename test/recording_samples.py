@@ -1,5 +1,7 @@
 """Real ROS 2 messages of the types a run log holds, for the recording tests."""
 
+import re
+
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Point, PoseStamped, TwistStamped, WrenchStamped
@@ -8,6 +10,7 @@ from rosgraph_msgs.msg import Clock
 from std_msgs.msg import ColorRGBA, Empty, Float64, String
 from visualization_msgs.msg import Marker, MarkerArray
 
+from para2body_ros.recording import message_definition
 from para2body_ros.recording.qos import LATCHED, QosProfile, SENSOR_DATA
 
 #: topic -> (type name, message class, offered QoS)
@@ -99,3 +102,23 @@ def sample(topic, i, t_ns):
     if topic == '/release':
         return Empty()
     raise KeyError(topic)
+
+
+def check_ros2msg_schema(schema):
+    """
+    Assert that an MCAP schema is rosbag2's ``ros2msg`` text of an installed type.
+
+    Named ``pkg/msg/Type``; the text is the installed definition with every dependency once,
+    each after a line of 80 ``=`` and ``MSG: pkg/Type`` (no ``/msg/``: Foxglove rejects it).
+
+    :returns: ``(text, names)``: the schema text and its dependency names.
+    """
+    assert re.fullmatch(r'[a-z_]+/msg/[A-Za-z0-9]+', schema.name)
+    assert schema.encoding == 'ros2msg'
+    text = schema.data.decode()
+    assert text == message_definition(schema.name).text
+    names = re.findall(r'^MSG: (.*)$', text, flags=re.MULTILINE)
+    assert all('/msg/' not in n and re.fullmatch(r'\w+/\w+', n) for n in names)
+    assert len(names) == len(set(names)), f'a dependency is repeated in {schema.name}'
+    assert len(re.findall(r'^={80}$', text, flags=re.MULTILINE)) == len(names)
+    return text, names

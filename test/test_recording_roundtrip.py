@@ -6,7 +6,7 @@ import re
 from mcap.reader import make_reader
 import pytest
 from rclpy.serialization import deserialize_message, serialize_message
-from recording_samples import sample, TOPICS
+from recording_samples import check_ros2msg_schema, sample, TOPICS
 from rosbags.highlevel import AnyReader
 from rosbags.interfaces import Nodetype
 from rosbags.rosbag2 import Reader as Rosbag2Reader
@@ -75,15 +75,7 @@ def test_schemas_are_rosbag2_ros2msg(recorded):
     _, summary, _, _ = _read(recorded[0])
     assert {s.name for s in summary.schemas.values()} == {t for t, _, _ in TOPICS.values()}
     for schema in summary.schemas.values():
-        assert re.fullmatch(r'[a-z_]+/msg/[A-Za-z0-9]+', schema.name)
-        assert schema.encoding == 'ros2msg'
-        text = schema.data.decode()
-        assert text == message_definition(schema.name).text
-        names = re.findall(r'^MSG: (.*)$', text, flags=re.MULTILINE)
-        assert all('/msg/' not in n and re.fullmatch(r'\w+/\w+', n) for n in names)
-        assert len(names) == len(set(names)), f'a dependency is repeated in {schema.name}'
-        delimiters = re.findall(r'^={80}$', text, flags=re.MULTILINE)
-        assert len(delimiters) == len(names)
+        text, names = check_ros2msg_schema(schema)
         # Parsed as rosbag2/rosbags would: every nested type resolves within the text.
         types = get_types_from_msg(text, schema.name)
         assert set(types) == {schema.name} | {n.replace('/', '/msg/') for n in names}

@@ -25,13 +25,14 @@ from mcap.records import Message
 from mcap.stream_reader import StreamReader
 import pytest
 from rclpy.serialization import deserialize_message
+from recording_samples import check_ros2msg_schema
 from rosbags.highlevel import AnyReader
 from rosbags.typesys import get_types_from_msg, get_typestore, Stores
 from sim_node_harness import node_and_peer, NS, Peer, stamp_ns
 import yaml
 
 from para2body_ros.physics import AirdropConfig, table1
-from para2body_ros.recording import message_definition, QosProfile
+from para2body_ros.recording import QosProfile
 from para2body_ros.recording.bag import read_metadata_yaml
 from para2body_ros.recording.qos import parse_offered_qos_profiles
 from para2body_ros.ros.qos import COMMAND_QOS
@@ -117,13 +118,7 @@ def check_log(bag_dir, count, namespace='/', layout=True, sealed=False):
     # Schemas: rosbag2's ros2msg text, every dependency once, names without /msg/.
     store = get_typestore(Stores.EMPTY)
     for schema in summary.schemas.values():
-        assert re.fullmatch(r'[a-z_]+/msg/[A-Za-z0-9]+', schema.name)
-        assert schema.encoding == 'ros2msg'
-        text = schema.data.decode()
-        assert text == message_definition(schema.name).text
-        names = re.findall(r'^MSG: (.*)$', text, flags=re.MULTILINE)
-        assert all('/msg/' not in n for n in names) and len(names) == len(set(names))
-        assert len(re.findall(r'^={80}$', text, flags=re.MULTILINE)) == len(names)
+        text, _ = check_ros2msg_schema(schema)
         store.register(get_types_from_msg(text, schema.name))
 
     # Messages: rclpy decodes each against its schema name; rosbags consumes all its bytes.
