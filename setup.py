@@ -26,13 +26,13 @@ PACKAGE_NAME = 'para2body_ros'
 # source of truth for bin/, lib/para2body_ros/ and ``ros2 run``. List a module only once it
 # exists.
 CONSOLE_SCRIPTS = [
-    'analyze = para2body_ros.tools.analyze:main',
-    'figures = para2body_ros.figures:main',
-    'optimize = para2body_ros.optimize:main',
+    'analyze = para2body_ros.analysis.analyze:main',
+    'figures = para2body_ros.studies.figures:main',
+    'optimize = para2body_ros.studies.optimize:main',
     'recover = para2body_ros.recording.recover:main',
-    'replay = para2body_ros.tools.replay:main',
+    'replay = para2body_ros.ros.replay:main',
     'sim_node = para2body_ros.ros.sim_node:main',
-    'sweep = para2body_ros.sweep:main',
+    'sweep = para2body_ros.studies.sweep:main',
 ]
 
 WRAPPER_MARKER = 'para2body_ros pip wrapper'
@@ -90,6 +90,7 @@ setup(
     name=PACKAGE_NAME,
     version='0.1.0',
     packages=find_packages(exclude=['test', 'test.*']),
+    package_data={PACKAGE_NAME + '.physics': ['data/*.csv']},
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + PACKAGE_NAME]),
         ('share/' + PACKAGE_NAME, ['package.xml', 'README.md']),

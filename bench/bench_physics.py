@@ -13,7 +13,7 @@ import time
 from para2body_ros.physics import canopy, Simulator, table1
 from para2body_ros.physics.dynamics import CanopyState, constants, derivatives
 from para2body_ros.physics.integrator import rk_gill_step
-from para2body_ros.sweep import run_case
+from para2body_ros.studies.sweep import run_case
 
 
 def bare_loop(config, steps, dt):

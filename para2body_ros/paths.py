@@ -28,10 +28,10 @@ def share_dir():
         pass
     candidates.append(Path(sys.prefix) / 'share' / PACKAGE)
     for candidate in candidates:
-        if (candidate / 'config' / 'table1.csv').is_file():
+        if (candidate / 'package.xml').is_file() and (candidate / 'config').is_dir():
             return candidate
     raise FileNotFoundError(
-        f'cannot find the {PACKAGE} data (config/table1.csv) in any of: '
+        f'cannot find the {PACKAGE} data (package.xml, config/) in any of: '
         + os.pathsep.join(str(c) for c in candidates))
 
 

@@ -20,11 +20,11 @@ Fixtures for tests:
 
 import itertools
 import os
-from pathlib import Path
 import subprocess
-import sys
 
 import pytest
+
+from helpers.env import DEFAULT_TIMEOUT_S, make_ros_env, VENV_BIN
 
 # ROS_DOMAIN_IDs 1..100: clear of the default 0 and inside the range ROS 2 recommends on Linux
 # (higher ids run into the ephemeral port range). The offset spreads concurrent pytest runs on
@@ -34,11 +34,6 @@ DOMAIN_ID_COUNT = 100
 _DOMAIN_OFFSET = int(os.environ.get('P2B_TEST_DOMAIN_OFFSET', os.getpid()))
 _test_index = itertools.count()
 
-# Startup allowance: every Python start in a ROS-wheels venv re-executes itself once
-# (ros_wheels_bootstrapper sets LD_LIBRARY_PATH), and rclpy imports are slow on 2 cores.
-DEFAULT_TIMEOUT_S = 120.0
-
-VENV_BIN = Path(sys.executable).parent
 
 
 @pytest.fixture(autouse=True)
@@ -60,31 +55,6 @@ def ros_isolation(monkeypatch, tmp_path):
     monkeypatch.setenv('ROS_LOG_DIR', str(tmp_path / 'ros_log'))
     monkeypatch.chdir(tmp_path)
     return domain_id
-
-
-def make_ros_env(**overrides):
-    """
-    Return a copy of ``os.environ`` for a subprocess, as a user's shell would have it.
-
-    ``AMENT_PREFIX_PATH`` gets ``sys.prefix`` prepended (the README's pip-venv set-up), and the
-    bootstrapper's guard variable is dropped, so a child Python re-executes itself with the
-    library path of its own venv exactly as when started from a shell.
-
-    :param overrides: variables to set; a value of ``None`` removes the variable.
-    :returns: the environment, a new dict.
-    """
-    env = dict(os.environ)
-    env.pop('_ROS_WHEELS_BOOTSTRAP_COMPLETE', None)
-    prefixes = [p for p in env.get('AMENT_PREFIX_PATH', '').split(os.pathsep) if p]
-    if sys.prefix not in prefixes:
-        prefixes.insert(0, sys.prefix)
-    env['AMENT_PREFIX_PATH'] = os.pathsep.join(prefixes)
-    for name, value in overrides.items():
-        if value is None:
-            env.pop(name, None)
-        else:
-            env[name] = str(value)
-    return env
 
 
 @pytest.fixture

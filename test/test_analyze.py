@@ -15,10 +15,10 @@ import math
 import time
 
 import pytest
-from run_log_samples import record_case
 
+from helpers.run_log_samples import record_case
+from para2body_ros.analysis import analyze
 from para2body_ros.physics import EventKind
-from para2body_ros.tools import analyze
 
 PUBLISH_PERIOD_S = 1.0 / 50.0
 STEP_S = 0.001

@@ -5,7 +5,7 @@ import sys
 
 import pytest
 
-from para2body_ros import figures
+from para2body_ros.studies import figures
 
 PNG = b'\x89PNG\r\n\x1a\n'
 
@@ -64,7 +64,8 @@ def test_trajectory_figures_show_the_report_cases(made):
 
 
 def test_cli_rejects_an_unknown_figure(tmp_path):
-    result = subprocess.run([sys.executable, '-m', 'para2body_ros.figures', '--only', 'fig3',
-                             '--out', str(tmp_path)], capture_output=True, text=True, timeout=60)
+    result = subprocess.run([sys.executable, '-m', 'para2body_ros.studies.figures',
+                             '--only', 'fig3', '--out', str(tmp_path)],
+                            capture_output=True, text=True, timeout=60)
     assert result.returncode == 2
     assert "figures: error: --only: 'fig3' is not a figure" in result.stderr

@@ -3,9 +3,9 @@
 import subprocess
 import sys
 
-from para2body_ros import optimize
 from para2body_ros.physics import table1
 from para2body_ros.physics.units import FT
+from para2body_ros.studies import optimize
 
 
 def test_case_11_group_has_an_interior_optimum():
@@ -29,16 +29,17 @@ def test_short_line_has_its_optimum_at_the_bounds():
 
 
 def test_cli_prints_the_optimum_and_rejects_bad_bounds():
-    run = subprocess.run([sys.executable, '-m', 'para2body_ros.optimize', '--case', '11',
+    run = subprocess.run([sys.executable, '-m', 'para2body_ros.studies.optimize', '--case', '11',
                           '--t-f', '4:8', '--step', '0.5', '--dt', '0.02'],
                          capture_output=True, text=True, timeout=120)
     assert run.returncode == 0, run.stderr
     assert 't_f optimum is interior' in run.stdout and '<- best' in run.stdout
-    bad = subprocess.run([sys.executable, '-m', 'para2body_ros.optimize', '--t-f', '8:4'],
+    bad = subprocess.run([sys.executable, '-m', 'para2body_ros.studies.optimize', '--t-f', '8:4'],
                          capture_output=True, text=True, timeout=60)
     assert bad.returncode == 2
     assert "argument --t-f: '8:4': accepted 0 < LOW < HIGH" in bad.stderr
-    steps = subprocess.run([sys.executable, '-m', 'para2body_ros.optimize', '--t-f', '1:5:1'],
+    steps = subprocess.run([sys.executable, '-m', 'para2body_ros.studies.optimize',
+                            '--t-f', '1:5:1'],
                            capture_output=True, text=True, timeout=60)
     assert steps.returncode == 2
     assert steps.stderr.strip() == "optimize: error: argument --t-f: '1:5:1' is not LOW:HIGH"

@@ -7,10 +7,10 @@ import sys
 
 import pytest
 
-from para2body_ros import scans
 from para2body_ros.physics import table1
 from para2body_ros.physics.units import FT
-from para2body_ros.sweep import run_case
+from para2body_ros.studies import scans
+from para2body_ros.studies.sweep import run_case
 
 REQUIRED = {'case', 'scan', 'status', 'error', 'L', 't_f_s', 'S_De_ft', 'V_e_fps', 'z_eq_ft',
             'z_eq_over_SDe', 't_eq_s', 'theta_max_deg', 'peak_tension_lbf',
@@ -18,7 +18,7 @@ REQUIRED = {'case', 'scan', 'status', 'error', 'L', 't_f_s', 'S_De_ft', 'V_e_fps
 
 
 def _sweep(*args, timeout=120):
-    return subprocess.run([sys.executable, '-m', 'para2body_ros.sweep', *args],
+    return subprocess.run([sys.executable, '-m', 'para2body_ros.studies.sweep', *args],
                           capture_output=True, text=True, timeout=timeout)
 
 

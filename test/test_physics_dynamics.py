@@ -179,7 +179,7 @@ def test_line_oscillates_at_the_spring_mass_period():
 
 def test_physics_core_imports_no_ros():
     code = ('import sys; import para2body_ros.physics, para2body_ros.physics.nondim, '
-            'para2body_ros.physics.summary, para2body_ros.sweep; '
+            'para2body_ros.physics.summary, para2body_ros.studies.sweep; '
             "bad = [m for m in sys.modules if m.split('.')[0] in "
             "('rclpy', 'rosidl_runtime_py', 'std_msgs', 'geometry_msgs')]; "
             'print(bad); sys.exit(1 if bad else 0)')

@@ -6,13 +6,13 @@ import re
 from mcap.reader import make_reader
 import pytest
 from rclpy.serialization import deserialize_message, serialize_message
-from recording_samples import check_ros2msg_schema, sample, TOPICS
 from rosbags.highlevel import AnyReader
 from rosbags.interfaces import Nodetype
 from rosbags.rosbag2 import Reader as Rosbag2Reader
 from rosbags.typesys import get_types_from_msg, get_typestore, Stores
 import yaml
 
+from helpers.recording_samples import check_ros2msg_schema, sample, TOPICS
 from para2body_ros.recording import message_definition, QosProfile, RecordingError, RunRecorder
 from para2body_ros.recording.bag import read_metadata_yaml
 from para2body_ros.recording.qos import parse_offered_qos_profiles

@@ -11,7 +11,6 @@ import subprocess
 import threading
 import time
 
-from conftest import make_ros_env, VENV_BIN
 from mcap.reader import make_reader
 import pytest
 import rclpy
@@ -19,10 +18,11 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message
 from rosgraph_msgs.msg import Clock
-from run_log_samples import record_case, TOPICS
 
+from helpers.env import make_ros_env, VENV_BIN
+from helpers.run_log_samples import record_case, TOPICS
 from para2body_ros.recording import QosProfile as RecordedQos
-from para2body_ros.tools.replay import (
+from para2body_ros.ros.replay import (
     build_parser,
     combine_offers,
     leave_out_commands,
@@ -267,9 +267,9 @@ def test_foreign_mcap_synthesised_clock_and_loop(tmp_path, listener_factory):
     assert clock_ns[:10] == times[:len(clock_ns[:10])]
 
 
-@pytest.mark.parametrize('tool', ['replay', 'analyze'])
-def test_help_exits_zero_without_ros(tool, run_exe):
-    code = ('import sys; from para2body_ros.tools import ' + tool + ' as m\n'
+@pytest.mark.parametrize('module', ['para2body_ros.ros.replay', 'para2body_ros.analysis.analyze'])
+def test_help_exits_zero_without_ros(module, run_exe):
+    code = (f'import sys; import {module} as m\n'
             'try:\n    m.main(["--help"])\nexcept SystemExit as e:\n    rc = e.code\n'
             'assert "rclpy" not in sys.modules, "rclpy imported"\nsys.exit(rc)\n')
     result = run_exe(['python', '-c', code]).check()

@@ -6,8 +6,7 @@ Each test starts the node paused (lockstep), so that what it checks depends on t
 
 import math
 
-from sim_node_harness import NS, Peer, SimNodeProcess, stamp_ns
-
+from helpers.sim_node_harness import NS, Peer, SimNodeProcess, stamp_ns
 from para2body_ros.physics import Simulator, table1
 
 PAUSED = {'start_paused': True, 'auto_release_time': -1.0, 'reefing_cut_delay': -1.0,
@@ -226,7 +225,8 @@ def test_invalid_configuration_exits_with_a_reason(tmp_path):
 def test_the_harness_stops_the_node_when_the_peer_cannot_start(tmp_path, monkeypatch):
     """A test never leaves a sim_node subprocess behind, even if its peer fails to start."""
     import pytest
-    import sim_node_harness
+
+    from helpers import sim_node_harness
     started = []
 
     class Recorded(sim_node_harness.SimNodeProcess):

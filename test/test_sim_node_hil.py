@@ -13,8 +13,7 @@ bit-identical outputs in two runs.
 import math
 import re
 
-from sim_node_harness import node_and_peer, NS, SOURCE_CONFIG, stamp_ns
-
+from helpers.sim_node_harness import node_and_peer, NS, SOURCE_CONFIG, stamp_ns
 from para2body_ros.physics import EventKind, Simulator, table1
 
 DT = 0.01

@@ -18,26 +18,25 @@ import subprocess
 import sys
 import time
 
-from conftest import make_ros_env
 from diagnostic_msgs.msg import DiagnosticStatus
 from mcap.reader import make_reader
 from mcap.records import Message
 from mcap.stream_reader import StreamReader
 import pytest
 from rclpy.serialization import deserialize_message
-from recording_samples import check_ros2msg_schema
 from rosbags.highlevel import AnyReader
 from rosbags.typesys import get_types_from_msg, get_typestore, Stores
-from sim_node_harness import node_and_peer, NS, Peer, stamp_ns
 import yaml
 
+from helpers.env import make_ros_env
+from helpers.recording_samples import check_ros2msg_schema
+from helpers.sim_node_harness import node_and_peer, NS, Peer, stamp_ns
 from para2body_ros.physics import AirdropConfig, table1
 from para2body_ros.recording import QosProfile
 from para2body_ros.recording.bag import read_metadata_yaml
 from para2body_ros.recording.qos import parse_offered_qos_profiles
-from para2body_ros.ros.qos import COMMAND_QOS
-from para2body_ros.ros.run_log import CONFIG_METADATA_NAME
-from para2body_ros.ros.sim_node import OUTPUTS
+from para2body_ros.ros.session import CONFIG_METADATA_NAME
+from para2body_ros.ros.sim_node import COMMAND_QOS, OUTPUTS
 
 STEP_NS = 10_000_000
 LOCKSTEP = {'start_paused': True, 'auto_release_time': -1.0, 'reefing_cut_delay': -1.0,
@@ -484,8 +483,8 @@ class _Logger:
 def test_run_names_sort_by_run_and_never_collide(tmp_path):
     from std_msgs.msg import Float64
 
-    from para2body_ros.ros.run_log import RunLog
-    log = RunLog(tmp_path / 'runs', 'drop1_sim_node',
+    from para2body_ros.ros.session import RecordingSession
+    log = RecordingSession(tmp_path / 'runs', 'drop1_sim_node',
                  {'line/tension': ('/drop1/line/tension', Float64, COMMAND_QOS)}, _Logger())
     names = [log.run_name(run) for run in (1, 9, 10, 123)]
     assert names == sorted(names)
@@ -533,9 +532,9 @@ def test_a_fault_found_only_at_close_is_logged_once(tmp_path):
     from std_msgs.msg import Float64
 
     from para2body_ros.recording import RecordingError
-    from para2body_ros.ros.run_log import RunLog
+    from para2body_ros.ros.session import RecordingSession
     logger = _Logger()
-    log = RunLog(tmp_path / 'runs', 'sim_node',
+    log = RecordingSession(tmp_path / 'runs', 'sim_node',
                  {'line/tension': ('/line/tension', Float64, COMMAND_QOS)}, logger)
     log.start(1, lambda name: {'run_name': name})
     log.write('line/tension', b'\0\1\0\0' + bytes(8), 5)

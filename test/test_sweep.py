@@ -6,14 +6,14 @@ import sys
 
 import pytest
 
-from para2body_ros.sweep import run_case
+from para2body_ros.studies.sweep import run_case
 
 REQUIRED = {'case', 'L', 't_f_s', 'S_De_ft', 'V_e_fps', 'z_eq_ft', 'z_eq_over_SDe', 't_eq_s',
             'theta_max_deg', 'peak_tension_lbf', 'peak_tension_time_s', 'class', 'state_5s'}
 
 
 def _sweep(*args, timeout=300):
-    return subprocess.run([sys.executable, '-m', 'para2body_ros.sweep', *args],
+    return subprocess.run([sys.executable, '-m', 'para2body_ros.studies.sweep', *args],
                           capture_output=True, text=True, timeout=timeout)
 
 

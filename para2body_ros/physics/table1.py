@@ -1,5 +1,5 @@
 """
-Table I of the report: the 58 airdrop cases, loaded from ``config/table1.csv``.
+Table I of the report: the 58 airdrop cases, from the package data ``data/table1.csv``.
 
 The file keeps the report's imperial values as printed (blanks filled from case 1); they are
 converted to SI once, here. Each case's equilibrium test uses the table's V_e (D7).
@@ -8,8 +8,8 @@ converted to SI once, here. Each case's equilibrium test uses the table's V_e (D
 import csv
 import dataclasses
 import functools
+from importlib import resources
 
-from ..paths import config_path
 from .config import AirdropConfig
 from .errors import InvalidConfigError
 
@@ -20,13 +20,14 @@ CASES = range(1, 59)
 @functools.lru_cache(maxsize=1)
 def rows():
     """Return ``{case: {column: value}}`` with the imperial values of the table as floats."""
-    with open(config_path('table1.csv'), newline='') as stream:
+    source = resources.files(__package__).joinpath('data', 'table1.csv')
+    with source.open(newline='') as stream:
         lines = [line for line in stream if not line.startswith('#')]
     table = {}
     for row in csv.DictReader(lines):
         table[int(row.pop('case'))] = {key: float(value) for key, value in row.items()}
     if sorted(table) != list(CASES):
-        raise RuntimeError(f'config/table1.csv holds cases {sorted(table)}, expected 1 to 58')
+        raise RuntimeError(f'{source} holds cases {sorted(table)}, expected 1 to 58')
     return table
 
 

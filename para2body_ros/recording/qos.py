@@ -224,6 +224,24 @@ LATCHED = QosProfile(depth=1, durability='transient_local')
 #: ``qos_profile_sensor_data``: best effort, volatile, keep last 5.
 SENSOR_DATA = QosProfile(depth=5, reliability='best_effort')
 
+# The project's one QoS table: what each kind of topic offers, in the node, in the logs and in
+# replay (``.to_rclpy()`` where a publisher needs it).
+
+#: State outputs (poses, twists, tension, markers, path, diagnostics): reliable, volatile, keep
+#: last 10, so rosbag2, Foxglove and any default subscriber connect.
+STATE = DEFAULT
+#: ``release`` and ``reefing_cut``: reliable and volatile, so a late-joining simulator never
+#: acts on an old command.
+COMMAND = DEFAULT
+#: ``events``: reliable, volatile, a deeper history so that a burst of events (release and cut
+#: in one step) is not overwritten.
+EVENTS = QosProfile(depth=100)
+#: ``phase``, ``target``: latched.
+LATCHED_STATE = LATCHED
+#: ``/clock``: best effort, keep last 1, as ``rclcpp::ClockQoS`` and rclpy's own ``/clock``
+#: subscription.
+CLOCK = QosProfile(depth=1, reliability='best_effort')
+
 
 def dump_offered_qos_profiles(profiles):
     """

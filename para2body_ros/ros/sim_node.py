@@ -78,9 +78,14 @@ from para2body_ros.physics import (
     Simulator,
     table1,
 )
-from para2body_ros.recording import RecordingError
-from para2body_ros.ros import conversions, parameters, run_log
-from para2body_ros.ros.qos import CLOCK_QOS, COMMAND_QOS, EVENTS_QOS, LATCHED_QOS, STATE_QOS
+from para2body_ros.recording import qos, RecordingError
+from para2body_ros.ros import conversions, parameters, session
+
+CLOCK_QOS = qos.CLOCK.to_rclpy()
+STATE_QOS = qos.STATE.to_rclpy()
+COMMAND_QOS = qos.COMMAND.to_rclpy()
+EVENTS_QOS = qos.EVENTS.to_rclpy()
+LATCHED_QOS = qos.LATCHED_STATE.to_rclpy()
 
 NODE_NAME = 'sim_node'
 
@@ -224,8 +229,8 @@ class SimNode(Node):
                       for topic, (msg_type, qos) in OUTPUTS.items()}
             topics.update({kind: (name, Empty, COMMAND_QOS)
                            for kind, name in command_names.items()})
-            self._run_log = run_log.RunLog(
-                self._values['record_dir'], run_log.node_prefix(self.get_fully_qualified_name()),
+            self._run_log = session.RecordingSession(
+                self._values['record_dir'], session.node_prefix(self.get_fully_qualified_name()),
                 topics, self.get_logger())
         self.create_service(Trigger, 'reset', self._on_reset)
         self.create_service(Trigger, 'step', self._on_step)
@@ -474,7 +479,7 @@ class SimNode(Node):
                               initial_altitude=self._values['release_altitude_m'])
         if self._run_log is not None:
             config, values, run = self._config, dict(self._values), self._run
-            self._run_log.start(run, lambda name: run_log.config_metadata(
+            self._run_log.start(run, lambda name: session.config_metadata(
                 config, values, name, run=run, node=self.get_fully_qualified_name(),
                 start_time_ns=start_ns), strict=run == 1)
         self._run_steps = 0
@@ -873,7 +878,7 @@ class SimNode(Node):
                                   else ('n/a' if value is None else str(value)).lower())
                          for key, value in values.items()]
         if self._run_log is None:
-            recording = run_log.off_status(self.get_name())
+            recording = session.off_status(self.get_name())
         else:
             self._run_log.check()
             recording = self._run_log.status(self.get_name())

@@ -1,54 +1,11 @@
 """
-Recording of ``sim_node``: one rosbag2 MCAP run log per run (issue 4).
+The recording session of ``sim_node``: one rosbag2 MCAP run log per run.
 
-:class:`RunLog` keeps one :class:`~para2body_ros.recording.RunRecorder` open for the node's
-current run: :meth:`RunLog.start` opens the next log (closing the one before), the node hands
-every message it publishes and every command it receives to :meth:`RunLog.write` in the
-executor thread, and :meth:`RunLog.close` finishes the file. While recording, the node
-serialises each message once (``rclpy.serialization.serialize_message``), publishes those bytes
-(``Publisher.publish`` takes serialised messages) and records the same bytes, so the log holds
-exactly what went on the wire and recording costs no second serialisation.
-
-Layout: ``<record_dir>/<run name>/<run name>_0.mcap`` and ``metadata.yaml`` (a rosbag2 bag
-directory, see :mod:`para2body_ros.recording.recorder`). The run name is
-``<node>_<UTC start of the node yyyymmdd_HHMMSS>_<run number, 4 digits>``, ``<node>`` being the
-fully qualified node name without the leading ``/`` and with ``/`` replaced by ``_``
-(``sim_node``, ``drop1_sim_node``), so the runs of one node sort by start and run number; an
-existing name gets a ``-2``, ``-3`` ... suffix.
-
-Topics are recorded under their fully resolved names (namespace and remaps applied), with the
-QoS the node offers (``phase`` is transient local), log time = publish time = the sim time in ns
-at which the message was published or the command took effect.
-
-Commands: a ``release`` or ``reefing_cut`` the node receives, on its topic *or* through its
-Trigger service, is recorded as a ``std_msgs/msg/Empty`` on the resolved command name
-(``/release``, ``/reefing_cut``), stamped with the sim time of the step boundary where the node
-handled it, and written before the messages it causes. What came of it (applied or refused, the
-reason, and the source ``topic`` or ``service``) is on the recorded ``events`` topic. Automatic
-commands (``auto_release_time``, ``reefing_cut_delay``) are not received and appear in
-``events`` only (``"source": "auto"``). ``pause`` and ``step`` calls change only the wall-clock
-pacing, not the simulation, and are not recorded; ``reset`` and accepted changes of the
-parameters that describe the drop (physics, ``release_altitude_m``, ``step_size_s``) end the log
-and start the next one. Every accepted parameter set is an ``events`` entry
-``{"event": "parameters", "t", "run", "phase", "changes": {name: value}}``, in the log of the run
-it applies to.
-
-Configuration: the MCAP metadata record :data:`CONFIG_METADATA_NAME`
-(``para2body_ros/config``), all values strings: every
-:class:`~para2body_ros.physics.AirdropConfig` field under its own name in SI (floats as
-``repr``, so they read back exactly; ``equilibrium_speed`` is ``None`` for the model's V_e),
-plus ``case``, ``release_altitude_m``, ``step_size_s``, ``package_version``, ``run_name``,
-``cargo_weight_n`` (m_c g), ``run`` (the run number), ``node`` (fully qualified name),
-``start_time_ns`` (sim time of the run's start) and the node's timing parameters at the start
-of the run (``real_time_factor``, ``publish_rate_hz``, ``clock_rate_hz``, ``path_interval_s``,
-``auto_release_time``, ``reefing_cut_delay``).
-
-Faults: a log that cannot be created at start-up raises
-:class:`~para2body_ros.recording.RecordingError` (the node refuses to start). Later (a full
-disk, a log that cannot be created at a reset) the fault is logged once, :meth:`RunLog.status`
-turns ERROR with the reason and the dropped count, and the simulation goes on; what was
-written stays readable (the recorder cuts the file back to its last complete chunk and seals
-it).
+:class:`RecordingSession` keeps one :class:`~para2body_ros.recording.RunRecorder` open for the
+node's current run and takes every message the node publishes and every command it receives, in
+the executor thread. The node serialises each message once and both publishes and records those
+bytes, so the log holds exactly what went on the wire. Layout, run names, the configuration
+record and fault handling: README, section "Recording in sim_node".
 """
 
 from dataclasses import fields
@@ -123,7 +80,7 @@ def _size(n):
     return f'{n / 1e6:.2f} MB' if n >= 100_000 else f'{n / 1e3:.1f} kB'
 
 
-class RunLog:
+class RecordingSession:
     """
     The node's recording: one :class:`RunRecorder` per run (see the module docstring).
 

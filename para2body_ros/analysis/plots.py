@@ -45,8 +45,8 @@ def plot_trajectory(run, summary, *, filename, line_interval=LINE_INTERVAL_S):
     """
     Write the trajectory plot (x against altitude of cargo and parachute, line at intervals).
 
-    :param run: an :class:`~para2body_ros.tools.analyze.Run`.
-    :param summary: its :func:`~para2body_ros.tools.analyze.summarize` result.
+    :param run: an :class:`~para2body_ros.analysis.analyze.Run`.
+    :param summary: its :func:`~para2body_ros.analysis.analyze.summarize` result.
     :param filename: the PNG file to write.
     :param line_interval: sim time between two drawings of the line, in s.
     :returns: ``filename``.
@@ -105,8 +105,8 @@ def plot_time_series(run, summary, *, filename):
     """
     Write speeds, theta and tension against time, with release, cut and equilibrium marked.
 
-    :param run: an :class:`~para2body_ros.tools.analyze.Run`.
-    :param summary: its :func:`~para2body_ros.tools.analyze.summarize` result.
+    :param run: an :class:`~para2body_ros.analysis.analyze.Run`.
+    :param summary: its :func:`~para2body_ros.analysis.analyze.summarize` result.
     :param filename: the PNG file to write.
     :returns: ``filename``.
     """

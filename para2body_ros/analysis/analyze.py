@@ -2,7 +2,7 @@
 ``analyze``: the summary of a recorded run, its time series as CSV, and PNG plots.
 
 It uses only the log (no ROS, no physics core): the messages are decoded with the schema texts
-stored in the file (:class:`~para2body_ros.tools.runlog.MessageDecoder`). The topics are those
+stored in the file (:class:`~para2body_ros.recording.reader.MessageDecoder`). The topics are those
 of ``sim_node``, found by name suffix so a namespace (``/drop1/cargo/pose``) works:
 ``cargo/pose`` and ``parachute/pose`` (position; the orientation is "along the line", so the
 line angle theta = 2 atan2(q_y, q_w) + 90 deg), ``cargo/twist`` and ``parachute/twist``
@@ -44,7 +44,7 @@ import sys
 
 from para2body_ros.recording import CONFIG_METADATA_NAME
 from para2body_ros.recording.errors import RecordingError
-from para2body_ros.tools.runlog import MessageDecoder, RunLog
+from para2body_ros.recording.reader import MessageDecoder, RunLog
 
 CONFIG_METADATA = CONFIG_METADATA_NAME
 """Name of the MCAP metadata record holding the run configuration."""
@@ -473,7 +473,7 @@ def main(argv=None):
         if args.csv:
             write_csv(run, args.csv)
         if args.plots:
-            from para2body_ros.tools import plots
+            from para2body_ros.analysis import plots
             directory = Path(args.plots)
             directory.mkdir(parents=True, exist_ok=True)
             summary['plots'] = [str(p) for p in plots.plot_run(run, summary, directory)]

@@ -6,7 +6,7 @@ Until the node records its own runs, :func:`record_case` drives the physics core
 the 50 Hz grid, ``/clock`` on its own grid), builds the node's messages with the node's own
 :mod:`para2body_ros.ros.conversions`, serialises them with rclpy and records them with
 :class:`~para2body_ros.recording.RunRecorder` at sim-time stamps. The topic table mirrors
-``sim_node.OUTPUTS`` (names resolved in the root namespace) and ``para2body_ros.ros.qos``.
+``sim_node.OUTPUTS`` (names resolved in the root namespace) and ``para2body_ros.recording.qos``.
 
 It also returns the physics core's own numbers (:class:`Truth`) for the same run.
 """

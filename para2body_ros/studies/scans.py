@@ -26,8 +26,8 @@ from dataclasses import dataclass
 import itertools
 import math
 
-from .physics import AirdropConfig, FIELDS, InvalidConfigError, table1
-from .physics.units import FT, LBF
+from ..physics import AirdropConfig, FIELDS, InvalidConfigError, table1
+from ..physics.units import FT, LBF
 
 MAX_GRID = 1_000_000
 """The largest grid a scan may build."""

@@ -25,9 +25,9 @@ import sys
 
 import numpy as np
 
+from ..physics import batch, table1
+from ..physics.units import FT
 from . import scans as scanning
-from .physics import batch, table1
-from .physics.units import FT
 
 REFINEMENTS = 3
 """How many times the bracket around the best point is rescanned."""

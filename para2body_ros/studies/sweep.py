@@ -5,7 +5,7 @@ Examples::
 
     sweep --cases 1,26,52
     sweep --cases all --dt 0.001 --json runs/table1.jsonl
-    python -m para2body_ros.sweep --cases 11-16 --momentum-form conservative
+    python -m para2body_ros.studies.sweep --cases 11-16 --momentum-form conservative
     sweep --cases 1 --scan l=20:220:5 --scan t_f=1:30:0.25 --dt 0.02 --workers 2 \
         --json runs/scan.jsonl --csv runs/scan.csv
     sweep --params-file config/sim_node_case26.yaml --scan t_f=5:40:1
@@ -14,9 +14,9 @@ Prints one row per case (the report's imperial units) and, with ``--json PATH``,
 JSON object per case per line. Exit status: 0 on success, 1 when a run fails (its error on one
 line), 2 for a bad option or an unknown case.
 
-Scans (``--scan NAME=SPEC``, repeatable; see :mod:`para2body_ros.scans` for names, units and
-ranges) run the grid of every ``--cases`` case (or the ``--params-file`` configuration) crossed
-with every scan, on the batch engine (:mod:`para2body_ros.physics.batch`), with ``--workers``
+Scans (``--scan NAME=SPEC``, repeatable; see :mod:`.scans` for names, units and ranges) run
+the grid of every ``--cases`` case (or the ``--params-file`` configuration) crossed with every
+scan, on the batch engine (:mod:`para2body_ros.physics.batch`), with ``--workers``
 processes, a progress bar on stderr and ``--csv``. Without a scan, a params file or
 ``--csv``, ``--workers`` or ``--engine batch``, cases run one by one on the single-case core,
 as before (its numbers equal the batch engine's to 1e-9, not bit for bit).
@@ -30,11 +30,11 @@ import math
 import sys
 import time
 
+from ..physics import batch, InvalidConfigError, Para2BodyError, Simulator, table1
+from ..physics.config import MOMENTUM_FORMS
+from ..physics.summary import summarize
+from ..physics.units import FT, LBF
 from . import scans as scanning
-from .physics import batch, InvalidConfigError, Para2BodyError, Simulator, table1
-from .physics.config import MOMENTUM_FORMS
-from .physics.summary import summarize
-from .physics.units import FT, LBF
 
 STATE_TIME = 5.0
 """The time, in s, of the state each JSON object reports (``state_5s``)."""

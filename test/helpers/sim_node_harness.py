@@ -20,7 +20,6 @@ import subprocess
 import sys
 import time
 
-from conftest import make_ros_env
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped, TwistStamped, WrenchStamped
 from nav_msgs.msg import Path as PathMsg
@@ -35,7 +34,8 @@ from std_srvs.srv import SetBool, Trigger
 from visualization_msgs.msg import MarkerArray
 import yaml
 
-from para2body_ros.ros.qos import CLOCK_QOS, COMMAND_QOS, EVENTS_QOS, LATCHED_QOS, STATE_QOS
+from helpers.env import make_ros_env
+from para2body_ros.ros.sim_node import CLOCK_QOS, COMMAND_QOS, EVENTS_QOS, LATCHED_QOS, STATE_QOS
 
 NS = 1_000_000_000
 
@@ -55,7 +55,7 @@ TOPICS = {
     '/diagnostics': (DiagnosticArray, STATE_QOS),
 }
 
-SOURCE_CONFIG = Path(__file__).resolve().parent.parent / 'config'
+SOURCE_CONFIG = Path(__file__).resolve().parents[2] / 'config'
 START_TIMEOUT_S = 60.0
 READER_DEPTH = 1000
 

@@ -34,8 +34,9 @@ import sys
 import time
 
 from para2body_ros.recording.errors import RecordingError
+from para2body_ros.recording.qos import CLOCK as CLOCK_QOS
 from para2body_ros.recording.qos import QosProfile
-from para2body_ros.tools.runlog import RunLog
+from para2body_ros.recording.reader import RunLog
 
 NODE_NAME = 'replay'
 CLOCK_TOPIC = '/clock'
@@ -43,8 +44,6 @@ CLOCK_TYPE = 'rosgraph_msgs/msg/Clock'
 COMMAND_NAMES = ('release', 'reefing_cut')
 """The last name component of ``sim_node``'s command topics (its ``COMMANDS``)."""
 COMMAND_TYPE = 'std_msgs/msg/Empty'
-CLOCK_QOS = QosProfile(depth=1, reliability='best_effort')
-"""QoS of a synthesised ``/clock`` (as ``rclcpp::ClockQoS`` and rclpy's time source)."""
 
 _NS = 1_000_000_000
 _MAX_SLEEP_S = 0.1  # sleep in slices so Ctrl-C and shutdown are served promptly
@@ -140,7 +139,7 @@ def message_class(type_name):
 
 class Player:
     """
-    Publish a :class:`~para2body_ros.tools.runlog.RunLog` from an rclpy node.
+    Publish a :class:`~para2body_ros.recording.reader.RunLog` from an rclpy node.
 
     :param node: the rclpy node to publish from.
     :param log: the open log.

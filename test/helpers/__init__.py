@@ -1,0 +1,1 @@
+"""Shared helpers of the para2body_ros tests (imported as ``helpers``)."""
