@@ -353,6 +353,12 @@ class _Chunk:
         else:
             def pick(a):
                 return a[sel]
+        # From full open on, exactly the opening duration, as the single-case core has it: eq 1's
+        # clamp min(t, t_f - t_r) is done with arithmetic and can miss it by an ulp, and a case
+        # would then see another canopy inside a precomputed block (whose length depends on the
+        # other cases of the chunk) than from the full-open constants.
+        opening = pick(p['opening'])
+        since = np.where(since >= opening, opening, since)
         area, rate = canopy.projected_area(since, pick(p['s0']), pick(p['filling_time']),
                                            pick(p['reef_time']), closed)
         geometry = types.SimpleNamespace(**{k: pick(p[k]) for k in _GEOMETRY})
