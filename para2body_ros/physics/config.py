@@ -282,8 +282,14 @@ class AirdropConfig:
 
     @functools.cached_property
     def penetration(self):
-        """S_De = 2 (m_c + m'_p + m_iae) / (rho C_Dp S0), in m: the report's length scale."""
+        """
+        S_De = 2 (m_c + m'_p + m_iae) / (rho C_Dp S0), in m: the report's length scale.
+
+        Infinite without canopy drag (C_Dp = 0).
+        """
         total = self.cargo_mass + self.canopy_mass + self.full_open_included_mass
+        if self.canopy_drag_coefficient == 0.0:
+            return math.inf  # no canopy drag (an accepted value): nothing ends the penetration
         return 2.0 * total / (self.air_density * self.canopy_drag_coefficient
                               * self.nominal_area)
 
@@ -309,6 +315,8 @@ class AirdropConfig:
         """Steady descent speed sqrt(2 (m_c + m'_p) g / (rho (C_Dp S0 + C_Dc S_c))), in m/s."""
         weight = (self.cargo_mass + self.canopy_mass) * self.gravity
         area = self.canopy_drag_coefficient * self.nominal_area + self.cargo_drag_area
+        if area == 0.0:
+            return math.inf if weight > 0.0 else math.nan  # no drag at all: no steady descent
         return math.sqrt(2.0 * weight / (self.air_density * area))
 
     @property

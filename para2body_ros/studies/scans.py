@@ -26,6 +26,7 @@ from dataclasses import dataclass
 import itertools
 import math
 
+from .. import cli
 from ..physics import AirdropConfig, FIELDS, InvalidConfigError, table1
 from ..physics.units import FT, LBF
 
@@ -93,41 +94,34 @@ def resolve(name):
         raise ScanError("unknown field 'L': L = l / S_De is a result, not an input; scan l "
                         '(ft) or line_length (m)')
     symbols = ', '.join(spec.symbol for spec in FIELDS.values())
-    raise ScanError(f'unknown field {name!r}: accepted report symbols ({symbols}; imperial '
-                    f'units) or SI names ({", ".join(FIELDS)})')
+    raise ScanError(f'unknown field {cli.shown(name)}: accepted report symbols ({symbols}; '
+                    f'imperial units) or SI names ({", ".join(FIELDS)})')
 
 
 def _number(text, what):
     try:
-        value = float(text)
-    except ValueError:
-        raise ScanError(f'{what} {text.strip()!r} is not a number') from None
-    if not math.isfinite(value):
-        raise ScanError(f'{what} {text.strip()!r} is not finite')
-    return value
+        return cli.number(text, what)
+    except ValueError as error:
+        raise ScanError(str(error)) from None
 
 
 def parse_values(text):
     """
     Parse ``start:stop:step``, ``a,b,c`` or ``a`` into a tuple of floats.
 
-    :raises ScanError: for a step <= 0, ``stop < start``, or a non-number.
+    :raises ScanError: for a step <= 0, ``stop < start``, more than :data:`MAX_GRID` values or a
+        non-number.
     """
     text = text.strip()
     if ':' in text:
         parts = text.split(':')
         if len(parts) != 3:
-            raise ScanError(f'range {text!r} is not start:stop:step')
+            raise ScanError(f'range {cli.shown(text)} is not start:stop:step')
         start, stop, step = (_number(p, w) for p, w in zip(parts, ('start', 'stop', 'step')))
-        if step <= 0.0:
-            raise ScanError(f'range {text!r}: step {step:g} is out of range: accepted > 0')
-        if stop < start:
-            raise ScanError(f'range {text!r}: stop {stop:g} is below start {start:g}: '
-                            'accepted start <= stop')
-        count = math.floor((stop - start) / step + 1e-9) + 1
-        if count > MAX_GRID:
-            raise ScanError(f'range {text!r} has {count} values: accepted at most {MAX_GRID}')
-        return tuple(float(f'{start + k * step:.12g}') for k in range(count))
+        try:
+            return tuple(cli.inclusive_range(start, stop, step, MAX_GRID))
+        except ValueError as error:
+            raise ScanError(f'range {cli.shown(text)}: {error}') from None
     if not text:
         raise ScanError('no values: accepted start:stop:step, a,b,c or one value')
     return tuple(_number(p, 'value') for p in text.split(','))
@@ -141,7 +135,7 @@ def parse_scan(text):
     """
     name, sep, spec = text.partition('=')
     if not sep or not name.strip():
-        raise ScanError(f'{text!r} is not NAME=SPEC (e.g. l=20:220:5 or t_f=3,5,7)')
+        raise ScanError(f'{cli.shown(text)} is not NAME=SPEC (e.g. l=20:220:5 or t_f=3,5,7)')
     name = name.strip()
     field, imperial = resolve(name)
     try:
@@ -156,45 +150,141 @@ def parse_scan(text):
     return scan
 
 
+def _read_yaml(path):
+    """Return the YAML document of ``path``, or raise :class:`ScanError` in one line."""
+    import yaml
+    name = repr(str(path))
+    try:
+        with open(path, 'rb') as stream:
+            text = stream.read().decode('utf-8')
+        return yaml.safe_load(text)
+    except OSError as error:
+        raise ScanError(f'cannot read {name}: {error.strerror or error}') from None
+    except UnicodeDecodeError as error:
+        raise ScanError(f'{name} is not UTF-8 text: byte 0x{error.object[error.start]:02x} at '
+                        f'offset {error.start}') from None
+    except yaml.YAMLError as error:
+        mark = getattr(error, 'problem_mark', None)
+        what = getattr(error, 'problem', None) or str(error).strip().splitlines()[0]
+        where = f' at line {mark.line + 1}, column {mark.column + 1}' if mark else ''
+        raise ScanError(f'{name} is not YAML: {what}{where}') from None
+    except RecursionError:
+        raise ScanError(f'{name} is not YAML this tool reads: nested too deeply') from None
+
+
+def _is_ros(data):
+    return any(isinstance(v, dict) and 'ros__parameters' in v for v in data.values())
+
+
+def _check_ros_values(name, node, values, prefix=''):
+    """Refuse what is no ROS parameter value (before rclpy turns every value into text)."""
+    if not isinstance(values, dict):
+        raise ScanError(f'{name}: ros__parameters of {cli.shown(node)} is not a mapping')
+    for key, value in values.items():
+        label = f'{prefix}{key}'
+        if isinstance(value, dict):
+            _check_ros_values(name, node, value, f'{label}.')
+        elif isinstance(value, list) and any(isinstance(v, (list, dict)) for v in value):
+            raise ScanError(f'{name}: {cli.shown(label)} is a nested list: accepted a number, '
+                            'a string, a bool or a list of one of them')
+
+
+def _ros_parameters(path, data):
+    """
+    Return ``{name: value}`` of a ROS 2 params file, as ``sim_node`` in any namespace reads it.
+
+    rclpy's own reader: ``/**`` first, then every node's entries over it (a file is taken as the
+    parameters of one ``sim_node``; ``target_nodes`` would match node names only exactly, and
+    without ``use_wildcard`` it drops ``/**``), nested names joined with dots.
+    """
+    name = repr(str(path))
+    for key, node in data.items():
+        if isinstance(node, dict) and 'ros__parameters' in node:
+            _check_ros_values(name, key, node['ros__parameters'])
+    from rclpy.parameter import parameter_dict_from_yaml_file, parameter_value_to_python
+    try:
+        messages = parameter_dict_from_yaml_file(str(path), use_wildcard=True)
+        values = {key: parameter_value_to_python(msg.value) for key, msg in messages.items()}
+    except (RuntimeError, AssertionError, ValueError, TypeError) as error:
+        first = (str(error).strip().splitlines() or [type(error).__name__])[0]
+        raise ScanError(f'{name} is not a ROS params file: {first}') from None
+    # rclpy rebuilds each value from its text, so a double such as 0.00001 (text '1e-05', which
+    # YAML 1.1 reads as a string) comes back a string: take the file's own double then.
+    raw = {}
+    for key in sorted(data, key=lambda k: k != '/**'):
+        node = data[key]
+        if isinstance(node, dict) and isinstance(node.get('ros__parameters'), dict):
+            raw.update(node['ros__parameters'])
+    for key, value in values.items():
+        if isinstance(value, str) and isinstance(raw.get(key), float):
+            values[key] = raw[key]
+    return values
+
+
+def _field_value(name, key, value):
+    """Return a numeric field's value from a params file, or raise a one-line ScanError."""
+    spec = FIELDS.get(key)
+    if spec is None:  # momentum_form: AirdropConfig names the accepted values
+        return value
+    shown = f'{key} = {cli.shown(value) if isinstance(value, str) else cli.brief(repr(value))}'
+    if isinstance(value, str):
+        try:
+            number = float(value)
+        except ValueError:
+            number = None
+        if number is not None:
+            mantissa, e, exponent = value.strip().lower().partition('e')
+            better = f'{mantissa}.0e{exponent}' if e and '.' not in mantissa else f'{number!r}'
+            raise ScanError(f'{name}: {shown} is a string (YAML reads it as text): write '
+                            f'{better}; accepted {spec.accepted()}')
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ScanError(f'{name}: {shown} has the wrong type: expected a number, accepted '
+                        f'{spec.accepted()}')
+    try:
+        float(value)
+    except OverflowError:
+        raise ScanError(f'{name}: {key} = {cli.brief(value)} is out of range: accepted '
+                        f'{spec.accepted()}') from None
+    return value
+
+
 def load_params(path):
     """
-    Read a params file (ROS 2 params of ``sim_node``, or a plain YAML of SI fields).
+    Read a params file: ROS 2 params of ``sim_node``, or a plain YAML mapping of SI fields.
+
+    A ROS file is read with rclpy (imported only then); node settings in it (rates, altitude)
+    are ignored. ``equilibrium_speed: 0`` means the model's V_e, as for the node.
 
     :returns: ``(case, overrides)``: the Table I case to start from (``None``: none given) and
         ``{field: SI value}``.
-    :raises ScanError: for an unreadable file, a bad structure or an unknown key (plain YAML).
+    :raises ScanError: one line, for a file that cannot be read or parsed, a bad structure, a
+        value of the wrong type or an unknown key (plain YAML).
     """
-    import yaml
-    try:
-        with open(path, encoding='utf-8') as stream:
-            data = yaml.safe_load(stream)
-    except OSError as error:
-        raise ScanError(f'cannot read {str(path)!r}: {error.strerror}') from None
-    except yaml.YAMLError as error:
-        first = str(error).strip().splitlines()[0]
-        raise ScanError(f'{str(path)!r} is not YAML: {first}') from None
+    name = repr(str(path))
+    data = _read_yaml(path)
     if not isinstance(data, dict):
-        raise ScanError(f'{str(path)!r} holds no mapping of parameters')
-    nodes = [v['ros__parameters'] for v in data.values()
-             if isinstance(v, dict) and isinstance(v.get('ros__parameters'), dict)]
-    ros = bool(nodes)
-    values = {}
-    for node in nodes if ros else [data]:
-        values.update(node)
+        raise ScanError(f'{name} holds no mapping of parameters')
+    ros = _is_ros(data)
+    values = _ros_parameters(path, data) if ros else dict(data)
     case = values.pop('case', None)
-    if case is not None and (isinstance(case, bool) or case not in table1.CASES):
-        raise ScanError(f'{str(path)!r}: case = {case!r} is out of range: accepted 1 to 58')
+    if case is not None and (isinstance(case, bool) or not isinstance(case, int)):
+        shown = cli.shown(case) if isinstance(case, str) else cli.brief(repr(case))
+        raise ScanError(f'{name}: case = {shown} has the wrong type: expected an integer, '
+                        'accepted 1 to 58')
+    if case is not None and case not in table1.CASES:
+        raise ScanError(f'{name}: case = {cli.brief(case)} is out of range: accepted 1 to 58')
     overrides = {}
     for key, value in values.items():
         if key in _FIELD_NAMES:
+            value = _field_value(name, key, value)
             if key == 'equilibrium_speed' and value == 0:
                 value = None
             overrides[key] = value
         elif not ros:
-            raise ScanError(f'{str(path)!r}: unknown key {key!r}: accepted case and the SI '
+            raise ScanError(f'{name}: unknown key {cli.shown(key)}: accepted case and the SI '
                             f'fields {", ".join(sorted(_FIELD_NAMES))}')
     if case is None and not overrides:
-        raise ScanError(f'{str(path)!r} sets neither case nor any field')
+        raise ScanError(f'{name} sets neither case nor any field')
     return case, overrides
 
 
@@ -232,7 +322,8 @@ def grid(bases, scans):
     """
     size = len(bases) * math.prod(len(s.values) for s in scans)
     if size > MAX_GRID:
-        raise ScanError(f'the grid has {size} configurations: accepted at most {MAX_GRID}')
+        raise ScanError(f'the grid has {cli.format_count(size)} configurations: accepted at most '
+                        f'{cli.format_count(MAX_GRID)}')
     points = []
     for case, base in bases:
         for values in itertools.product(*(s.values for s in scans)):
@@ -260,10 +351,6 @@ def record(point, scans, result, i, dt, reference=None):
     config = point.config
     s_de = config.penetration
     status = result.status_name(i)
-
-    def finite(value, scale=1.0):
-        value = float(value)
-        return value / scale if math.isfinite(value) else None
     probe = result.probe_state[:, i]
     state = None
     if math.isfinite(probe[0]):
@@ -284,18 +371,17 @@ def record(point, scans, result, i, dt, reference=None):
         'scan': {s.label: v for s, v in zip(scans, point.values)},
         'status': status,
         'error': result.errors[i],
-        'L': config.line_length / s_de,
+        'L': finite(config.line_length / s_de),
         't_f_s': config.filling_time,
         'momentum_form': config.momentum_form,
         'dt_s': dt,
-        'S_De_ft': s_de / FT,
-        'V_e_fps': config.model_equilibrium_speed / FT,
+        'S_De_ft': finite(s_de, FT),
+        'V_e_fps': finite(config.model_equilibrium_speed, FT),
         'S_De_table_ft': reference[0] if reference else None,
         'V_e_table_fps': reference[1] if reference else None,
         'reef_time_s': config.reef_time,
         'reef_time_clamped': config.reef_time_clamped,
-        'initial_tension_over_W_c': float(result.initial_tension[i])
-        / (config.cargo_mass * config.gravity),
+        'initial_tension_over_W_c': per_weight(result.initial_tension[i], config),
         'z_eq_ft': finite(result.altitude_loss[i], FT),
         'z_eq_over_SDe': finite(result.altitude_loss[i], s_de),
         't_eq_s': finite(result.t_eq[i]),
@@ -305,6 +391,18 @@ def record(point, scans, result, i, dt, reference=None):
         'class': result.approach[i] if status == 'equilibrium' else None,
         'state_5s': state,
     }
+
+
+def finite(value, scale=1.0):
+    """Return ``value / scale`` as a float, or ``None`` where it is not finite (JSON ``null``)."""
+    value = float(value) / scale
+    return value if math.isfinite(value) else None
+
+
+def per_weight(force, config):
+    """Return ``force / W_c`` (``None`` with gravity off: the cargo weighs nothing)."""
+    weight = config.cargo_mass * config.gravity
+    return finite(force / weight) if weight > 0.0 else None
 
 
 CSV_COLUMNS = ('case', 'status', 'L', 't_f_s', 'S_De_ft', 'V_e_fps', 'z_eq_ft', 'z_eq_over_SDe',

@@ -1,28 +1,10 @@
 """
-``sweep``: run Table I cases of the two-body model to equilibrium, without ROS.
+``sweep``: Table I cases and parameter scans of the two-body model, without ROS.
 
-Examples::
-
-    sweep --cases 1,26,52
-    sweep --cases all --dt 0.001 --json runs/table1.jsonl
-    python -m para2body_ros.studies.sweep --cases 11-16 --momentum-form conservative
-    sweep --cases 1 --scan l=20:220:5 --scan t_f=1:30:0.25 --dt 0.02 --workers 2 \
-        --json runs/scan.jsonl --csv runs/scan.csv
-    sweep --params-file config/sim_node_case26.yaml --scan t_f=5:40:1
-
-Prints one row per case (the report's imperial units) and, with ``--json PATH``, writes one
-JSON object per case per line. Exit status: 0 on success, 1 when a run fails (its error on one
-line), 2 for a bad option or an unknown case.
-
-Scans (``--scan NAME=SPEC``, repeatable; see :mod:`.scans` for names, units and ranges) run
-the grid of every ``--cases`` case (or the ``--params-file`` configuration) crossed with every
-scan, on the batch engine (:mod:`para2body_ros.physics.batch`), with ``--workers``
-processes, a progress bar on stderr and ``--csv``. Without a scan, a params file or
-``--csv``, ``--workers`` or ``--engine batch``, cases run one by one on the single-case core,
-as before (its numbers equal the batch engine's to 1e-9, not bit for bit).
+README, "The sweep command" and "Parameter scans, the batch engine, the report's figures and the
+optimiser".
 """
 
-import argparse
 import csv
 import dataclasses
 import json
@@ -30,6 +12,7 @@ import math
 import sys
 import time
 
+from .. import cli
 from ..physics import batch, InvalidConfigError, Para2BodyError, Simulator, table1
 from ..physics.config import MOMENTUM_FORMS
 from ..physics.summary import summarize
@@ -38,14 +21,6 @@ from . import scans as scanning
 
 STATE_TIME = 5.0
 """The time, in s, of the state each JSON object reports (``state_5s``)."""
-
-
-class _Parser(argparse.ArgumentParser):
-    """An argument parser whose errors are one line on stderr, exit status 2."""
-
-    def error(self, message):
-        """Print ``sweep: error: <message>`` and exit 2."""
-        self.exit(2, f'{self.prog}: error: {message}\n')
 
 
 def parse_cases(text):
@@ -66,37 +41,29 @@ def parse_cases(text):
             else:
                 numbers = [int(item)]
         except ValueError:
-            raise ValueError(f'case {item!r} is not a number: accepted 1 to 58, N-M, or all')
+            raise ValueError(f'case {cli.shown(item)} is not a number: accepted 1 to 58, N-M, '
+                             'or all')
         if not numbers:
-            raise ValueError(f'case range {item!r} is empty: accepted N-M with N <= M')
+            raise ValueError(f'case range {cli.shown(item)} is empty: accepted N-M with N <= M')
         for number in numbers:
             if number not in table1.CASES:
-                raise ValueError(f'case {number} is out of range: accepted 1 to 58')
+                raise ValueError(f'case {cli.brief(number)} is out of range: accepted 1 to 58')
             cases.add(number)
     return sorted(cases)
 
 
-def _positive(text):
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f'{text!r} is not a number: accepted (0, inf)')
-    if not (value > 0 and math.isfinite(value)):
-        raise argparse.ArgumentTypeError(f'{text!r} is out of range: accepted (0, inf)')
-    return value
-
-
 def build_parser():
     """Return the command-line parser."""
-    parser = _Parser(prog='sweep', description=__doc__.split('\n\n')[0].split('``: ')[-1])
+    parser = cli.Parser(prog='sweep', description='Run Table I cases of the two-body model to '
+                        'equilibrium, or scans of its fields, without ROS.')
     parser.add_argument('--cases', default=None,
                         help="case numbers: 'all', N, N-M or a comma list (default 1)")
-    parser.add_argument('--dt', type=_positive, default=1e-3,
+    parser.add_argument('--dt', type=cli.step_size, default=1e-3,
                         help='integration step in s (default 0.001)')
     parser.add_argument('--momentum-form', choices=MOMENTUM_FORMS, default=None,
                         help="'paper': m_p dV_p/dt = F (eq 4); 'conservative': "
                              "d(m_p V_p)/dt = F (default paper, or the params file's)")
-    parser.add_argument('--t-end', type=_positive, default=300.0,
+    parser.add_argument('--t-end', type=cli.positive_float('s'), default=300.0,
                         help='give up on equilibrium after this many s, at least 5 '
                              '(default 300)')
     parser.add_argument('--json', metavar='PATH',
@@ -109,7 +76,7 @@ def build_parser():
                         help='start from a ROS params file of sim_node or a YAML of SI fields '
                              'instead of --cases')
     parser.add_argument('--csv', metavar='PATH', help='also write a CSV table to PATH')
-    parser.add_argument('--workers', type=_workers, default=1,
+    parser.add_argument('--workers', type=cli.worker_count, default=1,
                         help='processes for the batch engine (0: one per CPU; default 1)')
     parser.add_argument('--progress', choices=('auto', 'on', 'off'), default='auto',
                         help='progress bar on stderr (auto: on a terminal, for 100 or more '
@@ -118,16 +85,6 @@ def build_parser():
                         help='auto: the batch engine for scans, params files, CSV and '
                              'workers, the single-case core otherwise')
     return parser
-
-
-def _workers(text):
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f'{text!r} is not an integer: accepted 0 or more')
-    if value < 0:
-        raise argparse.ArgumentTypeError(f'{text!r} is out of range: accepted 0 or more')
-    return value
 
 
 def run_case(number, *, dt=1e-3, momentum_form='paper', t_end=300.0):
@@ -146,18 +103,17 @@ def run_case(number, *, dt=1e-3, momentum_form='paper', t_end=300.0):
     s_de = config.penetration
     return {
         'case': number,
-        'L': config.line_length / s_de,
+        'L': _finite(config.line_length / s_de),
         't_f_s': config.filling_time,
         'momentum_form': momentum_form,
         'dt_s': dt,
-        'S_De_ft': s_de / FT,
-        'V_e_fps': config.model_equilibrium_speed / FT,
+        'S_De_ft': _finite(s_de / FT),
+        'V_e_fps': _finite(config.model_equilibrium_speed / FT),
         'S_De_table_ft': s_de_table,
         'V_e_table_fps': v_e_table,
         'reef_time_s': config.reef_time,
         'reef_time_clamped': config.reef_time_clamped,
-        'initial_tension_over_W_c': summary.initial_tension / (config.cargo_mass
-                                                               * config.gravity),
+        'initial_tension_over_W_c': scanning.per_weight(summary.initial_tension, config),
         'z_eq_ft': _finite(summary.altitude_loss / FT),
         'z_eq_over_SDe': _finite(summary.altitude_loss / s_de),
         't_eq_s': _finite(summary.equilibrium_time),
@@ -183,7 +139,7 @@ def format_row(result):
     """Return one line of the printed table for a :func:`run_case` result."""
     def num(value, spec):
         return format(value, spec) if value is not None else '-'.rjust(len(format(0.0, spec)))
-    return (f"{result['case']:>4} {result['L']:6.2f} {result['t_f_s']:6.1f} "
+    return (f"{result['case']:>4} {num(result['L'], '6.2f')} {result['t_f_s']:6.1f} "
             f"{num(result['z_eq_ft'], '9.1f')} {num(result['z_eq_over_SDe'], '7.2f')} "
             f"{num(result['t_eq_s'], '7.2f')} {result['theta_max_deg']:7.1f} "
             f"{result['peak_tension_lbf']:9.0f} {result['peak_tension_time_s']:6.2f}  "
@@ -213,6 +169,7 @@ def main(argv=None):
                      'and --workers need the batch engine')
     if wants_batch or args.engine == 'batch':
         return _main_batch(parser, args, cases)
+    _check_steps(parser, args, len(cases))
     args.momentum_form = args.momentum_form or 'paper'
     out = None
     if args.json:
@@ -235,10 +192,21 @@ def main(argv=None):
     except Para2BodyError as error:
         print(f'sweep: case {number} failed: {error}', file=sys.stderr)
         return 1
+    except OSError as error:
+        print(f'sweep: error: --json: cannot write {args.json!r}: {error.strerror or error}',
+              file=sys.stderr)
+        return 1
     finally:
         if out:
-            out.close()
+            _close(out)
     return 0
+
+
+def _close(stream):
+    try:
+        stream.close()
+    except OSError:
+        pass  # the write that failed has been reported
 
 
 class ProgressBar:
@@ -281,11 +249,18 @@ def _scan_row(obj, scan_list):
         return format(value, spec) if value is not None else '-'.rjust(len(format(0.0, spec)))
     case = '-' if obj['case'] is None else obj['case']
     values = ''.join(f' {obj["scan"][s.label]:9.4g}' for s in scan_list)
-    return (f"{case:>4}{values} {obj['L']:6.2f} {obj['t_f_s']:6.1f} "
+    return (f"{case:>4}{values} {num(obj['L'], '6.2f')} {obj['t_f_s']:6.1f} "
             f"{num(obj['z_eq_ft'], '9.1f')} {num(obj['z_eq_over_SDe'], '7.2f')} "
             f"{num(obj['t_eq_s'], '7.2f')} {num(obj['theta_max_deg'], '7.1f')} "
             f"{num(obj['peak_tension_lbf'], '9.0f')} {num(obj['peak_tension_time_s'], '6.2f')}  "
             f"{obj['class'] or obj['status']}")
+
+
+def _check_steps(parser, args, configurations):
+    try:
+        cli.check_steps(args.dt, args.t_end, configurations, t_end_name='--t-end')
+    except ValueError as error:
+        parser.error(str(error))
 
 
 def _open(parser, option, path):
@@ -310,6 +285,11 @@ def _main_batch(parser, args, cases):
         bases = [(case, dataclasses.replace(config, momentum_form=form) if form else config)]
     else:
         bases = [(n, table1.case(n, momentum_form=form or 'paper')) for n in cases]
+    size = len(bases) * math.prod(len(s.values) for s in scan_list)
+    if size > scanning.MAX_GRID:
+        parser.error(f'--scan: the grid has {cli.format_count(size)} configurations: accepted at '
+                     f'most {cli.format_count(scanning.MAX_GRID)}')
+    _check_steps(parser, args, size)
     try:
         points = scanning.grid(bases, scan_list)
     except scanning.ScanError as error:
@@ -346,10 +326,18 @@ def _main_batch(parser, args, cases):
                 writer.writerow(scanning.csv_row(obj, scan_list))
             if obj['status'] == 'failed':
                 failed.append((point, obj))
+        for stream in outputs:
+            if stream:
+                stream.flush()
+    except OSError as error:
+        paths = ', '.join(f'{o} {p!r}' for o, p in (('--json', args.json), ('--csv', args.csv))
+                          if p)
+        print(f'sweep: error: cannot write {paths}: {error.strerror or error}', file=sys.stderr)
+        return 1
     finally:
         for stream in outputs:
             if stream:
-                stream.close()
+                _close(stream)
     if failed:
         point, obj = failed[0]
         where = ', '.join(f'{k} = {v:g}' for k, v in obj['scan'].items())
