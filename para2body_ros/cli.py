@@ -98,6 +98,22 @@ def positive_int(text):
     return value
 
 
+def integer_in(low, high):
+    """Return an argparse type: an integer in ``[low, high]``."""
+    accepted = f'accepted {low} to {high}'
+
+    def parse(text):
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f'{shown(text)} is not an integer: {accepted}')
+        if not low <= value <= high:
+            raise argparse.ArgumentTypeError(f'{shown(text)} is out of range: {accepted}')
+        return value
+    parse.__name__ = 'integer'
+    return parse
+
+
 def max_workers():
     """Return the most worker processes accepted: eight per CPU."""
     return 8 * (os.cpu_count() or 1)
@@ -154,11 +170,14 @@ def inclusive_range(start, stop, step, limit):
     if stop < start:
         raise ValueError(f'stop {stop:g} is below start {start:g}: accepted start <= stop')
     span = (stop - start) / step
-    if not span + 1.0 <= limit:
-        size = format_count(math.floor(span) + 1) if math.isfinite(span) else 'inf'
-        raise ValueError(f'{size} values (step {step:g}): accepted at most '
+    size = math.floor(span + 1e-9) + 1 if span <= limit else None
+    if size is None or size > limit:
+        if size is None:
+            size = math.floor(span) + 1 if math.isfinite(span) else math.inf
+        shown_size = format_count(size) if math.isfinite(size) else 'inf'
+        raise ValueError(f'{shown_size} values (step {step:g}): accepted at most '
                          f'{format_count(limit)}')
-    values = [float(f'{start + k * step:.12g}') for k in range(math.floor(span + 1e-9) + 1)]
+    values = [float(f'{start + k * step:.12g}') for k in range(size)]
     if len(set(values)) < len(values):
         raise ValueError(f'step {step:g} is below the 12 significant digits of the values: '
                          f'accepted >= {abs(stop) * 1e-11:.3g}')

@@ -1,21 +1,10 @@
 """
-``figures``: regenerate the report's Figs 4-12 from the model, as PNG files, without ROS.
+``figures``: the report's Figs 4-12 regenerated from the model as PNG files, without ROS.
 
-Examples::
-
-    figures --out doc/figures                 # everything, dt = 10 ms (about 15-20 s on 2 cores)
-    figures --out /tmp/figs --quick           # coarse scans and dt = 40 ms, for a look
-    figures --only fig5,fig7 --workers 2
-
-Each figure has the report's non-dimensional axes (altitude loss z/S_De, line length L = l/S_De,
-x/S_De) and a dimensional twin axis in ft (Fig 7, whose groups have two values of S_De, has a
-dimensional panel instead). Points are Table I cases; small dots are fine scans run on the batch
-engine. Altitude loss to equilibrium is discontinuous (an extra oscillation before the
-equilibrium test passes adds a step), so scans are drawn as dots, not lines. ``--json PATH``
-writes the numbers behind the figures. ``doc/reproduce.md`` compares them with the report.
+README, "Parameter scans, the batch engine, the report's figures and the optimiser";
+``doc/reproduce.md`` compares the figures with the report.
 """
 
-import argparse
 import dataclasses
 import json
 import math
@@ -24,6 +13,7 @@ import sys
 
 import numpy as np
 
+from .. import cli
 from ..physics import batch, EventKind, Simulator, table1
 from ..physics.units import FT, LBF
 from .scans import ScanError
@@ -51,6 +41,9 @@ REEF_CASES = (45, 41, 1, 42, 43)
 SPEED_CASES = (30, 32, 36, 1, 39, 37, 33, 31, 38)
 """Cases with another initial speed V_a - V_r and t_f (V_a - V_r) ~ 1260 ft (Fig 12)."""
 
+MAX_SCAN = 100_000
+"""The most points of one scan."""
+
 FILL_DISTANCE_FT = 1260.0
 """The report's speed cases keep t_f (V_a - V_r) at about 180 fps x 7 s (D5's table check)."""
 
@@ -76,8 +69,7 @@ class Settings:
 
 
 def _arange(start, stop, step):
-    count = math.floor((stop - start) / step + 1e-9) + 1
-    return [float(f'{start + k * step:.12g}') for k in range(count)]
+    return cli.inclusive_range(start, stop, step, MAX_SCAN)
 
 
 class Study:
@@ -404,21 +396,17 @@ def make_figures(out_dir, settings, only=FIGURES, data_path=None):
     return data
 
 
-class _Parser(argparse.ArgumentParser):
-    def error(self, message):
-        self.exit(2, f'{self.prog}: error: {message}\n')
-
-
 def build_parser():
     """Return the command-line parser."""
-    parser = _Parser(prog='figures', description="Regenerate the report's Figs 4-12 as PNG.")
+    parser = cli.Parser(prog='figures', description="Regenerate the report's Figs 4-12 as PNG.")
     parser.add_argument('--out', default='figures', help='output folder (default ./figures)')
     parser.add_argument('--only', default=','.join(FIGURES),
                         help=f'comma list of figures (default all: {",".join(FIGURES)})')
     parser.add_argument('--quick', action='store_true',
                         help='coarse scans and dt = 40 ms (a few seconds)')
-    parser.add_argument('--dt', type=float, default=None, help='integration step in s')
-    parser.add_argument('--workers', type=int, default=1,
+    parser.add_argument('--dt', type=cli.step_size, default=None,
+                        help='integration step in s (default 0.01, 0.04 with --quick)')
+    parser.add_argument('--workers', type=cli.worker_count, default=1,
                         help='processes for the scans (0: one per CPU)')
     parser.add_argument('--json', metavar='PATH', help='also write the data behind the figures')
     return parser
@@ -431,14 +419,14 @@ def main(argv=None):
     only = [name.strip() for name in args.only.split(',') if name.strip()]
     unknown = [name for name in only if name not in FIGURES]
     if unknown or not only:
-        parser.error(f'--only: {unknown[0] if unknown else args.only!r} is not a figure: '
+        parser.error(f'--only: {cli.shown(unknown[0] if unknown else args.only)} is not a figure: '
                      f'accepted {", ".join(FIGURES)}')
-    if args.workers < 0:
-        parser.error(f'--workers: {args.workers} is out of range: accepted 0 or more')
     settings = Settings.quick(args.workers) if args.quick else Settings(workers=args.workers)
     if args.dt is not None:
-        if not (args.dt > 0 and math.isfinite(args.dt)):
-            parser.error(f'--dt: {args.dt!r} is out of range: accepted (0, inf)')
+        try:
+            cli.check_steps(args.dt, settings.t_end)
+        except ValueError as error:
+            parser.error(str(error))
         settings.dt = args.dt
     try:
         make_figures(args.out, settings, only, args.json)

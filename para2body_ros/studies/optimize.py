@@ -1,23 +1,11 @@
 """
 ``optimize``: the opening time (and optionally the line length) of least altitude loss.
 
-Examples::
-
-    optimize --case 11                           # t_f in [1, 30] s for case 11's line
-    optimize --case 1 --t-f 2:20 --step 0.1
-    optimize --params-file config/sim_node_case26.yaml --t-f 5:60
-    optimize --case 1 --line-length 40:220:10    # t_f and l together, l within bounds (ft)
-
-Altitude loss to equilibrium is a discontinuous function of t_f (and of l): each extra cargo
-oscillation before the equilibrium test (D7) passes adds a step, and within one oscillation
-count the loss changes smoothly. A minimum therefore usually sits at the edge of a step, with
-a jump of tens of feet one step further on. The optimiser does not pretend otherwise: it scans
-the whole range, then refines inside the bracket around the best scan point (a finer scan,
-several times), and prints the optimum with its neighbouring steps on both the coarse and the
-finest grid, so that the sharpness of the optimum is plain. All runs use the batch engine.
+The objective is discontinuous in t_f and l (each extra oscillation before equilibrium adds a
+step), so the optimiser scans, refines inside the best bracket and reports the neighbouring
+steps. README, "Parameter scans, the batch engine, the report's figures and the optimiser".
 """
 
-import argparse
 import dataclasses
 import json
 import math
@@ -25,6 +13,7 @@ import sys
 
 import numpy as np
 
+from .. import cli
 from ..physics import batch, table1
 from ..physics.units import FT
 from . import scans as scanning
@@ -35,6 +24,12 @@ REFINEMENTS = 3
 FINE_POINTS = 21
 """Points of each refinement scan across the bracket."""
 
+MAX_COARSE = 100_000
+"""The most configurations of the coarse scan."""
+
+T_END = 300.0
+"""Give up on equilibrium after this many s."""
+
 
 def _losses(configs, dt, t_end, workers):
     result = batch.run(configs, dt, t_end=t_end, workers=workers)
@@ -42,12 +37,7 @@ def _losses(configs, dt, t_end, workers):
     return np.where(np.isnan(loss), np.inf, loss), result
 
 
-def _grid(lo, hi, step):
-    count = math.floor((hi - lo) / step + 1e-9) + 1
-    return [float(f'{lo + k * step:.12g}') for k in range(count)]
-
-
-def optimize(base, t_range, t_step, *, l_range=None, l_step=None, dt=0.01, t_end=300.0,
+def optimize(base, t_range, t_step, *, l_range=None, l_step=None, dt=0.01, t_end=T_END,
              workers=1, refinements=REFINEMENTS, fine_points=FINE_POINTS):
     """
     Find the t_f (and, with ``l_range``, the l) of least altitude loss to equilibrium.
@@ -60,8 +50,12 @@ def optimize(base, t_range, t_step, *, l_range=None, l_step=None, dt=0.01, t_end
     :returns: a dict: the optimum, whether it is interior, the coarse and fine neighbours.
     """
     t_lo, t_hi = t_range
-    t_values = _grid(t_lo, t_hi, t_step)
-    l_values = [base.line_length] if l_range is None else _grid(l_range[0], l_range[1], l_step)
+    t_values = cli.inclusive_range(t_lo, t_hi, t_step, MAX_COARSE)
+    l_values = ([base.line_length] if l_range is None
+                else cli.inclusive_range(l_range[0], l_range[1], l_step, MAX_COARSE))
+    if len(t_values) * len(l_values) > MAX_COARSE:
+        raise ValueError(f'the coarse scan has {len(t_values) * len(l_values)} configurations: '
+                         f'accepted at most {MAX_COARSE}')
 
     def evaluate(pairs):
         configs = [dataclasses.replace(base, line_length=length, filling_time=t)
@@ -116,7 +110,7 @@ def optimize(base, t_range, t_step, *, l_range=None, l_step=None, dt=0.01, t_end
     return {
         't_f_s': best_t, 'l_ft': best_l / FT, 'L': optimum.dimensionless_line_length,
         'z_eq_ft': best / FT, 'z_eq_over_SDe': best / s_de, 't_eq_s': float(result.t_eq[0]),
-        'class': result.approach[0], 'S_De_ft': s_de / FT,
+        'class': result.approach[0], 'S_De_ft': scanning.finite(s_de, FT),
         't_f_interior': t_lo + edge < best_t < t_hi - edge,
         'l_interior': None if l_range is None else
         l_range[0] + 1e-9 < best_l < l_range[1] - 1e-9,
@@ -181,43 +175,25 @@ def format_report(label, report):
     return '\n'.join(lines)
 
 
-class _Parser(argparse.ArgumentParser):
-    def error(self, message):
-        self.exit(2, f'{self.prog}: error: {message}\n')
-
-
-def _range(text, counts=(2, 3)):
-    form = 'LOW:HIGH' if counts == (2,) else 'LOW:HIGH[:STEP]'
-    try:
-        values = [float(v) for v in text.split(':')]
-    except ValueError:
-        raise argparse.ArgumentTypeError(f'{text!r} is not {form} in numbers')
-    if len(values) not in counts or not all(math.isfinite(v) for v in values):
-        raise argparse.ArgumentTypeError(f'{text!r} is not {form}')
-    if not 0.0 < values[0] < values[1]:
-        raise argparse.ArgumentTypeError(f'{text!r}: accepted 0 < LOW < HIGH')
-    if len(values) == 3 and values[2] <= 0.0:
-        raise argparse.ArgumentTypeError(f'{text!r}: step {values[2]:g} is out of range: '
-                                         'accepted > 0')
-    return values
-
-
 def build_parser():
     """Return the command-line parser."""
-    parser = _Parser(prog='optimize', description='The opening time of least altitude loss to '
+    parser = cli.Parser(prog='optimize', description='The opening time of least altitude loss to '
                                                   'equilibrium (scan, then refine).')
-    parser.add_argument('--case', type=int, default=None, help='Table I case (default 11)')
+    parser.add_argument('--case', type=cli.integer_in(min(table1.CASES), max(table1.CASES)),
+                        default=None, help='Table I case (default 11)')
     parser.add_argument('--params-file', metavar='PATH',
                         help='start from a ROS params file of sim_node or a YAML of SI fields')
-    parser.add_argument('--t-f', type=lambda t: _range(t, (2,)), default=[1.0, 30.0],
+    parser.add_argument('--t-f', type=cli.bounds, default=[1.0, 30.0],
                         metavar='LOW:HIGH', help='bounds of t_f in s (default 1:30)')
-    parser.add_argument('--step', type=float, default=0.25,
+    parser.add_argument('--step', type=cli.positive_float('s'), default=0.25,
                         help='coarse scan step of t_f in s (default 0.25)')
-    parser.add_argument('--line-length', type=_range,
+    parser.add_argument('--line-length', type=lambda text: cli.bounds(text, with_step=True),
                         default=None, metavar='LOW:HIGH[:STEP]',
                         help='also vary l within these bounds, in ft (default step 10 ft)')
-    parser.add_argument('--dt', type=float, default=0.01, help='integration step (0.01 s)')
-    parser.add_argument('--workers', type=int, default=1, help='processes (0: one per CPU)')
+    parser.add_argument('--dt', type=cli.step_size, default=0.01,
+                        help='integration step in s (default 0.01)')
+    parser.add_argument('--workers', type=cli.worker_count, default=1,
+                        help='processes (0: one per CPU; default 1)')
     parser.add_argument('--json', metavar='PATH', help='write the report as JSON to PATH')
     return parser
 
@@ -228,12 +204,6 @@ def main(argv=None):
     args = parser.parse_args(argv)
     if args.case is not None and args.params_file:
         parser.error('--case and --params-file exclude each other: give one')
-    if not (args.step > 0 and math.isfinite(args.step)):
-        parser.error(f'--step: {args.step!r} is out of range: accepted (0, inf) s')
-    if not (args.dt > 0 and math.isfinite(args.dt)):
-        parser.error(f'--dt: {args.dt!r} is out of range: accepted (0, inf) s')
-    if args.workers < 0:
-        parser.error(f'--workers: {args.workers} is out of range: accepted 0 or more')
     if args.params_file:
         try:
             case, base = scanning.base_from_params(args.params_file)
@@ -242,8 +212,6 @@ def main(argv=None):
         label = f'{args.params_file}' + (f' (case {case})' if case else '')
     else:
         number = 11 if args.case is None else args.case
-        if number not in table1.CASES:
-            parser.error(f'--case: {number} is out of range: accepted 1 to 58')
         base = table1.case(number)
         label = f'case {number}'
     l_range = l_step = None
@@ -251,15 +219,41 @@ def main(argv=None):
         l_range = (args.line_length[0] * FT, args.line_length[1] * FT)
         l_step = (args.line_length[2] if len(args.line_length) == 3 else 10.0) * FT
     try:
+        coarse = len(cli.inclusive_range(*args.t_f, args.step, MAX_COARSE))
+    except ValueError as error:
+        parser.error(f'--t-f {args.t_f[0]:g}:{args.t_f[1]:g} with --step {args.step:g}: {error}')
+    if l_range:
+        try:
+            coarse *= len(cli.inclusive_range(*args.line_length[:2], l_step / FT, MAX_COARSE))
+        except ValueError as error:
+            parser.error(f'--line-length: {error}')
+    if coarse > MAX_COARSE:
+        parser.error(f'the coarse scan has {cli.format_count(coarse)} configurations (--t-f, '
+                     f'--step, --line-length): accepted at most {cli.format_count(MAX_COARSE)}')
+    try:
+        cli.check_steps(args.dt, T_END, coarse + REFINEMENTS * FINE_POINTS * 5)
+    except ValueError as error:
+        parser.error(str(error))
+    stream = None
+    if args.json:
+        try:
+            stream = open(args.json, 'w')
+        except OSError as error:
+            parser.error(f'--json: cannot write {args.json!r}: {error.strerror or error}')
+    try:
         report = optimize(base, tuple(args.t_f), args.step, l_range=l_range, l_step=l_step,
-                          dt=args.dt, workers=args.workers)
+                          dt=args.dt, t_end=T_END, workers=args.workers)
+        print(format_report(label, report))
+        if stream:
+            json.dump(report, stream, indent=1)
+            stream.close()
     except (ValueError, scanning.ScanError) as error:
         print(f'optimize: error: {error}', file=sys.stderr)
         return 1
-    print(format_report(label, report))
-    if args.json:
-        with open(args.json, 'w') as stream:
-            json.dump(report, stream, indent=1)
+    except OSError as error:
+        print(f'optimize: error: --json: cannot write {args.json!r}: {error.strerror or error}',
+              file=sys.stderr)
+        return 1
     return 0
 
 
