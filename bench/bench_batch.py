@@ -10,9 +10,9 @@ Benchmark of the batch engine: Table I to equilibrium at 0.1 ft, and a 10,000-ca
    per-case loop of the single-case core (``Simulator.run`` + ``summarize``) in the same run.
 3. A 10,000-configuration scan (case 1, l = 20..220 ft x t_f = 1..30 s, 100 x 100) on 2
    workers at the larger step, beside the single-case loop timed on 200 of its configurations
-   and scaled by 50.
+   and scaled by 50, and beside one worker (whose numbers must be bit-identical).
 
-Targets (issue 5): Table I <= 0.5 s wall on 2 cores; the scan <= 10 s. Run
+Targets: Table I <= 0.5 s wall on 2 cores; the scan <= 10 s. Run
 ``python bench/bench_batch.py`` (``--quick``: a 2,000-case scan, fewer repeats).
 """
 
@@ -110,6 +110,11 @@ def scan(dt, side, sample):
     start = time.perf_counter()
     result = batch.run(configs, dt, t_end=T_END, workers=2)
     run = time.perf_counter() - start
+    start = time.perf_counter()
+    alone = batch.run(configs, dt, t_end=T_END, workers=1)
+    run_one = time.perf_counter() - start
+    identical = all(np.array_equal(getattr(alone, name), getattr(result, name), equal_nan=True)
+                    for name in ('t_eq', 'state_eq', 'peak_tension', 'theta_max', 't_final'))
     picks = np.random.default_rng(0).choice(len(configs), size=sample, replace=False)
     loop, losses = single_loop([configs[k] for k in picks], dt)
     scale = len(configs) / sample
@@ -118,6 +123,8 @@ def scan(dt, side, sample):
     print(f'Scan of {len(configs)} configurations (case 1, l x t_f) at dt = {dt * 1e3:g} ms, '
           f'{reached} reach equilibrium:')
     print(f'  build configs      {build:8.3f} s')
+    print(f'  batch, 1 worker    {run_one:8.3f} s  (numbers bit-identical to 2 workers: '
+          f'{"yes" if identical else "NO"})')
     print(f'  batch, 2 workers   {run:8.3f} s  (total with configs {build + run:.3f} s)')
     print(f'  single-case loop   {loop * scale:8.1f} s  (timed on {sample}, x {scale:g}; '
           f'agree to {agree:.1e} m)')

@@ -1,24 +1,8 @@
 """
-Parameter scans without ROS: parse ``NAME=SPEC``, read params files, build grids, report runs.
+Parameter scans without ROS: ``NAME=SPEC`` parsing, params files, grids and their reports.
 
-Used by ``sweep --scan``, ``figures`` and ``optimize``.
-
-**Names and units.** A scanned field is named by its report symbol (``l``, ``t_f``, ``Phi_0``,
-``W_c``, ``V_a``, ``k``, ``mu`` ..., the ``symbol`` of :data:`~.physics.FIELDS`) or by its SI
-name (``line_length``, ``filling_time`` ...). Values given with a report symbol are in the
-report's imperial units (ft, lbf, fps, deg, lbf/ft, s); values given with an SI name are SI
-(m, kg, m/s, rad, N/m, s). ``l=80`` and ``line_length=24.384`` are the same line.
-
-**Values.** ``start:stop:step`` (inclusive of ``stop`` when it falls on a step, to 1e-9 of a
-step), a comma list ``a,b,c``, or one value. A step <= 0, ``stop < start``, an unknown name or
-a value outside the field's range raise :class:`ScanError`, whose one-line message names the
-value and the accepted range in the units the user wrote.
-
-**Params files.** Either a ROS 2 params file of ``sim_node`` (``<node or /**>:
-ros__parameters: {...}``; ``case`` picks the Table I case to start from, physics parameters
-override it, node settings such as rates and altitude are ignored) or a plain YAML mapping of
-SI fields of :class:`~.physics.AirdropConfig` (optionally with ``case``; any other key is an
-error). ``equilibrium_speed: 0`` means the model's V_e, as for the node.
+Used by ``sweep --scan``, ``figures`` and ``optimize``. Names, units, ranges and params files:
+README, "Parameter scans, the batch engine, the report's figures and the optimiser".
 """
 
 import dataclasses
@@ -129,7 +113,10 @@ def parse_values(text):
 
 def parse_scan(text):
     """
-    Parse one ``NAME=SPEC`` (see the module docstring) into a :class:`Scan`.
+    Parse one ``NAME=SPEC`` into a :class:`Scan`.
+
+    ``NAME`` is a report symbol (values in the report's imperial units) or an SI field name
+    (values in SI); ``SPEC`` is ``start:stop:step``, ``a,b,c`` or one value.
 
     :raises ScanError: naming the bad part and what is accepted.
     """
