@@ -14,9 +14,9 @@ SHOWN_CHARS = 40
 """The longest echo of a bad value; longer ones are cut with their length given."""
 
 MAX_STEPS = 3_000_000
-"""The most steps one run may take (``t_end / dt``): 0.1 ms for 300 s. The single-case core keeps
-every step (about 70 bytes each) and the batch engine spends about 0.25 ms per step on one
-configuration, so a run above this would take an hour or fill the memory."""
+"""The most steps one run may take (``t_end / dt``): a 0.1 ms step for 300 s. The batch engine
+spends about 0.25 ms per step on a lone configuration (12 minutes at this bound, unless
+equilibrium ends the run first) and the single-case core keeps every step in memory."""
 
 MAX_WORK = 10_000_000_000
 """The most steps a batch may take over all its configurations (each ``t_end / dt``), about

@@ -32,6 +32,9 @@ def test_gravity_off_runs_and_has_no_weight_ratio(tmp_path):
     out = tmp_path / 'g.jsonl'
     result = _sweep('--scan', 'gravity=0', '--dt', '0.05', '--t-end', '20', '--json', str(out))
     assert result.returncode == 0, result.stderr
+    assert result.stderr == ('sweep: note: 1 of 1 configurations have V_e = 0 (gravity off, no '
+                             'equilibrium_speed given) and cannot reach equilibrium: they run to '
+                             '--t-end 20 s\n')
     row, = _rows(out)
     assert row['initial_tension_over_W_c'] is None  # W_c = m_c g = 0
     assert row['V_e_fps'] == 0.0 and row['status'] == 't_end' and row['class'] is None
@@ -148,8 +151,15 @@ NAMES = ['l', 't_f', 'Phi_0', 'W_c', 'k', 'mu', 'gravity', 'canopy_drag_coeffici
          'line_length', 'air_density', 'V_e', 'L', 'zeta', '', '=']
 
 
-def _spec(rng):
+PLAUSIBLE = {'l': '20:220:50', 't_f': '1,7,30', 'Phi_0': '-80:80:40', 'W_c': '100,3250',
+             'k': '10,5000', 'mu': '0:10:5', 'gravity': '0,9.8', 'canopy_drag_coefficient':
+             '0,0.7,5', 'line_length': '0.01,1000', 'air_density': '0.01,9'}
+
+
+def _spec(rng, name):
     pick = rng.choice
+    if name in PLAUSIBLE and rng.random() < 0.3:
+        return PLAUSIBLE[name]
     form = rng.randrange(4)
     if form == 0:
         return pick(NUMBERS)
@@ -179,7 +189,8 @@ def _params(rng, path):
 def _fuzz_args(rng, tmp_path, k):
     args = []
     for _ in range(rng.randrange(3)):
-        args += ['--scan', f'{rng.choice(NAMES)}={_spec(rng)}']
+        name = rng.choice(NAMES)
+        args += ['--scan', f'{name}={_spec(rng, name)}']
     args += ['--dt', rng.choice(NUMBERS + ['0.5', '0.2']) if rng.random() < 0.4 else '0.2']
     args += ['--t-end', rng.choice(['4', '6', 'nan', BIG]) if rng.random() < 0.2 else '6']
     if rng.random() < 0.3:
@@ -193,7 +204,7 @@ def _fuzz_args(rng, tmp_path, k):
 
 def test_fuzzed_inputs_end_in_a_result_or_one_line(tmp_path):
     rng = random.Random(20261214)
-    for k in range(36):
+    for k in range(30):
         args = _fuzz_args(rng, tmp_path, k)
         if '--cases' in args and 'all' in args:
             args[args.index('--dt') + 1] = '0.5'

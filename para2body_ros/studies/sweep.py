@@ -296,6 +296,12 @@ def _main_batch(parser, args, cases):
         parser.error(f'--scan: {error}')
     outputs = [_open(parser, '--json', args.json) if args.json else None,
                _open(parser, '--csv', args.csv) if args.csv else None]
+    never = sum(1 for p in points if not p.config.equilibrium_test_speed > 0.0)
+    if never:
+        # Gravity off with the model's V_e: V_e = sqrt(g eps S_De) = 0, and the test V_c < 0 fails.
+        print(f'sweep: note: {never} of {len(points)} configurations have V_e = 0 (gravity off, '
+              f'no equilibrium_speed given) and cannot reach equilibrium: they run to --t-end '
+              f'{args.t_end:g} s', file=sys.stderr)
     show = args.progress == 'on' or (args.progress == 'auto' and len(points) >= 100
                                      and sys.stderr.isatty())
     bar = ProgressBar(sys.stderr, show)
