@@ -31,19 +31,21 @@ def _rows(path):
 def test_gravity_off_runs_and_has_no_weight_ratio(tmp_path):
     out = tmp_path / 'g.jsonl'
     result = _sweep('--scan', 'gravity=0', '--dt', '0.05', '--t-end', '20', '--json', str(out))
-    assert result.returncode == 0, result.stderr
-    assert result.stderr == ('sweep: note: 1 of 1 configurations have V_e = 0 (gravity off, no '
-                             'equilibrium_speed given) and cannot reach equilibrium: they run to '
-                             '--t-end 20 s\n')
+    assert result.returncode == 0 and not result.stderr, result.stderr
     row, = _rows(out)
     assert row['initial_tension_over_W_c'] is None  # W_c = m_c g = 0
     assert row['V_e_fps'] == 0.0 and row['status'] == 't_end' and row['class'] is None
     assert row['S_De_ft'] > 0 and row['peak_tension_lbf'] > 0
+    # With the model's V_e (equilibrium_speed: 0) the equilibrium test cannot pass: said first.
     params = tmp_path / 'g.yaml'
-    params.write_text('/**:\n  ros__parameters:\n    case: 11\n    gravity: 0.0\n')
+    params.write_text('/**:\n  ros__parameters:\n    case: 11\n    gravity: 0.0\n'
+                      '    equilibrium_speed: 0.0\n')
     result = _sweep('--params-file', str(params), '--dt', '0.05', '--t-end', '20', '--json',
                     str(out))
     assert result.returncode == 0, result.stderr
+    assert result.stderr == ('sweep: note: 1 of 1 configurations have V_e = 0 (gravity off, no '
+                             'equilibrium_speed given) and cannot reach equilibrium: they run to '
+                             '--t-end 20 s\n')
     assert _rows(out)[0]['initial_tension_over_W_c'] is None
 
 
