@@ -69,3 +69,18 @@ def test_cli_rejects_an_unknown_figure(tmp_path):
                             capture_output=True, text=True, timeout=60)
     assert result.returncode == 2
     assert "figures: error: --only: 'fig3' is not a figure" in result.stderr
+
+
+@pytest.mark.parametrize('args, message', [
+    (['--dt', '0'], "argument --dt: '0' is out of range: accepted (0, inf) s"),
+    (['--dt', '1e-7'], '--dt 1e-07 s makes 3e+09 steps to t_end 300 s: accepted at most'),
+    (['--workers', '-1'], "argument --workers: '-1' is out of range: accepted 0 (one per CPU)"),
+    (['--json', '/nonexistent/dir/f.json'], "--json: cannot write '/nonexistent/dir/f.json'"),
+    (['--out', __file__], 'is a file: accepted a folder'),
+])
+def test_cli_refuses_bad_options_before_any_work(args, message):
+    result = subprocess.run([sys.executable, '-m', 'para2body_ros.studies.figures', *args],
+                            capture_output=True, text=True, timeout=60)
+    assert result.returncode == 2
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith('figures: error: ') and message in lines[0]

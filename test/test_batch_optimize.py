@@ -3,6 +3,8 @@
 import subprocess
 import sys
 
+import pytest
+
 from para2body_ros.physics import table1
 from para2body_ros.physics.units import FT
 from para2body_ros.studies import optimize
@@ -43,3 +45,21 @@ def test_cli_prints_the_optimum_and_rejects_bad_bounds():
                            capture_output=True, text=True, timeout=60)
     assert steps.returncode == 2
     assert steps.stderr.strip() == "optimize: error: argument --t-f: '1:5:1' is not LOW:HIGH"
+
+
+@pytest.mark.parametrize('args, message', [
+    (['--case', '0'], "argument --case: '0' is out of range: accepted 1 to 58"),
+    (['--step', '1e-300'], '--t-f 1:30 with --step 1e-300: 2.9e+301 values (step 1e-300): '
+                           'accepted at most 100000'),
+    (['--line-length', '1:1e9:0.001'], '--line-length: 1e+12 values (step 0.001): accepted at '
+                                       'most 100000'),
+    (['--dt', '5e-324'], '--dt 4.94066e-324 s makes inf steps to t_end 300 s'),
+    (['--workers', 'x'], "argument --workers: 'x' is not an integer"),
+    (['--json', '/nonexistent/dir/o.json'], "--json: cannot write '/nonexistent/dir/o.json'"),
+])
+def test_cli_refuses_bad_options_before_any_work(args, message):
+    result = subprocess.run([sys.executable, '-m', 'para2body_ros.studies.optimize', *args],
+                            capture_output=True, text=True, timeout=60)
+    assert result.returncode == 2
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith('optimize: error: ') and message in lines[0]

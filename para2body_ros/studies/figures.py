@@ -428,6 +428,10 @@ def main(argv=None):
         except ValueError as error:
             parser.error(str(error))
         settings.dt = args.dt
+    if os.path.exists(args.out) and not os.path.isdir(args.out):
+        parser.error(f'--out: {args.out!r} is a file: accepted a folder (made if missing)')
+    if args.json and not os.path.isdir(os.path.dirname(os.path.abspath(args.json))):
+        parser.error(f'--json: cannot write {args.json!r}: its folder does not exist')
     try:
         make_figures(args.out, settings, only, args.json)
     except (OSError, ScanError) as error:
