@@ -188,7 +188,10 @@ def _ros_parameters(path, data):
     for key, node in data.items():
         if isinstance(node, dict) and 'ros__parameters' in node:
             _check_ros_values(name, key, node['ros__parameters'])
-    from rclpy.parameter import parameter_dict_from_yaml_file, parameter_value_to_python
+    try:
+        from rclpy.parameter import parameter_dict_from_yaml_file, parameter_value_to_python
+    except ImportError as error:
+        raise ScanError(f'{name} is a ROS params file, which needs rclpy: {error}') from None
     try:
         messages = parameter_dict_from_yaml_file(str(path), use_wildcard=True)
         values = {key: parameter_value_to_python(msg.value) for key, msg in messages.items()}
