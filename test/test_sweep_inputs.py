@@ -104,6 +104,9 @@ def test_edge_inputs_are_refused_before_any_work(args, message):
      b'/**:\n  ros__parameters:\n    c: &c [*b, *b, *b, *b, *b, *b, *b, *b]\n'
      b'    d: [*c, *c, *c, *c, *c, *c, *c, *c]\n', "'c' is a nested list"),
     (b'- 1\n', 'holds no mapping of parameters'),
+    (b'a:\n  ros__parameters:\n    filling_time: 3.0\n'
+     b'/ns/b:\n  ros__parameters:\n    filling_time: 4.0\n',
+     "nodes 'a' and '/ns/b' both set 'filling_time', to different values"),
     (b'/**:\n  ros__parameters:\n    publish_rate_hz: 50.0\n', 'sets neither case nor any field'),
 ])
 def test_bad_params_files_give_one_line(tmp_path, content, message):

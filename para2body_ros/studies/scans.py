@@ -182,12 +182,23 @@ def _ros_parameters(path, data):
 
     rclpy's own reader: ``/**`` first, then every node's entries over it (a file is taken as the
     parameters of one ``sim_node``; ``target_nodes`` would match node names only exactly, and
-    without ``use_wildcard`` it drops ``/**``), nested names joined with dots.
+    without ``use_wildcard`` it drops ``/**``), nested names joined with dots. Two node entries
+    that set one parameter to different values are refused.
     """
     name = repr(str(path))
+    seen = {}
     for key, node in data.items():
         if isinstance(node, dict) and 'ros__parameters' in node:
             _check_ros_values(name, key, node['ros__parameters'])
+            if key == '/**':
+                continue
+            # rclpy applies the node entries in no defined order: a conflict would be a coin toss.
+            for param, value in node['ros__parameters'].items():
+                other = seen.setdefault(param, (key, value))
+                if other[1] != value:
+                    raise ScanError(f'{name}: nodes {cli.shown(other[0])} and {cli.shown(key)} '
+                                    f'both set {cli.shown(param)}, to different values: accepted '
+                                    'one value per parameter (or put it under /**)')
     try:
         from rclpy.parameter import parameter_dict_from_yaml_file, parameter_value_to_python
     except ImportError as error:
