@@ -1,37 +1,8 @@
 """
-``analyze``: the summary of a recorded run, its time series as CSV, and PNG plots.
+``analyze``: the summary of a recorded ``sim_node`` run, its time series as CSV, and PNG plots.
 
-It uses only the log (no ROS, no physics core): the messages are decoded with the schema texts
-stored in the file (:class:`~para2body_ros.recording.reader.MessageDecoder`). The topics are those
-of ``sim_node``, found by name suffix so a namespace (``/drop1/cargo/pose``) works:
-``cargo/pose`` and ``parachute/pose`` (position; the orientation is "along the line", so the
-line angle theta = 2 atan2(q_y, q_w) + 90 deg), ``cargo/twist`` and ``parachute/twist``
-(speeds), ``line/tension``, ``phase`` and ``events`` (JSON). Times are log times (= sim time),
-in s.
-
-Where the numbers come from:
-
-* release, reefing cut, full open, equilibrium and landing times: the ``events`` topic, which
-  carries the located times; without it, the first ``phase`` message of the phase (exact to
-  one physics step);
-* altitude loss to equilibrium: the cargo altitude at release (from the release event, else
-  interpolated) minus the cargo altitude interpolated at the equilibrium time;
-* peak tension: the largest published ``line/tension`` sample after release, with its time
-  (resolution: one publish period, 1/50 s for the node's default); when the node's events
-  report a larger ``peak_tension_n`` (tracked every physics step), that value is the peak, at
-  the events' ``peak_tension_time_s`` (the sim time of that step; a log without it keeps the
-  sample's time);
-* opening-shock factor: peak tension / W_c, W_c (cargo weight) from the run-configuration
-  metadata record (``para2body_ros/config``: ``cargo_weight_n``, or ``cargo_mass`` times
-  ``gravity``) or ``--cargo-weight``; unknown otherwise, and the output says so;
-* landing speed: cargo speed extrapolated to the landing time from the last two samples
-  before it (the landed state holds still, with zero velocity);
-* theta_max: the largest line angle from the horizontal between release and equilibrium (the
-  report's measure); max swing: the largest deviation of the line from the vertical after it
-  first reaches the vertical.
-
-Exit status: 0 when the summary was printed, 1 when the log cannot be read or holds no
-``cargo/pose``, 2 for bad command-line arguments.
+It reads the log alone, with no ROS and no physics core. The figures, where each comes from and
+the exit status: README.md, section "Recording, replay and analysis" (analyze).
 """
 
 import argparse
@@ -55,6 +26,17 @@ STANDARD_GRAVITY = 9.80665
 STREAMS = ('cargo/pose', 'parachute/pose', 'cargo/twist', 'parachute/twist', 'line/tension',
            'phase', 'events')
 """The topic suffixes analyze reads."""
+
+STREAM_TYPES = {
+    'cargo/pose': 'geometry_msgs/msg/PoseStamped',
+    'parachute/pose': 'geometry_msgs/msg/PoseStamped',
+    'cargo/twist': 'geometry_msgs/msg/TwistStamped',
+    'parachute/twist': 'geometry_msgs/msg/TwistStamped',
+    'line/tension': 'std_msgs/msg/Float64',
+    'phase': 'std_msgs/msg/String',
+    'events': 'std_msgs/msg/String',
+}
+"""The message type ``sim_node`` publishes on each stream."""
 
 PHASE_OF_EVENT = {
     'release': None,  # any phase other than carried
@@ -84,7 +66,8 @@ class Run:
     Attributes (lists, times in s): ``cargo`` and ``parachute`` map log time to
     ``(x, altitude)``; ``theta`` (rad, from the cargo pose orientation); ``cargo_velocity`` and
     ``parachute_velocity`` map log time to ``(vx, vz)``; ``tension`` is a list of
-    ``(t, N)``; ``phases`` a list of ``(t, phase)``; ``events`` a list of dicts (with ``t``);
+    ``(t, N)``; ``phases`` a list of ``(t, phase)``; ``events`` a list of dicts (with ``t``),
+    ``unreadable_events`` the number of ``events`` messages that are not a JSON event;
     ``metadata`` the MCAP metadata records; ``topics`` the topic used for each stream.
     """
 
@@ -97,6 +80,7 @@ class Run:
         self.tension = []
         self.phases = []
         self.events = []
+        self.unreadable_events = 0
         self.metadata = {}
         self.topics = {}
         self.start = None
@@ -108,22 +92,28 @@ class Run:
 
 
 def _pick_topics(topics, namespace):
+    """Return ``{stream: topic}``, by name suffix and message type (see :data:`STREAM_TYPES`)."""
     found = {}
     prefix = None if namespace is None else '/' + namespace.strip('/')
     for suffix in STREAMS:
-        matches = []
+        named = []
         for name in topics:
             if prefix is not None:
                 if name == f'{prefix}/{suffix}'.replace('//', '/'):
-                    matches.append(name)
+                    named.append(name)
             elif name == '/' + suffix or name.endswith('/' + suffix):
-                matches.append(name)
+                named.append(name)
+        matches = [name for name in named if topics[name].type_name == STREAM_TYPES[suffix]]
         if len(matches) > 1:
             raise AnalysisError(
                 f'the log has {len(matches)} {suffix} topics ({", ".join(sorted(matches))}); '
                 'choose one with --namespace')
         if matches:
             found[suffix] = matches[0]
+        elif suffix == 'cargo/pose' and named:
+            name = sorted(named)[0]
+            raise AnalysisError(f'{name} is {topics[name].type_name}, not '
+                                f'{STREAM_TYPES[suffix]}: not a sim_node run log')
     if 'cargo/pose' not in found:
         where = '' if namespace is None else f' in namespace {prefix}'
         raise AnalysisError(f'the log has no cargo/pose topic{where}: not a sim_node run log')
@@ -141,43 +131,67 @@ def read_run(path, namespace=None):
     """
     run = Run()
     with RunLog(path) as log:
+        if log.message_count == 0:
+            raise AnalysisError(f'{log.path} holds no messages (the run ended before anything '
+                                'was recorded)')
         run.topics = _pick_topics(log.topics, namespace)
         run.metadata = log.metadata()
         decoder = MessageDecoder(log)
         stream_of = {topic: suffix for suffix, topic in run.topics.items()}
         for message in log.messages(topics=list(stream_of)):
-            t = message.log_time_ns / _NS
-            stream = stream_of[message.topic]
             msg = decoder.decode(message)
-            if stream in ('cargo/pose', 'parachute/pose'):
-                p = msg.pose.position
-                target = run.cargo if stream == 'cargo/pose' else run.parachute
-                target[t] = (p.x, p.z)
-                if stream == 'cargo/pose':
-                    q = msg.pose.orientation
-                    run.theta[t] = 2.0 * math.atan2(q.y, q.w) + 0.5 * math.pi
-            elif stream in ('cargo/twist', 'parachute/twist'):
-                v = msg.twist.linear
-                target = run.cargo_velocity if stream == 'cargo/twist' else \
-                    run.parachute_velocity
-                target[t] = (v.x, v.z)
-            elif stream == 'line/tension':
-                run.tension.append((t, msg.data))
-            elif stream == 'phase':
-                run.phases.append((t, msg.data))
-            else:
-                try:
-                    fields = json.loads(msg.data)
-                except ValueError:
-                    continue
-                if isinstance(fields, dict) and isinstance(fields.get('event'), str):
-                    fields.setdefault('t', t)
-                    run.events.append(fields)
+            try:
+                _add_message(run, stream_of[message.topic], message.log_time_ns / _NS, msg)
+            except (AttributeError, TypeError) as err:
+                # Decoded with the log's own schema text: a damaged schema can still parse.
+                raise AnalysisError(
+                    f'{message.topic} at {message.log_time_ns} ns is not a usable '
+                    f'{message.type_name} ({err}): the schema in the log is damaged') from None
         run.start = None if log.start_ns is None else log.start_ns / _NS
         run.end = None if log.end_ns is None else log.end_ns / _NS
     if not run.cargo:
         raise AnalysisError(f'{run.topics["cargo/pose"]} holds no message')
     return run
+
+
+def _add_message(run, stream, t, msg):
+    if stream in ('cargo/pose', 'parachute/pose'):
+        p = msg.pose.position
+        target = run.cargo if stream == 'cargo/pose' else run.parachute
+        target[t] = (float(p.x), float(p.z))
+        if stream == 'cargo/pose':
+            # The orientation is "along the line": a pitch of theta - 90 deg about y.
+            q = msg.pose.orientation
+            run.theta[t] = 2.0 * math.atan2(q.y, q.w) + 0.5 * math.pi
+    elif stream in ('cargo/twist', 'parachute/twist'):
+        v = msg.twist.linear
+        target = run.cargo_velocity if stream == 'cargo/twist' else run.parachute_velocity
+        target[t] = (float(v.x), float(v.z))
+    elif stream == 'line/tension':
+        run.tension.append((t, float(msg.data)))
+    elif stream == 'phase':
+        run.phases.append((t, str(msg.data)))
+    else:
+        try:
+            fields = json.loads(msg.data)
+        except (ValueError, RecursionError):
+            fields = None
+        if isinstance(fields, dict) and isinstance(fields.get('event'), str):
+            fields.setdefault('t', t)
+            run.events.append(fields)
+        else:
+            run.unreadable_events += 1
+
+
+def _number(value):
+    """Return ``value`` as a finite float, or ``None`` (not a number, NaN, inf, too large)."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        return None
+    try:
+        value = float(value)
+    except OverflowError:
+        return None
+    return value if math.isfinite(value) else None
 
 
 def _interp(series, t):
@@ -203,8 +217,8 @@ def _interp(series, t):
 def _event_time(run, kind):
     """Return ``(time, source)`` of the first event ``kind``, from events or the phase topic."""
     for fields in run.events:
-        if fields['event'] == kind and isinstance(fields.get('t'), (int, float)):
-            return float(fields['t']), 'events'
+        if fields['event'] == kind and _number(fields.get('t')) is not None:
+            return _number(fields['t']), 'events'
     phase = PHASE_OF_EVENT.get(kind, False)
     if phase is False:
         return None, None
@@ -219,7 +233,7 @@ def _node_reported(run):
     reported = {}
     for fields in run.events:
         if fields['event'] in ('equilibrium', 'ground'):
-            reported = {k: v for k, v in fields.items()
+            reported = {k: _number(v) for k, v in fields.items()
                         if k in ('release_time_s', 'cut_time_s', 'altitude_loss_to_equilibrium_m',
                                  'time_to_equilibrium_s', 'peak_tension_n',
                                  'peak_tension_time_s', 'landing_speed_m_s')}
@@ -240,16 +254,21 @@ def cargo_weight(metadata, override=None):
         return None, f'the log has no {CONFIG_METADATA} metadata record; pass --cargo-weight N'
     try:
         if 'cargo_weight_n' in config:
-            return float(config['cargo_weight_n']), f'{CONFIG_METADATA} cargo_weight_n'
-        if 'cargo_mass' in config:
-            if 'gravity' in config:
-                return (float(config['cargo_mass']) * float(config['gravity']),
-                        f'{CONFIG_METADATA} cargo_mass * gravity')
-            return (float(config['cargo_mass']) * STANDARD_GRAVITY,
-                    f'{CONFIG_METADATA} cargo_mass * standard gravity')
+            weight, source = float(config['cargo_weight_n']), f'{CONFIG_METADATA} cargo_weight_n'
+        elif 'cargo_mass' not in config:
+            return None, f'{CONFIG_METADATA} has no cargo_mass; pass --cargo-weight N'
+        elif 'gravity' in config:
+            weight = float(config['cargo_mass']) * float(config['gravity'])
+            source = f'{CONFIG_METADATA} cargo_mass * gravity'
+        else:
+            weight = float(config['cargo_mass']) * STANDARD_GRAVITY
+            source = f'{CONFIG_METADATA} cargo_mass * standard gravity'
     except ValueError:
-        return None, f'{CONFIG_METADATA} holds a cargo mass that is not a number'
-    return None, f'{CONFIG_METADATA} has no cargo_mass; pass --cargo-weight N'
+        return None, (f'{CONFIG_METADATA} holds a cargo mass or weight that is not a number; '
+                      'pass --cargo-weight N')
+    if not (math.isfinite(weight) and weight > 0.0):
+        return None, f'{source} gives W_c = {weight} N, not a weight > 0; pass --cargo-weight N'
+    return weight, source
 
 
 def _speed(v):
@@ -258,7 +277,7 @@ def _speed(v):
 
 def summarize(run, weight_override=None):
     """
-    Return the run summary (see the module docstring); ``None`` for what did not happen.
+    Return the run summary (README: analyze); ``None`` for what did not happen or is unknown.
 
     :param run: a :class:`Run`.
     :param weight_override: W_c in N from the command line, or ``None``.
@@ -280,9 +299,9 @@ def summarize(run, weight_override=None):
     }
     alt_rel = None
     if t_rel is not None:
-        alt_rel = next((float(f['altitude_m']) for f in run.events
-                        if f['event'] == 'release' and isinstance(f.get('altitude_m'),
-                                                                  (int, float))), None)
+        alt_rel = next((_number(f.get('altitude_m')) for f in run.events
+                        if f['event'] == 'release' and _number(f.get('altitude_m')) is not None),
+                       None)
         if alt_rel is None:
             alt_rel = _interp(run.cargo, t_rel)[1]
     out['release_altitude_m'] = alt_rel
@@ -296,7 +315,12 @@ def summarize(run, weight_override=None):
         out['altitude_loss_to_equilibrium_m'] = None
         out['time_to_equilibrium_s'] = None
 
-    after = [(t, f) for t, f in run.tension if t_rel is None or t >= t_rel]
+    # A peak needs a release: before it the line is stowed and carries nothing. Without an
+    # events or phase topic the log cannot tell, and every sample counts.
+    knows_release = bool(run.events or run.phases)
+    released = t_rel is not None or not knows_release
+    after = [(t, f) for t, f in run.tension
+             if released and (t_rel is None or t >= t_rel) and math.isfinite(f) and f > 0.0]
     reported = _node_reported(run)
     if after:
         t_peak, sample_peak = max(after, key=lambda item: item[1])
@@ -305,21 +329,22 @@ def summarize(run, weight_override=None):
     peak, peak_source = sample_peak, 'line/tension samples'
     node_peak = reported.get('peak_tension_n')
     t_sample = t_peak
-    if isinstance(node_peak, (int, float)) and (peak is None or node_peak > peak):
-        peak, peak_source = float(node_peak), 'events (every physics step)'
-        node_time = reported.get('peak_tension_time_s')
-        if isinstance(node_time, (int, float)):
-            t_peak = float(node_time)  # the step of the peak, not a 50 Hz sample's time
+    if released and node_peak is not None and node_peak > 0.0 \
+            and (peak is None or node_peak > peak):
+        peak, peak_source = node_peak, 'events (every physics step)'
+        if reported.get('peak_tension_time_s') is not None:
+            t_peak = reported['peak_tension_time_s']  # the step of the peak, not a sample's
     out['peak_tension_n'] = peak
     out['peak_tension_source'] = peak_source if peak is not None else None
     out['peak_tension_sample_n'] = sample_peak
     out['peak_tension_time_s'] = t_peak
     out['peak_tension_sample_time_s'] = t_sample
+    out['peak_tension_missing'] = None if peak is not None else (
+        'the run never released' if not released else 'no line tension after release in the log')
     weight, weight_source = cargo_weight(run.metadata, weight_override)
     out['cargo_weight_n'] = weight
     out['cargo_weight_source'] = weight_source
-    out['opening_shock_factor'] = None if weight is None or peak is None or weight <= 0.0 \
-        else peak / weight
+    out['opening_shock_factor'] = None if weight is None or peak is None else peak / weight
 
     out['landing_speed_m_s'] = None
     if t_land is not None:
@@ -332,7 +357,7 @@ def summarize(run, weight_override=None):
         elif before:
             out['landing_speed_m_s'] = _speed(run.cargo_velocity[before[-1]])
 
-    thetas = sorted(run.theta.items())
+    thetas = sorted((t, th) for t, th in run.theta.items() if math.isfinite(th))
     released = [(t, th) for t, th in thetas if t_rel is None or t >= t_rel]
     until_eq = [th for t, th in released if t_eq is None or t <= t_eq]
     out['theta_max_deg'] = math.degrees(max(until_eq)) if until_eq else None
@@ -344,11 +369,12 @@ def summarize(run, weight_override=None):
         swing = math.degrees(max(tail)) if tail else None
     out['max_swing_deg'] = swing
     out['node_reported'] = reported
+    out['unreadable_events'] = run.unreadable_events
     return out
 
 
 def _fmt(value, spec, unit=''):
-    if value is None:
+    if value is None or not math.isfinite(value):
         return 'n/a'
     return f'{value:{spec}}{unit}'
 
@@ -376,13 +402,17 @@ def format_summary(path, summary):
         f'  altitude loss to equil.:  {_fmt(s["altitude_loss_to_equilibrium_m"], ".2f", " m")}',
     ]
     peak_line = f'  peak tension:             {_fmt(s["peak_tension_n"], ".0f", " N")}'
-    if s['peak_tension_n'] is not None:
+    if s['peak_tension_n'] is None:
+        peak_line += f' ({s["peak_tension_missing"]})'
+    else:
         peak_line += f' at t = {_fmt(s["peak_tension_time_s"], ".3f", " s")}'
         if s['peak_tension_source'].startswith('events'):
             peak_line += (f" (value from the node's events; largest published sample "
                           f'{_fmt(s["peak_tension_sample_n"], ".0f", " N")})')
     lines.append(peak_line)
-    if s['opening_shock_factor'] is None:
+    if s['peak_tension_n'] is None:
+        lines.append(f'  opening-shock factor:     n/a ({s["peak_tension_missing"]})')
+    elif s['opening_shock_factor'] is None:
         lines.append(f'  opening-shock factor:     unknown: cargo weight W_c unknown '
                      f'({s["cargo_weight_source"]})')
     else:
@@ -395,7 +425,28 @@ def format_summary(path, summary):
         f'  theta max (to equil.):    {_fmt(s["theta_max_deg"], ".2f", " deg")}',
         f'  max swing from vertical:  {_fmt(s["max_swing_deg"], ".2f", " deg")}',
     ]
+    if s['unreadable_events']:
+        lines.append(f'  events:                   {s["unreadable_events"]} message(s) on '
+                     f'{s["log"]["topics"]["events"]} are not a JSON event (ignored)')
     return '\n'.join(lines) + '\n'
+
+
+def to_json(summary):
+    """
+    Return the summary as JSON text: strict JSON, NaN and infinities as ``null``.
+
+    The log's values can be NaN (a diverged run records NaN poses); ``json.dumps`` would print
+    ``NaN``, which JSON readers refuse.
+    """
+    def strict(value):
+        if isinstance(value, float) and not math.isfinite(value):
+            return None
+        if isinstance(value, dict):
+            return {key: strict(item) for key, item in value.items()}
+        if isinstance(value, (list, tuple)):
+            return [strict(item) for item in value]
+        return value
+    return json.dumps(strict(summary), indent=2, allow_nan=False)
 
 
 def write_csv(run, path):
@@ -484,7 +535,7 @@ def main(argv=None):
         print(f'analyze: error: {err.filename}: {err.strerror or err}', file=sys.stderr)
         return 1
     if args.json:
-        print(json.dumps(summary, indent=2))
+        print(to_json(summary))
     else:
         sys.stdout.write(format_summary(args.log, summary))
         if args.csv:

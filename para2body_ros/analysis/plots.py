@@ -127,10 +127,11 @@ def plot_time_series(run, summary, *, filename):
         tension = sorted(run.tension)
         ax_t.plot([t for t, _ in tension], [f / 1000.0 for _, f in tension], color='tab:brown',
                   lw=1.3, label='line tension')
-        if summary.get('peak_tension_time_s') is not None:
-            ax_t.plot([summary['peak_tension_time_s']],
-                      [summary['peak_tension_sample_n'] / 1000.0], 'v', color='black', ms=6,
-                      label=f'peak sample {summary["peak_tension_sample_n"] / 1000.0:.1f} kN')
+        t_sample, sample = summary.get('peak_tension_sample_time_s'), \
+            summary.get('peak_tension_sample_n')
+        if t_sample is not None and sample is not None:
+            ax_t.plot([t_sample], [sample / 1000.0], 'v', color='black', ms=6,
+                      label=f'peak sample {sample / 1000.0:.1f} kN')
         ax_t.set_ylabel('tension [kN]')
         ax_t.set_xlabel('sim time [s]')
         marks = _marks(summary, ('release_time_s', 'cut_time_s', 'equilibrium_time_s'))

@@ -24,11 +24,15 @@ Example::
 """
 
 from dataclasses import dataclass
+import io
 from pathlib import Path
 import struct
 
 from mcap.exceptions import McapError
-from mcap.reader import make_reader
+from mcap.opcode import Opcode
+from mcap.reader import SeekingReader
+from mcap.records import DataEnd, Metadata
+from mcap.stream_reader import StreamReader
 import zstandard
 
 from para2body_ros.recording.bag import METADATA_FILENAME, read_metadata_yaml, TopicInfo
@@ -40,9 +44,17 @@ MAGIC = b'\x89MCAP0\r\n'
 ROS2_PROFILE = 'ros2'
 """The MCAP header profile of ROS 2 logs."""
 
+MAX_ROS_TIME_NS = (2**31 - 1) * 1_000_000_000 + 999_999_999
+"""The latest time a ROS message can carry (``builtin_interfaces/Time``: int32 seconds)."""
+
 # What the mcap reader raises on damaged input (it has no single base class for all of them).
 READ_ERRORS = (McapError, zstandard.ZstdError, struct.error, ValueError, EOFError, KeyError,
-               IndexError, UnicodeDecodeError, OSError)
+               IndexError, UnicodeDecodeError, OSError, OverflowError, MemoryError)
+
+# Opcode, record length, then the fixed fields of a chunk record up to the compression name's
+# length (MCAP spec, Chunk).
+_CHUNK_HEAD = struct.Struct('<BQQQQII')
+_NS = 1e9
 
 
 def _first_line(err):
@@ -71,6 +83,34 @@ class LogMessage:
     channel_id: int
 
 
+def _describe(value):
+    """Return a short description of a metadata value, never the whole of a large one."""
+    if isinstance(value, str):
+        return repr(value if len(value) <= 40 else value[:40] + '...')
+    return f'a {type(value).__name__}'
+
+
+def read_bag_info(bag_dir):
+    """
+    Return the ``rosbag2_bagfile_information`` mapping of a bag directory's ``metadata.yaml``.
+
+    :raises RecordingError: if the file cannot be read, is not UTF-8 YAML or not rosbag2
+        metadata.
+    """
+    path = Path(bag_dir) / METADATA_FILENAME
+    try:
+        info = read_metadata_yaml(bag_dir)
+    except UnicodeDecodeError as err:
+        raise RecordingError(f'{path} is not UTF-8 text (byte {err.object[err.start]:#04x} at '
+                             f'offset {err.start})') from None
+    except RecursionError:
+        raise RecordingError(f'{path} is nested too deeply to be rosbag2 metadata') from None
+    if not isinstance(info, dict):
+        raise RecordingError(f'{path}: rosbag2_bagfile_information is {_describe(info)}, '
+                             'not a mapping')
+    return info
+
+
 def resolve_mcap(path):
     """
     Return the MCAP file of a log given as a bag directory or a file.
@@ -81,18 +121,27 @@ def resolve_mcap(path):
     """
     path = Path(path)
     if path.is_dir():
-        if (path / METADATA_FILENAME).exists():
-            info = read_metadata_yaml(path)
-            files = info.get('relative_file_paths') if isinstance(info, dict) else None
+        metadata_path = path / METADATA_FILENAME
+        if metadata_path.exists():
+            info = read_bag_info(path)
+            files = info.get('relative_file_paths')
+            # Type-check before formatting anything: a YAML alias bomb is small as text but
+            # astronomically large once printed.
             if not isinstance(files, list) or not files:
-                raise RecordingError(f'{path / METADATA_FILENAME} lists no storage file')
+                raise RecordingError(f'{metadata_path} lists no storage file '
+                                     f'(relative_file_paths is {_describe(files)})')
             if len(files) > 1:
                 raise RecordingError(
                     f'{path} is split over {len(files)} files; only one-file bags are supported')
-            mcap_path = path / str(files[0])
-            if info.get('storage_identifier', 'mcap') != 'mcap' or mcap_path.suffix != '.mcap':
+            name = files[0]
+            if not isinstance(name, str) or not name or '\0' in name:
+                raise RecordingError(f'{metadata_path}: relative_file_paths holds '
+                                     f'{_describe(name)}, not a file name')
+            storage = info.get('storage_identifier', 'mcap')
+            mcap_path = path / name
+            if storage != 'mcap' or mcap_path.suffix != '.mcap':
                 raise RecordingError(
-                    f'{path} is not an MCAP bag (storage {info.get("storage_identifier")!r})')
+                    f'{path} is not an MCAP bag (storage {_describe(storage)}, file {name!r})')
             if not mcap_path.is_file():
                 raise RecordingError(f'{mcap_path} (listed in {METADATA_FILENAME}) is missing')
             return mcap_path, path
@@ -114,8 +163,8 @@ class RunLog:
     A run log opened for reading (see the module docstring).
 
     :param path: a bag directory or an ``.mcap`` file.
-    :raises RecordingError: if the log cannot be opened, is not a ROS 2 MCAP file, or has no
-        summary (truncated or unfinished).
+    :raises RecordingError: if the log cannot be opened, is not a ROS 2 MCAP file, has no
+        summary (truncated or unfinished), or times no ROS time can hold.
     """
 
     def __init__(self, path):
@@ -136,9 +185,12 @@ class RunLog:
         if magic != MAGIC:
             raise RecordingError(f'{name} is not an MCAP file (it does not start with the '
                                  'MCAP magic bytes)')
+        self._size = self._file.seek(0, io.SEEK_END)
         self._file.seek(0)
         try:
-            self._reader = make_reader(self._file, validate_crcs=True)
+            # A damaged length field must not make the reader allocate gigabytes.
+            self._reader = SeekingReader(self._file, validate_crcs=True,
+                                         record_size_limit=self._size)
             self.header = self._reader.get_header()
         except READ_ERRORS as err:
             raise RecordingError(f'{name}: unreadable MCAP header: {_first_line(err)}') from None
@@ -165,18 +217,31 @@ class RunLog:
                                               channel.message_encoding, channel.metadata)
             except RecordingError as err:
                 raise RecordingError(f'{name}: topic {channel.topic}: {err}') from None
+            except (ValueError, TypeError, AttributeError, RecursionError) as err:
+                raise RecordingError(f'{name}: topic {channel.topic}: unreadable '
+                                     f'offered_qos_profiles: {_first_line(err)}') from None
             self.topics[channel.topic] = info
             self.schemas[schema.name] = schema
         stats = summary.statistics
         self.message_count = stats.message_count if stats is not None else None
         self.start_ns = stats.message_start_time if stats is not None else None
         self.end_ns = stats.message_end_time if stats is not None else None
+        if self.message_count == 0:
+            self.start_ns = self.end_ns = None  # no message, no time range
+        late = [index.message_end_time for index in summary.chunk_indexes]
+        if self.end_ns is not None:
+            late.append(self.end_ns)
+        if late and max(late) > MAX_ROS_TIME_NS:
+            raise RecordingError(
+                f'{name}: log time {max(late)} ns is beyond the latest time ROS can represent '
+                f'({MAX_ROS_TIME_NS} ns, int32 seconds): the log is damaged')
         self.channel_message_counts = {}
         if stats is not None:
             for channel_id, count in stats.channel_message_counts.items():
                 channel = summary.channels.get(channel_id)
                 if channel is not None:
                     self.channel_message_counts[channel.topic] = count
+        self._chunk_damage = None
 
     # Context manager and closing.
 
@@ -198,43 +263,126 @@ class RunLog:
         """
         Return the MCAP metadata records.
 
+        Without a metadata index in the summary (it is optional in MCAP), the data section is
+        scanned for the records.
+
         :returns: ``{name: {key: value}}`` (a later record of the same name wins).
         :raises RecordingError: if a metadata record cannot be read.
         """
         try:
-            return {record.name: dict(record.metadata) for record in self._reader.iter_metadata()}
+            if self.summary.metadata_indexes:
+                records = list(self._reader.iter_metadata())
+            else:
+                records = self._scan_metadata()
+            return {record.name: dict(record.metadata) for record in records}
         except READ_ERRORS as err:
             raise RecordingError(f'{self.path}: corrupt metadata record: {_first_line(err)}') \
                 from None
+
+    def _scan_metadata(self):
+        self._file.seek(0)
+        records = []
+        # Chunks are passed over whole (not decompressed): metadata records are never in one.
+        for record in StreamReader(self._file, emit_chunks=True,
+                                   record_size_limit=self._size).records:
+            if isinstance(record, Metadata):
+                records.append(record)
+            elif isinstance(record, DataEnd):
+                break
+        return records
+
+    def chunk_damage(self):
+        """
+        Return what the summary indexes but the file does not hold where it says.
+
+        Only the record header of each chunk is read (opcode, length, times, sizes), so this is
+        cheap: it finds chunks overwritten or moved, not damage inside a chunk (the chunk CRC
+        catches that when the messages are read).
+
+        :returns: a list of one-line descriptions, empty for an intact log.
+        """
+        if self._chunk_damage is None:
+            self._chunk_damage = []
+            indexes = sorted(self.summary.chunk_indexes, key=lambda i: i.chunk_start_offset)
+            for number, index in enumerate(indexes, 1):
+                problem = self._check_chunk_header(index)
+                if problem:
+                    self._chunk_damage.append(
+                        f'chunk {number} of {len(indexes)} (byte {index.chunk_start_offset}, '
+                        f'log time {index.message_start_time / _NS:.3f}..'
+                        f'{index.message_end_time / _NS:.3f} s) {problem}')
+        return self._chunk_damage
+
+    def _check_chunk_header(self, index):
+        if index.chunk_start_offset + index.chunk_length > self._size:
+            return 'lies beyond the end of the file'
+        self._file.seek(index.chunk_start_offset)
+        head = self._file.read(_CHUNK_HEAD.size)
+        if len(head) < _CHUNK_HEAD.size:
+            return 'lies beyond the end of the file'
+        opcode, length, start, end, uncompressed, _crc, name_length = _CHUNK_HEAD.unpack(head)
+        if opcode != Opcode.CHUNK or length != index.chunk_length - 9:
+            return 'is not where the summary says (no chunk record there)'
+        if (start, end, uncompressed) != (index.message_start_time, index.message_end_time,
+                                          index.uncompressed_size) \
+                or name_length != len(index.compression.encode()):
+            return 'does not match its summary index (damaged chunk header)'
+        compression = self._file.read(name_length)
+        size = self._file.read(8)
+        if compression != index.compression.encode() or len(size) < 8 \
+                or struct.unpack('<Q', size)[0] != index.compressed_size:
+            return 'does not match its summary index (damaged chunk header)'
+        return None
 
     def messages(self, topics=None, start_ns=None, end_ns=None):
         """
         Iterate over the recorded messages in log-time order.
 
+        Every chunk header is checked against the summary first (:meth:`chunk_damage`), and a
+        read of the whole log (no time bounds) checks the count per topic against the
+        statistics at the end, so a missing chunk is never skipped silently.
+
         :param topics: topic names to read (default: every ROS 2 topic of :attr:`topics`).
         :param start_ns: first log time to read, in ns (inclusive).
         :param end_ns: log time to stop at, in ns (exclusive).
         :returns: an iterator of :class:`LogMessage`.
-        :raises RecordingError: when corrupt data is met (after the messages before it).
+        :raises RecordingError: when damage is found (after the messages before it).
         """
         wanted = list(self.topics) if topics is None else [t for t in topics if t in self.topics]
         if not wanted:
             return
+        damage = self.chunk_damage()
+        if damage:
+            raise RecordingError(f'{self.path}: {damage[0]}' + (
+                f' (and {len(damage) - 1} more damaged chunks)' if len(damage) > 1 else '')
+                + f'; `recover {self.path} <new log>` keeps the intact chunks')
+        counts = dict.fromkeys(wanted, 0)
         try:
             for schema, channel, message in self._reader.iter_messages(
                     topics=wanted, start_time=start_ns, end_time=end_ns, log_time_order=True):
+                counts[channel.topic] += 1
                 yield LogMessage(channel.topic, schema.name, message.log_time,
                                  message.publish_time, message.data, channel.id)
         except READ_ERRORS as err:
             raise RecordingError(f'{self.path}: corrupt data: {_first_line(err)}') from None
+        if start_ns is None and end_ns is None and self.summary.statistics is not None:
+            for topic, count in counts.items():
+                expected = self.channel_message_counts.get(topic, 0)
+                if count != expected:
+                    raise RecordingError(
+                        f'{self.path}: {topic}: {count} messages found, but the summary counts '
+                        f'{expected} (damaged or missing chunks)')
 
     def check(self):
         """
-        Read every message once (chunk CRCs checked) and compare the count with the summary.
+        Read every message once (chunk CRCs checked) and compare the counts with the summary.
 
         :returns: the number of messages read.
-        :raises RecordingError: on corrupt data, or if the count disagrees with the statistics.
+        :raises RecordingError: on corrupt data, or if a count disagrees with the statistics.
         """
+        damage = self.chunk_damage()
+        if damage:
+            raise RecordingError(f'{self.path}: {damage[0]}')
         count = 0
         try:
             for _ in self._reader.iter_messages(log_time_order=False):

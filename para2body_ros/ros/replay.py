@@ -30,6 +30,7 @@ when the log cannot be read or nothing in it can be played, 2 for bad command-li
 import argparse
 import fnmatch
 import importlib
+import re
 import sys
 import time
 
@@ -150,6 +151,8 @@ class Player:
     """
 
     def __init__(self, node, log, topics, *, rate=1.0, start_offset=0.0, clock=True):
+        from rclpy.exceptions import NameValidationException
+
         self.node = node
         self.log = log
         self.rate = rate
@@ -168,7 +171,14 @@ class Player:
                                'topic skipped')
                 continue
             qos = combine_offers(list(info.offered_qos_profiles))
-            self.publishers[topic] = node.create_publisher(cls, topic, qos.to_rclpy())
+            try:
+                self.publishers[topic] = node.create_publisher(cls, topic, qos.to_rclpy())
+            except NameValidationException as err:
+                self.skipped[topic] = info.type_name
+                reason = str(err).splitlines()[0].removeprefix('Invalid topic name: ')
+                logger.warning(f'{topic!r} is not a valid ROS topic name ({reason}); topic '
+                               'skipped (remap it with --ros-args -r)')
+                continue
         self.latched = [t for t in self.publishers
                         if combine_offers(list(log.topics[t].offered_qos_profiles)).durability
                         == 'transient_local']
@@ -317,6 +327,8 @@ def main(argv=None):
                     and log.start_ns + args.start_offset * _NS > log.end_ns:
                 raise ReplayError(f'--start-offset {args.start_offset:g} s is past the end of '
                                   f'the log ({(log.end_ns - log.start_ns) / _NS:.3f} s)')
+            if log.message_count == 0:
+                raise ReplayError(f'{log.path} holds no messages: nothing to play')
             if not topics or not log.message_count:
                 raise ReplayError(f'{log.path}: nothing to play (no message on the selected '
                                   'topics' + (', command topics left out without '
@@ -332,10 +344,20 @@ def main(argv=None):
 
 def _play(log, topics, args, ros_args, commands=()):
     import rclpy
+    from rclpy.exceptions import NameValidationException
     from rclpy.executors import ExternalShutdownException
 
-    rclpy.init(args=['replay'] + ros_args)
-    node = rclpy.create_node(NODE_NAME)
+    try:
+        rclpy.init(args=['replay'] + ros_args)
+    except Exception as err:  # noqa: BLE001 - RCLError, UnknownROSArgsError: bad --ros-args
+        print(f'replay: error: --ros-args: {_rcl_reason(err)}', file=sys.stderr)
+        return 2
+    try:
+        node = rclpy.create_node(NODE_NAME)
+    except (NameValidationException, ValueError) as err:
+        rclpy.try_shutdown()
+        print(f'replay: error: --ros-args: {_rcl_reason(err)}', file=sys.stderr)
+        return 2
     status = 0
     try:
         player = Player(node, log, topics, rate=args.rate, start_offset=args.start_offset,
@@ -347,8 +369,7 @@ def _play(log, topics, args, ros_args, commands=()):
             node.get_logger().info(f'not playing the commands {", ".join(commands)} '
                                    '(--include-commands plays them)')
         _wait_for_subscribers(player, args.wait_for_subscribers, rclpy.ok)
-        if args.delay:
-            time.sleep(args.delay)
+        _sleep(args.delay, rclpy.ok)
         node.get_logger().info(
             f'playing {log.path} ({len(player.publishers)} topics, rate {args.rate:g}'
             + (', loop' if args.loop else '') + ')')
@@ -365,6 +386,26 @@ def _play(log, topics, args, ros_args, commands=()):
         node.destroy_node()
         rclpy.try_shutdown()
     return status
+
+
+def _rcl_reason(err):
+    """Return the first line of an rcl error without its C source locations."""
+    if type(err).__name__ == 'UnknownROSArgsError':  # its text is the list's repr
+        unknown = re.findall(r"'((?:[^'\\]|\\.)*)'", str(err))
+        return 'unknown ROS arguments: ' + ' '.join(unknown or [str(err)])
+    text = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
+    text = re.sub(r', at /\S+:\d+', '', text)
+    return text.removeprefix('failed to initialize rcl: ')
+
+
+def _sleep(duration, ok):
+    """Sleep ``duration`` s in slices, returning early on shutdown (any duration, no overflow)."""
+    deadline = time.monotonic() + duration
+    while ok():
+        wait = deadline - time.monotonic()
+        if wait <= 0.0:
+            return
+        time.sleep(min(wait, _MAX_SLEEP_S))
 
 
 def _wait_for_subscribers(player, timeout, ok):
