@@ -1,5 +1,5 @@
 """
-``analyze`` on recorded case-1 runs, against the physics core's own numbers.
+``analyze`` on case-1 runs recorded by ``sim_node``, against the physics core's own numbers.
 
 Tolerances: the events topic carries the located event times, so release, cut, equilibrium and
 landing times agree to 1e-9 s, and so do the peak tension the node tracks every physics step
@@ -16,9 +16,16 @@ import time
 
 import pytest
 
-from helpers.run_log_samples import record_case
+from helpers.run_log_samples import (
+    message_counts,
+    physics_truth,
+    record_node_run,
+    RecordedRun,
+    rewrite_log,
+)
 from para2body_ros.analysis import analyze
 from para2body_ros.physics import EventKind
+from para2body_ros.recording import CONFIG_METADATA_NAME
 
 PUBLISH_PERIOD_S = 1.0 / 50.0
 STEP_S = 0.001
@@ -26,18 +33,25 @@ PNG_MAGIC = b'\x89PNG\r\n\x1a\n'
 
 
 @pytest.fixture(scope='module')
-def case1(tmp_path_factory):
-    """Record a full case-1 run (carried 1 s, release and cut at 1 s, to the ground)."""
-    rec, truth = record_case(tmp_path_factory.mktemp('runs'), 'case1')
-    return rec, truth
+def truth():
+    """Return the physics core's numbers for the node's default drop (case 1, release 1 s)."""
+    return physics_truth()
 
 
 @pytest.fixture(scope='module')
-def case1_bare(tmp_path_factory):
-    """Record case 1 up to 30 s with neither events nor configuration (the fallbacks)."""
-    rec, truth = record_case(tmp_path_factory.mktemp('runs'), 'bare', t_end=30.0,
-                             config_record=False, events=False)
-    return rec, truth
+def case1(tmp_path_factory, truth):
+    """Record a full case-1 run of sim_node (carried 1 s, release and cut at 1 s, to ground)."""
+    return record_node_run(tmp_path_factory.mktemp('runs')), truth
+
+
+@pytest.fixture(scope='module')
+def case1_bare(tmp_path_factory, truth):
+    """sim_node's case-1 log up to 30 s without its events and configuration (the fallbacks)."""
+    rec = record_node_run(tmp_path_factory.mktemp('runs'), t_end=30.0)
+    bare = tmp_path_factory.mktemp('bare')
+    mcap_path = rewrite_log(rec.mcap_path, bare / 'bare_0.mcap', drop_topics=('/events',),
+                            drop_metadata=(CONFIG_METADATA_NAME,))
+    return RecordedRun(bare, mcap_path), truth
 
 
 def _summary(rec, *args, run_exe):
@@ -117,7 +131,7 @@ def test_csv_and_plots(case1, tmp_path):
     with open(table, newline='') as stream:
         rows = list(csv.DictReader(stream))
     assert tuple(rows[0]) == analyze.CSV_COLUMNS
-    assert len(rows) == truth.written['/cargo/pose']
+    assert len(rows) == message_counts(rec.mcap_path)['/cargo/pose']
     assert rows[0]['phase'] == 'carried' and rows[-1]['phase'] == 'landed'
     assert float(rows[0]['cargo_altitude_m']) == pytest.approx(457.2)
     assert max(float(r['tension_n']) for r in rows) <= truth.peak_tension

@@ -1,8 +1,8 @@
 """
 ``replay`` as a user runs it (a subprocess), into rclpy subscribers over real DDS.
 
-The logs are recorded the way ``sim_node`` publishes (see ``run_log_samples``) or written by
-``rosbags`` (a third-party ROS 2 MCAP). Replay publishes the recorded CDR bytes unchanged, so
+The logs are recorded by ``sim_node`` (see ``run_log_samples``) or written by ``rosbags`` (a
+third-party ROS 2 MCAP). Replay publishes the recorded CDR bytes unchanged, so
 the bytes received are compared with the bytes recorded, and decoded field values too.
 """
 
@@ -20,8 +20,9 @@ from rclpy.serialization import deserialize_message
 from rosgraph_msgs.msg import Clock
 
 from helpers.env import make_ros_env, VENV_BIN
-from helpers.run_log_samples import record_case, TOPICS
+from helpers.run_log_samples import record_node_run
 from para2body_ros.recording import QosProfile as RecordedQos
+from para2body_ros.recording.reader import RunLog
 from para2body_ros.ros.replay import (
     build_parser,
     combine_offers,
@@ -36,9 +37,9 @@ TIMEOUT_S = 60.0
 
 @pytest.fixture(scope='module')
 def short_log(tmp_path_factory):
-    """Record 3 s of sim time of case 1 (release and cut at 0.5 s), /clock at 100 Hz."""
-    rec, _ = record_case(tmp_path_factory.mktemp('runs'), 'short', release_time=0.5,
-                         t_end=3.0, clock_rate_hz=100.0)
+    """sim_node's log of 3 s of sim time of case 1 (release and cut at 0.5 s), /clock at 100 Hz."""
+    rec = record_node_run(tmp_path_factory.mktemp('runs'), t_end=3.0, auto_release_time=0.5,
+                          clock_rate_hz=100.0)
     return rec.bag_dir
 
 
@@ -155,7 +156,7 @@ def finish(process, timeout=TIMEOUT_S):
 
 
 def test_replay_reproduces_messages_clock_and_latches(short_log, listener_factory):
-    recorded, types = read_log(short_log / 'short_0.mcap')
+    recorded, types = read_log(next(short_log.glob('*.mcap')))
     listener = listener_factory(types)
     start = time.monotonic()
     process = start_replay(short_log, '--rate', '2', '--wait-for-subscribers', '30')
@@ -207,7 +208,7 @@ def test_replay_reproduces_messages_clock_and_latches(short_log, listener_factor
 
 
 def test_topic_filter_and_start_offset(short_log, listener_factory):
-    recorded, types = read_log(short_log / 'short_0.mcap')
+    recorded, types = read_log(next(short_log.glob('*.mcap')))
     listener = listener_factory(types)
     process = start_replay(short_log, '--rate', '4', '--start-offset', '1.0',
                            '--topics', 'cargo/pose', '/phase', '--exclude', '/cargo/path',
@@ -276,7 +277,7 @@ def test_help_exits_zero_without_ros(module, run_exe):
     assert 'usage:' in result.stdout
 
 
-def test_select_topics_and_qos_rules():
+def test_select_topics_and_qos_rules(short_log):
     topics = ['/clock', '/cargo/pose', '/cargo/twist', '/phase']
     assert select_topics(topics) == sorted(topics)
     assert select_topics(topics, ['cargo/*'], ['/cargo/twist']) == ['/cargo/pose']
@@ -287,8 +288,10 @@ def test_select_topics_and_qos_rules():
     assert combine_offers([]) == RecordedQos()
     mixed = combine_offers([latched, RecordedQos(depth=5, reliability='best_effort')])
     assert (mixed.reliability, mixed.durability, mixed.depth) == ('best_effort', 'volatile', 5)
-    # The test helper's table matches what replay will offer: phase latches.
-    assert combine_offers([TOPICS['/phase'][1]]).durability == 'transient_local'
+    # What the node recorded for phase makes replay offer a latching topic.
+    with RunLog(short_log) as log:
+        offered = list(log.topics['/phase'].offered_qos_profiles)
+    assert combine_offers(offered).durability == 'transient_local'
 
 
 def test_replay_of_a_sim_node_log(tmp_path, listener_factory):

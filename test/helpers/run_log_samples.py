@@ -1,223 +1,186 @@
 """
-Run logs made the way ``sim_node`` makes them, for the replay and analyze tests.
+Run logs written by ``sim_node`` itself, for the replay and analyze tests.
 
-Until the node records its own runs, :func:`record_case` drives the physics core exactly as
-``sim_node`` does (release and reefing cut at ``auto_release_time``, fixed 1 ms steps, state on
-the 50 Hz grid, ``/clock`` on its own grid), builds the node's messages with the node's own
-:mod:`para2body_ros.ros.conversions`, serialises them with rclpy and records them with
-:class:`~para2body_ros.recording.RunRecorder` at sim-time stamps. The topic table mirrors
-``sim_node.OUTPUTS`` (names resolved in the root namespace) and ``para2body_ros.recording.qos``.
-
-It also returns the physics core's own numbers (:class:`Truth`) for the same run.
+:func:`record_node_run` runs :class:`~para2body_ros.ros.sim_node.SimNode` in this process,
+paused (lockstep), and steps it through its ``step`` service from a peer node until the cargo
+lands or a sim time is reached; the node records the run to a temporary ``record_dir``, so a
+fixture log is exactly what the node writes. :func:`physics_truth` gives the physics core's own
+numbers for the same drop, to compare ``analyze`` with. :func:`rewrite_log` copies a log with
+parts left out (a topic, a metadata record, the metadata index), for the fallbacks.
 """
 
-from dataclasses import dataclass, field
-import json
+from dataclasses import dataclass
 import math
+from pathlib import Path
 
-from diagnostic_msgs.msg import DiagnosticArray
-from rclpy.serialization import serialize_message
-from std_msgs.msg import String
+from mcap.records import Channel, Header, Message, Metadata, Schema
+from mcap.stream_reader import StreamReader
+from mcap.writer import CompressionType, IndexType, Writer
+import rclpy
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.parameter import Parameter
+from std_srvs.srv import Trigger
 
 from para2body_ros.physics import EventKind, Phase, Simulator, table1
-from para2body_ros.recording import CONFIG_METADATA_NAME, QosProfile, RunRecorder
 from para2body_ros.ros import conversions
+from para2body_ros.ros.sim_node import SimNode
 
-NS = 1_000_000_000
+STEP_S = 0.001
+"""The node's default ``step_size_s``."""
 
-STATE = QosProfile(depth=10)
-LATCHED = QosProfile(depth=1, durability='transient_local')
-EVENTS = QosProfile(depth=100)
-CLOCK = QosProfile(depth=1, reliability='best_effort')
 
-#: topic -> (type name, offered QoS): sim_node.OUTPUTS in the root namespace.
-TOPICS = {
-    '/clock': ('rosgraph_msgs/msg/Clock', CLOCK),
-    '/cargo/pose': ('geometry_msgs/msg/PoseStamped', STATE),
-    '/parachute/pose': ('geometry_msgs/msg/PoseStamped', STATE),
-    '/cargo/twist': ('geometry_msgs/msg/TwistStamped', STATE),
-    '/parachute/twist': ('geometry_msgs/msg/TwistStamped', STATE),
-    '/line/tension': ('std_msgs/msg/Float64', STATE),
-    '/line/wrench': ('geometry_msgs/msg/WrenchStamped', STATE),
-    '/aircraft/pose': ('geometry_msgs/msg/PoseStamped', STATE),
-    '/markers': ('visualization_msgs/msg/MarkerArray', STATE),
-    '/cargo/path': ('nav_msgs/msg/Path', STATE),
-    '/phase': ('std_msgs/msg/String', LATCHED),
-    '/events': ('std_msgs/msg/String', EVENTS),
-    '/diagnostics': ('diagnostic_msgs/msg/DiagnosticArray', STATE),
-}
+@dataclass(frozen=True)
+class RecordedRun:
+    """A bag directory the node wrote, and its MCAP file."""
 
-CONFIG_METADATA = CONFIG_METADATA_NAME
-"""The metadata record name proposed to the node for the run configuration."""
+    bag_dir: Path
+    mcap_path: Path
+
+
+def record_node_run(record_dir, *, t_end=None, trigger_s=0.5, max_t=300.0, **parameters):
+    """
+    Record one run of ``sim_node`` (in this process, lockstep) and return its log.
+
+    :param record_dir: the node's ``record_dir`` (the bag directory is created in it).
+    :param t_end: stop at this sim time, in s (default: when the cargo has landed).
+    :param trigger_s: sim time one ``step`` call advances, in s.
+    :param max_t: give up (fail) past this sim time.
+    :param parameters: further node parameters (``auto_release_time=0.5``...); by default
+        ``exit_on_landing`` is true, as for a single drop from ``ros2 run``, so that the log
+        ends with the state at ground contact.
+    :returns: a :class:`RecordedRun`.
+    """
+    step = parameters.get('step_size_s', STEP_S)
+    values = {'start_paused': True, 'record_dir': str(record_dir), 'exit_on_landing': True,
+              'steps_per_trigger': max(1, round(trigger_s / step)), **parameters}
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    node = SimNode(context=context,
+                   parameter_overrides=[Parameter(k, value=v) for k, v in values.items()])
+    peer = rclpy.create_node('fixture_stepper', context=context)
+    client = peer.create_client(Trigger, 'step')
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(node)
+    executor.add_node(peer)
+    try:
+        assert client.wait_for_service(timeout_sec=30.0), 'no step service'
+        t = 0.0
+        while True:
+            future = client.call_async(Trigger.Request())
+            executor.spin_until_future_complete(future, timeout_sec=60.0)
+            answer = future.result()
+            assert answer is not None and answer.success, answer
+            t += values['steps_per_trigger'] * step
+            if (t_end is not None and t >= t_end - 0.5 * step) or 'phase landed' in answer.message:
+                break
+            assert t < max_t, f'no landing by t = {t} s: {answer.message}'
+    finally:
+        executor.shutdown()
+        peer.destroy_node()
+        node.destroy_node()  # finishes the log
+        rclpy.shutdown(context=context)
+    (bag_dir,) = Path(record_dir).iterdir()
+    (mcap_path,) = bag_dir.glob('*.mcap')
+    return RecordedRun(bag_dir, mcap_path)
 
 
 @dataclass
 class Truth:
-    """The physics core's numbers for a recorded run (sim time, SI, map frame)."""
+    """The physics core's numbers for a drop (sim time, SI, map frame)."""
 
     events: dict
     peak_tension: float = 0.0
     peak_tension_time: float = math.nan
     theta_max: float = -math.inf
     cargo_weight: float = math.nan
-    written: dict = field(default_factory=dict)
 
 
-def record_case(record_dir, name, *, case=1, release_altitude=457.2, release_time=1.0,
-                t_end=None, step=0.001, publish_rate_hz=50.0, clock_rate_hz=1000.0,
-                path_interval=0.5, config_record=True, events=True):
+def physics_truth(case=1, release_altitude=457.2, release_time=1.0, step=STEP_S):
     """
-    Record one run of a Table I case as ``sim_node`` would publish it.
+    Return the :class:`Truth` of a drop run by the bare physics core, as the node runs it.
 
-    :param t_end: stop at this sim time, in s (default: the step after ground contact).
-    :param config_record: write the run configuration as the ``para2body_ros/config``
-        metadata record.
-    :param events: record the ``events`` topic.
-    :returns: ``(recorder, truth)``.
+    Released and cut at the step boundary of ``release_time``; peak tension over step ends and
+    events (not ground contact), theta max over step ends from release to equilibrium.
     """
     config = table1.case(case)
     sim = Simulator(config, released=False, initial_altitude=release_altitude)
-    out = conversions.StateMessages(config, release_altitude)
-    rec = RunRecorder(record_dir, name)
-    for topic, (type_name, qos) in TOPICS.items():
-        if events or topic != '/events':
-            rec.add_topic(topic, type_name, qos)
-    if config_record:
-        values = {key: repr(getattr(config, key)) for key in (
-            'cargo_mass', 'gravity', 'cargo_drag_area', 'canopy_diameter', 'line_length',
-            'line_stiffness', 'aircraft_speed', 'flight_path_angle')}
-        values.update(case=str(case), release_altitude_m=repr(release_altitude),
-                      step_size_s=repr(step), publish_rate_hz=repr(publish_rate_hz))
-        rec.add_metadata(CONFIG_METADATA, values)
     truth = Truth(events={}, cargo_weight=config.cargo_mass * config.gravity)
-    publish_every = max(1, round(1.0 / (publish_rate_hz * step)))
-    clock_every = max(1, round(1.0 / (clock_rate_hz * step)))
-    state = {'phase': None, 'path': [], 'next_path': 0.0, 'last_clock': -1}
 
-    def now_ns():
-        return round(sim.t * NS)
+    def note(events):
+        for event in events:
+            truth.events.setdefault(event.kind, event)
+            if event.kind is not EventKind.GROUND and event.sample.tension > truth.peak_tension:
+                truth.peak_tension, truth.peak_tension_time = event.sample.tension, event.t
 
-    def write(topic, msg, time_ns=None):
-        time_ns = now_ns() if time_ns is None else time_ns
-        assert rec.write(topic, serialize_message(msg), time_ns)
-        truth.written[topic] = truth.written.get(topic, 0) + 1
-
-    def emit(fields):
-        if events:
-            write('/events', String(data=json.dumps(fields)))
-
-    def publish_phase():
-        if sim.phase is not state['phase']:
-            state['phase'] = sim.phase
-            write('/phase', String(data=sim.phase.value))
-
-    def publish_clock():
-        if now_ns() > state['last_clock']:
-            state['last_clock'] = now_ns()
-            write('/clock', conversions.clock(now_ns()))
-
-    def publish_state():
-        t_ns = now_ns()
-        sample = sim.sample()
-        carried = sample.phase is Phase.CARRIED
-        out.fill(t_ns, sample, carried)
-        for topic, msg in (('/cargo/pose', out.cargo_pose),
-                           ('/parachute/pose', out.parachute_pose),
-                           ('/cargo/twist', out.cargo_twist),
-                           ('/parachute/twist', out.parachute_twist),
-                           ('/line/tension', out.tension), ('/line/wrench', out.wrench)):
-            write(topic, msg, t_ns)
-        if carried:
-            write('/aircraft/pose', out.aircraft_pose, t_ns)
-        write('/markers', out.markers, t_ns)
-        if sample.t + 0.5 * step >= state['next_path']:
-            cargo = out.cargo_pose
-            state['path'].append(conversions.pose(
-                t_ns, sample.x_c, sample.z_c, release_altitude,
-                (cargo.pose.orientation.y, cargo.pose.orientation.w)))
-            state['next_path'] = sample.t + path_interval
-            write('/cargo/path', conversions.path(t_ns, state['path']), t_ns)
-        if sample.phase is not Phase.CARRIED:
-            theta = conversions.line_angle(sample, config.flight_path_angle)
-            if truth.events.get(EventKind.EQUILIBRIUM) is None:
-                truth.theta_max = max(truth.theta_max, theta)
-
-    def on_event(event):
-        kind = event.kind
-        truth.events[kind] = event
-        if kind is not EventKind.GROUND and event.sample.tension > truth.peak_tension:
-            truth.peak_tension = event.sample.tension
-            truth.peak_tension_time = event.t
-        fields = {'event': kind.value, 'run': 1, 't': event.t, 'run_time': event.t,
-                  'phase': sim.phase_at(event.t).value}  # the phase after, as the node
-        if kind in (EventKind.RELEASE, EventKind.REEFING_CUT):
-            fields['source'] = 'auto'
-        if kind is EventKind.RELEASE:
-            fields['altitude_m'] = event.sample.altitude_c
-        if kind in (EventKind.EQUILIBRIUM, EventKind.GROUND):
-            fields.update(summary(sim, truth))
-        emit(fields)
-
-    emit({'event': 'run', 'run': 1, 't': 0.0, 'reason': 'start', 'case': case})
-    publish_phase()
-    publish_clock()
-    publish_state()
-    n = 0
-    consumed = 0
-    while True:
+    while sim.landing is None:
         if sim.release_time is None and release_time <= sim.t + 0.5 * step:
+            before = len(sim.events)
             sim.release()
             sim.reefing_cut()
-        if len(sim.events) > consumed:
-            for event in sim.events[consumed:]:
-                on_event(event)
-            consumed = len(sim.events)
-            publish_phase()
-        if sim.landing is not None or (t_end is not None and sim.t >= t_end - 0.5 * step):
-            break
-        sim.step(step)
-        n += 1
+            note(sim.events[before:])
+        note(sim.step(step))
         if sim.release_time is not None and sim.landing is None:
-            y = sim.state.tolist()
-            tension = config.line_stiffness * max(
-                0.0, math.hypot(y[0] - y[4], y[1] - y[5]) - config.line_length)
-            if tension > truth.peak_tension:
-                truth.peak_tension = tension
-                truth.peak_tension_time = sim.t
-        if len(sim.events) > consumed:
-            for event in sim.events[consumed:]:
-                on_event(event)
-            consumed = len(sim.events)
-            publish_phase()
-        if n % clock_every == 0:
-            publish_clock()
-        if n % publish_every == 0:
-            publish_state()
-        if n % 1000 == 0:
-            diag = DiagnosticArray()
-            diag.header.stamp = conversions.stamp(now_ns())
-            write('/diagnostics', diag)
-    publish_clock()
-    publish_state()
-    assert rec.close()
-    return rec, truth
+            if sim.tension > truth.peak_tension:
+                truth.peak_tension, truth.peak_tension_time = sim.tension, sim.t
+            sample = sim.sample()
+            if sample.phase is not Phase.CARRIED and EventKind.EQUILIBRIUM not in truth.events:
+                truth.theta_max = max(truth.theta_max,
+                                      conversions.line_angle(sample, config.flight_path_angle))
+    return truth
 
 
-def summary(sim, truth):
-    """Return the summary fields ``sim_node`` adds to its equilibrium and ground events."""
-    release = truth.events.get(EventKind.RELEASE)
-    equilibrium = truth.events.get(EventKind.EQUILIBRIUM)
-    ground = truth.events.get(EventKind.GROUND)
-    loss = to_eq = None
-    if release is not None and equilibrium is not None:
-        loss = release.sample.altitude_c - equilibrium.sample.altitude_c
-        to_eq = equilibrium.t - release.t
-    return {
-        'release_time_s': sim.release_time,
-        'cut_time_s': sim.cut_time,
-        'altitude_loss_to_equilibrium_m': loss,
-        'time_to_equilibrium_s': to_eq,
-        'peak_tension_n': truth.peak_tension,
-        'peak_tension_time_s': truth.peak_tension_time,
-        'landing_speed_m_s': None if ground is None else ground.sample.speed_c,
-    }
+def message_counts(mcap_path):
+    """Return ``{topic: message count}`` of an MCAP file, read with the ``mcap`` package."""
+    counts = {}
+    with open(mcap_path, 'rb') as stream:
+        channels = {}
+        for record in StreamReader(stream).records:
+            if isinstance(record, Channel):
+                channels[record.id] = record.topic
+            elif isinstance(record, Message):
+                topic = channels[record.channel_id]
+                counts[topic] = counts.get(topic, 0) + 1
+    return counts
+
+
+def rewrite_log(source, target, *, drop_topics=(), drop_metadata=(), add=(),
+                index_types=IndexType.ALL):
+    """
+    Copy an MCAP log record by record with the ``mcap`` writer, leaving parts out.
+
+    :param drop_topics: topics whose channel and messages are left out.
+    :param drop_metadata: names of metadata records left out.
+    :param add: ``(topic, log time in ns, CDR bytes)`` messages to append (the topic must be
+        in the log).
+    :param index_types: the indexes to write (leave out ``IndexType.METADATA``...).
+    :returns: ``target``, a :class:`~pathlib.Path`.
+    """
+    with open(source, 'rb') as stream:
+        records = list(StreamReader(stream).records)  # the summary repeats schemas, channels
+    header = next(r for r in records if isinstance(r, Header))
+    with open(target, 'wb') as out:
+        writer = Writer(out, index_types=index_types, compression=CompressionType.ZSTD)
+        writer.start(header.profile, header.library)
+        schemas, channels, seen = {}, {}, set()
+        for record in records:
+            if isinstance(record, Schema) and record.id not in schemas:
+                schemas[record.id] = writer.register_schema(record.name, record.encoding,
+                                                            record.data)
+            elif isinstance(record, Channel) and record.id not in seen:
+                seen.add(record.id)
+                if record.topic not in drop_topics:
+                    channels[record.id] = writer.register_channel(
+                        record.topic, record.message_encoding, schemas[record.schema_id],
+                        record.metadata)
+            elif isinstance(record, Message) and record.channel_id in channels:
+                writer.add_message(channels[record.channel_id], record.log_time, record.data,
+                                   record.publish_time, record.sequence)
+            elif isinstance(record, Metadata) and record.name not in drop_metadata:
+                writer.add_metadata(record.name, record.metadata)
+        topics = {r.topic: channels[r.id] for r in records
+                  if isinstance(r, Channel) and r.id in channels}
+        for topic, log_time, data in add:
+            writer.add_message(topics[topic], log_time, data, log_time)
+        writer.finish()
+    return Path(target)
+
