@@ -132,8 +132,7 @@ def read_run(path, namespace=None):
     run = Run()
     with RunLog(path) as log:
         if log.message_count == 0:
-            raise AnalysisError(f'{log.path} holds no messages (the run ended before anything '
-                                'was recorded)')
+            raise AnalysisError(f'{log.path} holds no messages: nothing to analyze')
         run.topics = _pick_topics(log.topics, namespace)
         run.metadata = log.metadata()
         decoder = MessageDecoder(log)

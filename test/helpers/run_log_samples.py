@@ -143,8 +143,8 @@ def message_counts(mcap_path):
     return counts
 
 
-def rewrite_log(source, target, *, drop_topics=(), drop_metadata=(), add=(),
-                index_types=IndexType.ALL):
+def rewrite_log(source, target, *, drop_topics=(), drop_metadata=(), add=(), rename=None,
+                metadata=None, schemas=None, index_types=IndexType.ALL):
     """
     Copy an MCAP log record by record with the ``mcap`` writer, leaving parts out.
 
@@ -152,6 +152,9 @@ def rewrite_log(source, target, *, drop_topics=(), drop_metadata=(), add=(),
     :param drop_metadata: names of metadata records left out.
     :param add: ``(topic, log time in ns, CDR bytes)`` messages to append (the topic must be
         in the log).
+    :param rename: ``{old topic: new topic}``.
+    :param metadata: ``{name: {key: value}}`` replacing (or adding) metadata records.
+    :param schemas: ``{schema name: schema text bytes}`` replacing schema texts.
     :param index_types: the indexes to write (leave out ``IndexType.METADATA``...).
     :returns: ``target``, a :class:`~pathlib.Path`.
     """
@@ -161,22 +164,25 @@ def rewrite_log(source, target, *, drop_topics=(), drop_metadata=(), add=(),
     with open(target, 'wb') as out:
         writer = Writer(out, index_types=index_types, compression=CompressionType.ZSTD)
         writer.start(header.profile, header.library)
-        schemas, channels, seen = {}, {}, set()
+        schema_ids, channels, seen = {}, {}, set()
+        metadata = dict(metadata or {})
         for record in records:
-            if isinstance(record, Schema) and record.id not in schemas:
-                schemas[record.id] = writer.register_schema(record.name, record.encoding,
-                                                            record.data)
+            if isinstance(record, Schema) and record.id not in schema_ids:
+                schema_ids[record.id] = writer.register_schema(
+                    record.name, record.encoding, (schemas or {}).get(record.name, record.data))
             elif isinstance(record, Channel) and record.id not in seen:
                 seen.add(record.id)
                 if record.topic not in drop_topics:
                     channels[record.id] = writer.register_channel(
-                        record.topic, record.message_encoding, schemas[record.schema_id],
-                        record.metadata)
+                        (rename or {}).get(record.topic, record.topic), record.message_encoding,
+                        schema_ids[record.schema_id], record.metadata)
             elif isinstance(record, Message) and record.channel_id in channels:
                 writer.add_message(channels[record.channel_id], record.log_time, record.data,
                                    record.publish_time, record.sequence)
             elif isinstance(record, Metadata) and record.name not in drop_metadata:
-                writer.add_metadata(record.name, record.metadata)
+                writer.add_metadata(record.name, metadata.pop(record.name, record.metadata))
+        for name, data in metadata.items():
+            writer.add_metadata(name, data)
         topics = {r.topic: channels[r.id] for r in records
                   if isinstance(r, Channel) and r.id in channels}
         for topic, log_time, data in add:
