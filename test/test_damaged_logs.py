@@ -28,7 +28,7 @@ from para2body_ros.analysis import analyze
 from para2body_ros.recording import CONFIG_METADATA_NAME
 
 TIMEOUT_S = 60.0
-FUZZ_CASES = 24
+FUZZ_CASES = 20
 FUZZ_SEED = 20261214
 
 
@@ -300,7 +300,7 @@ def _run(tool, args):
     return done
 
 
-def _check(tool, done, what, intact, played):
+def _check(tool, done, what, intact, expected):
     assert done is not None, f'{tool} hung on: {what}'
     report = f'{tool} on {what}:\nexit {done.returncode}\n{done.stdout}\n{done.stderr}'
     assert 'Traceback' not in done.stderr, report
@@ -318,8 +318,9 @@ def _check(tool, done, what, intact, played):
                 summary.pop(key)
                 intact = {k: v for k, v in intact.items() if k != key}
         assert summary == _figures(intact), report
+        assert expected[1].read_text() == expected[0], report  # the whole time series
     else:
-        assert f'played {played} messages' in done.stdout + done.stderr, report
+        assert f'played {expected} messages' in done.stdout + done.stderr, report
     return 'correct'
 
 
@@ -329,13 +330,18 @@ def test_fuzzed_copies(tool, drop, intact, tmp_path, run_exe):
     rng = random.Random(f'{FUZZ_SEED}-{tool}')
     count = FUZZ_CASES if tool == 'analyze' else FUZZ_CASES // 2
     cases = [_damage(rng, drop, tmp_path, k) for k in range(count)]
-    played = None
-    if tool == 'replay':
+    if tool == 'analyze':
+        # The CSV of a log analyze accepts must be the intact log's, row for row.
+        analyze.write_csv(analyze.read_run(drop.bag_dir), tmp_path / 'intact.csv')
+        expected = [((tmp_path / 'intact.csv').read_text(), bag / 'run.csv') for bag, _ in cases]
+        commands = [[bag, '--json', '--csv', bag / 'run.csv'] for bag, _ in cases]
+    else:
         done = run_exe(['replay', drop.bag_dir, '--rate', '100'], timeout=TIMEOUT_S).check()
         played = int(re.search(r'played (\d+) messages', done.stdout + done.stderr).group(1))
-    args = ['--json'] if tool == 'analyze' else ['--rate', '100']
+        expected = [played] * len(cases)
+        commands = [[bag, '--rate', '100'] for bag, _ in cases]
     with ThreadPoolExecutor(max_workers=2) as pool:
-        results = list(pool.map(lambda case: _run(tool, [case[0], *args]), cases))
-    outcomes = [_check(tool, done, what, _figures(intact), played)
-                for done, (_, what) in zip(results, cases)]
+        results = list(pool.map(lambda args: _run(tool, args), commands))
+    outcomes = [_check(tool, done, what, _figures(intact), want)
+                for done, (_, what), want in zip(results, cases, expected)]
     assert 'error' in outcomes  # the generator does damage

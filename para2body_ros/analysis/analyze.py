@@ -528,7 +528,9 @@ def main(argv=None):
             directory.mkdir(parents=True, exist_ok=True)
             summary['plots'] = [str(p) for p in plots.plot_run(run, summary, directory)]
     except RecordingError as err:
-        print(f'analyze: error: {err}', file=sys.stderr)
+        text = str(err)
+        print(f'analyze: error: {text if args.log in text else f"{args.log}: {text}"}',
+              file=sys.stderr)
         return 1
     except OSError as err:
         print(f'analyze: error: {err.filename}: {err.strerror or err}', file=sys.stderr)

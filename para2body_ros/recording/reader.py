@@ -85,6 +85,8 @@ class LogMessage:
 
 def _describe(value):
     """Return a short description of a metadata value, never the whole of a large one."""
+    if value is None:
+        return 'missing'
     if isinstance(value, str):
         return repr(value if len(value) <= 40 else value[:40] + '...')
     return f'a {type(value).__name__}'
