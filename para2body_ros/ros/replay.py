@@ -1,30 +1,9 @@
 """
-``replay``: publish a recorded run back onto its topics, with the original timing.
+``replay``: publish a recorded run back onto its topics, with the original timing and QoS.
 
-Every selected topic gets a publisher with the QoS its recording offered (from the channel's
-``offered_qos_profiles``, combined as ``ros2 bag play`` does when several publishers offered
-different ones), so a ``transient_local`` topic such as ``phase`` latches again; a topic
-recorded without QoS gets reliable, volatile, depth 10. Messages are published as the raw CDR
-bytes of the log (``Publisher.publish(bytes)``), never deserialised, so what a subscriber
-receives is byte for byte what was recorded. The message type must be installed (rclpy needs
-its type support to create a publisher); topics of other types are skipped with a warning.
-
-Timing: message k goes out ``(log_time_k - log_time_first) / rate`` after playback starts.
-``/clock`` is driven by the log, so ``use_sim_time`` peers follow it: the log's own ``/clock``
-messages when it has that topic (published like any other topic), else a
-``rosgraph_msgs/Clock`` synthesised at the log time of every message that advances time.
-``--start-offset`` skips the first seconds of the log; the last message before the offset of
-every transient-local topic is published first, so late latches hold the state at the offset.
-Commands: the recorded ``sim_node`` commands (``release`` and ``reefing_cut``, std_msgs/Empty,
-in any namespace) are left out unless ``--include-commands`` is given, so that replaying a
-log next to a live simulator or a real system never injects a release or a cut.
-``--loop`` starts over at the end (sim time then jumps back, as with ``ros2 bag play --loop``).
-Before anything is published the whole log is read once (chunk CRCs, message count), so a
-damaged log is refused up front; ``--skip-check`` skips that for very large logs.
-
-The process is a plain node (``replay``, ``--ros-args`` after the options); ``--help`` works
-without starting ROS. Exit status: 0 when played to the end (or interrupted with Ctrl-C), 1
-when the log cannot be read or nothing in it can be played, 2 for bad command-line arguments.
+Messages go out as the recorded CDR bytes (``Publisher.publish(bytes)``), never deserialised;
+``/clock`` follows the log. Options, timing, commands and exit status: README.md, section
+"Recording, replay and analysis" (replay).
 """
 
 import argparse
