@@ -232,6 +232,22 @@ def test_metadata_found_without_a_metadata_index(drop, intact, tmp_path, run_exe
     assert _figures(summary) == _figures(intact)
 
 
+def test_a_log_without_statistics(drop, intact, tmp_path, run_exe):
+    """The statistics record is optional in MCAP: the counts and times come from one read."""
+    log = rewrite_log(drop.mcap_path, tmp_path / 'no_stats.mcap', statistics=False)
+    with open(log, 'rb') as stream:
+        assert make_reader(stream).get_summary().statistics is None
+    summary = strict_json(run_exe(['analyze', log, '--json'], timeout=TIMEOUT_S).check().stdout)
+    assert _figures(summary) == _figures(intact)
+    assert summary['log']['end_s'] == intact['log']['end_s']
+    played = []
+    for path in (drop.bag_dir, log):
+        result = run_exe(['replay', path, '--rate', '100', '--start-offset', '1'],
+                         timeout=TIMEOUT_S).check()
+        played.append(re.search(r'played (\d+) messages', result.stdout + result.stderr)[1])
+    assert played[0] == played[1] and int(played[0]) > 0, played
+
+
 def test_a_run_that_never_released(tmp_path, run_exe):
     rec = record_node_run(tmp_path / 'runs', t_end=3.0, auto_release_time=-1.0)
     summary = strict_json(run_exe(['analyze', rec.bag_dir, '--json'],

@@ -10,6 +10,7 @@ import bisect
 import csv
 import json
 import math
+import os
 from pathlib import Path
 import sys
 
@@ -535,14 +536,20 @@ def main(argv=None):
     except OSError as err:
         print(f'analyze: error: {err.filename}: {err.strerror or err}', file=sys.stderr)
         return 1
-    if args.json:
-        print(to_json(summary))
-    else:
-        sys.stdout.write(format_summary(args.log, summary))
-        if args.csv:
-            print(f'  csv:                      {args.csv}')
-        for path in summary.get('plots', ()):
-            print(f'  plot:                     {path}')
+    try:
+        if args.json:
+            print(to_json(summary))
+        else:
+            sys.stdout.write(format_summary(args.log, summary))
+            if args.csv:
+                print(f'  csv:                      {args.csv}')
+            for path in summary.get('plots', ()):
+                print(f'  plot:                     {path}')
+        sys.stdout.flush()
+    except BrokenPipeError:
+        # A reader that stopped early (`analyze log | head -3`): no traceback at exit.
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 1
     return 0
 
 

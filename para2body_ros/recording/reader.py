@@ -31,7 +31,7 @@ import struct
 from mcap.exceptions import McapError
 from mcap.opcode import Opcode
 from mcap.reader import SeekingReader
-from mcap.records import DataEnd, Metadata
+from mcap.records import DataEnd, Metadata, Statistics
 from mcap.stream_reader import StreamReader
 import zstandard
 
@@ -225,9 +225,11 @@ class RunLog:
             self.topics[channel.topic] = info
             self.schemas[schema.name] = schema
         stats = summary.statistics
-        self.message_count = stats.message_count if stats is not None else None
-        self.start_ns = stats.message_start_time if stats is not None else None
-        self.end_ns = stats.message_end_time if stats is not None else None
+        if stats is None:  # optional in MCAP: count once
+            stats = self._count()
+        self.message_count = stats.message_count
+        self.start_ns = stats.message_start_time
+        self.end_ns = stats.message_end_time
         if self.message_count == 0:
             self.start_ns = self.end_ns = None  # no message, no time range
         late = [index.message_end_time for index in summary.chunk_indexes]
@@ -238,12 +240,27 @@ class RunLog:
                 f'{name}: log time {max(late)} ns is beyond the latest time ROS can represent '
                 f'({MAX_ROS_TIME_NS} ns, int32 seconds): the log is damaged')
         self.channel_message_counts = {}
-        if stats is not None:
-            for channel_id, count in stats.channel_message_counts.items():
-                channel = summary.channels.get(channel_id)
-                if channel is not None:
-                    self.channel_message_counts[channel.topic] = count
+        for channel_id, count in stats.channel_message_counts.items():
+            channel = summary.channels.get(channel_id)
+            if channel is not None:
+                self.channel_message_counts[channel.topic] = count
         self._chunk_damage = None
+
+    def _count(self):
+        """Return the :class:`Statistics` of a summary without them, from one read."""
+        counts, start, end = {}, None, None
+        try:
+            for _, channel, message in self._reader.iter_messages(log_time_order=False):
+                counts[channel.id] = counts.get(channel.id, 0) + 1
+                start = message.log_time if start is None else min(start, message.log_time)
+                end = message.log_time if end is None else max(end, message.log_time)
+        except READ_ERRORS as err:
+            raise RecordingError(f'{self.path}: corrupt data: {_first_line(err)}') from None
+        return Statistics(
+            message_count=sum(counts.values()), schema_count=len(self.summary.schemas),
+            channel_count=len(self.summary.channels), attachment_count=0, metadata_count=0,
+            chunk_count=len(self.summary.chunk_indexes), message_start_time=start or 0,
+            message_end_time=end or 0, channel_message_counts=counts)
 
     # Context manager and closing.
 
@@ -367,7 +384,7 @@ class RunLog:
                                  message.publish_time, message.data, channel.id)
         except READ_ERRORS as err:
             raise RecordingError(f'{self.path}: corrupt data: {_first_line(err)}') from None
-        if start_ns is None and end_ns is None and self.summary.statistics is not None:
+        if start_ns is None and end_ns is None:
             for topic, count in counts.items():
                 expected = self.channel_message_counts.get(topic, 0)
                 if count != expected:
@@ -391,7 +408,7 @@ class RunLog:
                 count += 1
         except READ_ERRORS as err:
             raise RecordingError(f'{self.path}: corrupt data: {_first_line(err)}') from None
-        if self.message_count is not None and count != self.message_count:
+        if count != self.message_count:
             raise RecordingError(f'{self.path}: {count} messages found, but the summary '
                                  f'counts {self.message_count}')
         return count

@@ -144,9 +144,9 @@ def message_counts(mcap_path):
 
 
 def rewrite_log(source, target, *, drop_topics=(), drop_metadata=(), add=(), rename=None,
-                metadata=None, schemas=None, index_types=IndexType.ALL):
+                metadata=None, schemas=None, index_types=IndexType.ALL, statistics=True):
     """
-    Copy an MCAP log record by record with the ``mcap`` writer, leaving parts out.
+    Copy an MCAP log record by record with the ``mcap`` writer, with parts left out or changed.
 
     :param drop_topics: topics whose channel and messages are left out.
     :param drop_metadata: names of metadata records left out.
@@ -156,13 +156,15 @@ def rewrite_log(source, target, *, drop_topics=(), drop_metadata=(), add=(), ren
     :param metadata: ``{name: {key: value}}`` replacing (or adding) metadata records.
     :param schemas: ``{schema name: schema text bytes}`` replacing schema texts.
     :param index_types: the indexes to write (leave out ``IndexType.METADATA``...).
+    :param statistics: write the statistics record (optional in MCAP).
     :returns: ``target``, a :class:`~pathlib.Path`.
     """
     with open(source, 'rb') as stream:
         records = list(StreamReader(stream).records)  # the summary repeats schemas, channels
     header = next(r for r in records if isinstance(r, Header))
     with open(target, 'wb') as out:
-        writer = Writer(out, index_types=index_types, compression=CompressionType.ZSTD)
+        writer = Writer(out, index_types=index_types, compression=CompressionType.ZSTD,
+                        use_statistics=statistics)
         writer.start(header.profile, header.library)
         schema_ids, channels, seen = {}, {}, set()
         metadata = dict(metadata or {})
