@@ -92,6 +92,20 @@ def test_a_zeroed_chunk_is_reported_not_skipped(tool, drop, tmp_path, run_exe):
 
 
 @pytest.mark.parametrize('tool', ['analyze', 'replay'])
+def test_a_damaged_summary_is_refused(tool, drop, tmp_path, run_exe):
+    """A topic renamed in the summary's copy of its channel (the summary has a CRC)."""
+    data = bytearray(drop.mcap_path.read_bytes())
+    footer = data[-8 - 29:-8]  # the 29-byte footer record before the closing magic
+    summary_start = int.from_bytes(footer[9:17], 'little')
+    where = data.index(b'/line/tension', summary_start) + len('/line/')
+    data[where] = ord('T')
+    damaged = tmp_path / 'summary.mcap'
+    damaged.write_bytes(bytes(data))
+    line = one_line_error(run_exe([tool, damaged], timeout=TIMEOUT_S), tool)
+    assert 'the summary section is damaged' in line and 'recover' in line, line
+
+
+@pytest.mark.parametrize('tool', ['analyze', 'replay'])
 def test_metadata_yaml_that_is_not_utf8(tool, drop, tmp_path, run_exe):
     bag = copy_bag(drop, tmp_path)
     path = bag.bag_dir / 'metadata.yaml'

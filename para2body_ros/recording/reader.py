@@ -27,6 +27,7 @@ from dataclasses import dataclass
 import io
 from pathlib import Path
 import struct
+import zlib
 
 from mcap.exceptions import McapError
 from mcap.opcode import Opcode
@@ -54,6 +55,8 @@ READ_ERRORS = (McapError, zstandard.ZstdError, struct.error, ValueError, EOFErro
 # Opcode, record length, then the fixed fields of a chunk record up to the compression name's
 # length (MCAP spec, Chunk).
 _CHUNK_HEAD = struct.Struct('<BQQQQII')
+# The footer record: opcode, length, summary start, summary offset start, summary CRC.
+_FOOTER = struct.Struct('<BQQQI')
 _NS = 1e9
 
 
@@ -204,6 +207,10 @@ class RunLog:
             raise RecordingError(
                 f'{name} is truncated or unfinished (no MCAP footer and summary); '
                 f'run `recover {name}` to repair it')
+        if not self._summary_crc_ok():
+            raise RecordingError(
+                f'{name}: the summary section is damaged (its CRC does not match); '
+                f'`recover {name} <new log>` rebuilds it from the data')
         if self.header.profile != ROS2_PROFILE:
             raise RecordingError(
                 f"{name} is not a ROS 2 log: MCAP profile {self.header.profile!r}, not 'ros2'")
@@ -261,6 +268,24 @@ class RunLog:
             channel_count=len(self.summary.channels), attachment_count=0, metadata_count=0,
             chunk_count=len(self.summary.chunk_indexes), message_start_time=start or 0,
             message_end_time=end or 0, channel_message_counts=counts)
+
+    def _summary_crc_ok(self):
+        """Return whether the summary matches the footer's CRC (true when it has none)."""
+        self._file.seek(self._size - len(MAGIC) - _FOOTER.size)
+        _opcode, _length, start, _offsets, crc = _FOOTER.unpack(self._file.read(_FOOTER.size))
+        if crc == 0:
+            return True  # the writer did not compute one
+        # The CRC covers the summary and the footer up to the CRC field.
+        self._file.seek(start)
+        remaining = self._size - len(MAGIC) - 4 - start
+        value = 0
+        while remaining > 0:
+            block = self._file.read(min(remaining, 1 << 20))
+            if not block:
+                return False
+            value = zlib.crc32(block, value)
+            remaining -= len(block)
+        return value == crc
 
     # Context manager and closing.
 
