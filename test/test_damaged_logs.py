@@ -278,7 +278,11 @@ def test_a_run_that_never_released(tmp_path, run_exe):
 # Fuzzing: seeded damaged copies of the real log.
 
 def _damage(rng, drop, directory, k):
-    """Write damaged copy ``k`` of the drop's bag; return ``(bag dir, what was done)``."""
+    """
+    Write damaged copy ``k`` of the drop's bag.
+
+    :returns: ``(bag dir, what was done, [(first, end) byte ranges damaged in the .mcap])``.
+    """
     bag = copy_bag(drop, directory, f'case{k}')
     data = bytearray(bag.mcap_path.read_bytes())
     chunks = _chunk_starts(bag.mcap_path)
@@ -295,8 +299,10 @@ def _damage(rng, drop, directory, k):
         for i in positions:
             data[i] ^= 1 << rng.randrange(8)
         what = f'{kind} at {positions}'
+        ranges = [(i, i + 1) for i in positions]
     elif kind == 'truncate':
         size = rng.randrange(len(data))
+        ranges = [(size, len(data))]
         del data[size:]
         what = f'truncated to {size} bytes'
     elif kind in ('zero', 'zero chunk start'):
@@ -304,6 +310,7 @@ def _damage(rng, drop, directory, k):
         length = 64 if kind == 'zero chunk start' else rng.randint(1, 4096)
         data[start:start + length] = bytes(len(data[start:start + length]))
         what = f'{length} bytes zeroed at {start}'
+        ranges = [(start, start + length)]
     else:
         path = bag.bag_dir / 'metadata.yaml'
         text = bytearray(path.read_bytes())
@@ -317,8 +324,9 @@ def _damage(rng, drop, directory, k):
             text = bytearray(rng.randbytes(rng.randint(1, 512)))
         path.write_bytes(bytes(text))
         what = f'metadata.yaml: {how}'
+        ranges = []
     bag.mcap_path.write_bytes(bytes(data))
-    return bag.bag_dir, what
+    return bag.bag_dir, what, ranges
 
 
 def _run(tool, args):
@@ -330,7 +338,15 @@ def _run(tool, args):
     return done
 
 
-def _check(tool, done, what, intact, expected):
+def _config_record(path):
+    """Return the byte range of the run configuration record in an MCAP file."""
+    with open(path, 'rb') as stream:
+        indexes = make_reader(stream).get_summary().metadata_indexes
+    (index,) = [i for i in indexes if i.name == CONFIG_METADATA_NAME]
+    return index.offset, index.offset + index.length
+
+
+def _check(tool, done, what, intact, expected, config_damaged):
     assert done is not None, f'{tool} hung on: {what}'
     report = f'{tool} on {what}:\nexit {done.returncode}\n{done.stdout}\n{done.stderr}'
     assert 'Traceback' not in done.stderr, report
@@ -341,9 +357,9 @@ def _check(tool, done, what, intact, expected):
         return 'error'
     if tool == 'analyze':
         summary = _figures(strict_json(done.stdout))
-        if 'metadata.yaml' not in what:
-            # The run configuration record has no checksum in MCAP: a flip there may change
-            # W_c (and the factor) undetectably; everything else must be exact.
+        if config_damaged:
+            # MCAP metadata records have no checksum: damage in the run configuration record
+            # may change W_c (and the factor) undetectably. Everything else must be exact.
             for key in ('cargo_weight_n', 'cargo_weight_source', 'opening_shock_factor'):
                 summary.pop(key)
                 intact = {k: v for k, v in intact.items() if k != key}
@@ -363,15 +379,18 @@ def test_fuzzed_copies(tool, drop, intact, tmp_path, run_exe):
     if tool == 'analyze':
         # The CSV of a log analyze accepts must be the intact log's, row for row.
         analyze.write_csv(analyze.read_run(drop.bag_dir), tmp_path / 'intact.csv')
-        expected = [((tmp_path / 'intact.csv').read_text(), bag / 'run.csv') for bag, _ in cases]
-        commands = [[bag, '--json', '--csv', bag / 'run.csv'] for bag, _ in cases]
+        expected = [((tmp_path / 'intact.csv').read_text(), bag / 'run.csv')
+                    for bag, _, _ in cases]
+        commands = [[bag, '--json', '--csv', bag / 'run.csv'] for bag, _, _ in cases]
     else:
         done = run_exe(['replay', drop.bag_dir, '--rate', '100'], timeout=TIMEOUT_S).check()
         played = int(re.search(r'played (\d+) messages', done.stdout + done.stderr).group(1))
         expected = [played] * len(cases)
-        commands = [[bag, '--rate', '100'] for bag, _ in cases]
+        commands = [[bag, '--rate', '100'] for bag, _, _ in cases]
     with ThreadPoolExecutor(max_workers=2) as pool:
         results = list(pool.map(lambda args: _run(tool, args), commands))
-    outcomes = [_check(tool, done, what, _figures(intact), want)
-                for done, (_, what), want in zip(results, cases, expected)]
+    first, end = _config_record(drop.mcap_path)
+    outcomes = [_check(tool, done, what, _figures(intact), want,
+                       any(a < end and b > first for a, b in ranges))
+                for done, (_, what, ranges), want in zip(results, cases, expected)]
     assert 'error' in outcomes  # the generator does damage
