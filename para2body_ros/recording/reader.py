@@ -5,7 +5,9 @@ A log is given as a rosbag2 bag directory (``metadata.yaml`` beside ``<bag>_0.mc
 directory holding exactly one ``.mcap`` and no ``metadata.yaml`` is accepted too) or as a bare
 ``.mcap`` file. :class:`RunLog` opens it and checks, with a one-line reason on failure
 (:class:`~para2body_ros.recording.RecordingError`), that it is an MCAP file with the ``ros2``
-profile and a summary section (a log cut short by a crash has none: ``recover`` repairs it).
+profile and a summary section (a log cut short by a crash has none: ``recover`` repairs it)
+that matches its CRC; reading checks each chunk's header against the summary's index and the
+message counts against its statistics, so damage is reported, never skipped.
 
 Messages come out in log-time order as :class:`LogMessage` (raw CDR bytes, as recorded).
 :class:`MessageDecoder` turns them into message objects with the ``rosbags`` type system,
@@ -249,8 +251,9 @@ class RunLog:
         self.channel_message_counts = {}
         for channel_id, count in stats.channel_message_counts.items():
             channel = summary.channels.get(channel_id)
-            if channel is not None:
-                self.channel_message_counts[channel.topic] = count
+            if channel is not None:  # several channels may share a topic
+                self.channel_message_counts[channel.topic] = \
+                    self.channel_message_counts.get(channel.topic, 0) + count
         self._chunk_damage = None
 
     def _count(self):
@@ -357,6 +360,13 @@ class RunLog:
                         f'{index.message_end_time / _NS:.3f} s) {problem}')
         return self._chunk_damage
 
+    def _refuse_chunk_damage(self):
+        damage = self.chunk_damage()
+        if damage:
+            more = f' (and {len(damage) - 1} more damaged chunks)' if len(damage) > 1 else ''
+            raise RecordingError(f'{self.path}: {damage[0]}{more}; `recover {self.path} '
+                                 '<new log>` keeps the intact chunks')
+
     def _check_chunk_header(self, index):
         if index.chunk_start_offset + index.chunk_length > self._size:
             return 'lies beyond the end of the file'
@@ -395,11 +405,7 @@ class RunLog:
         wanted = list(self.topics) if topics is None else [t for t in topics if t in self.topics]
         if not wanted:
             return
-        damage = self.chunk_damage()
-        if damage:
-            raise RecordingError(f'{self.path}: {damage[0]}' + (
-                f' (and {len(damage) - 1} more damaged chunks)' if len(damage) > 1 else '')
-                + f'; `recover {self.path} <new log>` keeps the intact chunks')
+        self._refuse_chunk_damage()
         counts = dict.fromkeys(wanted, 0)
         try:
             for schema, channel, message in self._reader.iter_messages(
@@ -424,9 +430,7 @@ class RunLog:
         :returns: the number of messages read.
         :raises RecordingError: on corrupt data, or if a count disagrees with the statistics.
         """
-        damage = self.chunk_damage()
-        if damage:
-            raise RecordingError(f'{self.path}: {damage[0]}')
+        self._refuse_chunk_damage()
         count = 0
         try:
             for _ in self._reader.iter_messages(log_time_order=False):
