@@ -181,6 +181,8 @@ def test_plots_without_line_tension(drop, tmp_path, run_exe):
     assert summary['peak_tension_sample_n'] is None
     assert all((plots / name).stat().st_size > 10_000
                for name in ('trajectory.png', 'time_series.png'))
+    text = run_exe(['analyze', log], timeout=TIMEOUT_S).check().stdout
+    assert "(value from the node's events; no line/tension sample after release" in text, text
 
 
 def test_replay_skips_a_topic_name_ros_refuses(drop, tmp_path, run_exe):

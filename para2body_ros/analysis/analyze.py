@@ -407,8 +407,10 @@ def format_summary(path, summary):
     else:
         peak_line += f' at t = {_fmt(s["peak_tension_time_s"], ".3f", " s")}'
         if s['peak_tension_source'].startswith('events'):
-            peak_line += (f" (value from the node's events; largest published sample "
-                          f'{_fmt(s["peak_tension_sample_n"], ".0f", " N")})')
+            sample = s['peak_tension_sample_n']
+            peak_line += (" (value from the node's events; " + (
+                'no line/tension sample after release in the log)' if sample is None else
+                f'largest published sample {_fmt(sample, ".0f", " N")})'))
     lines.append(peak_line)
     if s['peak_tension_n'] is None:
         lines.append(f'  opening-shock factor:     n/a ({s["peak_tension_missing"]})')
