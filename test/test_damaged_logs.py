@@ -13,7 +13,9 @@ import math
 import random
 import re
 import shutil
+import signal
 import subprocess
+import threading
 
 from geometry_msgs.msg import PoseStamped
 from mcap.reader import make_reader
@@ -198,6 +200,31 @@ def test_replay_skips_a_topic_name_ros_refuses(drop, tmp_path, run_exe):
     output = result.stdout + result.stderr
     assert "'/cargo/9twist' is not a valid ROS topic name" in output, output
     assert f'played {playable} messages' in output, output
+
+
+def test_replay_says_why_it_waits_at_a_gap(drop, tmp_path):
+    """A message a million seconds after the others: replay says so, and Ctrl-C ends it."""
+    log = rewrite_log(drop.mcap_path, tmp_path / 'gap.mcap',
+                      add=[('/events', 10**15, serialize_message(String(data='{}')))])
+    process = subprocess.Popen([str(VENV_BIN / 'replay'), str(log), '--rate', '100'],
+                               env=make_ros_env(), stdout=subprocess.PIPE,
+                               stderr=subprocess.STDOUT, text=True)
+    watchdog = threading.Timer(TIMEOUT_S, process.kill)  # no line: fail, do not hang
+    watchdog.start()
+    try:
+        lines = []
+        for line in process.stdout:
+            lines.append(line)
+            if 'next message at log time 1000000.000 s' in line:
+                break
+        assert 'a gap in the log' in lines[-1], ''.join(lines)
+        process.send_signal(signal.SIGINT)
+        rest = process.communicate(timeout=TIMEOUT_S)[0]
+    finally:
+        watchdog.cancel()
+        if process.poll() is None:
+            process.kill()
+    assert process.returncode == 0 and 'Traceback' not in rest, rest
 
 
 @pytest.mark.parametrize('tool', ['analyze', 'replay'])

@@ -28,6 +28,7 @@ COMMAND_TYPE = 'std_msgs/msg/Empty'
 _NS = 1_000_000_000
 _MAX_SLEEP_S = 0.1  # sleep in slices so Ctrl-C and shutdown are served promptly
 _ACK_TIMEOUT_S = 2.0
+_LONG_WAIT_S = 10.0  # wall time to the next message beyond which replay says it is waiting
 
 
 class ReplayError(RecordingError):
@@ -191,12 +192,19 @@ class Player:
         clock_ns = -1
         for message in self.log.messages(topics=list(self.publishers), start_ns=self.start_ns):
             due = wall0 + (message.log_time_ns - self.start_ns) / _NS / self.rate
+            told = False
             while True:
                 if not ok():
                     return False
                 wait = due - time.monotonic()
                 if wait <= 0.0:
                     break
+                if wait > _LONG_WAIT_S and not told:
+                    told = True  # a gap in the log: say why nothing is published
+                    self.node.get_logger().info(
+                        f'next message at log time {message.log_time_ns / _NS:.3f} s, in '
+                        f'{wait:.0f} s (a gap in the log; Ctrl-C stops, a higher --rate or '
+                        'a --start-offset past it skips it)')
                 time.sleep(min(wait, _MAX_SLEEP_S))
             if self.clock_publisher is not None and message.log_time_ns > clock_ns:
                 clock_ns = message.log_time_ns
@@ -356,7 +364,9 @@ def _play(log, topics, args, ros_args, commands=()):
             pass
         if rclpy.ok():
             player.wait_for_acks()
-        node.get_logger().info(f'played {player.played} messages')
+            node.get_logger().info(f'played {player.played} messages')
+        else:  # stopped by a signal: the context (and /rosout) is gone
+            print(f'replay: stopped after {player.played} messages', file=sys.stderr)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except RecordingError as err:
