@@ -19,9 +19,11 @@ from mcap.writer import CompressionType, IndexType, Writer
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
+from std_msgs.msg import String
 from std_srvs.srv import Trigger
 
 from para2body_ros.physics import EventKind, Phase, Simulator, table1
+from para2body_ros.recording import qos
 from para2body_ros.ros import conversions
 from para2body_ros.ros.sim_node import SimNode
 
@@ -59,6 +61,9 @@ def record_node_run(record_dir, *, t_end=None, trigger_s=0.5, max_t=300.0, **par
                    parameter_overrides=[Parameter(k, value=v) for k, v in values.items()])
     peer = rclpy.create_node('fixture_stepper', context=context)
     client = peer.create_client(Trigger, 'step')
+    phases = []
+    peer.create_subscription(String, 'phase', lambda msg: phases.append(msg.data),
+                             qos.LATCHED_STATE.to_rclpy())
     executor = SingleThreadedExecutor(context=context)
     executor.add_node(node)
     executor.add_node(peer)
@@ -71,7 +76,9 @@ def record_node_run(record_dir, *, t_end=None, trigger_s=0.5, max_t=300.0, **par
             answer = future.result()
             assert answer is not None and answer.success, answer
             t += values['steps_per_trigger'] * step
-            if (t_end is not None and t >= t_end - 0.5 * step) or 'phase landed' in answer.message:
+            # The step answer names the phase; the latched phase topic says it too.
+            landed = 'phase landed' in answer.message or phases[-1:] == ['landed']
+            if (t_end is not None and t >= t_end - 0.5 * step) or landed:
                 break
             assert t < max_t, f'no landing by t = {t} s: {answer.message}'
     finally:
