@@ -250,6 +250,21 @@ def test_json_has_null_for_nan_weight_and_poses(drop, tmp_path, run_exe):
                if str(tmp_path) not in line]
     assert not any(re.search(r'\bnan\b', line) for line in figures), text.stdout  # n/a
     assert ',nan,' in (tmp_path / 'nan.csv').read_text()  # the CSV keeps the recorded value
+    result = run_exe(['analyze', log, '--plots', tmp_path / 'plots'], timeout=TIMEOUT_S).check()
+    assert (tmp_path / 'plots' / 'trajectory.png').exists(), str(result)
+
+
+def test_plots_of_values_no_axis_can_span(drop, tmp_path, run_exe):
+    """A diverged state: both bodies near the float limits, so an axis range overflows."""
+    far, other = PoseStamped(), PoseStamped()
+    far.pose.position.x, far.pose.position.z = 1e308, -1e308
+    other.pose.position.x, other.pose.position.z = -1e308, 1e308
+    log = rewrite_log(drop.mcap_path, tmp_path / 'far.mcap',
+                      add=[('/cargo/pose', 2 * 10**9 + 1, serialize_message(far)),
+                           ('/parachute/pose', 2 * 10**9 + 1, serialize_message(other))])
+    line = one_line_error(run_exe(['analyze', log, '--plots', tmp_path / 'plots'],
+                                  timeout=TIMEOUT_S), 'analyze')
+    assert 'cannot draw the plots' in line, line
 
 
 @pytest.mark.parametrize('tool', ['analyze', 'replay'])

@@ -529,7 +529,12 @@ def main(argv=None):
             from para2body_ros.analysis import plots
             directory = Path(args.plots)
             directory.mkdir(parents=True, exist_ok=True)
-            summary['plots'] = [str(p) for p in plots.plot_run(run, summary, directory)]
+            try:
+                summary['plots'] = [str(p) for p in plots.plot_run(run, summary, directory)]
+            except (ArithmeticError, ValueError, RuntimeError) as err:
+                # matplotlib on values beyond what an axis can span (a diverged run)
+                raise AnalysisError(f'{args.log}: cannot draw the plots: '
+                                    f'{str(err).strip() or type(err).__name__}') from None
     except RecordingError as err:
         text = str(err)
         print(f'analyze: error: {text if args.log in text else f"{args.log}: {text}"}',
