@@ -1,35 +1,15 @@
 """
-``replay``: publish a recorded run back onto its topics, with the original timing.
+``replay``: publish a recorded run back onto its topics, with the original timing and QoS.
 
-Every selected topic gets a publisher with the QoS its recording offered (from the channel's
-``offered_qos_profiles``, combined as ``ros2 bag play`` does when several publishers offered
-different ones), so a ``transient_local`` topic such as ``phase`` latches again; a topic
-recorded without QoS gets reliable, volatile, depth 10. Messages are published as the raw CDR
-bytes of the log (``Publisher.publish(bytes)``), never deserialised, so what a subscriber
-receives is byte for byte what was recorded. The message type must be installed (rclpy needs
-its type support to create a publisher); topics of other types are skipped with a warning.
-
-Timing: message k goes out ``(log_time_k - log_time_first) / rate`` after playback starts.
-``/clock`` is driven by the log, so ``use_sim_time`` peers follow it: the log's own ``/clock``
-messages when it has that topic (published like any other topic), else a
-``rosgraph_msgs/Clock`` synthesised at the log time of every message that advances time.
-``--start-offset`` skips the first seconds of the log; the last message before the offset of
-every transient-local topic is published first, so late latches hold the state at the offset.
-Commands: the recorded ``sim_node`` commands (``release`` and ``reefing_cut``, std_msgs/Empty,
-in any namespace) are left out unless ``--include-commands`` is given, so that replaying a
-log next to a live simulator or a real system never injects a release or a cut.
-``--loop`` starts over at the end (sim time then jumps back, as with ``ros2 bag play --loop``).
-Before anything is published the whole log is read once (chunk CRCs, message count), so a
-damaged log is refused up front; ``--skip-check`` skips that for very large logs.
-
-The process is a plain node (``replay``, ``--ros-args`` after the options); ``--help`` works
-without starting ROS. Exit status: 0 when played to the end (or interrupted with Ctrl-C), 1
-when the log cannot be read or nothing in it can be played, 2 for bad command-line arguments.
+Messages go out as the recorded CDR bytes (``Publisher.publish(bytes)``), never deserialised;
+``/clock`` follows the log. Options, timing, commands and exit status: README.md, section
+"Recording, replay and analysis" (replay).
 """
 
 import argparse
 import fnmatch
 import importlib
+import re
 import sys
 import time
 
@@ -48,6 +28,7 @@ COMMAND_TYPE = 'std_msgs/msg/Empty'
 _NS = 1_000_000_000
 _MAX_SLEEP_S = 0.1  # sleep in slices so Ctrl-C and shutdown are served promptly
 _ACK_TIMEOUT_S = 2.0
+_LONG_WAIT_S = 10.0  # wall time to the next message beyond which replay says it is waiting
 
 
 class ReplayError(RecordingError):
@@ -150,6 +131,8 @@ class Player:
     """
 
     def __init__(self, node, log, topics, *, rate=1.0, start_offset=0.0, clock=True):
+        from rclpy.exceptions import NameValidationException
+
         self.node = node
         self.log = log
         self.rate = rate
@@ -168,7 +151,14 @@ class Player:
                                'topic skipped')
                 continue
             qos = combine_offers(list(info.offered_qos_profiles))
-            self.publishers[topic] = node.create_publisher(cls, topic, qos.to_rclpy())
+            try:
+                self.publishers[topic] = node.create_publisher(cls, topic, qos.to_rclpy())
+            except NameValidationException as err:
+                self.skipped[topic] = info.type_name
+                reason = str(err).splitlines()[0].removeprefix('Invalid topic name: ')
+                logger.warning(f'{topic!r} is not a valid ROS topic name ({reason}); topic '
+                               'skipped (remap it with --ros-args -r)')
+                continue
         self.latched = [t for t in self.publishers
                         if combine_offers(list(log.topics[t].offered_qos_profiles)).durability
                         == 'transient_local']
@@ -202,12 +192,19 @@ class Player:
         clock_ns = -1
         for message in self.log.messages(topics=list(self.publishers), start_ns=self.start_ns):
             due = wall0 + (message.log_time_ns - self.start_ns) / _NS / self.rate
+            told = False
             while True:
                 if not ok():
                     return False
                 wait = due - time.monotonic()
                 if wait <= 0.0:
                     break
+                if wait > _LONG_WAIT_S and not told:
+                    told = True  # a gap in the log: say why nothing is published
+                    self.node.get_logger().info(
+                        f'next message at log time {message.log_time_ns / _NS:.3f} s, in '
+                        f'{wait:.0f} s (a gap in the log; Ctrl-C stops, a higher --rate or '
+                        'a --start-offset past it skips it)')
                 time.sleep(min(wait, _MAX_SLEEP_S))
             if self.clock_publisher is not None and message.log_time_ns > clock_ns:
                 clock_ns = message.log_time_ns
@@ -317,6 +314,8 @@ def main(argv=None):
                     and log.start_ns + args.start_offset * _NS > log.end_ns:
                 raise ReplayError(f'--start-offset {args.start_offset:g} s is past the end of '
                                   f'the log ({(log.end_ns - log.start_ns) / _NS:.3f} s)')
+            if log.message_count == 0:
+                raise ReplayError(f'{log.path} holds no messages: nothing to play')
             if not topics or not log.message_count:
                 raise ReplayError(f'{log.path}: nothing to play (no message on the selected '
                                   'topics' + (', command topics left out without '
@@ -332,10 +331,20 @@ def main(argv=None):
 
 def _play(log, topics, args, ros_args, commands=()):
     import rclpy
+    from rclpy.exceptions import NameValidationException
     from rclpy.executors import ExternalShutdownException
 
-    rclpy.init(args=['replay'] + ros_args)
-    node = rclpy.create_node(NODE_NAME)
+    try:
+        rclpy.init(args=['replay'] + ros_args)
+    except Exception as err:  # noqa: BLE001 - RCLError, UnknownROSArgsError: bad --ros-args
+        print(f'replay: error: --ros-args: {_rcl_reason(err)}', file=sys.stderr)
+        return 2
+    try:
+        node = rclpy.create_node(NODE_NAME)
+    except (NameValidationException, ValueError) as err:
+        rclpy.try_shutdown()
+        print(f'replay: error: --ros-args: {_rcl_reason(err)}', file=sys.stderr)
+        return 2
     status = 0
     try:
         player = Player(node, log, topics, rate=args.rate, start_offset=args.start_offset,
@@ -347,8 +356,7 @@ def _play(log, topics, args, ros_args, commands=()):
             node.get_logger().info(f'not playing the commands {", ".join(commands)} '
                                    '(--include-commands plays them)')
         _wait_for_subscribers(player, args.wait_for_subscribers, rclpy.ok)
-        if args.delay:
-            time.sleep(args.delay)
+        _sleep(args.delay, rclpy.ok)
         node.get_logger().info(
             f'playing {log.path} ({len(player.publishers)} topics, rate {args.rate:g}'
             + (', loop' if args.loop else '') + ')')
@@ -356,7 +364,9 @@ def _play(log, topics, args, ros_args, commands=()):
             pass
         if rclpy.ok():
             player.wait_for_acks()
-        node.get_logger().info(f'played {player.played} messages')
+            node.get_logger().info(f'played {player.played} messages')
+        else:  # stopped by a signal: the context (and /rosout) is gone
+            print(f'replay: stopped after {player.played} messages', file=sys.stderr)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except RecordingError as err:
@@ -365,6 +375,26 @@ def _play(log, topics, args, ros_args, commands=()):
         node.destroy_node()
         rclpy.try_shutdown()
     return status
+
+
+def _rcl_reason(err):
+    """Return the first line of an rcl error without its C source locations."""
+    if type(err).__name__ == 'UnknownROSArgsError':  # its text is the list's repr
+        unknown = re.findall(r"'((?:[^'\\]|\\.)*)'", str(err))
+        return 'unknown ROS arguments: ' + ' '.join(unknown or [str(err)])
+    text = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
+    text = re.sub(r', at /\S+:\d+', '', text)
+    return text.removeprefix('failed to initialize rcl: ')
+
+
+def _sleep(duration, ok):
+    """Sleep ``duration`` s in slices, returning early on shutdown (any duration, no overflow)."""
+    deadline = time.monotonic() + duration
+    while ok():
+        wait = deadline - time.monotonic()
+        if wait <= 0.0:
+            return
+        time.sleep(min(wait, _MAX_SLEEP_S))
 
 
 def _wait_for_subscribers(player, timeout, ok):
