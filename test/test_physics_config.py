@@ -2,6 +2,7 @@
 
 import dataclasses
 import math
+import random
 
 import numpy as np
 import pytest
@@ -170,6 +171,26 @@ def test_included_volume_derivative_and_array_form():
         numeric = (canopy.included_volume(r + h, *args)[0]
                    - canopy.included_volume(r - h, *args)[0]) / (2 * h)
         assert dv == pytest.approx(numeric, rel=1e-6)
+
+
+@pytest.mark.parametrize('number', [1, 26, 41, 58])
+@pytest.mark.parametrize('form', ['paper', 'conservative'])
+def test_scalar_canopy_equals_the_formulas_bit_for_bit(number, form):
+    """canopy.scalar_canopy is projected_area, canopy_mass and drag_area, bound once."""
+    cfg = table1.case(number, momentum_form=form)
+    state = canopy.scalar_canopy(cfg, form == 'conservative')
+    rng = random.Random(number)
+    opening = cfg.opening_duration
+    times = [rng.uniform(-1.0, opening + 1.0) for _ in range(500)]
+    times += [-1.0, 0.0, opening, math.nextafter(opening, 0.0), math.nextafter(opening, 9.0)]
+    for since in times:
+        for closed in (False, True):
+            area, rate = canopy.projected_area(since, cfg.nominal_area, cfg.filling_time,
+                                               cfg.reef_time, closed)
+            _, m_p, m_rate = canopy.canopy_mass(area, rate, cfg)
+            expected = (m_p, m_rate if form == 'conservative' else 0.0,
+                        canopy.drag_area(area, cfg.canopy_drag_coefficient))
+            assert state(since, closed) == expected, (since, closed)
 
 
 def test_imperial_inputs_are_named_in_errors():

@@ -13,6 +13,7 @@ from para2body_ros.physics import canopy, EventKind, Simulator, table1
 from para2body_ros.physics.dynamics import CanopyState, constants, derivatives, polar_rates
 from para2body_ros.physics.integrator import rk_gill_step
 from para2body_ros.physics.nondim import NondimensionalModel
+from para2body_ros.physics.stepper import planar_rk_gill
 
 
 @pytest.mark.parametrize('form', ['paper', 'conservative'])
@@ -70,6 +71,34 @@ def test_nondimensional_conservative_form_agrees_too():
     trajectory = Simulator(cfg).run(2e-3, t_end=8.0, stop_on=())
     _, y = NondimensionalModel(cfg).run(2e-3, 8.0)
     assert np.abs(y - trajectory.y)[[0, 1, 4, 5]].max() / cfg.penetration < 1e-9
+
+
+@pytest.mark.parametrize('number', [1, 26, 41, 58])
+def test_unrolled_step_equals_the_generic_step_bit_for_bit(number):
+    """stepper.planar_rk_gill is integrator.rk_gill_step on dynamics.derivatives, unrolled."""
+    rng = random.Random(number)
+    cfg = table1.case(number)
+    c = constants(cfg)
+    step = planar_rk_gill(c)
+    reefed = math.pi * cfg.reefed_radius**2
+    for _ in range(300):
+        # A different canopy at each stage time, as while the canopy inflates: the unrolled
+        # step must use the one of t for k1, of t + h/2 for k2 and k3, of t + h for k4.
+        stages = []
+        for _ in range(3):
+            area = rng.uniform(reefed, cfg.full_open_area)
+            _, m_p, m_rate = canopy.canopy_mass(area, rng.uniform(0.0, 500.0), cfg)
+            stages.append(CanopyState(m_p, rng.choice([0.0, m_rate]),
+                                      canopy.drag_area(area, cfg.canopy_drag_coefficient)))
+        t, h = rng.uniform(0.0, 100.0), rng.choice([1e-3, 1e-2, rng.uniform(1e-5, 0.2)])
+        at = {t: stages[0], t + 0.5 * h: stages[1], t + h: stages[2]}
+        distance = cfg.line_length + rng.uniform(-3.0, 6.0)  # slack and taut
+        theta, x_p, z_p = rng.uniform(-1.0, 2.5), rng.uniform(-1e3, 1e3), rng.uniform(-1e3, 1e3)
+        y = [x_p + distance * math.cos(theta), z_p + distance * math.sin(theta),
+             rng.uniform(-80, 80), rng.uniform(-80, 80), x_p, z_p,
+             rng.uniform(-80, 80), rng.uniform(-80, 80)]
+        expected, _ = rk_gill_step(lambda s, y: derivatives(y, c, at[s]), t, y, h)
+        assert step(y, h, *stages) == expected
 
 
 def test_rk_gill_is_fourth_order_on_a_linear_system():

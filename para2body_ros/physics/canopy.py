@@ -147,3 +147,60 @@ def canopy_mass(area, rate, geometry):
     # dr/dt = dS/dt / (2 pi r)
     dm_dt = apparent * geometry.air_density * dvolume * rate / (2.0 * math.pi * r)
     return m_ia, geometry.canopy_mass + apparent * m_ia, dm_dt
+
+
+def scalar_canopy(config, with_mass_rate):
+    """
+    Return ``canopy(since, closed) -> (m_p, dm_p/dt, (C_D S)_p)`` for one configuration, on floats.
+
+    The chain :func:`projected_area` (``since`` and ``closed`` as its ``t_since_cut`` and
+    ``closed_end``), :func:`canopy_mass`, :func:`drag_area` in one function, the configuration's
+    constants bound once: the single-case core calls it twice per step while the canopy
+    inflates. Each value comes from the same floating-point operations in the same order as in
+    those functions, so they agree bit for bit (``test/test_physics_config.py``).
+    ``with_mass_rate=False`` (the paper's momentum form, D6) returns a rate of 0 and skips
+    dVol/dr.
+
+    :param config: an :class:`~.config.AirdropConfig`.
+    """
+    s0 = config.nominal_area
+    filling_time = config.filling_time
+    reef_time = config.reef_time
+    opening = filling_time - reef_time
+    area_rate = s0 * AREA_LAW_GAIN * _LN_BASE / filling_time
+    nominal_radius = config.nominal_radius
+    f = config.suspension_line_length
+    crown_ratio = config.crown_ratio
+    rho = config.air_density
+    apparent = 1.0 + config.added_mass_factor
+    canopy_mass_ = config.canopy_mass
+    drag_coefficient = config.canopy_drag_coefficient
+    pi = math.pi
+
+    def state(since, closed):
+        # Eq 1 (projected_area).
+        t = _minimum(_maximum(since, 0.0), opening)
+        power = AREA_LAW_BASE ** ((t + reef_time) / filling_time)
+        area = s0 * (AREA_LAW_OFFSET + AREA_LAW_GAIN * power)
+        # Included air, eq 12 (canopy_mass, included_volume).
+        r = (area / pi) ** 0.5
+        denominator = nominal_radius - INLET_SLOPE * r + f
+        r_i = f * r / denominator
+        height = (f * f - r_i * r_i) ** 0.5
+        cube = r * r * r - r_i * r_i * r_i
+        frustum = cube / r_i * height
+        volume = pi / 3.0 * (2.0 * crown_ratio * r * r * r + frustum)
+        m_p = canopy_mass_ + apparent * (rho * volume)
+        drag = drag_coefficient * area / FULL_OPEN_FRACTION
+        if not with_mass_rate:
+            return m_p, 0.0, drag
+        inflating = since >= 0.0 and (since <= opening if closed else since < opening)
+        rate = area_rate * power if inflating else 0.0
+        dri_dr = f * (nominal_radius + f) / (denominator * denominator)
+        dcube = 3.0 * r * r - 3.0 * r_i * r_i * dri_dr
+        dfrustum = (dcube / r_i - cube * dri_dr / (r_i * r_i)) * height \
+            - cube / r_i * r_i * dri_dr / height
+        dvolume = pi / 3.0 * (6.0 * crown_ratio * r * r + dfrustum)
+        return m_p, apparent * rho * dvolume * rate / (2.0 * pi * r), drag
+
+    return state

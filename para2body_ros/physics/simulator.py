@@ -15,6 +15,12 @@ The report's t = 0 is release and cut together, which is the default.
 Events are located inside the step: equilibrium (D7) and ground contact by bisection on the
 step's cubic Hermite interpolant; full open is a step breakpoint (the area law has a kink there,
 and stepping across it would cost the method its fourth order).
+
+``step`` is the node's inner loop, so it does no more than it must per step: the unrolled stepper
+of :mod:`.stepper`, the canopy from :func:`.canopy.scalar_canopy` (only while it inflates), a
+finiteness and a speed check, and the two event tests; derivatives for the interpolant and
+:class:`Sample` objects are built only when an event happens or :meth:`Simulator.sample` is
+called. See the README section "Physics core".
 """
 
 from dataclasses import dataclass
@@ -24,9 +30,10 @@ import math
 import numpy as np
 
 from . import canopy
-from .dynamics import CanopyState, constants, derivatives, STATE_NAMES, tension
+from .dynamics import constants, derivatives, STATE_NAMES, tension
 from .errors import CommandRejectedError, SimulationError
-from .integrator import hermite, rk_gill_step
+from .integrator import hermite
+from .stepper import planar_rk_gill
 
 _BISECTIONS = 48
 _TIME_EPS = 1e-9
@@ -134,16 +141,21 @@ class Simulator:
         self.divergence_speed = divergence_speed or 20.0 * max(
             config.aircraft_speed, config.equilibrium_test_speed)
         self._c = constants(config)
-        self._conservative = config.momentum_form == 'conservative'
+        self._planar_step = planar_rk_gill(self._c)
+        self._canopy_formula = canopy.scalar_canopy(
+            config, config.momentum_form == 'conservative')
         self._v_eq = config.equilibrium_speed_factor * config.equilibrium_test_speed
         self._t_base = t0
         self._n = 0
         self._dt = None
         self._y = self._carried_state(t0)
-        self._k1 = None
         self._cache = {}
-        self._closing = False
+        # The canopy of the stepper: one state while it does not change (reefed, open), else
+        # evaluated at the stage times, the last step's end kept for the next step's start.
         self._steady = None
+        self._last_stage = None
+        self._opening = config.opening_duration
+        self._t_open = None  # the full-open breakpoint, from the cut until it is passed
         self._failed = None
         self.release_time = None
         self.cut_time = None
@@ -169,17 +181,16 @@ class Simulator:
 
     def phase_at(self, t):
         """Return the :class:`Phase` of this run at time ``t`` (up to the current time)."""
-        def before(event_time):
-            return event_time is None or t < event_time
-        if not before(self.landing):
+        # Each phase starts at its event's time; an event still to come is None.
+        if self.landing is not None and t >= self.landing:
             return Phase.LANDED
-        if before(self.release_time):
+        if self.release_time is None or t < self.release_time:
             return Phase.CARRIED
-        if before(self.cut_time):
+        if self.cut_time is None or t < self.cut_time:
             return Phase.REEFED
-        if before(self.open_time):
+        if self.open_time is None or t < self.open_time:
             return Phase.INFLATING
-        if not before(self.equilibrium):
+        if self.equilibrium is not None and t >= self.equilibrium:
             return Phase.EQUILIBRIUM
         return Phase.OPEN
 
@@ -247,6 +258,7 @@ class Simulator:
                 f'reefing_cut refused at t = {self.t:.3f} s: the reefing line was already cut '
                 f'at t = {self.cut_time:.3f} s (phase {self.phase.value})')
         self.cut_time = self.t
+        self._t_open = self.cut_time + self._opening
         self._invalidate()
         self._record(EventKind.REEFING_CUT, self.t)
 
@@ -286,15 +298,20 @@ class Simulator:
             self._t_base = self.t
             self._n = 0
             self._dt = dt
-        t0 = self._t_base + self._n * dt
-        t1 = self._t_base + (self._n + 1) * dt
-        before = len(self.events)
+        # Times are t_base + n dt, never accumulated, so a long run does not drift.
+        n = self._n
+        t1 = self._t_base + (n + 1) * dt
+        events = self.events
+        before = len(events)
         if self.release_time is None:
             self._y = self._carried_state(t1)
         elif self.landing is None:
-            self._integrate(t0, t1)
-        self._n += 1
-        return self.events[before:]
+            if self._t_open is None:
+                self._substep(self._t_base + n * dt, t1)
+            else:
+                self._step_to_full_open(self._t_base + n * dt, t1)
+        self._n = n + 1
+        return events[before:]
 
     def run(self, dt, *, t_end=math.inf, stop_on=(EventKind.EQUILIBRIUM,), t_min=None):
         """
@@ -329,22 +346,24 @@ class Simulator:
         return Trajectory(self.config, np.array(times), np.array(states).T, list(self.events),
                           self)
 
-    def _integrate(self, t0, t1):
-        t_open = self._breakpoint()
+    def _step_to_full_open(self, t0, t1):
+        """Step from ``t0`` to ``t1`` while the canopy inflates: full open may be inside."""
+        t_open = self._t_open
         # The step (or part of it) that ends at full open sees the left-hand rate of eq 1; the
         # canopy is open, with its steady full-open state, from the breakpoint on.
-        if t_open is not None and t0 + _TIME_EPS < t_open < t1 - _TIME_EPS:
+        if t0 + _TIME_EPS < t_open < t1 - _TIME_EPS:
             self._substep(t0, t_open, closing=True)
             self._open(t_open)
             self._substep(t_open, t1)
         else:
-            closing = t_open is not None and t_open <= t1 + _TIME_EPS
+            closing = t_open <= t1 + _TIME_EPS
             self._substep(t0, t1, closing=closing)
             if closing:
                 self._open(t_open)
 
     def _open(self, t_open):
         self.open_time = t_open
+        self._t_open = None
         self._invalidate()
         self._record(EventKind.FULL_OPEN, t_open)
 
@@ -353,27 +372,37 @@ class Simulator:
             return
         h = t1 - t0
         y0 = self._y
-        self._closing = closing
-        y1, f0 = rk_gill_step(self._rhs, t0, y0, h, self._k1)
-        self._closing = False
+        p1 = p2 = p4 = self._steady
+        if p1 is None:
+            # Inflating: the canopy at the stage times t, t + h/2 and t + h of rk_gill_step.
+            p1 = self._stage_canopy(t0, closing)
+            p2 = self._stage_canopy(t0 + 0.5 * h, closing)
+            p4 = self._stage_canopy(t0 + h, closing)
+            self._last_stage = (t0 + h, closing, p4)
+        y1 = self._planar_step(y0, h, p1, p2, p4)
         self._check(t0, y1)
         self._y = y1
-        self._k1 = None
-        if self.equilibrium is None and self.cut_time is not None and self._at_equilibrium(y1):
-            f1 = self._k1 = self._rhs(t1, y1)
+        at_equilibrium = (self.equilibrium is None and self.cut_time is not None
+                          and self._at_equilibrium(y1))
+        grounded = self.initial_altitude is not None and y1[1] >= self.initial_altitude
+        if not (at_equilibrium or grounded):
+            return
+        # An event in this step: the derivatives at both ends make its Hermite interpolant.
+        f0 = derivatives(y0, self._c, p1)
+        p_end = self._steady if self._steady is not None else self._stage_canopy(t1, False)
+        f1 = derivatives(y1, self._c, p_end)
+        if at_equilibrium:
             s = self._first_true(self._at_equilibrium, h, y0, f0, y1, f1)
             t_eq = t0 + s * h
             self.equilibrium = t_eq
             self._record(EventKind.EQUILIBRIUM, t_eq, hermite(s, h, y0, f0, y1, f1))
-        if self.initial_altitude is not None and y1[1] >= self.initial_altitude:
-            f1 = self._k1 if self._k1 is not None else self._rhs(t1, y1)
+        if grounded:
             s = self._first_true(lambda y: y[1] >= self.initial_altitude, h, y0, f0, y1, f1)
             y_ground = hermite(s, h, y0, f0, y1, f1)
             t_ground = t0 + s * h
             self.landing = t_ground
             self._record(EventKind.GROUND, t_ground, y_ground, Phase.LANDED)
             self._y = y_ground[:2] + [0.0, 0.0] + y_ground[4:6] + [0.0, 0.0]
-            self._k1 = None
 
     @staticmethod
     def _first_true(predicate, h, y0, f0, y1, f1):
@@ -388,37 +417,34 @@ class Simulator:
         return hi
 
     def _at_equilibrium(self, y):
-        theta = math.atan2(y[1] - y[5], y[0] - y[4])
-        return (abs(theta - 0.5 * math.pi) < self.config.equilibrium_band
-                and (y[2] * y[2] + y[3] * y[3]) ** 0.5 < self._v_eq)
+        # D7: V_c < 1.05 V_e and |theta - 90 deg| < 5 deg; the cheaper test first.
+        return ((y[2] * y[2] + y[3] * y[3]) ** 0.5 < self._v_eq
+                and abs(math.atan2(y[1] - y[5], y[0] - y[4]) - 0.5 * math.pi)
+                < self.config.equilibrium_band)
 
     def _check(self, t0, y):
         if not math.isfinite(sum(y)):  # any NaN or inf (or an overflowing state)
             self._failed = SimulationError('non-finite state after the step', t0, y)
             raise self._failed
         limit = self.divergence_speed
-        if max(y[2] * y[2] + y[3] * y[3], y[6] * y[6] + y[7] * y[7]) > limit * limit:
+        limit2 = limit * limit
+        if y[2] * y[2] + y[3] * y[3] > limit2 or y[6] * y[6] + y[7] * y[7] > limit2:
             self._failed = SimulationError(
                 f'diverging state (a body faster than {limit:.6g} m/s) after the step', t0, y)
             raise self._failed
 
     # The right-hand side and the canopy.
 
-    def _breakpoint(self):
-        if self.cut_time is None or self.open_time is not None:
-            return None
-        return self.cut_time + self.config.opening_duration
-
     def _invalidate(self):
-        """Forget cached canopy values and derivatives: the canopy's phase has changed."""
+        """Forget cached canopy values: the canopy's phase has changed."""
         self._cache.clear()
-        self._k1 = None
-        # Reefed and fully open, the canopy does not change: one CanopyState serves every step.
+        self._last_stage = None
+        # Reefed and fully open, the canopy does not change: one state serves every step.
         self._steady = None
         if self.release_time is not None and self.cut_time is None:
-            self._steady = self._canopy_state(self.t)
+            self._steady = self._stage_canopy(self.t, False)
         elif self.open_time is not None:
-            self._steady = self._canopy_state(self.open_time)
+            self._steady = self._stage_canopy(self.open_time, False)
 
     def canopy_at(self, t):
         """
@@ -453,17 +479,26 @@ class Simulator:
         self._cache[key] = values
         return values
 
-    def _rhs(self, t, y):
-        state = self._steady
-        if state is None:
-            state = self._canopy_state(t)
-        return derivatives(y, self._c, state)
+    def _stage_canopy(self, t, closing):
+        """
+        Return the canopy ``(m_p, dm_p/dt, (C_D S)_p)`` that the stepper sees at ``t``.
 
-    def _canopy_state(self, t):
-        """Return the :class:`CanopyState` at ``t`` for the step being taken."""
-        area, _, _, m_p, m_rate = self._canopy(t, self._closing)
-        return CanopyState(m_p, m_rate if self._conservative else 0.0,
-                           canopy.drag_area(area, self.config.canopy_drag_coefficient))
+        A :class:`~.dynamics.CanopyState` as a plain tuple; the rate is 0 for the paper's
+        momentum form (D6). ``closing``: the left-hand rate of eq 1 at full open.
+        """
+        last = self._last_stage
+        if last is not None and last[0] == t and last[1] == closing:
+            return last[2]
+        cut = self.cut_time
+        opening = self._opening
+        # As _canopy: negative before the cut, exactly t_f - t_r from the breakpoint on.
+        if cut is None or t < cut:
+            since = -1.0
+        elif t >= cut + opening:
+            since = opening
+        else:
+            since = t - cut
+        return self._canopy_formula(since, closing)
 
     def _carried_state(self, t):
         cfg = self.config
