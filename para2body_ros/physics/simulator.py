@@ -455,22 +455,27 @@ class Simulator:
         """
         return self._canopy(t, False)
 
-    def _canopy(self, t, closing):
-        key = (t, closing)
-        hit = self._cache.get(key)
-        if hit is not None:
-            return hit
-        cfg = self.config
+    def _since_cut(self, t):
+        """Return the time since the reefing cut that eq 1 sees at ``t``."""
         # Before the cut: any negative time holds the reefed area (canopy.projected_area). From
         # the full-open breakpoint on, exactly the opening duration: t - t_cut can miss it by an
         # ulp either way, and eq 1 would then be inflating after full open, or (at the end of
         # the step that closes on it) lose its left-hand rate.
-        if self.cut_time is None or t < self.cut_time:
-            since = -1.0
-        elif t >= self.cut_time + cfg.opening_duration:
-            since = cfg.opening_duration
-        else:
-            since = t - self.cut_time
+        cut = self.cut_time
+        if cut is None or t < cut:
+            return -1.0
+        if t >= cut + self._opening:
+            return self._opening
+        return t - cut
+
+    def _canopy(self, t, closing):
+        # Keyed by the time since the cut: reefed and open, every t hits the same entry.
+        key = (self._since_cut(t), closing)
+        hit = self._cache.get(key)
+        if hit is not None:
+            return hit
+        cfg = self.config
+        since = key[0]
         area, rate = canopy.projected_area(since, cfg.nominal_area, cfg.filling_time,
                                            cfg.reef_time, closing)
         values = (area, rate) + canopy.canopy_mass(area, rate, cfg)
@@ -489,16 +494,7 @@ class Simulator:
         last = self._last_stage
         if last is not None and last[0] == t and last[1] == closing:
             return last[2]
-        cut = self.cut_time
-        opening = self._opening
-        # As _canopy: negative before the cut, exactly t_f - t_r from the breakpoint on.
-        if cut is None or t < cut:
-            since = -1.0
-        elif t >= cut + opening:
-            since = opening
-        else:
-            since = t - cut
-        return self._canopy_formula(since, closing)
+        return self._canopy_formula(self._since_cut(t), closing)
 
     def _carried_state(self, t):
         cfg = self.config
