@@ -1,8 +1,10 @@
 """
 The canopy model: area law (eq 1), reefed start (D2), included air (eq 12, E6) and drag area (D1).
 
-Every function here uses only arithmetic, ``abs`` and ``**``, so it accepts Python floats (the
-single-case simulator, where speed matters) and numpy arrays (batch runs over many cases) alike.
+Every function here uses only arithmetic, ``abs`` and ``**``, so it accepts Python floats and
+numpy arrays (batch runs over many cases) alike; :func:`scalar_canopy` is the chain of them for
+the single-case simulator, where speed matters, with the same operations in the same order:
+change both together (``test/test_physics_config.py`` compares them bit for bit).
 Lengths in m, areas in m^2, times in s, masses in kg; ``r`` is the projected radius (the major
 semi-axis of the oblate hemispheroid of the report's Fig. 2).
 """

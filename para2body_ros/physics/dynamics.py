@@ -63,6 +63,9 @@ def derivatives(y, c, p):
     :param y: the state (see the module docstring).
     :param c: :class:`Constants`.
     :param p: :class:`CanopyState`.
+
+    :func:`.stepper.planar_rk_gill` repeats these operations, in this order, inside its unrolled
+    step: change both together (``test/test_physics_dynamics.py`` compares them bit for bit).
     """
     x_c, z_c, u_c, w_c, x_p, z_p, u_p, w_p = y
     # Unpacked once: this is the innermost loop of every run (tuple unpacking beats

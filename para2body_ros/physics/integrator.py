@@ -2,7 +2,8 @@
 The Runge-Kutta-Gill step (D8) and cubic Hermite interpolation inside a step.
 
 A state is a list of components; each component is a float (one case) or a numpy array (many
-cases at once), so the same step serves the single-case simulator and batch runs. Gill's
+cases at once), so the same step serves batch runs and any right-hand side; the single-case
+simulator takes the same step unrolled for its state (:mod:`.stepper`, equal bit for bit). Gill's
 coefficients are those of the classic fourth-order method that the report used (its ref. 10):
 
     k1 = f(t, y)
