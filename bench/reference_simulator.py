@@ -32,6 +32,11 @@ class ReferenceSimulator(Simulator):
             self.release()
             self.reefing_cut()
 
+    @property
+    def t(self):
+        """Simulated time, in s."""
+        return self._t_base + self._n * self._dt if self._dt else self._t_base
+
     def phase_at(self, t):
         """Return the :class:`Phase` of this run at time ``t`` (up to the current time)."""
         def before(event_time):

@@ -145,9 +145,12 @@ class Simulator:
         self._canopy_formula = canopy.scalar_canopy(
             config, config.momentum_form == 'conservative')
         self._v_eq = config.equilibrium_speed_factor * config.equilibrium_test_speed
+        # Time is t_base + n dt, never accumulated, so a long run does not drift; a new dt
+        # starts a new base. _t is that time, kept for the readers of t.
         self._t_base = t0
         self._n = 0
         self._dt = None
+        self._t = t0
         self._y = self._carried_state(t0)
         self._cache = {}
         # The canopy of the stepper: one state while it does not change (reefed, open), else
@@ -172,7 +175,7 @@ class Simulator:
     @property
     def t(self):
         """Simulated time, in s."""
-        return self._t_base + self._n * self._dt if self._dt else self._t_base
+        return self._t
 
     @property
     def phase(self):
@@ -295,10 +298,9 @@ class Simulator:
         if self._failed is not None:
             raise self._failed
         if dt != self._dt:
-            self._t_base = self.t
+            self._t_base = self._t
             self._n = 0
             self._dt = dt
-        # Times are t_base + n dt, never accumulated, so a long run does not drift.
         n = self._n
         t1 = self._t_base + (n + 1) * dt
         events = self.events
@@ -311,6 +313,7 @@ class Simulator:
             else:
                 self._step_to_full_open(self._t_base + n * dt, t1)
         self._n = n + 1
+        self._t = t1
         return events[before:]
 
     def run(self, dt, *, t_end=math.inf, stop_on=(EventKind.EQUILIBRIUM,), t_min=None):
