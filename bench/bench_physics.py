@@ -106,22 +106,23 @@ def per_step(steps, repeats):
 
 
 def _drop(cls):
-    """Case 1 from release to the ground as sim_node steps it; return (sim s, CPU s)."""
+    """Case 1 from release to the ground as sim_node steps it; return (sim s, CPU s, events)."""
     sim = cls(table1.case(1), initial_altitude=ALTITUDE)
     peak = 0.0
     start = time.process_time()
     while sim.landing is None:
         sim.step(DT)
         peak = max(peak, sim.tension)
-    return sim.t, time.process_time() - start
+    return sim.t, time.process_time() - start, [(e.kind, e.t, e.sample) for e in sim.events]
 
 
 def node_share(repeats):
     """Time the core's share of a node's drop per second of sim time, before and after."""
     best = {}
+    events = {}
     for _ in range(repeats):
         for label, cls in (('Simulator', Simulator), ('before (reference)', ReferenceSimulator)):
-            sim_s, cpu = _drop(cls)
+            sim_s, cpu, events[label] = _drop(cls)
             best[label] = min(best.get(label, cpu / sim_s), cpu / sim_s)
     print(f'A drop as sim_node steps it (case 1, {ALTITUDE} m to the ground, step + tension '
           f'each 1 ms step), best of {repeats}:')
@@ -130,6 +131,9 @@ def node_share(repeats):
               f'(core-only RTF {1.0 / per_second:5.0f})')
     print(f'  ratio                  {best["before (reference)"] / best["Simulator"]:6.2f}  '
           '(before / now)')
+    same = events['Simulator'] == events['before (reference)']
+    print(f'  same events (full open, equilibrium, ground; times and samples): '
+          f'{"yes" if same else "NO"}')
 
 
 def table(dt, cases):

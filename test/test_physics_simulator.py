@@ -232,3 +232,18 @@ def test_full_open_event_carries_the_state_at_full_open():
     i = int(np.searchsorted(trajectory.t, event.t))
     before, after = trajectory.y[:, i - 1], trajectory.y[:, i]
     assert np.all((event.sample.state - before) * (event.sample.state - after) <= 1e-12)
+
+
+def test_time_is_counted_in_steps_not_summed():
+    """Sim time is t_base + n dt (a new dt starts a new base): small steps do not drift."""
+    sim = Simulator(table1.case(1), released=False, t0=10.0)
+    for _ in range(1000):
+        sim.step(1e-3)
+    assert sim.t == 10.0 + 1000 * 1e-3
+    for _ in range(2500):
+        sim.step(0.1)
+    assert sim.t == (10.0 + 1000 * 1e-3) + 2500 * 0.1
+    summed = 10.0
+    for _ in range(1000):
+        summed += 1e-3
+    assert summed != 10.0 + 1000 * 1e-3  # what accumulating would give instead
