@@ -8,6 +8,11 @@ floating-point operations in the same order, so the two agree bit for bit
 (``test/test_physics_dynamics.py`` checks it), at about half the cost: at eight components, the
 lists, zips and calls of the generic step cost more than the arithmetic. See the README section
 "Physics core".
+
+The pattern carries over to other states: a stage is one line per state component (position
+rows take the stage's velocities) and one call of the body accelerations, so a spatial state
+(three components per body, drag on the velocity relative to the wind) is another such function
+beside this one, tested against ``rk_gill_step`` on its ``derivatives`` the same way.
 """
 
 from .integrator import A31, A32, A42, A43, B1, B2, B3, B4
