@@ -343,7 +343,8 @@ class Simulator:
             count += 1
             times.append(self.t)
             states.append(list(self._y))
-            stopping = stopping or any(event.kind in stop for event in events)
+            if events and not stopping:
+                stopping = any(event.kind in stop for event in events)
             if stopping and (t_min is None or self.t >= t_min - _TIME_EPS):
                 break
         return Trajectory(self.config, np.array(times), np.array(states).T, list(self.events),
