@@ -160,7 +160,7 @@ def main():
     parser.add_argument('--quick', action='store_true', help='fewer steps, repeats and cases')
     args = parser.parse_args()
     per_step(5000 if args.quick else 20000, 3 if args.quick else 5)
-    node_share(1 if args.quick else 3)
+    node_share(1 if args.quick else 5)
     table(1e-3, [1, 26, 52] if args.quick else list(table1.CASES))
 
 
