@@ -25,9 +25,9 @@ def planar_rk_gill(c):
     :param c: the :class:`~.dynamics.Constants` of the configuration, bound once here.
 
     The returned function takes the state ``y`` at t (a sequence of 8 floats), the step ``h``
-    in s and the :class:`~.dynamics.CanopyState` at the three stage times t, t + h/2 and
-    t + h (the same object three times while the canopy does not change), and returns the
-    state at t + h as a new list.
+    in s and the canopy at the three stage times t, t + h/2 and t + h, each a
+    :class:`~.dynamics.CanopyState` or a tuple in its order (the same one three times while the
+    canopy does not change), and returns the state at t + h as a new list.
     """
     stiffness, length, m_c, cargo_drag, gravity, canopy_weight, half_rho = c
     half_stiffness = stiffness * 0.5  # exact, and the order of dynamics.derivatives
