@@ -1,12 +1,15 @@
 # para2body_ros: set-up, run, test, lint and benchmark targets (see README.md).
 #
-#   make run    create the venv if needed, install the package, run the main job
-#   make test   create the venv if needed, install the package, lint, run the whole test suite
+#   make run    create the venv if needed (runtime lock), install the package, run the main job
+#   make test   create the venv if needed (development lock), install, lint, run the whole suite
 #   make lint   ruff, configured to the ament style (ruff.toml)
 #   make bench  run every bench/*.py
 #
-# The venv is rebuilt from requirements.txt whenever that file changes. VENV=... and
-# PYTHON=... override where it lives and which interpreter creates it.
+# Two exact locks: requirements.txt (what the executables need at run time) and
+# requirements-dev.txt (that plus pytest, ruff, colcon and the ament linters). A venv made for
+# `run` is upgraded in place for `test`; when a lock changes, a venv built from it is rebuilt
+# from scratch (`python -m venv --clear`), so it holds exactly what the locks say. VENV=... and
+# PYTHON=... override where the venv lives and which interpreter creates it.
 
 SHELL := /bin/bash
 .SHELLFLAGS := -euo pipefail -c
@@ -15,7 +18,8 @@ SHELL := /bin/bash
 PYTHON ?= python3
 VENV ?= .venv
 BIN := $(VENV)/bin
-STAMP := $(VENV)/.para2body_ros-requirements.stamp
+RUN_STAMP := $(VENV)/.para2body_ros-requirements.stamp
+DEV_STAMP := $(VENV)/.para2body_ros-requirements-dev.stamp
 LINT_PATHS = $(wildcard para2body_ros test bench setup.py)
 
 # DDS stays on this machine; tests give each test its own ROS_DOMAIN_ID on top of this.
@@ -31,21 +35,39 @@ export PIP_DISABLE_PIP_VERSION_CHECK := 1
 help:
 	@sed -n '3,6p' Makefile
 
-$(STAMP): requirements.txt
+# $(call make_venv,STALE_STAMP): create the venv if it has no python; rebuild it from scratch if
+# STALE_STAMP exists (the venv was built from a lock that has changed since).
+define make_venv
 	@if [ ! -x $(BIN)/python ]; then \
+	  echo '== creating $(VENV)'; \
 	  $(PYTHON) -m venv $(VENV) || { \
 	    echo 'error: "$(PYTHON) -m venv" failed; on Debian/Ubuntu: apt-get install python3-venv' >&2; \
 	    exit 1; }; \
+	elif [ -e $(1) ]; then \
+	  echo '== a lock changed since $(VENV) was built: rebuilding it from scratch'; \
+	  $(PYTHON) -m venv --clear $(VENV); \
 	fi
+endef
+
+$(RUN_STAMP): requirements.txt
+	$(call make_venv,$@)
 	$(BIN)/python -m pip install -r requirements.txt
+	$(BIN)/python -m pip check
 	touch $@
 
-venv: $(STAMP)
+# Built on the runtime venv: after a `make run`, `make test` only adds the development tools.
+$(DEV_STAMP): $(RUN_STAMP) requirements-dev.txt
+	$(call make_venv,$@)
+	$(BIN)/python -m pip install -r requirements-dev.txt
+	$(BIN)/python -m pip check
+	touch $(RUN_STAMP) $@
+
+venv: $(DEV_STAMP)
 
 # Non-editable: `pip install -e .` installs no data files, so the ament index, share/ and
 # lib/para2body_ros/ would be missing. The setuptools build tree is wiped first so that a file
 # deleted from the source cannot survive in build/lib.
-install: $(STAMP)
+install: $(RUN_STAMP)
 	rm -rf build/lib build/bdist.* build/ros_lib_wrappers para2body_ros.egg-info
 	$(BIN)/python -m pip install --no-build-isolation --no-deps --force-reinstall --quiet .
 	rm -rf build/lib build/bdist.* build/ros_lib_wrappers para2body_ros.egg-info
@@ -56,12 +78,12 @@ install: $(STAMP)
 run: install
 	$(BIN)/sim_node --ros-args --params-file config/sim_node.yaml -p exit_on_landing:=true
 
-lint: $(STAMP)
+lint: $(DEV_STAMP)
 	$(BIN)/ruff check --no-cache $(LINT_PATHS)
 
 # pytest from the repository root via the venv's script: the root is not on sys.path, so the
 # tests import the installed package. Exit 5 (nothing collected) is a failure here.
-test: install lint
+test: $(DEV_STAMP) install lint
 	@rc=0; $(BIN)/pytest || rc=$$?; \
 	if [ $$rc -eq 5 ]; then echo 'error: pytest collected no tests' >&2; fi; \
 	exit $$rc

@@ -23,14 +23,18 @@
   <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-zstandard</exec_depend>
-  <!-- The mcap Python library (PyPI "mcap") has no Debian/Ubuntu package. "python3-mcap-pip"
-       follows rosdep's naming for pip-installed keys; if your rosdep sources lack it, install
-       the pinned version from requirements.txt with pip (see README.md). -->
+  <!-- The mcap Python library (PyPI "mcap") and the rosbags reader (PyPI "rosbags", which the
+       log reader behind `analyze` uses to decode messages) have no Debian/Ubuntu packages.
+       "python3-mcap-pip" and "python3-rosbags-pip" follow rosdep's naming for pip-installed
+       keys; if your rosdep sources lack them, install the pinned versions from
+       requirements.txt with pip (see README.md). -->
   <exec_depend>python3-mcap-pip</exec_depend>
+  <exec_depend>python3-rosbags-pip</exec_depend>
 
+  <!-- The standard ament_python lint tests (test/test_flake8.py, test/test_pep257.py). -->
+  <test_depend>ament_flake8</test_depend>
+  <test_depend>ament_pep257</test_depend>
   <test_depend>python3-pytest</test_depend>
-  <!-- The rosbags reader (PyPI "rosbags") opens our logs without ROS in the tests. -->
-  <test_depend>python3-rosbags-pip</test_depend>
 
   <export>
     <build_type>ament_python</build_type>
