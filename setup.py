@@ -96,6 +96,10 @@ setup(
         ('share/' + PACKAGE_NAME, ['package.xml', 'README.md']),
     ] + config_data_files(),
     install_requires=['setuptools'],
+    # `colcon test` runs pytest only for a package with a pytest test dependency (otherwise it
+    # falls back to unittest, which finds none of these tests). The `test` extra is what
+    # colcon reads (as the `tests_require` of older templates, unknown to setuptools >= 72).
+    extras_require={'test': ['pytest']},
     zip_safe=True,
     maintainer='para2body_ros maintainers',
     maintainer_email='maintainers@para2body-ros.invalid',

@@ -5,7 +5,8 @@ Every test runs with DDS kept on this machine: the autouse fixture :func:`ros_is
 ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` and gives each test its own ``ROS_DOMAIN_ID`` in
 ``os.environ``, so in-process nodes and every subprocess a test starts see only that test's
 peers. Tests import the *installed* package (run ``<venv>/bin/pytest`` from the repository root,
-as ``make test`` does); nothing here puts the source tree on ``sys.path``.
+as ``make test`` does, or ``colcon test``): :mod:`helpers.env` takes the source tree off
+``sys.path`` and finds the executables and data of the installation under test.
 
 Fixtures for tests:
 
@@ -13,18 +14,18 @@ Fixtures for tests:
     A copy of ``os.environ`` for subprocesses, set up as a user's shell would be for a pip venv
     (``AMENT_PREFIX_PATH`` includes ``sys.prefix``, see README.md).
 ``run_exe``
-    Run a program (a name in the venv's ``bin/``, or a path) with a timeout and captured text
-    output; returns a :class:`RunResult` (``.check()`` asserts the exit code, ``str()`` shows
-    everything for an assertion message).
+    Run a program (a name resolved by :func:`helpers.env.executable`, or a path) with a timeout
+    and captured text output; returns a :class:`RunResult` (``.check()`` asserts the exit code,
+    ``str()`` shows everything for an assertion message).
 """
 
 import itertools
 import os
+from pathlib import Path
 import subprocess
 
+from helpers.env import DEFAULT_TIMEOUT_S, executable, make_ros_env, PACKAGE_PREFIX
 import pytest
-
-from helpers.env import DEFAULT_TIMEOUT_S, make_ros_env, VENV_BIN
 
 # ROS_DOMAIN_IDs 1..100: clear of the default 0 and inside the range ROS 2 recommends on Linux
 # (higher ids run into the ephemeral port range). The offset spreads concurrent pytest runs on
@@ -34,6 +35,12 @@ DOMAIN_ID_COUNT = 100
 _DOMAIN_OFFSET = int(os.environ.get('P2B_TEST_DOMAIN_OFFSET', os.getpid()))
 _test_index = itertools.count()
 
+
+def pytest_report_header(config):
+    """Name the installation under test in pytest's header."""
+    import para2body_ros
+    return [f'para2body_ros under test: {PACKAGE_PREFIX} '
+            f'(module {Path(para2body_ros.__file__).parent})']
 
 
 @pytest.fixture(autouse=True)
@@ -88,8 +95,9 @@ def run_exe(ros_isolation, tmp_path):
     Return a function running a program the way a user would, with a timeout.
 
     ``run_exe(cmd, *, env=None, cwd=None, timeout=DEFAULT_TIMEOUT_S, stdin_text=None)``:
-    ``cmd`` is a list whose first item is a path or the name of an executable in the venv's
-    ``bin/``; ``env`` defaults to :func:`make_ros_env`; ``cwd`` defaults to the test's temporary
+    ``cmd`` is a list whose first item is a path or a program's name (an executable of the
+    installation under test, or a tool such as ``ruff``: :func:`helpers.env.executable`);
+    ``env`` defaults to :func:`make_ros_env`; ``cwd`` defaults to the test's temporary
     directory (never the source tree, so ``python -c`` cannot import it). Output is captured as
     text. A timeout fails the test with the output seen so far. Returns a :class:`RunResult`;
     the exit code is not checked: call ``.check()`` or assert with ``str(result)`` as message.
@@ -97,7 +105,7 @@ def run_exe(ros_isolation, tmp_path):
     def run(cmd, *, env=None, cwd=None, timeout=DEFAULT_TIMEOUT_S, stdin_text=None):
         cmd = [str(c) for c in cmd]
         if os.sep not in cmd[0]:
-            cmd[0] = str(VENV_BIN / cmd[0])
+            cmd[0] = str(executable(cmd[0]))
         try:
             done = subprocess.run(
                 cmd, env=make_ros_env() if env is None else env,

@@ -1,13 +1,13 @@
 """The Foxglove layout in config/ refers to topics and fields sim_node really publishes."""
 
 import json
-from pathlib import Path
 
 import pytest
 
+from helpers.env import CONFIG_DIR
 from para2body_ros.ros.sim_node import OUTPUTS
 
-LAYOUT = Path(__file__).resolve().parent.parent / 'config' / 'foxglove_layout.json'
+LAYOUT = CONFIG_DIR / 'foxglove_layout.json'  # the installed copy
 
 
 @pytest.fixture(scope='module')

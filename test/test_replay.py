@@ -19,7 +19,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from rclpy.serialization import deserialize_message
 from rosgraph_msgs.msg import Clock
 
-from helpers.env import make_ros_env, VENV_BIN
+from helpers.env import make_ros_env, PACKAGE_LIB
 from helpers.run_log_samples import record_case, TOPICS
 from para2body_ros.recording import QosProfile as RecordedQos
 from para2body_ros.ros.replay import (
@@ -139,7 +139,7 @@ def listener_factory():
 
 
 def start_replay(*args):
-    cmd = [str(VENV_BIN / 'replay'), *[str(a) for a in args]]
+    cmd = [str(PACKAGE_LIB / 'replay'), *[str(a) for a in args]]
     return subprocess.Popen(cmd, env=make_ros_env(), stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True)
 
@@ -299,7 +299,7 @@ def test_replay_of_a_sim_node_log(tmp_path, listener_factory):
         '    release_altitude_m: 60.0\n    exit_on_landing: true\n'
         f'    record_dir: {tmp_path / "runs"}\n')
     node = subprocess.run(
-        [str(VENV_BIN / 'sim_node'), '--ros-args', '--params-file', str(params)],
+        [str(PACKAGE_LIB / 'sim_node'), '--ros-args', '--params-file', str(params)],
         env=make_ros_env(), capture_output=True, text=True, timeout=120, cwd=tmp_path)
     assert node.returncode == 0, node.stdout + node.stderr
     (bag,) = (tmp_path / 'runs').iterdir()

@@ -13,7 +13,8 @@ bit-identical outputs in two runs.
 import math
 import re
 
-from helpers.sim_node_harness import node_and_peer, NS, SOURCE_CONFIG, stamp_ns
+from helpers.env import CONFIG_DIR
+from helpers.sim_node_harness import node_and_peer, NS, stamp_ns
 from para2body_ros.physics import EventKind, Simulator, table1
 
 DT = 0.01
@@ -87,7 +88,7 @@ def test_hil_commands_at_sim_times_follow_the_core(tmp_path):
     params = {'auto_release_time': -1.0, 'reefing_cut_delay': -1.0, 'step_size_s': DT,
               'real_time_factor': COMMAND_RTF, 'clock_rate_hz': 100.0,
               'publish_rate_hz': 50.0, 'pause_at_landing': True}
-    with node_and_peer(tmp_path, params, [SOURCE_CONFIG / 'sim_node.yaml']) as (node, peer):
+    with node_and_peer(tmp_path, params, [CONFIG_DIR / 'sim_node.yaml']) as (node, peer):
         peer.wait_for_node(node)
         # Release when the peer's sim clock reads 0.2 s, cut when it reads 0.3 s later.
         peer.spin_until(lambda: peer.now_ns() >= round(RELEASE_AT_S * NS), 30.0,

@@ -55,7 +55,6 @@ TOPICS = {
     '/diagnostics': (DiagnosticArray, STATE_QOS),
 }
 
-SOURCE_CONFIG = Path(__file__).resolve().parents[2] / 'config'
 START_TIMEOUT_S = 60.0
 READER_DEPTH = 1000
 
