@@ -17,11 +17,18 @@ import re
 import shlex
 import shutil
 import sys
-import sysconfig
 import xml.etree.ElementTree as ElementTree
 
 from ament_index_python.packages import get_package_prefix
-from helpers.env import executable, PACKAGE, PACKAGE_LIB, PACKAGE_PREFIX, REPO, TOOLS_BIN
+from helpers.env import (
+    executable,
+    import_roots,
+    PACKAGE,
+    PACKAGE_LIB,
+    PACKAGE_PREFIX,
+    REPO,
+    TOOLS_BIN,
+)
 import pytest
 
 WRAPPER_MARKER = 'para2body_ros pip wrapper'  # as written by setup.py
@@ -70,12 +77,6 @@ def assert_share_complete(share):
             f'{installed} differs from the repository copy')
 
 
-def site_packages(prefix):
-    """Return the ``site-packages`` directory of an installation prefix."""
-    return Path(sysconfig.get_path('purelib', vars={'base': str(prefix),
-                                                     'platbase': str(prefix)}))
-
-
 def is_pip_venv_install():
     """Tell whether the installation under test is a ``pip install .`` into this venv."""
     return PACKAGE_PREFIX.resolve() == Path(sys.prefix).resolve()
@@ -88,9 +89,7 @@ def test_imports_resolve_to_the_installed_package():
     assert (REPO / PACKAGE) not in location.parents, (
         f'para2body_ros was imported from the source tree ({location}); run the tests with '
         '<venv>/bin/pytest after a non-editable install, as `make test` does, or colcon test')
-    linked = [p for p in site_packages(PACKAGE_PREFIX).glob('*.pth')
-              if str(location.parents[1]) in p.read_text(errors='replace').split()]
-    assert location.parent == site_packages(PACKAGE_PREFIX) / PACKAGE or linked, (
+    assert location.parents[1] in import_roots(PACKAGE_PREFIX), (
         f'para2body_ros was imported from {location}, not from {PACKAGE_PREFIX}')
 
 

@@ -12,6 +12,7 @@ import os
 from pathlib import Path
 import shutil
 import sys
+import sysconfig
 
 PACKAGE = 'para2body_ros'
 REPO = Path(__file__).resolve().parents[2]
@@ -58,22 +59,29 @@ def find_package_prefix():
             'install/setup.bash`) before running the tests')
     import para2body_ros
     module = Path(para2body_ros.__file__).absolute()
-    inside = found[0] in module.parents or found[0].resolve() in module.resolve().parents
-    if not inside and not _develop_install_of(found[0], module):
+    roots = import_roots(found[0])
+    if module.parent.parent not in roots and module.resolve().parent.parent not in roots:
         raise RuntimeError(
             f'the tests import {PACKAGE} from {module.parent}, but the ament index resolves it '
             f'to {found[0]}: the executables and data would belong to another installation')
     return found[0]
 
 
-def _develop_install_of(prefix, module):
-    """Tell whether ``module`` is reached through a ``.pth`` file under ``prefix``."""
-    roots = set()
-    for pth in (prefix / 'lib').glob('python3*/site-packages/*.pth'):
-        for line in pth.read_text(errors='replace').splitlines():
-            if line and not line.startswith(('#', 'import ')):
-                roots.add(Path(line.strip()).absolute())
-    return module.parent.parent in roots
+def import_roots(prefix):
+    """
+    Return the directories an installation under ``prefix`` imports packages from.
+
+    Its ``site-packages``, and the directories a develop install links there (``*.pth`` and
+    ``*.egg-link`` files, as ``colcon build --symlink-install`` writes them).
+    """
+    site = Path(sysconfig.get_path('purelib', vars={'base': str(prefix),
+                                                     'platbase': str(prefix)}))
+    roots = {site, site.resolve()}
+    for link in [*site.glob('*.pth'), *site.glob('*.egg-link')]:
+        for line in link.read_text(errors='replace').splitlines():
+            if line.strip() and not line.startswith(('#', 'import ', '.')):
+                roots.update({Path(line.strip()).absolute(), Path(line.strip()).resolve()})
+    return roots
 
 
 PACKAGE_PREFIX = find_package_prefix()
