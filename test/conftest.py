@@ -11,8 +11,9 @@ as ``make test`` does, or ``colcon test``): :mod:`helpers.env` takes the source 
 Fixtures for tests:
 
 ``ros_env``
-    A copy of ``os.environ`` for subprocesses, set up as a user's shell would be for a pip venv
-    (``AMENT_PREFIX_PATH`` includes ``sys.prefix``, see README.md).
+    A copy of ``os.environ`` for subprocesses, as a user's shell would have it
+    (``AMENT_PREFIX_PATH`` starts with the installation under test and includes the venv; see
+    :func:`helpers.env.make_ros_env`).
 ``run_exe``
     Run a program (a name resolved by :func:`helpers.env.executable`, or a path) with a timeout
     and captured text output; returns a :class:`RunResult` (``.check()`` asserts the exit code,

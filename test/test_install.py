@@ -144,12 +144,24 @@ def colcon_env(ros_env, tmp_path):
     """
     Return the environment of a user running colcon in a fresh shell of a Jazzy install.
 
-    The venv stands in for /opt/ros/jazzy (``AMENT_PREFIX_PATH=<venv>``); what an enclosing
-    ``colcon test`` put in the environment (its install's paths, its pytest options) is dropped.
+    The underlay stays (here the venv stands in for /opt/ros/jazzy, so it is on
+    ``AMENT_PREFIX_PATH``); what an enclosing ``colcon test`` added for the installation under
+    test (its paths, its pytest options) is dropped.
     """
-    env = dict(ros_env, COLCON_HOME=str(tmp_path / 'colcon_home'), AMENT_PREFIX_PATH=sys.prefix)
-    for name in ('PYTHONPATH', 'PYTEST_ADDOPTS', 'COLCON_PREFIX_PATH', 'COLCON_CURRENT_PREFIX'):
-        env.pop(name, None)
+    env = dict(ros_env, COLCON_HOME=str(tmp_path / 'colcon_home'))
+    env.pop('PYTEST_ADDOPTS', None)
+    outer = [] if is_pip_venv_install() else [PACKAGE_PREFIX, PACKAGE_PREFIX.parent]
+    outer_imports = import_roots(PACKAGE_PREFIX) if outer else set()
+    for name, keep in (('AMENT_PREFIX_PATH', lambda p: Path(p) not in outer),
+                       ('COLCON_PREFIX_PATH', lambda p: Path(p) not in outer),
+                       ('PYTHONPATH', lambda p: Path(p).absolute() not in outer_imports)):
+        entries = [p for p in env.get(name, '').split(os.pathsep) if p and keep(p)]
+        if name == 'AMENT_PREFIX_PATH' and sys.prefix not in entries:
+            entries.append(sys.prefix)
+        if entries:
+            env[name] = os.pathsep.join(entries)
+        else:
+            env.pop(name, None)
     return env
 
 
@@ -179,13 +191,13 @@ def test_colcon_build_serves_ros2_run(tmp_path, run_exe, ros_env):
 
     # As a user of a Jazzy install would: source the workspace, resolve the package's prefix
     # through the ament index, run <prefix>/lib/<package>/<exe> (here with the venv standing in
-    # for /opt/ros/jazzy, hence AMENT_PREFIX_PATH=<venv>).
+    # for /opt/ros/jazzy, hence <venv> on AMENT_PREFIX_PATH).
     python = shlex.quote(sys.executable)
     query = ('from ament_index_python.packages import get_package_prefix; import para2body_ros; '
              f'print(get_package_prefix({PACKAGE!r})); print(para2body_ros.__file__)')
     script = '\n'.join([
         'set -e',
-        f'export AMENT_PREFIX_PATH={shlex.quote(sys.prefix)}',
+        f'export AMENT_PREFIX_PATH={shlex.quote(env["AMENT_PREFIX_PATH"])}',
         f'source {shlex.quote(str(install / "setup.bash"))}',
         f'{python} -c {shlex.quote(query)}',
     ])
