@@ -74,8 +74,8 @@ def import_roots(prefix):
     Its ``site-packages``, and the directories a develop install links there (``*.pth`` and
     ``*.egg-link`` files, as ``colcon build --symlink-install`` writes them).
     """
-    site = Path(sysconfig.get_path('purelib', vars={'base': str(prefix),
-                                                     'platbase': str(prefix)}))
+    where = {'base': str(prefix), 'platbase': str(prefix)}
+    site = Path(sysconfig.get_path('purelib', vars=where))
     roots = {site, site.resolve()}
     for link in [*site.glob('*.pth'), *site.glob('*.egg-link')]:
         for line in link.read_text(errors='replace').splitlines():
