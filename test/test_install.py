@@ -21,11 +21,13 @@ import xml.etree.ElementTree as ElementTree
 
 from ament_index_python.packages import get_package_prefix
 from helpers.env import (
+    CONFIG_DIR,
     executable,
     import_roots,
     PACKAGE,
     PACKAGE_LIB,
     PACKAGE_PREFIX,
+    PACKAGE_SHARE,
     REPO,
     TOOLS_BIN,
 )
@@ -106,6 +108,12 @@ def test_executables_resolve_to_the_installation_under_test(run_exe, record_test
         assert (WRAPPER_MARKER in path.read_text()) == is_pip_venv_install(), path
         run_exe([name, '--help']).check()
     assert executable('ruff').parent == TOOLS_BIN  # a development tool, not the package's
+
+
+def test_data_files_come_from_the_installation_under_test():
+    """The config files the tests read are the installed copies, complete and unchanged."""
+    assert CONFIG_DIR == PACKAGE_SHARE / 'config' == PACKAGE_PREFIX / 'share' / PACKAGE / 'config'
+    assert_share_complete(PACKAGE_SHARE)
 
 
 @pytest.mark.skipif(not is_pip_venv_install(),
@@ -221,8 +229,8 @@ def test_colcon_build_serves_ros2_run(tmp_path, run_exe, ros_env):
 # suite there would take as long as this one.
 COLCON_SELECTION = {
     'test_install.py': ['test_imports_resolve_to_the_installed_package',
-                        'test_executables_resolve_to_the_installation_under_test'],
-    'test_foxglove_layout.py': ['test_layout_tree_and_panels_match'],
+                        'test_executables_resolve_to_the_installation_under_test',
+                        'test_data_files_come_from_the_installation_under_test'],
     'test_analyze.py': ['test_summary_agrees_with_the_physics_core'],
 }
 
