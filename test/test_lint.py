@@ -1,11 +1,12 @@
 """Lint the repository's Python files with ruff, configured to the ament style (ruff.toml)."""
 
-from pathlib import Path
+from helpers.env import REPO
+import pytest
 
-REPO = Path(__file__).resolve().parents[1]
 LINT_PATHS = ['para2body_ros', 'test', 'bench', 'setup.py']
 
 
+@pytest.mark.linter
 def test_ruff_clean(run_exe):
     """The package, the tests, the benchmarks and setup.py pass ``ruff check``."""
     paths = [p for p in LINT_PATHS if (REPO / p).exists()]
