@@ -13,5 +13,5 @@ def test_pep257(monkeypatch, capsys):
     """``ament_pep257`` with the ament convention finds nothing."""
     monkeypatch.chdir(REPO)
     rc = main(argv=[p for p in LINT_PATHS if (REPO / p).exists()])
-    problems = [line for line in capsys.readouterr().err.splitlines() if line.strip()]
+    problems = [line for line in capsys.readouterr().err.splitlines() if '.py:' in line]
     assert rc == 0, f'ament_pep257 found {len(problems)} problems:\n' + '\n'.join(problems)
