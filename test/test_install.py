@@ -371,6 +371,50 @@ def test_venv_holds_the_locked_versions():
     assert not wrong, f'(pinned, installed) differ; run `make venv`: {wrong}'
 
 
+def test_makefile_keeps_the_venv_equal_to_the_locks(tmp_path, run_exe):
+    """
+    The Makefile's venv rules: runtime venv, upgraded in place, rebuilt when a lock changes.
+
+    Real make, venv and pip, on empty locks in a copy of the Makefile: a file left in the venv
+    tells an upgrade in place (it stays) from a rebuild (``venv --clear`` removes it).
+    """
+    shutil.copy(REPO / 'Makefile', tmp_path)
+    (tmp_path / 'requirements.txt').write_text('# runtime lock\n')
+    (tmp_path / 'requirements-dev.txt').write_text('-r requirements.txt\n')
+    venv = tmp_path / 'venv'
+    run_stamp = venv / RUN_STAMP.name
+    dev_stamp = venv / DEV_STAMP.name
+    left_behind = venv / 'left-behind'
+
+    def make(*targets):
+        return run_exe(['make', '--no-print-directory', f'VENV={venv}', f'PYTHON={sys.executable}',
+                        *targets], cwd=tmp_path, timeout=300).check().stdout
+
+    def lock_changed_since_build():
+        for stamp in (run_stamp, dev_stamp):
+            if stamp.exists():
+                os.utime(stamp, (stamp.stat().st_mtime - 3600,) * 2)
+
+    make(str(run_stamp))  # what `make run` builds: the runtime lock only
+    assert run_stamp.exists() and not dev_stamp.exists()
+    left_behind.touch()
+    make('venv')  # what `make test` builds: upgraded in place
+    assert dev_stamp.exists() and left_behind.exists()
+    assert 'Nothing to be done' in make('venv')
+
+    lock_changed_since_build()
+    out = make('venv')
+    assert 'rebuilding it from scratch' in out and not left_behind.exists(), out
+    assert run_stamp.exists() and dev_stamp.exists()
+    assert 'Nothing to be done' in make('venv')
+
+    left_behind.touch()
+    os.utime(dev_stamp, (dev_stamp.stat().st_mtime - 3600,) * 2)  # only the development lock
+    out = make('venv')
+    assert 'rebuilding it from scratch' in out and not left_behind.exists(), out
+    assert 'Nothing to be done' in make('venv')
+
+
 def test_package_xml_declares_every_import():
     """Every library the package imports is an exec_depend of package.xml, under its key."""
     manifest = ElementTree.parse(REPO / 'package.xml').getroot()
