@@ -24,7 +24,7 @@ import pytest
 from rclpy.serialization import serialize_message
 from std_msgs.msg import String
 
-from helpers.env import make_ros_env, VENV_BIN
+from helpers.env import make_ros_env, PACKAGE_LIB
 from helpers.run_log_samples import record_node_run, RecordedRun, rewrite_log
 from para2body_ros.analysis import analyze
 from para2body_ros.recording import CONFIG_METADATA_NAME
@@ -206,7 +206,7 @@ def test_replay_says_why_it_waits_at_a_gap(drop, tmp_path):
     """A message a million seconds after the others: replay says so, and Ctrl-C ends it."""
     log = rewrite_log(drop.mcap_path, tmp_path / 'gap.mcap',
                       add=[('/events', 10**15, serialize_message(String(data='{}')))])
-    process = subprocess.Popen([str(VENV_BIN / 'replay'), str(log), '--rate', '100'],
+    process = subprocess.Popen([str(PACKAGE_LIB / 'replay'), str(log), '--rate', '100'],
                                env=make_ros_env(), stdout=subprocess.PIPE,
                                stderr=subprocess.STDOUT, text=True)
     watchdog = threading.Timer(TIMEOUT_S, process.kill)  # no line: fail, do not hang
@@ -375,7 +375,7 @@ def _damage(rng, drop, directory, k):
 
 def _run(tool, args):
     try:
-        done = subprocess.run([str(VENV_BIN / tool), *map(str, args)], env=make_ros_env(),
+        done = subprocess.run([str(PACKAGE_LIB / tool), *map(str, args)], env=make_ros_env(),
                               capture_output=True, text=True, timeout=TIMEOUT_S, check=False)
     except subprocess.TimeoutExpired:
         return None
