@@ -59,7 +59,7 @@ def test_bad_parameters_are_rejected_with_a_reason(tmp_path):
             ('line_length', 0.0, ['line_length = 0.0 m', 'accepted (0, inf) m']),
             ('line_stiffness', math.nan, ['line_stiffness', 'nan']),
             ('canopy_diameter', math.inf, ['canopy_diameter = inf m', 'not finite']),
-            ('step_size_s', 0.0, ['step_size_s = 0.0 s', 'accepted (0, 1] s']),
+            ('step_size_s', 0.0, ['step_size_s = 0.0 s', 'accepted [1e-06, 1] s']),
             ('real_time_factor', -1.0, ['real_time_factor = -1.0', 'accepted [0, 1000]']),
             ('steps_per_trigger', 0, ['steps_per_trigger = 0', 'accepted [1, 1e+06]']),
             ('steps_per_trigger', 2.5, ['steps_per_trigger = 2.5', 'expected integer',
@@ -199,9 +199,10 @@ def test_automatic_release_and_cut_and_diagnostics(tmp_path):
         assert release['source'] == 'auto' and release['t'] == 0.25
         assert cut['source'] == 'auto' and cut['t'] == 0.75
         peer.spin_until(lambda: peer.received['/diagnostics'], 5.0, 'diagnostics')
-        # One status for the simulation, one for the recording (issue 4).
+        # One status for the simulation, one for the recording, named after the node.
         status, recording = peer.received['/diagnostics'][-1].status
-        assert status.name == 'sim_node: simulation' and recording.name == 'sim_node: recording'
+        assert status.name == '/sim_node: simulation'
+        assert recording.name == '/sim_node: recording'
         values = {kv.key: kv.value for kv in status.values}
         assert values['phase'] == 'inflating' and values['paused'] == 'true'
         assert values['release_time_s'] == '0.25' and values['cut_time_s'] == '0.75'

@@ -61,11 +61,23 @@ def make_node(tmp_path):
 
 def call(node, service):
     """Call one of the node's Trigger services in-process; return ``(success, message)``."""
-    handler = {'step': node._on_step, 'reset': node._on_reset}.get(service)
-    if handler is not None:
-        response = handler(None, Trigger.Response())
+    if service == 'step':
+        response = run_service(node, node._on_step(None, Trigger.Response()))
+        return response.success, response.message
+    if service == 'reset':
+        response = node._on_reset(None, Trigger.Response())
         return response.success, response.message
     return node._received(service, 'service')
+
+
+def run_service(node, coroutine):
+    """Run an async service callback to its answer, ticking the stepping timer as rclpy would."""
+    while True:
+        try:
+            coroutine.send(None)
+        except StopIteration as done:
+            return done.value
+        node._on_step_timer()
 
 
 def test_step_size_changes_only_while_carried_and_starts_a_new_run(make_node):
@@ -81,7 +93,7 @@ def test_step_size_changes_only_while_carried_and_starts_a_new_run(make_node):
     assert call(node, 'release')[0]
     result, = node.set_parameters([Parameter('step_size_s', value=0.002)])
     assert not result.successful
-    for word in ('step_size_s = 0.002 s', 'phase reefed', 'accepted (0, 1] s', 'reset'):
+    for word in ('step_size_s = 0.002 s', 'phase reefed', 'accepted [1e-06, 1] s', 'reset'):
         assert word in result.reason, result.reason
     assert node.get_parameter('step_size_s').value == 0.005 and node.run == 2
     ok, message = call(node, 'step')
@@ -152,7 +164,8 @@ def test_an_unknown_parameter_refuses_to_start(make_node):
         make_node(relase_altitude_m=100.0, bogus=1)
     text = str(raised.value)
     assert raised.value.unknown == ['bogus', 'relase_altitude_m']
-    assert 'relase_altitude_m -> release_altitude_m?' in text and 'README' in text, text
+    assert 'relase_altitude_m: did you mean release_altitude_m?' in text, text
+    assert '->' not in text and 'README' in text, text
     # rclpy's own parameters are known.
     node, _ = make_node(use_sim_time=False)
     assert node.get_parameter('use_sim_time').value is False
@@ -164,8 +177,9 @@ def test_the_lag_warning_clears_once_back_on_schedule(make_node, monkeypatch):
 
     from diagnostic_msgs.msg import DiagnosticStatus
     node, _ = make_node(start_paused=False, real_time_factor=1.0)
-    wall = [node._anchor_wall_ns]
+    wall = [time.monotonic_ns()]
     monkeypatch.setattr(time, 'monotonic_ns', lambda: wall[0])
+    node._scheduler.restart(wall[0])
 
     def tick(dt_s):
         wall[0] += round(dt_s * 1e9)

@@ -1,5 +1,5 @@
 """
-Recording in ``sim_node`` (issue 4): real runs in subprocesses, their logs read back.
+Recording in ``sim_node``: real runs in subprocesses, their logs read back.
 
 The node runs in a subprocess over real DDS; its MCAP run logs are read with the independent
 ``mcap`` reader, rclpy's deserialisation and the ``rosbags`` library.
@@ -237,11 +237,13 @@ def test_lockstep_runs_are_recorded_completely(tmp_path):
 
     # Run 1: the start-up state only.
     assert [e['event'] for _, e in events(decoded[1])] == ['run']
-    # Run 2: /clock at every step from 10 ms to the landing step; commands as Empty at the
-    # sim time they were handled, before what they caused; the events say what came of them.
+    # Run 2: /clock recorded with every state publish (the 20 ms grid) up to the landing, as
+    # the state itself; commands as Empty at the sim time they were handled, before what they
+    # caused; the events say what came of them.
     run2 = decoded[2]
-    assert [t for t, _ in by_topic(run2, '/clock')] == [
-        k * STEP_NS for k in range(1, landed_ns // STEP_NS + 1)]
+    clock = [t for t, _ in by_topic(run2, '/clock')]
+    assert clock == list(range(2 * STEP_NS, landed_ns + 1, 2 * STEP_NS))
+    assert [0] + clock == [t for t, _ in by_topic(run2, '/cargo/pose')]
     assert [t for t, _ in by_topic(run2, '/release')] == [NS]
     assert [t for t, _ in by_topic(run2, '/reefing_cut')] == [NS, NS + 10 * STEP_NS]
     kinds = [(e['event'], e.get('command'), e.get('source'), round(t / 1e6))

@@ -78,7 +78,8 @@ def test_exact_range_checks():
     spec = parameters.SPECS['step_size_s']
     assert parameters.check(spec, 0.001) is None
     assert parameters.check(spec, 1.0) is None
-    assert parameters.check(spec, 0.0) == 'step_size_s = 0.0 s is out of range: accepted (0, 1] s'
+    assert parameters.check(spec, 0.0) == (
+        'step_size_s = 0.0 s is out of range: accepted [1e-06, 1] s')
     assert 'not finite' in parameters.check(parameters.SPECS['cargo_mass'], math.inf)
     assert 'wrong type' in parameters.check(parameters.SPECS['steps_per_trigger'], True)
     assert parameters.check(parameters.SPECS['momentum_form'], 'conservative') is None

@@ -1,6 +1,10 @@
 """
 The figures of merit of one run: altitude loss to equilibrium, peak tension, swing, class.
 
+:func:`summarize` works on a finished :class:`~.simulator.Trajectory`; :class:`RunTracker` keeps
+the figures of a run as it goes, fed with the events each step returns (what ``sim_node``
+reports).
+
 Classes of the approach to the vertical (the report's words, made precise here):
 
 - ``asymptotic``: theta never passes the far edge of the equilibrium band (90 deg + 5 deg)
@@ -79,3 +83,71 @@ def summarize(trajectory):
         peak_tension_time=float(t[i_peak] - t_release), theta_max=float(theta_run.max()),
         approach=classify(theta_run, cfg.equilibrium_band),
         initial_tension=released.sample.tension if released is not None else math.nan)
+
+
+class RunTracker:
+    """
+    The figures of merit of a run as it goes, fed step by step (what a live node reports).
+
+    Feed it every step's end (:meth:`step`, with the events :meth:`Simulator.step` returned)
+    and every event a command made (:meth:`add`); :meth:`summary` gives the figures so far.
+    The peak tension is the largest step-end or event tension (ground contact excluded: the
+    line goes slack there by definition), with the run time where it occurred.
+    """
+
+    def __init__(self):
+        self.peak_tension = 0.0
+        self.peak_tension_time = None
+        self.events = {}
+
+    def step(self, t, tension, events=()):
+        """Take the end of a step at run time ``t`` with line tension ``tension`` (N)."""
+        if tension > self.peak_tension:
+            self.peak_tension = tension
+            self.peak_tension_time = t
+        for event in events:
+            self.add(event)
+
+    def add(self, event):
+        """Take one :class:`~.simulator.Event` (the first of each kind counts)."""
+        if event.kind is not EventKind.GROUND and event.sample.tension > self.peak_tension:
+            self.peak_tension = event.sample.tension
+            self.peak_tension_time = event.t
+        self.events.setdefault(event.kind, event)
+
+    def event(self, kind):
+        """Return the event of ``kind`` so far, or ``None``."""
+        return self.events.get(kind)
+
+    def summary(self, to_time=float):
+        """
+        Return the run's summary so far (``None`` for what has not happened).
+
+        Keys: ``release_time_s`` and ``cut_time_s``, ``altitude_loss_to_equilibrium_m`` (cargo
+        altitude at release minus at equilibrium), ``time_to_equilibrium_s`` (from release),
+        ``peak_tension_n``, ``peak_tension_time_s`` and ``landing_speed_m_s`` (cargo speed at
+        ground contact).
+
+        :param to_time: turns a run time (s) into the time reported (a node's sim time).
+        """
+        release = self.events.get(EventKind.RELEASE)
+        cut = self.events.get(EventKind.REEFING_CUT)
+        equilibrium = self.events.get(EventKind.EQUILIBRIUM)
+        ground = self.events.get(EventKind.GROUND)
+
+        def at(run_time):
+            return None if run_time is None else to_time(run_time)
+
+        loss = to_eq = None
+        if release is not None and equilibrium is not None:
+            loss = release.sample.altitude_c - equilibrium.sample.altitude_c
+            to_eq = equilibrium.t - release.t
+        return {
+            'release_time_s': at(None if release is None else release.t),
+            'cut_time_s': at(None if cut is None else cut.t),
+            'altitude_loss_to_equilibrium_m': loss,
+            'time_to_equilibrium_s': to_eq,
+            'peak_tension_n': self.peak_tension,
+            'peak_tension_time_s': at(self.peak_tension_time),
+            'landing_speed_m_s': None if ground is None else ground.sample.speed_c,
+        }

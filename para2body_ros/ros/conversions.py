@@ -51,7 +51,8 @@ LINE_WIDTH_M = 0.2
 AIRCRAFT_LENGTH_M = 30.0
 """Length of the aircraft arrow marker, in m."""
 
-_NS = 1_000_000_000
+NS = 1_000_000_000
+"""Nanoseconds per second."""
 
 
 def stamp(time_ns):
@@ -60,13 +61,13 @@ def stamp(time_ns):
 
     :param time_ns: a time >= 0, in ns.
     """
-    sec, nanosec = divmod(int(time_ns), _NS)
+    sec, nanosec = divmod(int(time_ns), NS)
     return Time(sec=sec, nanosec=nanosec)
 
 
 def set_stamp(header, time_ns):
     """Set ``header.stamp`` of a message header to ``time_ns`` (ns), in place."""
-    sec, nanosec = divmod(int(time_ns), _NS)
+    sec, nanosec = divmod(int(time_ns), NS)
     header.stamp.sec = sec
     header.stamp.nanosec = nanosec
 
@@ -134,8 +135,7 @@ def fill_pose(msg, time_ns, x, z, release_altitude, rotation):
     """
     set_stamp(msg.header, time_ns)
     position = msg.pose.position
-    position.x = x
-    position.z = release_altitude - z
+    position.x, position.y, position.z = map_point(x, z, release_altitude)
     orientation = msg.pose.orientation
     orientation.y, orientation.w = rotation
     return msg
@@ -291,17 +291,18 @@ class StateMessages:
         for marker in (canopy, line, box):
             set_stamp(marker.header, time_ns)
         position = canopy.pose.position
-        position.x, position.z = sample.x_p, h0 - sample.z_p
+        position.x, position.y, position.z = map_point(sample.x_p, sample.z_p, h0)
         canopy.pose.orientation.y, canopy.pose.orientation.w = rotation
         diameter = 2.0 * sample.canopy_radius
         scale = canopy.scale
         scale.x = scale.y = diameter
         scale.z = diameter * self.config.crown_ratio
         cargo_end, parachute_end = line.points
-        cargo_end.x, cargo_end.z = sample.x_c, h0 - sample.z_c
-        parachute_end.x, parachute_end.z = sample.x_p, h0 - sample.z_p
+        cargo_end.x, cargo_end.y, cargo_end.z = map_point(sample.x_c, sample.z_c, h0)
+        parachute_end.x, parachute_end.y, parachute_end.z = map_point(
+            sample.x_p, sample.z_p, h0)
         position = box.pose.position
-        position.x, position.z = sample.x_c, h0 - sample.z_c
+        position.x, position.y, position.z = map_point(sample.x_c, sample.z_c, h0)
         box.pose.orientation.y, box.pose.orientation.w = rotation
         markers = [canopy, line, box]
         if carried or self._aircraft_shown is not False:
@@ -309,8 +310,8 @@ class StateMessages:
             aircraft = self.aircraft
             set_stamp(aircraft.header, time_ns)
             aircraft.action = Marker.ADD if carried else Marker.DELETE
-            aircraft.pose.position.x = sample.x_c
-            aircraft.pose.position.z = h0 - sample.z_c
+            position = aircraft.pose.position
+            position.x, position.y, position.z = map_point(sample.x_c, sample.z_c, h0)
             markers.append(aircraft)
             self._aircraft_shown = carried
         self.markers.markers = markers

@@ -23,14 +23,19 @@ import dataclasses
 from dataclasses import dataclass
 import math
 import numbers
+import re
 
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 
 from para2body_ros.physics import FIELDS, MOMENTUM_FORMS, table1
 from para2body_ros.physics.units import FT
 
-DEFAULT_RELEASE_ALTITUDE_M = 1500.0 * FT
-"""1500 ft (457.2 m), the default altitude of the aircraft at the start of a run."""
+DEFAULT_RELEASE_ALTITUDE_M = round(1500.0 * FT, 6)
+"""1500 ft, the default altitude of the aircraft at the start of a run: 457.2 m, rounded to the
+micrometre so that it reads back as printed (1500 * 0.3048 is 457.20000000000005 in binary)."""
+
+CLOCK_MODES = ('own', 'follow')
+"""``clock_mode`` values: publish ``/clock`` (own), or step with an external one (follow)."""
 
 
 @dataclass(frozen=True)
@@ -82,6 +87,8 @@ class ParamSpec:
         if self.carried_only:
             text += '; changes only while carried (starts a new run)'
         descriptor = ParameterDescriptor(description=text, read_only=self.read_only)
+        if self.choices:
+            descriptor.additional_constraints = self.accepted()
         if self.low is None or isinstance(self.default, bool):
             pass
         elif isinstance(self.default, int):
@@ -95,7 +102,7 @@ class ParamSpec:
 
 NODE_PARAMS = (
     ParamSpec('step_size_s', 0.001, 's', 'physics step (fixed; sim time advances by it)',
-              0.0, 1.0, low_closed=False, carried_only=True),
+              1.0e-6, 1.0, carried_only=True),
     ParamSpec('real_time_factor', 1.0, '',
               'sim time per wall time; 0 runs as fast as possible', 0.0, 1000.0),
     ParamSpec('publish_rate_hz', 50.0, 'Hz',
@@ -119,6 +126,9 @@ NODE_PARAMS = (
     ParamSpec('record_dir', 'runs/', '',
               'directory of the run logs (<record_dir>/<run name>/<run name>_0.mcap)',
               read_only=True),
+    ParamSpec('clock_mode', 'own', '',
+              "'own': publish /clock; 'follow': step with an external /clock (use_sim_time)",
+              read_only=True, choices=CLOCK_MODES),
     ParamSpec('auto_release_time', 1.0, 's',
               'run time of an automatic release; negative: wait for the release command',
               -1.0e6, 1.0e6),
@@ -184,13 +194,7 @@ def coerce(spec, value):
     return value
 
 
-def check(spec, value):
-    """
-    Check one value against its parameter's type and exact range.
-
-    :returns: ``None`` when the value is accepted, else the reason, naming the parameter, the
-        value and the accepted range.
-    """
+def _check(spec, value):
     shown = f'{value!r} {spec.unit}'.rstrip()
     expected = type(spec.default)
     if expected is float and isinstance(value, numbers.Real) and not isinstance(value, bool):
@@ -238,7 +242,31 @@ def config_with(config, changes):
     return dataclasses.replace(config, **fields)
 
 
-def case_config(number):
-    """Return the :class:`AirdropConfig` of Table I case ``number``."""
-    return table1.case(number)
 
+_YAML_EXPONENT = re.compile(r'[+-]?\d+[eE][+-]?\d+')
+
+
+def check(spec, value):
+    """
+    Check one value against its parameter's type and exact range.
+
+    :returns: ``None`` when the value is accepted, else the reason, naming the parameter, the
+        value and the accepted range.
+    """
+    reason = _check(spec, value)
+    if (reason is not None and isinstance(spec.default, float) and isinstance(value, str)
+            and _YAML_EXPONENT.fullmatch(value.strip())):
+        mantissa, exponent = re.split('[eE]', value.strip())
+        reason += (f' (YAML reads {value} as a string: write {float(mantissa)!r}e{exponent})')
+    return reason
+
+
+SETTINGS_NAMES = tuple(spec.name for spec in NODE_PARAMS + RUN_PARAMS)
+"""The parameters held in :class:`Settings` (the physics ones live in the configuration)."""
+
+Settings = dataclasses.make_dataclass(
+    'Settings', [(spec.name, type(spec.default)) for spec in NODE_PARAMS + RUN_PARAMS],
+    frozen=True, namespace={'__module__': __name__, '__doc__': (
+        'The node and run parameter values of ``sim_node``, one field per parameter of '
+        ':data:`NODE_PARAMS` and :data:`RUN_PARAMS` (frozen: a set makes a new record '
+        'with :func:`dataclasses.replace`).')})

@@ -9,6 +9,7 @@ record and fault handling: README, section "Recording in sim_node".
 """
 
 from dataclasses import fields
+import errno
 from importlib import metadata as importlib_metadata
 import os
 import time
@@ -143,6 +144,23 @@ class RecordingSession:
         return self._fault
 
     # Runs.
+
+    def probe(self):
+        """
+        Check now that ``record_dir`` can take run logs (created if missing).
+
+        For a node whose first run starts later (``clock_mode: follow``): an unusable
+        directory still stops it at start-up.
+
+        :raises RecordingError: naming the directory and the reason.
+        """
+        try:
+            os.makedirs(self.record_dir, exist_ok=True)
+            if not os.access(self.record_dir, os.W_OK | os.X_OK):
+                raise PermissionError(errno.EACCES, os.strerror(errno.EACCES))
+        except OSError as err:
+            raise RecordingError(
+                f"cannot record into '{self.record_dir}': {err.strerror or err}") from None
 
     def run_name(self, run):
         """Return the run name for run number ``run`` (before any collision suffix)."""

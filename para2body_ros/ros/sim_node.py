@@ -1,58 +1,28 @@
 """
-``sim_node``: the two-body parachute-cargo model as a ROS 2 node that owns simulated time.
+``sim_node``: the two-body parachute-cargo model as a ROS 2 node in simulated time.
 
-The node wraps one :class:`~para2body_ros.physics.Simulator` per *run*. It steps it by the fixed
-``step_size_s``, publishes ``/clock`` and the state in the ``map`` frame (REP-103, see
-:mod:`.conversions`) and takes ``release`` and ``reefing_cut`` commands on topics and services.
-Peers run with ``use_sim_time:=true``.
-
-Time. Stepping is driven by a timer on the **steady** (wall) clock, never by a timer on the sim
-time the node itself publishes. With ``real_time_factor`` > 0 each tick catches up with the
-wall-clock schedule (step k is due ``k * step_size_s / real_time_factor`` after the schedule's
-anchor); with 0 the timer is always ready and each tick runs a bounded batch of steps, so
-subscriptions, services and parameter requests are served between batches. ``pause`` stops the
-timer; ``step`` then advances ``steps_per_trigger`` steps per call (lockstep). Sim time never
-goes back: ``reset`` starts a new run at the current sim time.
-
-Commands. The executor is single-threaded and steps happen inside one callback, so every other
-callback sees the simulator *between* two steps: a command is applied at that step boundary
-(while paused: at once), its sim time is published on ``events``, and a command that does not
-apply in the current phase is refused with the reason (on ``events``, in the log and in the
-service answer) and changes nothing.
-
-Recording (issue 4; :mod:`.run_log`). With ``record`` (default true) every run is written to
-``<record_dir>/<run name>/<run name>_0.mcap`` with a rosbag2 ``metadata.yaml``; ``reset`` (or an
-accepted change of a parameter that describes the drop: physics, ``release_altitude_m``,
-``step_size_s``) closes the log and starts the next one. Every accepted parameter set is also
-an ``events`` entry (``"event": "parameters"``, ``changes``). The log holds every
-message of :data:`OUTPUTS` on its resolved name with its QoS (all go out through
-:meth:`SimNode._publish`, which serialises each once, publishes and records those bytes, then
-hands ``(topic, message, sim time in ns)`` to the hooks of :meth:`SimNode.add_publish_hook`),
-every ``release``/``reefing_cut`` command received on a topic or a service (as
-``std_msgs/msg/Empty`` on the command's resolved name, at the sim time it was handled) and the
-run configuration as the MCAP metadata record ``para2body_ros/config``
-(:data:`.run_log.CONFIG_METADATA_NAME`; keys in :mod:`.run_log`). ``record`` and
-``record_dir`` are read-only. An unusable ``record_dir`` stops the node at start-up (exit code
-2, one line); a write fault later (disk full) is logged once and reported on ``/diagnostics``
-(status ``<node>: recording``, level ERROR, reason and dropped count) while the simulation goes
-on. :func:`main` turns SIGINT and SIGTERM into a clean shutdown that finishes the log; after a
-SIGKILL, ``recover`` restores every closed chunk (at most about 1 s of sim time is lost).
-``exit_on_landing`` ends :func:`main` when the cargo lands.
+Wiring and callbacks: the step schedule is :mod:`.pacing`, the run's figures
+:class:`~para2body_ros.physics.summary.RunTracker`, ``/diagnostics`` :mod:`.diagnostics`, the
+parameter table :mod:`.parameters`, the messages :mod:`.conversions` and the run logs
+:mod:`.session`. Topics, services, parameters, time and recording: README, section "sim_node".
 """
 
 import collections
+import contextlib
+import dataclasses
 import difflib
 import json
-import math
 import signal
 import sys
 import time
 
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped, TwistStamped, WrenchStamped
 from nav_msgs.msg import Path
 from rcl_interfaces.msg import SetParametersResult
+from rcl_interfaces.srv import SetParameters, SetParametersAtomically
 import rclpy
+from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.clock import Clock, ClockType
 from rclpy.exceptions import (
     InvalidParameterTypeException,
@@ -64,6 +34,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.serialization import serialize_message
 from rclpy.signals import SignalHandlerOptions
+from rclpy.task import Future
 from rosgraph_msgs.msg import Clock as ClockMsg
 from std_msgs.msg import Empty, Float64, String
 from std_srvs.srv import SetBool, Trigger
@@ -78,8 +49,10 @@ from para2body_ros.physics import (
     Simulator,
     table1,
 )
+from para2body_ros.physics.summary import RunTracker
 from para2body_ros.recording import qos, RecordingError
-from para2body_ros.ros import conversions, parameters, session
+from para2body_ros.ros import conversions, diagnostics, pacing, parameters, session
+from para2body_ros.ros.diagnostics import summary_line
 
 CLOCK_QOS = qos.CLOCK.to_rclpy()
 STATE_QOS = qos.STATE.to_rclpy()
@@ -114,19 +87,6 @@ changeable only while carried, an accepted change starts a new run."""
 COMMANDS = ('release', 'reefing_cut')
 """The command topics (``std_msgs/Empty``) and Trigger services of the same names."""
 
-MIN_TIMER_PERIOD_S = 0.001
-"""Shortest period of the stepping timer in real-time mode; faster schedules step in batches."""
-
-BATCH_WALL_NS = 5_000_000
-"""Wall time one timer tick may step for (as fast as possible, or catching up), in ns."""
-
-MAX_LAG_S = 0.5
-"""Wall time the real-time schedule may lag before it is re-anchored (with a warning)."""
-
-ON_SCHEDULE_S = 1.0
-"""Wall time the schedule must be kept (every due step done in its tick) to clear the lag
-warning on ``/diagnostics``."""
-
 PATH_MAX_POSES = 10_000
 """Longest ``cargo/path``; older poses are dropped."""
 
@@ -136,7 +96,7 @@ DIAGNOSTICS_PERIOD_S = 1.0
 LATENCY_WINDOW = 4096
 """Number of recent real-time steps whose lateness ``/diagnostics`` summarises."""
 
-_NS = 1_000_000_000
+NS = conversions.NS
 _EMPTY_CDR = serialize_message(Empty())
 
 USAGE = """\
@@ -170,51 +130,55 @@ class UnknownParameterError(ParameterConfigError):
     """
 
     def __init__(self, unknown, known):
-        hints = []
+        hints = {}
         for name in unknown:
             close = difflib.get_close_matches(name, known, n=1)
             if close:
-                hints.append(f'{name} -> {close[0]}?')
+                hints[name] = close[0]
         self.unknown = list(unknown)
+        if len(unknown) == 1 and hints:
+            hint = f' (did you mean {hints[unknown[0]]}?)'
+        elif hints:
+            hint = ' (' + '; '.join(f'{name}: did you mean {close}?'
+                                    for name, close in hints.items()) + ')'
+        else:
+            hint = ''
         super().__init__(
-            f'unknown parameter{"s" if len(unknown) > 1 else ""} {", ".join(unknown)}'
-            + (f' (did you mean: {"; ".join(hints)})' if hints else '')
-            + ': sim_node has no such parameter; see the parameter table in README.md, '
+            f'unknown parameter{"s" if len(unknown) > 1 else ""} {", ".join(unknown)}{hint}: '
+            'sim_node has no such parameter; see the parameter table in README.md, '
             'section "sim_node" (a params file\'s /** section is given to every node)')
 
 
-def _fmt(value, spec='.3f', unit=''):
-    if value is None or (isinstance(value, float) and math.isnan(value)):
-        return 'n/a'
-    return f'{value:{spec}}{unit}'.rstrip()
+@dataclasses.dataclass
+class _StepCall:
+    """A ``step`` service call in progress: stepped in slices by the stepping timer."""
 
-
-def summary_line(summary):
-    """Return the one-line text of a :meth:`SimNode.summary` (``n/a`` for what is missing)."""
-    return (f'release t = {_fmt(summary["release_time_s"], unit=" s")}, '
-            f'cut t = {_fmt(summary["cut_time_s"], unit=" s")}, '
-            'altitude loss to equilibrium '
-            f'{_fmt(summary["altitude_loss_to_equilibrium_m"], ".2f", " m")}, '
-            f'time to equilibrium {_fmt(summary["time_to_equilibrium_s"], unit=" s")}, '
-            f'peak tension {_fmt(summary["peak_tension_n"], ".0f", " N")}, '
-            f'landing speed {_fmt(summary["landing_speed_m_s"], ".3f", " m/s")}')
+    wanted: int
+    future: Future
+    done: int = 0
 
 
 class SimNode(Node):
     """
-    The simulator node (see the module docstring).
+    The simulator node (README, section "sim_node").
 
     :param node_name: the node's name.
     :param kwargs: passed to :class:`rclpy.node.Node` (namespace, parameter_overrides, ...).
     :raises InvalidConfigError: if the parameters give an invalid configuration.
+    :raises ParameterConfigError: for a start-up value of the wrong type, out of range or of
+        an unknown parameter.
     """
 
     def __init__(self, node_name=NODE_NAME, **kwargs):
         super().__init__(node_name, **kwargs)
-        self._values, self._config = self._declare_parameters()
+        self._settings, self._config = self._declare_parameters()
+        settings = self._settings
+        self._follow = settings.clock_mode == 'follow'
+        if self._follow:
+            super().set_parameters_atomically([Parameter('use_sim_time', value=True)])
         self._publish_hooks = []
         self._outputs = {topic: self.create_publisher(msg_type, topic, qos)
-                            for topic, (msg_type, qos) in OUTPUTS.items()}
+                         for topic, (msg_type, qos) in OUTPUTS.items()}
         command_names = {}
         for kind in COMMANDS:
             subscription = self.create_subscription(
@@ -224,49 +188,84 @@ class SimNode(Node):
                 Trigger, kind,
                 lambda _req, resp, kind=kind: self._answer(resp, *self._received(kind, 'service')))
         self._run_log = None
-        if self._values['record']:
+        if settings.record:
             topics = {topic: (self._outputs[topic].topic_name, msg_type, qos)
                       for topic, (msg_type, qos) in OUTPUTS.items()}
             topics.update({kind: (name, Empty, COMMAND_QOS)
                            for kind, name in command_names.items()})
             self._run_log = session.RecordingSession(
-                self._values['record_dir'], session.node_prefix(self.get_fully_qualified_name()),
+                settings.record_dir, session.node_prefix(self.get_fully_qualified_name()),
                 topics, self.get_logger())
         self.create_service(Trigger, 'reset', self._on_reset)
-        self.create_service(Trigger, 'step', self._on_step)
+        # A group of its own: while a long step call awaits its slices, the default group's
+        # callbacks (the stepping timer among them) go on.
+        self.create_service(Trigger, 'step', self._on_step,
+                            callback_group=MutuallyExclusiveCallbackGroup())
         self.create_service(SetBool, 'pause', self._on_pause)
 
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._step_timer = None
-        self._paused = self._values['start_paused']
+        self._step_call = None
+        self._paused = settings.start_paused
         self._stop_batch = False
+        self._stop_requested = False
         self._failure = None
         self._finished = False
         self._exit_pending = False
-        self._state_ns = -1
-        self._lagging = False
-        self._on_schedule_since_ns = None
         self._diagnostics_key = None
         self._lateness_ns = collections.deque(maxlen=LATENCY_WINDOW)
         self._last_clock_ns = -1
         self._clock_msg = conversions.clock(0)
+        self._clock_target_ns = None
+        self._clock_went_back = False
         self._run = 0
         self._run_offset_ns = 0
         self._sim = None
+        self._pending = {}
+        self._batch_depth = 0
+        self._scheduler = pacing.StepScheduler(
+            settings.step_size_s, settings.real_time_factor, time.monotonic_ns())
         self._update_rates()
-        self._new_run('start')
-        self._rtf_mark = (time.monotonic_ns(), self.now_ns)
+        if self._follow:
+            if self._run_log is not None:
+                self._run_log.probe()
+            self._make_run()  # run 1 starts with the first /clock message
+            self.create_subscription(ClockMsg, '/clock', self._on_clock, CLOCK_QOS)
+        else:
+            self._new_run('start')
+        self._rate = diagnostics.RateMeter(time.monotonic_ns(), self.now_ns)
         self.create_timer(DIAGNOSTICS_PERIOD_S, self._publish_diagnostics, clock=self._steady)
         self._refused = {}
         self.add_pre_set_parameters_callback(self._pre_set_parameters)
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.add_post_set_parameters_callback(self._after_set_parameters)
+        for service in self.services:
+            # rclpy's set_parameters service sets the parameters of one request one at a time:
+            # one request (a loaded file) is one batch, so it starts at most one new run.
+            if service.srv_type in (SetParameters, SetParametersAtomically):
+                service.callback = self._batched(service.callback)
         self._reschedule()
+        self._log_start()
+
+    def _log_start(self):
+        settings = self._settings
+        if self._paused:
+            pacing_text = 'paused (lockstep: call step)'
+        elif self._follow:
+            pacing_text = 'clock_mode follow: stepping with /clock (waiting for it)'
+        else:
+            pacing_text = f'real_time_factor {settings.real_time_factor:g}'
         self.get_logger().info(
-            f'case {self._values["case"]}, release altitude '
-            f'{self._values["release_altitude_m"]:.1f} m, step {self._dt:g} s, '
-            + ('paused (lockstep: call step)' if self._paused else
-               f'real_time_factor {self._values["real_time_factor"]:g}'))
+            f'case {settings.case}, release altitude {settings.release_altitude_m:.1f} m, '
+            f'step {settings.step_size_s:g} s, {pacing_text}')
+        waits = [kind for kind, value in (('release', settings.auto_release_time),
+                                          ('reefing_cut', settings.reefing_cut_delay))
+                 if value < 0.0]
+        if waits:
+            self.get_logger().info(
+                'waiting for ' + ' and '.join(f'the {kind} command' for kind in waits)
+                + ' (topic or Trigger service '
+                + ', '.join(self.resolve_topic_name(kind) for kind in waits) + ')')
 
     # Public API.
 
@@ -281,8 +280,13 @@ class SimNode(Node):
         return self._config
 
     @property
+    def settings(self):
+        """The node and run parameter values (:class:`~.parameters.Settings`)."""
+        return self._settings
+
+    @property
     def run(self):
-        """The number of the current run (1 for the first)."""
+        """The number of the current run (1 for the first; 0 while waiting for ``/clock``)."""
         return self._run
 
     @property
@@ -296,9 +300,23 @@ class SimNode(Node):
         return self._finished
 
     @property
+    def stop_requested(self):
+        """Whether :meth:`request_stop` was called."""
+        return self._stop_requested
+
+    @property
     def run_log(self):
-        """The :class:`~.run_log.RunLog` (``None`` with ``record: false``)."""
+        """The :class:`~.session.RecordingSession` (``None`` with ``record: false``)."""
         return self._run_log
+
+    def request_stop(self):
+        """
+        Ask the node to stop: the current batch of steps ends, :attr:`stop_requested` is set.
+
+        Safe to call from a signal handler (it only sets flags).
+        """
+        self._stop_batch = True
+        self._stop_requested = True
 
     def close_run_log(self):
         """
@@ -321,7 +339,15 @@ class SimNode(Node):
     @property
     def now_ns(self):
         """The sim time of the current step boundary, in ns (what ``/clock`` shows)."""
-        return self._run_offset_ns + round(self._sim.t * _NS)
+        return self._run_offset_ns + round(self._sim.t * NS)
+
+    def summary(self):
+        """
+        Return the current run's summary so far (``None`` for what has not happened).
+
+        Keys as :meth:`~para2body_ros.physics.summary.RunTracker.summary`; times are sim time.
+        """
+        return self._tracker.summary(self._sim_time)
 
     def step_lateness_ns(self):
         """Return the lateness of recent real-time steps against their schedule, in ns."""
@@ -341,6 +367,38 @@ class SimNode(Node):
     def remove_publish_hook(self, hook):
         """Stop calling a hook added with :meth:`add_publish_hook`."""
         self._publish_hooks.remove(hook)
+
+    def set_parameters(self, parameter_list):
+        """Set parameters one by one, as one batch (at most one new run); see rclpy."""
+        with self._parameter_batch():
+            return [self.set_parameters_atomically([param]) for param in parameter_list]
+
+    def set_parameters_atomically(self, parameter_list):
+        """
+        Set parameters all at once (see rclpy), as one batch.
+
+        A read-only parameter (or ``use_sim_time``) set to its current value is accepted and
+        changes nothing (``ros2 param load`` of a dump sets them all); another value is refused
+        with the node's reason.
+        """
+        with self._parameter_batch():
+            kept = []
+            for param in parameter_list:
+                fixed = self._fixed_value(param.name)
+                if fixed is None:
+                    kept.append(param)
+                    continue
+                value = param.value
+                spec = parameters.SPECS.get(param.name)
+                if spec is not None:
+                    value = parameters.coerce(spec, value)
+                if type(value) is type(fixed) and value == fixed:
+                    continue
+                return SetParametersResult(successful=False,
+                                           reason=self._fixed_reason(param.name, value, fixed))
+            if not kept:
+                return SetParametersResult(successful=True)
+            return super().set_parameters_atomically(kept)
 
     # Parameters.
 
@@ -365,8 +423,7 @@ class SimNode(Node):
         for spec in parameters.NODE_PARAMS + parameters.RUN_PARAMS:
             values[spec.name] = self.declare_parameter(
                 spec.name, spec.default, spec.descriptor()).value
-        number = values['case']
-        base = table1.case(number)
+        base = table1.case(values['case'])
         defaults = parameters.physics_values(base)
         for spec in parameters.PHYSICS_PARAMS:
             values[spec.name] = self.declare_parameter(
@@ -379,19 +436,79 @@ class SimNode(Node):
         unknown = sorted(set(overrides) - set(self._parameters))
         if unknown:
             raise UnknownParameterError(unknown, self._parameters)
+        if values['clock_mode'] == 'own' and self.get_parameter('use_sim_time').value:
+            raise ParameterConfigError(
+                'use_sim_time = true is refused with clock_mode own: sim_node publishes /clock '
+                'itself; set clock_mode:=follow to step with an external /clock')
+        if values['clock_mode'] == 'follow' and values['start_paused']:
+            raise ParameterConfigError(
+                'start_paused = true is refused with clock_mode follow: the external /clock '
+                'drives the steps (pause the node once it runs, if needed)')
         changes = {name: values[name] for name in parameters.PHYSICS_NAMES
                    if values[name] != defaults[name]}
-        return values, parameters.config_with(base, changes)
+        config = parameters.config_with(base, changes)
+        reason = self._unrunnable(config, values['release_altitude_m'])
+        if reason is not None:
+            raise ParameterConfigError(reason)
+        settings = parameters.Settings(**{name: values[name]
+                                          for name in parameters.SETTINGS_NAMES})
+        return settings, config
+
+    def _fixed_value(self, name):
+        """Return the value of a parameter no set may change (read-only), or ``None``."""
+        if name == 'use_sim_time':
+            return self._follow
+        spec = parameters.SPECS.get(name)
+        if spec is not None and spec.read_only:
+            return getattr(self._settings, name)
+        return None
+
+    def _fixed_reason(self, name, value, fixed):
+        if name == 'use_sim_time':
+            if self._follow:
+                return ('use_sim_time = false is refused: with clock_mode follow the node '
+                        'steps with /clock and needs use_sim_time true')
+            return ('use_sim_time = true is refused: with clock_mode own the node publishes '
+                    '/clock itself (start it with clock_mode:=follow to use an external one)')
+        spec = parameters.SPECS[name]
+        shown = f'{value!r} {spec.unit}'.rstrip()
+        return (f'{name} = {shown} is refused: {name} is read-only (set it at start-up, with '
+                f'--ros-args -p {name}:=... or a params file); it is {fixed!r}')
+
+    @staticmethod
+    def _unrunnable(config, release_altitude_m):
+        """Return why the physics core cannot start a run of ``config``, or ``None``."""
+        try:
+            Simulator(config, released=False, initial_altitude=release_altitude_m)
+        except (ArithmeticError, ValueError) as exc:
+            return (f'the physics core cannot run this configuration '
+                    f'({type(exc).__name__}: {exc})')
+        return None
+
+    def _current_value(self, name):
+        """Return a parameter's value as set so far (this batch's pending sets included)."""
+        return self.get_parameter(name).value
+
+    def _applied_value(self, name):
+        """Return the value the running simulation uses for a parameter."""
+        if name in parameters.PHYSICS_NAMES:
+            return parameters.physics_values(self._config)[name]
+        return getattr(self._settings, name)
 
     def _refusal(self, spec, value):
         """Return why ``value`` is refused for ``spec`` now (type, range, phase), or ``None``."""
         reason = parameters.check(spec, value)
-        if reason is None and spec.carried_only and self._sim.phase is not Phase.CARRIED:
+        if reason is not None:
+            return reason
+        current = self._current_value(spec.name)
+        if type(current) is type(value) and current == value:
+            return None  # a set to the current value changes nothing, in any phase
+        if spec.carried_only and self._sim.phase is not Phase.CARRIED:
             shown = f'{value!r} {spec.unit}'.rstrip()
-            reason = (f'{spec.name} = {shown} is not accepted in phase '
-                      f'{self._sim.phase.value}: it may change only while the cargo is '
-                      f'carried (accepted {spec.accepted()}); call the reset service first')
-        return reason
+            return (f'{spec.name} = {shown} is not accepted in phase '
+                    f'{self._sim.phase.value}: it may change only while the cargo is '
+                    f'carried (accepted {spec.accepted()}); call the reset service first')
+        return None
 
     def _pre_set_parameters(self, params):
         """
@@ -401,8 +518,7 @@ class SimNode(Node):
         the node refuses (type, exact range, NaN, phase) is replaced by the current value,
         which passes rclpy's type and range checks, and its reason kept for
         :meth:`_on_set_parameters` to return: so the answer is always the node's own, naming
-        the value, the accepted range and the unit, and nothing changes. Read-only parameters
-        are left to rclpy (``Trying to set a read-only parameter``).
+        the value, the accepted range and the unit, and nothing changes.
         """
         self._refused = {}
         out = []
@@ -415,13 +531,14 @@ class SimNode(Node):
             reason = self._refusal(spec, value)
             if reason is not None:
                 self._refused[param.name] = reason
-                value = self._values[param.name]
+                value = self._current_value(param.name)
             out.append(param if value is param.value else Parameter(param.name, value=value))
         return out
 
     def _on_set_parameters(self, params):
         refused, self._refused = self._refused, {}
         physics = {}
+        altitude = self._current_value('release_altitude_m')
         for param in params:
             spec = parameters.SPECS.get(param.name)
             if spec is None:
@@ -431,193 +548,254 @@ class SimNode(Node):
                 return SetParametersResult(successful=False, reason=reason)
             if param.name in parameters.PHYSICS_NAMES:
                 physics[param.name] = param.value
+            if param.name == 'release_altitude_m':
+                altitude = param.value
         if physics:
+            pending = {name: value for name, value in self._pending.items()
+                       if name in parameters.PHYSICS_NAMES}
             try:
-                parameters.config_with(self._config, physics)
+                config = parameters.config_with(self._config, {**pending, **physics})
             except InvalidConfigError as exc:
                 return SetParametersResult(successful=False, reason=str(exc))
+            reason = self._unrunnable(config, altitude)
+            if reason is not None:
+                shown = ', '.join(f'{name} = {value!r}' for name, value in physics.items())
+                return SetParametersResult(successful=False, reason=f'{shown}: {reason}')
         return SetParametersResult(successful=True)
 
     def _after_set_parameters(self, params):
-        changes = {}
         for param in params:
             if param.name in parameters.SPECS:
-                self._values[param.name] = param.value
-                changes[param.name] = param.value
+                self._pending[param.name] = param.value
+        if self._batch_depth == 0:
+            self._apply_pending()
+
+    @contextlib.contextmanager
+    def _parameter_batch(self):
+        """Apply the parameter sets made inside at the end, as one change (one new run)."""
+        self._batch_depth += 1
+        try:
+            yield
+        finally:
+            self._batch_depth -= 1
+            if self._batch_depth == 0:
+                self._apply_pending()
+
+    def _batched(self, callback):
+        def batched(*args):
+            with self._parameter_batch():
+                return callback(*args)
+        return batched
+
+    def _apply_pending(self):
+        pending, self._pending = self._pending, {}
+        changes = {}
+        for name, value in pending.items():
+            applied = self._applied_value(name)
+            if not (type(applied) is type(value) and applied == value):
+                changes[name] = value
+        if not changes:
+            return
         names = set(changes)
         physics = names & parameters.PHYSICS_NAMES
+        self._settings = dataclasses.replace(
+            self._settings, **{name: changes[name] for name in names - physics})
         if physics:
             self._config = parameters.config_with(
-                self._config, {name: self._values[name] for name in physics})
+                self._config, {name: changes[name] for name in physics})
         if names & {'step_size_s', 'publish_rate_hz', 'clock_rate_hz'}:
             self._update_rates()
         drop = physics | (names & NEW_RUN_NODE_PARAMS)
         if drop:
             self._new_run('parameters changed: ' + ', '.join(sorted(drop)))
-        if changes:
+        if self._run > 0:
             # After the new run's 'run' event, so that the log of the run it applies to says so.
-            self._emit({'event': 'parameters', 'run': self._run, 't': self.now_ns / _NS,
+            self._emit({'event': 'parameters', 'run': self._run, 't': self.now_ns / NS,
                         'phase': self._sim.phase.value, 'changes': changes})
         if names & {'step_size_s', 'real_time_factor'}:
             self._reschedule()
+        self._auto_at = self._next_auto_time()
 
     def _update_rates(self):
-        self._dt = self._values['step_size_s']
-        self._publish_every = max(1, round(1.0 / (self._values['publish_rate_hz'] * self._dt)))
-        self._clock_every = max(1, round(1.0 / (self._values['clock_rate_hz'] * self._dt)))
+        settings = self._settings
+        self._dt = settings.step_size_s
+        self._dt_ns = round(self._dt * NS)
+        self._publish_every = pacing.steps_per_period(settings.publish_rate_hz, self._dt)
+        self._clock_every = pacing.steps_per_period(settings.clock_rate_hz, self._dt)
 
     # Runs and time.
 
-    def _new_run(self, reason):
-        """Start a new run (``carried``) at the current sim time."""
-        if self._sim is not None:
-            self._publish_diagnostics_once()  # the last values of the run, into its log
-        start_ns = 0 if self._sim is None else self.now_ns
-        self._run += 1
-        self._run_offset_ns = start_ns
+    def _sim_time(self, run_time):
+        """Return the sim time (s) of a run time (s) of the current run."""
+        return (self._run_offset_ns + round(run_time * NS)) / NS
+
+    def _make_run(self):
+        """Make the simulator and the per-run state of a new run (nothing is published)."""
+        settings = self._settings
         self._sim = Simulator(self._config, released=False,
-                              initial_altitude=self._values['release_altitude_m'])
-        if self._run_log is not None:
-            config, values, run = self._config, dict(self._values), self._run
-            self._run_log.start(run, lambda name: session.config_metadata(
-                config, values, name, run=run, node=self.get_fully_qualified_name(),
-                start_time_ns=start_ns), strict=run == 1)
+                              initial_altitude=settings.release_altitude_m)
+        self._tracker = RunTracker()
         self._run_steps = 0
-        self._consumed = 0
-        self._peak_tension = 0.0
-        self._peak_tension_run_time = None
         self._failure = None
+        self._final_published = False
+        self._state_ns = None
         self._path = collections.deque(maxlen=PATH_MAX_POSES)
         self._next_path_time = 0.0
         self._phase = None
-        self._messages = conversions.StateMessages(self._config,
-                                                   self._values['release_altitude_m'])
-        self._emit({'event': 'run', 'run': self._run, 't': start_ns / _NS,
+        self._messages = conversions.StateMessages(self._config, settings.release_altitude_m)
+        self._auto_at = self._next_auto_time()
+
+    def _new_run(self, reason, start_ns=None):
+        """Start a new run (``carried``) at the current sim time (or ``start_ns``)."""
+        if self._follow and self._run == 0 and start_ns is None:
+            self._make_run()  # still waiting for the first /clock
+            return
+        self._end_step_call()
+        if self._run > 0:
+            self._publish_diagnostics_once()  # the last values of the run, into its log
+            start_ns = self.now_ns
+        elif start_ns is None:
+            start_ns = 0
+        self._run += 1
+        self._run_offset_ns = start_ns
+        self._make_run()
+        if self._run_log is not None:
+            config, values, run = self._config, dataclasses.asdict(self._settings), self._run
+            self._run_log.start(run, lambda name: session.config_metadata(
+                config, values, name, run=run, node=self.get_fully_qualified_name(),
+                start_time_ns=start_ns), strict=run == 1)
+        self._emit({'event': 'run', 'run': self._run, 't': start_ns / NS,
                     'phase': self._sim.phase.value, 'reason': reason,
-                    'case': self._values['case']})
+                    'case': self._settings.case})
         if self._run > 1:
-            self.get_logger().info(f'run {self._run} started at t = {start_ns / _NS:.3f} s '
+            self.get_logger().info(f'run {self._run} started at t = {start_ns / NS:.3f} s '
                                    f'({reason})')
         self._publish_phase()
         self._publish_clock()
         self._publish_state()
 
     def _reschedule(self):
-        """(Re)create the stepping timer for the current rate, anchoring the schedule now."""
+        """(Re)create the stepping timer for the current mode and rate, anchoring it now."""
         if self._step_timer is not None:
             self.destroy_timer(self._step_timer)
             self._step_timer = None
-        if self._paused:
-            return
-        rtf = self._values['real_time_factor']
-        period = 0.0 if rtf == 0.0 else max(self._dt / rtf, MIN_TIMER_PERIOD_S)
-        self._anchor_wall_ns = time.monotonic_ns()
-        self._anchor_steps = 0
-        self._lagging = False
-        self._on_schedule_since_ns = None
-        self._step_timer = self.create_timer(period, self._on_step_timer, clock=self._steady)
+        settings = self._settings
+        self._scheduler = pacing.StepScheduler(
+            settings.step_size_s, settings.real_time_factor, time.monotonic_ns())
+        if self._step_call is not None or self._follow:
+            # Slices of a step call, or catching up with /clock: ready at once, while needed.
+            self._step_timer = self.create_timer(0.0, self._on_step_timer, clock=self._steady)
+            if self._step_call is None and not self._behind_clock():
+                self._step_timer.cancel()
+        elif not self._paused:
+            self._step_timer = self.create_timer(
+                self._scheduler.timer_period_s, self._on_step_timer, clock=self._steady)
 
     def _on_step_timer(self):
-        if self._paused or self._failure is not None or self._finished:
+        if self._step_call is not None:
+            self._continue_step_call()
+            return
+        if self._paused or self._failure is not None or self._finished or self._run == 0:
+            return
+        if self._follow:
+            self._follow_clock()
             return
         now = time.monotonic_ns()
-        deadline = now + BATCH_WALL_NS
-        rtf = self._values['real_time_factor']
-        if rtf == 0.0:
-            while not self._paused and time.monotonic_ns() < deadline:
-                if self._advance(self._publish_every) < self._publish_every:
-                    break
+        scheduler = self._scheduler
+        tick = scheduler.begin(now)
+        if tick.started_lagging:
+            self.get_logger().warning(
+                f'cannot keep up with real_time_factor {scheduler.real_time_factor:g} '
+                f'(step {self._dt:g} s): the schedule is re-anchored and sim time runs slower')
+        if scheduler.flat_out:
+            self._advance(pacing.NEVER, tick.deadline_ns)
             return
-        step_ns = self._dt * _NS / rtf
-        behind = int((now - self._anchor_wall_ns) / step_ns) - self._anchor_steps
-        if behind * step_ns > MAX_LAG_S * _NS:
-            if not self._lagging:
-                self.get_logger().warning(
-                    f'cannot keep up with real_time_factor {rtf:g} (step {self._dt:g} s): '
-                    'the schedule is re-anchored and sim time runs slower')
-            self._lagging = True
-            self._on_schedule_since_ns = None
-            self._anchor_wall_ns = now
-            self._anchor_steps = 0
-            return
-        while behind > 0 and not self._paused:
-            target = self._anchor_wall_ns + (self._anchor_steps + 1) * step_ns
-            self._lateness_ns.append(time.monotonic_ns() - target)
+        left = tick.steps
+        while left > 0 and not self._paused:
+            self._lateness_ns.append(time.monotonic_ns() - scheduler.due_ns())
             if self._advance(1) < 1:
                 break
-            self._anchor_steps += 1
-            behind -= 1
-            if time.monotonic_ns() >= deadline:
+            scheduler.stepped()
+            left -= 1
+            if self._stop_batch or time.monotonic_ns() >= tick.deadline_ns:
                 break
-        if self._lagging:
-            self._check_back_on_schedule(now, behind)
-
-    def _check_back_on_schedule(self, now, behind):
-        """Clear the lag warning once every tick has done all its due steps for a while."""
-        if behind > 0:
-            self._on_schedule_since_ns = None
-        elif self._on_schedule_since_ns is None:
-            self._on_schedule_since_ns = now
-        elif now - self._on_schedule_since_ns >= ON_SCHEDULE_S * _NS:
-            self._lagging = False
-            self._on_schedule_since_ns = None
+        if scheduler.end(now, left):
             self.get_logger().info(
-                f'back on schedule with real_time_factor {self._values["real_time_factor"]:g} '
-                f'for {ON_SCHEDULE_S:g} s of wall time')
+                f'back on schedule with real_time_factor {scheduler.real_time_factor:g} '
+                f'for {pacing.ON_SCHEDULE_S:g} s of wall time')
 
-    def _advance(self, count):
+    def _advance(self, count, deadline_ns=None):
         """
         Step up to ``count`` times, publishing on the rate grids; return the steps done.
 
-        Stops early at a failure, or at landing with ``pause_at_landing``.
+        Stops at ``deadline_ns`` of wall time (``time.monotonic_ns``) if given, and early at a
+        failure, at landing, at a pause or at :meth:`request_stop`.
         """
-        sim = self._sim
-        dt = self._dt
+        sim, tracker, dt = self._sim, self._tracker, self._dt
+        half_dt = 0.5 * dt
+        clock_every, publish_every = self._clock_every, self._publish_every
+        monotonic_ns = time.monotonic_ns
         self._stop_batch = False
-        for done in range(count):
-            self._check_automatic()
+        done = 0
+        while done < count:
+            if sim.t + half_dt >= self._auto_at:
+                self._check_automatic()
             try:
-                sim.step(dt)
-            except SimulationError as exc:
+                events = sim.step(dt)
+            except (SimulationError, ArithmeticError) as exc:
                 self._fail(exc)
-                return done
+                break
+            done += 1
             self._run_steps += 1
-            tension = sim.tension
-            if tension > self._peak_tension:
-                self._peak_tension = tension
-                self._peak_tension_run_time = sim.t
-            if len(sim.events) > self._consumed:
-                self._drain_events()
+            tracker.step(sim.t, sim.tension, events)
+            if events:
+                self._on_events(events)
             n = self._run_steps
-            if n % self._clock_every == 0:
-                self._publish_clock()
-            if n % self._publish_every == 0:
+            # After landing the state holds: the next grid boundary publishes it once, then
+            # only /clock goes on (and is no longer recorded).
+            state = n % publish_every == 0 and not self._final_published
+            if n % clock_every == 0:
+                self._publish_clock(record=state)
+            if state:
                 self._publish_state()
-            if self._stop_batch:
-                if self._exit_pending:
-                    self._finish()
-                return done + 1
-        return count
+                self._final_published = sim.landing is not None
+            if self._stop_batch or (deadline_ns is not None and monotonic_ns() >= deadline_ns):
+                break
+        if self._exit_pending:
+            self._finish()
+        return done
+
+    def _next_auto_time(self):
+        """Return the run time at which an automatic command is next due (``inf``: none)."""
+        sim, settings = self._sim, self._settings
+        if sim.cut_time is not None or sim.landing is not None:
+            return float('inf')
+        if sim.release_time is None:
+            at = settings.auto_release_time
+        else:
+            at = sim.release_time + settings.reefing_cut_delay
+            if settings.reefing_cut_delay < 0.0:
+                return float('inf')
+        return at if at >= 0.0 else float('inf')
 
     def _check_automatic(self):
         """Apply the automatic release and reefing cut that are due at this step boundary."""
         sim = self._sim
-        if sim.cut_time is not None or sim.landing is not None:
-            return
         due = sim.t + 0.5 * self._dt
         if sim.release_time is None:
-            release_at = self._values['auto_release_time']
+            release_at = self._settings.auto_release_time
             if 0.0 <= release_at <= due:
                 self._command('release', 'auto')  # which checks the cut in turn
-            return
-        delay = self._values['reefing_cut_delay']
-        if 0.0 <= delay and sim.release_time + delay <= due:
-            self._command('reefing_cut', 'auto')
+        elif sim.cut_time is None and sim.landing is None:
+            delay = self._settings.reefing_cut_delay
+            if 0.0 <= delay and sim.release_time + delay <= due:
+                self._command('reefing_cut', 'auto')
+        self._auto_at = self._next_auto_time()
 
     def _fail(self, exc):
         self._failure = exc
         self.get_logger().error(f'run {self._run}: simulation failed: {exc}; call reset')
-        self._emit({'event': 'failed', 'run': self._run, 't': self.now_ns / _NS,
+        self._emit({'event': 'failed', 'run': self._run, 't': self.now_ns / NS,
                     'phase': self._sim.phase.value, 'reason': str(exc)})
         self._publish_diagnostics_once()
         self._stop_batch = True
@@ -628,9 +806,49 @@ class SimNode(Node):
         self._publish_clock()
         if self._state_ns != self.now_ns:
             self._publish_state()
+            self._final_published = True
         self._finished = True
-        self.get_logger().info(f'landed at t = {self.now_ns / _NS:.3f} s: exit_on_landing, '
+        self.get_logger().info(f'landed at t = {self.now_ns / NS:.3f} s: exit_on_landing, '
                                'shutting down')
+
+    # clock_mode follow.
+
+    def _on_clock(self, msg):
+        target = msg.clock.sec * NS + msg.clock.nanosec
+        if self._run == 0:
+            self._new_run('start', start_ns=target)
+            self.get_logger().info(f'following /clock from t = {target / NS:.3f} s')
+        previous, self._clock_target_ns = self._clock_target_ns, target
+        if previous is not None and target < previous:
+            if not self._clock_went_back:
+                self.get_logger().warning(
+                    f'/clock went back from {previous / NS:.3f} s to {target / NS:.3f} s: sim '
+                    f'time never goes back, the node holds at {self.now_ns / NS:.3f} s until '
+                    '/clock passes it')
+            self._clock_went_back = True
+        elif self._clock_went_back and target >= self.now_ns:
+            self._clock_went_back = False
+        self._follow_clock()
+
+    def _behind_clock(self):
+        return (self._clock_target_ns is not None and self._run > 0
+                and self._clock_target_ns - self.now_ns >= self._dt_ns)
+
+    def _follow_clock(self):
+        """Step until the next step would pass ``/clock`` (a wall-time bounded batch)."""
+        if (self._paused or self._failure is not None or self._finished or self._run == 0
+                or self._step_call is not None):
+            return
+        behind = (self._clock_target_ns - self.now_ns) // self._dt_ns
+        if behind > 0:
+            self._advance(behind, time.monotonic_ns() + pacing.BATCH_WALL_NS)
+        timer = self._step_timer
+        if timer is not None:
+            if self._behind_clock() and not self._paused and self._failure is None:
+                if timer.is_canceled():
+                    timer.reset()
+            elif not timer.is_canceled():
+                timer.cancel()
 
     # Commands and services.
 
@@ -647,9 +865,12 @@ class SimNode(Node):
         :returns: ``(success, message)``.
         """
         sim = self._sim
-        t = self.now_ns / _NS
+        t = self.now_ns / NS
         reason = None
-        if self._failure is not None:
+        if self._run == 0:
+            reason = (f'{kind} refused: clock_mode follow and no /clock received yet (the run '
+                      'starts with the first /clock message)')
+        elif self._failure is not None:
             reason = (f'{kind} refused at t = {t:.3f} s: the simulation failed '
                       f'({self._failure}); call reset')
         elif sim.phase is Phase.LANDED:
@@ -660,11 +881,13 @@ class SimNode(Node):
             except CommandRejectedError as exc:
                 reason = str(exc)
         if reason is not None:
-            self.get_logger().warning(f'{kind} ({source}) refused: {reason}')
+            self.get_logger().warning(f'{reason} ({kind} from {source})')
             self._emit({'event': 'refused', 'command': kind, 'source': source,
                         'run': self._run, 't': t, 'phase': sim.phase.value, 'reason': reason})
             return False, reason
-        self._drain_events(source)
+        event = sim.events[-1]
+        self._tracker.add(event)
+        self._on_events([event], source)
         self._check_automatic()
         return True, (f'{kind} applied at t = {t:.6f} s (run {self._run}, run time '
                       f'{sim.t:.6f} s); phase {sim.phase.value}')
@@ -676,26 +899,63 @@ class SimNode(Node):
         return response
 
     def _on_reset(self, _request, response):
+        if self._run == 0:
+            return self._answer(response, False, 'reset refused: clock_mode follow and no '
+                                '/clock received yet')
         self._new_run('reset')
         self._reschedule()
         return self._answer(response, True, f'run {self._run} started at t = '
-                            f'{self.now_ns / _NS:.6f} s (phase carried)')
+                            f'{self.now_ns / NS:.6f} s (phase carried)')
 
-    def _on_step(self, _request, response):
-        if not self._paused:
-            return self._answer(response, False, 'step refused: the simulation is running; '
-                                'pause it first (service pause, data: true)')
-        if self._failure is not None:
-            return self._answer(response, False, f'step refused: the simulation failed '
-                                f'({self._failure}); call reset')
-        wanted = self._values['steps_per_trigger']
-        done = self._advance(wanted)
+    async def _on_step(self, _request, response):
+        """
+        Advance ``steps_per_trigger`` steps while paused, then answer.
+
+        The steps run in slices of at most :data:`~.pacing.BATCH_WALL_NS` of wall time from the
+        stepping timer, so that other requests are served while a long call runs.
+        """
+        refusal = None
+        if self._follow:
+            refusal = ('step refused: clock_mode follow steps with the external /clock; '
+                       'advance that clock')
+        elif not self._paused:
+            refusal = ('step refused: the simulation is running; pause it first (service '
+                       'pause, data: true)')
+        elif self._failure is not None:
+            refusal = f'step refused: the simulation failed ({self._failure}); call reset'
+        elif self._step_call is not None:
+            call = self._step_call
+            refusal = (f'step refused: the previous step call is still running ({call.done} '
+                       f'of {call.wanted} steps done)')
+        if refusal is not None:
+            return self._answer(response, False, refusal)
+        call = _StepCall(self._settings.steps_per_trigger, Future())
+        self._step_call = call
+        self._continue_step_call()
+        if not call.future.done():
+            self._reschedule()
+            await call.future
+        return self._answer(response, True, f'advanced {call.done} of {call.wanted} step(s) to '
+                            f't = {self.now_ns / NS:.6f} s (phase {self._sim.phase.value})')
+
+    def _continue_step_call(self):
+        call = self._step_call
+        deadline = time.monotonic_ns() + pacing.BATCH_WALL_NS
+        call.done += self._advance(call.wanted - call.done, deadline)
+        if call.done >= call.wanted or self._stop_batch or self._failure is not None:
+            self._end_step_call()
+
+    def _end_step_call(self):
+        call, self._step_call = self._step_call, None
+        if call is None:
+            return
         self._publish_clock()
-        return self._answer(response, True, f'advanced {done} of {wanted} step(s) to t = '
-                            f'{self.now_ns / _NS:.6f} s (phase {self._sim.phase.value})')
+        call.future.set_result(call.done)
+        if self._step_timer is not None:
+            self._step_timer.cancel()  # (not destroyed: this may run in its own callback)
 
     def _on_pause(self, request, response):
-        t = self.now_ns / _NS
+        t = self.now_ns / NS
         if bool(request.data) == self._paused:
             state = 'paused' if self._paused else 'running'
             return self._answer(response, True, f'already {state} at t = {t:.6f} s')
@@ -707,30 +967,26 @@ class SimNode(Node):
         self._paused = paused
         if paused:
             self._stop_batch = True
-            if self._step_timer is not None:
+            if self._step_timer is not None and self._step_call is None:
                 self._step_timer.cancel()
             self._publish_clock()
             self._publish_diagnostics_once()
         else:
+            self._end_step_call()
             self._reschedule()
+            if self._follow:
+                self._follow_clock()
 
     # Events and outputs.
 
-    def _drain_events(self, source=None):
-        events = self._sim.events
-        while self._consumed < len(events):
-            event = events[self._consumed]
-            self._consumed += 1
+    def _on_events(self, events, source=None):
+        for event in events:
             self._on_event(event, source)
         self._publish_phase()
 
     def _on_event(self, event, source):
-        sample = event.sample
         kind = event.kind
-        if kind is not EventKind.GROUND and sample.tension > self._peak_tension:
-            self._peak_tension = sample.tension
-            self._peak_tension_run_time = event.t
-        t = (self._run_offset_ns + round(event.t * _NS)) / _NS
+        t = self._sim_time(event.t)
         # The phase after the event, as for every event (the sample's own phase is the one
         # before a full open or an equilibrium, the one after a release).
         fields = {'event': kind.value, 'run': self._run, 't': t, 'run_time': event.t,
@@ -738,7 +994,7 @@ class SimNode(Node):
         if kind in (EventKind.RELEASE, EventKind.REEFING_CUT):
             fields['source'] = source or 'auto'
         if kind is EventKind.RELEASE:
-            fields['altitude_m'] = sample.altitude_c
+            fields['altitude_m'] = event.sample.altitude_c
         summary = None
         if kind is EventKind.EQUILIBRIUM or kind is EventKind.GROUND:
             summary = self.summary()
@@ -750,45 +1006,13 @@ class SimNode(Node):
         label = 'equilibrium' if kind is EventKind.EQUILIBRIUM else 'landed'
         self.get_logger().info(f'{label} (run {self._run}): ' + summary_line(summary))
         self._publish_diagnostics_once()
-        if kind is EventKind.GROUND and self._values['pause_at_landing'] and not self._paused:
+        if kind is not EventKind.GROUND:
+            return
+        if self._settings.pause_at_landing and not self._paused:
             self._set_paused(True)
-        if kind is EventKind.GROUND and self._values['exit_on_landing']:
+        if self._settings.exit_on_landing:
             self._exit_pending = True
-        self._stop_batch = self._stop_batch or kind is EventKind.GROUND
-
-    def summary(self):
-        """
-        Return the current run's summary so far (``None`` for what has not happened).
-
-        Keys: ``release_time_s`` and ``cut_time_s`` (sim time), ``altitude_loss_to_equilibrium_m``
-        (cargo altitude at release minus at equilibrium), ``time_to_equilibrium_s`` (from
-        release), ``peak_tension_n`` (largest step-end or event tension),
-        ``peak_tension_time_s`` (sim time of that step end or event) and ``landing_speed_m_s``
-        (cargo speed at ground contact).
-        """
-        sim = self._sim
-        found = {e.kind: e for e in sim.events}
-
-        def sim_time(run_time):
-            if run_time is None:
-                return None
-            return (self._run_offset_ns + round(run_time * _NS)) / _NS
-
-        release, equilibrium = found.get(EventKind.RELEASE), found.get(EventKind.EQUILIBRIUM)
-        ground = found.get(EventKind.GROUND)
-        loss = to_eq = None
-        if release is not None and equilibrium is not None:
-            loss = release.sample.altitude_c - equilibrium.sample.altitude_c
-            to_eq = equilibrium.t - release.t
-        return {
-            'release_time_s': sim_time(sim.release_time),
-            'cut_time_s': sim_time(sim.cut_time),
-            'altitude_loss_to_equilibrium_m': loss,
-            'time_to_equilibrium_s': to_eq,
-            'peak_tension_n': self._peak_tension,
-            'peak_tension_time_s': sim_time(self._peak_tension_run_time),
-            'landing_speed_m_s': None if ground is None else ground.sample.speed_c,
-        }
+        self._stop_batch = True
 
     def _emit(self, fields):
         self._publish('events', String(data=json.dumps(fields)))
@@ -799,20 +1023,21 @@ class SimNode(Node):
             self._phase = phase
             self._publish('phase', String(data=phase.value))
 
-    def _publish_clock(self):
+    def _publish_clock(self, record=True):
+        """Publish ``/clock`` at the current sim time (``clock_mode: own``), once per time."""
         now = self.now_ns
-        if now > self._last_clock_ns:
+        if now > self._last_clock_ns and not self._follow:
             self._last_clock_ns = now
             stamp = self._clock_msg.clock
-            stamp.sec, stamp.nanosec = divmod(now, _NS)
-            self._publish('/clock', self._clock_msg)
+            stamp.sec, stamp.nanosec = divmod(now, NS)
+            self._publish('/clock', self._clock_msg, record)
 
     def _publish_state(self):
         now = self.now_ns
+        self._state_ns = now
         sample = self._sim.sample()
         carried = sample.phase is Phase.CARRIED
         out = self._messages
-        self._state_ns = now
         out.fill(now, sample, carried)
         self._publish('cargo/pose', out.cargo_pose)
         self._publish('parachute/pose', out.parachute_pose)
@@ -823,13 +1048,16 @@ class SimNode(Node):
         if carried:
             self._publish('aircraft/pose', out.aircraft_pose)
         self._publish('markers', out.markers)
-        if sample.t + 0.5 * self._dt >= self._next_path_time:
+        if sample.t + 0.5 * self._dt >= self._next_path_time or sample.phase is Phase.LANDED:
             cargo = out.cargo_pose
             self._path.append(conversions.pose(
                 now, sample.x_c, sample.z_c, out.release_altitude,
                 (cargo.pose.orientation.y, cargo.pose.orientation.w)))
-            self._next_path_time = sample.t + self._values['path_interval_s']
+            self._next_path_time = sample.t + self._settings.path_interval_s
             self._publish('cargo/path', conversions.path(now, self._path))
+
+    def _diagnostics_state(self):
+        return (self._run, self.now_ns, self._sim.phase, self._paused, self._scheduler.lagging)
 
     def _publish_diagnostics_once(self):
         """
@@ -839,62 +1067,39 @@ class SimNode(Node):
         closes, so that a short run (flat out, shorter than the 1 s wall-clock period) still
         has its final values on the topic and in its log.
         """
-        key = (self._run, self.now_ns, self._sim.phase, self._paused, self._lagging)
-        if key != self._diagnostics_key:
+        if self._diagnostics_state() != self._diagnostics_key:
             self._publish_diagnostics()
 
     def _publish_diagnostics(self):
-        wall, now = time.monotonic_ns(), self.now_ns
-        self._diagnostics_key = (self._run, now, self._sim.phase, self._paused, self._lagging)
-        wall0, now0 = self._rtf_mark
-        self._rtf_mark = (wall, now)
-        measured = (now - now0) / (wall - wall0) if wall > wall0 else 0.0
-        summary = self.summary()
-        status = DiagnosticStatus(name=f'{self.get_name()}: simulation',
-                                  hardware_id='para2body_ros')
-        if self._failure is not None:
-            status.level, status.message = DiagnosticStatus.ERROR, f'failed: {self._failure}'
-        elif self._lagging:
-            status.level = DiagnosticStatus.WARN
-            status.message = f'{self._sim.phase.value}; cannot keep up with real_time_factor'
-        else:
-            status.level = DiagnosticStatus.OK
-            status.message = self._sim.phase.value + (' (paused)' if self._paused else '')
-        lateness = sorted(self._lateness_ns)
-        values = {
-            'phase': self._sim.phase.value,
-            'run': self._run,
-            'paused': self._paused,
-            'sim_time_s': now / _NS,
-            'run_time_s': self._sim.t,
-            'real_time_factor': self._values['real_time_factor'],
-            'measured_real_time_factor': measured,
-            'step_lateness_p50_ms': lateness[len(lateness) // 2] / 1e6 if lateness else None,
-            'step_lateness_p99_ms': lateness[int(0.99 * (len(lateness) - 1))] / 1e6
-            if lateness else None,
-        }
-        values.update(summary)
-        status.values = [KeyValue(key=key, value=_fmt(value, 'g') if isinstance(value, float)
-                                  else ('n/a' if value is None else str(value)).lower())
-                         for key, value in values.items()]
+        now = self.now_ns
+        self._diagnostics_key = self._diagnostics_state()
+        name = self.get_fully_qualified_name()
+        state = diagnostics.SimulationState(
+            run=self._run, phase=self._sim.phase, paused=self._paused,
+            lagging=self._scheduler.lagging, failure=self._failure,
+            waiting='waiting for /clock (clock_mode follow)' if self._run == 0 else '',
+            sim_time_ns=now, run_time_s=self._sim.t,
+            real_time_factor=self._settings.real_time_factor,
+            measured_real_time_factor=self._rate.read(time.monotonic_ns(), now),
+            lateness_ns=tuple(self._lateness_ns), summary=self.summary())
         if self._run_log is None:
-            recording = session.off_status(self.get_name())
+            recording = session.off_status(name)
         else:
             self._run_log.check()
-            recording = self._run_log.status(self.get_name())
-        array = DiagnosticArray(status=[status, recording])
-        array.header.stamp = conversions.stamp(now)
-        self._publish('/diagnostics', array)
+            recording = self._run_log.status(name)
+        self._publish('/diagnostics', diagnostics.array(
+            now, [diagnostics.simulation_status(name, state), recording]))
 
-    def _publish(self, topic, msg):
+    def _publish(self, topic, msg, record=True):
         """
         Publish ``msg`` on ``topic`` (a key of :data:`OUTPUTS`), record it, call the hooks.
 
         While recording, the message is serialised once and those bytes are both published and
-        recorded.
+        recorded. ``record=False`` publishes without recording (``/clock`` between two state
+        publishes, see README "Recording in sim_node").
         """
         log = self._run_log
-        if log is None:
+        if log is None or not record:
             self._outputs[topic].publish(msg)
         elif log.active:
             data = serialize_message(msg)
@@ -935,9 +1140,14 @@ class _Stop:
         # terminates at once (the log can then be repaired with `recover`).
         self.signal = signum
         if self.node is not None:
-            self.node._stop_batch = True
+            self.node.request_stop()
         signal.signal(signal.SIGINT, signal.SIG_DFL)
         signal.signal(signal.SIGTERM, signal.SIG_DFL)
+
+
+def _start_error(text):
+    """Print a one-line start-up error the way the node's fatal log line reads."""
+    rclpy.logging.get_logger(NODE_NAME).fatal(text)
 
 
 def main(args=None):
@@ -950,32 +1160,46 @@ def main(args=None):
 
     :param args: command-line arguments, ``sys.argv`` when ``None``.
     :returns: the exit code: 0; 1 if a run could not be recorded completely; 2 for an invalid
-        configuration or an unusable ``record_dir``.
+        command line or configuration or an unusable ``record_dir``.
     """
-    argv = sys.argv if args is None else args
+    argv = list(sys.argv if args is None else args)
     if wants_help(argv[1:]):
         print(USAGE, end='')
         return 0
+    try:
+        extra = rclpy.utilities.remove_ros_args(argv)[1:]
+    except Exception as exc:  # noqa: BLE001 - rcl's argument parser: any failure is the input
+        print(f'sim_node: error: invalid ROS arguments: {_one_line(exc)}', file=sys.stderr)
+        return 2
+    if extra:
+        print(f'sim_node: error: unrecognized arguments: {" ".join(extra)} (ROS arguments go '
+              'after --ros-args; see sim_node --help)', file=sys.stderr)
+        return 2
     stop = _Stop()
     stop.install()
-    rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
+    try:
+        rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
+    except Exception as exc:  # noqa: BLE001 - rcl reports a bad params file as RCLError
+        print(f'sim_node: error: cannot start ROS with these arguments: {_one_line(exc)}',
+              file=sys.stderr)
+        return 2
     try:
         node = SimNode()
     except (InvalidConfigError, ParameterConfigError, InvalidParameterValueException,
             InvalidParameterTypeException, ParameterException) as exc:
-        rclpy.logging.get_logger(NODE_NAME).fatal(f'invalid configuration: {exc}')
+        _start_error(f'invalid configuration: {_one_line(exc)}')
         rclpy.try_shutdown()
         return 2
     except RecordingError as exc:
-        rclpy.logging.get_logger(NODE_NAME).fatal(
-            f'cannot start: {exc} (set record_dir to a writable directory, or record:=false)')
+        _start_error(f'cannot start: {exc} (set record_dir to a writable directory, or '
+                     'record:=false)')
         rclpy.try_shutdown()
         return 2
     stop.node = node
     executor = SingleThreadedExecutor()
     executor.add_node(node)
     try:
-        while stop.signal is None and not node.finished:
+        while not node.stop_requested and not node.finished:
             executor.spin_once(timeout_sec=0.1)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
@@ -987,6 +1211,12 @@ def main(args=None):
         node.destroy_node()
         rclpy.try_shutdown()
     return 0 if clean else 1
+
+
+def _one_line(exc):
+    """Return an exception's text on one line (rcl errors carry a multi-line context)."""
+    text = ' '.join(str(exc).split())
+    return text
 
 
 if __name__ == '__main__':
