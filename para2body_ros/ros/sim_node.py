@@ -8,9 +8,7 @@ parameter table :mod:`.parameters`, the messages :mod:`.conversions` and the run
 """
 
 import collections
-import contextlib
 import dataclasses
-import difflib
 import json
 import signal
 import sys
@@ -20,7 +18,6 @@ from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped, TwistStamped, WrenchStamped
 from nav_msgs.msg import Path
 from rcl_interfaces.msg import SetParametersResult
-from rcl_interfaces.srv import SetParameters, SetParametersAtomically
 import rclpy
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.clock import Clock, ClockType
@@ -47,12 +44,15 @@ from para2body_ros.physics import (
     Phase,
     SimulationError,
     Simulator,
-    table1,
 )
 from para2body_ros.physics.summary import RunTracker
 from para2body_ros.recording import qos, RecordingError
-from para2body_ros.ros import conversions, diagnostics, pacing, parameters, session
+from para2body_ros.ros import conversions, diagnostics, pacing, parameter_gate, parameters, session
 from para2body_ros.ros.diagnostics import summary_line
+from para2body_ros.ros.parameter_gate import (  # noqa: F401 (UnknownParameterError: public)
+    ParameterConfigError,
+    UnknownParameterError,
+)
 
 CLOCK_QOS = qos.CLOCK.to_rclpy()
 STATE_QOS = qos.STATE.to_rclpy()
@@ -118,37 +118,6 @@ The parameters, topics and services are listed in the README, section "sim_node"
 """
 
 
-class ParameterConfigError(ValueError):
-    """A start-up parameter value (params file, ``-p``) of the wrong type or out of range."""
-
-
-class UnknownParameterError(ParameterConfigError):
-    """
-    An override (params file, ``-p``) names a parameter the node does not have.
-
-    rclpy would ignore it silently, so a misspelt name would run with the default.
-    """
-
-    def __init__(self, unknown, known):
-        hints = {}
-        for name in unknown:
-            close = difflib.get_close_matches(name, known, n=1)
-            if close:
-                hints[name] = close[0]
-        self.unknown = list(unknown)
-        if len(unknown) == 1 and hints:
-            hint = f' (did you mean {hints[unknown[0]]}?)'
-        elif hints:
-            hint = ' (' + '; '.join(f'{name}: did you mean {close}?'
-                                    for name, close in hints.items()) + ')'
-        else:
-            hint = ''
-        super().__init__(
-            f'unknown parameter{"s" if len(unknown) > 1 else ""} {", ".join(unknown)}{hint}: '
-            'sim_node has no such parameter; see the parameter table in README.md, '
-            'section "sim_node" (a params file\'s /** section is given to every node)')
-
-
 @dataclasses.dataclass
 class _StepCall:
     """A ``step`` service call in progress: stepped in slices by the stepping timer."""
@@ -171,7 +140,7 @@ class SimNode(Node):
 
     def __init__(self, node_name=NODE_NAME, **kwargs):
         super().__init__(node_name, **kwargs)
-        self._settings, self._config = self._declare_parameters()
+        self._settings, self._config = parameter_gate.declare(self)
         settings = self._settings
         self._follow = settings.clock_mode == 'follow'
         if self._follow:
@@ -221,8 +190,6 @@ class SimNode(Node):
         self._run = 0
         self._run_offset_ns = 0
         self._sim = None
-        self._pending = {}
-        self._batch_depth = 0
         self._scheduler = pacing.StepScheduler(
             settings.step_size_s, settings.real_time_factor, time.monotonic_ns())
         self._update_rates()
@@ -235,15 +202,7 @@ class SimNode(Node):
             self._new_run('start')
         self._rate = diagnostics.RateMeter(time.monotonic_ns(), self.now_ns)
         self.create_timer(DIAGNOSTICS_PERIOD_S, self._publish_diagnostics, clock=self._steady)
-        self._refused = {}
-        self.add_pre_set_parameters_callback(self._pre_set_parameters)
-        self.add_on_set_parameters_callback(self._on_set_parameters)
-        self.add_post_set_parameters_callback(self._after_set_parameters)
-        for service in self.services:
-            # rclpy's set_parameters service sets the parameters of one request one at a time:
-            # one request (a loaded file) is one batch, so it starts at most one new run.
-            if service.srv_type in (SetParameters, SetParametersAtomically):
-                service.callback = self._batched(service.callback)
+        self._gate = parameter_gate.ParameterGate(self, self._apply_changes)
         self._reschedule()
         self._log_start()
 
@@ -369,233 +328,29 @@ class SimNode(Node):
         self._publish_hooks.remove(hook)
 
     def set_parameters(self, parameter_list):
-        """Set parameters one by one, as one batch (at most one new run); see rclpy."""
-        with self._parameter_batch():
+        """Set parameters one by one (see rclpy), as one batch: at most one new run."""
+        with self._gate.batch():
             return [self.set_parameters_atomically([param]) for param in parameter_list]
 
     def set_parameters_atomically(self, parameter_list):
         """
         Set parameters all at once (see rclpy), as one batch.
 
-        A read-only parameter (or ``use_sim_time``) set to its current value is accepted and
-        changes nothing (``ros2 param load`` of a dump sets them all); another value is refused
-        with the node's reason.
+        A read-only parameter set to its current value is accepted and changes nothing;
+        another value is refused with the node's reason (:meth:`.ParameterGate.screen`).
         """
-        with self._parameter_batch():
-            kept = []
-            for param in parameter_list:
-                fixed = self._fixed_value(param.name)
-                if fixed is None:
-                    kept.append(param)
-                    continue
-                value = param.value
-                spec = parameters.SPECS.get(param.name)
-                if spec is not None:
-                    value = parameters.coerce(spec, value)
-                if type(value) is type(fixed) and value == fixed:
-                    continue
-                return SetParametersResult(successful=False,
-                                           reason=self._fixed_reason(param.name, value, fixed))
+        with self._gate.batch():
+            kept, refusal = self._gate.screen(parameter_list)
+            if refusal is not None:
+                return refusal
             if not kept:
                 return SetParametersResult(successful=True)
             return super().set_parameters_atomically(kept)
 
-    # Parameters.
+    # Parameters, runs and time.
 
-    def _declare_parameters(self):
-        # rclpy applies overrides (params files, -p, parameter_overrides) inside
-        # declare_parameter, where a mismatch raises with neither range nor unit. Check them
-        # first: an int for a double is taken as that double, anything else refused with the
-        # parameter, the value, the expected type and the accepted range. Node keeps the
-        # overrides in _parameter_overrides (Jazzy has no public accessor).
-        overrides = self._parameter_overrides
-        for name, param in list(overrides.items()):
-            spec = parameters.SPECS.get(name)
-            if spec is None:
-                continue
-            value = parameters.coerce(spec, param.value)
-            if value is not param.value:
-                overrides[name] = Parameter(name, value=value)
-            reason = parameters.check(spec, value)
-            if reason is not None:
-                raise ParameterConfigError(reason)
-        values = {}
-        for spec in parameters.NODE_PARAMS + parameters.RUN_PARAMS:
-            values[spec.name] = self.declare_parameter(
-                spec.name, spec.default, spec.descriptor()).value
-        base = table1.case(values['case'])
-        defaults = parameters.physics_values(base)
-        for spec in parameters.PHYSICS_PARAMS:
-            values[spec.name] = self.declare_parameter(
-                spec.name, defaults[spec.name], spec.descriptor()).value
-        for name, value in values.items():
-            spec = parameters.SPECS[name]
-            reason = parameters.check(spec, value)
-            if reason is not None:
-                raise InvalidConfigError(name, value, spec.unit, spec.accepted())
-        unknown = sorted(set(overrides) - set(self._parameters))
-        if unknown:
-            raise UnknownParameterError(unknown, self._parameters)
-        if values['clock_mode'] == 'own' and self.get_parameter('use_sim_time').value:
-            raise ParameterConfigError(
-                'use_sim_time = true is refused with clock_mode own: sim_node publishes /clock '
-                'itself; set clock_mode:=follow to step with an external /clock')
-        if values['clock_mode'] == 'follow' and values['start_paused']:
-            raise ParameterConfigError(
-                'start_paused = true is refused with clock_mode follow: the external /clock '
-                'drives the steps (pause the node once it runs, if needed)')
-        changes = {name: values[name] for name in parameters.PHYSICS_NAMES
-                   if values[name] != defaults[name]}
-        config = parameters.config_with(base, changes)
-        reason = self._unrunnable(config, values['release_altitude_m'])
-        if reason is not None:
-            raise ParameterConfigError(reason)
-        settings = parameters.Settings(**{name: values[name]
-                                          for name in parameters.SETTINGS_NAMES})
-        return settings, config
-
-    def _fixed_value(self, name):
-        """Return the value of a parameter no set may change (read-only), or ``None``."""
-        if name == 'use_sim_time':
-            return self._follow
-        spec = parameters.SPECS.get(name)
-        if spec is not None and spec.read_only:
-            return getattr(self._settings, name)
-        return None
-
-    def _fixed_reason(self, name, value, fixed):
-        if name == 'use_sim_time':
-            if self._follow:
-                return ('use_sim_time = false is refused: with clock_mode follow the node '
-                        'steps with /clock and needs use_sim_time true')
-            return ('use_sim_time = true is refused: with clock_mode own the node publishes '
-                    '/clock itself (start it with clock_mode:=follow to use an external one)')
-        spec = parameters.SPECS[name]
-        shown = f'{value!r} {spec.unit}'.rstrip()
-        return (f'{name} = {shown} is refused: {name} is read-only (set it at start-up, with '
-                f'--ros-args -p {name}:=... or a params file); it is {fixed!r}')
-
-    @staticmethod
-    def _unrunnable(config, release_altitude_m):
-        """Return why the physics core cannot start a run of ``config``, or ``None``."""
-        try:
-            Simulator(config, released=False, initial_altitude=release_altitude_m)
-        except (ArithmeticError, ValueError) as exc:
-            return (f'the physics core cannot run this configuration '
-                    f'({type(exc).__name__}: {exc})')
-        return None
-
-    def _current_value(self, name):
-        """Return a parameter's value as set so far (this batch's pending sets included)."""
-        return self.get_parameter(name).value
-
-    def _applied_value(self, name):
-        """Return the value the running simulation uses for a parameter."""
-        if name in parameters.PHYSICS_NAMES:
-            return parameters.physics_values(self._config)[name]
-        return getattr(self._settings, name)
-
-    def _refusal(self, spec, value):
-        """Return why ``value`` is refused for ``spec`` now (type, range, phase), or ``None``."""
-        reason = parameters.check(spec, value)
-        if reason is not None:
-            return reason
-        current = self._current_value(spec.name)
-        if type(current) is type(value) and current == value:
-            return None  # a set to the current value changes nothing, in any phase
-        if spec.carried_only and self._sim.phase is not Phase.CARRIED:
-            shown = f'{value!r} {spec.unit}'.rstrip()
-            return (f'{spec.name} = {shown} is not accepted in phase '
-                    f'{self._sim.phase.value}: it may change only while the cargo is '
-                    f'carried (accepted {spec.accepted()}); call the reset service first')
-        return None
-
-    def _pre_set_parameters(self, params):
-        """
-        Coerce and pre-check a set before rclpy's descriptor checks (pre-set callback).
-
-        An int for a double parameter becomes that double (``ros2 param set ... 600``). A value
-        the node refuses (type, exact range, NaN, phase) is replaced by the current value,
-        which passes rclpy's type and range checks, and its reason kept for
-        :meth:`_on_set_parameters` to return: so the answer is always the node's own, naming
-        the value, the accepted range and the unit, and nothing changes.
-        """
-        self._refused = {}
-        out = []
-        for param in params:
-            spec = parameters.SPECS.get(param.name)
-            if spec is None or spec.read_only:
-                out.append(param)
-                continue
-            value = parameters.coerce(spec, param.value)
-            reason = self._refusal(spec, value)
-            if reason is not None:
-                self._refused[param.name] = reason
-                value = self._current_value(param.name)
-            out.append(param if value is param.value else Parameter(param.name, value=value))
-        return out
-
-    def _on_set_parameters(self, params):
-        refused, self._refused = self._refused, {}
-        physics = {}
-        altitude = self._current_value('release_altitude_m')
-        for param in params:
-            spec = parameters.SPECS.get(param.name)
-            if spec is None:
-                continue
-            reason = refused.get(param.name) or self._refusal(spec, param.value)
-            if reason is not None:
-                return SetParametersResult(successful=False, reason=reason)
-            if param.name in parameters.PHYSICS_NAMES:
-                physics[param.name] = param.value
-            if param.name == 'release_altitude_m':
-                altitude = param.value
-        if physics:
-            pending = {name: value for name, value in self._pending.items()
-                       if name in parameters.PHYSICS_NAMES}
-            try:
-                config = parameters.config_with(self._config, {**pending, **physics})
-            except InvalidConfigError as exc:
-                return SetParametersResult(successful=False, reason=str(exc))
-            reason = self._unrunnable(config, altitude)
-            if reason is not None:
-                shown = ', '.join(f'{name} = {value!r}' for name, value in physics.items())
-                return SetParametersResult(successful=False, reason=f'{shown}: {reason}')
-        return SetParametersResult(successful=True)
-
-    def _after_set_parameters(self, params):
-        for param in params:
-            if param.name in parameters.SPECS:
-                self._pending[param.name] = param.value
-        if self._batch_depth == 0:
-            self._apply_pending()
-
-    @contextlib.contextmanager
-    def _parameter_batch(self):
-        """Apply the parameter sets made inside at the end, as one change (one new run)."""
-        self._batch_depth += 1
-        try:
-            yield
-        finally:
-            self._batch_depth -= 1
-            if self._batch_depth == 0:
-                self._apply_pending()
-
-    def _batched(self, callback):
-        def batched(*args):
-            with self._parameter_batch():
-                return callback(*args)
-        return batched
-
-    def _apply_pending(self):
-        pending, self._pending = self._pending, {}
-        changes = {}
-        for name, value in pending.items():
-            applied = self._applied_value(name)
-            if not (type(applied) is type(value) and applied == value):
-                changes[name] = value
-        if not changes:
-            return
+    def _apply_changes(self, changes):
+        """Apply one batch of accepted parameter changes (``{name: value}``)."""
         names = set(changes)
         physics = names & parameters.PHYSICS_NAMES
         self._settings = dataclasses.replace(
@@ -622,8 +377,6 @@ class SimNode(Node):
         self._dt_ns = round(self._dt * NS)
         self._publish_every = pacing.steps_per_period(settings.publish_rate_hz, self._dt)
         self._clock_every = pacing.steps_per_period(settings.clock_rate_hz, self._dt)
-
-    # Runs and time.
 
     def _sim_time(self, run_time):
         """Return the sim time (s) of a run time (s) of the current run."""

@@ -1,0 +1,311 @@
+"""
+The parameters of ``sim_node`` at start-up and at run time: what is accepted, and when.
+
+:func:`declare` declares every parameter of :mod:`.parameters` and checks the start-up values;
+:class:`ParameterGate` judges every later set (type, exact range, phase, read-only, what the
+physics core can run) with the node's own reasons, and hands the node one batch of real
+changes per request. README, section "sim_node", paragraph "Parameters".
+"""
+
+import contextlib
+import difflib
+
+from rcl_interfaces.msg import SetParametersResult
+from rcl_interfaces.srv import SetParameters, SetParametersAtomically
+from rclpy.parameter import Parameter
+
+from para2body_ros.physics import InvalidConfigError, Phase, Simulator, table1
+from para2body_ros.ros import parameters
+
+
+class ParameterConfigError(ValueError):
+    """A start-up parameter value (params file, ``-p``) of the wrong type or out of range."""
+
+
+class UnknownParameterError(ParameterConfigError):
+    """
+    An override (params file, ``-p``) names a parameter the node does not have.
+
+    rclpy would ignore it silently, so a misspelt name would run with the default.
+    """
+
+    def __init__(self, unknown, known):
+        hints = {}
+        for name in unknown:
+            close = difflib.get_close_matches(name, known, n=1)
+            if close:
+                hints[name] = close[0]
+        self.unknown = list(unknown)
+        if len(unknown) == 1 and hints:
+            hint = f' (did you mean {hints[unknown[0]]}?)'
+        elif hints:
+            hint = ' (' + '; '.join(f'{name}: did you mean {close}?'
+                                    for name, close in hints.items()) + ')'
+        else:
+            hint = ''
+        super().__init__(
+            f'unknown parameter{"s" if len(unknown) > 1 else ""} {", ".join(unknown)}{hint}: '
+            'sim_node has no such parameter; see the parameter table in README.md, '
+            'section "sim_node" (a params file\'s /** section is given to every node)')
+
+
+def unrunnable(config, release_altitude_m):
+    """Return why the physics core cannot start a run of ``config``, or ``None``."""
+    try:
+        Simulator(config, released=False, initial_altitude=release_altitude_m)
+    except (ArithmeticError, ValueError) as exc:
+        return f'the physics core cannot run this configuration ({type(exc).__name__}: {exc})'
+    return None
+
+
+def declare(node):
+    """
+    Declare every parameter on ``node`` and check the start-up values.
+
+    :returns: ``(settings, config)``: the :class:`~.parameters.Settings` and the
+        :class:`~para2body_ros.physics.AirdropConfig`.
+    :raises ParameterConfigError: for a value of the wrong type, out of range, of an unknown
+        parameter, or a combination the node refuses.
+    :raises InvalidConfigError: for a configuration the physics core refuses.
+    """
+    # rclpy applies overrides (params files, -p, parameter_overrides) inside
+    # declare_parameter, where a mismatch raises with neither range nor unit. Check them
+    # first: an int for a double is taken as that double, anything else refused with the
+    # parameter, the value, the expected type and the accepted range. Node keeps the
+    # overrides in _parameter_overrides (Jazzy has no public accessor).
+    overrides = node._parameter_overrides
+    for name, param in list(overrides.items()):
+        spec = parameters.SPECS.get(name)
+        if spec is None:
+            continue
+        value = parameters.coerce(spec, param.value)
+        if value is not param.value:
+            overrides[name] = Parameter(name, value=value)
+        reason = parameters.check(spec, value)
+        if reason is not None:
+            raise ParameterConfigError(reason)
+    values = {}
+    for spec in parameters.NODE_PARAMS + parameters.RUN_PARAMS:
+        values[spec.name] = node.declare_parameter(
+            spec.name, spec.default, spec.descriptor()).value
+    base = table1.case(values['case'])
+    defaults = parameters.physics_values(base)
+    for spec in parameters.PHYSICS_PARAMS:
+        values[spec.name] = node.declare_parameter(
+            spec.name, defaults[spec.name], spec.descriptor()).value
+    for name, value in values.items():
+        spec = parameters.SPECS[name]
+        reason = parameters.check(spec, value)
+        if reason is not None:
+            raise InvalidConfigError(name, value, spec.unit, spec.accepted())
+    unknown = sorted(set(overrides) - set(node._parameters))
+    if unknown:
+        raise UnknownParameterError(unknown, node._parameters)
+    if values['clock_mode'] == 'own' and node.get_parameter('use_sim_time').value:
+        raise ParameterConfigError(
+            'use_sim_time = true is refused with clock_mode own: sim_node publishes /clock '
+            'itself; set clock_mode:=follow to step with an external /clock')
+    if values['clock_mode'] == 'follow' and values['start_paused']:
+        raise ParameterConfigError(
+            'start_paused = true is refused with clock_mode follow: the external /clock '
+            'drives the steps (pause the node once it runs, if needed)')
+    changes = {name: values[name] for name in parameters.PHYSICS_NAMES
+               if values[name] != defaults[name]}
+    config = parameters.config_with(base, changes)
+    reason = unrunnable(config, values['release_altitude_m'])
+    if reason is not None:
+        raise ParameterConfigError(reason)
+    settings = parameters.Settings(**{name: values[name] for name in parameters.SETTINGS_NAMES})
+    return settings, config
+
+
+def _same(a, b):
+    return type(a) is type(b) and a == b
+
+
+class ParameterGate:
+    """
+    Judges every parameter set on a ``sim_node`` and batches the accepted ones.
+
+    The node's ``set_parameters`` and ``set_parameters_atomically`` run inside
+    :meth:`batch` and let :meth:`screen` take out the read-only parameters; the gate's pre-set,
+    on-set and post-set callbacks check the rest. At the end of a batch (one request of the
+    parameter services, one ``set_parameters*`` call) ``apply(changes)`` is called once with
+    the values that differ from what the simulation uses, if any.
+
+    :param node: the node (its ``settings``, ``config``, ``simulator`` and ``clock_mode``).
+    :param apply: ``callable({name: value})``, the node's reaction to a batch of changes.
+    """
+
+    def __init__(self, node, apply):
+        self._node = node
+        self._apply = apply
+        self._refused = {}
+        self._pending = {}
+        self._depth = 0
+        node.add_pre_set_parameters_callback(self._pre_set)
+        node.add_on_set_parameters_callback(self._on_set)
+        node.add_post_set_parameters_callback(self._post_set)
+        for service in node.services:
+            # rclpy's set_parameters service sets the parameters of one request one at a time:
+            # one request (a loaded file) is one batch, so it starts at most one new run.
+            if service.srv_type in (SetParameters, SetParametersAtomically):
+                service.callback = self._batched(service.callback)
+
+    @contextlib.contextmanager
+    def batch(self):
+        """Collect the sets made inside and apply them at the end, as one change."""
+        self._depth += 1
+        try:
+            yield
+        finally:
+            self._depth -= 1
+            if self._depth == 0:
+                self._flush()
+
+    def screen(self, parameter_list):
+        """
+        Take out of a set the parameters no set may change.
+
+        A read-only parameter (or ``use_sim_time``) set to its current value is accepted and
+        changes nothing (``ros2 param load`` of a dump sets them all); another value refuses
+        the set with the node's reason.
+
+        :returns: ``(kept, refusal)``: the parameters left to set, and a failed
+            ``SetParametersResult`` or ``None``.
+        """
+        kept = []
+        for param in parameter_list:
+            fixed = self._fixed_value(param.name)
+            if fixed is None:
+                kept.append(param)
+                continue
+            value = param.value
+            spec = parameters.SPECS.get(param.name)
+            if spec is not None:
+                value = parameters.coerce(spec, value)
+            if not _same(value, fixed):
+                return kept, SetParametersResult(
+                    successful=False, reason=self._fixed_reason(param.name, value, fixed))
+        return kept, None
+
+    def _batched(self, callback):
+        def batched(*args):
+            with self.batch():
+                return callback(*args)
+        return batched
+
+    def _follow(self):
+        return self._node.settings.clock_mode == 'follow'
+
+    def _fixed_value(self, name):
+        if name == 'use_sim_time':
+            return self._follow()
+        spec = parameters.SPECS.get(name)
+        if spec is not None and spec.read_only:
+            return getattr(self._node.settings, name)
+        return None
+
+    def _fixed_reason(self, name, value, fixed):
+        if name == 'use_sim_time':
+            if self._follow():
+                return ('use_sim_time = false is refused: with clock_mode follow the node '
+                        'steps with /clock and needs use_sim_time true')
+            return ('use_sim_time = true is refused: with clock_mode own the node publishes '
+                    '/clock itself (start it with clock_mode:=follow to use an external one)')
+        spec = parameters.SPECS[name]
+        shown = f'{value!r} {spec.unit}'.rstrip()
+        return (f'{name} = {shown} is refused: {name} is read-only (set it at start-up, with '
+                f'--ros-args -p {name}:=... or a params file); it is {fixed!r}')
+
+    def _current(self, name):
+        """Return a parameter's value as set so far (this batch's sets included)."""
+        return self._node.get_parameter(name).value
+
+    def _applied(self, name):
+        """Return the value the running simulation uses."""
+        if name in parameters.PHYSICS_NAMES:
+            return parameters.physics_values(self._node.config)[name]
+        return getattr(self._node.settings, name)
+
+    def _refusal(self, spec, value):
+        """Return why ``value`` is refused for ``spec`` now (type, range, phase), or ``None``."""
+        reason = parameters.check(spec, value)
+        if reason is not None:
+            return reason
+        if _same(self._current(spec.name), value):
+            return None  # a set to the current value changes nothing, in any phase
+        phase = self._node.simulator.phase
+        if spec.carried_only and phase is not Phase.CARRIED:
+            shown = f'{value!r} {spec.unit}'.rstrip()
+            return (f'{spec.name} = {shown} is not accepted in phase {phase.value}: it may '
+                    f'change only while the cargo is carried (accepted {spec.accepted()}); '
+                    'call the reset service first')
+        return None
+
+    def _pre_set(self, params):
+        """
+        Coerce and pre-check a set before rclpy's descriptor checks (pre-set callback).
+
+        An int for a double parameter becomes that double (``ros2 param set ... 600``). A value
+        the node refuses (type, exact range, NaN, phase) is replaced by the current value,
+        which passes rclpy's type and range checks, and its reason kept for :meth:`_on_set`
+        to return: so the answer is always the node's own, naming the value, the accepted
+        range and the unit, and nothing changes.
+        """
+        self._refused = {}
+        out = []
+        for param in params:
+            spec = parameters.SPECS.get(param.name)
+            if spec is None or spec.read_only:
+                out.append(param)
+                continue
+            value = parameters.coerce(spec, param.value)
+            reason = self._refusal(spec, value)
+            if reason is not None:
+                self._refused[param.name] = reason
+                value = self._current(param.name)
+            out.append(param if value is param.value else Parameter(param.name, value=value))
+        return out
+
+    def _on_set(self, params):
+        refused, self._refused = self._refused, {}
+        physics = {}
+        altitude = self._current('release_altitude_m')
+        for param in params:
+            spec = parameters.SPECS.get(param.name)
+            if spec is None:
+                continue
+            reason = refused.get(param.name) or self._refusal(spec, param.value)
+            if reason is not None:
+                return SetParametersResult(successful=False, reason=reason)
+            if param.name in parameters.PHYSICS_NAMES:
+                physics[param.name] = param.value
+            if param.name == 'release_altitude_m':
+                altitude = param.value
+        if physics:
+            pending = {name: value for name, value in self._pending.items()
+                       if name in parameters.PHYSICS_NAMES}
+            try:
+                config = parameters.config_with(self._node.config, {**pending, **physics})
+            except InvalidConfigError as exc:
+                return SetParametersResult(successful=False, reason=str(exc))
+            reason = unrunnable(config, altitude)
+            if reason is not None:
+                shown = ', '.join(f'{name} = {value!r}' for name, value in physics.items())
+                return SetParametersResult(successful=False, reason=f'{shown}: {reason}')
+        return SetParametersResult(successful=True)
+
+    def _post_set(self, params):
+        for param in params:
+            if param.name in parameters.SPECS:
+                self._pending[param.name] = param.value
+        if self._depth == 0:
+            self._flush()
+
+    def _flush(self):
+        pending, self._pending = self._pending, {}
+        changes = {name: value for name, value in pending.items()
+                   if not _same(self._applied(name), value)}
+        if changes:
+            self._apply(changes)
