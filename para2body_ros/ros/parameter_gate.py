@@ -202,8 +202,11 @@ class ParameterGate:
         if name == 'use_sim_time':
             return self._follow()
         spec = parameters.SPECS.get(name)
-        if spec is not None and spec.read_only:
-            return getattr(self._node.settings, name)
+        if spec is not None:
+            return getattr(self._node.settings, name) if spec.read_only else None
+        node = self._node
+        if node.has_parameter(name) and node.describe_parameter(name).read_only:
+            return node.get_parameter(name).value  # rclpy's own, start_type_description_service
         return None
 
     def _fixed_reason(self, name, value, fixed):
@@ -213,8 +216,8 @@ class ParameterGate:
                         'steps with /clock and needs use_sim_time true')
             return ('use_sim_time = true is refused: with clock_mode own the node publishes '
                     '/clock itself (start it with clock_mode:=follow to use an external one)')
-        spec = parameters.SPECS[name]
-        shown = f'{value!r} {spec.unit}'.rstrip()
+        spec = parameters.SPECS.get(name)
+        shown = f'{value!r} {spec.unit if spec else ""}'.rstrip()
         return (f'{name} = {shown} is refused: {name} is read-only (set it at start-up, with '
                 f'--ros-args -p {name}:=... or a params file); it is {fixed!r}')
 

@@ -20,40 +20,22 @@ import subprocess
 import sys
 import time
 
-from diagnostic_msgs.msg import DiagnosticArray
-from geometry_msgs.msg import PoseStamped, TwistStamped, WrenchStamped
-from nav_msgs.msg import Path as PathMsg
-from rcl_interfaces.srv import GetParameters, SetParameters
+from rcl_interfaces.srv import GetParameters, SetParameters, SetParametersAtomically
 import rclpy
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
-from rosgraph_msgs.msg import Clock
-from std_msgs.msg import Empty, Float64, String
+from std_msgs.msg import Empty
 from std_srvs.srv import SetBool, Trigger
-from visualization_msgs.msg import MarkerArray
 import yaml
 
 from helpers.env import make_ros_env
-from para2body_ros.ros.sim_node import CLOCK_QOS, COMMAND_QOS, EVENTS_QOS, LATCHED_QOS, STATE_QOS
+from para2body_ros.ros.sim_node import COMMAND_QOS, OUTPUTS
 
 NS = 1_000_000_000
 
-TOPICS = {
-    '/clock': (Clock, CLOCK_QOS),
-    'cargo/pose': (PoseStamped, STATE_QOS),
-    'parachute/pose': (PoseStamped, STATE_QOS),
-    'cargo/twist': (TwistStamped, STATE_QOS),
-    'parachute/twist': (TwistStamped, STATE_QOS),
-    'line/tension': (Float64, STATE_QOS),
-    'line/wrench': (WrenchStamped, STATE_QOS),
-    'aircraft/pose': (PoseStamped, STATE_QOS),
-    'markers': (MarkerArray, STATE_QOS),
-    'cargo/path': (PathMsg, STATE_QOS),
-    'phase': (String, LATCHED_QOS),
-    'events': (String, EVENTS_QOS),
-    '/diagnostics': (DiagnosticArray, STATE_QOS),
-}
+TOPICS = OUTPUTS
+"""Every output of the node: ``{name: (message type, QoS)}`` (the node's own table)."""
 
 SOURCE_CONFIG = Path(__file__).resolve().parents[2] / 'config'
 START_TIMEOUT_S = 60.0
@@ -72,9 +54,10 @@ class SimNodeProcess:
     :param tmp_path: the test's temporary directory (params file and log go there).
     :param params: ``{name: value}`` for ``/**: ros__parameters``.
     :param params_files: further params files given before the test's own.
+    :param ros_args: further ROS arguments (``['-r', '__ns:=/drop1']``).
     """
 
-    def __init__(self, tmp_path, params, params_files=()):
+    def __init__(self, tmp_path, params, params_files=(), ros_args=()):
         self.tmp_path = Path(tmp_path)
         self.tmp_path.mkdir(parents=True, exist_ok=True)
         index = len(list(self.tmp_path.glob('sim_node_*.log')))
@@ -85,6 +68,7 @@ class SimNodeProcess:
         for path in list(params_files) + [self.params_path]:
             args += ['--params-file', str(path)]
         self.command = [sys.executable, '-m', 'para2body_ros.ros.sim_node', '--ros-args'] + args
+        self.command += list(ros_args)
         self._log = open(self.log_path, 'w')
         env = make_ros_env(PYTHONUNBUFFERED='1', RCUTILS_LOGGING_BUFFERED_STREAM='0')
         self.process = subprocess.Popen(self.command, stdout=self._log, stderr=subprocess.STDOUT,
@@ -152,6 +136,8 @@ class Peer:
         self.clients['pause'] = self.node.create_client(SetBool, 'pause')
         self.clients['set_parameters'] = self.node.create_client(
             SetParameters, f'{node_name}/set_parameters')
+        self.clients['set_parameters_atomically'] = self.node.create_client(
+            SetParametersAtomically, f'{node_name}/set_parameters_atomically')
         self.clients['get_parameters'] = self.node.create_client(
             GetParameters, f'{node_name}/get_parameters')
 
@@ -203,6 +189,13 @@ class Peer:
             parameters=[Parameter(name, value=value).to_parameter_msg()
                         for name, value in values.items()])
         return self.call('set_parameters', request).results
+
+    def set_parameters_atomically(self, **values):
+        """Set parameters of the node atomically, one request; return the result."""
+        request = SetParametersAtomically.Request(
+            parameters=[Parameter(name, value=value).to_parameter_msg()
+                        for name, value in values.items()])
+        return self.call('set_parameters_atomically', request).result
 
     def get_parameters(self, *names):
         """Return ``{name: value}`` of parameters of the node."""
