@@ -146,8 +146,11 @@ class SimNode(Node):
         if self._follow:
             super().set_parameters_atomically([Parameter('use_sim_time', value=True)])
         self._publish_hooks = []
+        # A follower never publishes /clock, so it offers no /clock publisher either.
+        outputs = {topic: spec for topic, spec in OUTPUTS.items()
+                   if not (self._follow and topic == '/clock')}
         self._outputs = {topic: self.create_publisher(msg_type, topic, qos)
-                         for topic, (msg_type, qos) in OUTPUTS.items()}
+                         for topic, (msg_type, qos) in outputs.items()}
         command_names = {}
         for kind in COMMANDS:
             subscription = self.create_subscription(
@@ -159,7 +162,7 @@ class SimNode(Node):
         self._run_log = None
         if settings.record:
             topics = {topic: (self._outputs[topic].topic_name, msg_type, qos)
-                      for topic, (msg_type, qos) in OUTPUTS.items()}
+                      for topic, (msg_type, qos) in outputs.items()}
             topics.update({kind: (name, Empty, COMMAND_QOS)
                            for kind, name in command_names.items()})
             self._run_log = session.RecordingSession(
