@@ -183,6 +183,11 @@ def test_commands_services_pause_step_and_reset(tmp_path):
         assert all(a <= b for a, b in zip(stamps, stamps[1:]))
         # The carried cargo moves with the aircraft again, from x = 0 of the new run.
         assert last(peer, 'cargo/pose').pose.position.x == table1.case(1).aircraft_speed * 0.1
+        # The log: HIL mode says what it waits for; each refusal says "refused" once.
+        log = node.log()
+        assert 'waiting for the release command and the reefing_cut command' in log, log
+        refusals = [line for line in log.splitlines() if 'refused' in line]
+        assert len(refusals) >= 3 and all(line.count('refused') == 1 for line in refusals), log
     finally:
         peer.close()
         node.close()

@@ -260,3 +260,35 @@ def test_every_event_carries_the_phase_after_it(make_node):
     ground, release = seen.events('ground')[0], seen.events('release')[0]
     assert release['t'] < ground['peak_tension_time_s'] < ground['t']
     assert ground['peak_tension_n'] > 0.0
+
+
+def test_after_landing_only_the_final_state_is_recorded(make_node):
+    """The landed state holds: published once on the grid, then nothing that does not change."""
+    from mcap.reader import make_reader
+    node, seen = make_node(start_paused=False, real_time_factor=0.0, record=True,
+                           release_altitude_m=60.0, auto_release_time=0.0,
+                           reefing_cut_delay=0.0, step_size_s=0.001, clock_rate_hz=1000.0,
+                           publish_rate_hz=50.0)
+    while node.simulator.landing is None:
+        node._on_step_timer()
+    landed_ns = node.now_ns
+    while node.now_ns < landed_ns + 30 * 1_000_000_000:  # 30 s of sim time after landing
+        node._on_step_timer()
+    bag = node.run_log.bag_dir
+    assert node.close_run_log()
+    (path,) = bag.glob('*.mcap')
+    after = {}
+    with open(path, 'rb') as f:
+        for _, channel, message in make_reader(f).iter_messages():
+            if message.log_time > landed_ns:
+                after.setdefault(channel.topic, []).append(message.log_time)
+    grid = landed_ns + 20_000_000  # the next state boundary
+    state = {topic: times for topic, times in after.items() if topic != '/diagnostics'}
+    assert state, 'the landed state was never published'
+    for topic, times in state.items():
+        assert len(times) == 1 and times[0] <= grid, (topic, times)
+    assert set(state) >= {'/cargo/pose', '/line/tension', '/clock', '/markers'}
+    assert len(after.get('/diagnostics', [])) <= 3
+    # Live, /clock goes on at 1 kHz of sim time (it is only not recorded).
+    clocks = [t for topic, t, _ in seen.messages if topic == '/clock' and t > grid]
+    assert len(clocks) >= 29_000

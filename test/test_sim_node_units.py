@@ -1,4 +1,4 @@
-"""``sim_node``'s building blocks without DDS: conversions, the parameter table, --help, bad -p."""
+"""``sim_node``'s building blocks without DDS: conversions, the parameter table, the command line."""
 
 import math
 
@@ -108,3 +108,50 @@ def test_a_bad_override_stops_sim_node_with_one_line(run_exe, tmp_path, args, wo
     for word in words:
         assert word in lines[0], lines[0]
     assert not (tmp_path / 'runs').exists()
+
+
+@pytest.mark.parametrize('args, words', [
+    (['--ros-args', '--params-file', 'missing.yaml'],
+     ["cannot read the params file 'missing.yaml'", 'Error opening YAML file']),
+    (['--ros-args', '--params-file', 'broken.yaml'],
+     ["cannot read the params file 'broken.yaml'", 'line 3']),
+    (['--bogus'], ['unrecognized arguments: --bogus', '--ros-args']),
+    (['extra', '--ros-args', '-p', 'record:=false'], ['unrecognized arguments: extra']),
+])
+def test_a_bad_command_line_stops_sim_node_with_one_line(run_exe, tmp_path, args, words):
+    """A missing or broken params file, or a non-ROS argument: exit 2, one line, no run."""
+    (tmp_path / 'broken.yaml').write_text('/**:\n  ros__parameters:\n    cargo_mass: [1,\n')
+    done = run_exe(['sim_node', *args], timeout=60)
+    assert done.returncode == 2, str(done)
+    lines = [line for line in (done.stdout + done.stderr).splitlines() if line.strip()]
+    assert len(lines) == 1 and lines[0].startswith('sim_node: error: '), str(done)
+    assert 'Traceback' not in done.stderr and ', at /' not in lines[0], lines[0]
+    for word in words:
+        assert word in lines[0], lines[0]
+    assert not (tmp_path / 'runs').exists()
+
+
+def test_descriptors_and_preset_values_read_back_as_printed():
+    """momentum_form lists its values; release_altitude_m is 457.2, not 457.20000000000005."""
+    descriptor = parameters.SPECS['momentum_form'].descriptor()
+    assert descriptor.additional_constraints == "one of 'paper', 'conservative'"
+    assert descriptor.read_only is False
+    assert parameters.SPECS['clock_mode'].descriptor().additional_constraints == (
+        "one of 'own', 'follow'")
+    assert repr(parameters.DEFAULT_RELEASE_ALTITUDE_M) == '457.2'
+    import yaml
+
+    from helpers.sim_node_harness import SOURCE_CONFIG
+    for path in SOURCE_CONFIG.glob('sim_node*.yaml'):
+        for value in yaml.safe_load(path.read_text())['/**']['ros__parameters'].values():
+            assert not isinstance(value, float) or repr(value) in path.read_text(), (path, value)
+
+
+@pytest.mark.parametrize('value, hint', [
+    ('1e7', 'write 1.0e7'), ('-2E-3', 'write -2.0e-3'), ('5e+2', 'write 5.0e+2'),
+])
+def test_a_yaml_1_1_exponent_string_gets_a_hint(value, hint):
+    """YAML 1.1 (PyYAML: launch files, ``ros2 param set``) reads 1e7 as a string."""
+    reason = parameters.check(parameters.SPECS['cargo_mass'], value)
+    assert 'expected double' in reason and hint in reason, reason
+    assert 'write' not in parameters.check(parameters.SPECS['cargo_mass'], 'heavy')

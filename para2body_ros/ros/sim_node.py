@@ -10,6 +10,7 @@ parameter table :mod:`.parameters`, the messages :mod:`.conversions` and the run
 import collections
 import dataclasses
 import json
+import re
 import signal
 import sys
 import time
@@ -925,7 +926,7 @@ def main(args=None):
     try:
         extra = rclpy.utilities.remove_ros_args(argv)[1:]
     except Exception as exc:  # noqa: BLE001 - rcl's argument parser: any failure is the input
-        print(f'sim_node: error: invalid ROS arguments: {_one_line(exc)}', file=sys.stderr)
+        print(f'sim_node: error: {_one_line(exc)}', file=sys.stderr)
         return 2
     if extra:
         print(f'sim_node: error: unrecognized arguments: {" ".join(extra)} (ROS arguments go '
@@ -969,10 +970,18 @@ def main(args=None):
     return 0 if clean else 1
 
 
+_PARAMS_FILE_ERROR = re.compile(
+    r"Couldn't parse params file: '--params-file (?P<path>.*?)'\. Error: (?P<error>.*?)"
+    r'(?:, at [^ ]+:\d+)*$')
+
+
 def _one_line(exc):
-    """Return an exception's text on one line (rcl errors carry a multi-line context)."""
+    """Return an exception's text on one line, without rcl's source locations."""
     text = ' '.join(str(exc).split())
-    return text
+    found = _PARAMS_FILE_ERROR.search(text)
+    if found:
+        return f"cannot read the params file '{found['path']}': {found['error']}"
+    return re.sub(r', at /[^ ]+:\d+', '', text)
 
 
 if __name__ == '__main__':
