@@ -1,4 +1,4 @@
-"""``sim_node``'s building blocks without DDS: conversions, the parameter table, the command line."""
+"""``sim_node``'s parts without DDS: conversions, the parameter table, the command line."""
 
 import math
 
