@@ -212,10 +212,11 @@ class ParameterGate:
     def _fixed_reason(self, name, value, fixed):
         if name == 'use_sim_time':
             if self._follow():
-                return ('use_sim_time = false is refused: with clock_mode follow the node '
-                        'steps with /clock and needs use_sim_time true')
-            return ('use_sim_time = true is refused: with clock_mode own the node publishes '
-                    '/clock itself (start it with clock_mode:=follow to use an external one)')
+                return (f'use_sim_time = {value!r} is refused: with clock_mode follow the node '
+                        'steps with /clock and needs use_sim_time True')
+            return (f'use_sim_time = {value!r} is refused: with clock_mode own the node '
+                    'publishes /clock itself and keeps use_sim_time False (start it with '
+                    'clock_mode:=follow to use an external /clock)')
         spec = parameters.SPECS.get(name)
         shown = f'{value!r} {spec.unit if spec else ""}'.rstrip()
         return (f'{name} = {shown} is refused: {name} is read-only (set it at start-up, with '
@@ -289,14 +290,22 @@ class ParameterGate:
         if physics:
             pending = {name: value for name, value in self._pending.items()
                        if name in parameters.PHYSICS_NAMES}
+            shown = ', '.join(
+                f'{name} = {value!r} {parameters.SPECS[name].unit}'.rstrip()
+                for name, value in physics.items())
             try:
                 config = parameters.config_with(self._node.config, {**pending, **physics})
             except InvalidConfigError as exc:
-                return SetParametersResult(successful=False, reason=str(exc))
+                reason = str(exc)
+                if not any(reason.startswith(name) for name in physics):
+                    reason = f'{shown} is refused with the other values: {reason}'
+                return SetParametersResult(successful=False, reason=reason)
             reason = unrunnable(config, altitude)
             if reason is not None:
-                shown = ', '.join(f'{name} = {value!r}' for name, value in physics.items())
-                return SetParametersResult(successful=False, reason=f'{shown}: {reason}')
+                accepted = '; '.join(f'{name} accepted {parameters.SPECS[name].accepted()}'
+                                     for name in physics)
+                return SetParametersResult(successful=False,
+                                           reason=f'{shown}: {reason} ({accepted})')
         return SetParametersResult(successful=True)
 
     def _post_set(self, params):
