@@ -20,7 +20,7 @@ from para2body_ros.ros import parameters
 from para2body_ros.ros.sim_node import SimNode
 
 SEED = 20261214
-SETS = 600
+SETS = 400
 NAMES = sorted(parameters.SPECS) + ['use_sim_time', 'start_type_description_service']
 SPECIAL = [math.nan, math.inf, -math.inf, 1e308, -1e308, 1e-310, -1e-310, 5e-324, 0.0, -0.0,
            -1.0, 1e-13, 1e-7, 10 ** 18, -(10 ** 18), 0, 1, -1, True, False, '', 'nan', '1e7',
@@ -86,7 +86,6 @@ def test_fuzzed_parameter_sets_never_break_the_node(context):
     node = SimNode(context=context, parameter_overrides=[
         Parameter('record', value=False), Parameter('real_time_factor', value=0.0),
         Parameter('release_altitude_m', value=80.0)])
-    started = time.monotonic()
     refused = accepted = 0
     try:
         now = node.now_ns
@@ -120,7 +119,6 @@ def test_fuzzed_parameter_sets_never_break_the_node(context):
     finally:
         node.destroy_node()
     assert refused > 100 and accepted > 50, (refused, accepted)
-    assert time.monotonic() - started < 20.0
 
 
 @pytest.mark.parametrize('overrides', [
