@@ -8,7 +8,8 @@ Benchmark of recording in ``sim_node``: RTF with and without it, bytes per simul
    ratio, the wall time each recorded message adds (serialisation and queueing in the executor
    thread, plus the background writer's share of the GIL), messages and bytes per simulated
    second on disk, and the time ``close`` takes at the end (last chunk, summary,
-   ``metadata.yaml``).
+   ``metadata.yaml``). Baseline in the same run: the bare physics core stepping the same drop
+   in a loop (goal: ``record: true`` at the default rates RTF >= 50).
 2. Real time (``real_time_factor: 1``, step 1 ms, a few seconds, default rates): the lateness
    of the steps against their wall-clock schedule, p50 / p99 / max, without and with recording
    (whether writing stalls stepping; chunks close every second of sim time).
@@ -36,9 +37,22 @@ from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
 from std_srvs.srv import Trigger  # noqa: E402
 
+from para2body_ros.physics import Simulator, table1  # noqa: E402
 from para2body_ros.ros.sim_node import SimNode  # noqa: E402
 
 DT = 0.001
+
+
+def bare_core():
+    """Step case 1 (released at 1 s) to the ground with the core alone; return the RTF."""
+    sim = Simulator(table1.case(1), released=False, initial_altitude=457.2)
+    start = time.perf_counter()
+    while sim.landing is None:
+        if sim.release_time is None and sim.t + 0.5 * DT >= 1.0:
+            sim.release()
+            sim.reefing_cut()
+        sim.step(DT)
+    return sim.t / (time.perf_counter() - start)
 
 
 def _node(record, record_dir, **params):
@@ -119,11 +133,16 @@ def main():
               f'(best of {repeat}):')
         for clock in (50.0, 1000.0):
             runs = {False: [], True: []}
+            core = 0.0
             for _ in range(repeat):
+                core = max(core, bare_core())
                 for record in (False, True):
                     runs[record].append(flat_out(record, str(record_dir), clock))
             off = max(runs[False], key=lambda r: r['rtf'])
             on = max(runs[True], key=lambda r: r['rtf'])
+            print(f'  bare physics core loop RTF {core:6.1f} (baseline); sim_node record false '
+                  f'{off["rtf"] / core:.2f} x, record true {on["rtf"] / core:.2f} x '
+                  f'(goal RTF >= 50: {"met" if on["rtf"] >= 50 else "NOT met"})')
             per_msg_us = (on['wall_s'] / on['sim_s'] - off['wall_s'] / off['sim_s']) \
                 * on['sim_s'] / on['messages'] * 1e6
             print(f'  /clock {clock:4.0f} Hz: record false RTF {off["rtf"]:6.1f} | record true '

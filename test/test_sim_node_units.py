@@ -155,3 +155,40 @@ def test_a_yaml_1_1_exponent_string_gets_a_hint(value, hint):
     reason = parameters.check(parameters.SPECS['cargo_mass'], value)
     assert 'expected double' in reason and hint in reason, reason
     assert 'write' not in parameters.check(parameters.SPECS['cargo_mass'], 'heavy')
+
+
+def test_packed_cdr_reads_back_as_the_messages():
+    """The node's hand-packed CDR decodes (rclpy) to exactly the messages it stands for."""
+    from rclpy.serialization import deserialize_message, serialize_message
+    from rosgraph_msgs.msg import Clock
+    from std_msgs.msg import Float64
+    from visualization_msgs.msg import MarkerArray
+
+    from para2body_ros.ros import cdr
+    sim = Simulator(table1.case(1), released=False, initial_altitude=457.2)
+    messages = conversions.StateMessages(sim.config, 457.2)
+    packer = cdr.MarkerArrayPacker()
+    for k in range(1, 3000):
+        sim.step(0.002)
+        if k == 500:
+            sim.release()
+            sim.reefing_cut()
+        if k % 250 and k not in (499, 500, 501):
+            continue
+        s = sim.sample()
+        messages.fill(k * 2_000_000 + 3 * 10**9, s, carried=sim.release_time is None)
+        for msg, data in ((messages.cargo_pose, cdr.pose_stamped(messages.cargo_pose)),
+                          (messages.aircraft_pose, cdr.pose_stamped(messages.aircraft_pose)),
+                          (messages.parachute_twist, cdr.twist_stamped(messages.parachute_twist)),
+                          (messages.wrench, cdr.wrench_stamped(messages.wrench)),
+                          (messages.tension, cdr.float64(messages.tension.data))):
+            assert deserialize_message(data, type(msg)) == msg
+            assert len(data) == len(serialize_message(msg))
+        data = packer.pack(messages.markers)
+        # (against rclpy's own round trip: the colours are float32 on the wire)
+        assert deserialize_message(data, MarkerArray) == deserialize_message(
+            serialize_message(messages.markers), MarkerArray)
+    assert len(packer._layouts) == 3  # carried (4 markers), the deleting one, released (3)
+    clock = deserialize_message(cdr.clock(12, 345), Clock)
+    assert (clock.clock.sec, clock.clock.nanosec) == (12, 345)
+    assert deserialize_message(cdr.float64(-2.5), Float64).data == -2.5

@@ -48,7 +48,15 @@ from para2body_ros.physics import (
 )
 from para2body_ros.physics.summary import RunTracker
 from para2body_ros.recording import qos, RecordingError
-from para2body_ros.ros import conversions, diagnostics, pacing, parameter_gate, parameters, session
+from para2body_ros.ros import (
+    cdr,
+    conversions,
+    diagnostics,
+    pacing,
+    parameter_gate,
+    parameters,
+    session,
+)
 from para2body_ros.ros.diagnostics import summary_line
 from para2body_ros.ros.parameter_gate import (  # noqa: F401 (UnknownParameterError: public)
     ParameterConfigError,
@@ -400,6 +408,7 @@ class SimNode(Node):
         self._next_path_time = 0.0
         self._phase = None
         self._messages = conversions.StateMessages(self._config, settings.release_altitude_m)
+        self._markers_cdr = cdr.MarkerArrayPacker()
         self._auto_at = self._next_auto_time()
 
     def _new_run(self, reason, start_ns=None):
@@ -504,7 +513,9 @@ class SimNode(Node):
                 break
             done += 1
             self._run_steps += 1
-            tracker.step(sim.t, sim.tension, events)
+            tension = sim.tension
+            if events or tension > tracker.peak_tension:
+                tracker.step(sim.t, tension, events)
             if events:
                 self._on_events(events)
             n = self._run_steps
@@ -783,11 +794,18 @@ class SimNode(Node):
     def _publish_clock(self, record=True):
         """Publish ``/clock`` at the current sim time (``clock_mode: own``), once per time."""
         now = self.now_ns
-        if now > self._last_clock_ns and not self._follow:
-            self._last_clock_ns = now
+        if now <= self._last_clock_ns or self._follow:
+            return
+        self._last_clock_ns = now
+        sec, nanosec = divmod(now, NS)
+        data = cdr.clock(sec, nanosec)
+        if record and self._run_log is not None or self._publish_hooks:
             stamp = self._clock_msg.clock
-            stamp.sec, stamp.nanosec = divmod(now, NS)
-            self._publish('/clock', self._clock_msg, record)
+            stamp.sec, stamp.nanosec = sec, nanosec
+            self._publish('/clock', self._clock_msg, record, data)
+        else:
+            # The common case flat out (1 kHz of sim time, not recorded): the bytes, directly.
+            self._outputs['/clock'].handle.publish_raw(data)
 
     def _publish_state(self):
         now = self.now_ns
@@ -796,15 +814,19 @@ class SimNode(Node):
         carried = sample.phase is Phase.CARRIED
         out = self._messages
         out.fill(now, sample, carried)
-        self._publish('cargo/pose', out.cargo_pose)
-        self._publish('parachute/pose', out.parachute_pose)
-        self._publish('cargo/twist', out.cargo_twist)
-        self._publish('parachute/twist', out.parachute_twist)
-        self._publish('line/tension', out.tension)
-        self._publish('line/wrench', out.wrench)
+        publish = self._publish
+        publish('cargo/pose', out.cargo_pose, data=cdr.pose_stamped(out.cargo_pose))
+        publish('parachute/pose', out.parachute_pose,
+                data=cdr.pose_stamped(out.parachute_pose))
+        publish('cargo/twist', out.cargo_twist, data=cdr.twist_stamped(out.cargo_twist))
+        publish('parachute/twist', out.parachute_twist,
+                data=cdr.twist_stamped(out.parachute_twist))
+        publish('line/tension', out.tension, data=cdr.float64(out.tension.data))
+        publish('line/wrench', out.wrench, data=cdr.wrench_stamped(out.wrench))
         if carried:
-            self._publish('aircraft/pose', out.aircraft_pose)
-        self._publish('markers', out.markers)
+            publish('aircraft/pose', out.aircraft_pose,
+                    data=cdr.pose_stamped(out.aircraft_pose))
+        self._publish('markers', out.markers, data=self._markers_cdr.pack(out.markers))
         if sample.t + 0.5 * self._dt >= self._next_path_time or sample.phase is Phase.LANDED:
             cargo = out.cargo_pose
             self._path.append(conversions.pose(
@@ -847,28 +869,30 @@ class SimNode(Node):
         self._publish('/diagnostics', diagnostics.array(
             now, [diagnostics.simulation_status(name, state), recording]))
 
-    def _publish(self, topic, msg, record=True):
+    def _publish(self, topic, msg, record=True, data=None):
         """
         Publish ``msg`` on ``topic`` (a key of :data:`OUTPUTS`), record it, call the hooks.
 
-        While recording, the message is serialised once and those bytes are both published and
-        recorded. ``record=False`` publishes without recording (``/clock`` between two state
-        publishes, see README "Recording in sim_node").
+        ``data``: the message's CDR, if the caller packed it (:mod:`.cdr`). While recording,
+        the message is serialised once and those bytes are both published and recorded.
+        ``record=False`` publishes without recording (``/clock`` between two state publishes,
+        README "Recording in sim_node").
         """
-        log = self._run_log
-        if log is None or not record:
-            self._outputs[topic].publish(msg)
-        elif log.active:
+        log = self._run_log if record else None
+        now = self.now_ns
+        if log is not None and data is None and log.active:
             data = serialize_message(msg)
-            self._outputs[topic].publish(data)
-            log.write(topic, data, self.now_ns)
-        else:
+        if data is None:
             self._outputs[topic].publish(msg)
-            log.write(topic, None, self.now_ns)
-        if self._publish_hooks:
-            time_ns = self.now_ns
-            for hook in self._publish_hooks:
-                hook(topic, msg, time_ns)
+        else:
+            # The C publisher itself: Publisher.publish adds a type check and a handle guard
+            # worth more than the publish of a small message; the node's one executor thread
+            # is also the only one that could destroy the publisher.
+            self._outputs[topic].handle.publish_raw(data)
+        if log is not None:
+            log.write(topic, data if log.active else None, now)
+        for hook in self._publish_hooks:
+            hook(topic, msg, now)
 
 
 def wants_help(argv):
