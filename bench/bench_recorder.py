@@ -25,7 +25,7 @@ from para2body_ros.recording import RunRecorder
 
 TOPICS = {
     '/clock': 'rosgraph_msgs/msg/Clock',
-    '/riser/tension': 'std_msgs/msg/Float64',
+    '/line/tension': 'std_msgs/msg/Float64',
     '/cargo/pose': 'geometry_msgs/msg/PoseStamped',
     '/canopy/pose': 'geometry_msgs/msg/PoseStamped',
     '/markers': 'visualization_msgs/msg/MarkerArray',
@@ -34,7 +34,7 @@ TOPICS = {
 
 def _step_messages(i, t_ns):
     stamp = Time(sec=t_ns // 1_000_000_000, nanosec=t_ns % 1_000_000_000)
-    out = [('/clock', Clock(clock=stamp)), ('/riser/tension', Float64(data=1000.0 + i))]
+    out = [('/clock', Clock(clock=stamp)), ('/line/tension', Float64(data=1000.0 + i))]
     for topic, z in (('/cargo/pose', 1000.0 - 0.01 * i), ('/canopy/pose', 1010.0 - 0.01 * i)):
         msg = PoseStamped()
         msg.header.stamp = stamp

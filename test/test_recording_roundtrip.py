@@ -246,10 +246,10 @@ def test_chunks_close_on_the_byte_cap(tmp_path):
 def test_chunks_close_after_wall_time_when_sim_pauses(tmp_path):
     import time
     rec = RunRecorder(tmp_path, 'paused', chunk_wall_s=0.2)
-    rec.add_topic('/riser/tension', 'std_msgs/msg/Float64')
+    rec.add_topic('/line/tension', 'std_msgs/msg/Float64')
     from std_msgs.msg import Float64
     for i in range(5):
-        rec.write('/riser/tension', serialize_message(Float64(data=float(i))), i)
+        rec.write('/line/tension', serialize_message(Float64(data=float(i))), i)
     deadline = time.monotonic() + 5.0
     while rec.stats().durable < 5 and time.monotonic() < deadline:
         time.sleep(0.05)

@@ -16,13 +16,13 @@ from para2body_ros.recording.qos import LATCHED, QosProfile, SENSOR_DATA
 #: topic -> (type name, message class, offered QoS)
 TOPICS = {
     '/clock': ('rosgraph_msgs/msg/Clock', Clock, QosProfile(depth=1, reliability='best_effort')),
-    '/riser/tension': ('std_msgs/msg/Float64', Float64, QosProfile()),
+    '/line/tension': ('std_msgs/msg/Float64', Float64, QosProfile()),
     '/cargo/pose': ('geometry_msgs/msg/PoseStamped', PoseStamped, QosProfile()),
     '/markers': ('visualization_msgs/msg/MarkerArray', MarkerArray, QosProfile(depth=5)),
     '/phase': ('std_msgs/msg/String', String, LATCHED),
     '/diagnostics': ('diagnostic_msgs/msg/DiagnosticArray', DiagnosticArray, QosProfile()),
     '/cargo/path': ('nav_msgs/msg/Path', Path, LATCHED),
-    '/riser/wrench': ('geometry_msgs/msg/WrenchStamped', WrenchStamped, SENSOR_DATA),
+    '/line/wrench': ('geometry_msgs/msg/WrenchStamped', WrenchStamped, SENSOR_DATA),
     '/cargo/twist': ('geometry_msgs/msg/TwistStamped', TwistStamped, QosProfile()),
     '/release': ('std_msgs/msg/Empty', Empty, QosProfile(depth=1)),
 }
@@ -38,7 +38,7 @@ def sample(topic, i, t_ns):
     x = 0.25 * i
     if topic == '/clock':
         return Clock(clock=stamp(t_ns))
-    if topic == '/riser/tension':
+    if topic == '/line/tension':
         return Float64(data=1234.5 + x)
     if topic == '/cargo/pose':
         msg = PoseStamped()
@@ -87,7 +87,7 @@ def sample(topic, i, t_ns):
             p.pose.orientation.w = 1.0
             msg.poses.append(p)
         return msg
-    if topic == '/riser/wrench':
+    if topic == '/line/wrench':
         msg = WrenchStamped()
         msg.header.stamp = stamp(t_ns)
         msg.header.frame_id = 'cargo'

@@ -1,9 +1,9 @@
 """
 Run logs made the way ``sim_node`` makes them, for the replay and analyze tests.
 
-Until the node records its own runs, :func:`record_case` drives the physics core exactly as
-``sim_node`` does (release and reefing cut at ``auto_release_time``, fixed 1 ms steps, state on
-the 50 Hz grid, ``/clock`` on its own grid), builds the node's messages with the node's own
+:func:`record_case` drives the physics core exactly as ``sim_node`` does (release and
+reefing cut at ``auto_release_time``, fixed 1 ms steps, state on the 50 Hz grid, ``/clock`` on
+its own grid), builds the node's messages with the node's own
 :mod:`para2body_ros.ros.conversions`, serialises them with rclpy and records them with
 :class:`~para2body_ros.recording.RunRecorder` at sim-time stamps. The topic table mirrors
 ``sim_node.OUTPUTS`` (names resolved in the root namespace) and ``para2body_ros.recording.qos``.
