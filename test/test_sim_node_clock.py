@@ -16,6 +16,7 @@ COMMON = {'step_size_s': 0.01, 'publish_rate_hz': 20.0, 'clock_rate_hz': 100.0,
 
 
 def test_an_owner_and_a_follower_share_one_clock(tmp_path):
+    from diagnostic_msgs.msg import DiagnosticArray
     from geometry_msgs.msg import PoseStamped
     owner = SimNodeProcess(tmp_path / 'a', {**COMMON, 'real_time_factor': 2.0},
                            ros_args=['-r', '__ns:=/a'])
@@ -33,6 +34,10 @@ def test_an_owner_and_a_follower_share_one_clock(tmp_path):
             peer.node.create_subscription(
                 PoseStamped, f'/{ns}/cargo/pose',
                 lambda m, ns=ns: poses[ns].append(stamp_ns(m)), STATE_QOS)
+        statuses = set()
+        peer.node.create_subscription(
+            DiagnosticArray, '/diagnostics',
+            lambda m: statuses.update(status.name for status in m.status), STATE_QOS)
         follower.wait_for_log('clock_mode follow', 60.0)
         peer.spin_until(lambda: poses['b'] and poses['b'][-1] > 3 * NS, 60.0,
                         'the follower at 3 s of sim time')
@@ -51,6 +56,9 @@ def test_an_owner_and_a_follower_share_one_clock(tmp_path):
         assert 'following /clock from t = ' in log, log
         assert 'release at t = ' in log, log
         assert follower.process.poll() is None and owner.process.poll() is None
+        # /diagnostics statuses carry each node's fully qualified name.
+        peer.spin_until(lambda: {'/a/sim_node: simulation', '/b/sim_node: simulation',
+                                 '/b/sim_node: recording'} <= statuses, 10.0, 'both statuses')
     finally:
         peer.close()
         assert follower.close() == 0, follower.log()

@@ -122,6 +122,9 @@ options:
   --ros-args   ROS arguments, e.g.
                --ros-args --params-file config/sim_node.yaml
                --ros-args -p case:=26 -p auto_release_time:=-1.0 -r __ns:=/drop1
+               --ros-args -r __ns:=/drop2 -p clock_mode:=follow   (step with another /clock)
+
+Anything else on the command line, or a params file that cannot be read, is an error (exit 2).
 
 The parameters, topics and services are listed in the README, section "sim_node".
 """
