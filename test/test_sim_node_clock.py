@@ -46,10 +46,12 @@ def test_an_owner_and_a_follower_share_one_clock(tmp_path):
         assert peer.node.count_publishers('/clock') == 1
         assert len(clock) > 50
         assert all(a <= b for a, b in zip(clock, clock[1:]))
-        # Both advance together: the follower's state is never ahead of the clock and keeps
-        # up with the owner's within a few publish periods.
-        assert poses['b'][-1] <= clock[-1]
-        assert abs(poses['a'][-1] - poses['b'][-1]) <= 0.2 * NS
+        # Both advance together, as far as the peer sees them (its view of each topic lags by
+        # the delivery time, up to about 0.1 s of wall time = 0.2 s of sim time on a loaded
+        # machine): the follower is not ahead of the clock and keeps up with the owner. That
+        # the follower never steps past /clock is checked exactly in-process below.
+        assert poses['b'][-1] <= clock[-1] + 0.25 * NS
+        assert abs(poses['a'][-1] - poses['b'][-1]) <= 0.5 * NS
         assert all(a <= b for a, b in zip(poses['b'], poses['b'][1:]))
         # The follower's first run starts at the first /clock it saw, not at 0.
         log = follower.log()
