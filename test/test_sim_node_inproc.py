@@ -61,11 +61,23 @@ def make_node(tmp_path):
 
 def call(node, service):
     """Call one of the node's Trigger services in-process; return ``(success, message)``."""
-    handler = {'step': node._on_step, 'reset': node._on_reset}.get(service)
-    if handler is not None:
-        response = handler(None, Trigger.Response())
+    if service == 'step':
+        response = run_service(node, node._on_step(None, Trigger.Response()))
+        return response.success, response.message
+    if service == 'reset':
+        response = node._on_reset(None, Trigger.Response())
         return response.success, response.message
     return node._received(service, 'service')
+
+
+def run_service(node, coroutine):
+    """Run an async service callback to its answer, ticking the stepping timer as rclpy would."""
+    while True:
+        try:
+            coroutine.send(None)
+        except StopIteration as done:
+            return done.value
+        node._on_step_timer()
 
 
 def test_step_size_changes_only_while_carried_and_starts_a_new_run(make_node):
@@ -81,7 +93,7 @@ def test_step_size_changes_only_while_carried_and_starts_a_new_run(make_node):
     assert call(node, 'release')[0]
     result, = node.set_parameters([Parameter('step_size_s', value=0.002)])
     assert not result.successful
-    for word in ('step_size_s = 0.002 s', 'phase reefed', 'accepted (0, 1] s', 'reset'):
+    for word in ('step_size_s = 0.002 s', 'phase reefed', 'accepted [1e-06, 1] s', 'reset'):
         assert word in result.reason, result.reason
     assert node.get_parameter('step_size_s').value == 0.005 and node.run == 2
     ok, message = call(node, 'step')
@@ -152,7 +164,8 @@ def test_an_unknown_parameter_refuses_to_start(make_node):
         make_node(relase_altitude_m=100.0, bogus=1)
     text = str(raised.value)
     assert raised.value.unknown == ['bogus', 'relase_altitude_m']
-    assert 'relase_altitude_m -> release_altitude_m?' in text and 'README' in text, text
+    assert 'relase_altitude_m: did you mean release_altitude_m?' in text, text
+    assert '->' not in text and 'README' in text, text
     # rclpy's own parameters are known.
     node, _ = make_node(use_sim_time=False)
     assert node.get_parameter('use_sim_time').value is False
@@ -164,8 +177,9 @@ def test_the_lag_warning_clears_once_back_on_schedule(make_node, monkeypatch):
 
     from diagnostic_msgs.msg import DiagnosticStatus
     node, _ = make_node(start_paused=False, real_time_factor=1.0)
-    wall = [node._anchor_wall_ns]
+    wall = [time.monotonic_ns()]
     monkeypatch.setattr(time, 'monotonic_ns', lambda: wall[0])
+    node._scheduler.restart(wall[0])
 
     def tick(dt_s):
         wall[0] += round(dt_s * 1e9)
@@ -246,3 +260,35 @@ def test_every_event_carries_the_phase_after_it(make_node):
     ground, release = seen.events('ground')[0], seen.events('release')[0]
     assert release['t'] < ground['peak_tension_time_s'] < ground['t']
     assert ground['peak_tension_n'] > 0.0
+
+
+def test_after_landing_only_the_final_state_is_recorded(make_node):
+    """The landed state holds: published once on the grid, then nothing that does not change."""
+    from mcap.reader import make_reader
+    node, seen = make_node(start_paused=False, real_time_factor=0.0, record=True,
+                           release_altitude_m=60.0, auto_release_time=0.0,
+                           reefing_cut_delay=0.0, step_size_s=0.001, clock_rate_hz=1000.0,
+                           publish_rate_hz=50.0)
+    while node.simulator.landing is None:
+        node._on_step_timer()
+    landed_ns = node.now_ns
+    while node.now_ns < landed_ns + 30 * 1_000_000_000:  # 30 s of sim time after landing
+        node._on_step_timer()
+    bag = node.run_log.bag_dir
+    assert node.close_run_log()
+    (path,) = bag.glob('*.mcap')
+    after = {}
+    with open(path, 'rb') as f:
+        for _, channel, message in make_reader(f).iter_messages():
+            if message.log_time > landed_ns:
+                after.setdefault(channel.topic, []).append(message.log_time)
+    grid = landed_ns + 20_000_000  # the next state boundary
+    state = {topic: times for topic, times in after.items() if topic != '/diagnostics'}
+    assert state, 'the landed state was never published'
+    for topic, times in state.items():
+        assert len(times) == 1 and times[0] <= grid, (topic, times)
+    assert set(state) >= {'/cargo/pose', '/line/tension', '/clock', '/markers'}
+    assert len(after.get('/diagnostics', [])) <= 3
+    # Live, /clock goes on at 1 kHz of sim time (it is only not recorded).
+    clocks = [t for topic, t, _ in seen.messages if topic == '/clock' and t > grid]
+    assert len(clocks) >= 29_000

@@ -1,4 +1,4 @@
-"""``sim_node``'s building blocks without DDS: conversions, the parameter table, --help, bad -p."""
+"""``sim_node``'s parts without DDS: conversions, the parameter table, the command line."""
 
 import math
 
@@ -78,7 +78,8 @@ def test_exact_range_checks():
     spec = parameters.SPECS['step_size_s']
     assert parameters.check(spec, 0.001) is None
     assert parameters.check(spec, 1.0) is None
-    assert parameters.check(spec, 0.0) == 'step_size_s = 0.0 s is out of range: accepted (0, 1] s'
+    assert parameters.check(spec, 0.0) == (
+        'step_size_s = 0.0 s is out of range: accepted [1e-06, 1] s')
     assert 'not finite' in parameters.check(parameters.SPECS['cargo_mass'], math.inf)
     assert 'wrong type' in parameters.check(parameters.SPECS['steps_per_trigger'], True)
     assert parameters.check(parameters.SPECS['momentum_form'], 'conservative') is None
@@ -107,3 +108,87 @@ def test_a_bad_override_stops_sim_node_with_one_line(run_exe, tmp_path, args, wo
     for word in words:
         assert word in lines[0], lines[0]
     assert not (tmp_path / 'runs').exists()
+
+
+@pytest.mark.parametrize('args, words', [
+    (['--ros-args', '--params-file', 'missing.yaml'],
+     ["cannot read the params file 'missing.yaml'", 'Error opening YAML file']),
+    (['--ros-args', '--params-file', 'broken.yaml'],
+     ["cannot read the params file 'broken.yaml'", 'line 3']),
+    (['--bogus'], ['unrecognized arguments: --bogus', '--ros-args']),
+    (['extra', '--ros-args', '-p', 'record:=false'], ['unrecognized arguments: extra']),
+])
+def test_a_bad_command_line_stops_sim_node_with_one_line(run_exe, tmp_path, args, words):
+    """A missing or broken params file, or a non-ROS argument: exit 2, one line, no run."""
+    (tmp_path / 'broken.yaml').write_text('/**:\n  ros__parameters:\n    cargo_mass: [1,\n')
+    done = run_exe(['sim_node', *args], timeout=60)
+    assert done.returncode == 2, str(done)
+    lines = [line for line in (done.stdout + done.stderr).splitlines() if line.strip()]
+    assert len(lines) == 1 and lines[0].startswith('sim_node: error: '), str(done)
+    assert 'Traceback' not in done.stderr and ', at /' not in lines[0], lines[0]
+    for word in words:
+        assert word in lines[0], lines[0]
+    assert not (tmp_path / 'runs').exists()
+
+
+def test_descriptors_and_preset_values_read_back_as_printed():
+    """momentum_form lists its values; release_altitude_m is 457.2, not 457.20000000000005."""
+    descriptor = parameters.SPECS['momentum_form'].descriptor()
+    assert descriptor.additional_constraints == "one of 'paper', 'conservative'"
+    assert descriptor.read_only is False
+    assert parameters.SPECS['clock_mode'].descriptor().additional_constraints == (
+        "one of 'own', 'follow'")
+    assert repr(parameters.DEFAULT_RELEASE_ALTITUDE_M) == '457.2'
+    import yaml
+
+    from helpers.sim_node_harness import SOURCE_CONFIG
+    for path in SOURCE_CONFIG.glob('sim_node*.yaml'):
+        for value in yaml.safe_load(path.read_text())['/**']['ros__parameters'].values():
+            assert not isinstance(value, float) or repr(value) in path.read_text(), (path, value)
+
+
+@pytest.mark.parametrize('value, hint', [
+    ('1e7', 'write 1.0e7'), ('-2E-3', 'write -2.0e-3'), ('5e+2', 'write 5.0e+2'),
+])
+def test_a_yaml_1_1_exponent_string_gets_a_hint(value, hint):
+    """YAML 1.1 (PyYAML: launch files, ``ros2 param set``) reads 1e7 as a string."""
+    reason = parameters.check(parameters.SPECS['cargo_mass'], value)
+    assert 'expected double' in reason and hint in reason, reason
+    assert 'write' not in parameters.check(parameters.SPECS['cargo_mass'], 'heavy')
+
+
+def test_packed_cdr_reads_back_as_the_messages():
+    """The node's hand-packed CDR decodes (rclpy) to exactly the messages it stands for."""
+    from rclpy.serialization import deserialize_message, serialize_message
+    from rosgraph_msgs.msg import Clock
+    from std_msgs.msg import Float64
+    from visualization_msgs.msg import MarkerArray
+
+    from para2body_ros.ros import cdr
+    sim = Simulator(table1.case(1), released=False, initial_altitude=457.2)
+    messages = conversions.StateMessages(sim.config, 457.2)
+    packer = cdr.MarkerArrayPacker()
+    for k in range(1, 3000):
+        sim.step(0.002)
+        if k == 500:
+            sim.release()
+            sim.reefing_cut()
+        if k % 250 and k not in (499, 500, 501):
+            continue
+        s = sim.sample()
+        messages.fill(k * 2_000_000 + 3 * 10**9, s, carried=sim.release_time is None)
+        for msg, data in ((messages.cargo_pose, cdr.pose_stamped(messages.cargo_pose)),
+                          (messages.aircraft_pose, cdr.pose_stamped(messages.aircraft_pose)),
+                          (messages.parachute_twist, cdr.twist_stamped(messages.parachute_twist)),
+                          (messages.wrench, cdr.wrench_stamped(messages.wrench)),
+                          (messages.tension, cdr.float64(messages.tension.data))):
+            assert deserialize_message(data, type(msg)) == msg
+            assert len(data) == len(serialize_message(msg))
+        data = packer.pack(messages.markers)
+        # (against rclpy's own round trip: the colours are float32 on the wire)
+        assert deserialize_message(data, MarkerArray) == deserialize_message(
+            serialize_message(messages.markers), MarkerArray)
+    assert len(packer._layouts) == 3  # carried (4 markers), the deleting one, released (3)
+    clock = deserialize_message(cdr.clock(12, 345), Clock)
+    assert (clock.clock.sec, clock.clock.nanosec) == (12, 345)
+    assert deserialize_message(cdr.float64(-2.5), Float64).data == -2.5
