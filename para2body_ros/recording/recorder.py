@@ -49,27 +49,23 @@ from pathlib import Path
 import threading
 import time
 
-from mcap.writer import CompressionType, IndexType, LIBRARY_IDENTIFIER, Writer
+from mcap.writer import CompressionType, IndexType, Writer
 
 from para2body_ros.recording.bag import BagSummary, TopicInfo, write_metadata_yaml
 from para2body_ros.recording.errors import RecordingError
+from para2body_ros.recording.mcap_format import (
+    LIBRARY,
+    PROFILE,
+    RESERVE_NAME,
+    ROSBAG2_METADATA_NAME,
+)
 from para2body_ros.recording.qos import DEFAULT, QosProfile
 from para2body_ros.recording.schemas import message_definition
-
-#: The MCAP header library string.
-LIBRARY = f'para2body_ros.recording; {LIBRARY_IDENTIFIER}'
-#: MCAP header profile.
-PROFILE = 'ros2'
-#: Name of the MCAP metadata record rosbag2 reads its bag metadata from.
-ROSBAG2_METADATA_NAME = 'rosbag2'
 
 # Bytes of an MCAP Message record besides its payload: opcode, length, channel id, sequence,
 # log time, publish time.
 _MESSAGE_OVERHEAD = 1 + 8 + 2 + 4 + 8 + 8
 
-#: Disk space held in the bag directory while recording, freed to finish the file on a full
-#: disk (and removed by ``recover`` if a crash left it behind).
-RESERVE_NAME = '.recording-reserve'
 RESERVE_BYTES = 64 * 1024
 
 _MESSAGE, _TOPIC, _METADATA, _FLUSH = range(4)
@@ -548,6 +544,8 @@ class RunRecorder:
 
     def _finish_after_fault(self):
         """Cut the file back to its last complete chunk and try to make it readable again."""
+        # Imported here, not at the top: the package imports this module, and runpy warns
+        # when `python -m para2body_ros.recording.recover` finds recover already imported.
         from para2body_ros.recording.recover import seal_in_place
         try:
             if self._sink.fd >= 0:

@@ -1,45 +1,24 @@
 """
-Recover a truncated MCAP run log (after SIGKILL, power loss or a full disk).
+Recover a truncated or damaged MCAP run log; ``seal_in_place`` finishes a cut one.
 
-An MCAP file is written front to back: header, then data records (here: chunks, each followed
-by its message indexes, and metadata records), and only at the end the summary and footer.
-A writer killed mid-run leaves a file with no footer, which indexed readers (Foxglove,
-rosbag2, ``rosbags``) refuse. This module reads such a file record by record up to the last
-complete one, keeps every message of every complete chunk (and any complete loose record),
-and writes a finished file.
-
-* :func:`recover` rewrites ``IN`` into a new valid, chunked, zstd-compressed, indexed file with
-  summary and statistics (the messages, times and bytes are kept; chunks are rebuilt), plus a
-  fresh ``rosbag2`` metadata record; given a bag directory it also rewrites ``metadata.yaml``.
-* :func:`seal_in_place` appends the missing summary and footer to a file cut at a record
-  boundary, without copying it (used by the recorder when the disk is full).
-
-Command line::
-
-    python -m para2body_ros.recording.recover IN [OUT]
-
-``IN`` is a ``.mcap`` file or a bag directory. Without ``OUT`` the file is recovered in
-place and the original is kept beside it as ``<name>.mcap.orig``. With ``OUT``, a bag
-directory ``IN`` is written as the bag directory ``OUT`` and a file as the file ``OUT``. It
-prints how many messages it kept. A chunk whose CRC or compression is bad is skipped (its
-record header gives its length) and the scan goes on after it; the line says how many chunks,
-and how many messages by their message indexes, were skipped. A bad record header stops the
-scan. Exit status: 0 when recovered (also when the input was already complete); 1 when the
-input is not an MCAP file, is empty, or cannot be read; 2 when corrupt data was found: every
-readable chunk was kept and written, the skipped chunks (or, after a bad record header, the
-rest of the file) are lost.
+Command line: ``recover IN [OUT]`` (also ``python -m para2body_ros.recording.recover``); see
+the README section "Recording in sim_node".
 """
 
 import argparse
 from dataclasses import dataclass, field
+import errno
 import io
+import mmap
 import os
 from pathlib import Path
+import re
 import struct
 import sys
 import zlib
 
-from mcap.data_stream import ReadDataStream, RecordBuilder
+from mcap.data_stream import RecordBuilder
+from mcap.exceptions import McapError
 from mcap.opcode import Opcode
 from mcap.records import (
     Attachment,
@@ -58,8 +37,9 @@ from mcap.records import (
     Statistics,
     SummaryOffset,
 )
+from mcap.stream_reader import breakup_chunk, StreamReader
 from mcap.writer import CompressionType, IndexType, Writer
-import zstandard
+import yaml
 
 from para2body_ros.recording.bag import (
     BagSummary,
@@ -68,38 +48,71 @@ from para2body_ros.recording.bag import (
     write_metadata_yaml,
 )
 from para2body_ros.recording.errors import RecordingError
+from para2body_ros.recording.mcap_format import (
+    LIBRARY,
+    MAGIC,
+    PROFILE,
+    RESERVE_NAME,
+    ROSBAG2_METADATA_NAME,
+)
+from para2body_ros.recording.qos import dump_offered_qos_profiles, QosProfile
+from para2body_ros.recording.schemas import message_definition
 
-RESERVE_NAME = '.recording-reserve'  # the recorder's spare-space file (see recorder.py)
-
-MAGIC = b'\x89MCAP0\r\n'
-_ROSBAG2 = 'rosbag2'
-_VALID_OPCODES = frozenset(int(op) for op in Opcode)
-_DATA_OPCODES = frozenset({Opcode.SCHEMA, Opcode.CHANNEL, Opcode.MESSAGE, Opcode.CHUNK,
-                           Opcode.MESSAGE_INDEX, Opcode.ATTACHMENT, Opcode.METADATA})
-# A record longer than this is taken as corruption, not as data.
-_MAX_RECORD = 1 << 36
+_HEADER = struct.Struct('<BQ')  # opcode, record length
+_OPCODES = frozenset(int(op) for op in Opcode)
+_SUMMARY_OPCODES = frozenset({Opcode.CHUNK_INDEX, Opcode.ATTACHMENT_INDEX, Opcode.STATISTICS,
+                              Opcode.METADATA_INDEX, Opcode.SUMMARY_OFFSET, Opcode.FOOTER})
+# Records a scan may resume at after damage. Message indexes are left out: without their
+# chunk they hold nothing to keep.
+_RESUME_AT = re.compile(b'[%s]' % bytes([Opcode.SCHEMA, Opcode.CHANNEL, Opcode.MESSAGE,
+                                         Opcode.CHUNK, Opcode.ATTACHMENT, Opcode.METADATA,
+                                         Opcode.DATA_END]))
+#: Compressions the MCAP specification allows for chunks.
+COMPRESSIONS = ('', 'zstd', 'lz4')
+# An uncompressed chunk larger than this is taken as a damaged size field, not as data.
+_MAX_CHUNK = 1 << 31
 
 
 class CorruptMcapError(RecordingError):
     """The MCAP file holds invalid data (bad record, chunk CRC or compression)."""
 
 
+class _TruncatedError(Exception):
+    """The record at this offset runs past the end of the file."""
+
+
+class _InvalidError(Exception):
+    """The bytes at this offset are not a valid record."""
+
+
 @dataclass
 class _Chunk:
     offset: int
-    length: int
+    length: int  # of the whole record, header included
     record: Chunk
-    # channel id -> [(log_time, offset in the uncompressed chunk)]
+    messages: list
+    # channel id -> [(log_time, offset in the uncompressed chunk)], None if not computable
     indexes: dict
-    messages: list = field(default_factory=list)
     index_offsets: dict = field(default_factory=dict)
     index_length: int = 0
 
 
 @dataclass
-class _Scan:
-    """Everything complete in the data section of a (possibly truncated) MCAP file."""
+class _Summary:
+    """What the summary section of a file (found through its footer) says."""
 
+    start: int = 0
+    schemas: dict = field(default_factory=dict)
+    channels: dict = field(default_factory=dict)
+    offsets: list = field(default_factory=list)  # data record offsets it indexes
+    chunk_messages: dict = field(default_factory=dict)  # chunk offset -> message count
+
+
+@dataclass
+class _Scan:
+    """Everything valid found in a (possibly truncated or damaged) MCAP file."""
+
+    size: int = 0
     header: Header = None
     schemas: dict = field(default_factory=dict)
     channels: dict = field(default_factory=dict)
@@ -107,71 +120,201 @@ class _Scan:
     loose_messages: list = field(default_factory=list)
     metadata: list = field(default_factory=list)  # (offset, length, Metadata)
     attachments: list = field(default_factory=list)  # (offset, length, Attachment)
-    counts: dict = field(default_factory=dict)
-    start_ns: int = None
-    end_ns: int = None
-    end_offset: int = 8  # end of the last complete data record
-    finished: bool = False  # a DataEnd record was found (the file was finished)
-    problem: str = ''  # why scanning stopped early: '' (end or DataEnd), truncated, corrupt
-    corrupt: bool = False  # scanning stopped at corrupt data
-    skipped: list = field(default_factory=list)  # (offset, reason) of skipped corrupt chunks
-    skipped_messages: int = 0  # messages of the skipped chunks, per their message indexes
+    end_offset: int = 8  # end of the last data record read in order, without damage before
+    finished: bool = False  # a DataEnd record was found
+    footer: bool = False  # a valid footer and closing magic end the file
+    problem: str = ''  # how the input ends early ('' when complete)
+    damage: list = field(default_factory=list)  # (start, end) of skipped data-section bytes
+    summary_damaged: bool = False
+    damaged_tail: bool = False  # the data after the last valid record is damaged
+    skipped_chunks: int = 0
+    skipped_messages: int = 0
+    repaired_lengths: int = 0  # chunks kept although their record length field was wrong
+    definitions_from: str = ''  # '' or where missing channels were taken from
 
-    @property
-    def message_count(self):
-        return sum(self.counts.values())
+    def messages(self):
+        return [m for c in self.chunks for m in c.messages] + self.loose_messages
 
-    def count(self, channel_id, log_time):
-        self.counts[channel_id] = self.counts.get(channel_id, 0) + 1
-        if self.start_ns is None:
-            self.start_ns = self.end_ns = log_time
+    def counts(self):
+        counts, start, end = {}, None, None
+        for m in self.messages():
+            counts[m.channel_id] = counts.get(m.channel_id, 0) + 1
+            start = m.log_time if start is None else min(start, m.log_time)
+            end = m.log_time if end is None else max(end, m.log_time)
+        return counts, start, end
+
+
+def _natural_length(record):
+    """Return the length the record's own fields give it (what a writer puts in its header)."""
+    builder = RecordBuilder()
+    record.write(builder)
+    return builder.count - 9
+
+
+def _chunk_length(data, position):
+    """Return a chunk's record length from its compression and data size fields."""
+    try:
+        compression_length, = struct.unpack_from('<I', data, position + 9 + 28)
+        if compression_length > 16:
+            raise _InvalidError('chunk compression name too long')
+        data_length, = struct.unpack_from('<Q', data, position + 9 + 32 + compression_length)
+    except struct.error:
+        raise _TruncatedError() from None
+    return 32 + compression_length + 8 + data_length
+
+
+def _record_at(data, position):
+    """
+    Parse the record at ``position`` with mcap's stream reader.
+
+    A chunk's extent comes from its own size fields, so that a damaged record length does not
+    lose a chunk whose content checks out; every other record must fill its length exactly.
+
+    :returns: ``(record, end)``.
+    :raises _TruncatedError: if the record runs past the end of the file.
+    :raises _InvalidError: if the bytes are no valid record.
+    """
+    size = len(data)
+    if position + 9 > size:
+        raise _TruncatedError()
+    opcode, length = _HEADER.unpack_from(data, position)
+    if opcode not in _OPCODES:
+        raise _InvalidError(f'unknown opcode 0x{opcode:02x}')
+    natural = _chunk_length(data, position) if opcode == Opcode.CHUNK else length
+    end = position + 9 + natural
+    if end > size:
+        raise _TruncatedError()
+    body = data[position:end]
+    if natural != length:
+        body = _HEADER.pack(opcode, natural) + body[9:]
+    reader = StreamReader(io.BytesIO(body), skip_magic=True, emit_chunks=True,
+                          validate_crcs=True, record_size_limit=None)
+    try:
+        record = next(iter(reader.records))
+        if opcode != Opcode.CHUNK and _natural_length(record) != length:
+            raise _InvalidError('record content does not fill its length')
+    except (McapError, ValueError, struct.error, StopIteration, MemoryError,
+            OverflowError) as err:
+        raise _InvalidError(str(err) or type(err).__name__) from None
+    return record, end
+
+
+def _expand(chunk):
+    """
+    Check a chunk (compression, size, CRC) and return its messages and message indexes.
+
+    :raises _InvalidError: if the chunk does not check out.
+    """
+    if chunk.compression not in COMPRESSIONS:
+        raise _InvalidError(f"unsupported chunk compression '{chunk.compression}'")
+    if chunk.uncompressed_size > _MAX_CHUNK:
+        raise _InvalidError('chunk size field out of range')
+    try:
+        records = breakup_chunk(chunk, validate_crc=True)
+    except Exception as err:  # noqa: BLE001 - any decoder failure on damaged bytes
+        raise _InvalidError(str(err) or type(err).__name__) from None
+    messages, schemas, channels, indexes, offset = [], [], [], {}, 0
+    for record in records:
+        if isinstance(record, Message):
+            messages.append(record)
+            indexes.setdefault(record.channel_id, []).append((record.log_time, offset))
+            offset += 9 + 22 + len(record.data)
         else:
-            self.start_ns = min(self.start_ns, log_time)
-            self.end_ns = max(self.end_ns, log_time)
+            (schemas if isinstance(record, Schema) else channels).append(record)
+            offset += 9 + _natural_length(record)
+    if offset != chunk.uncompressed_size:
+        if not chunk.uncompressed_crc:
+            raise _InvalidError('chunk content does not match its size')
+        indexes = None  # records mcap does not know: the offsets are unknown
+    return messages, schemas, channels, indexes
 
 
-def _stream(body):
-    return ReadDataStream(io.BytesIO(body))
+def _valid_at(data, position, scan, summary):
+    """Return ``(record, end)`` if a record to resume at starts at ``position``, else None."""
+    try:
+        record, end = _record_at(data, position)
+        if isinstance(record, Chunk):
+            _expand(record)
+            return record, end
+        if isinstance(record, Message) and not (record.channel_id in scan.channels
+                                                or record.channel_id in summary.channels):
+            return None
+        if isinstance(record, (Schema, Channel, Message, Metadata)):
+            # No CRC here: the next record must start where this one ends.
+            if end + 9 <= len(data):
+                opcode, length = _HEADER.unpack_from(data, end)
+                if opcode not in _OPCODES or end + 9 + length > len(data):
+                    return None
+        return record, end
+    except (_InvalidError, _TruncatedError):
+        return None
 
 
-def _decompress(chunk):
-    if chunk.compression == 'zstd':
-        data = zstandard.ZstdDecompressor().decompress(
-            chunk.data, max_output_size=chunk.uncompressed_size)
-    elif chunk.compression == '':
-        data = chunk.data
-    else:
-        raise CorruptMcapError(f"unsupported chunk compression '{chunk.compression}'")
-    if len(data) != chunk.uncompressed_size:
-        raise CorruptMcapError('chunk size does not match its header')
-    if chunk.uncompressed_crc and zlib.crc32(data) != chunk.uncompressed_crc:
-        raise CorruptMcapError('chunk CRC mismatch')
-    return data
-
-
-def _chunk_records(data):
-    """Yield (offset, opcode, body) of the records inside an uncompressed chunk."""
-    position = 0
-    while position < len(data):
-        if position + 9 > len(data):
-            raise CorruptMcapError('chunk ends inside a record header')
-        opcode, length = struct.unpack_from('<BQ', data, position)
-        end = position + 9 + length
-        if end > len(data):
-            raise CorruptMcapError('chunk record runs past the chunk')
-        yield position, opcode, data[position + 9:end]
-        position = end
-
-
-def _scan(path, skip_corrupt_chunks=False):
+def _resume(data, start, length, scan, summary):
     """
-    Read a possibly truncated MCAP file; raise RecordingError if it is not MCAP at all.
+    Find where to go on after damage at ``start``: the next offset holding a valid record.
 
-    :param skip_corrupt_chunks: skip a chunk whose CRC, compression or content is bad (its
-        record header gives its length, so the scan goes on after it) instead of stopping
-        there. A bad record header still stops the scan: nothing after it can be located.
+    Tried in order: the end the damaged record's header gives, then every offset up to the
+    next record the summary indexes, then that record (a chunk counts only if its CRC checks
+    out), and so on to the end of the file.
+
+    :returns: the offset, or None if no valid record follows.
     """
-    path = Path(path)
+    size = len(data)
+    if length is not None and start + 9 + length < size:
+        skip_to = start + 9 + length
+        if _valid_at(data, skip_to, scan, summary) is not None:
+            return skip_to
+    while start < size:
+        known = next((o for o in summary.offsets if o > start), size)
+        for match in _RESUME_AT.finditer(data, start + 1, known):
+            position = match.start()
+            if position + 9 > size:
+                break
+            opcode, length = _HEADER.unpack_from(data, position)
+            if opcode != Opcode.CHUNK and position + 9 + length > size:
+                continue  # a chunk's extent comes from its own fields: try it anyway
+            if _valid_at(data, position, scan, summary) is not None:
+                return position
+        if known < size and _valid_at(data, known, scan, summary) is not None:
+            return known
+        start = known
+    return None
+
+
+def _read_summary(data):
+    """Read the summary section through the footer; what it yields only guides the scan."""
+    summary = _Summary()
+    size = len(data)
+    footer_at = size - 8 - 9 - 20
+    if footer_at < 8 or data[size - 8:] != MAGIC:
+        return summary
+    try:
+        footer, _ = _record_at(data, footer_at)
+    except (_InvalidError, _TruncatedError):
+        return summary
+    if not isinstance(footer, Footer) or not 8 < footer.summary_start <= footer_at:
+        return summary
+    summary.start = footer.summary_start
+    position = footer.summary_start
+    while position < footer_at:
+        try:
+            record, position = _record_at(data, position)
+        except (_InvalidError, _TruncatedError):
+            break
+        if isinstance(record, Schema):
+            summary.schemas[record.id] = record
+        elif isinstance(record, Channel):
+            summary.channels[record.id] = record
+        elif isinstance(record, ChunkIndex):
+            summary.offsets.append(record.chunk_start_offset)
+        elif isinstance(record, (MetadataIndex, AttachmentIndex)):
+            summary.offsets.append(record.offset)
+    summary.offsets = sorted(o for o in set(summary.offsets) if 8 < o < summary.start)
+    return summary
+
+
+def _open(path):
     try:
         f = open(path, 'rb')
     except OSError as err:
@@ -180,156 +323,258 @@ def _scan(path, skip_corrupt_chunks=False):
         size = os.fstat(f.fileno()).st_size
         if size == 0:
             raise RecordingError(f"'{path}' is empty")
-        magic = f.read(8)
-        if magic != MAGIC[:len(magic)] or len(magic) < 8:
-            if magic == MAGIC[:len(magic)]:
-                raise RecordingError(f"'{path}' is truncated inside the MCAP magic")
-            raise RecordingError(f"'{path}' is not an MCAP file (bad magic)")
-        scan = _Scan()
-        position = 8
-        pending = None  # the last chunk, still collecting its message indexes
-        skipping = False  # the message indexes that follow belong to a skipped chunk
-        while True:
-            if position + 9 > size:
-                if position < size:
-                    scan.problem = f'truncated at byte {position} of {size}'
-                elif scan.header is not None and not scan.finished:
-                    scan.problem = 'file ends without a footer'
-                break
-            opcode, length = struct.unpack('<BQ', f.read(9))
-            if opcode not in _VALID_OPCODES or length > _MAX_RECORD:
-                scan.problem = f'invalid record (opcode 0x{opcode:02x}) at byte {position}'
-                scan.corrupt = True
-                break
-            if position + 9 + length > size:
-                scan.problem = f'truncated inside a record at byte {position} of {size}'
-                break
-            body = f.read(length)
-            if scan.header is None:
-                if opcode != Opcode.HEADER:
-                    raise RecordingError(f"'{path}' is not a valid MCAP file: no header record")
-                scan.header = Header.read(_stream(body))
-                position += 9 + length
-                scan.end_offset = position
-                continue
-            if opcode == Opcode.DATA_END or opcode not in _DATA_OPCODES:
-                scan.finished = opcode == Opcode.DATA_END
-                if not scan.finished:
-                    scan.problem = f'summary record without data end at byte {position}'
-                break
-            try:
-                if opcode == Opcode.MESSAGE_INDEX:
-                    if pending is not None:
-                        pending.index_offsets[MessageIndex.read(_stream(body)).channel_id] = (
-                            position)
-                        pending.index_length += 9 + length
-                    elif skipping:
-                        scan.skipped_messages += _index_count(body)
-                else:
-                    skipping = False
-                    pending = _scan_data_record(scan, opcode, body, position, length)
-            except (CorruptMcapError, zstandard.ZstdError, struct.error, UnicodeDecodeError,
-                    ValueError) as err:
-                if not (skip_corrupt_chunks and opcode == Opcode.CHUNK):
-                    scan.problem = f'corrupt record at byte {position}: {err}'
-                    scan.corrupt = True
-                    break
-                scan.skipped.append((position, str(err) or type(err).__name__))
-                pending, skipping = None, True
-            position += 9 + length
-            scan.end_offset = position
-        if scan.header is None:
-            raise RecordingError(f"'{path}' is truncated before its MCAP header")
-        return scan
+        try:
+            return mmap.mmap(f.fileno(), 0, access=mmap.ACCESS_READ)
+        except OSError as err:
+            raise RecordingError(f"cannot read '{path}': {err.strerror}") from None
 
 
-def _index_count(body):
-    """Return the number of entries of a message index record (0 if it is unreadable)."""
+def _scan(path):
+    """
+    Read every valid record of a possibly truncated or damaged MCAP file.
+
+    :raises RecordingError: if the file is empty, unreadable, or holds no MCAP data at all.
+    """
+    path = Path(path)
+    data = _open(path)
     try:
-        return len(MessageIndex.read(_stream(body)).records)
-    except (struct.error, ValueError):
-        return 0
+        return _scan_data(path, data)
+    finally:
+        data.close()
 
 
-def _scan_data_record(scan, opcode, body, position, length):
-    """Take one data record into the scan; return the new pending chunk (or None)."""
-    if opcode == Opcode.SCHEMA:
-        schema = Schema.read(_stream(body))
-        scan.schemas[schema.id] = schema
-    elif opcode == Opcode.CHANNEL:
-        channel = Channel.read(_stream(body))
-        scan.channels[channel.id] = channel
-    elif opcode == Opcode.MESSAGE:
-        message = Message.read(_stream(body), length)
-        scan.loose_messages.append(message)
-        scan.count(message.channel_id, message.log_time)
-    elif opcode == Opcode.CHUNK:
-        record = Chunk.read(_stream(body))
-        data = _decompress(record)
-        indexes = {}
-        # Collect first, count after: a chunk is kept whole or not at all.
-        schemas, channels, messages = [], [], []
-        for offset, inner, inner_body in _chunk_records(data):
-            if inner == Opcode.SCHEMA:
-                schemas.append(Schema.read(_stream(inner_body)))
-            elif inner == Opcode.CHANNEL:
-                channels.append(Channel.read(_stream(inner_body)))
-            elif inner == Opcode.MESSAGE:
-                message = Message.read(_stream(inner_body), len(inner_body))
-                messages.append(message)
-                indexes.setdefault(message.channel_id, []).append((message.log_time, offset))
-        for schema in schemas:
-            scan.schemas[schema.id] = schema
-        for channel in channels:
-            scan.channels[channel.id] = channel
-        for message in messages:
-            scan.count(message.channel_id, message.log_time)
-        chunk = _Chunk(position, 9 + length, record, indexes, messages)
-        scan.chunks.append(chunk)
-        return chunk
-    elif opcode == Opcode.METADATA:
-        scan.metadata.append((position, 9 + length, Metadata.read(_stream(body))))
-    elif opcode == Opcode.ATTACHMENT:
-        scan.attachments.append((position, 9 + length, Attachment.read(_stream(body))))
-    return None
+def _scan_data(path, data):
+    size = len(data)
+    scan = _Scan(size=size)
+    magic_ok = data[:8] == MAGIC
+    if size < 8 and data[:] == MAGIC[:size]:
+        raise RecordingError(f"'{path}' is truncated inside the MCAP magic")
+    summary = _read_summary(data) if magic_ok else _Summary()
+    position = 8
+    try:
+        record, end = _record_at(data, position)
+        problem = None if isinstance(record, Header) else 'no header record'
+    except _TruncatedError:
+        problem = 'truncated before its MCAP header'
+    except _InvalidError:
+        problem = 'no header record'
+    if problem is None:
+        scan.header = record
+        position = scan.end_offset = end
+        if not magic_ok:
+            scan.damage.append((0, 8))
+    else:
+        found = _resume(data, 7, None, scan, summary)
+        if found is None:
+            if not magic_ok:
+                raise RecordingError(f"'{path}' is not an MCAP file (bad magic)")
+            if problem == 'no header record':
+                raise RecordingError(f"'{path}' is not a valid MCAP file: {problem}")
+            raise RecordingError(f"'{path}' is {problem}")
+        scan.damage.append((8 if magic_ok else 0, found))
+        position = found
+    pending = None  # the last chunk, collecting its message indexes
+    orphans = False  # the message indexes that follow belong to a skipped chunk
+    in_summary = False
+    while position < size:
+        try:
+            record, end = _record_at(data, position)
+            if isinstance(record, Chunk):
+                content = _expand(record)
+        except (_InvalidError, _TruncatedError) as err:
+            truncated = isinstance(err, _TruncatedError)
+            length = _HEADER.unpack_from(data, position)[1] if position + 9 <= size else None
+            found = _resume(data, position, length, scan, summary)
+            if found is None and truncated:
+                scan.problem = f'truncated at byte {position} of {size}'
+                break
+            stop = size if found is None else found
+            if in_summary:
+                scan.summary_damaged = True
+            else:
+                scan.damage.append((position, stop))
+                if data[position] == Opcode.CHUNK or position in summary.offsets:
+                    scan.skipped_chunks += 1
+                    orphans = True
+            pending = None
+            if found is None:
+                scan.damaged_tail = not in_summary
+                scan.problem = scan.problem or f'damaged from byte {position} to its end'
+                break
+            position = found
+            continue
+        if isinstance(record, Footer):
+            scan.footer = end == size - 8 and data[end:] == MAGIC
+            break
+        if in_summary or record.__class__ in _SUMMARY_TYPES:
+            in_summary = True
+            if isinstance(record, Schema):
+                summary.schemas.setdefault(record.id, record)
+            elif isinstance(record, Channel):
+                summary.channels.setdefault(record.id, record)
+            position = end
+            continue
+        if isinstance(record, MessageIndex):
+            if pending is not None:
+                pending.index_offsets[record.channel_id] = position
+                pending.index_length += end - position
+            elif orphans:
+                scan.skipped_messages += len(record.records)
+        else:
+            pending, orphans = None, False
+            if isinstance(record, Chunk):
+                messages, schemas, channels, indexes = content
+                for schema in schemas:
+                    scan.schemas[schema.id] = schema
+                for channel in channels:
+                    scan.channels[channel.id] = channel
+                if _HEADER.unpack_from(data, position)[1] != end - position - 9:
+                    scan.repaired_lengths += 1
+                pending = _Chunk(position, end - position, record, messages, indexes)
+                scan.chunks.append(pending)
+            elif isinstance(record, Schema):
+                scan.schemas[record.id] = record
+            elif isinstance(record, Channel):
+                scan.channels[record.id] = record
+            elif isinstance(record, Message):
+                scan.loose_messages.append(record)
+            elif isinstance(record, Metadata):
+                scan.metadata.append((position, end - position, record))
+            elif isinstance(record, Attachment):
+                scan.attachments.append((position, end - position, record))
+            elif isinstance(record, DataEnd):
+                scan.finished = in_summary = True
+            elif isinstance(record, Header):
+                scan.damage.append((position, end))
+        if not scan.damage:
+            scan.end_offset = end if not isinstance(record, DataEnd) else position
+        position = end
+    if not scan.problem and not scan.footer:
+        scan.problem = 'file ends without a footer' if not scan.finished else 'footer missing'
+    _complete_definitions(scan, summary)
+    return scan
+
+
+_SUMMARY_TYPES = frozenset({ChunkIndex, AttachmentIndex, Statistics, MetadataIndex,
+                            SummaryOffset})
+
+
+def _complete_definitions(scan, summary):
+    """Take channels and schemas defined only in damaged chunks from the summary."""
+    used = {m.channel_id for m in scan.messages()}
+    for channel_id in sorted(used - set(scan.channels)):
+        channel = summary.channels.get(channel_id)
+        if channel is not None:
+            scan.channels[channel_id] = channel
+            scan.definitions_from = 'the summary'
+    for channel in scan.channels.values():
+        if channel.schema_id and channel.schema_id not in scan.schemas:
+            schema = summary.schemas.get(channel.schema_id)
+            if schema is not None:
+                scan.schemas[schema.id] = schema
+                scan.definitions_from = 'the summary'
+
+
+def _definitions_from_bag(scan, bag_metadata):
+    """
+    Rebuild channels missing everywhere in the file from the bag's ``metadata.yaml``.
+
+    The recorder numbers channels, and schemas by first use, from 1 in the order of
+    ``metadata.yaml``'s topics, so ids can be matched for its own files only.
+    """
+    if bag_metadata is None or (scan.header is not None
+                                and not scan.header.library.startswith(LIBRARY.split(';')[0])):
+        return
+    used = {m.channel_id for m in scan.messages()}
+    if used <= set(scan.channels):
+        return
+    try:
+        topics = [entry['topic_metadata'] for entry in bag_metadata['topics_with_message_count']]
+        rebuilt_schemas, rebuilt_channels = {}, {}
+        for channel_id, topic in enumerate(topics, start=1):
+            type_name = str(topic['type'])
+            schema_id = rebuilt_schemas.setdefault(type_name, len(rebuilt_schemas) + 1)
+            profiles = [QosProfile.from_dict(p) for p in topic.get('offered_qos_profiles') or []]
+            rebuilt_channels[channel_id] = Channel(
+                id=channel_id, topic=str(topic['name']), schema_id=schema_id,
+                message_encoding=str(topic.get('serialization_format', 'cdr')),
+                metadata={'offered_qos_profiles': dump_offered_qos_profiles(profiles),
+                          'topic_type_hash': str(topic.get('type_description_hash', ''))})
+    except (KeyError, TypeError, ValueError, AttributeError, RecordingError):
+        return
+    for channel_id in sorted(used - set(scan.channels)):
+        channel = rebuilt_channels.get(channel_id)
+        if channel is None:
+            continue
+        scan.channels[channel_id] = channel
+        scan.definitions_from = METADATA_FILENAME
+        if channel.schema_id not in scan.schemas:
+            type_name = next(t for t, i in rebuilt_schemas.items() if i == channel.schema_id)
+            try:
+                text = message_definition(type_name).text.encode('utf-8')
+            except RecordingError:
+                text = b''
+            scan.schemas[channel.schema_id] = Schema(
+                id=channel.schema_id, name=type_name, encoding='ros2msg', data=text)
+
+
+def _drop_orphans(scan):
+    """Leave out messages whose channel is defined nowhere; count them as lost."""
+    lost = 0
+    for chunk in scan.chunks:
+        kept = [m for m in chunk.messages if m.channel_id in scan.channels]
+        lost += len(chunk.messages) - len(kept)
+        chunk.messages = kept
+    kept = [m for m in scan.loose_messages if m.channel_id in scan.channels]
+    lost += len(scan.loose_messages) - len(kept)
+    scan.loose_messages = kept
+    scan.skipped_messages += lost
 
 
 def _bag_summary(scan, file_name, custom_data=None):
+    counts_by_id, start, end = scan.counts()
     topics, counts = [], {}
     for channel_id, channel in sorted(scan.channels.items()):
         schema = scan.schemas.get(channel.schema_id)
-        info = TopicInfo.from_channel(channel.topic, schema.name if schema else '',
-                                      channel.message_encoding, channel.metadata)
+        try:
+            info = TopicInfo.from_channel(channel.topic, schema.name if schema else '',
+                                          channel.message_encoding, channel.metadata)
+        except RecordingError:
+            info = TopicInfo(channel.topic, schema.name if schema else '', (),
+                             channel.metadata.get('topic_type_hash', ''),
+                             channel.message_encoding)
         topics.append(info)
-        counts[channel.topic] = counts.get(channel.topic, 0) + scan.counts.get(channel_id, 0)
+        counts[channel.topic] = counts.get(channel.topic, 0) + counts_by_id.get(channel_id, 0)
     if custom_data is None:
         custom_data = _previous_custom_data(scan)
     return BagSummary(file_name=file_name, topics=topics, message_counts=counts,
-                      start_ns=scan.start_ns or 0, end_ns=scan.end_ns or 0,
-                      custom_data=custom_data)
+                      start_ns=start or 0, end_ns=end or 0, custom_data=custom_data)
 
 
 def _previous_custom_data(scan):
-    import yaml
     for _, _, record in scan.metadata:
-        if record.name == _ROSBAG2 and 'serialized_metadata' in record.metadata:
+        if record.name == ROSBAG2_METADATA_NAME and 'serialized_metadata' in record.metadata:
             try:
-                return yaml.safe_load(record.metadata['serialized_metadata']).get('custom_data')
+                custom = yaml.safe_load(record.metadata['serialized_metadata']).get('custom_data')
             except (yaml.YAMLError, AttributeError):
                 return None
+            if isinstance(custom, dict):
+                return {str(k): str(v) for k, v in custom.items()}
+            return None
     return None
 
 
 def _statistics(scan):
+    counts, start, end = scan.counts()
     return Statistics(
         attachment_count=len(scan.attachments),
         channel_count=len(scan.channels),
-        channel_message_counts=dict(scan.counts),
+        channel_message_counts=counts,
         chunk_count=len(scan.chunks),
-        message_count=scan.message_count,
+        message_count=sum(counts.values()),
         metadata_count=len(scan.metadata),
-        message_start_time=scan.start_ns or 0,
-        message_end_time=scan.end_ns or 0,
+        message_start_time=start or 0,
+        message_end_time=end or 0,
         schema_count=len(scan.schemas),
     )
 
@@ -345,18 +590,22 @@ def seal_in_place(path, custom_data=None):
     :param path: the ``.mcap`` file.
     :param custom_data: ``custom_data`` for the returned summary (default: from the file).
     :returns: a :class:`~para2body_ros.recording.bag.BagSummary` of what the file now holds.
-    :raises RecordingError: if the file is not MCAP or cannot be written.
+    :raises RecordingError: if the file is not MCAP, holds damaged data (use :func:`recover`)
+        or cannot be written.
     """
     path = Path(path)
     scan = _scan(path)
-    if scan.finished:
+    if scan.damage or scan.header is None:
+        raise CorruptMcapError(f"'{path}' holds damaged data; run recover on it")
+    if scan.finished and scan.footer:
         return _bag_summary(scan, path.name, custom_data)
     builder = RecordBuilder()
     try:
         with open(path, 'r+b') as f:
             end = scan.end_offset
             last = scan.chunks[-1] if scan.chunks else None
-            if last is not None and set(last.index_offsets) != set(last.indexes):
+            if (last is not None and last.indexes is not None
+                    and set(last.index_offsets) != set(last.indexes)):
                 # Rebuild the last chunk's message indexes (the writer died writing them).
                 end = last.offset + last.length
                 last.index_offsets, last.index_length = {}, 0
@@ -428,14 +677,16 @@ class RecoveryResult:
 
     :param output: the recovered ``.mcap`` path.
     :param messages: messages kept.
-    :param chunks_in: complete chunks found in the input.
-    :param problem: why the input ended early ('' if it was complete).
-    :param corrupt: whether scanning stopped at corrupt data (the rest of the input was lost).
+    :param chunks_in: valid chunks found in the input.
+    :param problem: how the input ended early ('' if it was complete).
+    :param corrupt: whether the input ends in damaged data (after its last valid record).
     :param summary: the :class:`~para2body_ros.recording.bag.BagSummary` of the output.
-    :param skipped_chunks: corrupt chunks (bad CRC or compression) skipped; the scan went on
-        after each.
-    :param skipped_messages: messages in the skipped chunks, as their message indexes count
-        them (0 where those are missing too).
+    :param skipped_chunks: damaged chunks skipped; the scan went on at the next valid record.
+    :param skipped_messages: messages lost: those of the skipped chunks, as their message
+        indexes count them (0 where those are damaged too), and those of a channel defined
+        nowhere.
+    :param skipped_bytes: bytes of the data section skipped as damaged.
+    :param notes: what else was repaired, as short phrases for the report line.
     """
 
     output: Path
@@ -446,6 +697,8 @@ class RecoveryResult:
     summary: BagSummary
     skipped_chunks: int = 0
     skipped_messages: int = 0
+    skipped_bytes: int = 0
+    notes: tuple = ()
 
 
 def _rewrite(scan, out_path, chunk_duration_ns, chunk_bytes):
@@ -454,7 +707,8 @@ def _rewrite(scan, out_path, chunk_duration_ns, chunk_bytes):
     with open(out_path, 'xb') as f:
         writer = Writer(f, chunk_size=1 << 62, compression=CompressionType.ZSTD,
                         index_types=IndexType.ALL)
-        writer.start(profile=scan.header.profile, library=f'{_library()} (recovered)')
+        profile = scan.header.profile if scan.header is not None else _guess_profile(scan)
+        writer.start(profile=profile, library=f'{LIBRARY} (recovered)')
         schema_ids = {}
         for old_id, schema in sorted(scan.schemas.items()):
             schema_ids[old_id] = writer.register_schema(schema.name, schema.encoding,
@@ -465,16 +719,13 @@ def _rewrite(scan, out_path, chunk_duration_ns, chunk_bytes):
                 channel.topic, channel.message_encoding, schema_ids.get(channel.schema_id, 0),
                 channel.metadata)
         for _, _, record in scan.metadata:
-            if record.name != _ROSBAG2:
+            if record.name != ROSBAG2_METADATA_NAME:
                 writer.add_metadata(record.name, record.metadata)
         for _, _, a in scan.attachments:
             writer.add_attachment(a.create_time, a.log_time, a.name, a.media_type, a.data)
         span_min = span_max = None
         size = 0
-        messages = [m for c in scan.chunks for m in c.messages] + scan.loose_messages
-        for m in messages:
-            if m.channel_id not in channel_ids:
-                continue
+        for m in scan.messages():
             if span_min is not None and (max(span_max, m.log_time) - min(span_min, m.log_time)
                                          >= chunk_duration_ns or size >= chunk_bytes):
                 writer.flush()
@@ -485,8 +736,8 @@ def _rewrite(scan, out_path, chunk_duration_ns, chunk_bytes):
             span_min = m.log_time if span_min is None else min(span_min, m.log_time)
             span_max = m.log_time if span_max is None else max(span_max, m.log_time)
             size += 31 + len(m.data)
-        if scan.header.profile == 'ros2':
-            writer.add_metadata(_ROSBAG2,
+        if profile == PROFILE:
+            writer.add_metadata(ROSBAG2_METADATA_NAME,
                                 {'serialized_metadata': summary.serialized_metadata()})
         writer.finish()
         f.flush()
@@ -494,9 +745,9 @@ def _rewrite(scan, out_path, chunk_duration_ns, chunk_bytes):
     return summary
 
 
-def _library():
-    from para2body_ros.recording.recorder import LIBRARY
-    return LIBRARY
+def _guess_profile(scan):
+    cdr = any(c.message_encoding == 'cdr' for c in scan.channels.values())
+    return PROFILE if cdr else ''
 
 
 def _bag_mcap(bag_dir):
@@ -509,9 +760,34 @@ def _bag_mcap(bag_dir):
     return files[0]
 
 
+def _bag_metadata(in_file):
+    """Return the ``metadata.yaml`` mapping beside ``in_file`` that lists it, or None."""
+    path = in_file.parent / METADATA_FILENAME
+    try:
+        if path.stat().st_size > 1 << 20:
+            return None
+        data = yaml.safe_load(path.read_text(encoding='utf-8'))
+        info = data['rosbag2_bagfile_information']
+        if in_file.name not in info['relative_file_paths']:
+            return None
+        return info
+    except (OSError, ValueError, yaml.YAMLError, TypeError, KeyError):
+        return None
+
+
+def _no_space_error(err, out_file, in_file, size):
+    if isinstance(err, OSError) and err.errno in (errno.ENOSPC, errno.EDQUOT):
+        return RecordingError(
+            f"no space left on the device of '{out_file.parent}' for the recovered copy (about "
+            f'{max(1, size // 1_000_000)} MB); {in_file} is unchanged; recover to a path on '
+            f"another file system: recover {in_file} OUT")
+    reason = err.strerror if isinstance(err, OSError) and err.strerror else err
+    return RecordingError(f"cannot write '{out_file}': {reason}; {in_file} is unchanged")
+
+
 def recover(source, destination=None, *, chunk_duration_ns=1_000_000_000, chunk_bytes=1 << 20):
     """
-    Rewrite a (possibly truncated) MCAP file or bag into a valid, indexed one.
+    Rewrite a (possibly truncated or damaged) MCAP file or bag into a valid, indexed one.
 
     :param source: a ``.mcap`` file or a bag directory.
     :param destination: output file (for a file) or bag directory (for a bag); ``None``
@@ -520,36 +796,44 @@ def recover(source, destination=None, *, chunk_duration_ns=1_000_000_000, chunk_
     :param chunk_bytes: largest uncompressed output chunk, in bytes.
     :returns: a :class:`RecoveryResult`.
     :raises RecordingError: if the input is not MCAP, is empty or unreadable, or the output
-        cannot be written (it is never overwritten if it exists).
+        cannot be written (it is never overwritten if it exists, and the input is unchanged).
     """
     source = Path(source)
     if not source.exists():
         raise RecordingError(f"'{source}' does not exist")
     bag_in = source.is_dir()
     in_file = _bag_mcap(source) if bag_in else source
-    scan = _scan(in_file, skip_corrupt_chunks=True)
-    if scan.skipped:
-        _drop_orphans(scan)
+    scan = _scan(in_file)
+    _definitions_from_bag(scan, _bag_metadata(in_file))
+    _drop_orphans(scan)
     if destination is None:
         out_file = in_file.with_name(f'.{in_file.name}.recovering')
         backup = in_file.with_name(f'{in_file.name}.orig')
         if backup.exists():
             raise RecordingError(f"'{backup}' already exists; move it away first")
+        # A crash leaves the recorder's spare space behind: this is when it is freed.
+        (in_file.parent / RESERVE_NAME).unlink(missing_ok=True)
     else:
         destination = Path(destination)
         if destination.exists():
             raise RecordingError(f"'{destination}' already exists")
-        if bag_in:
-            out_file = destination / f'{destination.name}_0.mcap'
-        else:
-            out_file = destination
-        backup = None
+        out_file = destination / f'{destination.name}_0.mcap' if bag_in else destination
+    made_dir = False
     try:
         if bag_in and destination is not None:
             destination.mkdir(parents=True)
-        if out_file.exists():
-            out_file.unlink()
+            made_dir = True
+        out_file.unlink(missing_ok=True)
         summary = _rewrite(scan, out_file, chunk_duration_ns, chunk_bytes)
+    except (OSError, ValueError) as err:
+        out_file.unlink(missing_ok=True)
+        if made_dir:
+            try:
+                destination.rmdir()
+            except OSError:
+                pass
+        raise _no_space_error(err, out_file, in_file, scan.size) from None
+    try:
         if destination is None:
             os.replace(in_file, backup)
             os.replace(out_file, in_file)
@@ -557,38 +841,28 @@ def recover(source, destination=None, *, chunk_duration_ns=1_000_000_000, chunk_
             summary.file_name = in_file.name
         if bag_in:
             write_metadata_yaml(out_file.parent, summary)
-            if destination is None:
-                (source / RESERVE_NAME).unlink(missing_ok=True)
     except OSError as err:
         raise RecordingError(f"cannot write '{out_file}': {err.strerror or err}") from None
-    return RecoveryResult(output=out_file, messages=summary.message_count,
-                          chunks_in=len(scan.chunks), problem=scan.problem,
-                          corrupt=scan.corrupt, summary=summary,
-                          skipped_chunks=len(scan.skipped),
-                          skipped_messages=scan.skipped_messages)
+    return RecoveryResult(
+        output=out_file, messages=summary.message_count, chunks_in=len(scan.chunks),
+        problem=scan.problem, corrupt=scan.damaged_tail, summary=summary,
+        skipped_chunks=scan.skipped_chunks, skipped_messages=scan.skipped_messages,
+        skipped_bytes=sum(end - start for start, end in scan.damage), notes=_notes(scan))
 
 
-def _drop_orphans(scan):
-    """
-    Leave out messages whose channel was defined only in a skipped chunk, and recount.
-
-    They cannot be written without their channel; they are counted as skipped.
-    """
-    def known(message):
-        return message.channel_id in scan.channels
-    lost = 0
-    for chunk in scan.chunks:
-        kept = [m for m in chunk.messages if known(m)]
-        lost += len(chunk.messages) - len(kept)
-        chunk.messages = kept
-    kept = [m for m in scan.loose_messages if known(m)]
-    lost += len(scan.loose_messages) - len(kept)
-    scan.loose_messages = kept
-    if lost:
-        scan.skipped_messages += lost
-        scan.counts, scan.start_ns, scan.end_ns = {}, None, None
-        for message in [m for c in scan.chunks for m in c.messages] + scan.loose_messages:
-            scan.count(message.channel_id, message.log_time)
+def _notes(scan):
+    notes = []
+    if scan.header is None:
+        notes.append('damaged MCAP header')
+    elif scan.damage and scan.damage[0] == (0, 8):
+        notes.append('damaged MCAP magic')
+    if scan.repaired_lengths:
+        notes.append(f'{scan.repaired_lengths} chunk record lengths were wrong (content intact)')
+    if scan.definitions_from:
+        notes.append(f'channels taken from {scan.definitions_from}')
+    if scan.summary_damaged:
+        notes.append('damaged summary rebuilt')
+    return tuple(notes)
 
 
 def main(argv=None):
@@ -596,12 +870,13 @@ def main(argv=None):
     Run the ``recover`` command line.
 
     :param argv: arguments without the program name (default: ``sys.argv[1:]``).
-    :returns: the exit status.
+    :returns: the exit status: 0 recovered, 1 nothing recoverable or output not written, 2
+        recovered but damaged data was skipped.
     """
     parser = argparse.ArgumentParser(
         prog='recover',
-        description='Rewrite a truncated MCAP run log (or bag directory) into a valid, '
-                    'indexed one and report how many messages were kept.')
+        description='Rewrite a truncated or damaged MCAP run log (or bag directory) into a '
+                    'valid, indexed one and report how many messages were kept.')
     parser.add_argument('input', help='a .mcap file or a rosbag2 bag directory')
     parser.add_argument('output', nargs='?',
                         help='output file or bag directory (default: recover in place, '
@@ -614,7 +889,7 @@ def main(argv=None):
         return 1
     where = result.output.parent if Path(args.input).is_dir() else result.output
     state = f'input {result.problem}' if result.problem else 'input was complete'
-    line = (f'recover: kept {result.messages} messages from {result.chunks_in} complete chunks '
+    line = (f'recover: kept {result.messages} messages from {result.chunks_in} valid chunks '
             f'({state}); wrote {where}')
     if Path(args.input).is_dir():
         line += f' with {METADATA_FILENAME}'
@@ -622,10 +897,13 @@ def main(argv=None):
         line += (f'; skipped {result.skipped_chunks} corrupt '
                  f'chunk{"s" if result.skipped_chunks > 1 else ""} '
                  f'({result.skipped_messages} messages lost)')
-    if result.corrupt:
-        print(f'{line}; the rest of the input is corrupt and was lost', file=sys.stderr)
-        return 2
-    if result.skipped_chunks:
+    elif result.skipped_messages:
+        line += f'; {result.skipped_messages} messages of undefined channels lost'
+    if result.skipped_bytes:
+        line += f'; {result.skipped_bytes} damaged bytes skipped'
+    for note in result.notes:
+        line += f'; {note}'
+    if result.skipped_bytes or result.skipped_messages:
         print(line, file=sys.stderr)
         return 2
     print(line)
