@@ -62,11 +62,11 @@ _HEADER = struct.Struct('<BQ')  # opcode, record length
 _OPCODES = frozenset(int(op) for op in Opcode)
 _SUMMARY_OPCODES = frozenset({Opcode.CHUNK_INDEX, Opcode.ATTACHMENT_INDEX, Opcode.STATISTICS,
                               Opcode.METADATA_INDEX, Opcode.SUMMARY_OFFSET, Opcode.FOOTER})
-# Records a scan may resume at after damage. Message indexes are left out: without their
-# chunk they hold nothing to keep.
+# Records a scan may resume at after damage (message indexes: they count what a damaged
+# chunk held).
 _RESUME_AT = re.compile(b'[%s]' % bytes([Opcode.SCHEMA, Opcode.CHANNEL, Opcode.MESSAGE,
-                                         Opcode.CHUNK, Opcode.ATTACHMENT, Opcode.METADATA,
-                                         Opcode.DATA_END]))
+                                         Opcode.CHUNK, Opcode.MESSAGE_INDEX, Opcode.ATTACHMENT,
+                                         Opcode.METADATA, Opcode.DATA_END]))
 #: Compressions the MCAP specification allows for chunks.
 COMPRESSIONS = ('', 'zstd', 'lz4')
 # An uncompressed chunk larger than this is taken as a damaged size field, not as data.
@@ -105,6 +105,7 @@ class _Summary:
     schemas: dict = field(default_factory=dict)
     channels: dict = field(default_factory=dict)
     offsets: list = field(default_factory=list)  # data record offsets it indexes
+    chunk_offsets: set = field(default_factory=set)
     chunk_messages: dict = field(default_factory=dict)  # chunk offset -> message count
 
 
@@ -129,6 +130,7 @@ class _Scan:
     damaged_tail: bool = False  # the data after the last valid record is damaged
     skipped_chunks: int = 0
     skipped_messages: int = 0
+    undefined_messages: int = 0  # messages of channels defined nowhere
     repaired_lengths: int = 0  # chunks kept although their record length field was wrong
     definitions_from: str = ''  # '' or where missing channels were taken from
 
@@ -163,12 +165,15 @@ def _chunk_length(data, position):
     return 32 + compression_length + 8 + data_length
 
 
-def _record_at(data, position):
+def _record_at(data, position, opcode=None):
     """
     Parse the record at ``position`` with mcap's stream reader.
 
     A chunk's extent comes from its own size fields, so that a damaged record length does not
     lose a chunk whose content checks out; every other record must fill its length exactly.
+
+    :param opcode: the opcode to assume (where the summary says a chunk starts) instead of
+        the one in the file.
 
     :returns: ``(record, end)``.
     :raises _TruncatedError: if the record runs past the end of the file.
@@ -177,7 +182,8 @@ def _record_at(data, position):
     size = len(data)
     if position + 9 > size:
         raise _TruncatedError()
-    opcode, length = _HEADER.unpack_from(data, position)
+    found, length = _HEADER.unpack_from(data, position)
+    opcode = found if opcode is None else opcode
     if opcode not in _OPCODES:
         raise _InvalidError(f'unknown opcode 0x{opcode:02x}')
     natural = _chunk_length(data, position) if opcode == Opcode.CHUNK else length
@@ -185,7 +191,7 @@ def _record_at(data, position):
     if end > size:
         raise _TruncatedError()
     body = data[position:end]
-    if natural != length:
+    if natural != length or opcode != found:
         body = _HEADER.pack(opcode, natural) + body[9:]
     reader = StreamReader(io.BytesIO(body), skip_magic=True, emit_chunks=True,
                           validate_crcs=True, record_size_limit=None)
@@ -239,7 +245,7 @@ def _valid_at(data, position, scan, summary):
         if isinstance(record, Message) and not (record.channel_id in scan.channels
                                                 or record.channel_id in summary.channels):
             return None
-        if isinstance(record, (Schema, Channel, Message, Metadata)):
+        if isinstance(record, (Schema, Channel, Message, MessageIndex, Metadata)):
             # No CRC here: the next record must start where this one ends.
             if end + 9 <= len(data):
                 opcode, length = _HEADER.unpack_from(data, end)
@@ -308,6 +314,7 @@ def _read_summary(data):
             summary.channels[record.id] = record
         elif isinstance(record, ChunkIndex):
             summary.offsets.append(record.chunk_start_offset)
+            summary.chunk_offsets.add(record.chunk_start_offset)
         elif isinstance(record, (MetadataIndex, AttachmentIndex)):
             summary.offsets.append(record.offset)
     summary.offsets = sorted(o for o in set(summary.offsets) if 8 < o < summary.start)
@@ -378,7 +385,16 @@ def _scan_data(path, data):
     in_summary = False
     while position < size:
         try:
-            record, end = _record_at(data, position)
+            try:
+                record, end = _record_at(data, position)
+            except _InvalidError:
+                # Its record header may be all that is damaged: a chunk whose CRC checks out
+                # (or that the summary indexes here) is kept.
+                record, end = _record_at(data, position, Opcode.CHUNK)
+                if not (record.uncompressed_crc or position in summary.chunk_offsets):
+                    raise
+                if not _expand(record)[0]:
+                    raise
             if isinstance(record, Chunk):
                 content = _expand(record)
         except (_InvalidError, _TruncatedError) as err:
@@ -428,7 +444,7 @@ def _scan_data(path, data):
                     scan.schemas[schema.id] = schema
                 for channel in channels:
                     scan.channels[channel.id] = channel
-                if _HEADER.unpack_from(data, position)[1] != end - position - 9:
+                if _HEADER.unpack_from(data, position) != (Opcode.CHUNK, end - position - 9):
                     scan.repaired_lengths += 1
                 pending = _Chunk(position, end - position, record, messages, indexes)
                 scan.chunks.append(pending)
@@ -528,7 +544,7 @@ def _drop_orphans(scan):
     kept = [m for m in scan.loose_messages if m.channel_id in scan.channels]
     lost += len(scan.loose_messages) - len(kept)
     scan.loose_messages = kept
-    scan.skipped_messages += lost
+    scan.undefined_messages = lost
 
 
 def _bag_summary(scan, file_name, custom_data=None):
@@ -683,8 +699,9 @@ class RecoveryResult:
     :param summary: the :class:`~para2body_ros.recording.bag.BagSummary` of the output.
     :param skipped_chunks: damaged chunks skipped; the scan went on at the next valid record.
     :param skipped_messages: messages lost: those of the skipped chunks, as their message
-        indexes count them (0 where those are damaged too), and those of a channel defined
-        nowhere.
+        indexes count them (0 where those are damaged too), and ``undefined_messages``.
+    :param undefined_messages: messages left out because their channel is defined nowhere
+        (it was only in damaged records).
     :param skipped_bytes: bytes of the data section skipped as damaged.
     :param notes: what else was repaired, as short phrases for the report line.
     """
@@ -697,6 +714,7 @@ class RecoveryResult:
     summary: BagSummary
     skipped_chunks: int = 0
     skipped_messages: int = 0
+    undefined_messages: int = 0
     skipped_bytes: int = 0
     notes: tuple = ()
 
@@ -846,7 +864,9 @@ def recover(source, destination=None, *, chunk_duration_ns=1_000_000_000, chunk_
     return RecoveryResult(
         output=out_file, messages=summary.message_count, chunks_in=len(scan.chunks),
         problem=scan.problem, corrupt=scan.damaged_tail, summary=summary,
-        skipped_chunks=scan.skipped_chunks, skipped_messages=scan.skipped_messages,
+        skipped_chunks=scan.skipped_chunks,
+        skipped_messages=scan.skipped_messages + scan.undefined_messages,
+        undefined_messages=scan.undefined_messages,
         skipped_bytes=sum(end - start for start, end in scan.damage), notes=_notes(scan))
 
 
@@ -857,7 +877,8 @@ def _notes(scan):
     elif scan.damage and scan.damage[0] == (0, 8):
         notes.append('damaged MCAP magic')
     if scan.repaired_lengths:
-        notes.append(f'{scan.repaired_lengths} chunk record lengths were wrong (content intact)')
+        notes.append(f'{scan.repaired_lengths} damaged chunk record header'
+                     f'{"s" if scan.repaired_lengths > 1 else ""} repaired (content intact)')
     if scan.definitions_from:
         notes.append(f'channels taken from {scan.definitions_from}')
     if scan.summary_damaged:
@@ -896,9 +917,9 @@ def main(argv=None):
     if result.skipped_chunks:
         line += (f'; skipped {result.skipped_chunks} corrupt '
                  f'chunk{"s" if result.skipped_chunks > 1 else ""} '
-                 f'({result.skipped_messages} messages lost)')
-    elif result.skipped_messages:
-        line += f'; {result.skipped_messages} messages of undefined channels lost'
+                 f'({result.skipped_messages - result.undefined_messages} messages lost)')
+    if result.undefined_messages:
+        line += f'; {result.undefined_messages} messages of undefined channels lost'
     if result.skipped_bytes:
         line += f'; {result.skipped_bytes} damaged bytes skipped'
     for note in result.notes:
