@@ -6,6 +6,7 @@ import os
 import subprocess
 import sys
 import textwrap
+import time
 
 from mcap.reader import make_reader
 import pytest
@@ -13,8 +14,10 @@ from rclpy.serialization import deserialize_message, serialize_message
 from rosbags.highlevel import AnyReader
 from std_msgs.msg import UInt8MultiArray
 
+from helpers.recording_samples import sample, TOPICS
 from para2body_ros.recording import RecordingError, RunRecorder
 from para2body_ros.recording.bag import read_metadata_yaml
+from para2body_ros.recording.reader import RunLog
 
 STEP_NS = 10_000_000
 
@@ -80,7 +83,6 @@ def _fill(rec, limit=100_000):
             break
         if i % 50 == 0:
             # Let the writer catch up, as a real-time node would.
-            import time
             time.sleep(0.01)
     return accepted
 
@@ -164,3 +166,45 @@ def test_file_size_limit_mid_run_is_recorded_not_raised(tmp_path, ros_env):
     assert Rec.mcap_path.stat().st_size <= 300_000
     assert _check_readable(Rec) == result['durable']
     assert read_metadata_yaml(Rec.bag_dir)['message_count'] == result['durable']
+
+
+def test_a_long_run_on_a_small_disk_ends_sealed_with_summary_and_metadata(tmp_path):
+    """About 250 chunks on 10 MB: the reserve grows with the summary, which still fits."""
+    faults = []
+    with _tmpfs(tmp_path / 'small', 'size=10m') as small:
+        rec = RunRecorder(small, 'long', chunk_duration_ns=100_000_000, on_fault=faults.append)
+        for topic, (type_name, _, qos) in TOPICS.items():
+            rec.add_topic(topic, type_name, qos)
+        rec.add_topic('/data', 'std_msgs/msg/UInt8MultiArray')
+        rec.add_metadata('para2body_ros/config', {'case': '1', 'mass_kg': '100.0'})
+        variants = {topic: [serialize_message(sample(topic, i, i * STEP_NS)) for i in range(7)]
+                    for topic in TOPICS}
+        written = 0
+        for i in range(200_000):
+            t = i * STEP_NS
+            for topic, data in variants.items():
+                rec.write(topic, data[i % 7], t)
+            payload = UInt8MultiArray(data=list(os.urandom(3000)))
+            if not rec.write('/data', serialize_message(payload), t) and rec.fault:
+                break
+            written += len(variants) + 1
+            if i % 20 == 0:
+                time.sleep(0.002)  # the writer's share, as a real-time node leaves it
+        assert rec.fault is not None and 'No space left on device' in str(rec.fault)
+        assert faults == [rec.fault]
+        assert rec.close() is False
+        stats = rec.stats()
+        assert stats.chunks >= 200, stats
+        with open(rec.mcap_path, 'rb') as f:
+            reader = make_reader(f)
+            summary = reader.get_summary()
+            assert summary is not None and summary.statistics is not None
+            count = sum(1 for _ in reader.iter_messages())
+        assert count == summary.statistics.message_count == stats.durable > 0
+        assert len(summary.chunk_indexes) == stats.chunks
+        assert read_metadata_yaml(rec.bag_dir)['message_count'] == count
+        with RunLog(rec.bag_dir) as log:  # what analyze opens: not 'truncated'
+            assert log.check() == count
+        with AnyReader([rec.bag_dir]) as reader:
+            assert sum(1 for _ in reader.messages()) == count
+        assert not rec.reserve_path.exists()

@@ -1,7 +1,8 @@
-"""close() from a signal handler, as the node's SIGINT/SIGTERM shutdown path will call it."""
+"""close() from a signal handler (the node's SIGINT/SIGTERM path), and what a SIGKILL loses."""
 
 import json
 import signal
+import struct
 import subprocess
 import sys
 import textwrap
@@ -12,6 +13,9 @@ import pytest
 from rosbags.highlevel import AnyReader
 
 from para2body_ros.recording.bag import read_metadata_yaml
+from para2body_ros.recording.recover import recover
+
+NS = 1_000_000_000
 
 CHILD = textwrap.dedent("""
     import json, signal, sys
@@ -67,3 +71,63 @@ def test_close_in_a_signal_handler_finishes_the_file(tmp_path, ros_env, signum):
     assert read_metadata_yaml(bag)['message_count'] == result['written']
     with AnyReader([bag]) as reader:
         assert sum(1 for _ in reader.messages()) == result['written']
+
+
+KILLED = textwrap.dedent("""
+    import mmap, os, struct, sys, time
+    from rclpy.serialization import serialize_message
+    from geometry_msgs.msg import PoseStamped
+    from rosgraph_msgs.msg import Clock
+    from para2body_ros.recording import RunRecorder
+    rec = RunRecorder(sys.argv[1], 'killed')
+    step_s = float(sys.argv[3])  # wall time a 1 ms step costs besides recording
+    shared = mmap.mmap(os.open(sys.argv[2], os.O_RDWR), 8)
+    rec.add_topic('/clock', 'rosgraph_msgs/msg/Clock')
+    state = [f'/body{k}/pose' for k in range(12)]
+    for topic in state:
+        rec.add_topic(topic, 'geometry_msgs/msg/PoseStamped')
+    pose = PoseStamped()
+    pose.header.frame_id = 'map'
+    t = 0
+    print('ready', flush=True)
+    while True:  # sim_node's mix: /clock every 1 ms step, 12 state topics at 50 Hz
+        t += 1_000_000
+        rec.write('/clock', serialize_message(Clock()), t)
+        if t % 20_000_000 == 0:
+            pose.pose.position.z = 1000.0 - t * 1e-9
+            data = serialize_message(pose)
+            for topic in state:
+                rec.write(topic, data, t)
+        struct.pack_into('<Q', shared, 0, t)  # what was written, for the parent to read
+        end = time.perf_counter() + step_s
+        while time.perf_counter() < end:
+            pass
+""")
+
+
+@pytest.mark.parametrize('step_s', [0.0, 30e-6], ids=['flat out', 'physics-sized steps'])
+def test_sigkill_loses_at_most_one_second_of_sim_time(tmp_path, ros_env, step_s):
+    shared = tmp_path / 'written'
+    shared.write_bytes(bytes(8))
+    child = subprocess.Popen(
+        [sys.executable, '-c', KILLED, str(tmp_path / 'runs'), str(shared), str(step_s)],
+        env=ros_env, cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        assert child.stdout.readline().strip() == 'ready', child.stderr.read()
+        time.sleep(3.0)
+        child.send_signal(signal.SIGKILL)
+        child.wait(timeout=30)
+    finally:
+        if child.poll() is None:
+            child.kill()
+        child.communicate()
+    assert child.returncode == -signal.SIGKILL
+    written = struct.unpack('<Q', shared.read_bytes())[0]
+    assert written > 5 * NS  # it ran faster than real time
+    result = recover(tmp_path / 'runs' / 'killed')
+    with open(result.output, 'rb') as f:
+        times = sorted(m.log_time for _, _, m in make_reader(f).iter_messages())
+    clock = sorted(set(times))
+    assert clock == [k * 1_000_000 for k in range(1, len(clock) + 1)]  # a prefix, no gap
+    lost = written - times[-1]
+    assert lost <= NS, f'{lost / NS:.3f} s of sim time lost of {written / NS:.1f} s written'

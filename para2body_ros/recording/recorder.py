@@ -1,43 +1,8 @@
 """
-Record one simulation run as a rosbag2 bag directory holding one ROS 2 MCAP file.
+The run recorder: one run as a rosbag2 bag directory holding one ROS 2 MCAP file, no rclpy.
 
-:class:`RunRecorder` writes ``<record_dir>/<run_name>/<run_name>_0.mcap`` and, when closed,
-``<record_dir>/<run_name>/metadata.yaml``, so that ``ros2 bag info/play``, the ``rosbags``
-library and Foxglove (the bare ``.mcap``) all open it. The file follows what rosbag2's MCAP
-plugin writes: profile ``ros2``; one schema per type, named ``pkg/msg/Type``, encoding
-``ros2msg``, text built from the installed ``.msg`` files
-(:func:`~para2body_ros.recording.schemas.message_definition`); one channel per topic, message
-encoding ``cdr``, metadata ``offered_qos_profiles`` and ``topic_type_hash``; log time =
-publish time = the sim time given to :meth:`RunRecorder.write`; a ``rosbag2`` metadata record
-with the bag metadata. Chunks are zstd-compressed, with chunk CRCs and message indexes; the
-summary holds schemas, channels, statistics, chunk and metadata indexes.
-
-The recorder never needs rclpy: it takes messages already serialised (by
-``rclpy.serialization.serialize_message``, or any CDR encoder).
-
-Memory and crash safety: a chunk is closed (compressed and handed to the OS) as soon as it
-would span ``chunk_duration_ns`` of *sim* time, exceed ``chunk_bytes``, or has been open for
-``chunk_wall_s`` of wall time, whichever comes first. After a SIGKILL, every closed chunk is on
-disk and :mod:`para2body_ros.recording.recover` restores a complete file.
-
-Threading: :meth:`RunRecorder.write` only appends to a bounded in-memory queue (no lock, no
-I/O) and returns; a background thread builds records, compresses and writes. Calls must come
-from one thread (the node's executor thread). :meth:`RunRecorder.close` is idempotent and safe
-to call from a signal handler (it takes no lock that :meth:`write` may hold) and from ``atexit``.
-
-Faults: an unusable ``record_dir`` raises :class:`RecordingError` in the constructor. An I/O
-error later (disk full, file size limit, device gone) never raises into the caller: the
-recorder stores it in :attr:`RunRecorder.fault`, calls ``on_fault`` once (from the background
-thread), drops every later message, cuts the file back to its last complete chunk and, on
-close, appends a summary so that what was written stays readable.
-
-Example::
-
-    from rclpy.serialization import serialize_message
-    with RunRecorder('runs', 'case1_0001') as rec:
-        rec.add_topic('/clock', 'rosgraph_msgs/msg/Clock', qos.QosProfile(depth=1))
-        rec.add_metadata('para2body_ros/config', {'mass_kg': '100.0'})
-        rec.write('/clock', serialize_message(clock_msg), t_ns)
+See the README sections "Recording, replay and analysis" (the file layout) and "Recording in
+sim_node" (crash safety, full disks).
 """
 
 import atexit
@@ -66,7 +31,11 @@ from para2body_ros.recording.schemas import message_definition
 # log time, publish time.
 _MESSAGE_OVERHEAD = 1 + 8 + 2 + 4 + 8 + 8
 
+#: Smallest disk reserve, in bytes; it grows with what the summary will need.
 RESERVE_BYTES = 64 * 1024
+# Longest a write() waits for a writer that falls behind, in s: a stalled disk must not
+# stall the simulation.
+_MAX_WAIT_S = 0.1
 
 _MESSAGE, _TOPIC, _METADATA, _FLUSH = range(4)
 
@@ -140,12 +109,25 @@ class RunRecorder:
     """
     Write one run as a rosbag2 bag directory with one chunked, indexed ROS 2 MCAP file.
 
+    :meth:`write` queues serialised messages (CDR bytes from
+    ``rclpy.serialization.serialize_message`` or any encoder); a background thread builds,
+    compresses and writes the chunks. Calls come from one thread; :meth:`close` is idempotent
+    and safe from a signal handler and ``atexit``. I/O errors after the constructor never
+    raise: they stop recording, are kept in :attr:`fault` and the file is sealed at its last
+    complete chunk.
+
+    A crash loses at most ``chunk_duration_ns + max_lag_ns`` of sim time (1 s by default) or,
+    slower than real time, about ``chunk_wall_s`` of wall time: the open chunk and what waits
+    for the writer.
+
     :param record_dir: directory that holds the runs; created if missing.
     :param run_name: the bag directory name (also the ``.mcap`` stem); must not exist yet.
     :param chunk_duration_ns: longest span of sim time a chunk may hold, in ns.
     :param chunk_bytes: largest uncompressed chunk, in bytes (a chunk closes once it reaches it).
     :param chunk_wall_s: longest wall time a chunk with messages stays open, in s
         (bounds what a crash loses while the simulation is paused or slow).
+    :param max_lag_ns: how far, in sim time, queued messages may run ahead of the writer: a
+        :meth:`write` beyond it waits (at most 0.1 s) for the writer to catch up.
     :param queue_limit: most messages waiting for the background thread; more are dropped and
         counted in :attr:`RecorderStats.dropped`.
     :param custom_data: ``str`` to ``str`` mapping for ``metadata.yaml`` ``custom_data``.
@@ -155,16 +137,18 @@ class RunRecorder:
         message names the path and the reason.
     """
 
-    def __init__(self, record_dir, run_name, *, chunk_duration_ns=1_000_000_000,
-                 chunk_bytes=1 << 20, chunk_wall_s=1.0, queue_limit=100_000,
-                 custom_data=None, on_fault=None):
+    def __init__(self, record_dir, run_name, *, chunk_duration_ns=600_000_000,
+                 chunk_bytes=1 << 20, chunk_wall_s=1.0, max_lag_ns=400_000_000,
+                 queue_limit=100_000, custom_data=None, on_fault=None):
         """Create the bag directory and the MCAP file, write its header, start the writer."""
         if (not isinstance(run_name, str) or run_name in ('', '.', '..')
                 or '/' in run_name or os.sep in run_name or '\0' in run_name):
             raise RecordingError(
                 f'run name {run_name!r} must be a non-empty file name without a separator')
-        if not chunk_duration_ns > 0 or not chunk_bytes > 0 or not chunk_wall_s > 0:
-            raise RecordingError('chunk_duration_ns, chunk_bytes and chunk_wall_s must be > 0')
+        if (not chunk_duration_ns > 0 or not chunk_bytes > 0 or not chunk_wall_s > 0
+                or not max_lag_ns > 0):
+            raise RecordingError(
+                'chunk_duration_ns, chunk_bytes, chunk_wall_s and max_lag_ns must be > 0')
         if custom_data is not None and not all(
                 isinstance(k, str) and isinstance(v, str) for k, v in custom_data.items()):
             raise RecordingError('custom_data must map str to str')
@@ -176,6 +160,7 @@ class RunRecorder:
         self._chunk_duration_ns = int(chunk_duration_ns)
         self._chunk_bytes = int(chunk_bytes)
         self._chunk_wall_s = float(chunk_wall_s)
+        self._max_lag_ns = int(max_lag_ns)
         self._queue_limit = int(queue_limit)
         self._custom_data = dict(custom_data) if custom_data else None
         self._on_fault = on_fault
@@ -204,8 +189,10 @@ class RunRecorder:
         # Caller side (one thread).
         self._queue = collections.deque()
         self._topics = {}
+        self._metadata_names = []
         self._queued = 0
         self._dropped = 0
+        self._stalled_at = None  # the writer's position when a wait for it timed out
         self._closing = False
         self._closed = False
 
@@ -226,6 +213,11 @@ class RunRecorder:
         self._chunk_min = 0
         self._chunk_max = 0
         self._chunk_opened = 0.0
+        self._handled_ns = 0  # sim time of the last message the writer took
+        self._reserve_size = RESERVE_BYTES
+        self._reserve_released = False
+        self._definitions_bytes = 0  # schema and channel records, as the summary repeats them
+        self._yaml_bytes = None  # bound on metadata.yaml (and the rosbag2 record), None: stale
         self._fault = None
         self.summary = None
 
@@ -257,26 +249,70 @@ class RunRecorder:
             raise RecordingError(
                 f"cannot record into '{self.bag_dir}': {_reason(err)}") from None
 
-    def _reserve(self):
+    def _reserve(self, size=RESERVE_BYTES, create=True):
         # Disk space set aside so that, when the disk fills up, the summary and metadata.yaml
         # can still be written: it is freed first whenever the file is finished.
-        fd = os.open(self.reserve_path, os.O_WRONLY | os.O_CREAT | os.O_EXCL | os.O_CLOEXEC,
-                     0o644)
+        flags = os.O_WRONLY | os.O_CLOEXEC | (os.O_CREAT | os.O_EXCL if create else 0)
+        fd = os.open(self.reserve_path, flags, 0o644)
         try:
-            os.posix_fallocate(fd, 0, RESERVE_BYTES)
+            os.posix_fallocate(fd, 0, size)
         except OSError as err:
             if err.errno not in (errno.EOPNOTSUPP, errno.EINVAL):
                 raise
-            os.write(fd, bytes(RESERVE_BYTES))
+            current = os.fstat(fd).st_size
+            os.pwrite(fd, bytes(max(0, size - current)), current)
             os.fsync(fd)
         finally:
             os.close(fd)
 
     def _release_reserve(self):
+        self._reserve_released = True
         try:
             self.reserve_path.unlink()
         except OSError:
             pass
+
+    def _summary_need(self, chunks):
+        """Return the bytes that finishing a file of ``chunks`` chunks needs at most."""
+        channels = len(self._channel_ids)
+        if self._yaml_bytes is None:
+            # Counts and times at their widest: the bound holds however long the run is.
+            widest = BagSummary(
+                file_name=self.mcap_path.name, topics=list(self._topic_infos),
+                message_counts={t.name: 1 << 64 for t in self._topic_infos},
+                start_ns=1 << 63, end_ns=1 << 64, custom_data=self._custom_data)
+            self._yaml_bytes = len(widest.serialized_metadata().encode('utf-8')) + 64
+        chunk_index = 9 + 32 + 4 + 10 * channels + 8 + 8 + 16
+        metadata_indexes = sum(9 + 20 + len(name) for name in self._metadata_names)
+        fixed = (
+            13  # data end
+            + self._definitions_bytes
+            + 9 + 46 + 10 * channels  # statistics
+            + metadata_indexes + 9 + 20 + len(ROSBAG2_METADATA_NAME)
+            + 6 * 26 + 29 + 8  # summary offsets, footer, magic
+            + 9 + 32 + len(ROSBAG2_METADATA_NAME) + self._yaml_bytes  # the rosbag2 record
+            + self._yaml_bytes  # metadata.yaml
+        )
+        return fixed + chunks * chunk_index
+
+    def _keep_reserve_ahead(self, chunks):
+        """Grow the reserve, before a chunk is written, to finish a file of ``chunks`` chunks."""
+        if self._reserve_released:
+            return
+        need = self._summary_need(chunks)
+        # Slack for the blocks the file system rounds the summary and metadata.yaml up to.
+        block = 4096
+        try:
+            block = max(block, os.statvfs(self.bag_dir).f_frsize)
+        except OSError:
+            pass
+        if need + 4 * block <= self._reserve_size:
+            return
+        # Ahead by 64 chunks, so that it grows once in a while, not at every chunk.
+        target = need + 4 * block + 64 * (self._summary_need(chunks + 1) - need)
+        target = -(-target // block) * block
+        self._reserve(target, create=False)
+        self._reserve_size = target
 
     def _remove_partial(self):
         self._release_reserve()
@@ -332,11 +368,15 @@ class RunRecorder:
         if not all(isinstance(k, str) and isinstance(v, str) for k, v in data.items()):
             raise RecordingError(f"metadata '{name}' must map str to str")
         if not self._closing:
+            self._metadata_names.append(name)
             self._queue.append((_METADATA, name, dict(data)))
 
     def write(self, topic, data, time_ns):
         """
-        Queue one serialised message; never blocks and never raises for I/O.
+        Queue one serialised message; never raises for I/O.
+
+        It returns at once unless the writer has fallen more than ``max_lag_ns`` of sim time
+        behind: then it waits for it, at most 0.1 s.
 
         :param topic: a topic declared with :meth:`add_topic`.
         :param data: the CDR bytes (``rclpy.serialization.serialize_message(msg)``).
@@ -355,9 +395,28 @@ class RunRecorder:
             return False
         if type(data) is not bytes:
             data = bytes(data)
-        self._queue.append((_MESSAGE, topic, data, int(time_ns)))
+        time_ns = int(time_ns)
+        self._queue.append((_MESSAGE, topic, data, time_ns))
         self._queued += 1
+        if time_ns - self._handled_ns > self._max_lag_ns:
+            self._wait_for_writer(time_ns)
         return True
+
+    def _wait_for_writer(self, time_ns):
+        # Running flat out, the caller can outpace the writer: what waits in the queue is lost
+        # in a crash, so the caller is held back to keep that within max_lag_ns of sim time.
+        if self._stalled_at is not None:
+            if self._handled_ns == self._stalled_at:
+                return  # the writer is stuck (a slow disk): do not stall the caller too
+            self._stalled_at = None
+        deadline = time.monotonic() + _MAX_WAIT_S
+        # Down to half the limit: fewer, longer waits hand the writer the GIL less often.
+        while (time_ns - self._handled_ns > self._max_lag_ns // 2 and not self._closing
+               and self._fault is None and self._thread.is_alive()):
+            if time.monotonic() > deadline:
+                self._stalled_at = self._handled_ns
+                return
+            time.sleep(0.0005)
 
     def flush(self):
         """Ask the background thread to close the current chunk now (returns at once)."""
@@ -434,6 +493,9 @@ class RunRecorder:
                     self._dropped += 1
                 continue
             self._guard(self._handle, item)
+            if (self._chunk_messages and self._fault is None
+                    and time.monotonic() - self._chunk_opened >= self._chunk_wall_s):
+                self._guard(self._close_chunk)  # busy for long, but slow in sim time
         self._finish()
 
     def _guard(self, function, *args):
@@ -464,6 +526,7 @@ class RunRecorder:
             channel_id = self._channel_ids[topic]
             sequence = self._sequences[topic] = self._sequences[topic] + 1
             self._writer.add_message(channel_id, t, data, t, sequence)
+            self._handled_ns = t
             self._written += 1
             self._counts[topic] += 1
             if self._start_ns is None:
@@ -488,12 +551,17 @@ class RunRecorder:
                 schema_id = self._writer.register_schema(
                     definition.name, definition.encoding, definition.text.encode('utf-8'))
                 self._schema_ids[definition.name] = schema_id
-                self._chunk_bytes_now += 25 + len(definition.name) + len(definition.text)
+                schema_bytes = 25 + len(definition.name) + len(definition.text.encode('utf-8'))
+                self._chunk_bytes_now += schema_bytes
+                self._definitions_bytes += schema_bytes
             metadata = info.channel_metadata()
             self._channel_ids[info.name] = self._writer.register_channel(
                 info.name, info.serialization_format, schema_id, metadata)
-            self._chunk_bytes_now += 25 + len(info.name) + sum(
-                8 + len(k) + len(v) for k, v in metadata.items())
+            channel_bytes = 25 + len(info.name.encode('utf-8')) + sum(
+                8 + len(k.encode('utf-8')) + len(v.encode('utf-8')) for k, v in metadata.items())
+            self._chunk_bytes_now += channel_bytes
+            self._definitions_bytes += channel_bytes
+            self._yaml_bytes = None
             self._topic_infos.append(info)
             self._counts[info.name] = 0
             self._sequences[info.name] = 0
@@ -508,6 +576,7 @@ class RunRecorder:
     def _close_chunk(self):
         if not self._chunk_messages:
             return
+        self._keep_reserve_ahead(self._chunks + 1)
         self._writer.flush()
         self._chunks += 1
         self._durable = self._written
