@@ -1,10 +1,13 @@
 """
-Caller-side cost of RunRecorder.write, against the same loop without recording.
+Cost of RunRecorder.write, against the same loop without recording.
 
 The loop serialises a realistic set of messages per simulated step (clock, tension, two poses,
 a marker array every 5th step) with rclpy, then either hands them to the recorder or drops
-them. Printed: time per message on the caller side for both, their ratio, the background
-writer's drain time after the loop, and bytes per message and per simulated second on disk.
+them. Printed: time per message on the caller side for both (with recording it includes the
+waits for a writer that falls behind by more than ``max_lag_ns`` of sim time), the whole
+loop's wall time for both and their ratio (the fair figure: the writer's work is done either
+way), the background writer's drain time after the loop, and bytes per message and per
+simulated second on disk.
 
 Run: ``python bench/bench_recorder.py [--steps N] [--dt-ms MS]``.
 """
@@ -107,6 +110,7 @@ def main():
     print(f'ratio recording / no recording:        {rec_spent / max(base_spent, 1e-12):.1f}')
     print(f'whole loop (building + serialising messages): {base_total:.2f} s without recording, '
           f'{total:.2f} s with (of which writer drain after the loop: {drain:.3f} s)')
+    print(f'ratio whole loop recording / no recording: {total / base_total:.2f}')
     print(f'written {stats.written}, dropped {stats.dropped}, chunks {stats.chunks}')
     print(f'file: {size} bytes, {size / count:.1f} bytes/message, '
           f'{size / sim_s / 1024:.1f} KiB per simulated second')
