@@ -555,7 +555,7 @@ def _bag_summary(scan, file_name, custom_data=None):
         try:
             info = TopicInfo.from_channel(channel.topic, schema.name if schema else '',
                                           channel.message_encoding, channel.metadata)
-        except RecordingError:
+        except (RecordingError, TypeError, ValueError):
             info = TopicInfo(channel.topic, schema.name if schema else '', (),
                              channel.metadata.get('topic_type_hash', ''),
                              channel.message_encoding)
