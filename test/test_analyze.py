@@ -14,6 +14,7 @@ import json
 import math
 import time
 
+from mcap.reader import make_reader
 import pytest
 
 from helpers.run_log_samples import record_case
@@ -138,7 +139,12 @@ def _corrupt_inputs(rec, tmp_path):
     inputs['truncated'] = tmp_path / 'truncated.mcap'
     inputs['truncated'].write_bytes(data[:len(data) // 2])
     flipped = bytearray(data)
-    for i in range(len(data) // 3, len(data) // 3 + 64):
+    with open(rec.mcap_path, 'rb') as f:
+        chunks = sorted(make_reader(f).get_summary().chunk_indexes,
+                        key=lambda c: c.chunk_start_offset)
+    chunk = chunks[len(chunks) // 3]
+    middle = chunk.chunk_start_offset + chunk.chunk_length // 2
+    for i in range(middle, middle + 64):
         flipped[i] ^= 0xA5  # inside a compressed chunk
     inputs['corrupt'] = tmp_path / 'corrupt.mcap'
     inputs['corrupt'].write_bytes(bytes(flipped))

@@ -60,8 +60,6 @@ from para2body_ros.recording.schemas import message_definition
 
 _HEADER = struct.Struct('<BQ')  # opcode, record length
 _OPCODES = frozenset(int(op) for op in Opcode)
-_SUMMARY_OPCODES = frozenset({Opcode.CHUNK_INDEX, Opcode.ATTACHMENT_INDEX, Opcode.STATISTICS,
-                              Opcode.METADATA_INDEX, Opcode.SUMMARY_OFFSET, Opcode.FOOTER})
 # Records a scan may resume at after damage (message indexes: they count what a damaged
 # chunk held).
 _RESUME_AT = re.compile(b'[%s]' % bytes([Opcode.SCHEMA, Opcode.CHANNEL, Opcode.MESSAGE,
@@ -106,7 +104,6 @@ class _Summary:
     channels: dict = field(default_factory=dict)
     offsets: list = field(default_factory=list)  # data record offsets it indexes
     chunk_offsets: set = field(default_factory=set)
-    chunk_messages: dict = field(default_factory=dict)  # chunk offset -> message count
 
 
 @dataclass
@@ -351,124 +348,178 @@ def _scan(path):
 
 
 def _scan_data(path, data):
-    size = len(data)
-    scan = _Scan(size=size)
-    magic_ok = data[:8] == MAGIC
-    if size < 8 and data[:] == MAGIC[:size]:
-        raise RecordingError(f"'{path}' is truncated inside the MCAP magic")
-    summary = _read_summary(data) if magic_ok else _Summary()
-    position = 8
-    try:
-        record, end = _record_at(data, position)
-        problem = None if isinstance(record, Header) else 'no header record'
-    except _TruncatedError:
-        problem = 'truncated before its MCAP header'
-    except _InvalidError:
-        problem = 'no header record'
-    if problem is None:
-        scan.header = record
-        position = scan.end_offset = end
-        if not magic_ok:
-            scan.damage.append((0, 8))
-    else:
-        found = _resume(data, 7, None, scan, summary)
+    scanner = _Scanner(data)
+    scanner.read_header(path)
+    scanner.read_records()
+    _complete_definitions(scanner.scan, scanner.summary)
+    return scanner.scan
+
+
+class _Scanner:
+    """One pass over the records of a file, front to back, resuming after damage."""
+
+    def __init__(self, data):
+        self.data = data
+        self.size = len(data)
+        self.scan = _Scan(size=self.size)
+        self.magic_ok = data[:8] == MAGIC
+        self.summary = _read_summary(data) if self.magic_ok else _Summary()
+        self.position = 8
+        self.pending = None  # the last chunk, collecting its message indexes
+        self.after_damage = False  # damage was skipped since the last chunk
+        self.uncounted = False  # damage was skipped that may have been a chunk
+        self.in_summary = False
+
+    def read_header(self, path):
+        """Read magic and header record, or find the first valid record after them."""
+        data, scan = self.data, self.scan
+        if self.size < 8 and data[:] == MAGIC[:self.size]:
+            raise RecordingError(f"'{path}' is truncated inside the MCAP magic")
+        try:
+            record, end = _record_at(data, 8)
+            problem = None if isinstance(record, Header) else 'no header record'
+        except _TruncatedError:
+            problem = 'truncated before its MCAP header'
+        except _InvalidError:
+            problem = 'no header record'
+        if problem is None:
+            scan.header = record
+            self.position = scan.end_offset = end
+            if not self.magic_ok:
+                scan.damage.append((0, 8))
+            return
+        found = _resume(data, 7, None, scan, self.summary)
         if found is None:
-            if not magic_ok:
+            if not self.magic_ok:
                 raise RecordingError(f"'{path}' is not an MCAP file (bad magic)")
             if problem == 'no header record':
                 raise RecordingError(f"'{path}' is not a valid MCAP file: {problem}")
             raise RecordingError(f"'{path}' is {problem}")
-        scan.damage.append((8 if magic_ok else 0, found))
-        position = found
-    pending = None  # the last chunk, collecting its message indexes
-    orphans = False  # the message indexes that follow belong to a skipped chunk
-    in_summary = False
-    while position < size:
-        try:
+        scan.damage.append((8 if self.magic_ok else 0, found))
+        self.position = found
+
+    def read_records(self):
+        """Read every record up to the footer, skipping damaged bytes."""
+        scan = self.scan
+        while self.position < self.size:
             try:
-                record, end = _record_at(data, position)
-            except _InvalidError:
-                # Its record header may be all that is damaged: a chunk whose CRC checks out
-                # (or that the summary indexes here) is kept.
-                record, end = _record_at(data, position, Opcode.CHUNK)
-                if not (record.uncompressed_crc or position in summary.chunk_offsets):
-                    raise
-                if not _expand(record)[0]:
-                    raise
-            if isinstance(record, Chunk):
-                content = _expand(record)
-        except (_InvalidError, _TruncatedError) as err:
-            truncated = isinstance(err, _TruncatedError)
-            length = _HEADER.unpack_from(data, position)[1] if position + 9 <= size else None
-            found = _resume(data, position, length, scan, summary)
-            if found is None and truncated:
-                scan.problem = f'truncated at byte {position} of {size}'
+                record, end, content = self._next_record()
+            except (_InvalidError, _TruncatedError) as err:
+                if not self._skip_damage(isinstance(err, _TruncatedError)):
+                    break
+                continue
+            if isinstance(record, Footer):
+                scan.footer = end == self.size - 8 and self.data[end:] == MAGIC
                 break
-            stop = size if found is None else found
-            if in_summary:
-                scan.summary_damaged = True
+            if self.in_summary or type(record) in _SUMMARY_TYPES:
+                self.in_summary = True
+                if isinstance(record, Schema):
+                    self.summary.schemas.setdefault(record.id, record)
+                elif isinstance(record, Channel):
+                    self.summary.channels.setdefault(record.id, record)
             else:
-                scan.damage.append((position, stop))
-                if data[position] == Opcode.CHUNK or position in summary.offsets:
-                    scan.skipped_chunks += 1
-                    orphans = True
-            pending = None
-            if found is None:
-                scan.damaged_tail = not in_summary
-                scan.problem = scan.problem or f'damaged from byte {position} to its end'
-                break
-            position = found
-            continue
-        if isinstance(record, Footer):
-            scan.footer = end == size - 8 and data[end:] == MAGIC
-            break
-        if in_summary or record.__class__ in _SUMMARY_TYPES:
-            in_summary = True
-            if isinstance(record, Schema):
-                summary.schemas.setdefault(record.id, record)
-            elif isinstance(record, Channel):
-                summary.channels.setdefault(record.id, record)
-            position = end
-            continue
+                self._take(record, end, content)
+                if not scan.damage:
+                    scan.end_offset = self.position if isinstance(record, DataEnd) else end
+            self.position = end
+        if not scan.problem and not scan.footer:
+            scan.problem = 'file ends without a footer' if not scan.finished else 'footer missing'
+
+    def _next_record(self):
+        """Return ``(record, end, content of a chunk)`` at the current position."""
+        data, position = self.data, self.position
+        try:
+            record, end = _record_at(data, position)
+        except _InvalidError:
+            # Its record header may be all that is damaged: a chunk whose CRC checks out (or
+            # that the summary indexes here) is kept.
+            forced = self._chunk_at(position)
+            if forced is None:
+                raise
+            return forced
+        return record, end, _expand(record) if isinstance(record, Chunk) else None
+
+    def _chunk_at(self, position):
+        """Return ``(chunk, end, content)`` if a chunk with messages starts here, else None."""
+        try:
+            record, end = _record_at(self.data, position, Opcode.CHUNK)
+            if not (record.uncompressed_crc or position in self.summary.chunk_offsets):
+                return None
+            content = _expand(record)
+        except (_InvalidError, _TruncatedError):
+            return None
+        return (record, end, content) if content[0] else None
+
+    def _skip_damage(self, truncated):
+        """Go on at the next valid record; return False if there is none."""
+        scan, data, position = self.scan, self.data, self.position
+        length = _HEADER.unpack_from(data, position)[1] if position + 9 <= self.size else None
+        found = _resume(data, position, length, scan, self.summary)
+        self.after_damage = True
+        if found is None and truncated:
+            scan.problem = f'truncated at byte {position} of {self.size}'
+            return False
+        if self.in_summary:
+            scan.summary_damaged = True
+        else:
+            scan.damage.append((position, self.size if found is None else found))
+            if data[position] == Opcode.CHUNK or position in self.summary.chunk_offsets:
+                scan.skipped_chunks += 1
+            else:
+                self.uncounted = True
+        if found is None:
+            scan.damaged_tail = not self.in_summary
+            scan.problem = f'damaged from byte {position} to its end'
+            return False
+        self.position = found
+        return True
+
+    def _take(self, record, end, content):
+        """Keep one data record."""
+        scan, position = self.scan, self.position
         if isinstance(record, MessageIndex):
-            if pending is not None:
+            pending = self.pending
+            if pending is not None and (not self.after_damage or _indexes(pending, record)):
                 pending.index_offsets[record.channel_id] = position
                 pending.index_length += end - position
-            elif orphans:
+            else:
+                # Message indexes without their chunk: they count what damage took.
                 scan.skipped_messages += len(record.records)
-        else:
-            pending, orphans = None, False
-            if isinstance(record, Chunk):
-                messages, schemas, channels, indexes = content
-                for schema in schemas:
-                    scan.schemas[schema.id] = schema
-                for channel in channels:
-                    scan.channels[channel.id] = channel
-                if _HEADER.unpack_from(data, position) != (Opcode.CHUNK, end - position - 9):
-                    scan.repaired_lengths += 1
-                pending = _Chunk(position, end - position, record, messages, indexes)
-                scan.chunks.append(pending)
-            elif isinstance(record, Schema):
-                scan.schemas[record.id] = record
-            elif isinstance(record, Channel):
-                scan.channels[record.id] = record
-            elif isinstance(record, Message):
-                scan.loose_messages.append(record)
-            elif isinstance(record, Metadata):
-                scan.metadata.append((position, end - position, record))
-            elif isinstance(record, Attachment):
-                scan.attachments.append((position, end - position, record))
-            elif isinstance(record, DataEnd):
-                scan.finished = in_summary = True
-            elif isinstance(record, Header):
-                scan.damage.append((position, end))
-        if not scan.damage:
-            scan.end_offset = end if not isinstance(record, DataEnd) else position
-        position = end
-    if not scan.problem and not scan.footer:
-        scan.problem = 'file ends without a footer' if not scan.finished else 'footer missing'
-    _complete_definitions(scan, summary)
-    return scan
+                if self.uncounted:
+                    scan.skipped_chunks += 1
+                    self.uncounted = False
+            return
+        self.pending, self.uncounted, self.after_damage = None, False, False
+        if isinstance(record, Chunk):
+            messages, schemas, channels, indexes = content
+            scan.schemas.update((schema.id, schema) for schema in schemas)
+            scan.channels.update((channel.id, channel) for channel in channels)
+            if _HEADER.unpack_from(self.data, position) != (Opcode.CHUNK, end - position - 9):
+                scan.repaired_lengths += 1
+            self.pending = _Chunk(position, end - position, record, messages, indexes)
+            scan.chunks.append(self.pending)
+        elif isinstance(record, Schema):
+            scan.schemas[record.id] = record
+        elif isinstance(record, Channel):
+            scan.channels[record.id] = record
+        elif isinstance(record, Message):
+            scan.loose_messages.append(record)
+        elif isinstance(record, Metadata):
+            scan.metadata.append((position, end - position, record))
+        elif isinstance(record, Attachment):
+            scan.attachments.append((position, end - position, record))
+        elif isinstance(record, DataEnd):
+            scan.finished = self.in_summary = True
+        elif isinstance(record, Header):
+            scan.damage.append((position, end))
+
+
+def _indexes(chunk, index):
+    """Whether a message index found after damage indexes ``chunk`` (by its log times)."""
+    if chunk.indexes is None:
+        return True
+    times = [t for t, _ in chunk.indexes.get(index.channel_id, ())]
+    return times == [t for t, _ in index.records]
 
 
 _SUMMARY_TYPES = frozenset({ChunkIndex, AttachmentIndex, Statistics, MetadataIndex,
