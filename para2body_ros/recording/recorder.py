@@ -35,7 +35,7 @@ _MESSAGE_OVERHEAD = 1 + 8 + 2 + 4 + 8 + 8
 RESERVE_BYTES = 64 * 1024
 # Longest a write() waits for a writer that falls behind, in s: a stalled disk must not
 # stall the simulation.
-_MAX_WAIT_S = 0.1
+_MAX_WAIT_S = 0.25
 
 _MESSAGE, _TOPIC, _METADATA, _FLUSH = range(4)
 
@@ -116,7 +116,7 @@ class RunRecorder:
     raise: they stop recording, are kept in :attr:`fault` and the file is sealed at its last
     complete chunk.
 
-    A crash loses at most ``chunk_duration_ns + max_lag_ns`` of sim time (1 s by default) or,
+    A crash loses at most ``chunk_duration_ns + max_lag_ns`` of sim time (0.8 s by default) or,
     slower than real time, about ``chunk_wall_s`` of wall time: the open chunk and what waits
     for the writer.
 
@@ -127,7 +127,7 @@ class RunRecorder:
     :param chunk_wall_s: longest wall time a chunk with messages stays open, in s
         (bounds what a crash loses while the simulation is paused or slow).
     :param max_lag_ns: how far, in sim time, queued messages may run ahead of the writer: a
-        :meth:`write` beyond it waits (at most 0.1 s) for the writer to catch up.
+        :meth:`write` beyond it waits (at most 0.25 s) for the writer to catch up.
     :param queue_limit: most messages waiting for the background thread; more are dropped and
         counted in :attr:`RecorderStats.dropped`.
     :param custom_data: ``str`` to ``str`` mapping for ``metadata.yaml`` ``custom_data``.
@@ -137,8 +137,8 @@ class RunRecorder:
         message names the path and the reason.
     """
 
-    def __init__(self, record_dir, run_name, *, chunk_duration_ns=600_000_000,
-                 chunk_bytes=1 << 20, chunk_wall_s=1.0, max_lag_ns=400_000_000,
+    def __init__(self, record_dir, run_name, *, chunk_duration_ns=500_000_000,
+                 chunk_bytes=1 << 20, chunk_wall_s=1.0, max_lag_ns=300_000_000,
                  queue_limit=100_000, custom_data=None, on_fault=None):
         """Create the bag directory and the MCAP file, write its header, start the writer."""
         if (not isinstance(run_name, str) or run_name in ('', '.', '..')
@@ -376,7 +376,7 @@ class RunRecorder:
         Queue one serialised message; never raises for I/O.
 
         It returns at once unless the writer has fallen more than ``max_lag_ns`` of sim time
-        behind: then it waits for it, at most 0.1 s.
+        behind: then it waits for it, at most 0.25 s.
 
         :param topic: a topic declared with :meth:`add_topic`.
         :param data: the CDR bytes (``rclpy.serialization.serialize_message(msg)``).
