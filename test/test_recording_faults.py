@@ -208,3 +208,31 @@ def test_a_long_run_on_a_small_disk_ends_sealed_with_summary_and_metadata(tmp_pa
         with AnyReader([rec.bag_dir]) as reader:
             assert sum(1 for _ in reader.messages()) == count
         assert not rec.reserve_path.exists()
+
+
+def test_the_reserve_stays_ahead_of_what_finishing_the_file_needs(tmp_path):
+    rec = RunRecorder(tmp_path / 'runs', 'many', chunk_duration_ns=20_000_000)
+    for topic, (type_name, _, qos) in TOPICS.items():
+        rec.add_topic(topic, type_name, qos)
+    rec.add_metadata('para2body_ros/config', {'case': '1'})
+    sizes = []
+    for i in range(3000):
+        t = i * STEP_NS
+        for topic in TOPICS:
+            rec.write(topic, serialize_message(sample(topic, i, t)), t)
+        if i % 300 == 0:
+            time.sleep(0.05)
+            sizes.append(rec.reserve_path.stat().st_size)
+    time.sleep(0.2)
+    chunks = rec.stats().chunks
+    reserve = rec.reserve_path.stat().st_size
+    assert rec.close()
+    assert chunks >= 1000 and rec.stats().chunks in (chunks, chunks + 1)
+    assert sizes == sorted(sizes) and sizes[-1] > sizes[0] >= 64 * 1024  # it grew
+    with open(rec.mcap_path, 'rb') as f:
+        summary = make_reader(f).get_summary()
+    rosbag2, = (m for m in summary.metadata_indexes if m.name == 'rosbag2')
+    # What finishing wrote: the rosbag2 record, data end, summary, footer; and metadata.yaml.
+    needed = (rec.mcap_path.stat().st_size - rosbag2.offset
+              + (rec.bag_dir / 'metadata.yaml').stat().st_size)
+    assert needed <= reserve < 4 * needed, (needed, reserve)

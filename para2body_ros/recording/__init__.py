@@ -7,9 +7,10 @@ Public API:
 * :class:`QosProfile` and the presets :data:`~.qos.DEFAULT`, :data:`~.qos.LATCHED`,
   :data:`~.qos.SENSOR_DATA` (:mod:`.qos`): the offered QoS recorded per topic.
 * :func:`message_definition` (:mod:`.schemas`): the ``ros2msg`` schema of an installed type.
-* :func:`.recover.recover` (:mod:`.recover`, also ``python -m``): make a truncated log
-  valid again.
+* :func:`.recover.recover` (:mod:`.recover`, also ``python -m``): make a truncated or
+  damaged log valid again.
 * :class:`RecordingError` (:mod:`.errors`).
+* :mod:`.mcap_format`: the MCAP and rosbag2 constants (magic, library, reserve file name).
 * :data:`CONFIG_METADATA_NAME`: the metadata record that carries a run's configuration, which
   ``sim_node`` writes and ``analyze`` reads.
 """
