@@ -306,3 +306,20 @@ def test_programming_errors_raise(tmp_path):
         RunRecorder(tmp_path, 'r')
     with pytest.raises(RecordingError, match='run name'):
         RunRecorder(tmp_path, 'a/b')
+
+
+@pytest.mark.parametrize('content, reason', [
+    (b'rosbag2_bagfile_information: {version: 9}\n# \xff\xfe\n', 'not UTF-8'),
+    (b'a: &a [x, x, x, x, x, x, x, x, x]\nb: &b [*a, *a, *a, *a, *a, *a, *a, *a, *a]\n'
+     b'c: &c [*b, *b, *b, *b, *b, *b, *b, *b, *b]\nd: [*c, *c, *c, *c, *c, *c, *c, *c, *c]\n',
+     'alias'),
+    (b'[' * 5000 + b']' * 5000, 'nested too deeply'),
+    (b'rosbag2_bagfile_information: [1, 2]\n', 'not a mapping'),
+    (b'key: [unclosed\n', 'not valid YAML'),
+])
+def test_a_bad_metadata_yaml_is_one_clear_error(tmp_path, content, reason):
+    (tmp_path / 'metadata.yaml').write_bytes(content)
+    with pytest.raises(RecordingError, match=reason) as info:
+        read_metadata_yaml(tmp_path)
+    assert str(tmp_path / 'metadata.yaml') in str(info.value)
+    assert len(str(info.value).splitlines()) == 1

@@ -205,21 +205,66 @@ def write_metadata_yaml(bag_dir, summary):
     return path
 
 
+#: Largest ``metadata.yaml`` read, in bytes (rosbag2 writes a few kB per topic).
+MAX_METADATA_BYTES = 16 << 20
+
+
+class _PlainLoader(yaml.SafeLoader):
+    """
+    A safe YAML loader that refuses aliases.
+
+    rosbag2 never writes them, and an alias bomb would make every reader of the result walk an
+    exponential tree.
+    """
+
+    def compose_node(self, parent, index):
+        if self.check_event(yaml.AliasEvent):
+            raise yaml.YAMLError(f'YAML alias at {self.peek_event().start_mark} (not allowed)')
+        return super().compose_node(parent, index)
+
+
+def load_yaml(text, what):
+    """
+    Parse rosbag2 metadata YAML (``metadata.yaml`` or a ``serialized_metadata`` value).
+
+    :param text: the YAML text.
+    :param what: what it is, for the error message (a path or a record name).
+    :returns: the parsed value.
+    :raises RecordingError: if it is not valid YAML or uses aliases.
+    """
+    try:
+        return yaml.load(text, Loader=_PlainLoader)  # a SafeLoader: no arbitrary objects
+    except yaml.YAMLError as err:
+        raise RecordingError(f'{what} is not valid YAML: {str(err).splitlines()[0]}') from None
+    except RecursionError:
+        raise RecordingError(f'{what} is nested too deeply') from None
+
+
 def read_metadata_yaml(bag_dir):
     """
     Read ``<bag_dir>/metadata.yaml``.
 
     :param bag_dir: the bag directory.
     :returns: the mapping under ``rosbag2_bagfile_information``.
-    :raises RecordingError: if the file is missing, unreadable or not rosbag2 metadata.
+    :raises RecordingError: if the file is missing, unreadable, larger than
+        :data:`MAX_METADATA_BYTES`, not UTF-8, not YAML or not rosbag2 metadata.
     """
     path = Path(bag_dir) / METADATA_FILENAME
     try:
-        data = yaml.safe_load(path.read_text(encoding='utf-8'))
+        with open(path, 'rb') as f:
+            raw = f.read(MAX_METADATA_BYTES + 1)
     except OSError as err:
         raise RecordingError(f'cannot read {path}: {err.strerror or err}') from None
-    except yaml.YAMLError as err:
-        raise RecordingError(f'{path} is not valid YAML: {str(err).splitlines()[0]}') from None
+    if len(raw) > MAX_METADATA_BYTES:
+        raise RecordingError(f'{path} is larger than {MAX_METADATA_BYTES >> 20} MB')
+    try:
+        text = raw.decode('utf-8')
+    except UnicodeDecodeError as err:
+        raise RecordingError(f'{path} is not UTF-8 text (byte {err.start})') from None
+    data = load_yaml(text, path)
     if not isinstance(data, dict) or 'rosbag2_bagfile_information' not in data:
         raise RecordingError(f'{path} has no rosbag2_bagfile_information')
-    return data['rosbag2_bagfile_information']
+    info = data['rosbag2_bagfile_information']
+    if not isinstance(info, dict):
+        raise RecordingError(f'{path}: rosbag2_bagfile_information is not a mapping')
+    return info

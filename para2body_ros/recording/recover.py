@@ -39,11 +39,12 @@ from mcap.records import (
 )
 from mcap.stream_reader import breakup_chunk, StreamReader
 from mcap.writer import CompressionType, IndexType, Writer
-import yaml
 
 from para2body_ros.recording.bag import (
     BagSummary,
+    load_yaml,
     METADATA_FILENAME,
+    read_metadata_yaml,
     TopicInfo,
     write_metadata_yaml,
 )
@@ -622,8 +623,9 @@ def _previous_custom_data(scan):
     for _, _, record in scan.metadata:
         if record.name == ROSBAG2_METADATA_NAME and 'serialized_metadata' in record.metadata:
             try:
-                custom = yaml.safe_load(record.metadata['serialized_metadata']).get('custom_data')
-            except (yaml.YAMLError, AttributeError):
+                custom = load_yaml(record.metadata['serialized_metadata'],
+                                   ROSBAG2_METADATA_NAME).get('custom_data')
+            except (RecordingError, AttributeError):
                 return None
             if isinstance(custom, dict):
                 return {str(k): str(v) for k, v in custom.items()}
@@ -831,16 +833,10 @@ def _bag_mcap(bag_dir):
 
 def _bag_metadata(in_file):
     """Return the ``metadata.yaml`` mapping beside ``in_file`` that lists it, or None."""
-    path = in_file.parent / METADATA_FILENAME
     try:
-        if path.stat().st_size > 1 << 20:
-            return None
-        data = yaml.safe_load(path.read_text(encoding='utf-8'))
-        info = data['rosbag2_bagfile_information']
-        if in_file.name not in info['relative_file_paths']:
-            return None
-        return info
-    except (OSError, ValueError, yaml.YAMLError, TypeError, KeyError):
+        info = read_metadata_yaml(in_file.parent)
+        return info if in_file.name in info['relative_file_paths'] else None
+    except (RecordingError, TypeError, KeyError):
         return None
 
 
