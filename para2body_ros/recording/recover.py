@@ -172,7 +172,6 @@ def _record_at(data, position, opcode=None):
 
     :param opcode: the opcode to assume (where the summary says a chunk starts) instead of
         the one in the file.
-
     :returns: ``(record, end)``.
     :raises _TruncatedError: if the record runs past the end of the file.
     :raises _InvalidError: if the bytes are no valid record.
@@ -205,8 +204,10 @@ def _record_at(data, position, opcode=None):
 
 def _expand(chunk):
     """
-    Check a chunk (compression, size, CRC) and return its messages and message indexes.
+    Check a chunk (compression, size, CRC) with mcap's ``breakup_chunk`` and take it apart.
 
+    :returns: ``(messages, schemas, channels, indexes)``; ``indexes`` maps channel ids to the
+        ``(log_time, offset)`` entries of their message index (None if offsets are unknown).
     :raises _InvalidError: if the chunk does not check out.
     """
     if chunk.compression not in COMPRESSIONS:
