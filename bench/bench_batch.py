@@ -21,7 +21,6 @@ import dataclasses
 import time
 
 import numpy as np
-
 from para2body_ros.physics import batch, Simulator, table1
 from para2body_ros.physics.summary import summarize
 from para2body_ros.physics.units import FT

@@ -21,13 +21,12 @@ waits for a core. Run: ``make bench`` or ``python bench/bench_physics.py [--quic
 import argparse
 import time
 
-from reference_simulator import ReferenceSimulator
-
 from para2body_ros.physics import canopy, Simulator, table1
 from para2body_ros.physics.dynamics import CanopyState, constants, derivatives
 from para2body_ros.physics.integrator import rk_gill_step
 from para2body_ros.physics.stepper import planar_rk_gill
 from para2body_ros.studies.sweep import run_case
+from reference_simulator import ReferenceSimulator
 
 DT = 1e-3
 ALTITUDE = 457.2

@@ -19,12 +19,11 @@ import time
 
 from builtin_interfaces.msg import Time
 from geometry_msgs.msg import PoseStamped
+from para2body_ros.recording import RunRecorder
 from rclpy.serialization import serialize_message
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Float64
 from visualization_msgs.msg import Marker, MarkerArray
-
-from para2body_ros.recording import RunRecorder
 
 TOPICS = {
     '/clock': 'rosgraph_msgs/msg/Clock',

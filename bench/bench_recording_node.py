@@ -32,13 +32,12 @@ os.environ.pop('ROS_LOCALHOST_ONLY', None)
 os.environ.setdefault('ROS_DOMAIN_ID', '97')  # a domain of its own, clear of the default 0
 
 import numpy as np  # noqa: E402
+from para2body_ros.physics import Simulator, table1  # noqa: E402
+from para2body_ros.ros.sim_node import SimNode  # noqa: E402
 import rclpy  # noqa: E402
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
 from std_srvs.srv import Trigger  # noqa: E402
-
-from para2body_ros.physics import Simulator, table1  # noqa: E402
-from para2body_ros.ros.sim_node import SimNode  # noqa: E402
 
 DT = 0.001
 

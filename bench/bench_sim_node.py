@@ -25,13 +25,12 @@ os.environ.pop('ROS_LOCALHOST_ONLY', None)
 os.environ.setdefault('ROS_DOMAIN_ID', '97')  # a domain of its own, clear of the default 0
 
 import numpy as np  # noqa: E402
+from para2body_ros.physics import Simulator, table1  # noqa: E402
+from para2body_ros.ros.sim_node import SimNode  # noqa: E402
 import rclpy  # noqa: E402
 from rclpy.clock import Clock, ClockType  # noqa: E402
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
-
-from para2body_ros.physics import Simulator, table1  # noqa: E402
-from para2body_ros.ros.sim_node import SimNode  # noqa: E402
 
 DT = 0.001
 ALTITUDE = 457.2

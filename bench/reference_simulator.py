@@ -34,7 +34,7 @@ class ReferenceSimulator(Simulator):
 
     @property
     def t(self):
-        """Simulated time, in s."""
+        """Return the simulated time, in s."""
         return self._t_base + self._n * self._dt if self._dt else self._t_base
 
     def phase_at(self, t):
@@ -55,7 +55,7 @@ class ReferenceSimulator(Simulator):
 
     @property
     def tension(self):
-        """The line tension now, in N (cheaper than :meth:`sample`)."""
+        """Return the line tension now, in N (cheaper than :meth:`sample`)."""
         if self.release_time is None or self.landing is not None:
             return 0.0
         y = self._y

@@ -14,9 +14,6 @@ import json
 import math
 import time
 
-from mcap.reader import make_reader
-import pytest
-
 from helpers.run_log_samples import (
     message_counts,
     physics_truth,
@@ -24,9 +21,11 @@ from helpers.run_log_samples import (
     RecordedRun,
     rewrite_log,
 )
+from mcap.reader import make_reader
 from para2body_ros.analysis import analyze
 from para2body_ros.physics import EventKind
 from para2body_ros.recording import CONFIG_METADATA_NAME
+import pytest
 
 PUBLISH_PERIOD_S = 1.0 / 50.0
 STEP_S = 0.001
@@ -180,13 +179,12 @@ def test_bad_inputs_fail_with_one_line(tool, case1, tmp_path, run_exe):
 
 def test_on_a_log_of_the_real_node(tmp_path, run_exe):
     """Record sim_node through its publish hook; analyze agrees with the node's summary."""
+    from para2body_ros.recording import QosProfile, RunRecorder
+    from para2body_ros.ros.sim_node import OUTPUTS, SimNode
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.parameter import Parameter
     from rclpy.serialization import serialize_message
-
-    from para2body_ros.recording import QosProfile, RunRecorder
-    from para2body_ros.ros.sim_node import OUTPUTS, SimNode
 
     context = rclpy.Context()
     rclpy.init(context=context)

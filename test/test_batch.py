@@ -3,11 +3,10 @@
 import math
 
 import numpy as np
-import pytest
-
 from para2body_ros.physics import batch, Simulator, table1
 from para2body_ros.physics.dynamics import CanopyState, Constants, constants, derivatives
 from para2body_ros.physics.summary import summarize
+import pytest
 
 DT = 0.01
 T_END = 300.0

@@ -3,10 +3,9 @@
 import dataclasses
 
 import numpy as np
-import pytest
-
 from para2body_ros.physics import batch, table1
 from para2body_ros.physics.units import FT
+import pytest
 
 FIELDS = ('status', 't_eq', 't_final', 'steps', 'peak_tension', 'peak_tension_time',
           'theta_max', 'initial_tension', 'probe_t', 'state_eq', 'state_final', 'probe_state')

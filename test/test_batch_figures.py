@@ -3,9 +3,8 @@
 import subprocess
 import sys
 
-import pytest
-
 from para2body_ros.studies import figures
+import pytest
 
 PNG = b'\x89PNG\r\n\x1a\n'
 

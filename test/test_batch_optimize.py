@@ -3,11 +3,10 @@
 import subprocess
 import sys
 
-import pytest
-
 from para2body_ros.physics import table1
 from para2body_ros.physics.units import FT
 from para2body_ros.studies import optimize
+import pytest
 
 
 def test_case_11_group_has_an_interior_optimum():

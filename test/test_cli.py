@@ -4,9 +4,8 @@ import argparse
 import subprocess
 import sys
 
-import pytest
-
 from para2body_ros import cli
+import pytest
 
 
 def test_parser_errors_are_one_line_exit_2(capsys):
@@ -54,8 +53,8 @@ def test_inclusive_range():
     assert cli.inclusive_range(0.3, 0.9, 0.3, 10) == [0.3, 0.6, 0.9]
     assert cli.inclusive_range(1.0, 2.0, 0.3, 10) == [1.0, 1.3, 1.6, 1.9]
     assert len(cli.inclusive_range(1.0, 2.0, 1e-5, 100_001)) == 100_001
-    for args, message in (((1.0, 2.0, 1e-5, 100_000), '100001 values (step 1e-05): accepted '
-                                                       'at most 100000'),
+    too_many = '100001 values (step 1e-05): accepted at most 100000'
+    for args, message in (((1.0, 2.0, 1e-5, 100_000), too_many),
                           ((1.0, 2.0, 5e-324, 10), 'inf values'),
                           ((1.0, 2.0, 0.0, 10), 'step 0 is out of range: accepted > 0'),
                           ((2.0, 1.0, 1.0, 10), 'stop 1 is below start 2'),

@@ -18,16 +18,15 @@ import subprocess
 import threading
 
 from geometry_msgs.msg import PoseStamped
+from helpers.env import make_ros_env, PACKAGE_LIB
+from helpers.run_log_samples import record_node_run, RecordedRun, rewrite_log
 from mcap.reader import make_reader
 from mcap.writer import IndexType, Writer
+from para2body_ros.analysis import analyze
+from para2body_ros.recording import CONFIG_METADATA_NAME
 import pytest
 from rclpy.serialization import serialize_message
 from std_msgs.msg import String
-
-from helpers.env import make_ros_env, PACKAGE_LIB
-from helpers.run_log_samples import record_node_run, RecordedRun, rewrite_log
-from para2body_ros.analysis import analyze
-from para2body_ros.recording import CONFIG_METADATA_NAME
 
 TIMEOUT_S = 60.0
 FUZZ_CASES = 20

@@ -2,10 +2,9 @@
 
 import json
 
-import pytest
-
 from helpers.env import CONFIG_DIR
 from para2body_ros.ros.sim_node import OUTPUTS
+import pytest
 
 LAYOUT = CONFIG_DIR / 'foxglove_layout.json'  # the installed copy
 

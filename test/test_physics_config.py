@@ -5,10 +5,9 @@ import math
 import random
 
 import numpy as np
-import pytest
-
 from para2body_ros.physics import AirdropConfig, canopy, FIELDS, InvalidConfigError, table1
 from para2body_ros.physics.units import FT, LBF, SLUG
+import pytest
 
 
 def test_case_1_canopy_numbers_match_physics_md():

@@ -7,13 +7,12 @@ import subprocess
 import sys
 
 import numpy as np
-import pytest
-
 from para2body_ros.physics import canopy, EventKind, Simulator, table1
 from para2body_ros.physics.dynamics import CanopyState, constants, derivatives, polar_rates
 from para2body_ros.physics.integrator import rk_gill_step
 from para2body_ros.physics.nondim import NondimensionalModel
 from para2body_ros.physics.stepper import planar_rk_gill
+import pytest
 
 
 @pytest.mark.parametrize('form', ['paper', 'conservative'])

@@ -8,11 +8,10 @@ altitude loss there is within 0.1 ft of its dt -> 0 limit: the last test).
 
 import math
 
-import pytest
-
 from para2body_ros.physics import EventKind, Simulator, table1
 from para2body_ros.physics.summary import summarize
 from para2body_ros.physics.units import FT
+import pytest
 
 DT = 2e-3
 

@@ -4,8 +4,6 @@ import dataclasses
 import math
 
 import numpy as np
-import pytest
-
 from para2body_ros.physics import (
     CommandRejectedError,
     EventKind,
@@ -15,6 +13,7 @@ from para2body_ros.physics import (
     table1,
 )
 from para2body_ros.physics.units import FT, LBF
+import pytest
 
 
 def test_release_state_matches_d5_for_case_1():

@@ -10,17 +10,16 @@ import signal
 import subprocess
 import sys
 
+from helpers.run_log_samples import record_case
 from mcap.exceptions import McapError
 from mcap.reader import make_reader
 from mcap.records import Channel, Message
 from mcap.stream_reader import breakup_chunk, StreamReader
 from mcap.writer import CompressionType, IndexType, Writer
-import pytest
-from rosbags.highlevel import AnyReader
-
-from helpers.run_log_samples import record_case
 from para2body_ros.recording import recover as recover_module
 from para2body_ros.recording.bag import METADATA_FILENAME, read_metadata_yaml
+import pytest
+from rosbags.highlevel import AnyReader
 
 NAME = 'drop'
 

@@ -8,16 +8,15 @@ import sys
 import textwrap
 import time
 
+from helpers.recording_samples import sample, TOPICS
 from mcap.reader import make_reader
+from para2body_ros.recording import RecordingError, RunRecorder
+from para2body_ros.recording.bag import read_metadata_yaml
+from para2body_ros.recording.reader import RunLog
 import pytest
 from rclpy.serialization import deserialize_message, serialize_message
 from rosbags.highlevel import AnyReader
 from std_msgs.msg import UInt8MultiArray
-
-from helpers.recording_samples import sample, TOPICS
-from para2body_ros.recording import RecordingError, RunRecorder
-from para2body_ros.recording.bag import read_metadata_yaml
-from para2body_ros.recording.reader import RunLog
 
 STEP_NS = 10_000_000
 

@@ -1,6 +1,12 @@
 """QoS profiles in rosbag2's Jazzy form: dump, parse back (v9 names and v8 integers), rclpy."""
 
 from mcap.reader import make_reader
+from para2body_ros.recording import LATCHED, QosProfile, RecordingError, RunRecorder
+from para2body_ros.recording.qos import (
+    dump_offered_qos_profiles,
+    INFINITE_NS,
+    parse_offered_qos_profiles,
+)
 import pytest
 from rclpy.duration import Duration
 from rclpy.qos import (
@@ -11,13 +17,6 @@ from rclpy.qos import (
     ReliabilityPolicy,
 )
 import yaml
-
-from para2body_ros.recording import LATCHED, QosProfile, RecordingError, RunRecorder
-from para2body_ros.recording.qos import (
-    dump_offered_qos_profiles,
-    INFINITE_NS,
-    parse_offered_qos_profiles,
-)
 
 JAZZY_TEXT = """\
 - history: keep_last

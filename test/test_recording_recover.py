@@ -11,22 +11,21 @@ import textwrap
 import time
 
 from mcap.reader import make_reader
+from para2body_ros.recording import RunRecorder
+from para2body_ros.recording.bag import read_metadata_yaml
+from para2body_ros.recording.recover import recover, seal_in_place
 import pytest
 from rclpy.serialization import deserialize_message, serialize_message
 from rosbags.highlevel import AnyReader
 from std_msgs.msg import Float64, String
-
-from para2body_ros.recording import RunRecorder
-from para2body_ros.recording.bag import read_metadata_yaml
-from para2body_ros.recording.recover import recover, seal_in_place
 
 STEP_NS = 10_000_000
 
 
 def _record_run(record_dir, name='run', steps=600, **kwargs):
     """Record `steps` steps of two topics; message i of /x carries float(i)."""
-    rec = RunRecorder(record_dir, name, chunk_duration_ns=kwargs.pop('chunk_duration_ns',
-                                                                      500_000_000), **kwargs)
+    chunk_ns = kwargs.pop('chunk_duration_ns', 500_000_000)
+    rec = RunRecorder(record_dir, name, chunk_duration_ns=chunk_ns, **kwargs)
     rec.add_topic('/x', 'std_msgs/msg/Float64')
     rec.add_topic('/s', 'std_msgs/msg/String')
     rec.add_metadata('config', {'k': 'v'})

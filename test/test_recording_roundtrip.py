@@ -3,7 +3,11 @@
 from pathlib import Path
 import re
 
+from helpers.recording_samples import check_ros2msg_schema, sample, TOPICS
 from mcap.reader import make_reader
+from para2body_ros.recording import message_definition, QosProfile, RecordingError, RunRecorder
+from para2body_ros.recording.bag import read_metadata_yaml
+from para2body_ros.recording.qos import parse_offered_qos_profiles
 import pytest
 from rclpy.serialization import deserialize_message, serialize_message
 from rosbags.highlevel import AnyReader
@@ -11,11 +15,6 @@ from rosbags.interfaces import Nodetype
 from rosbags.rosbag2 import Reader as Rosbag2Reader
 from rosbags.typesys import get_types_from_msg, get_typestore, Stores
 import yaml
-
-from helpers.recording_samples import check_ros2msg_schema, sample, TOPICS
-from para2body_ros.recording import message_definition, QosProfile, RecordingError, RunRecorder
-from para2body_ros.recording.bag import read_metadata_yaml
-from para2body_ros.recording.qos import parse_offered_qos_profiles
 
 STEP_NS = 10_000_000  # 100 Hz
 STEPS = 450  # 4.5 s of sim time: several time-closed chunks

@@ -9,11 +9,10 @@ import textwrap
 import time
 
 from mcap.reader import make_reader
-import pytest
-from rosbags.highlevel import AnyReader
-
 from para2body_ros.recording.bag import read_metadata_yaml
 from para2body_ros.recording.recover import recover
+import pytest
+from rosbags.highlevel import AnyReader
 
 NS = 1_000_000_000
 

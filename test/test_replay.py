@@ -11,16 +11,9 @@ import subprocess
 import threading
 import time
 
-from mcap.reader import make_reader
-import pytest
-import rclpy
-from rclpy.executors import SingleThreadedExecutor
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-from rclpy.serialization import deserialize_message
-from rosgraph_msgs.msg import Clock
-
 from helpers.env import make_ros_env, PACKAGE_LIB
 from helpers.run_log_samples import record_node_run
+from mcap.reader import make_reader
 from para2body_ros.recording import QosProfile as RecordedQos
 from para2body_ros.recording.reader import RunLog
 from para2body_ros.ros.replay import (
@@ -30,6 +23,12 @@ from para2body_ros.ros.replay import (
     message_class,
     select_topics,
 )
+import pytest
+import rclpy
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.serialization import deserialize_message
+from rosgraph_msgs.msg import Clock
 
 NS = 1_000_000_000
 TIMEOUT_S = 60.0

@@ -230,9 +230,8 @@ def test_invalid_configuration_exits_with_a_reason(tmp_path):
 
 def test_the_harness_stops_the_node_when_the_peer_cannot_start(tmp_path, monkeypatch):
     """A test never leaves a sim_node subprocess behind, even if its peer fails to start."""
-    import pytest
-
     from helpers import sim_node_harness
+    import pytest
     started = []
 
     class Recorded(sim_node_harness.SimNodeProcess):

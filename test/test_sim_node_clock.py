@@ -6,10 +6,9 @@ a peer with ``use_sim_time`` checks that there is one ``/clock`` publisher, that
 never jumps back and that both simulators advance together with it.
 """
 
-from rosgraph_msgs.msg import Clock
-
 from helpers.sim_node_harness import NS, Peer, SimNodeProcess, stamp_ns
 from para2body_ros.ros.sim_node import CLOCK_QOS, STATE_QOS
+from rosgraph_msgs.msg import Clock
 
 COMMON = {'step_size_s': 0.01, 'publish_rate_hz': 20.0, 'clock_rate_hz': 100.0,
           'record': False, 'auto_release_time': 0.5}
@@ -78,11 +77,10 @@ def test_use_sim_time_needs_clock_mode_follow(run_exe):
 
 def test_a_follower_refuses_step_and_waits_for_the_clock(tmp_path):
     """In-process: before the first /clock nothing runs; step is refused in follow mode."""
+    from para2body_ros.ros.sim_node import SimNode
     import rclpy
     from rclpy.parameter import Parameter
     from std_srvs.srv import Trigger
-
-    from para2body_ros.ros.sim_node import SimNode
     context = rclpy.Context()
     rclpy.init(context=context)
     try:

@@ -11,13 +11,12 @@ import math
 import random
 import time
 
+from para2body_ros.ros import parameters
+from para2body_ros.ros.sim_node import SimNode
 import pytest
 import rclpy
 from rclpy.parameter import Parameter
 from std_srvs.srv import SetBool, Trigger
-
-from para2body_ros.ros import parameters
-from para2body_ros.ros.sim_node import SimNode
 
 SEED = 20261214
 SETS = 400
@@ -129,8 +128,8 @@ def test_fuzzed_parameter_sets_never_break_the_node(context):
 ])
 def test_start_up_values_inside_the_ranges_run(context, overrides):
     node = SimNode(context=context, parameter_overrides=[
-        Parameter('record', value=False), *[Parameter(k, value=v) for k, v in
-                                             overrides.items()]])
+        Parameter('record', value=False),
+        *[Parameter(k, value=v) for k, v in overrides.items()]])
     try:
         for _ in range(3):
             drive(node)

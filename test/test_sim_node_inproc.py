@@ -8,12 +8,11 @@ publishes is seen through :meth:`SimNode.add_publish_hook`.
 
 import json
 
+from para2body_ros.ros.sim_node import SimNode
 import pytest
 import rclpy
 from rclpy.parameter import Parameter
 from std_srvs.srv import Trigger
-
-from para2body_ros.ros.sim_node import SimNode
 
 LOCKSTEP = {'start_paused': True, 'auto_release_time': -1.0, 'reefing_cut_delay': -1.0,
             'step_size_s': 0.01, 'steps_per_trigger': 10, 'record': False}
@@ -232,8 +231,8 @@ def test_a_short_flat_out_run_records_its_final_diagnostics(make_node):
     final = found[-1]
     summary = node.summary()
     assert final['phase'] == 'landed'
-    assert float(final['landing_speed_m_s']) == pytest.approx(summary['landing_speed_m_s'],
-                                                             rel=1e-5)
+    assert float(final['landing_speed_m_s']) == pytest.approx(
+        summary['landing_speed_m_s'], rel=1e-5)
     assert float(final['peak_tension_n']) == pytest.approx(summary['peak_tension_n'], rel=1e-5)
     assert float(final['sim_time_s']) == pytest.approx(node.now_ns / 1e9, abs=0.01)
     # At equilibrium and at ground contact, once each: no duplicate for the same state.

@@ -7,13 +7,12 @@ so that a loaded machine cannot make them fail; before, the same calls blocked f
 
 import time
 
+from helpers.sim_node_harness import node_and_peer
 import pytest
 import rclpy
 from rclpy.parameter import Parameter
 from std_msgs.msg import Empty
 from std_srvs.srv import SetBool, Trigger
-
-from helpers.sim_node_harness import node_and_peer
 
 RESPONSIVE_S = 0.5
 

@@ -2,12 +2,11 @@
 
 import math
 
-import pytest
-
 from para2body_ros.physics import EventKind, Simulator, table1
 from para2body_ros.physics.summary import RunTracker
 from para2body_ros.ros import pacing
 from para2body_ros.ros.pacing import NS, StepScheduler
+import pytest
 
 MS = 1_000_000
 

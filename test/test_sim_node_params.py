@@ -7,9 +7,8 @@ the peer here calls the node's ``set_parameters`` and ``set_parameters_atomicall
 the same way.
 """
 
-from rcl_interfaces.srv import ListParameters
-
 from helpers.sim_node_harness import node_and_peer
+from rcl_interfaces.srv import ListParameters
 
 PAUSED = {'start_paused': True, 'auto_release_time': -1.0, 'reefing_cut_delay': -1.0,
           'step_size_s': 0.01, 'steps_per_trigger': 10}

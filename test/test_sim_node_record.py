@@ -19,24 +19,23 @@ import sys
 import time
 
 from diagnostic_msgs.msg import DiagnosticStatus
-from mcap.reader import make_reader
-from mcap.records import Message
-from mcap.stream_reader import StreamReader
-import pytest
-from rclpy.serialization import deserialize_message
-from rosbags.highlevel import AnyReader
-from rosbags.typesys import get_types_from_msg, get_typestore, Stores
-import yaml
-
 from helpers.env import make_ros_env
 from helpers.recording_samples import check_ros2msg_schema
 from helpers.sim_node_harness import node_and_peer, NS, Peer, stamp_ns
+from mcap.reader import make_reader
+from mcap.records import Message
+from mcap.stream_reader import StreamReader
 from para2body_ros.physics import AirdropConfig, table1
 from para2body_ros.recording import QosProfile
 from para2body_ros.recording.bag import read_metadata_yaml
 from para2body_ros.recording.qos import parse_offered_qos_profiles
 from para2body_ros.ros.session import CONFIG_METADATA_NAME
 from para2body_ros.ros.sim_node import COMMAND_QOS, OUTPUTS
+import pytest
+from rclpy.serialization import deserialize_message
+from rosbags.highlevel import AnyReader
+from rosbags.typesys import get_types_from_msg, get_typestore, Stores
+import yaml
 
 STEP_NS = 10_000_000
 LOCKSTEP = {'start_paused': True, 'auto_release_time': -1.0, 'reefing_cut_delay': -1.0,
@@ -483,11 +482,11 @@ class _Logger:
 
 
 def test_run_names_sort_by_run_and_never_collide(tmp_path):
-    from std_msgs.msg import Float64
-
     from para2body_ros.ros.session import RecordingSession
+    from std_msgs.msg import Float64
     log = RecordingSession(tmp_path / 'runs', 'drop1_sim_node',
-                 {'line/tension': ('/drop1/line/tension', Float64, COMMAND_QOS)}, _Logger())
+                           {'line/tension': ('/drop1/line/tension', Float64, COMMAND_QOS)},
+                           _Logger())
     names = [log.run_name(run) for run in (1, 9, 10, 123)]
     assert names == sorted(names)
     assert re.fullmatch(r'drop1_sim_node_\d{8}_\d{6}_0001', names[0])
@@ -504,10 +503,9 @@ def test_run_names_sort_by_run_and_never_collide(tmp_path):
 
 
 def test_record_false_and_read_only_record_parameters(tmp_path):
+    from para2body_ros.ros.sim_node import SimNode
     import rclpy
     from rclpy.parameter import Parameter
-
-    from para2body_ros.ros.sim_node import SimNode
     context = rclpy.Context()
     rclpy.init(context=context)
     try:
@@ -531,13 +529,12 @@ def test_record_false_and_read_only_record_parameters(tmp_path):
 
 
 def test_a_fault_found_only_at_close_is_logged_once(tmp_path):
-    from std_msgs.msg import Float64
-
     from para2body_ros.recording import RecordingError
     from para2body_ros.ros.session import RecordingSession
+    from std_msgs.msg import Float64
     logger = _Logger()
     log = RecordingSession(tmp_path / 'runs', 'sim_node',
-                 {'line/tension': ('/line/tension', Float64, COMMAND_QOS)}, logger)
+                           {'line/tension': ('/line/tension', Float64, COMMAND_QOS)}, logger)
     log.start(1, lambda name: {'run_name': name})
     log.write('line/tension', b'\0\1\0\0' + bytes(8), 5)
     log.recorder._fault = RecordingError('disk gone')  # as the writer thread sets it

@@ -2,10 +2,9 @@
 
 import math
 
-import pytest
-
 from para2body_ros.physics import FIELDS, Simulator, table1
 from para2body_ros.ros import conversions, parameters, sim_node
+import pytest
 
 
 def rotate(rotation, vector):
@@ -139,9 +138,8 @@ def test_descriptors_and_preset_values_read_back_as_printed():
     assert parameters.SPECS['clock_mode'].descriptor().additional_constraints == (
         "one of 'own', 'follow'")
     assert repr(parameters.DEFAULT_RELEASE_ALTITUDE_M) == '457.2'
-    import yaml
-
     from helpers.sim_node_harness import SOURCE_CONFIG
+    import yaml
     for path in SOURCE_CONFIG.glob('sim_node*.yaml'):
         for value in yaml.safe_load(path.read_text())['/**']['ros__parameters'].values():
             assert not isinstance(value, float) or repr(value) in path.read_text(), (path, value)
@@ -159,12 +157,11 @@ def test_a_yaml_1_1_exponent_string_gets_a_hint(value, hint):
 
 def test_packed_cdr_reads_back_as_the_messages():
     """The node's hand-packed CDR decodes (rclpy) to exactly the messages it stands for."""
+    from para2body_ros.ros import cdr
     from rclpy.serialization import deserialize_message, serialize_message
     from rosgraph_msgs.msg import Clock
     from std_msgs.msg import Float64
     from visualization_msgs.msg import MarkerArray
-
-    from para2body_ros.ros import cdr
     sim = Simulator(table1.case(1), released=False, initial_altitude=457.2)
     messages = conversions.StateMessages(sim.config, 457.2)
     packer = cdr.MarkerArrayPacker()

@@ -4,9 +4,8 @@ import json
 import subprocess
 import sys
 
-import pytest
-
 from para2body_ros.studies.sweep import run_case
+import pytest
 
 REQUIRED = {'case', 'L', 't_f_s', 'S_De_ft', 'V_e_fps', 'z_eq_ft', 'z_eq_over_SDe', 't_eq_s',
             'theta_max_deg', 'peak_tension_lbf', 'peak_tension_time_s', 'class', 'state_5s'}

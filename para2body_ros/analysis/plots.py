@@ -78,8 +78,8 @@ def plot_trajectory(run, summary, *, filename, line_interval=LINE_INTERVAL_S):
             drawn = True
             next_t = t + line_interval
         all_times = run.times()
-        for t, label, color in _marks(summary, ('release_time_s', 'cut_time_s',
-                                                 'equilibrium_time_s', 'landing_time_s')):
+        marks = ('release_time_s', 'cut_time_s', 'equilibrium_time_s', 'landing_time_s')
+        for t, label, color in _marks(summary, marks):
             x, z = _at(run.cargo, all_times, t)
             ax.plot([x], [z], 'o', color=color, ms=6, label=f'{label} (t = {t:.2f} s)')
         ax.set_xlabel('x along the release heading [m]')

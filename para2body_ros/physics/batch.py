@@ -503,8 +503,8 @@ class _Chunk:
         speed2_c = y1[2] * y1[2] + y1[3] * y1[3]
         speed2_p = y1[6] * y1[6] + y1[7] * y1[7]
         live = self.live[rows]
-        bad = (~np.isfinite(y1).all(axis=0) | (np.maximum(speed2_c, speed2_p)
-                                                > p['limit2'][rows])) & live
+        too_fast = np.maximum(speed2_c, speed2_p) > p['limit2'][rows]
+        bad = (~np.isfinite(y1).all(axis=0) | too_fast) & live
         if bad.any():
             where = np.flatnonzero(bad)
             for k in where:

@@ -101,7 +101,7 @@ class Sample:
 
     @property
     def state(self):
-        """The state vector ``[x_c, z_c, u_c, w_c, x_p, z_p, u_p, w_p]``."""
+        """Return the state vector ``[x_c, z_c, u_c, w_c, x_p, z_p, u_p, w_p]``."""
         return np.array([getattr(self, name) for name in STATE_NAMES])
 
 
@@ -174,12 +174,12 @@ class Simulator:
 
     @property
     def t(self):
-        """Simulated time, in s."""
+        """Return the simulated time, in s."""
         return self._t
 
     @property
     def phase(self):
-        """The current :class:`Phase`."""
+        """Return the current :class:`Phase`."""
         return self.phase_at(self.t)
 
     def phase_at(self, t):
@@ -199,12 +199,12 @@ class Simulator:
 
     @property
     def state(self):
-        """A copy of the state ``[x_c, z_c, u_c, w_c, x_p, z_p, u_p, w_p]`` (m, m/s)."""
+        """Return a copy of the state ``[x_c, z_c, u_c, w_c, x_p, z_p, u_p, w_p]`` (m, m/s)."""
         return np.array(self._y, dtype=float)
 
     @property
     def tension(self):
-        """The line tension now, in N (cheaper than :meth:`sample`)."""
+        """Return the line tension now, in N (cheaper than :meth:`sample`)."""
         if self.release_time is None or self.landing is not None:
             return 0.0
         y = self._y

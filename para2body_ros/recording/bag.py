@@ -38,10 +38,9 @@ from dataclasses import dataclass, field
 import os
 from pathlib import Path
 
-import yaml
-
 from para2body_ros.recording.errors import RecordingError
 from para2body_ros.recording.qos import dump_offered_qos_profiles, parse_offered_qos_profiles
+import yaml
 
 #: rosbag2 metadata version written by Jazzy.
 METADATA_VERSION = 9

@@ -30,9 +30,8 @@ A duration of 0 means "the rmw default"; :data:`INFINITE_NS` is ``RMW_DURATION_I
 
 from dataclasses import dataclass
 
-import yaml
-
 from para2body_ros.recording.errors import RecordingError
+import yaml
 
 #: ``RMW_DURATION_INFINITE`` in nanoseconds (written as ``sec: 9223372036, nsec: 854775807``).
 INFINITE_NS = 2 ** 63 - 1
@@ -278,4 +277,3 @@ def parse_offered_qos_profiles(value):
     if not isinstance(value, list):
         raise RecordingError(f'offered_qos_profiles must be a list, got {type(value).__name__}')
     return [QosProfile.from_dict(item) for item in value]
-

@@ -36,10 +36,9 @@ from mcap.opcode import Opcode
 from mcap.reader import SeekingReader
 from mcap.records import DataEnd, Metadata, Statistics
 from mcap.stream_reader import StreamReader
-import zstandard
-
 from para2body_ros.recording.bag import METADATA_FILENAME, read_metadata_yaml, TopicInfo
 from para2body_ros.recording.errors import RecordingError
+import zstandard
 
 MAGIC = b'\x89MCAP0\r\n'
 """The 8 bytes every MCAP file starts with."""

@@ -15,7 +15,6 @@ import threading
 import time
 
 from mcap.writer import CompressionType, IndexType, Writer
-
 from para2body_ros.recording.bag import BagSummary, TopicInfo, write_metadata_yaml
 from para2body_ros.recording.errors import RecordingError
 from para2body_ros.recording.mcap_format import (
@@ -94,7 +93,7 @@ class RecorderStats:
     :param durable: messages in closed chunks (on disk, recoverable after a crash).
     :param dropped: messages refused (queue full, after a fault, or after close).
     :param chunks: chunks closed.
-    :param bytes: bytes written to the file so far.
+    :param size_bytes: bytes written to the file so far.
     """
 
     queued: int
@@ -102,7 +101,7 @@ class RecorderStats:
     durable: int
     dropped: int
     chunks: int
-    bytes: int
+    size_bytes: int
 
 
 class RunRecorder:
@@ -425,7 +424,7 @@ class RunRecorder:
 
     @property
     def fault(self):
-        """The :class:`RecordingError` that stopped recording, or ``None``."""
+        """Return the :class:`RecordingError` that stopped recording, or ``None``."""
         return self._fault
 
     @property
@@ -441,7 +440,7 @@ class RunRecorder:
         """
         return RecorderStats(
             queued=self._queued, written=self._written, durable=self._durable,
-            dropped=self._dropped, chunks=self._chunks, bytes=self._sink.position)
+            dropped=self._dropped, chunks=self._chunks, size_bytes=self._sink.position)
 
     def close(self, timeout=None):
         """

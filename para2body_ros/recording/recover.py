@@ -39,7 +39,6 @@ from mcap.records import (
 )
 from mcap.stream_reader import breakup_chunk, StreamReader
 from mcap.writer import CompressionType, IndexType, Writer
-
 from para2body_ros.recording.bag import (
     BagSummary,
     load_yaml,
@@ -844,9 +843,9 @@ def _bag_metadata(in_file):
 def _no_space_error(err, out_file, in_file, size):
     if isinstance(err, OSError) and err.errno in (errno.ENOSPC, errno.EDQUOT):
         return RecordingError(
-            f"no space left on the device of '{out_file.parent}' for the recovered copy (about "
-            f'{max(1, size // 1_000_000)} MB); {in_file} is unchanged; recover to a path on '
-            f"another file system: recover {in_file} OUT")
+            f'no space left on the device of {str(out_file.parent)!r} for the recovered copy '
+            f'(about {max(1, size // 1_000_000)} MB); {in_file} is unchanged; recover to a '
+            f'path on another file system: recover {in_file} OUT')
     reason = err.strerror if isinstance(err, OSError) and err.strerror else err
     return RecordingError(f"cannot write '{out_file}': {reason}; {in_file} is unchanged")
 

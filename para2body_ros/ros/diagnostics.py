@@ -8,7 +8,6 @@ from dataclasses import dataclass
 import math
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-
 from para2body_ros.ros import conversions
 
 HARDWARE_ID = 'para2body_ros'

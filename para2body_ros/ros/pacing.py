@@ -88,7 +88,7 @@ class StepScheduler:
 
     @property
     def step_wall_ns(self):
-        """The wall time between two steps in real time, in ns (``inf`` for a tiny factor)."""
+        """Return the wall time between two steps in ns (``inf`` for a tiny factor)."""
         if self.flat_out:
             return 0.0
         try:
@@ -98,7 +98,7 @@ class StepScheduler:
 
     @property
     def timer_period_s(self):
-        """The period of the stepping timer: 0 flat out, else the step's wall time, clamped."""
+        """Return the stepping timer's period: 0 flat out, else the step's wall time, clamped."""
         if self.flat_out:
             return 0.0
         return min(max(self.step_wall_ns / NS, MIN_TIMER_PERIOD_S), MAX_TIMER_PERIOD_S)

@@ -10,12 +10,11 @@ changes per request. README, section "sim_node", paragraph "Parameters".
 import contextlib
 import difflib
 
+from para2body_ros.physics import InvalidConfigError, Phase, Simulator, table1
+from para2body_ros.ros import parameters
 from rcl_interfaces.msg import SetParametersResult
 from rcl_interfaces.srv import SetParameters, SetParametersAtomically
 from rclpy.parameter import Parameter
-
-from para2body_ros.physics import InvalidConfigError, Phase, Simulator, table1
-from para2body_ros.ros import parameters
 
 
 class ParameterConfigError(ValueError):

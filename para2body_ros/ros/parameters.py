@@ -25,10 +25,9 @@ import math
 import numbers
 import re
 
-from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
-
 from para2body_ros.physics import FIELDS, MOMENTUM_FORMS, table1
 from para2body_ros.physics.units import FT
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 
 DEFAULT_RELEASE_ALTITUDE_M = round(1500.0 * FT, 6)
 """1500 ft, the default altitude of the aircraft at the start of a run: 457.2 m, rounded to the
@@ -240,7 +239,6 @@ def config_with(config, changes):
             value = None
         fields[name] = value
     return dataclasses.replace(config, **fields)
-
 
 
 _YAML_EXPONENT = re.compile(r'[+-]?\d+[eE][+-]?\d+')

@@ -74,8 +74,8 @@ def select_topics(topics, include=None, exclude=None):
     for pattern in include or ():
         matched = fnmatch.filter(topics, _normalise(pattern))
         if not matched:
-            raise ReplayError(f"--topics {pattern}: the log has no such topic (topics: "
-                              f"{', '.join(sorted(topics))})")
+            known = ', '.join(sorted(topics))
+            raise ReplayError(f'--topics {pattern}: the log has no such topic (topics: {known})')
         selected.update(matched)
     for pattern in exclude or ():
         selected.difference_update(fnmatch.filter(topics, _normalise(pattern)))

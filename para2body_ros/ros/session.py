@@ -15,7 +15,6 @@ import os
 import time
 
 from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
-
 from para2body_ros.physics import AirdropConfig
 from para2body_ros.recording import CONFIG_METADATA_NAME, RecordingError, RunRecorder
 
@@ -118,12 +117,12 @@ class RecordingSession:
 
     @property
     def recorder(self):
-        """The :class:`RunRecorder` of the current run (``None`` before start or on a fault)."""
+        """Return the current run's :class:`RunRecorder` (``None`` before start or on a fault)."""
         return self._recorder
 
     @property
     def bag_dir(self):
-        """The bag directory of the current run, or ``None``."""
+        """Return the bag directory of the current run, or ``None``."""
         return None if self._recorder is None else self._recorder.bag_dir
 
     @property
@@ -133,12 +132,12 @@ class RecordingSession:
 
     @property
     def faults(self):
-        """Number of runs whose recording failed in this session."""
+        """Return the number of runs whose recording failed in this session."""
         return self._faults
 
     @property
     def fault(self):
-        """The current run's recording fault (a :class:`RecordingError`), or ``None``."""
+        """Return the current run's recording fault, a :class:`RecordingError` or ``None``."""
         if self._fault is None and self._recorder is not None:
             self._fault = self._recorder.fault
         return self._fault
@@ -272,7 +271,7 @@ class RecordingSession:
         where = recorder.bag_dir
         if clean and kept == self._handed:
             self._logger.info(f'run {self._run}: log closed: {where} ({kept} messages, '
-                              f'{_size(stats.bytes)}, {stats.chunks} chunks)')
+                              f'{_size(stats.size_bytes)}, {stats.chunks} chunks)')
         else:
             fault = recorder.fault
             if fault is not None and not self._fault_logged:
@@ -294,7 +293,7 @@ class RecordingSession:
                   'messages': self._handed, 'dropped': self.dropped()}
         if recorder is not None:
             stats = recorder.stats()
-            values.update(on_disk=stats.durable, bytes=stats.bytes, chunks=stats.chunks)
+            values.update(on_disk=stats.durable, bytes=stats.size_bytes, chunks=stats.chunks)
         if fault is not None:
             status.level = DiagnosticStatus.ERROR
             status.message = (f'recording failed: {fault}; {values["dropped"]} messages '

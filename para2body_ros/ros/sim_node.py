@@ -18,26 +18,6 @@ import time
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped, TwistStamped, WrenchStamped
 from nav_msgs.msg import Path
-from rcl_interfaces.msg import SetParametersResult
-import rclpy
-from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
-from rclpy.clock import Clock, ClockType
-from rclpy.exceptions import (
-    InvalidParameterTypeException,
-    InvalidParameterValueException,
-    ParameterException,
-)
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
-from rclpy.node import Node
-from rclpy.parameter import Parameter
-from rclpy.serialization import serialize_message
-from rclpy.signals import SignalHandlerOptions
-from rclpy.task import Future
-from rosgraph_msgs.msg import Clock as ClockMsg
-from std_msgs.msg import Empty, Float64, String
-from std_srvs.srv import SetBool, Trigger
-from visualization_msgs.msg import MarkerArray
-
 from para2body_ros.physics import (
     CommandRejectedError,
     EventKind,
@@ -62,6 +42,25 @@ from para2body_ros.ros.parameter_gate import (  # noqa: F401 (UnknownParameterEr
     ParameterConfigError,
     UnknownParameterError,
 )
+from rcl_interfaces.msg import SetParametersResult
+import rclpy
+from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
+from rclpy.clock import Clock, ClockType
+from rclpy.exceptions import (
+    InvalidParameterTypeException,
+    InvalidParameterValueException,
+    ParameterException,
+)
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.serialization import serialize_message
+from rclpy.signals import SignalHandlerOptions
+from rclpy.task import Future
+from rosgraph_msgs.msg import Clock as ClockMsg
+from std_msgs.msg import Empty, Float64, String
+from std_srvs.srv import SetBool, Trigger
+from visualization_msgs.msg import MarkerArray
 
 CLOCK_QOS = qos.CLOCK.to_rclpy()
 STATE_QOS = qos.STATE.to_rclpy()
@@ -245,27 +244,27 @@ class SimNode(Node):
 
     @property
     def simulator(self):
-        """The :class:`~para2body_ros.physics.Simulator` of the current run."""
+        """Return the :class:`~para2body_ros.physics.Simulator` of the current run."""
         return self._sim
 
     @property
     def config(self):
-        """The :class:`~para2body_ros.physics.AirdropConfig` of the current run."""
+        """Return the :class:`~para2body_ros.physics.AirdropConfig` of the current run."""
         return self._config
 
     @property
     def settings(self):
-        """The node and run parameter values (:class:`~.parameters.Settings`)."""
+        """Return the node and run parameter values (:class:`~.parameters.Settings`)."""
         return self._settings
 
     @property
     def run(self):
-        """The number of the current run (1 for the first; 0 while waiting for ``/clock``)."""
+        """Return the current run's number: 1 for the first, 0 while waiting for ``/clock``."""
         return self._run
 
     @property
     def paused(self):
-        """Whether stepping is paused (lockstep: advance with the ``step`` service)."""
+        """Whether stepping is paused: lockstep, advanced with the ``step`` service."""
         return self._paused
 
     @property
@@ -280,7 +279,7 @@ class SimNode(Node):
 
     @property
     def run_log(self):
-        """The :class:`~.session.RecordingSession` (``None`` with ``record: false``)."""
+        """Return the :class:`~.session.RecordingSession` (``None`` with ``record: false``)."""
         return self._run_log
 
     def request_stop(self):
@@ -312,7 +311,7 @@ class SimNode(Node):
 
     @property
     def now_ns(self):
-        """The sim time of the current step boundary, in ns (what ``/clock`` shows)."""
+        """Return the sim time of the current step boundary, in ns (what ``/clock`` shows)."""
         return self._run_offset_ns + round(self._sim.t * NS)
 
     def summary(self):

@@ -13,10 +13,10 @@ import sys
 
 import numpy as np
 
+from .scans import ScanError
 from .. import cli
 from ..physics import batch, EventKind, Simulator, table1
 from ..physics.units import FT, LBF
-from .scans import ScanError
 
 FIGURES = ('fig4', 'fig5', 'fig6', 'fig7', 'fig8', 'fig9', 'fig10', 'fig11', 'fig12')
 

@@ -13,10 +13,10 @@ import sys
 
 import numpy as np
 
+from . import scans as scanning
 from .. import cli
 from ..physics import batch, table1
 from ..physics.units import FT
-from . import scans as scanning
 
 REFINEMENTS = 3
 """How many times the bracket around the best point is rescanned."""
@@ -177,8 +177,9 @@ def format_report(label, report):
 
 def build_parser():
     """Return the command-line parser."""
-    parser = cli.Parser(prog='optimize', description='The opening time of least altitude loss to '
-                                                  'equilibrium (scan, then refine).')
+    parser = cli.Parser(
+        prog='optimize',
+        description='The opening time of least altitude loss to equilibrium (scan, then refine).')
     parser.add_argument('--case', type=cli.integer_in(min(table1.CASES), max(table1.CASES)),
                         default=None, help='Table I case (default 11)')
     parser.add_argument('--params-file', metavar='PATH',

@@ -43,7 +43,7 @@ class Scan:
 
     @property
     def unit(self):
-        """The unit of :attr:`values`."""
+        """Return the unit of :attr:`values`."""
         return self.field.imperial_unit if self.imperial else self.field.unit
 
     @property
@@ -395,7 +395,7 @@ def record(point, scans, result, i, dt, reference=None):
 
 
 def finite(value, scale=1.0):
-    """Return ``value / scale`` as a float, or ``None`` where it is not finite (JSON ``null``)."""
+    """Return ``value / scale`` as a float, or ``None`` (JSON ``null``) where not finite."""
     value = float(value) / scale
     return value if math.isfinite(value) else None
 

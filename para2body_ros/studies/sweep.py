@@ -12,12 +12,12 @@ import math
 import sys
 import time
 
+from . import scans as scanning
 from .. import cli
 from ..physics import batch, InvalidConfigError, Para2BodyError, Simulator, table1
 from ..physics.config import MOMENTUM_FORMS
 from ..physics.summary import summarize
 from ..physics.units import FT, LBF
-from . import scans as scanning
 
 STATE_TIME = 5.0
 """The time, in s, of the state each JSON object reports (``state_5s``)."""

@@ -6,12 +6,11 @@ from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Point, PoseStamped, TwistStamped, WrenchStamped
 from nav_msgs.msg import Path
+from para2body_ros.recording import message_definition
+from para2body_ros.recording.qos import LATCHED, QosProfile, SENSOR_DATA
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import ColorRGBA, Empty, Float64, String
 from visualization_msgs.msg import Marker, MarkerArray
-
-from para2body_ros.recording import message_definition
-from para2body_ros.recording.qos import LATCHED, QosProfile, SENSOR_DATA
 
 #: topic -> (type name, message class, offered QoS)
 TOPICS = {

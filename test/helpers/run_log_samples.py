@@ -16,16 +16,15 @@ from pathlib import Path
 from mcap.records import Channel, Header, Message, Metadata, Schema
 from mcap.stream_reader import StreamReader
 from mcap.writer import CompressionType, IndexType, Writer
+from para2body_ros.physics import EventKind, Phase, Simulator, table1
+from para2body_ros.recording import qos
+from para2body_ros.ros import conversions
+from para2body_ros.ros.sim_node import SimNode
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
 from std_msgs.msg import String
 from std_srvs.srv import Trigger
-
-from para2body_ros.physics import EventKind, Phase, Simulator, table1
-from para2body_ros.recording import qos
-from para2body_ros.ros import conversions
-from para2body_ros.ros.sim_node import SimNode
 
 STEP_S = 0.001
 """The node's default ``step_size_s``."""
@@ -198,4 +197,3 @@ def rewrite_log(source, target, *, drop_topics=(), drop_metadata=(), add=(), ren
             writer.add_message(topics[topic], log_time, data, log_time)
         writer.finish()
     return Path(target)
-

@@ -20,6 +20,8 @@ import subprocess
 import sys
 import time
 
+from helpers.env import make_ros_env
+from para2body_ros.ros.sim_node import COMMAND_QOS, OUTPUTS
 from rcl_interfaces.srv import GetParameters, SetParameters, SetParametersAtomically
 import rclpy
 from rclpy.context import Context
@@ -28,9 +30,6 @@ from rclpy.parameter import Parameter
 from std_msgs.msg import Empty
 from std_srvs.srv import SetBool, Trigger
 import yaml
-
-from helpers.env import make_ros_env
-from para2body_ros.ros.sim_node import COMMAND_QOS, OUTPUTS
 
 NS = 1_000_000_000
 
