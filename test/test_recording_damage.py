@@ -10,7 +10,7 @@ import signal
 import subprocess
 import sys
 
-from helpers.run_log_samples import record_case
+from helpers.run_log_samples import record_node_run
 from mcap.exceptions import McapError
 from mcap.reader import make_reader
 from mcap.records import Channel, Message
@@ -72,8 +72,15 @@ class Sample:
 @pytest.fixture(scope='module')
 def sample(tmp_path_factory):
     record_dir = tmp_path_factory.mktemp('runs')
-    record_case(record_dir, NAME, t_end=6.0)
-    return Sample(record_dir / NAME)
+    run = record_node_run(record_dir, t_end=15.0)
+    # Rename the node's bag to NAME (directory, file and metadata.yaml), so damaged copies
+    # have predictable names.
+    bag = record_dir / NAME
+    run.bag_dir.rename(bag)
+    (bag / run.mcap_path.name).rename(bag / f'{NAME}_0.mcap')
+    meta = bag / METADATA_FILENAME
+    meta.write_text(meta.read_text().replace(run.bag_dir.name, NAME))
+    return Sample(bag)
 
 
 def _read(path):
