@@ -138,7 +138,7 @@ def test_metadata_yaml_alias_bomb(tool, drop, tmp_path, run_exe):
               '  relative_file_paths: [*a9]']
     (bag.bag_dir / 'metadata.yaml').write_text('\n'.join(lines) + '\n')
     line = one_line_error(run_exe([tool, bag.bag_dir], timeout=TIMEOUT_S), tool)
-    assert 'relative_file_paths holds a list, not a file name' in line, line
+    assert 'a YAML alias at line 2, column 10' in line and 'not allowed' in line, line
     nested = '[' * 50_000 + ']' * 50_000
     (bag.bag_dir / 'metadata.yaml').write_text(f'rosbag2_bagfile_information: {nested}\n')
     line = one_line_error(run_exe([tool, bag.bag_dir], timeout=TIMEOUT_S), tool)

@@ -138,9 +138,11 @@ def test_descriptors_and_preset_values_read_back_as_printed():
     assert parameters.SPECS['clock_mode'].descriptor().additional_constraints == (
         "one of 'own', 'follow'")
     assert repr(parameters.DEFAULT_RELEASE_ALTITUDE_M) == '457.2'
-    from helpers.sim_node_harness import SOURCE_CONFIG
+    from helpers.env import CONFIG_DIR
     import yaml
-    for path in SOURCE_CONFIG.glob('sim_node*.yaml'):
+    presets = sorted(CONFIG_DIR.glob('sim_node*.yaml'))
+    assert presets, CONFIG_DIR
+    for path in presets:
         for value in yaml.safe_load(path.read_text())['/**']['ros__parameters'].values():
             assert not isinstance(value, float) or repr(value) in path.read_text(), (path, value)
 

@@ -218,7 +218,9 @@ class _PlainLoader(yaml.SafeLoader):
 
     def compose_node(self, parent, index):
         if self.check_event(yaml.AliasEvent):
-            raise yaml.YAMLError(f'YAML alias at {self.peek_event().start_mark} (not allowed)')
+            mark = self.peek_event().start_mark
+            raise yaml.YAMLError(f'a YAML alias at line {mark.line + 1}, column '
+                                 f'{mark.column + 1} (rosbag2 metadata has none: not allowed)')
         return super().compose_node(parent, index)
 
 
@@ -259,7 +261,8 @@ def read_metadata_yaml(bag_dir):
     try:
         text = raw.decode('utf-8')
     except UnicodeDecodeError as err:
-        raise RecordingError(f'{path} is not UTF-8 text (byte {err.start})') from None
+        raise RecordingError(f'{path} is not UTF-8 text (byte {err.object[err.start]:#04x} at '
+                             f'offset {err.start})') from None
     data = load_yaml(text, path)
     if not isinstance(data, dict) or 'rosbag2_bagfile_information' not in data:
         raise RecordingError(f'{path} has no rosbag2_bagfile_information')

@@ -104,13 +104,7 @@ def read_bag_info(bag_dir):
         metadata.
     """
     path = Path(bag_dir) / METADATA_FILENAME
-    try:
-        info = read_metadata_yaml(bag_dir)
-    except UnicodeDecodeError as err:
-        raise RecordingError(f'{path} is not UTF-8 text (byte {err.object[err.start]:#04x} at '
-                             f'offset {err.start})') from None
-    except RecursionError:
-        raise RecordingError(f'{path} is nested too deeply to be rosbag2 metadata') from None
+    info = read_metadata_yaml(bag_dir)
     if not isinstance(info, dict):
         raise RecordingError(f'{path}: rosbag2_bagfile_information is {_describe(info)}, '
                              'not a mapping')
