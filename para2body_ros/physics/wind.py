@@ -12,9 +12,11 @@ import csv
 import io
 import math
 
+import numpy as np
 import yaml
 
 from .errors import InvalidConfigError, Para2BodyError
+from .units import FT
 
 
 def _finite(field, value, unit):
@@ -476,3 +478,381 @@ class BoundaryLayerWind(WindModel):
                else f'roughness_length_m={self.roughness_length_m!r}')
         return (f'BoundaryLayerWind({self.east_ref!r}, {self.north_ref!r}, '
                 f'{self.reference_height_m!r}, {law}, ceiling_m={self.ceiling_m!r})')
+
+
+KNOT = 1852.0 / 3600.0
+"""Metres per second in one knot (exact)."""
+
+TURBULENCE_LEVELS = ('none', 'light', 'moderate', 'severe')
+"""Accepted turbulence levels (MIL-F-8785C section 3.7: light, moderate, severe)."""
+
+W20_KNOTS = {'light': 15.0, 'moderate': 30.0, 'severe': 45.0}
+"""Wind speed at 20 ft of each level, kt (MIL-F-8785C section 3.7, low-altitude model)."""
+
+# MIL-F-8785C Figure 7, medium/high altitude: rms turbulence
+# intensity (ft/s) against altitude (ft) for the probabilities of exceedance 1e-2 (light), 1e-3
+# (moderate) and 1e-5 (severe), as tabulated in JSBSim's FGWinds (POE_Table rows 3, 4 and 6).
+HIGH_ALTITUDE_FT = (500.0, 1750.0, 3750.0, 7500.0, 15000.0, 25000.0, 35000.0, 45000.0,
+                    55000.0, 65000.0, 75000.0, 80000.0)
+HIGH_ALTITUDE_SIGMA_FTPS = {
+    'light': (6.6, 6.9, 7.4, 6.7, 4.6, 2.7, 0.4, 0.0, 0.0, 0.0, 0.0, 0.0),
+    'moderate': (8.6, 9.6, 10.6, 10.1, 8.0, 6.6, 5.0, 4.2, 2.7, 0.0, 0.0, 0.0),
+    'severe': (15.6, 17.6, 23.0, 23.6, 22.1, 20.0, 16.0, 15.1, 12.1, 7.9, 6.2, 5.1),
+}
+HIGH_ALTITUDE_SCALE_FT = 1750.0
+"""MIL-F-8785C medium/high-altitude scale length L_u = L_v = L_w, ft (above 2000 ft)."""
+LOW_ALTITUDE_TOP_FT = 1000.0
+MEDIUM_ALTITUDE_BOTTOM_FT = 2000.0
+LOWEST_SCALE_ALTITUDE_FT = 10.0
+"""Below this height the scales and intensities are those at 10 ft (L_w = h -> 0 otherwise)."""
+
+
+def _interp(x, xs, ys):
+    """Interpolate linearly in a sorted table, holding the end values outside it."""
+    if x <= xs[0]:
+        return ys[0]
+    if x >= xs[-1]:
+        return ys[-1]
+    i = bisect.bisect_right(xs, x)
+    f = (x - xs[i - 1]) / (xs[i] - xs[i - 1])
+    return ys[i - 1] + f * (ys[i] - ys[i - 1])
+
+
+def dryden_parameters(altitude_m, w20_mps, level='moderate'):
+    """
+    Return the Dryden (L_u, L_v, L_w) in m and (sigma_u, sigma_v, sigma_w) in m/s.
+
+    MIL-F-8785C section 3.7 (MIL-HDBK-1797 writes the same spectra with 2 L_v and 2 L_w, and
+    halves its L_v and L_w to match): below 1000 ft, with h
+    in ft, L_w = h, L_u = L_v = h / (0.177 + 0.000823 h)^1.2, sigma_w = 0.1 W20 and sigma_u =
+    sigma_v = sigma_w / (0.177 + 0.000823 h)^0.4; above 2000 ft, L = 1750 ft and sigma_u =
+    sigma_v = sigma_w from Figure 7 at the level's probability of exceedance; linear in h
+    between 1000 ft and 2000 ft. Heights below 10 ft use the values at 10 ft.
+
+    :param altitude_m: height above the ground, m.
+    :param w20_mps: mean wind speed at 20 ft (6.1 m), m/s.
+    :param level: 'light', 'moderate' or 'severe' (selects the high-altitude intensity).
+    """
+    h = max(altitude_m / FT, LOWEST_SCALE_ALTITUDE_FT)
+    if h <= LOW_ALTITUDE_TOP_FT:
+        return _low_altitude(h, w20_mps)
+    high = _high_altitude(max(h, MEDIUM_ALTITUDE_BOTTOM_FT), level)
+    if h >= MEDIUM_ALTITUDE_BOTTOM_FT:
+        return high
+    low = _low_altitude(LOW_ALTITUDE_TOP_FT, w20_mps)
+    f = (h - LOW_ALTITUDE_TOP_FT) / (MEDIUM_ALTITUDE_BOTTOM_FT - LOW_ALTITUDE_TOP_FT)
+    return tuple(a + f * (b - a) for a, b in zip(low, high))
+
+
+def _low_altitude(h_ft, w20_mps):
+    """Return MIL-F-8785C's low-altitude (L_u, L_v, L_w) in m and sigmas in m/s at h_ft."""
+    base = 0.177 + 0.000823 * h_ft
+    L_uv = h_ft / base**1.2 * FT
+    sigma_w = 0.1 * w20_mps
+    sigma_uv = sigma_w / base**0.4
+    return L_uv, L_uv, h_ft * FT, sigma_uv, sigma_uv, sigma_w
+
+
+def _high_altitude(h_ft, level):
+    """Return MIL-F-8785C's medium/high-altitude scales (m) and intensities (m/s) at h_ft."""
+    sigma = _interp(h_ft, HIGH_ALTITUDE_FT, HIGH_ALTITUDE_SIGMA_FTPS[level]) * FT
+    L = HIGH_ALTITUDE_SCALE_FT * FT
+    return L, L, L, sigma, sigma, sigma
+
+
+def dryden_autocorrelation(kind, lag_s, time_scale_s):
+    """
+    Return the Dryden autocorrelation of a unit-variance gust component at a time lag.
+
+    'longitudinal' (u): exp(-|tau|/T); 'lateral' or 'vertical' (v, w): (1 - |tau|/(2T))
+    exp(-|tau|/T), with T = L / V.
+    """
+    x = abs(lag_s) / time_scale_s
+    if kind == 'longitudinal':
+        return math.exp(-x)
+    return (1.0 - 0.5 * x) * math.exp(-x)
+
+
+def dryden_psd(kind, omega, time_scale_s):
+    """
+    Return the one-sided Dryden power spectral density of a unit-variance gust component.
+
+    MIL-F-8785C, in temporal frequency omega (rad/s) with T = L / V: longitudinal
+    (2T/pi) / (1 + (T omega)^2); lateral and vertical (T/pi) (1 + 3 (T omega)^2) / (1 + (T
+    omega)^2)^2. Each integrates to 1 over omega in [0, inf).
+    """
+    x2 = (time_scale_s * omega) ** 2
+    if kind == 'longitudinal':
+        return 2.0 * time_scale_s / math.pi / (1.0 + x2)
+    return time_scale_s / math.pi * (1.0 + 3.0 * x2) / (1.0 + x2) ** 2
+
+
+class _FirstOrder:
+    """Exact discretisation of the unit-variance Dryden longitudinal filter 1 / (1 + T s)."""
+
+    def __init__(self, T, dt):
+        self.phi = math.exp(-dt / T)
+        self.gain = math.sqrt(1.0 - self.phi**2)
+        self.noise_dims = 1
+
+    def initial(self, z):
+        """Draw the state from the stationary distribution (unit variance)."""
+        return [z[0]]
+
+    def run(self, state, z, out):
+        """Advance the state through the noise rows z, appending the outputs to out."""
+        phi, gain = self.phi, self.gain
+        x = state[0]
+        for (z0,) in z:
+            x = phi * x + gain * z0
+            out.append(x)
+        state[0] = x
+
+
+class _SecondOrder:
+    """
+    Exact discretisation of the unit-variance Dryden lateral/vertical filter.
+
+    (1 + sqrt(3) T s) / (1 + T s)^2 as two first-order lags in series, x1 = n / (1 + T s),
+    x2 = x1 / (1 + T s), output y = sqrt(3) x1 + (1 - sqrt(3)) x2, driven by white noise of
+    intensity T (unit output variance). Stationary covariance P = [[1/2, 1/4], [1/4, 1/4]];
+    transition e^(A dt) = e^(-dt/T) [[1, 0], [dt/T, 1]]; step noise covariance P - Phi P Phi^T.
+    """
+
+    def __init__(self, T, dt):
+        phi = math.exp(-dt / T)
+        r = dt / T
+        self.phi, self.phi_r = phi, phi * r
+        # Phi P Phi^T with Phi = phi [[1, 0], [r, 1]], P = [[1/2, 1/4], [1/4, 1/4]].
+        q11 = 0.5 - phi**2 * 0.5
+        q21 = 0.25 - phi**2 * (0.5 * r + 0.25)
+        q22 = 0.25 - phi**2 * (0.5 * r * r + 0.5 * r + 0.25)
+        self.l11 = math.sqrt(q11)
+        self.l21 = q21 / self.l11
+        self.l22 = math.sqrt(max(q22 - self.l21**2, 0.0))
+        self.noise_dims = 2
+
+    def initial(self, z):
+        """Draw the state from the stationary distribution P (Cholesky factor of P)."""
+        a = math.sqrt(0.5)
+        x1 = a * z[0]
+        x2 = 0.5 * x1 + math.sqrt(0.125) * z[1]  # Cholesky of P: var 1/8 + 1/8, cov 1/4
+        return [x1, x2]
+
+    def run(self, state, z, out):
+        """Advance the state through the noise rows z, appending the outputs to out."""
+        phi, phi_r, l11, l21, l22 = self.phi, self.phi_r, self.l11, self.l21, self.l22
+        c1, c2 = math.sqrt(3.0), 1.0 - math.sqrt(3.0)
+        x1, x2 = state
+        for z1, z2 in z:
+            x1, x2 = phi * x1 + l11 * z1, phi_r * x1 + phi * x2 + l21 * z1 + l22 * z2
+            out.append(c1 * x1 + c2 * x2)
+        state[0], state[1] = x1, x2
+
+    @staticmethod
+    def output(state):
+        """Return the filter output of a state."""
+        return math.sqrt(3.0) * state[0] + (1.0 - math.sqrt(3.0)) * state[1]
+
+
+class DrydenTurbulence(WindModel):
+    """
+    Dryden turbulence (MIL-F-8785C / MIL-HDBK-1797), seeded and independent of the step size.
+
+    Three unit-variance gust histories (longitudinal u, lateral v, vertical w) are generated on
+    a fixed time grid of ``sample_period_s`` with numpy's ``default_rng(seed)``, by the exact
+    discretisation of the Dryden shaping filters (first order for u, second order for v and w),
+    with time scales T = L / V taken at ``reference_altitude_m`` and the reference speed V; they
+    are generated lazily in blocks as t grows and interpolated linearly in time, so one seed
+    gives the same gusts whatever the step that queries them. At a query the unit histories are
+    scaled by the intensities sigma_u, sigma_v, sigma_w of MIL-F-8785C at the query altitude;
+    u is along ``axis_yaw_rad`` (ENU yaw: the standard aligns u with the mean wind), v 90 deg to
+    its left, w up. Its mean is zero.
+    """
+
+    steady = False
+
+    def __init__(self, level='moderate', seed=0, *, w20_mps=None, axis_yaw_rad=0.0,
+                 reference_speed_mps=7.0, reference_altitude_m=150.0, sample_period_s=0.02,
+                 block_size=2048):
+        """
+        Set up a turbulence field; no gust is drawn before the first query.
+
+        :param level: 'light', 'moderate' or 'severe' (W20 = 15, 30, 45 kt and the
+            high-altitude intensities at exceedance 1e-2, 1e-3, 1e-5).
+        :param seed: the seed (a non-negative integer) of the gust history.
+        :param w20_mps: wind speed at 20 ft, m/s, to use instead of the level's.
+        :param axis_yaw_rad: ENU yaw of the longitudinal axis u (0: east), rad.
+        :param reference_speed_mps: speed V through the frozen turbulence field, m/s (7: about
+            the report's descent speed V_e = 22.8 fps), for the time scales T = L / V.
+        :param reference_altitude_m: height at which L is taken for the time scales, m.
+        :param sample_period_s: the generation grid's step, s (independent of the sim's dt).
+        :param block_size: grid samples generated at a time.
+        """
+        if level not in W20_KNOTS:
+            accepted = ', '.join(repr(v) for v in TURBULENCE_LEVELS[1:])
+            raise InvalidConfigError('turbulence', level, '', f'one of {accepted}')
+        if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+            raise InvalidConfigError('turbulence_seed', seed, '', 'an integer >= 0')
+        self.level = level
+        self.seed = seed
+        self.w20_mps = (W20_KNOTS[level] * KNOT if w20_mps is None
+                        else _finite('w20', w20_mps, 'm/s'))
+        if self.w20_mps < 0.0:
+            raise InvalidConfigError('w20', self.w20_mps, 'm/s', '>= 0')
+        self.axis_yaw_rad = _finite('axis_yaw', axis_yaw_rad, 'rad')
+        self._cos, self._sin = math.cos(self.axis_yaw_rad), math.sin(self.axis_yaw_rad)
+        self.reference_speed_mps = _finite('reference_speed', reference_speed_mps, 'm/s')
+        if self.reference_speed_mps <= 0.0:
+            raise InvalidConfigError('reference_speed', self.reference_speed_mps, 'm/s', '> 0')
+        self.reference_altitude_m = _finite('reference_altitude', reference_altitude_m, 'm')
+        self.sample_period_s = _finite('sample_period', sample_period_s, 's')
+        if not 0.0 < self.sample_period_s <= 1.0:
+            raise InvalidConfigError('sample_period', self.sample_period_s, 's', 'in (0, 1]')
+        if isinstance(block_size, bool) or not isinstance(block_size, int) or block_size < 1:
+            raise InvalidConfigError('block_size', block_size, '', 'an integer >= 1')
+        self.block_size = block_size
+        L_u, L_v, L_w = dryden_parameters(self.reference_altitude_m, self.w20_mps, level)[:3]
+        V = self.reference_speed_mps
+        self.time_scales_s = (L_u / V, L_v / V, L_w / V)
+        dt = self.sample_period_s
+        self._filters = (_FirstOrder(L_u / V, dt), _SecondOrder(L_v / V, dt),
+                         _SecondOrder(L_w / V, dt))
+        self._rng = None
+        self._states = None
+        self._series = ([], [], [])
+        self._inv_dt = 1.0 / dt
+
+    def _extend(self, count):
+        """Generate grid samples until there are at least count of them."""
+        if self._rng is None:
+            self._rng = np.random.default_rng(np.random.SeedSequence(self.seed))
+            dims = [f.noise_dims for f in self._filters]
+            z0 = self._rng.standard_normal(sum(dims)).tolist()
+            self._states = []
+            start = 0
+            for f, series in zip(self._filters, self._series):
+                state = f.initial(z0[start:start + f.noise_dims])
+                start += f.noise_dims
+                self._states.append(state)
+                series.append(state[0] if f.noise_dims == 1 else _SecondOrder.output(state))
+        while len(self._series[0]) < count:
+            z = self._rng.standard_normal((self.block_size, 5)).tolist()
+            columns = ([row[0:1] for row in z], [row[1:3] for row in z], [row[3:5] for row in z])
+            for f, state, rows, series in zip(self._filters, self._states, columns,
+                                              self._series):
+                f.run(state, rows, series)
+
+    def unit_gusts(self, t):
+        """Return the unit-variance gust components (u, v, w) at time t (s), interpolated."""
+        x = t * self._inv_dt
+        if x <= 0.0:
+            k, f = 0, 0.0
+        else:
+            k = int(x)
+            f = x - k
+        if k + 1 >= len(self._series[0]):
+            self._extend(k + 2)
+        u, v, w = self._series
+        return (u[k] + f * (u[k + 1] - u[k]), v[k] + f * (v[k + 1] - v[k]),
+                w[k] + f * (w[k + 1] - w[k]))
+
+    def grid(self, count):
+        """Return the first count grid samples of (u, v, w), unit variance, as numpy arrays."""
+        self._extend(count)
+        return tuple(np.asarray(s[:count]) for s in self._series)
+
+    def velocity(self, altitude_m, t):
+        """Return the gust velocity (east, north, up), m/s, at altitude_m (m) and time t (s)."""
+        u, v, w = self.unit_gusts(t)
+        sigma_u, sigma_v, sigma_w = dryden_parameters(altitude_m, self.w20_mps, self.level)[3:]
+        u *= sigma_u
+        v *= sigma_v
+        return (u * self._cos - v * self._sin, u * self._sin + v * self._cos, w * sigma_w)
+
+    def mean_velocity(self, altitude_m):
+        """Return zero: turbulence has no mean."""
+        return (0.0, 0.0, 0.0)
+
+    def __repr__(self):
+        """Show the level and the seed."""
+        return (f'DrydenTurbulence({self.level!r}, seed={self.seed!r}, '
+                f'w20_mps={self.w20_mps!r})')
+
+
+def make_turbulence(level, seed=0, **options):
+    """Return DrydenTurbulence(level, seed, **options), or CALM for level 'none'."""
+    if level == 'none':
+        return CALM
+    return DrydenTurbulence(level, seed, **options)
+
+
+GUST_SHAPES = ('ramp', 'pulse')
+"""Discrete gust shapes: the MIL-F-8785C ramp to a held value, and the full 1-cosine pulse."""
+
+
+class DiscreteGust(WindModel):
+    """
+    A discrete 1-cosine gust, the same at every altitude, starting at a chosen time.
+
+    'ramp' (the discrete gust of MIL-F-8785C section 3.7 and MIL-HDBK-1797): v = (v_m/2) (1 -
+    cos(pi tau / t_m)) for 0 <= tau <= t_m, then v_m held, with tau = t - start_s and t_m =
+    d_m / V the time to build up over the gust length d_m. 'pulse' (the 1-cosine of FAR/CS
+    25.341): v = (v_m/2) (1 - cos(pi tau / t_m)) for 0 <= tau <= 2 t_m, zero after: it peaks
+    at t_m (the gust gradient H / V) and dies out. Before start_s the gust is zero.
+    """
+
+    steady = False
+
+    def __init__(self, east, north, up=0.0, *, start_s, rise_s, shape='ramp'):
+        """
+        Define the gust.
+
+        :param east: east component of the peak gust velocity v_m, m/s.
+        :param north: north component of v_m, m/s.
+        :param up: vertical component of v_m, m/s.
+        :param start_s: sim time at which the gust starts, s.
+        :param rise_s: time from start to peak t_m, s (> 0).
+        :param shape: 'ramp' (rise, then hold) or 'pulse' (rise and fall back to zero).
+        """
+        self.peak = (_finite('gust_east', east, 'm/s'), _finite('gust_north', north, 'm/s'),
+                     _finite('gust_up', up, 'm/s'))
+        self.start_s = _finite('gust_start', start_s, 's')
+        self.rise_s = _finite('gust_rise', rise_s, 's')
+        if self.rise_s <= 0.0:
+            raise InvalidConfigError('gust_rise', self.rise_s, 's', '> 0')
+        if shape not in GUST_SHAPES:
+            raise InvalidConfigError('gust_shape', shape, '', "one of 'ramp', 'pulse'")
+        self.shape = shape
+        self.end_s = self.start_s + (2.0 * self.rise_s if shape == 'pulse' else math.inf)
+        self._zero = (0.0, 0.0, 0.0)
+
+    def factor(self, t):
+        """Return v / v_m at time t (s): 0 before the start, 1 at the peak."""
+        tau = t - self.start_s
+        if tau <= 0.0:
+            return 0.0
+        if self.shape == 'ramp':
+            if tau >= self.rise_s:
+                return 1.0
+        elif tau >= 2.0 * self.rise_s:
+            return 0.0
+        return 0.5 * (1.0 - math.cos(math.pi * tau / self.rise_s))
+
+    def velocity(self, altitude_m, t):
+        """Return the gust velocity (east, north, up), m/s, at time t (s)."""
+        f = self.factor(t)
+        if f == 0.0:
+            return self._zero
+        e, n, u = self.peak
+        return f * e, f * n, f * u
+
+    def mean_velocity(self, altitude_m):
+        """Return zero: a discrete gust is a transient, not part of the mean wind."""
+        return self._zero
+
+    def __repr__(self):
+        """Show the gust."""
+        e, n, u = self.peak
+        return (f'DiscreteGust({e!r}, {n!r}, {u!r}, start_s={self.start_s!r}, '
+                f'rise_s={self.rise_s!r}, shape={self.shape!r})')
