@@ -2,12 +2,21 @@
 
 import math
 
+import numpy as np
 from para2body_ros.physics import InvalidConfigError
+from para2body_ros.physics.units import FT
 from para2body_ros.physics.wind import (
     BoundaryLayerWind,
     CALM,
     CompositeWind,
     ConstantWind,
+    DiscreteGust,
+    dryden_autocorrelation,
+    dryden_parameters,
+    dryden_psd,
+    DrydenTurbulence,
+    KNOT,
+    make_turbulence,
     ProfileWind,
     wind_from_direction,
     WindFileError,
@@ -200,3 +209,215 @@ def test_log_law_against_hand_computed_values():
 def test_boundary_layer_rejects_bad_parameters(kwargs, field):
     with pytest.raises(InvalidConfigError, match=field):
         BoundaryLayerWind(1.0, 1.0, **kwargs)
+
+
+def test_dryden_low_altitude_scales_and_intensities_by_hand():
+    w20 = 30.0 * KNOT  # moderate
+    L_u, L_v, L_w, s_u, s_v, s_w = dryden_parameters(100.0 * FT, w20)
+    # h = 100 ft: 0.177 + 0.0823 = 0.2593; 0.2593^1.2 = 0.1979534, 0.2593^0.4 = 0.5828020.
+    assert L_w == pytest.approx(100.0 * FT)
+    assert L_u == L_v == pytest.approx(100.0 / 0.1979534 * FT, rel=1e-5)
+    assert s_w == pytest.approx(3.0 * KNOT)  # 0.1 W20 = 3 kt = 1.5433 m/s
+    assert s_u == s_v == pytest.approx(3.0 * KNOT / 0.5828020, rel=1e-5)
+    # At 1000 ft the low-altitude model is isotropic: L = 1000 ft, sigma = 0.1 W20.
+    assert dryden_parameters(1000.0 * FT, w20) == pytest.approx(
+        (304.8, 304.8, 304.8, 3 * KNOT, 3 * KNOT, 3 * KNOT), rel=1e-12)
+    # Below 10 ft the values at 10 ft (L_w = h would vanish at the ground).
+    assert dryden_parameters(0.0, w20) == dryden_parameters(10.0 * FT, w20)
+    assert dryden_parameters(-5.0, w20) == dryden_parameters(1.0, w20)
+
+
+def test_dryden_medium_altitude_and_the_transition():
+    # Above 2000 ft: L = 1750 ft, sigma from MIL-F-8785C Figure 7 (3750 ft: 10.6 ft/s moderate,
+    # 7.4 light, 23.0 severe), whatever W20.
+    for level, sigma_ftps in (('light', 7.4), ('moderate', 10.6), ('severe', 23.0)):
+        assert dryden_parameters(3750.0 * FT, 1.0, level) == pytest.approx(
+            (1750 * FT,) * 3 + (sigma_ftps * FT,) * 3, rel=1e-12)
+    # 1500 ft: halfway between the low-altitude values at 1000 ft and those at 2000 ft (L =
+    # 1750 ft; sigma 9.6 + (2000 - 1750) / 2000 * (10.6 - 9.6) = 9.725 ft/s).
+    w20 = 30.0 * KNOT
+    mid = dryden_parameters(1500.0 * FT, w20, 'moderate')
+    assert mid[:3] == pytest.approx((1375.0 * FT,) * 3, rel=1e-12)
+    assert mid[3:] == pytest.approx(((3.0 * KNOT + 9.725 * FT) / 2.0,) * 3, rel=1e-12)
+    low_side = dryden_parameters(1000.0 * FT - 1e-9, w20)
+    high_side = dryden_parameters(1000.0 * FT + 1e-9, w20)
+    assert high_side == pytest.approx(low_side, rel=1e-9)  # continuous at 1000 ft
+
+
+def test_dryden_analytic_model_is_self_consistent():
+    # Each one-sided PSD integrates to 1 (unit variance) and is (2/pi) times the cosine
+    # transform of its autocorrelation; the lateral autocorrelation crosses zero at 2T.
+    T = 0.7
+    omega = np.concatenate([[0.0], np.geomspace(1e-6, 1e5, 200_001)])
+    tau = np.linspace(0.0, 60.0 * T, 600_001)
+    for kind, tail in (('longitudinal', 2.0), ('lateral', 3.0)):
+        psd = np.array([dryden_psd(kind, w, T) for w in omega])
+        total = np.trapezoid(psd, omega) + tail / (math.pi * T * omega[-1])  # 1/omega^2 tail
+        assert total == pytest.approx(1.0, abs=1e-6)
+        rho = np.array([dryden_autocorrelation(kind, x, T) for x in tau[::100]])
+        rho = np.interp(tau, tau[::100], rho)
+        for w in (0.0, 0.5, 1.0 / T, 4.0):
+            transform = 2.0 / math.pi * np.trapezoid(rho * np.cos(w * tau), tau)
+            assert transform == pytest.approx(dryden_psd(kind, w, T), rel=1e-4)
+    assert dryden_autocorrelation('lateral', 2 * T, T) == 0.0
+    assert dryden_autocorrelation('longitudinal', T, T) == pytest.approx(math.exp(-1.0))
+
+
+def _welch(x, dt, segment):
+    """Return (frequencies in Hz, one-sided PSD) by Welch's method: Hann, 50 % overlap."""
+    window = np.hanning(segment)
+    step = segment // 2
+    starts = range(0, len(x) - segment + 1, step)
+    spectra = [np.abs(np.fft.rfft(window * (x[s:s + segment] - x.mean()))) ** 2
+               for s in starts]
+    psd = 2.0 * dt * np.mean(spectra, axis=0) / np.sum(window**2)
+    return np.fft.rfftfreq(segment, dt), psd
+
+
+def test_dryden_variance_autocorrelation_and_spectrum_match_the_model():
+    # Unit-variance grid histories with time scales T = L / V = 0.1 s (L = 1000 ft at the
+    # reference altitude 1000 ft, V chosen for short records), 400 000 samples of 20 ms.
+    dt = 0.02
+    gusts = DrydenTurbulence('moderate', 2024, reference_altitude_m=304.8,
+                             reference_speed_mps=3048.0, sample_period_s=dt)
+    assert gusts.time_scales_s == pytest.approx((0.1, 0.1, 0.1))
+    count = 400_000
+    record = count * dt
+    series = gusts.grid(count)
+    for kind, x, T in zip(('longitudinal', 'lateral', 'vertical'), series,
+                          gusts.time_scales_s):
+        # Standard error of a sample variance over a record of length R: sqrt(2 I / R), with
+        # I = integral of rho(tau)^2 over all lags (T for u, 0.625 T for v and w): tolerance
+        # five standard errors (0.5 % and 0.4 % here).
+        integral = T if kind == 'longitudinal' else 0.625 * T
+        standard_error = math.sqrt(2.0 * integral / record)
+        assert abs(np.mean(x)) < 5.0 * math.sqrt(2.0 * T / record)
+        assert np.var(x) == pytest.approx(1.0, abs=5.0 * standard_error)
+        for lag_s in (0.5 * T, T, 2.0 * T, 3.0 * T):
+            k = round(lag_s / dt)
+            sample = float(np.mean(x[:-k] * x[k:]))
+            expected = dryden_autocorrelation(kind, k * dt, T)
+            assert sample == pytest.approx(expected, abs=5.0 * math.sqrt(2.0 * T / record))
+        # Welch PSD against the analytic Dryden PSD (one-sided, per Hz: 2 pi Phi(2 pi f)), band
+        # averages from 0.2 Hz to 2.5 Hz (aliasing below 0.5 % there); each band average has
+        # a relative standard error of about 1.5 %: tolerance 8 %.
+        f, psd = _welch(x, dt, 1024)
+        edges = np.geomspace(0.2, 2.5, 6)
+        for lo, hi in zip(edges, edges[1:]):
+            band = (f >= lo) & (f < hi)
+            model = np.mean([2.0 * math.pi * dryden_psd(kind, 2.0 * math.pi * fi, T)
+                             for fi in f[band]])
+            assert np.mean(psd[band]) / model == pytest.approx(1.0, abs=0.08), (kind, lo)
+    # The three components are independent.
+    u, v, w = series
+    for a, b in ((u, v), (u, w), (v, w)):
+        assert abs(np.mean(a * b)) < 5.0 * math.sqrt(2.0 * 0.1 / record)
+
+
+def test_same_seed_same_gusts_at_1ms_and_10ms():
+    def history(step_s, seconds=30.0, first=None):
+        gusts = DrydenTurbulence('severe', 42)
+        if first is not None:
+            gusts.velocity(100.0, first)  # generate far ahead first: must not matter
+        n = round(seconds / step_s)
+        return np.array([gusts.velocity(300.0 - 5.0 * i * step_s, i * step_s)
+                         for i in range(n + 1)])
+    fine, coarse = history(1e-3), history(1e-2)
+    assert np.max(np.abs(fine[::10] - coarse)) < 1e-9
+    assert np.max(np.abs(coarse)) > 0.5  # severe: a real gust history, not zeros
+    assert np.array_equal(history(1e-2, first=500.0), coarse)
+    # Between grid samples the gust is the linear interpolation of the grid.
+    gusts = DrydenTurbulence('light', 3)
+    u, v, w = gusts.grid(10)
+    t = 3.3 * gusts.sample_period_s
+    assert gusts.unit_gusts(t) == pytest.approx(
+        (0.7 * u[3] + 0.3 * u[4], 0.7 * v[3] + 0.3 * v[4], 0.7 * w[3] + 0.3 * w[4]), abs=1e-12)
+    assert gusts.unit_gusts(-1.0) == (u[0], v[0], w[0])
+
+
+def test_different_seeds_differ_and_seeds_are_reproducible():
+    a = DrydenTurbulence('moderate', 1).grid(5000)
+    b = DrydenTurbulence('moderate', 2).grid(5000)
+    again = DrydenTurbulence('moderate', 1, block_size=333).grid(5000)
+    for x, y, z in zip(a, b, again):
+        assert np.max(np.abs(x - y)) > 0.5
+        assert np.array_equal(x, z)  # independent of the block size too
+
+
+def test_turbulence_is_scaled_by_the_intensities_at_the_query_altitude_and_rotated():
+    gusts = DrydenTurbulence('moderate', 5, axis_yaw_rad=math.pi / 2)  # u toward the north
+    t = 12.345
+    u, v, w = gusts.unit_gusts(t)
+    for altitude in (5.0, 60.0, 250.0, 450.0, 2000.0):
+        s_u, s_v, s_w = dryden_parameters(altitude, 30.0 * KNOT, 'moderate')[3:]
+        east, north, up = gusts.velocity(altitude, t)
+        assert east == pytest.approx(-s_v * v, abs=1e-12)
+        assert north == pytest.approx(s_u * u, abs=1e-12)
+        assert up == pytest.approx(s_w * w, abs=1e-12)
+    assert gusts.mean_velocity(100.0) == (0.0, 0.0, 0.0) and not gusts.steady
+    custom = DrydenTurbulence('light', 5, w20_mps=2.0)
+    assert custom.velocity(30.0, 1.0)[2] == pytest.approx(0.2 * custom.unit_gusts(1.0)[2])
+
+
+def test_turbulence_levels_and_bad_options():
+    assert make_turbulence('none', 3) is CALM
+    assert make_turbulence('light', 3).w20_mps == pytest.approx(15.0 * KNOT)
+    assert make_turbulence('severe', 3).w20_mps == pytest.approx(45.0 * 1852.0 / 3600.0)
+    with pytest.raises(InvalidConfigError,
+                       match="turbulence = 'stormy'.*'light', 'moderate', 'severe'"):
+        make_turbulence('stormy')
+    for bad in (-1, 1.5, True, 'x'):
+        with pytest.raises(InvalidConfigError, match='turbulence_seed'):
+            DrydenTurbulence('light', bad)
+    with pytest.raises(InvalidConfigError, match='reference_speed'):
+        DrydenTurbulence('light', reference_speed_mps=0.0)
+    with pytest.raises(InvalidConfigError, match='sample_period'):
+        DrydenTurbulence('light', sample_period_s=0.0)
+
+
+def test_ramp_gust_shape_and_timing():
+    gust = DiscreteGust(4.0, -2.0, 1.0, start_s=10.0, rise_s=2.0)
+    assert gust.velocity(0.0, 9.999) == (0.0, 0.0, 0.0)
+    assert gust.velocity(0.0, 10.0) == (0.0, 0.0, 0.0)
+    assert gust.factor(10.0 + 2.0 / 3.0) == pytest.approx(0.25)  # (1 - cos(pi/3)) / 2
+    assert gust.factor(11.0) == pytest.approx(0.5)
+    assert gust.velocity(500.0, 11.0) == pytest.approx((2.0, -1.0, 0.5))
+    assert gust.velocity(0.0, 12.0) == (4.0, -2.0, 1.0)  # peak at start + rise ...
+    assert gust.velocity(0.0, 1e4) == (4.0, -2.0, 1.0)  # ... then held
+    ts = np.linspace(10.0, 12.0, 201)
+    assert np.all(np.diff([gust.factor(t) for t in ts]) > 0.0)
+    assert gust.mean_velocity(10.0) == (0.0, 0.0, 0.0) and not gust.steady
+
+
+def test_pulse_gust_rises_and_falls_back():
+    gust = DiscreteGust(0.0, 6.0, start_s=1.0, rise_s=0.5, shape='pulse')
+    assert gust.factor(1.0) == 0.0
+    assert gust.factor(1.5) == pytest.approx(1.0)  # peak at start + rise
+    assert gust.factor(1.25) == pytest.approx(0.5)
+    assert gust.factor(1.75) == pytest.approx(0.5)  # symmetric
+    assert gust.factor(2.0) == 0.0 and gust.velocity(0.0, 7.0) == (0.0, 0.0, 0.0)
+    assert gust.velocity(0.0, 1.5) == pytest.approx((0.0, 6.0, 0.0))
+    for tau in (0.1, 0.2, 0.37):
+        assert gust.factor(1.0 + tau) == pytest.approx(gust.factor(2.0 - tau), abs=1e-12)
+    with pytest.raises(InvalidConfigError, match='gust_rise'):
+        DiscreteGust(1.0, 0.0, start_s=0.0, rise_s=0.0)
+    with pytest.raises(InvalidConfigError, match='gust_shape'):
+        DiscreteGust(1.0, 0.0, start_s=0.0, rise_s=1.0, shape='step')
+
+
+def test_composite_of_every_model_sums_them():
+    profile = ProfileWind(PROFILE)
+    layer = BoundaryLayerWind(1.0, 1.0, 10.0, exponent=0.2)
+    turbulence = DrydenTurbulence('moderate', 9)
+    gust = DiscreteGust(0.0, 0.0, -3.0, start_s=2.0, rise_s=1.0, shape='pulse')
+    total = profile + layer + turbulence + gust + ConstantWind(0.5, 0.0)
+    assert len(total.parts) == 5 and not total.steady
+    for altitude, t in ((50.0, 0.0), (120.0, 2.5), (400.0, 17.0)):
+        parts = [p.velocity(altitude, t) for p in total.parts]
+        expected = tuple(sum(c) for c in zip(*parts))
+        assert total.velocity(altitude, t) == pytest.approx(expected, abs=1e-12)
+        mean = tuple(a + b + c for a, b, c in zip(profile.mean_velocity(altitude),
+                                                  layer.mean_velocity(altitude),
+                                                  (0.5, 0.0, 0.0)))
+        assert total.mean_velocity(altitude) == pytest.approx(mean, abs=1e-12)
+    assert (profile + layer).steady
