@@ -298,11 +298,12 @@ def test_dryden_variance_autocorrelation_and_spectrum_match_the_model():
             sample = float(np.mean(x[:-k] * x[k:]))
             expected = dryden_autocorrelation(kind, k * dt, T)
             assert sample == pytest.approx(expected, abs=5.0 * math.sqrt(2.0 * T / record))
-        # Welch PSD against the analytic Dryden PSD (one-sided, per Hz: 2 pi Phi(2 pi f)), band
-        # averages from 0.2 Hz to 2.5 Hz (aliasing below 0.5 % there); each band average has
-        # a relative standard error of about 1.5 %: tolerance 8 %.
+        # Welch PSD against the analytic Dryden PSD (one-sided, per Hz: 2 pi Phi(2 pi f)) in
+        # five 0.5 Hz bands from 0.25 Hz to 2.75 Hz, around the corner 1/(2 pi T) = 1.6 Hz
+        # (aliasing below 0.5 % there). Each band average has a relative standard error of
+        # about 2 % (measured over 12 seeds): tolerance 8 %, four standard errors.
         f, psd = _welch(x, dt, 1024)
-        edges = np.geomspace(0.2, 2.5, 6)
+        edges = np.linspace(0.25, 2.75, 6)
         for lo, hi in zip(edges, edges[1:]):
             band = (f >= lo) & (f < hi)
             model = np.mean([2.0 * math.pi * dryden_psd(kind, 2.0 * math.pi * fi, T)
