@@ -7,6 +7,7 @@ from para2body_ros.physics import InvalidConfigError
 from para2body_ros.physics.units import FT
 from para2body_ros.physics.wind import (
     BoundaryLayerWind,
+    build_wind,
     CALM,
     CompositeWind,
     ConstantWind,
@@ -422,3 +423,27 @@ def test_composite_of_every_model_sums_them():
                                                   (0.5, 0.0, 0.0)))
         assert total.mean_velocity(altitude) == pytest.approx(mean, abs=1e-12)
     assert (profile + layer).steady
+
+
+def test_build_wind_composes_the_simple_settings(tmp_path):
+    assert build_wind() is CALM
+    assert build_wind(3.0, -4.0).velocity(0.0, 1.0) == (3.0, -4.0, 0.0)
+    sheared = build_wind(3.0, 4.0, reference_height_m=10.0, shear_exponent=0.25)
+    assert sheared.velocity(160.0, 0.0) == pytest.approx((6.0, 8.0, 0.0))  # 16^0.25 = 2
+    path = tmp_path / 'profile.csv'
+    path.write_text('altitude_m,speed_mps,from_deg\n0,2,270\n1000,12,270\n')
+    profiled = build_wind(0.0, 1.0, profile_file=str(path))
+    assert profiled.velocity(500.0, 0.0) == pytest.approx((7.0, 1.0, 0.0))
+    assert build_wind(profile_file=path).velocity(500.0, 0.0) == pytest.approx((7.0, 0.0, 0.0))
+    gusty = build_wind(0.0, 5.0, turbulence='light', turbulence_seed=4)
+    turbulence = gusty.parts[-1]
+    assert isinstance(turbulence, DrydenTurbulence) and turbulence.seed == 4
+    assert turbulence.axis_yaw_rad == pytest.approx(math.pi / 2)  # along the mean wind
+    assert gusty.mean_velocity(100.0) == (0.0, 5.0, 0.0)
+    assert gusty.velocity(100.0, 3.0) == pytest.approx(
+        tuple(a + b for a, b in zip((0.0, 5.0, 0.0), turbulence.velocity(100.0, 3.0))))
+    assert build_wind(turbulence='severe').axis_yaw_rad == 0.0  # calm: u toward east
+    with pytest.raises(InvalidConfigError, match="turbulence = 'gale'.*'none'"):
+        build_wind(turbulence='gale')
+    with pytest.raises(WindFileError, match='cannot read it'):
+        build_wind(profile_file=str(tmp_path / 'missing.yaml'))
