@@ -42,11 +42,11 @@ class WindModel:
     steady = True
 
     def velocity(self, altitude_m, t):
-        """Return the air velocity (east, north, up), m/s, at altitude_m (m) and time t (s)."""
+        """Return the air velocity: (east, north, up), m/s, at altitude_m (m) and time t (s)."""
         raise NotImplementedError
 
     def mean_velocity(self, altitude_m):
-        """Return the time-averaged air velocity (east, north, up), m/s, at altitude_m (m)."""
+        """Return the time-averaged air velocity: (east, north, up), m/s, at altitude_m (m)."""
         raise NotImplementedError
 
     def __add__(self, other):
@@ -79,11 +79,11 @@ class ConstantWind(WindModel):
         self._v = (self.east, self.north, self.up)
 
     def velocity(self, altitude_m, t):
-        """Return the constant velocity (east, north, up), m/s."""
+        """Return the constant velocity: (east, north, up), m/s."""
         return self._v
 
     def mean_velocity(self, altitude_m):
-        """Return the constant velocity (east, north, up), m/s."""
+        """Return the constant velocity: (east, north, up), m/s."""
         return self._v
 
     def __repr__(self):
@@ -249,7 +249,7 @@ class ProfileWind(WindModel):
         return cls(read_profile_rows(path))
 
     def velocity(self, altitude_m, t):
-        """Return the interpolated air velocity (east, north, 0), m/s, at altitude_m (m)."""
+        """Return the interpolated air velocity: (east, north, 0), m/s, at altitude_m (m)."""
         z = self._z
         if altitude_m <= z[0]:
             return self._bottom
@@ -262,7 +262,7 @@ class ProfileWind(WindModel):
         return e0 + f * (self._e[i] - e0), n0 + f * (self._n[i] - n0), 0.0
 
     def mean_velocity(self, altitude_m):
-        """Return the profile's velocity (east, north, 0), m/s, at altitude_m (m)."""
+        """Return the profile's velocity: (east, north, 0), m/s, at altitude_m (m)."""
         return self.velocity(altitude_m, 0.0)
 
     def __repr__(self):
@@ -464,12 +464,12 @@ class BoundaryLayerWind(WindModel):
         return math.log(altitude_m / self.roughness_length_m) / self._log_ref
 
     def velocity(self, altitude_m, t):
-        """Return the air velocity (east, north, 0), m/s, at altitude_m (m)."""
+        """Return the air velocity: (east, north, 0), m/s, at altitude_m (m)."""
         f = self.factor(altitude_m)
         return f * self.east_ref, f * self.north_ref, 0.0
 
     def mean_velocity(self, altitude_m):
-        """Return the air velocity (east, north, 0), m/s, at altitude_m (m)."""
+        """Return the air velocity: (east, north, 0), m/s, at altitude_m (m)."""
         return self.velocity(altitude_m, 0.0)
 
     def __repr__(self):
@@ -763,7 +763,7 @@ class DrydenTurbulence(WindModel):
         return tuple(np.asarray(s[:count]) for s in self._series)
 
     def velocity(self, altitude_m, t):
-        """Return the gust velocity (east, north, up), m/s, at altitude_m (m) and time t (s)."""
+        """Return the gust velocity: (east, north, up), m/s, at altitude_m (m) and time t (s)."""
         u, v, w = self.unit_gusts(t)
         sigma_u, sigma_v, sigma_w = dryden_parameters(altitude_m, self.w20_mps, self.level)[3:]
         u *= sigma_u
@@ -840,7 +840,7 @@ class DiscreteGust(WindModel):
         return 0.5 * (1.0 - math.cos(math.pi * tau / self.rise_s))
 
     def velocity(self, altitude_m, t):
-        """Return the gust velocity (east, north, up), m/s, at time t (s)."""
+        """Return the gust velocity: (east, north, up), m/s, at time t (s)."""
         f = self.factor(t)
         if f == 0.0:
             return self._zero
