@@ -1,6 +1,8 @@
 """Wind models: constant, profile, boundary layer, Dryden turbulence, 1-cosine gust, sums."""
 
 import math
+import subprocess
+import sys
 
 import numpy as np
 from para2body_ros.physics import InvalidConfigError
@@ -447,3 +449,13 @@ def test_build_wind_composes_the_simple_settings(tmp_path):
         build_wind(turbulence='gale')
     with pytest.raises(WindFileError, match='cannot read it'):
         build_wind(profile_file=str(tmp_path / 'missing.yaml'))
+
+
+def test_wind_and_atmosphere_import_no_ros():
+    code = ('import sys; import para2body_ros.physics.wind, para2body_ros.physics.atmosphere; '
+            "bad = [m for m in sys.modules if m.split('.')[0] in "
+            "('rclpy', 'rosidl_runtime_py', 'std_msgs', 'geometry_msgs')]; "
+            'print(bad); sys.exit(1 if bad else 0)')
+    result = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
+                            timeout=120)
+    assert result.returncode == 0, result.stdout + result.stderr
