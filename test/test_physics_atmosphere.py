@@ -100,3 +100,7 @@ def test_query_outside_the_standard_raises_a_clear_error():
         StandardAtmosphere(1000.0).density(-7000.0)
     with pytest.raises(InvalidConfigError, match='mean sea level'):
         StandardAtmosphere().density(90000.0)
+
+
+def test_nan_altitude_gives_nan_not_an_exception():
+    assert all(math.isnan(v) for v in StandardAtmosphere(100.0).state(math.nan))

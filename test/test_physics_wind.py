@@ -459,3 +459,12 @@ def test_wind_and_atmosphere_import_no_ros():
     result = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
                             timeout=120)
     assert result.returncode == 0, result.stdout + result.stderr
+
+
+def test_non_finite_queries_give_non_finite_or_held_values_never_an_exception():
+    gusts = DrydenTurbulence('light', 1)
+    for t in (math.nan, math.inf):
+        assert all(math.isnan(c) for c in gusts.velocity(100.0, t))
+    assert gusts.velocity(math.nan, 1.0) == gusts.velocity(0.0, 1.0)  # the 10 ft values
+    assert ProfileWind(PROFILE).velocity(math.nan, 0.0) == (10.0, 0.0, 0.0)
+    assert math.isnan(BoundaryLayerWind(1.0, 0.0).velocity(math.nan, 0.0)[0])

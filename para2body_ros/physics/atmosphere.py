@@ -123,9 +123,12 @@ class StandardAtmosphere:
         """
         Return (temperature K, pressure Pa, density kg/m^3) at an altitude above the ground.
 
-        :raises InvalidConfigError: when the point lies outside the standard's -5 km to 86 km.
+        :raises InvalidConfigError: when the point lies outside the standard's -5 km to 86 km
+            (a NaN altitude gives NaN values).
         """
         z = self.elevation_m + altitude_m
+        if z != z:  # NaN: NaN out, which the simulator reports as a bad state
+            return math.nan, math.nan, math.nan
         if not (Z_BOTTOM <= z <= Z_TOP):
             raise InvalidConfigError('altitude above mean sea level', z, 'm',
                                      f'in [{Z_BOTTOM:.0f}, {Z_TOP:.0f}] (US Standard '

@@ -7,6 +7,7 @@ above the drop-zone ground and sim time ``t`` (s). Models add up with ``+``. See
 doc/physics.md, "Beyond the report: wind and atmosphere".
 """
 
+import array
 import bisect
 import csv
 import io
@@ -253,7 +254,7 @@ class ProfileWind(WindModel):
         z = self._z
         if altitude_m <= z[0]:
             return self._bottom
-        if altitude_m >= z[-1]:
+        if not altitude_m < z[-1]:  # above the table (or NaN: the simulator flags the state)
             return self._top
         i = bisect.bisect_right(z, altitude_m)
         z0 = z[i - 1]
@@ -533,7 +534,9 @@ def dryden_parameters(altitude_m, w20_mps, level='moderate'):
     :param w20_mps: mean wind speed at 20 ft (6.1 m), m/s.
     :param level: 'light', 'moderate' or 'severe' (selects the high-altitude intensity).
     """
-    h = max(altitude_m / FT, LOWEST_SCALE_ALTITUDE_FT)
+    h = altitude_m / FT
+    if not h > LOWEST_SCALE_ALTITUDE_FT:  # also NaN: the simulator flags the state itself
+        h = LOWEST_SCALE_ALTITUDE_FT
     if h <= LOW_ALTITUDE_TOP_FT:
         return _low_altitude(h, w20_mps)
     high = _high_altitude(max(h, MEDIUM_ALTITUDE_BOTTOM_FT), level)
@@ -585,6 +588,9 @@ def dryden_psd(kind, omega, time_scale_s):
     if kind == 'longitudinal':
         return 2.0 * time_scale_s / math.pi / (1.0 + x2)
     return time_scale_s / math.pi * (1.0 + 3.0 * x2) / (1.0 + x2) ** 2
+
+
+_NAN3 = (math.nan, math.nan, math.nan)
 
 
 class _FirstOrder:
@@ -720,7 +726,7 @@ class DrydenTurbulence(WindModel):
                          _SecondOrder(L_w / V, dt))
         self._rng = None
         self._states = None
-        self._series = ([], [], [])
+        self._series = (array.array('d'), array.array('d'), array.array('d'))  # 24 B/sample
         self._inv_dt = 1.0 / dt
 
     def _extend(self, count):
@@ -746,8 +752,12 @@ class DrydenTurbulence(WindModel):
     def unit_gusts(self, t):
         """Return the unit-variance gust components (u, v, w) at time t (s), interpolated."""
         x = t * self._inv_dt
-        if x <= 0.0:
+        if not x > 0.0:
+            if x != x:  # NaN time: NaN gusts, which the simulator reports as a bad state
+                return _NAN3
             k, f = 0, 0.0
+        elif x == math.inf:
+            return _NAN3
         else:
             k = int(x)
             f = x - k
