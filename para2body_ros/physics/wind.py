@@ -50,6 +50,21 @@ class WindModel:
         """Return the time-averaged air velocity: (east, north, up), m/s, at altitude_m (m)."""
         raise NotImplementedError
 
+    def velocity_array(self, altitude_m, t):
+        """
+        Return the air velocity at many points as an array of shape (3, ...): east, north, up.
+
+        The vectorised form of ``velocity`` for the batch engine: altitude_m (m) and t (s) are
+        arrays or scalars broadcast together. This default loops over ``velocity``; the models
+        here override it with numpy and agree with ``velocity`` to rounding.
+        """
+        h, t = np.broadcast_arrays(np.asarray(altitude_m, dtype=float),
+                                   np.asarray(t, dtype=float))
+        out = np.empty((3,) + h.shape)
+        for index in np.ndindex(h.shape):
+            out[(slice(None),) + index] = self.velocity(float(h[index]), float(t[index]))
+        return out
+
     def __add__(self, other):
         """Sum two wind models."""
         if not hasattr(other, 'velocity'):
@@ -86,6 +101,12 @@ class ConstantWind(WindModel):
     def mean_velocity(self, altitude_m):
         """Return the constant velocity: (east, north, up), m/s."""
         return self._v
+
+    def velocity_array(self, altitude_m, t):
+        """Return the constant velocity at many points, shape (3, ...)."""
+        shape = np.broadcast(np.asarray(altitude_m), np.asarray(t)).shape
+        return np.broadcast_to(np.array(self._v).reshape((3,) + (1,) * len(shape)),
+                               (3,) + shape).copy()
 
     def __repr__(self):
         """Show the components."""
@@ -135,6 +156,15 @@ class CompositeWind(WindModel):
             n += dn
             u += du
         return e, n, u
+
+    def velocity_array(self, altitude_m, t):
+        """Return the sum of the parts' velocities at many points, shape (3, ...)."""
+        total = self.parts[0].velocity_array(altitude_m, t) if self.parts else None
+        for part in self.parts[1:]:
+            total = total + part.velocity_array(altitude_m, t)
+        if total is None:
+            return CALM.velocity_array(altitude_m, t)
+        return total
 
     def __repr__(self):
         """Show the parts."""
@@ -265,6 +295,12 @@ class ProfileWind(WindModel):
     def mean_velocity(self, altitude_m):
         """Return the profile's velocity: (east, north, 0), m/s, at altitude_m (m)."""
         return self.velocity(altitude_m, 0.0)
+
+    def velocity_array(self, altitude_m, t):
+        """Return the interpolated velocity at many points, shape (3, ...)."""
+        h, _ = np.broadcast_arrays(np.asarray(altitude_m, dtype=float), np.asarray(t))
+        return np.stack([np.interp(h, self._z, self._e), np.interp(h, self._z, self._n),
+                         np.zeros(h.shape)])
 
     def __repr__(self):
         """Show the table's extent."""
@@ -473,6 +509,20 @@ class BoundaryLayerWind(WindModel):
         """Return the air velocity: (east, north, 0), m/s, at altitude_m (m)."""
         return self.velocity(altitude_m, 0.0)
 
+    def velocity_array(self, altitude_m, t):
+        """Return the air velocity at many points, shape (3, ...)."""
+        h, _ = np.broadcast_arrays(np.asarray(altitude_m, dtype=float), np.asarray(t))
+        if self.ceiling_m is not None:
+            h = np.where(h > self.ceiling_m, self.ceiling_m, h)
+        above = h > self._floor
+        safe = np.where(above, h, self.reference_height_m)
+        if self.law == 'power':
+            f = (safe / self.reference_height_m) ** self.exponent
+        else:
+            f = np.log(safe / self.roughness_length_m) / self._log_ref
+        f = np.where(np.isnan(h), np.nan, np.where(above, f, 0.0))
+        return np.stack([f * self.east_ref, f * self.north_ref, np.zeros(h.shape)])
+
     def __repr__(self):
         """Show the law and its parameters."""
         law = (f'exponent={self.exponent!r}' if self.law == 'power'
@@ -545,6 +595,20 @@ def dryden_parameters(altitude_m, w20_mps, level='moderate'):
     low = _low_altitude(LOW_ALTITUDE_TOP_FT, w20_mps)
     f = (h - LOW_ALTITUDE_TOP_FT) / (MEDIUM_ALTITUDE_BOTTOM_FT - LOW_ALTITUDE_TOP_FT)
     return tuple(a + f * (b - a) for a, b in zip(low, high))
+
+
+def dryden_parameters_array(altitude_m, w20_mps, level='moderate'):
+    """Return dryden_parameters for an array of altitudes: six arrays (L in m, sigma in m/s)."""
+    h = np.asarray(altitude_m, dtype=float) / FT
+    h = np.where(h > LOWEST_SCALE_ALTITUDE_FT, h, LOWEST_SCALE_ALTITUDE_FT)
+    low = _low_altitude(np.minimum(h, LOW_ALTITUDE_TOP_FT), w20_mps)
+    sigma = np.interp(np.maximum(h, MEDIUM_ALTITUDE_BOTTOM_FT), HIGH_ALTITUDE_FT,
+                      HIGH_ALTITUDE_SIGMA_FTPS[level]) * FT
+    L = HIGH_ALTITUDE_SCALE_FT * FT
+    high = (L, L, L, sigma, sigma, sigma)
+    f = np.clip((h - LOW_ALTITUDE_TOP_FT) / (MEDIUM_ALTITUDE_BOTTOM_FT - LOW_ALTITUDE_TOP_FT),
+                0.0, 1.0)
+    return tuple(np.where(f > 0.0, a + f * (b - a), a) for a, b in zip(low, high))
 
 
 def _low_altitude(h_ft, w20_mps):
@@ -784,6 +848,37 @@ class DrydenTurbulence(WindModel):
         """Return zero: turbulence has no mean."""
         return (0.0, 0.0, 0.0)
 
+    def unit_gusts_array(self, t):
+        """Return the unit gusts at many times as an array of shape (3, ...)."""
+        x = np.asarray(t, dtype=float) * self._inv_dt
+        finite = np.isfinite(x)
+        x = np.where(finite & (x > 0.0), x, 0.0)
+        k = np.floor(x).astype(np.int64)
+        f = x - k
+        if k.size:
+            needed = int(k.max()) + 2
+            if needed > len(self._series[0]):
+                self._extend(needed)
+        out = np.empty((3,) + x.shape)
+        for i, series in enumerate(self._series):
+            grid = np.frombuffer(series, dtype=float)  # a view, dropped before the next append
+            a = grid[k]
+            out[i] = a + f * (grid[k + 1] - a)
+            del grid
+        out[:, ~finite] = np.nan
+        return out
+
+    def velocity_array(self, altitude_m, t):
+        """Return the gust velocity at many points, shape (3, ...)."""
+        h, t = np.broadcast_arrays(np.asarray(altitude_m, dtype=float),
+                                   np.asarray(t, dtype=float))
+        u, v, w = self.unit_gusts_array(t)
+        sigma_u, sigma_v, sigma_w = dryden_parameters_array(h, self.w20_mps, self.level)[3:]
+        u = u * sigma_u
+        v = v * sigma_v
+        return np.stack([u * self._cos - v * self._sin, u * self._sin + v * self._cos,
+                         w * sigma_w])
+
     def __repr__(self):
         """Show the level and the seed."""
         return (f'DrydenTurbulence({self.level!r}, seed={self.seed!r}, '
@@ -860,6 +955,18 @@ class DiscreteGust(WindModel):
     def mean_velocity(self, altitude_m):
         """Return zero: a discrete gust is a transient, not part of the mean wind."""
         return self._zero
+
+    def velocity_array(self, altitude_m, t):
+        """Return the gust velocity at many points, shape (3, ...)."""
+        _, t = np.broadcast_arrays(np.asarray(altitude_m), np.asarray(t, dtype=float))
+        tau = t - self.start_s
+        f = 0.5 * (1.0 - np.cos(np.pi * tau / self.rise_s))
+        f = np.where(tau <= 0.0, 0.0, f)
+        if self.shape == 'ramp':
+            f = np.where(tau >= self.rise_s, 1.0, f)
+        else:
+            f = np.where(tau >= 2.0 * self.rise_s, 0.0, f)
+        return np.stack([f * c for c in self.peak])
 
     def __repr__(self):
         """Show the gust."""
