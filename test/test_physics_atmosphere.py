@@ -2,6 +2,7 @@
 
 import math
 
+import numpy as np
 from para2body_ros.physics import InvalidConfigError, table1
 from para2body_ros.physics.atmosphere import (
     ConstantDensity,
@@ -104,3 +105,16 @@ def test_query_outside_the_standard_raises_a_clear_error():
 
 def test_nan_altitude_gives_nan_not_an_exception():
     assert all(math.isnan(v) for v in StandardAtmosphere(100.0).state(math.nan))
+
+
+def test_density_array_equals_the_scalar_path():
+    altitudes = np.linspace(-400.0, 30000.0, 3000).reshape(3, -1)
+    for atmosphere in (StandardAtmosphere(350.0), ConstantDensity(1.1)):
+        vectorised = atmosphere.density_array(altitudes)
+        assert vectorised.shape == altitudes.shape
+        scalar = [[atmosphere.density(float(a)) for a in row] for row in altitudes]
+        assert np.allclose(vectorised, scalar, rtol=1e-12, atol=0.0)
+    T, p, _ = StandardAtmosphere().state_array([0.0, 11000.0 * 6356766.0 / (6356766.0 - 11000.0)])
+    assert T.tolist() == pytest.approx([288.15, 216.65]) and p[0] == 101325.0
+    with pytest.raises(InvalidConfigError, match='US Standard Atmosphere 1976'):
+        StandardAtmosphere().density_array([0.0, 1e5])

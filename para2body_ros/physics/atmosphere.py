@@ -7,6 +7,8 @@ drop-zone ground. See doc/physics.md, "Beyond the report: wind and atmosphere".
 
 import math
 
+import numpy as np
+
 from .errors import InvalidConfigError
 from .units import RHO_REPORT
 
@@ -91,6 +93,10 @@ class ConstantDensity:
         """Return the density, kg/m^3, whatever the altitude."""
         return self.rho
 
+    def density_array(self, altitude_m):
+        """Return the density at many altitudes (an array of the same shape), kg/m^3."""
+        return np.full(np.shape(altitude_m), self.rho)
+
     def __repr__(self):
         """Show the density."""
         return f'ConstantDensity(rho={self.rho!r})'
@@ -148,6 +154,31 @@ class StandardAtmosphere:
     def density(self, altitude_m):
         """Return the density, kg/m^3, at an altitude above the drop-zone ground, m."""
         return self.state(altitude_m)[2]
+
+    def state_array(self, altitude_m):
+        """Return (temperature K, pressure Pa, density kg/m^3) arrays at many altitudes, m."""
+        z = self.elevation_m + np.asarray(altitude_m, dtype=float)
+        outside = (z < Z_BOTTOM) | (z > Z_TOP)
+        if np.any(outside):
+            bad = float(z[outside].flat[0])
+            raise InvalidConfigError('altitude above mean sea level', bad, 'm',
+                                     f'in [{Z_BOTTOM:.0f}, {Z_TOP:.0f}] (US Standard '
+                                     'Atmosphere 1976)')
+        H = R_EARTH * z / (R_EARTH + z)
+        bases = np.array([b[0] for b in _BASES])
+        i = np.clip(np.searchsorted(bases, H, side='right') - 1, 0, len(_BASES) - 1)
+        H_b, L_b, T_b, p_b = (np.array([b[j] for b in _BASES])[i] for j in range(4))
+        dH = H - H_b
+        T = T_b + L_b * dH
+        flat = L_b == 0.0
+        with np.errstate(divide='ignore', invalid='ignore'):
+            p = np.where(flat, p_b * np.exp(-_GMR * dH / T_b),
+                         p_b * (T_b / T) ** (_GMR / np.where(flat, 1.0, L_b)))
+        return T, p, p * M0 / (R_STAR * T)
+
+    def density_array(self, altitude_m):
+        """Return the density at many altitudes (an array of the same shape), kg/m^3."""
+        return self.state_array(altitude_m)[2]
 
     def temperature(self, altitude_m):
         """Return the temperature, K, at an altitude above the drop-zone ground, m."""
