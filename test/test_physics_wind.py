@@ -370,7 +370,8 @@ def test_turbulence_levels_and_bad_options():
     with pytest.raises(InvalidConfigError,
                        match="turbulence = 'stormy'.*'light', 'moderate', 'severe'"):
         make_turbulence('stormy')
-    for bad in (-1, 1.5, True, 'x'):
+    assert DrydenTurbulence('light', np.int64(3)).seed == 3
+    for bad in (-1, 1.5, True, 'x', None):
         with pytest.raises(InvalidConfigError, match='turbulence_seed'):
             DrydenTurbulence('light', bad)
     with pytest.raises(InvalidConfigError, match='reference_speed'):

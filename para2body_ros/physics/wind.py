@@ -12,6 +12,7 @@ import bisect
 import csv
 import io
 import math
+import operator
 
 import numpy as np
 import yaml
@@ -762,10 +763,14 @@ class DrydenTurbulence(WindModel):
         if level not in W20_KNOTS:
             accepted = ', '.join(repr(v) for v in TURBULENCE_LEVELS[1:])
             raise InvalidConfigError('turbulence', level, '', f'one of {accepted}')
-        if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+        try:
+            whole = operator.index(seed)  # int and numpy integers, not 1.5 or '3'
+        except TypeError:
+            whole = -1
+        if isinstance(seed, bool) or whole < 0:
             raise InvalidConfigError('turbulence_seed', seed, '', 'an integer >= 0')
         self.level = level
-        self.seed = seed
+        self.seed = whole
         self.w20_mps = (W20_KNOTS[level] * KNOT if w20_mps is None
                         else _finite('w20', w20_mps, 'm/s'))
         if self.w20_mps < 0.0:
