@@ -1,0 +1,513 @@
+"""
+The two-body simulator in three dimensions, in moving air, over a drop zone.
+
+:class:`SpatialSimulator` is the planar :class:`~.simulator.Simulator` (its phases, commands,
+time base, canopy and event machinery, the same API) on the 12-component state of
+:mod:`.spatial_stepper` in the drop zone's ENU frame ``map`` (x east, y north, z up = altitude
+above the ground plane, origin on the ground). The :class:`Aircraft` flies a straight heading
+in the wind before and after the release; the cargo lands on the ground plane z = 0, and the
+run reports a :class:`Touchdown` (landing point, velocity, time of fall, miss distance to a
+target). With no wind and the constant density it is the planar run, rotated onto the heading
+and lifted to the release altitude. See doc/physics.md, "Beyond the report: three dimensions
+in moving air".
+"""
+
+import dataclasses
+from dataclasses import dataclass
+import math
+
+import numpy as np
+
+from . import canopy
+from .dynamics import tension
+from .errors import CommandRejectedError, SimulationError
+from .integrator import hermite, rk_gill_step
+from .simulator import EventKind, Phase, Simulator
+from .spatial_stepper import (
+    spatial_constants,
+    spatial_derivatives,
+    spatial_rk_gill,
+    SPATIAL_STATE_NAMES,
+)
+
+_BISECTIONS = 48
+
+AIRCRAFT_STEP = 0.01
+"""The aircraft's own integration grid, in s (its path is independent of the run's dt)."""
+
+
+class StillAir:
+    """No wind anywhere: the default wind model."""
+
+    def velocity(self, altitude_m, t):
+        """Return the air velocity (east, north, up) in m/s: zero."""
+        return (0.0, 0.0, 0.0)
+
+
+STILL_AIR = StillAir()
+
+
+def air_direction(heading, flight_path_angle):
+    """
+    Return the unit vector (east, north, up) of a flight path in ``map``.
+
+    ``heading`` is the ENU yaw (0 east, pi/2 north), ``flight_path_angle`` Phi_0 positive
+    below the horizontal (the report's convention).
+    """
+    horizontal = math.cos(flight_path_angle)
+    return (horizontal * math.cos(heading), horizontal * math.sin(heading),
+            -math.sin(flight_path_angle))
+
+
+def from_planar(y, heading, origin):
+    """
+    Return the ``map`` state of a planar state ``[x_c, z_c, u_c, w_c, x_p, z_p, u_p, w_p]``.
+
+    The report's frame (x forward, z down, origin at the aircraft at the start) maps onto the
+    vertical plane of ``heading``: forward = (cos psi, sin psi, 0), down = -z, and its origin
+    onto ``origin`` = (x, y, z) in ``map``.
+    """
+    cos, sin = math.cos(heading), math.sin(heading)
+    x0, y0, z0 = origin
+    out = []
+    for body in (0, 4):
+        x, z, u, w = y[body:body + 4]
+        out += [x0 + x * cos, y0 + x * sin, z0 - z, u * cos, u * sin, -w]
+    return out
+
+
+class Aircraft:
+    """
+    The aircraft: airspeed V_a along ``air_direction(heading, Phi_0)``, carried by the wind.
+
+    Its ground velocity is that air velocity plus the wind at its altitude, so its path is
+    integrated (RK-Gill, :func:`.integrator.rk_gill_step`) on its own grid of
+    :data:`AIRCRAFT_STEP` from the start, whatever steps the run takes: :meth:`state` at a
+    time is the same however often it was asked before. A new wind (:meth:`set_wind`) starts
+    a new segment at its time.
+    """
+
+    def __init__(self, start, t0, airspeed, heading, flight_path_angle, wind,
+                 step=AIRCRAFT_STEP):
+        """
+        Start the aircraft at ``start`` = (x, y, z) in ``map`` at time ``t0`` in ``wind``.
+
+        :param airspeed: V_a, m/s; ``heading`` and ``flight_path_angle`` in rad.
+        """
+        self.airspeed = airspeed
+        self.direction = air_direction(heading, flight_path_angle)
+        self.air_velocity = tuple(airspeed * e for e in self.direction)
+        self.step = step
+        # Segments (t_start, position, wind), each with its last grid point (t, position).
+        self._segments = [(t0, tuple(start), wind)]
+        self._grid = [(t0, list(start))]
+
+    def set_wind(self, wind, t):
+        """Fly in ``wind`` from time ``t`` on (the path before ``t`` keeps the old wind)."""
+        position, _ = self.state(t)
+        index = self._segment(t)
+        del self._segments[index + 1:], self._grid[index + 1:]
+        self._segments.append((t, tuple(position), wind))
+        self._grid.append((t, list(position)))
+
+    def state(self, t):
+        """Return ``(position, velocity)`` at time ``t``, ground-relative, in ``map``."""
+        index = self._segment(t)
+        t_start, start, wind = self._segments[index]
+        t_grid, y = self._grid[index]
+        air = self.air_velocity
+
+        def rate(s, y):
+            east, north, up = wind.velocity(y[2], s)
+            return [air[0] + east, air[1] + north, air[2] + up]
+
+        # Whole grid steps from the segment's start to the grid point nearest t, then the
+        # part step (either way) to t, not kept.
+        n = round((t - t_start) / self.step)
+        n_grid = round((t_grid - t_start) / self.step)
+        if n_grid > n:  # asked for an earlier time: from the segment's start again
+            t_grid, y, n_grid = t_start, list(start), 0
+        for i in range(n_grid, n):
+            y, _ = rk_gill_step(rate, t_start + i * self.step, y, self.step)
+        if n > n_grid:
+            t_grid = t_start + n * self.step
+            self._grid[index] = (t_grid, y)
+        if t != t_grid:
+            y, _ = rk_gill_step(rate, t_grid, y, t - t_grid)
+        return tuple(y), tuple(rate(t, y))
+
+    def _segment(self, t):
+        index = 0
+        for i, (t_start, _, _) in enumerate(self._segments):
+            if t_start <= t:
+                index = i
+        return index
+
+
+@dataclass(frozen=True)
+class SpatialSample:
+    """
+    Everything the spatial model knows at one instant, SI, in ``map`` (z up = altitude).
+
+    Positions and velocities are (x, y, z) tuples, ground-relative; ``air_velocity_*`` are
+    relative to ``wind_*``, the wind at each body. ``line_angle`` is the angle of the line from
+    the cargo to the parachute from the vertical (0: parachute straight above), D7's test.
+    ``included_mass`` and ``parachute_mass`` are at the parachute's local density.
+    """
+
+    t: float
+    phase: Phase
+    position_c: tuple
+    velocity_c: tuple
+    position_p: tuple
+    velocity_p: tuple
+    wind_c: tuple
+    wind_p: tuple
+    air_velocity_c: tuple
+    air_velocity_p: tuple
+    speed_c: float
+    air_speed_c: float
+    air_speed_p: float
+    density_c: float
+    density_p: float
+    line_angle: float
+    distance: float
+    stretch: float
+    tension: float
+    projected_area: float
+    canopy_radius: float
+    drag_area: float
+    included_mass: float
+    parachute_mass: float
+
+    @property
+    def altitude_c(self):
+        """Return the cargo's altitude above the ground plane, in m."""
+        return self.position_c[2]
+
+    @property
+    def state(self):
+        """Return the state vector (see :data:`.spatial_stepper.SPATIAL_STATE_NAMES`)."""
+        return np.array(self.position_c + self.velocity_c + self.position_p + self.velocity_p)
+
+
+@dataclass(frozen=True)
+class Touchdown:
+    """
+    The cargo's ground contact: where, when, how fast, and how far from the target.
+
+    ``point`` is the landing point (x, y) in ``map``; ``velocity`` the ground-relative cargo
+    velocity (east, north, up) just before contact and ``speed`` its norm, m/s;
+    ``time_of_fall`` runs from release to contact, s; ``miss_distance`` is the horizontal
+    distance from the landing point to the target, m.
+    """
+
+    t: float
+    time_of_fall: float
+    point: tuple
+    velocity: tuple
+    speed: float
+    target: tuple
+    miss_distance: float
+
+
+class SpatialSimulator(Simulator):
+    """
+    One run of the two-body model in three dimensions, in the wind, over a drop zone.
+
+    :param config: an :class:`~.config.AirdropConfig`.
+    :param heading: ENU yaw of the aircraft's air velocity, rad (0 east, pi/2 north).
+    :param release_altitude: the aircraft's altitude above the ground plane at the start, m
+        (the release altitude when the cargo leaves at the start).
+    :param aircraft_start: the aircraft's (x, y) in ``map`` at the start, m.
+    :param target: the target point (x, y) in ``map``, m (for the miss distance).
+    :param wind: a wind model (``velocity(altitude_m, t)``); ``None`` for still air.
+    :param atmosphere: an atmosphere (``density(altitude_m)``); ``None`` for the
+        configuration's constant density (the report's).
+    :param ground: whether the ground plane ends the run (ground contact) at z = 0.
+    :param released, divergence_speed, t0: as for :class:`~.simulator.Simulator`.
+    """
+
+    def __init__(self, config, *, heading=0.0, release_altitude=457.2, aircraft_start=(0.0, 0.0),
+                 target=(0.0, 0.0), wind=None, atmosphere=None, ground=True, released=True,
+                 divergence_speed=None, t0=0.0):
+        if not math.isfinite(heading):
+            raise ValueError(f'heading = {heading!r} rad is out of range: accepted a finite '
+                             'number')
+        if not (release_altitude > 0.0 and math.isfinite(release_altitude)):
+            raise ValueError(f'release_altitude = {release_altitude!r} m is out of range: '
+                             'accepted (0, inf) m')
+        self.heading = heading
+        self.release_altitude = release_altitude
+        self.target = tuple(float(v) for v in target)
+        self.ground = ground
+        self.atmosphere = atmosphere
+        self._wind = STILL_AIR if wind is None else wind
+        self._sc = spatial_constants(config)
+        self._density = None if atmosphere is None else atmosphere.density
+        self._spatial_step = spatial_rk_gill(self._sc, self._wind, self._density)
+        self.aircraft = Aircraft(
+            (float(aircraft_start[0]), float(aircraft_start[1]), release_altitude), t0,
+            config.aircraft_speed, heading, config.flight_path_angle, self._wind)
+        self.wind_changes = []
+        self.touchdown = None
+        super().__init__(config, released=False, initial_altitude=None,
+                         divergence_speed=divergence_speed, t0=t0)
+        if released:
+            self.release()
+            self.reefing_cut()
+
+    # Air.
+
+    @property
+    def wind(self):
+        """Return the wind model in effect."""
+        return self._wind
+
+    def set_wind(self, wind):
+        """
+        Fly in ``wind`` from the next step on (``None``: still air); the aircraft too.
+
+        Each change is kept in :attr:`wind_changes` as ``(t, wind)``.
+        """
+        wind = STILL_AIR if wind is None else wind
+        self._wind = wind
+        self._spatial_step = spatial_rk_gill(self._sc, wind, self._density)
+        self.aircraft.set_wind(wind, self.t)
+        self.wind_changes.append((self.t, wind))
+
+    def density_at(self, altitude):
+        """Return the air density at ``altitude`` (m above the ground plane), kg/m^3."""
+        if self._density is None:
+            return self.config.air_density
+        return self._density(altitude)
+
+    # State.
+
+    @property
+    def tension(self):
+        """Return the line tension now, in N."""
+        if self.release_time is None or self.landing is not None:
+            return 0.0
+        y = self._y
+        return tension(math.dist(y[0:3], y[6:9]), self.config.line_stiffness,
+                       self.config.line_length)
+
+    def aircraft_state(self, t=None):
+        """Return the aircraft's ``(position, velocity)`` in ``map`` at ``t`` (default now)."""
+        return self.aircraft.state(self.t if t is None else t)
+
+    def _carried_state(self, t):
+        position, velocity = self.aircraft.state(t)
+        return list(position + velocity + position + velocity)
+
+    # Commands.
+
+    def release(self):
+        """
+        Release the cargo from the aircraft now (D5 in the air), reefed.
+
+        The cargo leaves the aircraft's position with the air-relative speed V_a - V_r along
+        the flight path; the parachute trails on the flight-path line at l + T_0/k, with the
+        same air-relative velocity; each ground velocity adds the wind at that body.
+
+        :raises CommandRejectedError: if the cargo has already been released.
+        """
+        if self.release_time is not None:
+            raise CommandRejectedError(
+                f'release refused at t = {self.t:.3f} s: the cargo was already released at '
+                f't = {self.release_time:.3f} s (phase {self.phase.value})')
+        t = self.t
+        cfg = self.config
+        position, _ = self.aircraft.state(t)
+        e = self.aircraft.direction
+        speed = cfg.aircraft_speed - cfg.release_speed
+        separation = cfg.line_length + self.initial_tension() / cfg.line_stiffness
+        parachute = tuple(p - separation * ei for p, ei in zip(position, e))
+        wind_c = self._wind.velocity(position[2], t)
+        wind_p = self._wind.velocity(parachute[2], t)
+        self._y = (list(position) + [speed * ei + wi for ei, wi in zip(e, wind_c)]
+                   + list(parachute) + [speed * ei + wi for ei, wi in zip(e, wind_p)])
+        self.release_time = t
+        self._invalidate()
+        self._record(EventKind.RELEASE, t)
+
+    def initial_tension(self):
+        """Return T_0 (D5), in N, with the density at the aircraft's altitude."""
+        if self._density is None:
+            return super().initial_tension()
+        position, _ = self.aircraft.state(self.t)
+        local = dataclasses.replace(self.config, air_density=self._density(position[2]))
+        return Simulator(local, released=False).initial_tension()
+
+    # Stepping.
+
+    def run(self, dt, **kwargs):
+        """Step as :meth:`Simulator.run`; return a :class:`SpatialTrajectory`."""
+        trajectory = super().run(dt, **kwargs)
+        return SpatialTrajectory(self.config, trajectory.t, trajectory.y, trajectory.events,
+                                 self)
+
+    def _substep(self, t0, t1, closing=False):
+        if self.landing is not None:
+            return
+        h = t1 - t0
+        y0 = self._y
+        p1 = p2 = p4 = self._steady
+        if p1 is None:
+            p1 = self._stage_canopy(t0, closing)
+            p2 = self._stage_canopy(t0 + 0.5 * h, closing)
+            p4 = self._stage_canopy(t0 + h, closing)
+            self._last_stage = (t0 + h, closing, p4)
+        y1 = self._spatial_step(y0, t0, h, p1, p2, p4)
+        self._check(t0, y1)
+        self._y = y1
+        at_equilibrium = (self.equilibrium is None and self.cut_time is not None
+                          and self._at_equilibrium(t1, y1))
+        grounded = self.ground and y1[2] <= 0.0
+        if not (at_equilibrium or grounded):
+            return
+        # An event in this step: the derivatives at both ends make its Hermite interpolant.
+        wind, density = self._wind, self._density
+        f0 = spatial_derivatives(y0, t0, self._sc, p1, wind, density)
+        p_end = self._steady if self._steady is not None else self._stage_canopy(t1, False)
+        f1 = spatial_derivatives(y1, t1, self._sc, p_end, wind, density)
+        if at_equilibrium:
+            s = self._locate(self._at_equilibrium, t0, h, y0, f0, y1, f1)
+            t_eq = t0 + s * h
+            self.equilibrium = t_eq
+            self._record(EventKind.EQUILIBRIUM, t_eq, hermite(s, h, y0, f0, y1, f1))
+        if grounded:
+            s = self._locate(lambda t, y: y[2] <= 0.0, t0, h, y0, f0, y1, f1)
+            y_ground = hermite(s, h, y0, f0, y1, f1)
+            t_ground = t0 + s * h
+            self.landing = t_ground
+            self._record(EventKind.GROUND, t_ground, y_ground, Phase.LANDED)
+            self._touch_down(t_ground, y_ground)
+            self._y = y_ground[0:3] + [0.0, 0.0, 0.0] + y_ground[6:9] + [0.0, 0.0, 0.0]
+
+    @staticmethod
+    def _locate(predicate, t0, h, y0, f0, y1, f1):
+        """Bisect for the first fraction of the step where ``predicate(t, y)`` turns true."""
+        lo, hi = 0.0, 1.0
+        for _ in range(_BISECTIONS):
+            mid = 0.5 * (lo + hi)
+            if predicate(t0 + mid * h, hermite(mid, h, y0, f0, y1, f1)):
+                hi = mid
+            else:
+                lo = mid
+        return hi
+
+    def _at_equilibrium(self, t, y):
+        # D7 in the air: the line within the band of the vertical (parachute above), then
+        # (it needs the wind) the cargo's air-relative speed below 1.05 V_e.
+        dx, dy, dz = y[6] - y[0], y[7] - y[1], y[8] - y[2]
+        if not math.atan2((dx * dx + dy * dy) ** 0.5, dz) < self.config.equilibrium_band:
+            return False
+        east, north, up = self._wind.velocity(y[2], t)
+        u, v, w = y[3] - east, y[4] - north, y[5] - up
+        return (u * u + v * v + w * w) ** 0.5 < self._v_eq
+
+    def _touch_down(self, t, y):
+        velocity = tuple(float(v) for v in y[3:6])
+        point = (float(y[0]), float(y[1]))
+        self.touchdown = Touchdown(
+            t=t, time_of_fall=t - self.release_time, point=point, velocity=velocity,
+            speed=math.hypot(*velocity), target=self.target,
+            miss_distance=math.dist(point, self.target))
+
+    def _check(self, t0, y):
+        if not math.isfinite(sum(y)):
+            self._failed = SimulationError('non-finite state after the step', t0, y)
+            raise self._failed
+        limit2 = self.divergence_speed * self.divergence_speed
+        if (y[3] * y[3] + y[4] * y[4] + y[5] * y[5] > limit2
+                or y[9] * y[9] + y[10] * y[10] + y[11] * y[11] > limit2):
+            self._failed = SimulationError(
+                f'diverging state (a body faster than {self.divergence_speed:.6g} m/s) after '
+                'the step', t0, y)
+            raise self._failed
+
+    # Samples.
+
+    def _sample(self, t, y, phase):
+        cfg = self.config
+        area, _, m_ia, m_p, _ = self.canopy_at(t)
+        y = [float(v) for v in y]
+        position_c, velocity_c = tuple(y[0:3]), tuple(y[3:6])
+        position_p, velocity_p = tuple(y[6:9]), tuple(y[9:12])
+        wind_c = tuple(self._wind.velocity(position_c[2], t))
+        wind_p = tuple(self._wind.velocity(position_p[2], t))
+        air_c = tuple(v - w for v, w in zip(velocity_c, wind_c))
+        air_p = tuple(v - w for v, w in zip(velocity_p, wind_p))
+        rho_c, rho_p = self.density_at(position_c[2]), self.density_at(position_p[2])
+        scale = rho_p / cfg.air_density
+        dx, dy, dz = (p - c for p, c in zip(position_p, position_c))
+        distance = math.dist(position_c, position_p)
+        taut = self.release_time is not None and phase is not Phase.LANDED
+        return SpatialSample(
+            t=t, phase=phase, position_c=position_c, velocity_c=velocity_c,
+            position_p=position_p, velocity_p=velocity_p, wind_c=wind_c, wind_p=wind_p,
+            air_velocity_c=air_c, air_velocity_p=air_p, speed_c=math.hypot(*velocity_c),
+            air_speed_c=math.hypot(*air_c), air_speed_p=math.hypot(*air_p),
+            density_c=rho_c, density_p=rho_p,
+            line_angle=math.atan2(math.hypot(dx, dy), dz), distance=distance,
+            stretch=distance - cfg.line_length,
+            tension=tension(distance, cfg.line_stiffness, cfg.line_length) if taut else 0.0,
+            projected_area=area, canopy_radius=math.sqrt(area / math.pi),
+            drag_area=canopy.drag_area(area, cfg.canopy_drag_coefficient),
+            included_mass=m_ia * scale,
+            parachute_mass=cfg.canopy_mass + (m_p - cfg.canopy_mass) * scale)
+
+
+class SpatialTrajectory:
+    """
+    A recorded spatial run: times, states and events (as :class:`~.simulator.Trajectory`).
+
+    :ivar t: times, shape (N,), in s.
+    :ivar y: states, shape (12, N) (see :data:`.spatial_stepper.SPATIAL_STATE_NAMES`).
+    :ivar events: the run's :class:`~.simulator.Event` list (samples are
+        :class:`SpatialSample`).
+    """
+
+    def __init__(self, config, t, y, events, simulator):
+        self.config = config
+        self.t = t
+        self.y = y
+        self.events = events
+        self.simulator = simulator
+
+    def event(self, kind):
+        """Return the first event of ``kind``, or ``None``."""
+        return next((e for e in self.events if e.kind is kind), None)
+
+    def __getitem__(self, name):
+        """Return a state component by name (``'x_c'`` ... ``'w_p'``)."""
+        return self.y[SPATIAL_STATE_NAMES.index(name)]
+
+    @property
+    def distance(self):
+        """Distance between the bodies, in m."""
+        return np.linalg.norm(self.y[0:3] - self.y[6:9], axis=0)
+
+    @property
+    def tension(self):
+        """Line tension, in N."""
+        cfg = self.config
+        return tension(self.distance, cfg.line_stiffness, cfg.line_length)
+
+    @property
+    def line_angle(self):
+        """Angle of the line (cargo to parachute) from the vertical, in rad."""
+        d = self.y[6:9] - self.y[0:3]
+        return np.arctan2(np.hypot(d[0], d[1]), d[2])
+
+    def index(self, t):
+        """Return the index of the recorded time nearest ``t``."""
+        return int(np.argmin(np.abs(self.t - t)))
+
+    def sample(self, index):
+        """Return the :class:`SpatialSample` at recorded step ``index``."""
+        t = float(self.t[index])
+        sim = self.simulator
+        return sim._sample(t, self.y[:, index], sim.phase_at(t))

@@ -1,0 +1,393 @@
+"""The spatial simulator: the planar run in still air, Galilean invariance, wind, ground."""
+
+import dataclasses
+import math
+import random
+
+from para2body_ros.physics import canopy, EventKind, Phase, Simulator, table1
+from para2body_ros.physics.dynamics import CanopyState
+from para2body_ros.physics.integrator import rk_gill_step
+from para2body_ros.physics.spatial import air_direction, Aircraft, from_planar, SpatialSimulator
+from para2body_ros.physics.spatial_stepper import (
+    spatial_constants,
+    spatial_derivatives,
+    spatial_rk_gill,
+)
+import pytest
+
+TIMES = (0.0, 2.0, 5.0, 10.0, 20.0)
+HEADINGS = (0.0, 1.0, math.pi, -2.5)
+
+
+class ConstantWind:
+    """A local stand-in of the wind protocol: the same air velocity everywhere."""
+
+    def __init__(self, east, north, up=0.0):
+        self.vector = (float(east), float(north), float(up))
+
+    def velocity(self, altitude_m, t):
+        return self.vector
+
+
+class ShearWind:
+    """A smooth stand-in: a linear shear along two directions, slowly varying in time."""
+
+    def __init__(self, base, gradient, period=0.0):
+        self.base = base
+        self.gradient = gradient
+        self.period = period
+
+    def velocity(self, altitude_m, t):
+        gust = 1.0 + 0.2 * math.sin(2.0 * math.pi * t / self.period) if self.period else 1.0
+        return tuple((b + g * altitude_m) * gust for b, g in zip(self.base, self.gradient))
+
+
+class ConstantDensity:
+    """A local stand-in of the atmosphere protocol."""
+
+    def __init__(self, rho):
+        self.rho = rho
+
+    def density(self, altitude_m):
+        return self.rho
+
+
+class ExponentialAtmosphere:
+    """A smooth stand-in: density falling with a scale height of 8.5 km."""
+
+    def __init__(self, rho0):
+        self.rho0 = rho0
+
+    def density(self, altitude_m):
+        return self.rho0 * math.exp(-altitude_m / 8500.0)
+
+
+def _close(actual, expected, rel=1e-9):
+    """Vectors equal to ``rel`` of the expected vector's size (components may be zero)."""
+    scale = max(math.hypot(*expected), 1.0)
+    return max(abs(a - b) for a, b in zip(actual, expected)) <= rel * scale
+
+
+def _bodies_close(actual, expected, rel=1e-9):
+    """Each body's position and velocity, compared as vectors."""
+    return all(_close(actual[i:i + 3], expected[i:i + 3], rel) for i in (0, 3, 6, 9))
+
+
+def test_unrolled_step_equals_the_generic_step_bit_for_bit():
+    """spatial_rk_gill is integrator.rk_gill_step on spatial_derivatives, unrolled."""
+    rng = random.Random(8)
+    for number in (1, 26, 44):
+        cfg = table1.case(number, momentum_form='conservative')
+        c = spatial_constants(cfg)
+        reefed = math.pi * cfg.reefed_radius**2
+        for trial in range(100):
+            stages = []
+            for _ in range(3):
+                area = rng.uniform(reefed, cfg.full_open_area)
+                _, m_p, m_rate = canopy.canopy_mass(area, rng.uniform(0.0, 500.0), cfg)
+                stages.append(CanopyState(m_p, rng.choice([0.0, m_rate]),
+                                          canopy.drag_area(area, cfg.canopy_drag_coefficient)))
+            wind = ShearWind([rng.uniform(-20, 20) for _ in range(3)],
+                             [rng.uniform(-0.05, 0.05) for _ in range(3)], period=7.0)
+            density = ExponentialAtmosphere(cfg.air_density).density if trial % 2 else None
+            step = spatial_rk_gill(c, wind, density)
+            t, h = rng.uniform(0.0, 100.0), rng.choice([1e-3, 1e-2, rng.uniform(1e-5, 0.2)])
+            at = {t: stages[0], t + 0.5 * h: stages[1], t + h: stages[2]}
+            distance = cfg.line_length + rng.uniform(-3.0, 6.0)  # slack and taut
+            e = [rng.gauss(0, 1) for _ in range(3)]
+            norm = math.hypot(*e)
+            p = [rng.uniform(-1e3, 1e3), rng.uniform(-1e3, 1e3), rng.uniform(0, 1e3)]
+            y = ([a + distance * b / norm for a, b in zip(p, e)]
+                 + [rng.uniform(-80, 80) for _ in range(3)]
+                 + p + [rng.uniform(-80, 80) for _ in range(3)])
+            expected, _ = rk_gill_step(
+                lambda s, y: spatial_derivatives(y, s, c, at[s], wind, density), t, y, h)
+            assert step(y, t, h, *stages) == expected
+
+
+@pytest.mark.parametrize('number', table1.CASES)
+def test_still_air_is_the_planar_run_for_every_case(number):
+    """Every Table I case, at some heading: the planar run mapped onto map, to 1e-9."""
+    heading = HEADINGS[number % len(HEADINGS)]
+    dt = 5e-3
+    origin = (120.0, -75.0, 5000.0)
+    planar = Simulator(table1.case(number))
+    space = SpatialSimulator(table1.case(number), heading=heading, release_altitude=origin[2],
+                             aircraft_start=origin[:2], ground=False)
+    for t in TIMES:
+        while planar.t < t - 1e-9:
+            planar.step(dt)
+            space.step(dt)
+        assert _bodies_close(space.state, from_planar(planar.state, heading, origin)), t
+        assert space.phase is planar.phase
+    # On to the equilibrium, which must be the same instant and state.
+    while planar.equilibrium is None and planar.t < 120.0:
+        planar.step(dt)
+        space.step(dt)
+    assert space.phase is planar.phase
+    if planar.equilibrium is None:
+        assert space.equilibrium is None
+        return
+    assert space.equilibrium == pytest.approx(planar.equilibrium, rel=1e-9)
+    ours = space.events[-1].sample
+    theirs = planar.events[-1].sample
+    assert _bodies_close(ours.state, from_planar(theirs.state, heading, origin))
+    assert ours.line_angle == pytest.approx(abs(theirs.theta - 0.5 * math.pi), abs=1e-9)
+    assert ours.tension == pytest.approx(theirs.tension, rel=1e-9, abs=1e-6)
+
+
+@pytest.mark.parametrize('heading', HEADINGS)
+def test_still_air_is_the_planar_run_at_every_heading_to_the_ground(heading):
+    cfg = table1.case(1)
+    origin = (-300.0, 40.0, 457.2)
+    planar = Simulator(cfg, initial_altitude=origin[2])
+    space = SpatialSimulator(cfg, heading=heading, release_altitude=origin[2],
+                             aircraft_start=origin[:2], target=(150.0, 80.0))
+    for t in TIMES:
+        while planar.t < t - 1e-9:
+            planar.step(2e-3)
+            space.step(2e-3)
+        assert _bodies_close(space.state, from_planar(planar.state, heading, origin)), t
+    planar.run(2e-3, stop_on=(EventKind.GROUND,), t_end=300.0)
+    space.run(2e-3, stop_on=(EventKind.GROUND,), t_end=300.0)
+    assert space.equilibrium == pytest.approx(planar.equilibrium, rel=1e-9)
+    assert space.landing == pytest.approx(planar.landing, rel=1e-9)
+    ground = planar.events[-1].sample
+    expected = from_planar(ground.state, heading, origin)
+    touchdown = space.touchdown
+    assert _close(touchdown.point, expected[0:2])
+    assert _close(touchdown.velocity, expected[3:6])
+    assert touchdown.speed == pytest.approx(ground.speed_c, rel=1e-9)
+    assert touchdown.time_of_fall == space.landing
+    assert touchdown.miss_distance == pytest.approx(
+        math.hypot(expected[0] - 150.0, expected[1] - 80.0), rel=1e-12)
+    assert space.phase is Phase.LANDED
+
+
+def _drop(cfg, wind, *, heading=0.7, carried=1.5, dt=4e-3, **kwargs):
+    """Fly a drop released after ``carried`` s to the ground; return the simulator."""
+    sim = SpatialSimulator(cfg, heading=heading, release_altitude=400.0, wind=wind,
+                           released=False, **kwargs)
+    while sim.t < carried - 1e-9:
+        sim.step(dt)
+    sim.release()
+    sim.reefing_cut()
+    sim.run(dt, stop_on=(EventKind.GROUND,), t_end=300.0)
+    return sim
+
+
+@pytest.mark.parametrize('wind', [(0.0, 0.0), (8.0, -3.0), (-12.0, 5.0), (-4.0, -9.0)])
+def test_constant_wind_adds_w_t_to_the_ground_trajectory(wind):
+    """Galilean invariance: in a constant wind W the run is the still-air run plus W t."""
+    cfg = table1.case(1)
+    W = (wind[0], wind[1], 0.0)
+    still = SpatialSimulator(cfg, heading=0.7, release_altitude=400.0, released=False)
+    windy = SpatialSimulator(cfg, heading=0.7, release_altitude=400.0, released=False,
+                             wind=ConstantWind(*W))
+    dt = 4e-3
+    for sim in (still, windy):
+        for _ in range(375):  # carried 1.5 s
+            sim.step(dt)
+        sim.release()
+        sim.reefing_cut()
+    step = 0
+    while still.phase is not Phase.LANDED:
+        step += 1
+        still.step(dt)
+        windy.step(dt)
+        if step % 250 == 0 and still.phase is not Phase.LANDED:
+            shift = [w * still.t for w in W]
+            expected = ([a + s for a, s in zip(still.state[0:3], shift)]
+                        + [a + w for a, w in zip(still.state[3:6], W)]
+                        + [a + s for a, s in zip(still.state[6:9], shift)]
+                        + [a + w for a, w in zip(still.state[9:12], W)])
+            assert _bodies_close(windy.state, expected), still.t
+            position, velocity = windy.aircraft_state()
+            flown, speed = still.aircraft_state()
+            assert _close(position, [a + s for a, s in zip(flown, shift)])
+            assert _close(velocity, [a + w for a, w in zip(speed, W)])
+    assert windy.phase is Phase.LANDED
+    assert windy.equilibrium == pytest.approx(still.equilibrium, rel=1e-9)
+    assert windy.landing == pytest.approx(still.landing, rel=1e-9)
+    ours, theirs = windy.touchdown, still.touchdown
+    assert ours.time_of_fall == pytest.approx(theirs.time_of_fall, rel=1e-9)
+    moved = [W[0] * still.landing, W[1] * still.landing]
+    assert _close(ours.point, [a + m for a, m in zip(theirs.point, moved)])
+    # Relative to the cargo at release (which drifted with the aircraft), W times the fall.
+    rel_ours = [a - b for a, b in zip(ours.point, windy.events[0].sample.position_c)]
+    rel_theirs = [a - b for a, b in zip(theirs.point, still.events[0].sample.position_c)]
+    fall = [W[0] * theirs.time_of_fall, W[1] * theirs.time_of_fall]
+    assert _close(rel_ours, [a + m for a, m in zip(rel_theirs, fall)])
+    assert _close(ours.velocity, [a + w for a, w in zip(theirs.velocity, W)])
+
+
+def test_a_lone_body_reaches_the_wind_plus_its_terminal_velocity():
+    """A slack line: each body falls at W + (0, 0, -sqrt(2 W / (rho C_D S)))."""
+    cfg = dataclasses.replace(table1.case(1), line_length=1e7)
+    c = spatial_constants(cfg)
+    _, m_p, _ = canopy.canopy_mass(cfg.full_open_area, 0.0, cfg)
+    p = CanopyState(m_p, 0.0, cfg.canopy_drag_coefficient * cfg.nominal_area)
+    W = (6.0, -9.0, 0.0)
+    step = spatial_rk_gill(c, ConstantWind(*W))
+    y = [10.0, 0.0, 5000.0, 60.0, 0.0, 0.0, 0.0, 0.0, 5000.0, 60.0, 0.0, 0.0]
+    h = 0.01
+    for i in range(30000):  # 300 s: about 50 time constants V_t / g of the cargo
+        y = step(y, i * h, h, p, p, p)
+    cargo = math.sqrt(2 * cfg.cargo_mass * cfg.gravity / (cfg.air_density * cfg.cargo_drag_area))
+    canopy_ = math.sqrt(2 * cfg.canopy_mass * cfg.gravity / (cfg.air_density * p.drag_area))
+    assert _close(y[3:6], (W[0], W[1], -cargo), rel=1e-9)
+    assert _close(y[9:12], (W[0], W[1], -canopy_), rel=1e-9)
+
+
+def test_left_and_right_crosswinds_give_mirrored_drifts():
+    """A wind mirrored about the track's vertical plane mirrors the whole run."""
+    cfg = table1.case(1)
+    heading = 0.7
+    track = air_direction(heading, 0.0)
+    left = (-track[1], track[0], 0.0)
+
+    def wind(side):
+        # Headwind and crosswind, each sheared with altitude.
+        return ShearWind([-3.0 * track[i] + side * 6.0 * left[i] for i in range(3)],
+                         [-0.01 * track[i] + side * 0.02 * left[i] for i in range(3)])
+
+    runs = [_drop(cfg, wind(side), heading=heading, target=(30.0 * track[0], 30.0 * track[1]))
+            for side in (1.0, -1.0)]
+
+    def split(sim):
+        y = sim.touchdown.point
+        return (y[0] * track[0] + y[1] * track[1], y[0] * left[0] + y[1] * left[1])
+
+    (along_l, cross_l), (along_r, cross_r) = split(runs[0]), split(runs[1])
+    assert cross_l > 20.0  # it drifted, to the left
+    assert along_l == pytest.approx(along_r, rel=1e-9)
+    assert cross_l == pytest.approx(-cross_r, rel=1e-9)
+    assert runs[0].landing == pytest.approx(runs[1].landing, rel=1e-9)
+    assert runs[0].touchdown.miss_distance == pytest.approx(runs[1].touchdown.miss_distance,
+                                                            rel=1e-9)
+
+
+def test_fourth_order_convergence_in_a_wind_shear():
+    """Error ratio ~16 per halving of dt, 0-8 s of case 1 in a sheared, varying wind."""
+    cfg = table1.case(1, momentum_form='conservative')
+    wind = ShearWind((4.0, -2.0, 0.5), (0.02, 0.03, -0.001), period=5.0)
+
+    def final(dt):
+        sim = SpatialSimulator(cfg, heading=0.4, release_altitude=600.0, wind=wind,
+                               atmosphere=ExponentialAtmosphere(cfg.air_density))
+        return sim.run(dt, t_end=8.0, stop_on=()).y[:, -1]
+
+    reference = final(0.04 / 32)
+    errors = [max(abs(a - b) for i, (a, b) in enumerate(zip(final(dt), reference))
+                  if i in (0, 1, 2, 6, 7, 8)) for dt in (0.04, 0.02, 0.01)]
+    ratios = [a / b for a, b in zip(errors, errors[1:])]
+    assert all(13.0 < r < 19.0 for r in ratios), (errors, ratios)
+
+
+def test_ground_contact_is_on_the_trajectory():
+    cfg = table1.case(1)
+    wind = ShearWind((5.0, 2.0, 0.0), (0.01, -0.01, 0.0))
+    sim = SpatialSimulator(cfg, heading=2.0, release_altitude=300.0, aircraft_start=(-40, 60),
+                           target=(-200.0, 150.0), wind=wind)
+    trajectory = sim.run(5e-3, stop_on=(EventKind.GROUND,), t_end=300.0)
+    touchdown = sim.touchdown
+    before, after = trajectory.y[:, -2], trajectory.y[:, -1]
+    assert before[2] > 0.0 and trajectory.t[-2] < touchdown.t <= trajectory.t[-1]
+    ground = trajectory.event(EventKind.GROUND).sample
+    assert ground.position_c[2] == pytest.approx(0.0, abs=1e-9)
+    assert touchdown.point == ground.position_c[:2] == tuple(after[0:2])
+    assert touchdown.velocity == ground.velocity_c and list(after[3:6]) == [0.0, 0.0, 0.0]
+    # The step's positions bracket the landing point, moving at the landing velocity.
+    gap = touchdown.t - trajectory.t[-2]
+    for i in range(2):
+        assert touchdown.point[i] == pytest.approx(before[i] + gap * touchdown.velocity[i],
+                                                   abs=1e-3)
+    assert touchdown.time_of_fall == touchdown.t - sim.release_time
+    assert touchdown.miss_distance == math.dist(touchdown.point, (-200.0, 150.0))
+    # A finer step lands at the same point (the event is located inside the step).
+    fine = SpatialSimulator(cfg, heading=2.0, release_altitude=300.0, aircraft_start=(-40, 60),
+                            target=(-200.0, 150.0), wind=wind)
+    fine.run(1e-3, stop_on=(EventKind.GROUND,), t_end=300.0)
+    assert _close(fine.touchdown.point, touchdown.point, rel=1e-8)
+    assert fine.touchdown.time_of_fall == pytest.approx(touchdown.time_of_fall, rel=1e-8)
+    # Landed: the state holds, and the line is slack by definition.
+    sim.step(5e-3)
+    assert list(sim.state) == list(after) and sim.tension == 0.0
+
+
+def test_aircraft_flies_on_in_the_wind_and_its_path_ignores_the_step():
+    cfg = table1.case(1, flight_path_angle=math.radians(5.0))
+    wind = ShearWind((3.0, -4.0, 0.0), (0.0, 0.01, 0.0), period=3.0)
+    sim = SpatialSimulator(cfg, heading=1.2, release_altitude=800.0, aircraft_start=(5, 6),
+                           wind=wind)
+    sim.run(7e-3, t_end=20.0, stop_on=())
+    position, velocity = sim.aircraft_state()
+    other = Aircraft((5.0, 6.0, 800.0), 0.0, cfg.aircraft_speed, 1.2, cfg.flight_path_angle,
+                     wind)
+    assert sim.t > 20.0  # 20 s is not a whole number of steps
+    assert _close(other.state(sim.t)[0], position, rel=1e-12)
+    assert other.state(3.0) == sim.aircraft_state(3.0)  # back in time: the same grid
+    e = air_direction(1.2, cfg.flight_path_angle)
+    assert position[2] == pytest.approx(800.0 - sim.t * cfg.aircraft_speed * math.sin(
+        cfg.flight_path_angle), rel=1e-12)
+    expected = [cfg.aircraft_speed * a + w for a, w in zip(e, wind.velocity(position[2], sim.t))]
+    assert _close(velocity, expected, rel=1e-12)
+
+
+def test_set_wind_applies_from_the_next_step():
+    cfg = table1.case(1)
+    W = (7.0, 2.0, 0.0)
+    still = SpatialSimulator(cfg, heading=0.3, release_altitude=500.0)
+    changed = SpatialSimulator(cfg, heading=0.3, release_altitude=500.0)
+    for _ in range(1000):
+        still.step(2e-3)
+        changed.step(2e-3)
+    assert list(changed.state) == list(still.state)
+    changed.set_wind(ConstantWind(*W))
+    assert changed.wind_changes == [(changed.t, changed.wind)]
+    t_change = changed.t
+    for _ in range(500):
+        still.step(2e-3)
+        changed.step(2e-3)
+    assert changed.state[1] != still.state[1]
+    # The aircraft flew in still air until the change, then drifts with W.
+    drift = [w * (changed.t - t_change) for w in W]
+    flown, _ = still.aircraft_state()
+    assert _close(changed.aircraft_state()[0], [a + d for a, d in zip(flown, drift)])
+    assert changed.aircraft_state(1.0) == still.aircraft_state(1.0)
+    # The sample reports the wind at each body.
+    assert changed.sample().wind_c == W
+    assert changed.sample().air_speed_c == pytest.approx(
+        math.dist(changed.sample().velocity_c, W))
+
+
+def test_an_atmosphere_of_constant_density_is_the_default_density():
+    cfg = table1.case(26)
+    default = SpatialSimulator(cfg, heading=-1.0, release_altitude=900.0)
+    constant = SpatialSimulator(cfg, heading=-1.0, release_altitude=900.0,
+                                atmosphere=ConstantDensity(cfg.air_density))
+    a = default.run(5e-3, t_end=15.0, stop_on=()).y[:, -1]
+    b = constant.run(5e-3, t_end=15.0, stop_on=()).y[:, -1]
+    assert _bodies_close(b, a, rel=1e-12)
+
+
+def test_thinner_air_falls_faster_at_the_local_density():
+    """With an atmosphere, drag, included air and T_0 use the density at each body."""
+    cfg = table1.case(1)
+    atmosphere = ExponentialAtmosphere(cfg.air_density)
+    high = SpatialSimulator(cfg, release_altitude=4000.0, atmosphere=atmosphere)
+    low = SpatialSimulator(cfg, release_altitude=4000.0)
+    rho = atmosphere.density(4000.0)
+    local = dataclasses.replace(cfg, air_density=rho)
+    assert high.initial_tension() == Simulator(local).initial_tension()
+    sample = high.sample()
+    assert sample.density_c == rho
+    _, _, m_ia, _, _ = high.canopy_at(0.0)
+    assert sample.included_mass == pytest.approx(
+        m_ia * atmosphere.density(sample.position_p[2]) / cfg.air_density, rel=1e-12)
+    high.run(5e-3, t_end=40.0, stop_on=())
+    low.run(5e-3, t_end=40.0, stop_on=())
+    # Fully open and near steady: the descent speed scales about as 1/sqrt(rho).
+    ratio = high.state[5] / low.state[5]
+    expected = math.sqrt(cfg.air_density / atmosphere.density(high.state[2]))
+    assert ratio == pytest.approx(expected, rel=0.02)
