@@ -4,7 +4,7 @@ import dataclasses
 import math
 import random
 
-from para2body_ros.physics import canopy, EventKind, Phase, Simulator, table1
+from para2body_ros.physics import atmosphere, canopy, EventKind, Phase, Simulator, table1, wind
 from para2body_ros.physics.dynamics import CanopyState
 from para2body_ros.physics.integrator import rk_gill_step
 from para2body_ros.physics.spatial import air_direction, Aircraft, from_planar, SpatialSimulator
@@ -246,12 +246,12 @@ def test_left_and_right_crosswinds_give_mirrored_drifts():
     track = air_direction(heading, 0.0)
     left = (-track[1], track[0], 0.0)
 
-    def wind(side):
+    def sheared(side):
         # Headwind and crosswind, each sheared with altitude.
         return ShearWind([-3.0 * track[i] + side * 6.0 * left[i] for i in range(3)],
                          [-0.01 * track[i] + side * 0.02 * left[i] for i in range(3)])
 
-    runs = [_drop(cfg, wind(side), heading=heading, target=(30.0 * track[0], 30.0 * track[1]))
+    runs = [_drop(cfg, sheared(side), heading=heading, target=(30.0 * track[0], 30.0 * track[1]))
             for side in (1.0, -1.0)]
 
     def split(sim):
@@ -369,6 +369,36 @@ def test_an_atmosphere_of_constant_density_is_the_default_density():
     a = default.run(5e-3, t_end=15.0, stop_on=()).y[:, -1]
     b = constant.run(5e-3, t_end=15.0, stop_on=()).y[:, -1]
     assert _bodies_close(b, a, rel=1e-12)
+    # The models' own constant density (uniform): the configuration's density, fast path.
+    thin = SpatialSimulator(cfg, heading=-1.0, release_altitude=900.0,
+                            atmosphere=atmosphere.ConstantDensity(1.0))
+    assert thin.config.air_density == 1.0 and thin.atmosphere is None
+    general = SpatialSimulator(cfg, heading=-1.0, release_altitude=900.0,
+                               atmosphere=ConstantDensity(1.0))
+    c = thin.run(5e-3, t_end=15.0, stop_on=()).y[:, -1]
+    d = general.run(5e-3, t_end=15.0, stop_on=()).y[:, -1]
+    assert _bodies_close(c, d, rel=1e-12) and not _bodies_close(c, a, rel=1e-3)
+
+
+def test_the_wind_and_atmosphere_models_plug_in():
+    """The models of .wind and .atmosphere: a profile and the standard atmosphere."""
+    cfg = table1.case(1)
+    rows = [(0.0, 2.0, 1.0), (150.0, 6.0, -2.0), (400.0, 10.0, -6.0)]
+    profile = wind.ProfileWind(rows)
+    isa = atmosphere.StandardAtmosphere(1200.0)
+    sim = SpatialSimulator(cfg, heading=0.5, release_altitude=380.0, wind=profile,
+                           atmosphere=isa)
+    sim.run(5e-3, stop_on=(EventKind.GROUND,), t_end=300.0)
+    ground = sim.events[-1].sample
+    assert sim.phase is Phase.LANDED and ground.wind_c == profile.velocity(0.0, 0.0)
+    assert ground.density_c == pytest.approx(isa.density(0.0), rel=1e-12)
+    assert sim.touchdown.point[0] > 300.0  # carried east by the profile
+    calm = SpatialSimulator(cfg, heading=0.5, release_altitude=380.0, wind=wind.CALM)
+    still = SpatialSimulator(cfg, heading=0.5, release_altitude=380.0)
+    for _ in range(1000):
+        calm.step(5e-3)
+        still.step(5e-3)
+    assert list(calm.state) == list(still.state)
 
 
 def test_thinner_air_falls_faster_at_the_local_density():

@@ -223,7 +223,8 @@ class SpatialSimulator(Simulator):
     :param target: the target point (x, y) in ``map``, m (for the miss distance).
     :param wind: a wind model (``velocity(altitude_m, t)``); ``None`` for still air.
     :param atmosphere: an atmosphere (``density(altitude_m)``); ``None`` for the
-        configuration's constant density (the report's).
+        configuration's constant density (the report's). One with a true ``uniform``
+        attribute (a constant density) becomes the configuration's ``air_density``.
     :param ground: whether the ground plane ends the run (ground contact) at z = 0.
     :param released, divergence_speed, t0: as for :class:`~.simulator.Simulator`.
     """
@@ -237,6 +238,10 @@ class SpatialSimulator(Simulator):
         if not (release_altitude > 0.0 and math.isfinite(release_altitude)):
             raise ValueError(f'release_altitude = {release_altitude!r} m is out of range: '
                              'accepted (0, inf) m')
+        if atmosphere is not None and getattr(atmosphere, 'uniform', False):
+            # One density everywhere: the configuration's constant density, the fast path.
+            config = dataclasses.replace(config, air_density=atmosphere.density(0.0))
+            atmosphere = None
         self.heading = heading
         self.release_altitude = release_altitude
         self.target = tuple(float(v) for v in target)
@@ -249,6 +254,7 @@ class SpatialSimulator(Simulator):
         self.aircraft = Aircraft(
             (float(aircraft_start[0]), float(aircraft_start[1]), release_altitude), t0,
             config.aircraft_speed, heading, config.flight_path_angle, self._wind)
+        self._tan_band = math.tan(config.equilibrium_band)
         self.wind_changes = []
         self.touchdown = None
         super().__init__(config, released=False, initial_altitude=None,
@@ -401,8 +407,11 @@ class SpatialSimulator(Simulator):
     def _at_equilibrium(self, t, y):
         # D7 in the air: the line within the band of the vertical (parachute above), then
         # (it needs the wind) the cargo's air-relative speed below 1.05 V_e.
+        # The angle test as a comparison of squares (no atan2 at every step): the line is
+        # within the band when the parachute is above and |horizontal| < dz tan(band).
         dx, dy, dz = y[6] - y[0], y[7] - y[1], y[8] - y[2]
-        if not math.atan2((dx * dx + dy * dy) ** 0.5, dz) < self.config.equilibrium_band:
+        reach = dz * self._tan_band
+        if not (dz > 0.0 and dx * dx + dy * dy < reach * reach):
             return False
         east, north, up = self._wind.velocity(y[2], t)
         u, v, w = y[3] - east, y[4] - north, y[5] - up

@@ -119,17 +119,9 @@ def spatial_rk_gill(c, wind, density=None):
     half_stiffness = stiffness * 0.5  # exact, and the order of spatial_derivatives
     velocity = wind.velocity
 
-    def accelerations(t, z_c, z_p, dx, dy, dz, u_c, v_c, w_c, u_p, v_p, w_p,
-                      m_p, drag_factor, mass_rate):
+    def uniform(t, z_c, z_p, dx, dy, dz, u_c, v_c, w_c, u_p, v_p, w_p,
+                m_p, drag_factor, mass_rate):
         """Return the six velocity rates of :func:`spatial_derivatives` at one stage."""
-        cargo_drag_ = cargo_drag
-        if density is not None:
-            scale_c = density(z_c) / rho0
-            scale_p = density(z_p) / rho0
-            cargo_drag_ = cargo_drag * scale_c
-            m_p = canopy_mass + (m_p - canopy_mass) * scale_p
-            mass_rate = mass_rate * scale_p
-            drag_factor = drag_factor * scale_p
         east_c, north_c, up_c = velocity(z_c, t)
         east_p, north_p, up_p = velocity(z_p, t)
         ru_c = u_c - east_c
@@ -144,7 +136,7 @@ def spatial_rk_gill(c, wind, density=None):
         pull_x = force * dx
         pull_y = force * dy
         pull_z = force * dz
-        drag_c = cargo_drag_ * (ru_c * ru_c + rv_c * rv_c + rw_c * rw_c) ** 0.5
+        drag_c = cargo_drag * (ru_c * ru_c + rv_c * rv_c + rw_c * rw_c) ** 0.5
         drag_p = drag_factor * (ru_p * ru_p + rv_p * rv_p + rw_p * rw_p) ** 0.5 + mass_rate
         return ((-drag_c * ru_c - pull_x) / m_c,
                 (-drag_c * rv_c - pull_y) / m_c,
@@ -152,6 +144,40 @@ def spatial_rk_gill(c, wind, density=None):
                 (-drag_p * ru_p + pull_x) / m_p,
                 (-drag_p * rv_p + pull_y) / m_p,
                 (-drag_p * rw_p + pull_z - canopy_weight) / m_p)
+
+    def varying(t, z_c, z_p, dx, dy, dz, u_c, v_c, w_c, u_p, v_p, w_p,
+                m_p, drag_factor, mass_rate):
+        """As ``uniform``, the cargo drag and the canopy state scaled to the local density."""
+        scale_c = density(z_c) / rho0
+        scale_p = density(z_p) / rho0
+        east_c, north_c, up_c = velocity(z_c, t)
+        east_p, north_p, up_p = velocity(z_p, t)
+        ru_c = u_c - east_c
+        rv_c = v_c - north_c
+        rw_c = w_c - up_c
+        ru_p = u_p - east_p
+        rv_p = v_p - north_p
+        rw_p = w_p - up_p
+        distance = (dx * dx + dy * dy + dz * dz) ** 0.5
+        stretch = distance - length
+        force = half_stiffness * (stretch + abs(stretch)) / distance
+        pull_x = force * dx
+        pull_y = force * dy
+        pull_z = force * dz
+        m_p = canopy_mass + (m_p - canopy_mass) * scale_p
+        drag_c = cargo_drag * scale_c * (ru_c * ru_c + rv_c * rv_c + rw_c * rw_c) ** 0.5
+        drag_p = drag_factor * scale_p * (ru_p * ru_p + rv_p * rv_p + rw_p * rw_p) ** 0.5 \
+            + mass_rate * scale_p
+        return ((-drag_c * ru_c - pull_x) / m_c,
+                (-drag_c * rv_c - pull_y) / m_c,
+                (-drag_c * rw_c - pull_z) / m_c - gravity,
+                (-drag_p * ru_p + pull_x) / m_p,
+                (-drag_p * rv_p + pull_y) / m_p,
+                (-drag_p * rw_p + pull_z - canopy_weight) / m_p)
+
+    # Two right-hand sides rather than a test at every stage: the constant density is the
+    # report's and the node's default.
+    accelerations = uniform if density is None else varying
 
     def step(y, t, h, p1, p2, p4):
         """Advance ``y`` from ``t`` by ``h`` (see :func:`spatial_rk_gill`)."""
@@ -167,67 +193,71 @@ def spatial_rk_gill(c, wind, density=None):
         # As in stepper.planar_rk_gill: a stage k_i is (velocities of stage i, accelerations
         # of stage i), so position rows take the stage's velocities.
         # k1 = f(t, y)
-        a1 = accelerations(t, z_c, z_p, x_c - x_p, y_c - y_p, z_c - z_p,
-                           u_c, v_c, w_c, u_p, v_p, w_p, m_1, drag_1, rate_1)
+        (au_c1, av_c1, aw_c1, au_p1, av_p1, aw_p1) = accelerations(
+            t, z_c, z_p, x_c - x_p, y_c - y_p, z_c - z_p,
+            u_c, v_c, w_c, u_p, v_p, w_p, m_1, drag_1, rate_1)
         # k2 = f(t + h/2, y + h/2 k1)
         x_c2 = x_c + half * u_c
         y_c2 = y_c + half * v_c
         z_c2 = z_c + half * w_c
-        u_c2 = u_c + half * a1[0]
-        v_c2 = v_c + half * a1[1]
-        w_c2 = w_c + half * a1[2]
+        u_c2 = u_c + half * au_c1
+        v_c2 = v_c + half * av_c1
+        w_c2 = w_c + half * aw_c1
         x_p2 = x_p + half * u_p
         y_p2 = y_p + half * v_p
         z_p2 = z_p + half * w_p
-        u_p2 = u_p + half * a1[3]
-        v_p2 = v_p + half * a1[4]
-        w_p2 = w_p + half * a1[5]
-        a2 = accelerations(t_2, z_c2, z_p2, x_c2 - x_p2, y_c2 - y_p2, z_c2 - z_p2,
-                           u_c2, v_c2, w_c2, u_p2, v_p2, w_p2, m_2, drag_2, rate_2)
+        u_p2 = u_p + half * au_p1
+        v_p2 = v_p + half * av_p1
+        w_p2 = w_p + half * aw_p1
+        (au_c2, av_c2, aw_c2, au_p2, av_p2, aw_p2) = accelerations(
+            t_2, z_c2, z_p2, x_c2 - x_p2, y_c2 - y_p2, z_c2 - z_p2,
+            u_c2, v_c2, w_c2, u_p2, v_p2, w_p2, m_2, drag_2, rate_2)
         # k3 = f(t + h/2, y + h (A31 k1 + A32 k2))
         x_c3 = x_c + h * (A31 * u_c + A32 * u_c2)
         y_c3 = y_c + h * (A31 * v_c + A32 * v_c2)
         z_c3 = z_c + h * (A31 * w_c + A32 * w_c2)
-        u_c3 = u_c + h * (A31 * a1[0] + A32 * a2[0])
-        v_c3 = v_c + h * (A31 * a1[1] + A32 * a2[1])
-        w_c3 = w_c + h * (A31 * a1[2] + A32 * a2[2])
+        u_c3 = u_c + h * (A31 * au_c1 + A32 * au_c2)
+        v_c3 = v_c + h * (A31 * av_c1 + A32 * av_c2)
+        w_c3 = w_c + h * (A31 * aw_c1 + A32 * aw_c2)
         x_p3 = x_p + h * (A31 * u_p + A32 * u_p2)
         y_p3 = y_p + h * (A31 * v_p + A32 * v_p2)
         z_p3 = z_p + h * (A31 * w_p + A32 * w_p2)
-        u_p3 = u_p + h * (A31 * a1[3] + A32 * a2[3])
-        v_p3 = v_p + h * (A31 * a1[4] + A32 * a2[4])
-        w_p3 = w_p + h * (A31 * a1[5] + A32 * a2[5])
-        a3 = accelerations(t_2, z_c3, z_p3, x_c3 - x_p3, y_c3 - y_p3, z_c3 - z_p3,
-                           u_c3, v_c3, w_c3, u_p3, v_p3, w_p3, m_2, drag_2, rate_2)
+        u_p3 = u_p + h * (A31 * au_p1 + A32 * au_p2)
+        v_p3 = v_p + h * (A31 * av_p1 + A32 * av_p2)
+        w_p3 = w_p + h * (A31 * aw_p1 + A32 * aw_p2)
+        (au_c3, av_c3, aw_c3, au_p3, av_p3, aw_p3) = accelerations(
+            t_2, z_c3, z_p3, x_c3 - x_p3, y_c3 - y_p3, z_c3 - z_p3,
+            u_c3, v_c3, w_c3, u_p3, v_p3, w_p3, m_2, drag_2, rate_2)
         # k4 = f(t + h, y + h (A42 k2 + A43 k3))
         x_c4 = x_c + h * (A42 * u_c2 + A43 * u_c3)
         y_c4 = y_c + h * (A42 * v_c2 + A43 * v_c3)
         z_c4 = z_c + h * (A42 * w_c2 + A43 * w_c3)
-        u_c4 = u_c + h * (A42 * a2[0] + A43 * a3[0])
-        v_c4 = v_c + h * (A42 * a2[1] + A43 * a3[1])
-        w_c4 = w_c + h * (A42 * a2[2] + A43 * a3[2])
+        u_c4 = u_c + h * (A42 * au_c2 + A43 * au_c3)
+        v_c4 = v_c + h * (A42 * av_c2 + A43 * av_c3)
+        w_c4 = w_c + h * (A42 * aw_c2 + A43 * aw_c3)
         x_p4 = x_p + h * (A42 * u_p2 + A43 * u_p3)
         y_p4 = y_p + h * (A42 * v_p2 + A43 * v_p3)
         z_p4 = z_p + h * (A42 * w_p2 + A43 * w_p3)
-        u_p4 = u_p + h * (A42 * a2[3] + A43 * a3[3])
-        v_p4 = v_p + h * (A42 * a2[4] + A43 * a3[4])
-        w_p4 = w_p + h * (A42 * a2[5] + A43 * a3[5])
-        a4 = accelerations(t + h, z_c4, z_p4, x_c4 - x_p4, y_c4 - y_p4, z_c4 - z_p4,
-                           u_c4, v_c4, w_c4, u_p4, v_p4, w_p4, m_4, drag_4, rate_4)
+        u_p4 = u_p + h * (A42 * au_p2 + A43 * au_p3)
+        v_p4 = v_p + h * (A42 * av_p2 + A43 * av_p3)
+        w_p4 = w_p + h * (A42 * aw_p2 + A43 * aw_p3)
+        (au_c4, av_c4, aw_c4, au_p4, av_p4, aw_p4) = accelerations(
+            t + h, z_c4, z_p4, x_c4 - x_p4, y_c4 - y_p4, z_c4 - z_p4,
+            u_c4, v_c4, w_c4, u_p4, v_p4, w_p4, m_4, drag_4, rate_4)
         # y1 = y + h (B1 k1 + B2 k2 + B3 k3 + B4 k4)
         return [
             x_c + h * (B1 * u_c + B2 * u_c2 + B3 * u_c3 + B4 * u_c4),
             y_c + h * (B1 * v_c + B2 * v_c2 + B3 * v_c3 + B4 * v_c4),
             z_c + h * (B1 * w_c + B2 * w_c2 + B3 * w_c3 + B4 * w_c4),
-            u_c + h * (B1 * a1[0] + B2 * a2[0] + B3 * a3[0] + B4 * a4[0]),
-            v_c + h * (B1 * a1[1] + B2 * a2[1] + B3 * a3[1] + B4 * a4[1]),
-            w_c + h * (B1 * a1[2] + B2 * a2[2] + B3 * a3[2] + B4 * a4[2]),
+            u_c + h * (B1 * au_c1 + B2 * au_c2 + B3 * au_c3 + B4 * au_c4),
+            v_c + h * (B1 * av_c1 + B2 * av_c2 + B3 * av_c3 + B4 * av_c4),
+            w_c + h * (B1 * aw_c1 + B2 * aw_c2 + B3 * aw_c3 + B4 * aw_c4),
             x_p + h * (B1 * u_p + B2 * u_p2 + B3 * u_p3 + B4 * u_p4),
             y_p + h * (B1 * v_p + B2 * v_p2 + B3 * v_p3 + B4 * v_p4),
             z_p + h * (B1 * w_p + B2 * w_p2 + B3 * w_p3 + B4 * w_p4),
-            u_p + h * (B1 * a1[3] + B2 * a2[3] + B3 * a3[3] + B4 * a4[3]),
-            v_p + h * (B1 * a1[4] + B2 * a2[4] + B3 * a3[4] + B4 * a4[4]),
-            w_p + h * (B1 * a1[5] + B2 * a2[5] + B3 * a3[5] + B4 * a4[5]),
+            u_p + h * (B1 * au_p1 + B2 * au_p2 + B3 * au_p3 + B4 * au_p4),
+            v_p + h * (B1 * av_p1 + B2 * av_p2 + B3 * av_p3 + B4 * av_p4),
+            w_p + h * (B1 * aw_p1 + B2 * aw_p2 + B3 * aw_p3 + B4 * aw_p4),
         ]
 
     return step
