@@ -176,10 +176,15 @@ def _drop(cfg, wind, *, heading=0.7, carried=1.5, dt=4e-3, **kwargs):
     return sim
 
 
+@pytest.mark.parametrize('form', ['paper', 'conservative'])
 @pytest.mark.parametrize('wind', [(0.0, 0.0), (8.0, -3.0), (-12.0, 5.0), (-4.0, -9.0)])
-def test_constant_wind_adds_w_t_to_the_ground_trajectory(wind):
-    """Galilean invariance: in a constant wind W the run is the still-air run plus W t."""
-    cfg = table1.case(1)
+def test_constant_wind_adds_w_t_to_the_ground_trajectory(wind, form):
+    """
+    Galilean invariance: in a constant wind W the run is the still-air run plus W t.
+
+    With the conservative form it holds only because -(dm_p/dt) v uses the air-relative v.
+    """
+    cfg = table1.case(1, momentum_form=form)
     W = (wind[0], wind[1], 0.0)
     still = SpatialSimulator(cfg, heading=0.7, release_altitude=400.0, released=False)
     windy = SpatialSimulator(cfg, heading=0.7, release_altitude=400.0, released=False,
@@ -219,6 +224,25 @@ def test_constant_wind_adds_w_t_to_the_ground_trajectory(wind):
     fall = [W[0] * theirs.time_of_fall, W[1] * theirs.time_of_fall]
     assert _close(rel_ours, [a + m for a, m in zip(rel_theirs, fall)])
     assert _close(ours.velocity, [a + w for a, w in zip(theirs.velocity, W)])
+
+
+def test_a_vertical_wind_component_shifts_the_trajectory_too():
+    """Galilean invariance with an up component (no ground: the drop rises with the air)."""
+    cfg = table1.case(7, momentum_form='conservative')
+    W = (-5.0, 3.0, 1.5)
+    runs = [SpatialSimulator(cfg, heading=-2.5, release_altitude=2000.0, ground=False,
+                             wind=ConstantWind(*w)).run(5e-3, t_end=30.0, stop_on=())
+            for w in ((0.0, 0.0, 0.0), W)]
+    still, windy = runs
+    for i in range(0, len(still.t), 500):
+        t = still.t[i]
+        expected = list(still.y[:, i])
+        for body in (0, 6):
+            for k in range(3):
+                expected[body + k] += W[k] * t
+                expected[body + 3 + k] += W[k]
+        assert _bodies_close(windy.y[:, i], expected), t
+    assert windy.simulator.equilibrium == pytest.approx(still.simulator.equilibrium, rel=1e-9)
 
 
 def test_a_lone_body_reaches_the_wind_plus_its_terminal_velocity():
