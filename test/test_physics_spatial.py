@@ -3,6 +3,7 @@
 import dataclasses
 import math
 import random
+import re
 
 from para2body_ros.physics import atmosphere, canopy, EventKind, Phase, Simulator, table1, wind
 from para2body_ros.physics.dynamics import CanopyState
@@ -13,6 +14,7 @@ from para2body_ros.physics.spatial_stepper import (
     spatial_derivatives,
     spatial_rk_gill,
 )
+from para2body_ros.physics.summary import RunTracker
 import pytest
 
 TIMES = (0.0, 2.0, 5.0, 10.0, 20.0)
@@ -445,3 +447,34 @@ def test_thinner_air_falls_faster_at_the_local_density():
     ratio = high.state[5] / low.state[5]
     expected = math.sqrt(cfg.air_density / atmosphere.density(high.state[2]))
     assert ratio == pytest.approx(expected, rel=0.02)
+
+
+@pytest.mark.parametrize('bad, message', [
+    ({'heading': math.nan}, 'heading = nan rad'),
+    ({'release_altitude': 0.0}, 'release_altitude = 0.0 m'),
+    ({'release_altitude': math.inf}, 'release_altitude = inf m'),
+    ({'aircraft_start': (1.0, math.inf)}, 'aircraft_start = (1.0, inf) m'),
+    ({'target': (1.0,)}, 'target = (1.0,) m'),
+])
+def test_bad_drop_zone_values_are_one_line_errors(bad, message):
+    with pytest.raises(ValueError, match=re.escape(message)) as error:
+        SpatialSimulator(table1.case(1), **bad)
+    assert '\n' not in str(error.value) and 'accepted' in str(error.value)
+
+
+def test_the_run_tracker_reads_spatial_events():
+    """summary.RunTracker (what the node reports) takes the spatial events as they are."""
+    cfg = table1.case(1)
+    sim = SpatialSimulator(cfg, release_altitude=300.0, wind=ConstantWind(4.0, 0.0))
+    tracker = RunTracker()
+    for event in sim.events:
+        tracker.add(event)
+    while sim.phase is not Phase.LANDED:
+        events = sim.step(5e-3)
+        tracker.step(sim.t, sim.tension, events)
+    summary = tracker.summary()
+    assert summary['landing_speed_m_s'] == sim.touchdown.speed
+    equilibrium = sim.events[-2].sample
+    assert summary['altitude_loss_to_equilibrium_m'] == pytest.approx(
+        300.0 - equilibrium.altitude_c, rel=1e-12)
+    assert summary['peak_tension_n'] > sim.initial_tension()

@@ -238,6 +238,10 @@ class SpatialSimulator(Simulator):
         if not (release_altitude > 0.0 and math.isfinite(release_altitude)):
             raise ValueError(f'release_altitude = {release_altitude!r} m is out of range: '
                              'accepted (0, inf) m')
+        for name, point in (('aircraft_start', aircraft_start), ('target', target)):
+            if len(point) != 2 or not all(math.isfinite(v) for v in point):
+                raise ValueError(f'{name} = {tuple(point)!r} m is out of range: accepted '
+                                 '(x, y), two finite numbers in m')
         if atmosphere is not None and getattr(atmosphere, 'uniform', False):
             # One density everywhere: the configuration's constant density, the fast path.
             config = dataclasses.replace(config, air_density=atmosphere.density(0.0))
@@ -289,6 +293,11 @@ class SpatialSimulator(Simulator):
         return self._density(altitude)
 
     # State.
+
+    @property
+    def state(self):
+        """Return a copy of the state (see :data:`.spatial_stepper.SPATIAL_STATE_NAMES`)."""
+        return np.array(self._y, dtype=float)
 
     @property
     def tension(self):

@@ -119,7 +119,7 @@ def spatial_rk_gill(c, wind, density=None):
     half_stiffness = stiffness * 0.5  # exact, and the order of spatial_derivatives
     velocity = wind.velocity
 
-    def uniform(t, z_c, z_p, dx, dy, dz, u_c, v_c, w_c, u_p, v_p, w_p,
+    def uniform(t, z_c, z_p, dx, dy, u_c, v_c, w_c, u_p, v_p, w_p,
                 m_p, drag_factor, mass_rate):
         """Return the six velocity rates of :func:`spatial_derivatives` at one stage."""
         east_c, north_c, up_c = velocity(z_c, t)
@@ -130,6 +130,7 @@ def spatial_rk_gill(c, wind, density=None):
         ru_p = u_p - east_p
         rv_p = v_p - north_p
         rw_p = w_p - up_p
+        dz = z_c - z_p
         distance = (dx * dx + dy * dy + dz * dz) ** 0.5
         stretch = distance - length
         force = half_stiffness * (stretch + abs(stretch)) / distance
@@ -145,7 +146,7 @@ def spatial_rk_gill(c, wind, density=None):
                 (-drag_p * rv_p + pull_y) / m_p,
                 (-drag_p * rw_p + pull_z - canopy_weight) / m_p)
 
-    def varying(t, z_c, z_p, dx, dy, dz, u_c, v_c, w_c, u_p, v_p, w_p,
+    def varying(t, z_c, z_p, dx, dy, u_c, v_c, w_c, u_p, v_p, w_p,
                 m_p, drag_factor, mass_rate):
         """As ``uniform``, the cargo drag and the canopy state scaled to the local density."""
         scale_c = density(z_c) / rho0
@@ -158,6 +159,7 @@ def spatial_rk_gill(c, wind, density=None):
         ru_p = u_p - east_p
         rv_p = v_p - north_p
         rw_p = w_p - up_p
+        dz = z_c - z_p
         distance = (dx * dx + dy * dy + dz * dz) ** 0.5
         stretch = distance - length
         force = half_stiffness * (stretch + abs(stretch)) / distance
@@ -194,7 +196,7 @@ def spatial_rk_gill(c, wind, density=None):
         # of stage i), so position rows take the stage's velocities.
         # k1 = f(t, y)
         (au_c1, av_c1, aw_c1, au_p1, av_p1, aw_p1) = accelerations(
-            t, z_c, z_p, x_c - x_p, y_c - y_p, z_c - z_p,
+            t, z_c, z_p, x_c - x_p, y_c - y_p,
             u_c, v_c, w_c, u_p, v_p, w_p, m_1, drag_1, rate_1)
         # k2 = f(t + h/2, y + h/2 k1)
         x_c2 = x_c + half * u_c
@@ -210,7 +212,7 @@ def spatial_rk_gill(c, wind, density=None):
         v_p2 = v_p + half * av_p1
         w_p2 = w_p + half * aw_p1
         (au_c2, av_c2, aw_c2, au_p2, av_p2, aw_p2) = accelerations(
-            t_2, z_c2, z_p2, x_c2 - x_p2, y_c2 - y_p2, z_c2 - z_p2,
+            t_2, z_c2, z_p2, x_c2 - x_p2, y_c2 - y_p2,
             u_c2, v_c2, w_c2, u_p2, v_p2, w_p2, m_2, drag_2, rate_2)
         # k3 = f(t + h/2, y + h (A31 k1 + A32 k2))
         x_c3 = x_c + h * (A31 * u_c + A32 * u_c2)
@@ -226,7 +228,7 @@ def spatial_rk_gill(c, wind, density=None):
         v_p3 = v_p + h * (A31 * av_p1 + A32 * av_p2)
         w_p3 = w_p + h * (A31 * aw_p1 + A32 * aw_p2)
         (au_c3, av_c3, aw_c3, au_p3, av_p3, aw_p3) = accelerations(
-            t_2, z_c3, z_p3, x_c3 - x_p3, y_c3 - y_p3, z_c3 - z_p3,
+            t_2, z_c3, z_p3, x_c3 - x_p3, y_c3 - y_p3,
             u_c3, v_c3, w_c3, u_p3, v_p3, w_p3, m_2, drag_2, rate_2)
         # k4 = f(t + h, y + h (A42 k2 + A43 k3))
         x_c4 = x_c + h * (A42 * u_c2 + A43 * u_c3)
@@ -242,7 +244,7 @@ def spatial_rk_gill(c, wind, density=None):
         v_p4 = v_p + h * (A42 * av_p2 + A43 * av_p3)
         w_p4 = w_p + h * (A42 * aw_p2 + A43 * aw_p3)
         (au_c4, av_c4, aw_c4, au_p4, av_p4, aw_p4) = accelerations(
-            t + h, z_c4, z_p4, x_c4 - x_p4, y_c4 - y_p4, z_c4 - z_p4,
+            t + h, z_c4, z_p4, x_c4 - x_p4, y_c4 - y_p4,
             u_c4, v_c4, w_c4, u_p4, v_p4, w_p4, m_4, drag_4, rate_4)
         # y1 = y + h (B1 k1 + B2 k2 + B3 k3 + B4 k4)
         return [
