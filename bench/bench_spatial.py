@@ -3,10 +3,10 @@ Benchmark of the spatial core: the cost of ``SpatialSimulator.step`` against ``S
 
 Same run, same case (1), same dt (1 ms), the same steps (inflating, 0-6.2 s, and fully open,
 from 7 s), best of several interleaved repeats, CPU time of this process: the planar step (the
-baseline), the spatial step in still air, in a wind profile (``wind.ProfileWind``, ten rows),
-and in the profile with the US Standard Atmosphere. The target: the step in a wind profile
-costs at most 1.5 times the planar step. Run: ``make bench`` or
-``python bench/bench_spatial.py [--quick]``.
+baseline), the spatial step in still air, in a wind profile (``wind.ProfileWind``, 17 rows to
+4000 m; the drop starts at 3000 m and flies inside the table, interpolated), and in the profile
+with the US Standard Atmosphere. The target: the step in a wind profile costs at most 1.5 times
+the planar step. Run: ``make bench`` or ``python bench/bench_spatial.py [--quick]``.
 """
 
 import argparse
@@ -18,7 +18,9 @@ from para2body_ros.physics.spatial import SpatialSimulator
 from para2body_ros.physics.wind import ProfileWind
 
 DT = 1e-3
-PROFILE = ProfileWind([(50.0 * i, 2.0 + 0.8 * i, -1.0 + 0.3 * i) for i in range(10)])
+RELEASE_ALTITUDE = 3000.0
+PROFILE = ProfileWind([(250.0 * i, 2.0 + 0.8 * i, -1.0 + 0.3 * i) for i in range(17)])
+"""A veering, strengthening wind from the ground to 4000 m: the drop flies inside the table."""
 
 
 def _window(make, skip, steps):
@@ -41,11 +43,13 @@ def main():
     config = table1.case(1)
     makers = {
         'Simulator.step (planar)': lambda: Simulator(config),
-        'spatial, still air': lambda: SpatialSimulator(config, release_altitude=3000.0),
+        'spatial, still air': lambda: SpatialSimulator(
+            config, release_altitude=RELEASE_ALTITUDE),
         'spatial, wind profile': lambda: SpatialSimulator(
-            config, release_altitude=3000.0, wind=PROFILE),
+            config, release_altitude=RELEASE_ALTITUDE, wind=PROFILE),
         'spatial, profile + ISA': lambda: SpatialSimulator(
-            config, release_altitude=3000.0, wind=PROFILE, atmosphere=StandardAtmosphere()),
+            config, release_altitude=RELEASE_ALTITUDE, wind=PROFILE,
+            atmosphere=StandardAtmosphere()),
     }
     inflating = min(steps, int(config.opening_duration / DT) - 5)
     windows = (('inflating', 0, inflating), ('open', 7000, steps))

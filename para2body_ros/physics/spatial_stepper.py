@@ -118,6 +118,7 @@ def spatial_rk_gill(c, wind, density=None):
     stiffness, length, m_c, cargo_drag, gravity, canopy_weight, half_rho, canopy_mass, rho0 = c
     half_stiffness = stiffness * 0.5  # exact, and the order of spatial_derivatives
     velocity = wind.velocity
+    gill = (A31, A32, A42, A43, B1, B2, B3, B4)
 
     def uniform(t, z_c, z_p, dx, dy, u_c, v_c, w_c, u_p, v_p, w_p,
                 m_p, drag_factor, mass_rate):
@@ -184,6 +185,8 @@ def spatial_rk_gill(c, wind, density=None):
     def step(y, t, h, p1, p2, p4):
         """Advance ``y`` from ``t`` by ``h`` (see :func:`spatial_rk_gill`)."""
         x_c, y_c, z_c, u_c, v_c, w_c, x_p, y_p, z_p, u_p, v_p, w_p = y
+        # Gill's coefficients as locals: each is read 12 times per stage.
+        a31, a32, a42, a43, b1, b2, b3, b4 = gill
         m_1, rate_1, area_1 = p1
         m_2, rate_2, area_2 = p2
         m_4, rate_4, area_4 = p4
@@ -214,52 +217,52 @@ def spatial_rk_gill(c, wind, density=None):
         (au_c2, av_c2, aw_c2, au_p2, av_p2, aw_p2) = accelerations(
             t_2, z_c2, z_p2, x_c2 - x_p2, y_c2 - y_p2,
             u_c2, v_c2, w_c2, u_p2, v_p2, w_p2, m_2, drag_2, rate_2)
-        # k3 = f(t + h/2, y + h (A31 k1 + A32 k2))
-        x_c3 = x_c + h * (A31 * u_c + A32 * u_c2)
-        y_c3 = y_c + h * (A31 * v_c + A32 * v_c2)
-        z_c3 = z_c + h * (A31 * w_c + A32 * w_c2)
-        u_c3 = u_c + h * (A31 * au_c1 + A32 * au_c2)
-        v_c3 = v_c + h * (A31 * av_c1 + A32 * av_c2)
-        w_c3 = w_c + h * (A31 * aw_c1 + A32 * aw_c2)
-        x_p3 = x_p + h * (A31 * u_p + A32 * u_p2)
-        y_p3 = y_p + h * (A31 * v_p + A32 * v_p2)
-        z_p3 = z_p + h * (A31 * w_p + A32 * w_p2)
-        u_p3 = u_p + h * (A31 * au_p1 + A32 * au_p2)
-        v_p3 = v_p + h * (A31 * av_p1 + A32 * av_p2)
-        w_p3 = w_p + h * (A31 * aw_p1 + A32 * aw_p2)
+        # k3 = f(t + h/2, y + h (a31 k1 + a32 k2))
+        x_c3 = x_c + h * (a31 * u_c + a32 * u_c2)
+        y_c3 = y_c + h * (a31 * v_c + a32 * v_c2)
+        z_c3 = z_c + h * (a31 * w_c + a32 * w_c2)
+        u_c3 = u_c + h * (a31 * au_c1 + a32 * au_c2)
+        v_c3 = v_c + h * (a31 * av_c1 + a32 * av_c2)
+        w_c3 = w_c + h * (a31 * aw_c1 + a32 * aw_c2)
+        x_p3 = x_p + h * (a31 * u_p + a32 * u_p2)
+        y_p3 = y_p + h * (a31 * v_p + a32 * v_p2)
+        z_p3 = z_p + h * (a31 * w_p + a32 * w_p2)
+        u_p3 = u_p + h * (a31 * au_p1 + a32 * au_p2)
+        v_p3 = v_p + h * (a31 * av_p1 + a32 * av_p2)
+        w_p3 = w_p + h * (a31 * aw_p1 + a32 * aw_p2)
         (au_c3, av_c3, aw_c3, au_p3, av_p3, aw_p3) = accelerations(
             t_2, z_c3, z_p3, x_c3 - x_p3, y_c3 - y_p3,
             u_c3, v_c3, w_c3, u_p3, v_p3, w_p3, m_2, drag_2, rate_2)
-        # k4 = f(t + h, y + h (A42 k2 + A43 k3))
-        x_c4 = x_c + h * (A42 * u_c2 + A43 * u_c3)
-        y_c4 = y_c + h * (A42 * v_c2 + A43 * v_c3)
-        z_c4 = z_c + h * (A42 * w_c2 + A43 * w_c3)
-        u_c4 = u_c + h * (A42 * au_c2 + A43 * au_c3)
-        v_c4 = v_c + h * (A42 * av_c2 + A43 * av_c3)
-        w_c4 = w_c + h * (A42 * aw_c2 + A43 * aw_c3)
-        x_p4 = x_p + h * (A42 * u_p2 + A43 * u_p3)
-        y_p4 = y_p + h * (A42 * v_p2 + A43 * v_p3)
-        z_p4 = z_p + h * (A42 * w_p2 + A43 * w_p3)
-        u_p4 = u_p + h * (A42 * au_p2 + A43 * au_p3)
-        v_p4 = v_p + h * (A42 * av_p2 + A43 * av_p3)
-        w_p4 = w_p + h * (A42 * aw_p2 + A43 * aw_p3)
+        # k4 = f(t + h, y + h (a42 k2 + a43 k3))
+        x_c4 = x_c + h * (a42 * u_c2 + a43 * u_c3)
+        y_c4 = y_c + h * (a42 * v_c2 + a43 * v_c3)
+        z_c4 = z_c + h * (a42 * w_c2 + a43 * w_c3)
+        u_c4 = u_c + h * (a42 * au_c2 + a43 * au_c3)
+        v_c4 = v_c + h * (a42 * av_c2 + a43 * av_c3)
+        w_c4 = w_c + h * (a42 * aw_c2 + a43 * aw_c3)
+        x_p4 = x_p + h * (a42 * u_p2 + a43 * u_p3)
+        y_p4 = y_p + h * (a42 * v_p2 + a43 * v_p3)
+        z_p4 = z_p + h * (a42 * w_p2 + a43 * w_p3)
+        u_p4 = u_p + h * (a42 * au_p2 + a43 * au_p3)
+        v_p4 = v_p + h * (a42 * av_p2 + a43 * av_p3)
+        w_p4 = w_p + h * (a42 * aw_p2 + a43 * aw_p3)
         (au_c4, av_c4, aw_c4, au_p4, av_p4, aw_p4) = accelerations(
             t + h, z_c4, z_p4, x_c4 - x_p4, y_c4 - y_p4,
             u_c4, v_c4, w_c4, u_p4, v_p4, w_p4, m_4, drag_4, rate_4)
-        # y1 = y + h (B1 k1 + B2 k2 + B3 k3 + B4 k4)
+        # y1 = y + h (b1 k1 + b2 k2 + b3 k3 + b4 k4)
         return [
-            x_c + h * (B1 * u_c + B2 * u_c2 + B3 * u_c3 + B4 * u_c4),
-            y_c + h * (B1 * v_c + B2 * v_c2 + B3 * v_c3 + B4 * v_c4),
-            z_c + h * (B1 * w_c + B2 * w_c2 + B3 * w_c3 + B4 * w_c4),
-            u_c + h * (B1 * au_c1 + B2 * au_c2 + B3 * au_c3 + B4 * au_c4),
-            v_c + h * (B1 * av_c1 + B2 * av_c2 + B3 * av_c3 + B4 * av_c4),
-            w_c + h * (B1 * aw_c1 + B2 * aw_c2 + B3 * aw_c3 + B4 * aw_c4),
-            x_p + h * (B1 * u_p + B2 * u_p2 + B3 * u_p3 + B4 * u_p4),
-            y_p + h * (B1 * v_p + B2 * v_p2 + B3 * v_p3 + B4 * v_p4),
-            z_p + h * (B1 * w_p + B2 * w_p2 + B3 * w_p3 + B4 * w_p4),
-            u_p + h * (B1 * au_p1 + B2 * au_p2 + B3 * au_p3 + B4 * au_p4),
-            v_p + h * (B1 * av_p1 + B2 * av_p2 + B3 * av_p3 + B4 * av_p4),
-            w_p + h * (B1 * aw_p1 + B2 * aw_p2 + B3 * aw_p3 + B4 * aw_p4),
+            x_c + h * (b1 * u_c + b2 * u_c2 + b3 * u_c3 + b4 * u_c4),
+            y_c + h * (b1 * v_c + b2 * v_c2 + b3 * v_c3 + b4 * v_c4),
+            z_c + h * (b1 * w_c + b2 * w_c2 + b3 * w_c3 + b4 * w_c4),
+            u_c + h * (b1 * au_c1 + b2 * au_c2 + b3 * au_c3 + b4 * au_c4),
+            v_c + h * (b1 * av_c1 + b2 * av_c2 + b3 * av_c3 + b4 * av_c4),
+            w_c + h * (b1 * aw_c1 + b2 * aw_c2 + b3 * aw_c3 + b4 * aw_c4),
+            x_p + h * (b1 * u_p + b2 * u_p2 + b3 * u_p3 + b4 * u_p4),
+            y_p + h * (b1 * v_p + b2 * v_p2 + b3 * v_p3 + b4 * v_p4),
+            z_p + h * (b1 * w_p + b2 * w_p2 + b3 * w_p3 + b4 * w_p4),
+            u_p + h * (b1 * au_p1 + b2 * au_p2 + b3 * au_p3 + b4 * au_p4),
+            v_p + h * (b1 * av_p1 + b2 * av_p2 + b3 * av_p3 + b4 * av_p4),
+            w_p + h * (b1 * aw_p1 + b2 * aw_p2 + b3 * aw_p3 + b4 * aw_p4),
         ]
 
     return step
