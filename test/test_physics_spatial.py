@@ -381,6 +381,19 @@ def test_set_wind_applies_from_the_next_step():
     flown, _ = still.aircraft_state()
     assert _close(changed.aircraft_state()[0], [a + d for a, d in zip(flown, drift)])
     assert changed.aircraft_state(1.0) == still.aircraft_state(1.0)
+    # Two changes at one instant: the second one holds.
+    twice = SpatialSimulator(cfg, heading=0.3, release_altitude=500.0)
+    twice.step(2e-3)
+    twice.set_wind(ConstantWind(-20.0, 0.0))
+    twice.set_wind(ConstantWind(*W))
+    twice.step(2e-3)
+    once = SpatialSimulator(cfg, heading=0.3, release_altitude=500.0)
+    once.step(2e-3)
+    once.set_wind(ConstantWind(*W))
+    once.step(2e-3)
+    assert list(twice.state) == list(once.state)
+    assert twice.aircraft_state() == once.aircraft_state()
+    assert len(twice.aircraft._segments) == 2
     # The sample reports the wind at each body.
     assert changed.sample().wind_c == W
     assert changed.sample().air_speed_c == pytest.approx(

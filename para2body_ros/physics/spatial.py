@@ -40,7 +40,7 @@ class StillAir:
     """No wind anywhere: the default wind model."""
 
     def velocity(self, altitude_m, t):
-        """Return the air velocity (east, north, up) in m/s: zero."""
+        """Return zero: the air moves nowhere (east, north, up, m/s)."""
         return (0.0, 0.0, 0.0)
 
 
@@ -106,6 +106,8 @@ class Aircraft:
         """Fly in ``wind`` from time ``t`` on (the path before ``t`` keeps the old wind)."""
         position, _ = self.state(t)
         index = self._segment(t)
+        if self._segments[index][0] == t and index > 0:
+            index -= 1  # a second change at the same time replaces the first
         del self._segments[index + 1:], self._grid[index + 1:]
         self._segments.append((t, tuple(position), wind))
         self._grid.append((t, list(position)))
@@ -187,7 +189,7 @@ class SpatialSample:
 
     @property
     def state(self):
-        """Return the state vector (see :data:`.spatial_stepper.SPATIAL_STATE_NAMES`)."""
+        """Return the 12 components as a vector (:data:`.spatial_stepper.SPATIAL_STATE_NAMES`)."""
         return np.array(self.position_c + self.velocity_c + self.position_p + self.velocity_p)
 
 
@@ -296,7 +298,7 @@ class SpatialSimulator(Simulator):
 
     @property
     def state(self):
-        """Return a copy of the state (see :data:`.spatial_stepper.SPATIAL_STATE_NAMES`)."""
+        """Return a copy of the 12 components (:data:`.spatial_stepper.SPATIAL_STATE_NAMES`)."""
         return np.array(self._y, dtype=float)
 
     @property
