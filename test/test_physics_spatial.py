@@ -166,6 +166,32 @@ def test_still_air_is_the_planar_run_at_every_heading_to_the_ground(heading):
     assert space.phase is Phase.LANDED
 
 
+@pytest.mark.parametrize('number', [1, 24, 35])
+def test_still_air_carried_then_released_is_the_planar_run(number):
+    """The carried phase and a later release and cut (also diving or climbing, Phi_0)."""
+    cfg = table1.case(number)
+    heading = 1.0
+    origin = (10.0, 20.0, 3000.0)
+    planar = Simulator(cfg, released=False)
+    space = SpatialSimulator(cfg, heading=heading, release_altitude=origin[2],
+                             aircraft_start=origin[:2], released=False)
+    for sim in (planar, space):
+        for _ in range(300):
+            sim.step(5e-3)
+    assert _bodies_close(space.state, from_planar(planar.state, heading, origin))
+    for sim in (planar, space):
+        sim.release()
+        for _ in range(100):
+            sim.step(5e-3)
+        sim.reefing_cut()
+    for _ in range(3000):
+        planar.step(5e-3)
+        space.step(5e-3)
+    assert _bodies_close(space.state, from_planar(planar.state, heading, origin))
+    assert [e.kind for e in space.events] == [e.kind for e in planar.events]
+    assert [e.t for e in space.events] == pytest.approx([e.t for e in planar.events], rel=1e-9)
+
+
 def _drop(cfg, wind, *, heading=0.7, carried=1.5, dt=4e-3, **kwargs):
     """Fly a drop released after ``carried`` s to the ground; return the simulator."""
     sim = SpatialSimulator(cfg, heading=heading, release_altitude=400.0, wind=wind,
