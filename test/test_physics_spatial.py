@@ -517,3 +517,20 @@ def test_the_run_tracker_reads_spatial_events():
     assert summary['altitude_loss_to_equilibrium_m'] == pytest.approx(
         300.0 - equilibrium.altitude_c, rel=1e-12)
     assert summary['peak_tension_n'] > sim.initial_tension()
+
+
+def test_the_trajectory_agrees_with_its_samples():
+    cfg = table1.case(3)
+    sim = SpatialSimulator(cfg, heading=2.2, release_altitude=700.0,
+                           wind=ShearWind((3.0, 1.0, 0.0), (0.01, 0.0, 0.0)))
+    trajectory = sim.run(1e-2, t_end=25.0, stop_on=())
+    i = trajectory.index(12.0)
+    sample = trajectory.sample(i)
+    assert trajectory.t[i] == pytest.approx(12.0) and sample.phase is sim.phase_at(12.0)
+    assert list(sample.state) == list(trajectory.y[:, i])
+    assert trajectory['z_p'][i] == sample.position_p[2]
+    assert trajectory.distance[i] == pytest.approx(sample.distance, rel=1e-12)
+    assert trajectory.tension[i] == pytest.approx(sample.tension, rel=1e-12)
+    assert trajectory.line_angle[i] == pytest.approx(sample.line_angle, rel=1e-12)
+    assert sample.wind_c == pytest.approx(sim.wind.velocity(sample.position_c[2], 12.0))
+    assert trajectory.event(EventKind.FULL_OPEN).t == pytest.approx(cfg.opening_duration)
