@@ -534,3 +534,21 @@ def test_the_trajectory_agrees_with_its_samples():
     assert trajectory.line_angle[i] == pytest.approx(sample.line_angle, rel=1e-12)
     assert sample.wind_c == pytest.approx(sim.wind.velocity(sample.position_c[2], 12.0))
     assert trajectory.event(EventKind.FULL_OPEN).t == pytest.approx(cfg.opening_duration)
+
+
+def test_a_turbulent_drop_is_reproducible_from_its_seed_whatever_the_step():
+    """Dryden turbulence on its own time grid: one seed, one landing point, at any dt."""
+    cfg = table1.case(1)
+
+    def land(seed, dt):
+        gusty = wind.build_wind(5.0, -2.0, turbulence='moderate', turbulence_seed=seed)
+        sim = SpatialSimulator(cfg, heading=0.3, release_altitude=250.0, wind=gusty)
+        sim.run(dt, stop_on=(EventKind.GROUND,), t_end=300.0)
+        return sim.touchdown
+
+    first, again, other = land(3, 4e-3), land(3, 4e-3), land(4, 4e-3)
+    assert first == again
+    assert math.dist(first.point, other.point) > 0.5
+    finer = land(3, 1e-3)
+    assert math.dist(finer.point, first.point) < 1e-6
+    assert finer.time_of_fall == pytest.approx(first.time_of_fall, abs=1e-6)
