@@ -8,7 +8,13 @@ import re
 from para2body_ros.physics import atmosphere, canopy, EventKind, Phase, Simulator, table1, wind
 from para2body_ros.physics.dynamics import CanopyState
 from para2body_ros.physics.integrator import rk_gill_step
-from para2body_ros.physics.spatial import air_direction, Aircraft, from_planar, SpatialSimulator
+from para2body_ros.physics.spatial import (
+    air_direction,
+    Aircraft,
+    from_planar,
+    SpatialSimulator,
+    STILL_AIR,
+)
 from para2body_ros.physics.spatial_stepper import (
     spatial_constants,
     spatial_derivatives,
@@ -419,7 +425,7 @@ def test_set_wind_applies_from_the_next_step():
     once.step(2e-3)
     assert list(twice.state) == list(once.state)
     assert twice.aircraft_state() == once.aircraft_state()
-    assert len(twice.aircraft._segments) == 2
+    assert [s[2] for s in twice.aircraft.segments] == [STILL_AIR, twice.wind]
     # The sample reports the wind at each body.
     assert changed.sample().wind_c == W
     assert changed.sample().air_speed_c == pytest.approx(

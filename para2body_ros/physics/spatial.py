@@ -102,6 +102,11 @@ class Aircraft:
         self._segments = [(t0, tuple(start), wind)]
         self._grid = [(t0, list(start))]
 
+    @property
+    def segments(self):
+        """Return the path's segments ``(t_start, position, wind)``, one per wind flown."""
+        return list(self._segments)
+
     def set_wind(self, wind, t):
         """Fly in ``wind`` from time ``t`` on (the path before ``t`` keeps the old wind)."""
         position, _ = self.state(t)
