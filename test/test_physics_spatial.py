@@ -38,7 +38,7 @@ class ConstantWind:
 
 
 class ShearWind:
-    """A smooth stand-in: a linear shear along two directions, slowly varying in time."""
+    """A smooth stand-in: each component linear in altitude, optionally varying in time."""
 
     def __init__(self, base, gradient, period=0.0):
         self.base = base
