@@ -105,6 +105,7 @@ def test_batch_equals_the_single_case_core_on_a_mixed_set():
     cases = _mixed_set()
     result = _run_batch(cases)
     assert len(result) == len(cases)
+    assert all(a is case[0] for a, case in zip(result.configs, cases))
     reached = 0
     for i, case in enumerate(cases):
         sim, trajectory = _run_single(case)

@@ -213,8 +213,8 @@ def run(configs, dt, *, headings=0.0, release_altitudes=457.2, aircraft_starts=(
         _per_case('release_altitudes', release_altitudes, n),
         _per_case('aircraft_starts', aircraft_starts, n, 2),
         _per_case('targets', targets, n, 2),
-        _models('winds', winds, n, 'velocity'), _models('atmospheres', atmospheres, n,
-                                                         'density')))
+        _models('winds', winds, n, 'velocity'),
+        _models('atmospheres', atmospheres, n, 'density')))
     if chunk_size is None:
         chunk_size = n
     if not (isinstance(chunk_size, numbers.Integral) and chunk_size >= 1):
@@ -310,6 +310,7 @@ class _SpatialChunk(_Chunk):
         # The planar chunk's canopy and constants of each case's effective configuration (a
         # uniform atmosphere is folded into its density, as the single-case core does).
         super().__init__([s.config for s in sims], dt, t_end, n_steps, None, None)
+        self.configs = [case[0] for case in cases]  # as given, for the result
         n = len(sims)
         self.air = _Air([s.wind for s in sims], [s.atmosphere for s in sims])
         self.y = np.array([s.state for s in sims], dtype=float).T.copy()
