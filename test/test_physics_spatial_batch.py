@@ -117,7 +117,7 @@ def test_batch_equals_the_single_case_core_on_a_mixed_set():
 
 
 def test_results_do_not_depend_on_grouping_chunks_or_order():
-    """Bit for bit: one run, chunks of 1 and 3, equal wind objects apart, cases reversed."""
+    """Bit for bit: one run, chunks of 1 and 4, 2 workers, equal wind objects, reversed."""
     cases = _mixed_set()[:6]
     whole = _run_batch(cases)
     copies = [case[:5] + (None if case[5] is None else _copy_wind(case[5]),) + case[6:]
@@ -125,6 +125,7 @@ def test_results_do_not_depend_on_grouping_chunks_or_order():
     reversed_run = _run_batch(cases[::-1])
     for other, order in ((_run_batch(cases, chunk_size=1), slice(None)),
                          (_run_batch(cases, chunk_size=4), slice(None)),
+                         (_run_batch(cases, workers=2), slice(None)),
                          (_run_batch(copies), slice(None)),
                          (reversed_run, slice(None, None, -1))):
         for name in ('status', 'landing_time', 'landing_state', 't_eq', 'state_eq', 't_final',
@@ -188,6 +189,7 @@ def test_a_drop_still_in_the_air_at_t_end():
     ({'winds': [None]}, 'winds has 1 entries'),
     ({'targets': [(0.0, 0.0)] * 3}, 'targets has 3 entries'),
     ({'chunk_size': 0}, 'chunk_size = 0 is out of range'),
+    ({'workers': -1}, 'workers = -1 is out of range'),
     ({'dt': -1.0}, 'dt = -1.0 s is out of range'),
 ])
 def test_bad_arguments_give_one_line(kwargs, message):

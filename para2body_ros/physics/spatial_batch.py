@@ -26,7 +26,9 @@ the report: three dimensions in moving air".
 
 from dataclasses import dataclass
 import math
+import multiprocessing
 import numbers
+import os
 
 import numpy as np
 
@@ -185,7 +187,7 @@ def _models(name, value, n, attribute):
 
 def run(configs, dt, *, headings=0.0, release_altitudes=457.2, aircraft_starts=(0.0, 0.0),
         targets=(0.0, 0.0), winds=None, atmospheres=None, t_end=DEFAULT_T_END,
-        chunk_size=None):
+        chunk_size=None, workers=1):
     """
     Fly every configuration of ``configs`` from release to the ground with step ``dt``.
 
@@ -198,7 +200,9 @@ def run(configs, dt, *, headings=0.0, release_altitudes=457.2, aircraft_starts=(
     :param dt: the fixed step, in s, for every case.
     :param t_end: give up on a case still in the air at this time, in s.
     :param chunk_size: run the cases in consecutive chunks of at most this many (memory);
-        ``None``: all at once. The results do not depend on it.
+        ``None``: all at once (one chunk per worker). The results do not depend on it.
+    :param workers: processes to run the chunks on (``0``: one per CPU), forked as in
+        :func:`.batch.run`. The results do not depend on it.
     :returns: a :class:`SpatialBatchResult`.
     """
     configs = list(configs)
@@ -215,14 +219,40 @@ def run(configs, dt, *, headings=0.0, release_altitudes=457.2, aircraft_starts=(
         _per_case('targets', targets, n, 2),
         _models('winds', winds, n, 'velocity'),
         _models('atmospheres', atmospheres, n, 'density')))
+    if not (isinstance(workers, numbers.Integral) and workers >= 0):
+        raise ValueError(f'workers = {workers!r} is out of range: accepted an integer >= 0 '
+                         '(0: one per CPU)')
+    workers = (os.cpu_count() or 1) if workers == 0 else int(workers)
+    workers = min(workers, n)
     if chunk_size is None:
-        chunk_size = n
+        chunk_size = -(-n // workers)
     if not (isinstance(chunk_size, numbers.Integral) and chunk_size >= 1):
         raise ValueError(f'chunk_size = {chunk_size!r} is out of range: accepted an integer '
                          '>= 1 or None')
-    parts = [_SpatialChunk(cases[k:k + chunk_size], dt, t_end, n_steps).run()
-             for k in range(0, n, chunk_size)]
+    bounds = [(k, min(k + chunk_size, n)) for k in range(0, n, chunk_size)]
+    args = (dt, t_end, n_steps)
+    workers = min(workers, len(bounds))
+    if workers == 1:
+        parts = [_SpatialChunk(cases[lo:hi], *args).run() for lo, hi in bounds]
+    else:
+        global _SHARED
+        _SHARED = (cases, args)
+        try:
+            with multiprocessing.get_context('fork').Pool(workers) as pool:
+                parts = pool.map(_run_shared, bounds, chunksize=1)
+        finally:
+            _SHARED = None
     return parts[0] if len(parts) == 1 else SpatialBatchResult.merge(parts)
+
+
+_SHARED = None
+"""What forked workers inherit: the cases and the run arguments."""
+
+
+def _run_shared(bounds):
+    cases, args = _SHARED
+    lo, hi = bounds
+    return _SpatialChunk(cases[lo:hi], *args).run()
 
 
 class _Air:
