@@ -3,11 +3,11 @@ Benchmark of the spatial batch engine: many drops of case 1 flown to the ground 
 
 N drops (default 1000) of Table I case 1 from 457.2 m, headings spread over the circle, in one
 17-row wind profile (one model object: one ``velocity_array`` call per stage), at dt = 10 ms:
-the batch engine (:func:`.spatial_batch.run`, best of ``--repeats``) beside the per-drop loop of
-:class:`~.spatial.SpatialSimulator` timed on a sample of the drops in the same run and scaled to
-N. Prints the time per drop of each, their ratio, and the largest difference between the two in
-landing point and time of fall on the sampled drops. Run ``python bench/bench_spatial_batch.py``
-(``--quick``: 200 drops, fewer repeats).
+the batch engine (:func:`.spatial_batch.run`, best of ``--repeats``, on 1 and 2 workers)
+beside the per-drop loop of :class:`~.spatial.SpatialSimulator` timed on a sample of the drops
+in the same run and scaled to N. Prints the time per drop of each, their ratio, and the largest
+difference between the two in landing point and time of fall on the sampled drops. Run
+``python bench/bench_spatial_batch.py`` (``--quick``: 200 drops, fewer repeats).
 """
 
 import argparse
@@ -53,13 +53,17 @@ def main():
     model = profile()
     cfg = table1.case(1)
     headings, starts = drops(args.drops)
-    best = math.inf
-    for _ in range(args.repeats):
-        start = time.perf_counter()
-        result = spatial_batch.run([cfg] * args.drops, DT, headings=headings,
-                                   release_altitudes=RELEASE_ALTITUDE, aircraft_starts=starts,
-                                   winds=model)
-        best = min(best, time.perf_counter() - start)
+    timings = {}
+    for workers in (1, 2):
+        best = math.inf
+        for _ in range(args.repeats):
+            start = time.perf_counter()
+            result = spatial_batch.run([cfg] * args.drops, DT, headings=headings,
+                                       release_altitudes=RELEASE_ALTITUDE,
+                                       aircraft_starts=starts, winds=model, workers=workers)
+            best = min(best, time.perf_counter() - start)
+        timings[workers] = best
+    best = timings[1]
     sample = np.linspace(0, args.drops - 1, args.sample).astype(int)
     start = time.perf_counter()
     single = []
@@ -77,6 +81,8 @@ def main():
           f'dt = {DT * 1e3:g} ms ({steps} steps, {int((result.status == 0).sum())} landed):')
     print(f'  batch engine:        {best:8.2f} s  {best / args.drops * 1e3:8.2f} ms per drop  '
           f'({best / steps / args.drops * 1e6:.2f} us per drop-step)')
+    print(f'  batch on 2 workers:  {timings[2]:8.2f} s  '
+          f'{timings[2] / args.drops * 1e3:8.2f} ms per drop')
     print(f'  single-case loop:    {loop * args.drops:8.2f} s  {loop * 1e3:8.2f} ms per drop  '
           f'(timed on {sample.size} drops, scaled)')
     print(f'  ratio single/batch:  {loop * args.drops / best:8.1f}x')
