@@ -83,6 +83,30 @@ def positive_float(unit=''):
     return parse
 
 
+def bounded_float(low, high, unit='', *, low_closed=False, high_closed=True):
+    """
+    Return an argparse type: a finite number in the range from ``low`` to ``high``.
+
+    The range is open or closed at each end as ``low_closed`` and ``high_closed`` say (by
+    default ``(low, high]``); ``unit`` is named in the accepted range.
+    """
+    lo, hi = '[' if low_closed else '(', ']' if high_closed else ')'
+    accepted = f'accepted {lo}{low:g}, {high:g}{hi} {unit}'.rstrip()
+
+    def parse(text):
+        try:
+            value = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f'{shown(text)} is not a number: {accepted}')
+        above = value >= low if low_closed else value > low
+        below = value <= high if high_closed else value < high
+        if not (above and below and math.isfinite(value)):
+            raise argparse.ArgumentTypeError(f'{shown(text)} is out of range: {accepted}')
+        return value
+    parse.__name__ = 'number'
+    return parse
+
+
 step_size = positive_float('s')
 """The argparse type of an integration step (``--dt``), in s; see also :func:`check_steps`."""
 

@@ -12,10 +12,40 @@ import math
 
 from .. import cli
 from ..physics import AirdropConfig, FIELDS, InvalidConfigError, table1
+from ..physics.config import FieldSpec
 from ..physics.units import FT, LBF
 
 MAX_GRID = 1_000_000
 """The largest grid a scan may build."""
+
+MAX_SEED = 2**32 - 1
+"""The largest turbulence seed a scan accepts."""
+
+FLIGHT_FIELDS = {spec.name: spec for spec in (
+    FieldSpec('wind_east', 'm/s', 'wind_east', 'east component of a constant wind, at all '
+              'heights (where the air moves to)', -100.0, 100.0, True, True),
+    FieldSpec('wind_north', 'm/s', 'wind_north', 'north component of a constant wind, at all '
+              'heights (where the air moves to)', -100.0, 100.0, True, True),
+    FieldSpec('heading', 'rad', 'heading', 'ENU yaw of the track (0 east, pi/2 north)',
+              -2.0 * math.pi, 2.0 * math.pi, True, True),
+    FieldSpec('wind_reference_height', 'm', 'wind_reference_height',
+              'height of wind_east, wind_north when wind_shear_exponent is not 0', 0.0,
+              10000.0, False, True),
+    FieldSpec('wind_shear_exponent', '', 'wind_shear_exponent',
+              'power-law exponent of the boundary layer (0: the same wind at all heights)',
+              0.0, 1.0, True, True),
+    FieldSpec('turbulence_seed', '', 'turbulence_seed', 'seed of the Dryden gust history (an '
+              'integer)', 0.0, float(MAX_SEED), True, True),
+)}
+"""Fields of the flight, not of :class:`~.physics.config.AirdropConfig`: the wind and the
+heading, flown by the spatial core (``sweep --to-ground``). SI, no report symbols."""
+
+FLIGHT_DEFAULTS = {'wind_east': 0.0, 'wind_north': 0.0, 'heading': 0.0,
+                   'wind_reference_height': 10.0, 'wind_shear_exponent': 0.0,
+                   'turbulence_seed': 0}
+"""The flight fields' values when not scanned: still air, heading east."""
+
+_INTEGER_FIELDS = {'turbulence_seed'}
 
 _BY_SYMBOL = {spec.symbol: spec for spec in FIELDS.values()}
 _FIELD_NAMES = {f.name for f in dataclasses.fields(AirdropConfig)}
@@ -74,12 +104,15 @@ def resolve(name):
         return _BY_SYMBOL[name], True
     if name in FIELDS:
         return FIELDS[name], False
+    if name in FLIGHT_FIELDS:
+        return FLIGHT_FIELDS[name], False
     if name == 'L':
         raise ScanError("unknown field 'L': L = l / S_De is a result, not an input; scan l "
                         '(ft) or line_length (m)')
     symbols = ', '.join(spec.symbol for spec in FIELDS.values())
     raise ScanError(f'unknown field {cli.shown(name)}: accepted report symbols ({symbols}; '
-                    f'imperial units) or SI names ({", ".join(FIELDS)})')
+                    f'imperial units), SI names ({", ".join(FIELDS)}) or flight fields '
+                    f'({", ".join(FLIGHT_FIELDS)}; SI, with --to-ground)')
 
 
 def _number(text, what):
@@ -134,7 +167,15 @@ def parse_scan(text):
         if not field.contains(scan.si(value)):
             shown = f'{value:g} {scan.unit}'.rstrip()
             raise ScanError(f'{name} = {shown} is out of range: accepted {scan.accepted()}')
+        if name in _INTEGER_FIELDS and not float(value).is_integer():
+            raise ScanError(f'{name} = {value:g} is not an integer: accepted the integers 0 to '
+                            f'{MAX_SEED}')
     return scan
+
+
+def is_flight(scan):
+    """Return whether ``scan`` sets a flight field (:data:`FLIGHT_FIELDS`), not a config one."""
+    return scan.field.name in FLIGHT_FIELDS
 
 
 def _read_yaml(path):
@@ -305,11 +346,17 @@ def base_from_params(path):
 
 @dataclass(frozen=True)
 class Point:
-    """One configuration of a grid: its base case (or ``None``), scan values and config."""
+    """
+    One configuration of a grid: its base case (or ``None``), scan values and config.
+
+    ``flight`` holds the scanned flight fields (:data:`FLIGHT_FIELDS`, SI), the others at
+    :data:`FLIGHT_DEFAULTS`.
+    """
 
     case: object
     values: tuple
     config: AirdropConfig
+    flight: dict = dataclasses.field(default_factory=dict)
 
 
 def grid(bases, scans):
@@ -328,7 +375,10 @@ def grid(bases, scans):
     points = []
     for case, base in bases:
         for values in itertools.product(*(s.values for s in scans)):
-            changes = {s.field.name: s.si(v) for s, v in zip(scans, values)}
+            changes = {s.field.name: s.si(v) for s, v in zip(scans, values) if not is_flight(s)}
+            flight = dict(FLIGHT_DEFAULTS)
+            flight.update((s.field.name, s.si(v)) for s, v in zip(scans, values) if is_flight(s))
+            flight['turbulence_seed'] = int(flight['turbulence_seed'])
             try:
                 config = dataclasses.replace(base, **changes) if changes else base
             except InvalidConfigError as error:
@@ -336,7 +386,7 @@ def grid(bases, scans):
                                   for s, v in zip(scans, values))
                 prefix = f'case {case}, ' if case is not None else ''
                 raise ScanError(f'{prefix}{where}: {error}') from None
-            points.append(Point(case, values, config))
+            points.append(Point(case, values, config, flight))
     return points
 
 
@@ -413,12 +463,12 @@ CSV_COLUMNS = ('case', 'status', 'L', 't_f_s', 'S_De_ft', 'V_e_fps', 'z_eq_ft', 
 """The CSV columns after the scanned values (one column per scan, named ``label [unit]``)."""
 
 
-def csv_header(scans):
-    """Return the CSV header of a scan."""
-    return [f'{s.label} [{s.unit}]' if s.unit else s.label for s in scans] + list(CSV_COLUMNS)
+def csv_header(scans, columns=CSV_COLUMNS):
+    """Return the CSV header of a scan (``columns``: the columns after the scanned values)."""
+    return [f'{s.label} [{s.unit}]' if s.unit else s.label for s in scans] + list(columns)
 
 
-def csv_row(obj, scans):
+def csv_row(obj, scans, columns=CSV_COLUMNS):
     """Return the CSV cells of a :func:`record` object."""
     cells = [obj['scan'][s.label] for s in scans]
-    return cells + ['' if obj[c] is None else obj[c] for c in CSV_COLUMNS]
+    return cells + ['' if obj[c] is None else obj[c] for c in columns]

@@ -12,15 +12,32 @@ import math
 import sys
 import time
 
+from . import drops
 from . import scans as scanning
 from .. import cli
 from ..physics import batch, InvalidConfigError, Para2BodyError, Simulator, table1
 from ..physics.config import MOMENTUM_FORMS
 from ..physics.summary import summarize
 from ..physics.units import FT, LBF
+from ..physics.wind import ProfileWind, TURBULENCE_LEVELS
 
 STATE_TIME = 5.0
 """The time, in s, of the state each JSON object reports (``state_5s``)."""
+
+T_END = 300.0
+"""The default ``--t-end`` of runs to equilibrium, in s."""
+
+DEFAULT_RELEASE_ALTITUDE = 457.2
+"""The default ``--release-altitude``, in m (1500 ft)."""
+
+MAX_RELEASE_ALTITUDE = 1.0e5
+"""The highest ``--release-altitude``, in m (as the node's ``release_altitude_m``)."""
+
+MAX_TARGET_OFFSET = 1.0e6
+"""The farthest target from the release point, in m, along each axis."""
+
+_GROUND_ONLY = ('--release-altitude', '--wind-profile', '--turbulence', '--target-east',
+                '--target-north')
 
 
 def parse_cases(text):
@@ -63,9 +80,10 @@ def build_parser():
     parser.add_argument('--momentum-form', choices=MOMENTUM_FORMS, default=None,
                         help="'paper': m_p dV_p/dt = F (eq 4); 'conservative': "
                              "d(m_p V_p)/dt = F (default paper, or the params file's)")
-    parser.add_argument('--t-end', type=cli.positive_float('s'), default=300.0,
-                        help='give up on equilibrium after this many s, at least 5 '
-                             '(default 300)')
+    parser.add_argument('--t-end', type=cli.positive_float('s'), default=None,
+                        help='give up on equilibrium (with --to-ground: on the ground) after '
+                             'this many s, at least 5 (default 300; with --to-ground twice '
+                             'the estimated time of fall + 60 s)')
     parser.add_argument('--json', metavar='PATH',
                         help='write one JSON object per case per line to PATH')
     parser.add_argument('--scan', action='append', default=[], metavar='NAME=SPEC',
@@ -84,6 +102,31 @@ def build_parser():
     parser.add_argument('--engine', choices=('auto', 'single', 'batch'), default='auto',
                         help='auto: the batch engine for scans, params files, CSV and '
                              'workers, the single-case core otherwise')
+    ground = parser.add_argument_group(
+        'drops to the ground', 'fly each run in three dimensions, in the wind, from release to '
+        'the ground (the spatial single-case core); scan the flight fields with --scan '
+        '(wind_east, wind_north, heading, wind_reference_height, wind_shear_exponent, '
+        'turbulence_seed: SI)')
+    ground.add_argument('--to-ground', action='store_true',
+                        help='fly each run from release to the ground plane --release-altitude '
+                             'below the release point')
+    ground.add_argument('--release-altitude', metavar='M',
+                        type=cli.bounded_float(0.0, MAX_RELEASE_ALTITUDE, 'm'), default=None,
+                        help='height of the release point above the ground, m, in (0, '
+                             f'{MAX_RELEASE_ALTITUDE:g}] (default {DEFAULT_RELEASE_ALTITUDE:g})')
+    ground.add_argument('--wind-profile', metavar='FILE',
+                        help='add the wind of a CSV or YAML altitude profile (columns '
+                             'altitude_m,east_mps,north_mps or altitude_m,speed_mps,from_deg)')
+    ground.add_argument('--turbulence', choices=TURBULENCE_LEVELS, default='none',
+                        help='add Dryden turbulence of this level (seed: turbulence_seed, '
+                             'default 0)')
+    ground.add_argument('--target-east', metavar='M', type=cli.bounded_float(
+                            -MAX_TARGET_OFFSET, MAX_TARGET_OFFSET, 'm', low_closed=True),
+                        default=None, help='target east of the release point, m (adds '
+                                           'miss_distance_m; default 0 with --target-north)')
+    ground.add_argument('--target-north', metavar='M', type=cli.bounded_float(
+                            -MAX_TARGET_OFFSET, MAX_TARGET_OFFSET, 'm', low_closed=True),
+                        default=None, help='target north of the release point, m')
     return parser
 
 
@@ -154,6 +197,9 @@ def main(argv=None):
     """Run the command line; return the exit status."""
     parser = build_parser()
     args = parser.parse_args(argv)
+    given_t_end = args.t_end
+    if args.t_end is None:
+        args.t_end = T_END
     if args.t_end < STATE_TIME:
         parser.error(f'--t-end: {args.t_end:g} s is out of range: accepted [{STATE_TIME:g}, '
                      f'inf) s (every run reports its state at {STATE_TIME:g} s)')
@@ -163,6 +209,17 @@ def main(argv=None):
         cases = parse_cases(args.cases or '1')
     except ValueError as error:
         parser.error(f'--cases: {error}')
+    if args.to_ground:
+        if args.engine == 'batch':
+            parser.error('--engine batch has no ground contact: --to-ground flies each run on '
+                         'the spatial single-case core (--engine auto or single)')
+        args.t_end = given_t_end
+        return _main_ground(parser, args, cases)
+    for option in _GROUND_ONLY:
+        value = getattr(args, option[2:].replace('-', '_'))
+        if value is not None and value != 'none':
+            parser.error(f'{option} needs --to-ground: the report\'s planar model flies in still '
+                         'air, to equilibrium')
     wants_batch = bool(args.scan or args.params_file or args.csv or args.workers != 1)
     if args.engine == 'single' and wants_batch:
         parser.error('--engine single runs plain --cases only: --scan, --params-file, --csv '
@@ -270,12 +327,15 @@ def _open(parser, option, path):
         parser.error(f'{option}: cannot write {path!r}: {error.strerror}')
 
 
-def _main_batch(parser, args, cases):
-    """Run the grid of ``--scan`` over the cases or the params file on the batch engine."""
+def _parse_scans(parser, args):
     try:
-        scan_list = [scanning.parse_scan(text) for text in args.scan]
+        return [scanning.parse_scan(text) for text in args.scan]
     except scanning.ScanError as error:
         parser.error(f'--scan: {error}')
+
+
+def _bases(parser, args, cases, scan_list):
+    """Return the ``(case, config)`` bases of the grid; refuse a grid that is too large."""
     form = args.momentum_form
     if args.params_file:
         try:
@@ -289,11 +349,26 @@ def _main_batch(parser, args, cases):
     if size > scanning.MAX_GRID:
         parser.error(f'--scan: the grid has {cli.format_count(size)} configurations: accepted at '
                      f'most {cli.format_count(scanning.MAX_GRID)}')
-    _check_steps(parser, args, size)
+    return bases, size
+
+
+def _grid(parser, bases, scan_list):
     try:
-        points = scanning.grid(bases, scan_list)
+        return scanning.grid(bases, scan_list)
     except scanning.ScanError as error:
         parser.error(f'--scan: {error}')
+
+
+def _main_batch(parser, args, cases):
+    """Run the grid of ``--scan`` over the cases or the params file on the batch engine."""
+    scan_list = _parse_scans(parser, args)
+    for scan in scan_list:
+        if scanning.is_flight(scan):
+            parser.error(f'--scan: {scan.label} is a flight field, which needs --to-ground: the '
+                         "report's planar model flies in still air, to equilibrium")
+    bases, size = _bases(parser, args, cases, scan_list)
+    _check_steps(parser, args, size)
+    points = _grid(parser, bases, scan_list)
     outputs = [_open(parser, '--json', args.json) if args.json else None,
                _open(parser, '--csv', args.csv) if args.csv else None]
     never = sum(1 for p in points if not p.config.equilibrium_test_speed > 0.0)
@@ -349,6 +424,144 @@ def _main_batch(parser, args, cases):
         where = ', '.join(f'{k} = {v:g}' for k, v in obj['scan'].items())
         label = f'case {point.case}' if point.case is not None else 'params file'
         print(f'sweep: {len(failed)} of {len(points)} configurations failed; first: {label}'
+              f'{", " + where if where else ""}: {obj["error"]}', file=sys.stderr)
+        return 1
+    return 0
+
+
+GROUND_COLUMNS = drops.GROUND_COLUMNS + ('release_altitude_m',)
+"""The CSV columns a drop adds after :data:`.scans.CSV_COLUMNS` (``miss_distance_m`` too, with a
+target)."""
+
+
+def _ground_header(scan_list, target):
+    names = ''.join(f' {s.label[:9]:>9}' for s in scan_list)
+    miss = f" {'miss m':>8}" if target else ''
+    return (f"{'case':>4}{names} {'z_eq ft':>9} {'t_eq s':>7} {'T_pk lbf':>9} {'east m':>9} "
+            f"{'north m':>9} {'t_fall s':>8} {'V_gnd m/s':>9}{miss}  status")
+
+
+def _ground_row(obj, scan_list, result):
+    def num(value, spec):
+        return format(value, spec) if value is not None else '-'.rjust(len(format(0.0, spec)))
+    case = '-' if obj['case'] is None else obj['case']
+    values = ''.join(f' {obj["scan"][s.label]:9.4g}' for s in scan_list)
+    miss = f" {num(obj['miss_distance_m'], '8.1f')}" if 'miss_distance_m' in obj else ''
+    status = {'landed': 'landed', 'failed': 'failed',
+              't_end': f'not landed by {result.t_end:g} s'}[obj['status']]
+    return (f"{case:>4}{values} {num(obj['z_eq_ft'], '9.1f')} {num(obj['t_eq_s'], '7.2f')} "
+            f"{num(obj['peak_tension_lbf'], '9.0f')} {num(obj['landing_east_m'], '9.1f')} "
+            f"{num(obj['landing_north_m'], '9.1f')} {num(obj['time_of_fall_s'], '8.2f')} "
+            f"{num(obj['landing_speed_mps'], '9.2f')}{miss}  {status}")
+
+
+def _check_ground_steps(parser, args, points, bounds):
+    """Refuse drops that cannot finish: the step count to each run's bound, and in all."""
+    if args.t_end is not None:
+        _check_steps(parser, args, len(points))
+        return
+    dt = args.dt
+    longest = max(range(len(bounds)), key=bounds.__getitem__)
+    t_end = bounds[longest]
+    v_t = points[longest].config.terminal_speed
+    if v_t > 0.0 and math.isfinite(v_t):
+        bound = (f'the ground bound {t_end:.4g} s ({drops.FALL_FACTOR:g} x --release-altitude '
+                 f'{args.release_altitude:g} m / V_t {v_t:.3g} m/s + {drops.FALL_MARGIN_S:g} s)')
+    else:
+        bound = f'the ground bound {t_end:g} s (V_t = {v_t:g} m/s: no time of fall estimate)'
+    steps = t_end / dt
+    if not steps <= cli.MAX_STEPS:
+        shown = cli.format_count(math.ceil(steps)) if math.isfinite(steps) else 'inf'
+        parser.error(f'--dt {dt:g} s makes {shown} steps to {bound}: accepted at most '
+                     f'{cli.format_count(cli.MAX_STEPS)} steps per run (--dt >= '
+                     f'{t_end / cli.MAX_STEPS:.3g} s, a lower --release-altitude or a --t-end)')
+    total = math.fsum(bounds) / dt
+    if total > cli.MAX_WORK:
+        parser.error(f'{cli.format_count(len(points))} drops to the ground, up to {bound}, at '
+                     f'--dt {dt:g} s = up to {cli.format_count(math.ceil(total))} steps: '
+                     f'accepted at most {cli.format_count(cli.MAX_WORK)} (a coarser --dt, a '
+                     'lower --release-altitude, a --t-end or fewer configurations)')
+
+
+def _main_ground(parser, args, cases):
+    """Fly the grid of ``--scan`` over the cases or the params file from release to ground."""
+    if args.t_end is not None and args.t_end < STATE_TIME:
+        parser.error(f'--t-end: {args.t_end:g} s is out of range: accepted [{STATE_TIME:g}, '
+                     f'inf) s (every run reports its state at {STATE_TIME:g} s)')
+    if args.release_altitude is None:
+        args.release_altitude = DEFAULT_RELEASE_ALTITUDE
+    if args.wind_profile:
+        try:
+            ProfileWind.from_file(args.wind_profile)
+        except InvalidConfigError as error:
+            parser.error(f'--wind-profile: {error}')
+    target = None
+    if args.target_east is not None or args.target_north is not None:
+        target = (args.target_east or 0.0, args.target_north or 0.0)
+    scan_list = _parse_scans(parser, args)
+    bases, size = _bases(parser, args, cases, scan_list)
+    points = _grid(parser, bases, scan_list)
+    plan = drops.DropPlan(dt=args.dt, release_altitude=args.release_altitude,
+                          t_end=args.t_end, target=target,
+                          profile_file=args.wind_profile or '', turbulence=args.turbulence,
+                          state_time=STATE_TIME)
+    bounds = [plan.t_end if plan.t_end is not None
+              else drops.fall_bound(p.config, plan.release_altitude) for p in points]
+    _check_ground_steps(parser, args, points, bounds)
+    outputs = [_open(parser, '--json', args.json) if args.json else None,
+               _open(parser, '--csv', args.csv) if args.csv else None]
+    show = args.progress == 'on' or (args.progress == 'auto' and len(points) >= 100
+                                     and sys.stderr.isatty())
+    bar = ProgressBar(sys.stderr, show)
+    try:
+        results = drops.fly_all(points, plan, workers=args.workers, progress=bar)
+    finally:
+        bar.close()
+    json_out, csv_out = outputs
+    columns = scanning.CSV_COLUMNS + GROUND_COLUMNS + (('miss_distance_m',) if target else ())
+    writer = None
+    if csv_out:
+        writer = csv.writer(csv_out)
+        writer.writerow(scanning.csv_header(scan_list, columns))
+    scanned = bool(scan_list)
+    failed, aloft = [], 0
+    print(_ground_header(scan_list, target))
+    try:
+        for point, result in zip(points, results):
+            reference = None
+            if point.case is not None and not scanned and not args.params_file:
+                reference = table1.reference(point.case)
+            obj = drops.record(point, scan_list, result, plan, reference)
+            print(_ground_row(obj, scan_list, result))
+            if json_out:
+                json_out.write(json.dumps(obj) + '\n')
+            if writer:
+                writer.writerow(scanning.csv_row(obj, scan_list, columns))
+            if obj['status'] == 'failed':
+                failed.append((point, obj))
+            elif obj['status'] == 't_end':
+                aloft += 1
+        for stream in outputs:
+            if stream:
+                stream.flush()
+    except OSError as error:
+        paths = ', '.join(f'{o} {p!r}' for o, p in (('--json', args.json), ('--csv', args.csv))
+                          if p)
+        print(f'sweep: error: cannot write {paths}: {error.strerror or error}', file=sys.stderr)
+        return 1
+    finally:
+        for stream in outputs:
+            if stream:
+                _close(stream)
+    if aloft:
+        print(f'sweep: note: {aloft} of {len(points)} drops did not reach the ground by their '
+              'bound (--t-end, or twice the estimated time of fall + 60 s): their landing keys '
+              'are null', file=sys.stderr)
+    if failed:
+        point, obj = failed[0]
+        where = ', '.join(f'{k} = {v:g}' for k, v in obj['scan'].items())
+        label = f'case {point.case}' if point.case is not None else 'params file'
+        print(f'sweep: {len(failed)} of {len(points)} drops failed; first: {label}'
               f'{", " + where if where else ""}: {obj["error"]}', file=sys.stderr)
         return 1
     return 0

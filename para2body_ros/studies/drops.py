@@ -1,0 +1,339 @@
+"""
+Drops to the ground: each configuration of a sweep flown from release to ground contact.
+
+Used by ``sweep --to-ground``: the spatial single-case core
+(:class:`~.physics.spatial.SpatialSimulator`) flies each grid point in its wind, at its
+heading, from the release altitude to the ground plane, in worker processes. README, "The
+sweep command", "Drops to the ground in the wind".
+"""
+
+import array
+from dataclasses import dataclass
+import math
+import multiprocessing
+import os
+
+import numpy as np
+
+from . import scans as scanning
+from ..physics import EventKind, Para2BodyError, SimulationError
+from ..physics.batch import step_count
+from ..physics.spatial import SpatialSimulator
+from ..physics.summary import classify
+from ..physics.units import FT, LBF
+from ..physics.wind import build_wind
+
+FALL_FACTOR = 2.0
+"""A run without ``--t-end`` is given up at FALL_FACTOR x (release altitude / V_t) + ...
+
+V_t is the configuration's terminal speed (``AirdropConfig.terminal_speed``), the steady
+descent speed in still air at its density."""
+
+FALL_MARGIN_S = 60.0
+"""... + FALL_MARGIN_S, in s: room for the deployment, the gusts and a slow start."""
+
+NO_ESTIMATE_T_END = 300.0
+"""The bound, in s, of a run whose terminal speed V_t is 0 or infinite (gravity or all drag
+off): no time of fall can be estimated, so the planar default of ``--t-end`` holds."""
+
+STATUSES = ('landed', 't_end', 'failed')
+"""A drop's status: on the ground, given up at its bound, or failed (error given)."""
+
+
+@dataclass(frozen=True)
+class DropPlan:
+    """
+    What every drop of a sweep shares.
+
+    :ivar dt: the fixed step, s.
+    :ivar release_altitude: the release point's height above the ground plane, m.
+    :ivar t_end: the bound of every run, s; ``None``: each run's :func:`fall_bound`.
+    :ivar target: the target (east, north) relative to the release point, m, or ``None``.
+    :ivar profile_file: a wind profile file added to each run's wind ('' for none).
+    :ivar turbulence: the Dryden turbulence level ('none', 'light', 'moderate', 'severe').
+    :ivar state_time: the time of the state each object reports (``state_5s``), s.
+    """
+
+    dt: float
+    release_altitude: float
+    t_end: object = None
+    target: object = None
+    profile_file: str = ''
+    turbulence: str = 'none'
+    state_time: float = 5.0
+
+
+def fall_bound(config, release_altitude):
+    """
+    Return the time, in s, at which a drop from ``release_altitude`` (m) is given up.
+
+    FALL_FACTOR x the estimated time of fall (release altitude / terminal speed) plus
+    FALL_MARGIN_S; NO_ESTIMATE_T_END when the terminal speed is 0 or infinite.
+    """
+    v_t = config.terminal_speed
+    if v_t > 0.0 and math.isfinite(v_t):
+        return FALL_FACTOR * release_altitude / v_t + FALL_MARGIN_S
+    return NO_ESTIMATE_T_END
+
+
+def wind_of(flight, plan):
+    """
+    Return the wind model of one drop: its flight fields composed as the node composes them.
+
+    :param flight: the flight fields of a grid point (:data:`.scans.FLIGHT_DEFAULTS` keys).
+    :raises InvalidConfigError: for a bad value, WindFileError for a bad profile file.
+    """
+    return build_wind(flight['wind_east'], flight['wind_north'],
+                      reference_height_m=flight['wind_reference_height'],
+                      shear_exponent=flight['wind_shear_exponent'],
+                      profile_file=plan.profile_file, turbulence=plan.turbulence,
+                      turbulence_seed=int(flight['turbulence_seed']))
+
+
+@dataclass(frozen=True)
+class DropResult:
+    """
+    One drop's figures, SI; NaN (or ``None``) for what the run did not reach.
+
+    The summary figures are those of :class:`~.physics.summary.RunSummary`, with the line
+    angle theta taken in the vertical plane of the track (0: the cargo straight ahead of the
+    parachute, 90 deg: below it). ``state`` is the state nearest ``plan.state_time`` in that
+    plane (``sweep``'s ``state_5s`` keys, imperial, plus the lateral offsets ``y_c_ft`` and
+    ``y_p_ft`` to the left of the track), or ``None``. ``landing`` is the landing point
+    (east, north) relative to the cargo's position at release, m.
+    """
+
+    status: str
+    error: object
+    t_end: float
+    initial_tension: float = math.nan
+    altitude_loss: float = math.nan
+    equilibrium_time: float = math.nan
+    peak_tension: float = math.nan
+    peak_tension_time: float = math.nan
+    theta_max: float = math.nan
+    approach: object = None
+    state: object = None
+    landing: object = None
+    time_of_fall: float = math.nan
+    landing_speed: float = math.nan
+    miss_distance: float = math.nan
+
+
+class _Tracker:
+    """The figures of :func:`~.physics.summary.summarize`, kept step by step (no history)."""
+
+    def __init__(self, config, heading, origin, state_time):
+        self.config = config
+        self.forward = (math.cos(heading), math.sin(heading))
+        self.origin = origin
+        self.state_time = state_time
+        self.peak_tension = -math.inf
+        self.peak_tension_time = math.nan
+        self.theta = array.array('d')  # theta up to equilibrium, for the approach class
+        self.collecting = True
+        self.best = None  # (|t - state_time|, t, y, tension) of the step nearest state_time
+
+    def theta_of(self, y):
+        cos, sin = self.forward
+        dx = (y[0] - y[6]) * cos + (y[1] - y[7]) * sin
+        dz = y[8] - y[2]  # down, as the report's z
+        return math.atan2(dz, dx)
+
+    def step(self, t, y, tension, equilibrium_time=None):
+        """Take a step's end at time ``t`` (from release) with state ``y`` and ``tension``."""
+        if tension > self.peak_tension:
+            self.peak_tension, self.peak_tension_time = tension, t
+        if equilibrium_time is not None:
+            self.collecting = t <= equilibrium_time
+        if self.collecting:
+            self.theta.append(self.theta_of(y))
+        if equilibrium_time is not None:
+            self.collecting = False
+        gap = abs(t - self.state_time)
+        if self.best is None or gap < self.best[0]:
+            self.best = (gap, t, tuple(float(v) for v in y), tension)
+
+    def state(self, dt):
+        """Return the ``state_5s`` object of the step nearest the state time, or ``None``."""
+        gap, t, y, tension = self.best
+        if gap > 0.5 * dt + 1e-9:
+            return None  # the run ended before the state time
+        cos, sin = self.forward
+        x0, y0, z0 = self.origin
+
+        def along(px, py):
+            return (px - x0) * cos + (py - y0) * sin
+
+        def left(px, py):
+            return -(px - x0) * sin + (py - y0) * cos
+        out = {'t_s': t}
+        for body, first in (('c', 0), ('p', 6)):
+            px, py, pz, vx, vy, vz = y[first:first + 6]
+            u = vx * cos + vy * sin
+            w = -vz
+            out.update({
+                f'x_{body}_ft': along(px, py) / FT, f'z_{body}_ft': (z0 - pz) / FT,
+                f'V_{body}_fps': math.hypot(u, w) / FT,
+                f'phi_{body}_deg': math.degrees(math.atan2(w, u)),
+            })
+        ordered = {key: out[key] for key in ('t_s', 'x_c_ft', 'z_c_ft', 'V_c_fps', 'phi_c_deg',
+                                             'x_p_ft', 'z_p_ft', 'V_p_fps', 'phi_p_deg')}
+        ordered['theta_deg'] = math.degrees(self.theta_of(y))
+        ordered['tension_lbf'] = tension / LBF
+        ordered['y_c_ft'] = left(y[0], y[1]) / FT
+        ordered['y_p_ft'] = left(y[6], y[7]) / FT
+        return ordered
+
+
+def fly(config, flight, plan):
+    """
+    Fly one drop from release to the ground plane; return its :class:`DropResult`.
+
+    The cargo leaves the aircraft at the start (t = 0) at ``plan.release_altitude`` above the
+    ground plane, at the map point (0, 0); the run ends at ground contact or at its bound
+    (``plan.t_end``, else :func:`fall_bound`).
+
+    :param config: an :class:`~.physics.config.AirdropConfig`.
+    :param flight: the flight fields (:data:`.scans.FLIGHT_DEFAULTS` keys, SI).
+    """
+    dt = plan.dt
+    t_end = plan.t_end if plan.t_end is not None else fall_bound(config, plan.release_altitude)
+    heading = flight['heading']
+    target = plan.target if plan.target is not None else (0.0, 0.0)
+    try:
+        sim = SpatialSimulator(config, heading=heading, release_altitude=plan.release_altitude,
+                               target=target, wind=wind_of(flight, plan))
+    except (Para2BodyError, ValueError) as error:
+        return DropResult('failed', str(error), t_end)
+    release = next(e for e in sim.events if e.kind is EventKind.RELEASE).sample
+    tracker = _Tracker(config, heading, release.position_c, plan.state_time)
+    tracker.step(sim.t, sim.state, sim.tension)
+    equilibrium = None
+    try:
+        for _ in range(step_count(t_end, dt)):
+            events = sim.step(dt)
+            t_eq = None
+            for event in events:
+                if event.kind is EventKind.EQUILIBRIUM:
+                    equilibrium = event
+                    t_eq = event.t
+            tracker.step(sim.t, sim.state, sim.tension, t_eq)
+            if sim.touchdown is not None:
+                break
+    except SimulationError as error:
+        return DropResult('failed', str(error), t_end)
+    theta = np.frombuffer(tracker.theta, dtype=float)
+    touchdown = sim.touchdown
+    landed = {}
+    if touchdown is not None:
+        landed = {
+            'landing': tuple(p - o for p, o in zip(touchdown.point, release.position_c[:2])),
+            'time_of_fall': touchdown.time_of_fall, 'landing_speed': touchdown.speed,
+            'miss_distance': touchdown.miss_distance if plan.target is not None else math.nan,
+        }
+    return DropResult(
+        status='landed' if touchdown is not None else 't_end', error=None, t_end=t_end,
+        initial_tension=release.tension,
+        altitude_loss=(release.altitude_c - equilibrium.sample.altitude_c
+                       if equilibrium is not None else math.nan),
+        equilibrium_time=equilibrium.t - sim.release_time if equilibrium else math.nan,
+        peak_tension=tracker.peak_tension, peak_tension_time=tracker.peak_tension_time,
+        theta_max=float(theta.max()), approach=classify(theta, config.equilibrium_band),
+        state=tracker.state(dt), **landed)
+
+
+_SHARED = None
+"""What forked workers inherit: the jobs and the plan."""
+
+
+def _fly_shared(index):
+    jobs, plan = _SHARED
+    config, flight = jobs[index]
+    return fly(config, flight, plan)
+
+
+def fly_all(points, plan, *, workers=1, progress=None):
+    """
+    Fly every grid point (:class:`.scans.Point`) to the ground; return their DropResults.
+
+    The one place where the engine of the drops is chosen: today the spatial single-case core,
+    one run per point, over ``workers`` forked processes (``0``: one per CPU); a vectorised
+    spatial batch engine can take its place here, returning the same :class:`DropResult`.
+
+    :param progress: ``progress(done, total)``, called as the drops finish.
+    """
+    global _SHARED
+    jobs = [(p.config, p.flight) for p in points]
+    total = len(jobs)
+    workers = (os.cpu_count() or 1) if workers == 0 else int(workers)
+    workers = max(1, min(workers, total))
+    results = []
+    if workers == 1:
+        for config, flight in jobs:
+            results.append(fly(config, flight, plan))
+            if progress:
+                progress(len(results), total)
+        return results
+    context = multiprocessing.get_context('fork')
+    _SHARED = (jobs, plan)
+    try:
+        with context.Pool(workers) as pool:
+            for result in pool.imap(_fly_shared, range(total)):
+                results.append(result)
+                if progress:
+                    progress(len(results), total)
+    finally:
+        _SHARED = None
+    return results
+
+
+GROUND_COLUMNS = ('landing_east_m', 'landing_north_m', 'time_of_fall_s', 'landing_speed_mps')
+"""The keys a drop adds to ``sweep``'s JSON objects (``miss_distance_m`` too, with a target)."""
+
+
+def record(point, scans, result, plan, reference=None):
+    """
+    Return the JSON object of one drop: the keys of :func:`.scans.record`, then the landing.
+
+    :param result: the point's :class:`DropResult`.
+    :param reference: the table's ``(S_De ft, V_e fps)`` to report, or ``None``.
+    """
+    config = point.config
+    s_de = config.penetration
+    finite = scanning.finite
+    landed = result.status == 'landed'
+    east, north = result.landing if result.landing is not None else (math.nan, math.nan)
+    obj = {
+        'case': point.case,
+        'scan': {s.label: v for s, v in zip(scans, point.values)},
+        'status': result.status,
+        'error': result.error,
+        'L': finite(config.line_length / s_de),
+        't_f_s': config.filling_time,
+        'momentum_form': config.momentum_form,
+        'dt_s': plan.dt,
+        'S_De_ft': finite(s_de, FT),
+        'V_e_fps': finite(config.model_equilibrium_speed, FT),
+        'S_De_table_ft': reference[0] if reference else None,
+        'V_e_table_fps': reference[1] if reference else None,
+        'reef_time_s': config.reef_time,
+        'reef_time_clamped': config.reef_time_clamped,
+        'initial_tension_over_W_c': scanning.per_weight(result.initial_tension, config),
+        'z_eq_ft': finite(result.altitude_loss, FT),
+        'z_eq_over_SDe': finite(result.altitude_loss, s_de),
+        't_eq_s': finite(result.equilibrium_time),
+        'theta_max_deg': finite(math.degrees(result.theta_max)),
+        'peak_tension_lbf': finite(result.peak_tension, LBF),
+        'peak_tension_time_s': finite(result.peak_tension_time),
+        'class': result.approach if math.isfinite(result.equilibrium_time) else None,
+        'state_5s': result.state,
+        'release_altitude_m': plan.release_altitude,
+        'landing_east_m': finite(east) if landed else None,
+        'landing_north_m': finite(north) if landed else None,
+        'time_of_fall_s': finite(result.time_of_fall) if landed else None,
+        'landing_speed_mps': finite(result.landing_speed) if landed else None,
+    }
+    if plan.target is not None:
+        obj['miss_distance_m'] = finite(result.miss_distance) if landed else None
+    return obj
