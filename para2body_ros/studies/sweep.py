@@ -218,8 +218,8 @@ def main(argv=None):
     for option in _GROUND_ONLY:
         value = getattr(args, option[2:].replace('-', '_'))
         if value is not None and value != 'none':
-            parser.error(f'{option} needs --to-ground: the report\'s planar model flies in still '
-                         'air, to equilibrium')
+            parser.error(f'{option} needs --to-ground: the planar model of the report flies in '
+                         'still air, to equilibrium')
     wants_batch = bool(args.scan or args.params_file or args.csv or args.workers != 1)
     if args.engine == 'single' and wants_batch:
         parser.error('--engine single runs plain --cases only: --scan, --params-file, --csv '
@@ -365,7 +365,7 @@ def _main_batch(parser, args, cases):
     for scan in scan_list:
         if scanning.is_flight(scan):
             parser.error(f'--scan: {scan.label} is a flight field, which needs --to-ground: the '
-                         "report's planar model flies in still air, to equilibrium")
+                         'planar model of the report flies in still air, to equilibrium')
     bases, size = _bases(parser, args, cases, scan_list)
     _check_steps(parser, args, size)
     points = _grid(parser, bases, scan_list)
