@@ -1,8 +1,8 @@
 """
-``sweep``: Table I cases and parameter scans of the two-body model, without ROS.
+``sweep``: Table I cases, parameter scans and drops to the ground of the two-body model, no ROS.
 
-README, "The sweep command" and "Parameter scans, the batch engine, the report's figures and the
-optimiser".
+README, "The sweep command", "Parameter scans, the batch engine, the report's figures and the
+optimiser" and "Drops to the ground in the wind".
 """
 
 import csv
@@ -95,7 +95,8 @@ def build_parser():
                              'instead of --cases')
     parser.add_argument('--csv', metavar='PATH', help='also write a CSV table to PATH')
     parser.add_argument('--workers', type=cli.worker_count, default=1,
-                        help='processes for the batch engine (0: one per CPU; default 1)')
+                        help='processes for the batch engine or the drops of --to-ground (0: '
+                             'one per CPU; default 1)')
     parser.add_argument('--progress', choices=('auto', 'on', 'off'), default='auto',
                         help='progress bar on stderr (auto: on a terminal, for 100 or more '
                              'configurations)')
