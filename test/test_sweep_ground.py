@@ -251,7 +251,10 @@ def test_bad_profile_files_give_one_line_naming_file_and_row(bad_profiles, profi
      'wind_reference_height = 0 m is out of range: accepted (0, 10000] m'),
     (['--to-ground', '--scan', 'turbulence_seed=1.5'],
      'turbulence_seed = 1.5 is not an integer: accepted the integers 0 to 4294967295'),
-    (['--to-ground', '--scan', 'turbulence_seed=-1'], 'turbulence_seed = -1 is out of range'),
+    (['--to-ground', '--scan', 'turbulence_seed=-1'],
+     'turbulence_seed = -1 is out of range: accepted the integers 0 to 4294967295'),
+    (['--to-ground', '--scan', 'turbulence_seed=4294967296'],
+     'turbulence_seed = 4294967296 is out of range: accepted the integers 0 to 4294967295'),
     (['--to-ground', '--target-east', 'inf'],
      "argument --target-east: 'inf' is out of range: accepted [-1e+06, 1e+06] m"),
     (['--scan', 'wind_east=5'], '--scan: wind_east is a flight field, which needs --to-ground'),
@@ -285,3 +288,58 @@ def test_the_fall_bound_follows_the_terminal_speed():
     import dataclasses
     weightless = dataclasses.replace(config, gravity=0.0)
     assert drops.fall_bound(weightless, 1000.0) == drops.NO_ESTIMATE_T_END
+
+
+# A seeded fuzzer of the drop options: each valid input is a short drop (a coarse step, a low
+# release), so the whole test stays within about 20 s on two cores.
+
+VALUES = ['0', '-0', '-1', '5', '1.5', '100', '101', '-100', '1e308', 'inf', 'nan', '', 'x',
+          '6.3', '4294967296', '9' * 60]
+FLIGHT = ['wind_east', 'wind_north', 'heading', 'wind_reference_height', 'wind_shear_exponent',
+          'turbulence_seed']
+
+
+def _fuzz_args(rng, tmp_path, k):
+    args = ['--to-ground'] if rng.random() < 0.85 else []
+    for _ in range(rng.randrange(3)):
+        name = rng.choice(FLIGHT)
+        spec = rng.choice(VALUES) if rng.random() < 0.6 else ','.join(
+            rng.choice(VALUES) for _ in range(2))
+        args += ['--scan', f'{name}={spec}']
+    args += ['--release-altitude', rng.choice(VALUES) if rng.random() < 0.3 else '40']
+    if rng.random() < 0.3:
+        args += ['--turbulence', rng.choice(['none', 'light', 'severe', 'gusty', ''])]
+    if rng.random() < 0.3:
+        args += [rng.choice(['--target-east', '--target-north']), rng.choice(VALUES)]
+    if rng.random() < 0.3:
+        path = tmp_path / f'fuzz{k}.{rng.choice(["csv", "yaml", "txt"])}'
+        rows = ['altitude_m,east_mps,north_mps', f'0,{rng.choice(VALUES)},0',
+                f'{rng.choice(VALUES)},1,{rng.choice(VALUES)}']
+        data = '\n'.join(rows).encode()
+        if rng.random() < 0.3:
+            cut = rng.randrange(len(data))
+            data = data[:cut] + bytes([rng.randrange(256)]) + data[cut + 1:]
+        path.write_bytes(data)
+        args += ['--wind-profile', str(path)]
+    return args + ['--dt', '0.05']
+
+
+def test_fuzzed_drop_inputs_end_in_a_result_or_one_line(tmp_path):
+    import random
+    rng = random.Random(20261215)
+    outcomes = set()
+    for k in range(24):
+        args = _fuzz_args(rng, tmp_path, k)
+        try:
+            result = _sweep(*args, timeout=30)
+        except subprocess.TimeoutExpired:
+            pytest.fail(f'sweep hangs on {args}')
+        assert 'Traceback' not in result.stderr, (args, result.stderr)
+        assert result.returncode in (0, 2), (args, result)
+        outcomes.add(result.returncode)
+        if result.returncode:
+            lines = result.stderr.strip().splitlines()
+            assert len(lines) == 1 and lines[0].startswith('sweep: error: '), (args, result)
+        else:
+            assert 'landed' in result.stdout, (args, result.stdout)
+    assert outcomes == {0, 2}  # the generator makes both good and bad inputs

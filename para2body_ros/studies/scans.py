@@ -164,12 +164,15 @@ def parse_scan(text):
         raise ScanError(f'{name}: {error}') from None
     scan = Scan(name, field, imperial, values)
     for value in values:
+        if name in _INTEGER_FIELDS:
+            accepted = f'accepted the integers {field.low:.0f} to {field.high:.0f}'
+            if not float(value).is_integer():
+                raise ScanError(f'{name} = {value:g} is not an integer: {accepted}')
+            if not field.contains(value):
+                raise ScanError(f'{name} = {value:.0f} is out of range: {accepted}')
         if not field.contains(scan.si(value)):
             shown = f'{value:g} {scan.unit}'.rstrip()
             raise ScanError(f'{name} = {shown} is out of range: accepted {scan.accepted()}')
-        if name in _INTEGER_FIELDS and not float(value).is_integer():
-            raise ScanError(f'{name} = {value:g} is not an integer: accepted the integers 0 to '
-                            f'{MAX_SEED}')
     return scan
 
 
