@@ -198,10 +198,7 @@ def main(argv=None):
     """Run the command line; return the exit status."""
     parser = build_parser()
     args = parser.parse_args(argv)
-    given_t_end = args.t_end
-    if args.t_end is None:
-        args.t_end = T_END
-    if args.t_end < STATE_TIME:
+    if args.t_end is not None and args.t_end < STATE_TIME:
         parser.error(f'--t-end: {args.t_end:g} s is out of range: accepted [{STATE_TIME:g}, '
                      f'inf) s (every run reports its state at {STATE_TIME:g} s)')
     if args.params_file and args.cases is not None:
@@ -214,13 +211,14 @@ def main(argv=None):
         if args.engine == 'batch':
             parser.error('--engine batch has no ground contact: --to-ground flies each run on '
                          'the spatial single-case core (--engine auto or single)')
-        args.t_end = given_t_end
         return _main_ground(parser, args, cases)
     for option in _GROUND_ONLY:
         value = getattr(args, option[2:].replace('-', '_'))
         if value is not None and value != 'none':
             parser.error(f'{option} needs --to-ground: the planar model of the report flies in '
                          'still air, to equilibrium')
+    if args.t_end is None:
+        args.t_end = T_END
     wants_batch = bool(args.scan or args.params_file or args.csv or args.workers != 1)
     if args.engine == 'single' and wants_batch:
         parser.error('--engine single runs plain --cases only: --scan, --params-file, --csv '
@@ -486,9 +484,6 @@ def _check_ground_steps(parser, args, points, bounds):
 
 def _main_ground(parser, args, cases):
     """Fly the grid of ``--scan`` over the cases or the params file from release to ground."""
-    if args.t_end is not None and args.t_end < STATE_TIME:
-        parser.error(f'--t-end: {args.t_end:g} s is out of range: accepted [{STATE_TIME:g}, '
-                     f'inf) s (every run reports its state at {STATE_TIME:g} s)')
     if args.release_altitude is None:
         args.release_altitude = DEFAULT_RELEASE_ALTITUDE
     if args.wind_profile:
