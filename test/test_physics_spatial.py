@@ -13,7 +13,6 @@ from para2body_ros.physics.spatial import (
     Aircraft,
     from_planar,
     SpatialSimulator,
-    STILL_AIR,
 )
 from para2body_ros.physics.spatial_stepper import (
     spatial_constants,
@@ -425,7 +424,7 @@ def test_set_wind_applies_from_the_next_step():
     once.step(2e-3)
     assert list(twice.state) == list(once.state)
     assert twice.aircraft_state() == once.aircraft_state()
-    assert [s[2] for s in twice.aircraft.segments] == [STILL_AIR, twice.wind]
+    assert [s[2] for s in twice.aircraft.segments] == [wind.CALM, twice.wind]
     # The sample reports the wind at each body.
     assert changed.sample().wind_c == W
     assert changed.sample().air_speed_c == pytest.approx(

@@ -29,6 +29,7 @@ from .spatial_stepper import (
     spatial_rk_gill,
     SPATIAL_STATE_NAMES,
 )
+from .wind import CALM
 
 _BISECTIONS = 48
 
@@ -36,15 +37,6 @@ AIRCRAFT_STEP = 0.01
 """The aircraft's own integration grid, in s (its path is independent of the run's dt)."""
 
 
-class StillAir:
-    """No wind anywhere: the default wind model."""
-
-    def velocity(self, altitude_m, t):
-        """Return zero: the air moves nowhere (east, north, up, m/s)."""
-        return (0.0, 0.0, 0.0)
-
-
-STILL_AIR = StillAir()
 
 
 def air_direction(heading, flight_path_angle):
@@ -258,7 +250,7 @@ class SpatialSimulator(Simulator):
         self.target = tuple(float(v) for v in target)
         self.ground = ground
         self.atmosphere = atmosphere
-        self._wind = STILL_AIR if wind is None else wind
+        self._wind = CALM if wind is None else wind
         self._sc = spatial_constants(config)
         self._density = None if atmosphere is None else atmosphere.density
         self._spatial_step = spatial_rk_gill(self._sc, self._wind, self._density)
@@ -287,7 +279,7 @@ class SpatialSimulator(Simulator):
 
         Each change is kept in :attr:`wind_changes` as ``(t, wind)``.
         """
-        wind = STILL_AIR if wind is None else wind
+        wind = CALM if wind is None else wind
         self._wind = wind
         self._spatial_step = spatial_rk_gill(self._sc, wind, self._density)
         self.aircraft.set_wind(wind, self.t)

@@ -36,8 +36,9 @@ from .batch import _Chunk, BISECTIONS, stage_arrays, step_count, TIME_EPS
 from .dynamics import tension
 from .errors import SimulationError
 from .integrator import hermite, rk_gill_step
-from .spatial import SpatialSimulator, StillAir, Touchdown
+from .spatial import SpatialSimulator, Touchdown
 from .summary import CLASSES
+from .wind import CALM
 
 DEFAULT_T_END = 3600.0
 """Give up on ground contact after this many seconds unless told otherwise."""
@@ -260,7 +261,7 @@ class _Air:
 
     def __init__(self, winds, atmospheres):
         self.winds, wind_id = self._number(
-            [None if w is None or isinstance(w, StillAir) else w for w in winds])
+            [None if w is None or w is CALM else w for w in winds])
         self.atmospheres, atmosphere_id = self._number(atmospheres)
         self.wind_id = np.array(wind_id)
         self.atmosphere_id = np.array(atmosphere_id)
