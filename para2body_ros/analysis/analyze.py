@@ -25,7 +25,7 @@ STANDARD_GRAVITY = 9.80665
 """g_n, in m/s^2, used with ``cargo_mass`` when the configuration has no ``gravity``."""
 
 STREAMS = ('cargo/pose', 'parachute/pose', 'cargo/twist', 'parachute/twist', 'line/tension',
-           'phase', 'events')
+           'phase', 'events', 'target')
 """The topic suffixes analyze reads."""
 
 STREAM_TYPES = {
@@ -36,6 +36,7 @@ STREAM_TYPES = {
     'line/tension': 'std_msgs/msg/Float64',
     'phase': 'std_msgs/msg/String',
     'events': 'std_msgs/msg/String',
+    'target': 'geometry_msgs/msg/PointStamped',
 }
 """The message type ``sim_node`` publishes on each stream."""
 
@@ -50,8 +51,14 @@ PHASE_OF_EVENT = {
 CSV_COLUMNS = (
     't_s', 'phase', 'cargo_x_m', 'cargo_altitude_m', 'parachute_x_m', 'parachute_altitude_m',
     'cargo_vx_m_s', 'cargo_vz_m_s', 'cargo_speed_m_s', 'parachute_vx_m_s', 'parachute_vz_m_s',
-    'parachute_speed_m_s', 'theta_deg', 'tension_n')
-"""Columns of ``--csv``, one row per published cargo pose."""
+    'parachute_speed_m_s', 'theta_deg', 'tension_n', 'cargo_y_m', 'parachute_y_m',
+    'cargo_vy_m_s', 'parachute_vy_m_s')
+"""Columns of ``--csv``, one row per published cargo pose (map frame: x east, y north).
+
+The y columns come last so that the columns of a planar run keep their places."""
+
+ON_GROUND_M = 0.01
+"""Highest cargo altitude (m) at which the last pose of a log counts as on the ground."""
 
 _NS = 1e9
 
@@ -64,10 +71,11 @@ class Run:
     """
     The time series of one run, read from a log.
 
-    Attributes (lists, times in s): ``cargo`` and ``parachute`` map log time to
-    ``(x, altitude)``; ``theta`` (rad, from the cargo pose orientation); ``cargo_velocity`` and
-    ``parachute_velocity`` map log time to ``(vx, vz)``; ``tension`` is a list of
-    ``(t, N)``; ``phases`` a list of ``(t, phase)``; ``events`` a list of dicts (with ``t``),
+    Attributes (times in s, map frame: x east, y north, z up): ``cargo`` and ``parachute`` map
+    log time to ``(x, y, altitude)``; ``theta`` (rad, from the cargo pose orientation);
+    ``cargo_velocity`` and ``parachute_velocity`` map log time to ``(vx, vy, vz)``; ``tension``
+    is a list of ``(t, N)``; ``phases`` a list of ``(t, phase)``; ``targets`` a list of
+    ``(t, (x, y))`` from the ``target`` topic; ``events`` a list of dicts (with ``t``),
     ``unreadable_events`` the number of ``events`` messages that are not a JSON event;
     ``metadata`` the MCAP metadata records; ``topics`` the topic used for each stream.
     """
@@ -80,6 +88,7 @@ class Run:
         self.parachute_velocity = {}
         self.tension = []
         self.phases = []
+        self.targets = []
         self.events = []
         self.unreadable_events = 0
         self.metadata = {}
@@ -151,6 +160,7 @@ def read_run(path, namespace=None):
         run.end = None if log.end_ns is None else log.end_ns / _NS
     if not run.cargo:
         raise AnalysisError(f'{run.topics["cargo/pose"]} holds no message')
+
     return run
 
 
@@ -158,7 +168,7 @@ def _add_message(run, stream, t, msg):
     if stream in ('cargo/pose', 'parachute/pose'):
         p = msg.pose.position
         target = run.cargo if stream == 'cargo/pose' else run.parachute
-        target[t] = (float(p.x), float(p.z))
+        target[t] = (float(p.x), float(p.y), float(p.z))
         if stream == 'cargo/pose':
             # The orientation is "along the line": a pitch of theta - 90 deg about y.
             q = msg.pose.orientation
@@ -166,11 +176,13 @@ def _add_message(run, stream, t, msg):
     elif stream in ('cargo/twist', 'parachute/twist'):
         v = msg.twist.linear
         target = run.cargo_velocity if stream == 'cargo/twist' else run.parachute_velocity
-        target[t] = (float(v.x), float(v.z))
+        target[t] = (float(v.x), float(v.y), float(v.z))
     elif stream == 'line/tension':
         run.tension.append((t, float(msg.data)))
     elif stream == 'phase':
         run.phases.append((t, str(msg.data)))
+    elif stream == 'target':
+        run.targets.append((t, (float(msg.point.x), float(msg.point.y))))
     else:
         try:
             fields = json.loads(msg.data)
@@ -236,7 +248,8 @@ def _node_reported(run):
             reported = {k: _number(v) for k, v in fields.items()
                         if k in ('release_time_s', 'cut_time_s', 'altitude_loss_to_equilibrium_m',
                                  'time_to_equilibrium_s', 'peak_tension_n',
-                                 'peak_tension_time_s', 'landing_speed_m_s')}
+                                 'peak_tension_time_s', 'landing_speed_m_s', 'landing_x_m',
+                                 'landing_y_m', 'miss_distance_m', 'time_of_fall_s')}
     return reported
 
 
@@ -272,7 +285,7 @@ def cargo_weight(metadata, override=None):
 
 
 def _speed(v):
-    return math.hypot(v[0], v[1])
+    return math.sqrt(sum(c * c for c in v))
 
 
 def summarize(run, weight_override=None):
@@ -303,10 +316,10 @@ def summarize(run, weight_override=None):
                         if f['event'] == 'release' and _number(f.get('altitude_m')) is not None),
                        None)
         if alt_rel is None:
-            alt_rel = _interp(run.cargo, t_rel)[1]
+            alt_rel = _interp(run.cargo, t_rel)[2]
     out['release_altitude_m'] = alt_rel
     if t_rel is not None and t_eq is not None:
-        alt_eq = _interp(run.cargo, t_eq)[1]
+        alt_eq = _interp(run.cargo, t_eq)[2]
         out['equilibrium_altitude_m'] = alt_eq
         out['altitude_loss_to_equilibrium_m'] = alt_rel - alt_eq
         out['time_to_equilibrium_s'] = t_eq - t_rel
@@ -347,15 +360,22 @@ def summarize(run, weight_override=None):
     out['opening_shock_factor'] = None if weight is None or peak is None else peak / weight
 
     out['landing_speed_m_s'] = None
+    velocity = [None, None, None]
     if t_land is not None:
         # The landed state holds still: extrapolate the last two samples before contact.
         before = sorted(t for t in run.cargo_velocity if t < t_land)
         if len(before) >= 2:
             t0, t1 = before[-2], before[-1]
+            w = (t_land - t1) / (t1 - t0)
             s0, s1 = _speed(run.cargo_velocity[t0]), _speed(run.cargo_velocity[t1])
-            out['landing_speed_m_s'] = s1 + (s1 - s0) * (t_land - t1) / (t1 - t0)
+            out['landing_speed_m_s'] = s1 + (s1 - s0) * w
+            velocity = [b + (b - a) * w
+                        for a, b in zip(run.cargo_velocity[t0], run.cargo_velocity[t1])]
         elif before:
             out['landing_speed_m_s'] = _speed(run.cargo_velocity[before[-1]])
+            velocity = list(run.cargo_velocity[before[-1]])
+    out['landing_vx_m_s'], out['landing_vy_m_s'], out['landing_vz_m_s'] = velocity
+    out.update(_ground_track(run, t_rel, t_land))
 
     thetas = sorted((t, th) for t, th in run.theta.items() if math.isfinite(th))
     released = [(t, th) for t, th in thetas if t_rel is None or t >= t_rel]
@@ -369,7 +389,88 @@ def summarize(run, weight_override=None):
         swing = math.degrees(max(tail)) if tail else None
     out['max_swing_deg'] = swing
     out['node_reported'] = reported
+    if out['miss_distance_m'] is None and reported.get('miss_distance_m') is not None:
+        # The node knew its target even if this log does not say where it is.
+        out['miss_distance_m'] = reported['miss_distance_m']
+        out['miss_distance_source'] = 'events'
     out['unreadable_events'] = run.unreadable_events
+    return out
+
+
+def _config_number(config, key):
+    """Return the configuration record's ``key`` as a finite float, or ``None``."""
+    try:
+        return _number(float(config[key]))
+    except (KeyError, TypeError, ValueError):
+        return None
+
+
+def target_point(run):
+    """
+    Return ``((x, y), source)`` of the target in ``map``, or ``(None, reason)``.
+
+    From the configuration record's ``target_x`` and ``target_y``, else from the last message
+    of the ``target`` topic; a log with neither has no target (never a guessed origin).
+    """
+    config = run.metadata.get(CONFIG_METADATA) or {}
+    x, y = _config_number(config, 'target_x'), _config_number(config, 'target_y')
+    if x is not None and y is not None:
+        return (x, y), f'{CONFIG_METADATA} target_x, target_y'
+    finite = [(t, p) for t, p in run.targets if all(math.isfinite(c) for c in p)]
+    if finite:
+        return max(finite, key=lambda item: item[0])[1], run.topics['target']
+    return None, 'the log has no target'
+
+
+def constant_wind(metadata):
+    """
+    Return the recorded wind ``(east, north)`` in m/s if it is the same everywhere, else ``None``.
+
+    The wind is constant when the configuration record has ``wind_east`` and ``wind_north``
+    and no profile file, shear or turbulence on top of them.
+    """
+    config = metadata.get(CONFIG_METADATA) or {}
+    east, north = _config_number(config, 'wind_east'), _config_number(config, 'wind_north')
+    if east is None or north is None:
+        return None
+    if config.get('wind_profile_file', '').strip() \
+            or (_config_number(config, 'wind_shear_exponent') or 0.0) != 0.0 \
+            or config.get('turbulence', 'none').strip() not in ('', 'none'):
+        return None
+    return east, north
+
+
+def _ground_track(run, t_rel, t_land):
+    """Return the landing point, time of fall, release point, target and miss distance."""
+    out = {'landing_x_m': None, 'landing_y_m': None, 'landing_point_source': None}
+    ground = next((f for f in reversed(run.events) if f['event'] == 'ground'
+                   and _number(f.get('landing_x_m')) is not None
+                   and _number(f.get('landing_y_m')) is not None), None)
+    times = run.times()
+    if ground is not None:
+        out['landing_x_m'], out['landing_y_m'] = ground['landing_x_m'], ground['landing_y_m']
+        out['landing_point_source'] = 'events'
+    elif t_land is not None:
+        out['landing_x_m'], out['landing_y_m'] = _interp(run.cargo, t_land)[:2]
+        out['landing_point_source'] = 'cargo/pose at the landing time'
+    elif not (run.events or run.phases) and run.cargo[times[-1]][2] <= ON_GROUND_M:
+        # Without events or phases only the pose can tell that the cargo is down.
+        out['landing_x_m'], out['landing_y_m'] = run.cargo[times[-1]][:2]
+        out['landing_point_source'] = 'last cargo/pose (on the ground)'
+    out['time_of_fall_s'] = None if t_rel is None or t_land is None else t_land - t_rel
+    release = _interp(run.cargo, t_rel)[:2] if t_rel is not None else (None, None)
+    out['release_x_m'], out['release_y_m'] = release
+    target, target_source = target_point(run)
+    out['target_x_m'], out['target_y_m'] = target if target is not None else (None, None)
+    out['target_source'] = target_source
+    out['miss_distance_m'] = None
+    out['miss_distance_source'] = None
+    if target is not None and out['landing_x_m'] is not None:
+        out['miss_distance_m'] = math.hypot(out['landing_x_m'] - target[0],
+                                            out['landing_y_m'] - target[1])
+        out['miss_distance_source'] = 'landing point and target'
+    wind = constant_wind(run.metadata)
+    out['wind_east_m_s'], out['wind_north_m_s'] = wind if wind is not None else (None, None)
     return out
 
 
@@ -377,6 +478,12 @@ def _fmt(value, spec, unit=''):
     if value is None or not math.isfinite(value):
         return 'n/a'
     return f'{value:{spec}}{unit}'
+
+
+def _point(x, y):
+    if x is None or y is None:
+        return 'n/a'
+    return f'x = {_fmt(x, ".2f", " m")}, y = {_fmt(y, ".2f", " m")} (map: east, north)'
 
 
 def format_summary(path, summary):
@@ -424,6 +531,18 @@ def format_summary(path, summary):
     lines += [
         f'  landing:                  t = {when("landing_time_s", "ground")}, speed '
         f'{_fmt(s["landing_speed_m_s"], ".3f", " m/s")}',
+        f'  time of fall:             {_fmt(s["time_of_fall_s"], ".3f", " s")} '
+        '(release to ground contact)',
+        '  landing point:            ' + _point(s['landing_x_m'], s['landing_y_m'])
+        + ('' if s['landing_x_m'] is None else f' ({s["landing_point_source"]})'),
+        '  target:                   ' + (
+            _point(s['target_x_m'], s['target_y_m']) + f' ({s["target_source"]})'
+            if s['target_x_m'] is not None else f'n/a ({s["target_source"]})'),
+        f'  miss distance:            {_fmt(s["miss_distance_m"], ".2f", " m")}' + (
+            ' (from the events)' if s['miss_distance_source'] == 'events' else
+            '' if s['miss_distance_m'] is not None else
+            ' (no landing point)' if s['target_x_m'] is not None else
+            f' ({s["target_source"]})'),
         f'  theta max (to equil.):    {_fmt(s["theta_max_deg"], ".2f", " deg")}',
         f'  max swing from vertical:  {_fmt(s["max_swing_deg"], ".2f", " deg")}',
     ]
@@ -474,12 +593,14 @@ def write_csv(run, path):
             vc = run.cargo_velocity.get(t)
             vp = run.parachute_velocity.get(t)
             theta = run.theta.get(t)
-            row = [repr(t), phases[k][1] if k >= 0 else '', repr(cargo[0]), repr(cargo[1])]
-            row += [repr(para[0]), repr(para[1])] if para else ['', '']
-            row += [repr(vc[0]), repr(vc[1]), repr(_speed(vc))] if vc else ['', '', '']
-            row += [repr(vp[0]), repr(vp[1]), repr(_speed(vp))] if vp else ['', '', '']
+            row = [repr(t), phases[k][1] if k >= 0 else '', repr(cargo[0]), repr(cargo[2])]
+            row += [repr(para[0]), repr(para[2])] if para else ['', '']
+            row += [repr(vc[0]), repr(vc[2]), repr(_speed(vc))] if vc else ['', '', '']
+            row += [repr(vp[0]), repr(vp[2]), repr(_speed(vp))] if vp else ['', '', '']
             row.append(repr(math.degrees(theta)) if theta is not None else '')
             row.append(repr(tension[t]) if t in tension else '')
+            row += [repr(cargo[1]), repr(para[1]) if para else '']
+            row += [repr(vc[1]) if vc else '', repr(vp[1]) if vp else '']
             writer.writerow(row)
             rows += 1
     return rows
@@ -491,11 +612,13 @@ def build_parser():
         prog='analyze',
         description='Summarise a recorded sim_node run (from the log alone): release and cut '
                     'times, altitude loss and time to equilibrium, peak tension and the '
-                    'opening-shock factor, landing speed, line angle; optionally write PNG '
-                    'plots and a CSV of the time series.')
+                    'opening-shock factor, landing speed, line angle, landing point, time of '
+                    'fall and miss distance to the target; optionally write PNG plots and a '
+                    'CSV of the time series.')
     parser.add_argument('log', help='a bag directory (with metadata.yaml) or an .mcap file')
     parser.add_argument('--plots', metavar='DIR',
-                        help='write trajectory.png and time_series.png into DIR')
+                        help='write trajectory.png, time_series.png and ground_track.png '
+                             'into DIR')
     parser.add_argument('--csv', metavar='PATH', help='write the time series as CSV to PATH')
     parser.add_argument('--json', action='store_true',
                         help='print the summary as JSON instead of text')

@@ -4,7 +4,9 @@ PNG plots of a recorded run (matplotlib with the Agg backend, imported inside th
 * :func:`plot_trajectory`: both bodies in the vertical plane, x along the release heading
   against altitude, with the suspension line drawn at regular time intervals;
 * :func:`plot_time_series`: speeds, line angle theta and line tension against sim time, with
-  release, reefing cut and equilibrium marked.
+  release, reefing cut and equilibrium marked;
+* :func:`plot_ground_track`: both bodies seen from above (map x east, y north), with the
+  release point, the landing point, the target and the constant wind's drift.
 """
 
 import math
@@ -59,20 +61,20 @@ def plot_trajectory(run, summary, *, filename, line_interval=LINE_INTERVAL_S):
         start = t_rel if t_rel is not None else (times[0] if times else 0.0)
         carried = [t for t in times if t <= start]
         if len(carried) > 1:
-            ax.plot([run.cargo[t][0] for t in carried], [run.cargo[t][1] for t in carried],
+            ax.plot([run.cargo[t][0] for t in carried], [run.cargo[t][2] for t in carried],
                     color='0.6', lw=1.2, ls='--', label='carried (in the aircraft)')
         times = [t for t in times if t >= start]
         ptimes = [t for t in times if t in run.parachute]
-        ax.plot([run.cargo[t][0] for t in times], [run.cargo[t][1] for t in times],
+        ax.plot([run.cargo[t][0] for t in times], [run.cargo[t][2] for t in times],
                 color='tab:blue', lw=1.6, label='cargo')
-        ax.plot([run.parachute[t][0] for t in ptimes], [run.parachute[t][1] for t in ptimes],
+        ax.plot([run.parachute[t][0] for t in ptimes], [run.parachute[t][2] for t in ptimes],
                 color='tab:orange', lw=1.6, label='parachute')
         next_t = start
         drawn = False
         for t in ptimes:
             if t + 1e-9 < next_t:
                 continue
-            (x0, z0), (x1, z1) = run.cargo[t], run.parachute[t]
+            (x0, _, z0), (x1, _, z1) = run.cargo[t], run.parachute[t]
             ax.plot([x0, x1], [z0, z1], color='0.35', lw=0.9,
                     label=None if drawn else f'line every {line_interval:g} s')
             drawn = True
@@ -80,9 +82,9 @@ def plot_trajectory(run, summary, *, filename, line_interval=LINE_INTERVAL_S):
         all_times = run.times()
         marks = ('release_time_s', 'cut_time_s', 'equilibrium_time_s', 'landing_time_s')
         for t, label, color in _marks(summary, marks):
-            x, z = _at(run.cargo, all_times, t)
+            x, _, z = _at(run.cargo, all_times, t)
             ax.plot([x], [z], 'o', color=color, ms=6, label=f'{label} (t = {t:.2f} s)')
-        ax.set_xlabel('x along the release heading [m]')
+        ax.set_xlabel('map x (east) [m]')
         ax.set_ylabel('altitude above ground [m]')
         ax.set_title('Trajectory of cargo and parachute (map frame)')
         ax.set_aspect('equal', adjustable='datalim')
@@ -150,6 +152,72 @@ def plot_time_series(run, summary, *, filename):
     return filename
 
 
+def plot_ground_track(run, summary, *, filename):
+    """
+    Write the ground track: cargo and parachute in the map x-y plane, seen from above.
+
+    Marks the release point, the landing point and the target where the summary has them. A
+    constant wind is drawn as the drift it alone gives over the time of fall (W times t), from
+    the release point: in still-air terms, where the landing point moved to.
+
+    :param run: an :class:`~para2body_ros.analysis.analyze.Run`.
+    :param summary: its :func:`~para2body_ros.analysis.analyze.summarize` result.
+    :param filename: the PNG file to write.
+    :returns: ``filename``.
+    """
+    plt = _pyplot()
+    times = run.times()
+    fig, ax = plt.subplots(figsize=(9, 8), dpi=100)
+    try:
+        t_rel = summary['release_time_s']
+        start = t_rel if t_rel is not None else times[0]
+        carried = [t for t in times if t <= start]
+        if len(carried) > 1:
+            ax.plot([run.cargo[t][0] for t in carried], [run.cargo[t][1] for t in carried],
+                    color='0.6', lw=1.2, ls='--', label='carried (in the aircraft)')
+        times = [t for t in times if t >= start]
+        ptimes = [t for t in times if t in run.parachute]
+        ax.plot([run.cargo[t][0] for t in times], [run.cargo[t][1] for t in times],
+                color='tab:blue', lw=1.6, label='cargo')
+        ax.plot([run.parachute[t][0] for t in ptimes], [run.parachute[t][1] for t in ptimes],
+                color='tab:orange', lw=1.2, label='parachute')
+        points = [(summary['release_x_m'], summary['release_y_m'], 'o', 'tab:green',
+                   'release point'),
+                  (summary['landing_x_m'], summary['landing_y_m'], 'o', 'black',
+                   'landing point'),
+                  (summary['target_x_m'], summary['target_y_m'], 'X', 'tab:red', 'target')]
+        for x, y, marker, color, label in points:
+            if x is not None and y is not None:
+                ax.plot([x], [y], marker, color=color, ms=9,
+                        label=f'{label} ({x:.1f}, {y:.1f}) m')
+        miss = summary.get('miss_distance_m')
+        if miss is not None and summary['target_x_m'] is not None \
+                and summary['landing_x_m'] is not None:
+            ax.plot([summary['target_x_m'], summary['landing_x_m']],
+                    [summary['target_y_m'], summary['landing_y_m']], color='tab:red', lw=0.9,
+                    ls=':', label=f'miss distance {miss:.1f} m')
+        east, north = summary.get('wind_east_m_s'), summary.get('wind_north_m_s')
+        if east is not None and (east, north) != (0.0, 0.0) \
+                and summary['release_x_m'] is not None:
+            span = summary.get('time_of_fall_s') or (times[-1] - start if times else 0.0)
+            x0, y0 = summary['release_x_m'], summary['release_y_m']
+            ax.annotate('', xy=(x0 + east * span, y0 + north * span), xytext=(x0, y0),
+                        arrowprops={'arrowstyle': '->', 'color': 'tab:cyan', 'lw': 1.6})
+            ax.plot([], [], color='tab:cyan', lw=1.6,
+                    label=f'wind ({east:.1f}, {north:.1f}) m/s x {span:.1f} s')
+        ax.set_xlabel('map x (east) [m]')
+        ax.set_ylabel('map y (north) [m]')
+        ax.set_title('Ground track (map frame, seen from above)')
+        ax.set_aspect('equal', adjustable='datalim')
+        ax.grid(True, alpha=0.3)
+        ax.legend(loc='best', fontsize=8)
+        fig.tight_layout()
+        fig.savefig(filename)
+    finally:
+        plt.close(fig)
+    return filename
+
+
 def plot_run(run, summary, directory):
     """
     Write every plot of a run into ``directory``.
@@ -157,4 +225,5 @@ def plot_run(run, summary, directory):
     :returns: the paths written.
     """
     return [plot_trajectory(run, summary, filename=directory / 'trajectory.png'),
-            plot_time_series(run, summary, filename=directory / 'time_series.png')]
+            plot_time_series(run, summary, filename=directory / 'time_series.png'),
+            plot_ground_track(run, summary, filename=directory / 'ground_track.png')]
