@@ -234,3 +234,169 @@ def test_peak_time_falls_back_to_the_sample_without_the_node_time(case1):
     assert s['peak_tension_n'] == pytest.approx(truth.peak_tension, rel=1e-9)
     assert s['peak_tension_time_s'] == s['peak_tension_sample_time_s']
     assert abs(s['peak_tension_time_s'] - truth.peak_tension_time) <= PUBLISH_PERIOD_S + 1e-9
+
+
+def _landed_pose(mcap_path):
+    """Return the last cargo pose position of a log, read with the ``mcap`` package."""
+    from geometry_msgs.msg import PoseStamped
+    from rclpy.serialization import deserialize_message
+
+    last = None
+    with open(mcap_path, 'rb') as stream:
+        for _, channel, message in make_reader(stream).iter_messages(topics=['/cargo/pose']):
+            last = message
+    p = deserialize_message(last.data, PoseStamped).pose.position
+    return p.x, p.y, p.z
+
+
+def _config(rec):
+    return dict(analyze.read_run(rec.bag_dir).metadata[CONFIG_METADATA_NAME])
+
+
+def _variant(rec, directory, **changes):
+    """Return a copy of the log ``rec`` rewritten with :func:`rewrite_log` ``changes``."""
+    directory.mkdir()
+    return RecordedRun(directory, rewrite_log(rec.mcap_path, directory / 'variant_0.mcap',
+                                              **changes))
+
+
+def _event(fields):
+    from rclpy.serialization import serialize_message
+    from std_msgs.msg import String
+
+    return serialize_message(String(data=json.dumps(fields)))
+
+
+def test_landing_point_and_time_of_fall_of_a_planar_log(case1, run_exe):
+    """Today's logs: landing point from the pose at contact, no target, so no miss distance."""
+    rec, truth = case1
+    s = _summary(rec, run_exe=run_exe)
+    ev = truth.events
+    release, ground = ev[EventKind.RELEASE], ev[EventKind.GROUND]
+    assert s['time_of_fall_s'] == pytest.approx(ground.t - release.t, abs=1e-9)
+    x, y, z = _landed_pose(rec.mcap_path)
+    assert z == pytest.approx(0.0, abs=1e-6)
+    if s['landing_point_source'] != 'events':
+        assert s['landing_point_source'] == 'cargo/pose at ground contact'
+        assert (s['landing_x_m'], s['landing_y_m']) == (x, y)
+    assert (s['landing_x_m'], s['landing_y_m']) == pytest.approx((x, y), abs=1e-6)
+    # The cargo's ground distance from release is the core's downrange distance.
+    drift = math.hypot(s['landing_x_m'] - s['release_x_m'], s['landing_y_m'] - s['release_y_m'])
+    assert drift == pytest.approx(ground.sample.x_c - release.sample.x_c, abs=0.05)
+    assert s['landing_vz_m_s'] < 0.0
+    assert math.sqrt(s['landing_vx_m_s'] ** 2 + s['landing_vy_m_s'] ** 2
+                     + s['landing_vz_m_s'] ** 2) == pytest.approx(s['landing_speed_m_s'],
+                                                                  abs=0.01)
+    if 'target_x' not in _config(rec):
+        assert s['target_x_m'] is None and s['target_y_m'] is None
+        assert s['miss_distance_m'] is None
+        assert s['target_source'] == 'the log has no target'
+        text = run_exe(['analyze', rec.bag_dir]).check().stdout
+        assert 'miss distance:            n/a (the log has no target)' in text, text
+        assert 'target:                   n/a' in text, text
+        assert 'landing point:            x = ' in text and 'time of fall:' in text, text
+
+
+def test_miss_distance_to_the_recorded_target(case1, tmp_path, run_exe):
+    rec, _ = case1
+    config = {**_config(rec), 'target_x': '250.0', 'target_y': '-40.5'}
+    variant = _variant(rec, tmp_path / 'target', metadata={CONFIG_METADATA_NAME: config})
+    s = _summary(variant, run_exe=run_exe)
+    assert (s['target_x_m'], s['target_y_m']) == (250.0, -40.5)
+    assert s['target_source'] == f'{CONFIG_METADATA_NAME} target_x, target_y'
+    expected = math.hypot(s['landing_x_m'] - 250.0, s['landing_y_m'] + 40.5)
+    assert expected > 1.0
+    assert s['miss_distance_m'] == pytest.approx(expected, rel=1e-12)
+    text = run_exe(['analyze', variant.bag_dir]).check().stdout
+    assert f'miss distance:            {expected:.2f} m' in text, text
+    assert 'target:                   x = 250.00 m, y = -40.50 m' in text, text
+    # A target that is not a number is no target.
+    config['target_x'] = 'nan'
+    bad = _variant(rec, tmp_path / 'nan', metadata={CONFIG_METADATA_NAME: config})
+    s = _summary(bad, run_exe=run_exe)
+    assert s['target_x_m'] is None and s['miss_distance_m'] is None
+
+
+def test_target_topic_and_ground_event_landing_point(case1, tmp_path, run_exe):
+    """The ``target`` topic gives the target; a ground event's landing point wins."""
+    from geometry_msgs.msg import PointStamped
+    from rclpy.serialization import serialize_message
+
+    rec, truth = case1
+    config = {k: v for k, v in _config(rec).items() if k not in ('target_x', 'target_y')}
+    target = PointStamped()
+    target.header.frame_id = 'map'
+    target.point.x, target.point.y = -12.0, 30.0
+    t_ground = truth.events[EventKind.GROUND].t
+    late = round((t_ground + 0.01) * 1e9)  # after the node's own ground event (step end)
+    ground = {'event': 'ground', 'run': 1, 't': t_ground, 'landing_x_m': 321.5,
+              'landing_y_m': -7.25, 'miss_distance_m': 999.0}
+    variant = _variant(
+        rec, tmp_path / 'topic', metadata={CONFIG_METADATA_NAME: config},
+        new_topics={'/target': 'geometry_msgs/msg/PointStamped'},
+        add=[('/target', 0, serialize_message(target)),
+             ('/events', late, _event(ground))])
+    s = _summary(variant, run_exe=run_exe)
+    assert s['log']['topics']['target'] == '/target' and s['target_source'] == '/target'
+    assert (s['target_x_m'], s['target_y_m']) == (-12.0, 30.0)
+    assert (s['landing_x_m'], s['landing_y_m']) == (321.5, -7.25)
+    assert s['landing_point_source'] == 'events'
+    # analyze's own miss distance from the landing point and the target, not the event's.
+    assert s['miss_distance_m'] == pytest.approx(math.hypot(333.5, -37.25), rel=1e-12)
+    assert s['node_reported']['miss_distance_m'] == 999.0
+    # Without a target in the log, the node's miss distance is reported as the node's.
+    variant = _variant(rec, tmp_path / 'event', metadata={CONFIG_METADATA_NAME: config},
+                       add=[('/events', late, _event(ground))])
+    s = _summary(variant, run_exe=run_exe)
+    assert s['target_x_m'] is None
+    assert s['miss_distance_m'] == 999.0 and s['miss_distance_source'] == 'events'
+    assert 'miss distance:            999.00 m (from the events)' in \
+        run_exe(['analyze', variant.bag_dir]).check().stdout
+
+
+def test_landing_point_from_the_last_pose_or_none(case1, case1_bare, tmp_path, run_exe):
+    rec, _ = case1
+    # Neither events nor phases: a last pose on the ground is the landing point.
+    variant = _variant(rec, tmp_path / 'poses', drop_topics=('/events', '/phase'))
+    s = _summary(variant, run_exe=run_exe)
+    x, y, _ = _landed_pose(rec.mcap_path)
+    assert s['landing_time_s'] is None and s['time_of_fall_s'] is None
+    assert (s['landing_x_m'], s['landing_y_m']) == pytest.approx((x, y), abs=1e-9)
+    assert s['landing_point_source'] == 'last cargo/pose (on the ground)'
+    # A run cut off in the air has no landing point, and no miss distance even with a target.
+    bare, _ = case1_bare
+    config = {'target_x': '100', 'target_y': '0'}
+    variant = _variant(bare, tmp_path / 'air', metadata={CONFIG_METADATA_NAME: config})
+    s = _summary(variant, run_exe=run_exe)
+    assert s['landing_x_m'] is None and s['landing_y_m'] is None
+    assert s['target_x_m'] == 100.0 and s['miss_distance_m'] is None
+    text = run_exe(['analyze', variant.bag_dir]).check().stdout
+    assert 'landing point:            n/a' in text
+    assert 'miss distance:            n/a (no landing point)' in text
+
+
+def test_constant_wind_and_ground_track_plot(case1, tmp_path):
+    rec, _ = case1
+    config = _config(rec)
+    assert analyze.constant_wind({}) is None
+    wind = {**config, 'wind_east': '4.5', 'wind_north': '-2', 'wind_profile_file': '',
+            'wind_shear_exponent': '0', 'turbulence': 'none', 'target_x': '300',
+            'target_y': '10'}
+    assert analyze.constant_wind({CONFIG_METADATA_NAME: wind}) == (4.5, -2.0)
+    for key, value in (('wind_profile_file', '/tmp/profile.csv'), ('turbulence', 'light'),
+                       ('wind_shear_exponent', '0.14')):
+        assert analyze.constant_wind({CONFIG_METADATA_NAME: {**wind, key: value}}) is None, key
+    variant = _variant(rec, tmp_path / 'wind', metadata={CONFIG_METADATA_NAME: wind})
+    plots, table = tmp_path / 'plots', tmp_path / 'run.csv'
+    assert analyze.main([str(variant.bag_dir), '--plots', str(plots), '--csv', str(table)]) == 0
+    run = analyze.read_run(variant.bag_dir)
+    s = analyze.summarize(run)
+    assert (s['wind_east_m_s'], s['wind_north_m_s']) == (4.5, -2.0)
+    data = (plots / 'ground_track.png').read_bytes()
+    assert data.startswith(PNG_MAGIC) and len(data) > 20_000
+    with open(table, newline='') as stream:
+        rows = list(csv.DictReader(stream))
+    for row in rows:
+        t = float(row['t_s'])
+        assert float(row['cargo_y_m']) == run.cargo[t][1]
+        assert float(row['cargo_vy_m_s']) == run.cargo_velocity[t][1]

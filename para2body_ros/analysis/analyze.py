@@ -451,8 +451,14 @@ def _ground_track(run, t_rel, t_land):
         out['landing_x_m'], out['landing_y_m'] = ground['landing_x_m'], ground['landing_y_m']
         out['landing_point_source'] = 'events'
     elif t_land is not None:
-        out['landing_x_m'], out['landing_y_m'] = _interp(run.cargo, t_land)[:2]
-        out['landing_point_source'] = 'cargo/pose at the landing time'
+        after = next((t for t in times if t >= t_land), None)
+        if after is not None and run.cargo[after][2] <= ON_GROUND_M:
+            # The landed state holds the contact state: the first pose from contact on is it.
+            out['landing_x_m'], out['landing_y_m'] = run.cargo[after][:2]
+            out['landing_point_source'] = 'cargo/pose at ground contact'
+        else:
+            out['landing_x_m'], out['landing_y_m'] = _interp(run.cargo, t_land)[:2]
+            out['landing_point_source'] = 'cargo/pose interpolated at the landing time'
     elif not (run.events or run.phases) and run.cargo[times[-1]][2] <= ON_GROUND_M:
         # Without events or phases only the pose can tell that the cargo is down.
         out['landing_x_m'], out['landing_y_m'] = run.cargo[times[-1]][:2]

@@ -18,6 +18,7 @@ from mcap.stream_reader import StreamReader
 from mcap.writer import CompressionType, IndexType, Writer
 from para2body_ros.physics import EventKind, Phase, Simulator, table1
 from para2body_ros.recording import qos
+from para2body_ros.recording.schemas import message_definition
 from para2body_ros.ros import conversions
 from para2body_ros.ros.sim_node import SimNode
 import rclpy
@@ -150,19 +151,22 @@ def message_counts(mcap_path):
 
 
 def rewrite_log(source, target, *, drop_topics=(), drop_metadata=(), add=(), rename=None,
-                metadata=None, schemas=None, index_types=IndexType.ALL, statistics=True):
+                metadata=None, schemas=None, index_types=IndexType.ALL, statistics=True,
+                new_topics=None):
     """
     Copy an MCAP log record by record with the ``mcap`` writer, with parts left out or changed.
 
     :param drop_topics: topics whose channel and messages are left out.
     :param drop_metadata: names of metadata records left out.
     :param add: ``(topic, log time in ns, CDR bytes)`` messages to append (the topic must be
-        in the log).
+        in the log or in ``new_topics``).
     :param rename: ``{old topic: new topic}``.
     :param metadata: ``{name: {key: value}}`` replacing (or adding) metadata records.
     :param schemas: ``{schema name: schema text bytes}`` replacing schema texts.
     :param index_types: the indexes to write (leave out ``IndexType.METADATA``...).
     :param statistics: write the statistics record (optional in MCAP).
+    :param new_topics: ``{topic: 'pkg/msg/Type'}`` channels to add (no QoS metadata), with
+        the installed schema of the type.
     :returns: ``target``, a :class:`~pathlib.Path`.
     """
     with open(source, 'rb') as stream:
@@ -193,6 +197,11 @@ def rewrite_log(source, target, *, drop_topics=(), drop_metadata=(), add=(), ren
             writer.add_metadata(name, data)
         topics = {r.topic: channels[r.id] for r in records
                   if isinstance(r, Channel) and r.id in channels}
+        for topic, type_name in (new_topics or {}).items():
+            definition = message_definition(type_name)
+            schema_id = writer.register_schema(definition.name, definition.encoding,
+                                               definition.text.encode())
+            topics[topic] = writer.register_channel(topic, 'cdr', schema_id, {})
         for topic, log_time, data in add:
             writer.add_message(topics[topic], log_time, data, log_time)
         writer.finish()
