@@ -201,10 +201,13 @@ def plot_ground_track(run, summary, *, filename):
                 and summary['release_x_m'] is not None:
             span = summary.get('time_of_fall_s') or (times[-1] - start if times else 0.0)
             x0, y0 = summary['release_x_m'], summary['release_y_m']
-            ax.annotate('', xy=(x0 + east * span, y0 + north * span), xytext=(x0, y0),
-                        arrowprops={'arrowstyle': '->', 'color': 'tab:cyan', 'lw': 1.6})
-            ax.plot([], [], color='tab:cyan', lw=1.6,
-                    label=f'wind ({east:.1f}, {north:.1f}) m/s x {span:.1f} s')
+            x1, y1 = x0 + east * span, y0 + north * span
+            # The shaft as a line, so that the axes take it in; the head as an annotation.
+            ax.plot([x0, x1], [y0, y1], color='tab:cyan', lw=1.6,
+                    label=f'wind drift ({east:.1f}, {north:.1f}) m/s x {span:.1f} s')
+            ax.annotate('', xy=(x1, y1), xytext=(x0, y0),
+                        arrowprops={'arrowstyle': '-|>', 'color': 'tab:cyan', 'lw': 1.6,
+                                    'shrinkA': 0, 'shrinkB': 0})
         ax.set_xlabel('map x (east) [m]')
         ax.set_ylabel('map y (north) [m]')
         ax.set_title('Ground track (map frame, seen from above)')
