@@ -2,11 +2,25 @@
 
 import json
 
+from geometry_msgs.msg import PointStamped, TwistStamped, Vector3Stamped
 from helpers.env import CONFIG_DIR
 from para2body_ros.ros.sim_node import OUTPUTS
 import pytest
+from sensor_msgs.msg import NavSatFix
 
 LAYOUT = CONFIG_DIR / 'foxglove_layout.json'  # the installed copy
+
+DROP_ZONE_TOPICS = {
+    '/cargo/fix': NavSatFix,
+    '/parachute/fix': NavSatFix,
+    '/aircraft/fix': NavSatFix,
+    '/aircraft/twist': TwistStamped,
+    '/wind': Vector3Stamped,
+    '/target': PointStamped,
+}
+"""The drop-zone outputs of sim_node with their types, whether or not ``OUTPUTS`` has them yet."""
+
+FIXES = {'/cargo/fix', '/parachute/fix', '/aircraft/fix'}
 
 
 @pytest.fixture(scope='module')
@@ -39,10 +53,23 @@ def _check_fields(msg_type, fields, path):
     return msg
 
 
-def _published(topic):
+def _outputs():
     outputs = {('/' + name.lstrip('/')): msg_type for name, (msg_type, _) in OUTPUTS.items()}
+    for topic, msg_type in DROP_ZONE_TOPICS.items():
+        assert outputs.setdefault(topic, msg_type) is msg_type, \
+            f'sim_node publishes {topic} as {outputs[topic].__name__}, not {msg_type.__name__}'
+    return outputs
+
+
+def _published(topic):
+    outputs = _outputs()
     assert topic in outputs, f'{topic} is not published by sim_node'
     return outputs[topic]
+
+
+def test_drop_zone_topics_agree_with_the_node():
+    """Once sim_node publishes a drop-zone topic, it does so with the type the layout uses."""
+    _outputs()
 
 
 def test_layout_tree_and_panels_match(layout):
@@ -75,5 +102,14 @@ def test_plot_paths_resolve_on_the_node_types(layout):
                     assert isinstance(leaf, float), f'{path} is not a number'
     assert {('/line/tension', 'data'), ('/cargo/twist', 'twist.linear'),
             ('/parachute/twist', 'twist.linear'), ('/cargo/pose', 'pose.orientation'),
-            ('/cargo/pose', 'pose.position.z'), ('/parachute/pose', 'pose.position.z')} \
-        <= plotted
+            ('/cargo/pose', 'pose.position.z'), ('/parachute/pose', 'pose.position.z'),
+            ('/wind', 'vector.x'), ('/wind', 'vector.y')} <= plotted
+
+
+def test_map_panel_shows_the_three_fixes(layout):
+    (panel,) = [c for k, c in layout['configById'].items() if k.startswith('map!')]
+    shown = set(panel['topicColors']) - set(panel['disabledTopics'])
+    assert shown == FIXES
+    assert panel['followTopic'] in FIXES
+    for topic in set(panel['topicColors']) | set(panel['disabledTopics']):
+        assert _published(topic) is NavSatFix, topic
