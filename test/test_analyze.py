@@ -309,7 +309,7 @@ def test_miss_distance_to_the_recorded_target(case1, tmp_path, run_exe):
     assert s['miss_distance_m'] == pytest.approx(expected, rel=1e-12)
     text = run_exe(['analyze', variant.bag_dir]).check().stdout
     assert f'miss distance:            {expected:.2f} m' in text, text
-    assert 'target:                   x = 250.00 m, y = -40.50 m' in text, text
+    assert 'target:                   x = 250.00 m east, y = -40.50 m north' in text, text
     # A target that is not a number is no target.
     config['target_x'] = 'nan'
     bad = _variant(rec, tmp_path / 'nan', metadata={CONFIG_METADATA_NAME: config})

@@ -489,7 +489,7 @@ def _fmt(value, spec, unit=''):
 def _point(x, y):
     if x is None or y is None:
         return 'n/a'
-    return f'x = {_fmt(x, ".2f", " m")}, y = {_fmt(y, ".2f", " m")} (map: east, north)'
+    return f'x = {_fmt(x, ".2f", " m")} east, y = {_fmt(y, ".2f", " m")} north'
 
 
 def format_summary(path, summary):
