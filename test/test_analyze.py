@@ -381,7 +381,9 @@ def test_constant_wind_and_ground_track_plot(case1, tmp_path):
     assert analyze.constant_wind({}) is None
     wind = {**config, 'wind_east': '4.5', 'wind_north': '-2', 'wind_profile_file': '',
             'wind_shear_exponent': '0', 'turbulence': 'none', 'target_x': '300',
-            'target_y': '10'}
+            'target_y': '10', 'heading': '0.5'}
+    assert analyze.track_heading({}) == 0.0
+    assert analyze.track_heading({CONFIG_METADATA_NAME: wind}) == 0.5
     assert analyze.constant_wind({CONFIG_METADATA_NAME: wind}) == (4.5, -2.0)
     for key, value in (('wind_profile_file', '/tmp/profile.csv'), ('turbulence', 'light'),
                        ('wind_shear_exponent', '0.14')):
@@ -392,8 +394,9 @@ def test_constant_wind_and_ground_track_plot(case1, tmp_path):
     run = analyze.read_run(variant.bag_dir)
     s = analyze.summarize(run)
     assert (s['wind_east_m_s'], s['wind_north_m_s']) == (4.5, -2.0)
-    data = (plots / 'ground_track.png').read_bytes()
-    assert data.startswith(PNG_MAGIC) and len(data) > 20_000
+    for name in ('ground_track.png', 'trajectory.png'):
+        data = (plots / name).read_bytes()
+        assert data.startswith(PNG_MAGIC) and len(data) > 20_000, name
     with open(table, newline='') as stream:
         rows = list(csv.DictReader(stream))
     for row in rows:

@@ -422,6 +422,12 @@ def target_point(run):
     return None, 'the log has no target'
 
 
+def track_heading(metadata):
+    """Return the aircraft's track heading (ENU yaw, rad) from the configuration, else 0."""
+    heading = _config_number(metadata.get(CONFIG_METADATA) or {}, 'heading')
+    return 0.0 if heading is None else heading
+
+
 def constant_wind(metadata):
     """
     Return the recorded wind ``(east, north)`` in m/s if it is the same everywhere, else ``None``.

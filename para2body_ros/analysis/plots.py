@@ -1,8 +1,9 @@
 """
 PNG plots of a recorded run (matplotlib with the Agg backend, imported inside the functions).
 
-* :func:`plot_trajectory`: both bodies in the vertical plane, x along the release heading
-  against altitude, with the suspension line drawn at regular time intervals;
+* :func:`plot_trajectory`: both bodies in the vertical plane of the aircraft's track, the
+  distance along the track heading against altitude, with the suspension line drawn at
+  regular time intervals;
 * :func:`plot_time_series`: speeds, line angle theta and line tension against sim time, with
   release, reefing cut and equilibrium marked;
 * :func:`plot_ground_track`: both bodies seen from above (map x east, y north), with the
@@ -45,7 +46,10 @@ def _pyplot():
 
 def plot_trajectory(run, summary, *, filename, line_interval=LINE_INTERVAL_S):
     """
-    Write the trajectory plot (x against altitude of cargo and parachute, line at intervals).
+    Write the trajectory plot (along-track distance against altitude, line at intervals).
+
+    The along-track distance is the map position projected on the track heading (the
+    configuration's ``heading``; map x when the log has none).
 
     :param run: an :class:`~para2body_ros.analysis.analyze.Run`.
     :param summary: its :func:`~para2body_ros.analysis.analyze.summarize` result.
@@ -53,7 +57,13 @@ def plot_trajectory(run, summary, *, filename, line_interval=LINE_INTERVAL_S):
     :param line_interval: sim time between two drawings of the line, in s.
     :returns: ``filename``.
     """
+    from para2body_ros.analysis.analyze import track_heading
+
     plt = _pyplot()
+    heading = track_heading(run.metadata)
+    c, s = math.cos(heading), math.sin(heading)
+    cargo = {t: (p[0] * c + p[1] * s, p[2]) for t, p in run.cargo.items()}
+    parachute = {t: (p[0] * c + p[1] * s, p[2]) for t, p in run.parachute.items()}
     times = run.times()
     fig, ax = plt.subplots(figsize=(10, 6.5), dpi=100)
     try:
@@ -61,20 +71,20 @@ def plot_trajectory(run, summary, *, filename, line_interval=LINE_INTERVAL_S):
         start = t_rel if t_rel is not None else (times[0] if times else 0.0)
         carried = [t for t in times if t <= start]
         if len(carried) > 1:
-            ax.plot([run.cargo[t][0] for t in carried], [run.cargo[t][2] for t in carried],
+            ax.plot([cargo[t][0] for t in carried], [cargo[t][1] for t in carried],
                     color='0.6', lw=1.2, ls='--', label='carried (in the aircraft)')
         times = [t for t in times if t >= start]
-        ptimes = [t for t in times if t in run.parachute]
-        ax.plot([run.cargo[t][0] for t in times], [run.cargo[t][2] for t in times],
+        ptimes = [t for t in times if t in parachute]
+        ax.plot([cargo[t][0] for t in times], [cargo[t][1] for t in times],
                 color='tab:blue', lw=1.6, label='cargo')
-        ax.plot([run.parachute[t][0] for t in ptimes], [run.parachute[t][2] for t in ptimes],
+        ax.plot([parachute[t][0] for t in ptimes], [parachute[t][1] for t in ptimes],
                 color='tab:orange', lw=1.6, label='parachute')
         next_t = start
         drawn = False
         for t in ptimes:
             if t + 1e-9 < next_t:
                 continue
-            (x0, _, z0), (x1, _, z1) = run.cargo[t], run.parachute[t]
+            (x0, z0), (x1, z1) = cargo[t], parachute[t]
             ax.plot([x0, x1], [z0, z1], color='0.35', lw=0.9,
                     label=None if drawn else f'line every {line_interval:g} s')
             drawn = True
@@ -82,11 +92,12 @@ def plot_trajectory(run, summary, *, filename, line_interval=LINE_INTERVAL_S):
         all_times = run.times()
         marks = ('release_time_s', 'cut_time_s', 'equilibrium_time_s', 'landing_time_s')
         for t, label, color in _marks(summary, marks):
-            x, _, z = _at(run.cargo, all_times, t)
+            x, z = _at(cargo, all_times, t)
             ax.plot([x], [z], 'o', color=color, ms=6, label=f'{label} (t = {t:.2f} s)')
-        ax.set_xlabel('map x (east) [m]')
+        ax.set_xlabel(f'distance along the track heading ({math.degrees(heading):.1f} deg ENU '
+                      'yaw) [m]')
         ax.set_ylabel('altitude above ground [m]')
-        ax.set_title('Trajectory of cargo and parachute (map frame)')
+        ax.set_title('Trajectory of cargo and parachute (vertical plane of the track)')
         ax.set_aspect('equal', adjustable='datalim')
         ax.grid(True, alpha=0.3)
         ax.legend(loc='upper right', fontsize=8)
