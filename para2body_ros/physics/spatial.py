@@ -37,8 +37,6 @@ AIRCRAFT_STEP = 0.01
 """The aircraft's own integration grid, in s (its path is independent of the run's dt)."""
 
 
-
-
 def air_direction(heading, flight_path_angle):
     """
     Return the unit vector (east, north, up) of a flight path in ``map``.
