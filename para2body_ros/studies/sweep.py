@@ -258,6 +258,13 @@ def main(argv=None):
     return 0
 
 
+def _report_write_error(args, error):
+    """Print the one-line error of a failed write to the ``--json`` / ``--csv`` outputs."""
+    paths = ', '.join(f'{o} {p!r}' for o, p in (('--json', args.json), ('--csv', args.csv))
+                      if p)
+    print(f'sweep: error: cannot write {paths}: {error.strerror or error}', file=sys.stderr)
+
+
 def _close(stream):
     try:
         stream.close()
@@ -410,9 +417,7 @@ def _main_batch(parser, args, cases):
             if stream:
                 stream.flush()
     except OSError as error:
-        paths = ', '.join(f'{o} {p!r}' for o, p in (('--json', args.json), ('--csv', args.csv))
-                          if p)
-        print(f'sweep: error: cannot write {paths}: {error.strerror or error}', file=sys.stderr)
+        _report_write_error(args, error)
         return 1
     finally:
         for stream in outputs:
@@ -541,9 +546,7 @@ def _main_ground(parser, args, cases):
             if stream:
                 stream.flush()
     except OSError as error:
-        paths = ', '.join(f'{o} {p!r}' for o, p in (('--json', args.json), ('--csv', args.csv))
-                          if p)
-        print(f'sweep: error: cannot write {paths}: {error.strerror or error}', file=sys.stderr)
+        _report_write_error(args, error)
         return 1
     finally:
         for stream in outputs:
