@@ -16,6 +16,7 @@ import re
 from helpers.env import CONFIG_DIR
 from helpers.sim_node_harness import node_and_peer, NS, stamp_ns
 from para2body_ros.physics import EventKind, Simulator, table1
+from para2body_ros.physics.spatial import SpatialSimulator
 
 DT = 0.01
 DT_NS = round(DT * NS)
@@ -30,14 +31,19 @@ STATE_TOPICS = ('cargo/pose', 'parachute/pose', 'cargo/twist', 'parachute/twist'
                 'line/wrench')
 
 
-def core_replay(release_index, cut_index, n_steps, altitude=ALTITUDE):
+def core_replay(release_index, cut_index, n_steps, altitude=ALTITUDE, spatial=False):
     """
     Run the physics core as the node does: commands at boundaries, fixed step ``DT``.
 
+    :param spatial: run the node's own :class:`SpatialSimulator` (still air, heading 0)
+        instead of the report's planar :class:`Simulator`.
     :returns: ``(samples, simulator)``: ``samples[k]`` is the sample after step k, before the
         commands applied at boundary k (what the node publishes at boundary k).
     """
-    sim = Simulator(table1.case(1), released=False, initial_altitude=altitude)
+    if spatial:
+        sim = SpatialSimulator(table1.case(1), release_altitude=altitude, released=False)
+    else:
+        sim = Simulator(table1.case(1), released=False, initial_altitude=altitude)
     samples = [sim.sample()]
     for k in range(n_steps):
         if k == release_index:
@@ -120,8 +126,17 @@ def test_hil_commands_at_sim_times_follow_the_core(tmp_path):
     cut_index = round(cut['run_time'] / DT)
     samples, core = core_replay(release_index, cut_index, 10_000)
     assert core.landing is not None
-    assert ground['run_time'] == core.landing
-    assert ground['landing_speed_m_s'] == core.events[-1].sample.speed_c
+    # The node runs the spatial model: its landing is that model's exactly, and the report's
+    # planar run's to 1e-9 (still air, heading 0).
+    _, spatial = core_replay(release_index, cut_index, 10_000, spatial=True)
+    assert ground['run_time'] == spatial.landing
+    assert ground['landing_speed_m_s'] == spatial.events[-1].sample.speed_c
+    close(ground['run_time'], core.landing, 'landing time')
+    close(ground['landing_speed_m_s'], core.events[-1].sample.speed_c, 'landing speed')
+    assert ground['landing_x_m'] == spatial.touchdown.point[0]
+    assert ground['landing_y_m'] == 0.0
+    close(ground['landing_x_m'], core.events[-1].sample.x_c, 'landing x')
+    assert ground['miss_distance_m'] == abs(ground['landing_x_m'])
     assert ground['peak_tension_n'] > 0.0
 
     # Every received state message equals the core at its stamp.
@@ -155,8 +170,14 @@ def test_hil_commands_at_sim_times_follow_the_core(tmp_path):
     assert len(clock) > 20
     assert all(a < b for a, b in zip(clock, clock[1:]))
 
-    # The aircraft pose only while carried, the latched phase sequence, the summary.
-    assert all(stamp_ns(m) <= round(release['t'] * NS) for m in peer.received['aircraft/pose'])
+    # The aircraft pose for the whole run (it flies on after the release, level at V_a), the
+    # latched phase sequence, the summary.
+    flown = [m for m in peer.received['aircraft/pose'] if stamp_ns(m) > round(release['t'] * NS)]
+    assert len(flown) > 20
+    last = flown[-1]
+    close(last.pose.position.x, table1.case(1).aircraft_speed * stamp_ns(last) / NS,
+          'aircraft x')
+    close(last.pose.position.z, ALTITUDE, 'aircraft altitude')
     phases = [m.data for m in peer.received['phase']]
     assert phases == ['carried', 'reefed', 'inflating', 'open', 'equilibrium', 'landed']
     summary = re.search(

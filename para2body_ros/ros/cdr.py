@@ -24,6 +24,10 @@ _FLOAT64 = struct.Struct('<4sd')
 # Header (stamp, frame_id as uint32 length + bytes with NUL) then doubles, 8-aligned at 16.
 _POSE = struct.Struct('<4siII4s7d')
 _VECTORS = struct.Struct('<4siII4s6d')
+_VECTOR = struct.Struct('<4siII4s3d')
+# NavSatFix: header, status (int8, pad, uint16 service), 4 pad to 8, lat/lon/alt,
+# covariance[9], covariance type (uint8).
+_FIX = struct.Struct('<4siII4sbxH4x3d9dB')
 
 
 def clock(sec, nanosec):
@@ -48,6 +52,28 @@ def twist_stamped(msg):
     stamp, v, w = msg.header.stamp, msg.twist.linear, msg.twist.angular
     return _VECTORS.pack(ENCAPSULATION, stamp.sec, stamp.nanosec, len(_FRAME), _FRAME,
                          v.x, v.y, v.z, w.x, w.y, w.z)
+
+
+def vector3_stamped(msg):
+    """Return the CDR of a ``geometry_msgs/Vector3Stamped`` in ``map``."""
+    stamp, v = msg.header.stamp, msg.vector
+    return _VECTOR.pack(ENCAPSULATION, stamp.sec, stamp.nanosec, len(_FRAME), _FRAME,
+                        v.x, v.y, v.z)
+
+
+def point_stamped(msg):
+    """Return the CDR of a ``geometry_msgs/PointStamped`` in ``map``."""
+    stamp, p = msg.header.stamp, msg.point
+    return _VECTOR.pack(ENCAPSULATION, stamp.sec, stamp.nanosec, len(_FRAME), _FRAME,
+                        p.x, p.y, p.z)
+
+
+def nav_sat_fix(msg):
+    """Return the CDR of a ``sensor_msgs/NavSatFix`` in ``map``."""
+    stamp, status = msg.header.stamp, msg.status
+    return _FIX.pack(ENCAPSULATION, stamp.sec, stamp.nanosec, len(_FRAME), _FRAME,
+                     status.status, status.service, msg.latitude, msg.longitude, msg.altitude,
+                     *msg.position_covariance, msg.position_covariance_type)
 
 
 def wrench_stamped(msg):

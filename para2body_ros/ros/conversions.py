@@ -18,7 +18,10 @@ the aircraft's position at the start of the run. At the ROS interfaces everythin
 * the aircraft's orientation is its pitch: the rotation about y by Phi_0 (REP-103: a positive
   rotation about y, which points left, lowers the nose; Phi_0 > 0 is a dive).
 
-Only message modules are imported here (no ``rclpy.init`` is needed to use it).
+:class:`SpatialMessages` does the same for the three-dimensional model, whose samples are in
+``map`` already (x east, y north, z up), and adds the aircraft, the wind and the fixes.
+
+Only message modules (and the numpy-only physics) are imported here (no ``rclpy.init`` is needed to use it).
 :class:`StateMessages` fills one reusable message per topic in place (five times cheaper than
 building new messages, which matters at 50 Hz of sim time in as-fast-as-possible mode); the
 functions build new messages through the same ``fill_*`` code.
@@ -27,9 +30,19 @@ functions build new messages through the same ``fill_*`` code.
 import math
 
 from builtin_interfaces.msg import Time
-from geometry_msgs.msg import Point, PoseStamped, TwistStamped, Vector3, WrenchStamped
+from geometry_msgs.msg import (
+    Point,
+    PointStamped,
+    PoseStamped,
+    TwistStamped,
+    Vector3,
+    Vector3Stamped,
+    WrenchStamped,
+)
 from nav_msgs.msg import Path
+from para2body_ros.physics.spatial import air_direction
 from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import NavSatFix, NavSatStatus
 from std_msgs.msg import ColorRGBA, Float64
 from visualization_msgs.msg import Marker, MarkerArray
 
@@ -322,3 +335,207 @@ class _AtRest:
 
     distance = 0.0
     tension = 0.0
+
+
+# The spatial model (x east, y north, z up in ``map`` already): no frame change, only the
+# orientations, the fixes and the wind.
+
+WGS84_A = 6378137.0
+"""WGS-84 semi-major axis, m."""
+
+WGS84_E2 = 6.69437999014e-3
+"""WGS-84 first eccentricity squared."""
+
+
+def line_quaternion(dx, dy, dz, fallback):
+    """
+    Return ``(x, y, z, w)`` of the shortest rotation taking the body z axis onto (dx, dy, dz).
+
+    In the vertical plane of heading 0 this is :func:`along_line` (the same rotation about y).
+    ``fallback`` is the direction used while the vector is zero (the bodies coincide).
+    """
+    norm = math.sqrt(dx * dx + dy * dy + dz * dz)
+    if norm == 0.0:
+        dx, dy, dz = fallback
+        norm = math.sqrt(dx * dx + dy * dy + dz * dz)
+    dx, dy, dz = dx / norm, dy / norm, dz / norm
+    # q = (z x d, 1 + z . d), normalised; z x d = (-dy, dx, 0).
+    w = 1.0 + dz
+    size = math.sqrt(dx * dx + dy * dy + w * w)
+    if size < 1e-12:
+        return (1.0, 0.0, 0.0, 0.0)  # straight down: half a turn about x
+    return (-dy / size, dx / size, 0.0, w / size)
+
+
+def yaw_pitch_quaternion(heading, pitch_angle):
+    """Return ``(x, y, z, w)`` of the yaw ``heading`` about z after the pitch about y."""
+    cy, sy = math.cos(0.5 * heading), math.sin(0.5 * heading)
+    cp, sp = math.cos(0.5 * pitch_angle), math.sin(0.5 * pitch_angle)
+    return (-sy * sp, cy * sp, sy * cp, cy * cp)
+
+
+def geodetic(origin, point):
+    """
+    Return ``(latitude, longitude, altitude)`` (deg, deg, m) of a ``map`` point.
+
+    The map is the local tangent plane at ``origin`` = (latitude deg, longitude deg,
+    ellipsoidal height m) of the drop zone, taken as equirectangular with the WGS-84 radii of
+    curvature there (meridian M, prime vertical N): good to centimetres over a drop zone of
+    tens of kilometres. Altitude is the origin's height plus z. At a pole the longitude is the
+    origin's.
+    """
+    lat0, lon0, h0 = origin
+    x, y, z = point
+    phi = math.radians(lat0)
+    s2 = math.sin(phi) ** 2
+    meridian = WGS84_A * (1.0 - WGS84_E2) / (1.0 - WGS84_E2 * s2) ** 1.5
+    normal = WGS84_A / math.sqrt(1.0 - WGS84_E2 * s2)
+    lat = lat0 + math.degrees(y / meridian)
+    across = normal * math.cos(phi)
+    lon = lon0 + (math.degrees(x / across) if across > 1e-6 else 0.0)
+    lon = (lon + 180.0) % 360.0 - 180.0
+    return lat, lon, h0 + z
+
+
+def _fix():
+    msg = NavSatFix()
+    msg.header.frame_id = FRAME_ID
+    msg.status.status = NavSatStatus.STATUS_FIX
+    msg.status.service = NavSatStatus.SERVICE_GPS
+    msg.position_covariance_type = NavSatFix.COVARIANCE_TYPE_UNKNOWN
+    return msg
+
+
+def _set_pose(msg, time_ns, position, quaternion):
+    set_stamp(msg.header, time_ns)
+    p, q = msg.pose.position, msg.pose.orientation
+    p.x, p.y, p.z = position
+    q.x, q.y, q.z, q.w = quaternion
+
+
+def _set_twist(msg, time_ns, linear, angular):
+    set_stamp(msg.header, time_ns)
+    v, w = msg.twist.linear, msg.twist.angular
+    v.x, v.y, v.z = linear
+    w.x, w.y, w.z = angular
+
+
+class SpatialMessages(StateMessages):
+    """
+    The state messages of a :class:`~para2body_ros.physics.spatial.SpatialSimulator` run.
+
+    As :class:`StateMessages` (markers, line, twists), from a
+    :class:`~para2body_ros.physics.spatial.SpatialSample`, which is already in ``map``; the
+    orientation along the line is the shortest rotation of z onto the line (cargo to
+    parachute), the angular velocity the line's (d x d') / |d|^2. Adds the aircraft's
+    pose and twist for the whole run, the wind at the cargo and the three fixes.
+
+    :param config: the run's configuration.
+    :param heading: the track's ENU yaw, rad.
+    :param origin: the drop zone (latitude deg, longitude deg, elevation m).
+    """
+
+    def __init__(self, config, heading, origin):
+        super().__init__(config, 0.0)
+        self.heading = heading
+        self.origin = origin
+        self._trail = tuple(-e for e in air_direction(heading, config.flight_path_angle))
+        self._aircraft_rotation = yaw_pitch_quaternion(heading, config.flight_path_angle)
+        self.aircraft_twist = twist(0, 0.0, 0.0, 0.0)
+        self.wind = Vector3Stamped()
+        self.wind.header.frame_id = FRAME_ID
+        self.cargo_fix, self.parachute_fix, self.aircraft_fix = _fix(), _fix(), _fix()
+        q = self.aircraft.pose.orientation
+        q.x, q.y, q.z, q.w = self._aircraft_rotation
+
+    def fill(self, time_ns, sample, carried, aircraft=None):
+        """
+        Fill every message from ``sample`` and the aircraft's ``(position, velocity)``.
+
+        :param carried: whether the cargo is still in the aircraft.
+        """
+        pc, pp = sample.position_c, sample.position_p
+        vc, vp = sample.velocity_c, sample.velocity_p
+        dx, dy, dz = pp[0] - pc[0], pp[1] - pc[1], pp[2] - pc[2]
+        rotation = line_quaternion(dx, dy, dz, self._trail)
+        d2 = dx * dx + dy * dy + dz * dz
+        if d2 > 0.0:
+            ex, ey, ez = vp[0] - vc[0], vp[1] - vc[1], vp[2] - vc[2]
+            rate = ((dy * ez - dz * ey) / d2, (dz * ex - dx * ez) / d2,
+                    (dx * ey - dy * ex) / d2)
+        else:
+            rate = (0.0, 0.0, 0.0)
+        _set_pose(self.cargo_pose, time_ns, pc, rotation)
+        _set_pose(self.parachute_pose, time_ns, pp, rotation)
+        _set_twist(self.cargo_twist, time_ns, vc, rate)
+        _set_twist(self.parachute_twist, time_ns, vp, rate)
+        self.tension.data = sample.tension
+        set_stamp(self.wrench.header, time_ns)
+        force = self.wrench.wrench.force
+        if sample.distance > 0.0 and sample.tension > 0.0:
+            scale = sample.tension / sample.distance
+            force.x, force.y, force.z = scale * dx, scale * dy, scale * dz
+        else:
+            force.x = force.y = force.z = 0.0
+        if aircraft is None:
+            aircraft = (pc, vc)
+        position_a, velocity_a = aircraft
+        _set_pose(self.aircraft_pose, time_ns, position_a, self._aircraft_rotation)
+        _set_twist(self.aircraft_twist, time_ns, velocity_a, (0.0, 0.0, 0.0))
+        set_stamp(self.wind.header, time_ns)
+        w = self.wind.vector
+        w.x, w.y, w.z = sample.wind_c
+        for fix, point in ((self.cargo_fix, pc), (self.parachute_fix, pp),
+                           (self.aircraft_fix, position_a)):
+            set_stamp(fix.header, time_ns)
+            fix.latitude, fix.longitude, fix.altitude = geodetic(self.origin, point)
+        self._fill_spatial_markers(time_ns, sample, rotation, carried, position_a)
+
+    def _fill_spatial_markers(self, time_ns, sample, rotation, carried, position_a):
+        canopy, line, box = self.canopy, self.line, self.cargo_box
+        for marker in (canopy, line, box):
+            set_stamp(marker.header, time_ns)
+        for marker, point in ((canopy, sample.position_p), (box, sample.position_c)):
+            p, q = marker.pose.position, marker.pose.orientation
+            p.x, p.y, p.z = point
+            q.x, q.y, q.z, q.w = rotation
+        diameter = 2.0 * sample.canopy_radius
+        scale = canopy.scale
+        scale.x = scale.y = diameter
+        scale.z = diameter * self.config.crown_ratio
+        cargo_end, parachute_end = line.points
+        cargo_end.x, cargo_end.y, cargo_end.z = sample.position_c
+        parachute_end.x, parachute_end.y, parachute_end.z = sample.position_p
+        markers = [canopy, line, box]
+        if carried or self._aircraft_shown is not False:
+            aircraft = self.aircraft
+            set_stamp(aircraft.header, time_ns)
+            aircraft.action = Marker.ADD if carried else Marker.DELETE
+            p = aircraft.pose.position
+            p.x, p.y, p.z = position_a
+            markers.append(aircraft)
+            self._aircraft_shown = carried
+        self.markers.markers = markers
+
+
+def air_direction(heading, flight_path_angle):
+    horizontal = math.cos(flight_path_angle)
+    return (horizontal * math.cos(heading), horizontal * math.sin(heading),
+            -math.sin(flight_path_angle))
+
+
+def spatial_pose(time_ns, position, quaternion):
+    """Return a new ``PoseStamped`` in ``map`` at ``position`` with ``quaternion``."""
+    msg = PoseStamped()
+    msg.header.frame_id = FRAME_ID
+    _set_pose(msg, time_ns, position, quaternion)
+    return msg
+
+
+def point_stamped(time_ns, x, y, z=0.0):
+    """Return a ``geometry_msgs/PointStamped`` in ``map``."""
+    msg = PointStamped()
+    msg.header.frame_id = FRAME_ID
+    set_stamp(msg.header, time_ns)
+    msg.point.x, msg.point.y, msg.point.z = float(x), float(y), float(z)
+    return msg

@@ -28,7 +28,17 @@ def summary_line(summary):
             f'{fmt(summary["altitude_loss_to_equilibrium_m"], ".2f", " m")}, '
             f'time to equilibrium {fmt(summary["time_to_equilibrium_s"], unit=" s")}, '
             f'peak tension {fmt(summary["peak_tension_n"], ".0f", " N")}, '
-            f'landing speed {fmt(summary["landing_speed_m_s"], ".3f", " m/s")}')
+            f'landing speed {fmt(summary["landing_speed_m_s"], ".3f", " m/s")}'
+            + _landing_text(summary))
+
+
+def _landing_text(summary):
+    """Return the landing point, time of fall and miss distance (``''`` before landing)."""
+    if summary.get('landing_x_m') is None:
+        return ''
+    return (f', landing point ({summary["landing_x_m"]:.2f}, {summary["landing_y_m"]:.2f}) m '
+            f'(map), time of fall {summary["time_of_fall_s"]:.3f} s, miss distance '
+            f'{summary["miss_distance_m"]:.2f} m')
 
 
 @dataclass(frozen=True)

@@ -84,7 +84,7 @@ def declare(node):
         if reason is not None:
             raise ParameterConfigError(reason)
     values = {}
-    for spec in parameters.NODE_PARAMS + parameters.RUN_PARAMS:
+    for spec in parameters.SETTINGS_PARAMS:
         values[spec.name] = node.declare_parameter(
             spec.name, spec.default, spec.descriptor()).value
     base = table1.case(values['case'])
@@ -274,6 +274,7 @@ class ParameterGate:
     def _on_set(self, params):
         refused, self._refused = self._refused, {}
         physics = {}
+        wind = {}
         altitude = self._current('release_altitude_m')
         for param in params:
             spec = parameters.SPECS.get(param.name)
@@ -284,6 +285,8 @@ class ParameterGate:
                 return SetParametersResult(successful=False, reason=reason)
             if param.name in parameters.PHYSICS_NAMES:
                 physics[param.name] = param.value
+            if param.name in parameters.WIND_NAMES:
+                wind[param.name] = param.value
             if param.name == 'release_altitude_m':
                 altitude = param.value
         if physics:
@@ -305,6 +308,15 @@ class ParameterGate:
                                      for name in physics)
                 return SetParametersResult(successful=False,
                                            reason=f'{shown}: {reason} ({accepted})')
+        if wind:
+            # The wind as it would be: a profile file is read (again) now, so that a file that
+            # no longer parses is refused here and the running sim keeps its wind.
+            values = {name: self._current(name) for name in parameters.WIND_NAMES}
+            values.update(wind)
+            try:
+                parameters.wind_of(values)
+            except InvalidConfigError as exc:
+                return SetParametersResult(successful=False, reason=str(exc))
         return SetParametersResult(successful=True)
 
     def _post_set(self, params):

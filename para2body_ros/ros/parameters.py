@@ -26,6 +26,7 @@ import numbers
 import re
 
 from para2body_ros.physics import FIELDS, MOMENTUM_FORMS, table1
+from para2body_ros.physics.wind import build_wind, TURBULENCE_LEVELS
 from para2body_ros.physics.units import FT
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 
@@ -147,6 +148,64 @@ RUN_PARAMS = (
 )
 """Parameters that choose the drop: the Table I case and the altitude."""
 
+ATMOSPHERES = ('constant', 'isa')
+"""``atmosphere`` values: the report's constant density, or the US Standard Atmosphere 1976."""
+
+MAP_EXTENT_M = 1.0e6
+"""Largest |x| or |y| of a map point parameter (target, aircraft start), in m."""
+
+SCENE_PARAMS = (
+    ParamSpec('heading', 0.0, 'rad',
+              'ENU yaw of the aircraft track (0 east, pi/2 north)',
+              -2.0 * math.pi, 2.0 * math.pi, carried_only=True),
+    ParamSpec('aircraft_start_x', 0.0, 'm', 'map x (east) of the aircraft at the start of a run',
+              -MAP_EXTENT_M, MAP_EXTENT_M, carried_only=True),
+    ParamSpec('aircraft_start_y', 0.0, 'm',
+              'map y (north) of the aircraft at the start of a run',
+              -MAP_EXTENT_M, MAP_EXTENT_M, carried_only=True),
+    ParamSpec('target_x', 0.0, 'm', 'map x (east) of the target point (miss distance)',
+              -MAP_EXTENT_M, MAP_EXTENT_M, carried_only=True),
+    ParamSpec('target_y', 0.0, 'm', 'map y (north) of the target point (miss distance)',
+              -MAP_EXTENT_M, MAP_EXTENT_M, carried_only=True),
+    ParamSpec('drop_zone_latitude', 0.0, 'deg', 'WGS-84 latitude of the map origin',
+              -90.0, 90.0, carried_only=True),
+    ParamSpec('drop_zone_longitude', 0.0, 'deg', 'WGS-84 longitude of the map origin',
+              -180.0, 180.0, carried_only=True),
+    ParamSpec('drop_zone_elevation', 0.0, 'm',
+              'height of the map origin (the ground plane) above the WGS-84 ellipsoid; the '
+              'isa atmosphere starts there', -500.0, 9000.0, carried_only=True),
+    ParamSpec('atmosphere', 'constant', '',
+              "'constant': the report's density (air_density); 'isa': US Standard Atmosphere "
+              '1976 from drop_zone_elevation', carried_only=True, choices=ATMOSPHERES),
+)
+"""Parameters that place the drop: track, map points, the drop zone on Earth, the air."""
+
+WIND_PARAMS = (
+    ParamSpec('wind_east', 0.0, 'm/s',
+              'east wind (where the air moves to), at all heights or at wind_reference_height',
+              -100.0, 100.0),
+    ParamSpec('wind_north', 0.0, 'm/s',
+              'north wind (where the air moves to), at all heights or at '
+              'wind_reference_height', -100.0, 100.0),
+    ParamSpec('wind_profile_file', '', '',
+              'wind profile file (CSV or YAML: altitude_m,east_mps,north_mps or '
+              "altitude_m,speed_mps,from_deg), added to the wind; '' for none"),
+    ParamSpec('wind_reference_height', 10.0, 'm',
+              'height of wind_east, wind_north with a shear exponent', 0.0, 1.0e4,
+              low_closed=False),
+    ParamSpec('wind_shear_exponent', 0.0, '',
+              'power-law shear exponent of wind_east, wind_north (0: the same at all heights)',
+              0.0, 1.0),
+    ParamSpec('turbulence', 'none', '', 'Dryden turbulence level (MIL-F-8785C)',
+              choices=TURBULENCE_LEVELS),
+    ParamSpec('turbulence_seed', 0, '', 'seed of the turbulence (same seed: same gusts)',
+              0, 2 ** 31 - 1),
+)
+"""The wind: may change at any time, effective at the next step (an ``events`` entry)."""
+
+WIND_NAMES = frozenset(spec.name for spec in WIND_PARAMS)
+"""The names of the wind parameters."""
+
 EQUILIBRIUM_SPEED_MODEL = 0.0
 """The ``equilibrium_speed`` parameter value meaning "the model's V_e" (the core's ``None``)."""
 
@@ -168,7 +227,10 @@ PHYSICS_PARAMS = tuple(_physics_spec(field) for field in FIELDS.values()) + (
 )
 """One parameter per :class:`AirdropConfig` field, same name; defaults from ``case``."""
 
-SPECS = {spec.name: spec for spec in NODE_PARAMS + RUN_PARAMS + PHYSICS_PARAMS}
+SETTINGS_PARAMS = NODE_PARAMS + RUN_PARAMS + SCENE_PARAMS + WIND_PARAMS
+"""The parameters held in :class:`Settings` (every one but the physics ones)."""
+
+SPECS = {spec.name: spec for spec in SETTINGS_PARAMS + PHYSICS_PARAMS}
 """Every parameter of ``sim_node`` by name."""
 
 PHYSICS_NAMES = frozenset(spec.name for spec in PHYSICS_PARAMS)
@@ -259,12 +321,28 @@ def check(spec, value):
     return reason
 
 
-SETTINGS_NAMES = tuple(spec.name for spec in NODE_PARAMS + RUN_PARAMS)
+SETTINGS_NAMES = tuple(spec.name for spec in SETTINGS_PARAMS)
 """The parameters held in :class:`Settings` (the physics ones live in the configuration)."""
 
+
+def wind_of(values):
+    """
+    Return the wind model of the wind parameter values (``{name: value}``, a Settings dict).
+
+    :raises InvalidConfigError: for a value the wind models refuse; ``WindFileError`` (one
+        line naming the file and the row) for a profile file that cannot be read.
+    """
+    return build_wind(
+        values['wind_east'], values['wind_north'],
+        reference_height_m=values['wind_reference_height'],
+        shear_exponent=values['wind_shear_exponent'],
+        profile_file=values['wind_profile_file'], turbulence=values['turbulence'],
+        turbulence_seed=values['turbulence_seed'])
+
+
 Settings = dataclasses.make_dataclass(
-    'Settings', [(spec.name, type(spec.default)) for spec in NODE_PARAMS + RUN_PARAMS],
+    'Settings', [(spec.name, type(spec.default)) for spec in SETTINGS_PARAMS],
     frozen=True, namespace={'__module__': __name__, '__doc__': (
-        'The node and run parameter values of ``sim_node``, one field per parameter of '
-        ':data:`NODE_PARAMS` and :data:`RUN_PARAMS` (frozen: a set makes a new record '
+        'The node, run, scene and wind parameter values of ``sim_node``, one field per '
+        'parameter of :data:`SETTINGS_PARAMS` (frozen: a set makes a new record '
         'with :func:`dataclasses.replace`).')})

@@ -22,6 +22,12 @@ TIMING_KEYS = ('real_time_factor', 'publish_rate_hz', 'clock_rate_hz', 'path_int
                'auto_release_time', 'reefing_cut_delay')
 """Node parameters recorded in the configuration record besides the drop itself."""
 
+SCENE_KEYS = ('heading', 'target_x', 'target_y', 'aircraft_start_x', 'aircraft_start_y',
+              'drop_zone_latitude', 'drop_zone_longitude', 'drop_zone_elevation', 'wind_east',
+              'wind_north', 'wind_profile_file', 'wind_reference_height', 'wind_shear_exponent',
+              'turbulence', 'turbulence_seed', 'atmosphere')
+"""The drop's place and air in the configuration record (the wind as at the run's start)."""
+
 
 def type_name(msg_type):
     """Return ``pkg/msg/Type`` of a generated ROS 2 message class."""
@@ -66,6 +72,9 @@ def config_metadata(config, values, run_name, **extra):
     )
     for key in TIMING_KEYS:
         record[key] = _text(values[key])
+    for key in SCENE_KEYS:
+        if key in values:
+            record[key] = _text(values[key])
     for key, value in extra.items():
         record[key] = _text(value)
     return record

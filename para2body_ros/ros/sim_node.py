@@ -16,7 +16,13 @@ import sys
 import time
 
 from diagnostic_msgs.msg import DiagnosticArray
-from geometry_msgs.msg import PoseStamped, TwistStamped, WrenchStamped
+from geometry_msgs.msg import (
+    PointStamped,
+    PoseStamped,
+    TwistStamped,
+    Vector3Stamped,
+    WrenchStamped,
+)
 from nav_msgs.msg import Path
 from para2body_ros.physics import (
     CommandRejectedError,
@@ -24,8 +30,9 @@ from para2body_ros.physics import (
     InvalidConfigError,
     Phase,
     SimulationError,
-    Simulator,
 )
+from para2body_ros.physics.atmosphere import StandardAtmosphere
+from para2body_ros.physics.spatial import SpatialSimulator
 from para2body_ros.physics.summary import RunTracker
 from para2body_ros.recording import qos, RecordingError
 from para2body_ros.ros import (
@@ -58,6 +65,7 @@ from rclpy.serialization import serialize_message
 from rclpy.signals import SignalHandlerOptions
 from rclpy.task import Future
 from rosgraph_msgs.msg import Clock as ClockMsg
+from sensor_msgs.msg import NavSatFix
 from std_msgs.msg import Empty, Float64, String
 from std_srvs.srv import SetBool, Trigger
 from visualization_msgs.msg import MarkerArray
@@ -79,6 +87,12 @@ OUTPUTS = {
     'line/tension': (Float64, STATE_QOS),
     'line/wrench': (WrenchStamped, STATE_QOS),
     'aircraft/pose': (PoseStamped, STATE_QOS),
+    'aircraft/twist': (TwistStamped, STATE_QOS),
+    'wind': (Vector3Stamped, STATE_QOS),
+    'cargo/fix': (NavSatFix, STATE_QOS),
+    'parachute/fix': (NavSatFix, STATE_QOS),
+    'aircraft/fix': (NavSatFix, STATE_QOS),
+    'target': (PointStamped, LATCHED_QOS),
     'markers': (MarkerArray, STATE_QOS),
     'cargo/path': (Path, STATE_QOS),
     'phase': (String, LATCHED_QOS),
@@ -88,9 +102,10 @@ OUTPUTS = {
 """Every topic ``sim_node`` publishes: ``{name: (message type, QoS profile)}``."""
 
 NEW_RUN_NODE_PARAMS = frozenset(
-    spec.name for spec in parameters.NODE_PARAMS + parameters.RUN_PARAMS if spec.carried_only)
-"""The non-physics parameters that describe the drop (``release_altitude_m``, ``step_size_s``):
-changeable only while carried, an accepted change starts a new run."""
+    spec.name for spec in parameters.SETTINGS_PARAMS if spec.carried_only)
+"""The non-physics parameters that describe the drop (``release_altitude_m``, ``step_size_s``,
+the heading, the map points, the drop zone, the atmosphere): changeable only while carried, an
+accepted change starts a new run."""
 
 COMMANDS = ('release', 'reefing_cut')
 """The command topics (``std_msgs/Empty``) and Trigger services of the same names."""
@@ -153,6 +168,7 @@ class SimNode(Node):
         super().__init__(node_name, **kwargs)
         self._settings, self._config = parameter_gate.declare(self)
         settings = self._settings
+        self._wind = parameters.wind_of(dataclasses.asdict(settings))
         self._follow = settings.clock_mode == 'follow'
         if self._follow:
             super().set_parameters_atomically([Parameter('use_sim_time', value=True)])
@@ -244,8 +260,13 @@ class SimNode(Node):
 
     @property
     def simulator(self):
-        """Return the :class:`~para2body_ros.physics.Simulator` of the current run."""
+        """Return the :class:`~para2body_ros.physics.spatial.SpatialSimulator` of the run."""
         return self._sim
+
+    @property
+    def wind(self):
+        """Return the wind model in effect (the last good one of the wind parameters)."""
+        return self._wind
 
     @property
     def config(self):
@@ -318,9 +339,12 @@ class SimNode(Node):
         """
         Return the current run's summary so far (``None`` for what has not happened).
 
-        Keys as :meth:`~para2body_ros.physics.summary.RunTracker.summary`; times are sim time.
+        Keys as :meth:`~para2body_ros.physics.summary.RunTracker.summary`, plus the landing
+        (:func:`landing_fields`); times are sim time.
         """
-        return self._tracker.summary(self._sim_time)
+        summary = self._tracker.summary(self._sim_time)
+        summary.update(landing_fields(self._sim.touchdown))
+        return summary
 
     def step_lateness_ns(self):
         """Return the lateness of recent real-time steps against their schedule, in ns."""
@@ -374,9 +398,17 @@ class SimNode(Node):
                 self._config, {name: changes[name] for name in physics})
         if names & {'step_size_s', 'publish_rate_hz', 'clock_rate_hz'}:
             self._update_rates()
+        wind_changed = bool(names & parameters.WIND_NAMES) and self._set_wind()
         drop = physics | (names & NEW_RUN_NODE_PARAMS)
         if drop:
             self._new_run('parameters changed: ' + ', '.join(sorted(drop)))
+        elif wind_changed and self._run > 0:
+            self._sim.set_wind(self._wind)
+            self._emit({'event': 'wind', 'run': self._run, 't': self.now_ns / NS,
+                        'run_time': self._sim.t, 'phase': self._sim.phase.value,
+                        'wind': repr(self._wind),
+                        'changes': {name: changes[name] for name in
+                                    sorted(names & parameters.WIND_NAMES)}})
         if self._run > 0:
             # After the new run's 'run' event, so that the log of the run it applies to says so.
             self._emit({'event': 'parameters', 'run': self._run, 't': self.now_ns / NS,
@@ -384,6 +416,20 @@ class SimNode(Node):
         if names & {'step_size_s', 'real_time_factor'}:
             self._reschedule()
         self._auto_at = self._next_auto_time()
+
+    def _set_wind(self):
+        """
+        Build the wind of the wind parameters; return whether it replaced the wind.
+
+        The gate has read the profile file already; should it have changed since and no longer
+        parse, the sim keeps its last good wind and the node says so, in one line.
+        """
+        try:
+            self._wind = parameters.wind_of(dataclasses.asdict(self._settings))
+        except InvalidConfigError as exc:
+            self.get_logger().error(f'wind refused, the last good wind stays: {exc}')
+            return False
+        return True
 
     def _update_rates(self):
         settings = self._settings
@@ -399,8 +445,15 @@ class SimNode(Node):
     def _make_run(self):
         """Make the simulator and the per-run state of a new run (nothing is published)."""
         settings = self._settings
-        self._sim = Simulator(self._config, released=False,
-                              initial_altitude=settings.release_altitude_m)
+        atmosphere = None
+        if settings.atmosphere == 'isa':
+            atmosphere = StandardAtmosphere(settings.drop_zone_elevation)
+        self._sim = SpatialSimulator(
+            self._config, heading=settings.heading,
+            release_altitude=settings.release_altitude_m,
+            aircraft_start=(settings.aircraft_start_x, settings.aircraft_start_y),
+            target=(settings.target_x, settings.target_y), wind=self._wind,
+            atmosphere=atmosphere, released=False)
         self._tracker = RunTracker()
         self._run_steps = 0
         self._failure = None
@@ -409,7 +462,10 @@ class SimNode(Node):
         self._path = collections.deque(maxlen=PATH_MAX_POSES)
         self._next_path_time = 0.0
         self._phase = None
-        self._messages = conversions.StateMessages(self._config, settings.release_altitude_m)
+        self._messages = conversions.SpatialMessages(
+            self._config, settings.heading, (settings.drop_zone_latitude,
+                                             settings.drop_zone_longitude,
+                                             settings.drop_zone_elevation))
         self._markers_cdr = cdr.MarkerArrayPacker()
         self._auto_at = self._next_auto_time()
 
@@ -440,6 +496,9 @@ class SimNode(Node):
                                    f'({reason})')
         self._publish_phase()
         self._publish_clock()
+        target = conversions.point_stamped(start_ns, self._settings.target_x,
+                                           self._settings.target_y)
+        self._publish('target', target, data=cdr.point_stamped(target))
         self._publish_state()
 
     def _reschedule(self):
@@ -815,7 +874,7 @@ class SimNode(Node):
         sample = self._sim.sample()
         carried = sample.phase is Phase.CARRIED
         out = self._messages
-        out.fill(now, sample, carried)
+        out.fill(now, sample, carried, self._sim.aircraft_state())
         publish = self._publish
         publish('cargo/pose', out.cargo_pose, data=cdr.pose_stamped(out.cargo_pose))
         publish('parachute/pose', out.parachute_pose,
@@ -825,15 +884,18 @@ class SimNode(Node):
                 data=cdr.twist_stamped(out.parachute_twist))
         publish('line/tension', out.tension, data=cdr.float64(out.tension.data))
         publish('line/wrench', out.wrench, data=cdr.wrench_stamped(out.wrench))
-        if carried:
-            publish('aircraft/pose', out.aircraft_pose,
-                    data=cdr.pose_stamped(out.aircraft_pose))
+        publish('aircraft/pose', out.aircraft_pose, data=cdr.pose_stamped(out.aircraft_pose))
+        publish('aircraft/twist', out.aircraft_twist,
+                data=cdr.twist_stamped(out.aircraft_twist))
+        publish('wind', out.wind, data=cdr.vector3_stamped(out.wind))
+        publish('cargo/fix', out.cargo_fix, data=cdr.nav_sat_fix(out.cargo_fix))
+        publish('parachute/fix', out.parachute_fix, data=cdr.nav_sat_fix(out.parachute_fix))
+        publish('aircraft/fix', out.aircraft_fix, data=cdr.nav_sat_fix(out.aircraft_fix))
         self._publish('markers', out.markers, data=self._markers_cdr.pack(out.markers))
         if sample.t + 0.5 * self._dt >= self._next_path_time or sample.phase is Phase.LANDED:
-            cargo = out.cargo_pose
-            self._path.append(conversions.pose(
-                now, sample.x_c, sample.z_c, out.release_altitude,
-                (cargo.pose.orientation.y, cargo.pose.orientation.w)))
+            q = out.cargo_pose.pose.orientation
+            self._path.append(conversions.spatial_pose(
+                now, sample.position_c, (q.x, q.y, q.z, q.w)))
             self._next_path_time = sample.t + self._settings.path_interval_s
             self._publish('cargo/path', conversions.path(now, self._path))
 
@@ -895,6 +957,30 @@ class SimNode(Node):
             log.write(topic, data if log.active else None, now)
         for hook in self._publish_hooks:
             hook(topic, msg, now)
+
+
+def landing_fields(touchdown):
+    """
+    Return the landing's figures of a :class:`~para2body_ros.physics.spatial.Touchdown`.
+
+    ``landing_x_m``, ``landing_y_m`` (map), ``landing_velocity_east_mps``,
+    ``landing_velocity_north_mps``, ``landing_velocity_up_mps`` (ground-relative),
+    ``time_of_fall_s`` (release to contact) and ``miss_distance_m`` to (target_x, target_y);
+    all ``None`` before the landing.
+    """
+    if touchdown is None:
+        return dict.fromkeys(LANDING_KEYS)
+    east, north, up = touchdown.velocity
+    return {'landing_x_m': touchdown.point[0], 'landing_y_m': touchdown.point[1],
+            'landing_velocity_east_mps': east, 'landing_velocity_north_mps': north,
+            'landing_velocity_up_mps': up, 'time_of_fall_s': touchdown.time_of_fall,
+            'miss_distance_m': touchdown.miss_distance}
+
+
+LANDING_KEYS = ('landing_x_m', 'landing_y_m', 'landing_velocity_east_mps',
+                'landing_velocity_north_mps', 'landing_velocity_up_mps', 'time_of_fall_s',
+                'miss_distance_m')
+"""The landing figures of the ``ground`` event, ``/diagnostics`` and the landing log line."""
 
 
 def wants_help(argv):
