@@ -8,6 +8,7 @@ import math
 
 from helpers.sim_node_harness import NS, Peer, SimNodeProcess, stamp_ns
 from para2body_ros.physics import Simulator, table1
+from para2body_ros.physics.spatial import SpatialSimulator
 
 PAUSED = {'start_paused': True, 'auto_release_time': -1.0, 'reefing_cut_delay': -1.0,
           'step_size_s': 0.01, 'publish_rate_hz': 100.0, 'steps_per_trigger': 10}
@@ -88,7 +89,12 @@ def test_bad_parameters_are_rejected_with_a_reason(tmp_path):
         pose = step_and_wait(peer, 0)
         for _ in range(10):
             core.step(0.01)
-        assert pose.pose.position.x == core.sample().x_c
+        assert math.isclose(pose.pose.position.x, core.sample().x_c, rel_tol=1e-12)
+        # and exactly like the spatial model the node runs (still air, heading 0).
+        spatial = SpatialSimulator(table1.case(1), release_altitude=457.2, released=False)
+        for _ in range(10):
+            spatial.step(0.01)
+        assert pose.pose.position.x == spatial.sample().position_c[0]
 
         # A valid change while carried starts a new run with the new configuration; an integer
         # (as `ros2 param set ... cargo_mass 2000` sends it) is taken as the double.
@@ -182,7 +188,11 @@ def test_commands_services_pause_step_and_reset(tmp_path):
         stamps = [stamp_ns(m) for m in peer.received['cargo/pose']]
         assert all(a <= b for a, b in zip(stamps, stamps[1:]))
         # The carried cargo moves with the aircraft again, from x = 0 of the new run.
-        assert last(peer, 'cargo/pose').pose.position.x == table1.case(1).aircraft_speed * 0.1
+        # (the spatial model's aircraft, integrated on its own grid: V_a t to rounding).
+        x = last(peer, 'cargo/pose').pose.position.x
+        spatial = SpatialSimulator(table1.case(1), release_altitude=457.2, released=False)
+        assert x == spatial.aircraft_state(0.1)[0][0]
+        assert math.isclose(x, table1.case(1).aircraft_speed * 0.1, rel_tol=1e-12)
         # The log: HIL mode says what it waits for; each refusal says "refused" once.
         log = node.log()
         assert 'waiting for the release command and the reefing_cut command' in log, log

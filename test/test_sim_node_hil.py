@@ -273,7 +273,9 @@ def test_lockstep_is_bit_identical(tmp_path):
     # The lockstep run follows the core too, message for message.
     altitude = LOCKSTEP_PARAMS['release_altitude_m']
     samples, core = core_replay(150, 200, 10_000, altitude)
-    assert peer1.events('ground')[0]['run_time'] == core.landing
+    _, spatial = core_replay(150, 200, 10_000, altitude, spatial=True)
+    assert peer1.events('ground')[0]['run_time'] == spatial.landing
+    close(peer1.events('ground')[0]['run_time'], core.landing, 'landing time')
     for topic in STATE_TOPICS:
         for msg in peer1.received[topic]:
             k = stamp_ns(msg) // DT_NS
