@@ -21,7 +21,8 @@ the aircraft's position at the start of the run. At the ROS interfaces everythin
 :class:`SpatialMessages` does the same for the three-dimensional model, whose samples are in
 ``map`` already (x east, y north, z up), and adds the aircraft, the wind and the fixes.
 
-Only message modules (and the numpy-only physics) are imported here (no ``rclpy.init`` is needed to use it).
+Only message modules (and the numpy-only physics) are imported here (no ``rclpy.init`` is
+needed to use it).
 :class:`StateMessages` fills one reusable message per topic in place (five times cheaper than
 building new messages, which matters at 50 Hz of sim time in as-fast-as-possible mode); the
 functions build new messages through the same ``fill_*`` code.
@@ -516,12 +517,6 @@ class SpatialMessages(StateMessages):
             markers.append(aircraft)
             self._aircraft_shown = carried
         self.markers.markers = markers
-
-
-def air_direction(heading, flight_path_angle):
-    horizontal = math.cos(flight_path_angle)
-    return (horizontal * math.cos(heading), horizontal * math.sin(heading),
-            -math.sin(flight_path_angle))
 
 
 def spatial_pose(time_ns, position, quaternion):

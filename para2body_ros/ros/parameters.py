@@ -26,8 +26,8 @@ import numbers
 import re
 
 from para2body_ros.physics import FIELDS, MOMENTUM_FORMS, table1
-from para2body_ros.physics.wind import build_wind, TURBULENCE_LEVELS
 from para2body_ros.physics.units import FT
+from para2body_ros.physics.wind import build_wind, TURBULENCE_LEVELS
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 
 DEFAULT_RELEASE_ALTITUDE_M = round(1500.0 * FT, 6)
