@@ -95,7 +95,7 @@ def drop(node, seen):
 
 
 def spatial_drop(wind=None):
-    """The spatial model alone, released and cut at t = 0, stepped by DT to the ground."""
+    """Run the spatial model alone, released and cut at t = 0, stepped by DT to the ground."""
     sim = SpatialSimulator(table1.case(1), release_altitude=ALTITUDE, wind=wind, released=False)
     sim.release()
     sim.reefing_cut()
