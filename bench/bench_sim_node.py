@@ -5,7 +5,9 @@ Benchmark of ``sim_node``: real-time factor flat out, and step timing jitter in 
    the default step of 1 ms (and at 5 ms, for comparison), every topic at 50 Hz of sim time
    (``publish_rate_hz`` and ``clock_rate_hz`` 50), and again with the default
    ``clock_rate_hz`` of 1000 Hz. Baseline in the same run: the bare physics core stepping the
-   same drop in a loop. Goal: RTF >= 50.
+   same drop in a loop. Goal: RTF >= 50. At 1 ms with all topics at 50 Hz, also in a wind
+   profile (``wind_profile_file``, a 30-row CSV): its ratio to the still-air run, and both
+   against the baseline, to compare with a run of this benchmark on an older tree.
 2. Real time (``real_time_factor: 1``, 1 ms step) for a few seconds: the lateness of each step
    against its wall-clock schedule (step k is due k ms after the anchor) and the deviation of
    the wall time between steps from 1 ms, p50 and p99. Baseline in the same run: a bare rclpy
@@ -18,6 +20,7 @@ loopback) and without recording (``bench_recording_node.py`` measures the record
 
 import argparse
 import os
+import tempfile
 import time
 
 os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'  # never leave this machine
@@ -48,12 +51,23 @@ def bare_core(dt=DT):
     return sim.t, time.perf_counter() - start
 
 
-def node_flat_out(clock_rate_hz, dt=DT):
+def write_profile(directory):
+    """Write a 30-row wind profile (a veering, strengthening wind) as CSV; return its path."""
+    path = os.path.join(directory, 'profile.csv')
+    with open(path, 'w') as stream:
+        stream.write('altitude_m,east_mps,north_mps\n')
+        for i in range(30):
+            stream.write(f'{20.0 * i},{2.0 + 0.2 * i},{-1.0 + 0.1 * i}\n')
+    return path
+
+
+def node_flat_out(clock_rate_hz, dt=DT, **extra):
     """Run the node as fast as possible to the ground; return (sim s, wall s)."""
     node = SimNode(parameter_overrides=[
         Parameter('real_time_factor', value=0.0), Parameter('pause_at_landing', value=True),
         Parameter('publish_rate_hz', value=50.0), Parameter('clock_rate_hz', value=clock_rate_hz),
-        Parameter('step_size_s', value=dt), Parameter('record', value=False)])
+        Parameter('step_size_s', value=dt), Parameter('record', value=False)]
+        + [Parameter(name, value=value) for name, value in extra.items()])
     executor = SingleThreadedExecutor()
     executor.add_node(node)
     try:
@@ -127,6 +141,24 @@ def main():
                 print(f'  sim_node, topics 50 Hz, /clock {clock:4.0f} Hz  RTF {rtf:7.1f}  '
                       f'= {rtf / core_rtf:.2f} x baseline  (goal >= 50: '
                       f'{"met" if rtf >= 50 else "NOT met"})')
+        sim_s, wall = bare_core(DT)
+        core_rtf = sim_s / wall
+        print('As fast as possible, 1 ms step, every topic at 50 Hz (/clock too):')
+        print(f'  bare physics core loop                  RTF {core_rtf:7.1f}  (baseline)')
+        still = None
+        with tempfile.TemporaryDirectory() as directory:
+            for label, extra in (('still air', {}),
+                                 ('wind profile', {'wind_profile_file':
+                                                   write_profile(directory)})):
+                try:
+                    sim_s, wall = node_flat_out(50.0, DT, **extra)
+                except Exception as exc:  # noqa: BLE001 - an older node without the parameter
+                    print(f'  sim_node, {label:12s}  not run: {exc}')
+                    continue
+                rtf = sim_s / wall
+                still = rtf if still is None else still
+                print(f'  sim_node, {label:12s}                RTF {rtf:7.1f}  = '
+                      f'{rtf / core_rtf:.3f} x baseline, {rtf / still:.3f} x still air')
         duration = 2.0 if args.quick else 5.0
         print(f'Real time (real_time_factor 1, step 1 ms, {duration:g} s), p50 / p99 in ms:')
         bare = np.abs(np.diff(bare_timer(duration)) - DT * 1e9)
