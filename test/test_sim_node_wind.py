@@ -6,13 +6,14 @@ The node is driven through its parameter API and service callbacks (as in
 compared with :class:`SpatialSimulator` run here with the same commands at the same steps.
 """
 
+import dataclasses
 import json
 import math
 
 from para2body_ros.physics import table1
 from para2body_ros.physics.spatial import SpatialSimulator
 from para2body_ros.physics.wind import ConstantWind
-from para2body_ros.ros import cdr, conversions
+from para2body_ros.ros import cdr, conversions, session
 from para2body_ros.ros.sim_node import SimNode
 import pytest
 import rclpy
@@ -265,3 +266,19 @@ def test_turbulence_changes_at_run_time_and_is_seeded(make_node):
     assert step(node)[0]
     gust = seen.of('wind')[-1].vector
     assert math.hypot(gust.x, gust.y, gust.z) > 0.0
+
+
+def test_the_config_record_has_the_drop_zone_and_wind_keys(make_node):
+    node, _ = make_node(heading=0.5, wind_north=4.0, turbulence='light', atmosphere='isa',
+                        drop_zone_latitude=-12.5)
+    record = session.config_metadata(node.config, dataclasses.asdict(node.settings), 'r')
+    expected = {'heading': '0.5', 'target_x': '0.0', 'target_y': '0.0',
+                'aircraft_start_x': '0.0', 'aircraft_start_y': '0.0',
+                'drop_zone_latitude': '-12.5', 'drop_zone_longitude': '0.0',
+                'drop_zone_elevation': '0.0', 'wind_east': '0.0', 'wind_north': '4.0',
+                'wind_profile_file': '', 'wind_reference_height': '10.0',
+                'wind_shear_exponent': '0.0', 'turbulence': 'light', 'turbulence_seed': '0',
+                'atmosphere': 'isa'}
+    assert {key: record[key] for key in expected} == expected
+    # The isa atmosphere: the density at the cargo falls with altitude.
+    assert node.simulator.density_at(1000.0) == pytest.approx(1.1117, abs=1e-4)

@@ -375,27 +375,43 @@ def yaw_pitch_quaternion(heading, pitch_angle):
     return (-sy * sp, cy * sp, sy * cp, cy * cp)
 
 
+class LocalTangentPlane:
+    """
+    The drop zone's ``map`` on the WGS-84 ellipsoid (see :func:`geodetic`).
+
+    :param origin: (latitude deg, longitude deg, ellipsoidal height m) of the map origin.
+    """
+
+    def __init__(self, origin):
+        self.origin = tuple(float(v) for v in origin)
+        lat0 = self.origin[0]
+        s2 = math.sin(math.radians(lat0)) ** 2
+        meridian = WGS84_A * (1.0 - WGS84_E2) / (1.0 - WGS84_E2 * s2) ** 1.5
+        across = WGS84_A / math.sqrt(1.0 - WGS84_E2 * s2) * math.cos(math.radians(lat0))
+        self._deg_per_north_m = math.degrees(1.0 / meridian)
+        self._deg_per_east_m = math.degrees(1.0 / across) if across > 1e-6 else 0.0
+
+    def geodetic(self, x, y, z):
+        """Return ``(latitude, longitude, altitude)`` (deg, deg, m) of the map point."""
+        lat0, lon0, h0 = self.origin
+        lon = lon0 + x * self._deg_per_east_m
+        if not -180.0 <= lon <= 180.0:
+            lon = (lon + 180.0) % 360.0 - 180.0
+        return lat0 + y * self._deg_per_north_m, lon, h0 + z
+
+
 def geodetic(origin, point):
     """
     Return ``(latitude, longitude, altitude)`` (deg, deg, m) of a ``map`` point.
 
     The map is the local tangent plane at ``origin`` = (latitude deg, longitude deg,
     ellipsoidal height m) of the drop zone, taken as equirectangular with the WGS-84 radii of
-    curvature there (meridian M, prime vertical N): good to centimetres over a drop zone of
-    tens of kilometres. Altitude is the origin's height plus z. At a pole the longitude is the
+    curvature there (meridian M, prime vertical N): latitude = lat0 + y / M, longitude =
+    lon0 + x / (N cos lat0), altitude = h0 + z; good to centimetres over a drop zone of tens
+    of kilometres (the curvature of the plane is neglected). At a pole the longitude is the
     origin's.
     """
-    lat0, lon0, h0 = origin
-    x, y, z = point
-    phi = math.radians(lat0)
-    s2 = math.sin(phi) ** 2
-    meridian = WGS84_A * (1.0 - WGS84_E2) / (1.0 - WGS84_E2 * s2) ** 1.5
-    normal = WGS84_A / math.sqrt(1.0 - WGS84_E2 * s2)
-    lat = lat0 + math.degrees(y / meridian)
-    across = normal * math.cos(phi)
-    lon = lon0 + (math.degrees(x / across) if across > 1e-6 else 0.0)
-    lon = (lon + 180.0) % 360.0 - 180.0
-    return lat, lon, h0 + z
+    return LocalTangentPlane(origin).geodetic(*point)
 
 
 def _fix():
@@ -440,6 +456,7 @@ class SpatialMessages(StateMessages):
         super().__init__(config, 0.0)
         self.heading = heading
         self.origin = origin
+        self._plane = LocalTangentPlane(origin)
         self._trail = tuple(-e for e in air_direction(heading, config.flight_path_angle))
         self._aircraft_rotation = yaw_pitch_quaternion(heading, config.flight_path_angle)
         self.aircraft_twist = twist(0, 0.0, 0.0, 0.0)
@@ -486,10 +503,11 @@ class SpatialMessages(StateMessages):
         set_stamp(self.wind.header, time_ns)
         w = self.wind.vector
         w.x, w.y, w.z = sample.wind_c
+        geodetic_of = self._plane.geodetic
         for fix, point in ((self.cargo_fix, pc), (self.parachute_fix, pp),
                            (self.aircraft_fix, position_a)):
             set_stamp(fix.header, time_ns)
-            fix.latitude, fix.longitude, fix.altitude = geodetic(self.origin, point)
+            fix.latitude, fix.longitude, fix.altitude = geodetic_of(*point)
         self._fill_spatial_markers(time_ns, sample, rotation, carried, position_a)
 
     def _fill_spatial_markers(self, time_ns, sample, rotation, carried, position_a):
