@@ -11,6 +11,7 @@ import contextlib
 import difflib
 
 from para2body_ros.physics import InvalidConfigError, Phase, Simulator, table1
+from para2body_ros.physics.wind import WindFileError
 from para2body_ros.ros import parameters
 from rcl_interfaces.msg import SetParametersResult
 from rcl_interfaces.srv import SetParameters, SetParametersAtomically
@@ -315,6 +316,10 @@ class ParameterGate:
             values.update(wind)
             try:
                 parameters.wind_of(values)
+            except WindFileError as exc:
+                shown = ', '.join(f'{name} = {value!r}' for name, value in wind.items())
+                return SetParametersResult(successful=False,
+                                           reason=f'{shown} is refused: {exc}')
             except InvalidConfigError as exc:
                 return SetParametersResult(successful=False, reason=str(exc))
         return SetParametersResult(successful=True)

@@ -569,7 +569,8 @@ class SimNode(Node):
                 self._check_automatic()
             try:
                 events = sim.step(dt)
-            except (SimulationError, ArithmeticError) as exc:
+            except (SimulationError, ArithmeticError, InvalidConfigError) as exc:
+                # InvalidConfigError: the air left the atmosphere's table (a diverging state).
                 self._fail(exc)
                 break
             done += 1
@@ -871,7 +872,13 @@ class SimNode(Node):
     def _publish_state(self):
         now = self.now_ns
         self._state_ns = now
-        sample = self._sim.sample()
+        try:
+            sample = self._sim.sample()
+        except InvalidConfigError as exc:
+            # The state left the atmosphere's table (-5 km to 86 km): the run has diverged.
+            if self._failure is None:
+                self._fail(exc)
+            return
         carried = sample.phase is Phase.CARRIED
         out = self._messages
         out.fill(now, sample, carried, self._sim.aircraft_state())
