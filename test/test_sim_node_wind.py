@@ -12,7 +12,7 @@ import math
 
 from para2body_ros.physics import table1
 from para2body_ros.physics.spatial import SpatialSimulator
-from para2body_ros.physics.wind import ConstantWind
+from para2body_ros.physics.wind import ConstantWind, ProfileWind
 from para2body_ros.ros import cdr, conversions, session
 from para2body_ros.ros.sim_node import SimNode
 import pytest
@@ -282,3 +282,55 @@ def test_the_config_record_has_the_drop_zone_and_wind_keys(make_node):
     assert {key: record[key] for key in expected} == expected
     # The isa atmosphere: the density at the cargo falls with altitude.
     assert node.simulator.density_at(1000.0) == pytest.approx(1.1117, abs=1e-4)
+
+
+def test_the_state_packer_packs_what_the_messages_serialise_to():
+    """The node's direct CDR of every state topic equals rclpy's of the filled messages."""
+    profile = ProfileWind([(0.0, 2.0, -1.0), (100.0, 6.0, 1.5), (200.0, 9.0, 4.0)])
+    sim = SpatialSimulator(table1.case(1), release_altitude=ALTITUDE, heading=2.1,
+                           aircraft_start=(40.0, -30.0), wind=profile, released=False)
+    origin = (-33.9, 151.2, 40.0)
+    messages = conversions.SpatialMessages(sim.config, 2.1, origin)
+    packer = cdr.StatePacker(sim.config, 2.1, origin)
+    checked = set()
+    k = 0
+    while sim.landing is None or k % 7:
+        k += 1
+        sim.step(DT)
+        if k == 30:
+            sim.release()
+        if k == 60:
+            sim.reefing_cut()
+        if k % 7 and k not in (29, 30, 31, 32):
+            continue
+        time_ns = 3 * 10**9 + k * 10_000_000 + 17
+        sample, aircraft = sim.sample(), sim.aircraft_state()
+        carried = sim.release_time is None
+        messages.fill(time_ns, sample, carried, aircraft)
+        packed, rotation = packer.pack(
+            time_ns, sim.state.tolist(), sim.tension, sample.canopy_radius,
+            sim.wind.velocity(sample.position_c[2], sim.t), carried, aircraft)
+        expected = (messages.cargo_pose, messages.parachute_pose, messages.cargo_twist,
+                    messages.parachute_twist, messages.tension, messages.wrench,
+                    messages.aircraft_pose, messages.aircraft_twist, messages.wind,
+                    messages.cargo_fix, messages.parachute_fix, messages.aircraft_fix,
+                    messages.markers)
+        assert len(packed) == len(expected) == len(cdr.StatePacker.TOPICS)
+        for topic, data, msg in zip(cdr.StatePacker.TOPICS, packed, expected):
+            # (against rclpy's own round trip: the marker colours are float32 on the wire)
+            assert deserialize_message(data, type(msg)) == deserialize_message(
+                serialize_message(msg), type(msg)), (topic, k)
+            if topic == 'markers' or topic.endswith('/fix'):
+                # (the padding bytes are not defined: rclpy leaves what was in memory)
+                assert len(data) == len(serialize_message(msg))
+            else:
+                assert data == serialize_message(msg), (topic, k)
+        q = messages.cargo_pose.pose.orientation
+        assert rotation == (q.x, q.y, q.z, q.w)
+        checked.add((sample.phase, len(messages.markers.markers)))
+    # Carried (aircraft shown), the first array after release (aircraft deleted), released,
+    # and landed: every marker layout and every phase.
+    assert {phase.value for phase, _ in checked} >= {
+        'carried', 'reefed', 'inflating', 'open', 'landed'}, checked
+    assert {count for _, count in checked} == {3, 4}
+    assert len(packer._markers._layouts) == 3

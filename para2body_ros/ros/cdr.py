@@ -9,9 +9,13 @@ zero), checked against rclpy's own deserialisation in the tests. README, section
 paragraph "Performance".
 """
 
+import math
 import struct
 
-from para2body_ros.ros.conversions import FRAME_ID
+from para2body_ros.ros import conversions
+from para2body_ros.ros.conversions import FRAME_ID, NS
+from sensor_msgs.msg import NavSatFix, NavSatStatus
+from visualization_msgs.msg import Marker
 
 ENCAPSULATION = b'\x00\x01\x00\x00'
 """CDR little-endian encapsulation header (what rmw_fastrtps writes)."""
@@ -83,6 +87,129 @@ def wrench_stamped(msg):
                          f.x, f.y, f.z, t.x, t.y, t.z)
 
 
+_HEAD = struct.Struct('<4siII4s')  # encapsulation, stamp, frame id: 16 bytes after the header
+_3D = struct.Struct('<3d')
+_6D = struct.Struct('<6d')
+_7D = struct.Struct('<7d')
+_FIX_STATUS = struct.pack('<bxH4x', NavSatStatus.STATUS_FIX, NavSatStatus.SERVICE_GPS)
+_FIX_TAIL = struct.pack('<9dB', *[0.0] * 9, NavSatFix.COVARIANCE_TYPE_UNKNOWN)
+
+
+class StatePacker:
+    """
+    The CDR of every state topic of a spatial run, packed from the simulator's numbers.
+
+    What :class:`~.conversions.SpatialMessages` fills, serialised, without a message object:
+    setting the fields of rclpy messages costs more than packing them, and the node publishes
+    and records fifteen state messages per publish period. The same numbers as
+    :meth:`~.conversions.SpatialMessages.fill` (the tests compare the bytes with rclpy's).
+
+    :param config: the run's :class:`~para2body_ros.physics.AirdropConfig`.
+    :param heading: the track's ENU yaw, rad.
+    :param origin: the drop zone (latitude deg, longitude deg, elevation m).
+    """
+
+    TOPICS = ('cargo/pose', 'parachute/pose', 'cargo/twist', 'parachute/twist', 'line/tension',
+              'line/wrench', 'aircraft/pose', 'aircraft/twist', 'wind', 'cargo/fix',
+              'parachute/fix', 'aircraft/fix', 'markers')
+    """The topics of :meth:`pack`, in its order."""
+
+    def __init__(self, config, heading, origin):
+        self._example = conversions.SpatialMessages(config, heading, origin)
+        self._trail = self._example._trail
+        self._plane = conversions.LocalTangentPlane(origin)
+        self._aircraft_rotation = conversions.yaw_pitch_quaternion(
+            heading, config.flight_path_angle)
+        self._crown_ratio = config.crown_ratio
+        self._markers = MarkerArrayPacker()
+        example = self._example
+        self._line_pose = _pose_values(example.line.pose)
+        self._line_scale = _xyz(example.line.scale)
+        self._box_scale = _xyz(example.cargo_box.scale)
+        self._aircraft_scale = _xyz(example.aircraft.scale)
+        self._aircraft_shown = None
+
+    def pack(self, time_ns, y, tension, canopy_radius, wind_c, carried, aircraft):
+        """
+        Return the CDR of the state topics (:data:`TOPICS`, in order) and the line's rotation.
+
+        :param y: the 12 components (positions and velocities of cargo and parachute, ``map``).
+        :param tension: the line tension, N (0 while carried and after landing).
+        :param canopy_radius: the canopy's projected radius, m.
+        :param wind_c: the wind at the cargo, m/s.
+        :param carried: whether the cargo is still in the aircraft.
+        :param aircraft: the aircraft's ``(position, velocity)``.
+        :returns: ``([bytes per topic], rotation)``.
+        """
+        sec, nanosec = divmod(time_ns, NS)
+        head = _HEAD.pack(ENCAPSULATION, sec, nanosec, len(_FRAME), _FRAME)
+        pc, vc, pp, vp = y[0:3], y[3:6], y[6:9], y[9:12]
+        (dx, dy, dz), q, rate = conversions.line_motion(pc, vc, pp, vp, self._trail)
+        pack3, pack6, pack7 = _3D.pack, _6D.pack, _7D.pack
+        cargo_pose = head + pack7(*pc, *q)
+        parachute_pose = head + pack7(*pp, *q)
+        cargo_twist = head + pack6(*vc, *rate)
+        parachute_twist = head + pack6(*vp, *rate)
+        distance = math.dist(pc, pp)
+        if distance > 0.0 and tension > 0.0:
+            scale = tension / distance
+            wrench = head + pack6(scale * dx, scale * dy, scale * dz, 0.0, 0.0, 0.0)
+        else:
+            wrench = head + _ZERO_WRENCH
+        position_a, velocity_a = aircraft
+        qa = self._aircraft_rotation
+        geodetic = self._plane.geodetic
+        out = [cargo_pose, parachute_pose, cargo_twist, parachute_twist,
+               _FLOAT64.pack(ENCAPSULATION, tension), wrench,
+               head + pack7(*position_a, *qa), head + pack6(*velocity_a, 0.0, 0.0, 0.0),
+               head + pack3(*wind_c),
+               head + _FIX_STATUS + pack3(*geodetic(*pc)) + _FIX_TAIL,
+               head + _FIX_STATUS + pack3(*geodetic(*pp)) + _FIX_TAIL,
+               head + _FIX_STATUS + pack3(*geodetic(*position_a)) + _FIX_TAIL,
+               self._pack_markers(sec, nanosec, pc, pp, q, canopy_radius, carried,
+                                  position_a)]
+        return out, q
+
+    def _pack_markers(self, sec, nanosec, pc, pp, q, canopy_radius, carried, position_a):
+        diameter = 2.0 * canopy_radius
+        values = [(sec, nanosec, (*pp, *q), (diameter, diameter, diameter * self._crown_ratio),
+                   ()),
+                  (sec, nanosec, self._line_pose, self._line_scale, (pc, pp)),
+                  (sec, nanosec, (*pc, *q), self._box_scale, ())]
+        key = _SPATIAL_LAYOUT
+        if carried or self._aircraft_shown is not False:
+            # While carried, show the aircraft; once after it, delete it.
+            values.append((sec, nanosec, (*position_a, *self._aircraft_rotation),
+                           self._aircraft_scale, ()))
+            key = _CARRIED_LAYOUT if carried else _DELETE_LAYOUT
+            self._aircraft_shown = carried
+        return self._markers.pack_values(key, values, self._example_markers)
+
+    def _example_markers(self, key):
+        example = self._example
+        markers = [example.canopy, example.line, example.cargo_box]
+        if len(key) == 4:
+            example.aircraft.action = key[3][0]
+            markers.append(example.aircraft)
+        example.markers.markers = markers
+        return example.markers
+
+
+def _xyz(vector):
+    return (vector.x, vector.y, vector.z)
+
+
+def _pose_values(pose):
+    p, q = pose.position, pose.orientation
+    return (p.x, p.y, p.z, q.x, q.y, q.z, q.w)
+
+
+_ZERO_WRENCH = _6D.pack(*[0.0] * 6)
+_SPATIAL_LAYOUT = ((Marker.ADD, 0), (Marker.ADD, 2), (Marker.ADD, 0))
+_CARRIED_LAYOUT = _SPATIAL_LAYOUT + ((Marker.ADD, 0),)
+_DELETE_LAYOUT = _SPATIAL_LAYOUT + ((Marker.DELETE, 0),)
+
+
 class MarkerArrayPacker:
     """
     The CDR of ``sim_node``'s ``markers``, patched into a template instead of serialised.
@@ -101,21 +228,37 @@ class MarkerArrayPacker:
         """Return the CDR of ``array`` (a ``visualization_msgs/MarkerArray``)."""
         markers = array.markers
         key = tuple((m.action, len(m.points)) for m in markers)
+        values = [(m.header.stamp.sec, m.header.stamp.nanosec, _pose_values(m.pose),
+                   _xyz(m.scale), [_xyz(point) for point in m.points]) for m in markers]
+        return self.pack_values(key, values, lambda _key: array)
+
+    def pack_values(self, key, values, example):
+        """
+        Return the CDR of a ``MarkerArray`` from its changing values.
+
+        :param key: the layout: ``(action, number of points)`` per marker.
+        :param values: per marker ``(sec, nanosec, pose, scale, points)``: the stamp, the pose
+            ``(x, y, z, qx, qy, qz, qw)``, the scale ``(x, y, z)`` and the points ``(x, y, z)``.
+        :param example: ``example(key)`` returns a ``MarkerArray`` of that layout (called once
+            per layout, to find the offsets).
+        """
         layout = self._layouts.get(key)
         if layout is None:
-            layout = self._layouts[key] = _discover(array)
+            layout = self._layouts[key] = _discover(example(key))
         template, offsets = layout
         data = bytearray(template)
-        pack_into = struct.pack_into
-        for marker, (stamp_at, pose_at, scale_at, points_at) in zip(markers, offsets):
-            stamp, pose, scale = marker.header.stamp, marker.pose, marker.scale
-            p, q = pose.position, pose.orientation
-            pack_into('<iI', data, stamp_at, stamp.sec, stamp.nanosec)
-            pack_into('<7d', data, pose_at, p.x, p.y, p.z, q.x, q.y, q.z, q.w)
-            pack_into('<3d', data, scale_at, scale.x, scale.y, scale.z)
-            for point, at in zip(marker.points, points_at):
-                pack_into('<3d', data, at, point.x, point.y, point.z)
+        stamp_into, pose_into, xyz_into = _STAMP_INTO, _7D.pack_into, _3D.pack_into
+        for (sec, nanosec, pose, scale, points), (stamp_at, pose_at, scale_at, points_at) in zip(
+                values, offsets):
+            stamp_into(data, stamp_at, sec, nanosec)
+            pose_into(data, pose_at, *pose)
+            xyz_into(data, scale_at, *scale)
+            for point, at in zip(points, points_at):
+                xyz_into(data, at, *point)
         return bytes(data)
+
+
+_STAMP_INTO = struct.Struct('<iI').pack_into
 
 
 def _discover(array):

@@ -368,6 +368,25 @@ def line_quaternion(dx, dy, dz, fallback):
     return (-dy / size, dx / size, 0.0, w / size)
 
 
+def line_motion(pc, vc, pp, vp, trail):
+    """
+    Return the line's ``(d, quaternion, angular velocity)`` from the bodies' states in ``map``.
+
+    ``d`` is the vector from the cargo (position ``pc``, velocity ``vc``) to the parachute
+    (``pp``, ``vp``); the quaternion is :func:`line_quaternion` of ``d`` (``trail`` while the
+    bodies coincide); the angular velocity (d x d') / |d|^2, zero while they coincide.
+    """
+    dx, dy, dz = pp[0] - pc[0], pp[1] - pc[1], pp[2] - pc[2]
+    rotation = line_quaternion(dx, dy, dz, trail)
+    d2 = dx * dx + dy * dy + dz * dz
+    if d2 > 0.0:
+        ex, ey, ez = vp[0] - vc[0], vp[1] - vc[1], vp[2] - vc[2]
+        rate = ((dy * ez - dz * ey) / d2, (dz * ex - dx * ez) / d2, (dx * ey - dy * ex) / d2)
+    else:
+        rate = (0.0, 0.0, 0.0)
+    return (dx, dy, dz), rotation, rate
+
+
 def yaw_pitch_quaternion(heading, pitch_angle):
     """Return ``(x, y, z, w)`` of the yaw ``heading`` about z after the pitch about y."""
     cy, sy = math.cos(0.5 * heading), math.sin(0.5 * heading)
@@ -474,15 +493,7 @@ class SpatialMessages(StateMessages):
         """
         pc, pp = sample.position_c, sample.position_p
         vc, vp = sample.velocity_c, sample.velocity_p
-        dx, dy, dz = pp[0] - pc[0], pp[1] - pc[1], pp[2] - pc[2]
-        rotation = line_quaternion(dx, dy, dz, self._trail)
-        d2 = dx * dx + dy * dy + dz * dz
-        if d2 > 0.0:
-            ex, ey, ez = vp[0] - vc[0], vp[1] - vc[1], vp[2] - vc[2]
-            rate = ((dy * ez - dz * ey) / d2, (dz * ex - dx * ez) / d2,
-                    (dx * ey - dy * ex) / d2)
-        else:
-            rate = (0.0, 0.0, 0.0)
+        (dx, dy, dz), rotation, rate = line_motion(pc, vc, pp, vp, self._trail)
         _set_pose(self.cargo_pose, time_ns, pc, rotation)
         _set_pose(self.parachute_pose, time_ns, pp, rotation)
         _set_twist(self.cargo_twist, time_ns, vc, rate)

@@ -10,6 +10,7 @@ parameter table :mod:`.parameters`, the messages :mod:`.conversions` and the run
 import collections
 import dataclasses
 import json
+import math
 import re
 import signal
 import sys
@@ -120,6 +121,7 @@ LATENCY_WINDOW = 4096
 """Number of recent real-time steps whose lateness ``/diagnostics`` summarises."""
 
 NS = conversions.NS
+_NO_MESSAGES = (None,) * len(cdr.StatePacker.TOPICS)
 _EMPTY_CDR = serialize_message(Empty())
 
 USAGE = """\
@@ -178,6 +180,8 @@ class SimNode(Node):
                    if not (self._follow and topic == '/clock')}
         self._outputs = {topic: self.create_publisher(msg_type, topic, qos)
                          for topic, (msg_type, qos) in outputs.items()}
+        self._state_publishers = [self._outputs[topic].handle
+                                  for topic in cdr.StatePacker.TOPICS]
         command_names = {}
         for kind in COMMANDS:
             subscription = self.create_subscription(
@@ -462,11 +466,10 @@ class SimNode(Node):
         self._path = collections.deque(maxlen=PATH_MAX_POSES)
         self._next_path_time = 0.0
         self._phase = None
-        self._messages = conversions.SpatialMessages(
-            self._config, settings.heading, (settings.drop_zone_latitude,
-                                             settings.drop_zone_longitude,
-                                             settings.drop_zone_elevation))
-        self._markers_cdr = cdr.MarkerArrayPacker()
+        origin = (settings.drop_zone_latitude, settings.drop_zone_longitude,
+                  settings.drop_zone_elevation)
+        self._messages = conversions.SpatialMessages(self._config, settings.heading, origin)
+        self._packer = cdr.StatePacker(self._config, settings.heading, origin)
         self._auto_at = self._next_auto_time()
 
     def _new_run(self, reason, start_ns=None):
@@ -872,38 +875,43 @@ class SimNode(Node):
     def _publish_state(self):
         now = self.now_ns
         self._state_ns = now
+        sim = self._sim
+        t = sim.t
         try:
-            sample = self._sim.sample()
+            y = sim.state.tolist()
+            wind_c = sim.wind.velocity(y[2], t)
+            aircraft = sim.aircraft_state()
         except InvalidConfigError as exc:
             # The state left the atmosphere's table (-5 km to 86 km): the run has diverged.
             if self._failure is None:
                 self._fail(exc)
             return
-        carried = sample.phase is Phase.CARRIED
-        out = self._messages
-        out.fill(now, sample, carried, self._sim.aircraft_state())
-        publish = self._publish
-        publish('cargo/pose', out.cargo_pose, data=cdr.pose_stamped(out.cargo_pose))
-        publish('parachute/pose', out.parachute_pose,
-                data=cdr.pose_stamped(out.parachute_pose))
-        publish('cargo/twist', out.cargo_twist, data=cdr.twist_stamped(out.cargo_twist))
-        publish('parachute/twist', out.parachute_twist,
-                data=cdr.twist_stamped(out.parachute_twist))
-        publish('line/tension', out.tension, data=cdr.float64(out.tension.data))
-        publish('line/wrench', out.wrench, data=cdr.wrench_stamped(out.wrench))
-        publish('aircraft/pose', out.aircraft_pose, data=cdr.pose_stamped(out.aircraft_pose))
-        publish('aircraft/twist', out.aircraft_twist,
-                data=cdr.twist_stamped(out.aircraft_twist))
-        publish('wind', out.wind, data=cdr.vector3_stamped(out.wind))
-        publish('cargo/fix', out.cargo_fix, data=cdr.nav_sat_fix(out.cargo_fix))
-        publish('parachute/fix', out.parachute_fix, data=cdr.nav_sat_fix(out.parachute_fix))
-        publish('aircraft/fix', out.aircraft_fix, data=cdr.nav_sat_fix(out.aircraft_fix))
-        self._publish('markers', out.markers, data=self._markers_cdr.pack(out.markers))
-        if sample.t + 0.5 * self._dt >= self._next_path_time or sample.phase is Phase.LANDED:
-            q = out.cargo_pose.pose.orientation
-            self._path.append(conversions.spatial_pose(
-                now, sample.position_c, (q.x, q.y, q.z, q.w)))
-            self._next_path_time = sample.t + self._settings.path_interval_s
+        carried = sim.release_time is None
+        radius = math.sqrt(sim.canopy_at(t)[0] / math.pi)
+        packed, rotation = self._packer.pack(now, y, sim.tension, radius, wind_c, carried,
+                                             aircraft)
+        # The bytes go out and into the log directly; message objects only for the hooks.
+        hooks = self._publish_hooks
+        messages = _NO_MESSAGES
+        if hooks:
+            out = self._messages
+            out.fill(now, sim.sample(), carried, aircraft)
+            messages = (out.cargo_pose, out.parachute_pose, out.cargo_twist,
+                        out.parachute_twist, out.tension, out.wrench, out.aircraft_pose,
+                        out.aircraft_twist, out.wind, out.cargo_fix, out.parachute_fix,
+                        out.aircraft_fix, out.markers)
+        log = self._run_log
+        active = log is not None and log.active
+        for topic, data, publisher, msg in zip(cdr.StatePacker.TOPICS, packed,
+                                               self._state_publishers, messages):
+            publisher.publish_raw(data)  # the C publisher itself, as in _publish
+            if log is not None:
+                log.write(topic, data if active else None, now)
+            for hook in hooks:
+                hook(topic, msg, now)
+        if t + 0.5 * self._dt >= self._next_path_time or sim.landing is not None:
+            self._path.append(conversions.spatial_pose(now, y[0:3], rotation))
+            self._next_path_time = t + self._settings.path_interval_s
             self._publish('cargo/path', conversions.path(now, self._path))
 
     def _diagnostics_state(self):
