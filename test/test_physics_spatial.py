@@ -80,6 +80,24 @@ def _bodies_close(actual, expected, rel=1e-9):
     return all(_close(actual[i:i + 3], expected[i:i + 3], rel) for i in (0, 3, 6, 9))
 
 
+def _random_wind(rng, trial):
+    """One of the kinds of wind the unrolled step specialises on, in turn, or any other."""
+    kind = trial % 5
+    if kind == 0:
+        return wind.CALM
+    if kind == 1:
+        return wind.ConstantWind(*(rng.uniform(-20, 20) for _ in range(3)))
+    if kind in (2, 3):
+        # Rows a few metres apart around the bodies (which are within 1000 m of the ground)
+        # and far apart, so that stages cross rows and fall below and above the table.
+        rows = range(-50, 1100, 5) if kind == 2 else range(-800, 2000, 400)
+        altitudes = sorted(rng.sample(rows, 6))
+        return wind.ProfileWind([(float(z), rng.uniform(-20, 20), rng.uniform(-20, 20))
+                                 for z in altitudes])
+    return ShearWind([rng.uniform(-20, 20) for _ in range(3)],
+                     [rng.uniform(-0.05, 0.05) for _ in range(3)], period=7.0)
+
+
 def test_unrolled_step_equals_the_generic_step_bit_for_bit():
     """spatial_rk_gill is integrator.rk_gill_step on spatial_derivatives, unrolled."""
     rng = random.Random(8)
@@ -94,8 +112,7 @@ def test_unrolled_step_equals_the_generic_step_bit_for_bit():
                 _, m_p, m_rate = canopy.canopy_mass(area, rng.uniform(0.0, 500.0), cfg)
                 stages.append(CanopyState(m_p, rng.choice([0.0, m_rate]),
                                           canopy.drag_area(area, cfg.canopy_drag_coefficient)))
-            wind = ShearWind([rng.uniform(-20, 20) for _ in range(3)],
-                             [rng.uniform(-0.05, 0.05) for _ in range(3)], period=7.0)
+            wind = _random_wind(rng, trial)
             density = ExponentialAtmosphere(cfg.air_density).density if trial % 2 else None
             step = spatial_rk_gill(c, wind, density)
             t, h = rng.uniform(0.0, 100.0), rng.choice([1e-3, 1e-2, rng.uniform(1e-5, 0.2)])
@@ -557,3 +574,22 @@ def test_a_turbulent_drop_is_reproducible_from_its_seed_whatever_the_step():
     finer = land(3, 1e-3)
     assert math.dist(finer.point, first.point) < 1e-6
     assert finer.time_of_fall == pytest.approx(first.time_of_fall, abs=1e-6)
+
+
+def test_a_profile_piece_is_what_its_velocity_interpolates_with():
+    """ProfileWind.piece: the inlined interpolation equals velocity() bit for bit."""
+    rng = random.Random(81)
+    profile = wind.ProfileWind([(0.0, 3.0, -1.0), (10.0, 5.5, 0.25), (250.0, -7.125, 9.0),
+                                (1000.0, 0.3, 0.7)])
+    probes = [0.0, 10.0, 250.0, 1000.0, -5.0, 5000.0, math.nextafter(10.0, 0.0),
+              math.nextafter(1000.0, 0.0)] + [rng.uniform(-100.0, 1200.0) for _ in range(2000)]
+    for z in probes:
+        lo, hi, z0, span, e0, de, n0, dn = profile.piece(z)
+        assert lo <= z < hi
+        f = (z - z0) / span
+        assert (e0 + f * de, n0 + f * dn, 0.0) == profile.velocity(z, 0.0), z
+        # The piece holds for every altitude in it, at its ends too.
+        for inside in (lo, math.nextafter(hi, -math.inf)):
+            if math.isfinite(inside):
+                f = (inside - z0) / span
+                assert (e0 + f * de, n0 + f * dn, 0.0) == profile.velocity(inside, 0.0)

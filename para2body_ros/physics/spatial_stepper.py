@@ -20,9 +20,12 @@ the configuration's constant density (the report's, and the fast path).
 """
 
 from collections import namedtuple
+import functools
+import linecache
 
+from . import integrator
 from .dynamics import constants
-from .integrator import A31, A32, A42, A43, B1, B2, B3, B4
+from .wind import CALM, ConstantWind, ProfileWind
 
 SPATIAL_STATE_SIZE = 12
 SPATIAL_STATE_NAMES = ('x_c', 'y_c', 'z_c', 'u_c', 'v_c', 'w_c',
@@ -84,7 +87,7 @@ def spatial_derivatives(y, t, c, p, wind, density=None):
     dz = z_c - z_p
     distance = (dx * dx + dy * dy + dz * dz) ** 0.5
     stretch = distance - length
-    force = stiffness * 0.5 * (stretch + abs(stretch)) / distance  # T / d; 0 when slack
+    force = stiffness * stretch / distance if stretch > 0.0 else 0.0  # T / d; 0 when slack
     pull_x = force * dx
     pull_y = force * dy
     pull_z = force * dz
@@ -107,86 +110,130 @@ def spatial_rk_gill(c, wind, density=None):
     Return ``step(y, t, h, p1, p2, p4) -> y1``: one Runge-Kutta-Gill step of the spatial state.
 
     :param c: :class:`SpatialConstants`, bound once here.
-    :param wind: the wind model (its ``velocity`` is bound here: a new wind, a new step).
+    :param wind: the wind model, bound here (a new wind, a new step function).
     :param density: an atmosphere's ``density``, or ``None`` for the constant density of ``c``.
 
     The returned function takes the state ``y`` at ``t`` (12 floats), the step ``h`` and the
     canopy at the stage times t, t + h/2 and t + h (as :func:`.stepper.planar_rk_gill`), and
     returns the state at t + h as a new list. Each stage evaluates the wind (and the density)
     at both bodies' stage altitudes and at the stage time.
+
+    The step is :func:`.integrator.rk_gill_step` on :func:`spatial_derivatives` with the four
+    stages written out, the same operations in the same order. Its source is generated (see
+    :func:`step_source`) for the kind of wind, so that still air, a constant wind and a wind
+    profile, the common cases, cost no call per stage: in a profile each body keeps the table
+    row it is in from step to step. Any other wind is called.
     """
-    stiffness, length, m_c, cargo_drag, gravity, canopy_weight, half_rho, canopy_mass, rho0 = c
-    half_stiffness = stiffness * 0.5  # exact, and the order of spatial_derivatives
-    velocity = wind.velocity
-    gill = (A31, A32, A42, A43, B1, B2, B3, B4)
+    if wind is CALM:
+        kind = 'calm'
+    elif type(wind) is ConstantWind:
+        kind = 'constant'
+    elif type(wind) is ProfileWind:
+        kind = 'profile'
+    else:
+        kind = 'general'
+    bind = _compiled(kind, density is not None)
+    east, north, up = wind.velocity(0.0, 0.0) if kind == 'constant' else (0.0, 0.0, 0.0)
+    piece = wind.piece if kind == 'profile' else None
+    return bind(c, wind.velocity, piece, east, north, up, density)
 
-    def uniform(t, z_c, z_p, dx, dy, u_c, v_c, w_c, u_p, v_p, w_p,
-                m_p, drag_factor, mass_rate):
-        """Return the six velocity rates of :func:`spatial_derivatives` at one stage."""
-        east_c, north_c, up_c = velocity(z_c, t)
-        east_p, north_p, up_p = velocity(z_p, t)
-        ru_c = u_c - east_c
-        rv_c = v_c - north_c
-        rw_c = w_c - up_c
-        ru_p = u_p - east_p
-        rv_p = v_p - north_p
-        rw_p = w_p - up_p
-        dz = z_c - z_p
+
+# A stage k of the step: the air-relative velocity of each body at the stage's altitude, then
+# the accelerations of spatial_derivatives. {s} is the suffix of the stage's state (x_c, x_c2,
+# ...), {t} its time, {j} the suffix of its canopy state (m_1, m_2, m_2, m_4).
+_AIR_VELOCITY = {
+    # wind.CALM: v - 0.0 is v for every float, so nothing is subtracted.
+    'calm': """
+        ru_{b} = u_{b}{s}
+        rv_{b} = v_{b}{s}
+        rw_{b} = w_{b}{s}""",
+    # A wind.ConstantWind: its components bound once.
+    'constant': """
+        ru_{b} = u_{b}{s} - wind_east
+        rv_{b} = v_{b}{s} - wind_north
+        rw_{b} = w_{b}{s} - wind_up""",
+    # A wind.ProfileWind: the piece of the table around the body, kept from step to step (a body
+    # moves centimetres per step); ProfileWind.piece gives the numbers its velocity uses.
+    'profile': """
+        if not lo_{b} <= z_{b}{s} < hi_{b}:
+            lo_{b}, hi_{b}, z0_{b}, span_{b}, e0_{b}, de_{b}, n0_{b}, dn_{b} = piece(z_{b}{s})
+        f = (z_{b}{s} - z0_{b}) / span_{b}
+        ru_{b} = u_{b}{s} - (e0_{b} + f * de_{b})
+        rv_{b} = v_{b}{s} - (n0_{b} + f * dn_{b})
+        rw_{b} = w_{b}{s}""",
+    # Any other model: its velocity(altitude_m, t).
+    'general': """
+        east, north, up = velocity(z_{b}{s}, {t})
+        ru_{b} = u_{b}{s} - east
+        rv_{b} = v_{b}{s} - north
+        rw_{b} = w_{b}{s} - up""",
+}
+
+_FORCES = """
+        dx = x_c{s} - x_p{s}
+        dy = y_c{s} - y_p{s}
+        dz = z_c{s} - z_p{s}
         distance = (dx * dx + dy * dy + dz * dz) ** 0.5
         stretch = distance - length
-        force = half_stiffness * (stretch + abs(stretch)) / distance
+        force = stiffness * stretch / distance if stretch > 0.0 else 0.0
         pull_x = force * dx
         pull_y = force * dy
-        pull_z = force * dz
+        pull_z = force * dz"""
+
+_ACCELERATIONS = {
+    # The configuration's constant density (the report's).
+    False: """
         drag_c = cargo_drag * (ru_c * ru_c + rv_c * rv_c + rw_c * rw_c) ** 0.5
-        drag_p = drag_factor * (ru_p * ru_p + rv_p * rv_p + rw_p * rw_p) ** 0.5 + mass_rate
-        return ((-drag_c * ru_c - pull_x) / m_c,
-                (-drag_c * rv_c - pull_y) / m_c,
-                (-drag_c * rw_c - pull_z) / m_c - gravity,
-                (-drag_p * ru_p + pull_x) / m_p,
-                (-drag_p * rv_p + pull_y) / m_p,
-                (-drag_p * rw_p + pull_z - canopy_weight) / m_p)
-
-    def varying(t, z_c, z_p, dx, dy, u_c, v_c, w_c, u_p, v_p, w_p,
-                m_p, drag_factor, mass_rate):
-        """As ``uniform``, the cargo drag and the canopy state scaled to the local density."""
-        scale_c = density(z_c) / rho0
-        scale_p = density(z_p) / rho0
-        east_c, north_c, up_c = velocity(z_c, t)
-        east_p, north_p, up_p = velocity(z_p, t)
-        ru_c = u_c - east_c
-        rv_c = v_c - north_c
-        rw_c = w_c - up_c
-        ru_p = u_p - east_p
-        rv_p = v_p - north_p
-        rw_p = w_p - up_p
-        dz = z_c - z_p
-        distance = (dx * dx + dy * dy + dz * dz) ** 0.5
-        stretch = distance - length
-        force = half_stiffness * (stretch + abs(stretch)) / distance
-        pull_x = force * dx
-        pull_y = force * dy
-        pull_z = force * dz
-        m_p = canopy_mass + (m_p - canopy_mass) * scale_p
+        drag_p = drag_{j} * (ru_p * ru_p + rv_p * rv_p + rw_p * rw_p) ** 0.5 + rate_{j}
+        mass_p = m_{j}""",
+    # The density at each body's altitude: the cargo's drag and the canopy state scaled.
+    True: """
+        scale_c = density(z_c{s}) / rho0
+        scale_p = density(z_p{s}) / rho0
+        mass_p = canopy_mass + (m_{j} - canopy_mass) * scale_p
         drag_c = cargo_drag * scale_c * (ru_c * ru_c + rv_c * rv_c + rw_c * rw_c) ** 0.5
-        drag_p = drag_factor * scale_p * (ru_p * ru_p + rv_p * rv_p + rw_p * rw_p) ** 0.5 \
-            + mass_rate * scale_p
-        return ((-drag_c * ru_c - pull_x) / m_c,
-                (-drag_c * rv_c - pull_y) / m_c,
-                (-drag_c * rw_c - pull_z) / m_c - gravity,
-                (-drag_p * ru_p + pull_x) / m_p,
-                (-drag_p * rv_p + pull_y) / m_p,
-                (-drag_p * rw_p + pull_z - canopy_weight) / m_p)
+        drag_p = (drag_{j} * scale_p * (ru_p * ru_p + rv_p * rv_p + rw_p * rw_p) ** 0.5
+                  + rate_{j} * scale_p)""",
+}
 
-    # Two right-hand sides rather than a test at every stage: the constant density is the
-    # report's and the node's default.
-    accelerations = uniform if density is None else varying
+_RATES = """
+        au_c{k} = (-drag_c * ru_c - pull_x) / m_c
+        av_c{k} = (-drag_c * rv_c - pull_y) / m_c
+        aw_c{k} = (-drag_c * rw_c - pull_z) / m_c - gravity
+        au_p{k} = (-drag_p * ru_p + pull_x) / mass_p
+        av_p{k} = (-drag_p * rv_p + pull_y) / mass_p
+        aw_p{k} = (-drag_p * rw_p + pull_z - canopy_weight) / mass_p"""
 
+# The state at a stage, row by row: y + h * (Gill's combination of the earlier stages); position
+# rows take the stages' velocities, velocity rows their accelerations.
+_COMPONENTS = (('x_c', 'u_c'), ('y_c', 'v_c'), ('z_c', 'w_c'),
+               ('u_c', 'au_c'), ('v_c', 'av_c'), ('w_c', 'aw_c'),
+               ('x_p', 'u_p'), ('y_p', 'v_p'), ('z_p', 'w_p'),
+               ('u_p', 'au_p'), ('v_p', 'av_p'), ('w_p', 'aw_p'))
+
+# (stage k, suffix of its state, its time, suffix of its canopy, its state's combination of
+# the earlier stages: (coefficient, stage) pairs; 'half' is h/2, as in integrator.rk_gill_step)
+_STAGES = ((1, '', 't', '1', ()),
+           (2, '2', 't_2', '2', (('half', 1),)),
+           (3, '3', 't_2', '2', (('a31', 1), ('a32', 2))),
+           (4, '4', 't_4', '4', (('a42', 2), ('a43', 3))))
+
+_FINAL = (('b1', 1), ('b2', 2), ('b3', 3), ('b4', 4))
+
+_PIECE_NAMES = ('lo', 'hi', 'z0', 'span', 'e0', 'de', 'n0', 'dn')
+
+_HEAD = """\
+import math
+
+
+def bind(c, velocity, piece, wind_east, wind_north, wind_up, density):
+    (stiffness, length, m_c, cargo_drag, gravity, canopy_weight, half_rho,
+     canopy_mass, rho0) = c
+    a31, a32, a42, a43, b1, b2, b3, b4 = GILL
+{pieces}
     def step(y, t, h, p1, p2, p4):
-        """Advance ``y`` from ``t`` by ``h`` (see :func:`spatial_rk_gill`)."""
+{declarations}\
         x_c, y_c, z_c, u_c, v_c, w_c, x_p, y_p, z_p, u_p, v_p, w_p = y
-        # Gill's coefficients as locals: each is read 12 times per stage.
-        a31, a32, a42, a43, b1, b2, b3, b4 = gill
         m_1, rate_1, area_1 = p1
         m_2, rate_2, area_2 = p2
         m_4, rate_4, area_4 = p4
@@ -195,74 +242,66 @@ def spatial_rk_gill(c, wind, density=None):
         drag_4 = half_rho * area_4
         half = 0.5 * h
         t_2 = t + half
-        # As in stepper.planar_rk_gill: a stage k_i is (velocities of stage i, accelerations
-        # of stage i), so position rows take the stage's velocities.
-        # k1 = f(t, y)
-        (au_c1, av_c1, aw_c1, au_p1, av_p1, aw_p1) = accelerations(
-            t, z_c, z_p, x_c - x_p, y_c - y_p,
-            u_c, v_c, w_c, u_p, v_p, w_p, m_1, drag_1, rate_1)
-        # k2 = f(t + h/2, y + h/2 k1)
-        x_c2 = x_c + half * u_c
-        y_c2 = y_c + half * v_c
-        z_c2 = z_c + half * w_c
-        u_c2 = u_c + half * au_c1
-        v_c2 = v_c + half * av_c1
-        w_c2 = w_c + half * aw_c1
-        x_p2 = x_p + half * u_p
-        y_p2 = y_p + half * v_p
-        z_p2 = z_p + half * w_p
-        u_p2 = u_p + half * au_p1
-        v_p2 = v_p + half * av_p1
-        w_p2 = w_p + half * aw_p1
-        (au_c2, av_c2, aw_c2, au_p2, av_p2, aw_p2) = accelerations(
-            t_2, z_c2, z_p2, x_c2 - x_p2, y_c2 - y_p2,
-            u_c2, v_c2, w_c2, u_p2, v_p2, w_p2, m_2, drag_2, rate_2)
-        # k3 = f(t + h/2, y + h (a31 k1 + a32 k2))
-        x_c3 = x_c + h * (a31 * u_c + a32 * u_c2)
-        y_c3 = y_c + h * (a31 * v_c + a32 * v_c2)
-        z_c3 = z_c + h * (a31 * w_c + a32 * w_c2)
-        u_c3 = u_c + h * (a31 * au_c1 + a32 * au_c2)
-        v_c3 = v_c + h * (a31 * av_c1 + a32 * av_c2)
-        w_c3 = w_c + h * (a31 * aw_c1 + a32 * aw_c2)
-        x_p3 = x_p + h * (a31 * u_p + a32 * u_p2)
-        y_p3 = y_p + h * (a31 * v_p + a32 * v_p2)
-        z_p3 = z_p + h * (a31 * w_p + a32 * w_p2)
-        u_p3 = u_p + h * (a31 * au_p1 + a32 * au_p2)
-        v_p3 = v_p + h * (a31 * av_p1 + a32 * av_p2)
-        w_p3 = w_p + h * (a31 * aw_p1 + a32 * aw_p2)
-        (au_c3, av_c3, aw_c3, au_p3, av_p3, aw_p3) = accelerations(
-            t_2, z_c3, z_p3, x_c3 - x_p3, y_c3 - y_p3,
-            u_c3, v_c3, w_c3, u_p3, v_p3, w_p3, m_2, drag_2, rate_2)
-        # k4 = f(t + h, y + h (a42 k2 + a43 k3))
-        x_c4 = x_c + h * (a42 * u_c2 + a43 * u_c3)
-        y_c4 = y_c + h * (a42 * v_c2 + a43 * v_c3)
-        z_c4 = z_c + h * (a42 * w_c2 + a43 * w_c3)
-        u_c4 = u_c + h * (a42 * au_c2 + a43 * au_c3)
-        v_c4 = v_c + h * (a42 * av_c2 + a43 * av_c3)
-        w_c4 = w_c + h * (a42 * aw_c2 + a43 * aw_c3)
-        x_p4 = x_p + h * (a42 * u_p2 + a43 * u_p3)
-        y_p4 = y_p + h * (a42 * v_p2 + a43 * v_p3)
-        z_p4 = z_p + h * (a42 * w_p2 + a43 * w_p3)
-        u_p4 = u_p + h * (a42 * au_p2 + a43 * au_p3)
-        v_p4 = v_p + h * (a42 * av_p2 + a43 * av_p3)
-        w_p4 = w_p + h * (a42 * aw_p2 + a43 * aw_p3)
-        (au_c4, av_c4, aw_c4, au_p4, av_p4, aw_p4) = accelerations(
-            t + h, z_c4, z_p4, x_c4 - x_p4, y_c4 - y_p4,
-            u_c4, v_c4, w_c4, u_p4, v_p4, w_p4, m_4, drag_4, rate_4)
-        # y1 = y + h (b1 k1 + b2 k2 + b3 k3 + b4 k4)
-        return [
-            x_c + h * (b1 * u_c + b2 * u_c2 + b3 * u_c3 + b4 * u_c4),
-            y_c + h * (b1 * v_c + b2 * v_c2 + b3 * v_c3 + b4 * v_c4),
-            z_c + h * (b1 * w_c + b2 * w_c2 + b3 * w_c3 + b4 * w_c4),
-            u_c + h * (b1 * au_c1 + b2 * au_c2 + b3 * au_c3 + b4 * au_c4),
-            v_c + h * (b1 * av_c1 + b2 * av_c2 + b3 * av_c3 + b4 * av_c4),
-            w_c + h * (b1 * aw_c1 + b2 * aw_c2 + b3 * aw_c3 + b4 * aw_c4),
-            x_p + h * (b1 * u_p + b2 * u_p2 + b3 * u_p3 + b4 * u_p4),
-            y_p + h * (b1 * v_p + b2 * v_p2 + b3 * v_p3 + b4 * v_p4),
-            z_p + h * (b1 * w_p + b2 * w_p2 + b3 * w_p3 + b4 * w_p4),
-            u_p + h * (b1 * au_p1 + b2 * au_p2 + b3 * au_p3 + b4 * au_p4),
-            v_p + h * (b1 * av_p1 + b2 * av_p2 + b3 * av_p3 + b4 * av_p4),
-            w_p + h * (b1 * aw_p1 + b2 * aw_p2 + b3 * aw_p3 + b4 * aw_p4),
-        ]
+        t_4 = t + h
+"""
 
-    return step
+
+def _term(coefficient, rate, k):
+    """Return 'coefficient * rate_k': the rate of a state row at stage k (1: the state's)."""
+    name = rate if k == 1 and not rate.startswith('a') else f'{rate}{k}'
+    return f'{coefficient} * {name}'
+
+
+def _row(component, rate, terms):
+    """Return the expression of one state row: y + h/2 k1, or y + h * (a k_i + b k_j)."""
+    if terms == (('half', 1),):
+        return f'{component} + {_term("half", rate, 1)}'
+    return f'{component} + h * ({" + ".join(_term(a, rate, k) for a, k in terms)})'
+
+
+@functools.cache
+def step_source(kind, varying_density):
+    """
+    Return the Python source of the step for a kind of wind and density.
+
+    :param kind: ``'calm'``, ``'constant'``, ``'profile'`` or ``'general'`` (the wind).
+    :param varying_density: whether the density varies with altitude (an atmosphere).
+    """
+    pieces = nonlocal_ = ''
+    if kind == 'profile':
+        # The pieces start empty, so the first stage of each body looks its piece up.
+        pieces = ('    lo_c = lo_p = math.inf\n    hi_c = hi_p = -math.inf\n'
+                  + ''.join(f'    {" = ".join(f"{n}_{b}" for n in _PIECE_NAMES[2:])} = 0.0\n'
+                            for b in 'cp'))
+        nonlocal_ = ''.join(f'        nonlocal {", ".join(f"{n}_{b}" for n in _PIECE_NAMES)}\n'
+                            for b in 'cp')
+    lines = [_HEAD.format(pieces=pieces, declarations=nonlocal_)]
+    for k, s, t, j, terms in _STAGES:
+        lines.append(f'        # k{k}\n')
+        lines.extend(f'        {component}{s} = {_row(component, rate, terms)}\n'
+                     for component, rate in _COMPONENTS if terms)
+        for text in (_AIR_VELOCITY[kind].format(b='c', s=s, t=t),
+                     _AIR_VELOCITY[kind].format(b='p', s=s, t=t),
+                     _FORCES.format(s=s),
+                     _ACCELERATIONS[varying_density].format(s=s, j=j),
+                     _RATES.format(k=k)):
+            lines.append(text.strip('\n') + '\n')
+    lines.append('        return [\n')
+    lines.extend(f'            {component} + h * '
+                 f'({" + ".join(_term(b, rate, k) for b, k in _FINAL)}),\n'
+                 for component, rate in _COMPONENTS)
+    lines.append('        ]\n\n    return step\n')
+    return ''.join(lines)
+
+
+@functools.cache
+def _compiled(kind, varying_density):
+    """Compile :func:`step_source` once per variant; return its ``bind`` function."""
+    source = step_source(kind, varying_density)
+    filename = f'<spatial_rk_gill {kind}{" varying density" if varying_density else ""}>'
+    # Registered with linecache, so that tracebacks and debuggers show the generated lines.
+    linecache.cache[filename] = (len(source), None, source.splitlines(True), filename)
+    namespace = {'GILL': (integrator.A31, integrator.A32, integrator.A42, integrator.A43,
+                          integrator.B1, integrator.B2, integrator.B3, integrator.B4)}
+    exec(compile(source, filename, 'exec'), namespace)  # noqa: S102 (our own template)
+    return namespace['bind']

@@ -293,6 +293,28 @@ class ProfileWind(WindModel):
         e0, n0 = self._e[i - 1], self._n[i - 1]
         return e0 + f * (self._e[i] - e0), n0 + f * (self._n[i] - n0), 0.0
 
+    def piece(self, altitude_m):
+        """
+        Return the linear piece of the table around ``altitude_m``, as the step inlines it.
+
+        :returns: ``(lo, hi, z0, span, e0, de, n0, dn)``: for every altitude z with
+            ``lo <= z < hi``, :meth:`velocity` is exactly ``(e0 + (z - z0) / span * de,
+            n0 + (z - z0) / span * dn, 0.0)``: the same floats it interpolates with. Below
+            the table (down to and with its first row) and above it the piece is constant
+            (``de = dn = 0``); a NaN altitude gets the piece above the table, as in
+            :meth:`velocity`.
+        """
+        z = self._z
+        if altitude_m <= z[0]:
+            return (-math.inf, math.nextafter(z[0], math.inf), z[0], 1.0,
+                    self._e[0], 0.0, self._n[0], 0.0)
+        if not altitude_m < z[-1]:
+            return (z[-1], math.inf, z[-1], 1.0, self._e[-1], 0.0, self._n[-1], 0.0)
+        i = bisect.bisect_right(z, altitude_m)
+        e0, n0 = self._e[i - 1], self._n[i - 1]
+        return (z[i - 1], z[i], z[i - 1], z[i] - z[i - 1],
+                e0, self._e[i] - e0, n0, self._n[i] - n0)
+
     def mean_velocity(self, altitude_m):
         """Return the profile's velocity: (east, north, 0), m/s, at altitude_m (m)."""
         return self.velocity(altitude_m, 0.0)
