@@ -11,7 +11,9 @@ of ``--baseline`` (default ``90ce879``, extracted with ``git archive``). Goals: 
 
 Each node runs in a worker process of its own (``PYTHONPATH`` = its source tree), both started
 once and driven alternately, run by run, so that the machine's load falls on both alike. Printed
-per configuration: the median RTF of each and the median of the per-pair ratios. Run
+per configuration: the median RTF of each and the median of the per-pair ratios, of the RTF
+(wall time, the figure the goals are about) and of sim time per CPU time of the process (all
+its threads: the log's writer too), which another load on the machine disturbs less. Run
 ``python bench/bench_node_wind.py`` (``--repeat N`` pairs per configuration, default 5).
 """
 
@@ -73,17 +75,19 @@ def worker():
         executor = SingleThreadedExecutor()
         executor.add_node(node)
         try:
-            start = time.perf_counter()
+            start, cpu_start = time.perf_counter(), time.process_time()
             while not node.paused:
                 executor.spin_once(timeout_sec=0.1)
             wall = time.perf_counter() - start
+            cpu = time.process_time() - cpu_start
             sim_s = node.now_ns / 1e9
             clean = node.close_run_log()
         finally:
             executor.shutdown()
             node.destroy_node()
             shutil.rmtree(record_dir, ignore_errors=True)
-        print(json.dumps({'rtf': sim_s / wall, 'sim_s': sim_s, 'clean': clean}), flush=True)
+        print(json.dumps({'rtf': sim_s / wall, 'cpu_rtf': sim_s / cpu, 'clean': clean}),
+              flush=True)
     rclpy.try_shutdown()
 
 
@@ -104,14 +108,14 @@ class Worker:
         return json.loads(line)
 
     def fly(self, clock_rate_hz, record, extra):
-        """Fly one drop; return its RTF."""
+        """Fly one drop; return its (RTF, sim time per CPU time)."""
         ask = {'clock_rate_hz': clock_rate_hz, 'record': record, 'extra': extra}
         self.process.stdin.write(json.dumps(ask) + '\n')
         self.process.stdin.flush()
         answer = self._read()
         if not answer['clean']:
             raise RuntimeError('a run log was not finished cleanly')
-        return answer['rtf']
+        return answer['rtf'], answer['cpu_rtf']
 
     def close(self):
         """End the worker."""
@@ -157,14 +161,15 @@ def main():
                 for _ in range(args.repeat):
                     base = old.fly(clock, record, {})
                     pairs.append((base, new.fly(clock, record, extra)))
-                base = statistics.median(b for b, _ in pairs)
-                rtf = statistics.median(n for _, n in pairs)
-                ratio = statistics.median(n / b for b, n in pairs)
-                goals = f'goal >= 0.85: {"met" if ratio >= 0.85 else "NOT met"}'
+                base = statistics.median(b[0] for b, _ in pairs)
+                rtf = statistics.median(n[0] for _, n in pairs)
+                ratio = statistics.median(n[0] / b[0] for b, n in pairs)
+                cpu_ratio = statistics.median(n[1] / b[1] for b, n in pairs)
+                goals = f'goal >= 0.85: {"met" if min(ratio, cpu_ratio) >= 0.85 else "NOT met"}'
                 if record and clock == 1000.0:
                     goals += f'; RTF >= 50: {"met" if rtf >= 50.0 else "NOT met"}'
                 print(f'  {label:42s} baseline RTF {base:6.1f}  now RTF {rtf:6.1f}  '
-                      f'= {ratio:.3f} x  ({goals})', flush=True)
+                      f'= {ratio:.3f} x, by CPU time {cpu_ratio:.3f} x  ({goals})', flush=True)
         finally:
             old.close()
             new.close()
