@@ -11,6 +11,7 @@ import collections
 import dataclasses
 import json
 import math
+import os
 import re
 import signal
 import sys
@@ -117,6 +118,9 @@ PATH_MAX_POSES = 10_000
 DIAGNOSTICS_PERIOD_S = 1.0
 """Wall-clock period of ``/diagnostics``."""
 
+WIND_FILE_PERIOD_S = 0.5
+"""Wall-clock period at which ``wind_profile_file`` is checked for a change on disk."""
+
 LATENCY_WINDOW = 4096
 """Number of recent real-time steps whose lateness ``/diagnostics`` summarises."""
 
@@ -171,6 +175,7 @@ class SimNode(Node):
         self._settings, self._config = parameter_gate.declare(self)
         settings = self._settings
         self._wind = parameters.wind_of(dataclasses.asdict(settings))
+        self._wind_file_stamp = _file_stamp(settings.wind_profile_file)
         self._follow = settings.clock_mode == 'follow'
         if self._follow:
             super().set_parameters_atomically([Parameter('use_sim_time', value=True)])
@@ -236,6 +241,7 @@ class SimNode(Node):
             self._new_run('start')
         self._rate = diagnostics.RateMeter(time.monotonic_ns(), self.now_ns)
         self.create_timer(DIAGNOSTICS_PERIOD_S, self._publish_diagnostics, clock=self._steady)
+        self.create_timer(WIND_FILE_PERIOD_S, self._check_wind_file, clock=self._steady)
         self._gate = parameter_gate.ParameterGate(self, self._apply_changes)
         self._reschedule()
         self._log_start()
@@ -406,13 +412,9 @@ class SimNode(Node):
         drop = physics | (names & NEW_RUN_NODE_PARAMS)
         if drop:
             self._new_run('parameters changed: ' + ', '.join(sorted(drop)))
-        elif wind_changed and self._run > 0:
-            self._sim.set_wind(self._wind)
-            self._emit({'event': 'wind', 'run': self._run, 't': self.now_ns / NS,
-                        'run_time': self._sim.t, 'phase': self._sim.phase.value,
-                        'wind': repr(self._wind),
-                        'changes': {name: changes[name] for name in
-                                    sorted(names & parameters.WIND_NAMES)}})
+        elif wind_changed:
+            self._fly_new_wind({name: changes[name] for name in
+                                sorted(names & parameters.WIND_NAMES)})
         if self._run > 0:
             # After the new run's 'run' event, so that the log of the run it applies to says so.
             self._emit({'event': 'parameters', 'run': self._run, 't': self.now_ns / NS,
@@ -421,19 +423,40 @@ class SimNode(Node):
             self._reschedule()
         self._auto_at = self._next_auto_time()
 
-    def _set_wind(self):
+    def _set_wind(self, refusal='wind refused'):
         """
         Build the wind of the wind parameters; return whether it replaced the wind.
 
         The gate has read the profile file already; should it have changed since and no longer
         parse, the sim keeps its last good wind and the node says so, in one line.
         """
+        path = self._settings.wind_profile_file
+        self._wind_file_stamp = _file_stamp(path)
         try:
             self._wind = parameters.wind_of(dataclasses.asdict(self._settings))
         except InvalidConfigError as exc:
-            self.get_logger().error(f'wind refused, the last good wind stays: {exc}')
+            self.get_logger().error(f'{refusal}, the last good wind stays: {exc}')
             return False
         return True
+
+    def _fly_new_wind(self, changes, reason='parameters changed'):
+        """Fly the run in :attr:`wind` from the next step on; record it as a ``wind`` event."""
+        if self._run == 0:
+            return  # (clock_mode follow, no /clock yet: the first run starts in it)
+        self._sim.set_wind(self._wind)
+        self._emit({'event': 'wind', 'run': self._run, 't': self.now_ns / NS,
+                    'run_time': self._sim.t, 'phase': self._sim.phase.value,
+                    'wind': repr(self._wind), 'changes': changes, 'reason': reason})
+
+    def _check_wind_file(self):
+        """Read the wind profile file again if it changed on disk (a wall-clock timer)."""
+        path = self._settings.wind_profile_file
+        if not path or _file_stamp(path) == self._wind_file_stamp:
+            return
+        if self._set_wind(f"wind profile file '{path}' changed and is refused"):
+            self.get_logger().info(f"wind profile file '{path}' changed: flying in it from "
+                                   f't = {self.now_ns / NS:.3f} s')
+            self._fly_new_wind({'wind_profile_file': path}, 'file changed')
 
     def _update_rates(self):
         settings = self._settings
@@ -972,6 +995,17 @@ class SimNode(Node):
             log.write(topic, data if log.active else None, now)
         for hook in self._publish_hooks:
             hook(topic, msg, now)
+
+
+def _file_stamp(path):
+    """Return what tells a change of the file at ``path`` (``None``: no path, or no file)."""
+    if not path:
+        return None
+    try:
+        stat = os.stat(path)
+    except OSError:
+        return None
+    return (stat.st_ino, stat.st_size, stat.st_mtime_ns)
 
 
 def landing_fields(touchdown):
