@@ -10,6 +10,7 @@ import dataclasses
 import json
 import math
 
+from nav_msgs.msg import Path
 from para2body_ros.physics import table1
 from para2body_ros.physics.spatial import SpatialSimulator
 from para2body_ros.physics.wind import ConstantWind, ProfileWind
@@ -334,3 +335,21 @@ def test_the_state_packer_packs_what_the_messages_serialise_to():
         'carried', 'reefed', 'inflating', 'open', 'landed'}, checked
     assert {count for _, count in checked} == {3, 4}
     assert len(packer._markers._layouts) == 3
+
+
+def test_the_path_packer_packs_what_the_path_serialises_to():
+    """``cargo/path`` packed pose by pose equals rclpy's CDR of the Path, also once full."""
+    packer = cdr.PathPacker(maxlen=5)
+    poses = []
+    for k in range(9):
+        time_ns = 10**9 * k + 123
+        path = conversions.path(time_ns, poses[-5:])
+        data = packer.pack(time_ns)
+        # (the padding bytes are not defined: rclpy leaves what was in memory)
+        assert deserialize_message(data, Path) == path
+        assert len(data) == len(serialize_message(path))
+        position = (1.5 * k, -2.0 * k, 300.0 - k)
+        quaternion = conversions.line_quaternion(0.1 * k, 0.2, 1.0, (0.0, 0.0, 1.0))
+        poses.append(conversions.spatial_pose(time_ns, position, quaternion))
+        packer.append(time_ns, position, quaternion)
+        assert len(packer) == min(k + 1, 5)

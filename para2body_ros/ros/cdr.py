@@ -9,6 +9,8 @@ zero), checked against rclpy's own deserialisation in the tests. README, section
 paragraph "Performance".
 """
 
+import collections
+import itertools
 import math
 import struct
 
@@ -208,6 +210,50 @@ _ZERO_WRENCH = _6D.pack(*[0.0] * 6)
 _SPATIAL_LAYOUT = ((Marker.ADD, 0), (Marker.ADD, 2), (Marker.ADD, 0))
 _CARRIED_LAYOUT = _SPATIAL_LAYOUT + ((Marker.ADD, 0),)
 _DELETE_LAYOUT = _SPATIAL_LAYOUT + ((Marker.DELETE, 0),)
+
+
+class PathPacker:
+    """
+    The CDR of ``cargo/path`` (a ``nav_msgs/Path`` in ``map``), kept packed pose by pose.
+
+    Serialising the whole ``Path`` message at every publish costs time in proportion to its
+    length (hundreds of poses: most of a millisecond); here each pose is packed once, when it
+    is added, and a publish joins the bytes.
+
+    :param maxlen: the most poses kept; older ones are dropped.
+    """
+
+    def __init__(self, maxlen):
+        self._poses = collections.deque(maxlen=maxlen)
+
+    def __len__(self):
+        """Return the number of poses."""
+        return len(self._poses)
+
+    def append(self, time_ns, position, quaternion):
+        """Add the pose ``(position, quaternion)`` in ``map``, stamped ``time_ns``."""
+        sec, nanosec = divmod(time_ns, NS)
+        values = (sec, nanosec, len(_FRAME), _FRAME, *position, *quaternion)
+        self._poses.append((values, _PATH_POSE.pack(*values)))
+
+    def pack(self, time_ns):
+        """Return the CDR of the path, stamped ``time_ns``."""
+        sec, nanosec = divmod(time_ns, NS)
+        poses = self._poses
+        head = _HEAD.pack(ENCAPSULATION, sec, nanosec, len(_FRAME), _FRAME) + _UINT32.pack(
+            len(poses))
+        if not poses:
+            return head
+        # The sequence starts 4 bytes past an 8-byte boundary: the first pose has 4 bytes of
+        # padding before its doubles, each later one starts on a boundary and has none.
+        first, _ = poses[0]
+        rest = itertools.islice(poses, 1, None)
+        return b''.join([head, _PATH_FIRST_POSE.pack(*first), *(data for _, data in rest)])
+
+
+_UINT32 = struct.Struct('<I')
+_PATH_FIRST_POSE = struct.Struct('<iII4s4x7d')
+_PATH_POSE = struct.Struct('<iII4s7d')
 
 
 class MarkerArrayPacker:

@@ -487,6 +487,7 @@ class SimNode(Node):
         self._final_published = False
         self._state_ns = None
         self._path = collections.deque(maxlen=PATH_MAX_POSES)
+        self._path_cdr = cdr.PathPacker(PATH_MAX_POSES)
         self._next_path_time = 0.0
         self._phase = None
         origin = (settings.drop_zone_latitude, settings.drop_zone_longitude,
@@ -934,8 +935,10 @@ class SimNode(Node):
                 hook(topic, msg, now)
         if t + 0.5 * self._dt >= self._next_path_time or sim.landing is not None:
             self._path.append(conversions.spatial_pose(now, y[0:3], rotation))
+            self._path_cdr.append(now, y[0:3], rotation)
             self._next_path_time = t + self._settings.path_interval_s
-            self._publish('cargo/path', conversions.path(now, self._path))
+            self._publish('cargo/path', conversions.path(now, self._path) if hooks else None,
+                          data=self._path_cdr.pack(now))
 
     def _diagnostics_state(self):
         return (self._run, self.now_ns, self._sim.phase, self._paused, self._scheduler.lagging)
@@ -975,8 +978,9 @@ class SimNode(Node):
         """
         Publish ``msg`` on ``topic`` (a key of :data:`OUTPUTS`), record it, call the hooks.
 
-        ``data``: the message's CDR, if the caller packed it (:mod:`.cdr`). While recording,
-        the message is serialised once and those bytes are both published and recorded.
+        ``data``: the message's CDR, if the caller packed it (:mod:`.cdr`); ``msg`` may then
+        be ``None`` while no hook is added. While recording, the message is serialised once
+        and those bytes are both published and recorded.
         ``record=False`` publishes without recording (``/clock`` between two state publishes,
         README "Recording in sim_node").
         """
