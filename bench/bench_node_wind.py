@@ -146,7 +146,12 @@ def main():
         return
     domain = int(os.environ.get('ROS_DOMAIN_ID', '97'))
     with tempfile.TemporaryDirectory(prefix='bench_node_wind_') as directory:
-        old_tree = extract(args.baseline, Path(directory, 'baseline'))
+        try:
+            old_tree = extract(args.baseline, Path(directory, 'baseline'))
+        except (OSError, subprocess.CalledProcessError) as exc:
+            detail = getattr(exc, 'stderr', b'') or b''
+            sys.exit(f'bench_node_wind: cannot extract the baseline {args.baseline!r} from '
+                     f'{REPO} with git archive: {detail.decode().strip() or exc}')
         profile = write_profile(directory)
         old, new = Worker(old_tree, domain), Worker(REPO, domain)
         try:
