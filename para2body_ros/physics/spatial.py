@@ -29,7 +29,7 @@ from .spatial_stepper import (
     spatial_rk_gill,
     SPATIAL_STATE_NAMES,
 )
-from .wind import CALM
+from .wind import CALM, ConstantWind
 
 _BISECTIONS = 48
 
@@ -73,8 +73,9 @@ class Aircraft:
     Its ground velocity is that air velocity plus the wind at its altitude, so its path is
     integrated (RK-Gill, :func:`.integrator.rk_gill_step`) on its own grid of
     :data:`AIRCRAFT_STEP` from the start, whatever steps the run takes: :meth:`state` at a
-    time is the same however often it was asked before. A new wind (:meth:`set_wind`) starts
-    a new segment at its time.
+    time is the same however often it was asked before. In a :class:`~.wind.ConstantWind`
+    (still air too) the ground velocity is constant and the path is in closed form. A new wind
+    (:meth:`set_wind`) starts a new segment at its time.
     """
 
     def __init__(self, start, t0, airspeed, heading, flight_path_angle, wind,
@@ -111,8 +112,16 @@ class Aircraft:
         """Return ``(position, velocity)`` at time ``t``, ground-relative, in ``map``."""
         index = self._segment(t)
         t_start, start, wind = self._segments[index]
-        t_grid, y = self._grid[index]
         air = self.air_velocity
+        if type(wind) is ConstantWind:
+            # The same wind everywhere: a constant ground velocity, the path in closed form
+            # (what the grid integrates, without its rounding, at the cost of a few products).
+            east, north, up = wind.velocity(0.0, t_start)
+            velocity = (air[0] + east, air[1] + north, air[2] + up)
+            s = t - t_start
+            return (start[0] + s * velocity[0], start[1] + s * velocity[1],
+                    start[2] + s * velocity[2]), velocity
+        t_grid, y = self._grid[index]
 
         def rate(s, y):
             east, north, up = wind.velocity(y[2], s)
@@ -302,8 +311,9 @@ class SpatialSimulator(Simulator):
         if self.release_time is None or self.landing is not None:
             return 0.0
         y = self._y
-        return tension(math.dist(y[0:3], y[6:9]), self.config.line_stiffness,
-                       self.config.line_length)
+        # (math.hypot of the differences is math.dist of the points, without the slices)
+        return tension(math.hypot(y[6] - y[0], y[7] - y[1], y[8] - y[2]),
+                       self.config.line_stiffness, self.config.line_length)
 
     def aircraft_state(self, t=None):
         """Return the aircraft's ``(position, velocity)`` in ``map`` at ``t`` (default now)."""
