@@ -593,3 +593,32 @@ def test_a_profile_piece_is_what_its_velocity_interpolates_with():
             if math.isfinite(inside):
                 f = (inside - z0) / span
                 assert (e0 + f * de, n0 + f * dn, 0.0) == profile.velocity(inside, 0.0)
+
+
+@pytest.mark.parametrize('flight_path_angle, air', [
+    (0.0, wind.ConstantWind(3.0, -4.0, 0.5)),
+    (0.3, wind.ConstantWind(3.0, -4.0, 0.5)),
+    (0.0, wind.ProfileWind([(0.0, 1.0, 2.0), (600.0, 9.0, -3.0)])),
+    (0.3, wind.ProfileWind([(0.0, 1.0, 2.0), (600.0, 9.0, -3.0)])),
+    (0.0, wind.ProfileWind([(0.0, 1.0, 2.0), (600.0, 9.0, -3.0)])
+     + wind.DrydenTurbulence('moderate', seed=3)),
+])
+def test_the_aircraft_path_in_closed_form_is_the_integrated_one(flight_path_angle, air):
+    """A constant wind, or a steady one on a level track: the closed form, as integrated."""
+    start = (5.0, 6.0, 457.2)
+    aircraft = Aircraft(start, 0.0, 60.0, 1.2, flight_path_angle, air)
+    direction = aircraft.direction
+
+    def rate(s, y):
+        east, north, up = air.velocity(y[2], s)
+        return [60.0 * direction[0] + east, 60.0 * direction[1] + north,
+                60.0 * direction[2] + up]
+
+    y = list(start)
+    for i in range(300):
+        y, _ = rk_gill_step(rate, i * 0.01, y, 0.01)
+    position, velocity = aircraft.state(3.0)
+    assert position == pytest.approx(y, rel=1e-12, abs=1e-9)
+    assert velocity == pytest.approx(rate(3.0, y), rel=1e-12, abs=1e-12)
+    closed = isinstance(air, wind.ConstantWind) or (air.steady and flight_path_angle == 0.0)
+    assert (aircraft._constant[0] is not None) == closed

@@ -73,9 +73,10 @@ class Aircraft:
     Its ground velocity is that air velocity plus the wind at its altitude, so its path is
     integrated (RK-Gill, :func:`.integrator.rk_gill_step`) on its own grid of
     :data:`AIRCRAFT_STEP` from the start, whatever steps the run takes: :meth:`state` at a
-    time is the same however often it was asked before. In a :class:`~.wind.ConstantWind`
-    (still air too) the ground velocity is constant and the path is in closed form. A new wind
-    (:meth:`set_wind`) starts a new segment at its time.
+    time is the same however often it was asked before. Where the ground velocity cannot
+    change (a :class:`~.wind.ConstantWind`, still air too; or a steady wind and a level track,
+    no vertical air or wind velocity: the altitude and so the wind stay the same) the path is
+    in closed form. A new wind (:meth:`set_wind`) starts a new segment at its time.
     """
 
     def __init__(self, start, t0, airspeed, heading, flight_path_angle, wind,
@@ -92,6 +93,7 @@ class Aircraft:
         # Segments (t_start, position, wind), each with its last grid point (t, position).
         self._segments = [(t0, tuple(start), wind)]
         self._grid = [(t0, list(start))]
+        self._constant = [self._constant_velocity(wind, start, t0)]
 
     @property
     def segments(self):
@@ -104,23 +106,32 @@ class Aircraft:
         index = self._segment(t)
         if self._segments[index][0] == t and index > 0:
             index -= 1  # a second change at the same time replaces the first
-        del self._segments[index + 1:], self._grid[index + 1:]
+        del self._segments[index + 1:], self._grid[index + 1:], self._constant[index + 1:]
         self._segments.append((t, tuple(position), wind))
         self._grid.append((t, list(position)))
+        self._constant.append(self._constant_velocity(wind, position, t))
+
+    def _constant_velocity(self, wind, start, t0):
+        """Return the ground velocity if it stays the same in ``wind`` from ``start``, or None."""
+        if not getattr(wind, 'steady', False):
+            return None
+        air = self.air_velocity
+        east, north, up = wind.velocity(start[2], t0)
+        if type(wind) is not ConstantWind and air[2] + up != 0.0:
+            return None  # climbing or descending through a wind that varies with altitude
+        return (air[0] + east, air[1] + north, air[2] + up)
 
     def state(self, t):
         """Return ``(position, velocity)`` at time ``t``, ground-relative, in ``map``."""
         index = self._segment(t)
         t_start, start, wind = self._segments[index]
-        air = self.air_velocity
-        if type(wind) is ConstantWind:
-            # The same wind everywhere: a constant ground velocity, the path in closed form
-            # (what the grid integrates, without its rounding, at the cost of a few products).
-            east, north, up = wind.velocity(0.0, t_start)
-            velocity = (air[0] + east, air[1] + north, air[2] + up)
+        velocity = self._constant[index]
+        if velocity is not None:
+            # What the grid would integrate, without its rounding, for a few products.
             s = t - t_start
             return (start[0] + s * velocity[0], start[1] + s * velocity[1],
                     start[2] + s * velocity[2]), velocity
+        air = self.air_velocity
         t_grid, y = self._grid[index]
 
         def rate(s, y):
