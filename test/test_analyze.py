@@ -310,11 +310,20 @@ def test_miss_distance_to_the_recorded_target(case1, tmp_path, run_exe):
     text = run_exe(['analyze', variant.bag_dir]).check().stdout
     assert f'miss distance:            {expected:.2f} m' in text, text
     assert 'target:                   x = 250.00 m east, y = -40.50 m north' in text, text
-    # A target that is not a number is no target.
+    # A target that is not a number is no target: the node's latched /target (the same
+    # target_x, target_y as it ran with, 0 and 0) is taken instead; without it, none.
     config['target_x'] = 'nan'
     bad = _variant(rec, tmp_path / 'nan', metadata={CONFIG_METADATA_NAME: config})
     s = _summary(bad, run_exe=run_exe)
-    assert s['target_x_m'] is None and s['miss_distance_m'] is None
+    assert s['target_source'] == '/target' and (s['target_x_m'], s['target_y_m']) == (0.0, 0.0)
+    bad = _variant(rec, tmp_path / 'nan_only', metadata={CONFIG_METADATA_NAME: config},
+                   drop_topics=('/target',))
+    s = _summary(bad, run_exe=run_exe)
+    assert s['target_x_m'] is None
+    # (then the miss distance is the node's own, from its ground event: to its target 0, 0)
+    assert s['miss_distance_source'] == 'events'
+    assert s['miss_distance_m'] == pytest.approx(math.hypot(s['landing_x_m'], s['landing_y_m']),
+                                                 rel=1e-9)
 
 
 def test_target_topic_and_ground_event_landing_point(case1, tmp_path, run_exe):
@@ -333,6 +342,7 @@ def test_target_topic_and_ground_event_landing_point(case1, tmp_path, run_exe):
               'landing_y_m': -7.25, 'miss_distance_m': 999.0}
     variant = _variant(
         rec, tmp_path / 'topic', metadata={CONFIG_METADATA_NAME: config},
+        drop_topics=('/target',),  # (the node's own, at 0, 0)
         new_topics={'/target': 'geometry_msgs/msg/PointStamped'},
         add=[('/target', 0, serialize_message(target)),
              ('/events', late, _event(ground))])
@@ -346,7 +356,7 @@ def test_target_topic_and_ground_event_landing_point(case1, tmp_path, run_exe):
     assert s['node_reported']['miss_distance_m'] == 999.0
     # Without a target in the log, the node's miss distance is reported as the node's.
     variant = _variant(rec, tmp_path / 'event', metadata={CONFIG_METADATA_NAME: config},
-                       add=[('/events', late, _event(ground))])
+                       drop_topics=('/target',), add=[('/events', late, _event(ground))])
     s = _summary(variant, run_exe=run_exe)
     assert s['target_x_m'] is None
     assert s['miss_distance_m'] == 999.0 and s['miss_distance_source'] == 'events'
