@@ -14,6 +14,7 @@ import itertools
 import math
 import struct
 
+from para2body_ros.physics.spatial import air_direction
 from para2body_ros.ros import conversions
 from para2body_ros.ros.conversions import FRAME_ID, NS
 from sensor_msgs.msg import NavSatFix, NavSatStatus
@@ -103,7 +104,7 @@ class StatePacker:
 
     What :class:`~.conversions.SpatialMessages` fills, serialised, without a message object:
     setting the fields of rclpy messages costs more than packing them, and the node publishes
-    and records fifteen state messages per publish period. The same numbers as
+    and records thirteen state messages per publish period. The same numbers as
     :meth:`~.conversions.SpatialMessages.fill` (the tests compare the bytes with rclpy's).
 
     :param config: the run's :class:`~para2body_ros.physics.AirdropConfig`.
@@ -118,7 +119,8 @@ class StatePacker:
 
     def __init__(self, config, heading, origin):
         self._example = conversions.SpatialMessages(config, heading, origin)
-        self._trail = self._example._trail
+        # While the bodies coincide the line is taken along the flight path, backwards.
+        self._trail = tuple(-e for e in air_direction(heading, config.flight_path_angle))
         self._plane = conversions.LocalTangentPlane(origin)
         self._aircraft_rotation = conversions.yaw_pitch_quaternion(
             heading, config.flight_path_angle)
