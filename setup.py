@@ -27,6 +27,7 @@ PACKAGE_NAME = 'para2body_ros'
 # exists.
 CONSOLE_SCRIPTS = [
     'analyze = para2body_ros.analysis.analyze:main',
+    'carp = para2body_ros.studies.carp:main',
     'figures = para2body_ros.studies.figures:main',
     'optimize = para2body_ros.studies.optimize:main',
     'recover = para2body_ros.recording.recover:main',

@@ -1,0 +1,303 @@
+"""
+``carp``: the computed air release point of one drop, from the command line, no ROS.
+
+README, "The carp command". The computation is :func:`~.physics.carp.compute_carp`; this
+module reads the configuration, the wind, the aircraft and the target, and prints the plan as
+text or as one JSON object.
+"""
+
+import dataclasses
+import json
+import math
+import sys
+
+from . import scans as scanning
+from .. import cli
+from ..physics import InvalidConfigError, Para2BodyError, SimulationError, table1
+from ..physics.carp import compute_carp, DEFAULT_DT
+from ..physics.config import MOMENTUM_FORMS
+from ..physics.geodesy import LocalTangentPlane
+from ..physics.units import FT
+from ..physics.wind import build_wind, TURBULENCE_LEVELS
+
+DEFAULT_ALTITUDE = round(1500.0 * FT, 6)
+"""The default release altitude, m (1500 ft, as ``sim_node``'s ``release_altitude_m``)."""
+
+MAX_ALTITUDE = 1.0e5
+"""The highest release altitude, m (as ``release_altitude_m``)."""
+
+MAP_EXTENT = 1.0e6
+"""The largest |x| or |y| of a map point, m (as ``sim_node``'s target and start)."""
+
+MAX_WIND = 100.0
+"""The largest |wind_east| or |wind_north|, m/s (as ``sim_node``)."""
+
+MAX_CUT_DELAY = 1.0e3
+"""The longest reefing-cut delay, s."""
+
+MAX_DT = 1.0
+"""The longest step, s (as ``step_size_s``)."""
+
+
+def build_parser():
+    """Return the command-line parser."""
+    parser = cli.Parser(
+        prog='carp', description='Compute the air release point (CARP) that lands the cargo on '
+        'a target: forward throw, wind drift, time of fall, release time and cross-track offset '
+        'of the current track. One drop of the spatial model in the mean wind, no ROS.')
+    config = parser.add_argument_group('configuration')
+    config.add_argument('--case', type=cli.integer_in(min(table1.CASES), max(table1.CASES)),
+                        default=None, help='Table I case (default 1)')
+    config.add_argument('--params-file', metavar='PATH',
+                        help='a ROS params file of sim_node or a YAML of SI fields (its case '
+                             'and fields) instead of --case')
+    config.add_argument('--set', action='append', default=[], metavar='NAME=VALUE',
+                        help='set a configuration field: a report symbol (imperial units) or '
+                             'an SI field name (SI); repeat for more')
+    config.add_argument('--momentum-form', choices=MOMENTUM_FORMS, default=None,
+                        help="'paper' or 'conservative' (default paper, or the params file's)")
+    aircraft = parser.add_argument_group('aircraft')
+    aircraft.add_argument('--altitude', '--release-altitude', dest='altitude', metavar='M',
+                          type=cli.bounded_float(0.0, MAX_ALTITUDE, 'm'),
+                          default=DEFAULT_ALTITUDE,
+                          help='altitude of the aircraft above the drop-zone ground at release, '
+                               f'm (default {DEFAULT_ALTITUDE:g})')
+    aircraft.add_argument('--heading', metavar='RAD', default=0.0, type=cli.bounded_float(
+                              -2.0 * math.pi, 2.0 * math.pi, 'rad', low_closed=True),
+                          help='ENU yaw of the air velocity, rad (0 east, pi/2 north; default 0)')
+    aircraft.add_argument('--airspeed', metavar='M/S', type=cli.positive_float('m/s'),
+                          default=None,
+                          help="airspeed V_a, m/s (default the configuration's aircraft_speed)")
+    aircraft.add_argument('--aircraft-x', metavar='M', type=_map_coordinate, default=None,
+                          help='map x (east) of the aircraft now, m: gives the release time and '
+                               'the cross-track offset (with --aircraft-y)')
+    aircraft.add_argument('--aircraft-y', metavar='M', type=_map_coordinate, default=None,
+                          help='map y (north) of the aircraft now, m')
+    aircraft.add_argument('--reefing-cut-delay', metavar='S', default=0.0,
+                          type=cli.bounded_float(0.0, MAX_CUT_DELAY, 's', low_closed=True),
+                          help='release to reefing cut, s (default 0: with the release)')
+    wind = parser.add_argument_group('wind (planned in its mean)')
+    wind.add_argument('--wind-east', metavar='M/S', type=_wind, default=0.0,
+                      help='east component of a constant wind (where the air moves to), m/s')
+    wind.add_argument('--wind-north', metavar='M/S', type=_wind, default=0.0,
+                      help='north component of a constant wind, m/s')
+    wind.add_argument('--wind-profile', metavar='FILE',
+                      help='add the wind of a CSV or YAML altitude profile (altitude_m,east_mps,'
+                           'north_mps or altitude_m,speed_mps,from_deg)')
+    wind.add_argument('--wind-reference-height', metavar='M', default=10.0,
+                      type=cli.bounded_float(0.0, 1.0e4, 'm'),
+                      help='height of --wind-east/--wind-north with a shear exponent, m')
+    wind.add_argument('--wind-shear-exponent', metavar='ALPHA', default=0.0,
+                      type=cli.bounded_float(0.0, 1.0, '', low_closed=True),
+                      help='power-law boundary layer exponent (0: the same wind at all heights)')
+    wind.add_argument('--turbulence', choices=TURBULENCE_LEVELS, default='none',
+                      help='Dryden turbulence: accepted and named in the output, but the CARP '
+                           'is planned in the mean wind, where turbulence adds nothing')
+    target = parser.add_argument_group('target and drop zone')
+    target.add_argument('--target-x', metavar='M', type=_map_coordinate, default=None,
+                        help='map x (east) of the target, m (default 0)')
+    target.add_argument('--target-y', metavar='M', type=_map_coordinate, default=None,
+                        help='map y (north) of the target, m (default 0)')
+    target.add_argument('--target-lat', metavar='DEG', default=None,
+                        type=cli.bounded_float(-90.0, 90.0, 'deg', low_closed=True),
+                        help='WGS-84 latitude of the target, deg (instead of --target-x/-y)')
+    target.add_argument('--target-lon', metavar='DEG', default=None,
+                        type=cli.bounded_float(-180.0, 180.0, 'deg', low_closed=True),
+                        help='WGS-84 longitude of the target, deg')
+    target.add_argument('--drop-zone-latitude', metavar='DEG', default=0.0,
+                        type=cli.bounded_float(-90.0, 90.0, 'deg', low_closed=True),
+                        help='WGS-84 latitude of the map origin, deg (default 0)')
+    target.add_argument('--drop-zone-longitude', metavar='DEG', default=0.0,
+                        type=cli.bounded_float(-180.0, 180.0, 'deg', low_closed=True),
+                        help='WGS-84 longitude of the map origin, deg (default 0)')
+    target.add_argument('--drop-zone-elevation', metavar='M', default=0.0,
+                        type=cli.bounded_float(-1.0e4, 1.0e5, 'm', low_closed=True),
+                        help='ellipsoidal height of the map origin, m (default 0)')
+    parser.add_argument('--dt', type=cli.bounded_float(0.0, MAX_DT, 's'), default=DEFAULT_DT,
+                        help=f'step of the planning drop, s (default {DEFAULT_DT:g})')
+    parser.add_argument('--json', action='store_true',
+                        help='print one JSON object instead of the text')
+    return parser
+
+
+_map_coordinate = cli.bounded_float(-MAP_EXTENT, MAP_EXTENT, 'm', low_closed=True)
+_wind = cli.bounded_float(-MAX_WIND, MAX_WIND, 'm/s', low_closed=True)
+
+
+def _configuration(parser, args):
+    """Return ``(case, config)`` of the configuration options."""
+    if args.params_file and args.case is not None:
+        parser.error('--case and --params-file exclude each other: give one')
+    if args.params_file:
+        try:
+            case, config = scanning.base_from_params(args.params_file)
+        except scanning.ScanError as error:
+            parser.error(f'--params-file: {error}')
+    else:
+        case = 1 if args.case is None else args.case
+        config = table1.case(case)
+    fields = {}
+    for text in args.set:
+        try:
+            scan = scanning.parse_scan(text)
+        except scanning.ScanError as error:
+            parser.error(f'--set: {error}')
+        if scanning.is_flight(scan):
+            option = '--' + scan.field.name.replace('_', '-')
+            parser.error(f'--set: {scan.label} is not a configuration field: give it as {option}')
+        if len(scan.values) != 1:
+            parser.error(f'--set: {cli.shown(text)} gives {len(scan.values)} values: accepted '
+                         'one (NAME=VALUE)')
+        fields[scan.field.name] = scan.si(scan.values[0])
+    if args.momentum_form:
+        fields['momentum_form'] = args.momentum_form
+    if args.airspeed is not None:
+        fields['aircraft_speed'] = args.airspeed
+    try:
+        return case, dataclasses.replace(config, **fields)
+    except InvalidConfigError as error:
+        parser.error(str(error))
+
+
+def _target(parser, args, plane):
+    """Return the target's map point (x, y) from --target-x/-y or --target-lat/-lon."""
+    geodetic = (args.target_lat, args.target_lon)
+    local = (args.target_x, args.target_y)
+    if any(v is not None for v in geodetic):
+        if any(v is not None for v in local):
+            parser.error('--target-lat/--target-lon and --target-x/--target-y exclude each '
+                         'other: give the target one way')
+        if None in geodetic:
+            parser.error('--target-lat and --target-lon go together: give both')
+        x, y, _ = plane.local(*geodetic)
+        if not (abs(x) <= MAP_EXTENT and abs(y) <= MAP_EXTENT):
+            parser.error(f'--target-lat/--target-lon {geodetic[0]:g}, {geodetic[1]:g} deg is '
+                         f'{max(abs(x), abs(y)) / 1e3:.0f} km from the drop-zone origin: '
+                         f'accepted within {MAP_EXTENT / 1e3:g} km along each axis')
+        return x, y
+    return tuple(0.0 if v is None else v for v in local)
+
+
+def plan_record(case, config, args, plan, plane):
+    """Return the JSON object of a plan (SI, ``map`` and WGS-84)."""
+    drop = plan.drop
+
+    def geo(point, prefix):
+        lat, lon, _ = plane.geodetic(point[0], point[1], 0.0)
+        return {f'{prefix}_latitude_deg': lat, f'{prefix}_longitude_deg': lon}
+
+    def num(value):
+        return None if value is None or not math.isfinite(value) else value
+    throw, drift = plan.forward_throw, plan.drift
+    throw_along, throw_cross = drop.along_cross(throw)
+    record = {
+        'case': case,
+        'release_altitude_m': drop.altitude, 'heading_rad': drop.heading,
+        'airspeed_mps': config.aircraft_speed, 'reefing_cut_delay_s': drop.cut_delay,
+        'turbulence': args.turbulence, 'wind': 'mean', 'dt_s': drop.dt,
+        'target_x_m': plan.target[0], 'target_y_m': plan.target[1],
+        **geo(plan.target, 'target'),
+        'carp_x_m': plan.point[0], 'carp_y_m': plan.point[1], **geo(plan.point, 'carp'),
+        'offset_east_m': drop.offset[0], 'offset_north_m': drop.offset[1],
+        'forward_throw_east_m': throw[0], 'forward_throw_north_m': throw[1],
+        'forward_throw_along_m': throw_along, 'forward_throw_cross_m': throw_cross,
+        'forward_throw_m': math.hypot(*throw),
+        'drift_east_m': drift[0], 'drift_north_m': drift[1], 'drift_m': math.hypot(*drift),
+        'ballistic_wind_east_mps': plan.ballistic_wind[0],
+        'ballistic_wind_north_mps': plan.ballistic_wind[1],
+        'time_of_fall_s': drop.time_of_fall, 'landing_speed_mps': drop.landing_speed,
+        'aircraft_x_m': None, 'aircraft_y_m': None,
+        'ground_velocity_east_mps': None, 'ground_velocity_north_mps': None,
+        'release_time_s': num(plan.release_time), 'cross_track_m': num(plan.cross_track),
+        'release_x_m': None, 'release_y_m': None, 'landing_x_m': None, 'landing_y_m': None,
+        'miss_distance_m': num(plan.miss_distance),
+    }
+    if plan.aircraft is not None:
+        record['aircraft_x_m'], record['aircraft_y_m'] = plan.aircraft
+        record['ground_velocity_east_mps'], record['ground_velocity_north_mps'] = (
+            plan.ground_velocity)
+    if plan.release_point is not None:
+        record['release_x_m'], record['release_y_m'] = plan.release_point
+        record['landing_x_m'], record['landing_y_m'] = plan.landing
+    return record
+
+
+def format_text(record):
+    """Return the plan as lines of text."""
+    r = record
+    heading_deg = math.degrees(r['heading_rad'])
+    case = 'params file' if r['case'] is None else f"case {r['case']}"
+    lines = [
+        f"CARP: {case}, release at {r['release_altitude_m']:.1f} m, heading "
+        f"{r['heading_rad']:.4f} rad ({heading_deg:.1f} deg), airspeed "
+        f"{r['airspeed_mps']:.2f} m/s, reefing cut {r['reefing_cut_delay_s']:g} s after release",
+        f"  target         x {r['target_x_m']:10.2f} m  y {r['target_y_m']:10.2f} m   "
+        f"lat {r['target_latitude_deg']:.7f}  lon {r['target_longitude_deg']:.7f} deg",
+        f"  release point  x {r['carp_x_m']:10.2f} m  y {r['carp_y_m']:10.2f} m   "
+        f"lat {r['carp_latitude_deg']:.7f}  lon {r['carp_longitude_deg']:.7f} deg",
+        f"  forward throw  {r['forward_throw_m']:.2f} m (east {r['forward_throw_east_m']:.2f}, "
+        f"north {r['forward_throw_north_m']:.2f}; along track {r['forward_throw_along_m']:.2f}, "
+        f"left {r['forward_throw_cross_m']:.2f})",
+        f"  wind drift     {r['drift_m']:.2f} m (east {r['drift_east_m']:.2f}, north "
+        f"{r['drift_north_m']:.2f}; ballistic wind {r['ballistic_wind_east_mps']:.2f}, "
+        f"{r['ballistic_wind_north_mps']:.2f} m/s), in the mean wind"
+        + ('' if r['turbulence'] == 'none' else f" ({r['turbulence']} turbulence averages out)"),
+        f"  time of fall   {r['time_of_fall_s']:.2f} s, landing at "
+        f"{r['landing_speed_mps']:.2f} m/s",
+    ]
+    if r['aircraft_x_m'] is None:
+        lines.append('  release time   not computed: give --aircraft-x and --aircraft-y')
+    elif r['release_time_s'] is None:
+        lines.append('  release time   none: the aircraft has no ground speed (no track)')
+    else:
+        when = (f"in {r['release_time_s']:.2f} s" if r['release_time_s'] >= 0.0
+                else f"{-r['release_time_s']:.2f} s ago (passed)")
+        lines.append(
+            f"  release time   {when}, abeam the CARP at x {r['release_x_m']:.2f} m, y "
+            f"{r['release_y_m']:.2f} m (ground velocity {r['ground_velocity_east_mps']:.2f}, "
+            f"{r['ground_velocity_north_mps']:.2f} m/s)")
+        side = 'left of' if r['cross_track_m'] > 0.0 else 'right of'
+        if abs(r['cross_track_m']) < 0.005:
+            lines.append('  cross-track    0.00 m: the track passes over the CARP')
+        else:
+            lines.append(
+                f"  cross-track    {abs(r['cross_track_m']):.2f} m ({side} the track): a "
+                f"release abeam lands {r['miss_distance_m']:.2f} m from the target")
+    return '\n'.join(lines)
+
+
+def main(argv=None):
+    """Run the command line; return the exit status."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    case, config = _configuration(parser, args)
+    plane = LocalTangentPlane((args.drop_zone_latitude, args.drop_zone_longitude,
+                               args.drop_zone_elevation))
+    target = _target(parser, args, plane)
+    aircraft = (args.aircraft_x, args.aircraft_y)
+    if (aircraft[0] is None) != (aircraft[1] is None):
+        parser.error('--aircraft-x and --aircraft-y go together: give both')
+    try:
+        wind = build_wind(args.wind_east, args.wind_north,
+                          reference_height_m=args.wind_reference_height,
+                          shear_exponent=args.wind_shear_exponent,
+                          profile_file=args.wind_profile or '', turbulence=args.turbulence)
+    except InvalidConfigError as error:
+        parser.error(f'--wind-profile: {error}' if args.wind_profile else str(error))
+    try:
+        plan = compute_carp(config, wind, altitude=args.altitude, heading=args.heading,
+                            target=target, aircraft=None if aircraft[0] is None else aircraft,
+                            cut_delay=args.reefing_cut_delay, dt=args.dt)
+    except SimulationError as error:
+        print(f'carp: error: the planning drop failed: {error.reason} at t = {error.t:.3f} s',
+              file=sys.stderr)
+        return 1
+    except (Para2BodyError, ValueError) as error:
+        parser.error(str(error))
+    record = plan_record(case, config, args, plan, plane)
+    print(json.dumps(record) if args.json else format_text(record))
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,149 @@
+"""The ``carp`` command, run as a user runs it: the installed executable, in a subprocess."""
+
+import json
+import math
+
+from para2body_ros.physics import table1
+from para2body_ros.physics.carp import compute_carp
+from para2body_ros.physics.geodesy import LocalTangentPlane
+from para2body_ros.physics.wind import build_wind, ProfileWind
+import pytest
+
+TIMEOUT_S = 120
+
+
+def _json(run_exe, *args):
+    result = run_exe(['carp', '--json', *args], timeout=TIMEOUT_S)
+    assert result.returncode == 0, str(result)
+    assert 'Traceback' not in result.stderr
+    return json.loads(result.stdout)
+
+
+def _one_line_error(result, code=2):
+    assert result.returncode == code, str(result)
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith('carp: error: '), result.stderr
+    assert result.stdout == ''
+    return lines[0]
+
+
+def test_json_is_the_library_plan(run_exe):
+    record = _json(run_exe, '--case', '26', '--altitude', '400', '--heading', '0.7',
+                   '--wind-east', '-4', '--wind-north', '3', '--target-x', '1200',
+                   '--target-y', '-300', '--aircraft-x', '-1500', '--aircraft-y', '-900',
+                   '--reefing-cut-delay', '1.5')
+    plan = compute_carp(table1.case(26), build_wind(-4.0, 3.0), altitude=400.0, heading=0.7,
+                        target=(1200.0, -300.0), aircraft=(-1500.0, -900.0), cut_delay=1.5)
+    assert (record['carp_x_m'], record['carp_y_m']) == pytest.approx(plan.point, abs=1e-9)
+    assert (record['forward_throw_east_m'], record['forward_throw_north_m']) == pytest.approx(
+        plan.forward_throw, abs=1e-9)
+    assert (record['drift_east_m'], record['drift_north_m']) == pytest.approx(plan.drift,
+                                                                               abs=1e-9)
+    assert record['time_of_fall_s'] == pytest.approx(plan.drop.time_of_fall, rel=1e-12)
+    assert record['release_time_s'] == pytest.approx(plan.release_time, rel=1e-12)
+    assert record['cross_track_m'] == pytest.approx(plan.cross_track, abs=1e-9)
+    assert record['miss_distance_m'] == pytest.approx(abs(plan.cross_track), abs=1e-9)
+    assert record['case'] == 26 and record['reefing_cut_delay_s'] == 1.5
+    # forward throw + drift = release to landing; the CARP + that = the target.
+    assert record['carp_x_m'] + record['forward_throw_east_m'] + record['drift_east_m'] == (
+        pytest.approx(1200.0, abs=1e-9))
+    assert record['carp_y_m'] + record['forward_throw_north_m'] + record['drift_north_m'] == (
+        pytest.approx(-300.0, abs=1e-9))
+    lat, lon, _ = LocalTangentPlane((0.0, 0.0, 0.0)).geodetic(*plan.point)
+    assert (record['carp_latitude_deg'], record['carp_longitude_deg']) == pytest.approx(
+        (lat, lon), abs=1e-12)
+
+
+def test_text_names_every_figure(run_exe):
+    result = run_exe(['carp', '--wind-north', '5', '--target-x', '800', '--aircraft-x', '-1000',
+                      '--aircraft-y', '50'], timeout=TIMEOUT_S)
+    assert result.returncode == 0, str(result)
+    text = result.stdout
+    for label in ('target', 'release point', 'forward throw', 'wind drift', 'time of fall',
+                  'release time', 'cross-track'):
+        assert f'  {label} ' in text, text
+    assert 'right of the track' in text or 'left of the track' in text
+    no_track = run_exe(['carp'], timeout=TIMEOUT_S)
+    assert 'give --aircraft-x and --aircraft-y' in no_track.stdout
+
+
+def test_target_by_latitude_and_longitude(run_exe):
+    origin = ('--drop-zone-latitude', '47.25', '--drop-zone-longitude', '8.75',
+              '--drop-zone-elevation', '420')
+    plane = LocalTangentPlane((47.25, 8.75, 420.0))
+    lat, lon, _ = plane.geodetic(640.0, -210.0)
+    by_geo = _json(run_exe, *origin, '--target-lat', repr(lat), '--target-lon', repr(lon),
+                   '--wind-east', '3')
+    by_map = _json(run_exe, *origin, '--target-x', '640', '--target-y', '-210',
+                   '--wind-east', '3')
+    assert by_geo['carp_x_m'] == pytest.approx(by_map['carp_x_m'], abs=1e-6)
+    assert by_geo['carp_y_m'] == pytest.approx(by_map['carp_y_m'], abs=1e-6)
+    assert by_geo['target_latitude_deg'] == pytest.approx(lat, abs=1e-12)
+    assert (by_map['carp_latitude_deg'], by_map['carp_longitude_deg']) == pytest.approx(
+        plane.geodetic(by_map['carp_x_m'], by_map['carp_y_m'])[:2], abs=1e-12)
+
+
+def test_profile_file_params_file_and_fields(run_exe, tmp_path):
+    profile = tmp_path / 'veer.csv'
+    profile.write_text('altitude_m,speed_mps,from_deg\n0,3,180\n200,8,250\n600,12,300\n')
+    params = tmp_path / 'drop.yaml'
+    params.write_text('/**:\n  ros__parameters:\n    case: 26\n    filling_time: 5.0\n')
+    record = _json(run_exe, '--params-file', str(params), '--set', 'l=90',
+                   '--wind-profile', str(profile), '--heading', '-1.2')
+    config = table1.case(26, filling_time=5.0, line_length=90 * 0.3048)
+    plan = compute_carp(config, ProfileWind.from_file(profile), altitude=457.2, heading=-1.2)
+    assert (record['carp_x_m'], record['carp_y_m']) == pytest.approx(plan.point, abs=1e-9)
+    assert record['case'] == 26
+    # Turbulence is planned in the mean: the same CARP.
+    gusty = _json(run_exe, '--params-file', str(params), '--set', 'l=90', '--wind-profile',
+                  str(profile), '--heading', '-1.2', '--turbulence', 'severe')
+    assert gusty['carp_x_m'] == record['carp_x_m'] and gusty['turbulence'] == 'severe'
+
+
+def test_airspeed_changes_the_forward_throw(run_exe):
+    slow = _json(run_exe, '--airspeed', '50')
+    fast = _json(run_exe, '--airspeed', '80')
+    assert slow['airspeed_mps'] == 50.0
+    assert fast['forward_throw_along_m'] > slow['forward_throw_along_m'] + 5.0
+    assert math.isclose(fast['drift_m'], 0.0, abs_tol=1e-9)
+
+
+@pytest.mark.parametrize('args, words', [
+    (['--altitude', '0'], "--altitude/--release-altitude: '0' is out of range: accepted (0, "),
+    (['--heading', 'north'], "--heading: 'north' is not a number"),
+    (['--wind-east', '150'], "'150' is out of range: accepted [-100, 100] m/s"),
+    (['--case', '59'], "--case: '59' is out of range: accepted 1 to 58"),
+    (['--set', 'l=abc'], "--set: l: value 'abc' is not a number"),
+    (['--set', 'bogus=1'], "--set: unknown field 'bogus'"),
+    (['--set', 'wind_east=3'], '--set: wind_east is not a configuration field: give it as '
+                               '--wind-east'),
+    (['--airspeed', '5'], 'release_speed = 12.192 m/s is out of range'),
+    (['--target-lat', '95', '--target-lon', '0'], "--target-lat: '95' is out of range"),
+    (['--target-lat', '1'], '--target-lat and --target-lon go together'),
+    (['--target-lat', '1', '--target-lon', '1', '--target-x', '3'], 'exclude each other'),
+    (['--aircraft-x', '1'], '--aircraft-x and --aircraft-y go together'),
+    (['--case', '2', '--params-file', 'x.yaml'], '--case and --params-file exclude each other'),
+    (['--params-file', 'missing.yaml'], "--params-file: cannot read 'missing.yaml'"),
+    (['--wind-profile', 'missing.csv'], '--wind-profile: wind profile missing.csv'),
+    (['--reefing-cut-delay', '-1'], "--reefing-cut-delay: '-1' is out of range"),
+    (['--dt', '0'], "--dt: '0' is out of range: accepted (0, 1] s"),
+])
+def test_bad_input_is_one_line(run_exe, args, words):
+    line = _one_line_error(run_exe(['carp', *args], timeout=TIMEOUT_S))
+    assert words in line, line
+
+
+def test_a_bad_profile_row_is_named(run_exe, tmp_path):
+    profile = tmp_path / 'bad.csv'
+    profile.write_text('altitude_m,east_mps,north_mps\n0,1,1\n100,x,2\n')
+    line = _one_line_error(run_exe(['carp', '--wind-profile', str(profile)], timeout=TIMEOUT_S))
+    assert 'line 3' in line, line
+
+
+def test_the_command_imports_no_ros(run_exe):
+    code = ('import sys\n'
+            'from para2body_ros.studies import carp\n'
+            'assert carp.main(["--wind-east", "2", "--json"]) == 0\n'
+            'assert "rclpy" not in sys.modules, "rclpy imported"\n')
+    result = run_exe(['python', '-c', code], timeout=TIMEOUT_S)
+    assert result.returncode == 0, str(result)
