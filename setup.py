@@ -28,6 +28,7 @@ PACKAGE_NAME = 'para2body_ros'
 CONSOLE_SCRIPTS = [
     'analyze = para2body_ros.analysis.analyze:main',
     'carp = para2body_ros.studies.carp:main',
+    'carp_release = para2body_ros.ros.carp_release:main',
     'figures = para2body_ros.studies.figures:main',
     'optimize = para2body_ros.studies.optimize:main',
     'recover = para2body_ros.recording.recover:main',

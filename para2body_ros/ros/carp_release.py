@@ -1,0 +1,449 @@
+"""
+``carp_release``: a release controller that drops the cargo at its computed air release point.
+
+The kind of component users write against ``sim_node``: it listens to the aircraft
+(``aircraft/pose``, ``aircraft/twist``), plans the CARP from its own knowledge of the wind (its
+forecast, which need not be the simulator's wind) with :func:`~para2body_ros.physics.carp.
+compute_carp`, and publishes ``release`` when the aircraft reaches the CARP, early by the
+latency it measures (the age of the poses it receives) plus ``command_latency_s``; optionally
+``reefing_cut`` ``reefing_cut_delay`` later. It publishes its CARP (``carp``, ``carp/fix``) and
+its state as JSON on ``carp/events``. Shared parameters have ``sim_node``'s names, ranges and
+meaning, so one set of ``-p`` values describes the drop to both. README, "The carp_release
+node".
+"""
+
+import collections
+import json
+import math
+import statistics
+import sys
+
+from geometry_msgs.msg import PointStamped, PoseStamped, TwistStamped
+from para2body_ros.physics import InvalidConfigError, Para2BodyError, table1
+from para2body_ros.physics.carp import compute_carp, DEFAULT_DT
+from para2body_ros.physics.geodesy import LocalTangentPlane
+from para2body_ros.recording import qos
+from para2body_ros.ros import conversions, parameters
+from para2body_ros.ros.parameters import ParamSpec
+from rcl_interfaces.msg import SetParametersResult
+import rclpy
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from sensor_msgs.msg import NavSatFix, NavSatStatus
+from std_msgs.msg import Empty, String
+
+NODE_NAME = 'carp_release'
+
+NS = 1_000_000_000
+
+SHARED_NAMES = ('case', 'release_altitude_m', 'heading', 'target_x', 'target_y',
+                'drop_zone_latitude', 'drop_zone_longitude', 'drop_zone_elevation',
+                'wind_east', 'wind_north', 'wind_profile_file', 'wind_reference_height',
+                'wind_shear_exponent')
+"""The parameters ``carp_release`` shares with ``sim_node`` (same spec), besides the physics
+ones: the drop, the scene and the (forecast) wind."""
+
+WIND_NAMES = ('wind_east', 'wind_north', 'wind_profile_file', 'wind_reference_height',
+              'wind_shear_exponent')
+"""The forecast wind's parameters (planned in their mean: no turbulence here)."""
+
+OWN_PARAMS = (
+    ParamSpec('reefing_cut_delay', 0.0, 's',
+              "release to reefing cut that the CARP is planned for (as sim_node's automatic "
+              'cut)', 0.0, 1.0e6),
+    ParamSpec('send_reefing_cut', False, '',
+              'publish reefing_cut reefing_cut_delay after the release (run sim_node with '
+              'reefing_cut_delay:=-1.0 then)'),
+    ParamSpec('command_latency_s', 0.0, 's',
+              'sim time from publishing a command to its effect, added to the measured age '
+              'of the aircraft poses', 0.0, 10.0),
+    ParamSpec('planning_step_s', DEFAULT_DT, 's', 'step of the planning drop', 1.0e-4, 1.0),
+    ParamSpec('replan_altitude_m', 1.0, 'm',
+              'plan again when the predicted release altitude moves this far from the planned '
+              'one', 0.0, 1.0e4, low_closed=False),
+    ParamSpec('late_tolerance_s', 0.5, 's',
+              'release at once when the CARP is at most this far behind the aircraft (else: '
+              'passed, no release)', 0.0, 60.0),
+)
+"""The parameters of ``carp_release`` alone."""
+
+SPECS = {name: parameters.SPECS[name] for name in SHARED_NAMES}
+SPECS.update({spec.name: spec for spec in OWN_PARAMS})
+SPECS.update({spec.name: spec for spec in parameters.PHYSICS_PARAMS})
+"""Every parameter of ``carp_release`` by name."""
+
+READ_ONLY = frozenset({'case'})
+
+INPUTS = {
+    'aircraft/pose': (PoseStamped, qos.STATE.to_rclpy()),
+    'aircraft/twist': (TwistStamped, qos.STATE.to_rclpy()),
+    'events': (String, qos.EVENTS.to_rclpy()),
+}
+"""The topics ``carp_release`` subscribes to (``events``: sim_node's, for its runs and its
+release time)."""
+
+OUTPUTS = {
+    'release': (Empty, qos.COMMAND.to_rclpy()),
+    'reefing_cut': (Empty, qos.COMMAND.to_rclpy()),
+    'carp': (PointStamped, qos.LATCHED_STATE.to_rclpy()),
+    'carp/fix': (NavSatFix, qos.LATCHED_STATE.to_rclpy()),
+    'carp/events': (String, qos.EVENTS.to_rclpy()),
+}
+"""The topics ``carp_release`` publishes."""
+
+AGE_WINDOW = 20
+"""Poses over which the latency (the age of a pose on arrival, sim time) is averaged."""
+
+STATES = ('planned', 'armed', 'released', 'passed', 'failed')
+"""The controller's states: planned (no track yet), armed (the release is ahead), released
+(sent), passed (the track went by the CARP), failed (the plan cannot be made)."""
+
+
+class ParameterError(ValueError):
+    """A parameter value that ``carp_release`` refuses (one line)."""
+
+
+class CarpRelease(Node):
+    """
+    The release controller (module docstring; README, "The carp_release node").
+
+    :param kwargs: passed to :class:`rclpy.node.Node` (namespace, parameter_overrides, ...).
+    :raises ParameterError: for an unknown parameter or a bad value at start-up.
+    """
+
+    def __init__(self, node_name=NODE_NAME, **kwargs):
+        super().__init__(node_name, **kwargs)
+        if 'use_sim_time' not in self._parameter_overrides:
+            # It acts on sim_node's stamps: sim time unless told otherwise.
+            self.set_parameters([Parameter('use_sim_time', value=True)])
+        self._values = self._declare()
+        self._outputs = {topic: self.create_publisher(msg_type, topic, profile)
+                            for topic, (msg_type, profile) in OUTPUTS.items()}
+        self._ages = collections.deque(maxlen=AGE_WINDOW)
+        self._twist = None
+        self._timer = None
+        self._cut_timer = None
+        self._run = None
+        self.state = 'planned'
+        self.plan = None
+        self.sent_ns = None
+        self._crossing = None
+        self._command_latency_ns = None
+        self._plan(self._values['release_altitude_m'], 'start')
+        for topic, (msg_type, profile) in INPUTS.items():
+            callback = {'aircraft/pose': self._on_pose, 'aircraft/twist': self._on_twist,
+                        'events': self._on_sim_event}[topic]
+            self.create_subscription(msg_type, topic, callback, profile)
+        self.add_on_set_parameters_callback(self._on_set)
+
+    # Parameters.
+
+    def _declare(self):
+        overrides = self._parameter_overrides
+        for name, param in list(overrides.items()):
+            spec = SPECS.get(name)
+            if spec is None:
+                continue
+            value = parameters.coerce(spec, param.value)
+            if value is not param.value:
+                overrides[name] = Parameter(name, value=value)
+            reason = parameters.check(spec, value)
+            if reason is not None:
+                raise ParameterError(reason)
+        unknown = sorted(set(overrides) - set(SPECS) - set(self._parameters))
+        if unknown:
+            raise ParameterError(f'unknown parameter{"s" if len(unknown) > 1 else ""} '
+                                 f'{", ".join(unknown)}: carp_release has no such parameter; '
+                                 'see README.md, "The carp_release node"')
+        values = {}
+        for name in SHARED_NAMES + tuple(spec.name for spec in OWN_PARAMS):
+            spec = SPECS[name]
+            descriptor = spec.descriptor()
+            descriptor.read_only = name in READ_ONLY
+            values[name] = self.declare_parameter(name, spec.default, descriptor).value
+        defaults = parameters.physics_values(table1.case(values['case']))
+        for spec in parameters.PHYSICS_PARAMS:
+            values[spec.name] = self.declare_parameter(
+                spec.name, defaults[spec.name], spec.descriptor()).value
+        self._defaults = defaults
+        self._config_of(values)  # refuse a configuration the core refuses
+        self._wind_of(values)
+        return values
+
+    def _config_of(self, values):
+        changes = {name: values[name] for name in parameters.PHYSICS_NAMES
+                   if values[name] != self._defaults[name]}
+        try:
+            return parameters.config_with(table1.case(values['case']), changes)
+        except InvalidConfigError as error:
+            raise ParameterError(str(error)) from None
+
+    @staticmethod
+    def _wind_of(values):
+        wind_values = {name: values[name] for name in WIND_NAMES}
+        wind_values.update(turbulence='none', turbulence_seed=0)
+        try:
+            return parameters.wind_of(wind_values)
+        except InvalidConfigError as error:
+            raise ParameterError(f'wind_profile_file = {values["wind_profile_file"]!r}: '
+                                 f'{error}') from None
+
+    def _on_set(self, params):
+        values = dict(self._values)
+        for param in params:
+            spec = SPECS.get(param.name)
+            if spec is None:
+                continue  # use_sim_time and the like: rclpy's own
+            value = parameters.coerce(spec, param.value)
+            reason = parameters.check(spec, value)
+            if reason is not None:
+                return SetParametersResult(successful=False, reason=reason)
+            values[param.name] = value
+        try:
+            self._config_of(values)
+            self._wind_of(values)
+        except ParameterError as error:
+            return SetParametersResult(successful=False, reason=str(error))
+        changed = any(values[name] != self._values[name] for name in values)
+        self._values = values
+        if changed and self.state in ('planned', 'armed', 'failed'):
+            altitude = self.plan.drop.altitude if self.plan else values['release_altitude_m']
+            self._plan(altitude, 'parameters')
+        return SetParametersResult(successful=True)
+
+    # Planning.
+
+    def _plan(self, altitude, why):
+        """Plan the CARP at ``altitude``; publish it and a ``planned`` event."""
+        values = self._values
+        try:
+            self.plan = compute_carp(
+                self._config_of(values), self._wind_of(values), altitude=altitude,
+                heading=values['heading'], target=(values['target_x'], values['target_y']),
+                cut_delay=values['reefing_cut_delay'], dt=values['planning_step_s'])
+        except (Para2BodyError, ValueError) as error:
+            self.plan = None
+            self.state = 'failed'
+            self.get_logger().error(f'no CARP: {error}')
+            self._event('failed', reason=str(error))
+            return
+        if self.state == 'failed':
+            self.state = 'planned'
+        plan = self.plan
+        now_ns = self._now_ns()
+        x, y = plan.point
+        self._outputs['carp'].publish(conversions.point_stamped(now_ns, x, y, altitude))
+        plane = LocalTangentPlane((values['drop_zone_latitude'], values['drop_zone_longitude'],
+                                   values['drop_zone_elevation']))
+        fix = NavSatFix()
+        fix.header.frame_id = conversions.FRAME_ID
+        conversions.set_stamp(fix.header, now_ns)
+        fix.status.status = NavSatStatus.STATUS_FIX
+        fix.status.service = NavSatStatus.SERVICE_GPS
+        fix.position_covariance_type = NavSatFix.COVARIANCE_TYPE_UNKNOWN
+        fix.latitude, fix.longitude, fix.altitude = plane.geodetic(x, y, altitude)
+        self._outputs['carp/fix'].publish(fix)
+        self.get_logger().info(
+            f'CARP ({why}): x {x:.2f} m, y {y:.2f} m at {altitude:.1f} m for the target '
+            f'({plan.target[0]:.2f}, {plan.target[1]:.2f}) m; forward throw '
+            f'{math.hypot(*plan.forward_throw):.1f} m, drift {math.hypot(*plan.drift):.1f} m, '
+            f'time of fall {plan.drop.time_of_fall:.2f} s')
+        self._event('planned', why=why, carp_x_m=x, carp_y_m=y, release_altitude_m=altitude,
+                    carp_latitude_deg=fix.latitude, carp_longitude_deg=fix.longitude,
+                    forward_throw_east_m=plan.forward_throw[0],
+                    forward_throw_north_m=plan.forward_throw[1],
+                    drift_east_m=plan.drift[0], drift_north_m=plan.drift[1],
+                    time_of_fall_s=plan.drop.time_of_fall)
+
+    # Inputs.
+
+    def _on_twist(self, msg):
+        v = msg.twist.linear
+        self._twist = (v.x, v.y, v.z)
+
+    def _on_pose(self, msg):
+        now_ns = self._now_ns()
+        stamp = msg.header.stamp.sec * NS + msg.header.stamp.nanosec
+        self._ages.append(max(0, now_ns - stamp))
+        if self.plan is None or self._twist is None or self.state not in ('planned', 'armed'):
+            return
+        p = msg.pose.position
+        vx, vy, vz = self._twist
+        plan = compute_carp(self._config_of(self._values), None, altitude=self.plan.drop.altitude,
+                            heading=self.plan.drop.heading, target=self.plan.target,
+                            aircraft=(p.x, p.y), ground_velocity_mps=(vx, vy),
+                            drop=self.plan.drop, still_air=self.plan.still_air)
+        if not math.isfinite(plan.release_time):
+            return  # no ground speed: no track yet
+        altitude = p.z + vz * plan.release_time
+        if abs(altitude - self.plan.drop.altitude) > self._values['replan_altitude_m']:
+            self._plan(altitude, 'altitude')
+            return
+        crossing_ns = stamp + round(plan.release_time * NS)
+        fire_ns = crossing_ns - self.latency_ns()
+        if self.state == 'planned':
+            self.state = 'armed'
+            self._event('armed', crossing_t=crossing_ns / NS, cross_track_m=plan.cross_track,
+                        expected_miss_m=plan.miss_distance)
+        self._crossing = (crossing_ns, plan)
+        if fire_ns <= now_ns:
+            if crossing_ns < now_ns - self._values['late_tolerance_s'] * NS:
+                self.state = 'passed'
+                self.get_logger().warning(
+                    f'the aircraft passed the CARP {(now_ns - crossing_ns) / NS:.2f} s ago: '
+                    'no release')
+                self._event('passed', crossing_t=crossing_ns / NS)
+                return
+            self._release()
+            return
+        self._arm_timer(fire_ns - now_ns)
+
+    def _on_sim_event(self, msg):
+        try:
+            fields = json.loads(msg.data)
+        except ValueError:
+            return
+        kind, run = fields.get('event'), fields.get('run')
+        if kind == 'run' and run != self._run:
+            if self._run is not None:
+                self._rearm()
+            self._run = run
+        elif kind == 'release' and self.sent_ns is not None and self._crossing is not None:
+            t = float(fields.get('t', math.nan))
+            crossing_ns, _ = self._crossing
+            if math.isfinite(t):
+                self._command_latency_ns = max(0, round(t * NS) - self.sent_ns)
+            self._event('release_applied', release_t=t, sent_t=self.sent_ns / NS,
+                        crossing_t=crossing_ns / NS, late_s=t - crossing_ns / NS)
+
+    # Commands.
+
+    def latency_ns(self):
+        """
+        Return the latency allowed for, ns, in sim time.
+
+        The larger of the mean age of the poses on arrival (the way in) and the command
+        latency measured at the last release (sent to applied, from sim_node's events: the way
+        out, with sim_node's step batching), plus ``command_latency_s``.
+        """
+        measured = statistics.fmean(self._ages) if self._ages else 0.0
+        if self._command_latency_ns is not None:
+            measured = max(measured, self._command_latency_ns)
+        return round(measured + self._values['command_latency_s'] * NS)
+
+    def _arm_timer(self, delay_ns):
+        self._cancel(self._timer)
+        self._timer = self.create_timer(delay_ns / NS, self._on_timer)
+
+    def _on_timer(self):
+        self._cancel(self._timer)
+        self._timer = None
+        if self.state == 'armed':
+            self._release()
+
+    def _release(self):
+        self._cancel(self._timer)
+        self._timer = None
+        now_ns = self._now_ns()
+        self._outputs['release'].publish(Empty())
+        self.sent_ns = now_ns
+        self.state = 'released'
+        crossing_ns, plan = self._crossing
+        self.get_logger().info(
+            f'release sent at t = {now_ns / NS:.3f} s (CARP crossing predicted at '
+            f'{crossing_ns / NS:.3f} s, latency allowed {self.latency_ns() / NS * 1e3:.1f} ms)')
+        self._event('release_sent', crossing_t=crossing_ns / NS,
+                    latency_s=self.latency_ns() / NS, cross_track_m=plan.cross_track,
+                    expected_miss_m=plan.miss_distance)
+        if self._values['send_reefing_cut']:
+            delay = self._values['reefing_cut_delay']
+            if delay == 0.0:
+                self._cut()
+            else:
+                self._cut_timer = self.create_timer(delay, self._cut)
+
+    def _cut(self):
+        self._cancel(self._cut_timer)
+        self._cut_timer = None
+        self._outputs['reefing_cut'].publish(Empty())
+        self._event('reefing_cut_sent')
+
+    def _rearm(self):
+        """Plan for a new run of sim_node and wait for the aircraft again."""
+        self._cancel(self._timer)
+        self._cancel(self._cut_timer)
+        self._timer = self._cut_timer = None
+        self.sent_ns = None
+        self.state = 'planned'
+        self._ages.clear()
+        self._plan(self._values['release_altitude_m'], 'new run')
+
+    def _cancel(self, timer):
+        if timer is not None:
+            timer.cancel()
+            self.destroy_timer(timer)
+
+    # Outputs.
+
+    def _now_ns(self):
+        return self.get_clock().now().nanoseconds
+
+    def _event(self, kind, **fields):
+        record = {'event': kind, 't': self._now_ns() / NS, 'state': self.state, **fields}
+        record = {k: (None if isinstance(v, float) and not math.isfinite(v) else v)
+                  for k, v in record.items()}
+        self._outputs['carp/events'].publish(String(data=json.dumps(record)))
+
+
+USAGE = """usage: carp_release [--help] [--ros-args -p NAME:=VALUE ... --params-file FILE]
+
+Release the cargo at the computed air release point: subscribes aircraft/pose, aircraft/twist
+and events (of sim_node), publishes release (and reefing_cut with send_reefing_cut), carp,
+carp/fix and carp/events. Parameters: README.md, "The carp_release node".
+"""
+
+
+def main(args=None):
+    """Run ``carp_release`` until shut down; return the exit code (2: bad parameters)."""
+    argv = list(sys.argv if args is None else args)
+    if any(a in ('-h', '--help') for a in argv[1:argv.index('--ros-args')
+                                                if '--ros-args' in argv else None]):
+        print(USAGE, end='')
+        return 0
+    try:
+        extra = rclpy.utilities.remove_ros_args(argv)[1:]
+    except Exception as exc:  # noqa: BLE001 - rcl's argument parser: any failure is the input
+        print(f'carp_release: error: {" ".join(str(exc).split())}', file=sys.stderr)
+        return 2
+    if extra:
+        print(f'carp_release: error: unrecognized arguments: {" ".join(extra)} (ROS arguments '
+              'go after --ros-args)', file=sys.stderr)
+        return 2
+    try:
+        rclpy.init(args=argv)
+    except Exception as exc:  # noqa: BLE001 - rcl reports a bad params file as RCLError
+        print(f'carp_release: error: cannot start ROS with these arguments: '
+              f'{" ".join(str(exc).split())}', file=sys.stderr)
+        return 2
+    try:
+        node = CarpRelease()
+    except (ParameterError, InvalidConfigError) as exc:
+        print(f'carp_release: error: invalid configuration: {exc}', file=sys.stderr)
+        rclpy.try_shutdown()
+        return 2
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
+    try:
+        executor.spin()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        executor.shutdown(timeout_sec=1.0)
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
