@@ -1,9 +1,10 @@
-"""The Foxglove layout in config/ refers to topics and fields sim_node really publishes."""
+"""The Foxglove layout in config/ refers to topics and fields sim_node and carp_release publish."""
 
 import json
 
 from geometry_msgs.msg import PointStamped, TwistStamped, Vector3Stamped
 from helpers.env import CONFIG_DIR
+from para2body_ros.ros import carp_release
 from para2body_ros.ros.sim_node import OUTPUTS
 import pytest
 from sensor_msgs.msg import NavSatFix
@@ -21,6 +22,9 @@ DROP_ZONE_TOPICS = {
 """The drop-zone outputs of sim_node with their types, whether or not ``OUTPUTS`` has them yet."""
 
 FIXES = {'/cargo/fix', '/parachute/fix', '/aircraft/fix'}
+
+CARP_TOPICS = {'/carp': PointStamped, '/carp/fix': NavSatFix}
+"""carp_release's outputs the layout shows: its CARP, in 3D and on the map."""
 
 
 @pytest.fixture(scope='module')
@@ -55,6 +59,8 @@ def _check_fields(msg_type, fields, path):
 
 def _outputs():
     outputs = {('/' + name.lstrip('/')): msg_type for name, (msg_type, _) in OUTPUTS.items()}
+    for name, (msg_type, _) in carp_release.OUTPUTS.items():
+        assert outputs.setdefault('/' + name, msg_type) is msg_type, name
     for topic, msg_type in DROP_ZONE_TOPICS.items():
         assert outputs.setdefault(topic, msg_type) is msg_type, \
             f'sim_node publishes {topic} as {outputs[topic].__name__}, not {msg_type.__name__}'
@@ -63,7 +69,7 @@ def _outputs():
 
 def _published(topic):
     outputs = _outputs()
-    assert topic in outputs, f'{topic} is not published by sim_node'
+    assert topic in outputs, f'{topic} is not published by sim_node or carp_release'
     return outputs[topic]
 
 
@@ -109,7 +115,20 @@ def test_plot_paths_resolve_on_the_node_types(layout):
 def test_map_panel_shows_the_three_fixes(layout):
     (panel,) = [c for k, c in layout['configById'].items() if k.startswith('map!')]
     shown = set(panel['topicColors']) - set(panel['disabledTopics'])
-    assert shown == FIXES
+    assert shown == FIXES | {'/carp/fix'}
     assert panel['followTopic'] in FIXES
     for topic in set(panel['topicColors']) | set(panel['disabledTopics']):
         assert _published(topic) is NavSatFix, topic
+
+
+def test_target_carp_and_landing_point_are_shown(layout):
+    # The target (sim_node) and the CARP (carp_release) as points in the 3D panel, the CARP
+    # also on the map; the landing point is where the cargo's pose, path and fix end (they
+    # hold at the contact point), and in the landed events of both JSON panels.
+    (panel,) = [c for k, c in layout['configById'].items() if k.startswith('3D!')]
+    for topic in ('/target', '/carp'):
+        assert panel['topics'][topic]['visible'], topic
+        assert _published(topic) is PointStamped
+    assert carp_release.OUTPUTS['carp/fix'][0] is CARP_TOPICS['/carp/fix']
+    raw = {c['topicPath'] for k, c in layout['configById'].items() if k.startswith('RawMessages!')}
+    assert raw == {'/events.data', '/carp/events.data'}
