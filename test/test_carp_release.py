@@ -1,0 +1,107 @@
+"""``carp_release``'s parameters: start-up refusals in one line, and plans that follow a change."""
+
+import json
+
+from para2body_ros.physics import table1
+from para2body_ros.physics.carp import compute_carp
+from para2body_ros.physics.wind import build_wind
+from para2body_ros.ros import parameters
+from para2body_ros.ros.carp_release import CarpRelease, SHARED_NAMES, SPECS
+import pytest
+import rclpy
+from rclpy.context import Context
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.parameter import Parameter
+from std_msgs.msg import String
+
+TIMEOUT_S = 60
+
+
+def test_shared_parameters_are_sim_nodes():
+    for name in SHARED_NAMES:
+        assert SPECS[name] is parameters.SPECS[name]
+    for spec in parameters.PHYSICS_PARAMS:
+        assert SPECS[spec.name] is spec
+
+
+@pytest.mark.parametrize('args, words', [
+    (['-p', 'bogus:=1.0'], 'unknown parameter bogus: carp_release has no such parameter'),
+    (['-p', 'heading:=10.0'], 'heading = 10.0 rad is out of range: accepted [-6.28319, '
+                              '6.28319]'),
+    (['-p', 'target_x:=abc'], "target_x = 'abc' m has the wrong type: expected double"),
+    (['-p', 'release_speed:=100.0'], 'release_speed = 100.0 m/s is out of range'),
+    (['-p', 'wind_profile_file:=missing.csv'], 'wind profile missing.csv'),
+    (['-p', 'reefing_cut_delay:=-1.0'], 'reefing_cut_delay = -1.0 s is out of range'),
+])
+def test_bad_start_up_values_are_one_line(run_exe, args, words):
+    result = run_exe(['carp_release', '--ros-args', *args], timeout=TIMEOUT_S)
+    assert result.returncode == 2, str(result)
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith('carp_release: error: '), result.stderr
+    assert words in lines[0], lines[0]
+
+
+def test_help_and_stray_arguments(run_exe):
+    result = run_exe(['carp_release', '--help'], timeout=TIMEOUT_S)
+    assert result.returncode == 0 and 'carp/events' in result.stdout, str(result)
+    result = run_exe(['carp_release', '--bogus'], timeout=TIMEOUT_S)
+    assert result.returncode == 2 and 'unrecognized arguments: --bogus' in result.stderr
+
+
+@pytest.fixture
+def node():
+    context = Context()
+    rclpy.init(context=context)
+    made = []
+
+    def make(**overrides):
+        node = CarpRelease(context=context, parameter_overrides=[
+            Parameter(name, value=value) for name, value in overrides.items()])
+        made.append(node)
+        return node
+    yield make, context
+    for node in made:
+        node.destroy_node()
+    rclpy.try_shutdown(context=context)
+
+
+def test_plans_the_library_carp_and_replans_on_a_change(node):
+    make, context = node
+    carp = make(case=26, release_altitude_m=350.0, heading=0.5, wind_east=3.0, target_x=120.0,
+                target_y=-40.0, reefing_cut_delay=1.0)
+    assert carp.get_parameter('use_sim_time').value is True
+    expected = compute_carp(table1.case(26), build_wind(3.0, 0.0), altitude=350.0, heading=0.5,
+                            target=(120.0, -40.0), cut_delay=1.0)
+    assert carp.plan.point == pytest.approx(expected.point, abs=1e-9)
+    assert carp.state == 'planned'
+    seen = []
+    listener = rclpy.create_node('listener', context=context)
+    listener.create_subscription(String, 'carp/events',
+                                 lambda msg: seen.append(json.loads(msg.data)), 10)
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(carp)
+    executor.add_node(listener)
+    for _ in range(500):
+        if carp.count_subscribers('carp/events') >= 1:
+            break
+        executor.spin_once(timeout_sec=0.01)
+    result = carp.set_parameters([Parameter('wind_north', value=-2.0)])[0]
+    assert result.successful, result.reason
+    expected = compute_carp(table1.case(26), build_wind(3.0, -2.0), altitude=350.0,
+                            heading=0.5, target=(120.0, -40.0), cut_delay=1.0)
+    assert carp.plan.point == pytest.approx(expected.point, abs=1e-9)
+    # A refused value leaves the plan as it was.
+    result = carp.set_parameters([Parameter('heading', value=9.0)])[0]
+    assert not result.successful, result
+    assert 'heading' in result.reason and 'out of range' in result.reason, result.reason
+    result = carp.set_parameters([Parameter('wind_profile_file', value='nope.csv')])[0]
+    assert not result.successful and 'nope.csv' in result.reason
+    assert carp.plan.point == pytest.approx(expected.point, abs=1e-9)
+    assert carp.get_parameter('heading').value == 0.5
+    for _ in range(50):
+        executor.spin_once(timeout_sec=0.02)
+    planned = [e for e in seen if e['event'] == 'planned']
+    assert planned and planned[-1]['why'] == 'parameters'
+    assert planned[-1]['carp_x_m'] == pytest.approx(expected.point[0], abs=1e-9)
+    executor.shutdown()
+    listener.destroy_node()
