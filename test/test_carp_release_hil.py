@@ -87,7 +87,7 @@ class _Listener:
         rclpy.try_shutdown(context=self.context)
 
 
-def _fly(tmp_path, true_wind_params, forecast_params, start):
+def _fly(tmp_path, true_wind_params, forecast_params, start, sim_extra=None):
     """
     Run sim_node (true wind) and carp_release (forecast) until the cargo lands.
 
@@ -102,7 +102,7 @@ def _fly(tmp_path, true_wind_params, forecast_params, start):
     sim_params = dict(shared, **true_wind_params, auto_release_time=-1.0,
                       real_time_factor=RTF, aircraft_start_x=start[0],
                       aircraft_start_y=start[1], start_paused=True, exit_on_landing=True,
-                      record_dir=str(tmp_path / 'runs'))
+                      record_dir=str(tmp_path / 'runs'), **(sim_extra or {}))
     carp_params = dict(shared, **forecast_params)
     carp_file = tmp_path / 'carp_release.yaml'
     carp_file.write_text(yaml.safe_dump({'/**': {'ros__parameters': carp_params}}))
@@ -167,24 +167,34 @@ def _check_release(analysis, events, log):
     assert applied[0]['late_s'] == pytest.approx(0.0, abs=0.02), applied
 
 
-@pytest.mark.parametrize('wind', ['constant', 'profile'])
+@pytest.mark.parametrize('wind', ['constant', 'profile', 'cut sent 2 s after release'])
 def test_a_correct_forecast_lands_on_the_target(tmp_path, wind):
-    if wind == 'constant':
-        params = {'wind_east': -5.0, 'wind_north': 3.0}
-        model = build_wind(-5.0, 3.0)
-    else:
+    sim_extra, cut_delay = {}, 0.0
+    if wind == 'profile':
         profile = tmp_path / 'veering.csv'
         profile.write_text(VEERING_CSV)
         params = {'wind_profile_file': str(profile)}
         model = build_wind(profile_file=str(profile))
+    else:
+        params = {'wind_east': -5.0, 'wind_north': 3.0}
+        model = build_wind(-5.0, 3.0)
+    forecast = dict(params)
+    if wind.startswith('cut sent'):
+        # sim_node waits for the cut; carp_release plans for it and sends it.
+        cut_delay = 2.0
+        sim_extra = {'reefing_cut_delay': -1.0}
+        forecast.update(reefing_cut_delay=cut_delay, send_reefing_cut=True)
     plan = compute_carp(table1.case(1), model, altitude=ALTITUDE, heading=HEADING,
-                        target=TARGET)
-    analysis, events, carp, log = _fly(tmp_path, params, params,
-                                       _start_for(plan.point, model))
+                        target=TARGET, cut_delay=cut_delay)
+    analysis, events, carp, log = _fly(tmp_path, params, forecast,
+                                       _start_for(plan.point, model), sim_extra)
     _check_release(analysis, events, log)
     assert (carp.point.x, carp.point.y, carp.point.z) == pytest.approx(
         plan.point + (ALTITUDE,), abs=1e-6)
     assert carp.header.frame_id == 'map'
+    assert analysis['cut_time_s'] - analysis['release_time_s'] == pytest.approx(
+        cut_delay, abs=0.02)
+    assert ('reefing_cut_sent' in [e['event'] for e in events]) == (cut_delay > 0.0)
     landing = (analysis['landing_x_m'], analysis['landing_y_m'])
     assert analysis['miss_distance_m'] == pytest.approx(math.dist(landing, TARGET), abs=1e-6)
     assert analysis['miss_distance_m'] < 2.0, (analysis, events)
