@@ -120,3 +120,34 @@ def test_readme_tables_name_every_parameter_and_topic():
             names.update(re.findall(r'`([^`]+)`', match.group(1)))
     assert not set(SPECS) - names, sorted(set(SPECS) - names)
     assert not (set(INPUTS) | set(OUTPUTS)) - names
+
+
+def test_a_new_run_of_sim_node_rearms(node):
+    make, context = node
+    carp = make(wind_east=2.0)
+    peer = rclpy.create_node('sim_events', context=context)
+    events = peer.create_publisher(String, 'events', 100)
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(carp)
+    executor.add_node(peer)
+
+    def spin_until(predicate):
+        for _ in range(500):
+            if predicate():
+                return True
+            executor.spin_once(timeout_sec=0.01)
+        return predicate()
+    assert spin_until(lambda: events.get_subscription_count() >= 1)
+    first = carp.plan
+    events.publish(String(data=json.dumps({'event': 'run', 'run': 1, 't': 0.0})))
+    assert spin_until(lambda: carp._run == 1)
+    assert carp.plan is first and carp.state == 'planned'  # nothing to do yet
+    carp.state = 'released'  # as after a release in run 1
+    events.publish(String(data=json.dumps({'event': 'run', 'run': 2, 't': 30.0})))
+    assert spin_until(lambda: carp._run == 2)
+    assert carp.state == 'planned' and carp.plan is not first
+    assert carp.plan.point == pytest.approx(first.point, abs=1e-9)
+    events.publish(String(data='not json'))  # ignored
+    executor.spin_once(timeout_sec=0.05)
+    executor.shutdown()
+    peer.destroy_node()

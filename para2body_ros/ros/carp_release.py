@@ -306,7 +306,9 @@ class CarpRelease(Node):
             return
         kind, run = fields.get('event'), fields.get('run')
         if kind == 'run' and run != self._run:
-            if self._run is not None:
+            # A new run of sim_node (a reset, or a change of its drop parameters): the aircraft
+            # starts again. The first run seen needs no new plan unless this one was used up.
+            if self._run is not None or self.state not in ('planned', 'armed'):
                 self._rearm()
             self._run = run
         elif kind == 'release' and self.sent_ns is not None and self._crossing is not None:
