@@ -222,3 +222,28 @@ def test_tangent_plane_round_trip():
             assert -180.0 <= lon <= 180.0
             assert plane.local(lat, lon, alt) == pytest.approx(point, abs=1e-6)
     assert LocalTangentPlane((90.0, 20.0, 0.0)).geodetic(100.0, 0.0)[1] == 20.0
+
+
+def test_gusty_drops_scatter_about_the_mean_wind_plan():
+    # 24 seeded drops in light Dryden turbulence over a power-law boundary layer: their mean
+    # landing point is the mean-wind plan's to within 3 standard errors (about 30 m here, the
+    # scatter being about 50 m), while a plan that took the reference wind at all heights would
+    # put them about 110 m off. Seeded, so the same numbers every run.
+    config = table1.case(1)
+
+    def wind(turbulence='none', seed=0):
+        return build_wind(6.0, 2.0, reference_height_m=10.0, shear_exponent=1 / 7,
+                          turbulence=turbulence, turbulence_seed=seed)
+    plan = compute_carp(config, wind('light'), altitude=ALTITUDE, heading=0.3)
+    assert plan.point == compute_carp(config, wind(), altitude=ALTITUDE, heading=0.3).point
+    offsets = [simulate_drop(config, wind('light', seed), altitude=ALTITUDE, heading=0.3).offset
+               for seed in range(24)]
+    n = len(offsets)
+    for axis in (0, 1):
+        values = [o[axis] - plan.drop.offset[axis] for o in offsets]
+        mean = sum(values) / n
+        spread = math.sqrt(sum((v - mean) ** 2 for v in values) / (n - 1))
+        assert spread > 5.0  # the gusts do scatter the drops
+        assert abs(mean) < 3.0 * spread / math.sqrt(n), (axis, mean, spread)
+    unsheared = compute_carp(config, build_wind(6.0, 2.0), altitude=ALTITUDE, heading=0.3)
+    assert math.dist(unsheared.point, plan.point) > 60.0
