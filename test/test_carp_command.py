@@ -147,3 +147,29 @@ def test_the_command_imports_no_ros(run_exe):
             'assert "rclpy" not in sys.modules, "rclpy imported"\n')
     result = run_exe(['python', '-c', code], timeout=TIMEOUT_S)
     assert result.returncode == 0, str(result)
+
+
+def test_the_params_file_of_the_nodes_gives_the_scene(run_exe, tmp_path):
+    # One params file describes the drop to sim_node, carp_release and carp.
+    params = tmp_path / 'drop.yaml'
+    params.write_text('/**:\n  ros__parameters:\n    case: 7\n    release_altitude_m: 320.0\n'
+                      '    heading: 1.2\n    wind_east: -3.5\n    wind_north: 2\n'
+                      '    target_x: 150.0\n    target_y: 75.0\n    reefing_cut_delay: 1.5\n'
+                      '    drop_zone_latitude: 51.5\n    auto_release_time: -1.0\n')
+    record = _json(run_exe, '--params-file', str(params))
+    plan = compute_carp(table1.case(7), build_wind(-3.5, 2.0), altitude=320.0, heading=1.2,
+                        target=(150.0, 75.0), cut_delay=1.5)
+    assert (record['carp_x_m'], record['carp_y_m']) == pytest.approx(plan.point, abs=1e-9)
+    assert record['release_altitude_m'] == 320.0 and record['reefing_cut_delay_s'] == 1.5
+    lat, _, _ = LocalTangentPlane((51.5, 0.0, 0.0)).geodetic(*plan.point)
+    assert record['carp_latitude_deg'] == pytest.approx(lat, abs=1e-12)
+    # An option on the command line wins over the file.
+    calm = _json(run_exe, '--params-file', str(params), '--wind-east', '0', '--wind-north', '0')
+    assert math.isclose(calm['drift_m'], 0.0, abs_tol=1e-9)
+    # sim_node's "wait for the cut command" plans no delay.
+    params.write_text(params.read_text().replace('reefing_cut_delay: 1.5',
+                                                 'reefing_cut_delay: -1.0'))
+    assert _json(run_exe, '--params-file', str(params))['reefing_cut_delay_s'] == 0.0
+    params.write_text(params.read_text().replace('heading: 1.2', 'heading: 9.0'))
+    line = _one_line_error(run_exe(['carp', '--params-file', str(params)], timeout=TIMEOUT_S))
+    assert "--params-file: heading: '9.0' is out of range" in line, line

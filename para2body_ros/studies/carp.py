@@ -6,6 +6,7 @@ module reads the configuration, the wind, the aircraft and the target, and print
 text or as one JSON object.
 """
 
+import argparse
 import dataclasses
 import json
 import math
@@ -49,8 +50,10 @@ def build_parser():
     config.add_argument('--case', type=cli.integer_in(min(table1.CASES), max(table1.CASES)),
                         default=None, help='Table I case (default 1)')
     config.add_argument('--params-file', metavar='PATH',
-                        help='a ROS params file of sim_node or a YAML of SI fields (its case '
-                             'and fields) instead of --case')
+                        help='a ROS params file of sim_node or carp_release (its case, fields '
+                             'and the scene: release_altitude_m, heading, wind, target, drop '
+                             'zone, reefing_cut_delay, as defaults of the options) or a YAML of '
+                             'SI fields, instead of --case')
     config.add_argument('--set', action='append', default=[], metavar='NAME=VALUE',
                         help='set a configuration field: a report symbol (imperial units) or '
                              'an SI field name (SI); repeat for more')
@@ -58,11 +61,11 @@ def build_parser():
                         help="'paper' or 'conservative' (default paper, or the params file's)")
     aircraft = parser.add_argument_group('aircraft')
     aircraft.add_argument('--altitude', '--release-altitude', dest='altitude', metavar='M',
-                          type=cli.bounded_float(0.0, MAX_ALTITUDE, 'm'),
-                          default=DEFAULT_ALTITUDE,
+                          type=cli.bounded_float(0.0, MAX_ALTITUDE, 'm'), default=None,
                           help='altitude of the aircraft above the drop-zone ground at release, '
-                               f'm (default {DEFAULT_ALTITUDE:g})')
-    aircraft.add_argument('--heading', metavar='RAD', default=0.0, type=cli.bounded_float(
+                               f"m (default {DEFAULT_ALTITUDE:g}, or the params file's "
+                               'release_altitude_m)')
+    aircraft.add_argument('--heading', metavar='RAD', default=None, type=cli.bounded_float(
                               -2.0 * math.pi, 2.0 * math.pi, 'rad', low_closed=True),
                           help='ENU yaw of the air velocity, rad (0 east, pi/2 north; default 0)')
     aircraft.add_argument('--airspeed', metavar='M/S', type=cli.positive_float('m/s'),
@@ -73,24 +76,24 @@ def build_parser():
                                'the cross-track offset (with --aircraft-y)')
     aircraft.add_argument('--aircraft-y', metavar='M', type=_map_coordinate, default=None,
                           help='map y (north) of the aircraft now, m')
-    aircraft.add_argument('--reefing-cut-delay', metavar='S', default=0.0,
+    aircraft.add_argument('--reefing-cut-delay', metavar='S', default=None,
                           type=cli.bounded_float(0.0, MAX_CUT_DELAY, 's', low_closed=True),
                           help='release to reefing cut, s (default 0: with the release)')
     wind = parser.add_argument_group('wind (planned in its mean)')
-    wind.add_argument('--wind-east', metavar='M/S', type=_wind, default=0.0,
+    wind.add_argument('--wind-east', metavar='M/S', type=_wind, default=None,
                       help='east component of a constant wind (where the air moves to), m/s')
-    wind.add_argument('--wind-north', metavar='M/S', type=_wind, default=0.0,
+    wind.add_argument('--wind-north', metavar='M/S', type=_wind, default=None,
                       help='north component of a constant wind, m/s')
     wind.add_argument('--wind-profile', metavar='FILE',
                       help='add the wind of a CSV or YAML altitude profile (altitude_m,east_mps,'
                            'north_mps or altitude_m,speed_mps,from_deg)')
-    wind.add_argument('--wind-reference-height', metavar='M', default=10.0,
+    wind.add_argument('--wind-reference-height', metavar='M', default=None,
                       type=cli.bounded_float(0.0, 1.0e4, 'm'),
                       help='height of --wind-east/--wind-north with a shear exponent, m')
-    wind.add_argument('--wind-shear-exponent', metavar='ALPHA', default=0.0,
+    wind.add_argument('--wind-shear-exponent', metavar='ALPHA', default=None,
                       type=cli.bounded_float(0.0, 1.0, '', low_closed=True),
                       help='power-law boundary layer exponent (0: the same wind at all heights)')
-    wind.add_argument('--turbulence', choices=TURBULENCE_LEVELS, default='none',
+    wind.add_argument('--turbulence', choices=TURBULENCE_LEVELS, default=None,
                       help='Dryden turbulence: accepted and named in the output, but the CARP '
                            'is planned in the mean wind, where turbulence adds nothing')
     target = parser.add_argument_group('target and drop zone')
@@ -104,14 +107,14 @@ def build_parser():
     target.add_argument('--target-lon', metavar='DEG', default=None,
                         type=cli.bounded_float(-180.0, 180.0, 'deg', low_closed=True),
                         help='WGS-84 longitude of the target, deg')
-    target.add_argument('--drop-zone-latitude', metavar='DEG', default=0.0,
+    target.add_argument('--drop-zone-latitude', metavar='DEG', default=None,
                         type=cli.bounded_float(-90.0, 90.0, 'deg', low_closed=True),
                         help='WGS-84 latitude of the map origin, deg (default 0)')
-    target.add_argument('--drop-zone-longitude', metavar='DEG', default=0.0,
+    target.add_argument('--drop-zone-longitude', metavar='DEG', default=None,
                         type=cli.bounded_float(-180.0, 180.0, 'deg', low_closed=True),
                         help='WGS-84 longitude of the map origin, deg (default 0)')
-    target.add_argument('--drop-zone-elevation', metavar='M', default=0.0,
-                        type=cli.bounded_float(-1.0e4, 1.0e5, 'm', low_closed=True),
+    target.add_argument('--drop-zone-elevation', metavar='M', default=None,
+                        type=cli.bounded_float(-500.0, 9000.0, 'm', low_closed=True),
                         help='ellipsoidal height of the map origin, m (default 0)')
     parser.add_argument('--dt', type=cli.bounded_float(0.0, MAX_DT, 's'), default=DEFAULT_DT,
                         help=f'step of the planning drop, s (default {DEFAULT_DT:g})')
@@ -122,6 +125,57 @@ def build_parser():
 
 _map_coordinate = cli.bounded_float(-MAP_EXTENT, MAP_EXTENT, 'm', low_closed=True)
 _wind = cli.bounded_float(-MAX_WIND, MAX_WIND, 'm/s', low_closed=True)
+
+DEFAULTS = {'altitude': DEFAULT_ALTITUDE, 'heading': 0.0, 'reefing_cut_delay': 0.0,
+            'wind_east': 0.0, 'wind_north': 0.0, 'wind_profile': None,
+            'wind_reference_height': 10.0, 'wind_shear_exponent': 0.0, 'turbulence': 'none',
+            'target_x': None, 'target_y': None, 'drop_zone_latitude': 0.0,
+            'drop_zone_longitude': 0.0, 'drop_zone_elevation': 0.0}
+"""The options' values when neither the command line nor a params file gives them."""
+
+SCENE_KEYS = {'release_altitude_m': 'altitude', 'heading': 'heading',
+              'reefing_cut_delay': 'reefing_cut_delay', 'wind_east': 'wind_east',
+              'wind_north': 'wind_north', 'wind_profile_file': 'wind_profile',
+              'wind_reference_height': 'wind_reference_height',
+              'wind_shear_exponent': 'wind_shear_exponent', 'turbulence': 'turbulence',
+              'target_x': 'target_x', 'target_y': 'target_y',
+              'drop_zone_latitude': 'drop_zone_latitude',
+              'drop_zone_longitude': 'drop_zone_longitude',
+              'drop_zone_elevation': 'drop_zone_elevation'}
+"""The parameters of a sim_node or carp_release params file that give an option's default
+(``{parameter: option dest}``): one file describes the drop to the nodes and to ``carp``."""
+
+
+def _scene_defaults(parser, args):
+    """Fill the options not given from the ROS params file's scene, then from DEFAULTS."""
+    scene = {}
+    if args.params_file:
+        # The params file was read by base_from_params already: here only its other keys.
+        data = scanning._read_yaml(args.params_file)
+        if scanning._is_ros(data):
+            scene = scanning._ros_parameters(args.params_file, data)
+    actions = {action.dest: action for action in parser._actions}
+    for key, dest in SCENE_KEYS.items():
+        if getattr(args, dest) is not None or key not in scene:
+            continue
+        if key.startswith('target_') and (args.target_lat is not None
+                                          or args.target_lon is not None):
+            continue  # the command line's target, in WGS-84
+        value = scene[key]
+        if key == 'reefing_cut_delay' and isinstance(value, (int, float)) and value < 0.0:
+            continue  # sim_node's "wait for the command": no delay known to plan for
+        action = actions[dest]
+        try:
+            if action.choices is not None and value not in action.choices:
+                raise argparse.ArgumentTypeError(
+                    f'{value!r} is not one of {", ".join(action.choices)}')
+            parsed = action.type(str(value)) if action.type else str(value)
+        except argparse.ArgumentTypeError as error:
+            parser.error(f'--params-file: {key}: {error}')
+        setattr(args, dest, parsed if parsed != '' else None)
+    for dest, value in DEFAULTS.items():
+        if getattr(args, dest) is None:
+            setattr(args, dest, value)
 
 
 def _configuration(parser, args):
@@ -271,6 +325,7 @@ def main(argv=None):
     parser = build_parser()
     args = parser.parse_args(argv)
     case, config = _configuration(parser, args)
+    _scene_defaults(parser, args)
     plane = LocalTangentPlane((args.drop_zone_latitude, args.drop_zone_longitude,
                                args.drop_zone_elevation))
     target = _target(parser, args, plane)
