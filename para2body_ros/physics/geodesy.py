@@ -20,26 +20,6 @@ _POLE_RADIUS_M = 1e-6
 """Below this radius of the parallel (at a pole) longitude is not defined: it is the origin's."""
 
 
-def check_origin(latitude, longitude, elevation=0.0):
-    """
-    Return ``(latitude, longitude, elevation)`` as floats if they make a drop-zone origin.
-
-    :raises ValueError: one line naming the bad value and the accepted range.
-    """
-    for name, value, low, high, unit in (('latitude', latitude, -90.0, 90.0, 'deg'),
-                                         ('longitude', longitude, -180.0, 180.0, 'deg'),
-                                         ('elevation', elevation, -1.0e4, 1.0e5, 'm')):
-        try:
-            value = float(value)
-        except (TypeError, ValueError):
-            raise ValueError(f'{name} = {value!r} is not a number: accepted [{low:g}, '
-                             f'{high:g}] {unit}') from None
-        if not (math.isfinite(value) and low <= value <= high):
-            raise ValueError(f'{name} = {value!r} {unit} is out of range: accepted [{low:g}, '
-                             f'{high:g}] {unit}')
-    return float(latitude), float(longitude), float(elevation)
-
-
 class LocalTangentPlane:
     """
     The drop zone's ``map`` on the WGS-84 ellipsoid (module docstring).
