@@ -37,8 +37,8 @@ def test_json_is_the_library_plan(run_exe):
     assert (record['carp_x_m'], record['carp_y_m']) == pytest.approx(plan.point, abs=1e-9)
     assert (record['forward_throw_east_m'], record['forward_throw_north_m']) == pytest.approx(
         plan.forward_throw, abs=1e-9)
-    assert (record['drift_east_m'], record['drift_north_m']) == pytest.approx(plan.drift,
-                                                                               abs=1e-9)
+    drift = (record['drift_east_m'], record['drift_north_m'])
+    assert drift == pytest.approx(plan.drift, abs=1e-9)
     assert record['time_of_fall_s'] == pytest.approx(plan.drop.time_of_fall, rel=1e-12)
     assert record['release_time_s'] == pytest.approx(plan.release_time, rel=1e-12)
     assert record['cross_track_m'] == pytest.approx(plan.cross_track, abs=1e-9)

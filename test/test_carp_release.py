@@ -151,3 +151,26 @@ def test_a_new_run_of_sim_node_rearms(node):
     executor.spin_once(timeout_sec=0.05)
     executor.shutdown()
     peer.destroy_node()
+
+
+def test_a_release_by_someone_else_stands_it_down(node):
+    make, context = node
+    carp = make()
+    peer = rclpy.create_node('sim_events', context=context)
+    events = peer.create_publisher(String, 'events', 100)
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(carp)
+    executor.add_node(peer)
+    for _ in range(500):
+        if events.get_subscription_count() >= 1:
+            break
+        executor.spin_once(timeout_sec=0.01)
+    events.publish(String(data=json.dumps({'event': 'release', 'run': 1, 't': 1.0,
+                                           'source': 'auto'})))
+    for _ in range(200):
+        if carp.state != 'planned':
+            break
+        executor.spin_once(timeout_sec=0.01)
+    assert carp.state == 'released' and carp.sent_ns is None
+    executor.shutdown()
+    peer.destroy_node()

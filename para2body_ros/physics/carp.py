@@ -197,7 +197,7 @@ class ReleasePlan:
 
     @property
     def drift(self):
-        """Return the wind drift (east, north), m: what the wind adds to the forward throw."""
+        """Return what the wind adds to the forward throw: (east, north), m."""
         return (self.drop.offset[0] - self.still_air.offset[0],
                 self.drop.offset[1] - self.still_air.offset[1])
 

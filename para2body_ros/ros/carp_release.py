@@ -119,7 +119,7 @@ class CarpRelease(Node):
             self.set_parameters([Parameter('use_sim_time', value=True)])
         self._values = self._declare()
         self._outputs = {topic: self.create_publisher(msg_type, topic, profile)
-                            for topic, (msg_type, profile) in OUTPUTS.items()}
+                         for topic, (msg_type, profile) in OUTPUTS.items()}
         self._ages = collections.deque(maxlen=AGE_WINDOW)
         self._twist = None
         self._timer = None
@@ -311,6 +311,16 @@ class CarpRelease(Node):
             if self._run is not None or self.state not in ('planned', 'armed'):
                 self._rearm()
             self._run = run
+        elif kind == 'release' and self.sent_ns is None and self.state in ('planned', 'armed'):
+            # Released by someone else (sim_node's automatic release, another controller).
+            self._cancel(self._timer)
+            self._timer = None
+            self.state = 'released'
+            self.get_logger().warning(
+                f'the cargo was released at t = {fields.get("t")} s by {fields.get("source")}, '
+                'not by carp_release')
+            self._event('released_elsewhere', release_t=fields.get('t'),
+                        source=fields.get('source'))
         elif kind == 'release' and self.sent_ns is not None and self._crossing is not None:
             t = float(fields.get('t', math.nan))
             crossing_ns, _ = self._crossing
@@ -409,8 +419,8 @@ carp/fix and carp/events. Parameters: README.md, "The carp_release node".
 def main(args=None):
     """Run ``carp_release`` until shut down; return the exit code (2: bad parameters)."""
     argv = list(sys.argv if args is None else args)
-    if any(a in ('-h', '--help') for a in argv[1:argv.index('--ros-args')
-                                                if '--ros-args' in argv else None]):
+    own = argv[1:argv.index('--ros-args')] if '--ros-args' in argv else argv[1:]
+    if any(a in ('-h', '--help') for a in own):
         print(USAGE, end='')
         return 0
     try:
