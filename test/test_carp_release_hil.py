@@ -165,6 +165,11 @@ def _check_release(analysis, events, log):
     assert applied[0]['release_t'] == pytest.approx(analysis['release_time_s'], abs=1e-9)
     # The aircraft reached the CARP APPROACH_S into the run; the release came within 20 ms.
     assert applied[0]['late_s'] == pytest.approx(0.0, abs=0.02), applied
+    (landed,) = [e for e in events if e['event'] == 'landed']
+    assert (landed['landing_x_m'], landed['landing_y_m']) == pytest.approx(
+        (analysis['landing_x_m'], analysis['landing_y_m']), abs=1e-6)
+    assert landed['miss_distance_m'] == pytest.approx(analysis['miss_distance_m'], abs=1e-6)
+    assert landed['released_by_carp_release'] is True
 
 
 @pytest.mark.parametrize('wind', ['constant', 'profile', 'cut sent 2 s after release'])

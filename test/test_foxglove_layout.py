@@ -122,11 +122,11 @@ def test_map_panel_shows_the_three_fixes(layout):
 
 
 def test_target_carp_and_landing_point_are_shown(layout):
-    # The target (sim_node) and the CARP (carp_release) as points in the 3D panel, the CARP
-    # also on the map; the landing point is where the cargo's pose, path and fix end (they
-    # hold at the contact point), and in the landed events of both JSON panels.
+    # The target (sim_node), the CARP and the landing point (carp_release) as points in the 3D
+    # panel, the CARP also on the map; the landing point is also where the cargo's pose, path
+    # and fix end (they hold at the contact point), and in both JSON panels.
     (panel,) = [c for k, c in layout['configById'].items() if k.startswith('3D!')]
-    for topic in ('/target', '/carp'):
+    for topic in ('/target', '/carp', '/carp/landing'):
         assert panel['topics'][topic]['visible'], topic
         assert _published(topic) is PointStamped
     assert carp_release.OUTPUTS['carp/fix'][0] is CARP_TOPICS['/carp/fix']

@@ -88,6 +88,7 @@ OUTPUTS = {
     'reefing_cut': (Empty, qos.COMMAND.to_rclpy()),
     'carp': (PointStamped, qos.LATCHED_STATE.to_rclpy()),
     'carp/fix': (NavSatFix, qos.LATCHED_STATE.to_rclpy()),
+    'carp/landing': (PointStamped, qos.LATCHED_STATE.to_rclpy()),
     'carp/events': (String, qos.EVENTS.to_rclpy()),
 }
 """The topics ``carp_release`` publishes."""
@@ -311,6 +312,8 @@ class CarpRelease(Node):
             if self._run is not None or self.state not in ('planned', 'armed'):
                 self._rearm()
             self._run = run
+        elif kind == 'ground' and fields.get('landing_x_m') is not None:
+            self._landed(fields)
         elif kind == 'release' and self.sent_ns is None and self.state in ('planned', 'armed'):
             # Released by someone else (sim_node's automatic release, another controller).
             self._cancel(self._timer)
@@ -328,6 +331,18 @@ class CarpRelease(Node):
                 self._command_latency_ns = max(0, round(t * NS) - self.sent_ns)
             self._event('release_applied', release_t=t, sent_t=self.sent_ns / NS,
                         crossing_t=crossing_ns / NS, late_s=t - crossing_ns / NS)
+
+    def _landed(self, fields):
+        """Publish where the cargo landed (sim_node's ground event) and the miss distance."""
+        x, y = float(fields['landing_x_m']), float(fields['landing_y_m'])
+        t = float(fields.get('t', self._now_ns() / NS))
+        self._outputs['carp/landing'].publish(conversions.point_stamped(round(t * NS), x, y))
+        target = (self._values['target_x'], self._values['target_y'])
+        miss = math.dist((x, y), target)
+        self.get_logger().info(f'landed at x {x:.2f} m, y {y:.2f} m: {miss:.2f} m from the '
+                               'target')
+        self._event('landed', landing_t=t, landing_x_m=x, landing_y_m=y, miss_distance_m=miss,
+                    released_by_carp_release=self.sent_ns is not None)
 
     # Commands.
 
@@ -412,7 +427,7 @@ USAGE = """usage: carp_release [--help] [--ros-args -p NAME:=VALUE ... --params-
 
 Release the cargo at the computed air release point: subscribes aircraft/pose, aircraft/twist
 and events (of sim_node), publishes release (and reefing_cut with send_reefing_cut), carp,
-carp/fix and carp/events. Parameters: README.md, "The carp_release node".
+carp/fix, carp/landing and carp/events. Parameters: README.md, "The carp_release node".
 """
 
 
