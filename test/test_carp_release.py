@@ -3,18 +3,21 @@
 import json
 import re
 
+from geometry_msgs.msg import PoseStamped, TwistStamped
 from para2body_ros.paths import share_dir
 from para2body_ros.physics import table1
 from para2body_ros.physics.carp import compute_carp
 from para2body_ros.physics.wind import build_wind
-from para2body_ros.ros import parameters
+from para2body_ros.recording import qos
+from para2body_ros.ros import conversions, parameters
 from para2body_ros.ros.carp_release import CarpRelease, INPUTS, OUTPUTS, SHARED_NAMES, SPECS
 import pytest
 import rclpy
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
-from std_msgs.msg import String
+from rosgraph_msgs.msg import Clock
+from std_msgs.msg import Empty, String
 
 TIMEOUT_S = 60
 
@@ -172,5 +175,67 @@ def test_a_release_by_someone_else_stands_it_down(node):
             break
         executor.spin_once(timeout_sec=0.01)
     assert carp.state == 'released' and carp.sent_ns is None
+    executor.shutdown()
+    peer.destroy_node()
+
+
+def test_replans_for_a_descending_track_and_releases_on_sim_time(node):
+    # The test is sim_node here: it publishes /clock, aircraft/twist and aircraft/pose for an
+    # aircraft descending at 2 m/s toward the CARP planned at 300 m, from 330 m; carp_release
+    # plans again at the altitude the aircraft will have when abeam the CARP (about 314 m),
+    # then releases when the sim clock gets there.
+    make, context = node
+    carp = make(release_altitude_m=300.0, wind_east=4.0, target_x=500.0, target_y=0.0)
+    peer = rclpy.create_node('fake_sim', context=context)
+    clock = peer.create_publisher(Clock, '/clock', qos.CLOCK.to_rclpy())
+    pose_pub = peer.create_publisher(PoseStamped, 'aircraft/pose', 10)
+    twist_pub = peer.create_publisher(TwistStamped, 'aircraft/twist', 10)
+    releases, seen = [], []
+    peer.create_subscription(Empty, 'release', releases.append, 10)
+    peer.create_subscription(String, 'carp/events', lambda m: seen.append(json.loads(m.data)),
+                             100)
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(carp)
+    executor.add_node(peer)
+    for _ in range(500):
+        if (pose_pub.get_subscription_count() and twist_pub.get_subscription_count()
+                and carp.count_subscribers('carp/events')):
+            break
+        executor.spin_once(timeout_sec=0.01)
+    first = carp.plan.point
+    speed, sink, lead = 71.0, 2.0, 8.0  # ground speed east, m/s; sink rate; s to the CARP
+    start = (first[0] - speed * lead, first[1])
+    t = 0.0
+    while t < lead + 1.0 and not releases:
+        ns = round(t * 1e9)
+        clock.publish(conversions.clock(ns))
+        executor.spin_once(timeout_sec=0.0)
+        if round(t * 1000) % 20 == 0:  # poses at 50 Hz of sim time, as sim_node
+            twist = TwistStamped()
+            conversions.set_stamp(twist.header, ns)
+            twist.twist.linear.x, twist.twist.linear.z = speed, -sink
+            twist_pub.publish(twist)
+            pose = PoseStamped()
+            conversions.set_stamp(pose.header, ns)
+            p = pose.pose.position
+            p.x, p.y, p.z = start[0] + speed * t, start[1], 330.0 - sink * t
+            pose_pub.publish(pose)
+        for _ in range(3):
+            executor.spin_once(timeout_sec=0.0)
+        t = round(t + 0.001, 3)
+    assert releases, seen
+    replans = [e for e in seen if e['event'] == 'planned' and e['why'] == 'altitude']
+    assert replans, seen
+    sent = next(e for e in seen if e['event'] == 'release_sent')
+    assert sent['t'] == pytest.approx(sent['crossing_t'], abs=0.01)
+    # Planned for the altitude at which the aircraft reached its CARP (1 m: replan_altitude_m).
+    altitude_at_release = 330.0 - sink * sent['t']
+    assert replans[-1]['release_altitude_m'] == pytest.approx(altitude_at_release, abs=1.0)
+    assert abs(altitude_at_release - 300.0) > 10.0
+    expected = compute_carp(table1.case(1), build_wind(4.0, 0.0),
+                            altitude=replans[-1]['release_altitude_m'], target=(500.0, 0.0))
+    assert carp.plan.point == pytest.approx(expected.point, abs=1e-9)
+    assert start[0] + speed * sent['t'] == pytest.approx(expected.point[0], abs=speed * 0.01)
+    assert carp.state == 'released'
     executor.shutdown()
     peer.destroy_node()
