@@ -9,6 +9,8 @@ and the planning step.
 """
 
 import math
+import subprocess
+import sys
 
 from para2body_ros.physics import table1
 from para2body_ros.physics.carp import (
@@ -247,3 +249,13 @@ def test_gusty_drops_scatter_about_the_mean_wind_plan():
         assert abs(mean) < 3.0 * spread / math.sqrt(n), (axis, mean, spread)
     unsheared = compute_carp(config, build_wind(6.0, 2.0), altitude=ALTITUDE, heading=0.3)
     assert math.dist(unsheared.point, plan.point) > 60.0
+
+
+def test_the_release_point_modules_import_no_ros():
+    code = ('import sys; import para2body_ros.physics.carp, para2body_ros.physics.geodesy; '
+            "bad = [m for m in sys.modules if m.split('.')[0] in "
+            "('rclpy', 'rosidl_runtime_py', 'std_msgs', 'geometry_msgs')]; "
+            'print(bad); sys.exit(1 if bad else 0)')
+    result = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
+                            timeout=120)
+    assert result.returncode == 0, result.stdout + result.stderr
