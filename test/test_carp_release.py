@@ -7,6 +7,7 @@ from geometry_msgs.msg import PoseStamped, TwistStamped
 from para2body_ros.paths import share_dir
 from para2body_ros.physics import table1
 from para2body_ros.physics.carp import compute_carp
+from para2body_ros.physics.geodesy import LocalTangentPlane
 from para2body_ros.physics.wind import build_wind
 from para2body_ros.recording import qos
 from para2body_ros.ros import conversions, parameters
@@ -239,3 +240,14 @@ def test_replans_for_a_descending_track_and_releases_on_sim_time(node):
     assert carp.state == 'released'
     executor.shutdown()
     peer.destroy_node()
+
+
+def test_the_node_tangent_plane_is_the_physics_one():
+    # sim_node's fixes (ros.conversions) and carp_release's CARP fix (physics.geodesy) put a map
+    # point at the same latitude and longitude, bit for bit.
+    for origin in ((47.3, 8.5, 400.0), (-33.9, 151.2, 0.0), (0.0, 179.99, 10.0)):
+        for point in ((0.0, 0.0, 0.0), (1234.5, -987.6, 300.0), (-5000.0, 4000.0, -2.0)):
+            assert (conversions.LocalTangentPlane(origin).geodetic(*point)
+                    == LocalTangentPlane(origin).geodetic(*point))
+            assert conversions.geodetic(origin, point) == LocalTangentPlane(origin).geodetic(
+                *point)
