@@ -243,11 +243,10 @@ def test_replans_for_a_descending_track_and_releases_on_sim_time(node):
 
 
 def test_the_node_tangent_plane_is_the_physics_one():
-    # sim_node's fixes (ros.conversions) and carp_release's CARP fix (physics.geodesy) put a map
-    # point at the same latitude and longitude, bit for bit.
+    # sim_node's fixes (ros.conversions, ros.cdr) and carp_release's CARP fix use one tangent
+    # plane, so a map point gets the same latitude and longitude from both nodes.
+    assert conversions.LocalTangentPlane is LocalTangentPlane
     for origin in ((47.3, 8.5, 400.0), (-33.9, 151.2, 0.0), (0.0, 179.99, 10.0)):
         for point in ((0.0, 0.0, 0.0), (1234.5, -987.6, 300.0), (-5000.0, 4000.0, -2.0)):
-            assert (conversions.LocalTangentPlane(origin).geodetic(*point)
-                    == LocalTangentPlane(origin).geodetic(*point))
             assert conversions.geodetic(origin, point) == LocalTangentPlane(origin).geodetic(
                 *point)

@@ -14,6 +14,7 @@ import itertools
 import math
 import struct
 
+from para2body_ros.physics.geodesy import LocalTangentPlane
 from para2body_ros.physics.spatial import air_direction
 from para2body_ros.ros import conversions
 from para2body_ros.ros.conversions import FRAME_ID, NS
@@ -121,7 +122,7 @@ class StatePacker:
         self._example = conversions.SpatialMessages(config, heading, origin)
         # While the bodies coincide the line is taken along the flight path, backwards.
         self._trail = tuple(-e for e in air_direction(heading, config.flight_path_angle))
-        self._plane = conversions.LocalTangentPlane(origin)
+        self._plane = LocalTangentPlane(origin)
         self._aircraft_rotation = conversions.yaw_pitch_quaternion(
             heading, config.flight_path_angle)
         self._crown_ratio = config.crown_ratio

@@ -41,6 +41,7 @@ from geometry_msgs.msg import (
     WrenchStamped,
 )
 from nav_msgs.msg import Path
+from para2body_ros.physics.geodesy import LocalTangentPlane
 from para2body_ros.physics.spatial import air_direction
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import NavSatFix, NavSatStatus
@@ -341,13 +342,6 @@ class _AtRest:
 # The spatial model (x east, y north, z up in ``map`` already): no frame change, only the
 # orientations, the fixes and the wind.
 
-WGS84_A = 6378137.0
-"""WGS-84 semi-major axis, m."""
-
-WGS84_E2 = 6.69437999014e-3
-"""WGS-84 first eccentricity squared."""
-
-
 def line_quaternion(dx, dy, dz, fallback):
     """
     Return ``(x, y, z, w)`` of the shortest rotation taking the body z axis onto (dx, dy, dz).
@@ -392,31 +386,6 @@ def yaw_pitch_quaternion(heading, pitch_angle):
     cy, sy = math.cos(0.5 * heading), math.sin(0.5 * heading)
     cp, sp = math.cos(0.5 * pitch_angle), math.sin(0.5 * pitch_angle)
     return (-sy * sp, cy * sp, sy * cp, cy * cp)
-
-
-class LocalTangentPlane:
-    """
-    The drop zone's ``map`` on the WGS-84 ellipsoid (see :func:`geodetic`).
-
-    :param origin: (latitude deg, longitude deg, ellipsoidal height m) of the map origin.
-    """
-
-    def __init__(self, origin):
-        self.origin = tuple(float(v) for v in origin)
-        lat0 = self.origin[0]
-        s2 = math.sin(math.radians(lat0)) ** 2
-        meridian = WGS84_A * (1.0 - WGS84_E2) / (1.0 - WGS84_E2 * s2) ** 1.5
-        across = WGS84_A / math.sqrt(1.0 - WGS84_E2 * s2) * math.cos(math.radians(lat0))
-        self._deg_per_north_m = math.degrees(1.0 / meridian)
-        self._deg_per_east_m = math.degrees(1.0 / across) if across > 1e-6 else 0.0
-
-    def geodetic(self, x, y, z):
-        """Return ``(latitude, longitude, altitude)`` (deg, deg, m) of the map point."""
-        lat0, lon0, h0 = self.origin
-        lon = lon0 + x * self._deg_per_east_m
-        if not -180.0 <= lon <= 180.0:
-            lon = (lon + 180.0) % 360.0 - 180.0
-        return lat0 + y * self._deg_per_north_m, lon, h0 + z
 
 
 def geodetic(origin, point):
