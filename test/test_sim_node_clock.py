@@ -6,6 +6,8 @@ a peer with ``use_sim_time`` checks that there is one ``/clock`` publisher, that
 never jumps back and that both simulators advance together with it.
 """
 
+import time
+
 from helpers.sim_node_harness import NS, Peer, SimNodeProcess, stamp_ns
 from para2body_ros.ros.sim_node import CLOCK_QOS, STATE_QOS
 from rosgraph_msgs.msg import Clock
@@ -79,6 +81,7 @@ def test_a_follower_refuses_step_and_waits_for_the_clock(tmp_path):
     """In-process: before the first /clock nothing runs; step is refused in follow mode."""
     from para2body_ros.ros.sim_node import SimNode
     import rclpy
+    import rclpy.executors
     from rclpy.parameter import Parameter
     from std_srvs.srv import Trigger
     context = rclpy.Context()
@@ -97,6 +100,13 @@ def test_a_follower_refuses_step_and_waits_for_the_clock(tmp_path):
         assert node.run == 1 and node.now_ns == 100 * NS
         msg.clock.nanosec = 50_000_000
         node._on_clock(msg)  # 50 ms: the 1 ms steps follow to the clock
+        # In wall-time bounded batches: what one callback leaves, the step timer does.
+        executor = rclpy.executors.SingleThreadedExecutor(context=context)
+        executor.add_node(node)
+        deadline = time.monotonic() + 10.0
+        while node.now_ns < 100 * NS + 50_000_000 and time.monotonic() < deadline:
+            executor.spin_once(timeout_sec=0.05)
+        executor.remove_node(node)
         assert node.now_ns == 100 * NS + 50_000_000
         assert node.simulator.release_time == 0.0
         msg.clock.sec, msg.clock.nanosec = 99, 0  # back: the node holds
