@@ -28,6 +28,7 @@ PACKAGE_NAME = 'para2body_ros'
 CONSOLE_SCRIPTS = [
     'analyze = para2body_ros.analysis.analyze:main',
     'figures = para2body_ros.studies.figures:main',
+    'montecarlo = para2body_ros.studies.montecarlo:main',
     'optimize = para2body_ros.studies.optimize:main',
     'recover = para2body_ros.recording.recover:main',
     'replay = para2body_ros.ros.replay:main',

@@ -39,6 +39,7 @@ from .integrator import hermite, rk_gill_step
 from .spatial import SpatialSimulator, Touchdown
 from .summary import CLASSES
 from .wind import CALM
+from .wind_ensemble import EnsembleMember, WindEnsemble
 
 DEFAULT_T_END = 3600.0
 """Give up on ground contact after this many seconds unless told otherwise."""
@@ -196,7 +197,9 @@ def run(configs, dt, *, headings=0.0, release_altitudes=457.2, aircraft_starts=(
     ``targets`` ((x, y), m), ``winds`` (wind models, ``None``: still air) and ``atmospheres``
     (``None``: the configuration's constant density) is one value for all cases or a sequence
     with one per case, as :class:`~.spatial.SpatialSimulator` takes them. Cases that share a
-    wind model object are evaluated together (one ``velocity_array`` call per stage).
+    wind model object are evaluated together (one ``velocity_array`` call per stage); a
+    :class:`.wind_ensemble.WindEnsemble` of n members gives case i member i's wind, all of them
+    evaluated in one pass per stage.
 
     :param dt: the fixed step, in s, for every case.
     :param t_end: give up on a case still in the air at this time, in s.
@@ -213,6 +216,11 @@ def run(configs, dt, *, headings=0.0, release_altitudes=457.2, aircraft_starts=(
     if not configs:
         raise ValueError('no configurations to run')
     n = len(configs)
+    if isinstance(winds, WindEnsemble):
+        if len(winds) != n:
+            raise ValueError(f'winds is an ensemble of {len(winds)} members: accepted one '
+                             f'member per configuration ({n})')
+        winds = [winds.member(i) for i in range(n)]
     cases = list(zip(
         configs, _per_case('headings', headings, n),
         _per_case('release_altitudes', release_altitudes, n),
@@ -260,8 +268,18 @@ class _Air:
     """The wind models and atmospheres of a chunk's cases, evaluated in groups of one model."""
 
     def __init__(self, winds, atmospheres):
-        self.winds, wind_id = self._number(
-            [None if w is None or w is CALM else w for w in winds])
+        self.ensemble = None
+        if winds and all(isinstance(w, EnsembleMember) for w in winds):
+            # Members of one ensemble: evaluated together, each column by its member number.
+            ensembles = {id(w.ensemble) for w in winds}
+            if len(ensembles) != 1:
+                raise ValueError('the winds are members of several ensembles: accepted one')
+            self.ensemble = winds[0].ensemble
+            winds = [w.index for w in winds]
+            self.winds, wind_id = [self.ensemble], winds
+        else:
+            self.winds, wind_id = self._number(
+                [None if w is None or w is CALM else w for w in winds])
         self.atmospheres, atmosphere_id = self._number(atmospheres)
         self.wind_id = np.array(wind_id)
         self.atmosphere_id = np.array(atmosphere_id)
@@ -293,6 +311,8 @@ class _Air:
         ``ids`` are the wind numbers of the M columns; ``t`` is a scalar or shape (M,).
         ``None``: still air everywhere (nothing to subtract).
         """
+        if self.ensemble is not None:
+            return self.ensemble.velocity_members(ids, z, t)
         groups = self._groups(ids)
         if len(groups) == 1:
             model = self.winds[groups[0][0]]

@@ -1,0 +1,978 @@
+"""
+``montecarlo``: N drops of one configuration with dispersed inputs, flown to the ground.
+
+Each drop draws its dispersed inputs (:mod:`.dispersions`) from its own generator of the master
+seed, so drop i is the same drop however the run is split; the drops are flown from release to
+the ground by the vectorised spatial batch engine (:mod:`..physics.spatial_batch`) in chunks, on
+local worker processes or on a Dask cluster, and the results stream to the output files chunk
+by chunk, in drop order. :func:`summarize` gives the mean point of impact, the CEP50/CEP95 about
+the target and about the mean point, the 1/2/3-sigma ellipses and the percentiles of the loads.
+README, "Monte Carlo dispersion"; doc/physics.md, "Monte Carlo: dispersions and statistics".
+"""
+
+import csv
+import dataclasses
+from dataclasses import dataclass
+import json
+import math
+import multiprocessing
+import os
+import sys
+
+import numpy as np
+
+from . import dispersions as disp
+from . import drops
+from . import scans as scanning
+from .. import cli
+from ..physics import InvalidConfigError, table1
+from ..physics.spatial import air_direction
+from ..physics.units import FT, LBF
+from ..physics.wind import DrydenTurbulence, read_profile_rows, TURBULENCE_LEVELS, W20_HEIGHT_M
+
+DEFAULT_DT = 0.01
+"""The default ``--dt``, s: the landing point within a few cm of a 1 ms run (doc/physics.md)."""
+
+DEFAULT_CHUNK = 2000
+"""Drops per task by default: wide enough for the batch engine, small enough to stream."""
+
+DEFAULT_RELEASE_ALTITUDE = 457.2
+"""The default ``--release-altitude``, m (1500 ft)."""
+
+DEFAULT_DROP_ZONE = (42.28, -71.36)
+"""The default drop zone origin (latitude, longitude), deg: near Natick, Massachusetts."""
+
+TURBULENCE_WINDOW_S = 3600.0
+"""Each drop enters the shared gust history at its own time, uniform in [0, this), s."""
+
+MAX_DROPS = 10_000_000
+"""The most drops one run accepts."""
+
+ELLIPSE_SIGMAS = (1, 2, 3)
+"""The k-sigma ellipses of the summary."""
+
+LOAD_PERCENTILES = (5, 50, 95, 99)
+"""The percentiles of the loads in the summary."""
+
+STATUSES = drops.STATUSES
+
+
+@dataclass(frozen=True)
+class Plan:
+    """
+    Everything a Monte Carlo run needs, small enough to send to every worker.
+
+    :ivar config: the nominal :class:`~..physics.config.AirdropConfig`.
+    :ivar dispersions: the :class:`.dispersions.Dispersion` list.
+    :ivar n: the number of drops; ``seed`` the master seed.
+    :ivar release_altitude: m above the ground plane; ``dt``, ``t_end`` in s.
+    :ivar flight: nominal flight fields (:data:`.scans.FLIGHT_DEFAULTS` keys, SI).
+    :ivar profile_rows: the wind profile's rows, or ``None``.
+    :ivar turbulence: the Dryden level; ``turbulence_seed`` its gust history's seed.
+    :ivar target: the target (east, north) in ``map``, m, or ``None``.
+    """
+
+    config: object
+    dispersions: tuple
+    n: int
+    seed: int
+    release_altitude: float
+    dt: float
+    t_end: float
+    flight: dict
+    profile_rows: object = None
+    turbulence: str = 'none'
+    turbulence_seed: int = 0
+    target: object = None
+
+    @property
+    def drawn_names(self):
+        """Return the names of the inputs each drop draws, in output order."""
+        names = [d.name for d in self.dispersions]
+        if self.turbulence != 'none':
+            names.append(disp.TURBULENCE_OFFSET)
+        return names
+
+
+def nominal_value(plan, name):
+    """Return the nominal value of a dispersable field."""
+    if name in plan.flight:
+        return float(plan.flight[name])
+    if name in disp.NOMINAL:
+        return disp.NOMINAL[name]
+    if name.startswith(tuple(disp.LAYER_FIELDS)):
+        return 1.0 if name.startswith('wind_speed_scale_') else 0.0
+    return float(getattr(plan.config, name))
+
+
+def check(plan):
+    """Refuse dispersions that cannot give values in range (:meth:`.Dispersion.check`)."""
+    for d in plan.dispersions:
+        d.check(nominal_value(plan, d.name))
+
+
+def draw(plan, drop):
+    """Return drop ``drop``'s drawn inputs, ``{name: value}`` in :attr:`Plan.drawn_names` order."""
+    out = {}
+    for d in plan.dispersions:
+        out[d.name] = d.draw(disp.generator(plan.seed, drop, d.name), nominal_value(plan, d.name))
+    if plan.turbulence != 'none':
+        rng = disp.generator(plan.seed, drop, disp.TURBULENCE_OFFSET)
+        out[disp.TURBULENCE_OFFSET] = float(rng.uniform(0.0, TURBULENCE_WINDOW_S))
+    return out
+
+
+def _turbulence(plan):
+    """Return the gust model the drops share (``None``: no turbulence), as build_wind sets it."""
+    if plan.turbulence == 'none':
+        return None
+    from ..physics.wind_ensemble import WindEnsemble
+    f = plan.flight
+    nominal = WindEnsemble([f['wind_east']], [f['wind_north']],
+                           shear_exponent=[f['wind_shear_exponent']],
+                           reference_height=[f['wind_reference_height']],
+                           profile_rows=plan.profile_rows)
+    east, north, _ = nominal.member(0).mean_velocity(W20_HEIGHT_M)
+    options = {}
+    if east != 0.0 or north != 0.0:
+        options['axis_yaw_rad'] = math.atan2(north, east)
+    return DrydenTurbulence(plan.turbulence, plan.turbulence_seed, **options)
+
+
+def _ensemble(plan, inputs, turbulence):
+    """Return the :class:`~..physics.wind_ensemble.WindEnsemble` of drops with ``inputs``."""
+    from ..physics.wind_ensemble import WindEnsemble
+
+    def column(name):
+        return [x.get(name, nominal_value(plan, name)) for x in inputs]
+    layers = {}
+    if plan.profile_rows is not None:
+        k = len(plan.profile_rows)
+        for prefix in disp.LAYER_FIELDS:
+            layers[prefix] = np.array([column(f'{prefix}{row}') for row in range(1, k + 1)])
+    return WindEnsemble(
+        column('wind_east'), column('wind_north'), shear_exponent=column('wind_shear_exponent'),
+        reference_height=column('wind_reference_height'), profile_rows=plan.profile_rows,
+        layer_scale=layers.get('wind_speed_scale_'),
+        layer_turn_deg=layers.get('wind_direction_offset_deg_'),
+        speed_scale=column('wind_speed_scale'), turn_deg=column('wind_direction_offset_deg'),
+        turbulence=turbulence,
+        time_offset=[x.get(disp.TURBULENCE_OFFSET, 0.0) for x in inputs])
+
+
+def _config_of(plan, inputs):
+    changes = {k: v for k, v in inputs.items() if k in plan.config.__dataclass_fields__}
+    return dataclasses.replace(plan.config, **changes) if changes else plan.config
+
+
+def run_chunk(plan, lo, hi):
+    """
+    Draw and fly drops ``lo`` to ``hi - 1``; return their :class:`Chunk`.
+
+    A drop's numbers depend only on the plan and its index (every operation of the batch engine
+    is element-wise over the drops), so any split of the drops gives the same numbers.
+    """
+    from ..physics import spatial_batch
+    inputs = [draw(plan, i) for i in range(lo, hi)]
+    configs, errors = [], [None] * (hi - lo)
+    for k, x in enumerate(inputs):
+        try:
+            configs.append(_config_of(plan, x))
+        except InvalidConfigError as error:
+            configs.append(None)
+            errors[k] = str(error)
+    flying = [k for k, c in enumerate(configs) if c is not None]
+    turbulence = _turbulence(plan)
+    ensemble = _ensemble(plan, [inputs[k] for k in flying], turbulence) if flying else None
+    headings, altitudes, starts = [], [], []
+    for j, k in enumerate(flying):
+        x, config = inputs[k], configs[k]
+        heading = x.get('heading', plan.flight['heading'])
+        delay = x.get(disp.RELEASE_DELAY, 0.0)
+        # Released late (or early): the aircraft flew on for the delay at its ground velocity.
+        direction = air_direction(heading, config.flight_path_angle)
+        wind = ensemble.member(j).mean_velocity(plan.release_altitude)
+        headings.append(heading)
+        starts.append(tuple(delay * (config.aircraft_speed * direction[a] + wind[a])
+                            for a in (0, 1)))
+        altitudes.append(plan.release_altitude + delay * config.aircraft_speed * direction[2])
+    chunk = Chunk.empty(lo, hi, inputs, errors)
+    bad = [j for j, h in enumerate(altitudes) if not h > 0.0]
+    for j in bad:
+        delay = inputs[flying[j]][disp.RELEASE_DELAY]
+        chunk.errors[flying[j]] = (f'release_altitude = {altitudes[j]:g} m after '
+                                   f'{disp.RELEASE_DELAY} = {delay:g} s is out of range: '
+                                   'accepted (0, inf) m')
+    if bad:
+        keep = [j for j in range(len(flying)) if j not in set(bad)]
+        flying = [flying[j] for j in keep]
+        headings = [headings[j] for j in keep]
+        altitudes = [altitudes[j] for j in keep]
+        starts = [starts[j] for j in keep]
+        ensemble = (_ensemble(plan, [inputs[k] for k in flying], turbulence)
+                    if flying else None)
+    if flying:
+        target = plan.target if plan.target is not None else (0.0, 0.0)
+        result = spatial_batch.run([configs[k] for k in flying], plan.dt, headings=headings,
+                                   release_altitudes=altitudes, aircraft_starts=starts,
+                                   targets=target, winds=ensemble, t_end=plan.t_end)
+        chunk.fill(flying, [configs[k] for k in flying], result)
+    return chunk
+
+
+@dataclass
+class Chunk:
+    """
+    The drops ``lo`` to ``hi - 1`` of a run: their inputs and results, one entry per drop.
+
+    Arrays in SI (NaN where a drop did not reach it); ``status`` indexes :data:`STATUSES`.
+    """
+
+    lo: int
+    hi: int
+    inputs: list
+    errors: list
+    status: np.ndarray
+    east: np.ndarray
+    north: np.ndarray
+    time_of_fall: np.ndarray
+    landing_speed: np.ndarray
+    peak_tension: np.ndarray
+    peak_tension_time: np.ndarray
+    altitude_loss: np.ndarray
+    equilibrium_time: np.ndarray
+    theta_max: np.ndarray
+    initial_tension: np.ndarray
+    weight: np.ndarray
+    approach: list
+
+    @classmethod
+    def empty(cls, lo, hi, inputs, errors):
+        """Return a chunk of failed drops (each filled in by :meth:`fill`)."""
+        n = hi - lo
+
+        def nan():
+            return np.full(n, math.nan)
+        return cls(lo, hi, inputs, list(errors), np.full(n, 2, dtype=int), nan(), nan(), nan(),
+                   nan(), nan(), nan(), nan(), nan(), nan(), nan(), nan(), [None] * n)
+
+    def fill(self, rows, configs, result):
+        """Take the :class:`~..physics.spatial_batch.SpatialBatchResult` of drops ``rows``."""
+        rows = np.asarray(rows)
+        self.status[rows] = result.status
+        landed = result.status == 0
+        point = result.landing_point
+        self.east[rows] = np.where(landed, point[0], math.nan)
+        self.north[rows] = np.where(landed, point[1], math.nan)
+        self.time_of_fall[rows] = result.time_of_fall
+        self.landing_speed[rows] = result.landing_speed
+        self.peak_tension[rows] = result.peak_tension
+        self.peak_tension_time[rows] = result.peak_tension_time
+        self.altitude_loss[rows] = result.altitude_loss
+        self.equilibrium_time[rows] = result.equilibrium_time
+        self.theta_max[rows] = result.theta_max
+        self.initial_tension[rows] = result.initial_tension
+        self.weight[rows] = [c.cargo_mass * c.gravity for c in configs]
+        for j, k in enumerate(rows):
+            self.errors[k] = result.errors[j]
+            self.approach[k] = (result.approach[j] if math.isfinite(result.t_eq[j]) else None)
+
+    def __len__(self):
+        """Return the number of drops."""
+        return self.hi - self.lo
+
+    def records(self, plan):
+        """Return the JSON object of each drop: ``drop``, the drawn inputs, the results."""
+        finite = scanning.finite
+        out = []
+        for k in range(len(self)):
+            landed = self.status[k] == 0
+            east, north = float(self.east[k]), float(self.north[k])
+            weight = self.weight[k]
+            obj = {'drop': self.lo + k}
+            obj.update(self.inputs[k])
+            obj.update({
+                'status': STATUSES[int(self.status[k])],
+                'error': self.errors[k],
+                'release_altitude_m': plan.release_altitude,
+                'landing_east_m': finite(east) if landed else None,
+                'landing_north_m': finite(north) if landed else None,
+                'time_of_fall_s': finite(self.time_of_fall[k]) if landed else None,
+                'landing_speed_mps': finite(self.landing_speed[k]) if landed else None,
+            })
+            if plan.target is not None:
+                obj['miss_distance_m'] = (finite(math.hypot(east - plan.target[0],
+                                                            north - plan.target[1]))
+                                          if landed else None)
+            obj.update({
+                'z_eq_m': finite(self.altitude_loss[k]),
+                'z_eq_ft': finite(self.altitude_loss[k], FT),
+                't_eq_s': finite(self.equilibrium_time[k]),
+                'theta_max_deg': finite(math.degrees(self.theta_max[k])),
+                'peak_tension_n': finite(self.peak_tension[k]),
+                'peak_tension_lbf': finite(self.peak_tension[k], LBF),
+                'peak_tension_time_s': finite(self.peak_tension_time[k]),
+                'initial_tension_over_W_c': (finite(self.initial_tension[k] / weight)
+                                             if weight > 0.0 else None),
+                'class': self.approach[k],
+            })
+            out.append(obj)
+        return out
+
+
+RESULT_COLUMNS = ('status', 'error', 'release_altitude_m', 'landing_east_m', 'landing_north_m',
+                  'time_of_fall_s', 'landing_speed_mps', 'z_eq_m', 'z_eq_ft', 't_eq_s',
+                  'theta_max_deg', 'peak_tension_n', 'peak_tension_lbf', 'peak_tension_time_s',
+                  'initial_tension_over_W_c', 'class')
+"""The result keys of every drop's object (``miss_distance_m`` too, with a target)."""
+
+
+def columns(plan):
+    """Return the CSV columns: ``drop``, the drawn inputs, the results."""
+    results = list(RESULT_COLUMNS)
+    if plan.target is not None:
+        results.insert(results.index('landing_speed_mps') + 1, 'miss_distance_m')
+    return ['drop'] + plan.drawn_names + results
+
+
+# Running the chunks.
+
+def chunk_bounds(n, chunk_size):
+    """Return ``[(lo, hi)]`` of consecutive chunks of at most ``chunk_size`` drops."""
+    return [(lo, min(lo + chunk_size, n)) for lo in range(0, n, chunk_size)]
+
+
+_SHARED = None
+"""What forked workers inherit: the plan."""
+
+
+def _run_shared(bounds):
+    return run_chunk(_SHARED, *bounds)
+
+
+def run_local(plan, bounds, workers=1):
+    """Yield the :class:`Chunk` of each of ``bounds`` in order, on ``workers`` forked processes."""
+    global _SHARED
+    workers = max(1, min(workers, len(bounds)))
+    if workers == 1:
+        for lo, hi in bounds:
+            yield run_chunk(plan, lo, hi)
+        return
+    _SHARED = plan
+    try:
+        with multiprocessing.get_context('fork').Pool(workers) as pool:
+            yield from pool.imap(_run_shared, bounds)
+    finally:
+        _SHARED = None
+
+
+def _dask_environ():
+    """Clear the nanny's MALLOC_TRIM_THRESHOLD_ (it slows the batch engine ~1.7x)."""
+    import dask
+    environ = dict(dask.config.get('distributed.nanny.pre-spawn-environ', default={}) or {})
+    environ.pop('MALLOC_TRIM_THRESHOLD_', None)
+    dask.config.set({'distributed.nanny.pre-spawn-environ': environ})
+
+
+class DaskError(RuntimeError):
+    """The Dask cluster cannot be reached or started; the message is one line."""
+
+
+def dask_client(address=None, workers=2, timeout=5.0):
+    """
+    Return ``(client, cluster)``: a client of the scheduler at ``address``, or of a LocalCluster.
+
+    ``address`` ``None`` starts an in-process LocalCluster of ``workers`` single-threaded worker
+    processes (its caller's script needs an ``if __name__ == '__main__':`` guard).
+
+    :raises DaskError: for an unreachable scheduler (within ``timeout`` s).
+    """
+    _dask_environ()
+    from dask.distributed import Client, LocalCluster
+    if address is None:
+        cluster = LocalCluster(n_workers=workers, threads_per_worker=1,
+                               dashboard_address=None, processes=True)
+        return Client(cluster), cluster
+    try:
+        return Client(address, timeout=timeout), None
+    except (OSError, TimeoutError, ValueError) as error:
+        first = (str(error).strip().splitlines() or [type(error).__name__])[0]
+        raise DaskError(f'cannot reach the Dask scheduler at {address!r} within '
+                        f'{timeout:g} s: {first}') from None
+
+
+def run_dask(plan, bounds, client):
+    """
+    Yield the :class:`Chunk` of each of ``bounds`` in order, computed on a Dask cluster.
+
+    One task per chunk, retried on another worker if its worker dies (``retries``); chunks that
+    finish early wait in the client until those before them are written.
+    """
+    from dask.distributed import as_completed
+    shared = client.scatter(plan, broadcast=True)
+    futures = [client.submit(run_chunk, shared, lo, hi, pure=False, retries=3,
+                             key=f'montecarlo-{plan.seed}-{lo}-{hi}-{os.getpid()}-{id(bounds)}')
+               for lo, hi in bounds]
+    position = {f.key: k for k, f in enumerate(futures)}
+    ready, next_index = {}, 0
+    for future, chunk in as_completed(futures, with_results=True):
+        ready[position[future.key]] = chunk
+        future.release()
+        while next_index in ready:
+            yield ready.pop(next_index)
+            next_index += 1
+
+
+# Statistics.
+
+class Accumulator:
+    """The per-drop figures the summary needs, kept as compact arrays as the chunks stream."""
+
+    def __init__(self):
+        """Start empty."""
+        self.parts = []
+        self.counts = dict.fromkeys(STATUSES, 0)
+        self.total = 0
+
+    def add(self, chunk):
+        """Take a :class:`Chunk`'s numbers (not its objects)."""
+        landed = chunk.status == 0
+        for k, name in enumerate(STATUSES):
+            self.counts[name] += int((chunk.status == k).sum())
+        self.total += len(chunk)
+        drop = np.arange(chunk.lo, chunk.hi)
+        self.parts.append({
+            'drop': drop[landed], 'east': chunk.east[landed], 'north': chunk.north[landed],
+            'peak_tension': chunk.peak_tension[chunk.status != 2],
+            'landing_speed': chunk.landing_speed[landed],
+            'time_of_fall': chunk.time_of_fall[landed],
+            'altitude_loss': chunk.altitude_loss[chunk.status != 2]})
+
+    def array(self, name):
+        """Return one figure of every drop that has it."""
+        return np.concatenate([p[name] for p in self.parts]) if self.parts else np.zeros(0)
+
+
+def ellipse(points, k):
+    """
+    Return the k-sigma ellipse of 2-D points (2, N): semi-axes, orientation and probability.
+
+    The semi-axes are k times the square roots of the sample covariance's eigenvalues; the
+    orientation is the major axis's angle, counter-clockwise from east (ENU yaw) and as a
+    bearing (clockwise from north); the probability is that of a bivariate normal inside it,
+    1 - exp(-k^2 / 2).
+    """
+    cov = np.cov(points)
+    values, vectors = np.linalg.eigh(cov)
+    major = vectors[:, 1]
+    yaw = math.degrees(math.atan2(major[1], major[0])) % 180.0
+    return {'sigma': k, 'semi_major_m': k * math.sqrt(max(values[1], 0.0)),
+            'semi_minor_m': k * math.sqrt(max(values[0], 0.0)),
+            'orientation_deg_from_east': yaw, 'bearing_deg': (90.0 - yaw) % 180.0,
+            'probability': 1.0 - math.exp(-0.5 * k * k)}
+
+
+def cep(points, centre):
+    """Return (CEP50, CEP95), m: the median and 95th percentile of the distances to ``centre``."""
+    r = np.hypot(points[0] - centre[0], points[1] - centre[1])
+    return float(np.percentile(r, 50.0)), float(np.percentile(r, 95.0))
+
+
+def _percentiles(values):
+    values = values[np.isfinite(values)]
+    if not values.size:
+        return None
+    out = {f'p{p}': float(np.percentile(values, p)) for p in LOAD_PERCENTILES}
+    out.update(mean=float(values.mean()), max=float(values.max()))
+    return out
+
+
+def summarize(points, target=None, loads=None, counts=None):
+    """
+    Return the summary of landing points ``points`` (2, N), m, in ``map``.
+
+    :param target: the target (east, north), m, or ``None`` (no CEP about it).
+    :param loads: ``{name: values}`` whose percentiles to give.
+    :param counts: ``{status: drops}``.
+    """
+    out = {'drops': counts, 'landed': int(points.shape[1])}
+    if points.shape[1] >= 2:
+        mean = points.mean(axis=1)
+        cep50, cep95 = cep(points, mean)
+        out['mean_point_of_impact_m'] = {'east': float(mean[0]), 'north': float(mean[1])}
+        out['cep_about_mean_m'] = {'cep50': cep50, 'cep95': cep95}
+        if target is not None:
+            t50, t95 = cep(points, target)
+            out['target_m'] = {'east': float(target[0]), 'north': float(target[1])}
+            out['cep_about_target_m'] = {'cep50': t50, 'cep95': t95}
+            out['mean_miss_m'] = float(math.hypot(mean[0] - target[0], mean[1] - target[1]))
+        out['ellipses'] = [ellipse(points, k) for k in ELLIPSE_SIGMAS]
+    for name, values in (loads or {}).items():
+        out[name] = _percentiles(np.asarray(values, dtype=float))
+    return out
+
+
+# Geography.
+
+_WGS84_A = 6378137.0
+_WGS84_F = 1.0 / 298.257223563
+_WGS84_E2 = _WGS84_F * (2.0 - _WGS84_F)
+
+
+def _enu_to_geodetic(east, north, up, latitude, longitude, height=0.0):
+    """
+    Return (latitude, longitude, height) of ENU points about a WGS-84 origin (deg, deg, m).
+
+    The local tangent plane at the origin: ENU to ECEF by the origin's rotation, then ECEF to
+    geodetic by Bowring's iteration (converged to well under a millimetre in 5 rounds).
+    """
+    lat0, lon0 = math.radians(latitude), math.radians(longitude)
+    s0, c0 = math.sin(lat0), math.cos(lat0)
+    sl, cl = math.sin(lon0), math.cos(lon0)
+    n0 = _WGS84_A / math.sqrt(1.0 - _WGS84_E2 * s0 * s0)
+    x0 = (n0 + height) * c0 * cl
+    y0 = (n0 + height) * c0 * sl
+    z0 = (n0 * (1.0 - _WGS84_E2) + height) * s0
+    e, n, u = (np.asarray(v, dtype=float) for v in (east, north, up))
+    x = x0 - sl * e - s0 * cl * n + c0 * cl * u
+    y = y0 + cl * e - s0 * sl * n + c0 * sl * u
+    z = z0 + c0 * n + s0 * u
+    p = np.hypot(x, y)
+    lon = np.arctan2(y, x)
+    lat = np.arctan2(z, p * (1.0 - _WGS84_E2))
+    for _ in range(5):
+        s = np.sin(lat)
+        nn = _WGS84_A / np.sqrt(1.0 - _WGS84_E2 * s * s)
+        h = p / np.cos(lat) - nn
+        lat = np.arctan2(z, p * (1.0 - _WGS84_E2 * nn / (nn + h)))
+    s = np.sin(lat)
+    nn = _WGS84_A / np.sqrt(1.0 - _WGS84_E2 * s * s)
+    h = p / np.cos(lat) - nn
+    return np.degrees(lat), np.degrees(lon), h
+
+
+def _ellipse_ring(centre, e, steps=72):
+    """Return the (east, north) ring of an :func:`ellipse` about ``centre``, closed."""
+    a = np.radians(e['orientation_deg_from_east'])
+    s = np.linspace(0.0, 2.0 * math.pi, steps + 1)
+    u = e['semi_major_m'] * np.cos(s)
+    v = e['semi_minor_m'] * np.sin(s)
+    return (centre[0] + u * math.cos(a) - v * math.sin(a),
+            centre[1] + u * math.sin(a) + v * math.cos(a))
+
+
+def geojson(summary, drops_landed, points, origin, target=None):
+    """
+    Return a GeoJSON FeatureCollection: impact points, ellipses, mean point, target, release.
+
+    :param drops_landed: the drop index of each point; ``points`` (2, N) in ``map``, m.
+    :param origin: the drop zone origin (latitude, longitude), deg (``map``'s origin).
+    """
+    lat0, lon0 = origin
+
+    def lonlat(east, north):
+        lat, lon, _ = _enu_to_geodetic(east, north, np.zeros(np.shape(east)), lat0, lon0)
+        return np.stack([np.round(lon, 9), np.round(lat, 9)], axis=-1).tolist()
+
+    features = []
+    coords = lonlat(points[0], points[1]) if points.shape[1] else []
+    for i, (drop, xy) in enumerate(zip(drops_landed, coords)):
+        features.append({'type': 'Feature', 'geometry': {'type': 'Point', 'coordinates': xy},
+                         'properties': {'kind': 'impact', 'drop': int(drop),
+                                        'east_m': float(points[0, i]),
+                                        'north_m': float(points[1, i])}})
+    centre = summary.get('mean_point_of_impact_m')
+    if centre:
+        c = (centre['east'], centre['north'])
+        for e in summary['ellipses']:
+            ring = lonlat(*_ellipse_ring(c, e))
+            features.append({'type': 'Feature',
+                             'geometry': {'type': 'Polygon', 'coordinates': [ring]},
+                             'properties': dict(kind='ellipse', **e)})
+        features.append({'type': 'Feature', 'geometry': {
+            'type': 'Point', 'coordinates': lonlat(np.array([c[0]]), np.array([c[1]]))[0]},
+            'properties': {'kind': 'mean_point_of_impact'}})
+    marks = [('release_point', (0.0, 0.0))]
+    if target is not None:
+        marks.append(('target', target))
+    for kind, (east, north) in marks:
+        features.append({'type': 'Feature', 'geometry': {
+            'type': 'Point', 'coordinates': lonlat(np.array([east]), np.array([north]))[0]},
+            'properties': {'kind': kind}})
+    return {'type': 'FeatureCollection', 'features': features}
+
+
+# Plots.
+
+MAX_PLOTTED = 20000
+"""Impact points drawn in the scatter at most (an even subsample of the landed drops)."""
+
+
+def plot(directory, summary, points, loads, target=None):
+    """Write landing_scatter.png, peak_tension.png and landing_speed.png to ``directory``."""
+    import matplotlib
+    matplotlib.use('Agg')
+    from matplotlib import pyplot as plt
+    from matplotlib.patches import Ellipse
+    os.makedirs(directory, exist_ok=True)
+    written = []
+    fig, ax = plt.subplots(figsize=(7, 7))
+    step = max(1, points.shape[1] // MAX_PLOTTED)
+    ax.scatter(points[0, ::step], points[1, ::step], s=4, alpha=0.4, color='tab:blue',
+               label=f'impact points ({points.shape[1]}'
+                     f'{", every " + str(step) + "th shown" if step > 1 else ""})')
+    centre = summary.get('mean_point_of_impact_m')
+    if centre:
+        c = (centre['east'], centre['north'])
+        for e, colour in zip(summary['ellipses'], ('tab:green', 'tab:orange', 'tab:red')):
+            ax.add_patch(Ellipse(c, 2 * e['semi_major_m'], 2 * e['semi_minor_m'],
+                                 angle=e['orientation_deg_from_east'], fill=False,
+                                 color=colour, lw=1.5, label=f"{e['sigma']} sigma ellipse"))
+        ax.plot(*c, 'k+', ms=12, mew=2, label='mean point of impact')
+    ax.plot(0.0, 0.0, 'k^', ms=8, label='release point (the CARP if released there)')
+    if target is not None:
+        ax.plot(*target, 'rx', ms=12, mew=2, label='target')
+    ax.set_xlabel('east, m (map)')
+    ax.set_ylabel('north, m (map)')
+    ax.set_aspect('equal', adjustable='datalim')
+    ax.grid(True, alpha=0.3)
+    ax.legend(loc='best', fontsize=8)
+    ax.set_title('Landing dispersion')
+    path = os.path.join(directory, 'landing_scatter.png')
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    written.append(path)
+    for name, values, scale, label in (
+            ('peak_tension', loads['peak_tension_n'], 1e-3, 'peak line tension, kN'),
+            ('landing_speed', loads['landing_speed_mps'], 1.0, 'landing speed, m/s')):
+        values = np.asarray(values)
+        values = values[np.isfinite(values)] * scale
+        fig, ax = plt.subplots(figsize=(7, 4))
+        if values.size:
+            ax.hist(values, bins=min(60, max(10, values.size // 20)), color='tab:blue')
+        ax.set_xlabel(label)
+        ax.set_ylabel('drops')
+        ax.grid(True, alpha=0.3)
+        path = os.path.join(directory, f'{name}.png')
+        fig.tight_layout()
+        fig.savefig(path, dpi=110)
+        plt.close(fig)
+        written.append(path)
+    return written
+
+
+# The command line.
+
+def build_parser():
+    """Return the command-line parser."""
+    parser = cli.Parser(prog='montecarlo', description='Fly N drops of one configuration with '
+                        'dispersed inputs from release to the ground; report the landing '
+                        'dispersion (CEP, ellipses) and the loads. No ROS.')
+    parser.add_argument('--cases', type=cli.integer_in(1, 58), default=None, metavar='N',
+                        help='the Table I case to disperse (default 1)')
+    parser.add_argument('--params-file', metavar='FILE',
+                        help='start from a ROS params file of sim_node or a YAML of SI fields '
+                             'instead of --cases')
+    parser.add_argument('--release-altitude', metavar='M',
+                        type=cli.bounded_float(0.0, 1.0e5, 'm'),
+                        default=DEFAULT_RELEASE_ALTITUDE,
+                        help=f'release height above the ground, m (default '
+                             f'{DEFAULT_RELEASE_ALTITUDE:g})')
+    parser.add_argument('--n', type=cli.integer_in(1, MAX_DROPS), default=1000, metavar='COUNT',
+                        help='number of drops (default 1000)')
+    parser.add_argument('--seed', type=cli.integer_in(0, 2**63 - 1), default=0, metavar='S',
+                        help='master seed (default 0)')
+    parser.add_argument('--disperse', action='append', default=[], metavar='NAME=DIST',
+                        help='disperse a field: normal:SIGMA, uniform:LOW:HIGH or '
+                             'triangular:LOW:MODE:HIGH (a number with %% is relative to the '
+                             'nominal); repeat for more fields')
+    parser.add_argument('--dispersions', metavar='FILE',
+                        help='a YAML file of NAME: DIST (or mappings); --disperse adds to it')
+    parser.add_argument('--wind-profile', metavar='FILE',
+                        help='a CSV or YAML wind profile (altitude_m,east_mps,north_mps or '
+                             'altitude_m,speed_mps,from_deg)')
+    parser.add_argument('--wind-east', type=cli.bounded_float(-100.0, 100.0, 'm/s',
+                                                              low_closed=True), default=0.0,
+                        metavar='M/S', help='nominal constant wind, east component (default 0)')
+    parser.add_argument('--wind-north', type=cli.bounded_float(-100.0, 100.0, 'm/s',
+                                                               low_closed=True), default=0.0,
+                        metavar='M/S', help='nominal constant wind, north component (default 0)')
+    parser.add_argument('--heading', type=cli.bounded_float(-2 * math.pi, 2 * math.pi, 'rad',
+                                                            low_closed=True), default=0.0,
+                        metavar='RAD', help='ENU yaw of the track (default 0: east)')
+    parser.add_argument('--turbulence', choices=TURBULENCE_LEVELS, default='none',
+                        help='Dryden turbulence; each drop enters the gust history at its own '
+                             'time (default none)')
+    parser.add_argument('--turbulence-seed', type=cli.integer_in(0, scanning.MAX_SEED),
+                        default=0, help='seed of the shared gust history (default 0)')
+    parser.add_argument('--target-east', type=cli.bounded_float(-1e6, 1e6, 'm', low_closed=True),
+                        default=None, metavar='M', help='target east of the release point, m')
+    parser.add_argument('--target-north', type=cli.bounded_float(-1e6, 1e6, 'm',
+                                                                 low_closed=True),
+                        default=None, metavar='M', help='target north of the release point, m')
+    parser.add_argument('--dt', type=cli.step_size, default=DEFAULT_DT,
+                        help=f'integration step, s (default {DEFAULT_DT:g})')
+    parser.add_argument('--t-end', type=cli.positive_float('s'), default=None,
+                        help='give up on a drop still in the air after this many s (default '
+                             'twice the nominal time of fall + 60 s)')
+    parser.add_argument('--json', metavar='PATH', help='write one JSON object per drop per line')
+    parser.add_argument('--csv', metavar='PATH', help='write a CSV table of the drops')
+    parser.add_argument('--parquet', metavar='PATH',
+                        help='write a Parquet table of the drops (needs pyarrow)')
+    parser.add_argument('--geojson', metavar='PATH',
+                        help='write the impact points and the ellipses as GeoJSON')
+    parser.add_argument('--summary', metavar='PATH', help='write the summary as JSON')
+    parser.add_argument('--plots', metavar='DIR', help='write the scatter and histograms here')
+    parser.add_argument('--drop-zone-latitude', type=cli.bounded_float(-90.0, 90.0, 'deg',
+                                                                       low_closed=True),
+                        default=DEFAULT_DROP_ZONE[0], metavar='DEG',
+                        help=f"latitude of map's origin for --geojson (default "
+                             f'{DEFAULT_DROP_ZONE[0]:g})')
+    parser.add_argument('--drop-zone-longitude', type=cli.bounded_float(-180.0, 180.0, 'deg',
+                                                                        low_closed=True),
+                        default=DEFAULT_DROP_ZONE[1], metavar='DEG',
+                        help=f"longitude of map's origin (default {DEFAULT_DROP_ZONE[1]:g})")
+    parser.add_argument('--chunk-size', type=cli.positive_int, default=DEFAULT_CHUNK,
+                        help=f'drops per task (default {DEFAULT_CHUNK}); the results do not '
+                             'depend on it')
+    where = parser.add_mutually_exclusive_group()
+    where.add_argument('--workers', type=cli.worker_count, default=None,
+                       help='local processes (0: one per CPU; default 1)')
+    where.add_argument('--dask-scheduler', metavar='ADDR',
+                       help='run the chunks on the Dask scheduler at ADDR (tcp://HOST:PORT)')
+    where.add_argument('--dask', choices=('local',),
+                       help='start an in-process Dask LocalCluster (2 workers)')
+    parser.add_argument('--progress', choices=('auto', 'on', 'off'), default='auto',
+                        help='progress bar on stderr (auto: on a terminal)')
+    return parser
+
+
+def _plan(parser, args):
+    """Build the :class:`Plan` of the command line, refusing bad input in one line."""
+    if args.params_file and args.cases is not None:
+        parser.error('--cases and --params-file exclude each other: give one')
+    if args.params_file:
+        try:
+            _, config = scanning.base_from_params(args.params_file)
+        except scanning.ScanError as error:
+            parser.error(f'--params-file: {error}')
+    else:
+        config = table1.case(args.cases or 1)
+    rows = None
+    if args.wind_profile:
+        try:
+            rows = read_profile_rows(args.wind_profile)
+        except InvalidConfigError as error:
+            parser.error(f'--wind-profile: {error}')
+    count = len(rows) if rows else 0
+    dispersions = []
+    try:
+        if args.dispersions:
+            dispersions.extend(disp.load(args.dispersions, count))
+        for text in args.disperse:
+            try:
+                dispersions.append(disp.parse(text, count))
+            except disp.DispersionError as error:
+                raise disp.DispersionError(f'--disperse: {error}') from None
+    except disp.DispersionError as error:
+        parser.error(str(error))
+    seen = set()
+    for d in dispersions:
+        if d.name in seen:
+            parser.error(f'{d.name} is dispersed twice: accepted one distribution per field')
+        seen.add(d.name)
+    flight = dict(scanning.FLIGHT_DEFAULTS, wind_east=args.wind_east,
+                  wind_north=args.wind_north, heading=args.heading)
+    target = None
+    if args.target_east is not None or args.target_north is not None:
+        target = (args.target_east or 0.0, args.target_north or 0.0)
+    t_end = args.t_end
+    if t_end is None:
+        t_end = drops.fall_bound(config, args.release_altitude)
+    plan = Plan(config=config, dispersions=tuple(dispersions), n=args.n, seed=args.seed,
+                release_altitude=args.release_altitude, dt=args.dt, t_end=t_end,
+                flight=flight, profile_rows=rows, turbulence=args.turbulence,
+                turbulence_seed=args.turbulence_seed, target=target)
+    try:
+        check(plan)
+    except disp.DispersionError as error:
+        parser.error(str(error))
+    try:
+        cli.check_steps(args.dt, t_end, args.n, t_end_name='--t-end')
+    except ValueError as error:
+        parser.error(str(error))
+    return plan
+
+
+def _open_outputs(parser, args):
+    if args.parquet:
+        try:
+            import pyarrow  # noqa: F401
+        except ImportError:
+            parser.error('--parquet needs the pyarrow package, which is not installed: pip '
+                         'install pyarrow (or use --csv / --json)')
+        parser.error('--parquet: writing Parquet is not implemented yet; use --csv or --json')
+    outputs = {}
+    for option, path in (('--json', args.json), ('--csv', args.csv)):
+        if path:
+            try:
+                outputs[option] = open(path, 'w', newline='' if option == '--csv' else None)
+            except OSError as error:
+                for stream in outputs.values():
+                    stream.close()
+                parser.error(f'{option}: cannot write {path!r}: {error.strerror}')
+    for option, path in (('--geojson', args.geojson), ('--summary', args.summary)):
+        if path:
+            folder = os.path.dirname(os.path.abspath(path))
+            if not os.path.isdir(folder) or not os.access(folder, os.W_OK):
+                parser.error(f'{option}: cannot write {path!r}: no writable folder {folder!r}')
+    return outputs
+
+
+def format_summary(summary):
+    """Return the summary as lines of text."""
+    lines = []
+    counts = summary['drops']
+    lines.append('drops: ' + ', '.join(f'{v} {k}' for k, v in counts.items()))
+    mpi = summary.get('mean_point_of_impact_m')
+    if mpi:
+        lines.append(f"mean point of impact: east {mpi['east']:.2f} m, north "
+                     f"{mpi['north']:.2f} m")
+        c = summary['cep_about_mean_m']
+        lines.append(f"CEP50 / CEP95 about the mean point: {c['cep50']:.2f} / {c['cep95']:.2f} m")
+        if 'cep_about_target_m' in summary:
+            c = summary['cep_about_target_m']
+            lines.append(f"CEP50 / CEP95 about the target: {c['cep50']:.2f} / {c['cep95']:.2f} "
+                         f"m (mean point {summary['mean_miss_m']:.2f} m from it)")
+        for e in summary['ellipses']:
+            lines.append(f"{e['sigma']} sigma ellipse ({100 * e['probability']:.1f} %): semi-axes "
+                         f"{e['semi_major_m']:.2f} x {e['semi_minor_m']:.2f} m, major axis "
+                         f"{e['orientation_deg_from_east']:.1f} deg from east (bearing "
+                         f"{e['bearing_deg']:.1f} deg)")
+    for name, unit in (('peak_tension_n', 'N'), ('landing_speed_mps', 'm/s'),
+                       ('time_of_fall_s', 's'), ('z_eq_m', 'm')):
+        p = summary.get(name)
+        if p:
+            parts = ', '.join(f'{k} {v:.4g}' for k, v in p.items())
+            lines.append(f'{name} ({unit}): {parts}')
+    return lines
+
+
+def main(argv=None):
+    """Run the command line; return the exit status."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    plan = _plan(parser, args)
+    outputs = _open_outputs(parser, args)
+    client = cluster = None
+    try:
+        bounds = chunk_bounds(plan.n, args.chunk_size)
+        if args.dask_scheduler or args.dask:
+            try:
+                client, cluster = dask_client(args.dask_scheduler)
+            except DaskError as error:
+                _discard(outputs, args)
+                print(f'montecarlo: error: --dask-scheduler: {error}', file=sys.stderr)
+                return 2
+            chunks = run_dask(plan, bounds, client)
+        else:
+            workers = 1 if args.workers is None else args.workers
+            workers = (os.cpu_count() or 1) if workers == 0 else workers
+            chunks = run_local(plan, bounds, workers)
+        return _stream(args, plan, chunks, outputs)
+    finally:
+        for stream in outputs.values():
+            try:
+                stream.close()
+            except OSError:
+                pass
+        if client is not None:
+            client.close()
+        if cluster is not None:
+            cluster.close()
+
+
+def _discard(outputs, args):
+    """Close and remove the output files opened before a refusal (nothing written half)."""
+    for option, stream in list(outputs.items()):
+        stream.close()
+        path = {'--json': args.json, '--csv': args.csv}[option]
+        try:
+            os.remove(path)
+        except OSError:
+            pass
+    outputs.clear()
+
+
+def _stream(args, plan, chunks, outputs):
+    from .sweep import ProgressBar
+    show = args.progress == 'on' or (args.progress == 'auto' and sys.stderr.isatty())
+    bar = ProgressBar(sys.stderr, show)
+    json_out = outputs.get('--json')
+    writer = None
+    header = columns(plan)
+    if '--csv' in outputs:
+        writer = csv.writer(outputs['--csv'])
+        writer.writerow(header)
+    acc = Accumulator()
+    first_failure = None
+    try:
+        for chunk in chunks:
+            acc.add(chunk)
+            failed = np.flatnonzero(chunk.status == 2)
+            if first_failure is None and failed.size:
+                first_failure = (chunk.lo + int(failed[0]), chunk.errors[int(failed[0])])
+            if json_out or writer:
+                for obj in chunk.records(plan):
+                    if json_out:
+                        json_out.write(json.dumps(obj) + '\n')
+                    if writer:
+                        writer.writerow(['' if obj.get(c) is None else obj.get(c)
+                                         for c in header])
+            for stream in outputs.values():
+                stream.flush()
+            bar(acc.total, plan.n)
+    except OSError as error:
+        bar.close()
+        print(f'montecarlo: error: cannot write the outputs: {error.strerror or error}',
+              file=sys.stderr)
+        return 1
+    bar.close()
+    points = np.stack([acc.array('east'), acc.array('north')])
+    loads = {'peak_tension_n': acc.array('peak_tension'),
+             'landing_speed_mps': acc.array('landing_speed'),
+             'time_of_fall_s': acc.array('time_of_fall'), 'z_eq_m': acc.array('altitude_loss')}
+    summary = summarize(points, plan.target, loads, acc.counts)
+    summary['n'] = plan.n
+    summary['seed'] = plan.seed
+    summary['dispersions'] = {d.name: d.text() for d in plan.dispersions}
+    for line in format_summary(summary):
+        print(line)
+    try:
+        if args.summary:
+            with open(args.summary, 'w') as stream:
+                json.dump(summary, stream, indent=1)
+        if args.geojson:
+            data = geojson(summary, acc.array('drop'), points,
+                           (args.drop_zone_latitude, args.drop_zone_longitude), plan.target)
+            with open(args.geojson, 'w') as stream:
+                json.dump(data, stream)
+        if args.plots:
+            plot(args.plots, summary, points, loads, plan.target)
+    except OSError as error:
+        print(f'montecarlo: error: cannot write the outputs: {error.strerror or error}',
+              file=sys.stderr)
+        return 1
+    if first_failure is not None:
+        print(f"montecarlo: {acc.counts['failed']} of {plan.n} drops failed; first: drop "
+              f'{first_failure[0]}: {first_failure[1]}', file=sys.stderr)
+        return 1
+    if acc.counts['t_end']:
+        print(f"montecarlo: note: {acc.counts['t_end']} of {plan.n} drops did not reach the "
+              f'ground by --t-end {plan.t_end:g} s: their landing keys are null',
+              file=sys.stderr)
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
