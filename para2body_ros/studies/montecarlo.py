@@ -122,6 +122,10 @@ def draw(plan, drop):
     return out
 
 
+_GUSTS = {}
+"""This process's gust models, by (level, seed, axis): each generates its history once."""
+
+
 def _turbulence(plan):
     """Return the gust model the drops share (``None``: no turbulence), as build_wind sets it."""
     if plan.turbulence == 'none':
@@ -133,10 +137,15 @@ def _turbulence(plan):
                            reference_height=[f['wind_reference_height']],
                            profile_rows=plan.profile_rows)
     east, north, _ = nominal.member(0).mean_velocity(W20_HEIGHT_M)
-    options = {}
-    if east != 0.0 or north != 0.0:
-        options['axis_yaw_rad'] = math.atan2(north, east)
-    return DrydenTurbulence(plan.turbulence, plan.turbulence_seed, **options)
+    axis = math.atan2(north, east) if east != 0.0 or north != 0.0 else 0.0
+    key = (plan.turbulence, plan.turbulence_seed, axis)
+    if key not in _GUSTS:
+        # The history depends only on the key (drawn lazily, block by block, from the seed), so
+        # a model shared by this process's chunks gives each drop the gusts a new one would.
+        _GUSTS.clear()
+        _GUSTS[key] = DrydenTurbulence(plan.turbulence, plan.turbulence_seed,
+                                       axis_yaw_rad=axis)
+    return _GUSTS[key]
 
 
 def _ensemble(plan, inputs, turbulence):

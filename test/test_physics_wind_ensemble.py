@@ -1,0 +1,103 @@
+"""Wind ensembles in the spatial batch engine: members equal their single-case runs, any split."""
+
+import dataclasses
+import math
+
+import numpy as np
+from para2body_ros.physics import spatial_batch, SpatialSimulator, table1, wind
+from para2body_ros.physics.wind_ensemble import WindEnsemble
+import pytest
+
+ROWS = ((0.0, 1.0, 2.0), (80.0, 4.0, -1.0), (200.0, 8.0, 3.0))
+DT = 0.05
+ALTITUDE = 120.0
+FIELDS = ('status', 'landing_time', 'landing_state', 't_eq', 'state_eq', 't_final',
+          'state_final', 'steps', 'peak_tension', 'peak_tension_time', 'theta_max',
+          'initial_tension')
+
+
+def _ensemble(n, seed=0, turbulence=True):
+    rng = np.random.default_rng(seed)
+    return WindEnsemble(
+        rng.normal(0.0, 3.0, n), rng.normal(0.0, 3.0, n),
+        shear_exponent=np.where(rng.random(n) < 0.5, 0.0, rng.uniform(0.05, 0.3, n)),
+        reference_height=rng.uniform(5.0, 20.0, n), profile_rows=ROWS,
+        layer_scale=rng.uniform(0.7, 1.3, (3, n)), layer_turn_deg=rng.normal(0.0, 20.0, (3, n)),
+        speed_scale=rng.uniform(0.8, 1.2, n), turn_deg=rng.normal(0.0, 10.0, n),
+        turbulence=wind.make_turbulence('light', 5) if turbulence else None,
+        time_offset=rng.uniform(0.0, 600.0, n))
+
+
+def test_members_equal_the_wind_models_they_stand_for():
+    # No dispersion: a member is build_wind's composition of a boundary layer and a profile.
+    n = 3
+    ens = WindEnsemble([2.0] * n, [-1.0] * n, shear_exponent=[0.0, 0.14, 0.3],
+                       reference_height=[10.0, 10.0, 25.0], profile_rows=ROWS)
+    models = [wind.ConstantWind(2.0, -1.0) + wind.ProfileWind(ROWS),
+              wind.BoundaryLayerWind(2.0, -1.0, 10.0, exponent=0.14) + wind.ProfileWind(ROWS),
+              wind.BoundaryLayerWind(2.0, -1.0, 25.0, exponent=0.3) + wind.ProfileWind(ROWS)]
+    heights = np.array([-1.0, 0.0, 3.0, 40.0, 80.0, 150.0, 199.0, 200.0, 900.0])
+    for i, model in enumerate(models):
+        for h in heights:
+            want = model.velocity(float(h), 0.0)
+            assert ens.member(i).velocity(float(h), 0.0) == pytest.approx(want, abs=1e-12)
+        got = ens.velocity_members(np.full(heights.size, i), heights, 0.0)
+        assert np.allclose(got, model.velocity_array(heights, 0.0), rtol=0, atol=1e-12)
+
+
+def test_the_turn_is_clockwise_and_the_scale_multiplies():
+    # A wind toward the east turned 90 deg clockwise blows toward the south (its meteorological
+    # direction goes from 270 to 360); the scale multiplies its speed.
+    ens = WindEnsemble([5.0], [0.0], turn_deg=[90.0], speed_scale=[2.0])
+    east, north, up = ens.member(0).velocity(100.0, 0.0)
+    assert (east, north, up) == pytest.approx((0.0, -10.0, 0.0), abs=1e-12)
+    layered = WindEnsemble([0.0], [0.0], profile_rows=((0.0, 0.0, 4.0), (100.0, 0.0, 4.0)),
+                           layer_scale=[[1.0], [0.5]], layer_turn_deg=[[0.0], [-90.0]])
+    # Row 2: 2 m/s toward the north turned 90 deg anticlockwise: toward the west.
+    assert layered.member(0).velocity(100.0, 0.0)[:2] == pytest.approx((-2.0, 0.0), abs=1e-12)
+    assert layered.member(0).velocity(50.0, 0.0)[:2] == pytest.approx((-1.0, 2.0), abs=1e-12)
+
+
+def test_batch_members_agree_with_the_single_case_core():
+    n = 6
+    ens = _ensemble(n)
+    config = table1.case(1)
+    rng = np.random.default_rng(3)
+    headings = list(rng.uniform(0.0, 2.0 * math.pi, n))
+    result = spatial_batch.run([config] * n, DT, winds=ens, headings=headings,
+                               release_altitudes=ALTITUDE, t_end=120.0)
+    assert (result.status == 0).all()
+    for i in range(n):
+        sim = SpatialSimulator(config, heading=headings[i], release_altitude=ALTITUDE,
+                               wind=ens.member(i))
+        while sim.touchdown is None:
+            sim.step(DT)
+        touchdown = sim.touchdown
+        assert result.landing_time[i] == pytest.approx(touchdown.time_of_fall, rel=1e-9)
+        assert result.landing_point[:, i] == pytest.approx(touchdown.point, rel=1e-9, abs=1e-9)
+        assert result.landing_speed[i] == pytest.approx(touchdown.speed, rel=1e-9)
+
+
+@pytest.mark.parametrize('turbulence', [False, True])
+def test_any_split_of_an_ensemble_is_bit_identical(turbulence):
+    # Different filling times and lines: the cases open, reach equilibrium and land at
+    # different steps, so chunks compact and locate events at different times.
+    n = 24
+    rng = np.random.default_rng(11)
+    base = table1.case(1)
+    configs = [dataclasses.replace(base, filling_time=t_f, line_length=l_m)
+               for t_f, l_m in zip(rng.uniform(2.0, 12.0, n), rng.uniform(10.0, 60.0, n))]
+    ens = _ensemble(n, seed=2, turbulence=turbulence)
+    kwargs = {'winds': ens, 'release_altitudes': list(rng.uniform(80.0, 160.0, n)),
+              'headings': list(rng.uniform(0.0, 6.0, n)), 't_end': 120.0}
+    one = spatial_batch.run(configs, DT, **kwargs)
+    assert (one.status == 0).all() and np.isfinite(one.t_eq).sum() >= 3
+    for chunk_size in (5, 13):
+        other = spatial_batch.run(configs, DT, chunk_size=chunk_size, **kwargs)
+        for name in FIELDS:
+            assert np.array_equal(getattr(one, name), getattr(other, name), equal_nan=True), \
+                (chunk_size, name)
+        assert other.approach == one.approach
+    forked = spatial_batch.run(configs, DT, workers=2, **kwargs)
+    for name in FIELDS:
+        assert np.array_equal(getattr(one, name), getattr(forked, name), equal_nan=True), name
