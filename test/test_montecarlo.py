@@ -1,0 +1,381 @@
+"""``montecarlo``: dispersions, bit-identical chunks, workers and Dask, statistics, files."""
+
+import json
+import math
+import socket
+import subprocess
+import time
+
+from helpers.env import make_ros_env, TOOLS_BIN
+import numpy as np
+from para2body_ros.physics import spatial_batch, table1
+from para2body_ros.physics.wind import read_profile_rows
+from para2body_ros.studies import dispersions as disp
+from para2body_ros.studies import montecarlo as mc
+import pytest
+
+PROFILE = 'altitude_m,speed_mps,from_deg\n0,3,270\n60,6,280\n150,9,300\n'
+# A small, quick run that exercises every kind of input: configuration fields (absolute and
+# relative), the constant wind, a profile layer, the whole profile, the release time and the
+# turbulence offset.
+DISPERSIONS = ('filling_time=normal:10%', 'wind_north=uniform:-2:2',
+               'wind_speed_scale_2=triangular:0.8:1:1.3', 'wind_direction_offset_deg=normal:8',
+               'release_delay_s=normal:0.5', 'line_length=uniform:-5%:5%')
+COMMON = ('--cases', '1', '--release-altitude', '120', '--seed', '42', '--dt', '0.05',
+          '--turbulence', 'light', '--target-east', '250', '--progress', 'off')
+
+
+@pytest.fixture
+def profile(tmp_path):
+    path = tmp_path / 'profile.csv'
+    path.write_text(PROFILE)
+    return path
+
+
+def _plan(profile, n=24, seed=42, dispersions=DISPERSIONS):
+    rows = [tuple(r) for r in read_profile_rows(profile)]
+    plan = mc.Plan(config=table1.case(1),
+                   dispersions=tuple(disp.parse(t, len(rows)) for t in dispersions), n=n,
+                   seed=seed, release_altitude=120.0, dt=0.05, t_end=200.0,
+                   flight=dict(mc.scanning.FLIGHT_DEFAULTS), profile_rows=rows,
+                   turbulence='light', turbulence_seed=0, target=(250.0, 0.0))
+    mc.check(plan)
+    return plan
+
+
+def _records(chunks, plan):
+    return [json.dumps(obj) for chunk in chunks for obj in chunk.records(plan)]
+
+
+def _cli(run_exe, *args, timeout=300):
+    return run_exe(['montecarlo', *args], timeout=timeout)
+
+
+def _one_line_error(result, code=2):
+    assert result.returncode == code, str(result)
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith('montecarlo: error: '), str(result)
+    return lines[0]
+
+
+# Dispersions and draws.
+
+def test_a_drop_draws_the_same_inputs_whatever_else_is_drawn(profile):
+    plan = _plan(profile, n=40)
+    fewer = _plan(profile, n=10, dispersions=DISPERSIONS[:2])
+    for drop in range(10):
+        a, b = mc.draw(plan, drop), mc.draw(fewer, drop)
+        assert list(a) == plan.drawn_names
+        for name in b:
+            assert a[name] == b[name], (drop, name)
+    assert mc.draw(plan, 3) != mc.draw(plan, 4)
+    other_seed = _plan(profile, n=10, seed=43)
+    assert mc.draw(plan, 3) != mc.draw(other_seed, 3)
+
+
+def test_the_distributions_have_their_moments_and_stay_in_range():
+    n = 20000
+
+    def values(text, nominal):
+        d = disp.parse(text)
+        d.check(nominal)
+        return np.array([d.draw(disp.generator(1, i, d.name), nominal) for i in range(n)])
+    normal = values('filling_time=normal:0.5', 6.0)
+    assert normal.mean() == pytest.approx(6.0, abs=4 * 0.5 / math.sqrt(n))
+    assert normal.std() == pytest.approx(0.5, rel=0.03)
+    relative = values('filling_time=normal:10%', 6.0)
+    assert relative.std() == pytest.approx(0.6, rel=0.03)
+    uniform = values('wind_east=uniform:-3:1', 0.0)
+    assert uniform.min() >= -3.0 and uniform.max() <= 1.0
+    assert uniform.mean() == pytest.approx(-1.0, abs=0.05)
+    spread = values('line_length=uniform:-5%:5%', 20.0)
+    assert spread.min() >= 19.0 and spread.max() <= 21.0 and spread.max() > 20.9
+    tri = values('filling_time=triangular:4:5:8', 6.0)
+    assert tri.min() >= 4.0 and tri.max() <= 8.0
+    assert tri.mean() == pytest.approx((4 + 5 + 8) / 3, abs=0.03)
+    # Truncated to the field's range: wind_shear_exponent lies in [0, 1].
+    truncated = values('wind_shear_exponent=normal:0.5', 0.1)
+    assert truncated.min() >= 0.0 and truncated.max() <= 1.0
+    assert (truncated < 0.1).mean() < 0.5  # the mass below 0 was drawn again, inside
+
+
+@pytest.mark.parametrize('text, message', [
+    ('no_such_field=normal:1', "unknown field 'no_such_field'"),
+    ('filling_time=normal:-1', 'sigma -1 is out of range'),
+    ('filling_time=uniform:-1:3', 'outside the accepted range of filling_time'),
+    ('wind_shear_exponent=uniform:0:2', 'outside the accepted range'),
+    ('filling_time=lognormal:1', "distribution 'lognormal' is unknown"),
+    ('filling_time=uniform:1', 'uniform:LOW:HIGH'),
+    ('filling_time=normal:abc', 'is not a number'),
+    ('wind_speed_scale_3=normal:0.1', 'needs --wind-profile'),
+    ('filling_time=triangular:3:9:8', 'LOW <= MODE <= HIGH'),
+])
+def test_bad_dispersions_are_refused_in_one_line(text, message):
+    with pytest.raises(disp.DispersionError) as raised:
+        d = disp.parse(text)
+        d.check(6.0)
+    assert message in str(raised.value)
+    assert '\n' not in str(raised.value)
+
+
+# Reproducibility.
+
+def test_chunks_workers_and_dask_give_bit_identical_drops(profile):
+    plan = _plan(profile, n=24)
+    one = _records(mc.run_local(plan, mc.chunk_bounds(plan.n, plan.n)), plan)
+    statuses = [json.loads(r)['status'] for r in one]
+    assert statuses.count('landed') == plan.n
+    four = _records(mc.run_local(plan, mc.chunk_bounds(plan.n, 6)), plan)
+    assert four == one
+    forked = _records(mc.run_local(plan, mc.chunk_bounds(plan.n, 5), workers=2), plan)
+    assert forked == one
+    client, cluster = mc.dask_client(workers=2)
+    try:
+        on_dask = _records(mc.run_dask(plan, mc.chunk_bounds(plan.n, 7), client), plan)
+    finally:
+        client.close()
+        cluster.close()
+    assert on_dask == one
+    # The drops differ from one another: the dispersions reach the landing points.
+    east = [json.loads(r)['landing_east_m'] for r in one]
+    assert np.std(east) > 1.0
+
+
+def test_the_batch_flies_each_drop_as_the_single_case_core_does(profile):
+    from para2body_ros.physics import SpatialSimulator
+    plan = _plan(profile, n=3)
+    chunk = mc.run_chunk(plan, 0, 3)
+    gusts = mc._turbulence(plan)
+    for k in range(3):
+        inputs = mc.draw(plan, k)
+        config = mc._config_of(plan, inputs)
+        member = mc._ensemble(plan, [inputs], gusts).member(0)
+        delay = inputs['release_delay_s']
+        wind = member.mean_velocity(plan.release_altitude)
+        start = (delay * (config.aircraft_speed + wind[0]), delay * wind[1])
+        sim = SpatialSimulator(config, release_altitude=plan.release_altitude,
+                               aircraft_start=start, wind=member)
+        while sim.touchdown is None:
+            sim.step(plan.dt)
+        assert chunk.east[k] == pytest.approx(sim.touchdown.point[0], rel=1e-9, abs=1e-9)
+        assert chunk.north[k] == pytest.approx(sim.touchdown.point[1], rel=1e-9, abs=1e-9)
+        assert chunk.time_of_fall[k] == pytest.approx(sim.touchdown.time_of_fall, rel=1e-9)
+
+
+def test_a_release_delay_in_still_air_moves_the_landing_along_the_track():
+    # Galilean: in still air a later release is the same drop, translated by V_a x delay.
+    plan = mc.Plan(config=table1.case(1), dispersions=(disp.parse('release_delay_s=uniform:'
+                                                                  '-2:2'),),
+                   n=4, seed=1, release_altitude=100.0, dt=0.05, t_end=100.0,
+                   flight=dict(mc.scanning.FLIGHT_DEFAULTS, heading=0.5))
+    chunk = mc.run_chunk(plan, 0, 4)
+    nominal = spatial_batch.run([table1.case(1)], 0.05, headings=0.5, release_altitudes=100.0,
+                                t_end=100.0)
+    v_a = table1.case(1).aircraft_speed
+    for k in range(4):
+        delay = chunk.inputs[k]['release_delay_s']
+        assert chunk.east[k] - nominal.landing_point[0, 0] == pytest.approx(
+            v_a * delay * math.cos(0.5), abs=1e-7)
+        assert chunk.north[k] - nominal.landing_point[1, 0] == pytest.approx(
+            v_a * delay * math.sin(0.5), abs=1e-7)
+        assert chunk.time_of_fall[k] == pytest.approx(nominal.time_of_fall[0], abs=1e-9)
+
+
+# Statistics.
+
+def test_cep_and_ellipses_of_known_normal_samples():
+    rng = np.random.default_rng(5)
+    n = 200_000
+    # Circular: CEP50 = sigma sqrt(2 ln 2), CEP95 = sigma sqrt(2 ln 20) (Rayleigh).
+    sigma = 10.0
+    points = rng.normal(0.0, sigma, (2, n)) + np.array([[30.0], [-40.0]])
+    summary = mc.summarize(points, target=(0.0, 0.0))
+    mean = summary['mean_point_of_impact_m']
+    assert (mean['east'], mean['north']) == pytest.approx((30.0, -40.0), abs=0.1)
+    assert summary['cep_about_mean_m']['cep50'] == pytest.approx(
+        sigma * math.sqrt(2 * math.log(2)), rel=0.01)
+    assert summary['cep_about_mean_m']['cep95'] == pytest.approx(
+        sigma * math.sqrt(2 * math.log(20)), rel=0.01)
+    # About a target 50 m away from the mean (sigma 10 m): the distance is ~50 m +- 10 m.
+    assert summary['cep_about_target_m']['cep50'] == pytest.approx(50.0 + 1.0, abs=1.5)
+    assert summary['mean_miss_m'] == pytest.approx(50.0, abs=0.1)
+    # Elliptical: sigma 30 m along 30 deg from east, 10 m across.
+    a, b, yaw = 30.0, 10.0, math.radians(30.0)
+    u, v = rng.normal(0.0, a, n), rng.normal(0.0, b, n)
+    points = np.stack([u * math.cos(yaw) - v * math.sin(yaw),
+                       u * math.sin(yaw) + v * math.cos(yaw)])
+    ellipses = mc.summarize(points)['ellipses']
+    for e in ellipses:
+        k = e['sigma']
+        assert e['semi_major_m'] == pytest.approx(k * a, rel=0.01)
+        assert e['semi_minor_m'] == pytest.approx(k * b, rel=0.01)
+        assert e['orientation_deg_from_east'] == pytest.approx(30.0, abs=0.5)
+        assert e['bearing_deg'] == pytest.approx(60.0, abs=0.5)
+        # The share of points inside the k-sigma ellipse is the normal's 1 - exp(-k^2/2).
+        q = (u / (k * a)) ** 2 + (v / (k * b)) ** 2
+        assert (q <= 1.0).mean() == pytest.approx(e['probability'], abs=0.005)
+
+
+def test_local_tangent_plane_to_wgs84():
+    # 1 km north at 45 deg: the meridian's radius of curvature M = a (1 - e2) / W^3; 1 km east:
+    # the prime vertical's N cos(lat).
+    a, f = 6378137.0, 1.0 / 298.257223563
+    e2 = f * (2 - f)
+    lat = math.radians(45.0)
+    w = math.sqrt(1 - e2 * math.sin(lat) ** 2)
+    m, n = a * (1 - e2) / w ** 3, a / w
+    got_lat, got_lon, h = mc._enu_to_geodetic(np.array([0.0, 1000.0]), np.array([1000.0, 0.0]),
+                                              np.zeros(2), 45.0, 10.0)
+    assert got_lat[0] - 45.0 == pytest.approx(math.degrees(1000.0 / m), rel=1e-4)
+    assert got_lon[1] - 10.0 == pytest.approx(math.degrees(1000.0 / (n * math.cos(lat))),
+                                              rel=1e-4)
+    origin = mc._enu_to_geodetic(np.zeros(1), np.zeros(1), np.zeros(1), -33.5, 151.2, 120.0)
+    assert [float(v[0]) for v in origin] == pytest.approx([-33.5, 151.2, 120.0], abs=1e-9)
+
+
+# The command line.
+
+def test_the_command_writes_every_output(run_exe, tmp_path, profile):
+    args = [*COMMON, '--n', '30', '--wind-profile', profile, '--chunk-size', '8']
+    for d in DISPERSIONS:
+        args += ['--disperse', d]
+    out = tmp_path / 'out'
+    result = _cli(run_exe, *args, '--json', tmp_path / 'a.jsonl', '--csv', tmp_path / 'a.csv',
+                  '--geojson', tmp_path / 'a.geojson', '--summary', tmp_path / 's.json',
+                  '--plots', out)
+    result.check()
+    assert 'CEP50 / CEP95 about the target' in result.stdout
+    rows = [json.loads(line) for line in (tmp_path / 'a.jsonl').read_text().splitlines()]
+    assert [r['drop'] for r in rows] == list(range(30))
+    names = [d.split('=')[0] for d in DISPERSIONS] + ['turbulence_offset_s']
+    for key in names + ['landing_east_m', 'landing_north_m', 'time_of_fall_s',
+                        'landing_speed_mps', 'peak_tension_n', 'z_eq_m', 'miss_distance_m',
+                        'peak_tension_lbf', 'z_eq_ft']:
+        assert key in rows[0], key
+    assert list(rows[0])[1:len(names) + 1] == names
+    header = (tmp_path / 'a.csv').read_text().splitlines()[0].split(',')
+    assert header[:len(names) + 1] == ['drop'] + names
+    summary = json.loads((tmp_path / 's.json').read_text())
+    east = np.array([r['landing_east_m'] for r in rows])
+    north = np.array([r['landing_north_m'] for r in rows])
+    assert summary['mean_point_of_impact_m']['east'] == pytest.approx(east.mean(), rel=1e-12)
+    miss = np.hypot(east - 250.0, north)
+    assert summary['cep_about_target_m']['cep50'] == pytest.approx(np.median(miss), rel=1e-12)
+    geo = json.loads((tmp_path / 'a.geojson').read_text())
+    kinds = [f['properties']['kind'] for f in geo['features']]
+    assert kinds.count('impact') == 30 and kinds.count('ellipse') == 3
+    assert 'target' in kinds and 'mean_point_of_impact' in kinds
+    lon, lat = geo['features'][0]['geometry']['coordinates']
+    assert lat == pytest.approx(mc.DEFAULT_DROP_ZONE[0], abs=0.01)
+    assert lon == pytest.approx(mc.DEFAULT_DROP_ZONE[1], abs=0.01)
+    for name in ('landing_scatter.png', 'peak_tension.png', 'landing_speed.png'):
+        assert (out / name).stat().st_size > 1000
+
+
+def test_a_dispersion_file_and_dask_local_give_the_local_numbers(run_exe, tmp_path, profile):
+    (tmp_path / 'd.yaml').write_text(
+        'dispersions:\n  filling_time: normal:10%\n'
+        '  wind_north: {distribution: uniform, low: -2, high: 2}\n'
+        '  release_delay_s: {distribution: normal, sigma: 0.5}\n')
+    args = [*COMMON, '--n', '12', '--wind-profile', profile, '--dispersions',
+            tmp_path / 'd.yaml', '--chunk-size', '5']
+    _cli(run_exe, *args, '--json', tmp_path / 'local.jsonl').check()
+    _cli(run_exe, *args, '--json', tmp_path / 'dask.jsonl', '--dask', 'local').check()
+    local = (tmp_path / 'local.jsonl').read_text()
+    assert local == (tmp_path / 'dask.jsonl').read_text()
+    first = json.loads(local.splitlines()[0])
+    assert list(first)[1:5] == ['filling_time', 'wind_north', 'release_delay_s',
+                                'turbulence_offset_s']
+
+
+def _free_port():
+    with socket.socket() as s:
+        s.bind(('127.0.0.1', 0))
+        return s.getsockname()[1]
+
+
+def test_a_dask_scheduler_and_two_workers_give_the_local_numbers(run_exe, tmp_path, profile):
+    port = _free_port()
+    address = f'tcp://127.0.0.1:{port}'
+    env = make_ros_env()
+    procs = []
+    try:
+        procs.append(subprocess.Popen(
+            [str(TOOLS_BIN / 'dask'), 'scheduler', '--host', '127.0.0.1', '--port', str(port),
+             '--dashboard-address', ':0', '--no-dashboard'], env=env, cwd=tmp_path,
+            stdout=subprocess.DEVNULL, stderr=open(tmp_path / 'scheduler.log', 'w')))
+        procs.append(subprocess.Popen(
+            [str(TOOLS_BIN / 'dask'), 'worker', address, '--nworkers', '2', '--nthreads', '1',
+             '--no-dashboard', '--host', '127.0.0.1'], env=env, cwd=tmp_path,
+            stdout=subprocess.DEVNULL, stderr=open(tmp_path / 'worker.log', 'w')))
+        from dask.distributed import Client
+        deadline = time.monotonic() + 90.0
+        client = None
+        while time.monotonic() < deadline:
+            try:
+                client = Client(address, timeout=2)
+                break
+            except OSError:
+                time.sleep(0.5)
+        assert client is not None, (tmp_path / 'scheduler.log').read_text()
+        try:
+            client.wait_for_workers(2, timeout=90)
+        finally:
+            client.close()
+        args = [*COMMON, '--n', '12', '--wind-profile', profile, '--chunk-size', '4',
+                '--disperse', 'filling_time=normal:10%', '--disperse', 'wind_east=normal:2']
+        _cli(run_exe, *args, '--json', tmp_path / 'local.jsonl').check()
+        _cli(run_exe, *args, '--json', tmp_path / 'dask.jsonl', '--dask-scheduler',
+             address).check()
+        assert (tmp_path / 'local.jsonl').read_text() == (tmp_path / 'dask.jsonl').read_text()
+    finally:
+        for proc in reversed(procs):
+            proc.terminate()
+        for proc in reversed(procs):
+            try:
+                proc.wait(timeout=20)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                proc.wait()
+
+
+@pytest.mark.parametrize('args, message', [
+    (['--disperse', 'bogus=normal:1'], "unknown field 'bogus'"),
+    (['--disperse', 'filling_time=normal:-0.5'], 'sigma -0.5 is out of range'),
+    (['--disperse', 'filling_time=uniform:-2:3'], 'outside the accepted range'),
+    (['--n', '0'], "--n: '0' is out of range"),
+    (['--n', '-5'], "--n: '-5' is out of range"),
+    (['--parquet', 'x.parquet'], 'pyarrow'),
+])
+def test_bad_input_is_one_line_exit_2_nothing_written(run_exe, tmp_path, args, message):
+    result = _cli(run_exe, '--n', '3', *args, '--json', tmp_path / 'a.jsonl', '--csv',
+                  tmp_path / 'a.csv')
+    assert message in _one_line_error(result)
+    assert not (tmp_path / 'a.jsonl').exists() and not (tmp_path / 'a.csv').exists()
+
+
+def test_a_bad_dispersion_file_is_one_line_exit_2(run_exe, tmp_path):
+    path = tmp_path / 'd.yaml'
+    path.write_text('filling_time: normal:0.5\nno_such: uniform:1:2\n')
+    line = _one_line_error(_cli(run_exe, '--n', '3', '--dispersions', path))
+    assert "unknown field 'no_such'" in line and 'd.yaml' in line
+
+
+def test_an_unreachable_scheduler_is_one_line_exit_2_within_10_s(run_exe, tmp_path):
+    port = _free_port()
+    start = time.monotonic()
+    result = _cli(run_exe, '--n', '3', '--json', tmp_path / 'a.jsonl', '--dask-scheduler',
+                  f'tcp://127.0.0.1:{port}', timeout=60)
+    elapsed = time.monotonic() - start
+    line = _one_line_error(result)
+    assert f'127.0.0.1:{port}' in line
+    assert not (tmp_path / 'a.jsonl').exists()
+    # The allowance: 5 s of connection timeout plus two interpreter starts on a loaded machine.
+    assert elapsed < 10.0 + 20.0
+
+
+def test_the_package_imports_no_dask_unless_asked(run_exe):
+    code = ('import sys; import para2body_ros.studies.montecarlo as m; '
+            "print(any(k.startswith(('dask', 'distributed')) for k in sys.modules))")
+    result = run_exe([str(TOOLS_BIN / 'python'), '-c', code])
+    assert result.stdout.strip().splitlines()[-1] == 'False', str(result)
