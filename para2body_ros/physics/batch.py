@@ -260,7 +260,7 @@ _BLOCK_ELEMENTS = 200_000
 class _Chunk:
     """The arrays of one batch run over ``M`` cases, compacted as cases finish."""
 
-    def __init__(self, configs, dt, t_end, n_steps, t_min, probe_time):
+    def __init__(self, configs, dt, t_end, n_steps, t_min, probe_time, cut_times=None):
         self.configs = configs
         self.dt = dt
         self.t_end = t_end
@@ -279,6 +279,10 @@ class _Chunk:
             'filling_time': _stack(configs, lambda c: c.filling_time),
             'reef_time': _stack(configs, lambda c: c.reef_time),
             'opening': _stack(configs, lambda c: c.opening_duration),
+            # The reefing cut of each case (t = 0 as in the report unless given), on a step
+            # boundary, and the full-open breakpoint after it.
+            'cut': (np.zeros(n) if cut_times is None
+                    else np.array(cut_times, dtype=float).reshape(n)),
             'drag_coefficient': _stack(configs, lambda c: c.canopy_drag_coefficient),
             'conservative': np.array([c.momentum_form == 'conservative' for c in configs]),
             'v_eq': _stack(configs, lambda c: c.equilibrium_speed_factor
@@ -286,6 +290,7 @@ class _Chunk:
             'band': _stack(configs, lambda c: c.equilibrium_band),
             'limit2': np.array([s.divergence_speed for s in sims], dtype=float) ** 2,
         })
+        p['open_at'] = p['cut'] + p['opening']
         self.p = p
         # The canopy fully open: the same formulas at t - t_cut = t_f - t_r.
         with np.errstate(all='ignore'):
@@ -370,20 +375,20 @@ class _Chunk:
 
     def _canopy_at(self, t, sel, closed=False):
         """Return the canopy of rows ``sel`` at time(s) ``t``, as the single-case core has it."""
-        since = t - 0.0  # the reefing line is cut at t = 0
+        since = t - (self.p['cut'] if sel is None else self.p['cut'][sel])
         _, _, m_p, dm, drag = self._canopy_formula(since, sel, closed)
         return CanopyState(m_p, dm, drag)
 
     def _make_block(self, n, t0):
         """Precompute the canopy of the cases still inflating at the stage times of some steps."""
-        cols = np.flatnonzero((self.p['opening'] > t0) & self.live)
+        cols = np.flatnonzero((self.p['open_at'] > t0) & self.live)
         size = max(8, min(256, _BLOCK_ELEMENTS // (3 * max(cols.size, 1))))
         k = np.arange(n, min(n + size, self.n_steps))
         t0 = 0.0 + k * self.dt
         t1 = 0.0 + (k + 1) * self.dt
         h = t1 - t0
         times = np.stack([t0, t0 + 0.5 * h, t0 + h])
-        _, _, m_p, dm, drag = self._canopy_formula(times[:, :, None] - 0.0, cols)
+        _, _, m_p, dm, drag = self._canopy_formula(times[:, :, None] - self.p['cut'][cols], cols)
         p = self.p
         shape = (3, k.size, self.index.size)
         full = []
@@ -445,7 +450,7 @@ class _Chunk:
 
     def _step(self, n, t0, t1):
         p = self.p
-        bp = p['opening']
+        bp = p['open_at']
         any_split = any_closing = False
         if not self.all_open:
             pending_open = ~self.opened & self.live
@@ -524,7 +529,7 @@ class _Chunk:
         dx = y1[0] - y1[4]
         dz = y1[1] - y1[5]
         theta = np.arctan2(dz, dx)
-        candidate = live & ~self.eq_found[rows] \
+        candidate = live & ~self.eq_found[rows] & (p['cut'][rows] <= t_sub) \
             & (np.abs(theta - 0.5 * math.pi) < p['band'][rows]) \
             & (speed2_c ** 0.5 < p['v_eq'][rows])
         if candidate.any():

@@ -188,8 +188,8 @@ def _models(name, value, n, attribute):
 
 
 def run(configs, dt, *, headings=0.0, release_altitudes=457.2, aircraft_starts=(0.0, 0.0),
-        targets=(0.0, 0.0), winds=None, atmospheres=None, t_end=DEFAULT_T_END,
-        chunk_size=None, workers=1):
+        targets=(0.0, 0.0), winds=None, atmospheres=None, cut_delays=0.0,
+        t_end=DEFAULT_T_END, chunk_size=None, workers=1):
     """
     Fly every configuration of ``configs`` from release to the ground with step ``dt``.
 
@@ -202,6 +202,9 @@ def run(configs, dt, *, headings=0.0, release_altitudes=457.2, aircraft_starts=(
     evaluated in one pass per stage.
 
     :param dt: the fixed step, in s, for every case.
+    :param cut_delays: the reefing cut's delay after release, in s, one for all or one per case
+        (0: cut at release, as the report has it); rounded to whole steps, as the single-case
+        core applies a command at a step boundary. The reefed canopy holds its area until then.
     :param t_end: give up on a case still in the air at this time, in s.
     :param chunk_size: run the cases in consecutive chunks of at most this many (memory);
         ``None``: all at once (one chunk per worker). The results do not depend on it.
@@ -227,7 +230,8 @@ def run(configs, dt, *, headings=0.0, release_altitudes=457.2, aircraft_starts=(
         _per_case('aircraft_starts', aircraft_starts, n, 2),
         _per_case('targets', targets, n, 2),
         _models('winds', winds, n, 'velocity'),
-        _models('atmospheres', atmospheres, n, 'density')))
+        _models('atmospheres', atmospheres, n, 'density'),
+        [_cut_steps(d, dt) for d in _per_case('cut_delays', cut_delays, n)]))
     if not (isinstance(workers, numbers.Integral) and workers >= 0):
         raise ValueError(f'workers = {workers!r} is out of range: accepted an integer >= 0 '
                          '(0: one per CPU)')
@@ -252,6 +256,13 @@ def run(configs, dt, *, headings=0.0, release_altitudes=457.2, aircraft_starts=(
         finally:
             _SHARED = None
     return parts[0] if len(parts) == 1 else SpatialBatchResult.merge(parts)
+
+
+def _cut_steps(delay, dt):
+    """Return the whole steps from release to a reefing cut ``delay`` s after it."""
+    if not (delay >= 0.0 and math.isfinite(delay)):
+        raise ValueError(f'cut delay = {delay!r} s is out of range: accepted [0, inf) s')
+    return round(delay / dt)
 
 
 _SHARED = None
@@ -357,10 +368,13 @@ class _SpatialChunk(_Chunk):
     def __init__(self, cases, dt, t_end, n_steps):
         sims = [SpatialSimulator(cfg, heading=psi, release_altitude=h0, aircraft_start=start,
                                  target=target, wind=wind, atmosphere=atm)
-                for cfg, psi, h0, start, target, wind, atm in cases]
+                for cfg, psi, h0, start, target, wind, atm, _ in cases]
+        # The reefing cut n steps after release: at a step boundary, where the single-case
+        # core takes commands, at the time it reaches there (0.0 + n dt).
+        cuts = [0.0 + case[-1] * dt for case in cases]
         # The planar chunk's canopy and constants of each case's effective configuration (a
         # uniform atmosphere is folded into its density, as the single-case core does).
-        super().__init__([s.config for s in sims], dt, t_end, n_steps, None, None)
+        super().__init__([s.config for s in sims], dt, t_end, n_steps, None, None, cuts)
         self.configs = [case[0] for case in cases]  # as given, for the result
         n = len(sims)
         self.air = _Air([s.wind for s in sims], [s.atmosphere for s in sims])
@@ -470,7 +484,7 @@ class _SpatialChunk(_Chunk):
 
     def _step(self, n, t0, t1):
         p = self.p
-        bp = p['opening']
+        bp = p['open_at']
         any_split = any_closing = False
         if not self.all_open:
             pending_open = ~self.opened & self.live
@@ -544,7 +558,9 @@ class _SpatialChunk(_Chunk):
         # cargo's air-relative speed below 1.05 V_e.
         dx, dy, dz = y1[6] - y1[0], y1[7] - y1[1], y1[8] - y1[2]
         reach = dz * p['tan_band'][rows]
-        upright = live & ~self.eq_found[rows] & (dz > 0.0) & (dx * dx + dy * dy < reach * reach)
+        # No equilibrium before the reefing cut, as in the single-case core.
+        upright = live & ~self.eq_found[rows] & (p['cut'][rows] <= t_sub) & (dz > 0.0) \
+            & (dx * dx + dy * dy < reach * reach)
         candidate = np.zeros_like(upright)
         if upright.any():
             k = np.flatnonzero(upright)

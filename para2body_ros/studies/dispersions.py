@@ -2,8 +2,9 @@
 Dispersions of a Monte Carlo run: what may be dispersed, how it is written, how it is drawn.
 
 A dispersion names a field (an SI configuration field such as ``filling_time``, a flight or wind
-field such as ``wind_east``, or ``release_delay_s``) and a distribution: ``normal:SIGMA`` (about
-the nominal value), ``uniform:LOW:HIGH`` or ``triangular:LOW:MODE:HIGH`` (the field's values).
+field such as ``wind_east``, ``release_delay_s`` or ``reefing_cut_delay_s``) and a distribution:
+``normal:SIGMA`` (about the nominal value), ``uniform:LOW:HIGH`` or
+``triangular:LOW:MODE:HIGH`` (the field's values).
 A number ending in ``%`` is relative to the nominal value: ``normal:10%`` has a sigma of 10 % of
 the nominal's magnitude, ``uniform:-5%:5%`` spans the nominal -5 % to +5 % (of its magnitude).
 Draws are truncated to the field's accepted range (a normal draw outside it is drawn again; a
@@ -38,6 +39,7 @@ MAX_REDRAWS = 100_000
 """Draws of a truncated normal before giving up (at MIN_ACCEPTANCE, never reached in practice)."""
 
 RELEASE_DELAY = 'release_delay_s'
+CUT_DELAY = 'reefing_cut_delay_s'
 TURBULENCE_OFFSET = 'turbulence_offset_s'
 
 WIND_FIELDS = {spec.name: spec for spec in (
@@ -49,6 +51,8 @@ WIND_FIELDS = {spec.name: spec for spec in (
     FieldSpec(RELEASE_DELAY, 's', RELEASE_DELAY, 'release later than planned by this many s '
               '(the aircraft flies on: an along-track position error)', -60.0, 60.0, True,
               True),
+    FieldSpec(CUT_DELAY, 's', CUT_DELAY, 'cut the reefing line this many s after release '
+              '(rounded to whole steps; 0: at release, as the report)', 0.0, 60.0, True, True),
 )}
 """Fields of the Monte Carlo run beside the configuration's and the flight's."""
 
@@ -62,7 +66,8 @@ LAYER_FIELDS = {
 }
 """Per-layer fields: the prefix, then the profile row number K (1 = the file's first row)."""
 
-NOMINAL = {'wind_speed_scale': 1.0, 'wind_direction_offset_deg': 0.0, RELEASE_DELAY: 0.0}
+NOMINAL = {'wind_speed_scale': 1.0, 'wind_direction_offset_deg': 0.0, RELEASE_DELAY: 0.0,
+           CUT_DELAY: 0.0}
 
 _EXCLUDED = {'equilibrium_speed', 'turbulence_seed'}
 

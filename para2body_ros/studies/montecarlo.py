@@ -224,7 +224,9 @@ def run_chunk(plan, lo, hi):
         target = plan.target if plan.target is not None else (0.0, 0.0)
         result = spatial_batch.run([configs[k] for k in flying], plan.dt, headings=headings,
                                    release_altitudes=altitudes, aircraft_starts=starts,
-                                   targets=target, winds=ensemble, t_end=plan.t_end)
+                                   targets=target, winds=ensemble, t_end=plan.t_end,
+                                   cut_delays=[inputs[k].get(disp.CUT_DELAY, 0.0)
+                                               for k in flying])
         chunk.fill(flying, [configs[k] for k in flying], result)
     return chunk
 
