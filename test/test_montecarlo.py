@@ -17,10 +17,11 @@ import pytest
 PROFILE = 'altitude_m,speed_mps,from_deg\n0,3,270\n60,6,280\n150,9,300\n'
 # A small, quick run that exercises every kind of input: configuration fields (absolute and
 # relative), the constant wind, a profile layer, the whole profile, the release time and the
-# turbulence offset.
+# turbulence offset, the reefing cut.
 DISPERSIONS = ('filling_time=normal:10%', 'wind_north=uniform:-2:2',
                'wind_speed_scale_2=triangular:0.8:1:1.3', 'wind_direction_offset_deg=normal:8',
-               'release_delay_s=normal:0.5', 'line_length=uniform:-5%:5%')
+               'release_delay_s=normal:0.5', 'line_length=uniform:-5%:5%',
+               'reefing_cut_delay_s=uniform:0:1.5')
 COMMON = ('--cases', '1', '--release-altitude', '120', '--seed', '42', '--dt', '0.05',
           '--turbulence', 'light', '--target-east', '250', '--progress', 'off')
 
@@ -154,7 +155,11 @@ def test_the_batch_flies_each_drop_as_the_single_case_core_does(profile):
         wind = member.mean_velocity(plan.release_altitude)
         start = (delay * (config.aircraft_speed + wind[0]), delay * wind[1])
         sim = SpatialSimulator(config, release_altitude=plan.release_altitude,
-                               aircraft_start=start, wind=member)
+                               aircraft_start=start, wind=member, released=False)
+        sim.release()
+        for _ in range(round(inputs['reefing_cut_delay_s'] / plan.dt)):
+            sim.step(plan.dt)
+        sim.reefing_cut()
         while sim.touchdown is None:
             sim.step(plan.dt)
         assert chunk.east[k] == pytest.approx(sim.touchdown.point[0], rel=1e-9, abs=1e-9)
