@@ -181,50 +181,56 @@ def run_chunk(plan, lo, hi):
     A drop's numbers depend only on the plan and its index (every operation of the batch engine
     is element-wise over the drops), so any split of the drops gives the same numbers.
     """
+    return fly([(plan, i) for i in range(lo, hi)], lo)
+
+
+def fly(items, lo=0):
+    """
+    Draw and fly the drops ``items``, ``[(plan, drop index)]``, in one batch; return a Chunk.
+
+    The plans may differ in their configuration (the candidates of a robust optimisation, each
+    with the same drops: common random numbers); they share the wind settings, step and bound
+    of the first. The chunk's drops are numbered from ``lo``.
+    """
     from ..physics import spatial_batch
-    inputs = [draw(plan, i) for i in range(lo, hi)]
-    configs, errors = [], [None] * (hi - lo)
-    for k, x in enumerate(inputs):
+    first = items[0][0]
+    inputs = [draw(plan, i) for plan, i in items]
+    configs, errors = [], [None] * len(items)
+    for k, ((plan, _), x) in enumerate(zip(items, inputs)):
         try:
             configs.append(_config_of(plan, x))
         except InvalidConfigError as error:
             configs.append(None)
             errors[k] = str(error)
-    flying = [k for k, c in enumerate(configs) if c is not None]
-    turbulence = _turbulence(plan)
-    ensemble = _ensemble(plan, [inputs[k] for k in flying], turbulence) if flying else None
-    headings, altitudes, starts = [], [], []
-    for j, k in enumerate(flying):
-        x, config = inputs[k], configs[k]
-        heading = x.get('heading', plan.flight['heading'])
+    turbulence = _turbulence(first)
+    chunk = Chunk.empty(lo, lo + len(items), inputs, errors)
+    flying, headings, altitudes, starts = [], [], [], []
+    for k, x in enumerate(inputs):
+        config = configs[k]
+        if config is None:
+            continue
+        heading = x.get('heading', first.flight['heading'])
         delay = x.get(disp.RELEASE_DELAY, 0.0)
         # Released late (or early): the aircraft flew on for the delay at its ground velocity.
         direction = air_direction(heading, config.flight_path_angle)
-        wind = ensemble.member(j).mean_velocity(plan.release_altitude)
+        wind = _ensemble(first, [x], None).member(0).mean_velocity(first.release_altitude)
+        altitude = first.release_altitude + delay * config.aircraft_speed * direction[2]
+        if not altitude > 0.0:
+            chunk.errors[k] = (f'release_altitude = {altitude:g} m after '
+                               f'{disp.RELEASE_DELAY} = {delay:g} s is out of range: accepted '
+                               '(0, inf) m')
+            continue
+        flying.append(k)
         headings.append(heading)
+        altitudes.append(altitude)
         starts.append(tuple(delay * (config.aircraft_speed * direction[a] + wind[a])
                             for a in (0, 1)))
-        altitudes.append(plan.release_altitude + delay * config.aircraft_speed * direction[2])
-    chunk = Chunk.empty(lo, hi, inputs, errors)
-    bad = [j for j, h in enumerate(altitudes) if not h > 0.0]
-    for j in bad:
-        delay = inputs[flying[j]][disp.RELEASE_DELAY]
-        chunk.errors[flying[j]] = (f'release_altitude = {altitudes[j]:g} m after '
-                                   f'{disp.RELEASE_DELAY} = {delay:g} s is out of range: '
-                                   'accepted (0, inf) m')
-    if bad:
-        keep = [j for j in range(len(flying)) if j not in set(bad)]
-        flying = [flying[j] for j in keep]
-        headings = [headings[j] for j in keep]
-        altitudes = [altitudes[j] for j in keep]
-        starts = [starts[j] for j in keep]
-        ensemble = (_ensemble(plan, [inputs[k] for k in flying], turbulence)
-                    if flying else None)
     if flying:
-        target = plan.target if plan.target is not None else (0.0, 0.0)
-        result = spatial_batch.run([configs[k] for k in flying], plan.dt, headings=headings,
+        ensemble = _ensemble(first, [inputs[k] for k in flying], turbulence)
+        target = first.target if first.target is not None else (0.0, 0.0)
+        result = spatial_batch.run([configs[k] for k in flying], first.dt, headings=headings,
                                    release_altitudes=altitudes, aircraft_starts=starts,
-                                   targets=target, winds=ensemble, t_end=plan.t_end,
+                                   targets=target, winds=ensemble, t_end=first.t_end,
                                    cut_delays=[inputs[k].get(disp.CUT_DELAY, 0.0)
                                                for k in flying])
         chunk.fill(flying, [configs[k] for k in flying], result)
