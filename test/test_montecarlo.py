@@ -1,5 +1,6 @@
 """``montecarlo``: dispersions, bit-identical chunks, workers and Dask, statistics, files."""
 
+import dataclasses
 import json
 import math
 import socket
@@ -384,3 +385,50 @@ def test_the_package_imports_no_dask_unless_asked(run_exe):
             "print(any(k.startswith(('dask', 'distributed')) for k in sys.modules))")
     result = run_exe([str(TOOLS_BIN / 'python'), '-c', code])
     assert result.stdout.strip().splitlines()[-1] == 'False', str(result)
+
+
+# The robust optimiser.
+
+def test_the_robust_optimiser_scores_every_candidate_on_the_same_drops(tmp_path):
+    from para2body_ros.studies import optimize
+    dispersions = [disp.parse(t) for t in ('filling_time=normal:10%', 'wind_east=normal:2',
+                                           'release_delay_s=normal:0.5')]
+    report = optimize.robust(table1.case(1), (2.0, 10.0), 4.0, dispersions=dispersions,
+                             samples=12, seed=3, statistic='p95_z_eq', release_altitude=300.0,
+                             dt=0.05, refinements=1, fine_points=3)
+    coarse = {c[0]: c[2] for c in report['scans'][0]['candidates']}
+    fine = {c[0]: c[2] for c in report['scans'][1]['candidates']}
+    # Common random numbers: a candidate scored twice gets the same score, bit for bit.
+    for t in set(coarse) & set(fine):
+        assert coarse[t] == fine[t]
+    assert report['value'] == min(list(coarse.values()) + list(fine.values()))
+    # The optimum's score is the statistic of a Monte Carlo run of that configuration.
+    config = dataclasses.replace(table1.case(1), filling_time=report['t_f_s'])
+    plan = mc.Plan(config=config, dispersions=tuple(dispersions), n=12, seed=3,
+                   release_altitude=300.0, dt=0.05,
+                   t_end=mc.drops.fall_bound(table1.case(1), 300.0),
+                   flight=dict(mc.scanning.FLIGHT_DEFAULTS))
+    chunk = mc.run_chunk(plan, 0, 12)
+    loss = np.where(np.isfinite(chunk.altitude_loss), chunk.altitude_loss, np.inf)
+    assert report['value'] == float(np.percentile(loss, 95.0, method='inverted_cdf'))
+    with pytest.raises(disp.DispersionError, match='would replace'):
+        optimize.robust(table1.case(1), (2.0, 10.0), 4.0, samples=4,
+                        dispersions=[disp.parse('filling_time=uniform:3:5')])
+
+
+def test_optimize_dispersions_on_the_command_line(run_exe, tmp_path):
+    path = tmp_path / 'd.yaml'
+    path.write_text('filling_time: normal:10%\nwind_north: uniform:-2:2\n')
+    result = run_exe(['optimize', '--case', '1', '--t-f', '3:9', '--step', '3', '--dispersions',
+                      path, '--samples', '8', '--release-altitude', '250', '--dt', '0.05',
+                      '--statistic', 'cep95', '--json', tmp_path / 'r.json'], timeout=300)
+    result.check()
+    assert 'robust: cep95' in result.stdout and '<- best' in result.stdout
+    report = json.loads((tmp_path / 'r.json').read_text())
+    assert report['statistic'] == 'cep95' and 3.0 <= report['t_f_s'] <= 9.0
+    assert math.isfinite(report['value']) and report['value'] > 0.0
+    path.write_text('filling_time: uniform:3:5\n')
+    bad = run_exe(['optimize', '--case', '1', '--dispersions', path, '--json',
+                   tmp_path / 'bad.json'])
+    assert bad.returncode == 2 and len(bad.stderr.strip().splitlines()) == 1, str(bad)
+    assert 'would replace' in bad.stderr and not (tmp_path / 'bad.json').exists()

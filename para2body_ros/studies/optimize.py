@@ -4,15 +4,22 @@
 The objective is discontinuous in t_f and l (each extra oscillation before equilibrium adds a
 step), so the optimiser scans, refines inside the best bracket and reports the neighbouring
 steps. README, "Parameter scans, the batch engine, the report's figures and the optimiser".
+With ``--dispersions`` it is robust: each candidate is scored by a statistic (e.g. the 95th
+percentile of the altitude loss, or CEP95) over the same dispersed drops (:func:`robust`).
 """
 
 import dataclasses
 import json
 import math
+import multiprocessing
 import sys
+import types
 
 import numpy as np
 
+from . import dispersions as disp
+from . import drops as drop_plans
+from . import montecarlo
 from . import scans as scanning
 from .. import cli
 from ..physics import batch, table1
@@ -125,6 +132,194 @@ def optimize(base, t_range, t_step, *, l_range=None, l_step=None, dt=0.01, t_end
     }
 
 
+STATISTICS = {
+    'p95_z_eq': '95th percentile of the altitude loss to equilibrium (m)',
+    'p50_z_eq': 'median altitude loss to equilibrium (m)',
+    'mean_z_eq': 'mean altitude loss to equilibrium (m)',
+    'cep95': 'CEP95 about the mean point of impact (m)',
+    'cep50': 'CEP50 about the mean point of impact (m)',
+    'p95_peak_tension': '95th percentile of the peak line tension (N)',
+}
+"""The statistics a robust optimisation may minimise. A drop that misses what a statistic needs
+(no equilibrium above the ground; not landed; failed) counts as infinitely bad."""
+
+ROBUST_FINE_POINTS = 9
+"""Points of each refinement scan of a robust optimisation."""
+
+ROBUST_REFINEMENTS = 2
+"""Refinements of a robust optimisation."""
+
+
+def score(chunk, statistic):
+    """Return ``statistic`` of the drops of a :class:`.montecarlo.Chunk` (lower is better)."""
+    failed = chunk.status == 2
+    if statistic.endswith('z_eq'):
+        values = np.where(np.isfinite(chunk.altitude_loss) & ~failed, chunk.altitude_loss,
+                          np.inf)
+    elif statistic == 'p95_peak_tension':
+        values = np.where(~failed, chunk.peak_tension, np.inf)
+    else:
+        landed = chunk.status == 0
+        if not landed.all():
+            return math.inf
+        east, north = chunk.east, chunk.north
+        values = np.hypot(east - east.mean(), north - north.mean())
+    if statistic.startswith('mean'):
+        return float(values.mean())
+    q = 95.0 if statistic.startswith(('p95', 'cep95')) else 50.0
+    # An order statistic (no interpolation), so that an infinite drop makes no NaN.
+    return float(np.percentile(values, q, method='inverted_cdf'))
+
+
+_SHARED = None
+"""What forked workers inherit: the drops of a robust evaluation."""
+
+
+def check_dispersions(dispersions):
+    """
+    Refuse a dispersion that would replace the candidates' t_f or l instead of scattering it.
+
+    :raises DispersionError: naming the dispersion and what is accepted.
+    """
+    for d in dispersions:
+        if d.name in ('filling_time', 'line_length') and d.kind != 'normal' \
+                and not all(d.relative):
+            raise disp.DispersionError(
+                f"{d.name}={d.text()} would replace the candidate's {d.name}: accepted a "
+                'normal or a relative (%) dispersion of it')
+
+
+def _fly_slice(bounds):
+    lo, hi = bounds
+    return montecarlo.fly(_SHARED[lo:hi])
+
+
+def robust(base, t_range, t_step, *, dispersions, samples, seed=0, statistic='p95_z_eq',
+           release_altitude=457.2, l_range=None, l_step=None, dt=0.01, workers=1,
+           refinements=ROBUST_REFINEMENTS, fine_points=ROBUST_FINE_POINTS):
+    """
+    Find the t_f (and l) that minimise ``statistic`` over ``samples`` dispersed drops.
+
+    Every candidate flies the same drops (drop i draws each field from its own generator of
+    ``seed``, :func:`.dispersions.generator`): common random numbers, so two candidates differ
+    by their t_f and l, not by their luck. A coarse scan, then ``refinements`` scans of
+    ``fine_points`` around the best. Drops are flown to the ground from ``release_altitude``.
+
+    :param dispersions: :class:`.dispersions.Dispersion` list; a dispersion of ``filling_time``
+        or ``line_length`` must be about the candidate (normal, or relative numbers).
+    :returns: a dict: the optimum and its statistic, the nominal statistic there, the scans.
+    """
+    check_dispersions(dispersions)
+    if statistic not in STATISTICS:
+        raise ValueError(f'statistic {statistic!r} is unknown: accepted '
+                         f'{", ".join(STATISTICS)}')
+    t_lo, t_hi = t_range
+    t_values = cli.inclusive_range(t_lo, t_hi, t_step, MAX_COARSE)
+    l_values = ([base.line_length] if l_range is None
+                else cli.inclusive_range(l_range[0], l_range[1], l_step, MAX_COARSE))
+    t_end = drop_plans.fall_bound(base, release_altitude)
+    plans = {}
+
+    def plan(length, t):
+        key = (length, t)
+        if key not in plans:
+            config = dataclasses.replace(base, line_length=length, filling_time=t)
+            p = montecarlo.Plan(config=config, dispersions=tuple(dispersions), n=samples,
+                                seed=seed, release_altitude=release_altitude, dt=dt,
+                                t_end=t_end, flight=dict(scanning.FLIGHT_DEFAULTS))
+            montecarlo.check(p)
+            plans[key] = p
+        return plans[key]
+
+    def evaluate(pairs):
+        global _SHARED
+        items = [(plan(length, t), i) for length, t in pairs for i in range(samples)]
+        size = -(-len(items) // max(1, workers))
+        bounds = [(lo, min(lo + size, len(items))) for lo in range(0, len(items), size)]
+        if workers > 1 and len(bounds) > 1:
+            _SHARED = items
+            try:
+                with multiprocessing.get_context('fork').Pool(len(bounds)) as pool:
+                    parts = pool.map(_fly_slice, bounds)
+            finally:
+                _SHARED = None
+        else:
+            parts = [montecarlo.fly(items[lo:hi]) for lo, hi in bounds]
+        out = []
+        for c in range(len(pairs)):
+            lo, hi = c * samples, (c + 1) * samples
+            part = next(p for p, (a, b) in zip(parts, bounds) if a <= lo < b)
+            offset = next(a for a, b in bounds if a <= lo < b)
+            out.append(score(_slice(part, lo - offset, hi - offset), statistic))
+        return out
+
+    coarse_pairs = [(length, t) for length in l_values for t in t_values]
+    coarse = evaluate(coarse_pairs)
+    if not any(math.isfinite(v) for v in coarse):
+        raise ValueError(f'no candidate has a finite {statistic} (every one has drops that do '
+                         'not reach what it needs: equilibrium above the ground, or the ground)')
+    k = int(np.argmin(coarse))
+    best_l, best_t = coarse_pairs[k]
+    best = coarse[k]
+    scans = [{'stage': 'coarse', 'candidates': [[t, length / FT, v] for (length, t), v
+                                                in zip(coarse_pairs, coarse)]}]
+    t_width, l_width = t_step, (l_step or 0.0)
+    for stage in range(refinements):
+        t_fine = np.linspace(max(best_t - t_width, t_lo), min(best_t + t_width, t_hi),
+                             fine_points)
+        l_fine = ([best_l] if l_range is None else
+                  np.linspace(max(best_l - l_width, l_range[0]),
+                              min(best_l + l_width, l_range[1]), 3))
+        pairs = [(float(lv), float(tv)) for lv in l_fine for tv in t_fine]
+        values = evaluate(pairs)
+        m = int(np.argmin(values))
+        if values[m] <= best:
+            best, (best_l, best_t) = values[m], pairs[m]
+        scans.append({'stage': f'refinement {stage + 1}',
+                      'candidates': [[t, length / FT, v] for (length, t), v
+                                     in zip(pairs, values)]})
+        t_width = 2.0 * float(t_fine[1] - t_fine[0])
+        l_width = l_width / 3.0
+    nominal = _losses([dataclasses.replace(base, line_length=best_l, filling_time=best_t)],
+                      dt, T_END, 1)[0][0]
+    return {
+        'statistic': statistic, 'statistic_meaning': STATISTICS[statistic],
+        't_f_s': best_t, 'l_ft': best_l / FT, 'value': best,
+        'nominal_z_eq_ft': _ft(nominal), 'samples': samples, 'seed': seed,
+        'release_altitude_m': release_altitude, 'dt_s': dt,
+        'dispersions': {d.name: d.text() for d in dispersions},
+        't_f_range_s': [t_lo, t_hi], 'scans': scans,
+        'runs': samples * sum(len(s['candidates']) for s in scans),
+    }
+
+
+def _slice(chunk, lo, hi):
+    """Return the drops ``lo`` to ``hi - 1`` of a chunk (only the arrays :func:`score` reads)."""
+    return types.SimpleNamespace(
+        status=chunk.status[lo:hi], altitude_loss=chunk.altitude_loss[lo:hi],
+        peak_tension=chunk.peak_tension[lo:hi], east=chunk.east[lo:hi],
+        north=chunk.north[lo:hi])
+
+
+def format_robust(label, report):
+    """Return the printed report of :func:`robust`."""
+    unit = 'N' if report['statistic'] == 'p95_peak_tension' else 'm'
+    lines = [f"optimize: {label}, robust: {report['statistic']} ({report['statistic_meaning']}) "
+             f"over {report['samples']} dispersed drops per candidate (seed {report['seed']}, "
+             f"the same drops for every candidate), {report['runs']} drops in all"]
+    lines.append(f"optimum: t_f = {report['t_f_s']:.4f} s, l = {report['l_ft']:.1f} ft: "
+                 f"{report['statistic']} = {report['value']:.4g} {unit}"
+                 + ('' if report['nominal_z_eq_ft'] is None else
+                    f" (nominal drop there: z_eq = {report['nominal_z_eq_ft']:.1f} ft)"))
+    for scan in report['scans']:
+        lines.append(f"  {scan['stage']}:")
+        for t, l_ft, value in scan['candidates']:
+            shown = 'inf' if not math.isfinite(value) else f'{value:.4g} {unit}'
+            mark = '  <- best' if (t, l_ft) == (report['t_f_s'], report['l_ft']) else ''
+            lines.append(f'    t_f = {t:8.4f} s  l = {l_ft:6.1f} ft  {shown}{mark}')
+    return '\n'.join(lines)
+
+
 def _ft(value):
     return float(value) / FT if math.isfinite(value) else None
 
@@ -196,6 +391,21 @@ def build_parser():
     parser.add_argument('--workers', type=cli.worker_count, default=1,
                         help='processes (0: one per CPU; default 1)')
     parser.add_argument('--json', metavar='PATH', help='write the report as JSON to PATH')
+    robust_group = parser.add_argument_group(
+        'robust optimisation', 'score each candidate by a statistic over dispersed drops flown '
+        'to the ground (the same drops for every candidate) instead of the nominal drop')
+    robust_group.add_argument('--dispersions', metavar='FILE',
+                              help='a montecarlo dispersion file (YAML); turns the robust '
+                                   'optimisation on')
+    robust_group.add_argument('--statistic', choices=tuple(STATISTICS), default='p95_z_eq',
+                              help='what to minimise (default p95_z_eq)')
+    robust_group.add_argument('--samples', type=cli.integer_in(2, 100_000), default=100,
+                              help='dispersed drops per candidate (default 100)')
+    robust_group.add_argument('--seed', type=cli.integer_in(0, 2**63 - 1), default=0,
+                              help='master seed of the drops (default 0)')
+    robust_group.add_argument('--release-altitude', type=cli.bounded_float(0.0, 1e5, 'm'),
+                              default=457.2, metavar='M',
+                              help='release height of the drops, m (default 457.2)')
     return parser
 
 
@@ -235,6 +445,23 @@ def main(argv=None):
         cli.check_steps(args.dt, T_END, coarse + REFINEMENTS * FINE_POINTS * 5)
     except ValueError as error:
         parser.error(str(error))
+    dispersions = None
+    if args.dispersions:
+        try:
+            dispersions = disp.load(args.dispersions)
+            check_dispersions(dispersions)
+            for d in dispersions:
+                d.check(getattr(base, d.name) if hasattr(base, d.name) else
+                        disp.NOMINAL.get(d.name, scanning.FLIGHT_DEFAULTS.get(d.name, 0.0)))
+        except disp.DispersionError as error:
+            parser.error(f'--dispersions: {error}')
+        runs = (coarse + ROBUST_REFINEMENTS * ROBUST_FINE_POINTS * (3 if l_range else 1)) \
+            * args.samples
+        try:
+            cli.check_steps(args.dt, drop_plans.fall_bound(base, args.release_altitude), runs,
+                            t_end_name='the ground bound')
+        except ValueError as error:
+            parser.error(str(error))
     stream = None
     if args.json:
         try:
@@ -242,9 +469,16 @@ def main(argv=None):
         except OSError as error:
             parser.error(f'--json: cannot write {args.json!r}: {error.strerror or error}')
     try:
-        report = optimize(base, tuple(args.t_f), args.step, l_range=l_range, l_step=l_step,
-                          dt=args.dt, t_end=T_END, workers=args.workers)
-        print(format_report(label, report))
+        if dispersions is not None:
+            report = robust(base, tuple(args.t_f), args.step, dispersions=dispersions,
+                            samples=args.samples, seed=args.seed, statistic=args.statistic,
+                            release_altitude=args.release_altitude, l_range=l_range,
+                            l_step=l_step, dt=args.dt, workers=args.workers)
+            print(format_robust(label, report))
+        else:
+            report = optimize(base, tuple(args.t_f), args.step, l_range=l_range,
+                              l_step=l_step, dt=args.dt, t_end=T_END, workers=args.workers)
+            print(format_report(label, report))
         if stream:
             json.dump(report, stream, indent=1)
             stream.close()
