@@ -82,8 +82,8 @@ class WindEnsemble:
             z, e, n = (np.array(c, dtype=float) for c in zip(*self.rows))
             k = z.size
             scale = np.ones((k, m)) if layer_scale is None else np.asarray(layer_scale, float)
-            turn = np.zeros((k, m)) if layer_turn_deg is None else np.asarray(layer_turn_deg,
-                                                                                float)
+            turn = (np.zeros((k, m)) if layer_turn_deg is None
+                    else np.asarray(layer_turn_deg, float))
             if scale.shape != (k, m) or turn.shape != (k, m):
                 raise ValueError(f'the layer arrays have shapes {scale.shape}, {turn.shape}: '
                                  f'accepted ({k}, {m})')
