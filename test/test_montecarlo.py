@@ -360,6 +360,17 @@ def test_bad_input_is_one_line_exit_2_nothing_written(run_exe, tmp_path, args, m
     assert not (tmp_path / 'a.jsonl').exists() and not (tmp_path / 'a.csv').exists()
 
 
+def test_the_example_dispersion_file_loads_and_flies():
+    from para2body_ros.paths import share_dir
+    loaded = disp.load(share_dir() / 'config' / 'dispersions.yaml')
+    assert len(loaded) >= 8 and {d.kind for d in loaded} == {'normal', 'uniform', 'triangular'}
+    plan = mc.Plan(config=table1.case(1), dispersions=tuple(loaded), n=4, seed=0,
+                   release_altitude=100.0, dt=0.05, t_end=100.0,
+                   flight=dict(mc.scanning.FLIGHT_DEFAULTS))
+    mc.check(plan)
+    assert (mc.run_chunk(plan, 0, 4).status == 0).all()
+
+
 def test_a_bad_dispersion_file_is_one_line_exit_2(run_exe, tmp_path):
     path = tmp_path / 'd.yaml'
     path.write_text('filling_time: normal:0.5\nno_such: uniform:1:2\n')

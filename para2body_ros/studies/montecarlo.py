@@ -735,7 +735,7 @@ def build_parser():
     parser.add_argument('--json', metavar='PATH', help='write one JSON object per drop per line')
     parser.add_argument('--csv', metavar='PATH', help='write a CSV table of the drops')
     parser.add_argument('--parquet', metavar='PATH',
-                        help='write a Parquet table of the drops (needs pyarrow)')
+                        help='refused: Parquet needs pyarrow, which the locks leave out')
     parser.add_argument('--geojson', metavar='PATH',
                         help='write the impact points and the ellipses as GeoJSON')
     parser.add_argument('--summary', metavar='PATH', help='write the summary as JSON')
@@ -823,12 +823,11 @@ def _plan(parser, args):
 
 def _open_outputs(parser, args):
     if args.parquet:
-        try:
-            import pyarrow  # noqa: F401
-        except ImportError:
-            parser.error('--parquet needs the pyarrow package, which is not installed: pip '
-                         'install pyarrow (or use --csv / --json)')
-        parser.error('--parquet: writing Parquet is not implemented yet; use --csv or --json')
+        # pyarrow is a 40 MB wheel (over 100 MB installed) that nothing else here needs: left
+        # out of the locks. CSV and JSON lines stream as well and pandas and Dask read both.
+        parser.error('--parquet is not supported: it needs the pyarrow package, which the '
+                     'locks leave out (README, "Monte Carlo dispersion"); use --csv or --json, '
+                     'which pandas and Dask read')
     outputs = {}
     for option, path in (('--json', args.json), ('--csv', args.csv)):
         if path:
