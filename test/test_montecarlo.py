@@ -308,11 +308,12 @@ def test_a_dask_scheduler_and_two_workers_give_the_local_numbers(run_exe, tmp_pa
     try:
         procs.append(subprocess.Popen(
             [str(TOOLS_BIN / 'dask'), 'scheduler', '--host', '127.0.0.1', '--port', str(port),
-             '--dashboard-address', ':0', '--no-dashboard'], env=env, cwd=tmp_path,
+             '--dashboard-address', '127.0.0.1:0'], env=env, cwd=tmp_path,
             stdout=subprocess.DEVNULL, stderr=open(tmp_path / 'scheduler.log', 'w')))
         procs.append(subprocess.Popen(
             [str(TOOLS_BIN / 'dask'), 'worker', address, '--nworkers', '2', '--nthreads', '1',
-             '--no-dashboard', '--host', '127.0.0.1'], env=env, cwd=tmp_path,
+             '--host', '127.0.0.1', '--dashboard-address', '127.0.0.1:0'], env=env,
+            cwd=tmp_path,
             stdout=subprocess.DEVNULL, stderr=open(tmp_path / 'worker.log', 'w')))
         from dask.distributed import Client
         deadline = time.monotonic() + 90.0

@@ -407,8 +407,10 @@ def dask_client(address=None, workers=2, timeout=5.0):
     _dask_environ()
     from dask.distributed import Client, LocalCluster
     if address is None:
-        cluster = LocalCluster(n_workers=workers, threads_per_worker=1,
-                               dashboard_address=None, processes=True)
+        # Everything on loopback; the scheduler's HTTP server (dashboard_address=None would take
+        # port 8787, which another cluster may hold) on a free loopback port.
+        cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                               host='127.0.0.1', dashboard_address='127.0.0.1:0')
         return Client(cluster), cluster
     try:
         return Client(address, timeout=timeout), None
