@@ -3,6 +3,8 @@
 import dataclasses
 import json
 import math
+import os
+import signal
 import socket
 import subprocess
 import time
@@ -300,50 +302,85 @@ def _free_port():
         return s.getsockname()[1]
 
 
-def test_a_dask_scheduler_and_two_workers_give_the_local_numbers(run_exe, tmp_path, profile):
-    port = _free_port()
-    address = f'tcp://127.0.0.1:{port}'
-    env = make_ros_env()
-    procs = []
-    try:
-        procs.append(subprocess.Popen(
-            [str(TOOLS_BIN / 'dask'), 'scheduler', '--host', '127.0.0.1', '--port', str(port),
-             '--dashboard-address', '127.0.0.1:0'], env=env, cwd=tmp_path,
-            stdout=subprocess.DEVNULL, stderr=open(tmp_path / 'scheduler.log', 'w')))
-        procs.append(subprocess.Popen(
-            [str(TOOLS_BIN / 'dask'), 'worker', address, '--nworkers', '2', '--nthreads', '1',
-             '--host', '127.0.0.1', '--dashboard-address', '127.0.0.1:0'], env=env,
-            cwd=tmp_path,
-            stdout=subprocess.DEVNULL, stderr=open(tmp_path / 'worker.log', 'w')))
+class _Cluster:
+    """A ``dask scheduler`` and a ``dask worker`` of two processes on 127.0.0.1 (subprocesses)."""
+
+    def __init__(self, tmp_path):
+        self.port = _free_port()
+        self.address = f'tcp://127.0.0.1:{self.port}'
+        env = make_ros_env()
+        self.logs = tmp_path
+        self.procs = [subprocess.Popen(
+            [str(TOOLS_BIN / 'dask'), 'scheduler', '--host', '127.0.0.1', '--port',
+             str(self.port), '--dashboard-address', '127.0.0.1:0'], env=env, cwd=tmp_path,
+            stdout=subprocess.DEVNULL, stderr=open(tmp_path / 'scheduler.log', 'w'))]
+        self.procs.append(subprocess.Popen(
+            [str(TOOLS_BIN / 'dask'), 'worker', self.address, '--nworkers', '2', '--nthreads',
+             '1', '--host', '127.0.0.1', '--dashboard-address', '127.0.0.1:0'], env=env,
+            cwd=tmp_path, stdout=subprocess.DEVNULL, stderr=open(tmp_path / 'worker.log', 'w')))
         from dask.distributed import Client
         deadline = time.monotonic() + 90.0
-        client = None
-        while time.monotonic() < deadline:
+        self.client = None
+        while self.client is None and time.monotonic() < deadline:
             try:
-                client = Client(address, timeout=2)
-                break
+                self.client = Client(self.address, timeout=2)
             except OSError:
                 time.sleep(0.5)
-        assert client is not None, (tmp_path / 'scheduler.log').read_text()
-        try:
-            client.wait_for_workers(2, timeout=90)
-        finally:
-            client.close()
-        args = [*COMMON, '--n', '12', '--wind-profile', profile, '--chunk-size', '4',
-                '--disperse', 'filling_time=normal:10%', '--disperse', 'wind_east=normal:2']
-        _cli(run_exe, *args, '--json', tmp_path / 'local.jsonl').check()
-        _cli(run_exe, *args, '--json', tmp_path / 'dask.jsonl', '--dask-scheduler',
-             address).check()
-        assert (tmp_path / 'local.jsonl').read_text() == (tmp_path / 'dask.jsonl').read_text()
-    finally:
-        for proc in reversed(procs):
+        assert self.client is not None, (tmp_path / 'scheduler.log').read_text()
+        self.client.wait_for_workers(2, timeout=90)
+
+    def close(self):
+        if self.client is not None:
+            self.client.close()
+        for proc in reversed(self.procs):
             proc.terminate()
-        for proc in reversed(procs):
+        for proc in reversed(self.procs):
             try:
                 proc.wait(timeout=20)
             except subprocess.TimeoutExpired:
                 proc.kill()
                 proc.wait()
+
+
+@pytest.fixture
+def dask_cluster(tmp_path):
+    cluster = _Cluster(tmp_path)
+    yield cluster
+    cluster.close()
+
+
+def test_a_dask_scheduler_and_two_workers_give_the_local_numbers(run_exe, tmp_path, profile,
+                                                                 dask_cluster):
+    args = [*COMMON, '--n', '12', '--wind-profile', profile, '--chunk-size', '4',
+            '--disperse', 'filling_time=normal:10%', '--disperse', 'wind_east=normal:2']
+    _cli(run_exe, *args, '--json', tmp_path / 'local.jsonl').check()
+    _cli(run_exe, *args, '--json', tmp_path / 'dask.jsonl', '--dask-scheduler',
+         dask_cluster.address).check()
+    assert (tmp_path / 'local.jsonl').read_text() == (tmp_path / 'dask.jsonl').read_text()
+
+
+def test_a_worker_killed_mid_run_changes_nothing(tmp_path, profile, dask_cluster):
+    # SIGKILL the worker process that is computing a chunk: the scheduler gives the chunk to
+    # another worker (the nanny restarts the dead one), and the numbers are the same.
+    plan = _plan(profile, n=64)
+    bounds = mc.chunk_bounds(plan.n, 4)
+    local = _records(mc.run_local(plan, bounds), plan)
+    client = dask_cluster.client
+    chunks = mc.run_dask(plan, bounds, client)
+    first = next(chunks)  # the run is under way
+    killed = None
+    deadline = time.monotonic() + 60.0
+    while killed is None and time.monotonic() < deadline:
+        busy = [w for w, tasks in client.processing().items() if tasks]
+        if busy:
+            pid = client.run(os.getpid, workers=[busy[0]])[busy[0]]
+            os.kill(pid, signal.SIGKILL)
+            killed = pid
+        else:
+            time.sleep(0.05)
+    assert killed is not None, 'no worker was busy'
+    on_dask = _records([first, *chunks], plan)
+    assert on_dask == local
 
 
 @pytest.mark.parametrize('args, message', [
