@@ -1,10 +1,12 @@
 """
 Many spatial drops at once: :class:`~.spatial.SpatialSimulator`'s stepping, vectorised with numpy.
 
-:func:`run` flies a list of :class:`~.config.AirdropConfig` from release (and reefing cut) at
-t = 0 to the ground, each with its own heading, release altitude, aircraft start, target, wind
-model and atmosphere, on a ``(12, M)`` state in the drop zone's ``map`` frame. It repeats what
-the single-case spatial core does, with every per-case number an element of a numpy array:
+:func:`run` flies a list of :class:`~.config.AirdropConfig` from release at t = 0 to the
+ground, each with its own heading, release altitude, aircraft start, target, wind model (or
+member of a :class:`~.wind_ensemble.WindEnsemble`), atmosphere and reefing cut (at release, or
+a whole number of steps after it), on a ``(12, M)`` state in the drop zone's ``map`` frame. It
+repeats what the single-case spatial core does, with every per-case number an element of a
+numpy array:
 
 - the same Runge-Kutta-Gill step (:func:`.integrator.rk_gill_step` with an array of step
   lengths) on the same forces as :func:`.spatial_stepper.spatial_derivatives`, the operations in
