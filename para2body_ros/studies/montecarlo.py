@@ -18,6 +18,7 @@ import math
 import multiprocessing
 import os
 import sys
+import uuid
 
 import numpy as np
 
@@ -429,8 +430,9 @@ def run_dask(plan, bounds, client):
     """
     from dask.distributed import as_completed
     shared = client.scatter(plan, broadcast=True)
+    run = uuid.uuid4().hex  # task keys of this run only: a cluster never hands back old results
     futures = [client.submit(run_chunk, shared, lo, hi, pure=False, retries=3,
-                             key=f'montecarlo-{plan.seed}-{lo}-{hi}-{os.getpid()}-{id(bounds)}')
+                             key=f'montecarlo-{run}-{lo}-{hi}')
                for lo, hi in bounds]
     position = {f.key: k for k, f in enumerate(futures)}
     ready, next_index = {}, 0
