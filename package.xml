@@ -32,7 +32,7 @@
        requirements.txt with pip (see README.md). -->
   <exec_depend>python3-mcap-pip</exec_depend>
   <exec_depend>python3-rosbags-pip</exec_depend>
-  <!-- Dask (montecarlo --dask local / --dask-scheduler): Debian/Ubuntu python3-distributed. -->
+  <!-- Dask, for the Monte Carlo command on a cluster: Debian/Ubuntu python3-distributed. -->
   <exec_depend>python3-distributed</exec_depend>
 
   <!-- The standard ament_python lint tests (test/test_flake8.py, test/test_pep257.py). -->

@@ -257,9 +257,17 @@ def test_the_command_writes_every_output(run_exe, tmp_path, profile):
     assert [r['drop'] for r in rows] == list(range(30))
     names = [d.split('=')[0] for d in DISPERSIONS] + ['turbulence_offset_s']
     for key in names + ['landing_east_m', 'landing_north_m', 'time_of_fall_s',
-                        'landing_speed_mps', 'peak_tension_n', 'z_eq_m', 'miss_distance_m',
-                        'peak_tension_lbf', 'z_eq_ft']:
+                        'landing_speed_mps', 'peak_tension_n', 'z_eq_m', 'miss_distance_m']:
         assert key in rows[0], key
+    # Every key of sweep --to-ground's objects but its grid (scan), the table's printed S_De
+    # and V_e, and its state at 5 s.
+    ground = {'case', 'status', 'error', 'L', 't_f_s', 'momentum_form', 'dt_s', 'S_De_ft',
+              'V_e_fps', 'reef_time_s', 'reef_time_clamped', 'initial_tension_over_W_c',
+              'z_eq_ft', 'z_eq_over_SDe', 't_eq_s', 'theta_max_deg', 'peak_tension_lbf',
+              'peak_tension_time_s', 'class', 'release_altitude_m', 'landing_east_m',
+              'landing_north_m', 'time_of_fall_s', 'landing_speed_mps', 'miss_distance_m'}
+    assert ground <= set(rows[0])
+    assert rows[0]['case'] == 1 and rows[0]['t_f_s'] == rows[0]['filling_time']
     assert list(rows[0])[1:len(names) + 1] == names
     header = (tmp_path / 'a.csv').read_text().splitlines()[0].split(',')
     assert header[:len(names) + 1] == ['drop'] + names

@@ -71,6 +71,7 @@ class Plan:
     :ivar profile_rows: the wind profile's rows, or ``None``.
     :ivar turbulence: the Dryden level; ``turbulence_seed`` its gust history's seed.
     :ivar target: the target (east, north) in ``map``, m, or ``None``.
+    :ivar case: the Table I case the configuration comes from (``None``: none), for the output.
     """
 
     config: object
@@ -85,6 +86,7 @@ class Plan:
     turbulence: str = 'none'
     turbulence_seed: int = 0
     target: object = None
+    case: object = None
 
     @property
     def drawn_names(self):
@@ -235,6 +237,7 @@ def fly(items, lo=0):
                                    cut_delays=[inputs[k].get(disp.CUT_DELAY, 0.0)
                                                for k in flying])
         chunk.fill(flying, [configs[k] for k in flying], result)
+    chunk.configs = configs
     return chunk
 
 
@@ -263,6 +266,7 @@ class Chunk:
     initial_tension: np.ndarray
     weight: np.ndarray
     approach: list
+    configs: list = None
 
     @classmethod
     def empty(cls, lo, hi, inputs, errors):
@@ -309,9 +313,20 @@ class Chunk:
             weight = self.weight[k]
             obj = {'drop': self.lo + k}
             obj.update(self.inputs[k])
+            config = self.configs[k] if self.configs else None
+            s_de = config.penetration if config is not None else math.nan
             obj.update({
                 'status': STATUSES[int(self.status[k])],
                 'error': self.errors[k],
+                'case': plan.case,
+                'L': finite(config.line_length / s_de) if config else None,
+                't_f_s': config.filling_time if config else None,
+                'momentum_form': config.momentum_form if config else None,
+                'dt_s': plan.dt,
+                'S_De_ft': finite(s_de, FT),
+                'V_e_fps': finite(config.model_equilibrium_speed, FT) if config else None,
+                'reef_time_s': config.reef_time if config else None,
+                'reef_time_clamped': config.reef_time_clamped if config else None,
                 'release_altitude_m': plan.release_altitude,
                 'landing_east_m': finite(east) if landed else None,
                 'landing_north_m': finite(north) if landed else None,
@@ -325,6 +340,7 @@ class Chunk:
             obj.update({
                 'z_eq_m': finite(self.altitude_loss[k]),
                 'z_eq_ft': finite(self.altitude_loss[k], FT),
+                'z_eq_over_SDe': finite(self.altitude_loss[k], s_de),
                 't_eq_s': finite(self.equilibrium_time[k]),
                 'theta_max_deg': finite(math.degrees(self.theta_max[k])),
                 'peak_tension_n': finite(self.peak_tension[k]),
@@ -338,9 +354,11 @@ class Chunk:
         return out
 
 
-RESULT_COLUMNS = ('status', 'error', 'release_altitude_m', 'landing_east_m', 'landing_north_m',
-                  'time_of_fall_s', 'landing_speed_mps', 'z_eq_m', 'z_eq_ft', 't_eq_s',
-                  'theta_max_deg', 'peak_tension_n', 'peak_tension_lbf', 'peak_tension_time_s',
+RESULT_COLUMNS = ('status', 'error', 'case', 'L', 't_f_s', 'momentum_form', 'dt_s', 'S_De_ft',
+                  'V_e_fps', 'reef_time_s', 'reef_time_clamped', 'release_altitude_m',
+                  'landing_east_m', 'landing_north_m', 'time_of_fall_s', 'landing_speed_mps',
+                  'z_eq_m', 'z_eq_ft', 'z_eq_over_SDe', 't_eq_s', 'theta_max_deg',
+                  'peak_tension_n', 'peak_tension_lbf', 'peak_tension_time_s',
                   'initial_tension_over_W_c', 'class')
 """The result keys of every drop's object (``miss_distance_m`` too, with a target)."""
 
@@ -774,11 +792,12 @@ def _plan(parser, args):
         parser.error('--cases and --params-file exclude each other: give one')
     if args.params_file:
         try:
-            _, config = scanning.base_from_params(args.params_file)
+            case, config = scanning.base_from_params(args.params_file)
         except scanning.ScanError as error:
             parser.error(f'--params-file: {error}')
     else:
-        config = table1.case(args.cases or 1)
+        case = args.cases or 1
+        config = table1.case(case)
     rows = None
     if args.wind_profile:
         try:
@@ -813,7 +832,7 @@ def _plan(parser, args):
     plan = Plan(config=config, dispersions=tuple(dispersions), n=args.n, seed=args.seed,
                 release_altitude=args.release_altitude, dt=args.dt, t_end=t_end,
                 flight=flight, profile_rows=rows, turbulence=args.turbulence,
-                turbulence_seed=args.turbulence_seed, target=target)
+                turbulence_seed=args.turbulence_seed, target=target, case=case)
     try:
         check(plan)
     except disp.DispersionError as error:
