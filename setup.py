@@ -30,6 +30,7 @@ CONSOLE_SCRIPTS = [
     'carp = para2body_ros.studies.carp:main',
     'carp_release = para2body_ros.ros.carp_release:main',
     'figures = para2body_ros.studies.figures:main',
+    'montecarlo = para2body_ros.studies.montecarlo:main',
     'optimize = para2body_ros.studies.optimize:main',
     'recover = para2body_ros.recording.recover:main',
     'replay = para2body_ros.ros.replay:main',

@@ -1,10 +1,12 @@
 """
 Many spatial drops at once: :class:`~.spatial.SpatialSimulator`'s stepping, vectorised with numpy.
 
-:func:`run` flies a list of :class:`~.config.AirdropConfig` from release (and reefing cut) at
-t = 0 to the ground, each with its own heading, release altitude, aircraft start, target, wind
-model and atmosphere, on a ``(12, M)`` state in the drop zone's ``map`` frame. It repeats what
-the single-case spatial core does, with every per-case number an element of a numpy array:
+:func:`run` flies a list of :class:`~.config.AirdropConfig` from release at t = 0 to the
+ground, each with its own heading, release altitude, aircraft start, target, wind model (or
+member of a :class:`~.wind_ensemble.WindEnsemble`), atmosphere and reefing cut (at release, or
+a whole number of steps after it), on a ``(12, M)`` state in the drop zone's ``map`` frame. It
+repeats what the single-case spatial core does, with every per-case number an element of a
+numpy array:
 
 - the same Runge-Kutta-Gill step (:func:`.integrator.rk_gill_step` with an array of step
   lengths) on the same forces as :func:`.spatial_stepper.spatial_derivatives`, the operations in
@@ -39,6 +41,7 @@ from .integrator import hermite, rk_gill_step
 from .spatial import SpatialSimulator, Touchdown
 from .summary import CLASSES
 from .wind import CALM
+from .wind_ensemble import EnsembleMember, WindEnsemble
 
 DEFAULT_T_END = 3600.0
 """Give up on ground contact after this many seconds unless told otherwise."""
@@ -187,8 +190,8 @@ def _models(name, value, n, attribute):
 
 
 def run(configs, dt, *, headings=0.0, release_altitudes=457.2, aircraft_starts=(0.0, 0.0),
-        targets=(0.0, 0.0), winds=None, atmospheres=None, t_end=DEFAULT_T_END,
-        chunk_size=None, workers=1):
+        targets=(0.0, 0.0), winds=None, atmospheres=None, cut_delays=0.0,
+        t_end=DEFAULT_T_END, chunk_size=None, workers=1):
     """
     Fly every configuration of ``configs`` from release to the ground with step ``dt``.
 
@@ -196,9 +199,14 @@ def run(configs, dt, *, headings=0.0, release_altitudes=457.2, aircraft_starts=(
     ``targets`` ((x, y), m), ``winds`` (wind models, ``None``: still air) and ``atmospheres``
     (``None``: the configuration's constant density) is one value for all cases or a sequence
     with one per case, as :class:`~.spatial.SpatialSimulator` takes them. Cases that share a
-    wind model object are evaluated together (one ``velocity_array`` call per stage).
+    wind model object are evaluated together (one ``velocity_array`` call per stage); a
+    :class:`.wind_ensemble.WindEnsemble` of n members gives case i member i's wind, all of them
+    evaluated in one pass per stage.
 
     :param dt: the fixed step, in s, for every case.
+    :param cut_delays: the reefing cut's delay after release, in s, one for all or one per case
+        (0: cut at release, as the report has it); rounded to whole steps, as the single-case
+        core applies a command at a step boundary. The reefed canopy holds its area until then.
     :param t_end: give up on a case still in the air at this time, in s.
     :param chunk_size: run the cases in consecutive chunks of at most this many (memory);
         ``None``: all at once (one chunk per worker). The results do not depend on it.
@@ -213,13 +221,19 @@ def run(configs, dt, *, headings=0.0, release_altitudes=457.2, aircraft_starts=(
     if not configs:
         raise ValueError('no configurations to run')
     n = len(configs)
+    if isinstance(winds, WindEnsemble):
+        if len(winds) != n:
+            raise ValueError(f'winds is an ensemble of {len(winds)} members: accepted one '
+                             f'member per configuration ({n})')
+        winds = [winds.member(i) for i in range(n)]
     cases = list(zip(
         configs, _per_case('headings', headings, n),
         _per_case('release_altitudes', release_altitudes, n),
         _per_case('aircraft_starts', aircraft_starts, n, 2),
         _per_case('targets', targets, n, 2),
         _models('winds', winds, n, 'velocity'),
-        _models('atmospheres', atmospheres, n, 'density')))
+        _models('atmospheres', atmospheres, n, 'density'),
+        [_cut_steps(d, dt) for d in _per_case('cut_delays', cut_delays, n)]))
     if not (isinstance(workers, numbers.Integral) and workers >= 0):
         raise ValueError(f'workers = {workers!r} is out of range: accepted an integer >= 0 '
                          '(0: one per CPU)')
@@ -246,6 +260,13 @@ def run(configs, dt, *, headings=0.0, release_altitudes=457.2, aircraft_starts=(
     return parts[0] if len(parts) == 1 else SpatialBatchResult.merge(parts)
 
 
+def _cut_steps(delay, dt):
+    """Return the whole steps from release to a reefing cut ``delay`` s after it."""
+    if not (delay >= 0.0 and math.isfinite(delay)):
+        raise ValueError(f'cut delay = {delay!r} s is out of range: accepted [0, inf) s')
+    return round(delay / dt)
+
+
 _SHARED = None
 """What forked workers inherit: the cases and the run arguments."""
 
@@ -260,8 +281,18 @@ class _Air:
     """The wind models and atmospheres of a chunk's cases, evaluated in groups of one model."""
 
     def __init__(self, winds, atmospheres):
-        self.winds, wind_id = self._number(
-            [None if w is None or w is CALM else w for w in winds])
+        self.ensemble = None
+        if winds and all(isinstance(w, EnsembleMember) for w in winds):
+            # Members of one ensemble: evaluated together, each column by its member number.
+            ensembles = {id(w.ensemble) for w in winds}
+            if len(ensembles) != 1:
+                raise ValueError('the winds are members of several ensembles: accepted one')
+            self.ensemble = winds[0].ensemble
+            winds = [w.index for w in winds]
+            self.winds, wind_id = [self.ensemble], winds
+        else:
+            self.winds, wind_id = self._number(
+                [None if w is None or w is CALM else w for w in winds])
         self.atmospheres, atmosphere_id = self._number(atmospheres)
         self.wind_id = np.array(wind_id)
         self.atmosphere_id = np.array(atmosphere_id)
@@ -293,6 +324,8 @@ class _Air:
         ``ids`` are the wind numbers of the M columns; ``t`` is a scalar or shape (M,).
         ``None``: still air everywhere (nothing to subtract).
         """
+        if self.ensemble is not None:
+            return self.ensemble.velocity_members(ids, z, t)
         groups = self._groups(ids)
         if len(groups) == 1:
             model = self.winds[groups[0][0]]
@@ -337,10 +370,13 @@ class _SpatialChunk(_Chunk):
     def __init__(self, cases, dt, t_end, n_steps):
         sims = [SpatialSimulator(cfg, heading=psi, release_altitude=h0, aircraft_start=start,
                                  target=target, wind=wind, atmosphere=atm)
-                for cfg, psi, h0, start, target, wind, atm in cases]
+                for cfg, psi, h0, start, target, wind, atm, _ in cases]
+        # The reefing cut n steps after release: at a step boundary, where the single-case
+        # core takes commands, at the time it reaches there (0.0 + n dt).
+        cuts = [0.0 + case[-1] * dt for case in cases]
         # The planar chunk's canopy and constants of each case's effective configuration (a
         # uniform atmosphere is folded into its density, as the single-case core does).
-        super().__init__([s.config for s in sims], dt, t_end, n_steps, None, None)
+        super().__init__([s.config for s in sims], dt, t_end, n_steps, None, None, cuts)
         self.configs = [case[0] for case in cases]  # as given, for the result
         n = len(sims)
         self.air = _Air([s.wind for s in sims], [s.atmosphere for s in sims])
@@ -450,7 +486,7 @@ class _SpatialChunk(_Chunk):
 
     def _step(self, n, t0, t1):
         p = self.p
-        bp = p['opening']
+        bp = p['open_at']
         any_split = any_closing = False
         if not self.all_open:
             pending_open = ~self.opened & self.live
@@ -524,7 +560,9 @@ class _SpatialChunk(_Chunk):
         # cargo's air-relative speed below 1.05 V_e.
         dx, dy, dz = y1[6] - y1[0], y1[7] - y1[1], y1[8] - y1[2]
         reach = dz * p['tan_band'][rows]
-        upright = live & ~self.eq_found[rows] & (dz > 0.0) & (dx * dx + dy * dy < reach * reach)
+        # No equilibrium before the reefing cut, as in the single-case core.
+        upright = live & ~self.eq_found[rows] & (p['cut'][rows] <= t_sub) & (dz > 0.0) \
+            & (dx * dx + dy * dy < reach * reach)
         candidate = np.zeros_like(upright)
         if upright.any():
             k = np.flatnonzero(upright)
