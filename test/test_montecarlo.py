@@ -12,6 +12,7 @@ import time
 from helpers.env import make_ros_env, TOOLS_BIN
 import numpy as np
 from para2body_ros.physics import spatial_batch, table1
+from para2body_ros.physics.geodesy import LocalTangentPlane
 from para2body_ros.physics.wind import read_profile_rows
 from para2body_ros.studies import dispersions as disp
 from para2body_ros.studies import montecarlo as mc
@@ -224,23 +225,6 @@ def test_cep_and_ellipses_of_known_normal_samples():
         assert (q <= 1.0).mean() == pytest.approx(e['probability'], abs=0.005)
 
 
-def test_local_tangent_plane_to_wgs84():
-    # 1 km north at 45 deg: the meridian's radius of curvature M = a (1 - e2) / W^3; 1 km east:
-    # the prime vertical's N cos(lat).
-    a, f = 6378137.0, 1.0 / 298.257223563
-    e2 = f * (2 - f)
-    lat = math.radians(45.0)
-    w = math.sqrt(1 - e2 * math.sin(lat) ** 2)
-    m, n = a * (1 - e2) / w ** 3, a / w
-    got_lat, got_lon, h = mc._enu_to_geodetic(np.array([0.0, 1000.0]), np.array([1000.0, 0.0]),
-                                              np.zeros(2), 45.0, 10.0)
-    assert got_lat[0] - 45.0 == pytest.approx(math.degrees(1000.0 / m), rel=1e-4)
-    assert got_lon[1] - 10.0 == pytest.approx(math.degrees(1000.0 / (n * math.cos(lat))),
-                                              rel=1e-4)
-    origin = mc._enu_to_geodetic(np.zeros(1), np.zeros(1), np.zeros(1), -33.5, 151.2, 120.0)
-    assert [float(v[0]) for v in origin] == pytest.approx([-33.5, 151.2, 120.0], abs=1e-9)
-
-
 # The command line.
 
 def test_the_command_writes_every_output(run_exe, tmp_path, profile):
@@ -281,9 +265,14 @@ def test_the_command_writes_every_output(run_exe, tmp_path, profile):
     kinds = [f['properties']['kind'] for f in geo['features']]
     assert kinds.count('impact') == 30 and kinds.count('ellipse') == 3
     assert 'target' in kinds and 'mean_point_of_impact' in kinds
-    lon, lat = geo['features'][0]['geometry']['coordinates']
+    first = geo['features'][0]
+    lon, lat = first['geometry']['coordinates']
     assert lat == pytest.approx(mc.DEFAULT_DROP_ZONE[0], abs=0.01)
     assert lon == pytest.approx(mc.DEFAULT_DROP_ZONE[1], abs=0.01)
+    # Where sim_node's NavSatFix of that map point would be (one tangent plane).
+    plane = LocalTangentPlane((*mc.DEFAULT_DROP_ZONE, 0.0))
+    expected = plane.geodetic(first['properties']['east_m'], first['properties']['north_m'])
+    assert (lat, lon) == pytest.approx(expected[:2], abs=1e-9)
     for name in ('landing_scatter.png', 'peak_tension.png', 'landing_speed.png'):
         assert (out / name).stat().st_size > 1000
 

@@ -27,6 +27,7 @@ from . import drops
 from . import scans as scanning
 from .. import cli
 from ..physics import InvalidConfigError, table1
+from ..physics.geodesy import LocalTangentPlane
 from ..physics.spatial import air_direction
 from ..physics.units import FT, LBF
 from ..physics.wind import DrydenTurbulence, read_profile_rows, TURBULENCE_LEVELS, W20_HEIGHT_M
@@ -551,45 +552,6 @@ def summarize(points, target=None, loads=None, counts=None):
     return out
 
 
-# Geography.
-
-_WGS84_A = 6378137.0
-_WGS84_F = 1.0 / 298.257223563
-_WGS84_E2 = _WGS84_F * (2.0 - _WGS84_F)
-
-
-def _enu_to_geodetic(east, north, up, latitude, longitude, height=0.0):
-    """
-    Return (latitude, longitude, height) of ENU points about a WGS-84 origin (deg, deg, m).
-
-    The local tangent plane at the origin: ENU to ECEF by the origin's rotation, then ECEF to
-    geodetic by Bowring's iteration (converged to well under a millimetre in 5 rounds).
-    """
-    lat0, lon0 = math.radians(latitude), math.radians(longitude)
-    s0, c0 = math.sin(lat0), math.cos(lat0)
-    sl, cl = math.sin(lon0), math.cos(lon0)
-    n0 = _WGS84_A / math.sqrt(1.0 - _WGS84_E2 * s0 * s0)
-    x0 = (n0 + height) * c0 * cl
-    y0 = (n0 + height) * c0 * sl
-    z0 = (n0 * (1.0 - _WGS84_E2) + height) * s0
-    e, n, u = (np.asarray(v, dtype=float) for v in (east, north, up))
-    x = x0 - sl * e - s0 * cl * n + c0 * cl * u
-    y = y0 + cl * e - s0 * sl * n + c0 * sl * u
-    z = z0 + c0 * n + s0 * u
-    p = np.hypot(x, y)
-    lon = np.arctan2(y, x)
-    lat = np.arctan2(z, p * (1.0 - _WGS84_E2))
-    for _ in range(5):
-        s = np.sin(lat)
-        nn = _WGS84_A / np.sqrt(1.0 - _WGS84_E2 * s * s)
-        h = p / np.cos(lat) - nn
-        lat = np.arctan2(z, p * (1.0 - _WGS84_E2 * nn / (nn + h)))
-    s = np.sin(lat)
-    nn = _WGS84_A / np.sqrt(1.0 - _WGS84_E2 * s * s)
-    h = p / np.cos(lat) - nn
-    return np.degrees(lat), np.degrees(lon), h
-
-
 def _ellipse_ring(centre, e, steps=72):
     """Return the (east, north) ring of an :func:`ellipse` about ``centre``, closed."""
     a = np.radians(e['orientation_deg_from_east'])
@@ -607,11 +569,13 @@ def geojson(summary, drops_landed, points, origin, target=None):
     :param drops_landed: the drop index of each point; ``points`` (2, N) in ``map``, m.
     :param origin: the drop zone origin (latitude, longitude), deg (``map``'s origin).
     """
-    lat0, lon0 = origin
+    # The tangent plane of sim_node's NavSatFix topics and of carp: a point lands where the
+    # node's fix would put it.
+    plane = LocalTangentPlane((origin[0], origin[1], 0.0))
 
     def lonlat(east, north):
-        lat, lon, _ = _enu_to_geodetic(east, north, np.zeros(np.shape(east)), lat0, lon0)
-        return np.stack([np.round(lon, 9), np.round(lat, 9)], axis=-1).tolist()
+        return [[round(lon, 9), round(lat, 9)] for lat, lon, _ in
+                (plane.geodetic(float(x), float(y)) for x, y in zip(east, north))]
 
     features = []
     coords = lonlat(points[0], points[1]) if points.shape[1] else []
