@@ -26,18 +26,22 @@
   <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-zstandard</exec_depend>
-  <!-- The mcap Python library (PyPI "mcap") and the rosbags reader (PyPI "rosbags", which the
-       log reader behind `analyze` uses to decode messages) have no Debian/Ubuntu packages.
-       "python3-mcap-pip" and "python3-rosbags-pip" follow rosdep's naming for pip-installed
-       keys; if your rosdep sources lack them, install the pinned versions from
-       requirements.txt with pip (see README.md). -->
+  <!-- The mcap Python library (PyPI "mcap"), the rosbags reader (PyPI "rosbags", which the
+       log reader behind `analyze` uses to decode messages) and the Foxglove SDK (PyPI
+       "foxglove-sdk", sim_node's live Foxglove server) have no Debian/Ubuntu packages.
+       "python3-mcap-pip", "python3-rosbags-pip" and "python3-foxglove-sdk-pip" follow rosdep's
+       naming for pip-installed keys; if your rosdep sources lack them, install the pinned
+       versions from requirements.txt with pip (see README.md). -->
   <exec_depend>python3-mcap-pip</exec_depend>
   <exec_depend>python3-rosbags-pip</exec_depend>
+  <exec_depend>python3-foxglove-sdk-pip</exec_depend>
 
   <!-- The standard ament_python lint tests (test/test_flake8.py, test/test_pep257.py). -->
   <test_depend>ament_flake8</test_depend>
   <test_depend>ament_pep257</test_depend>
   <test_depend>python3-pytest</test_depend>
+  <!-- The Foxglove WebSocket client of the tests (test/helpers/foxglove_client.py). -->
+  <test_depend>python3-websockets</test_depend>
 
   <export>
     <build_type>ament_python</build_type>

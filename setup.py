@@ -99,7 +99,7 @@ setup(
     # `colcon test` runs pytest only for a package with a pytest test dependency (otherwise it
     # falls back to unittest, which finds none of these tests). The `test` extra is what
     # colcon reads (as the `tests_require` of older templates, unknown to setuptools >= 72).
-    extras_require={'test': ['pytest']},
+    extras_require={'test': ['pytest', 'websockets']},
     zip_safe=True,
     maintainer='para2body_ros maintainers',
     maintainer_email='maintainers@para2body-ros.invalid',

@@ -227,7 +227,24 @@ PHYSICS_PARAMS = tuple(_physics_spec(field) for field in FIELDS.values()) + (
 )
 """One parameter per :class:`AirdropConfig` field, same name; defaults from ``case``."""
 
-SETTINGS_PARAMS = NODE_PARAMS + RUN_PARAMS + SCENE_PARAMS + WIND_PARAMS
+FOXGLOVE_PARAMS = (
+    ParamSpec('foxglove_port', 0, '',
+              'TCP port of the Foxglove WebSocket server (0: no server; e.g. 8765)', 0, 65535,
+              read_only=True),
+    ParamSpec('foxglove_address', '127.0.0.1', '',
+              'address the Foxglove server binds to (loopback by default; another address '
+              'exposes it, without authentication)', read_only=True),
+    ParamSpec('foxglove_allow_commands', False, '',
+              'let Foxglove clients call release, reefing_cut, pause, step, reset and set '
+              'parameters (false: read-only)', read_only=True),
+    ParamSpec('record_foxglove_frames', False, '',
+              "record the map -> cargo, parachute, aircraft transforms (Foxglove "
+              "FrameTransform) in a second MCAP file of each run's bag directory",
+              read_only=True),
+)
+"""The live view in Foxglove (README, section "Foxglove live view")."""
+
+SETTINGS_PARAMS = NODE_PARAMS + RUN_PARAMS + SCENE_PARAMS + WIND_PARAMS + FOXGLOVE_PARAMS
 """The parameters held in :class:`Settings` (every one but the physics ones)."""
 
 SPECS = {spec.name: spec for spec in SETTINGS_PARAMS + PHYSICS_PARAMS}

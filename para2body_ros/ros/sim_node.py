@@ -39,6 +39,7 @@ from para2body_ros.ros import (
     cdr,
     conversions,
     diagnostics,
+    foxglove_server,
     pacing,
     parameter_gate,
     parameters,
@@ -201,6 +202,9 @@ class SimNode(Node):
         self.create_service(Trigger, 'step', self._on_step,
                             callback_group=MutuallyExclusiveCallbackGroup())
         self.create_service(SetBool, 'pause', self._on_pause)
+        self._foxglove = None
+        if settings.foxglove_port or settings.record_foxglove_frames:
+            self._foxglove = self._start_foxglove(outputs)
 
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._step_timer = None
@@ -235,6 +239,22 @@ class SimNode(Node):
         self._gate = parameter_gate.ParameterGate(self, self._apply_changes)
         self._reschedule()
         self._log_start()
+
+    def _start_foxglove(self, outputs):
+        """Start the Foxglove server on every output (README, "Foxglove live view")."""
+        settings = self._settings
+        services = {kind: (Trigger, lambda _req, resp, kind=kind: self._answer(
+            resp, *self._received(kind, 'foxglove'))) for kind in COMMANDS}
+        services.update(reset=(Trigger, self._on_reset), step=(Trigger, self._on_step),
+                        pause=(SetBool, self._on_pause))
+        return foxglove_server.FoxgloveServer(
+            self, {topic: (self._outputs[topic].topic_name, msg_type)
+                   for topic, (msg_type, _) in outputs.items()},
+            {self.resolve_service_name(name): spec for name, spec in services.items()},
+            latched=[topic for topic, (_, qos) in outputs.items() if qos is LATCHED_QOS],
+            host=settings.foxglove_address, port=settings.foxglove_port or None,
+            allow_commands=settings.foxglove_allow_commands,
+            record_frames=settings.record_foxglove_frames)
 
     def _log_start(self):
         settings = self._settings
@@ -326,8 +346,10 @@ class SimNode(Node):
         return self._run_log.faults == 0
 
     def destroy_node(self):
-        """Finish the run log, then destroy the node."""
+        """Finish the run log, stop the Foxglove server, then destroy the node."""
         self.close_run_log()
+        if self._foxglove is not None:
+            self._foxglove.close()
         return super().destroy_node()
 
     @property
@@ -485,9 +507,11 @@ class SimNode(Node):
         self._make_run()
         if self._run_log is not None:
             config, values, run = self._config, dataclasses.asdict(self._settings), self._run
-            self._run_log.start(run, lambda name: session.config_metadata(
+            bag_dir = self._run_log.start(run, lambda name: session.config_metadata(
                 config, values, name, run=run, node=self.get_fully_qualified_name(),
                 start_time_ns=start_ns), strict=run == 1)
+            if self._foxglove is not None:
+                self._foxglove.start_run(bag_dir)
         self._emit({'event': 'run', 'run': self._run, 't': start_ns / NS,
                     'phase': self._sim.phase.value, 'reason': reason,
                     'case': self._settings.case})
@@ -868,6 +892,8 @@ class SimNode(Node):
         else:
             # The common case flat out (1 kHz of sim time, not recorded): the bytes, directly.
             self._outputs['/clock'].handle.publish_raw(data)
+            if self._foxglove is not None:
+                self._foxglove.write('/clock', data, now)
 
     def _publish_state(self):
         now = self.now_ns
@@ -947,11 +973,12 @@ class SimNode(Node):
         ``data``: the message's CDR, if the caller packed it (:mod:`.cdr`). While recording,
         the message is serialised once and those bytes are both published and recorded.
         ``record=False`` publishes without recording (``/clock`` between two state publishes,
-        README "Recording in sim_node").
+        README "Recording in sim_node"). The Foxglove server serves the same bytes.
         """
         log = self._run_log if record else None
         now = self.now_ns
-        if log is not None and data is None and log.active:
+        serve = self._foxglove
+        if data is None and (serve is not None or log is not None and log.active):
             data = serialize_message(msg)
         if data is None:
             self._outputs[topic].publish(msg)
@@ -962,6 +989,8 @@ class SimNode(Node):
             self._outputs[topic].handle.publish_raw(data)
         if log is not None:
             log.write(topic, data if log.active else None, now)
+        if serve is not None:
+            serve.write(topic, data, now, msg)
         for hook in self._publish_hooks:
             hook(topic, msg, now)
 
@@ -1069,6 +1098,10 @@ def main(args=None):
     except RecordingError as exc:
         _start_error(f'cannot start: {exc} (set record_dir to a writable directory, or '
                      'record:=false)')
+        rclpy.try_shutdown()
+        return 2
+    except foxglove_server.FoxgloveError as exc:
+        _start_error(str(exc))
         rclpy.try_shutdown()
         return 2
     stop.node = node

@@ -1,0 +1,459 @@
+"""
+The live view of ``sim_node`` in Foxglove: a Foxglove WebSocket server inside the node.
+
+The Foxglove SDK (PyPI ``foxglove-sdk``) runs the server in the node's process, on threads of
+its own. :class:`FoxgloveServer` gives it:
+
+* one channel per topic the node publishes, named like the resolved ROS topic, with message
+  encoding ``cdr`` and the ``ros2msg`` schema the recorder writes
+  (:func:`~para2body_ros.recording.schemas.message_definition`), carrying the very bytes the
+  node published and recorded (:meth:`FoxgloveServer.write`);
+* the sim time, as the protocol's time messages (at most one per :data:`TIME_PERIOD_NS` of
+  wall time: they share the control queue that, when full, disconnects a client);
+* the transforms ``map`` -> ``cargo``, ``parachute``, ``aircraft`` as Foxglove
+  ``FrameTransforms`` on a channel of their own (:data:`FRAMES_TOPIC`), which the 3D panel
+  needs to follow a body, optionally recorded in a second MCAP file of the run's bag directory;
+* the node's services ``release``, ``reefing_cut``, ``pause``, ``step`` and ``reset`` as
+  Foxglove services, and its parameters for the parameter panel. Both are answered in the
+  node's executor thread by the node's own service callbacks and parameter gate, so a call
+  from Foxglove is applied, recorded and refused exactly as the same ROS call. Unless
+  ``foxglove_allow_commands`` is true, every service call and parameter change is refused.
+
+A slow client loses its oldest messages (the SDK's per-client backlog of
+:data:`MESSAGE_BACKLOG` messages); the simulator never waits for it, and the node logs a warning
+when it happens. README, section "Foxglove live view".
+"""
+
+import collections
+import inspect
+import logging
+import os
+import threading
+import time
+
+import foxglove
+from foxglove import Capability, MessageSchema, Schema, Service, ServiceSchema
+from foxglove.channels import FrameTransformsChannel
+from foxglove.messages import FrameTransform, FrameTransforms, Quaternion, Timestamp, Vector3
+from foxglove.websocket import ServerListener, StatusLevel
+from para2body_ros.recording import schemas
+from para2body_ros.recording.errors import RecordingError
+from rclpy.clock import Clock, ClockType
+from rclpy.exceptions import ParameterException
+from rclpy.parameter import Parameter as RosParameter
+from rclpy.serialization import deserialize_message, serialize_message
+
+TIME_PERIOD_NS = 10_000_000
+"""Shortest wall time between two time messages (10 ms: at most 100 per second)."""
+
+MESSAGE_BACKLOG = 1024
+"""Messages the SDK queues per client before it drops the oldest."""
+
+CALL_TIMEOUT_S = 60.0
+"""Longest wait of a Foxglove request for the node's executor thread."""
+
+SLOW_CLIENT_WARNING_PERIOD_S = 10.0
+"""Shortest wall time between two slow-client warnings."""
+
+FRAMES_TOPIC = 'frames'
+"""The channel of the ``map`` -> body transforms (resolved in the node's namespace)."""
+
+FRAMES_FILE_SUFFIX = '_foxglove_frames.mcap'
+"""Name of the transforms' MCAP file in a bag directory: ``<run name>_foxglove_frames.mcap``."""
+
+FRAME_POSES = {'cargo/pose': 'cargo', 'parachute/pose': 'parachute', 'aircraft/pose': 'aircraft'}
+"""The pose topics whose poses are also served as transforms, and each one's child frame."""
+
+PARENT_FRAME = 'map'
+
+SERVICE_ENCODING = 'cdr'
+"""The encoding of service requests and responses (as ROS serialises them)."""
+
+_SLOW_CLIENT_LOGGER = 'foxglove.websocket.connected_client.send_lossy'
+_sdk_logging = {'on': False}
+
+
+class FoxgloveError(Exception):
+    """The Foxglove server cannot start (port in use, bad address)."""
+
+
+class CommandRefusedError(Exception):
+    """A Foxglove service call or parameter change while ``foxglove_allow_commands`` is false."""
+
+
+def _srv_texts(srv_type):
+    """Return the ``(request, response)`` definition texts of a service from its ``.srv``."""
+    package = srv_type.__module__.split('.')[0]
+    for share in schemas.share_directories():
+        path = share / package / 'srv' / f'{srv_type.__name__}.srv'
+        if path.is_file():
+            text = path.read_text(encoding='utf-8')
+            request, _, response = text.partition('\n---\n')
+            if not _:
+                request, _, response = text.partition('---\n')
+            return request, response
+    raise RecordingError(f'no installed definition of {package}/srv/{srv_type.__name__}')
+
+
+def service_schema(srv_type):
+    """Return the Foxglove :class:`ServiceSchema` of a ROS service type (cdr, ``ros2msg``)."""
+    package = srv_type.__module__.split('.')[0]
+    name = f'{package}/srv/{srv_type.__name__}'
+    request, response = _srv_texts(srv_type)
+    return ServiceSchema(
+        name,
+        request=MessageSchema(encoding=SERVICE_ENCODING, schema=Schema(
+            name=f'{name}_Request', encoding='ros2msg', data=request.encode())),
+        response=MessageSchema(encoding=SERVICE_ENCODING, schema=Schema(
+            name=f'{name}_Response', encoding='ros2msg', data=response.encode())))
+
+
+def decode_request(srv_type, payload):
+    """
+    Return the ROS request of a Foxglove service call's CDR payload.
+
+    A request type without fields (``Trigger``) takes any payload, even an empty one.
+
+    :raises RuntimeError: (rclpy's) for a payload that does not decode.
+    """
+    request_type = srv_type.Request
+    if not request_type.get_fields_and_field_types():
+        return request_type()
+    return deserialize_message(bytes(payload), request_type)
+
+
+class _ExecutorCalls:
+    """Functions handed from the server's threads to the node's executor thread."""
+
+    def __init__(self, node):
+        self._pending = collections.deque()
+        self._closed = False
+        self._guard = node.create_guard_condition(self._run)
+
+    def call(self, function, timeout=CALL_TIMEOUT_S):
+        """
+        Run ``function(finish)`` in the executor thread; return what it passes to ``finish``.
+
+        :raises TimeoutError: if the node did not answer within ``timeout`` s.
+        """
+        done = threading.Event()
+        box = {}
+
+        def finish(value=None, error=None):
+            box['value'], box['error'] = value, error
+            done.set()
+
+        if self._closed:
+            raise RuntimeError('sim_node is shutting down')
+        self._pending.append((function, finish))
+        self._guard.trigger()
+        if not done.wait(timeout):
+            raise TimeoutError(f'sim_node did not answer within {timeout:g} s')
+        if box['error'] is not None:
+            raise box['error']
+        return box['value']
+
+    def _run(self):
+        while self._pending:
+            function, finish = self._pending.popleft()
+            try:
+                function(finish)
+            except Exception as exc:  # noqa: BLE001 - handed back to the caller's thread
+                finish(error=exc)
+
+    def close(self):
+        """Fail every pending call (the node is going away)."""
+        self._closed = True
+        while self._pending:
+            _, finish = self._pending.popleft()
+            finish(error=RuntimeError('sim_node is shutting down'))
+
+
+class _SlowClientLog(logging.Handler):
+    """Turn the SDK's "outbox full" lines into a node warning, at most once per period."""
+
+    def __init__(self):
+        super().__init__(logging.INFO)
+        self.loggers = []
+        self._next = 0.0
+
+    def emit(self, record):
+        now = time.monotonic()
+        if now < self._next:
+            return
+        self._next = now + SLOW_CLIENT_WARNING_PERIOD_S
+        client = record.getMessage().removeprefix('outbox for client ').removesuffix(' full')
+        for logger in list(self.loggers):
+            logger.warning(
+                f'Foxglove client {client} is too slow: its oldest messages are dropped '
+                f'(backlog {MESSAGE_BACKLOG} messages per client); the simulation keeps its '
+                'pace')
+
+
+_slow_client_log = _SlowClientLog()
+
+
+def _enable_sdk_logging():
+    """Route the SDK's log to Python's ``logging`` once, keeping only its slow-client lines."""
+    if _sdk_logging['on']:
+        return
+    _sdk_logging['on'] = True
+    sdk = logging.getLogger('foxglove')
+    sdk.propagate = False
+    sdk.addHandler(logging.NullHandler())
+    slow = logging.getLogger(_SLOW_CLIENT_LOGGER)
+    slow.addHandler(_slow_client_log)
+    root = logging.getLogger()
+    had_handlers = bool(root.handlers)
+    foxglove.set_log_level('INFO')
+    if not had_handlers and root.handlers:
+        # set_log_level configures the root logger when nothing did: leave it as it was.
+        for handler in list(root.handlers):
+            root.removeHandler(handler)
+
+
+class _Listener(ServerListener):
+    """The server's callbacks (SDK threads): latched topics and parameters."""
+
+    def __init__(self, server):
+        self._server = server
+
+    def on_subscribe(self, client, channel):
+        """Send a latched topic's last message to a new subscriber."""
+        self._server.resend_latched(channel.id)
+
+    def on_get_parameters(self, client, param_names, request_id=None):
+        """Return the node's parameters (all when ``param_names`` is empty)."""
+        return self._server.get_parameters(param_names)
+
+    def on_set_parameters(self, client, parameters, request_id=None):
+        """Set parameters through the node's gate; return their values afterwards."""
+        return self._server.set_parameters(parameters)
+
+
+class FoxgloveServer:
+    """
+    The Foxglove side of one ``sim_node`` (see the module docstring).
+
+    :param node: the :class:`~para2body_ros.ros.sim_node.SimNode`.
+    :param topics: ``{key: (resolved topic name, message class)}`` of every topic the node
+        publishes; :meth:`write` is called with ``key``.
+    :param latched: the keys of the transient-local topics: a client that subscribes to one
+        gets its last message at once, as a late ROS subscriber does.
+    :param services: ``{name: (service type, callback)}``: the callbacks of the node's ROS
+        services, called as rclpy calls them (``callback(request, response)``, possibly a
+        coroutine).
+    :param host: the address to bind to.
+    :param port: the TCP port (``None``: no WebSocket server, only the frames file).
+    :param allow_commands: whether service calls and parameter changes are accepted.
+    :param record_frames: write the transforms to ``<bag dir>/<run name>``
+        :data:`FRAMES_FILE_SUFFIX` (see :meth:`start_run`).
+    :raises FoxgloveError: if the server cannot start, naming the address and port.
+    """
+
+    def __init__(self, node, topics, services, *, latched=(), host='127.0.0.1', port=None,
+                 allow_commands=False, record_frames=False):
+        _enable_sdk_logging()
+        self._node = node
+        self._logger = node.get_logger()
+        self._allow_commands = allow_commands
+        self._record_frames = record_frames
+        self._node_name = node.get_fully_qualified_name()
+        self._context = foxglove.Context()
+        self._channels = {}
+        for key, (name, msg_type) in topics.items():
+            definition = schemas.message_definition(_type_name(msg_type))
+            self._channels[key] = foxglove.Channel(
+                name, message_encoding='cdr', context=self._context, schema=Schema(
+                    name=definition.name, encoding=definition.encoding,
+                    data=definition.text.encode()))
+        self._latched = dict.fromkeys(latched)
+        self._latched_by_id = {self._channels[key].id(): key for key in latched}
+        self.frames_topic = node.resolve_topic_name(FRAMES_TOPIC)
+        self._frames = FrameTransformsChannel(self.frames_topic, context=self._context)
+        self._frames_writer = None
+        self._calls = _ExecutorCalls(node)
+        self._time_sent_ns = -1
+        self._time_ns = -1
+        self._next_time_wall_ns = 0
+        self.server = None
+        self.port = None
+        if port is not None:
+            service_list = [
+                Service(name, schema=service_schema(srv_type),
+                        handler=self._service_handler(name, srv_type, callback))
+                for name, (srv_type, callback) in services.items()]
+            try:
+                self.server = foxglove.start_server(
+                    name=f'para2body_ros {self._node_name}', host=host, port=port,
+                    context=self._context,
+                    capabilities=[Capability.Time, Capability.Services, Capability.Parameters],
+                    supported_encodings=[SERVICE_ENCODING], services=service_list,
+                    server_listener=_Listener(self), message_backlog_size=MESSAGE_BACKLOG)
+            except (RuntimeError, OSError, ValueError) as exc:
+                self._calls.close()
+                reason = str(exc).removeprefix('FoxgloveError: ')
+                raise FoxgloveError(
+                    f'cannot start the Foxglove server on {host}:{port}: {reason} (choose '
+                    'another foxglove_port, or 0 for no server)') from None
+            self.port = self.server.port
+            _slow_client_log.loggers.append(self._logger)
+            self._flush_timer = node.create_timer(
+                TIME_PERIOD_NS / 1e9, self._flush_time,
+                clock=Clock(clock_type=ClockType.STEADY_TIME))
+            self._logger.info(
+                f'Foxglove server on ws://{host}:{self.port} (commands '
+                + ('allowed' if allow_commands else 'off: foxglove_allow_commands false') + ')')
+
+    # Data.
+
+    def write(self, key, data, time_ns, msg=None):
+        """
+        Serve one published message: ``data`` (its CDR) on ``key``'s channel at ``time_ns``.
+
+        Called by the node in its executor thread right after the publish; ``msg`` is the
+        message itself, for the transforms (a ``PoseStamped`` of :data:`FRAME_POSES`).
+        """
+        self._channels[key].log(data, log_time=time_ns)
+        if key in self._latched:
+            self._latched[key] = (data, time_ns)
+        if time_ns > self._time_ns:
+            self._time_ns = time_ns
+            if self.server is not None:
+                wall = time.monotonic_ns()
+                if wall >= self._next_time_wall_ns:
+                    self._send_time(wall)
+        child = FRAME_POSES.get(key)
+        if child is not None and msg is not None and self._frames.has_sinks():
+            pose = msg.pose
+            p, q = pose.position, pose.orientation
+            sec, nsec = divmod(time_ns, 1_000_000_000)
+            self._frames.log(FrameTransforms(transforms=[FrameTransform(
+                timestamp=Timestamp(sec, nsec), parent_frame_id=PARENT_FRAME,
+                child_frame_id=child, translation=Vector3(x=p.x, y=p.y, z=p.z),
+                rotation=Quaternion(x=q.x, y=q.y, z=q.z, w=q.w))]), log_time=time_ns)
+
+    def resend_latched(self, channel_id):
+        """Log a latched channel's last message again (to every subscriber: they keep one)."""
+        key = self._latched_by_id.get(channel_id)
+        last = None if key is None else self._latched[key]
+        if last is not None:
+            self._channels[key].log(last[0], log_time=last[1])
+
+    def _send_time(self, wall_ns):
+        self._time_sent_ns = self._time_ns
+        self._next_time_wall_ns = wall_ns + TIME_PERIOD_NS
+        self.server.broadcast_time(self._time_ns)
+
+    def _flush_time(self):
+        """Send the latest sim time if the throttle held it back (the node paused, landed)."""
+        if self._time_ns > self._time_sent_ns:
+            self._send_time(time.monotonic_ns())
+
+    # Runs.
+
+    def start_run(self, bag_dir):
+        """
+        Close the frames file of the last run; open this run's in ``bag_dir`` (if recorded).
+
+        :param bag_dir: the run's bag directory, ``None`` when the run is not recorded.
+        """
+        self._close_frames()
+        if not self._record_frames or bag_dir is None:
+            return
+        bag_dir = os.fspath(bag_dir)
+        path = os.path.join(bag_dir, os.path.basename(bag_dir) + FRAMES_FILE_SUFFIX)
+        topic = self.frames_topic
+        try:
+            self._frames_writer = foxglove.open_mcap(
+                path, context=self._context, channel_filter=lambda channel: channel.topic == topic)
+        except (RuntimeError, OSError) as exc:
+            self._logger.error(f'cannot record the Foxglove transforms to {path}: {exc}')
+
+    def _close_frames(self):
+        writer, self._frames_writer = self._frames_writer, None
+        if writer is not None:
+            writer.close()
+
+    def close(self):
+        """Stop the server and finish the frames file (idempotent)."""
+        self._calls.close()
+        self._close_frames()
+        if self.server is not None:
+            server, self.server = self.server, None
+            if self._logger in _slow_client_log.loggers:
+                _slow_client_log.loggers.remove(self._logger)
+            self._node.destroy_timer(self._flush_timer)
+            server.stop()
+
+    # Services and parameters (SDK threads: handed to the executor thread).
+
+    def _refusal(self, what):
+        """Log and return the refusal of ``what`` while Foxglove commands are off."""
+        text = (f'{what} refused: Foxglove commands are off (start sim_node with '
+                '-p foxglove_allow_commands:=true to allow them)')
+        self._logger.warning(text)
+        return text
+
+    def _service_handler(self, name, srv_type, callback):
+        def handle(request):
+            if not self._allow_commands:
+                raise CommandRefusedError(self._refusal(f'{name} from Foxglove'))
+            ros_request = decode_request(srv_type, request.payload)
+
+            def apply(finish):
+                result = callback(ros_request, srv_type.Response())
+                if inspect.iscoroutine(result):
+                    task = self._node.executor.create_task(result)
+                    task.add_done_callback(lambda done: finish(
+                        done.result() if done.exception() is None else None, done.exception()))
+                else:
+                    finish(result)
+
+            return serialize_message(self._calls.call(apply))
+        return handle
+
+    def _parameter_values(self, names):
+        """Return the Foxglove parameters of ``names`` (all: empty); executor thread."""
+        prefix = self._node_name + '.'
+        values = {name: parameter.value for name, parameter in
+                  self._node.get_parameters_by_prefix('').items()}
+        wanted = [n.removeprefix(prefix) for n in names] if names else sorted(values)
+        return [foxglove.Parameter(prefix + name, value=values[name])
+                for name in wanted if values.get(name) is not None]
+
+    def get_parameters(self, names):
+        """Return the node's parameters as Foxglove parameters, named ``/node.name``."""
+        return self._calls.call(lambda finish: finish(self._parameter_values(names)))
+
+    def set_parameters(self, parameters):
+        """Set parameters as a ROS client would; return their values afterwards."""
+        names = [p.name for p in parameters]
+        if not self._allow_commands:
+            self._status(self._refusal('setting ' + ', '.join(names) + ' from Foxglove'))
+            return self.get_parameters(names)
+        prefix = self._node_name + '.'
+
+        def apply(finish):
+            changes = [RosParameter(p.name.removeprefix(prefix), value=p.get_value())
+                       for p in parameters]
+            for change in changes:
+                try:
+                    result = self._node.set_parameters([change])[0]
+                except (ParameterException, ValueError, TypeError) as exc:
+                    self._status(f'{change.name} refused: {exc}')
+                    continue
+                if not result.successful:
+                    self._status(f'{change.name} refused: {result.reason}')
+            finish(self._parameter_values(names))
+
+        return self._calls.call(apply)
+
+    def _status(self, text):
+        if self.server is not None:
+            self.server.publish_status(text, StatusLevel.Warning)
+
+
+def _type_name(msg_type):
+    package, kind = msg_type.__module__.split('.')[:2]
+    return f'{package}/{kind}/{msg_type.__name__}'

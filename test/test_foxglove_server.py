@@ -1,0 +1,211 @@
+"""
+sim_node's Foxglove server, seen by a real Foxglove WebSocket client.
+
+The node runs in a subprocess with ``foxglove_port`` set; the test connects with the client of
+:mod:`helpers.foxglove_client` (the Foxglove protocol over the ``websockets`` library), and,
+where it compares, subscribes over DDS as a ROS peer and reads the recorded MCAP back with the
+``mcap`` reader.
+"""
+
+import copy
+from pathlib import Path
+import socket
+
+from geometry_msgs.msg import PoseStamped
+from helpers.foxglove_client import FoxgloveClient, free_port
+from helpers.sim_node_harness import node_and_peer, SimNodeProcess
+from mcap.reader import make_reader
+from para2body_ros.physics import Phase
+from para2body_ros.recording import message_definition
+from para2body_ros.ros.sim_node import OUTPUTS, STATE_QOS
+import pytest
+from rclpy.serialization import deserialize_message, serialize_message
+from std_msgs.msg import String
+from std_srvs.srv import SetBool, Trigger
+
+NS = 1_000_000_000
+TIMEOUT_S = 60.0
+
+
+def _params(tmp_path, port, **extra):
+    params = {'foxglove_port': port, 'record_dir': str(tmp_path / 'runs'),
+              'real_time_factor': 5.0, 'auto_release_time': 0.5}
+    params.update(extra)
+    return params
+
+
+def _recorded(tmp_path, topic):
+    """Return ``[(log time, data)]`` of ``topic`` in the run's recorded MCAP."""
+    (path,) = sorted(Path(tmp_path / 'runs').glob('*/*_0.mcap'))
+    with open(path, 'rb') as stream:
+        return [(message.log_time, message.data) for _, _, message in
+                make_reader(stream).iter_messages(topics=[topic])]
+
+
+def _response(answer, srv_type):
+    assert answer[0] == 'response', answer
+    _, encoding, payload = answer
+    assert encoding == 'cdr'
+    return deserialize_message(payload, srv_type.Response)
+
+
+def test_channels_time_and_bytes_identical_to_published_and_recorded(tmp_path):
+    """Every output is a cdr channel; cargo/pose carries the published and recorded bytes."""
+    port = free_port()
+    with node_and_peer(tmp_path, _params(tmp_path, port)) as (node, peer):
+        raw = []
+        deep = copy.copy(STATE_QOS)
+        deep.depth = 1000
+        peer.node.create_subscription(PoseStamped, 'cargo/pose', raw.append, deep, raw=True)
+        peer.wait_for_node(node)
+        peer.spin_until(lambda: raw, TIMEOUT_S, 'cargo/pose over DDS')
+        client = FoxgloveClient(f'ws://127.0.0.1:{port}', timeout=TIMEOUT_S)
+        try:
+            topics = {('/' + t).replace('//', '/') for t in OUTPUTS} | {'/frames'}
+            client.wait_for_channels(topics, TIMEOUT_S)
+            assert set(client.channels) == topics
+            assert 'time' in client.server_info['capabilities']
+            for topic, (msg_type, _) in OUTPUTS.items():
+                channel = client.channels[('/' + topic).replace('//', '/')]
+                definition = message_definition(
+                    f'{msg_type.__module__.split(".")[0]}/msg/{msg_type.__name__}')
+                assert channel['encoding'] == 'cdr'
+                assert channel['schemaEncoding'] == 'ros2msg'
+                assert channel['schemaName'] == definition.name
+                assert channel['schema'] == definition.text
+            client.subscribe('/cargo/pose', '/target', '/phase')
+            client.wait_for(lambda: peer.executor.spin_once(timeout_sec=0.0) or len(
+                client.messages['/cargo/pose']) >= 100, TIMEOUT_S, '100 cargo/pose messages')
+            client.wait_for(lambda: client.messages['/target'] and client.messages['/phase'],
+                            TIMEOUT_S, 'the latched target and phase')
+            peer.spin_for(0.5)
+        finally:
+            client.close()
+        assert node.close() == 0
+    served = client.messages['/cargo/pose']
+    for log_time, data in served:
+        msg = deserialize_message(data, PoseStamped)
+        assert msg.header.stamp.sec * NS + msg.header.stamp.nanosec == log_time
+    recorded = dict(_recorded(tmp_path, '/cargo/pose'))
+    assert all(recorded[log_time] == data for log_time, data in served)
+    published = {}
+    for data in raw:
+        msg = deserialize_message(data, PoseStamped)
+        published[msg.header.stamp.sec * NS + msg.header.stamp.nanosec] = data
+    common = [(t, d) for t, d in served if t in published]
+    assert len(common) >= 50, 'the DDS peer and the Foxglove client saw too few of the same'
+    assert all(published[t] == d for t, d in common)
+    # The time messages follow sim time: never back, advancing, near the data's times.
+    times = client.times
+    assert len(times) >= 10
+    assert times == sorted(times) and times[-1] > times[0]
+    assert abs(times[-1] - served[-1][0]) < 2 * NS
+    phase = deserialize_message(client.messages['/phase'][0][1], String).data
+    assert phase in {p.value for p in Phase}
+
+
+def test_commands_applied_recorded_and_refused_as_the_ros_ones(tmp_path):
+    """release, pause, step, reset from Foxglove act, record and refuse as the ROS calls do."""
+    port = free_port()
+    params = _params(tmp_path, port, foxglove_allow_commands=True, auto_release_time=-1.0)
+    with node_and_peer(tmp_path, params) as (node, peer):
+        peer.wait_for_node(node)
+        client = FoxgloveClient(f'ws://127.0.0.1:{port}', timeout=TIMEOUT_S)
+        try:
+            paused = _response(client.call_service(
+                '/pause', serialize_message(SetBool.Request(data=True))), SetBool)
+            assert paused.success and paused.message.startswith('paused at t = ')
+            released = _response(client.call_service('/release'), Trigger)
+            assert released.success, released.message
+            assert released.message.startswith('release applied at t = ')
+            event = peer.wait_event('release')
+            assert event['source'] == 'foxglove'
+            again_foxglove = _response(client.call_service('/release'), Trigger)
+            again_ros = peer.call('release')
+            assert not again_foxglove.success and not again_ros.success
+            assert again_foxglove.message == again_ros.message  # paused: the same sim time
+            peer.wait_event('refused', count=2)
+            refusals = peer.events('refused')
+            assert [e['source'] for e in refusals] == ['foxglove', 'service']
+            stepped = _response(client.call_service('/step'), Trigger)
+            assert stepped.success and stepped.message.startswith('advanced 1 of 1 step(s)')
+            reset = _response(client.call_service('/reset'), Trigger)
+            assert reset.success and reset.message.startswith('run 2 started')
+            peer.wait_event('run', count=2)
+        finally:
+            client.close()
+        assert node.close() == 0
+    # Recorded as the ROS command: a std_msgs/Empty on /release at the step boundary.
+    (path,) = sorted(Path(tmp_path / 'runs').glob('*_0001/*_0.mcap'))
+    with open(path, 'rb') as stream:
+        releases = [m for _, _, m in make_reader(stream).iter_messages(topics=['/release'])]
+    assert len(releases) == 3  # two from Foxglove, one from ROS: each received one recorded
+
+
+def test_commands_off_by_default(tmp_path):
+    """Without foxglove_allow_commands a call and a parameter change are refused, in one line."""
+    port = free_port()
+    params = _params(tmp_path, port, auto_release_time=-1.0)
+    with node_and_peer(tmp_path, params) as (node, peer):
+        peer.wait_for_node(node)
+        client = FoxgloveClient(f'ws://127.0.0.1:{port}', timeout=TIMEOUT_S)
+        try:
+            answer = client.call_service('/release')
+            assert answer[0] == 'failure'
+            assert 'foxglove_allow_commands' in answer[1]
+            values = client.get_parameters()
+            assert values['/sim_node.case'] == 1
+            assert values['/sim_node.foxglove_port'] == port
+            assert values['/sim_node.release_altitude_m'] == pytest.approx(457.2)
+            kept = client.set_parameters({'/sim_node.release_altitude_m': 600.0})
+            assert kept['/sim_node.release_altitude_m'] == pytest.approx(457.2)
+            client.wait_for(lambda: client.statuses, TIMEOUT_S, 'a status message')
+            assert 'foxglove_allow_commands' in client.statuses[-1]['message']
+            peer.spin_for(0.5)
+            assert peer.events('release') == [] and peer.events('refused') == []
+            assert peer.get_parameters('release_altitude_m') == {
+                'release_altitude_m': pytest.approx(457.2)}
+        finally:
+            client.close()
+        log = node.log()
+        assert node.close() == 0
+    assert 'release from Foxglove refused: Foxglove commands are off' in log
+
+
+def test_parameters_set_through_the_gate(tmp_path):
+    """With commands allowed, a parameter set from Foxglove goes through the node's checks."""
+    port = free_port()
+    params = _params(tmp_path, port, foxglove_allow_commands=True, auto_release_time=-1.0)
+    with node_and_peer(tmp_path, params) as (node, peer):
+        peer.wait_for_node(node)
+        client = FoxgloveClient(f'ws://127.0.0.1:{port}', timeout=TIMEOUT_S)
+        try:
+            values = client.set_parameters({'/sim_node.release_altitude_m': 600.0})
+            assert values['/sim_node.release_altitude_m'] == pytest.approx(600.0)
+            assert peer.get_parameters('release_altitude_m')['release_altitude_m'] == 600.0
+            refused = client.set_parameters({'/sim_node.release_altitude_m': -5.0})
+            assert refused['/sim_node.release_altitude_m'] == pytest.approx(600.0)
+            client.wait_for(lambda: client.statuses, TIMEOUT_S, 'a status message')
+            assert 'out of range' in client.statuses[-1]['message']
+        finally:
+            client.close()
+        assert node.close() == 0
+
+
+def test_port_in_use_is_a_one_line_start_error(tmp_path):
+    """A port already taken stops sim_node at start-up with one line naming the port."""
+    with socket.socket() as taken:
+        taken.bind(('127.0.0.1', 0))
+        taken.listen()
+        port = taken.getsockname()[1]
+        node = SimNodeProcess(tmp_path, _params(tmp_path, port))
+        try:
+            code = node.process.wait(timeout=TIMEOUT_S)
+        finally:
+            node.close()
+    log = node.log()
+    lines = [line for line in log.splitlines() if 'Foxglove' in line]
+    assert code == 2, log
+    assert len(lines) == 1, log
+    assert f'127.0.0.1:{port}' in lines[0] and 'in use' in lines[0], log
+    assert 'Traceback' not in log
