@@ -280,6 +280,7 @@ DEV_TOOLS = ['pytest', 'ruff', 'colcon-core', 'colcon-common-extensions', 'flake
 ROSDEP_KEYS = {
     'lz4': 'python3-lz4',
     'matplotlib': 'python3-matplotlib',
+    'foxglove': 'python3-foxglove-sdk-pip',
     'mcap': 'python3-mcap-pip',
     'numpy': 'python3-numpy',
     'rosbags': 'python3-rosbags-pip',
