@@ -8,15 +8,18 @@ where it compares, subscribes over DDS as a ROS peer and reads the recorded MCAP
 """
 
 import copy
+import math
 from pathlib import Path
 import socket
 
+from foxglove.messages import FrameTransform, FrameTransforms, Quaternion, Timestamp, Vector3
 from geometry_msgs.msg import PoseStamped
 from helpers.foxglove_client import FoxgloveClient, free_port
 from helpers.sim_node_harness import node_and_peer, SimNodeProcess
 from mcap.reader import make_reader
 from para2body_ros.physics import Phase
 from para2body_ros.recording import message_definition
+from para2body_ros.recording.reader import RunLog
 from para2body_ros.ros.sim_node import OUTPUTS, STATE_QOS
 import pytest
 from rclpy.serialization import deserialize_message, serialize_message
@@ -131,7 +134,8 @@ def test_commands_applied_recorded_and_refused_as_the_ros_ones(tmp_path):
             assert stepped.success and stepped.message.startswith('advanced 1 of 1 step(s)')
             reset = _response(client.call_service('/reset'), Trigger)
             assert reset.success and reset.message.startswith('run 2 started')
-            peer.wait_event('run', count=2)
+            peer.spin_until(lambda: any(e['run'] == 2 for e in peer.events('run')), TIMEOUT_S,
+                            'the run event of run 2')
         finally:
             client.close()
         assert node.close() == 0
@@ -209,3 +213,91 @@ def test_port_in_use_is_a_one_line_start_error(tmp_path):
     assert len(lines) == 1, log
     assert f'127.0.0.1:{port}' in lines[0] and 'in use' in lines[0], log
     assert 'Traceback' not in log
+
+
+def test_transforms_follow_the_poses_and_are_recorded_beside_the_log(tmp_path):
+    """/frames carries map -> cargo, parachute, aircraft at the poses' times; and to a file."""
+    port = free_port()
+    params = _params(tmp_path, port, record_foxglove_frames=True)
+    with node_and_peer(tmp_path, params) as (node, peer):
+        client = FoxgloveClient(f'ws://127.0.0.1:{port}', timeout=TIMEOUT_S)
+        try:
+            client.wait_for_channels({'/frames', '/cargo/pose', '/parachute/pose'}, TIMEOUT_S)
+            frames = client.channels['/frames']
+            assert (frames['encoding'], frames['schemaName']) == (
+                'protobuf', 'foxglove.FrameTransforms')
+            client.subscribe('/frames', '/cargo/pose', '/parachute/pose', '/aircraft/pose')
+            client.wait_for(lambda: len(client.messages['/aircraft/pose']) >= 20, TIMEOUT_S,
+                            '20 aircraft/pose messages')
+            client.drain(0.3)
+        finally:
+            client.close()
+        assert node.close() == 0
+    # Each pose is a transform of the same sim time, encoded as Foxglove encodes it.
+    served = client.messages['/frames']
+    expected = []
+    for topic, child in (('/cargo/pose', 'cargo'), ('/parachute/pose', 'parachute'),
+                         ('/aircraft/pose', 'aircraft')):
+        for log_time, data in client.messages[topic]:
+            expected.append((log_time, _transform(child, log_time, data)))
+    served_set = set(served)
+    matched = [item for item in expected if item in served_set]
+    assert len(matched) >= 0.9 * len(expected) and len(matched) >= 60
+    # The second MCAP of the bag directory: the transforms only, readable by the mcap reader;
+    # the run log beside it is still the rosbag2 log analyze reads.
+    (bag,) = sorted(Path(tmp_path / 'runs').glob('*_0001'))
+    (frames_file,) = sorted(bag.glob('*_foxglove_frames.mcap'))
+    assert frames_file.name == f'{bag.name}_foxglove_frames.mcap'
+    with open(frames_file, 'rb') as stream:
+        reader = make_reader(stream)
+        topics = {channel.topic for channel in reader.get_summary().channels.values()}
+        recorded = [(m.log_time, m.data) for _, _, m in reader.iter_messages()]
+    assert topics == {'/frames'}
+    assert len(recorded) >= len(served) - 3
+    assert set(served) - set(recorded) == set()
+    with RunLog(bag) as log:
+        assert '/cargo/pose' in log.topics and '/frames' not in log.topics
+
+
+def _transform(child, log_time, data):
+    pose = deserialize_message(data, PoseStamped).pose
+    p, q = pose.position, pose.orientation
+    return FrameTransforms(transforms=[FrameTransform(
+        timestamp=Timestamp(*divmod(log_time, NS)), parent_frame_id='map',
+        child_frame_id=child, translation=Vector3(x=p.x, y=p.y, z=p.z),
+        rotation=Quaternion(x=q.x, y=q.y, z=q.z, w=q.w))]).encode()
+
+
+def test_scene_markers_pack_as_serialised():
+    """Target, landing point, CARP and ellipse follow the bodies in markers; packed == rclpy."""
+    from para2body_ros.physics import table1
+    from para2body_ros.physics.spatial import SpatialSimulator
+    from para2body_ros.ros import cdr, conversions
+    from visualization_msgs.msg import MarkerArray
+    sim = SpatialSimulator(table1.case(1), release_altitude=457.2, target=(300.0, 40.0),
+                           released=False)
+    messages = conversions.SpatialMessages(sim.config, 0.0, (45.0, 7.0, 100.0))
+    messages.set_scene(target=(300.0, 40.0))
+    packer = cdr.MarkerArrayPacker()
+    for k, scene in enumerate([{}, {'landing': (290.0, 35.0)},
+                               {'landing': (290.0, 35.0), 'carp': (-120.0, 5.0, 457.2),
+                                'ellipse': (290, 35, 60, 25, 0.4)}]):
+        if scene:
+            messages.set_scene(target=(300.0, 40.0), **scene)
+        sim.step(0.01)
+        messages.fill(10**9 + k, sim.sample(), carried=True, aircraft=sim.aircraft_state())
+        markers = messages.markers.markers
+        ids = [m.id for m in markers]
+        assert ids[:4] == [conversions.CANOPY_ID, conversions.LINE_ID, conversions.CARGO_ID,
+                           conversions.AIRCRAFT_ID]
+        assert conversions.TARGET_ID in ids
+        target = markers[ids.index(conversions.TARGET_ID)]
+        assert (target.pose.position.x, target.pose.position.y) == (300.0, 40.0)
+        assert all(m.header.stamp.nanosec == k for m in markers)
+        assert deserialize_message(packer.pack(messages.markers), MarkerArray) == \
+            deserialize_message(serialize_message(messages.markers), MarkerArray)
+    ellipse = markers[ids.index(conversions.ELLIPSE_ID)]
+    far = max(math.hypot(p.x - 290.0, p.y - 35.0) for p in ellipse.points)
+    near = min(math.hypot(p.x - 290.0, p.y - 35.0) for p in ellipse.points)
+    assert far == pytest.approx(60.0, rel=1e-3) and near == pytest.approx(25.0, rel=1e-2)
+    assert conversions.CARP_ID in ids and conversions.LANDING_ID in ids

@@ -49,6 +49,10 @@ METADATA_FILENAME = 'metadata.yaml'
 #: Value of ``ros_distro``.
 ROS_DISTRO = 'jazzy'
 
+FOXGLOVE_FRAMES_SUFFIX = '_foxglove_frames.mcap'
+"""Ending of the file ``sim_node`` may write beside the log (``record_foxglove_frames``): the
+Foxglove transforms, ``<bag>/<bag>_foxglove_frames.mcap``; not part of the rosbag2 log."""
+
 
 @dataclass(frozen=True)
 class TopicInfo:

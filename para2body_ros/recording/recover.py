@@ -41,6 +41,7 @@ from mcap.stream_reader import breakup_chunk, StreamReader
 from mcap.writer import CompressionType, IndexType, Writer
 from para2body_ros.recording.bag import (
     BagSummary,
+    FOXGLOVE_FRAMES_SUFFIX,
     load_yaml,
     METADATA_FILENAME,
     read_metadata_yaml,
@@ -822,7 +823,9 @@ def _guess_profile(scan):
 
 
 def _bag_mcap(bag_dir):
-    files = sorted(p for p in Path(bag_dir).iterdir() if p.suffix == '.mcap' and p.is_file())
+    # sim_node's optional Foxglove transforms file is not part of the rosbag2 log.
+    files = sorted(p for p in Path(bag_dir).iterdir() if p.suffix == '.mcap' and p.is_file()
+                   and not p.name.endswith(FOXGLOVE_FRAMES_SUFFIX))
     if not files:
         raise RecordingError(f"bag directory '{bag_dir}' holds no .mcap file")
     if len(files) > 1:

@@ -53,8 +53,20 @@ FRAME_ID = 'map'
 MARKER_NAMESPACE = 'para2body'
 """The ``ns`` of every marker."""
 
-CANOPY_ID, LINE_ID, CARGO_ID, AIRCRAFT_ID = range(4)
-"""Marker ids in ``markers``."""
+CANOPY_ID, LINE_ID, CARGO_ID, AIRCRAFT_ID, TARGET_ID, LANDING_ID, CARP_ID, ELLIPSE_ID = range(8)
+"""Marker ids in ``markers``: the bodies, then the scene (target, landing point, CARP, ellipse)."""
+
+TARGET_DIAMETER_M = 20.0
+"""Diameter of the target disc marker, in m."""
+
+LANDING_DIAMETER_M = 6.0
+"""Diameter of the landing point disc marker, in m."""
+
+CARP_DIAMETER_M = 8.0
+"""Diameter of the CARP sphere marker, in m."""
+
+ELLIPSE_POINTS = 72
+"""Segments of the landing ellipse's line marker."""
 
 MIN_CARGO_SIZE_M = 0.5
 """Smallest side of the cargo box marker, in m (the box's side is sqrt of the drag area)."""
@@ -465,6 +477,7 @@ class SpatialMessages(StateMessages):
         self.cargo_fix, self.parachute_fix, self.aircraft_fix = _fix(), _fix(), _fix()
         q = self.aircraft.pose.orientation
         q.x, q.y, q.z, q.w = self._aircraft_rotation
+        self._scene = []
 
     def fill(self, time_ns, sample, carried, aircraft=None):
         """
@@ -510,6 +523,40 @@ class SpatialMessages(StateMessages):
             fix.latitude, fix.longitude, fix.altitude = geodetic_of(*point)
         self._fill_spatial_markers(time_ns, sample, rotation, carried, position_a)
 
+    def set_scene(self, target=None, landing=None, carp=None, ellipse=None):
+        """
+        Set the scene markers that follow the bodies' in ``markers`` (``None``: not shown).
+
+        :param target: the target point ``(x, y)`` in ``map`` (a red disc on the ground).
+        :param landing: the landing point ``(x, y)`` (a blue disc), once known.
+        :param carp: a computed air release point ``(x, y, altitude)`` (a yellow sphere).
+        :param ellipse: a landing ellipse ``(x, y, semi-major, semi-minor, angle)``, m and rad
+            (ENU yaw of the major axis), drawn as a closed line on the ground.
+        """
+        scene = []
+        if target is not None:
+            scene.append(_disc(TARGET_ID, target, TARGET_DIAMETER_M, _color(0.85, 0.1, 0.1, 0.8)))
+        if landing is not None:
+            scene.append(_disc(LANDING_ID, landing, LANDING_DIAMETER_M,
+                               _color(0.1, 0.3, 0.9, 0.9)))
+        if carp is not None:
+            marker = _marker(CARP_ID, Marker.SPHERE, _color(1.0, 0.85, 0.0, 0.9))
+            p = marker.pose.position
+            p.x, p.y, p.z = (float(v) for v in carp)
+            marker.scale = Vector3(x=CARP_DIAMETER_M, y=CARP_DIAMETER_M, z=CARP_DIAMETER_M)
+            scene.append(marker)
+        if ellipse is not None:
+            x, y, major, minor, angle = (float(v) for v in ellipse)
+            marker = _marker(ELLIPSE_ID, Marker.LINE_STRIP, _color(0.1, 0.3, 0.9, 0.9))
+            marker.scale.x = 2.0 * LINE_WIDTH_M
+            c, s = math.cos(angle), math.sin(angle)
+            for k in range(ELLIPSE_POINTS + 1):
+                a = 2.0 * math.pi * k / ELLIPSE_POINTS
+                u, v = major * math.cos(a), minor * math.sin(a)
+                marker.points.append(Point(x=x + c * u - s * v, y=y + s * u + c * v, z=0.3))
+            scene.append(marker)
+        self._scene = scene
+
     def _fill_spatial_markers(self, time_ns, sample, rotation, carried, position_a):
         canopy, line, box = self.canopy, self.line, self.cargo_box
         for marker in (canopy, line, box):
@@ -534,7 +581,18 @@ class SpatialMessages(StateMessages):
             p.x, p.y, p.z = position_a
             markers.append(aircraft)
             self._aircraft_shown = carried
-        self.markers.markers = markers
+        for marker in self._scene:
+            set_stamp(marker.header, time_ns)
+        self.markers.markers = markers + self._scene
+
+
+def _disc(marker_id, point, diameter, color):
+    """Return a flat cylinder marker lying on the ground at ``point`` (x, y)."""
+    marker = _marker(marker_id, Marker.CYLINDER, color)
+    p = marker.pose.position
+    p.x, p.y, p.z = float(point[0]), float(point[1]), 0.25
+    marker.scale = Vector3(x=diameter, y=diameter, z=0.5)
+    return marker
 
 
 def spatial_pose(time_ns, position, quaternion):

@@ -37,6 +37,7 @@ from foxglove.channels import FrameTransformsChannel
 from foxglove.messages import FrameTransform, FrameTransforms, Quaternion, Timestamp, Vector3
 from foxglove.websocket import ServerListener, StatusLevel
 from para2body_ros.recording import schemas
+from para2body_ros.recording.bag import FOXGLOVE_FRAMES_SUFFIX
 from para2body_ros.recording.errors import RecordingError
 from rclpy.clock import Clock, ClockType
 from rclpy.exceptions import ParameterException
@@ -58,7 +59,7 @@ SLOW_CLIENT_WARNING_PERIOD_S = 10.0
 FRAMES_TOPIC = 'frames'
 """The channel of the ``map`` -> body transforms (resolved in the node's namespace)."""
 
-FRAMES_FILE_SUFFIX = '_foxglove_frames.mcap'
+FRAMES_FILE_SUFFIX = FOXGLOVE_FRAMES_SUFFIX
 """Name of the transforms' MCAP file in a bag directory: ``<run name>_foxglove_frames.mcap``."""
 
 FRAME_POSES = {'cargo/pose': 'cargo', 'parachute/pose': 'parachute', 'aircraft/pose': 'aircraft'}

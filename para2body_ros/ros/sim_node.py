@@ -488,6 +488,7 @@ class SimNode(Node):
             self._config, settings.heading, (settings.drop_zone_latitude,
                                              settings.drop_zone_longitude,
                                              settings.drop_zone_elevation))
+        self._messages.set_scene(target=(settings.target_x, settings.target_y))
         self._markers_cdr = cdr.MarkerArrayPacker()
         self._auto_at = self._next_auto_time()
 
@@ -853,6 +854,10 @@ class SimNode(Node):
         if kind is EventKind.EQUILIBRIUM or kind is EventKind.GROUND:
             summary = self.summary()
             fields.update(summary)
+        if kind is EventKind.GROUND and self._sim.touchdown is not None:
+            settings = self._settings
+            self._messages.set_scene(target=(settings.target_x, settings.target_y),
+                                     landing=self._sim.touchdown.point[:2])
         self._emit(fields)
         if summary is None:
             self.get_logger().info(f'{kind.value} at t = {t:.3f} s (run {self._run})')
