@@ -76,7 +76,8 @@ def test_channels_time_and_bytes_identical_to_published_and_recorded(tmp_path):
                 assert channel['schemaEncoding'] == 'ros2msg'
                 assert channel['schemaName'] == definition.name
                 assert channel['schema'] == definition.text
-            client.subscribe('/cargo/pose', '/target', '/phase')
+            client.subscribe('/cargo/pose', '/target', '/phase', '/frames', '/parachute/pose',
+                             '/aircraft/pose')
             client.wait_for(lambda: peer.executor.spin_once(timeout_sec=0.0) or len(
                 client.messages['/cargo/pose']) >= 100, TIMEOUT_S, '100 cargo/pose messages')
             client.wait_for(lambda: client.messages['/target'] and client.messages['/phase'],
@@ -103,6 +104,12 @@ def test_channels_time_and_bytes_identical_to_published_and_recorded(tmp_path):
     assert len(times) >= 10
     assert times == sorted(times) and times[-1] > times[0]
     assert abs(times[-1] - served[-1][0]) < 2 * NS
+    # Live, the transforms are the latest poses of each send period (here: every one).
+    expected = _expected_transforms(client)
+    frames = client.messages['/frames']
+    assert len(frames) >= 50
+    assert all(expected[log_time] == data for log_time, data in frames if log_time in expected)
+    assert sum(log_time in expected for log_time, _ in frames) >= len(frames) - 3
     phase = deserialize_message(client.messages['/phase'][0][1], String).data
     assert phase in {p.value for p in Phase}
 
@@ -233,16 +240,12 @@ def test_transforms_follow_the_poses_and_are_recorded_beside_the_log(tmp_path):
         finally:
             client.close()
         assert node.close() == 0
-    # Each pose is a transform of the same sim time, encoded as Foxglove encodes it.
+    # The three poses of each state publish are one message of three transforms, encoded as
+    # the SDK encodes them; every one is served when they are recorded too.
     served = client.messages['/frames']
-    expected = []
-    for topic, child in (('/cargo/pose', 'cargo'), ('/parachute/pose', 'parachute'),
-                         ('/aircraft/pose', 'aircraft')):
-        for log_time, data in client.messages[topic]:
-            expected.append((log_time, _transform(child, log_time, data)))
-    served_set = set(served)
-    matched = [item for item in expected if item in served_set]
-    assert len(matched) >= 0.9 * len(expected) and len(matched) >= 60
+    expected = _expected_transforms(client)
+    assert len(expected) >= 20
+    assert set(expected.items()) <= set(served)
     # The second MCAP of the bag directory: the transforms only, readable by the mcap reader;
     # the run log beside it is still the rosbag2 log analyze reads.
     (bag,) = sorted(Path(tmp_path / 'runs').glob('*_0001'))
@@ -259,13 +262,20 @@ def test_transforms_follow_the_poses_and_are_recorded_beside_the_log(tmp_path):
         assert '/cargo/pose' in log.topics and '/frames' not in log.topics
 
 
-def _transform(child, log_time, data):
-    pose = deserialize_message(data, PoseStamped).pose
-    p, q = pose.position, pose.orientation
-    return FrameTransforms(transforms=[FrameTransform(
-        timestamp=Timestamp(*divmod(log_time, NS)), parent_frame_id='map',
-        child_frame_id=child, translation=Vector3(x=p.x, y=p.y, z=p.z),
-        rotation=Quaternion(x=q.x, y=q.y, z=q.z, w=q.w))]).encode()
+def _expected_transforms(client):
+    """Return ``{log time: FrameTransforms bytes}`` from the poses the client received."""
+    poses = {}
+    for topic, child in (('/cargo/pose', 'cargo'), ('/parachute/pose', 'parachute'),
+                         ('/aircraft/pose', 'aircraft')):
+        for log_time, data in client.messages[topic]:
+            pose = deserialize_message(data, PoseStamped).pose
+            p, q = pose.position, pose.orientation
+            poses.setdefault(log_time, []).append(FrameTransform(
+                timestamp=Timestamp(*divmod(log_time, NS)), parent_frame_id='map',
+                child_frame_id=child, translation=Vector3(x=p.x, y=p.y, z=p.z),
+                rotation=Quaternion(x=q.x, y=q.y, z=q.z, w=q.w)))
+    return {log_time: FrameTransforms(transforms=transforms).encode()
+            for log_time, transforms in poses.items() if len(transforms) == 3}
 
 
 def test_scene_markers_pack_as_serialised():

@@ -8,7 +8,7 @@ its own. :class:`FoxgloveServer` gives it:
   encoding ``cdr`` and the ``ros2msg`` schema the recorder writes
   (:func:`~para2body_ros.recording.schemas.message_definition`), carrying the very bytes the
   node published and recorded (:meth:`FoxgloveServer.write`);
-* the sim time, as the protocol's time messages (at most one per :data:`TIME_PERIOD_NS` of
+* the sim time, as the protocol's time messages (at most one per :data:`SEND_PERIOD_S` of
   wall time: they share the control queue that, when full, disconnects a client);
 * the transforms ``map`` -> ``cargo``, ``parachute``, ``aircraft`` as Foxglove
   ``FrameTransforms`` on a channel of their own (:data:`FRAMES_TOPIC`), which the 3D panel
@@ -19,9 +19,10 @@ its own. :class:`FoxgloveServer` gives it:
   from Foxglove is applied, recorded and refused exactly as the same ROS call. Unless
   ``foxglove_allow_commands`` is true, every service call and parameter change is refused.
 
-A slow client loses its oldest messages (the SDK's per-client backlog of
-:data:`MESSAGE_BACKLOG` messages); the simulator never waits for it, and the node logs a warning
-when it happens. README, section "Foxglove live view".
+The node thread only appends each message to an outbox; a sender thread hands the outbox to the
+SDK every :data:`SEND_PERIOD_S`. A slow client loses its oldest messages (the SDK's per-client
+backlog of :data:`MESSAGE_BACKLOG` messages); the simulator never waits for it, and the node
+logs a warning when it happens. README, section "Foxglove live view".
 """
 
 import collections
@@ -39,13 +40,16 @@ from foxglove.websocket import ServerListener, StatusLevel
 from para2body_ros.recording import schemas
 from para2body_ros.recording.bag import FOXGLOVE_FRAMES_SUFFIX
 from para2body_ros.recording.errors import RecordingError
-from rclpy.clock import Clock, ClockType
 from rclpy.exceptions import ParameterException
 from rclpy.parameter import Parameter as RosParameter
 from rclpy.serialization import deserialize_message, serialize_message
 
-TIME_PERIOD_NS = 10_000_000
-"""Shortest wall time between two time messages (10 ms: at most 100 per second)."""
+SEND_PERIOD_S = 0.005
+"""Wall-time period of the sender thread: it hands the node's messages to the SDK in bursts
+and sends the latest sim time after each (at most 200 time messages per second)."""
+
+OUTBOX_LIMIT = 100_000
+"""Messages held for the sender thread; beyond, the oldest are dropped (with a warning)."""
 
 MESSAGE_BACKLOG = 1024
 """Messages the SDK queues per client before it drops the oldest."""
@@ -241,6 +245,10 @@ class FoxgloveServer:
         publishes; :meth:`write` is called with ``key``.
     :param latched: the keys of the transient-local topics: a client that subscribes to one
         gets its last message at once, as a late ROS subscriber does.
+    :param conflated: the keys of the best-effort, keep-last-1 topics (``/clock``): each send
+        period serves only the latest message, as such a ROS subscription keeps only the latest
+        (a ``/clock`` at 1 kHz of sim time flat out would otherwise be most of the traffic;
+        the time messages carry the sim time anyway).
     :param services: ``{name: (service type, callback)}``: the callbacks of the node's ROS
         services, called as rclpy calls them (``callback(request, response)``, possibly a
         coroutine).
@@ -252,8 +260,8 @@ class FoxgloveServer:
     :raises FoxgloveError: if the server cannot start, naming the address and port.
     """
 
-    def __init__(self, node, topics, services, *, latched=(), host='127.0.0.1', port=None,
-                 allow_commands=False, record_frames=False):
+    def __init__(self, node, topics, services, *, latched=(), conflated=(), host='127.0.0.1',
+                 port=None, allow_commands=False, record_frames=False):
         _enable_sdk_logging()
         self._node = node
         self._logger = node.get_logger()
@@ -268,15 +276,28 @@ class FoxgloveServer:
                 name, message_encoding='cdr', context=self._context, schema=Schema(
                     name=definition.name, encoding=definition.encoding,
                     data=definition.text.encode()))
+        # The SDK's own log call of each channel: Channel.log adds type checks and reads the
+        # encoding back from the SDK each time, several times the cost of the log itself.
+        self._log = {key: channel.base.log for key, channel in self._channels.items()}
         self._latched = dict.fromkeys(latched)
         self._latched_by_id = {self._channels[key].id(): key for key in latched}
         self.frames_topic = node.resolve_topic_name(FRAMES_TOPIC)
         self._frames = FrameTransformsChannel(self.frames_topic, context=self._context)
+        self._transforms = []
+        self._transforms_ns = None
         self._frames_writer = None
         self._calls = _ExecutorCalls(node)
         self._time_sent_ns = -1
         self._time_ns = -1
-        self._next_time_wall_ns = 0
+        self._outbox = collections.deque()
+        self._conflated = frozenset(conflated)
+        self._latest = {}
+        self._poses = {}
+        self._outbox_dropped = 0
+        self._outbox_reported = 0
+        self._drain_lock = threading.Lock()
+        self._stopping = threading.Event()
+        self._sender = None
         self.server = None
         self.port = None
         if port is not None:
@@ -299,12 +320,12 @@ class FoxgloveServer:
                     'another foxglove_port, or 0 for no server)') from None
             self.port = self.server.port
             _slow_client_log.loggers.append(self._logger)
-            self._flush_timer = node.create_timer(
-                TIME_PERIOD_NS / 1e9, self._flush_time,
-                clock=Clock(clock_type=ClockType.STEADY_TIME))
             self._logger.info(
                 f'Foxglove server on ws://{host}:{self.port} (commands '
                 + ('allowed' if allow_commands else 'off: foxglove_allow_commands false') + ')')
+        self._sender = threading.Thread(target=self._send_loop, name='foxglove_sender',
+                                        daemon=True)
+        self._sender.start()
 
     # Data.
 
@@ -313,43 +334,96 @@ class FoxgloveServer:
         Serve one published message: ``data`` (its CDR) on ``key``'s channel at ``time_ns``.
 
         Called by the node in its executor thread right after the publish; ``msg`` is the
-        message itself, for the transforms (a ``PoseStamped`` of :data:`FRAME_POSES`).
+        message itself, for the transforms (a ``PoseStamped`` of :data:`FRAME_POSES`). The
+        message only joins the outbox here: the sender thread hands it to the SDK (an SDK log
+        call costs several microseconds when it must wake the SDK's own sender, a burst of
+        them a fraction of that).
         """
-        self._channels[key].log(data, log_time=time_ns)
+        if key in self._conflated:
+            self._latest[key] = (data, time_ns)
+            return
+        outbox = self._outbox
+        if len(outbox) >= OUTBOX_LIMIT:
+            outbox.popleft()
+            self._outbox_dropped += 1
+        outbox.append((self._log[key], data, time_ns))
         if key in self._latched:
             self._latched[key] = (data, time_ns)
         if time_ns > self._time_ns:
             self._time_ns = time_ns
-            if self.server is not None:
-                wall = time.monotonic_ns()
-                if wall >= self._next_time_wall_ns:
-                    self._send_time(wall)
         child = FRAME_POSES.get(key)
-        if child is not None and msg is not None and self._frames.has_sinks():
-            pose = msg.pose
-            p, q = pose.position, pose.orientation
-            sec, nsec = divmod(time_ns, 1_000_000_000)
-            self._frames.log(FrameTransforms(transforms=[FrameTransform(
-                timestamp=Timestamp(sec, nsec), parent_frame_id=PARENT_FRAME,
-                child_frame_id=child, translation=Vector3(x=p.x, y=p.y, z=p.z),
-                rotation=Quaternion(x=q.x, y=q.y, z=q.z, w=q.w))]), log_time=time_ns)
+        if child is not None and msg is not None:
+            p, q = msg.pose.position, msg.pose.orientation
+            values = (child, p.x, p.y, p.z, q.x, q.y, q.z, q.w)
+            if self._record_frames:
+                outbox.append((self._add_transform, values, time_ns))
+            else:
+                self._poses[child] = (values, time_ns)
+
+    def write_latest(self, key, data, time_ns):
+        """Serve ``data`` on a conflated channel (``/clock``): only the latest per period."""
+        self._latest[key] = (data, time_ns)
+
+    def _send_loop(self):
+        while not self._stopping.wait(SEND_PERIOD_S):
+            self._drain()
+
+    def _drain(self):
+        """Hand the outbox to the SDK, then send the latest sim time (sender thread)."""
+        with self._drain_lock:
+            outbox = self._outbox
+            while outbox:
+                log, arg, time_ns = outbox.popleft()
+                log(arg, time_ns, None)
+            self._flush_transforms()
+            poses = self._poses
+            if poses and self._frames.has_sinks():
+                for child in list(poses):
+                    values, time_ns = poses.pop(child)
+                    self._add_transform(values, time_ns)
+                self._flush_transforms()
+            latest = self._latest
+            for key in list(latest):
+                data, time_ns = latest.pop(key)
+                self._log[key](data, time_ns, None)
+                if time_ns > self._time_ns:
+                    self._time_ns = time_ns
+            time_ns = self._time_ns
+            if self.server is not None and time_ns > self._time_sent_ns:
+                self._time_sent_ns = time_ns
+                self.server.broadcast_time(time_ns)
+        dropped = self._outbox_dropped
+        if dropped > self._outbox_reported:
+            self._outbox_reported = dropped
+            self._logger.warning(
+                f'Foxglove: {dropped} messages dropped so far, the oldest first (the sender '
+                f'thread fell {OUTBOX_LIMIT} messages behind); the simulation keeps its pace')
+
+    def _add_transform(self, values, time_ns, _sink=None):
+        """Collect one body's transform; log the three of one sim time as one message."""
+        if time_ns != self._transforms_ns:
+            self._flush_transforms()
+            self._transforms_ns = time_ns
+        child, x, y, z, qx, qy, qz, qw = values
+        self._transforms.append(FrameTransform(
+            timestamp=Timestamp(*divmod(time_ns, 1_000_000_000)), parent_frame_id=PARENT_FRAME,
+            child_frame_id=child, translation=Vector3(x=x, y=y, z=z),
+            rotation=Quaternion(x=qx, y=qy, z=qz, w=qw)))
+        if len(self._transforms) == len(FRAME_POSES):
+            self._flush_transforms()
+
+    def _flush_transforms(self):
+        if self._transforms:
+            self._frames.log(FrameTransforms(transforms=self._transforms),
+                             log_time=self._transforms_ns)
+            self._transforms = []
 
     def resend_latched(self, channel_id):
         """Log a latched channel's last message again (to every subscriber: they keep one)."""
         key = self._latched_by_id.get(channel_id)
         last = None if key is None else self._latched[key]
         if last is not None:
-            self._channels[key].log(last[0], log_time=last[1])
-
-    def _send_time(self, wall_ns):
-        self._time_sent_ns = self._time_ns
-        self._next_time_wall_ns = wall_ns + TIME_PERIOD_NS
-        self.server.broadcast_time(self._time_ns)
-
-    def _flush_time(self):
-        """Send the latest sim time if the throttle held it back (the node paused, landed)."""
-        if self._time_ns > self._time_sent_ns:
-            self._send_time(time.monotonic_ns())
+            self._log[key](last[0], last[1], None)
 
     # Runs.
 
@@ -359,6 +433,7 @@ class FoxgloveServer:
 
         :param bag_dir: the run's bag directory, ``None`` when the run is not recorded.
         """
+        self._drain()  # the last run's transforms into the last run's file
         self._close_frames()
         if not self._record_frames or bag_dir is None:
             return
@@ -377,14 +452,18 @@ class FoxgloveServer:
             writer.close()
 
     def close(self):
-        """Stop the server and finish the frames file (idempotent)."""
+        """Send what is left, finish the frames file and stop the server (idempotent)."""
         self._calls.close()
+        self._stopping.set()
+        if self._sender is not None:
+            self._sender.join()
+            self._sender = None
+        self._drain()
         self._close_frames()
         if self.server is not None:
             server, self.server = self.server, None
             if self._logger in _slow_client_log.loggers:
                 _slow_client_log.loggers.remove(self._logger)
-            self._node.destroy_timer(self._flush_timer)
             server.stop()
 
     # Services and parameters (SDK threads: handed to the executor thread).

@@ -252,6 +252,7 @@ class SimNode(Node):
                    for topic, (msg_type, _) in outputs.items()},
             {self.resolve_service_name(name): spec for name, spec in services.items()},
             latched=[topic for topic, (_, qos) in outputs.items() if qos is LATCHED_QOS],
+            conflated=[topic for topic, (_, qos) in outputs.items() if qos is CLOCK_QOS],
             host=settings.foxglove_address, port=settings.foxglove_port or None,
             allow_commands=settings.foxglove_allow_commands,
             record_frames=settings.record_foxglove_frames)
@@ -898,7 +899,7 @@ class SimNode(Node):
             # The common case flat out (1 kHz of sim time, not recorded): the bytes, directly.
             self._outputs['/clock'].handle.publish_raw(data)
             if self._foxglove is not None:
-                self._foxglove.write('/clock', data, now)
+                self._foxglove.write_latest('/clock', data, now)
 
     def _publish_state(self):
         now = self.now_ns
