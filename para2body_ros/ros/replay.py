@@ -236,6 +236,16 @@ def _non_negative(text):
     return value
 
 
+def _port(text):
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f'{text} is not a TCP port (an integer in [0, 65535])')
+    if not 0 <= value <= 65535:
+        raise argparse.ArgumentTypeError(f'{text} is not a TCP port (an integer in [0, 65535])')
+    return value
+
+
 def build_parser():
     """Return the command-line parser."""
     parser = argparse.ArgumentParser(
@@ -274,6 +284,16 @@ def build_parser():
                         metavar='S', help='before playing, wait up to S seconds until every '
                                           'played topic has a subscriber (default 0: do not '
                                           'wait)')
+    parser.add_argument('--foxglove-port', type=_port, metavar='PORT',
+                        help='serve the log to Foxglove on a WebSocket server at this port '
+                             '(e.g. 8765; 0: any free port) instead of publishing on ROS, '
+                             'from the first subscription of a client: '
+                             "Foxglove's playback bar plays, pauses, changes the speed and "
+                             'seeks; at the end it pauses until a seek (or --loop). Ctrl-C '
+                             'stops it')
+    parser.add_argument('--foxglove-address', default='127.0.0.1', metavar='ADDR',
+                        help='address of the Foxglove server (default 127.0.0.1, loopback; '
+                             'another address exposes the log, without authentication)')
     return parser
 
 
@@ -326,7 +346,40 @@ def main(argv=None):
             return _error(err)
         if CLOCK_TOPIC not in topics and CLOCK_TOPIC in log.topics and not args.no_clock:
             topics.append(CLOCK_TOPIC)  # the clock follows the log whatever the filter
+        if args.foxglove_port is not None:
+            if args.no_clock and CLOCK_TOPIC in topics:
+                topics.remove(CLOCK_TOPIC)
+            return _serve_foxglove(log, topics, args, commands)
         return _play(log, topics, args, ros_args, commands)
+
+
+def _serve_foxglove(log, topics, args, commands=()):
+    """Serve the log to Foxglove until Ctrl-C (``--foxglove-port``)."""
+    from para2body_ros.ros.foxglove_player import FoxglovePlayer, FoxgloveReplayError
+
+    latched = [t for t in topics if combine_offers(
+        list(log.topics[t].offered_qos_profiles)).durability == 'transient_local']
+    try:
+        player = FoxglovePlayer(log, topics, latched=latched, host=args.foxglove_address,
+                                port=args.foxglove_port, rate=args.rate,
+                                start_offset=args.start_offset, loop=args.loop)
+    except FoxgloveReplayError as err:
+        return _error(err)
+    if commands:
+        print(f'replay: not serving the commands {", ".join(commands)} '
+              '(--include-commands serves them)', flush=True)
+    print(f'replay: serving {log.path} to Foxglove on ws://{args.foxglove_address}:'
+          f'{player.port} ({len(topics)} topics, rate {args.rate:g}'
+          + (', loop' if args.loop else '') + '); it plays when a client subscribes; Ctrl-C '
+          'stops', flush=True)
+    try:
+        player.play()
+    except KeyboardInterrupt:
+        pass
+    finally:
+        player.close()
+    print(f'replay: served {player.played} messages', file=sys.stderr)
+    return 0
 
 
 def _play(log, topics, args, ros_args, commands=()):

@@ -24,7 +24,10 @@ SUBPROTOCOL = 'foxglove.sdk.v1'
 OP_MESSAGE_DATA = 1
 OP_TIME = 2
 OP_SERVICE_RESPONSE = 3
+OP_FETCH_ASSET_RESPONSE = 4
 OP_SERVICE_REQUEST = 2
+OP_PLAYBACK_CONTROL = 3
+PLAYBACK_STATUS = ('playing', 'paused', 'buffering', 'ended')
 
 
 def free_port():
@@ -68,6 +71,8 @@ class FoxgloveClient:
         """``{call id: ('response', encoding, payload) or ('failure', message)}``."""
         self.parameter_values = {}
         """``{request id: [parameter dicts]}``."""
+        self.playback_states = []
+        """Playback states (dicts: status, current_time, speed, did_seek, request_id)."""
         self._subscriptions = {}
         self._ids = itertools.count(1)
 
@@ -117,6 +122,12 @@ class FoxgloveClient:
             _, call_id, length = struct.unpack_from('<III', frame, 1)
             encoding = frame[13:13 + length].decode()
             self.responses[call_id] = ('response', encoding, frame[13 + length:])
+        elif op != OP_FETCH_ASSET_RESPONSE:
+            # Playback state: status u8, current time u64, speed f32, did seek u8, request id.
+            status, current, speed, did_seek, length = struct.unpack_from('<BQfBI', frame, 1)
+            self.playback_states.append({
+                'status': PLAYBACK_STATUS[status], 'current_time': current, 'speed': speed,
+                'did_seek': bool(did_seek), 'request_id': frame[19:19 + length].decode()})
 
     def wait_for(self, predicate, timeout, what='condition'):
         """Handle messages until ``predicate()`` holds; fail after ``timeout`` s."""
@@ -165,6 +176,12 @@ class FoxgloveClient:
         self.ws.send(header + encoding.encode() + payload)
         self.wait_for(lambda: call_id in self.responses, timeout, f'answer of {name}')
         return self.responses.pop(call_id)
+
+    def playback_control(self, play=True, speed=1.0, seek_ns=None, request_id='r'):
+        """Send a playback control request (play or pause, speed, optional seek)."""
+        self.ws.send(struct.pack('<BBfBQI', OP_PLAYBACK_CONTROL, 0 if play else 1, speed,
+                                 seek_ns is not None, seek_ns or 0, len(request_id))
+                     + request_id.encode())
 
     def get_parameters(self, names=(), timeout=30.0):
         """Return ``{name: value}`` of the server's parameters (all when ``names`` is empty)."""
