@@ -11,6 +11,7 @@ import copy
 import math
 from pathlib import Path
 import socket
+import time
 
 from foxglove.messages import FrameTransform, FrameTransforms, Quaternion, Timestamp, Vector3
 from geometry_msgs.msg import PoseStamped
@@ -311,3 +312,34 @@ def test_scene_markers_pack_as_serialised():
     near = min(math.hypot(p.x - 290.0, p.y - 35.0) for p in ellipse.points)
     assert far == pytest.approx(60.0, rel=1e-3) and near == pytest.approx(25.0, rel=1e-2)
     assert conversions.CARP_ID in ids and conversions.LANDING_ID in ids
+
+
+def test_a_slow_client_loses_its_oldest_messages_not_the_pace(tmp_path):
+    """A client that stops reading: its oldest messages go, the sim runs on, a warning says so."""
+    port = free_port()
+    params = _params(tmp_path, port, real_time_factor=0.0, release_altitude_m=5000.0,
+                     record=False)
+    node = SimNodeProcess(tmp_path, params)
+    try:
+        client = FoxgloveClient(f'ws://127.0.0.1:{port}', timeout=TIMEOUT_S)
+        try:
+            client.wait_for_channels({'/cargo/pose', '/diagnostics'}, TIMEOUT_S)
+            client.subscribe(*sorted(t for t in client.channels if t != '/clock'))
+            client.wait_for(lambda: len(client.times) >= 3, TIMEOUT_S, 'time messages')
+            before = client.times[-1]
+            stalled = time.monotonic()
+            log = node.wait_for_log('is too slow: its oldest messages are dropped', 60.0)
+            stall_s = time.monotonic() - stalled
+            client.drain(3.0)
+        finally:
+            client.close()
+        assert node.process.poll() is None, node.log()
+    finally:
+        node.close()
+    assert 'the simulation keeps its pace' in log
+    # The sim went on while the client read nothing: more sim time than wall time passed.
+    assert (client.times[-1] - before) / NS > stall_s
+    poses = [t for t, _ in client.messages['/cargo/pose']]
+    assert poses == sorted(poses)
+    gaps = [b - a for a, b in zip(poses, poses[1:])]
+    assert max(gaps) > 10 * min(gaps), 'no message was dropped'
