@@ -5,13 +5,15 @@ As fast as possible (``real_time_factor: 0``), case 1 released after 1 s, to the
 steps, state topics at 50 Hz and ``/clock`` at the default 1000 Hz, no recording. Baseline in
 the same run: the same node with ``foxglove_port: 0`` (no server). Measured: the node with the
 server on and one Foxglove client connected in another process (as the Foxglove app is),
-subscribed to every channel (``/clock`` and ``/frames`` included: the worst case), reading as
-fast as it can. The runs are interleaved (off, on, off, on, ...) and the medians compared.
-Goal: at most 10% more wall time per sim second with the client. Run
-``python bench/bench_foxglove.py`` (``--repeat N``: pairs of runs, default 3).
+reading as fast as it can, subscribed either to the channels ``config/foxglove_layout.json``
+uses (plus ``/frames``, which the 3D panel takes for its transforms) or to every channel
+(``/clock`` included: the worst case). The runs are interleaved (off, layout, all, off, ...)
+and the medians compared. Goal: at most 10% more wall time per sim second with the client.
+Run ``python bench/bench_foxglove.py`` (``--repeat N``: rounds, default 3).
 """
 
 import argparse
+import json
 import os
 import socket
 import subprocess
@@ -33,6 +35,7 @@ from websockets.sync.client import connect
 counts = {'messages': 0, 'time': 0, 'bytes': 0}
 stop = []
 signal.signal(signal.SIGTERM, lambda *_: stop.append(1))
+wanted = json.loads(sys.argv[2])
 with connect(sys.argv[1], subprotocols=['foxglove.sdk.v1'], max_size=None,
              compression=None, open_timeout=30) as ws:
     subscribed = False
@@ -44,10 +47,11 @@ with connect(sys.argv[1], subprotocols=['foxglove.sdk.v1'], max_size=None,
         if isinstance(frame, str):
             msg = json.loads(frame)
             if msg['op'] == 'advertise' and not subscribed:
+                channels = [c for c in msg['channels'] if wanted is None or c['topic'] in wanted]
                 ws.send(json.dumps({'op': 'subscribe', 'subscriptions': [
-                    {'id': c['id'], 'channelId': c['id']} for c in msg['channels']]}))
+                    {'id': c['id'], 'channelId': c['id']} for c in channels]}))
                 subscribed = True
-                print('subscribed', len(msg['channels']), flush=True)
+                print('subscribed', len(channels), flush=True)
         elif frame[0] == 1:
             counts['messages'] += 1
             counts['bytes'] += len(frame)
@@ -64,8 +68,29 @@ def free_port():
         return sock.getsockname()[1]
 
 
-def run(port):
-    """Fly the drop flat out (server on ``port`` with a client, or off: 0); return figures."""
+def layout_topics():
+    """Return the topics ``config/foxglove_layout.json`` names, and ``/frames``."""
+    path = os.path.join(os.path.dirname(os.path.abspath(__file__)), '..', 'config',
+                        'foxglove_layout.json')
+    with open(path) as stream:
+        text = stream.read()
+    names = {'/frames'}
+    for topic in ('/clock', '/cargo/pose', '/parachute/pose', '/cargo/twist', '/parachute/twist',
+                  '/line/tension', '/line/wrench', '/aircraft/pose', '/aircraft/twist', '/wind',
+                  '/cargo/fix', '/parachute/fix', '/aircraft/fix', '/target', '/markers',
+                  '/cargo/path', '/phase', '/events', '/diagnostics'):
+        if f'"{topic}' in text:
+            names.add(topic)
+    return sorted(names)
+
+
+def run(port, topics=None):
+    """
+    Fly the drop flat out; return (sim s, wall s, what the client got).
+
+    :param port: the Foxglove port (0: no server, no client).
+    :param topics: the client's subscriptions (``None``: every channel).
+    """
     node = SimNode(parameter_overrides=[
         Parameter('real_time_factor', value=0.0), Parameter('pause_at_landing', value=True),
         Parameter('publish_rate_hz', value=50.0), Parameter('step_size_s', value=0.001),
@@ -75,8 +100,8 @@ def run(port):
     client = None
     try:
         if port:
-            client = subprocess.Popen([sys.executable, '-c', CLIENT, f'ws://127.0.0.1:{port}'],
-                                      stdout=subprocess.PIPE, text=True)
+            client = subprocess.Popen([sys.executable, '-c', CLIENT, f'ws://127.0.0.1:{port}',
+                                       json.dumps(topics)], stdout=subprocess.PIPE, text=True)
             line = client.stdout.readline()
             if not line.startswith('subscribed'):
                 raise RuntimeError(f'the client did not subscribe: {line!r}')
@@ -102,32 +127,35 @@ def run(port):
 
 def main():
     parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
-    parser.add_argument('--repeat', type=int, default=3, help='pairs of runs (default 3)')
+    parser.add_argument('--repeat', type=int, default=3, help='rounds (default 3)')
     args = parser.parse_args()
+    layout = layout_topics()
     rclpy.init()
-    off, on = [], []
+    figures = {'off': [], 'layout': [], 'all': []}
     try:
         run(0)  # warm-up: imports, first DDS participant
         for i in range(args.repeat):
-            sim_s, wall, _ = run(0)
-            off.append(wall / sim_s)
-            sim_s, wall, counts = run(free_port())
-            on.append(wall / sim_s)
-            print(f'  pair {i + 1}: off {off[-1] * 1e3:6.2f} ms/sim s, on + client '
-                  f'{on[-1] * 1e3:6.2f} ms/sim s ({on[-1] / off[-1]:.3f} x); client got '
-                  f'{counts}')
+            line = []
+            for label, port, topics in (('off', 0, None), ('layout', free_port(), layout),
+                                        ('all', free_port(), None)):
+                sim_s, wall, counts = run(port, topics)
+                figures[label].append(wall / sim_s)
+                line.append(f'{label} {wall / sim_s * 1e3:6.2f} ms/sim s'
+                            + (f' (client got {counts})' if counts else ''))
+            print(f'  round {i + 1}: ' + ', '.join(line))
     finally:
         rclpy.try_shutdown()
-    off.sort()
-    on.sort()
-    base, served = off[len(off) // 2], on[len(on) // 2]
+    median = {label: sorted(values)[len(values) // 2] for label, values in figures.items()}
+    base = median['off']
     print('As fast as possible, case 1 to the ground, 1 ms step, topics 50 Hz, /clock 1000 Hz, '
           'no recording; wall time per sim second (median):')
-    print(f'  sim_node, no Foxglove server            {base * 1e3:6.2f} ms  (baseline, RTF '
+    print(f'  sim_node, no Foxglove server                 {base * 1e3:6.2f} ms  (baseline, RTF '
           f'{1 / base:.1f})')
-    print(f'  sim_node, server + 1 client (all)       {served * 1e3:6.2f} ms  = '
-          f'{served / base:.3f} x baseline  (goal <= 1.10: '
-          f'{"met" if served / base <= 1.10 else "NOT met"})')
+    for label, text in (('layout', f"the layout's {len(layout)} channels"),
+                        ('all', 'every channel')):
+        ratio = median[label] / base
+        print(f'  sim_node, server + 1 client, {text:17s}{median[label] * 1e3:6.2f} ms  = '
+              f'{ratio:.3f} x baseline  (goal <= 1.10: {"met" if ratio <= 1.10 else "NOT met"})')
 
 
 if __name__ == '__main__':
