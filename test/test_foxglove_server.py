@@ -18,14 +18,17 @@ from geometry_msgs.msg import PoseStamped
 from helpers.foxglove_client import FoxgloveClient, free_port
 from helpers.sim_node_harness import node_and_peer, SimNodeProcess
 from mcap.reader import make_reader
-from para2body_ros.physics import Phase
+from para2body_ros.physics import Phase, table1
+from para2body_ros.physics.spatial import SpatialSimulator
 from para2body_ros.recording import message_definition
 from para2body_ros.recording.reader import RunLog
+from para2body_ros.ros import cdr, conversions
 from para2body_ros.ros.sim_node import OUTPUTS, STATE_QOS
 import pytest
 from rclpy.serialization import deserialize_message, serialize_message
 from std_msgs.msg import String
 from std_srvs.srv import SetBool, Trigger
+from visualization_msgs.msg import MarkerArray
 
 NS = 1_000_000_000
 TIMEOUT_S = 60.0
@@ -281,37 +284,39 @@ def _expected_transforms(client):
 
 def test_scene_markers_pack_as_serialised():
     """Target, landing point, CARP and ellipse follow the bodies in markers; packed == rclpy."""
-    from para2body_ros.physics import table1
-    from para2body_ros.physics.spatial import SpatialSimulator
-    from para2body_ros.ros import cdr, conversions
-    from visualization_msgs.msg import MarkerArray
     sim = SpatialSimulator(table1.case(1), release_altitude=457.2, target=(300.0, 40.0),
                            released=False)
-    messages = conversions.SpatialMessages(sim.config, 0.0, (45.0, 7.0, 100.0))
-    messages.set_scene(target=(300.0, 40.0))
-    packer = cdr.MarkerArrayPacker()
-    for k, scene in enumerate([{}, {'landing': (290.0, 35.0)},
-                               {'landing': (290.0, 35.0), 'carp': (-120.0, 5.0, 457.2),
-                                'ellipse': (290, 35, 60, 25, 0.4)}]):
-        if scene:
-            messages.set_scene(target=(300.0, 40.0), **scene)
+    origin = (45.0, 7.0, 100.0)
+    messages = conversions.SpatialMessages(sim.config, 0.0, origin)
+    packer = cdr.StatePacker(sim.config, 0.0, origin)
+    scenes = [{}, {'landing': (290.0, 35.0)}, {'carp': (-120.0, 5.0, 457.2)},
+              {'landing': (290.0, 35.0), 'carp': (-120.0, 5.0, 457.2),
+               'ellipse': (290, 35, 60, 25, 0.4)}]
+    for k, scene in enumerate(scenes):
+        messages.set_scene(target=(300.0, 40.0), **scene)
+        packer.set_scene(target=(300.0, 40.0), **scene)
         sim.step(0.01)
-        messages.fill(10**9 + k, sim.sample(), carried=True, aircraft=sim.aircraft_state())
+        sample, aircraft = sim.sample(), sim.aircraft_state()
+        messages.fill(10**9 + k, sample, True, aircraft)
+        packed, _ = packer.pack(10**9 + k, sim.state.tolist(), sim.tension,
+                                sample.canopy_radius, (0.0, 0.0, 0.0), True, aircraft)
         markers = messages.markers.markers
         ids = [m.id for m in markers]
         assert ids[:4] == [conversions.CANOPY_ID, conversions.LINE_ID, conversions.CARGO_ID,
                            conversions.AIRCRAFT_ID]
-        assert conversions.TARGET_ID in ids
-        target = markers[ids.index(conversions.TARGET_ID)]
+        assert ids[4] == conversions.TARGET_ID and len(ids) == 5 + len(scene)
+        target = markers[4]
         assert (target.pose.position.x, target.pose.position.y) == (300.0, 40.0)
         assert all(m.header.stamp.nanosec == k for m in markers)
-        assert deserialize_message(packer.pack(messages.markers), MarkerArray) == \
-            deserialize_message(serialize_message(messages.markers), MarkerArray)
+        expected = deserialize_message(serialize_message(messages.markers), MarkerArray)
+        assert deserialize_message(packed[-1], MarkerArray) == expected, scene
+        assert deserialize_message(cdr.MarkerArrayPacker().pack(messages.markers),
+                                   MarkerArray) == expected
+    assert conversions.CARP_ID in ids and conversions.LANDING_ID in ids
     ellipse = markers[ids.index(conversions.ELLIPSE_ID)]
     far = max(math.hypot(p.x - 290.0, p.y - 35.0) for p in ellipse.points)
     near = min(math.hypot(p.x - 290.0, p.y - 35.0) for p in ellipse.points)
     assert far == pytest.approx(60.0, rel=1e-3) and near == pytest.approx(25.0, rel=1e-2)
-    assert conversions.CARP_ID in ids and conversions.LANDING_ID in ids
 
 
 def test_a_slow_client_loses_its_oldest_messages_not_the_pace(tmp_path):

@@ -29,6 +29,7 @@ import collections
 import inspect
 import logging
 import os
+import struct
 import threading
 import time
 
@@ -329,15 +330,15 @@ class FoxgloveServer:
 
     # Data.
 
-    def write(self, key, data, time_ns, msg=None):
+    def write(self, key, data, time_ns):
         """
         Serve one published message: ``data`` (its CDR) on ``key``'s channel at ``time_ns``.
 
-        Called by the node in its executor thread right after the publish; ``msg`` is the
-        message itself, for the transforms (a ``PoseStamped`` of :data:`FRAME_POSES`). The
-        message only joins the outbox here: the sender thread hands it to the SDK (an SDK log
-        call costs several microseconds when it must wake the SDK's own sender, a burst of
-        them a fraction of that).
+        Called by the node in its executor thread right after the publish. The message only
+        joins the outbox here: the sender thread hands it to the SDK (an SDK log call costs
+        several microseconds when it must wake the SDK's own sender, a burst of them a
+        fraction of that). The poses of :data:`FRAME_POSES` also make the transforms (read
+        back from their bytes there).
         """
         if key in self._conflated:
             self._latest[key] = (data, time_ns)
@@ -352,13 +353,11 @@ class FoxgloveServer:
         if time_ns > self._time_ns:
             self._time_ns = time_ns
         child = FRAME_POSES.get(key)
-        if child is not None and msg is not None:
-            p, q = msg.pose.position, msg.pose.orientation
-            values = (child, p.x, p.y, p.z, q.x, q.y, q.z, q.w)
+        if child is not None:
             if self._record_frames:
-                outbox.append((self._add_transform, values, time_ns))
+                outbox.append((self._add_transform, (child, data), time_ns))
             else:
-                self._poses[child] = (values, time_ns)
+                self._poses[child] = ((child, data), time_ns)
 
     def write_latest(self, key, data, time_ns):
         """Serve ``data`` on a conflated channel (``/clock``): only the latest per period."""
@@ -399,12 +398,18 @@ class FoxgloveServer:
                 f'Foxglove: {dropped} messages dropped so far, the oldest first (the sender '
                 f'thread fell {OUTBOX_LIMIT} messages behind); the simulation keeps its pace')
 
-    def _add_transform(self, values, time_ns, _sink=None):
-        """Collect one body's transform; log the three of one sim time as one message."""
+    def _add_transform(self, pose, time_ns, _sink=None):
+        """
+        Collect one body's transform; log the three of one sim time as one message.
+
+        :param pose: ``(child frame, PoseStamped CDR)``; the pose's seven doubles end the
+            bytes, whatever the frame id's length.
+        """
         if time_ns != self._transforms_ns:
             self._flush_transforms()
             self._transforms_ns = time_ns
-        child, x, y, z, qx, qy, qz, qw = values
+        child, data = pose
+        x, y, z, qx, qy, qz, qw = _POSE.unpack_from(data, len(data) - _POSE.size)
         self._transforms.append(FrameTransform(
             timestamp=Timestamp(*divmod(time_ns, 1_000_000_000)), parent_frame_id=PARENT_FRAME,
             child_frame_id=child, translation=Vector3(x=x, y=y, z=z),
@@ -532,6 +537,9 @@ class FoxgloveServer:
     def _status(self, text):
         if self.server is not None:
             self.server.publish_status(text, StatusLevel.Warning)
+
+
+_POSE = struct.Struct('<7d')
 
 
 def _type_name(msg_type):

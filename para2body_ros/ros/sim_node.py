@@ -10,6 +10,8 @@ parameter table :mod:`.parameters`, the messages :mod:`.conversions` and the run
 import collections
 import dataclasses
 import json
+import math
+import os
 import re
 import signal
 import sys
@@ -117,10 +119,14 @@ PATH_MAX_POSES = 10_000
 DIAGNOSTICS_PERIOD_S = 1.0
 """Wall-clock period of ``/diagnostics``."""
 
+WIND_FILE_PERIOD_S = 0.5
+"""Wall-clock period at which ``wind_profile_file`` is checked for a change on disk."""
+
 LATENCY_WINDOW = 4096
 """Number of recent real-time steps whose lateness ``/diagnostics`` summarises."""
 
 NS = conversions.NS
+_NO_MESSAGES = (None,) * len(cdr.StatePacker.TOPICS)
 _EMPTY_CDR = serialize_message(Empty())
 
 USAGE = """\
@@ -170,6 +176,7 @@ class SimNode(Node):
         self._settings, self._config = parameter_gate.declare(self)
         settings = self._settings
         self._wind = parameters.wind_of(dataclasses.asdict(settings))
+        self._wind_file_stamp = _file_stamp(settings.wind_profile_file)
         self._follow = settings.clock_mode == 'follow'
         if self._follow:
             super().set_parameters_atomically([Parameter('use_sim_time', value=True)])
@@ -179,6 +186,8 @@ class SimNode(Node):
                    if not (self._follow and topic == '/clock')}
         self._outputs = {topic: self.create_publisher(msg_type, topic, qos)
                          for topic, (msg_type, qos) in outputs.items()}
+        self._state_publishers = [self._outputs[topic].handle
+                                  for topic in cdr.StatePacker.TOPICS]
         command_names = {}
         for kind in COMMANDS:
             subscription = self.create_subscription(
@@ -236,6 +245,7 @@ class SimNode(Node):
             self._new_run('start')
         self._rate = diagnostics.RateMeter(time.monotonic_ns(), self.now_ns)
         self.create_timer(DIAGNOSTICS_PERIOD_S, self._publish_diagnostics, clock=self._steady)
+        self.create_timer(WIND_FILE_PERIOD_S, self._check_wind_file, clock=self._steady)
         self._gate = parameter_gate.ParameterGate(self, self._apply_changes)
         self._reschedule()
         self._log_start()
@@ -425,13 +435,9 @@ class SimNode(Node):
         drop = physics | (names & NEW_RUN_NODE_PARAMS)
         if drop:
             self._new_run('parameters changed: ' + ', '.join(sorted(drop)))
-        elif wind_changed and self._run > 0:
-            self._sim.set_wind(self._wind)
-            self._emit({'event': 'wind', 'run': self._run, 't': self.now_ns / NS,
-                        'run_time': self._sim.t, 'phase': self._sim.phase.value,
-                        'wind': repr(self._wind),
-                        'changes': {name: changes[name] for name in
-                                    sorted(names & parameters.WIND_NAMES)}})
+        elif wind_changed:
+            self._fly_new_wind({name: changes[name] for name in
+                                sorted(names & parameters.WIND_NAMES)})
         if self._run > 0:
             # After the new run's 'run' event, so that the log of the run it applies to says so.
             self._emit({'event': 'parameters', 'run': self._run, 't': self.now_ns / NS,
@@ -440,19 +446,40 @@ class SimNode(Node):
             self._reschedule()
         self._auto_at = self._next_auto_time()
 
-    def _set_wind(self):
+    def _set_wind(self, refusal='wind refused'):
         """
         Build the wind of the wind parameters; return whether it replaced the wind.
 
         The gate has read the profile file already; should it have changed since and no longer
         parse, the sim keeps its last good wind and the node says so, in one line.
         """
+        path = self._settings.wind_profile_file
+        self._wind_file_stamp = _file_stamp(path)
         try:
             self._wind = parameters.wind_of(dataclasses.asdict(self._settings))
         except InvalidConfigError as exc:
-            self.get_logger().error(f'wind refused, the last good wind stays: {exc}')
+            self.get_logger().error(f'{refusal}, the last good wind stays: {exc}')
             return False
         return True
+
+    def _fly_new_wind(self, changes, reason='parameters changed'):
+        """Fly the run in :attr:`wind` from the next step on; record it as a ``wind`` event."""
+        if self._run == 0:
+            return  # (clock_mode follow, no /clock yet: the first run starts in it)
+        self._sim.set_wind(self._wind)
+        self._emit({'event': 'wind', 'run': self._run, 't': self.now_ns / NS,
+                    'run_time': self._sim.t, 'phase': self._sim.phase.value,
+                    'wind': repr(self._wind), 'changes': changes, 'reason': reason})
+
+    def _check_wind_file(self):
+        """Read the wind profile file again if it changed on disk (a wall-clock timer)."""
+        path = self._settings.wind_profile_file
+        if not path or _file_stamp(path) == self._wind_file_stamp:
+            return
+        if self._set_wind(f"wind profile file '{path}' changed and is refused"):
+            self.get_logger().info(f"wind profile file '{path}' changed: flying in it from "
+                                   f't = {self.now_ns / NS:.3f} s')
+            self._fly_new_wind({'wind_profile_file': path}, 'file changed')
 
     def _update_rates(self):
         settings = self._settings
@@ -483,15 +510,22 @@ class SimNode(Node):
         self._final_published = False
         self._state_ns = None
         self._path = collections.deque(maxlen=PATH_MAX_POSES)
+        self._path_cdr = cdr.PathPacker(PATH_MAX_POSES)
         self._next_path_time = 0.0
         self._phase = None
-        self._messages = conversions.SpatialMessages(
-            self._config, settings.heading, (settings.drop_zone_latitude,
-                                             settings.drop_zone_longitude,
-                                             settings.drop_zone_elevation))
-        self._messages.set_scene(target=(settings.target_x, settings.target_y))
-        self._markers_cdr = cdr.MarkerArrayPacker()
+        origin = (settings.drop_zone_latitude, settings.drop_zone_longitude,
+                  settings.drop_zone_elevation)
+        self._messages = conversions.SpatialMessages(self._config, settings.heading, origin)
+        self._packer = cdr.StatePacker(self._config, settings.heading, origin)
+        self._set_scene()
         self._auto_at = self._next_auto_time()
+
+    def _set_scene(self, **scene):
+        """Set the scene markers after the bodies' in ``markers``: the target, and ``scene``."""
+        settings = self._settings
+        target = (settings.target_x, settings.target_y)
+        self._messages.set_scene(target=target, **scene)
+        self._packer.set_scene(target=target, **scene)
 
     def _new_run(self, reason, start_ns=None):
         """Start a new run (``carried``) at the current sim time (or ``start_ns``)."""
@@ -856,9 +890,7 @@ class SimNode(Node):
             summary = self.summary()
             fields.update(summary)
         if kind is EventKind.GROUND and self._sim.touchdown is not None:
-            settings = self._settings
-            self._messages.set_scene(target=(settings.target_x, settings.target_y),
-                                     landing=self._sim.touchdown.point[:2])
+            self._set_scene(landing=self._sim.touchdown.point[:2])
         self._emit(fields)
         if summary is None:
             self.get_logger().info(f'{kind.value} at t = {t:.3f} s (run {self._run})')
@@ -904,39 +936,49 @@ class SimNode(Node):
     def _publish_state(self):
         now = self.now_ns
         self._state_ns = now
+        sim = self._sim
+        t = sim.t
         try:
-            sample = self._sim.sample()
+            y = sim.state.tolist()
+            wind_c = sim.wind.velocity(y[2], t)
+            aircraft = sim.aircraft_state()
         except InvalidConfigError as exc:
             # The state left the atmosphere's table (-5 km to 86 km): the run has diverged.
             if self._failure is None:
                 self._fail(exc)
             return
-        carried = sample.phase is Phase.CARRIED
-        out = self._messages
-        out.fill(now, sample, carried, self._sim.aircraft_state())
-        publish = self._publish
-        publish('cargo/pose', out.cargo_pose, data=cdr.pose_stamped(out.cargo_pose))
-        publish('parachute/pose', out.parachute_pose,
-                data=cdr.pose_stamped(out.parachute_pose))
-        publish('cargo/twist', out.cargo_twist, data=cdr.twist_stamped(out.cargo_twist))
-        publish('parachute/twist', out.parachute_twist,
-                data=cdr.twist_stamped(out.parachute_twist))
-        publish('line/tension', out.tension, data=cdr.float64(out.tension.data))
-        publish('line/wrench', out.wrench, data=cdr.wrench_stamped(out.wrench))
-        publish('aircraft/pose', out.aircraft_pose, data=cdr.pose_stamped(out.aircraft_pose))
-        publish('aircraft/twist', out.aircraft_twist,
-                data=cdr.twist_stamped(out.aircraft_twist))
-        publish('wind', out.wind, data=cdr.vector3_stamped(out.wind))
-        publish('cargo/fix', out.cargo_fix, data=cdr.nav_sat_fix(out.cargo_fix))
-        publish('parachute/fix', out.parachute_fix, data=cdr.nav_sat_fix(out.parachute_fix))
-        publish('aircraft/fix', out.aircraft_fix, data=cdr.nav_sat_fix(out.aircraft_fix))
-        self._publish('markers', out.markers, data=self._markers_cdr.pack(out.markers))
-        if sample.t + 0.5 * self._dt >= self._next_path_time or sample.phase is Phase.LANDED:
-            q = out.cargo_pose.pose.orientation
-            self._path.append(conversions.spatial_pose(
-                now, sample.position_c, (q.x, q.y, q.z, q.w)))
-            self._next_path_time = sample.t + self._settings.path_interval_s
-            self._publish('cargo/path', conversions.path(now, self._path))
+        carried = sim.release_time is None
+        radius = math.sqrt(sim.canopy_at(t)[0] / math.pi)
+        packed, rotation = self._packer.pack(now, y, sim.tension, radius, wind_c, carried,
+                                             aircraft)
+        # The bytes go out and into the log directly; message objects only for the hooks.
+        hooks = self._publish_hooks
+        messages = _NO_MESSAGES
+        if hooks:
+            out = self._messages
+            out.fill(now, sim.sample(), carried, aircraft)
+            messages = (out.cargo_pose, out.parachute_pose, out.cargo_twist,
+                        out.parachute_twist, out.tension, out.wrench, out.aircraft_pose,
+                        out.aircraft_twist, out.wind, out.cargo_fix, out.parachute_fix,
+                        out.aircraft_fix, out.markers)
+        log = self._run_log
+        active = log is not None and log.active
+        serve = self._foxglove
+        for topic, data, publisher, msg in zip(cdr.StatePacker.TOPICS, packed,
+                                               self._state_publishers, messages):
+            publisher.publish_raw(data)  # the C publisher itself, as in _publish
+            if log is not None:
+                log.write(topic, data if active else None, now)
+            if serve is not None:
+                serve.write(topic, data, now)
+            for hook in hooks:
+                hook(topic, msg, now)
+        if t + 0.5 * self._dt >= self._next_path_time or sim.landing is not None:
+            self._path.append(conversions.spatial_pose(now, y[0:3], rotation))
+            self._path_cdr.append(now, y[0:3], rotation)
+            self._next_path_time = t + self._settings.path_interval_s
+            self._publish('cargo/path', conversions.path(now, self._path) if hooks else None,
+                          data=self._path_cdr.pack(now))
 
     def _diagnostics_state(self):
         return (self._run, self.now_ns, self._sim.phase, self._paused, self._scheduler.lagging)
@@ -976,8 +1018,9 @@ class SimNode(Node):
         """
         Publish ``msg`` on ``topic`` (a key of :data:`OUTPUTS`), record it, call the hooks.
 
-        ``data``: the message's CDR, if the caller packed it (:mod:`.cdr`). While recording,
-        the message is serialised once and those bytes are both published and recorded.
+        ``data``: the message's CDR, if the caller packed it (:mod:`.cdr`); ``msg`` may then
+        be ``None`` while no hook is added. While recording, the message is serialised once
+        and those bytes are both published and recorded.
         ``record=False`` publishes without recording (``/clock`` between two state publishes,
         README "Recording in sim_node"). The Foxglove server serves the same bytes.
         """
@@ -996,9 +1039,20 @@ class SimNode(Node):
         if log is not None:
             log.write(topic, data if log.active else None, now)
         if serve is not None:
-            serve.write(topic, data, now, msg)
+            serve.write(topic, data, now)
         for hook in self._publish_hooks:
             hook(topic, msg, now)
+
+
+def _file_stamp(path):
+    """Return what tells a change of the file at ``path`` (``None``: no path, or no file)."""
+    if not path:
+        return None
+    try:
+        stat = os.stat(path)
+    except OSError:
+        return None
+    return (stat.st_ino, stat.st_size, stat.st_mtime_ns)
 
 
 def landing_fields(touchdown):
