@@ -86,7 +86,10 @@ def layout_topics():
 
 def run(port, topics=None):
     """
-    Fly the drop flat out; return (sim s, wall s, what the client got).
+    Fly the drop flat out; return (sim s, wall s, what the client got, CPU s).
+
+    The CPU times: of the node's (executor) thread, and of this whole process (the node, the
+    sender thread and the SDK's threads), both ``None`` if unknown.
 
     :param port: the Foxglove port (0: no server, no client).
     :param topics: the client's subscriptions (``None``: every channel).
@@ -106,10 +109,13 @@ def run(port, topics=None):
             if not line.startswith('subscribed'):
                 raise RuntimeError(f'the client did not subscribe: {line!r}')
             time.sleep(0.3)  # the subscriptions reach the server
-        start = time.perf_counter()
+        start, thread0, cpu0 = time.perf_counter(), time.thread_time(), os.times()
         while not node.paused:
             executor.spin_once(timeout_sec=0.1)
         wall = time.perf_counter() - start
+        thread = time.thread_time() - thread0
+        cpu1 = os.times()
+        process = cpu1.user + cpu1.system - cpu0.user - cpu0.system
         sim_s = node.now_ns / 1e9
         counts = None
         if client is not None:
@@ -117,7 +123,7 @@ def run(port, topics=None):
             client.terminate()
             out, _ = client.communicate(timeout=30)
             counts = out.strip().splitlines()[-1]
-        return sim_s, wall, counts
+        return sim_s, wall, counts, thread, process
     finally:
         if client is not None and client.poll() is None:
             client.kill()
@@ -132,30 +138,44 @@ def main():
     layout = layout_topics()
     rclpy.init()
     figures = {'off': [], 'layout': [], 'all': []}
+    threads = {'off': [], 'layout': [], 'all': []}
+    processes = {'off': [], 'layout': [], 'all': []}
     try:
         run(0)  # warm-up: imports, first DDS participant
         for i in range(args.repeat):
             line = []
             for label, port, topics in (('off', 0, None), ('layout', free_port(), layout),
                                         ('all', free_port(), None)):
-                sim_s, wall, counts = run(port, topics)
+                sim_s, wall, counts, thread, process = run(port, topics)
                 figures[label].append(wall / sim_s)
+                threads[label].append(thread / sim_s)
+                processes[label].append(process / sim_s)
                 line.append(f'{label} {wall / sim_s * 1e3:6.2f} ms/sim s'
                             + (f' (client got {counts})' if counts else ''))
             print(f'  round {i + 1}: ' + ', '.join(line))
     finally:
         rclpy.try_shutdown()
-    median = {label: sorted(values)[len(values) // 2] for label, values in figures.items()}
+    def medians(table):
+        return {label: sorted(values)[len(values) // 2] for label, values in table.items()}
+
+    median = medians(figures)
     base = median['off']
     print('As fast as possible, case 1 to the ground, 1 ms step, topics 50 Hz, /clock 1000 Hz, '
           'no recording; wall time per sim second (median):')
     print(f'  sim_node, no Foxglove server                 {base * 1e3:6.2f} ms  (baseline, RTF '
           f'{1 / base:.1f})')
-    for label, text in (('layout', f"the layout's {len(layout)} channels"),
+    for label, text in (('layout', f'layout ({len(layout)} channels)'),
                         ('all', 'every channel')):
         ratio = median[label] / base
         print(f'  sim_node, server + 1 client, {text:17s}{median[label] * 1e3:6.2f} ms  = '
               f'{ratio:.3f} x baseline  (goal <= 1.10: {"met" if ratio <= 1.10 else "NOT met"})')
+    thread, process = medians(threads), medians(processes)
+    print('CPU time per sim second (median; less sensitive to the other jobs of a shared machine '
+          'than wall time):')
+    for label in ('off', 'layout', 'all'):
+        print(f'  {label:6s}  node thread {thread[label] * 1e3:6.2f} ms '
+              f'({thread[label] / thread["off"]:.3f} x), whole process '
+              f'{process[label] * 1e3:6.2f} ms ({process[label] / process["off"]:.3f} x)')
 
 
 if __name__ == '__main__':

@@ -292,6 +292,7 @@ class FoxgloveServer:
         self._time_ns = -1
         self._outbox = collections.deque()
         self._conflated = frozenset(conflated)
+        self._special = self._conflated | frozenset(latched)
         self._latest = {}
         self._poses = {}
         self._outbox_dropped = 0
@@ -356,6 +357,25 @@ class FoxgloveServer:
         if child is not None:
             if self._record_frames:
                 outbox.append((self._add_transform, (child, data), time_ns))
+            else:
+                self._poses[child] = ((child, data), time_ns)
+
+    def write_all(self, keys, datas, time_ns):
+        """Serve the messages of one publish of several topics (the state), as :meth:`write`."""
+        if not self._special.isdisjoint(keys) or len(self._outbox) + len(keys) > OUTBOX_LIMIT:
+            for key, data in zip(keys, datas):
+                self.write(key, data, time_ns)
+            return
+        log = self._log
+        self._outbox.extend([(log[key], data, time_ns) for key, data in zip(keys, datas)])
+        if time_ns > self._time_ns:
+            self._time_ns = time_ns
+        for key, data in zip(keys, datas):
+            child = FRAME_POSES.get(key)
+            if child is None:
+                continue
+            if self._record_frames:
+                self._outbox.append((self._add_transform, (child, data), time_ns))
             else:
                 self._poses[child] = ((child, data), time_ns)
 

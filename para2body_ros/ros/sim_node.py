@@ -963,16 +963,15 @@ class SimNode(Node):
                         out.aircraft_fix, out.markers)
         log = self._run_log
         active = log is not None and log.active
-        serve = self._foxglove
         for topic, data, publisher, msg in zip(cdr.StatePacker.TOPICS, packed,
                                                self._state_publishers, messages):
             publisher.publish_raw(data)  # the C publisher itself, as in _publish
             if log is not None:
                 log.write(topic, data if active else None, now)
-            if serve is not None:
-                serve.write(topic, data, now)
             for hook in hooks:
                 hook(topic, msg, now)
+        if self._foxglove is not None:
+            self._foxglove.write_all(cdr.StatePacker.TOPICS, packed, now)
         if t + 0.5 * self._dt >= self._next_path_time or sim.landing is not None:
             self._path.append(conversions.spatial_pose(now, y[0:3], rotation))
             self._path_cdr.append(now, y[0:3], rotation)
