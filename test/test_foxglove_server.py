@@ -202,6 +202,13 @@ def test_parameters_set_through_the_gate(tmp_path):
             assert refused['/sim_node.release_altitude_m'] == pytest.approx(600.0)
             client.wait_for(lambda: client.statuses, TIMEOUT_S, 'a status message')
             assert 'out of range' in client.statuses[-1]['message']
+            # A change made over ROS reaches a client subscribed to the parameter.
+            client.subscribe_parameters(['/sim_node.wind_east'])
+            client.drain(0.3)
+            assert all(r.successful for r in peer.set_parameters(wind_east=3.5))
+            client.wait_for(lambda: any(p['name'] == '/sim_node.wind_east' and p['value'] == 3.5
+                                        for p in client.parameter_values.get(None, ())),
+                            TIMEOUT_S, 'the update of wind_east')
         finally:
             client.close()
         assert node.close() == 0

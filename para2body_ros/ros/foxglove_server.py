@@ -322,6 +322,7 @@ class FoxgloveServer:
                     'another foxglove_port, or 0 for no server)') from None
             self.port = self.server.port
             _slow_client_log.loggers.append(self._logger)
+            node.add_post_set_parameters_callback(self._parameters_set)
             self._logger.info(
                 f'Foxglove server on ws://{host}:{self.port} (commands '
                 + ('allowed' if allow_commands else 'off: foxglove_allow_commands false') + ')')
@@ -553,6 +554,14 @@ class FoxgloveServer:
             finish(self._parameter_values(names))
 
         return self._calls.call(apply)
+
+    def _parameters_set(self, parameters):
+        """Push the new values of parameters set (by anyone) to the subscribed clients."""
+        server = self.server
+        if server is not None:
+            prefix = self._node_name + '.'
+            server.publish_parameter_values([foxglove.Parameter(prefix + p.name, value=p.value)
+                                             for p in parameters if p.value is not None])
 
     def _status(self, text):
         if self.server is not None:

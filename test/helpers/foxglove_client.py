@@ -191,6 +191,11 @@ class FoxgloveClient:
         self.wait_for(lambda: request_id in self.parameter_values, timeout, 'parameterValues')
         return {p['name']: p.get('value') for p in self.parameter_values.pop(request_id)}
 
+    def subscribe_parameters(self, names):
+        """Subscribe to updates of parameters (they arrive as ``parameter_values[None]``)."""
+        self.ws.send(json.dumps({'op': 'subscribeParameterUpdates',
+                                 'parameterNames': list(names)}))
+
     def set_parameters(self, values, timeout=30.0):
         """Set parameters (``{name: value}``); return the values the server answers with."""
         request_id = f'set-{next(self._ids)}'
