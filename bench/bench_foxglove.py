@@ -155,6 +155,7 @@ def main():
             print(f'  round {i + 1}: ' + ', '.join(line))
     finally:
         rclpy.try_shutdown()
+
     def medians(table):
         return {label: sorted(values)[len(values) // 2] for label, values in table.items()}
 

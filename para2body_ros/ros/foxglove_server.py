@@ -208,6 +208,7 @@ def _enable_sdk_logging():
     sdk.propagate = False
     sdk.addHandler(logging.NullHandler())
     slow = logging.getLogger(_SLOW_CLIENT_LOGGER)
+    slow.setLevel(logging.INFO)  # the SDK says it at INFO
     slow.addHandler(_slow_client_log)
     root = logging.getLogger()
     had_handlers = bool(root.handlers)

@@ -238,7 +238,7 @@ FOXGLOVE_PARAMS = (
               'let Foxglove clients call release, reefing_cut, pause, step, reset and set '
               'parameters (false: read-only)', read_only=True),
     ParamSpec('record_foxglove_frames', False, '',
-              "record the map -> cargo, parachute, aircraft transforms (Foxglove "
+              'record the map -> cargo, parachute, aircraft transforms (Foxglove '
               "FrameTransform) in a second MCAP file of each run's bag directory",
               read_only=True),
 )
