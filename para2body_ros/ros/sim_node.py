@@ -253,6 +253,9 @@ class SimNode(Node):
     def _start_foxglove(self, outputs):
         """Start the Foxglove server on every output (README, "Foxglove live view")."""
         settings = self._settings
+        if settings.record_foxglove_frames and not settings.record:
+            self.get_logger().warning('record_foxglove_frames: no transforms file without a '
+                                      'run log (record is false)')
         services = {kind: (Trigger, lambda _req, resp, kind=kind: self._answer(
             resp, *self._received(kind, 'foxglove'))) for kind in COMMANDS}
         services.update(reset=(Trigger, self._on_reset), step=(Trigger, self._on_step),
