@@ -196,6 +196,10 @@ class SimNode(Node):
             self.create_service(
                 Trigger, kind,
                 lambda _req, resp, kind=kind: self._answer(resp, *self._received(kind, 'service')))
+        # The scene drawn after the bodies in markers: a CARP published on carp (carp_release's
+        # latched PointStamped) stays across runs, the landing point is the run's own.
+        self._scene = {}
+        self.create_subscription(PointStamped, 'carp', self._on_carp, LATCHED_QOS)
         self._run_log = None
         if settings.record:
             topics = {topic: (self._outputs[topic].topic_name, msg_type, qos)
@@ -520,15 +524,21 @@ class SimNode(Node):
                   settings.drop_zone_elevation)
         self._messages = conversions.SpatialMessages(self._config, settings.heading, origin)
         self._packer = cdr.StatePacker(self._config, settings.heading, origin)
+        self._scene.pop('landing', None)
         self._set_scene()
         self._auto_at = self._next_auto_time()
 
-    def _set_scene(self, **scene):
-        """Set the scene markers after the bodies' in ``markers``: the target, and ``scene``."""
+    def _set_scene(self, **changes):
+        """Update the scene markers after the bodies' in ``markers`` (the target, and more)."""
+        self._scene.update(changes)
         settings = self._settings
         target = (settings.target_x, settings.target_y)
-        self._messages.set_scene(target=target, **scene)
-        self._packer.set_scene(target=target, **scene)
+        self._messages.set_scene(target=target, **self._scene)
+        self._packer.set_scene(target=target, **self._scene)
+
+    def _on_carp(self, msg):
+        p = msg.point
+        self._set_scene(carp=(p.x, p.y, p.z))
 
     def _new_run(self, reason, start_ns=None):
         """Start a new run (``carried``) at the current sim time (or ``start_ns``)."""
