@@ -383,3 +383,25 @@ def test_a_carp_published_on_carp_is_drawn_in_markers(tmp_path):
                   if m.id == conversions.TARGET_ID][0]
         assert (target.pose.position.x, target.pose.position.y) == (250.0, 0.0)
         assert node.close() == 0
+
+
+def test_a_namespaced_node_serves_its_resolved_names(tmp_path):
+    """In a namespace the channels, services, transforms and parameters carry it."""
+    port = free_port()
+    node = SimNodeProcess(tmp_path, _params(tmp_path, port, record=False),
+                          ros_args=['-r', '__ns:=/drop1'])
+    try:
+        client = FoxgloveClient(f'ws://127.0.0.1:{port}', timeout=TIMEOUT_S)
+        try:
+            client.wait_for_channels({'/drop1/cargo/pose', '/drop1/frames', '/clock'},
+                                     TIMEOUT_S)
+            assert '/cargo/pose' not in client.channels
+            client.wait_for(lambda: len(client.services) == 5, TIMEOUT_S, 'the services')
+            assert set(client.services) == {'/drop1/release', '/drop1/reefing_cut',
+                                            '/drop1/pause', '/drop1/step', '/drop1/reset'}
+            values = client.get_parameters(['/drop1/sim_node.case'])
+            assert values == {'/drop1/sim_node.case': 1}
+        finally:
+            client.close()
+    finally:
+        assert node.close() == 0

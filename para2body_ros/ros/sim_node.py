@@ -137,6 +137,7 @@ publishes /clock and the state in the map frame, takes release and reefing_cut c
 (topics std_msgs/Empty and services std_srvs/Trigger), and pause, step and reset services.
 Peers run with use_sim_time:=true. Every run is recorded as a rosbag2 MCAP log in
 runs/<run name>/ (parameters record, record_dir); SIGINT and SIGTERM finish the log.
+-p foxglove_port:=8765 also serves the drop to Foxglove (ws://127.0.0.1:8765).
 
 options:
   -h, --help   show this help and exit
