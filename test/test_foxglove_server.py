@@ -231,6 +231,15 @@ def test_port_in_use_is_a_one_line_start_error(tmp_path):
     assert len(lines) == 1, log
     assert f'127.0.0.1:{port}' in lines[0] and 'in use' in lines[0], log
     assert 'Traceback' not in log
+    # An address that is not this machine's: the same, naming it.
+    node = SimNodeProcess(tmp_path, _params(tmp_path, port, foxglove_address='bogus.invalid'))
+    try:
+        code = node.process.wait(timeout=TIMEOUT_S)
+    finally:
+        node.close()
+    log = node.log()
+    lines = [line for line in log.splitlines() if 'Foxglove' in line]
+    assert code == 2 and len(lines) == 1 and f'bogus.invalid:{port}' in lines[0], log
 
 
 def test_transforms_follow_the_poses_and_are_recorded_beside_the_log(tmp_path):

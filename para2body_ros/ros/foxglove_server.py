@@ -29,6 +29,7 @@ import collections
 import inspect
 import logging
 import os
+import re
 import struct
 import threading
 import time
@@ -93,12 +94,13 @@ def _srv_texts(srv_type):
     for share in schemas.share_directories():
         path = share / package / 'srv' / f'{srv_type.__name__}.srv'
         if path.is_file():
-            text = path.read_text(encoding='utf-8')
-            request, _, response = text.partition('\n---\n')
-            if not _:
-                request, _, response = text.partition('---\n')
+            # The request, a line '---', the response (either may be empty).
+            request, response = _SRV_SEPARATOR.split(path.read_text(encoding='utf-8'), 1)
             return request, response
     raise RecordingError(f'no installed definition of {package}/srv/{srv_type.__name__}')
+
+
+_SRV_SEPARATOR = re.compile(r'^---[ \t]*\n?', re.MULTILINE)
 
 
 def service_schema(srv_type):
