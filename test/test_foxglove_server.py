@@ -49,6 +49,12 @@ def _recorded(tmp_path, topic):
                 make_reader(stream).iter_messages(topics=[topic])]
 
 
+def _stamp(data):
+    """Return the header stamp of a PoseStamped's CDR, in ns."""
+    stamp = deserialize_message(data, PoseStamped).header.stamp
+    return stamp.sec * NS + stamp.nanosec
+
+
 def _response(answer, srv_type):
     assert answer[0] == 'response', answer
     _, encoding, payload = answer
@@ -59,7 +65,8 @@ def _response(answer, srv_type):
 def test_channels_time_and_bytes_identical_to_published_and_recorded(tmp_path):
     """Every output is a cdr channel; cargo/pose carries the published and recorded bytes."""
     port = free_port()
-    with node_and_peer(tmp_path, _params(tmp_path, port)) as (node, peer):
+    # Real time: the DDS reader's history (1000 messages, 20 s) outlasts any wait here.
+    with node_and_peer(tmp_path, _params(tmp_path, port, real_time_factor=1.0)) as (node, peer):
         raw = []
         deep = copy.copy(STATE_QOS)
         deep.depth = 1000
@@ -86,7 +93,9 @@ def test_channels_time_and_bytes_identical_to_published_and_recorded(tmp_path):
                 client.messages['/cargo/pose']) >= 100, TIMEOUT_S, '100 cargo/pose messages')
             client.wait_for(lambda: client.messages['/target'] and client.messages['/phase'],
                             TIMEOUT_S, 'the latched target and phase')
-            peer.spin_for(0.5)
+            last = client.messages['/cargo/pose'][-1][0]
+            peer.spin_until(lambda: any(_stamp(raw_data) >= last for raw_data in raw[-20:]),
+                            TIMEOUT_S, 'the DDS copies of the served poses')
         finally:
             client.close()
         assert node.close() == 0
@@ -96,13 +105,8 @@ def test_channels_time_and_bytes_identical_to_published_and_recorded(tmp_path):
         assert msg.header.stamp.sec * NS + msg.header.stamp.nanosec == log_time
     recorded = dict(_recorded(tmp_path, '/cargo/pose'))
     assert all(recorded[log_time] == data for log_time, data in served)
-    published = {}
-    for data in raw:
-        msg = deserialize_message(data, PoseStamped)
-        published[msg.header.stamp.sec * NS + msg.header.stamp.nanosec] = data
-    common = [(t, d) for t, d in served if t in published]
-    assert len(common) >= 50, 'the DDS peer and the Foxglove client saw too few of the same'
-    assert all(published[t] == d for t, d in common)
+    published = {_stamp(data): data for data in raw}
+    assert all(published[t] == d for t, d in served), 'a served pose the DDS peer did not get'
     # The time messages follow sim time: never back, advancing, near the data's times.
     times = client.times
     assert len(times) >= 10
