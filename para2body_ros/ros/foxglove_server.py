@@ -388,8 +388,14 @@ class FoxgloveServer:
         self._latest[key] = (data, time_ns)
 
     def _send_loop(self):
+        failed = False
         while not self._stopping.wait(SEND_PERIOD_S):
-            self._drain()
+            try:
+                self._drain()
+            except Exception as exc:  # noqa: BLE001 - the sender must outlive one bad message
+                if not failed:
+                    self._logger.error(f'Foxglove: a message could not be served: {exc}')
+                failed = True
 
     def _drain(self):
         """Hand the outbox to the SDK, then send the latest sim time (sender thread)."""
