@@ -189,6 +189,7 @@ def test_commands_off_by_default(tmp_path):
         log = node.log()
         assert node.close() == 0
     assert 'release from Foxglove refused: Foxglove commands are off' in log
+    assert _recorded(tmp_path, '/release') == []  # never handled, so never recorded
 
 
 def test_parameters_set_through_the_gate(tmp_path):
