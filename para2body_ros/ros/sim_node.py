@@ -538,6 +538,7 @@ class SimNode(Node):
         self._packer.set_scene(target=target, **self._scene)
 
     def _on_carp(self, msg):
+        """Draw a CARP received on ``carp`` (a ``PointStamped`` in ``map``)."""
         p = msg.point
         self._set_scene(carp=(p.x, p.y, p.z))
 
