@@ -74,6 +74,9 @@ def test_replay_serves_the_log_to_foxglove_with_seeking(tmp_path):
                                         [len(first):]), TIMEOUT_S, 'messages after the seek')
             client.wait_for(lambda: any(s['status'] == 'ended' for s in client.playback_states),
                             TIMEOUT_S, 'the end of the log')
+            # (the state comes on the control queue, the data on its own: it may overtake)
+            client.wait_for(lambda: client.messages['/cargo/pose'][-1][0] == end, TIMEOUT_S,
+                            'the last pose')
         finally:
             client.close()
     finally:
