@@ -281,6 +281,7 @@ ROSDEP_KEYS = {
     'dask': 'python3-distributed',  # dask.distributed: the scheduler, workers and client
     'lz4': 'python3-lz4',
     'matplotlib': 'python3-matplotlib',
+    'foxglove': 'python3-foxglove-sdk-pip',
     'mcap': 'python3-mcap-pip',
     'numpy': 'python3-numpy',
     'rosbags': 'python3-rosbags-pip',

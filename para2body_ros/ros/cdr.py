@@ -133,6 +133,18 @@ class StatePacker:
         self._box_scale = _xyz(example.cargo_box.scale)
         self._aircraft_scale = _xyz(example.aircraft.scale)
         self._aircraft_shown = None
+        self._scene_key = ()
+        self._scene_values = []
+
+    def set_scene(self, **scene):
+        """Set the scene markers after the bodies' (see ``SpatialMessages.set_scene``)."""
+        self._example.set_scene(**scene)
+        markers = self._example.scene_markers
+        # The layout key names the markers (not only actions and point counts), so that two
+        # scenes of as many markers never share a template.
+        self._scene_key = tuple((m.id, len(m.points)) for m in markers)
+        self._scene_values = [(_pose_values(m.pose), _xyz(m.scale),
+                               tuple(_xyz(p) for p in m.points)) for m in markers]
 
     def pack(self, time_ns, y, tension, canopy_radius, wind_c, carried, aircraft):
         """
@@ -188,15 +200,18 @@ class StatePacker:
                            self._aircraft_scale, ()))
             key = _CARRIED_LAYOUT if carried else _DELETE_LAYOUT
             self._aircraft_shown = carried
-        return self._markers.pack_values(key, values, self._example_markers)
+        values.extend((sec, nanosec, pose, scale, points)
+                      for pose, scale, points in self._scene_values)
+        return self._markers.pack_values((key, self._scene_key), values, self._example_markers)
 
     def _example_markers(self, key):
+        bodies, _ = key
         example = self._example
         markers = [example.canopy, example.line, example.cargo_box]
-        if len(key) == 4:
-            example.aircraft.action = key[3][0]
+        if len(bodies) == 4:
+            example.aircraft.action = bodies[3][0]
             markers.append(example.aircraft)
-        example.markers.markers = markers
+        example.markers.markers = markers + example.scene_markers
         return example.markers
 
 

@@ -41,6 +41,7 @@ from para2body_ros.ros import (
     cdr,
     conversions,
     diagnostics,
+    foxglove_server,
     pacing,
     parameter_gate,
     parameters,
@@ -136,6 +137,7 @@ publishes /clock and the state in the map frame, takes release and reefing_cut c
 (topics std_msgs/Empty and services std_srvs/Trigger), and pause, step and reset services.
 Peers run with use_sim_time:=true. Every run is recorded as a rosbag2 MCAP log in
 runs/<run name>/ (parameters record, record_dir); SIGINT and SIGTERM finish the log.
+-p foxglove_port:=8765 also serves the drop to Foxglove (ws://127.0.0.1:8765).
 
 options:
   -h, --help   show this help and exit
@@ -195,6 +197,10 @@ class SimNode(Node):
             self.create_service(
                 Trigger, kind,
                 lambda _req, resp, kind=kind: self._answer(resp, *self._received(kind, 'service')))
+        # The scene drawn after the bodies in markers: a CARP published on carp (carp_release's
+        # latched PointStamped) stays across runs, the landing point is the run's own.
+        self._scene = {}
+        self.create_subscription(PointStamped, 'carp', self._on_carp, LATCHED_QOS)
         self._run_log = None
         if settings.record:
             topics = {topic: (self._outputs[topic].topic_name, msg_type, qos)
@@ -210,6 +216,9 @@ class SimNode(Node):
         self.create_service(Trigger, 'step', self._on_step,
                             callback_group=MutuallyExclusiveCallbackGroup())
         self.create_service(SetBool, 'pause', self._on_pause)
+        self._foxglove = None
+        if settings.foxglove_port or settings.record_foxglove_frames:
+            self._foxglove = self._start_foxglove(outputs)
 
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._step_timer = None
@@ -245,6 +254,26 @@ class SimNode(Node):
         self._gate = parameter_gate.ParameterGate(self, self._apply_changes)
         self._reschedule()
         self._log_start()
+
+    def _start_foxglove(self, outputs):
+        """Start the Foxglove server on every output (README, "Foxglove live view")."""
+        settings = self._settings
+        if settings.record_foxglove_frames and not settings.record:
+            self.get_logger().warning('record_foxglove_frames: no transforms file without a '
+                                      'run log (record is false)')
+        services = {kind: (Trigger, lambda _req, resp, kind=kind: self._answer(
+            resp, *self._received(kind, 'foxglove'))) for kind in COMMANDS}
+        services.update(reset=(Trigger, self._on_reset), step=(Trigger, self._on_step),
+                        pause=(SetBool, self._on_pause))
+        return foxglove_server.FoxgloveServer(
+            self, {topic: (self._outputs[topic].topic_name, msg_type)
+                   for topic, (msg_type, _) in outputs.items()},
+            {self.resolve_service_name(name): spec for name, spec in services.items()},
+            latched=[topic for topic, (_, qos) in outputs.items() if qos is LATCHED_QOS],
+            conflated=[topic for topic, (_, qos) in outputs.items() if qos is CLOCK_QOS],
+            host=settings.foxglove_address, port=settings.foxglove_port or None,
+            allow_commands=settings.foxglove_allow_commands,
+            record_frames=settings.record_foxglove_frames)
 
     def _log_start(self):
         settings = self._settings
@@ -336,8 +365,10 @@ class SimNode(Node):
         return self._run_log.faults == 0
 
     def destroy_node(self):
-        """Finish the run log, then destroy the node."""
+        """Finish the run log, stop the Foxglove server, then destroy the node."""
         self.close_run_log()
+        if self._foxglove is not None:
+            self._foxglove.close()
         return super().destroy_node()
 
     @property
@@ -494,7 +525,22 @@ class SimNode(Node):
                   settings.drop_zone_elevation)
         self._messages = conversions.SpatialMessages(self._config, settings.heading, origin)
         self._packer = cdr.StatePacker(self._config, settings.heading, origin)
+        self._scene.pop('landing', None)
+        self._set_scene()
         self._auto_at = self._next_auto_time()
+
+    def _set_scene(self, **changes):
+        """Update the scene markers after the bodies' in ``markers`` (the target, and more)."""
+        self._scene.update(changes)
+        settings = self._settings
+        target = (settings.target_x, settings.target_y)
+        self._messages.set_scene(target=target, **self._scene)
+        self._packer.set_scene(target=target, **self._scene)
+
+    def _on_carp(self, msg):
+        """Draw a CARP received on ``carp`` (a ``PointStamped`` in ``map``)."""
+        p = msg.point
+        self._set_scene(carp=(p.x, p.y, p.z))
 
     def _new_run(self, reason, start_ns=None):
         """Start a new run (``carried``) at the current sim time (or ``start_ns``)."""
@@ -512,9 +558,11 @@ class SimNode(Node):
         self._make_run()
         if self._run_log is not None:
             config, values, run = self._config, dataclasses.asdict(self._settings), self._run
-            self._run_log.start(run, lambda name: session.config_metadata(
+            bag_dir = self._run_log.start(run, lambda name: session.config_metadata(
                 config, values, name, run=run, node=self.get_fully_qualified_name(),
                 start_time_ns=start_ns), strict=run == 1)
+            if self._foxglove is not None:
+                self._foxglove.start_run(bag_dir)
         self._emit({'event': 'run', 'run': self._run, 't': start_ns / NS,
                     'phase': self._sim.phase.value, 'reason': reason,
                     'case': self._settings.case})
@@ -856,6 +904,8 @@ class SimNode(Node):
         if kind is EventKind.EQUILIBRIUM or kind is EventKind.GROUND:
             summary = self.summary()
             fields.update(summary)
+        if kind is EventKind.GROUND and self._sim.touchdown is not None:
+            self._set_scene(landing=self._sim.touchdown.point[:2])
         self._emit(fields)
         if summary is None:
             self.get_logger().info(f'{kind.value} at t = {t:.3f} s (run {self._run})')
@@ -895,6 +945,8 @@ class SimNode(Node):
         else:
             # The common case flat out (1 kHz of sim time, not recorded): the bytes, directly.
             self._outputs['/clock'].handle.publish_raw(data)
+            if self._foxglove is not None:
+                self._foxglove.write_latest('/clock', data, now)
 
     def _publish_state(self):
         now = self.now_ns
@@ -933,6 +985,8 @@ class SimNode(Node):
                 log.write(topic, data if active else None, now)
             for hook in hooks:
                 hook(topic, msg, now)
+        if self._foxglove is not None:
+            self._foxglove.write_all(cdr.StatePacker.TOPICS, packed, now)
         if t + 0.5 * self._dt >= self._next_path_time or sim.landing is not None:
             self._path.append(conversions.spatial_pose(now, y[0:3], rotation))
             self._path_cdr.append(now, y[0:3], rotation)
@@ -982,11 +1036,12 @@ class SimNode(Node):
         be ``None`` while no hook is added. While recording, the message is serialised once
         and those bytes are both published and recorded.
         ``record=False`` publishes without recording (``/clock`` between two state publishes,
-        README "Recording in sim_node").
+        README "Recording in sim_node"). The Foxglove server serves the same bytes.
         """
         log = self._run_log if record else None
         now = self.now_ns
-        if log is not None and data is None and log.active:
+        serve = self._foxglove
+        if data is None and (serve is not None or log is not None and log.active):
             data = serialize_message(msg)
         if data is None:
             self._outputs[topic].publish(msg)
@@ -997,6 +1052,8 @@ class SimNode(Node):
             self._outputs[topic].handle.publish_raw(data)
         if log is not None:
             log.write(topic, data if log.active else None, now)
+        if serve is not None:
+            serve.write(topic, data, now)
         for hook in self._publish_hooks:
             hook(topic, msg, now)
 
@@ -1115,6 +1172,10 @@ def main(args=None):
     except RecordingError as exc:
         _start_error(f'cannot start: {exc} (set record_dir to a writable directory, or '
                      'record:=false)')
+        rclpy.try_shutdown()
+        return 2
+    except foxglove_server.FoxgloveError as exc:
+        _start_error(str(exc))
         rclpy.try_shutdown()
         return 2
     stop.node = node
