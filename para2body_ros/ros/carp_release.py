@@ -141,18 +141,10 @@ class CarpRelease(Node):
     # Parameters.
 
     def _declare(self):
-        overrides = self._parameter_overrides
-        for name, param in list(overrides.items()):
-            spec = SPECS.get(name)
-            if spec is None:
-                continue
-            value = parameters.coerce(spec, param.value)
-            if value is not param.value:
-                overrides[name] = Parameter(name, value=value)
-            reason = parameters.check(spec, value)
-            if reason is not None:
-                raise ParameterError(reason)
-        unknown = sorted(set(overrides) - set(SPECS) - set(self._parameters))
+        reason = parameters.check_overrides(self, SPECS)
+        if reason is not None:
+            raise ParameterError(reason)
+        unknown = sorted(set(self._parameter_overrides) - set(SPECS) - set(self._parameters))
         if unknown:
             raise ParameterError(f'unknown parameter{"s" if len(unknown) > 1 else ""} '
                                  f'{", ".join(unknown)}: carp_release has no such parameter; '

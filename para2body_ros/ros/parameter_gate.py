@@ -68,22 +68,9 @@ def declare(node):
         parameter, or a combination the node refuses.
     :raises InvalidConfigError: for a configuration the physics core refuses.
     """
-    # rclpy applies overrides (params files, -p, parameter_overrides) inside
-    # declare_parameter, where a mismatch raises with neither range nor unit. Check them
-    # first: an int for a double is taken as that double, anything else refused with the
-    # parameter, the value, the expected type and the accepted range. Node keeps the
-    # overrides in _parameter_overrides (Jazzy has no public accessor).
-    overrides = node._parameter_overrides
-    for name, param in list(overrides.items()):
-        spec = parameters.SPECS.get(name)
-        if spec is None:
-            continue
-        value = parameters.coerce(spec, param.value)
-        if value is not param.value:
-            overrides[name] = Parameter(name, value=value)
-        reason = parameters.check(spec, value)
-        if reason is not None:
-            raise ParameterConfigError(reason)
+    reason = parameters.check_overrides(node, parameters.SPECS)
+    if reason is not None:
+        raise ParameterConfigError(reason)
     values = {}
     for spec in parameters.SETTINGS_PARAMS:
         values[spec.name] = node.declare_parameter(
@@ -98,7 +85,7 @@ def declare(node):
         reason = parameters.check(spec, value)
         if reason is not None:
             raise InvalidConfigError(name, value, spec.unit, spec.accepted())
-    unknown = sorted(set(overrides) - set(node._parameters))
+    unknown = sorted(set(node._parameter_overrides) - set(node._parameters))
     if unknown:
         raise UnknownParameterError(unknown, node._parameters)
     if values['clock_mode'] == 'own' and node.get_parameter('use_sim_time').value:

@@ -29,6 +29,7 @@ from para2body_ros.physics import FIELDS, MOMENTUM_FORMS, table1
 from para2body_ros.physics.units import FT
 from para2body_ros.physics.wind import build_wind, TURBULENCE_LEVELS
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+from rclpy.parameter import Parameter
 
 DEFAULT_RELEASE_ALTITUDE_M = round(1500.0 * FT, 6)
 """1500 ft, the default altitude of the aircraft at the start of a run: 457.2 m, rounded to the
@@ -290,6 +291,34 @@ def _check(spec, value):
     below = value <= spec.high if spec.high_closed else value < spec.high
     if not (above and below):
         return f'{spec.name} = {shown} is out of range: accepted {spec.accepted()}'
+    return None
+
+
+def check_overrides(node, specs):
+    """
+    Check the start-up values given to ``node`` before it declares its parameters.
+
+    rclpy applies the overrides (params files, ``-p``, ``parameter_overrides``) inside
+    ``declare_parameter``, where a mismatch raises with neither range nor unit. Checked here
+    first, each as a set at run time is: an int for a double is taken as that double (the
+    override replaced), anything else refused naming the parameter, the value, the expected
+    type and the accepted range. The node keeps the overrides in ``_parameter_overrides``
+    (Jazzy has no public accessor). Overrides of names not in ``specs`` are left alone.
+
+    :param specs: ``{name: ParamSpec}`` of the parameters the node declares.
+    :returns: the reason of the first refused value, or ``None``.
+    """
+    overrides = node._parameter_overrides
+    for name, param in list(overrides.items()):
+        spec = specs.get(name)
+        if spec is None:
+            continue
+        value = coerce(spec, param.value)
+        if value is not param.value:
+            overrides[name] = Parameter(name, value=value)
+        reason = check(spec, value)
+        if reason is not None:
+            return reason
     return None
 
 
