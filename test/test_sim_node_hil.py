@@ -15,8 +15,11 @@ import re
 
 from helpers.env import CONFIG_DIR
 from helpers.sim_node_harness import node_and_peer, NS, stamp_ns
+from mcap.reader import make_reader
 from para2body_ros.physics import EventKind, Simulator, table1
 from para2body_ros.physics.spatial import SpatialSimulator
+from rclpy.serialization import deserialize_message
+from std_msgs.msg import String
 
 DT = 0.01
 DT_NS = round(DT * NS)
@@ -178,8 +181,19 @@ def test_hil_commands_at_sim_times_follow_the_core(tmp_path):
     close(last.pose.position.x, table1.case(1).aircraft_speed * stamp_ns(last) / NS,
           'aircraft x')
     close(last.pose.position.z, ALTITUDE, 'aircraft altitude')
+    # The phases in order: the log has each one the node published. A DDS reader of the
+    # latched topic gets them in order and the last one surely, but may miss one (seen once
+    # flat out): the writer keeps only its latest sample (keep last 1, as a latched topic
+    # does), so a sample lost on the way is replaced before it is repaired.
+    sequence = ['carried', 'reefed', 'inflating', 'open', 'equilibrium', 'landed']
+    (path,) = sorted(tmp_path.glob('runs/*/*_0.mcap'))
+    with open(path, 'rb') as stream:
+        logged = [deserialize_message(message.data, String).data for _, _, message in
+                  make_reader(stream).iter_messages(topics=['/phase'])]
+    assert logged == sequence
     phases = [m.data for m in peer.received['phase']]
-    assert phases == ['carried', 'reefed', 'inflating', 'open', 'equilibrium', 'landed']
+    assert phases[0] == 'carried' and phases[-1] == 'landed'
+    assert phases == [phase for phase in sequence if phase in phases], phases
     summary = re.search(
         r'landed \(run 1\): release t = ([\d.]+) s, cut t = ([\d.]+) s, altitude loss to '
         r'equilibrium ([\d.]+) m, time to equilibrium ([\d.]+) s, peak tension (\d+) N, '
