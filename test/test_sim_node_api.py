@@ -213,9 +213,19 @@ def test_automatic_release_and_cut_and_diagnostics(tmp_path):
         cut = peer.wait_event('reefing_cut')
         assert release['source'] == 'auto' and release['t'] == 0.25
         assert cut['source'] == 'auto' and cut['t'] == 0.75
-        peer.spin_until(lambda: peer.received['/diagnostics'], 5.0, 'diagnostics')
+
+        def after_the_step():
+            # The last /diagnostics published after the step (the one from before the step,
+            # still carried, may be the last received for a while on a loaded machine).
+            for msg in reversed(peer.received['/diagnostics']):
+                if any(kv.key == 'cut_time_s' and kv.value != 'n/a'
+                       for kv in msg.status[0].values):
+                    return msg
+            return None
+
+        peer.spin_until(after_the_step, 10.0, 'diagnostics after the step')
         # One status for the simulation, one for the recording, named after the node.
-        status, recording = peer.received['/diagnostics'][-1].status
+        status, recording = after_the_step().status
         assert status.name == '/sim_node: simulation'
         assert recording.name == '/sim_node: recording'
         values = {kv.key: kv.value for kv in status.values}
