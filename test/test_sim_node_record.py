@@ -217,6 +217,7 @@ def test_lockstep_runs_are_recorded_completely(tmp_path):
             step()
         peer.spin_for(0.3)
         received = {topic: len(msgs) for topic, msgs in peer.received.items()}
+        received_events = list(peer.received['events'])
         code = node.close()  # the exit code (the context manager's close is then a no-op)
     log = node.log()
     assert code == 0, log
@@ -257,13 +258,18 @@ def test_lockstep_runs_are_recorded_completely(tmp_path):
         if name == '/events' and json.loads(m.data)['event'] == 'release')
     assert by_topic(run2, '/phase')[-1][1].data == 'landed'
     # Every message the peer received from the first reset on is in logs 2 and 3, and vice
-    # versa (reliable topics; /clock is best effort and /diagnostics on the wall clock).
+    # versa (reliable topics; /clock is best effort and /diagnostics on the wall clock). What
+    # run 1 published at start-up may reach the peer only after it cleared its lists: events
+    # say their run, so those of run 1 are left out; of the other topics the peer may have at
+    # most run 1's messages more.
+    received['events'] = sum(json.loads(m.data)['run'] >= 2 for m in received_events)
     for topic in OUTPUTS:
         if topic in ('/clock', '/diagnostics'):
             continue
         name = resolved(topic)
         in_logs = len(by_topic(decoded[2], name)) + len(by_topic(decoded[3], name))
-        assert in_logs == received[topic], topic
+        late = 0 if topic == 'events' else len(by_topic(decoded[1], name))
+        assert in_logs <= received[topic] <= in_logs + late, topic
     # Run 3 starts at the landing time, carried again.
     assert events(decoded[3])[0][1]['reason'] == 'reset'
     assert by_topic(decoded[3], '/phase')[0][1].data == 'carried'
