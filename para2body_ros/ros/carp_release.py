@@ -23,7 +23,7 @@ from para2body_ros.physics import InvalidConfigError, Para2BodyError, table1
 from para2body_ros.physics.carp import compute_carp, DEFAULT_DT
 from para2body_ros.physics.geodesy import LocalTangentPlane
 from para2body_ros.recording import qos
-from para2body_ros.ros import conversions, parameters
+from para2body_ros.ros import command_line, conversions, parameters
 from para2body_ros.ros.parameters import ParamSpec
 from rcl_interfaces.msg import SetParametersResult
 import rclpy
@@ -426,24 +426,14 @@ carp/fix, carp/landing and carp/events. Parameters: README.md, "The carp_release
 def main(args=None):
     """Run ``carp_release`` until shut down; return the exit code (2: bad parameters)."""
     argv = list(sys.argv if args is None else args)
-    own = argv[1:argv.index('--ros-args')] if '--ros-args' in argv else argv[1:]
-    if any(a in ('-h', '--help') for a in own):
-        print(USAGE, end='')
-        return 0
-    try:
-        extra = rclpy.utilities.remove_ros_args(argv)[1:]
-    except Exception as exc:  # noqa: BLE001 - rcl's argument parser: any failure is the input
-        print(f'carp_release: error: {" ".join(str(exc).split())}', file=sys.stderr)
-        return 2
-    if extra:
-        print(f'carp_release: error: unrecognized arguments: {" ".join(extra)} (ROS arguments '
-              'go after --ros-args)', file=sys.stderr)
-        return 2
+    stop_now = command_line.check('carp_release', argv, USAGE)
+    if stop_now is not None:
+        return stop_now
     try:
         rclpy.init(args=argv)
     except Exception as exc:  # noqa: BLE001 - rcl reports a bad params file as RCLError
-        print(f'carp_release: error: cannot start ROS with these arguments: '
-              f'{" ".join(str(exc).split())}', file=sys.stderr)
+        print('carp_release: error: cannot start ROS with these arguments: '
+              f'{command_line.one_line(exc)}', file=sys.stderr)
         return 2
     try:
         node = CarpRelease()

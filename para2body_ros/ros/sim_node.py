@@ -12,7 +12,6 @@ import dataclasses
 import json
 import math
 import os
-import re
 import signal
 import sys
 import time
@@ -39,6 +38,7 @@ from para2body_ros.physics.summary import RunTracker
 from para2body_ros.recording import qos, RecordingError
 from para2body_ros.ros import (
     cdr,
+    command_line,
     conversions,
     diagnostics,
     foxglove_server,
@@ -1093,16 +1093,6 @@ LANDING_KEYS = ('landing_x_m', 'landing_y_m', 'landing_velocity_east_mps',
 """The landing figures of the ``ground`` event, ``/diagnostics`` and the landing log line."""
 
 
-def wants_help(argv):
-    """Return whether the non-ROS part of ``argv`` (program name excluded) asks for help."""
-    for arg in argv:
-        if arg == '--ros-args':
-            return False
-        if arg in ('-h', '--help'):
-            return True
-    return False
-
-
 class _Stop:
     """SIGINT/SIGTERM handling of :func:`main`: the first signal asks for a clean shutdown."""
 
@@ -1142,31 +1132,22 @@ def main(args=None):
         command line or configuration or an unusable ``record_dir``.
     """
     argv = list(sys.argv if args is None else args)
-    if wants_help(argv[1:]):
-        print(USAGE, end='')
-        return 0
-    try:
-        extra = rclpy.utilities.remove_ros_args(argv)[1:]
-    except Exception as exc:  # noqa: BLE001 - rcl's argument parser: any failure is the input
-        print(f'sim_node: error: {_one_line(exc)}', file=sys.stderr)
-        return 2
-    if extra:
-        print(f'sim_node: error: unrecognized arguments: {" ".join(extra)} (ROS arguments go '
-              'after --ros-args; see sim_node --help)', file=sys.stderr)
-        return 2
+    stop_now = command_line.check(NODE_NAME, argv, USAGE)
+    if stop_now is not None:
+        return stop_now
     stop = _Stop()
     stop.install()
     try:
         rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
     except Exception as exc:  # noqa: BLE001 - rcl reports a bad params file as RCLError
-        print(f'sim_node: error: cannot start ROS with these arguments: {_one_line(exc)}',
-              file=sys.stderr)
+        print('sim_node: error: cannot start ROS with these arguments: '
+              f'{command_line.one_line(exc)}', file=sys.stderr)
         return 2
     try:
         node = SimNode()
     except (InvalidConfigError, ParameterConfigError, InvalidParameterValueException,
             InvalidParameterTypeException, ParameterException) as exc:
-        _start_error(f'invalid configuration: {_one_line(exc)}')
+        _start_error(f'invalid configuration: {command_line.one_line(exc)}')
         rclpy.try_shutdown()
         return 2
     except RecordingError as exc:
@@ -1194,20 +1175,6 @@ def main(args=None):
         node.destroy_node()
         rclpy.try_shutdown()
     return 0 if clean else 1
-
-
-_PARAMS_FILE_ERROR = re.compile(
-    r"Couldn't parse params file: '--params-file (?P<path>.*?)'\. Error: (?P<error>.*?)"
-    r'(?:, at [^ ]+:\d+)*$')
-
-
-def _one_line(exc):
-    """Return an exception's text on one line, without rcl's source locations."""
-    text = ' '.join(str(exc).split())
-    found = _PARAMS_FILE_ERROR.search(text)
-    if found:
-        return f"cannot read the params file '{found['path']}': {found['error']}"
-    return re.sub(r', at /[^ ]+:\d+', '', text)
 
 
 if __name__ == '__main__':
