@@ -6,77 +6,27 @@ and its service callbacks directly, so these tests are fast and deterministic. W
 publishes is seen through :meth:`SimNode.add_publish_hook`.
 """
 
-import json
 
-from para2body_ros.ros.sim_node import SimNode
+from helpers.inproc import node_factory, step
 import pytest
-import rclpy
 from rclpy.parameter import Parameter
 from std_srvs.srv import Trigger
-
-LOCKSTEP = {'start_paused': True, 'auto_release_time': -1.0, 'reefing_cut_delay': -1.0,
-            'step_size_s': 0.01, 'steps_per_trigger': 10, 'record': False}
-
-
-class Seen:
-    """Everything a node published, as ``(topic, time_ns, payload)``; events decoded."""
-
-    def __init__(self, node):
-        self.messages = []
-        node.add_publish_hook(self._hook)
-
-    def _hook(self, topic, msg, time_ns):
-        payload = json.loads(msg.data) if topic == 'events' else msg
-        if topic == '/diagnostics':
-            payload = {s.name.split(': ')[1]: {kv.key: kv.value for kv in s.values}
-                       for s in msg.status}
-        self.messages.append((topic, time_ns, payload))
-
-    def events(self, kind=None):
-        return [p for t, _, p in self.messages
-                if t == 'events' and (kind is None or p['event'] == kind)]
-
-    def of(self, topic):
-        return [p for t, _, p in self.messages if t == topic]
 
 
 @pytest.fixture
 def make_node(tmp_path):
-    context = rclpy.Context()
-    rclpy.init(context=context)
-    made = []
-
-    def make(**params):
-        values = {**LOCKSTEP, 'record_dir': str(tmp_path / 'runs'), **params}
-        node = SimNode(context=context, parameter_overrides=[
-            Parameter(name, value=value) for name, value in values.items()])
-        made.append(node)
-        return node, Seen(node)
-    yield make
-    for node in made:
-        node.destroy_node()
-    rclpy.shutdown(context=context)
+    with node_factory(tmp_path / 'runs') as make:
+        yield make
 
 
 def call(node, service):
     """Call one of the node's Trigger services in-process; return ``(success, message)``."""
     if service == 'step':
-        response = run_service(node, node._on_step(None, Trigger.Response()))
-        return response.success, response.message
+        return step(node)
     if service == 'reset':
         response = node._on_reset(None, Trigger.Response())
         return response.success, response.message
     return node._received(service, 'service')
-
-
-def run_service(node, coroutine):
-    """Run an async service callback to its answer, ticking the stepping timer as rclpy would."""
-    while True:
-        try:
-            coroutine.send(None)
-        except StopIteration as done:
-            return done.value
-        node._on_step_timer()
 
 
 def test_step_size_changes_only_while_carried_and_starts_a_new_run(make_node):

@@ -7,17 +7,15 @@ compared with :class:`SpatialSimulator` run here with the same commands at the s
 """
 
 import dataclasses
-import json
 import math
 
+from helpers.inproc import node_factory, step
 from nav_msgs.msg import Path
 from para2body_ros.physics import table1
 from para2body_ros.physics.spatial import SpatialSimulator
 from para2body_ros.physics.wind import ConstantWind, ProfileWind
 from para2body_ros.ros import cdr, conversions, session
-from para2body_ros.ros.sim_node import SimNode
 import pytest
-import rclpy
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy
 from rclpy.serialization import deserialize_message, serialize_message
@@ -25,63 +23,19 @@ from std_srvs.srv import Trigger
 
 DT = 0.01
 ALTITUDE = 150.0
-LOCKSTEP = {'start_paused': True, 'auto_release_time': -1.0, 'reefing_cut_delay': -1.0,
-            'step_size_s': DT, 'steps_per_trigger': 100, 'record': False,
-            'publish_rate_hz': 10.0, 'release_altitude_m': ALTITUDE}
+# On top of helpers.inproc.LOCKSTEP: 1 s of sim time per step call, 150 m up.
+WIND_LOCKSTEP = {'step_size_s': DT, 'steps_per_trigger': 100, 'publish_rate_hz': 10.0,
+                 'release_altitude_m': ALTITUDE}
 
 # WGS-84 radii of curvature at 45 deg latitude (published values): meridian and prime vertical.
 M_45 = 6367381.816
 N_45 = 6388838.290
 
 
-class Seen:
-    """Everything a node published, as ``(topic, time_ns, payload)``; events decoded."""
-
-    def __init__(self, node):
-        self.messages = []
-        node.add_publish_hook(self._hook)
-
-    def _hook(self, topic, msg, time_ns):
-        if topic == 'events':
-            payload = json.loads(msg.data)
-        else:
-            payload = deserialize_message(serialize_message(msg), type(msg))  # a copy
-        self.messages.append((topic, time_ns, payload))
-
-    def events(self, kind):
-        return [p for t, _, p in self.messages if t == 'events' and p['event'] == kind]
-
-    def of(self, topic):
-        return [p for t, _, p in self.messages if t == topic]
-
-
 @pytest.fixture
 def make_node(tmp_path):
-    context = rclpy.Context()
-    rclpy.init(context=context)
-    made = []
-
-    def make(**params):
-        values = {**LOCKSTEP, 'record_dir': str(tmp_path / 'runs'), **params}
-        node = SimNode(context=context, parameter_overrides=[
-            Parameter(name, value=value) for name, value in values.items()])
-        made.append(node)
-        return node, Seen(node)
-    yield make
-    for node in made:
-        node.destroy_node()
-    rclpy.shutdown(context=context)
-
-
-def step(node):
-    """Call the node's step service in-process; return ``(success, message)``."""
-    coroutine = node._on_step(None, Trigger.Response())
-    while True:
-        try:
-            coroutine.send(None)
-        except StopIteration as done:
-            return done.value.success, done.value.message
-        node._on_step_timer()
+    with node_factory(tmp_path / 'runs', WIND_LOCKSTEP) as make:
+        yield make
 
 
 def drop(node, seen):
