@@ -7,9 +7,21 @@ the same run: the same node with ``foxglove_port: 0`` (no server). Measured: the
 server on and one Foxglove client connected in another process (as the Foxglove app is),
 reading as fast as it can, subscribed either to the channels ``config/foxglove_layout.json``
 uses (plus ``/frames``, which the 3D panel takes for its transforms) or to every channel
-(``/clock`` included: the worst case). The runs are interleaved (off, layout, all, off, ...)
-and the medians compared. Goal: at most 10% more wall time per sim second with the client.
-Run ``python bench/bench_foxglove.py`` (``--repeat N``: rounds, default 3).
+(``/clock`` included: the worst case).
+
+Each round runs the three (off, layout, all) in an order rotated from round to round, and
+gives the ratios of that round's runs to its own baseline; the figures are the medians of the
+per-round ratios, with their quartiles and extremes. Beside the wall time: the CPU time of the
+node's executor thread and of the whole node process (the sender thread and the SDK's Rust
+threads compete for the same cores), the client's CPU time, and what the machine's other
+processes used meanwhile (in cores), so a loaded run is seen as such. Goal: at most 10 % more
+wall time per sim second with the client.
+
+The client (``--client raw``, the default) speaks the Foxglove WebSocket protocol over a plain
+socket, parsing each frame's header only, so that it costs a small fraction of the node; the
+``websockets`` client of the tests (``--client websockets``) spends about a core flat out, which
+on two cores is the machine's, not the server's, cost. Run ``python bench/bench_foxglove.py``
+(``--rounds N``, default 11).
 """
 
 import argparse
@@ -29,13 +41,99 @@ import rclpy  # noqa: E402
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
 
-CLIENT = r"""
-import json, signal, sys
+RAW_CLIENT = r"""
+import base64, json, os, signal, socket, struct, sys, time
+stop = []
+signal.signal(signal.SIGTERM, lambda *_: stop.append(1))
+host, port = sys.argv[1].removeprefix('ws://').split(':')
+wanted = json.loads(sys.argv[2])
+sock = socket.create_connection((host, int(port)), timeout=30)
+key = base64.b64encode(os.urandom(16)).decode()
+sock.sendall((f'GET / HTTP/1.1\r\nHost: {host}:{port}\r\nUpgrade: websocket\r\n'
+              f'Connection: Upgrade\r\nSec-WebSocket-Key: {key}\r\n'
+              'Sec-WebSocket-Version: 13\r\nSec-WebSocket-Protocol: foxglove.sdk.v1\r\n\r\n'
+              ).encode())
+buffer = b''
+while b'\r\n\r\n' not in buffer:
+    buffer += sock.recv(65536)
+head, buffer = buffer.split(b'\r\n\r\n', 1)
+if not head.startswith(b'HTTP/1.1 101'):
+    sys.exit(f'handshake refused: {head[:80]!r}')
+
+
+def send(opcode, payload):
+    mask = os.urandom(4)
+    n = len(payload)
+    header = bytes([0x80 | opcode]) + (bytes([0x80 | n]) if n < 126 else
+                                       bytes([0x80 | 126]) + struct.pack('>H', n))
+    masked = bytes(b ^ mask[i % 4] for i, b in enumerate(payload))
+    sock.sendall(header + mask + masked)
+
+
+counts = {'messages': 0, 'time': 0, 'bytes': 0}
+subscribed = False
+cpu0 = None
+sock.settimeout(0.2)
+position = 0
+while not stop:
+    if len(buffer) - position < 10:
+        try:
+            chunk = sock.recv(1 << 20)
+        except TimeoutError:
+            continue
+        if not chunk:
+            break
+        buffer = buffer[position:] + chunk
+        position = 0
+    first, second = buffer[position], buffer[position + 1]
+    n = second & 0x7f
+    start = position + 2
+    if n == 126:
+        n, = struct.unpack_from('>H', buffer, start)
+        start += 2
+    elif n == 127:
+        n, = struct.unpack_from('>Q', buffer, start)
+        start += 8
+    while len(buffer) < start + n:
+        chunk = sock.recv(1 << 20)
+        if not chunk:
+            stop.append(1)
+            break
+        buffer += chunk
+    opcode = first & 0x0f
+    if opcode == 2:
+        kind = buffer[start]
+        if kind == 1:
+            counts['messages'] += 1
+            counts['bytes'] += n
+        elif kind == 2:
+            counts['time'] += 1
+    elif opcode == 1:
+        msg = json.loads(buffer[start:start + n])
+        if msg.get('op') == 'advertise' and not subscribed:
+            channels = [c for c in msg['channels'] if wanted is None or c['topic'] in wanted]
+            send(1, json.dumps({'op': 'subscribe', 'subscriptions': [
+                {'id': c['id'], 'channelId': c['id']} for c in channels]}).encode())
+            subscribed = True
+            cpu0 = time.process_time()
+            print('subscribed', len(channels), flush=True)
+    elif opcode == 9:
+        send(10, buffer[start:start + n])
+    elif opcode == 8:
+        break
+    position = start + n
+counts['cpu_s'] = time.process_time() - (cpu0 or 0.0)
+print(json.dumps(counts), flush=True)
+"""
+
+WEBSOCKETS_CLIENT = r"""
+import json, signal, sys, time
 from websockets.sync.client import connect
 counts = {'messages': 0, 'time': 0, 'bytes': 0}
 stop = []
 signal.signal(signal.SIGTERM, lambda *_: stop.append(1))
 wanted = json.loads(sys.argv[2])
+cpu0 = None
 with connect(sys.argv[1], subprotocols=['foxglove.sdk.v1'], max_size=None,
              compression=None, open_timeout=30) as ws:
     subscribed = False
@@ -51,14 +149,18 @@ with connect(sys.argv[1], subprotocols=['foxglove.sdk.v1'], max_size=None,
                 ws.send(json.dumps({'op': 'subscribe', 'subscriptions': [
                     {'id': c['id'], 'channelId': c['id']} for c in channels]}))
                 subscribed = True
+                cpu0 = time.process_time()
                 print('subscribed', len(channels), flush=True)
         elif frame[0] == 1:
             counts['messages'] += 1
             counts['bytes'] += len(frame)
         elif frame[0] == 2:
             counts['time'] += 1
+counts['cpu_s'] = time.process_time() - (cpu0 or 0.0)
 print(json.dumps(counts), flush=True)
 """
+
+CLIENTS = {'raw': RAW_CLIENT, 'websockets': WEBSOCKETS_CLIENT}
 
 
 def free_port():
@@ -84,15 +186,24 @@ def layout_topics():
     return sorted(names)
 
 
-def run(port, topics=None):
-    """
-    Fly the drop flat out; return (sim s, wall s, what the client got, CPU s).
+def machine_busy_s():
+    """Return the CPU seconds every process of the machine has used so far (``/proc/stat``)."""
+    with open('/proc/stat') as stream:
+        fields = stream.readline().split()[1:]
+    user, nice, system, _idle, _iowait, irq, softirq, steal = (int(f) for f in fields[:8])
+    return (user + nice + system + irq + softirq + steal) / os.sysconf('SC_CLK_TCK')
 
-    The CPU times: of the node's (executor) thread, and of this whole process (the node, the
-    sender thread and the SDK's threads), both ``None`` if unknown.
+
+def run(port, topics=None, client_code=RAW_CLIENT):
+    """
+    Fly the drop flat out; return its figures per sim second and what the client got.
 
     :param port: the Foxglove port (0: no server, no client).
     :param topics: the client's subscriptions (``None``: every channel).
+    :returns: ``({'wall', 'thread', 'process', 'client', 'others'}, counts)``: wall time, CPU
+        time of the node's executor thread, of the node's process, of the client, all in s
+        per sim s, and the other processes' use of the machine in cores; ``counts`` is the
+        client's tally (``None`` without a client).
     """
     node = SimNode(parameter_overrides=[
         Parameter('real_time_factor', value=0.0), Parameter('pause_at_landing', value=True),
@@ -103,27 +214,35 @@ def run(port, topics=None):
     client = None
     try:
         if port:
-            client = subprocess.Popen([sys.executable, '-c', CLIENT, f'ws://127.0.0.1:{port}',
-                                       json.dumps(topics)], stdout=subprocess.PIPE, text=True)
+            client = subprocess.Popen([sys.executable, '-c', client_code,
+                                       f'ws://127.0.0.1:{port}', json.dumps(topics)],
+                                      stdout=subprocess.PIPE, text=True)
             line = client.stdout.readline()
             if not line.startswith('subscribed'):
                 raise RuntimeError(f'the client did not subscribe: {line!r}')
             time.sleep(0.3)  # the subscriptions reach the server
+        busy0 = machine_busy_s()
         start, thread0, cpu0 = time.perf_counter(), time.thread_time(), os.times()
         while not node.paused:
             executor.spin_once(timeout_sec=0.1)
         wall = time.perf_counter() - start
         thread = time.thread_time() - thread0
         cpu1 = os.times()
+        busy = machine_busy_s() - busy0
         process = cpu1.user + cpu1.system - cpu0.user - cpu0.system
         sim_s = node.now_ns / 1e9
-        counts = None
+        counts, client_s = None, 0.0
         if client is not None:
             time.sleep(0.3)
             client.terminate()
             out, _ = client.communicate(timeout=30)
-            counts = out.strip().splitlines()[-1]
-        return sim_s, wall, counts, thread, process
+            counts = json.loads(out.strip().splitlines()[-1])
+            # The client's CPU from its subscription to its end: its share of the drop
+            # (the 0.3 s after the drop cost it next to nothing, the stream having stopped).
+            client_s = counts.pop('cpu_s')
+        others = max(0.0, busy - process - client_s) / wall
+        return {'wall': wall / sim_s, 'thread': thread / sim_s, 'process': process / sim_s,
+                'client': client_s / sim_s, 'others': others}, counts
     finally:
         if client is not None and client.poll() is None:
             client.kill()
@@ -131,52 +250,78 @@ def run(port, topics=None):
         node.destroy_node()
 
 
+def quantiles(values):
+    """Return the (minimum, lower quartile, median, upper quartile, maximum) of ``values``."""
+    ordered = sorted(values)
+    n = len(ordered)
+
+    def at(q):
+        index = q * (n - 1)
+        low = int(index)
+        high = min(low + 1, n - 1)
+        return ordered[low] + (ordered[high] - ordered[low]) * (index - low)
+
+    return tuple(at(q) for q in (0.0, 0.25, 0.5, 0.75, 1.0))
+
+
+def _spread(values, scale=1.0, digits=3):
+    low, q1, median, q3, high = (v * scale for v in quantiles(values))
+    return (f'{median:.{digits}f}  (quartiles {q1:.{digits}f}-{q3:.{digits}f}, '
+            f'range {low:.{digits}f}-{high:.{digits}f})')
+
+
 def main():
     parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
-    parser.add_argument('--repeat', type=int, default=3, help='rounds (default 3)')
+    parser.add_argument('--rounds', '--repeat', type=int, default=11,
+                        help='rounds of (off, layout, all), default 11')
+    parser.add_argument('--client', choices=sorted(CLIENTS), default='raw',
+                        help='the Foxglove client: raw socket (default) or websockets')
     args = parser.parse_args()
     layout = layout_topics()
+    labels = ('off', 'layout', 'all')
+    configs = {'off': (False, None), 'layout': (True, layout), 'all': (True, None)}
+    rounds = []
     rclpy.init()
-    figures = {'off': [], 'layout': [], 'all': []}
-    threads = {'off': [], 'layout': [], 'all': []}
-    processes = {'off': [], 'layout': [], 'all': []}
+    print(f'load average before: {os.getloadavg()[0]:.2f} (1 min), '
+          f'{os.cpu_count()} cores; client {args.client}', flush=True)
     try:
         run(0)  # warm-up: imports, first DDS participant
-        for i in range(args.repeat):
-            line = []
-            for label, port, topics in (('off', 0, None), ('layout', free_port(), layout),
-                                        ('all', free_port(), None)):
-                sim_s, wall, counts, thread, process = run(port, topics)
-                figures[label].append(wall / sim_s)
-                threads[label].append(thread / sim_s)
-                processes[label].append(process / sim_s)
-                line.append(f'{label} {wall / sim_s * 1e3:6.2f} ms/sim s'
-                            + (f' (client got {counts})' if counts else ''))
-            print(f'  round {i + 1}: ' + ', '.join(line))
+        for i in range(args.rounds):
+            order = labels[i % 3:] + labels[:i % 3]
+            figures, text = {}, []
+            for label in order:
+                serve, topics = configs[label]
+                figures[label], counts = run(free_port() if serve else 0, topics,
+                                             CLIENTS[args.client])
+                text.append(f'{label} {figures[label]["wall"] * 1e3:6.2f} ms/sim s '
+                            f'(others {figures[label]["others"]:.1f} cores'
+                            + (f', client got {counts["messages"]} messages' if counts else '')
+                            + ')')
+            rounds.append(figures)
+            print(f'  round {i + 1:2d}: ' + ', '.join(text), flush=True)
     finally:
         rclpy.try_shutdown()
 
-    def medians(table):
-        return {label: sorted(values)[len(values) // 2] for label, values in table.items()}
-
-    median = medians(figures)
-    base = median['off']
+    print(f'load average after: {os.getloadavg()[0]:.2f} (1 min)')
     print('As fast as possible, case 1 to the ground, 1 ms step, topics 50 Hz, /clock 1000 Hz, '
-          'no recording; wall time per sim second (median):')
-    print(f'  sim_node, no Foxglove server                 {base * 1e3:6.2f} ms  (baseline, RTF '
-          f'{1 / base:.1f})')
-    for label, text in (('layout', f'layout ({len(layout)} channels)'),
-                        ('all', 'every channel')):
-        ratio = median[label] / base
-        print(f'  sim_node, server + 1 client, {text:17s}{median[label] * 1e3:6.2f} ms  = '
-              f'{ratio:.3f} x baseline  (goal <= 1.10: {"met" if ratio <= 1.10 else "NOT met"})')
-    thread, process = medians(threads), medians(processes)
-    print('CPU time per sim second (median; less sensitive to the other jobs of a shared machine '
-          'than wall time):')
-    for label in ('off', 'layout', 'all'):
-        print(f'  {label:6s}  node thread {thread[label] * 1e3:6.2f} ms '
-              f'({thread[label] / thread["off"]:.3f} x), whole process '
-              f'{process[label] * 1e3:6.2f} ms ({process[label] / process["off"]:.3f} x)')
+          f'no recording; {len(rounds)} rounds, medians:')
+    for label in labels:
+        column = [r[label] for r in rounds]
+        print(f'  {label:6s} wall {_spread([c["wall"] for c in column], 1e3, 2)} ms/sim s')
+        print(f'         node thread CPU {_spread([c["thread"] for c in column], 1e3, 2)}, '
+              f'process CPU {_spread([c["process"] for c in column], 1e3, 2)}, '
+              f'client CPU {_spread([c["client"] for c in column], 1e3, 2)} ms/sim s; '
+              f'others {_spread([c["others"] for c in column], 1.0, 2)} cores')
+    print("Per-round ratios to the same round's baseline (off):")
+    for label in ('layout', 'all'):
+        for figure, name in (('wall', 'wall time'), ('thread', 'node thread CPU'),
+                             ('process', 'process CPU')):
+            ratios = [r[label][figure] / r['off'][figure] for r in rounds]
+            goal = ''
+            if figure == 'wall':
+                goal = ('  goal <= 1.10: ' + ('met' if quantiles(ratios)[2] <= 1.10
+                                              else 'NOT met'))
+            print(f'  {label:6s} {name:16s} {_spread(ratios)}{goal}')
 
 
 if __name__ == '__main__':

@@ -19,8 +19,10 @@ its own. :class:`FoxgloveServer` gives it:
   from Foxglove is applied, recorded and refused exactly as the same ROS call. Unless
   ``foxglove_allow_commands`` is true, every service call and parameter change is refused.
 
-The node thread only appends each message to an outbox; a sender thread hands the outbox to the
-SDK every :data:`SEND_PERIOD_S`. A slow client loses its oldest messages (the SDK's per-client
+The node thread only appends each publish to an outbox (one entry for the state's 13 topics);
+a sender thread hands the outbox to the SDK every :data:`SEND_PERIOD_S`, skipping the channels
+nobody subscribed to (while no client subscribed to anything, the node thread skips the outbox
+too). A slow client loses its oldest messages (the SDK's per-client
 backlog of :data:`MESSAGE_BACKLOG` messages); the simulator never waits for it, and the node
 logs a warning when it happens. README, section "Foxglove live view".
 """
@@ -50,8 +52,9 @@ SEND_PERIOD_S = 0.005
 """Wall-time period of the sender thread: it hands the node's messages to the SDK in bursts
 and sends the latest sim time after each (at most 200 time messages per second)."""
 
-OUTBOX_LIMIT = 100_000
-"""Messages held for the sender thread; beyond, the oldest are dropped (with a warning)."""
+OUTBOX_LIMIT = 10_000
+"""Publishes held for the sender thread (one entry for one topic's message, or for the state's
+messages of one sim time); beyond, the oldest are dropped (with a warning)."""
 
 MESSAGE_BACKLOG = 1024
 """Messages the SDK queues per client before it drops the oldest."""
@@ -228,8 +231,8 @@ class _Listener(ServerListener):
         self._server = server
 
     def on_subscribe(self, client, channel):
-        """Send a latched topic's last message to a new subscriber."""
-        self._server.resend_latched(channel.id)
+        """Serve the channel from now on; send a latched topic's last message."""
+        self._server.subscribed(channel.id)
 
     def on_get_parameters(self, client, param_names, request_id=None):
         """Return the node's parameters (all when ``param_names`` is empty)."""
@@ -249,10 +252,13 @@ class FoxgloveServer:
         publishes; :meth:`write` is called with ``key``.
     :param latched: the keys of the transient-local topics: a client that subscribes to one
         gets its last message at once, as a late ROS subscriber does.
-    :param conflated: the keys of the best-effort, keep-last-1 topics (``/clock``): each send
-        period serves only the latest message, as such a ROS subscription keeps only the latest
-        (a ``/clock`` at 1 kHz of sim time flat out would otherwise be most of the traffic;
-        the time messages carry the sim time anyway).
+    :param conflated: ``{key: latest}`` of the best-effort, keep-last-1 topics (``/clock``):
+        each send period serves only the latest message, ``latest()`` (its ``(data,
+        time_ns)``, or ``None`` before the first), as such a ROS subscription keeps only the
+        latest (a ``/clock`` at 1 kHz of sim time flat out would otherwise be most of the
+        traffic; the time messages carry the sim time anyway). The sender thread asks for it,
+        so the node publishes such a topic without a call to the server; :meth:`write` of
+        one of these keys is ignored.
     :param services: ``{name: (service type, callback)}``: the callbacks of the node's ROS
         services, called as rclpy calls them (``callback(request, response)``, possibly a
         coroutine).
@@ -264,7 +270,7 @@ class FoxgloveServer:
     :raises FoxgloveError: if the server cannot start, naming the address and port.
     """
 
-    def __init__(self, node, topics, services, *, latched=(), conflated=(), host='127.0.0.1',
+    def __init__(self, node, topics, services, *, latched=(), conflated=None, host='127.0.0.1',
                  port=None, allow_commands=False, record_frames=False):
         _enable_sdk_logging()
         self._node = node
@@ -294,10 +300,12 @@ class FoxgloveServer:
         self._time_sent_ns = -1
         self._time_ns = -1
         self._outbox = collections.deque()
-        self._conflated = frozenset(conflated)
-        self._special = self._conflated | frozenset(latched)
-        self._latest = {}
-        self._poses = {}
+        self._conflated = dict(conflated or {})
+        self._conflated_ns = dict.fromkeys(self._conflated, -1)
+        self._special = frozenset(self._conflated) | frozenset(latched)
+        self._plain_keys = None
+        self._pose_slots = {}
+        self._idle = True
         self._outbox_dropped = 0
         self._outbox_reported = 0
         self._drain_lock = threading.Lock()
@@ -346,46 +354,33 @@ class FoxgloveServer:
         back from their bytes there).
         """
         if key in self._conflated:
-            self._latest[key] = (data, time_ns)
             return
-        outbox = self._outbox
-        if len(outbox) >= OUTBOX_LIMIT:
-            outbox.popleft()
-            self._outbox_dropped += 1
-        outbox.append((self._log[key], data, time_ns))
         if key in self._latched:
             self._latched[key] = (data, time_ns)
-        if time_ns > self._time_ns:
-            self._time_ns = time_ns
-        child = FRAME_POSES.get(key)
-        if child is not None:
-            if self._record_frames:
-                outbox.append((self._add_transform, (child, data), time_ns))
-            else:
-                self._poses[child] = ((child, data), time_ns)
+        if not self._idle:
+            self._enqueue(((key,), (data,), time_ns))
 
     def write_all(self, keys, datas, time_ns):
-        """Serve the messages of one publish of several topics (the state), as :meth:`write`."""
-        if not self._special.isdisjoint(keys) or len(self._outbox) + len(keys) > OUTBOX_LIMIT:
-            for key, data in zip(keys, datas):
-                self.write(key, data, time_ns)
-            return
-        log = self._log
-        self._outbox.extend([(log[key], data, time_ns) for key, data in zip(keys, datas)])
-        if time_ns > self._time_ns:
-            self._time_ns = time_ns
-        for key, data in zip(keys, datas):
-            child = FRAME_POSES.get(key)
-            if child is None:
-                continue
-            if self._record_frames:
-                self._outbox.append((self._add_transform, (child, data), time_ns))
-            else:
-                self._poses[child] = ((child, data), time_ns)
+        """
+        Serve the messages of one publish of several topics (the state), as :meth:`write`.
 
-    def write_latest(self, key, data, time_ns):
-        """Serve ``data`` on a conflated channel (``/clock``): only the latest per period."""
-        self._latest[key] = (data, time_ns)
+        ``keys`` is best one and the same tuple at every call: its check is then made once.
+        """
+        if self._idle:
+            return
+        if keys is not self._plain_keys:
+            if not self._special.isdisjoint(keys):
+                for key, data in zip(keys, datas):
+                    self.write(key, data, time_ns)
+                return
+            self._plain_keys = keys
+        self._enqueue((keys, datas, time_ns))
+
+    def _enqueue(self, entry):
+        outbox = self._outbox
+        if len(outbox) >= OUTBOX_LIMIT:
+            self._outbox_dropped += len(outbox.popleft()[0])
+        outbox.append(entry)
 
     def _send_loop(self):
         failed = False
@@ -400,23 +395,44 @@ class FoxgloveServer:
     def _drain(self):
         """Hand the outbox to the SDK, then send the latest sim time (sender thread)."""
         with self._drain_lock:
+            # Who listens now: the SDK knows which channels have a subscriber (or a file).
+            live = {key: log for key, log in self._log.items()
+                    if self._channels[key].has_sinks()}
+            frames = self._frames.has_sinks()
+            self._idle = not live and not frames
+            every_transform = frames and self._record_frames
+            poses = {}
             outbox = self._outbox
+            time_ns = self._time_ns
             while outbox:
-                log, arg, time_ns = outbox.popleft()
-                log(arg, time_ns, None)
+                keys, datas, time_ns = outbox.popleft()
+                for key, data in zip(keys, datas):
+                    log = live.get(key)
+                    if log is not None:
+                        log(data, time_ns, None)
+                if frames:
+                    for index, child in self._poses_of(keys):
+                        if every_transform:
+                            self._add_transform((child, datas[index]), time_ns)
+                        else:
+                            poses[child] = ((child, datas[index]), time_ns)
+            if time_ns > self._time_ns:
+                self._time_ns = time_ns
             self._flush_transforms()
-            poses = self._poses
-            if poses and self._frames.has_sinks():
-                for child in list(poses):
-                    values, time_ns = poses.pop(child)
-                    self._add_transform(values, time_ns)
+            if poses:
+                for values, pose_ns in poses.values():
+                    self._add_transform(values, pose_ns)
                 self._flush_transforms()
-            latest = self._latest
-            for key in list(latest):
-                data, time_ns = latest.pop(key)
-                self._log[key](data, time_ns, None)
-                if time_ns > self._time_ns:
-                    self._time_ns = time_ns
+            for key, latest in self._conflated.items():
+                value = latest()
+                if value is None or value[1] <= self._conflated_ns[key]:
+                    continue
+                data, latest_ns = value
+                self._conflated_ns[key] = latest_ns
+                if key in live:
+                    live[key](data, latest_ns, None)
+                if latest_ns > self._time_ns:
+                    self._time_ns = latest_ns
             time_ns = self._time_ns
             if self.server is not None and time_ns > self._time_sent_ns:
                 self._time_sent_ns = time_ns
@@ -426,9 +442,17 @@ class FoxgloveServer:
             self._outbox_reported = dropped
             self._logger.warning(
                 f'Foxglove: {dropped} messages dropped so far, the oldest first (the sender '
-                f'thread fell {OUTBOX_LIMIT} messages behind); the simulation keeps its pace')
+                f'thread fell {OUTBOX_LIMIT} publishes behind); the simulation keeps its pace')
 
-    def _add_transform(self, pose, time_ns, _sink=None):
+    def _poses_of(self, keys):
+        """Return ``[(index, child frame)]`` of the :data:`FRAME_POSES` among ``keys``."""
+        slots = self._pose_slots.get(keys)
+        if slots is None:
+            slots = self._pose_slots[keys] = [(i, FRAME_POSES[key]) for i, key in
+                                              enumerate(keys) if key in FRAME_POSES]
+        return slots
+
+    def _add_transform(self, pose, time_ns):
         """
         Collect one body's transform; log the three of one sim time as one message.
 
@@ -453,8 +477,15 @@ class FoxgloveServer:
                              log_time=self._transforms_ns)
             self._transforms = []
 
-    def resend_latched(self, channel_id):
-        """Log a latched channel's last message again (to every subscriber: they keep one)."""
+    def subscribed(self, channel_id):
+        """
+        Serve a channel a client has just subscribed to (SDK thread).
+
+        The node thread queues messages again at once (the sender's next period sees the new
+        subscriber); a latched channel's last message is logged again, to every subscriber
+        (they keep one).
+        """
+        self._idle = False
         key = self._latched_by_id.get(channel_id)
         last = None if key is None else self._latched[key]
         if last is not None:
@@ -480,6 +511,8 @@ class FoxgloveServer:
                 path, context=self._context, channel_filter=lambda channel: channel.topic == topic)
         except (RuntimeError, OSError) as exc:
             self._logger.error(f'cannot record the Foxglove transforms to {path}: {exc}')
+            return
+        self._idle = False  # the file takes every transform from the first on
 
     def _close_frames(self):
         writer, self._frames_writer = self._frames_writer, None

@@ -216,6 +216,7 @@ class SimNode(Node):
         self.create_service(Trigger, 'step', self._on_step,
                             callback_group=MutuallyExclusiveCallbackGroup())
         self.create_service(SetBool, 'pause', self._on_pause)
+        self._last_clock_ns = -1  # before the Foxglove server's sender thread asks for it
         self._foxglove = None
         if settings.foxglove_port or settings.record_foxglove_frames:
             self._foxglove = self._start_foxglove(outputs)
@@ -231,7 +232,6 @@ class SimNode(Node):
         self._exit_pending = False
         self._diagnostics_key = None
         self._lateness_ns = collections.deque(maxlen=LATENCY_WINDOW)
-        self._last_clock_ns = -1
         self._clock_msg = conversions.clock(0)
         self._clock_target_ns = None
         self._clock_went_back = False
@@ -270,7 +270,8 @@ class SimNode(Node):
                    for topic, (msg_type, _) in outputs.items()},
             {self.resolve_service_name(name): spec for name, spec in services.items()},
             latched=[topic for topic, (_, qos) in outputs.items() if qos is LATCHED_QOS],
-            conflated=[topic for topic, (_, qos) in outputs.items() if qos is CLOCK_QOS],
+            conflated={topic: self._latest_clock for topic, (_, qos) in outputs.items()
+                       if qos is CLOCK_QOS},
             host=settings.foxglove_address, port=settings.foxglove_port or None,
             allow_commands=settings.foxglove_allow_commands,
             record_frames=settings.record_foxglove_frames)
@@ -945,8 +946,19 @@ class SimNode(Node):
         else:
             # The common case flat out (1 kHz of sim time, not recorded): the bytes, directly.
             self._outputs['/clock'].handle.publish_raw(data)
-            if self._foxglove is not None:
-                self._foxglove.write_latest('/clock', data, now)
+
+    def _latest_clock(self):
+        """
+        Return ``(CDR, sim time ns)`` of the last ``/clock`` published, or ``None`` (any thread).
+
+        The Foxglove server's sender thread asks for it once per period, so the node's 1 kHz
+        ``/clock`` costs the node nothing more with a server; the bytes are those published
+        (:func:`.cdr.clock` of the same time).
+        """
+        now = self._last_clock_ns
+        if now < 0:
+            return None
+        return cdr.clock(*divmod(now, NS)), now
 
     def _publish_state(self):
         now = self.now_ns
