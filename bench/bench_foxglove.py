@@ -160,6 +160,20 @@ counts['cpu_s'] = time.process_time() - (cpu0 or 0.0)
 print(json.dumps(counts), flush=True)
 """
 
+IDLE_CLIENT = r"""
+import json, signal, sys, time
+stop = []
+signal.signal(signal.SIGTERM, lambda *_: stop.append(1))
+print('subscribed 0', flush=True)
+cpu0 = time.process_time()
+while not stop:
+    time.sleep(0.2)
+print(json.dumps({'messages': 0, 'time': 0, 'bytes': 0, 'cpu_s': time.process_time() - cpu0}))
+"""
+"""The baseline's stand-in for the client: started and stopped the same way, it connects to
+nothing, so that each run begins after the same pause (a run right after another's end ran
+measurably slower than one after a client's start on this shared machine)."""
+
 CLIENTS = {'raw': RAW_CLIENT, 'websockets': WEBSOCKETS_CLIENT}
 
 
@@ -198,7 +212,7 @@ def run(port, topics=None, client_code=RAW_CLIENT):
     """
     Fly the drop flat out; return its figures per sim second and what the client got.
 
-    :param port: the Foxglove port (0: no server, no client).
+    :param port: the Foxglove port (0: no server, and the idle stand-in of a client).
     :param topics: the client's subscriptions (``None``: every channel).
     :returns: ``({'wall', 'thread', 'process', 'client', 'others'}, counts)``: wall time, CPU
         time of the node's executor thread, of the node's process, of the client, all in s
@@ -213,14 +227,13 @@ def run(port, topics=None, client_code=RAW_CLIENT):
     executor.add_node(node)
     client = None
     try:
-        if port:
-            client = subprocess.Popen([sys.executable, '-c', client_code,
-                                       f'ws://127.0.0.1:{port}', json.dumps(topics)],
-                                      stdout=subprocess.PIPE, text=True)
-            line = client.stdout.readline()
-            if not line.startswith('subscribed'):
-                raise RuntimeError(f'the client did not subscribe: {line!r}')
-            time.sleep(0.3)  # the subscriptions reach the server
+        client = subprocess.Popen([sys.executable, '-c', client_code if port else IDLE_CLIENT,
+                                   f'ws://127.0.0.1:{port}', json.dumps(topics)],
+                                  stdout=subprocess.PIPE, text=True)
+        line = client.stdout.readline()
+        if not line.startswith('subscribed'):
+            raise RuntimeError(f'the client did not subscribe: {line!r}')
+        time.sleep(0.3)  # the subscriptions reach the server
         busy0 = machine_busy_s()
         start, thread0, cpu0 = time.perf_counter(), time.thread_time(), os.times()
         while not node.paused:
@@ -231,15 +244,15 @@ def run(port, topics=None, client_code=RAW_CLIENT):
         busy = machine_busy_s() - busy0
         process = cpu1.user + cpu1.system - cpu0.user - cpu0.system
         sim_s = node.now_ns / 1e9
-        counts, client_s = None, 0.0
-        if client is not None:
-            time.sleep(0.3)
-            client.terminate()
-            out, _ = client.communicate(timeout=30)
-            counts = json.loads(out.strip().splitlines()[-1])
-            # The client's CPU from its subscription to its end: its share of the drop
-            # (the 0.3 s after the drop cost it next to nothing, the stream having stopped).
-            client_s = counts.pop('cpu_s')
+        time.sleep(0.3)
+        client.terminate()
+        out, _ = client.communicate(timeout=30)
+        counts = json.loads(out.strip().splitlines()[-1])
+        # The client's CPU from its subscription to its end: its share of the drop (the 0.3 s
+        # after the drop cost it next to nothing, the stream having stopped).
+        client_s = counts.pop('cpu_s')
+        if not port:
+            counts = None
         others = max(0.0, busy - process - client_s) / wall
         return {'wall': wall / sim_s, 'thread': thread / sim_s, 'process': process / sim_s,
                 'client': client_s / sim_s, 'others': others}, counts

@@ -304,7 +304,7 @@ def _expected_transforms(client):
 
 
 def test_scene_markers_pack_as_serialised():
-    """Target, landing point, CARP and ellipse follow the bodies in markers; packed == rclpy."""
+    """Target, landing point, CARP and ellipses follow the bodies in markers; packed == rclpy."""
     sim = SpatialSimulator(table1.case(1), release_altitude=457.2, target=(300.0, 40.0),
                            released=False)
     origin = (45.0, 7.0, 100.0)
@@ -312,7 +312,7 @@ def test_scene_markers_pack_as_serialised():
     packer = cdr.StatePacker(sim.config, 0.0, origin)
     scenes = [{}, {'landing': (290.0, 35.0)}, {'carp': (-120.0, 5.0, 457.2)},
               {'landing': (290.0, 35.0), 'carp': (-120.0, 5.0, 457.2),
-               'ellipse': (290, 35, 60, 25, 0.4)}]
+               'ellipses': [(290, 35, 60, 25, 0.4), (290, 35, 120, 50, 0.4)]}]
     for k, scene in enumerate(scenes):
         messages.set_scene(target=(300.0, 40.0), **scene)
         packer.set_scene(target=(300.0, 40.0), **scene)
@@ -325,7 +325,8 @@ def test_scene_markers_pack_as_serialised():
         ids = [m.id for m in markers]
         assert ids[:4] == [conversions.CANOPY_ID, conversions.LINE_ID, conversions.CARGO_ID,
                            conversions.AIRCRAFT_ID]
-        assert ids[4] == conversions.TARGET_ID and len(ids) == 5 + len(scene)
+        shown = sum(len(value) if key == 'ellipses' else 1 for key, value in scene.items())
+        assert ids[4] == conversions.TARGET_ID and len(ids) == 5 + shown
         target = markers[4]
         assert (target.pose.position.x, target.pose.position.y) == (300.0, 40.0)
         assert all(m.header.stamp.nanosec == k for m in markers)
@@ -334,10 +335,12 @@ def test_scene_markers_pack_as_serialised():
         assert deserialize_message(cdr.MarkerArrayPacker().pack(messages.markers),
                                    MarkerArray) == expected
     assert conversions.CARP_ID in ids and conversions.LANDING_ID in ids
-    ellipse = markers[ids.index(conversions.ELLIPSE_ID)]
-    far = max(math.hypot(p.x - 290.0, p.y - 35.0) for p in ellipse.points)
-    near = min(math.hypot(p.x - 290.0, p.y - 35.0) for p in ellipse.points)
-    assert far == pytest.approx(60.0, rel=1e-3) and near == pytest.approx(25.0, rel=1e-2)
+    for k, (major, minor) in enumerate(((60.0, 25.0), (120.0, 50.0))):
+        ellipse = markers[ids.index(conversions.ELLIPSE_ID + k)]
+        far = max(math.hypot(p.x - 290.0, p.y - 35.0) for p in ellipse.points)
+        near = min(math.hypot(p.x - 290.0, p.y - 35.0) for p in ellipse.points)
+        assert far == pytest.approx(major, rel=1e-3) and near == pytest.approx(minor, rel=1e-2)
+    assert ids[-2:] == [conversions.ELLIPSE_ID, conversions.ELLIPSE_ID + 1]
 
 
 def test_a_slow_client_loses_its_oldest_messages_not_the_pace(tmp_path):

@@ -55,7 +55,8 @@ MARKER_NAMESPACE = 'para2body'
 """The ``ns`` of every marker."""
 
 CANOPY_ID, LINE_ID, CARGO_ID, AIRCRAFT_ID, TARGET_ID, LANDING_ID, CARP_ID, ELLIPSE_ID = range(8)
-"""Marker ids in ``markers``: the bodies, then the scene (target, landing point, CARP, ellipse)."""
+"""Marker ids in ``markers``: the bodies, then the scene (target, landing point, CARP, and the
+landing ellipses from ``ELLIPSE_ID`` on, one id each)."""
 
 TARGET_DIAMETER_M = 20.0
 """Diameter of the target disc marker, in m."""
@@ -67,7 +68,11 @@ CARP_DIAMETER_M = 8.0
 """Diameter of the CARP sphere marker, in m."""
 
 ELLIPSE_POINTS = 72
-"""Segments of the landing ellipse's line marker."""
+"""Segments of a landing ellipse's line marker."""
+
+ELLIPSE_COLORS = ((0.17, 0.63, 0.17), (1.0, 0.5, 0.05), (0.84, 0.15, 0.16))
+"""The colours of the 1st, 2nd, 3rd landing ellipse (1, 2, 3 sigma: as ``montecarlo
+--plots`` draws them), then again from the first."""
 
 MIN_CARGO_SIZE_M = 0.5
 """Smallest side of the cargo box marker, in m (the box's side is sqrt of the drag area)."""
@@ -508,15 +513,16 @@ class SpatialMessages(StateMessages):
         """Return the scene markers of :meth:`set_scene` (shared: do not change them)."""
         return list(self._scene)
 
-    def set_scene(self, target=None, landing=None, carp=None, ellipse=None):
+    def set_scene(self, target=None, landing=None, carp=None, ellipses=()):
         """
         Set the scene markers that follow the bodies' in ``markers`` (``None``: not shown).
 
         :param target: the target point ``(x, y)`` in ``map`` (a red disc on the ground).
         :param landing: the landing point ``(x, y)`` (a blue disc), once known.
         :param carp: a computed air release point ``(x, y, altitude)`` (a yellow sphere).
-        :param ellipse: a landing ellipse ``(x, y, semi-major, semi-minor, angle)``, m and rad
-            (ENU yaw of the major axis), drawn as a closed line on the ground.
+        :param ellipses: landing ellipses ``(x, y, semi-major, semi-minor, angle)``, m and rad
+            (ENU yaw of the major axis), each drawn as a closed line on the ground (ids
+            ``ELLIPSE_ID``, ``ELLIPSE_ID + 1``, ...; :data:`ELLIPSE_COLORS`).
         """
         scene = []
         if target is not None:
@@ -530,13 +536,14 @@ class SpatialMessages(StateMessages):
             p.x, p.y, p.z = (float(v) for v in carp)
             marker.scale = Vector3(x=CARP_DIAMETER_M, y=CARP_DIAMETER_M, z=CARP_DIAMETER_M)
             scene.append(marker)
-        if ellipse is not None:
+        for k, ellipse in enumerate(ellipses):
             x, y, major, minor, angle = (float(v) for v in ellipse)
-            marker = _marker(ELLIPSE_ID, Marker.LINE_STRIP, _color(0.1, 0.3, 0.9, 0.9))
+            marker = _marker(ELLIPSE_ID + k, Marker.LINE_STRIP,
+                             _color(*ELLIPSE_COLORS[k % len(ELLIPSE_COLORS)], 0.9))
             marker.scale.x = 2.0 * LINE_WIDTH_M
             c, s = math.cos(angle), math.sin(angle)
-            for k in range(ELLIPSE_POINTS + 1):
-                a = 2.0 * math.pi * k / ELLIPSE_POINTS
+            for i in range(ELLIPSE_POINTS + 1):
+                a = 2.0 * math.pi * i / ELLIPSE_POINTS
                 u, v = major * math.cos(a), minor * math.sin(a)
                 marker.points.append(Point(x=x + c * u - s * v, y=y + s * u + c * v, z=0.3))
             scene.append(marker)

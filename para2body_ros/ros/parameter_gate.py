@@ -11,6 +11,7 @@ import contextlib
 import difflib
 
 from para2body_ros.physics import InvalidConfigError, Phase, Simulator, table1
+from para2body_ros.physics.landing_ellipse import DispersionFileError, read_summary
 from para2body_ros.physics.wind import WindFileError
 from para2body_ros.ros import parameters
 from rcl_interfaces.msg import SetParametersResult
@@ -277,6 +278,13 @@ class ParameterGate:
                 wind[param.name] = param.value
             if param.name == 'release_altitude_m':
                 altitude = param.value
+            if param.name == 'dispersion_summary_file' and param.value:
+                # Read now: a file that cannot be drawn is refused, the ellipses stay as they were.
+                try:
+                    read_summary(param.value)
+                except DispersionFileError as exc:
+                    return SetParametersResult(successful=False, reason=(
+                        f'{param.name} = {param.value!r} is refused: {exc}'))
         if physics:
             pending = {name: value for name, value in self._pending.items()
                        if name in parameters.PHYSICS_NAMES}

@@ -178,6 +178,9 @@ SCENE_PARAMS = (
     ParamSpec('atmosphere', 'constant', '',
               "'constant': the report's density (air_density); 'isa': US Standard Atmosphere "
               '1976 from drop_zone_elevation', carried_only=True, choices=ATMOSPHERES),
+    ParamSpec('dispersion_summary_file', '', '',
+              'montecarlo --summary JSON whose landing ellipses (1, 2, 3 sigma about the mean '
+              "point of impact) are drawn on the ground in markers; '' for none"),
 )
 """Parameters that place the drop: track, map points, the drop zone on Earth, the air."""
 

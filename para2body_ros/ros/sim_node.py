@@ -34,6 +34,7 @@ from para2body_ros.physics import (
     SimulationError,
 )
 from para2body_ros.physics.atmosphere import StandardAtmosphere
+from para2body_ros.physics.landing_ellipse import read_summary
 from para2body_ros.physics.spatial import SpatialSimulator
 from para2body_ros.physics.summary import RunTracker
 from para2body_ros.recording import qos, RecordingError
@@ -120,7 +121,8 @@ DIAGNOSTICS_PERIOD_S = 1.0
 """Wall-clock period of ``/diagnostics``."""
 
 WIND_FILE_PERIOD_S = 0.5
-"""Wall-clock period at which ``wind_profile_file`` is checked for a change on disk."""
+"""Wall-clock period at which ``wind_profile_file`` and ``dispersion_summary_file`` are checked
+for a change on disk."""
 
 LATENCY_WINDOW = 4096
 """Number of recent real-time steps whose lateness ``/diagnostics`` summarises."""
@@ -199,7 +201,12 @@ class SimNode(Node):
                 lambda _req, resp, kind=kind: self._answer(resp, *self._received(kind, 'service')))
         # The scene drawn after the bodies in markers: a CARP published on carp (carp_release's
         # latched PointStamped) stays across runs, the landing point is the run's own.
+        # The landing ellipses of a dispersion study, about its planned release point: drawn
+        # once a release point is known (the CARP received, then the run's own release).
         self._scene = {}
+        self._dispersion_file_stamp = _file_stamp(settings.dispersion_summary_file)
+        self._dispersion = _dispersion(settings.dispersion_summary_file)
+        self._release_point = None
         self.create_subscription(PointStamped, 'carp', self._on_carp, LATCHED_QOS)
         self._run_log = None
         if settings.record:
@@ -251,6 +258,7 @@ class SimNode(Node):
         self._rate = diagnostics.RateMeter(time.monotonic_ns(), self.now_ns)
         self.create_timer(DIAGNOSTICS_PERIOD_S, self._publish_diagnostics, clock=self._steady)
         self.create_timer(WIND_FILE_PERIOD_S, self._check_wind_file, clock=self._steady)
+        self.create_timer(WIND_FILE_PERIOD_S, self._check_dispersion_file, clock=self._steady)
         self._gate = parameter_gate.ParameterGate(self, self._apply_changes)
         self._reschedule()
         self._log_start()
@@ -441,6 +449,8 @@ class SimNode(Node):
         if names & {'step_size_s', 'publish_rate_hz', 'clock_rate_hz'}:
             self._update_rates()
         wind_changed = bool(names & parameters.WIND_NAMES) and self._set_wind()
+        if 'dispersion_summary_file' in names:
+            self._set_ellipses()
         drop = physics | (names & NEW_RUN_NODE_PARAMS)
         if drop:
             self._new_run('parameters changed: ' + ', '.join(sorted(drop)))
@@ -490,6 +500,32 @@ class SimNode(Node):
                                    f't = {self.now_ns / NS:.3f} s')
             self._fly_new_wind({'wind_profile_file': path}, 'file changed')
 
+    def _set_ellipses(self, refusal='dispersion summary refused'):
+        """
+        Draw the landing ellipses of ``dispersion_summary_file`` (none for ''); return success.
+
+        The gate has read the file already; should it have changed since and no longer be
+        drawable, the last good ellipses stay and the node says so, in one line.
+        """
+        path = self._settings.dispersion_summary_file
+        self._dispersion_file_stamp = _file_stamp(path)
+        try:
+            self._dispersion = _dispersion(path)
+        except InvalidConfigError as exc:
+            self.get_logger().error(f'{refusal}, the last good ellipses stay: {exc}')
+            return False
+        self._set_scene()
+        return True
+
+    def _check_dispersion_file(self):
+        """Draw the dispersion summary file again if it changed on disk (a wall-clock timer)."""
+        path = self._settings.dispersion_summary_file
+        if not path or _file_stamp(path) == self._dispersion_file_stamp:
+            return
+        if self._set_ellipses(f"dispersion summary file '{path}' changed and is refused"):
+            self.get_logger().info(f"dispersion summary file '{path}' changed: its landing "
+                                   'ellipses are drawn')
+
     def _update_rates(self):
         settings = self._settings
         self._dt = settings.step_size_s
@@ -527,16 +563,35 @@ class SimNode(Node):
         self._messages = conversions.SpatialMessages(self._config, settings.heading, origin)
         self._packer = cdr.StatePacker(self._config, settings.heading, origin)
         self._scene.pop('landing', None)
+        self._release_point = None
         self._set_scene()
         self._auto_at = self._next_auto_time()
 
     def _set_scene(self, **changes):
         """Update the scene markers after the bodies' in ``markers`` (the target, and more)."""
         self._scene.update(changes)
+        self._scene['ellipses'] = self._placed_ellipses()
         settings = self._settings
         target = (settings.target_x, settings.target_y)
         self._messages.set_scene(target=target, **self._scene)
         self._packer.set_scene(target=target, **self._scene)
+
+    def _placed_ellipses(self):
+        """
+        Return the landing ellipses about the release point, ``()`` while it is unknown.
+
+        A study's landing points are from the ground point below its planned release point:
+        the run's release point once released, before that the CARP received on ``carp``
+        (where carp_release will release).
+        """
+        anchor = self._release_point
+        if anchor is None and self._scene.get('carp') is not None:
+            anchor = self._scene['carp'][:2]
+        if anchor is None:
+            return ()
+        x, y = anchor
+        return tuple((x + e.east, y + e.north, e.semi_major, e.semi_minor, e.yaw)
+                     for e in self._dispersion)
 
     def _on_carp(self, msg):
         """Draw a CARP received on ``carp`` (a ``PointStamped`` in ``map``)."""
@@ -901,6 +956,8 @@ class SimNode(Node):
             fields['source'] = source or 'auto'
         if kind is EventKind.RELEASE:
             fields['altitude_m'] = event.sample.altitude_c
+            self._release_point = tuple(event.sample.position_c[:2])
+            self._set_scene()
         summary = None
         if kind is EventKind.EQUILIBRIUM or kind is EventKind.GROUND:
             summary = self.summary()
@@ -1068,6 +1125,15 @@ class SimNode(Node):
             serve.write(topic, data, now)
         for hook in self._publish_hooks:
             hook(topic, msg, now)
+
+
+def _dispersion(path):
+    """
+    Return the landing ellipses of a dispersion summary file, 1 sigma first; ``()`` for ''.
+
+    :raises DispersionFileError: (an ``InvalidConfigError``) for a file that cannot be drawn.
+    """
+    return read_summary(path) if path else ()
 
 
 def _file_stamp(path):
