@@ -15,7 +15,8 @@ per-round ratios, with their quartiles and extremes. Beside the wall time: the C
 node's executor thread and of the whole node process (the sender thread and the SDK's Rust
 threads compete for the same cores), the client's CPU time, and what the machine's other
 processes used meanwhile (in cores), so a loaded run is seen as such. Goal: at most 10 % more
-wall time per sim second with the client.
+wall time per sim second with the client. Also measured alone (:func:`per_publish_cost`), far
+less sensitive to the load: the node thread's CPU time per state publish handed to the server.
 
 The client (``--client raw``, the default) speaks the Foxglove WebSocket protocol over a plain
 socket, parsing each frame's header only, so that it costs a small fraction of the node; the
@@ -26,6 +27,7 @@ on two cores is the machine's, not the server's, cost. Run ``python bench/bench_
 
 import argparse
 import json
+import math
 import os
 import socket
 import subprocess
@@ -36,6 +38,7 @@ os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'  # never leave this ma
 os.environ.pop('ROS_LOCALHOST_ONLY', None)
 os.environ.setdefault('ROS_DOMAIN_ID', '96')  # a domain of its own, clear of the default 0
 
+from para2body_ros.ros import cdr  # noqa: E402
 from para2body_ros.ros.sim_node import SimNode  # noqa: E402
 import rclpy  # noqa: E402
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
@@ -263,6 +266,44 @@ def run(port, topics=None, client_code=RAW_CLIENT):
         node.destroy_node()
 
 
+def per_publish_cost(client_code=RAW_CLIENT, publishes=20_000, repeat=5):
+    """
+    Return the node thread's CPU time per state publish handed to the server, s (the best).
+
+    A paused node with its server and a client subscribed to every channel; the state's
+    packed messages served ``publishes`` times in bursts of 15 (one send period flat out),
+    the sender thread and the SDK's running meanwhile as in a run. Much less sensitive to the
+    machine's other jobs than a whole run: the best of ``repeat``.
+    """
+    port = free_port()
+    node = SimNode(parameter_overrides=[
+        Parameter('record', value=False), Parameter('foxglove_port', value=port),
+        Parameter('start_paused', value=True)])
+    client = subprocess.Popen([sys.executable, '-c', client_code, f'ws://127.0.0.1:{port}',
+                               'null'], stdout=subprocess.PIPE, text=True)
+    try:
+        if not client.stdout.readline().startswith('subscribed'):
+            raise RuntimeError('the client did not subscribe')
+        time.sleep(0.5)
+        sim = node._sim
+        packed, _ = node._packer.pack(0, sim.state.tolist(), sim.tension, 1.0, (0.0, 0.0, 0.0),
+                                      True, sim.aircraft_state())
+        serve, keys = node._foxglove.write_all, cdr.StatePacker.TOPICS
+        best = math.inf
+        for _ in range(repeat):
+            start = time.thread_time()
+            for i in range(publishes):
+                serve(keys, packed, i)
+                if i % 15 == 14:
+                    time.sleep(0.004)
+            best = min(best, (time.thread_time() - start) / publishes)
+        return best
+    finally:
+        client.terminate()
+        client.communicate(timeout=30)
+        node.destroy_node()
+
+
 def quantiles(values):
     """Return the (minimum, lower quartile, median, upper quartile, maximum) of ``values``."""
     ordered = sorted(values)
@@ -299,6 +340,7 @@ def main():
           f'{os.cpu_count()} cores; client {args.client}', flush=True)
     try:
         run(0)  # warm-up: imports, first DDS participant
+        per_publish = per_publish_cost(CLIENTS[args.client])
         for i in range(args.rounds):
             order = labels[i % 3:] + labels[:i % 3]
             figures, text = {}, []
@@ -325,6 +367,10 @@ def main():
               f'process CPU {_spread([c["process"] for c in column], 1e3, 2)}, '
               f'client CPU {_spread([c["client"] for c in column], 1e3, 2)} ms/sim s; '
               f'others {_spread([c["others"] for c in column], 1.0, 2)} cores')
+    off_thread = quantiles([r['off']['thread'] for r in rounds])[2]
+    print(f'Node thread per state publish served (best of 5): {per_publish * 1e6:.2f} us, i.e. '
+          f'{per_publish * 50 * 1e3:.3f} ms per sim s at 50 Hz = '
+          f'{per_publish * 50 / off_thread * 100:.1f} % of the baseline node thread')
     print("Per-round ratios to the same round's baseline (off):")
     for label in ('layout', 'all'):
         for figure, name in (('wall', 'wall time'), ('thread', 'node thread CPU'),
