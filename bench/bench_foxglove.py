@@ -9,7 +9,7 @@ reading as fast as it can, subscribed either to the channels ``config/foxglove_l
 uses (plus ``/frames``, which the 3D panel takes for its transforms) or to every channel
 (``/clock`` included: the worst case).
 
-Each round runs the three (off, layout, all) in an order rotated from round to round, and
+Each round runs the three (off, layout, all) in one of their six orders, in turn, and
 gives the ratios of that round's runs to its own baseline; the figures are the medians of the
 per-round ratios, with their quartiles and extremes. Beside the wall time: the CPU time of the
 node's executor thread and of the whole node process (the sender thread and the SDK's Rust
@@ -26,6 +26,7 @@ on two cores is the machine's, not the server's, cost. Run ``python bench/bench_
 """
 
 import argparse
+import itertools
 import json
 import math
 import os
@@ -333,6 +334,9 @@ def main():
     args = parser.parse_args()
     layout = layout_topics()
     labels = ('off', 'layout', 'all')
+    # Every order in turn: each run follows each of the others as often (a rotation alone
+    # would always put layout after off, all after layout).
+    orders = list(itertools.permutations(labels))
     configs = {'off': (False, None), 'layout': (True, layout), 'all': (True, None)}
     rounds = []
     rclpy.init()
@@ -342,7 +346,7 @@ def main():
         run(0)  # warm-up: imports, first DDS participant
         per_publish = per_publish_cost(CLIENTS[args.client])
         for i in range(args.rounds):
-            order = labels[i % 3:] + labels[:i % 3]
+            order = orders[i % len(orders)]
             figures, text = {}, []
             for label in order:
                 serve, topics = configs[label]

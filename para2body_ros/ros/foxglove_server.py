@@ -298,7 +298,7 @@ class FoxgloveServer:
         self._frames_writer = None
         self._calls = _ExecutorCalls(node)
         self._time_sent_ns = -1
-        self._time_ns = -1
+        self._time_ns = -1  # the latest sim time written (node thread only)
         self._outbox = collections.deque()
         self._conflated = dict(conflated or {})
         self._conflated_ns = dict.fromkeys(self._conflated, -1)
@@ -355,6 +355,8 @@ class FoxgloveServer:
         """
         if key in self._conflated:
             return
+        if time_ns > self._time_ns:
+            self._time_ns = time_ns
         if key in self._latched:
             self._latched[key] = (data, time_ns)
         if not self._idle:
@@ -366,6 +368,7 @@ class FoxgloveServer:
 
         ``keys`` is best one and the same tuple at every call: its check is then made once.
         """
+        self._time_ns = time_ns  # (the state's times only grow)
         if self._idle:
             return
         if keys is not self._plain_keys:
@@ -403,7 +406,6 @@ class FoxgloveServer:
             every_transform = frames and self._record_frames
             poses = {}
             outbox = self._outbox
-            time_ns = self._time_ns
             while outbox:
                 keys, datas, time_ns = outbox.popleft()
                 for key, data in zip(keys, datas):
@@ -416,13 +418,12 @@ class FoxgloveServer:
                             self._add_transform((child, datas[index]), time_ns)
                         else:
                             poses[child] = ((child, datas[index]), time_ns)
-            if time_ns > self._time_ns:
-                self._time_ns = time_ns
             self._flush_transforms()
             if poses:
                 for values, pose_ns in poses.values():
                     self._add_transform(values, pose_ns)
                 self._flush_transforms()
+            time_ns = self._time_ns
             for key, latest in self._conflated.items():
                 value = latest()
                 if value is None or value[1] <= self._conflated_ns[key]:
@@ -431,9 +432,7 @@ class FoxgloveServer:
                 self._conflated_ns[key] = latest_ns
                 if key in live:
                     live[key](data, latest_ns, None)
-                if latest_ns > self._time_ns:
-                    self._time_ns = latest_ns
-            time_ns = self._time_ns
+                time_ns = max(time_ns, latest_ns)
             if self.server is not None and time_ns > self._time_sent_ns:
                 self._time_sent_ns = time_ns
                 self.server.broadcast_time(time_ns)
