@@ -75,7 +75,7 @@ def read_summary(path):
             text = stream.read()
     except (OSError, UnicodeDecodeError) as exc:
         reason = exc.strerror if isinstance(exc, OSError) and exc.strerror else str(exc)
-        raise DispersionFileError(path, f'cannot be read ({reason})') from None
+        raise DispersionFileError(path, f'cannot be read ({reason}); {_HINT}') from None
     try:
         summary = json.loads(text)
     except json.JSONDecodeError as exc:
