@@ -19,10 +19,10 @@ wall time per sim second with the client. Also measured alone (:func:`per_publis
 less sensitive to the load: the node thread's CPU time per state publish handed to the server.
 
 The client (``--client raw``, the default) speaks the Foxglove WebSocket protocol over a plain
-socket, parsing each frame's header only, so that it costs a small fraction of the node; the
-``websockets`` client of the tests (``--client websockets``) spends about a core flat out, which
-on two cores is the machine's, not the server's, cost. Run ``python bench/bench_foxglove.py``
-(``--rounds N``, default 11).
+socket, parsing each frame's header only, so that it costs a small fraction of the node (about
+1.3 ms of CPU per sim s); the ``websockets`` client of the tests (``--client websockets``)
+spends four times as much, which on two cores is the machine's, not the server's, cost. Run
+``python bench/bench_foxglove.py`` (``--rounds N``, default 11).
 """
 
 import argparse
