@@ -64,10 +64,13 @@ $(DEV_STAMP): $(RUN_STAMP) requirements-dev.txt
 
 venv: $(DEV_STAMP)
 
+# A development venv stays one: when a lock changed, it is rebuilt with the development lock.
+INSTALL_STAMP := $(if $(wildcard $(DEV_STAMP)),$(DEV_STAMP),$(RUN_STAMP))
+
 # Non-editable: `pip install -e .` installs no data files, so the ament index, share/ and
 # lib/para2body_ros/ would be missing. The setuptools build tree is wiped first so that a file
 # deleted from the source cannot survive in build/lib.
-install: $(RUN_STAMP)
+install: $(INSTALL_STAMP)
 	rm -rf build/lib build/bdist.* build/ros_lib_wrappers para2body_ros.egg-info
 	$(BIN)/python -m pip install --no-build-isolation --no-deps --force-reinstall --quiet .
 	rm -rf build/lib build/bdist.* build/ros_lib_wrappers para2body_ros.egg-info
