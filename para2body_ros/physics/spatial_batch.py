@@ -37,7 +37,7 @@ import numpy as np
 from .batch import _Chunk, BISECTIONS, stage_arrays, step_count, TIME_EPS
 from .dynamics import tension
 from .errors import SimulationError
-from .integrator import hermite, rk_gill_step
+from .integrator import A31, A32, A42, A43, B1, B2, B3, B4, hermite
 from .spatial import SpatialSimulator, Touchdown
 from .summary import CLASSES
 from .wind import CALM
@@ -260,6 +260,39 @@ def run(configs, dt, *, headings=0.0, release_altitudes=457.2, aircraft_starts=(
     return parts[0] if len(parts) == 1 else SpatialBatchResult.merge(parts)
 
 
+def rk_gill(fun, t, y, h):
+    """
+    Return :func:`.integrator.rk_gill_step` ``(y1, k1)`` of one array ``y``, in place where it can.
+
+    The same floating-point operations in the same order (so the same numbers), with the
+    stage states built in one buffer instead of a new array per operation.
+    """
+    half = 0.5 * h
+    k1 = fun(t, y)
+    s = np.multiply(half, k1)
+    s += y
+    k2 = fun(t + half, s)
+    tmp = np.multiply(A32, k2)
+    np.multiply(A31, k1, out=s)
+    s += tmp
+    s *= h
+    s += y
+    k3 = fun(t + half, s)
+    np.multiply(A43, k3, out=tmp)
+    np.multiply(A42, k2, out=s)
+    s += tmp
+    s *= h
+    s += y
+    k4 = fun(t + h, s)
+    np.multiply(B1, k1, out=s)
+    s += np.multiply(B2, k2, out=tmp)
+    s += np.multiply(B3, k3, out=tmp)
+    s += np.multiply(B4, k4, out=tmp)
+    s *= h
+    s += y
+    return s, k1
+
+
 def _cut_steps(delay, dt):
     """Return the whole steps from release to a reefing cut ``delay`` s after it."""
     if not (delay >= 0.0 and math.isfinite(delay)):
@@ -294,6 +327,7 @@ class _Air:
             self.winds, wind_id = self._number(
                 [None if w is None or w is CALM else w for w in winds])
         self.atmospheres, atmosphere_id = self._number(atmospheres)
+        self.varying = any(m is not None for m in self.atmospheres)
         self.wind_id = np.array(wind_id)
         self.atmosphere_id = np.array(atmosphere_id)
 
@@ -385,6 +419,7 @@ class _SpatialChunk(_Chunk):
         p['wind_id'] = self.air.wind_id.copy()
         p['atmosphere_id'] = self.air.atmosphere_id.copy()
         p['tan_band'] = np.tan(p['band'])
+        p['half_stiffness'] = self.c.line_stiffness * 0.5
         headings = np.array([s.heading for s in sims], dtype=float)
         p['cos'] = np.cos(headings)
         p['sin'] = np.sin(headings)
@@ -419,10 +454,10 @@ class _SpatialChunk(_Chunk):
         distance = np.sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2])
         return tension(distance, self.c.line_stiffness[rows], self.c.line_length[rows])
 
-    def _theta(self, y):
+    def _theta(self, y, rows=slice(None)):
         """Return the report's theta in each heading's vertical plane (pi/2: parachute above)."""
         p = self.p
-        forward = (y[0] - y[6]) * p['cos'] + (y[1] - y[7]) * p['sin']
+        forward = (y[0] - y[6]) * p['cos'][rows] + (y[1] - y[7]) * p['sin'][rows]
         return np.arctan2(y[8] - y[2], forward)
 
     # The right-hand side.
@@ -442,7 +477,8 @@ class _SpatialChunk(_Chunk):
         c = self.c
         body = y.reshape(2, 6, -1)
         z = body[:, 2]
-        scales = self.air.scale(p['atmosphere_id'][sel], p['air_density'][sel], z)
+        scales = (self.air.scale(p['atmosphere_id'][sel], p['air_density'][sel], z)
+                  if self.air.varying else None)
         if scales:
             # rho(z) / rho_config on the cargo drag, and on m_p's air, (C_D S)_p and dm_p/dt.
             mass = mass.copy()
@@ -457,18 +493,36 @@ class _SpatialChunk(_Chunk):
                 if rate is not None:
                     rate[cols] = rate[cols] * scale[1]
         velocity = body[:, 3:6]
-        wind = self.air.wind(p['wind_id'][sel], z, t)
-        relative = velocity if wind is None else velocity - np.swapaxes(wind, 0, 1)
-        d = body[0, 0:3] - body[1, 0:3]
-        distance = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]) ** 0.5
-        stretch = distance - c.line_length[sel]
-        force = (c.line_stiffness[sel] * 0.5) * (stretch + abs(stretch)) / distance
-        pull = force * d
+        wind = self.air.wind(p['wind_id'] if rows is None else p['wind_id'][rows], z, t)
+        if wind is None:
+            relative = velocity.copy()
+        elif self.air.ensemble is not None:
+            # The ensemble's answer is a new array: the air-relative velocity replaces it.
+            relative = np.subtract(velocity, np.swapaxes(wind, 0, 1),
+                                   out=np.swapaxes(wind, 0, 1))
+        else:
+            relative = velocity - np.swapaxes(wind, 0, 1)
+        # In place where a temporary would do: the same operations in the same order.
+        d = np.subtract(body[0, 0:3], body[1, 0:3])
+        distance = d[0] * d[0]
+        distance += d[1] * d[1]
+        distance += d[2] * d[2]
+        np.sqrt(distance, out=distance)
+        force = distance - c.line_length[sel]
+        force += abs(force)
+        force *= p['half_stiffness'][sel]
+        force /= distance
+        pull = np.multiply(force, d, out=d)
         rr = relative * relative
-        drag = coefficient * (rr[:, 0] + rr[:, 1] + rr[:, 2]) ** 0.5
+        drag = rr[:, 0]
+        drag += rr[:, 1]
+        drag += rr[:, 2]
+        np.sqrt(drag, out=drag)
+        drag *= coefficient
         if rate is not None:
             drag[1] += rate
-        net = (-drag)[:, None, :] * relative
+        np.negative(drag, out=drag)
+        net = np.multiply(relative, drag[:, None, :], out=relative)
         net[0] -= pull
         net[1] += pull
         net[1, 2] -= c.canopy_weight[sel]
@@ -511,8 +565,7 @@ class _SpatialChunk(_Chunk):
             stages = [self._override(stages[s], rows, own[s], c_rows) for s in range(3)]
         calls = iter(_STAGES)
         y0 = self.y
-        (y1,), (f0,) = rk_gill_step(
-            lambda t, s: [self._derivatives(t, s[0], stages[next(calls)])], t0, [y0], h)
+        y1, f0 = rk_gill(lambda t, s: self._derivatives(t, s, stages[next(calls)]), t0, y0, h)
         self.y = y1
         self._check(t0, t_mid, y0, f0, y1, h, None, t1)
         if any_split:
@@ -522,8 +575,7 @@ class _SpatialChunk(_Chunk):
                 t_b = bp[rows]
                 h2 = t1 - t_b
                 y0 = self.y[:, rows]
-                (y2,), (f0,) = rk_gill_step(
-                    lambda t, s: [self._rhs_rows(t, s[0], rows)], t_b, [y0], h2)
+                y2, f0 = rk_gill(lambda t, s: self._rhs_rows(t, s, rows), t_b, y0, h2)
                 self.y[:, rows] = y2
                 self._check(t_b, t1, y0, f0, y2, h2, rows, t1)
         if any_closing:
@@ -625,8 +677,16 @@ class _SpatialChunk(_Chunk):
         higher = force > s['peak']
         s['peak'] = np.where(higher, force, s['peak'])
         s['peak_t'] = np.where(higher, t1, s['peak_t'])
-        theta = self._theta(self.y)
         counting = ~self.eq_found
+        if not counting.any():
+            # Every case past equilibrium: theta only for the steps that found one.
+            for entry in reversed(self.pending):
+                if 'theta_end' in entry:
+                    break
+                rows = entry['rows']
+                entry['theta_end'] = self._theta(self.y[:, rows], rows)
+            return
+        theta = self._theta(self.y)
         band = self.p['band']
         s['oscillating'] |= counting & s['passed_far'] & (theta < 0.5 * math.pi - band)
         s['passed_far'] |= counting & (theta > 0.5 * math.pi + band)

@@ -634,6 +634,35 @@ def dryden_parameters_array(altitude_m, w20_mps, level='moderate'):
     return tuple(np.where(f > 0.0, a + f * (b - a), a) for a, b in zip(low, high))
 
 
+def dryden_sigmas_array(altitude_m, w20_mps, level='moderate'):
+    """
+    Return dryden_parameters' intensities (sigma_u = sigma_v, sigma_w), m/s, at many altitudes.
+
+    The same arithmetic as :func:`dryden_parameters_array` on the intensities only (the scales
+    are not needed at a query), with the medium/high-altitude table looked up only where a
+    height is above its bottom.
+    """
+    h = np.asarray(altitude_m, dtype=float) / FT
+    np.fmax(h, LOWEST_SCALE_ALTITUDE_FT, out=h)  # also NaN, as dryden_parameters does
+    sigma_w = 0.1 * w20_mps
+    base = np.minimum(h, LOW_ALTITUDE_TOP_FT)
+    base *= 0.000823
+    base += 0.177
+    base **= 0.4
+    uv = np.divide(sigma_w, base, out=base)
+    f = h - LOW_ALTITUDE_TOP_FT
+    f /= MEDIUM_ALTITUDE_BOTTOM_FT - LOW_ALTITUDE_TOP_FT
+    mixed = f > 0.0
+    if not mixed.any():
+        return uv, np.full(h.shape, sigma_w)
+    np.minimum(f, 1.0, out=f)
+    table = HIGH_ALTITUDE_SIGMA_FTPS[level]
+    high = np.interp(np.maximum(h, MEDIUM_ALTITUDE_BOTTOM_FT), HIGH_ALTITUDE_FT, table) * FT
+    uv = np.where(mixed, uv + f * (high - uv), uv)
+    w = np.where(mixed, sigma_w + f * (high - sigma_w), sigma_w)
+    return uv, w
+
+
 def _low_altitude(h_ft, w20_mps):
     """Return MIL-F-8785C's low-altitude (L_u, L_v, L_w) in m and sigmas in m/s at h_ft."""
     base = 0.177 + 0.000823 * h_ft
@@ -899,12 +928,56 @@ class DrydenTurbulence(WindModel):
         """Return the gust velocity at many points, shape (3, ...)."""
         h, t = np.broadcast_arrays(np.asarray(altitude_m, dtype=float),
                                    np.asarray(t, dtype=float))
-        u, v, w = self.unit_gusts_array(t)
-        sigma_u, sigma_v, sigma_w = dryden_parameters_array(h, self.w20_mps, self.level)[3:]
-        u = u * sigma_u
-        v = v * sigma_v
-        return np.stack([u * self._cos - v * self._sin, u * self._sin + v * self._cos,
-                         w * sigma_w])
+        out = np.zeros((3,) + h.shape)
+        self.add_gusts(out, h, t)
+        return out
+
+    def _enu_table(self, count):
+        """
+        Return the grid's gusts in ENU with their increments, shape (rows, 6), rows >= count - 1.
+
+        Row k: (east, north, up) at sample k (unit intensities, u along the axis) and the change
+        from sample k to k + 1, for linear interpolation in one lookup; kept and rebuilt only
+        when the history has grown.
+        """
+        cached = getattr(self, '_enu', None)
+        if cached is not None and cached.shape[0] >= count - 1:
+            return cached
+        self._extend(count)
+        u, v, w = (np.frombuffer(s, dtype=float).copy() for s in self._series)
+        enu = np.stack([u * self._cos - v * self._sin, u * self._sin + v * self._cos, w],
+                       axis=-1)
+        self._enu = np.concatenate([enu[:-1], np.diff(enu, axis=0)], axis=1)
+        return self._enu
+
+    def enu_unit_gusts(self, t):
+        """Return the unit-intensity gusts (east, north, up) at times ``t``, shape (..., 3)."""
+        x = np.asarray(t, dtype=float) * self._inv_dt
+        finite = np.isfinite(x)
+        x = np.where(finite & (x > 0.0), x, 0.0)
+        k = x.astype(np.intp)
+        x -= k
+        table = self._enu_table(int(k.max()) + 2 if k.size else 2)
+        row = np.take(table, k, axis=0)
+        unit = row[..., 0:3] + x[..., None] * row[..., 3:6]
+        if not finite.all():
+            unit[~finite] = np.nan
+        return unit
+
+    def add_gusts(self, out, altitude_m, t, unit=None):
+        """
+        Add the gust velocity at altitudes of shape (..., M) and times ``t`` to ``out``, (3, ...).
+
+        ``t`` broadcasts against the altitudes' last axes (shape (M,): one time per column, as
+        the two bodies of a drop share it); the unit gusts are interpolated once per time
+        (``unit``: :meth:`enu_unit_gusts` of ``t``, when the caller has them).
+        """
+        if unit is None:
+            unit = self.enu_unit_gusts(t)
+        sigma_uv, sigma_w = dryden_sigmas_array(altitude_m, self.w20_mps, self.level)
+        out[0] += sigma_uv * unit[..., 0]
+        out[1] += sigma_uv * unit[..., 1]
+        out[2] += sigma_w * unit[..., 2]
 
     def __repr__(self):
         """Show the level and the seed."""

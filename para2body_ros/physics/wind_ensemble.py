@@ -95,6 +95,53 @@ class WindEnsemble:
         self._cos = self.scale * np.cos(a)
         self._sin = self.scale * np.sin(a)
         self.steady = turbulence is None
+        self._gust_cache = None
+        self._tables()
+
+    def _tables(self):
+        """
+        Precompute what :meth:`velocity_members` looks up: the mean wind, rotated, per member.
+
+        The rotation and scale are linear, so they are applied once to the constant wind and to
+        the table rows instead of at every query; a member without shear has its constant wind
+        folded into its profile table. Each table interval k of member i holds the intercept and
+        slope of the rotated (east, north) line, so that the wind at a height hc clamped to the
+        table is ``b + hc s``: one lookup of four numbers. The results equal the per-query form
+        to rounding.
+        """
+        c, s = self._cos, self._sin
+        sheared = self.alpha > 0.0
+        self._sheared = sheared
+        self._any_sheared = bool(sheared.any())
+        # The rotated constant wind: kept apart for the sheared members (it scales with f(z)).
+        const_e = self.east * c + self.north * s
+        const_n = self.north * c - self.east * s
+        self._shear_e = np.where(sheared, const_e, 0.0)
+        self._shear_n = np.where(sheared, const_n, 0.0)
+        flat_e = np.where(sheared, 0.0, const_e)
+        flat_n = np.where(sheared, 0.0, const_n)
+        self._intervals = 0
+        if self.rows is None:
+            self._flat = (flat_e, flat_n)
+            return
+        te = self.table_east * c + self.table_north * s + flat_e
+        tn = self.table_north * c - self.table_east * s + flat_n
+        k = self.z.size
+        if k == 1:
+            self._flat = (te[0], tn[0])
+            return
+        dz = np.diff(self.z)[:, None]
+        slope_e = (te[1:] - te[:-1]) / dz
+        slope_n = (tn[1:] - tn[:-1]) / dz
+        zk = self.z[:-1, None]
+        table = np.stack([te[:-1] - zk * slope_e, slope_e, tn[:-1] - zk * slope_n, slope_n],
+                         axis=-1)  # (k - 1, M, 4)
+        self._table = np.ascontiguousarray(np.swapaxes(table, 0, 1)).reshape(-1, 4)
+        self._intervals = k - 1
+        self._base = np.arange(self.size) * (k - 1)
+        step = self.z[1] - self.z[0]
+        self._uniform = bool(np.array_equal(self.z, self.z[0] + step * np.arange(k)))
+        self._inv_step = 1.0 / step
 
     def __len__(self):
         """Return the number of members."""
@@ -104,49 +151,73 @@ class WindEnsemble:
         """
         Return the winds of ``members`` (shape (M,)) at altitudes of shape (..., M), (3, ...).
 
-        ``t`` is a scalar or shape (M,); column j is member ``members[j]``.
+        ``t`` is a scalar or shape (M,); column j is member ``members[j]``. Every operation is
+        element-wise: a column's wind does not depend on the other columns.
         """
         h = np.asarray(altitude_m, dtype=float)
         i = np.asarray(members)
-        alpha = self.alpha[i]
-        sheared = alpha > 0.0
-        f = np.ones(h.shape)
-        if sheared.any():
-            above = h > 0.0
+        out = np.empty((3,) + h.shape)
+        east, north = out[0], out[1]
+        if self._intervals:
+            self._profile(i, h, east, north)
+        else:
+            flat_e, flat_n = self._flat
+            east[...] = flat_e[i]
+            north[...] = flat_n[i]
+            if np.isnan(h).any():
+                east[np.isnan(h)] = np.nan
+                north[np.isnan(h)] = np.nan
+        if self._any_sheared and self._sheared[i].any():
+            # The power law f(z) = (z / z_ref)^alpha, 0 at and below the ground, NaN for NaN.
+            alpha = self.alpha[i]
             z_ref = self.z_ref[i]
-            safe = np.where(above, h, z_ref)
-            power = (safe / z_ref) ** alpha
-            f = np.where(sheared, np.where(np.isnan(h), np.nan, np.where(above, power, 0.0)),
-                         1.0)
-        east = f * self.east[i]
-        north = f * self.north[i]
-        if self.rows is not None:
-            pe, pn = self._profile(i, h)
-            east = east + pe
-            north = north + pn
-        c, s = self._cos[i], self._sin[i]
-        out = np.stack([east * c + north * s, north * c - east * s, np.zeros(h.shape)])
-        if self.turbulence is not None:
-            time = np.broadcast_to(np.asarray(t, dtype=float) + self.tau[i], h.shape)
-            out = out + self.turbulence.velocity_array(h, time)
-        return out
+            above = h > 0.0
+            f = np.where(above, h, z_ref)
+            f /= z_ref
+            f **= alpha
+            f[~above] = 0.0
+            f[np.isnan(h)] = np.nan
+            east += f * self._shear_e[i]
+            north += f * self._shear_n[i]
+        out[2] = 0.0
+        if self.turbulence is None:
+            return out
+        time = np.asarray(t, dtype=float) + self.tau[i]
+        if hasattr(self.turbulence, 'add_gusts'):
+            # The gusts at the members' own times: once per member, whatever the altitudes,
+            # and kept for the next query at the same time of the same members (the two middle
+            # stages of a Runge-Kutta step share it).
+            cached = self._gust_cache
+            if (cached is not None and cached[0] is members and np.ndim(t) == 0
+                    and cached[1] == t):
+                unit = cached[2]
+            else:
+                unit = self.turbulence.enu_unit_gusts(time)
+                self._gust_cache = (members, t, unit) if np.ndim(t) == 0 else None
+            self.turbulence.add_gusts(out, h, time, unit)
+            return out
+        return out + self.turbulence.velocity_array(h, np.broadcast_to(time, h.shape))
 
-    def _profile(self, i, h):
-        """Return the members' profile winds (east, north) at ``h`` (linear, held outside)."""
+    def _profile(self, i, h, east, north):
+        """Write the members' profile winds (east, north) at ``h`` (linear, held outside)."""
         z = self.z
-        if z.size == 1:
-            shape = h.shape
-            return (np.broadcast_to(self.table_east[0, i], shape),
-                    np.broadcast_to(self.table_north[0, i], shape))
-        k = np.clip(np.searchsorted(z, h, side='right'), 1, z.size - 1)
-        z0 = z[k - 1]
-        frac = (h - z0) / (z[k] - z0)
-        frac = np.where(frac < 0.0, 0.0, np.where(frac > 1.0, 1.0, frac))
-        frac = np.where(np.isnan(h), np.nan, frac)
-        cols = np.broadcast_to(i, h.shape)
-        e0, e1 = self.table_east[k - 1, cols], self.table_east[k, cols]
-        n0, n1 = self.table_north[k - 1, cols], self.table_north[k, cols]
-        return e0 + frac * (e1 - e0), n0 + frac * (n1 - n0)
+        hc = np.clip(h, z[0], z[-1])  # NaN stays NaN
+        if self._uniform:
+            u = hc - z[0]
+            u *= self._inv_step
+        else:
+            u = np.searchsorted(z, hc, side='right').astype(float)
+            u -= 1.0
+        # The interval of each height (NaN: the first, its value stays NaN through hc).
+        np.fmax(u, 0.0, out=u)
+        np.minimum(u, self._intervals - 1, out=u)
+        k = u.astype(np.intp)
+        k += self._base[i]
+        row = np.take(self._table, k, axis=0)
+        np.multiply(hc, row[..., 1], out=east)
+        east += row[..., 0]
+        np.multiply(hc, row[..., 3], out=north)
+        north += row[..., 2]
 
     def member(self, index):
         """Return member ``index``'s wind as a wind model (``velocity``) for the single case."""
