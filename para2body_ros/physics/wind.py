@@ -639,8 +639,10 @@ def dryden_sigmas_array(altitude_m, w20_mps, level='moderate'):
     Return dryden_parameters' intensities (sigma_u = sigma_v, sigma_w), m/s, at many altitudes.
 
     The same arithmetic as :func:`dryden_parameters_array` on the intensities only (the scales
-    are not needed at a query), with the medium/high-altitude table looked up only where a
-    height is above its bottom.
+    are not needed at a query), in place where it can: the blend between 1000 ft and 2000 ft
+    is done only when a height is above 1000 ft (with weight 0 below, which leaves the low-
+    altitude value as it is), and the medium/high-altitude table is looked up only when a
+    height is above 2000 ft. ``sigma_w`` is a float when every height is below 1000 ft.
     """
     h = np.asarray(altitude_m, dtype=float) / FT
     np.fmax(h, LOWEST_SCALE_ALTITUDE_FT, out=h)  # also NaN, as dryden_parameters does
@@ -651,15 +653,20 @@ def dryden_sigmas_array(altitude_m, w20_mps, level='moderate'):
     base **= 0.4
     uv = np.divide(sigma_w, base, out=base)
     f = h - LOW_ALTITUDE_TOP_FT
+    if not (f > 0.0).any():
+        return uv, sigma_w
     f /= MEDIUM_ALTITUDE_BOTTOM_FT - LOW_ALTITUDE_TOP_FT
-    mixed = f > 0.0
-    if not mixed.any():
-        return uv, np.full(h.shape, sigma_w)
-    np.minimum(f, 1.0, out=f)
+    np.clip(f, 0.0, 1.0, out=f)
     table = HIGH_ALTITUDE_SIGMA_FTPS[level]
-    high = np.interp(np.maximum(h, MEDIUM_ALTITUDE_BOTTOM_FT), HIGH_ALTITUDE_FT, table) * FT
-    uv = np.where(mixed, uv + f * (high - uv), uv)
-    w = np.where(mixed, sigma_w + f * (high - sigma_w), sigma_w)
+    if (h > MEDIUM_ALTITUDE_BOTTOM_FT).any():
+        high = np.interp(np.maximum(h, MEDIUM_ALTITUDE_BOTTOM_FT), HIGH_ALTITUDE_FT, table) * FT
+    else:
+        high = float(np.interp(MEDIUM_ALTITUDE_BOTTOM_FT, HIGH_ALTITUDE_FT, table)) * FT
+    w = f * (high - sigma_w)
+    w += sigma_w
+    high = high - uv
+    high *= f
+    uv += high
     return uv, w
 
 
