@@ -136,6 +136,9 @@ def test_chunks_workers_and_dask_give_bit_identical_drops(profile):
     assert forked == one
     client, cluster = mc.dask_client(workers=2)
     try:
+        # The nanny's MALLOC_TRIM_THRESHOLD_ (which slows the engine) is not in the workers.
+        trim = client.run(lambda: os.environ.get('MALLOC_TRIM_THRESHOLD_'))
+        assert list(trim.values()) == [None, None]
         on_dask = _records(mc.run_dask(plan, mc.chunk_bounds(plan.n, 7), client), plan)
     finally:
         client.close()

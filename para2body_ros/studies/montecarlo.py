@@ -157,7 +157,8 @@ def _ensemble(plan, inputs, turbulence):
     from ..physics.wind_ensemble import WindEnsemble
 
     def column(name):
-        return [x.get(name, nominal_value(plan, name)) for x in inputs]
+        nominal = nominal_value(plan, name)
+        return [x.get(name, nominal) for x in inputs]
     layers = {}
     if plan.profile_rows is not None:
         k = len(plan.profile_rows)
@@ -209,6 +210,8 @@ def fly(items, lo=0):
     turbulence = _turbulence(first)
     chunk = Chunk.empty(lo, lo + len(items), inputs, errors)
     flying, headings, altitudes, starts = [], [], [], []
+    # Every drop's wind in one ensemble (a member's numbers do not depend on the others).
+    everyone = _ensemble(first, inputs, turbulence)
     for k, x in enumerate(inputs):
         config = configs[k]
         if config is None:
@@ -217,7 +220,7 @@ def fly(items, lo=0):
         delay = x.get(disp.RELEASE_DELAY, 0.0)
         # Released late (or early): the aircraft flew on for the delay at its ground velocity.
         direction = air_direction(heading, config.flight_path_angle)
-        wind = _ensemble(first, [x], None).member(0).mean_velocity(first.release_altitude)
+        wind = everyone.member(k).mean_velocity(first.release_altitude)
         altitude = first.release_altitude + delay * config.aircraft_speed * direction[2]
         if not altitude > 0.0:
             chunk.errors[k] = (f'release_altitude = {altitude:g} m after '
@@ -230,7 +233,8 @@ def fly(items, lo=0):
         starts.append(tuple(delay * (config.aircraft_speed * direction[a] + wind[a])
                             for a in (0, 1)))
     if flying:
-        ensemble = _ensemble(first, [inputs[k] for k in flying], turbulence)
+        ensemble = (everyone if len(flying) == len(inputs)
+                    else _ensemble(first, [inputs[k] for k in flying], turbulence))
         target = first.target if first.target is not None else (0.0, 0.0)
         result = spatial_batch.run([configs[k] for k in flying], first.dt, headings=headings,
                                    release_altitudes=altitudes, aircraft_starts=starts,
@@ -406,9 +410,8 @@ def run_local(plan, bounds, workers=1):
 def _dask_environ():
     """Clear the nanny's MALLOC_TRIM_THRESHOLD_ (it slows the batch engine ~1.7x)."""
     import dask
-    environ = dict(dask.config.get('distributed.nanny.pre-spawn-environ', default={}) or {})
-    environ.pop('MALLOC_TRIM_THRESHOLD_', None)
-    dask.config.set({'distributed.nanny.pre-spawn-environ': environ})
+    # None unsets a variable (a config update merges dicts: a key left out stays as it was).
+    dask.config.set({'distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_': None})
 
 
 class DaskError(RuntimeError):
