@@ -481,3 +481,12 @@ def test_optimize_dispersions_on_the_command_line(run_exe, tmp_path):
                    tmp_path / 'bad.json'])
     assert bad.returncode == 2 and len(bad.stderr.strip().splitlines()) == 1, str(bad)
     assert 'would replace' in bad.stderr and not (tmp_path / 'bad.json').exists()
+
+
+def test_the_default_chunks_are_wide_and_two_per_worker():
+    assert mc.chunk_bounds(10_000, mc.default_chunk_size(10_000, 2)) == [
+        (0, 2500), (2500, 5000), (5000, 7500), (7500, 10_000)]
+    assert mc.default_chunk_size(1_000_000, 2) == mc.WIDEST_CHUNK
+    assert mc.default_chunk_size(600, 1) == 600
+    assert mc.default_chunk_size(9_000, 1) == mc.WIDEST_CHUNK
+    assert mc.default_chunk_size(3, 4) == 1

@@ -96,6 +96,7 @@ class WindEnsemble:
         self._sin = self.scale * np.sin(a)
         self.steady = turbulence is None
         self._gust_cache = None
+        self._members_cache = None
         self._tables()
 
     def _tables(self):
@@ -156,10 +157,11 @@ class WindEnsemble:
         """
         h = np.asarray(altitude_m, dtype=float)
         i = np.asarray(members)
+        base, tau, sheared = self._gathered(members)
         out = np.empty((3,) + h.shape)
         east, north = out[0], out[1]
         if self._intervals:
-            self._profile(i, h, east, north)
+            self._profile(base, h, east, north)
         else:
             flat_e, flat_n = self._flat
             east[...] = flat_e[i]
@@ -167,7 +169,7 @@ class WindEnsemble:
             if np.isnan(h).any():
                 east[np.isnan(h)] = np.nan
                 north[np.isnan(h)] = np.nan
-        if self._any_sheared and self._sheared[i].any():
+        if sheared:
             # The power law f(z) = (z / z_ref)^alpha, 0 at and below the ground, NaN for NaN.
             alpha = self.alpha[i]
             z_ref = self.z_ref[i]
@@ -182,7 +184,6 @@ class WindEnsemble:
         out[2] = 0.0
         if self.turbulence is None:
             return out
-        time = np.asarray(t, dtype=float) + self.tau[i]
         if hasattr(self.turbulence, 'add_gusts'):
             # The gusts at the members' own times: once per member, whatever the altitudes,
             # and kept for the next query at the same time of the same members (the two middle
@@ -192,13 +193,30 @@ class WindEnsemble:
                     and cached[1] == t):
                 unit = cached[2]
             else:
-                unit = self.turbulence.enu_unit_gusts(time)
+                unit = self.turbulence.enu_unit_gusts(np.asarray(t, dtype=float) + tau)
                 self._gust_cache = (members, t, unit) if np.ndim(t) == 0 else None
-            self.turbulence.add_gusts(out, h, time, unit)
+            self.turbulence.add_gusts(out, h, None, unit)
             return out
+        time = np.asarray(t, dtype=float) + tau
         return out + self.turbulence.velocity_array(h, np.broadcast_to(time, h.shape))
 
-    def _profile(self, i, h, east, north):
+    def _gathered(self, members):
+        """
+        Return ``(table offsets, tau, any sheared)`` of ``members``, kept for the same array.
+
+        The batch engine asks again and again for the same columns (one array until it drops
+        the finished cases), so their lookups are gathered once.
+        """
+        cached = self._members_cache
+        if cached is None or cached[0] is not members:
+            i = np.asarray(members)
+            base = self._base[i] if self._intervals else None
+            sheared = self._any_sheared and bool(self._sheared[i].any())
+            cached = (members, base, self.tau[i], sheared)
+            self._members_cache = cached
+        return cached[1:]
+
+    def _profile(self, base, h, east, north):
         """Write the members' profile winds (east, north) at ``h`` (linear, held outside)."""
         z = self.z
         hc = np.clip(h, z[0], z[-1])  # NaN stays NaN
@@ -212,7 +230,7 @@ class WindEnsemble:
         np.fmax(u, 0.0, out=u)
         np.minimum(u, self._intervals - 1, out=u)
         k = u.astype(np.intp)
-        k += self._base[i]
+        k += base
         row = np.take(self._table, k, axis=0)
         np.multiply(hc, row[..., 1], out=east)
         east += row[..., 0]

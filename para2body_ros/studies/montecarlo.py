@@ -35,8 +35,10 @@ from ..physics.wind import DrydenTurbulence, read_profile_rows, TURBULENCE_LEVEL
 DEFAULT_DT = 0.01
 """The default ``--dt``, s: the landing point within a few cm of a 1 ms run (doc/physics.md)."""
 
-DEFAULT_CHUNK = 2000
-"""Drops per task by default: wide enough for the batch engine, small enough to stream."""
+WIDEST_CHUNK = 5000
+"""The widest task by default, drops: the batch engine's cost per drop falls with the width
+up to a few thousand (numpy's per-call overhead is spread over more drops), and a chunk's
+arrays stay small (README, "Monte Carlo dispersion")."""
 
 DEFAULT_RELEASE_ALTITUDE = 457.2
 """The default ``--release-altitude``, m (1500 ft)."""
@@ -381,6 +383,18 @@ def columns(plan):
 def chunk_bounds(n, chunk_size):
     """Return ``[(lo, hi)]`` of consecutive chunks of at most ``chunk_size`` drops."""
     return [(lo, min(lo + chunk_size, n)) for lo in range(0, n, chunk_size)]
+
+
+def default_chunk_size(n, workers):
+    """
+    Return the drops per task of ``n`` drops on ``workers`` workers when none is given.
+
+    As wide as it can be up to :data:`WIDEST_CHUNK`, with at least two tasks per worker when
+    there are several (so that a worker that finishes early takes the next one instead of
+    waiting for a slower one); one worker takes the drops in as few tasks as that allows.
+    """
+    per_worker = 1 if workers <= 1 else 2
+    return max(1, min(WIDEST_CHUNK, -(-n // (per_worker * max(1, workers)))))
 
 
 _SHARED = None
@@ -738,9 +752,9 @@ def build_parser():
                                                                         low_closed=True),
                         default=DEFAULT_DROP_ZONE[1], metavar='DEG',
                         help=f"longitude of map's origin (default {DEFAULT_DROP_ZONE[1]:g})")
-    parser.add_argument('--chunk-size', type=cli.positive_int, default=DEFAULT_CHUNK,
-                        help=f'drops per task (default {DEFAULT_CHUNK}); the results do not '
-                             'depend on it')
+    parser.add_argument('--chunk-size', type=cli.positive_int, default=None,
+                        help='drops per task (default: two tasks per worker, at most '
+                             f'{WIDEST_CHUNK} drops each); the results do not depend on it')
     where = parser.add_mutually_exclusive_group()
     where.add_argument('--workers', type=cli.worker_count, default=None,
                        help='local processes (0: one per CPU; default 1)')
@@ -872,7 +886,6 @@ def main(argv=None):
     outputs = _open_outputs(parser, args)
     client = cluster = None
     try:
-        bounds = chunk_bounds(plan.n, args.chunk_size)
         if args.dask_scheduler or args.dask:
             try:
                 client, cluster = dask_client(args.dask_scheduler)
@@ -880,11 +893,12 @@ def main(argv=None):
                 _discard(outputs, args)
                 print(f'montecarlo: error: --dask-scheduler: {error}', file=sys.stderr)
                 return 2
-            chunks = run_dask(plan, bounds, client)
+            workers = sum(client.nthreads().values())
+            chunks = run_dask(plan, _bounds(plan, args, workers), client)
         else:
             workers = 1 if args.workers is None else args.workers
             workers = (os.cpu_count() or 1) if workers == 0 else workers
-            chunks = run_local(plan, bounds, workers)
+            chunks = run_local(plan, _bounds(plan, args, workers), workers)
         return _stream(args, plan, chunks, outputs)
     finally:
         for stream in outputs.values():
@@ -896,6 +910,12 @@ def main(argv=None):
             client.close()
         if cluster is not None:
             cluster.close()
+
+
+def _bounds(plan, args, workers):
+    """Return the chunks of the run: ``--chunk-size`` drops each, or the default width."""
+    size = args.chunk_size or default_chunk_size(plan.n, workers)
+    return chunk_bounds(plan.n, size)
 
 
 def _discard(outputs, args):
