@@ -43,12 +43,12 @@ def profile_rows():
     return rows
 
 
-def plan(n):
-    """Return the Monte Carlo plan of ``n`` drops."""
+def plan(n, dt=DT):
+    """Return the Monte Carlo plan of ``n`` drops at step ``dt``."""
     rows = profile_rows()
     config = table1.case(1)
     p = mc.Plan(config=config, dispersions=tuple(disp.parse(t, len(rows)) for t in DISPERSIONS),
-                n=n, seed=1, release_altitude=RELEASE_ALTITUDE, dt=DT,
+                n=n, seed=1, release_altitude=RELEASE_ALTITUDE, dt=dt,
                 t_end=mc.drops.fall_bound(config, RELEASE_ALTITUDE),
                 flight=dict(scans.FLIGHT_DEFAULTS), profile_rows=rows, turbulence='light')
     mc.check(p)
@@ -80,11 +80,12 @@ def main():
     parser.add_argument('--drops', type=int, default=10_000)
     parser.add_argument('--sample', type=int, default=10, help='drops timed one by one')
     parser.add_argument('--repeats', type=int, default=2)
+    parser.add_argument('--dt', type=float, default=DT, help='the step, s (default 0.01)')
     parser.add_argument('--quick', action='store_true')
     args = parser.parse_args()
     if args.quick:
         args.drops, args.sample, args.repeats = 600, 3, 1
-    p = plan(args.drops)
+    p = plan(args.drops, args.dt)
     n = p.n
     # montecarlo's default for two workers: wide tasks, two per worker to share them out.
     bounds = mc.chunk_bounds(n, mc.default_chunk_size(n, 2))
@@ -116,7 +117,7 @@ def main():
     single = single_case_per_drop(p, args.sample)
     base = min(timings['1 worker'])
     print(f'{n} drops of case 1 from {RELEASE_ALTITUDE:g} m, 17-row profile, light turbulence, '
-          f'dt {DT:g} s, {len(DISPERSIONS)} dispersions, {len(bounds)} chunks of '
+          f'dt {p.dt:g} s, {len(DISPERSIONS)} dispersions, {len(bounds)} chunks of '
           f'{bounds[0][1] - bounds[0][0]}; {landed} landed')
     print(f"{'engine':<24} {'best s':>8} {'drops/s':>9} {'vs 1 worker':>12}")
     for name, values in timings.items():

@@ -8,11 +8,12 @@ a whole number of steps after it), on a ``(12, M)`` state in the drop zone's ``m
 repeats what the single-case spatial core does, with every per-case number an element of a
 numpy array:
 
-- the same Runge-Kutta-Gill step (:func:`.integrator.rk_gill_step` with an array of step
-  lengths) on the same forces as :func:`.spatial_stepper.spatial_derivatives`, the operations in
-  the same order; each stage calls the wind's ``velocity_array`` once per wind model on the
-  altitudes of both bodies of the cases flying in it (and an atmosphere's ``density_array``
-  likewise);
+- the same Runge-Kutta-Gill step (:func:`rk_gill`: :func:`.integrator.rk_gill_step`'s
+  operations in the same order, with an array of step lengths, in place) on the same forces as
+  :func:`.spatial_stepper.spatial_derivatives`, the operations in the same order; each stage
+  calls the wind's ``velocity_array`` once per wind model on the altitudes of both bodies of the
+  cases flying in it, or :meth:`.WindEnsemble.velocity_members` once for the members of an
+  ensemble (and an atmosphere's ``density_array`` likewise);
 - the canopy, the full-open breakpoint and the live masks of :mod:`.batch`, by subclassing its
   chunk (the canopy blocks, the closing substep, compaction as cases finish);
 - the same events: equilibrium (D7 in the air: the line within the band of the vertical, the
@@ -610,12 +611,16 @@ class _SpatialChunk(_Chunk):
             live = live & ~bad
         # D7 in the air: the line within the band of the vertical (parachute above), then the
         # cargo's air-relative speed below 1.05 V_e.
-        dx, dy, dz = y1[6] - y1[0], y1[7] - y1[1], y1[8] - y1[2]
-        reach = dz * p['tan_band'][rows]
-        # No equilibrium before the reefing cut, as in the single-case core.
-        upright = live & ~self.eq_found[rows] & (p['cut'][rows] <= t_sub) & (dz > 0.0) \
-            & (dx * dx + dy * dy < reach * reach)
-        candidate = np.zeros_like(upright)
+        seeking = live & ~self.eq_found[rows]
+        candidate = np.zeros_like(seeking)
+        if seeking.any():
+            dx, dy, dz = y1[6] - y1[0], y1[7] - y1[1], y1[8] - y1[2]
+            reach = dz * p['tan_band'][rows]
+            # No equilibrium before the reefing cut, as in the single-case core.
+            upright = seeking & (p['cut'][rows] <= t_sub) & (dz > 0.0) \
+                & (dx * dx + dy * dy < reach * reach)
+        else:
+            upright = seeking  # every live case has found its equilibrium
         if upright.any():
             k = np.flatnonzero(upright)
             candidate[k] = self._slow(k if sel is None else sel[k], y1[:, k],
