@@ -854,6 +854,7 @@ class DrydenTurbulence(WindModel):
         self._rng = None
         self._states = None
         self._series = (array.array('d'), array.array('d'), array.array('d'))  # 24 B/sample
+        self._enu = None  # the history as an ENU lookup table (_enu_table)
         self._inv_dt = 1.0 / dt
 
     def _extend(self, count):
@@ -947,7 +948,7 @@ class DrydenTurbulence(WindModel):
         from sample k to k + 1, for linear interpolation in one lookup; kept and rebuilt only
         when the history has grown.
         """
-        cached = getattr(self, '_enu', None)
+        cached = self._enu
         if cached is not None and cached.shape[0] >= count - 1:
             return cached
         self._extend(count)
