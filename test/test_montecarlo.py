@@ -136,6 +136,9 @@ def test_chunks_workers_and_dask_give_bit_identical_drops(profile):
     assert forked == one
     client, cluster = mc.dask_client(workers=2)
     try:
+        # The nanny's MALLOC_TRIM_THRESHOLD_ (which slows the engine) is not in the workers.
+        trim = client.run(lambda: os.environ.get('MALLOC_TRIM_THRESHOLD_'))
+        assert list(trim.values()) == [None, None]
         on_dask = _records(mc.run_dask(plan, mc.chunk_bounds(plan.n, 7), client), plan)
     finally:
         client.close()
@@ -478,3 +481,12 @@ def test_optimize_dispersions_on_the_command_line(run_exe, tmp_path):
                    tmp_path / 'bad.json'])
     assert bad.returncode == 2 and len(bad.stderr.strip().splitlines()) == 1, str(bad)
     assert 'would replace' in bad.stderr and not (tmp_path / 'bad.json').exists()
+
+
+def test_the_default_chunks_are_wide_and_two_per_worker():
+    assert mc.chunk_bounds(10_000, mc.default_chunk_size(10_000, 2)) == [
+        (0, 2500), (2500, 5000), (5000, 7500), (7500, 10_000)]
+    assert mc.default_chunk_size(1_000_000, 2) == mc.WIDEST_CHUNK
+    assert mc.default_chunk_size(600, 1) == 600
+    assert mc.default_chunk_size(9_000, 1) == mc.WIDEST_CHUNK
+    assert mc.default_chunk_size(3, 4) == 1
