@@ -225,6 +225,73 @@ def test_cep_and_ellipses_of_known_normal_samples():
         assert (q <= 1.0).mean() == pytest.approx(e['probability'], abs=0.005)
 
 
+def test_streamed_percentiles_are_numpys_bit_for_bit():
+    from para2body_ros.studies import streaming
+    rng = np.random.default_rng(11)
+    wanted = (0.0, 5.0, 50.0, 95.0, 99.0, 100.0)
+    for n in (1, 2, 3, 10, 4097, 300_000):
+        for values in (rng.normal(5.0, 3.0, n), np.round(rng.normal(0.0, 1.0, n), 1),
+                       np.concatenate([rng.normal(0.0, 1e-9, n - n // 10),
+                                       rng.normal(0.0, 1e6, n // 10)])):
+            def blocks():
+                return (values[lo:lo + 1000] for lo in range(0, n, 1000))
+            got = streaming.percentiles(blocks, n, wanted, float(values.min()),
+                                        float(values.max()))
+            for p in wanted:
+                assert got[p] == float(np.percentile(values, p)), (n, p)
+
+
+def test_streamed_moments_merge_to_the_sample_covariance():
+    from para2body_ros.studies import streaming
+    rng = np.random.default_rng(12)
+    points = rng.normal(0.0, 1.0, (2, 10_000)) * [[30.0], [5.0]] + [[1e4], [-2e3]]
+    moments = streaming.PointMoments()
+    for lo in range(0, points.shape[1], 777):
+        moments.add(points[:, lo:lo + 777])
+    assert moments.n == points.shape[1]
+    assert moments.mean == pytest.approx(points.mean(axis=1), rel=1e-14)
+    assert moments.covariance == pytest.approx(np.cov(points), rel=1e-11)
+
+
+def test_the_summary_is_the_same_from_any_chunking(profile):
+    # The streamed summary (moments merged chunk by chunk, percentiles from the spool) of a
+    # run equals the in-memory summary of its drops: the order statistics bit for bit.
+    plan = _plan(profile, n=40)
+    chunks = list(mc.run_local(plan, mc.chunk_bounds(plan.n, 7)))
+    acc = mc.Accumulator()
+    try:
+        for chunk in chunks:
+            acc.add(chunk)
+        streamed = mc.summary_of(acc, plan.target, acc.counts)
+    finally:
+        acc.close()
+    east = np.concatenate([c.east for c in chunks])
+    north = np.concatenate([c.north for c in chunks])
+    loads = {key: np.concatenate([getattr(c, field) for c in chunks])
+             for key, field in mc.LOADS}
+    whole = mc.summarize(np.stack([east, north]), plan.target, loads, acc.counts)
+    assert streamed['cep_about_target_m'] == whole['cep_about_target_m']
+    miss = np.hypot(east - 250.0, north)
+    assert streamed['cep_about_target_m']['cep95'] == float(np.percentile(miss, 95.0))
+    assert streamed['peak_tension_n'] is not None
+    for key, _ in mc.LOADS:
+        if whole[key] is None:
+            assert streamed[key] is None, key
+            continue
+        for name in ('p5', 'p50', 'p95', 'p99', 'max'):
+            assert streamed[key][name] == whole[key][name], (key, name)
+        assert streamed[key]['mean'] == pytest.approx(whole[key]['mean'], rel=1e-14)
+    assert streamed['mean_point_of_impact_m'] == pytest.approx(whole['mean_point_of_impact_m'],
+                                                               rel=1e-14)
+    for a, b in zip(streamed['ellipses'], whole['ellipses']):
+        assert a == pytest.approx(b, rel=1e-10)
+    for a, b in zip(streamed['cep_about_mean_m'].values(), whole['cep_about_mean_m'].values()):
+        assert a == pytest.approx(b, rel=1e-12)
+    assert streamed['mean_point_of_impact_m']['east'] == pytest.approx(east.mean(), rel=1e-14)
+    assert streamed['cep_about_mean_m']['cep50'] == pytest.approx(
+        float(np.median(np.hypot(east - east.mean(), north - north.mean()))), rel=1e-12)
+
+
 # The command line.
 
 def test_the_command_writes_every_output(run_exe, tmp_path, profile):
@@ -275,6 +342,52 @@ def test_the_command_writes_every_output(run_exe, tmp_path, profile):
     assert (lat, lon) == pytest.approx(expected[:2], abs=1e-9)
     for name in ('landing_scatter.png', 'peak_tension.png', 'landing_speed.png'):
         assert (out / name).stat().st_size > 1000
+
+
+def _csv_cell(value):
+    return '' if value is None else str(value)
+
+
+def test_parquet_holds_the_csv_and_json_rows(run_exe, tmp_path, profile):
+    import csv
+    import pyarrow.parquet as pq
+    args = [*COMMON, '--n', '23', '--wind-profile', profile, '--chunk-size', '6',
+            '--disperse', 'filling_time=normal:10%', '--disperse', 'wind_east=normal:2',
+            '--disperse', 'cargo_mass=uniform:-60%:60%']
+    _cli(run_exe, *args, '--json', tmp_path / 'a.jsonl', '--csv', tmp_path / 'a.csv',
+         '--parquet', tmp_path / 'a.parquet', '--workers', '2').check()
+    rows = [json.loads(line) for line in (tmp_path / 'a.jsonl').read_text().splitlines()]
+    with open(tmp_path / 'a.csv', newline='') as stream:
+        table_rows = list(csv.reader(stream))
+    header = table_rows[0]
+    # pandas-free: pyarrow alone reads it, one row group per chunk, the CSV's columns.
+    table = pq.read_table(tmp_path / 'a.parquet')
+    assert table.num_rows == 23
+    assert table.column_names == header
+    assert pq.ParquetFile(tmp_path / 'a.parquet').metadata.num_row_groups == 4
+    types = {f.name: str(f.type) for f in table.schema}
+    assert types['drop'] == 'int64' and types['case'] == 'int64'
+    assert types['status'] == 'string' and types['class'] == 'string'
+    assert types['reef_time_clamped'] == 'bool'
+    assert types['landing_east_m'] == 'double' and types['filling_time'] == 'double'
+    records = table.to_pylist()
+    assert all(r['status'] == 'landed' for r in records)
+    assert [r['drop'] for r in records] == list(range(23))
+    for record, obj, cells in zip(records, rows, table_rows[1:]):
+        assert record == {c: obj.get(c) for c in header}
+        assert [_csv_cell(record[c]) for c in header] == cells
+    # Nulls stay nulls (from 120 m no drop reaches equilibrium).
+    assert all(r['z_eq_m'] is None for r in records)
+    # The same file from Dask, byte for byte the same rows.
+    _cli(run_exe, *args, '--parquet', tmp_path / 'b.parquet', '--dask', 'local').check()
+    assert pq.read_table(tmp_path / 'b.parquet').to_pylist() == records
+
+
+def test_a_parquet_path_that_cannot_be_written_is_one_line_exit_2(run_exe, tmp_path):
+    result = _cli(run_exe, '--n', '3', '--json', tmp_path / 'a.jsonl', '--parquet',
+                  tmp_path / 'no' / 'a.parquet')
+    assert "--parquet: cannot write" in _one_line_error(result)
+    assert not (tmp_path / 'a.jsonl').exists()
 
 
 def test_a_dispersion_file_and_dask_local_give_the_local_numbers(run_exe, tmp_path, profile):
@@ -386,13 +499,13 @@ def test_a_worker_killed_mid_run_changes_nothing(tmp_path, profile, dask_cluster
     (['--disperse', 'filling_time=uniform:-2:3'], 'outside the accepted range'),
     (['--n', '0'], "--n: '0' is out of range"),
     (['--n', '-5'], "--n: '-5' is out of range"),
-    (['--parquet', 'x.parquet'], 'pyarrow'),
+    (['--geojson', '/no/such/folder/a.geojson'], "no writable folder '/no/such/folder'"),
 ])
 def test_bad_input_is_one_line_exit_2_nothing_written(run_exe, tmp_path, args, message):
     result = _cli(run_exe, '--n', '3', *args, '--json', tmp_path / 'a.jsonl', '--csv',
-                  tmp_path / 'a.csv')
+                  tmp_path / 'a.csv', '--parquet', tmp_path / 'a.parquet')
     assert message in _one_line_error(result)
-    assert not (tmp_path / 'a.jsonl').exists() and not (tmp_path / 'a.csv').exists()
+    assert not any(tmp_path.iterdir()), list(tmp_path.iterdir())
 
 
 def test_the_example_dispersion_file_loads_and_flies():

@@ -15,15 +15,13 @@ import dataclasses
 from dataclasses import dataclass
 import json
 import math
-import multiprocessing
 import os
 import sys
-import uuid
 
 import numpy as np
 
+from . import cluster, drops, streaming
 from . import dispersions as disp
-from . import drops
 from . import scans as scanning
 from .. import cli
 from ..physics import InvalidConfigError, table1
@@ -379,100 +377,51 @@ def chunk_bounds(n, chunk_size):
     return [(lo, min(lo + chunk_size, n)) for lo in range(0, n, chunk_size)]
 
 
-_SHARED = None
-"""What forked workers inherit: the plan."""
-
-
-def _run_shared(bounds):
-    return run_chunk(_SHARED, *bounds)
-
-
 def run_local(plan, bounds, workers=1):
     """Yield the :class:`Chunk` of each of ``bounds`` in order, on ``workers`` forked processes."""
-    global _SHARED
-    workers = max(1, min(workers, len(bounds)))
-    if workers == 1:
-        for lo, hi in bounds:
-            yield run_chunk(plan, lo, hi)
-        return
-    _SHARED = plan
-    try:
-        with multiprocessing.get_context('fork').Pool(workers) as pool:
-            yield from pool.imap(_run_shared, bounds)
-    finally:
-        _SHARED = None
+    yield from cluster.run_local(run_chunk, plan, bounds, workers)
 
 
-def _dask_environ():
-    """Clear the nanny's MALLOC_TRIM_THRESHOLD_ (it slows the batch engine ~1.7x)."""
-    import dask
-    environ = dict(dask.config.get('distributed.nanny.pre-spawn-environ', default={}) or {})
-    environ.pop('MALLOC_TRIM_THRESHOLD_', None)
-    dask.config.set({'distributed.nanny.pre-spawn-environ': environ})
-
-
-class DaskError(RuntimeError):
-    """The Dask cluster cannot be reached or started; the message is one line."""
-
-
-def dask_client(address=None, workers=2, timeout=5.0):
-    """
-    Return ``(client, cluster)``: a client of the scheduler at ``address``, or of a LocalCluster.
-
-    ``address`` ``None`` starts an in-process LocalCluster of ``workers`` single-threaded worker
-    processes (its caller's script needs an ``if __name__ == '__main__':`` guard).
-
-    :raises DaskError: for an unreachable scheduler (within ``timeout`` s).
-    """
-    _dask_environ()
-    from dask.distributed import Client, LocalCluster
-    if address is None:
-        # Everything on loopback; the scheduler's HTTP server (dashboard_address=None would take
-        # port 8787, which another cluster may hold) on a free loopback port.
-        cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                               host='127.0.0.1', dashboard_address='127.0.0.1:0')
-        return Client(cluster), cluster
-    try:
-        return Client(address, timeout=timeout), None
-    except (OSError, TimeoutError, ValueError) as error:
-        first = (str(error).strip().splitlines() or [type(error).__name__])[0]
-        raise DaskError(f'cannot reach the Dask scheduler at {address!r} within '
-                        f'{timeout:g} s: {first}') from None
+DaskError = cluster.DaskError
+dask_client = cluster.dask_client
 
 
 def run_dask(plan, bounds, client):
     """
     Yield the :class:`Chunk` of each of ``bounds`` in order, computed on a Dask cluster.
 
-    One task per chunk, retried on another worker if its worker dies (``retries``); chunks that
-    finish early wait in the client until those before them are written.
+    One task per chunk, retried on another worker if its worker dies; a window of chunks in
+    flight (:func:`.cluster.run_dask`), written in drop order as they come back.
     """
-    from dask.distributed import as_completed
-    shared = client.scatter(plan, broadcast=True)
-    run = uuid.uuid4().hex  # task keys of this run only: a cluster never hands back old results
-    futures = [client.submit(run_chunk, shared, lo, hi, pure=False, retries=3,
-                             key=f'montecarlo-{run}-{lo}-{hi}')
-               for lo, hi in bounds]
-    position = {f.key: k for k, f in enumerate(futures)}
-    ready, next_index = {}, 0
-    for future, chunk in as_completed(futures, with_results=True):
-        ready[position[future.key]] = chunk
-        future.release()
-        while next_index in ready:
-            yield ready.pop(next_index)
-            next_index += 1
+    yield from cluster.run_dask(run_chunk, plan, bounds, client, name='montecarlo')
 
 
 # Statistics.
 
+LOADS = (('peak_tension_n', 'peak_tension'), ('landing_speed_mps', 'landing_speed'),
+         ('time_of_fall_s', 'time_of_fall'), ('z_eq_m', 'altitude_loss'))
+"""The summary's load figures: (summary key, :class:`Chunk` field)."""
+
+
 class Accumulator:
-    """The per-drop figures the summary needs, kept as compact arrays as the chunks stream."""
+    """
+    The summary's inputs, taken from the chunks as they stream, in bounded memory.
+
+    The landing points' count, mean and co-moments (:class:`.streaming.PointMoments`), the
+    status counts, and a :class:`.streaming.Spool` of the few per-drop figures the order
+    statistics, the plots and the GeoJSON need (the landed drops' index and landing point, the
+    finite loads): files in a temporary folder, read back in blocks. :meth:`close` removes
+    them.
+    """
+
+    POINTS = ('drop', 'east', 'north')
 
     def __init__(self):
         """Start empty."""
-        self.parts = []
         self.counts = dict.fromkeys(STATUSES, 0)
         self.total = 0
+        self.moments = streaming.PointMoments()
+        self.spool = streaming.Spool(self.POINTS + tuple(field for _, field in LOADS))
 
     def add(self, chunk):
         """Take a :class:`Chunk`'s numbers (not its objects)."""
@@ -480,30 +429,77 @@ class Accumulator:
         for k, name in enumerate(STATUSES):
             self.counts[name] += int((chunk.status == k).sum())
         self.total += len(chunk)
-        drop = np.arange(chunk.lo, chunk.hi)
-        self.parts.append({
-            'drop': drop[landed], 'east': chunk.east[landed], 'north': chunk.north[landed],
-            'peak_tension': chunk.peak_tension[chunk.status != 2],
-            'landing_speed': chunk.landing_speed[landed],
-            'time_of_fall': chunk.time_of_fall[landed],
-            'altitude_loss': chunk.altitude_loss[chunk.status != 2]})
+        east, north = chunk.east[landed], chunk.north[landed]
+        self.moments.add(np.stack([east, north]))
+        self.spool.append('drop', np.arange(chunk.lo, chunk.hi, dtype=float)[landed])
+        self.spool.append('east', east)
+        self.spool.append('north', north)
+        flown = chunk.status != 2
+        for name, values in (('peak_tension', chunk.peak_tension[flown]),
+                             ('landing_speed', chunk.landing_speed[landed]),
+                             ('time_of_fall', chunk.time_of_fall[landed]),
+                             ('altitude_loss', chunk.altitude_loss[flown])):
+            self.spool.append(name, values[np.isfinite(values)])
 
-    def array(self, name):
-        """Return one figure of every drop that has it."""
-        return np.concatenate([p[name] for p in self.parts]) if self.parts else np.zeros(0)
+    @property
+    def landed(self):
+        """The number of landing points."""
+        return self.spool.count['east']
+
+    def points(self, size=streaming.BLOCK):
+        """Yield the landing points in blocks ``(east, north)``, in drop order."""
+        yield from self.spool.zipped(('east', 'north'), size)
+
+    def values(self, field):
+        """Return ``(blocks, count, low, high)`` of a load figure (:data:`LOADS` field)."""
+        s = self.spool
+        return (lambda: s.blocks(field), s.count[field], s.low[field], s.high[field])
+
+    def close(self):
+        """Remove the spooled files."""
+        self.spool.close()
 
 
-def ellipse(points, k):
+class _Arrays:
+    """The :class:`Accumulator` interface over arrays held in memory (:func:`summarize`)."""
+
+    def __init__(self, points, loads):
+        self.points_array = np.asarray(points, dtype=float)
+        self.moments = streaming.PointMoments()
+        self.moments.add(self.points_array)
+        self.loads = {}
+        for name, values in (loads or {}).items():
+            values = np.asarray(values, dtype=float)
+            self.loads[name] = values[np.isfinite(values)]
+
+    @property
+    def landed(self):
+        return self.points_array.shape[1]
+
+    def points(self, size=streaming.BLOCK):
+        p = self.points_array
+        for lo in range(0, p.shape[1], size):
+            yield p[0, lo:lo + size], p[1, lo:lo + size]
+
+    def values(self, name):
+        v = self.loads[name]
+        if not v.size:
+            return (lambda: iter(()), 0, math.inf, -math.inf)
+        return (lambda: (v[lo:lo + streaming.BLOCK] for lo in range(0, v.size,
+                                                                      streaming.BLOCK)),
+                v.size, float(v.min()), float(v.max()))
+
+
+def ellipse(covariance, k):
     """
-    Return the k-sigma ellipse of 2-D points (2, N): semi-axes, orientation and probability.
+    Return the k-sigma ellipse of a 2-D sample covariance: semi-axes, orientation, probability.
 
-    The semi-axes are k times the square roots of the sample covariance's eigenvalues; the
-    orientation is the major axis's angle, counter-clockwise from east (ENU yaw) and as a
-    bearing (clockwise from north); the probability is that of a bivariate normal inside it,
+    The semi-axes are k times the square roots of the covariance's eigenvalues; the orientation
+    is the major axis's angle, counter-clockwise from east (ENU yaw) and as a bearing
+    (clockwise from north); the probability is that of a bivariate normal inside it,
     1 - exp(-k^2 / 2).
     """
-    cov = np.cov(points)
-    values, vectors = np.linalg.eigh(cov)
+    values, vectors = np.linalg.eigh(covariance)
     major = vectors[:, 1]
     yaw = math.degrees(math.atan2(major[1], major[0])) % 180.0
     return {'sigma': k, 'semi_major_m': k * math.sqrt(max(values[1], 0.0)),
@@ -512,44 +508,75 @@ def ellipse(points, k):
             'probability': 1.0 - math.exp(-0.5 * k * k)}
 
 
-def cep(points, centre):
-    """Return (CEP50, CEP95), m: the median and 95th percentile of the distances to ``centre``."""
-    r = np.hypot(points[0] - centre[0], points[1] - centre[1])
-    return float(np.percentile(r, 50.0)), float(np.percentile(r, 95.0))
+def cep(source, centre):
+    """
+    Return (CEP50, CEP95), m: the median and 95th percentile of the distances to ``centre``.
+
+    :param source: an :class:`Accumulator` (or its in-memory form); the distances are
+        computed block by block on each pass of :func:`.streaming.percentiles`.
+    """
+    cx, cy = float(centre[0]), float(centre[1])
+
+    def distances():
+        for east, north in source.points():
+            yield np.hypot(east - cx, north - cy)
+    low, high = math.inf, -math.inf
+    for r in distances():
+        low, high = min(low, float(r.min())), max(high, float(r.max()))
+    p = streaming.percentiles(distances, source.landed, (50.0, 95.0), low, high)
+    return p[50.0], p[95.0]
 
 
-def _percentiles(values):
-    values = values[np.isfinite(values)]
-    if not values.size:
+def _percentiles(blocks, count, low, high):
+    if not count:
         return None
-    out = {f'p{p}': float(np.percentile(values, p)) for p in LOAD_PERCENTILES}
-    out.update(mean=float(values.mean()), max=float(values.max()))
+    out = {f'p{p}': v for p, v in zip(LOAD_PERCENTILES, streaming.percentiles(
+        blocks, count, LOAD_PERCENTILES, low, high).values())}
+    out.update(mean=math.fsum(float(b.sum()) for b in blocks()) / count, max=high)
+    return out
+
+
+def summary_of(source, target=None, counts=None, loads=None):
+    """
+    Return the summary of an :class:`Accumulator`'s drops (README, "Monte Carlo dispersion").
+
+    The mean point and the covariance of the ellipses come from the streamed moments; the CEPs
+    and the load percentiles are exact order statistics of the spooled figures (numpy's
+    ``linear`` percentiles), found in a few passes over them in bounded memory.
+
+    :param loads: ``{summary key: field}`` of the loads to give (default :data:`LOADS`).
+    """
+    n = source.landed
+    out = {'drops': counts, 'landed': int(n)}
+    if n >= 2:
+        mean = source.moments.mean
+        cep50, cep95 = cep(source, mean)
+        out['mean_point_of_impact_m'] = {'east': float(mean[0]), 'north': float(mean[1])}
+        out['cep_about_mean_m'] = {'cep50': cep50, 'cep95': cep95}
+        if target is not None:
+            t50, t95 = cep(source, target)
+            out['target_m'] = {'east': float(target[0]), 'north': float(target[1])}
+            out['cep_about_target_m'] = {'cep50': t50, 'cep95': t95}
+            out['mean_miss_m'] = float(math.hypot(mean[0] - target[0], mean[1] - target[1]))
+        covariance = source.moments.covariance
+        out['ellipses'] = [ellipse(covariance, k) for k in ELLIPSE_SIGMAS]
+    for name, field in (dict(LOADS) if loads is None else loads).items():
+        out[name] = _percentiles(*source.values(field))
     return out
 
 
 def summarize(points, target=None, loads=None, counts=None):
     """
-    Return the summary of landing points ``points`` (2, N), m, in ``map``.
+    Return the summary of landing points ``points`` (2, N), m, in ``map``, held in memory.
+
+    The same statistics as :func:`summary_of` on a streamed run.
 
     :param target: the target (east, north), m, or ``None`` (no CEP about it).
     :param loads: ``{name: values}`` whose percentiles to give.
     :param counts: ``{status: drops}``.
     """
-    out = {'drops': counts, 'landed': int(points.shape[1])}
-    if points.shape[1] >= 2:
-        mean = points.mean(axis=1)
-        cep50, cep95 = cep(points, mean)
-        out['mean_point_of_impact_m'] = {'east': float(mean[0]), 'north': float(mean[1])}
-        out['cep_about_mean_m'] = {'cep50': cep50, 'cep95': cep95}
-        if target is not None:
-            t50, t95 = cep(points, target)
-            out['target_m'] = {'east': float(target[0]), 'north': float(target[1])}
-            out['cep_about_target_m'] = {'cep50': t50, 'cep95': t95}
-            out['mean_miss_m'] = float(math.hypot(mean[0] - target[0], mean[1] - target[1]))
-        out['ellipses'] = [ellipse(points, k) for k in ELLIPSE_SIGMAS]
-    for name, values in (loads or {}).items():
-        out[name] = _percentiles(np.asarray(values, dtype=float))
-    return out
+    source = _Arrays(points, loads)
+    return summary_of(source, target, counts, {name: name for name in (loads or {})})
 
 
 def _ellipse_ring(centre, e, steps=72):
@@ -562,11 +589,11 @@ def _ellipse_ring(centre, e, steps=72):
             centre[1] + u * math.sin(a) + v * math.cos(a))
 
 
-def geojson(summary, drops_landed, points, origin, target=None):
+def geojson_features(summary, impacts, origin, target=None):
     """
-    Return a GeoJSON FeatureCollection: impact points, ellipses, mean point, target, release.
+    Yield the GeoJSON features: impact points, ellipses, mean point, target, release point.
 
-    :param drops_landed: the drop index of each point; ``points`` (2, N) in ``map``, m.
+    :param impacts: an iterable of blocks ``(drop, east, north)`` of the landed drops, ``map``.
     :param origin: the drop zone origin (latitude, longitude), deg (``map``'s origin).
     """
     # The tangent plane of sim_node's NavSatFix topics and of carp: a point lands where the
@@ -577,32 +604,47 @@ def geojson(summary, drops_landed, points, origin, target=None):
         return [[round(lon, 9), round(lat, 9)] for lat, lon, _ in
                 (plane.geodetic(float(x), float(y)) for x, y in zip(east, north))]
 
-    features = []
-    coords = lonlat(points[0], points[1]) if points.shape[1] else []
-    for i, (drop, xy) in enumerate(zip(drops_landed, coords)):
-        features.append({'type': 'Feature', 'geometry': {'type': 'Point', 'coordinates': xy},
-                         'properties': {'kind': 'impact', 'drop': int(drop),
-                                        'east_m': float(points[0, i]),
-                                        'north_m': float(points[1, i])}})
+    for drops_landed, east, north in impacts:
+        for drop, x, y, xy in zip(drops_landed, east, north, lonlat(east, north)):
+            yield {'type': 'Feature', 'geometry': {'type': 'Point', 'coordinates': xy},
+                   'properties': {'kind': 'impact', 'drop': int(drop), 'east_m': float(x),
+                                  'north_m': float(y)}}
     centre = summary.get('mean_point_of_impact_m')
     if centre:
         c = (centre['east'], centre['north'])
         for e in summary['ellipses']:
             ring = lonlat(*_ellipse_ring(c, e))
-            features.append({'type': 'Feature',
-                             'geometry': {'type': 'Polygon', 'coordinates': [ring]},
-                             'properties': dict(kind='ellipse', **e)})
-        features.append({'type': 'Feature', 'geometry': {
+            yield {'type': 'Feature', 'geometry': {'type': 'Polygon', 'coordinates': [ring]},
+                   'properties': dict(kind='ellipse', **e)}
+        yield {'type': 'Feature', 'geometry': {
             'type': 'Point', 'coordinates': lonlat(np.array([c[0]]), np.array([c[1]]))[0]},
-            'properties': {'kind': 'mean_point_of_impact'}})
+            'properties': {'kind': 'mean_point_of_impact'}}
     marks = [('release_point', (0.0, 0.0))]
     if target is not None:
         marks.append(('target', target))
     for kind, (east, north) in marks:
-        features.append({'type': 'Feature', 'geometry': {
+        yield {'type': 'Feature', 'geometry': {
             'type': 'Point', 'coordinates': lonlat(np.array([east]), np.array([north]))[0]},
-            'properties': {'kind': kind}})
-    return {'type': 'FeatureCollection', 'features': features}
+            'properties': {'kind': kind}}
+
+
+def geojson(summary, drops_landed, points, origin, target=None):
+    """
+    Return a GeoJSON FeatureCollection of :func:`geojson_features`, held in memory.
+
+    :param drops_landed: the drop index of each point; ``points`` (2, N) in ``map``, m.
+    """
+    impacts = [(drops_landed, points[0], points[1])]
+    return {'type': 'FeatureCollection',
+            'features': list(geojson_features(summary, impacts, origin, target))}
+
+
+def write_geojson(stream, summary, impacts, origin, target=None):
+    """Write the FeatureCollection of :func:`geojson_features` to ``stream``, one by one."""
+    stream.write('{"type": "FeatureCollection", "features": [')
+    for k, feature in enumerate(geojson_features(summary, impacts, origin, target)):
+        stream.write((', ' if k else '') + json.dumps(feature))
+    stream.write(']}')
 
 
 # Plots.
@@ -611,8 +653,32 @@ MAX_PLOTTED = 20000
 """Impact points drawn in the scatter at most (an even subsample of the landed drops)."""
 
 
-def plot(directory, summary, points, loads, target=None):
-    """Write landing_scatter.png, peak_tension.png and landing_speed.png to ``directory``."""
+def _every(source, step):
+    """Return the landing points of every ``step``-th landed drop, (2, k), from the blocks."""
+    parts, seen = [], 0
+    for east, north in source.points():
+        first = (-seen) % step
+        parts.append(np.stack([east[first::step], north[first::step]]))
+        seen += east.size
+    return np.concatenate(parts, axis=1) if parts else np.zeros((2, 0))
+
+
+def _histogram(blocks, count, low, high, scale):
+    """Return ``(counts, edges)``: the histogram matplotlib's ``hist`` would draw, by blocks."""
+    bins = min(60, max(10, count // 20))
+    edges = np.histogram_bin_edges(np.array([low * scale, high * scale]), bins=bins)
+    counts = np.zeros(bins)
+    for block in blocks():
+        counts += np.histogram(block * scale, bins=edges)[0]
+    return counts, edges
+
+
+def plot(directory, summary, source, target=None):
+    """
+    Write landing_scatter.png, peak_tension.png and landing_speed.png to ``directory``.
+
+    :param source: the run's :class:`Accumulator` (read back in blocks).
+    """
     import matplotlib
     matplotlib.use('Agg')
     from matplotlib import pyplot as plt
@@ -620,9 +686,11 @@ def plot(directory, summary, points, loads, target=None):
     os.makedirs(directory, exist_ok=True)
     written = []
     fig, ax = plt.subplots(figsize=(7, 7))
-    step = max(1, points.shape[1] // MAX_PLOTTED)
-    ax.scatter(points[0, ::step], points[1, ::step], s=4, alpha=0.4, color='tab:blue',
-               label=f'impact points ({points.shape[1]}'
+    landed = source.landed
+    step = max(1, landed // MAX_PLOTTED)
+    points = _every(source, step)
+    ax.scatter(points[0], points[1], s=4, alpha=0.4, color='tab:blue',
+               label=f'impact points ({landed}'
                      f'{", every " + str(step) + "th shown" if step > 1 else ""})')
     centre = summary.get('mean_point_of_impact_m')
     if centre:
@@ -645,14 +713,14 @@ def plot(directory, summary, points, loads, target=None):
     fig.savefig(path, dpi=110)
     plt.close(fig)
     written.append(path)
-    for name, values, scale, label in (
-            ('peak_tension', loads['peak_tension_n'], 1e-3, 'peak line tension, kN'),
-            ('landing_speed', loads['landing_speed_mps'], 1.0, 'landing speed, m/s')):
-        values = np.asarray(values)
-        values = values[np.isfinite(values)] * scale
+    for name, field, scale, label in (
+            ('peak_tension', 'peak_tension', 1e-3, 'peak line tension, kN'),
+            ('landing_speed', 'landing_speed', 1.0, 'landing speed, m/s')):
+        blocks, count, low, high = source.values(field)
         fig, ax = plt.subplots(figsize=(7, 4))
-        if values.size:
-            ax.hist(values, bins=min(60, max(10, values.size // 20)), color='tab:blue')
+        if count:
+            counts, edges = _histogram(blocks, count, low, high, scale)
+            ax.hist(edges[:-1], bins=edges, weights=counts, color='tab:blue')
         ax.set_xlabel(label)
         ax.set_ylabel('drops')
         ax.grid(True, alpha=0.3)
@@ -721,7 +789,7 @@ def build_parser():
     parser.add_argument('--json', metavar='PATH', help='write one JSON object per drop per line')
     parser.add_argument('--csv', metavar='PATH', help='write a CSV table of the drops')
     parser.add_argument('--parquet', metavar='PATH',
-                        help='refused: Parquet needs pyarrow, which the locks leave out')
+                        help='write the same table as Parquet, one row group per chunk')
     parser.add_argument('--geojson', metavar='PATH',
                         help='write the impact points and the ellipses as GeoJSON')
     parser.add_argument('--summary', metavar='PATH', help='write the summary as JSON')
@@ -808,27 +876,45 @@ def _plan(parser, args):
     return plan
 
 
-def _open_outputs(parser, args):
-    if args.parquet:
-        # pyarrow is a 40 MB wheel (over 100 MB installed) that nothing else here needs: left
-        # out of the locks. CSV and JSON lines stream as well and pandas and Dask read both.
-        parser.error('--parquet is not supported: it needs the pyarrow package, which the '
-                     'locks leave out (README, "Monte Carlo dispersion"); use --csv or --json, '
-                     'which pandas and Dask read')
+def _parquet_columns(plan):
+    """Return the Parquet columns ``[(name, kind)]``: :func:`columns`, each with its type."""
+    kinds = {'drop': 'int', 'case': 'int', 'reef_time_clamped': 'bool', 'status': 'string',
+             'error': 'string', 'momentum_form': 'string', 'class': 'string'}
+    return [(name, kinds.get(name, 'float')) for name in columns(plan)]
+
+
+OUTPUT_OPTIONS = ('--json', '--csv', '--parquet')
+"""The per-drop outputs, streamed chunk by chunk."""
+
+
+def _open_outputs(parser, args, plan):
+    """Open the per-drop outputs and check the others' folders; refuse in one line."""
     outputs = {}
-    for option, path in (('--json', args.json), ('--csv', args.csv)):
-        if path:
+
+    def refuse(message):
+        _discard(outputs, args)
+        parser.error(message)
+    for option in OUTPUT_OPTIONS:
+        path = getattr(args, option[2:])
+        if not path:
+            continue
+        mode, newline = {'--json': ('w', None), '--csv': ('w', ''), '--parquet': ('wb', None)}[
+            option]
+        try:
+            outputs[option] = open(path, mode, newline=newline)
+        except OSError as error:
+            refuse(f'{option}: cannot write {path!r}: {error.strerror}')
+        if option == '--parquet':
+            from .parquet import ParquetTable, ParquetUnavailableError
             try:
-                outputs[option] = open(path, 'w', newline='' if option == '--csv' else None)
-            except OSError as error:
-                for stream in outputs.values():
-                    stream.close()
-                parser.error(f'{option}: cannot write {path!r}: {error.strerror}')
+                outputs[option] = ParquetTable(outputs[option], _parquet_columns(plan))
+            except ParquetUnavailableError as error:
+                refuse(f'--parquet: {error} (pip install -r requirements.txt)')
     for option, path in (('--geojson', args.geojson), ('--summary', args.summary)):
         if path:
             folder = os.path.dirname(os.path.abspath(path))
             if not os.path.isdir(folder) or not os.access(folder, os.W_OK):
-                parser.error(f'{option}: cannot write {path!r}: no writable folder {folder!r}')
+                refuse(f'{option}: cannot write {path!r}: no writable folder {folder!r}')
     return outputs
 
 
@@ -866,13 +952,13 @@ def main(argv=None):
     parser = build_parser()
     args = parser.parse_args(argv)
     plan = _plan(parser, args)
-    outputs = _open_outputs(parser, args)
-    client = cluster = None
+    outputs = _open_outputs(parser, args, plan)
+    client = cluster_ = None
     try:
         bounds = chunk_bounds(plan.n, args.chunk_size)
         if args.dask_scheduler or args.dask:
             try:
-                client, cluster = dask_client(args.dask_scheduler)
+                client, cluster_ = dask_client(args.dask_scheduler)
             except DaskError as error:
                 _discard(outputs, args)
                 print(f'montecarlo: error: --dask-scheduler: {error}', file=sys.stderr)
@@ -891,17 +977,19 @@ def main(argv=None):
                 pass
         if client is not None:
             client.close()
-        if cluster is not None:
-            cluster.close()
+        if cluster_ is not None:
+            cluster_.close()
 
 
 def _discard(outputs, args):
     """Close and remove the output files opened before a refusal (nothing written half)."""
     for option, stream in list(outputs.items()):
-        stream.close()
-        path = {'--json': args.json, '--csv': args.csv}[option]
         try:
-            os.remove(path)
+            stream.close()
+        except OSError:
+            pass
+        try:
+            os.remove(getattr(args, option[2:]))
         except OSError:
             pass
     outputs.clear()
@@ -912,12 +1000,21 @@ def _stream(args, plan, chunks, outputs):
     show = args.progress == 'on' or (args.progress == 'auto' and sys.stderr.isatty())
     bar = ProgressBar(sys.stderr, show)
     json_out = outputs.get('--json')
+    table = outputs.get('--parquet')
     writer = None
     header = columns(plan)
     if '--csv' in outputs:
         writer = csv.writer(outputs['--csv'])
         writer.writerow(header)
     acc = Accumulator()
+    try:
+        return _write(args, plan, chunks, outputs, acc, bar, (json_out, writer, table, header))
+    finally:
+        acc.close()
+
+
+def _write(args, plan, chunks, outputs, acc, bar, sinks):
+    json_out, writer, table, header = sinks
     first_failure = None
     try:
         for chunk in chunks:
@@ -925,13 +1022,16 @@ def _stream(args, plan, chunks, outputs):
             failed = np.flatnonzero(chunk.status == 2)
             if first_failure is None and failed.size:
                 first_failure = (chunk.lo + int(failed[0]), chunk.errors[int(failed[0])])
-            if json_out or writer:
-                for obj in chunk.records(plan):
+            if outputs:
+                records = chunk.records(plan)
+                for obj in records:
                     if json_out:
                         json_out.write(json.dumps(obj) + '\n')
                     if writer:
                         writer.writerow(['' if obj.get(c) is None else obj.get(c)
                                          for c in header])
+                if table:
+                    table.write(records)
             for stream in outputs.values():
                 stream.flush()
             bar(acc.total, plan.n)
@@ -941,11 +1041,7 @@ def _stream(args, plan, chunks, outputs):
               file=sys.stderr)
         return 1
     bar.close()
-    points = np.stack([acc.array('east'), acc.array('north')])
-    loads = {'peak_tension_n': acc.array('peak_tension'),
-             'landing_speed_mps': acc.array('landing_speed'),
-             'time_of_fall_s': acc.array('time_of_fall'), 'z_eq_m': acc.array('altitude_loss')}
-    summary = summarize(points, plan.target, loads, acc.counts)
+    summary = summary_of(acc, plan.target, acc.counts)
     summary['n'] = plan.n
     summary['seed'] = plan.seed
     summary['dispersions'] = {d.name: d.text() for d in plan.dispersions}
@@ -956,12 +1052,12 @@ def _stream(args, plan, chunks, outputs):
             with open(args.summary, 'w') as stream:
                 json.dump(summary, stream, indent=1)
         if args.geojson:
-            data = geojson(summary, acc.array('drop'), points,
-                           (args.drop_zone_latitude, args.drop_zone_longitude), plan.target)
+            impacts = acc.spool.zipped(Accumulator.POINTS)
             with open(args.geojson, 'w') as stream:
-                json.dump(data, stream)
+                write_geojson(stream, summary, impacts,
+                              (args.drop_zone_latitude, args.drop_zone_longitude), plan.target)
         if args.plots:
-            plot(args.plots, summary, points, loads, plan.target)
+            plot(args.plots, summary, acc, plan.target)
     except OSError as error:
         print(f'montecarlo: error: cannot write the outputs: {error.strerror or error}',
               file=sys.stderr)
