@@ -5,11 +5,10 @@ import json
 import math
 import os
 import signal
-import socket
-import subprocess
 import time
 
-from helpers.env import make_ros_env, TOOLS_BIN
+from helpers.dask_cluster import free_port, SubprocessCluster
+from helpers.env import TOOLS_BIN
 import numpy as np
 from para2body_ros.physics import spatial_batch, table1
 from para2body_ros.physics.geodesy import LocalTangentPlane
@@ -350,6 +349,7 @@ def _csv_cell(value):
 
 def test_parquet_holds_the_csv_and_json_rows(run_exe, tmp_path, profile):
     import csv
+
     import pyarrow.parquet as pq
     args = [*COMMON, '--n', '23', '--wind-profile', profile, '--chunk-size', '6',
             '--disperse', 'filling_time=normal:10%', '--disperse', 'wind_east=normal:2',
@@ -386,7 +386,7 @@ def test_parquet_holds_the_csv_and_json_rows(run_exe, tmp_path, profile):
 def test_a_parquet_path_that_cannot_be_written_is_one_line_exit_2(run_exe, tmp_path):
     result = _cli(run_exe, '--n', '3', '--json', tmp_path / 'a.jsonl', '--parquet',
                   tmp_path / 'no' / 'a.parquet')
-    assert "--parquet: cannot write" in _one_line_error(result)
+    assert '--parquet: cannot write' in _one_line_error(result)
     assert not (tmp_path / 'a.jsonl').exists()
 
 
@@ -406,55 +406,9 @@ def test_a_dispersion_file_and_dask_local_give_the_local_numbers(run_exe, tmp_pa
                                 'turbulence_offset_s']
 
 
-def _free_port():
-    with socket.socket() as s:
-        s.bind(('127.0.0.1', 0))
-        return s.getsockname()[1]
-
-
-class _Cluster:
-    """A ``dask scheduler`` and a ``dask worker`` of two processes on 127.0.0.1 (subprocesses)."""
-
-    def __init__(self, tmp_path):
-        self.port = _free_port()
-        self.address = f'tcp://127.0.0.1:{self.port}'
-        env = make_ros_env()
-        self.logs = tmp_path
-        self.procs = [subprocess.Popen(
-            [str(TOOLS_BIN / 'dask'), 'scheduler', '--host', '127.0.0.1', '--port',
-             str(self.port), '--dashboard-address', '127.0.0.1:0'], env=env, cwd=tmp_path,
-            stdout=subprocess.DEVNULL, stderr=open(tmp_path / 'scheduler.log', 'w'))]
-        self.procs.append(subprocess.Popen(
-            [str(TOOLS_BIN / 'dask'), 'worker', self.address, '--nworkers', '2', '--nthreads',
-             '1', '--host', '127.0.0.1', '--dashboard-address', '127.0.0.1:0'], env=env,
-            cwd=tmp_path, stdout=subprocess.DEVNULL, stderr=open(tmp_path / 'worker.log', 'w')))
-        from dask.distributed import Client
-        deadline = time.monotonic() + 90.0
-        self.client = None
-        while self.client is None and time.monotonic() < deadline:
-            try:
-                self.client = Client(self.address, timeout=2)
-            except OSError:
-                time.sleep(0.5)
-        assert self.client is not None, (tmp_path / 'scheduler.log').read_text()
-        self.client.wait_for_workers(2, timeout=90)
-
-    def close(self):
-        if self.client is not None:
-            self.client.close()
-        for proc in reversed(self.procs):
-            proc.terminate()
-        for proc in reversed(self.procs):
-            try:
-                proc.wait(timeout=20)
-            except subprocess.TimeoutExpired:
-                proc.kill()
-                proc.wait()
-
-
 @pytest.fixture
 def dask_cluster(tmp_path):
-    cluster = _Cluster(tmp_path)
+    cluster = SubprocessCluster(tmp_path)
     yield cluster
     cluster.close()
 
@@ -527,7 +481,7 @@ def test_a_bad_dispersion_file_is_one_line_exit_2(run_exe, tmp_path):
 
 
 def test_an_unreachable_scheduler_is_one_line_exit_2_within_10_s(run_exe, tmp_path):
-    port = _free_port()
+    port = free_port()
     start = time.monotonic()
     result = _cli(run_exe, '--n', '3', '--json', tmp_path / 'a.jsonl', '--dask-scheduler',
                   f'tcp://127.0.0.1:{port}', timeout=60)

@@ -124,3 +124,64 @@ def run_dask(function, plan, bounds, client, name='chunk'):
         future.release()
         return value
     yield from _ordered(submit, result, list(bounds), max(4, 2 * threads))
+
+
+def add_options(parser, workers_help, workers_default=1):
+    """
+    Add ``--workers N | --dask-scheduler ADDR | --dask local`` (one of them) to ``parser``.
+
+    :func:`Runner.from_args` reads them back.
+    """
+    from .. import cli
+    where = parser.add_mutually_exclusive_group()
+    where.add_argument('--workers', type=cli.worker_count, default=None,
+                       help=f'{workers_help} (0: one per CPU; default {workers_default})')
+    where.add_argument('--dask-scheduler', metavar='ADDR',
+                       help='run the chunks on the Dask scheduler at ADDR (tcp://HOST:PORT)')
+    where.add_argument('--dask', choices=('local',),
+                       help=f'start an in-process Dask LocalCluster ({LOCAL_DASK_WORKERS} '
+                            'workers)')
+    parser.set_defaults(workers_default=workers_default)
+
+
+class Runner:
+    """
+    Where a command's chunks run: ``workers`` local processes, or a Dask cluster.
+
+    Use as a context manager: entering connects to the scheduler (or starts the LocalCluster)
+    and raises :class:`DaskError` when it cannot; leaving closes the client and the cluster.
+    """
+
+    def __init__(self, workers=1, address=None, local_dask=False):
+        """Run on ``workers`` processes (``0``: one per CPU), or on Dask at ``address``/local."""
+        import os
+        self.workers = (os.cpu_count() or 1) if workers == 0 else int(workers)
+        self.address = address
+        self.dask = bool(address) or local_dask
+        self.client = self.cluster = None
+
+    @classmethod
+    def from_args(cls, args):
+        """Return the Runner of the options of :func:`add_options`."""
+        workers = args.workers if args.workers is not None else args.workers_default
+        return cls(workers, args.dask_scheduler, args.dask == 'local')
+
+    def __enter__(self):
+        """Connect to Dask if asked; return the Runner."""
+        if self.dask:
+            self.client, self.cluster = dask_client(self.address)
+        return self
+
+    def __exit__(self, *exc):
+        """Close the Dask client and the LocalCluster."""
+        if self.client is not None:
+            self.client.close()
+        if self.cluster is not None:
+            self.cluster.close()
+        self.client = self.cluster = None
+
+    def map(self, function, plan, bounds, name='chunk'):
+        """Yield ``function(plan, lo, hi)`` of each of ``bounds``, in order."""
+        if self.client is not None:
+            return run_dask(function, plan, bounds, self.client, name)
+        return run_local(function, plan, bounds, self.workers)

@@ -806,13 +806,7 @@ def build_parser():
     parser.add_argument('--chunk-size', type=cli.positive_int, default=DEFAULT_CHUNK,
                         help=f'drops per task (default {DEFAULT_CHUNK}); the results do not '
                              'depend on it')
-    where = parser.add_mutually_exclusive_group()
-    where.add_argument('--workers', type=cli.worker_count, default=None,
-                       help='local processes (0: one per CPU; default 1)')
-    where.add_argument('--dask-scheduler', metavar='ADDR',
-                       help='run the chunks on the Dask scheduler at ADDR (tcp://HOST:PORT)')
-    where.add_argument('--dask', choices=('local',),
-                       help='start an in-process Dask LocalCluster (2 workers)')
+    cluster.add_options(parser, 'local processes')
     parser.add_argument('--progress', choices=('auto', 'on', 'off'), default='auto',
                         help='progress bar on stderr (auto: on a terminal)')
     return parser
@@ -953,21 +947,15 @@ def main(argv=None):
     args = parser.parse_args(argv)
     plan = _plan(parser, args)
     outputs = _open_outputs(parser, args, plan)
-    client = cluster_ = None
     try:
-        bounds = chunk_bounds(plan.n, args.chunk_size)
-        if args.dask_scheduler or args.dask:
-            try:
-                client, cluster_ = dask_client(args.dask_scheduler)
-            except DaskError as error:
-                _discard(outputs, args)
-                print(f'montecarlo: error: --dask-scheduler: {error}', file=sys.stderr)
-                return 2
-            chunks = run_dask(plan, bounds, client)
-        else:
-            workers = 1 if args.workers is None else args.workers
-            workers = (os.cpu_count() or 1) if workers == 0 else workers
-            chunks = run_local(plan, bounds, workers)
+        runner = cluster.Runner.from_args(args).__enter__()
+    except DaskError as error:
+        _discard(outputs, args)
+        print(f'montecarlo: error: --dask-scheduler: {error}', file=sys.stderr)
+        return 2
+    try:
+        chunks = runner.map(run_chunk, plan, chunk_bounds(plan.n, args.chunk_size),
+                            'montecarlo')
         return _stream(args, plan, chunks, outputs)
     finally:
         for stream in outputs.values():
@@ -975,10 +963,7 @@ def main(argv=None):
                 stream.close()
             except OSError:
                 pass
-        if client is not None:
-            client.close()
-        if cluster_ is not None:
-            cluster_.close()
+        runner.__exit__(None, None, None)
 
 
 def _discard(outputs, args):

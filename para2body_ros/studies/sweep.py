@@ -9,10 +9,13 @@ import csv
 import dataclasses
 import json
 import math
+import os
 import sys
 import time
 
-from . import drops
+import numpy as np
+
+from . import cluster, drops
 from . import scans as scanning
 from .. import cli
 from ..physics import batch, InvalidConfigError, Para2BodyError, Simulator, table1
@@ -35,6 +38,9 @@ MAX_RELEASE_ALTITUDE = 1.0e5
 
 MAX_TARGET_OFFSET = 1.0e6
 """The farthest target from the release point, in m, along each axis."""
+
+DEFAULT_CHUNK = 2000
+"""Configurations per Dask task by default: wide enough for the batch engine."""
 
 _GROUND_ONLY = ('--release-altitude', '--wind-profile', '--turbulence', '--target-east',
                 '--target-north')
@@ -94,9 +100,10 @@ def build_parser():
                         help='start from a ROS params file of sim_node or a YAML of SI fields '
                              'instead of --cases')
     parser.add_argument('--csv', metavar='PATH', help='also write a CSV table to PATH')
-    parser.add_argument('--workers', type=cli.worker_count, default=1,
-                        help='processes for the batch engine or the drops of --to-ground (0: '
-                             'one per CPU; default 1)')
+    cluster.add_options(parser, 'processes for the batch engine or the drops of --to-ground')
+    parser.add_argument('--chunk-size', type=cli.positive_int, default=DEFAULT_CHUNK,
+                        help='configurations per Dask task (default '
+                             f'{DEFAULT_CHUNK}); the results do not depend on it')
     parser.add_argument('--progress', choices=('auto', 'on', 'off'), default='auto',
                         help='progress bar on stderr (auto: on a terminal, for 100 or more '
                              'configurations)')
@@ -219,10 +226,11 @@ def main(argv=None):
                          'still air, to equilibrium')
     if args.t_end is None:
         args.t_end = T_END
-    wants_batch = bool(args.scan or args.params_file or args.csv or args.workers != 1)
+    elsewhere = args.workers not in (None, 1) or args.dask_scheduler or args.dask
+    wants_batch = bool(args.scan or args.params_file or args.csv or elsewhere)
     if args.engine == 'single' and wants_batch:
-        parser.error('--engine single runs plain --cases only: --scan, --params-file, --csv '
-                     'and --workers need the batch engine')
+        parser.error('--engine single runs plain --cases only: --scan, --params-file, --csv, '
+                     '--workers and Dask need the batch engine')
     if wants_batch or args.engine == 'batch':
         return _main_batch(parser, args, cases)
     _check_steps(parser, args, len(cases))
@@ -386,10 +394,16 @@ def _main_batch(parser, args, cases):
     show = args.progress == 'on' or (args.progress == 'auto' and len(points) >= 100
                                      and sys.stderr.isatty())
     bar = ProgressBar(sys.stderr, show)
+    scan_plan = ScanPlan([p.config for p in points], args.dt, args.t_end, STATE_TIME,
+                         STATE_TIME)
     try:
-        result = batch.run([p.config for p in points], args.dt, t_end=args.t_end,
-                           t_min=STATE_TIME, probe_time=STATE_TIME, workers=args.workers,
-                           progress=bar)
+        result = _run_scan(args, scan_plan, bar)
+    except cluster.DaskError as error:
+        for stream in outputs:
+            if stream:
+                _discard(stream)
+        print(f'sweep: error: --dask-scheduler: {error}', file=sys.stderr)
+        return 2
     finally:
         bar.close()
     json_out, csv_out = outputs
@@ -431,6 +445,59 @@ def _main_batch(parser, args, cases):
               f'{", " + where if where else ""}: {obj["error"]}', file=sys.stderr)
         return 1
     return 0
+
+
+@dataclasses.dataclass(frozen=True)
+class ScanPlan:
+    """What every chunk of a scan on the batch engine shares (sent once to each Dask worker)."""
+
+    configs: list
+    dt: float
+    t_end: float
+    t_min: float
+    probe_time: float
+
+
+def scan_chunk(plan, lo, hi):
+    """Run configurations ``lo`` to ``hi - 1`` of a :class:`ScanPlan` on the batch engine."""
+    return batch.run(plan.configs[lo:hi], plan.dt, t_end=plan.t_end, t_min=plan.t_min,
+                     probe_time=plan.probe_time)
+
+
+def _run_scan(args, plan, progress):
+    """
+    Return the :class:`~.physics.batch.BatchResult` of a scan: local workers, or Dask.
+
+    Locally, :func:`.physics.batch.run` over ``--workers`` processes; on Dask, chunks of
+    ``--chunk-size`` configurations, one task each, merged in order. Each case's numbers do not
+    depend on the other cases of its chunk, so every way gives the same numbers bit for bit.
+
+    :raises cluster.DaskError: when the scheduler cannot be reached.
+    """
+    runner = cluster.Runner.from_args(args)
+    if not runner.dask:
+        return batch.run(plan.configs, plan.dt, t_end=plan.t_end, t_min=plan.t_min,
+                         probe_time=plan.probe_time, workers=runner.workers, progress=progress)
+    n = len(plan.configs)
+    bounds = [(lo, min(lo + args.chunk_size, n)) for lo in range(0, n, args.chunk_size)]
+    parts = []
+    with runner:
+        for part in runner.map(scan_chunk, plan, bounds, 'sweep'):
+            parts.append(part)
+            progress(sum(len(p) for p in parts), n)
+    if len(parts) == 1:
+        return parts[0]
+    return batch.BatchResult.merge(parts, [np.arange(lo, hi) for lo, hi in bounds],
+                                   plan.configs)
+
+
+def _discard(stream):
+    """Close and remove an output file opened before a refusal (nothing written half)."""
+    _close(stream)
+    try:
+        os.remove(stream.name)
+    except OSError:
+        pass
 
 
 GROUND_COLUMNS = drops.GROUND_COLUMNS + ('release_altitude_m',)
@@ -515,7 +582,8 @@ def _main_ground(parser, args, cases):
                                      and sys.stderr.isatty())
     bar = ProgressBar(sys.stderr, show)
     try:
-        results = drops.fly_all(points, plan, workers=args.workers, progress=bar)
+        results = drops.fly_all(points, plan, workers=cluster.Runner.from_args(args).workers,
+                                progress=bar)
     finally:
         bar.close()
     json_out, csv_out = outputs
