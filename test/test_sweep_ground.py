@@ -263,7 +263,8 @@ def test_bad_profile_files_give_one_line_naming_file_and_row(bad_profiles, profi
     (['--turbulence', 'light'], '--turbulence needs --to-ground'),
     (['--release-altitude', '100'], '--release-altitude needs --to-ground'),
     (['--target-north', '5'], '--target-north needs --to-ground'),
-    (['--to-ground', '--engine', 'batch'], '--engine batch has no ground contact'),
+    (['--to-ground', '--workers', '2', '--dask', 'local'],
+     'argument --dask: not allowed with argument --workers'),
     (['--to-ground', '--t-end', '3'], '--t-end: 3 s is out of range: accepted [5, inf) s'),
     (['--to-ground', '--dt', '1e-5', '--release-altitude', '10000'],
      '--dt 1e-05 s makes 2.91e+08 steps to the ground bound 2914 s (2 x --release-altitude '

@@ -180,6 +180,17 @@ class Runner:
             self.cluster.close()
         self.client = self.cluster = None
 
+    @property
+    def parallelism(self):
+        """The chunks that run at once: the local workers, or the cluster's worker threads."""
+        if self.client is not None:
+            return max(1, sum(self.client.nthreads().values()))
+        return self.workers
+
+    def chunk_size(self, total, most):
+        """Return the chunk size for ``total`` items: at most ``most``, one chunk per runner."""
+        return max(1, min(most, -(-total // self.parallelism)))
+
     def map(self, function, plan, bounds, name='chunk'):
         """Yield ``function(plan, lo, hi)`` of each of ``bounds``, in order."""
         if self.client is not None:

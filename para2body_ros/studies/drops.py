@@ -1,23 +1,23 @@
 """
 Drops to the ground: each configuration of a sweep flown from release to ground contact.
 
-Used by ``sweep --to-ground``: the spatial single-case core
-(:class:`~.physics.spatial.SpatialSimulator`) flies each grid point in its wind, at its
-heading, from the release altitude to the ground plane, in worker processes. README, "The
-sweep command", "Drops to the ground in the wind".
+Used by ``sweep --to-ground``: the spatial batch engine (:mod:`~.physics.spatial_batch`, wide
+chunks of drops) or the spatial single-case core (:class:`~.physics.spatial.SpatialSimulator`,
+one drop at a time) flies each grid point in its wind, at its heading, from the release
+altitude to the ground plane, in worker processes or on Dask. README, "The sweep command",
+"Drops to the ground in the wind".
 """
 
 import array
 from dataclasses import dataclass
 import math
-import multiprocessing
-import os
 
 import numpy as np
 
 from . import scans as scanning
 from ..physics import EventKind, Para2BodyError, SimulationError
 from ..physics.batch import step_count
+from ..physics.dynamics import tension
 from ..physics.spatial import SpatialSimulator
 from ..physics.summary import classify
 from ..physics.units import FT, LBF
@@ -243,48 +243,160 @@ def fly(config, flight, plan):
         state=tracker.state(dt), **landed)
 
 
-_SHARED = None
-"""What forked workers inherit: the jobs and the plan."""
+DEFAULT_CHUNK = 2000
+"""Drops per chunk of the batch engine by default: wide arrays, a few chunks per worker."""
+
+ENGINES = ('batch', 'single')
+"""The engines of :func:`fly_all`: the spatial batch engine, or the single-case core."""
 
 
-def _fly_shared(index):
-    jobs, plan = _SHARED
-    config, flight = jobs[index]
-    return fly(config, flight, plan)
+def _wind_key(flight):
+    return tuple(float(flight[name]) for name in ('wind_east', 'wind_north',
+                                                   'wind_reference_height',
+                                                   'wind_shear_exponent', 'turbulence_seed'))
 
 
-def fly_all(points, plan, *, workers=1, progress=None):
+def _state_step(plan):
+    """Return the step whose end is nearest ``plan.state_time`` (the earlier one on a tie)."""
+    below = math.floor(plan.state_time / plan.dt)
+    gaps = [(abs(k * plan.dt - plan.state_time), k) for k in (below, below + 1) if k >= 0]
+    return min(gaps)[1]
+
+
+def fly_batch(jobs, plan):
+    """
+    Fly the drops ``jobs`` (``[(config, flight)]``) on the spatial batch engine.
+
+    Returns the :class:`DropResult` of each, as :func:`fly` gives it (to 1e-9): the drops that
+    share a bound fly as one batch (:func:`.physics.spatial_batch.run`), those of one wind
+    share one wind model; ``state`` is read from a second batch flown to the step nearest
+    ``plan.state_time``. A drop whose batch peak tension comes after its ground contact (the
+    engine counts the step end past contact, the core does not) is flown by :func:`fly`. Every
+    operation of the engine is element-wise over the drops, so a drop's numbers do not depend
+    on the other drops of ``jobs``. A batch the engine refuses as a whole is flown drop by drop
+    by :func:`fly`, which names each drop's error.
+    """
+    results = [None] * len(jobs)
+    winds, groups = {}, {}
+    for k, (config, flight) in enumerate(jobs):
+        t_end = plan.t_end if plan.t_end is not None else fall_bound(config,
+                                                                     plan.release_altitude)
+        key = _wind_key(flight)
+        if key not in winds:
+            try:
+                winds[key] = wind_of(flight, plan)
+            except (Para2BodyError, ValueError) as error:
+                winds[key] = error
+        if isinstance(winds[key], Exception):
+            results[k] = DropResult('failed', str(winds[key]), t_end)
+            continue
+        groups.setdefault(t_end, []).append(k)
+    for t_end, rows in groups.items():
+        group = [jobs[k] for k in rows]
+        try:
+            flown = _fly_group(group, [winds[_wind_key(f)] for _, f in group], plan, t_end)
+        except (Para2BodyError, ValueError):
+            flown = [fly(config, flight, plan) for config, flight in group]
+        for k, result in zip(rows, flown):
+            results[k] = result
+    return results
+
+
+def _fly_group(jobs, winds, plan, t_end):
+    """Fly drops of one bound ``t_end`` on the batch engine; return their DropResults."""
+    from ..physics import spatial_batch
+    configs = [c for c, _ in jobs]
+    headings = [f['heading'] for _, f in jobs]
+    target = plan.target if plan.target is not None else (0.0, 0.0)
+
+    def run(until):
+        return spatial_batch.run(configs, plan.dt, headings=headings,
+                                 release_altitudes=plan.release_altitude, targets=target,
+                                 winds=winds, t_end=until)
+    full = run(t_end)
+    k_state = _state_step(plan)
+    probe = run(k_state * plan.dt) if 0 < k_state * plan.dt <= t_end else None
+    origin = (0.0, 0.0, plan.release_altitude)  # the cargo at release, below the aircraft
+    out = []
+    for i, (config, heading) in enumerate(zip(configs, headings)):
+        status = full.status_name(i)
+        if status == 'failed':
+            out.append(DropResult('failed', full.errors[i], t_end))
+            continue
+        state = None
+        if probe is not None and probe.status_name(i) == 't_end':
+            # Still in the air at the state step: its end state, as the core's tracker sees it.
+            y = probe.state_final[:, i]
+            tracker = _Tracker(config, heading, origin, plan.state_time)
+            tracker.step(float(probe.t_final[i]), y,
+                         tension(math.hypot(y[6] - y[0], y[7] - y[1], y[8] - y[2]),
+                                 config.line_stiffness, config.line_length))
+            state = tracker.state(plan.dt)
+        landed = {}
+        if status == 'landed' and full.peak_tension_time[i] > full.time_of_fall[i]:
+            # The engine's peak is the tension at the end of the step of ground contact, where
+            # the core reads none (the cargo is down): a drop that lands in its opening shock.
+            # The core flies it; the core's peak is the largest tension before contact.
+            out.append(fly(config, jobs[i][1], plan))
+            continue
+        if status == 'landed':
+            landed = {
+                'landing': tuple(float(v) for v in full.landing_point[:, i]),
+                'time_of_fall': float(full.time_of_fall[i]),
+                'landing_speed': float(full.landing_speed[i]),
+                'miss_distance': (float(full.miss_distance[i]) if plan.target is not None
+                                  else math.nan),
+            }
+        out.append(DropResult(
+            status=status, error=None, t_end=t_end,
+            initial_tension=float(full.initial_tension[i]),
+            altitude_loss=float(full.altitude_loss[i]),
+            equilibrium_time=float(full.equilibrium_time[i]),
+            peak_tension=float(full.peak_tension[i]),
+            peak_tension_time=float(full.peak_tension_time[i]),
+            theta_max=float(full.theta_max[i]), approach=full.approach[i], state=state,
+            **landed))
+    return out
+
+
+def fly_chunk(shared, lo, hi):
+    """Fly drops ``lo`` to ``hi - 1`` of ``shared`` = ``(jobs, plan, engine)``; a chunk task."""
+    jobs, plan, engine = shared
+    if engine == 'single':
+        return [fly(config, flight, plan) for config, flight in jobs[lo:hi]]
+    return fly_batch(jobs[lo:hi], plan)
+
+
+def fly_all(points, plan, *, workers=1, progress=None, engine='batch',
+            chunk_size=DEFAULT_CHUNK, runner=None):
     """
     Fly every grid point (:class:`.scans.Point`) to the ground; return their DropResults.
 
-    The one place where the engine of the drops is chosen: today the spatial single-case core,
-    one run per point, over ``workers`` forked processes (``0``: one per CPU); a vectorised
-    spatial batch engine can take its place here, returning the same :class:`DropResult`.
+    The one place where the engine of the drops is chosen: ``'batch'``, the spatial batch
+    engine on chunks of ``chunk_size`` drops (:func:`fly_batch`), or ``'single'``, the
+    single-case core, one run per point (:func:`fly`). The chunks run on ``workers`` forked
+    processes (``0``: one per CPU), or on the :class:`.cluster.Runner` ``runner`` (local
+    processes or Dask). The results do not depend on the workers or the chunking.
 
-    :param progress: ``progress(done, total)``, called as the drops finish.
+    :param progress: ``progress(done, total)``, called as the chunks finish.
     """
-    global _SHARED
+    from . import cluster
     jobs = [(p.config, p.flight) for p in points]
     total = len(jobs)
-    workers = (os.cpu_count() or 1) if workers == 0 else int(workers)
-    workers = max(1, min(workers, total))
+    if engine not in ENGINES:
+        raise ValueError(f'engine {engine!r} is unknown: accepted {", ".join(ENGINES)}')
+    if runner is None:
+        runner = cluster.Runner(workers)
+    if engine == 'single' and runner.client is None:
+        # One drop per task: the single-case core gains nothing from wide chunks.
+        chunk_size = 1
+    chunk_size = runner.chunk_size(total, chunk_size)
+    bounds = [(lo, min(lo + chunk_size, total)) for lo in range(0, total, chunk_size)]
     results = []
-    if workers == 1:
-        for config, flight in jobs:
-            results.append(fly(config, flight, plan))
-            if progress:
-                progress(len(results), total)
-        return results
-    context = multiprocessing.get_context('fork')
-    _SHARED = (jobs, plan)
-    try:
-        with context.Pool(workers) as pool:
-            for result in pool.imap(_fly_shared, range(total)):
-                results.append(result)
-                if progress:
-                    progress(len(results), total)
-    finally:
-        _SHARED = None
+    for part in runner.map(fly_chunk, (jobs, plan, engine), bounds, 'drops'):
+        results.extend(part)
+        if progress:
+            progress(len(results), total)
     return results
 
 

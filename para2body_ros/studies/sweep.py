@@ -39,8 +39,8 @@ MAX_RELEASE_ALTITUDE = 1.0e5
 MAX_TARGET_OFFSET = 1.0e6
 """The farthest target from the release point, in m, along each axis."""
 
-DEFAULT_CHUNK = 2000
-"""Configurations per Dask task by default: wide enough for the batch engine."""
+DEFAULT_CHUNK = drops.DEFAULT_CHUNK
+"""Configurations (drops) per chunk at most by default: wide enough for the batch engines."""
 
 _GROUND_ONLY = ('--release-altitude', '--wind-profile', '--turbulence', '--target-east',
                 '--target-north')
@@ -102,17 +102,17 @@ def build_parser():
     parser.add_argument('--csv', metavar='PATH', help='also write a CSV table to PATH')
     cluster.add_options(parser, 'processes for the batch engine or the drops of --to-ground')
     parser.add_argument('--chunk-size', type=cli.positive_int, default=DEFAULT_CHUNK,
-                        help='configurations per Dask task (default '
-                             f'{DEFAULT_CHUNK}); the results do not depend on it')
+                        help='configurations per Dask task, drops per batch of --to-ground '
+                             f'(default {DEFAULT_CHUNK}); the results do not depend on it')
     parser.add_argument('--progress', choices=('auto', 'on', 'off'), default='auto',
                         help='progress bar on stderr (auto: on a terminal, for 100 or more '
                              'configurations)')
     parser.add_argument('--engine', choices=('auto', 'single', 'batch'), default='auto',
-                        help='auto: the batch engine for scans, params files, CSV and '
-                             'workers, the single-case core otherwise')
+                        help='auto: the batch engine for scans, params files, CSV, workers, '
+                             'Dask and --to-ground, the single-case core otherwise')
     ground = parser.add_argument_group(
         'drops to the ground', 'fly each run in three dimensions, in the wind, from release to '
-        'the ground (the spatial single-case core); scan the flight fields with --scan '
+        'the ground (the spatial batch engine); scan the flight fields with --scan '
         '(wind_east, wind_north, heading, wind_reference_height, wind_shear_exponent, '
         'turbulence_seed: SI)')
     ground.add_argument('--to-ground', action='store_true',
@@ -215,9 +215,6 @@ def main(argv=None):
     except ValueError as error:
         parser.error(f'--cases: {error}')
     if args.to_ground:
-        if args.engine == 'batch':
-            parser.error('--engine batch has no ground contact: --to-ground flies each run on '
-                         'the spatial single-case core (--engine auto or single)')
         return _main_ground(parser, args, cases)
     for option in _GROUND_ONLY:
         value = getattr(args, option[2:].replace('-', '_'))
@@ -479,9 +476,10 @@ def _run_scan(args, plan, progress):
         return batch.run(plan.configs, plan.dt, t_end=plan.t_end, t_min=plan.t_min,
                          probe_time=plan.probe_time, workers=runner.workers, progress=progress)
     n = len(plan.configs)
-    bounds = [(lo, min(lo + args.chunk_size, n)) for lo in range(0, n, args.chunk_size)]
     parts = []
     with runner:
+        size = runner.chunk_size(n, args.chunk_size)
+        bounds = [(lo, min(lo + size, n)) for lo in range(0, n, size)]
         for part in runner.map(scan_chunk, plan, bounds, 'sweep'):
             parts.append(part)
             progress(sum(len(p) for p in parts), n)
@@ -581,9 +579,17 @@ def _main_ground(parser, args, cases):
     show = args.progress == 'on' or (args.progress == 'auto' and len(points) >= 100
                                      and sys.stderr.isatty())
     bar = ProgressBar(sys.stderr, show)
+    engine = 'single' if args.engine == 'single' else 'batch'
     try:
-        results = drops.fly_all(points, plan, workers=cluster.Runner.from_args(args).workers,
-                                progress=bar)
+        with cluster.Runner.from_args(args) as runner:
+            results = drops.fly_all(points, plan, progress=bar, engine=engine,
+                                    chunk_size=args.chunk_size, runner=runner)
+    except cluster.DaskError as error:
+        for stream in outputs:
+            if stream:
+                _discard(stream)
+        print(f'sweep: error: --dask-scheduler: {error}', file=sys.stderr)
+        return 2
     finally:
         bar.close()
     json_out, csv_out = outputs

@@ -1,0 +1,70 @@
+"""``sweep --to-ground`` on the spatial batch engine: the single-case core's numbers, any split."""
+
+import json
+
+import pytest
+
+PROFILE = 'altitude_m,speed_mps,from_deg\n0,2,250\n80,6,270\n200,9,300\n'
+
+GRID = ('--cases', '1,11', '--to-ground', '--release-altitude', '150', '--dt', '0.02',
+        '--turbulence', 'light', '--target-east', '120', '--target-north', '-10',
+        '--scan', 'wind_north=-3,2', '--scan', 'heading=0,0.7', '--scan', 'turbulence_seed=0,4',
+        '--progress', 'off')
+
+
+def _rows(run_exe, tmp_path, name, *args):
+    out = tmp_path / f'{name}.jsonl'
+    result = run_exe(['sweep', *args, '--json', out], timeout=600)
+    result.check()
+    return out.read_text()
+
+
+def _close(a, b, where):
+    if isinstance(a, dict):
+        assert a.keys() == b.keys(), where
+        for key in a:
+            _close(a[key], b[key], f'{where}.{key}')
+    elif isinstance(a, float) and isinstance(b, float):
+        assert a == pytest.approx(b, rel=1e-9, abs=1e-9), where
+    else:
+        assert a == b, where
+
+
+@pytest.fixture
+def profile(tmp_path):
+    path = tmp_path / 'profile.csv'
+    path.write_text(PROFILE)
+    return path
+
+
+def test_the_batch_engine_gives_the_single_case_cores_drops(run_exe, tmp_path, profile):
+    args = (*GRID, '--wind-profile', profile)
+    batch = _rows(run_exe, tmp_path, 'batch', *args)
+    single = _rows(run_exe, tmp_path, 'single', *args, '--engine', 'single', '--workers', '2')
+    batch_rows = [json.loads(line) for line in batch.splitlines()]
+    single_rows = [json.loads(line) for line in single.splitlines()]
+    assert len(batch_rows) == 2 * 8
+    assert all(r['status'] == 'landed' for r in batch_rows)
+    assert sum(r['state_5s'] is not None for r in batch_rows) == len(batch_rows)
+    assert any(r['class'] is not None for r in batch_rows)  # some reach equilibrium
+    for k, (a, b) in enumerate(zip(batch_rows, single_rows)):
+        _close(a, b, f'row {k}')
+    # Bit for bit on any worker count, chunking and on Dask.
+    assert _rows(run_exe, tmp_path, 'two', *args, '--workers', '2', '--chunk-size', '3') == batch
+    assert _rows(run_exe, tmp_path, 'ones', *args, '--chunk-size', '1') == batch
+    assert _rows(run_exe, tmp_path, 'dask', *args, '--dask', 'local', '--chunk-size',
+                 '5') == batch
+
+
+def test_drops_of_different_bounds_in_one_chunk(run_exe, tmp_path):
+    # Cargo masses give each drop its own bound (twice the fall time + 60 s): the chunk flies
+    # one batch per bound.
+    args = ('--cases', '1', '--to-ground', '--release-altitude', '100', '--dt', '0.02',
+            '--scan', 'cargo_mass=500,2000,6000', '--scan', 'wind_east=0,4', '--progress', 'off')
+    batch = [json.loads(line) for line in _rows(run_exe, tmp_path, 'b', *args).splitlines()]
+    single = [json.loads(line) for line in _rows(run_exe, tmp_path, 's', *args, '--engine',
+                                                 'single').splitlines()]
+    assert len({round(r['time_of_fall_s'], 6) for r in batch}) == 3
+    assert all(r['status'] == 'landed' for r in batch)
+    for k, (a, b) in enumerate(zip(batch, single)):
+        _close(a, b, f'row {k}')
