@@ -493,9 +493,10 @@ def test_an_unreachable_scheduler_is_one_line_exit_2_within_10_s(run_exe, tmp_pa
     assert elapsed < 10.0 + 20.0
 
 
-def test_the_package_imports_no_dask_unless_asked(run_exe):
+def test_the_package_imports_no_dask_nor_pyarrow_unless_asked(run_exe):
     code = ('import sys; import para2body_ros.studies.montecarlo as m; '
-            "print(any(k.startswith(('dask', 'distributed')) for k in sys.modules))")
+            'import para2body_ros.studies.sweep as s; '
+            "print(any(k.startswith(('dask', 'distributed', 'pyarrow')) for k in sys.modules))")
     result = run_exe([str(TOOLS_BIN / 'python'), '-c', code])
     assert result.stdout.strip().splitlines()[-1] == 'False', str(result)
 
