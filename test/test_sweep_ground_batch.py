@@ -38,9 +38,10 @@ def profile(tmp_path):
 
 
 def test_the_batch_engine_gives_the_single_case_cores_drops(run_exe, tmp_path, profile):
-    args = (*GRID, '--wind-profile', profile)
+    args = (*GRID, '--wind-profile', profile, '--engine', 'batch')
     batch = _rows(run_exe, tmp_path, 'batch', *args)
-    single = _rows(run_exe, tmp_path, 'single', *args, '--engine', 'single', '--workers', '2')
+    single = _rows(run_exe, tmp_path, 'single', *GRID, '--wind-profile', profile, '--engine',
+                   'single', '--workers', '2')
     batch_rows = [json.loads(line) for line in batch.splitlines()]
     single_rows = [json.loads(line) for line in single.splitlines()]
     assert len(batch_rows) == 2 * 8
@@ -61,10 +62,27 @@ def test_drops_of_different_bounds_in_one_chunk(run_exe, tmp_path):
     # one batch per bound.
     args = ('--cases', '1', '--to-ground', '--release-altitude', '100', '--dt', '0.02',
             '--scan', 'cargo_mass=500,2000,6000', '--scan', 'wind_east=0,4', '--progress', 'off')
-    batch = [json.loads(line) for line in _rows(run_exe, tmp_path, 'b', *args).splitlines()]
+    batch = [json.loads(line) for line in _rows(run_exe, tmp_path, 'b', *args, '--engine',
+                                                'batch').splitlines()]
     single = [json.loads(line) for line in _rows(run_exe, tmp_path, 's', *args, '--engine',
                                                  'single').splitlines()]
     assert len({round(r['time_of_fall_s'], 6) for r in batch}) == 3
     assert all(r['status'] == 'landed' for r in batch)
     for k, (a, b) in enumerate(zip(batch, single)):
+        _close(a, b, f'row {k}')
+
+
+def test_auto_flies_large_groups_on_the_batch_engine(run_exe, tmp_path):
+    # Two bounds (cargo masses) of 41 drops each: auto flies both groups as batches, so its
+    # output is --engine batch's to the byte, and the single-case core's to 1e-9.
+    args = ('--cases', '1', '--to-ground', '--release-altitude', '60', '--dt', '0.05',
+            '--scan', 'cargo_mass=2000,2100', '--scan', 'wind_east=-5:5:0.25', '--progress',
+            'off', '--workers', '2')
+    auto = _rows(run_exe, tmp_path, 'auto', *args)
+    assert auto == _rows(run_exe, tmp_path, 'batch', *args, '--engine', 'batch',
+                         '--chunk-size', '7')
+    single = _rows(run_exe, tmp_path, 'single', *args, '--engine', 'single')
+    rows = [json.loads(line) for line in auto.splitlines()]
+    assert len(rows) == 82 and all(r['status'] == 'landed' for r in rows)
+    for k, (a, b) in enumerate(zip(rows, (json.loads(line) for line in single.splitlines()))):
         _close(a, b, f'row {k}')

@@ -21,7 +21,7 @@ from ..physics.dynamics import tension
 from ..physics.spatial import SpatialSimulator
 from ..physics.summary import classify
 from ..physics.units import FT, LBF
-from ..physics.wind import build_wind
+from ..physics.wind import build_wind, DrydenTurbulence, read_profile_rows, W20_HEIGHT_M
 
 FALL_FACTOR = 2.0
 """A run without ``--t-end`` is given up at FALL_FACTOR x (release altitude / V_t) + ...
@@ -246,8 +246,13 @@ def fly(config, flight, plan):
 DEFAULT_CHUNK = 2000
 """Drops per chunk of the batch engine by default: wide arrays, a few chunks per worker."""
 
-ENGINES = ('batch', 'single')
-"""The engines of :func:`fly_all`: the spatial batch engine, or the single-case core."""
+ENGINES = ('auto', 'batch', 'single')
+"""The engines of :func:`fly_all`: by group size, the spatial batch engine, the single core."""
+
+BATCH_MIN_DROPS = 32
+"""The fewest drops of a batch group that ``auto`` flies on the batch engine (measured: a batch
+of case 1 from 457.2 m at dt = 10 ms costs about 2.5 s whatever its width up to hundreds of
+drops, a single-case drop 0.07 to 0.12 s, on this machine)."""
 
 
 def _wind_key(flight):
@@ -267,9 +272,10 @@ def fly_batch(jobs, plan):
     """
     Fly the drops ``jobs`` (``[(config, flight)]``) on the spatial batch engine.
 
-    Returns the :class:`DropResult` of each, as :func:`fly` gives it (to 1e-9): the drops that
-    share a bound fly as one batch (:func:`.physics.spatial_batch.run`), those of one wind
-    share one wind model; ``state`` is read from a second batch flown to the step nearest
+    Returns the :class:`DropResult` of each, as :func:`fly` gives it (to 1e-9). The drops that
+    share a bound and a gust history fly as one batch (:func:`.physics.spatial_batch.run`) in
+    one :class:`~.physics.wind_ensemble.WindEnsemble` of their winds (one numpy pass per stage
+    for all of them); ``state`` is read from a second batch flown to the step nearest
     ``plan.state_time``. A drop whose batch peak tension comes after its ground contact (the
     engine counts the step end past contact, the core does not) is flown by :func:`fly`. Every
     operation of the engine is element-wise over the drops, so a drop's numbers do not depend
@@ -277,33 +283,64 @@ def fly_batch(jobs, plan):
     by :func:`fly`, which names each drop's error.
     """
     results = [None] * len(jobs)
-    winds, groups = {}, {}
+    checked, groups = {}, {}
+    rows = read_profile_rows(plan.profile_file) if plan.profile_file else None
     for k, (config, flight) in enumerate(jobs):
         t_end = plan.t_end if plan.t_end is not None else fall_bound(config,
                                                                      plan.release_altitude)
         key = _wind_key(flight)
-        if key not in winds:
+        if key not in checked:
             try:
-                winds[key] = wind_of(flight, plan)
+                wind_of(flight, plan)  # the node's checks of the wind fields
+                checked[key] = None
             except (Para2BodyError, ValueError) as error:
-                winds[key] = error
-        if isinstance(winds[key], Exception):
-            results[k] = DropResult('failed', str(winds[key]), t_end)
+                checked[key] = str(error)
+        if checked[key] is not None:
+            results[k] = DropResult('failed', checked[key], t_end)
             continue
-        groups.setdefault(t_end, []).append(k)
-    for t_end, rows in groups.items():
-        group = [jobs[k] for k in rows]
+        groups.setdefault((t_end, _gusts_key(flight, plan, rows)), []).append(k)
+    for (t_end, gusts), members in groups.items():
+        group = [jobs[k] for k in members]
         try:
-            flown = _fly_group(group, [winds[_wind_key(f)] for _, f in group], plan, t_end)
+            flown = _fly_group(group, _ensemble(group, plan, rows, gusts), plan, t_end)
         except (Para2BodyError, ValueError):
             flown = [fly(config, flight, plan) for config, flight in group]
-        for k, result in zip(rows, flown):
+        for k, result in zip(members, flown):
             results[k] = result
     return results
 
 
+def _ensemble(jobs, plan, rows, gusts):
+    """Return the WindEnsemble of the drops ``jobs``' winds (their gusts: ``gusts``' model)."""
+    from ..physics.wind_ensemble import WindEnsemble
+
+    def column(name):
+        return [f[name] for _, f in jobs]
+    turbulence = None
+    if gusts is not None:
+        seed, axis = gusts
+        turbulence = DrydenTurbulence(plan.turbulence, seed, axis_yaw_rad=axis)
+    return WindEnsemble(column('wind_east'), column('wind_north'),
+                        shear_exponent=column('wind_shear_exponent'),
+                        reference_height=column('wind_reference_height'), profile_rows=rows,
+                        turbulence=turbulence)
+
+
+def _gusts_key(flight, plan, rows):
+    """
+    Return ``(seed, axis)`` of a drop's gust history (``None``: no turbulence), as build_wind.
+
+    The longitudinal axis is along the mean wind at 20 ft (east when that is calm).
+    """
+    if plan.turbulence == 'none':
+        return None
+    mean = _ensemble([(None, flight)], plan, rows, None).member(0).mean_velocity(W20_HEIGHT_M)
+    axis = math.atan2(mean[1], mean[0]) if mean[0] != 0.0 or mean[1] != 0.0 else 0.0
+    return int(flight['turbulence_seed']), axis
+
+
 def _fly_group(jobs, winds, plan, t_end):
-    """Fly drops of one bound ``t_end`` on the batch engine; return their DropResults."""
+    """Fly drops of one bound ``t_end`` in the wind(s) ``winds``; return their DropResults."""
     from ..physics import spatial_batch
     configs = [c for c, _ in jobs]
     headings = [f['heading'] for _, f in jobs]
@@ -360,43 +397,90 @@ def _fly_group(jobs, winds, plan, t_end):
 
 
 def fly_chunk(shared, lo, hi):
-    """Fly drops ``lo`` to ``hi - 1`` of ``shared`` = ``(jobs, plan, engine)``; a chunk task."""
-    jobs, plan, engine = shared
-    if engine == 'single':
-        return [fly(config, flight, plan) for config, flight in jobs[lo:hi]]
-    return fly_batch(jobs[lo:hi], plan)
+    """
+    Fly the drops at positions ``lo`` to ``hi - 1`` of a run's order; a chunk task.
+
+    ``shared`` is ``(jobs, plan, order, engines)``: the drops, the :class:`DropPlan`, the
+    permutation that puts the drops of one batch group side by side, and the engine of each
+    position (one for the whole chunk).
+    """
+    jobs, plan, order, engines = shared
+    chunk = [jobs[k] for k in order[lo:hi]]
+    if engines[lo] == 'single':
+        return [fly(config, flight, plan) for config, flight in chunk]
+    return fly_batch(chunk, plan)
 
 
-def fly_all(points, plan, *, workers=1, progress=None, engine='batch',
+def batch_groups(jobs, plan):
+    """
+    Return the drops of ``jobs`` by batch group: ``{(bound, gust history): [index]}``.
+
+    The drops of a group can fly as one batch in one wind ensemble; a drop whose wind fields
+    the node would refuse has the group ``None`` (:func:`fly` reports its error).
+    """
+    rows = read_profile_rows(plan.profile_file) if plan.profile_file else None
+    groups, checked = {}, {}
+    for k, (config, flight) in enumerate(jobs):
+        key = _wind_key(flight)
+        if key not in checked:
+            try:
+                wind_of(flight, plan)
+                checked[key] = _gusts_key(flight, plan, rows)
+            except (Para2BodyError, ValueError):
+                checked[key] = ValueError
+        if checked[key] is ValueError:
+            groups.setdefault(None, []).append(k)
+            continue
+        t_end = plan.t_end if plan.t_end is not None else fall_bound(config,
+                                                                     plan.release_altitude)
+        groups.setdefault((t_end, checked[key]), []).append(k)
+    return groups
+
+
+def fly_all(points, plan, *, workers=1, progress=None, engine='auto',
             chunk_size=DEFAULT_CHUNK, runner=None):
     """
     Fly every grid point (:class:`.scans.Point`) to the ground; return their DropResults.
 
-    The one place where the engine of the drops is chosen: ``'batch'``, the spatial batch
-    engine on chunks of ``chunk_size`` drops (:func:`fly_batch`), or ``'single'``, the
-    single-case core, one run per point (:func:`fly`). The chunks run on ``workers`` forked
-    processes (``0``: one per CPU), or on the :class:`.cluster.Runner` ``runner`` (local
-    processes or Dask). The results do not depend on the workers or the chunking.
+    The one place where the engine of the drops is chosen. The drops are grouped by bound and
+    gust history (:func:`batch_groups`); ``'batch'`` flies every group on the spatial batch
+    engine in chunks of at most ``chunk_size`` drops (:func:`fly_batch`), ``'single'`` every
+    drop on the single-case core (:func:`fly`), ``'auto'`` a group of at least
+    :data:`BATCH_MIN_DROPS` drops on the batch engine and a smaller one on the single-case
+    core (a batch costs about as much as that many single drops). A drop's engine depends on
+    the grid alone, and the batch engine's numbers not on the other drops of a batch, so the
+    results do not depend on the workers or the chunking. The chunks run on ``workers``
+    forked processes (``0``: one per CPU), or on the :class:`.cluster.Runner` ``runner``.
 
     :param progress: ``progress(done, total)``, called as the chunks finish.
     """
     from . import cluster
-    jobs = [(p.config, p.flight) for p in points]
-    total = len(jobs)
     if engine not in ENGINES:
         raise ValueError(f'engine {engine!r} is unknown: accepted {", ".join(ENGINES)}')
+    jobs = [(p.config, p.flight) for p in points]
+    total = len(jobs)
     if runner is None:
         runner = cluster.Runner(workers)
-    if engine == 'single' and runner.client is None:
-        # One drop per task: the single-case core gains nothing from wide chunks.
-        chunk_size = 1
-    chunk_size = runner.chunk_size(total, chunk_size)
-    bounds = [(lo, min(lo + chunk_size, total)) for lo in range(0, total, chunk_size)]
-    results = []
-    for part in runner.map(fly_chunk, (jobs, plan, engine), bounds, 'drops'):
-        results.extend(part)
+    order, engines, bounds = [], [], []
+    for key, members in batch_groups(jobs, plan).items():
+        batched = key is not None and (engine == 'batch' or (
+            engine == 'auto' and len(members) >= BATCH_MIN_DROPS))
+        # The single-case core gains nothing from wide chunks: one drop per local task.
+        most = chunk_size if batched or runner.client is not None else 1
+        size = runner.chunk_size(len(members), most)
+        first = len(order)
+        order.extend(members)
+        engines.extend(['batch' if batched else 'single'] * len(members))
+        bounds.extend((lo, min(lo + size, len(order))) for lo in range(first, len(order), size))
+    results = [None] * total
+    done = 0
+    parts = runner.map(fly_chunk, (jobs, plan, order, engines), bounds, 'drops')
+    for (lo, hi), part in zip(bounds, parts):
+        for k, result in zip(order[lo:hi], part):
+            results[k] = result
+        done += hi - lo
         if progress:
-            progress(len(results), total)
+            progress(done, total)
     return results
 
 

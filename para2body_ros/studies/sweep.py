@@ -579,10 +579,9 @@ def _main_ground(parser, args, cases):
     show = args.progress == 'on' or (args.progress == 'auto' and len(points) >= 100
                                      and sys.stderr.isatty())
     bar = ProgressBar(sys.stderr, show)
-    engine = 'single' if args.engine == 'single' else 'batch'
     try:
         with cluster.Runner.from_args(args) as runner:
-            results = drops.fly_all(points, plan, progress=bar, engine=engine,
+            results = drops.fly_all(points, plan, progress=bar, engine=args.engine,
                                     chunk_size=args.chunk_size, runner=runner)
     except cluster.DaskError as error:
         for stream in outputs:
