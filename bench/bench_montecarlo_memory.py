@@ -74,7 +74,7 @@ def main():
             assert f['landed'] == n, f
             print(f"{n:>10} {f['wall_s']:8.1f} {n / f['wall_s']:9.0f} "
                   f"{f['peak_rss_bytes'] / 1e6:19.1f} {f['parquet_bytes'] / 1e6:11.1f}"
-                  f"   (process {time.perf_counter() - start:.1f} s)", flush=True)
+                  f'   (process {time.perf_counter() - start:.1f} s)', flush=True)
     ratio = figures[sizes[1]]['peak_rss_bytes'] / figures[sizes[0]]['peak_rss_bytes']
     print(f'client peak RSS at {sizes[1]} drops / at {sizes[0]}: {ratio:.3f}')
 

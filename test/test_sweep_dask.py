@@ -30,7 +30,7 @@ def test_chunks_on_a_local_cluster_are_the_local_engines_bit_for_bit():
                       probe_time=plan.probe_time)
     bounds = [(lo, min(lo + 7, len(configs))) for lo in range(0, len(configs), 7)]
     with cluster.Runner(local_dask=True) as runner:
-        parts = list(runner.map(sweep.scan_chunk, plan, bounds, 'test'))
+        parts = list(runner.chunks(sweep.scan_chunk, plan, bounds, 'test'))
     merged = batch.BatchResult.merge(parts, [np.arange(lo, hi) for lo, hi in bounds], configs)
     assert (local.status == 0).sum() > len(configs) // 2
     for name in FIELDS:
@@ -45,8 +45,7 @@ def dask_cluster(tmp_path):
     started.close()
 
 
-def test_a_scan_on_a_scheduler_and_two_workers_and_on_dask_local(run_exe, tmp_path,
-                                                                  dask_cluster):
+def test_a_scan_on_a_scheduler_two_workers_and_dask_local(run_exe, tmp_path, dask_cluster):
     _sweep(run_exe, *SCAN, '--json', tmp_path / 'local.jsonl', '--csv',
            tmp_path / 'local.csv').check()
     _sweep(run_exe, *SCAN, '--json', tmp_path / 'remote.jsonl', '--csv', tmp_path / 'remote.csv',

@@ -182,7 +182,7 @@ class Runner:
 
     @property
     def parallelism(self):
-        """The chunks that run at once: the local workers, or the cluster's worker threads."""
+        """Return how many chunks run at once: the local workers, or the Dask worker threads."""
         if self.client is not None:
             return max(1, sum(self.client.nthreads().values()))
         return self.workers
@@ -191,7 +191,7 @@ class Runner:
         """Return the chunk size for ``total`` items: at most ``most``, one chunk per runner."""
         return max(1, min(most, -(-total // self.parallelism)))
 
-    def map(self, function, plan, bounds, name='chunk'):
+    def chunks(self, function, plan, bounds, name='chunk'):
         """Yield ``function(plan, lo, hi)`` of each of ``bounds``, in order."""
         if self.client is not None:
             return run_dask(function, plan, bounds, self.client, name)

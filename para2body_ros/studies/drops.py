@@ -255,10 +255,13 @@ of case 1 from 457.2 m at dt = 10 ms costs about 2.5 s whatever its width up to 
 drops, a single-case drop 0.07 to 0.12 s, on this machine)."""
 
 
+WIND_FIELDS = ('wind_east', 'wind_north', 'wind_reference_height', 'wind_shear_exponent',
+               'turbulence_seed')
+"""The flight fields a drop's wind is built from."""
+
+
 def _wind_key(flight):
-    return tuple(float(flight[name]) for name in ('wind_east', 'wind_north',
-                                                   'wind_reference_height',
-                                                   'wind_shear_exponent', 'turbulence_seed'))
+    return tuple(float(flight[name]) for name in WIND_FIELDS)
 
 
 def _state_step(plan):
@@ -474,7 +477,7 @@ def fly_all(points, plan, *, workers=1, progress=None, engine='auto',
         bounds.extend((lo, min(lo + size, len(order))) for lo in range(first, len(order), size))
     results = [None] * total
     done = 0
-    parts = runner.map(fly_chunk, (jobs, plan, order, engines), bounds, 'drops')
+    parts = runner.chunks(fly_chunk, (jobs, plan, order, engines), bounds, 'drops')
     for (lo, hi), part in zip(bounds, parts):
         for k, result in zip(order[lo:hi], part):
             results[k] = result

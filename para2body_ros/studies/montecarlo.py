@@ -443,7 +443,7 @@ class Accumulator:
 
     @property
     def landed(self):
-        """The number of landing points."""
+        """Return the number of landing points."""
         return self.spool.count['east']
 
     def points(self, size=streaming.BLOCK):
@@ -485,9 +485,9 @@ class _Arrays:
         v = self.loads[name]
         if not v.size:
             return (lambda: iter(()), 0, math.inf, -math.inf)
-        return (lambda: (v[lo:lo + streaming.BLOCK] for lo in range(0, v.size,
-                                                                      streaming.BLOCK)),
-                v.size, float(v.min()), float(v.max()))
+        step = streaming.BLOCK
+        return (lambda: (v[lo:lo + step] for lo in range(0, v.size, step)), v.size,
+                float(v.min()), float(v.max()))
 
 
 def ellipse(covariance, k):
@@ -954,8 +954,8 @@ def main(argv=None):
         print(f'montecarlo: error: --dask-scheduler: {error}', file=sys.stderr)
         return 2
     try:
-        chunks = runner.map(run_chunk, plan, chunk_bounds(plan.n, args.chunk_size),
-                            'montecarlo')
+        bounds = chunk_bounds(plan.n, args.chunk_size)
+        chunks = runner.chunks(run_chunk, plan, bounds, 'montecarlo')
         return _stream(args, plan, chunks, outputs)
     finally:
         for stream in outputs.values():

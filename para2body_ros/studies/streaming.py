@@ -58,7 +58,7 @@ class PointMoments:
 
     @property
     def covariance(self):
-        """The sample covariance (2, 2), as :func:`numpy.cov` (n - 1 in the denominator)."""
+        """Return the 2 x 2 sample covariance, as numpy's ``cov`` (n - 1 in the denominator)."""
         return self.comoment / (self.n - 1)
 
 

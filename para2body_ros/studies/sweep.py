@@ -480,7 +480,7 @@ def _run_scan(args, plan, progress):
     with runner:
         size = runner.chunk_size(n, args.chunk_size)
         bounds = [(lo, min(lo + size, n)) for lo in range(0, n, size)]
-        for part in runner.map(scan_chunk, plan, bounds, 'sweep'):
+        for part in runner.chunks(scan_chunk, plan, bounds, 'sweep'):
             parts.append(part)
             progress(sum(len(p) for p in parts), n)
     if len(parts) == 1:
