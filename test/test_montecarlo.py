@@ -5,6 +5,7 @@ import json
 import math
 import os
 import signal
+import threading
 import time
 
 from helpers.dask_cluster import free_port, SubprocessCluster
@@ -432,9 +433,14 @@ def test_a_worker_killed_mid_run_changes_nothing(tmp_path, profile, dask_cluster
     client = dask_cluster.client
     chunks = mc.run_dask(plan, bounds, client)
     first = next(chunks)  # the run is under way
+    # The client goes on taking the chunks (it submits more as they come back) while this
+    # thread looks for a busy worker to kill.
+    rest = []
+    consumer = threading.Thread(target=lambda: rest.extend(chunks))
+    consumer.start()
     killed = None
     deadline = time.monotonic() + 60.0
-    while killed is None and time.monotonic() < deadline:
+    while killed is None and consumer.is_alive() and time.monotonic() < deadline:
         busy = [w for w, tasks in client.processing().items() if tasks]
         if busy:
             pid = client.run(os.getpid, workers=[busy[0]])[busy[0]]
@@ -442,8 +448,10 @@ def test_a_worker_killed_mid_run_changes_nothing(tmp_path, profile, dask_cluster
             killed = pid
         else:
             time.sleep(0.05)
+    consumer.join(timeout=300)
     assert killed is not None, 'no worker was busy'
-    on_dask = _records([first, *chunks], plan)
+    assert not consumer.is_alive()
+    on_dask = _records([first, *rest], plan)
     assert on_dask == local
 
 
