@@ -1,6 +1,7 @@
 """``sweep --scan`` on Dask: a LocalCluster and a scheduler with two workers, bit for bit."""
 
 import json
+import os
 import time
 
 from helpers.dask_cluster import free_port, SubprocessCluster
@@ -31,6 +32,9 @@ def test_chunks_on_a_local_cluster_are_the_local_engines_bit_for_bit():
     bounds = [(lo, min(lo + 7, len(configs))) for lo in range(0, len(configs), 7)]
     with cluster.Runner(local_dask=True) as runner:
         parts = list(runner.chunks(sweep.scan_chunk, plan, bounds, 'test'))
+        # The nanny's MALLOC_TRIM_THRESHOLD_ (1.7x slower batch engines) is not set.
+        environ = runner.client.run(os.environ.get, 'MALLOC_TRIM_THRESHOLD_')
+    assert len(environ) == 2 and set(environ.values()) == {None}
     merged = batch.BatchResult.merge(parts, [np.arange(lo, hi) for lo, hi in bounds], configs)
     assert (local.status == 0).sum() > len(configs) // 2
     for name in FIELDS:

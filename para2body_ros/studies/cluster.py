@@ -67,9 +67,8 @@ def run_local(function, plan, bounds, workers=1):
 def _dask_environ():
     """Clear the nanny's MALLOC_TRIM_THRESHOLD_ (it slows the batch engines ~1.7x)."""
     import dask
-    environ = dict(dask.config.get('distributed.nanny.pre-spawn-environ', default={}) or {})
-    environ.pop('MALLOC_TRIM_THRESHOLD_', None)
-    dask.config.set({'distributed.nanny.pre-spawn-environ': environ})
+    # None unsets a variable (a config update merges dicts: a key left out stays as it was).
+    dask.config.set({'distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_': None})
 
 
 class DaskError(RuntimeError):
