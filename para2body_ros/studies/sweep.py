@@ -108,8 +108,10 @@ def build_parser():
                         help='progress bar on stderr (auto: on a terminal, for 100 or more '
                              'configurations)')
     parser.add_argument('--engine', choices=('auto', 'single', 'batch'), default='auto',
-                        help='auto: the batch engine for scans, params files, CSV, workers, '
-                             'Dask and --to-ground, the single-case core otherwise')
+                        help='auto: the batch engine for scans, params files, CSV, workers '
+                             'and Dask, the single-case core otherwise; with --to-ground the '
+                             'spatial batch engine for groups of 32 or more drops of one bound '
+                             'and gust history')
     ground = parser.add_argument_group(
         'drops to the ground', 'fly each run in three dimensions, in the wind, from release to '
         'the ground (the spatial batch engine); scan the flight fields with --scan '
