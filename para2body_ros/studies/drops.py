@@ -286,25 +286,13 @@ def fly_batch(jobs, plan):
     by :func:`fly`, which names each drop's error.
     """
     results = [None] * len(jobs)
-    checked, groups = {}, {}
     rows = read_profile_rows(plan.profile_file) if plan.profile_file else None
-    for k, (config, flight) in enumerate(jobs):
-        t_end = plan.t_end if plan.t_end is not None else fall_bound(config,
-                                                                     plan.release_altitude)
-        key = _wind_key(flight)
-        if key not in checked:
-            try:
-                wind_of(flight, plan)  # the node's checks of the wind fields
-                checked[key] = None
-            except (Para2BodyError, ValueError) as error:
-                checked[key] = str(error)
-        if checked[key] is not None:
-            results[k] = DropResult('failed', checked[key], t_end)
-            continue
-        groups.setdefault((t_end, _gusts_key(flight, plan, rows)), []).append(k)
-    for (t_end, gusts), members in groups.items():
+    for key, members in batch_groups(jobs, plan).items():
         group = [jobs[k] for k in members]
         try:
+            if key is None:
+                raise ValueError('wind fields the node refuses')
+            t_end, gusts = key
             flown = _fly_group(group, _ensemble(group, plan, rows, gusts), plan, t_end)
         except (Para2BodyError, ValueError):
             flown = [fly(config, flight, plan) for config, flight in group]
