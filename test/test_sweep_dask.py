@@ -65,10 +65,12 @@ def test_a_scan_on_a_scheduler_two_workers_and_dask_local(run_exe, tmp_path, das
     assert (tmp_path / 'remote.csv').read_text() == (tmp_path / 'local.csv').read_text()
 
 
-def test_an_unreachable_scheduler_is_one_line_exit_2_nothing_written(run_exe, tmp_path):
+@pytest.mark.parametrize('grid', [SCAN, ('--cases', '1', '--to-ground', '--release-altitude',
+                                          '50', '--progress', 'off')])
+def test_an_unreachable_scheduler_is_one_line_exit_2_nothing_written(run_exe, tmp_path, grid):
     port = free_port()
     start = time.monotonic()
-    result = _sweep(run_exe, *SCAN, '--json', tmp_path / 'a.jsonl', '--csv', tmp_path / 'a.csv',
+    result = _sweep(run_exe, *grid, '--json', tmp_path / 'a.jsonl', '--csv', tmp_path / 'a.csv',
                     '--dask-scheduler', f'tcp://127.0.0.1:{port}', timeout=60)
     elapsed = time.monotonic() - start
     assert result.returncode == 2, str(result)
