@@ -37,7 +37,7 @@
   <exec_depend>python3-foxglove-sdk-pip</exec_depend>
   <!-- Dask, for the Monte Carlo command on a cluster: Debian/Ubuntu python3-distributed. -->
   <exec_depend>python3-distributed</exec_depend>
-  <!-- Apache Arrow, for montecarlo --parquet: Debian/Ubuntu python3-pyarrow. -->
+  <!-- Apache Arrow, for the Parquet output of montecarlo: Debian/Ubuntu python3-pyarrow. -->
   <exec_depend>python3-pyarrow</exec_depend>
 
   <!-- The standard ament_python lint tests (test/test_flake8.py, test/test_pep257.py). -->

@@ -284,6 +284,7 @@ ROSDEP_KEYS = {
     'foxglove': 'python3-foxglove-sdk-pip',
     'mcap': 'python3-mcap-pip',
     'numpy': 'python3-numpy',
+    'pyarrow': 'python3-pyarrow',  # montecarlo --parquet
     'rosbags': 'python3-rosbags-pip',
     'yaml': 'python3-yaml',
     'zstandard': 'python3-zstandard',

@@ -65,8 +65,10 @@ def test_a_scan_on_a_scheduler_two_workers_and_dask_local(run_exe, tmp_path, das
     assert (tmp_path / 'remote.csv').read_text() == (tmp_path / 'local.csv').read_text()
 
 
-@pytest.mark.parametrize('grid', [SCAN, ('--cases', '1', '--to-ground', '--release-altitude',
-                                          '50', '--progress', 'off')])
+GROUND = ('--cases', '1', '--to-ground', '--release-altitude', '50', '--progress', 'off')
+
+
+@pytest.mark.parametrize('grid', [SCAN, GROUND])
 def test_an_unreachable_scheduler_is_one_line_exit_2_nothing_written(run_exe, tmp_path, grid):
     port = free_port()
     start = time.monotonic()
