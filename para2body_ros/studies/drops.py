@@ -1,27 +1,27 @@
 """
 Drops to the ground: each configuration of a sweep flown from release to ground contact.
 
-Used by ``sweep --to-ground``: the spatial single-case core
-(:class:`~.physics.spatial.SpatialSimulator`) flies each grid point in its wind, at its
-heading, from the release altitude to the ground plane, in worker processes. README, "The
-sweep command", "Drops to the ground in the wind".
+Used by ``sweep --to-ground``: the spatial batch engine (:mod:`~.physics.spatial_batch`, wide
+chunks of drops) or the spatial single-case core (:class:`~.physics.spatial.SpatialSimulator`,
+one drop at a time) flies each grid point in its wind, at its heading, from the release
+altitude to the ground plane, in worker processes or on Dask. README, "The sweep command",
+"Drops to the ground in the wind".
 """
 
 import array
 from dataclasses import dataclass
 import math
-import multiprocessing
-import os
 
 import numpy as np
 
 from . import scans as scanning
 from ..physics import EventKind, Para2BodyError, SimulationError
 from ..physics.batch import step_count
+from ..physics.dynamics import tension
 from ..physics.spatial import SpatialSimulator
 from ..physics.summary import classify
 from ..physics.units import FT, LBF
-from ..physics.wind import build_wind
+from ..physics.wind import build_wind, DrydenTurbulence, read_profile_rows, W20_HEIGHT_M
 
 FALL_FACTOR = 2.0
 """A run without ``--t-end`` is given up at FALL_FACTOR x (release altitude / V_t) + ...
@@ -243,48 +243,235 @@ def fly(config, flight, plan):
         state=tracker.state(dt), **landed)
 
 
-_SHARED = None
-"""What forked workers inherit: the jobs and the plan."""
+DEFAULT_CHUNK = 2000
+"""Drops per chunk of the batch engine by default: wide arrays, a few chunks per worker."""
+
+ENGINES = ('auto', 'batch', 'single')
+"""The engines of :func:`fly_all`: by group size, the spatial batch engine, the single core."""
+
+BATCH_MIN_DROPS = 32
+"""The fewest drops of a batch group that ``auto`` flies on the batch engine (measured: a batch
+of case 1 from 457.2 m at dt = 10 ms costs about 2.5 s whatever its width up to hundreds of
+drops, a single-case drop 0.07 to 0.12 s, on this machine)."""
 
 
-def _fly_shared(index):
-    jobs, plan = _SHARED
-    config, flight = jobs[index]
-    return fly(config, flight, plan)
+WIND_FIELDS = ('wind_east', 'wind_north', 'wind_reference_height', 'wind_shear_exponent',
+               'turbulence_seed')
+"""The flight fields a drop's wind is built from."""
 
 
-def fly_all(points, plan, *, workers=1, progress=None):
+def _wind_key(flight):
+    return tuple(float(flight[name]) for name in WIND_FIELDS)
+
+
+def _state_step(plan):
+    """Return the step whose end is nearest ``plan.state_time`` (the earlier one on a tie)."""
+    below = math.floor(plan.state_time / plan.dt)
+    gaps = [(abs(k * plan.dt - plan.state_time), k) for k in (below, below + 1) if k >= 0]
+    return min(gaps)[1]
+
+
+def fly_batch(jobs, plan):
+    """
+    Fly the drops ``jobs`` (``[(config, flight)]``) on the spatial batch engine.
+
+    Returns the :class:`DropResult` of each, as :func:`fly` gives it (to 1e-9). The drops that
+    share a bound and a gust history fly as one batch (:func:`.physics.spatial_batch.run`) in
+    one :class:`~.physics.wind_ensemble.WindEnsemble` of their winds (one numpy pass per stage
+    for all of them); ``state`` is read from a second batch flown to the step nearest
+    ``plan.state_time``. A drop whose batch peak tension comes after its ground contact (the
+    engine counts the step end past contact, the core does not) is flown by :func:`fly`. Every
+    operation of the engine is element-wise over the drops, so a drop's numbers do not depend
+    on the other drops of ``jobs``. A batch the engine refuses as a whole is flown drop by drop
+    by :func:`fly`, which names each drop's error.
+    """
+    results = [None] * len(jobs)
+    rows = read_profile_rows(plan.profile_file) if plan.profile_file else None
+    for key, members in batch_groups(jobs, plan).items():
+        group = [jobs[k] for k in members]
+        try:
+            if key is None:
+                raise ValueError('wind fields the node refuses')
+            t_end, gusts = key
+            flown = _fly_group(group, _ensemble(group, plan, rows, gusts), plan, t_end)
+        except (Para2BodyError, ValueError):
+            flown = [fly(config, flight, plan) for config, flight in group]
+        for k, result in zip(members, flown):
+            results[k] = result
+    return results
+
+
+def _ensemble(jobs, plan, rows, gusts):
+    """Return the WindEnsemble of the drops ``jobs``' winds (their gusts: ``gusts``' model)."""
+    from ..physics.wind_ensemble import WindEnsemble
+
+    def column(name):
+        return [f[name] for _, f in jobs]
+    turbulence = None
+    if gusts is not None:
+        seed, axis = gusts
+        turbulence = DrydenTurbulence(plan.turbulence, seed, axis_yaw_rad=axis)
+    return WindEnsemble(column('wind_east'), column('wind_north'),
+                        shear_exponent=column('wind_shear_exponent'),
+                        reference_height=column('wind_reference_height'), profile_rows=rows,
+                        turbulence=turbulence)
+
+
+def _gusts_key(flight, plan, rows):
+    """
+    Return ``(seed, axis)`` of a drop's gust history (``None``: no turbulence), as build_wind.
+
+    The longitudinal axis is along the mean wind at 20 ft (east when that is calm).
+    """
+    if plan.turbulence == 'none':
+        return None
+    mean = _ensemble([(None, flight)], plan, rows, None).member(0).mean_velocity(W20_HEIGHT_M)
+    axis = math.atan2(mean[1], mean[0]) if mean[0] != 0.0 or mean[1] != 0.0 else 0.0
+    return int(flight['turbulence_seed']), axis
+
+
+def _fly_group(jobs, winds, plan, t_end):
+    """Fly drops of one bound ``t_end`` in the wind(s) ``winds``; return their DropResults."""
+    from ..physics import spatial_batch
+    configs = [c for c, _ in jobs]
+    headings = [f['heading'] for _, f in jobs]
+    target = plan.target if plan.target is not None else (0.0, 0.0)
+
+    def run(until):
+        return spatial_batch.run(configs, plan.dt, headings=headings,
+                                 release_altitudes=plan.release_altitude, targets=target,
+                                 winds=winds, t_end=until)
+    full = run(t_end)
+    k_state = _state_step(plan)
+    probe = run(k_state * plan.dt) if 0 < k_state * plan.dt <= t_end else None
+    origin = (0.0, 0.0, plan.release_altitude)  # the cargo at release, below the aircraft
+    out = []
+    for i, (config, heading) in enumerate(zip(configs, headings)):
+        status = full.status_name(i)
+        if status == 'failed':
+            out.append(DropResult('failed', full.errors[i], t_end))
+            continue
+        state = None
+        if probe is not None and probe.status_name(i) == 't_end':
+            # Still in the air at the state step: its end state, as the core's tracker sees it.
+            y = probe.state_final[:, i]
+            tracker = _Tracker(config, heading, origin, plan.state_time)
+            tracker.step(float(probe.t_final[i]), y,
+                         tension(math.hypot(y[6] - y[0], y[7] - y[1], y[8] - y[2]),
+                                 config.line_stiffness, config.line_length))
+            state = tracker.state(plan.dt)
+        landed = {}
+        if status == 'landed' and full.peak_tension_time[i] > full.time_of_fall[i]:
+            # The engine's peak is the tension at the end of the step of ground contact, where
+            # the core reads none (the cargo is down): a drop that lands in its opening shock.
+            # The core flies it; the core's peak is the largest tension before contact.
+            out.append(fly(config, jobs[i][1], plan))
+            continue
+        if status == 'landed':
+            landed = {
+                'landing': tuple(float(v) for v in full.landing_point[:, i]),
+                'time_of_fall': float(full.time_of_fall[i]),
+                'landing_speed': float(full.landing_speed[i]),
+                'miss_distance': (float(full.miss_distance[i]) if plan.target is not None
+                                  else math.nan),
+            }
+        out.append(DropResult(
+            status=status, error=None, t_end=t_end,
+            initial_tension=float(full.initial_tension[i]),
+            altitude_loss=float(full.altitude_loss[i]),
+            equilibrium_time=float(full.equilibrium_time[i]),
+            peak_tension=float(full.peak_tension[i]),
+            peak_tension_time=float(full.peak_tension_time[i]),
+            theta_max=float(full.theta_max[i]), approach=full.approach[i], state=state,
+            **landed))
+    return out
+
+
+def fly_chunk(shared, lo, hi):
+    """
+    Fly the drops at positions ``lo`` to ``hi - 1`` of a run's order; a chunk task.
+
+    ``shared`` is ``(jobs, plan, order, engines)``: the drops, the :class:`DropPlan`, the
+    permutation that puts the drops of one batch group side by side, and the engine of each
+    position (one for the whole chunk).
+    """
+    jobs, plan, order, engines = shared
+    chunk = [jobs[k] for k in order[lo:hi]]
+    if engines[lo] == 'single':
+        return [fly(config, flight, plan) for config, flight in chunk]
+    return fly_batch(chunk, plan)
+
+
+def batch_groups(jobs, plan):
+    """
+    Return the drops of ``jobs`` by batch group: ``{(bound, gust history): [index]}``.
+
+    The drops of a group can fly as one batch in one wind ensemble; a drop whose wind fields
+    the node would refuse has the group ``None`` (:func:`fly` reports its error).
+    """
+    rows = read_profile_rows(plan.profile_file) if plan.profile_file else None
+    groups, checked = {}, {}
+    for k, (config, flight) in enumerate(jobs):
+        key = _wind_key(flight)
+        if key not in checked:
+            try:
+                wind_of(flight, plan)
+                checked[key] = _gusts_key(flight, plan, rows)
+            except (Para2BodyError, ValueError):
+                checked[key] = ValueError
+        if checked[key] is ValueError:
+            groups.setdefault(None, []).append(k)
+            continue
+        t_end = plan.t_end if plan.t_end is not None else fall_bound(config,
+                                                                     plan.release_altitude)
+        groups.setdefault((t_end, checked[key]), []).append(k)
+    return groups
+
+
+def fly_all(points, plan, *, workers=1, progress=None, engine='auto',
+            chunk_size=DEFAULT_CHUNK, runner=None):
     """
     Fly every grid point (:class:`.scans.Point`) to the ground; return their DropResults.
 
-    The one place where the engine of the drops is chosen: today the spatial single-case core,
-    one run per point, over ``workers`` forked processes (``0``: one per CPU); a vectorised
-    spatial batch engine can take its place here, returning the same :class:`DropResult`.
+    The one place where the engine of the drops is chosen. The drops are grouped by bound and
+    gust history (:func:`batch_groups`); ``'batch'`` flies every group on the spatial batch
+    engine in chunks of at most ``chunk_size`` drops (:func:`fly_batch`), ``'single'`` every
+    drop on the single-case core (:func:`fly`), ``'auto'`` a group of at least
+    :data:`BATCH_MIN_DROPS` drops on the batch engine and a smaller one on the single-case
+    core (a batch costs about as much as that many single drops). A drop's engine depends on
+    the grid alone, and the batch engine's numbers not on the other drops of a batch, so the
+    results do not depend on the workers or the chunking. The chunks run on ``workers``
+    forked processes (``0``: one per CPU), or on the :class:`.cluster.Runner` ``runner``.
 
-    :param progress: ``progress(done, total)``, called as the drops finish.
+    :param progress: ``progress(done, total)``, called as the chunks finish.
     """
-    global _SHARED
+    from . import cluster
+    if engine not in ENGINES:
+        raise ValueError(f'engine {engine!r} is unknown: accepted {", ".join(ENGINES)}')
     jobs = [(p.config, p.flight) for p in points]
     total = len(jobs)
-    workers = (os.cpu_count() or 1) if workers == 0 else int(workers)
-    workers = max(1, min(workers, total))
-    results = []
-    if workers == 1:
-        for config, flight in jobs:
-            results.append(fly(config, flight, plan))
-            if progress:
-                progress(len(results), total)
-        return results
-    context = multiprocessing.get_context('fork')
-    _SHARED = (jobs, plan)
-    try:
-        with context.Pool(workers) as pool:
-            for result in pool.imap(_fly_shared, range(total)):
-                results.append(result)
-                if progress:
-                    progress(len(results), total)
-    finally:
-        _SHARED = None
+    if runner is None:
+        runner = cluster.Runner(workers)
+    order, engines, bounds = [], [], []
+    for key, members in batch_groups(jobs, plan).items():
+        batched = key is not None and (engine == 'batch' or (
+            engine == 'auto' and len(members) >= BATCH_MIN_DROPS))
+        # The single-case core gains nothing from wide chunks: one drop per local task.
+        most = chunk_size if batched or runner.client is not None else 1
+        size = runner.chunk_size(len(members), most)
+        first = len(order)
+        order.extend(members)
+        engines.extend(['batch' if batched else 'single'] * len(members))
+        bounds.extend((lo, min(lo + size, len(order))) for lo in range(first, len(order), size))
+    results = [None] * total
+    done = 0
+    parts = runner.chunks(fly_chunk, (jobs, plan, order, engines), bounds, 'drops')
+    for (lo, hi), part in zip(bounds, parts):
+        for k, result in zip(order[lo:hi], part):
+            results[k] = result
+        done += hi - lo
+        if progress:
+            progress(done, total)
     return results
 
 

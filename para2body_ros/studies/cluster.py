@@ -1,0 +1,197 @@
+"""
+Where the chunks of a study run: in this process, on forked local processes, or on Dask.
+
+A study (``montecarlo``, ``sweep --scan``) splits its work into wide chunks ``[lo, hi)`` of
+one shared plan and calls ``function(plan, lo, hi)`` for each, a module-level function whose
+result depends only on the plan and the bounds. :func:`run_local` and :func:`run_dask` yield
+the results in chunk order with at most a window of chunks in flight, so a client that writes
+each result and drops it holds a bounded number of them however many chunks there are. The
+same code runs on a LocalCluster (:func:`dask_client` without an address) and on a remote
+scheduler: only the address changes. Dask is imported only by these two functions.
+"""
+
+import collections
+import multiprocessing
+import uuid
+
+DASK_TIMEOUT_S = 5.0
+"""How long :func:`dask_client` tries to reach a scheduler, s."""
+
+LOCAL_DASK_WORKERS = 2
+"""Worker processes of the LocalCluster of ``--dask local``."""
+
+
+def _ordered(submit, result, tasks, window):
+    """Yield ``result(submit(task))`` in task order, with at most ``window`` tasks submitted."""
+    pending = collections.deque()
+    for task in tasks:
+        pending.append(submit(task))
+        if len(pending) >= window:
+            yield result(pending.popleft())
+    while pending:
+        yield result(pending.popleft())
+
+
+_SHARED = None
+"""What forked workers inherit: the plan of the run."""
+
+
+def _call_shared(task):
+    function, lo, hi = task
+    return function(_SHARED, lo, hi)
+
+
+def run_local(function, plan, bounds, workers=1):
+    """
+    Yield ``function(plan, lo, hi)`` of each of ``bounds`` in order, on ``workers`` processes.
+
+    The workers are forked (they inherit ``plan``); each has at most two chunks queued.
+    """
+    global _SHARED
+    bounds = list(bounds)
+    workers = max(1, min(workers, len(bounds)))
+    if workers == 1:
+        for lo, hi in bounds:
+            yield function(plan, lo, hi)
+        return
+    _SHARED = plan
+    try:
+        with multiprocessing.get_context('fork').Pool(workers) as pool:
+            yield from _ordered(
+                lambda b: pool.apply_async(_call_shared, ((function, *b),)),
+                lambda pending: pending.get(), bounds, 2 * workers)
+    finally:
+        _SHARED = None
+
+
+def _dask_environ():
+    """Clear the nanny's MALLOC_TRIM_THRESHOLD_ (it slows the batch engines ~1.7x)."""
+    import dask
+    # None unsets a variable (a config update merges dicts: a key left out stays as it was).
+    dask.config.set({'distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_': None})
+
+
+class DaskError(RuntimeError):
+    """The Dask cluster cannot be reached or started; the message is one line."""
+
+
+def dask_client(address=None, workers=LOCAL_DASK_WORKERS, timeout=DASK_TIMEOUT_S):
+    """
+    Return ``(client, cluster)``: a client of the scheduler at ``address``, or of a LocalCluster.
+
+    ``address`` ``None`` starts an in-process LocalCluster of ``workers`` single-threaded worker
+    processes (its caller's script needs an ``if __name__ == '__main__':`` guard); ``cluster``
+    is then the LocalCluster to close after the client, else ``None``.
+
+    :raises DaskError: for an unreachable scheduler (within ``timeout`` s).
+    """
+    _dask_environ()
+    from dask.distributed import Client, LocalCluster
+    if address is None:
+        # Everything on loopback; the scheduler's HTTP server (dashboard_address=None would take
+        # port 8787, which another cluster may hold) on a free loopback port.
+        cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                               host='127.0.0.1', dashboard_address='127.0.0.1:0')
+        return Client(cluster), cluster
+    try:
+        return Client(address, timeout=timeout), None
+    except (OSError, TimeoutError, ValueError) as error:
+        first = (str(error).strip().splitlines() or [type(error).__name__])[0]
+        raise DaskError(f'cannot reach the Dask scheduler at {address!r} within '
+                        f'{timeout:g} s: {first}') from None
+
+
+def run_dask(function, plan, bounds, client, name='chunk'):
+    """
+    Yield ``function(plan, lo, hi)`` of each of ``bounds`` in order, computed on a Dask cluster.
+
+    The plan is scattered to every worker once; one task per chunk, retried on another worker
+    if its worker dies (``retries``), with twice as many chunks in flight as the cluster has
+    worker threads (at least 4): the rest are submitted as results come back in order.
+    """
+    handle = client.scatter(plan, broadcast=True)
+    run = uuid.uuid4().hex  # task keys of this run only: a cluster never hands back old results
+    threads = sum(client.nthreads().values())
+
+    def submit(b):
+        lo, hi = b
+        return client.submit(function, handle, lo, hi, pure=False, retries=3,
+                             key=f'{name}-{run}-{lo}-{hi}')
+
+    def result(future):
+        value = future.result()
+        future.release()
+        return value
+    yield from _ordered(submit, result, list(bounds), max(4, 2 * threads))
+
+
+def add_options(parser, workers_help, workers_default=1):
+    """
+    Add ``--workers N | --dask-scheduler ADDR | --dask local`` (one of them) to ``parser``.
+
+    :func:`Runner.from_args` reads them back.
+    """
+    from .. import cli
+    where = parser.add_mutually_exclusive_group()
+    where.add_argument('--workers', type=cli.worker_count, default=None,
+                       help=f'{workers_help} (0: one per CPU; default {workers_default})')
+    where.add_argument('--dask-scheduler', metavar='ADDR',
+                       help='run the chunks on the Dask scheduler at ADDR (tcp://HOST:PORT)')
+    where.add_argument('--dask', choices=('local',),
+                       help=f'start an in-process Dask LocalCluster ({LOCAL_DASK_WORKERS} '
+                            'workers)')
+    parser.set_defaults(workers_default=workers_default)
+
+
+class Runner:
+    """
+    Where a command's chunks run: ``workers`` local processes, or a Dask cluster.
+
+    Use as a context manager: entering connects to the scheduler (or starts the LocalCluster)
+    and raises :class:`DaskError` when it cannot; leaving closes the client and the cluster.
+    """
+
+    def __init__(self, workers=1, address=None, local_dask=False):
+        """Run on ``workers`` processes (``0``: one per CPU), or on Dask at ``address``/local."""
+        import os
+        self.workers = (os.cpu_count() or 1) if workers == 0 else int(workers)
+        self.address = address
+        self.dask = bool(address) or local_dask
+        self.client = self.cluster = None
+
+    @classmethod
+    def from_args(cls, args):
+        """Return the Runner of the options of :func:`add_options`."""
+        workers = args.workers if args.workers is not None else args.workers_default
+        return cls(workers, args.dask_scheduler, args.dask == 'local')
+
+    def __enter__(self):
+        """Connect to Dask if asked; return the Runner."""
+        if self.dask:
+            self.client, self.cluster = dask_client(self.address)
+        return self
+
+    def __exit__(self, *exc):
+        """Close the Dask client and the LocalCluster."""
+        if self.client is not None:
+            self.client.close()
+        if self.cluster is not None:
+            self.cluster.close()
+        self.client = self.cluster = None
+
+    @property
+    def parallelism(self):
+        """Return how many chunks run at once: the local workers, or the Dask worker threads."""
+        if self.client is not None:
+            return max(1, sum(self.client.nthreads().values()))
+        return self.workers
+
+    def chunk_size(self, total, most):
+        """Return the chunk size for ``total`` items: at most ``most``, one chunk per runner."""
+        return max(1, min(most, -(-total // self.parallelism)))
+
+    def chunks(self, function, plan, bounds, name='chunk'):
+        """Yield ``function(plan, lo, hi)`` of each of ``bounds``, in order."""
+        if self.client is not None:
+            return run_dask(function, plan, bounds, self.client, name)
+        return run_local(function, plan, bounds, self.workers)
