@@ -390,19 +390,13 @@ def _main_batch(parser, args, cases):
         print(f'sweep: note: {never} of {len(points)} configurations have V_e = 0 (gravity off, '
               f'no equilibrium_speed given) and cannot reach equilibrium: they run to --t-end '
               f'{args.t_end:g} s', file=sys.stderr)
-    show = args.progress == 'on' or (args.progress == 'auto' and len(points) >= 100
-                                     and sys.stderr.isatty())
-    bar = ProgressBar(sys.stderr, show)
+    bar = _progress_bar(args, len(points))
     scan_plan = ScanPlan([p.config for p in points], args.dt, args.t_end, STATE_TIME,
                          STATE_TIME)
     try:
         result = _run_scan(args, scan_plan, bar)
     except cluster.DaskError as error:
-        for stream in outputs:
-            if stream:
-                _discard(stream)
-        print(f'sweep: error: --dask-scheduler: {error}', file=sys.stderr)
-        return 2
+        return _refuse_scheduler(outputs, error)
     finally:
         bar.close()
     json_out, csv_out = outputs
@@ -489,6 +483,22 @@ def _run_scan(args, plan, progress):
         return parts[0]
     return batch.BatchResult.merge(parts, [np.arange(lo, hi) for lo, hi in bounds],
                                    plan.configs)
+
+
+def _progress_bar(args, count):
+    """Return the progress bar of ``count`` configurations as ``--progress`` asks (auto: 100+)."""
+    show = args.progress == 'on' or (args.progress == 'auto' and count >= 100
+                                     and sys.stderr.isatty())
+    return ProgressBar(sys.stderr, show)
+
+
+def _refuse_scheduler(outputs, error):
+    """Remove the opened outputs and print the unreachable scheduler's one line; return 2."""
+    for stream in outputs:
+        if stream:
+            _discard(stream)
+    print(f'sweep: error: --dask-scheduler: {error}', file=sys.stderr)
+    return 2
 
 
 def _discard(stream):
@@ -578,19 +588,13 @@ def _main_ground(parser, args, cases):
     _check_ground_steps(parser, args, points, bounds)
     outputs = [_open(parser, '--json', args.json) if args.json else None,
                _open(parser, '--csv', args.csv) if args.csv else None]
-    show = args.progress == 'on' or (args.progress == 'auto' and len(points) >= 100
-                                     and sys.stderr.isatty())
-    bar = ProgressBar(sys.stderr, show)
+    bar = _progress_bar(args, len(points))
     try:
         with cluster.Runner.from_args(args) as runner:
             results = drops.fly_all(points, plan, progress=bar, engine=args.engine,
                                     chunk_size=args.chunk_size, runner=runner)
     except cluster.DaskError as error:
-        for stream in outputs:
-            if stream:
-                _discard(stream)
-        print(f'sweep: error: --dask-scheduler: {error}', file=sys.stderr)
-        return 2
+        return _refuse_scheduler(outputs, error)
     finally:
         bar.close()
     json_out, csv_out = outputs
