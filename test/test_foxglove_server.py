@@ -14,13 +14,13 @@ import socket
 import time
 
 from foxglove.messages import FrameTransform, FrameTransforms, Quaternion, Timestamp, Vector3
-from geometry_msgs.msg import PointStamped, PoseStamped
+from geometry_msgs.msg import PoseStamped
 from helpers.foxglove_client import FoxgloveClient, free_port
 from helpers.sim_node_harness import node_and_peer, SimNodeProcess
 from mcap.reader import make_reader
 from para2body_ros.physics import Phase, table1
 from para2body_ros.physics.spatial import SpatialSimulator
-from para2body_ros.recording import message_definition, qos
+from para2body_ros.recording import message_definition
 from para2body_ros.recording.reader import RunLog
 from para2body_ros.ros import cdr, conversions
 from para2body_ros.ros.sim_node import OUTPUTS, STATE_QOS
@@ -378,11 +378,7 @@ def test_a_carp_published_on_carp_is_drawn_in_markers(tmp_path):
     """A CARP on the latched carp topic (as carp_release publishes it) joins the markers."""
     params = {'record': False, 'auto_release_time': -1.0, 'target_x': 250.0}
     with node_and_peer(tmp_path, params) as (node, peer):
-        carp = peer.node.create_publisher(PointStamped, 'carp', qos.LATCHED_STATE.to_rclpy())
-        msg = PointStamped()
-        msg.header.frame_id = 'map'
-        msg.point.x, msg.point.y, msg.point.z = -80.0, 12.0, 457.2
-        carp.publish(msg)
+        peer.publish_carp(-80.0, 12.0, 457.2)
         peer.wait_for_node(node)
 
         def carp_marker():

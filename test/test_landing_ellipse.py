@@ -21,7 +21,6 @@ import numpy as np
 from para2body_ros.physics import table1
 from para2body_ros.physics.landing_ellipse import DispersionFileError, read_summary
 from para2body_ros.physics.spatial import SpatialSimulator
-from para2body_ros.recording import qos
 from para2body_ros.ros import conversions
 from para2body_ros.ros.sim_node import SimNode
 from para2body_ros.studies import montecarlo as mc
@@ -249,11 +248,7 @@ def test_the_ellipses_reach_dds_the_log_and_foxglove(tmp_path):
               'record_dir': str(tmp_path / 'runs'), 'auto_release_time': -1.0,
               'real_time_factor': 1.0}
     with node_and_peer(tmp_path, params) as (node, peer):
-        carp = peer.node.create_publisher(PointStamped, 'carp', qos.LATCHED_STATE.to_rclpy())
-        msg = PointStamped()
-        msg.header.frame_id = 'map'
-        msg.point.x, msg.point.y, msg.point.z = -80.0, 12.0, 457.2
-        carp.publish(msg)
+        peer.publish_carp(-80.0, 12.0, 457.2)
         peer.wait_for_node(node)
         client = FoxgloveClient(f'ws://127.0.0.1:{port}', timeout=TIMEOUT_S)
         try:

@@ -29,6 +29,27 @@ class InvalidConfigError(Para2BodyError, ValueError):
         super().__init__(f'{field} = {shown} is out of range: accepted {accepted}')
 
 
+class ConfigFileError(InvalidConfigError):
+    """A file named by a configuration field cannot be read or used; the message is one line."""
+
+    def __init__(self, field, path, problem, message):
+        """
+        Describe what is wrong with the file named by ``field``.
+
+        :param field: the field that names the file ('wind_profile_file').
+        :param path: the file.
+        :param problem: what is wrong and what is accepted, as a phrase.
+        :param message: the whole one-line message.
+        """
+        self.field = field
+        self.value = str(path)
+        self.unit = ''
+        self.accepted = problem
+        self.given = None
+        self.path = str(path)
+        Para2BodyError.__init__(self, message)
+
+
 class CommandRejectedError(Para2BodyError):
     """A command (release, reefing cut) does not apply in the simulator's current phase."""
 

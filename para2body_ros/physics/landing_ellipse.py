@@ -11,7 +11,7 @@ import dataclasses
 import json
 import math
 
-from para2body_ros.physics.errors import InvalidConfigError, Para2BodyError
+from para2body_ros.physics.errors import ConfigFileError
 
 MAP_EXTENT_M = 1.0e6
 """Largest |east| or |north| of the mean point, and largest semi-axis, in m."""
@@ -40,7 +40,7 @@ class LandingEllipse:
     probability: float
 
 
-class DispersionFileError(InvalidConfigError):
+class DispersionFileError(ConfigFileError):
     """A dispersion summary file cannot be read or lacks the ellipses; one line, naming it."""
 
     def __init__(self, path, problem):
@@ -50,13 +50,8 @@ class DispersionFileError(InvalidConfigError):
         :param path: the file.
         :param problem: what is wrong and what is accepted, as a phrase.
         """
-        self.field = 'dispersion_summary_file'
-        self.value = str(path)
-        self.unit = ''
-        self.accepted = problem
-        self.given = None
-        self.path = str(path)
-        Para2BodyError.__init__(self, f'dispersion summary {path}: {problem}')
+        super().__init__('dispersion_summary_file', path, problem,
+                         f'dispersion summary {path}: {problem}')
 
 
 _HINT = 'accepted: the JSON of montecarlo --summary, with at least 2 drops landed'

@@ -17,7 +17,7 @@ import operator
 import numpy as np
 import yaml
 
-from .errors import InvalidConfigError, Para2BodyError
+from .errors import ConfigFileError, InvalidConfigError
 from .units import FT
 
 
@@ -172,7 +172,7 @@ class CompositeWind(WindModel):
         return f'CompositeWind({list(self.parts)!r})'
 
 
-class WindFileError(InvalidConfigError):
+class WindFileError(ConfigFileError):
     """A wind profile file cannot be read or parsed; the message names the file and the row."""
 
     def __init__(self, path, where, problem):
@@ -183,15 +183,9 @@ class WindFileError(InvalidConfigError):
         :param where: the place in it ('line 4', 'row 2'), or '' for the whole file.
         :param problem: what is wrong and what is accepted, as a phrase.
         """
-        self.field = 'wind_profile_file'
-        self.value = str(path)
-        self.unit = ''
-        self.accepted = problem
-        self.given = None
-        self.path = str(path)
         self.where = where
         place = f'{path}, {where}' if where else f'{path}'
-        Para2BodyError.__init__(self, f'wind profile {place}: {problem}')
+        super().__init__('wind_profile_file', path, problem, f'wind profile {place}: {problem}')
 
 
 _COMPONENT_KEYS = ('altitude_m', 'east_mps', 'north_mps')

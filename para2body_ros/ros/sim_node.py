@@ -257,8 +257,7 @@ class SimNode(Node):
             self._new_run('start')
         self._rate = diagnostics.RateMeter(time.monotonic_ns(), self.now_ns)
         self.create_timer(DIAGNOSTICS_PERIOD_S, self._publish_diagnostics, clock=self._steady)
-        self.create_timer(WIND_FILE_PERIOD_S, self._check_wind_file, clock=self._steady)
-        self.create_timer(WIND_FILE_PERIOD_S, self._check_dispersion_file, clock=self._steady)
+        self.create_timer(WIND_FILE_PERIOD_S, self._check_files, clock=self._steady)
         self._gate = parameter_gate.ParameterGate(self, self._apply_changes)
         self._reschedule()
         self._log_start()
@@ -489,6 +488,11 @@ class SimNode(Node):
         self._emit({'event': 'wind', 'run': self._run, 't': self.now_ns / NS,
                     'run_time': self._sim.t, 'phase': self._sim.phase.value,
                     'wind': repr(self._wind), 'changes': changes, 'reason': reason})
+
+    def _check_files(self):
+        """Take the wind profile and dispersion summary files again if they changed on disk."""
+        self._check_wind_file()
+        self._check_dispersion_file()
 
     def _check_wind_file(self):
         """Read the wind profile file again if it changed on disk (a wall-clock timer)."""

@@ -20,7 +20,9 @@ import subprocess
 import sys
 import time
 
+from geometry_msgs.msg import PointStamped
 from helpers.env import make_ros_env
+from para2body_ros.recording.qos import LATCHED_STATE
 from para2body_ros.ros.sim_node import COMMAND_QOS, OUTPUTS
 from rcl_interfaces.srv import GetParameters, SetParameters, SetParametersAtomically
 import rclpy
@@ -210,6 +212,15 @@ class Peer:
         """Wait until ``count`` events of ``kind`` have arrived; return the last one."""
         self.spin_until(lambda: len(self.events(kind)) >= count, timeout, f'event {kind}')
         return self.events(kind)[count - 1]
+
+    def publish_carp(self, x, y, z):
+        """Publish a CARP in ``map`` on the latched ``carp`` topic, as carp_release does."""
+        self._carp = self.node.create_publisher(PointStamped, 'carp',
+                                                LATCHED_STATE.to_rclpy())
+        msg = PointStamped()
+        msg.header.frame_id = 'map'
+        msg.point.x, msg.point.y, msg.point.z = x, y, z
+        self._carp.publish(msg)
 
     def close(self):
         """Destroy the node, the executor and the context (idempotent)."""
