@@ -39,6 +39,7 @@ os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'  # never leave this ma
 os.environ.pop('ROS_LOCALHOST_ONLY', None)
 os.environ.setdefault('ROS_DOMAIN_ID', '96')  # a domain of its own, clear of the default 0
 
+from para2body_ros.physics import Phase  # noqa: E402
 from para2body_ros.ros import cdr  # noqa: E402
 from para2body_ros.ros.sim_node import SimNode  # noqa: E402
 import rclpy  # noqa: E402
@@ -238,6 +239,8 @@ def run(port, topics=None, client_code=RAW_CLIENT):
         if not line.startswith('subscribed'):
             raise RuntimeError(f'the client did not subscribe: {line!r}')
         time.sleep(0.3)  # the subscriptions reach the server
+        bridge = None if node._foxglove is None else node._foxglove.pid
+        bridge0 = 0.0 if bridge is None else process_cpu_s(bridge)
         busy0 = machine_busy_s()
         start, thread0, cpu0 = time.perf_counter(), time.thread_time(), os.times()
         while not node.paused:
@@ -246,6 +249,7 @@ def run(port, topics=None, client_code=RAW_CLIENT):
         thread = time.thread_time() - thread0
         cpu1 = os.times()
         busy = machine_busy_s() - busy0
+        bridge_s = 0.0 if bridge is None else process_cpu_s(bridge) - bridge0
         process = cpu1.user + cpu1.system - cpu0.user - cpu0.system
         sim_s = node.now_ns / 1e9
         time.sleep(0.3)
@@ -257,9 +261,10 @@ def run(port, topics=None, client_code=RAW_CLIENT):
         client_s = counts.pop('cpu_s')
         if not port:
             counts = None
-        others = max(0.0, busy - process - client_s) / wall
+        others = max(0.0, busy - process - bridge_s - client_s) / wall
         return {'wall': wall / sim_s, 'thread': thread / sim_s, 'process': process / sim_s,
-                'client': client_s / sim_s, 'others': others}, counts
+                'bridge': bridge_s / sim_s, 'client': client_s / sim_s,
+                'others': others}, counts
     finally:
         if client is not None and client.poll() is None:
             client.kill()
@@ -305,6 +310,111 @@ def per_publish_cost(client_code=RAW_CLIENT, publishes=20_000, repeat=5):
         node.destroy_node()
 
 
+SLICE_ALTITUDE_M = 9000.0
+"""Release altitude of the slices' drops (in the troposphere): some 950 s of fall, more than
+the default slices take (61 of 10 s)."""
+
+LABELS = ('off', 'layout', 'all')
+
+ORDERS = list(itertools.permutations(LABELS))
+"""Every order in turn: each label follows each of the others as often."""
+
+
+def process_cpu_s(pid):
+    """Return the CPU seconds process ``pid`` has used so far (``/proc/<pid>/stat``)."""
+    with open(f'/proc/{pid}/stat') as stream:
+        fields = stream.read().rsplit(')', 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf('SC_CLK_TCK')
+
+
+def _fly(node, executor, sim_s):
+    """Fly ``node`` flat out for ``sim_s`` of sim time; return wall and thread CPU per sim s."""
+    start_ns = node.now_ns
+    end_ns = start_ns + round(sim_s * 1e9)
+    wall0, thread0 = time.perf_counter(), time.thread_time()
+    while node.now_ns < end_ns:
+        executor.spin_once(timeout_sec=0.1)
+    wall, thread = time.perf_counter() - wall0, time.thread_time() - thread0
+    if node._sim.phase is Phase.LANDED:
+        raise RuntimeError('the drop landed before the last slice: fewer rounds or shorter '
+                           'slices')
+    flown_s = (node.now_ns - start_ns) / 1e9
+    return {'wall': wall / flown_s, 'thread': thread / flown_s}
+
+
+def sliced(rounds, slice_sim_s, client_code, settle_s=0.05):
+    """
+    Fly the three (off, layout, all) side by side, in turn, a slice of sim time each.
+
+    Three nodes in namespaces of their own live in this process at once, the two served ones
+    each with its client connected and subscribed; a round flies each one ``slice_sim_s`` of
+    sim time flat out, in one of the six orders, after a pause of ``settle_s`` in which the
+    last slice's messages reach its client. So each served slice has its baseline a fraction
+    of a second away, and the machine's slower swings (seconds long) fall on both alike.
+
+    :returns: ``(rounds, totals)``: per round ``{label: {'wall', 'thread'}}`` (s per sim s),
+        and per served label its client's tally and the CPU of its client and server process
+        (s per sim s, over all its slices).
+    """
+    layout = layout_topics()
+    nodes, clients = {}, {}
+    try:
+        for label in LABELS:
+            port = 0 if label == 'off' else free_port()
+            node = SimNode(namespace='/' + label, parameter_overrides=[
+                Parameter('real_time_factor', value=0.0),
+                Parameter('release_altitude_m', value=SLICE_ALTITUDE_M),
+                Parameter('publish_rate_hz', value=50.0), Parameter('step_size_s', value=0.001),
+                Parameter('record', value=False), Parameter('foxglove_port', value=port)])
+            executor = SingleThreadedExecutor()
+            executor.add_node(node)
+            nodes[label] = (node, executor)
+            if port:
+                topics = None if label == 'all' else [f'/{label}{t}' for t in layout]
+                client = subprocess.Popen(
+                    [sys.executable, '-c', client_code, f'ws://127.0.0.1:{port}',
+                     json.dumps(topics)], stdout=subprocess.PIPE, text=True)
+                clients[label] = client
+                line = client.stdout.readline()
+                if not line.startswith('subscribed'):
+                    raise RuntimeError(f'the client did not subscribe: {line!r}')
+        time.sleep(0.3)  # the subscriptions reach the servers
+        for label in LABELS:  # warm-up: the first publishes of each
+            _fly(*nodes[label], slice_sim_s)
+        served = [label for label in LABELS if label in clients]
+        bridge0 = {label: process_cpu_s(nodes[label][0]._foxglove.pid) for label in served}
+        sim0 = {label: nodes[label][0].now_ns for label in served}
+        figures = []
+        for i in range(rounds):
+            figures.append({})
+            for label in ORDERS[i % len(ORDERS)]:
+                time.sleep(settle_s)
+                figures[-1][label] = _fly(*nodes[label], slice_sim_s)
+        time.sleep(settle_s)
+        totals = {}
+        for label in served:
+            node = nodes[label][0]
+            sim_s = (node.now_ns - sim0[label]) / 1e9
+            totals[label] = {'bridge': (process_cpu_s(node._foxglove.pid) - bridge0[label])
+                             / sim_s}
+        for label, client in clients.items():
+            client.terminate()
+            out, _ = client.communicate(timeout=30)
+            counts = json.loads(out.strip().splitlines()[-1])
+            # The client's CPU from its subscription on, the warm-up and pauses included.
+            totals[label]['client'] = counts.pop('cpu_s') / (
+                nodes[label][0].now_ns / 1e9)
+            totals[label]['counts'] = counts
+        return figures, totals
+    finally:
+        for client in clients.values():
+            if client.poll() is None:
+                client.kill()
+        for node, executor in nodes.values():
+            executor.shutdown()
+            node.destroy_node()
+
+
 def quantiles(values):
     """Return the (minimum, lower quartile, median, upper quartile, maximum) of ``values``."""
     ordered = sorted(values)
@@ -325,66 +435,100 @@ def _spread(values, scale=1.0, digits=3):
             f'range {low:.{digits}f}-{high:.{digits}f})')
 
 
-def main():
-    parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
-    parser.add_argument('--rounds', '--repeat', type=int, default=11,
-                        help='rounds of (off, layout, all), default 11')
-    parser.add_argument('--client', choices=sorted(CLIENTS), default='raw',
-                        help='the Foxglove client: raw socket (default) or websockets')
-    args = parser.parse_args()
-    layout = layout_topics()
-    labels = ('off', 'layout', 'all')
-    # Every order in turn: each run follows each of the others as often (a rotation alone
-    # would always put layout after off, all after layout).
-    orders = list(itertools.permutations(labels))
-    configs = {'off': (False, None), 'layout': (True, layout), 'all': (True, None)}
-    rounds = []
-    rclpy.init()
-    print(f'load average before: {os.getloadavg()[0]:.2f} (1 min), '
-          f'{os.cpu_count()} cores; client {args.client}', flush=True)
-    try:
-        run(0)  # warm-up: imports, first DDS participant
-        per_publish = per_publish_cost(CLIENTS[args.client])
-        for i in range(args.rounds):
-            order = orders[i % len(orders)]
-            figures, text = {}, []
-            for label in order:
-                serve, topics = configs[label]
-                figures[label], counts = run(free_port() if serve else 0, topics,
-                                             CLIENTS[args.client])
-                text.append(f'{label} {figures[label]["wall"] * 1e3:6.2f} ms/sim s '
-                            f'(others {figures[label]["others"]:.1f} cores'
-                            + (f', client got {counts["messages"]} messages' if counts else '')
-                            + ')')
-            rounds.append(figures)
-            print(f'  round {i + 1:2d}: ' + ', '.join(text), flush=True)
-    finally:
-        rclpy.try_shutdown()
-
-    print(f'load average after: {os.getloadavg()[0]:.2f} (1 min)')
-    print('As fast as possible, case 1 to the ground, 1 ms step, topics 50 Hz, /clock 1000 Hz, '
-          f'no recording; {len(rounds)} rounds, medians:')
-    for label in labels:
-        column = [r[label] for r in rounds]
-        print(f'  {label:6s} wall {_spread([c["wall"] for c in column], 1e3, 2)} ms/sim s')
-        print(f'         node thread CPU {_spread([c["thread"] for c in column], 1e3, 2)}, '
-              f'process CPU {_spread([c["process"] for c in column], 1e3, 2)}, '
-              f'client CPU {_spread([c["client"] for c in column], 1e3, 2)} ms/sim s; '
-              f'others {_spread([c["others"] for c in column], 1.0, 2)} cores')
-    off_thread = quantiles([r['off']['thread'] for r in rounds])[2]
-    print(f'Node thread per state publish served (best of 5): {per_publish * 1e6:.2f} us, i.e. '
-          f'{per_publish * 50 * 1e3:.3f} ms per sim s at 50 Hz = '
-          f'{per_publish * 50 / off_thread * 100:.1f} % of the baseline node thread')
+def _report_ratios(rounds, figures):
     print("Per-round ratios to the same round's baseline (off):")
     for label in ('layout', 'all'):
-        for figure, name in (('wall', 'wall time'), ('thread', 'node thread CPU'),
-                             ('process', 'process CPU')):
+        for figure, name in figures:
             ratios = [r[label][figure] / r['off'][figure] for r in rounds]
             goal = ''
             if figure == 'wall':
                 goal = ('  goal <= 1.10: ' + ('met' if quantiles(ratios)[2] <= 1.10
                                               else 'NOT met'))
             print(f'  {label:6s} {name:16s} {_spread(ratios)}{goal}')
+
+
+def main_slices(args):
+    """Run :func:`sliced` and print its figures."""
+    client = CLIENTS[args.client]
+    run(0)  # warm-up: imports, first DDS participant
+    rounds, totals = sliced(args.rounds, args.slice, client)
+    print(f'load average after: {os.getloadavg()[0]:.2f} (1 min)')
+    print(f'Side by side, in turn: slices of {args.slice:g} sim s flat out (case 1 released '
+          f'at {SLICE_ALTITUDE_M:.0f} m, 1 ms step, topics 50 Hz, /clock 1000 Hz, no '
+          f'recording); {len(rounds)} rounds, medians:')
+    for label in LABELS:
+        column = [r[label] for r in rounds]
+        print(f'  {label:6s} wall {_spread([c["wall"] for c in column], 1e3, 2)} ms/sim s')
+        text = f'node thread CPU {_spread([c["thread"] for c in column], 1e3, 2)} ms/sim s'
+        if label in totals:
+            total = totals[label]
+            text += (f'; server process CPU {total["bridge"] * 1e3:.2f}, client CPU '
+                     f'{total["client"] * 1e3:.2f} ms/sim s, client got '
+                     f'{total["counts"]["messages"]} messages')
+        print(f'         {text}')
+    _report_ratios(rounds, (('wall', 'wall time'), ('thread', 'node thread CPU')))
+
+
+def main_runs(args):
+    """Run whole drops, :func:`run`, in rounds; print their figures."""
+    layout = layout_topics()
+    configs = {'off': (False, None), 'layout': (True, layout), 'all': (True, None)}
+    rounds = []
+    run(0)  # warm-up: imports, first DDS participant
+    per_publish = per_publish_cost(CLIENTS[args.client])
+    for i in range(args.rounds):
+        order = ORDERS[i % len(ORDERS)]
+        figures, text = {}, []
+        for label in order:
+            serve, topics = configs[label]
+            figures[label], counts = run(free_port() if serve else 0, topics,
+                                         CLIENTS[args.client])
+            text.append(f'{label} {figures[label]["wall"] * 1e3:6.2f} ms/sim s '
+                        f'(others {figures[label]["others"]:.1f} cores'
+                        + (f', client got {counts["messages"]} messages' if counts else '')
+                        + ')')
+        rounds.append(figures)
+        print(f'  round {i + 1:2d}: ' + ', '.join(text), flush=True)
+    print(f'load average after: {os.getloadavg()[0]:.2f} (1 min)')
+    print('Whole drops: case 1 to the ground, as fast as possible, 1 ms step, topics 50 Hz, '
+          f'/clock 1000 Hz, no recording; {len(rounds)} rounds, medians:')
+    for label in LABELS:
+        column = [r[label] for r in rounds]
+        print(f'  {label:6s} wall {_spread([c["wall"] for c in column], 1e3, 2)} ms/sim s')
+        text = (f'node thread CPU {_spread([c["thread"] for c in column], 1e3, 2)}, '
+                f'process CPU {_spread([c["process"] for c in column], 1e3, 2)}, ')
+        if label != 'off':
+            text += f'server process CPU {_spread([c["bridge"] for c in column], 1e3, 2)}, '
+        print(f'         {text}client CPU {_spread([c["client"] for c in column], 1e3, 2)} '
+              f'ms/sim s; others {_spread([c["others"] for c in column], 1.0, 2)} cores')
+    off_thread = quantiles([r['off']['thread'] for r in rounds])[2]
+    print(f'Node thread per state publish served (best of 5): {per_publish * 1e6:.2f} us, i.e. '
+          f'{per_publish * 50 * 1e3:.3f} ms per sim s at 50 Hz = '
+          f'{per_publish * 50 / off_thread * 100:.1f} % of the baseline node thread')
+    _report_ratios(rounds, (('wall', 'wall time'), ('thread', 'node thread CPU'),
+                            ('process', 'process CPU')))
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
+    parser.add_argument('--mode', choices=('slices', 'runs'), default='slices',
+                        help='slices of the three side by side (default), or whole drops')
+    parser.add_argument('--rounds', '--repeat', type=int, default=None,
+                        help='rounds of (off, layout, all): default 60 slices, 11 runs')
+    parser.add_argument('--slice', type=float, default=10.0,
+                        help='sim seconds per slice (slices mode), default 10')
+    parser.add_argument('--client', choices=sorted(CLIENTS), default='raw',
+                        help='the Foxglove client: raw socket (default) or websockets')
+    args = parser.parse_args()
+    if args.rounds is None:
+        args.rounds = 60 if args.mode == 'slices' else 11
+    rclpy.init()
+    print(f'load average before: {os.getloadavg()[0]:.2f} (1 min), '
+          f'{os.cpu_count()} cores; client {args.client}', flush=True)
+    try:
+        (main_slices if args.mode == 'slices' else main_runs)(args)
+    finally:
+        rclpy.try_shutdown()
 
 
 if __name__ == '__main__':

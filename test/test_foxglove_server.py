@@ -9,7 +9,9 @@ where it compares, subscribes over DDS as a ROS peer and reads the recorded MCAP
 
 import copy
 import math
+import os
 from pathlib import Path
+import signal
 import socket
 import time
 
@@ -53,6 +55,53 @@ def _stamp(data):
     """Return the header stamp of a PoseStamped's CDR, in ns."""
     stamp = deserialize_message(data, PoseStamped).header.stamp
     return stamp.sec * NS + stamp.nanosec
+
+
+def _bridge_pid(node, timeout=TIMEOUT_S):
+    """Return the pid of the node's Foxglove server process (a descendant of the node)."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        parents = {}
+        for entry in Path('/proc').iterdir():
+            if entry.name.isdigit():
+                try:
+                    stat = (entry / 'stat').read_text().rsplit(')', 1)[1].split()
+                    command = (entry / 'cmdline').read_bytes()
+                except OSError:
+                    continue
+                parents[int(entry.name)] = (int(stat[1]), command)
+        for pid, (parent, command) in parents.items():
+            ancestor = parent
+            while ancestor in parents and ancestor != node.process.pid:
+                ancestor = parents[ancestor][0]
+            if ancestor == node.process.pid and b'foxglove_bridge' in command:
+                return pid
+        time.sleep(0.1)
+    raise AssertionError(f'no Foxglove server process under sim_node; log:\n{node.log()}')
+
+
+def _ended(pid):
+    """Whether process ``pid`` has ended (gone, or a zombie nobody reaped yet)."""
+    try:
+        return Path(f'/proc/{pid}/stat').read_text().rsplit(')', 1)[1].split()[0] == 'Z'
+    except OSError:
+        return True
+
+
+def _wait_until(predicate, timeout, what):
+    deadline = time.monotonic() + timeout
+    while not predicate():
+        assert time.monotonic() < deadline, f'{what} not within {timeout} s'
+        time.sleep(0.05)
+
+
+def _frames_file(tmp_path):
+    """Return the ``(log time, data)`` of the run's transforms file (read to its summary)."""
+    (frames_file,) = sorted(Path(tmp_path / 'runs').glob('*_0001/*_foxglove_frames.mcap'))
+    with open(frames_file, 'rb') as stream:
+        reader = make_reader(stream)
+        assert reader.get_summary() is not None, 'the file has no summary: not finished'
+        return [(m.log_time, m.data) for _, _, m in reader.iter_messages()]
 
 
 def _response(answer, srv_type):
@@ -418,3 +467,69 @@ def test_a_namespaced_node_serves_its_resolved_names(tmp_path):
             client.close()
     finally:
         assert node.close() == 0
+
+
+def test_a_killed_node_ends_its_server_and_leaves_the_transforms_file_finished(tmp_path):
+    """SIGKILL to sim_node: the server process ends too, and its transforms file is whole."""
+    port = free_port()
+    node = SimNodeProcess(tmp_path, _params(tmp_path, port, record_foxglove_frames=True))
+    try:
+        client = FoxgloveClient(f'ws://127.0.0.1:{port}', timeout=TIMEOUT_S)
+        try:
+            client.wait_for_channels({'/frames'}, TIMEOUT_S)
+            client.subscribe('/frames')
+            client.wait_for(lambda: len(client.messages['/frames']) >= 20, TIMEOUT_S,
+                            '20 transforms')
+            bridge = _bridge_pid(node)
+            node.process.kill()
+            node.process.wait(timeout=TIMEOUT_S)
+            _wait_until(lambda: _ended(bridge), 20.0, 'the end of the server process')
+        finally:
+            client.close()
+    finally:
+        node.close()
+    served = client.messages['/frames']
+    recorded = _frames_file(tmp_path)
+    assert len(recorded) >= len(served)
+    assert set(served) <= set(recorded)
+
+
+def test_a_lost_server_process_is_logged_and_the_simulation_goes_on(tmp_path):
+    """The server process killed: one error line, and the node runs and stops as before."""
+    port = free_port()
+    with node_and_peer(tmp_path, _params(tmp_path, port, record=False)) as (node, peer):
+        peer.wait_for_node(node)
+        os.kill(_bridge_pid(node), signal.SIGKILL)
+        log = node.wait_for_log('no live view from now on', TIMEOUT_S)
+        count = len(peer.received['cargo/pose'])
+        peer.spin_until(lambda: len(peer.received['cargo/pose']) > count + 10, TIMEOUT_S,
+                        'cargo poses after the loss')
+        assert node.process.poll() is None
+        assert node.close() == 0
+    lines = [line for line in log.splitlines() if 'no live view' in line]
+    assert len(lines) == 1 and 'the server process ended' in lines[0], log
+    assert 'Traceback' not in node.log()
+
+
+def test_ctrl_c_to_the_process_group_finishes_the_transforms_file(tmp_path):
+    """
+    SIGINT to the node and its server process (a terminal's Ctrl-C): a clean stop, file whole.
+
+    Without a port the server process only records the transforms.
+    """
+    node = SimNodeProcess(tmp_path, _params(tmp_path, 0, record_foxglove_frames=True,
+                                            auto_release_time=0.2))
+    try:
+        bridge = _bridge_pid(node)
+        node.wait_for_log('release at t =', TIMEOUT_S)
+        time.sleep(1.0)
+        os.kill(bridge, signal.SIGINT)
+        node.process.send_signal(signal.SIGINT)
+        assert node.process.wait(timeout=TIMEOUT_S) == 0, node.log()
+        _wait_until(lambda: _ended(bridge), 20.0, 'the end of the server process')
+    finally:
+        node.close()
+    recorded = _frames_file(tmp_path)
+    assert len(recorded) >= 10
+    assert [t for t, _ in recorded] == sorted(t for t, _ in recorded)
+    assert 'Traceback' not in node.log()

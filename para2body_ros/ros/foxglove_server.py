@@ -1,15 +1,18 @@
 """
-The live view of ``sim_node`` in Foxglove: a Foxglove WebSocket server inside the node.
+The live view of ``sim_node`` in Foxglove: a Foxglove WebSocket server beside the node.
 
-The Foxglove SDK (PyPI ``foxglove-sdk``) runs the server in the node's process, on threads of
-its own. :class:`FoxgloveServer` gives it:
+The Foxglove SDK (PyPI ``foxglove-sdk``) runs the server in a process of the node's own, the
+bridge (:mod:`.foxglove_bridge`), fed over a pipe (:mod:`.foxglove_wire`): an SDK call holds
+the interpreter's lock for all its work, and flat out the node publishes some 40,000 messages
+per second of wall time, so in the node's process those calls would take turns with the
+simulation. :class:`FoxgloveServer` gives the bridge:
 
 * one channel per topic the node publishes, named like the resolved ROS topic, with message
   encoding ``cdr`` and the ``ros2msg`` schema the recorder writes
   (:func:`~para2body_ros.recording.schemas.message_definition`), carrying the very bytes the
   node published and recorded (:meth:`FoxgloveServer.write`);
-* the sim time, as the protocol's time messages (at most one per :data:`SEND_PERIOD_S` of
-  wall time: they share the control queue that, when full, disconnects a client);
+* the sim time, as the protocol's time messages (at most one per
+  :data:`~.foxglove_wire.SEND_PERIOD_S` of wall time);
 * the transforms ``map`` -> ``cargo``, ``parachute``, ``aircraft`` as Foxglove
   ``FrameTransforms`` on a channel of their own (:data:`FRAMES_TOPIC`), which the 3D panel
   needs to follow a body, optionally recorded in a second MCAP file of the run's bag directory;
@@ -20,50 +23,39 @@ its own. :class:`FoxgloveServer` gives it:
   ``foxglove_allow_commands`` is true, every service call and parameter change is refused.
 
 The node thread only appends each publish to an outbox (one entry for the state's 13 topics);
-a sender thread hands the outbox to the SDK every :data:`SEND_PERIOD_S`, skipping the channels
-nobody subscribed to (while no client subscribed to anything, the node thread skips the outbox
-too). A slow client loses its oldest messages (the SDK's per-client
-backlog of :data:`MESSAGE_BACKLOG` messages); the simulator never waits for it, and the node
-logs a warning when it happens. README, section "Foxglove live view".
+a sender thread pickles the outbox into one message to the bridge every period (while nothing
+listens, the node thread skips the outbox too). A slow client loses its oldest messages (the
+SDK's per-client backlog of :data:`~.foxglove_wire.MESSAGE_BACKLOG` messages); the simulator
+never waits for it, and the node logs a warning when it happens. README, section "Foxglove
+live view".
 """
 
 import collections
 import inspect
-import logging
 import os
 import re
-import struct
+import subprocess
+import sys
 import threading
-import time
 
-import foxglove
-from foxglove import Capability, MessageSchema, Schema, Service, ServiceSchema
-from foxglove.channels import FrameTransformsChannel
-from foxglove.messages import FrameTransform, FrameTransforms, Quaternion, Timestamp, Vector3
-from foxglove.websocket import ServerListener, StatusLevel
+import para2body_ros
 from para2body_ros.recording import schemas
 from para2body_ros.recording.bag import FOXGLOVE_FRAMES_SUFFIX
 from para2body_ros.recording.errors import RecordingError
+from para2body_ros.ros import foxglove_wire as wire
 from rclpy.exceptions import ParameterException
 from rclpy.parameter import Parameter as RosParameter
 from rclpy.serialization import deserialize_message, serialize_message
-
-SEND_PERIOD_S = 0.005
-"""Wall-time period of the sender thread: it hands the node's messages to the SDK in bursts
-and sends the latest sim time after each (at most 200 time messages per second)."""
 
 OUTBOX_LIMIT = 10_000
 """Publishes held for the sender thread (one entry for one topic's message, or for the state's
 messages of one sim time); beyond, the oldest are dropped (with a warning)."""
 
-MESSAGE_BACKLOG = 1024
-"""Messages the SDK queues per client before it drops the oldest."""
+START_TIMEOUT_S = 30.0
+"""Longest wait for the bridge process to start its server."""
 
-CALL_TIMEOUT_S = 60.0
-"""Longest wait of a Foxglove request for the node's executor thread."""
-
-SLOW_CLIENT_WARNING_PERIOD_S = 10.0
-"""Shortest wall time between two slow-client warnings."""
+STOP_TIMEOUT_S = 10.0
+"""Longest wait for the bridge process to finish (its transforms file) and end."""
 
 FRAMES_TOPIC = 'frames'
 """The channel of the ``map`` -> body transforms (resolved in the node's namespace)."""
@@ -71,16 +63,7 @@ FRAMES_TOPIC = 'frames'
 FRAMES_FILE_SUFFIX = FOXGLOVE_FRAMES_SUFFIX
 """Name of the transforms' MCAP file in a bag directory: ``<run name>_foxglove_frames.mcap``."""
 
-FRAME_POSES = {'cargo/pose': 'cargo', 'parachute/pose': 'parachute', 'aircraft/pose': 'aircraft'}
-"""The pose topics whose poses are also served as transforms, and each one's child frame."""
-
-PARENT_FRAME = 'map'
-
-SERVICE_ENCODING = 'cdr'
-"""The encoding of service requests and responses (as ROS serialises them)."""
-
-_SLOW_CLIENT_LOGGER = 'foxglove.websocket.connected_client.send_lossy'
-_sdk_logging = {'on': False}
+_POSES = frozenset({'cargo/pose', 'parachute/pose', 'aircraft/pose'})
 
 
 class FoxgloveError(Exception):
@@ -106,19 +89,6 @@ def _srv_texts(srv_type):
 _SRV_SEPARATOR = re.compile(r'^---[ \t]*\n?', re.MULTILINE)
 
 
-def service_schema(srv_type):
-    """Return the Foxglove :class:`ServiceSchema` of a ROS service type (cdr, ``ros2msg``)."""
-    package = srv_type.__module__.split('.')[0]
-    name = f'{package}/srv/{srv_type.__name__}'
-    request, response = _srv_texts(srv_type)
-    return ServiceSchema(
-        name,
-        request=MessageSchema(encoding=SERVICE_ENCODING, schema=Schema(
-            name=f'{name}_Request', encoding='ros2msg', data=request.encode())),
-        response=MessageSchema(encoding=SERVICE_ENCODING, schema=Schema(
-            name=f'{name}_Response', encoding='ros2msg', data=response.encode())))
-
-
 def decode_request(srv_type, payload):
     """
     Return the ROS request of a Foxglove service call's CDR payload.
@@ -141,7 +111,7 @@ class _ExecutorCalls:
         self._closed = False
         self._guard = node.create_guard_condition(self._run)
 
-    def call(self, function, timeout=CALL_TIMEOUT_S):
+    def call(self, function, timeout=wire.CALL_TIMEOUT_S):
         """
         Run ``function(finish)`` in the executor thread; return what it passes to ``finish``.
 
@@ -180,67 +150,22 @@ class _ExecutorCalls:
             finish(error=RuntimeError('sim_node is shutting down'))
 
 
-class _SlowClientLog(logging.Handler):
-    """Turn the SDK's "outbox full" lines into a node warning, at most once per period."""
-
-    def __init__(self):
-        super().__init__(logging.INFO)
-        self.loggers = []
-        self._next = 0.0
-
-    def emit(self, record):
-        now = time.monotonic()
-        if now < self._next:
-            return
-        self._next = now + SLOW_CLIENT_WARNING_PERIOD_S
-        client = record.getMessage().removeprefix('outbox for client ').removesuffix(' full')
-        for logger in list(self.loggers):
-            logger.warning(
-                f'Foxglove client {client} is too slow: its oldest messages are dropped '
-                f'(backlog {MESSAGE_BACKLOG} messages per client); the simulation keeps its '
-                'pace')
-
-
-_slow_client_log = _SlowClientLog()
-
-
-def _enable_sdk_logging():
-    """Route the SDK's log to Python's ``logging`` once, keeping only its slow-client lines."""
-    if _sdk_logging['on']:
-        return
-    _sdk_logging['on'] = True
-    sdk = logging.getLogger('foxglove')
-    sdk.propagate = False
-    sdk.addHandler(logging.NullHandler())
-    slow = logging.getLogger(_SLOW_CLIENT_LOGGER)
-    slow.setLevel(logging.INFO)  # the SDK says it at INFO
-    slow.addHandler(_slow_client_log)
-    root = logging.getLogger()
-    had_handlers = bool(root.handlers)
-    foxglove.set_log_level('INFO')
-    if not had_handlers and root.handlers:
-        # set_log_level configures the root logger when nothing did: leave it as it was.
-        for handler in list(root.handlers):
-            root.removeHandler(handler)
-
-
-class _Listener(ServerListener):
-    """The server's callbacks (SDK threads): latched topics and parameters."""
-
-    def __init__(self, server):
-        self._server = server
-
-    def on_subscribe(self, client, channel):
-        """Serve the channel from now on; send a latched topic's last message."""
-        self._server.subscribed(channel.id)
-
-    def on_get_parameters(self, client, param_names, request_id=None):
-        """Return the node's parameters (all when ``param_names`` is empty)."""
-        return self._server.get_parameters(param_names)
-
-    def on_set_parameters(self, client, parameters, request_id=None):
-        """Set parameters through the node's gate; return their values afterwards."""
-        return self._server.set_parameters(parameters)
+def _start_bridge():
+    """Start the bridge process; return it and the node's :class:`~.foxglove_wire.Pipe`."""
+    to_bridge, from_node = os.pipe()
+    to_node, from_bridge = os.pipe()
+    env = dict(os.environ)
+    # The package as this process imports it (a source tree, colcon's install or a venv).
+    root = os.path.dirname(os.path.dirname(os.path.abspath(para2body_ros.__file__)))
+    env['PYTHONPATH'] = os.pathsep.join(p for p in (root, env.get('PYTHONPATH')) if p)
+    try:
+        process = subprocess.Popen(
+            [sys.executable, '-m', wire.BRIDGE_MODULE, str(to_bridge), str(from_bridge)],
+            pass_fds=(to_bridge, from_bridge), stdin=subprocess.DEVNULL, env=env)
+    finally:
+        os.close(to_bridge)
+        os.close(from_bridge)
+    return process, wire.Pipe(to_node, from_node)
 
 
 class FoxgloveServer:
@@ -268,71 +193,69 @@ class FoxgloveServer:
     :param record_frames: write the transforms to ``<bag dir>/<run name>``
         :data:`FRAMES_FILE_SUFFIX` (see :meth:`start_run`).
     :raises FoxgloveError: if the server cannot start, naming the address and port.
+
+    Attributes: ``port``, the server's TCP port (``None`` without a server); ``pid``, the
+    server process's id; ``frames_topic``, the resolved name of the transforms' channel.
     """
 
     def __init__(self, node, topics, services, *, latched=(), conflated=None, host='127.0.0.1',
                  port=None, allow_commands=False, record_frames=False):
-        _enable_sdk_logging()
         self._node = node
         self._logger = node.get_logger()
         self._allow_commands = allow_commands
         self._record_frames = record_frames
         self._node_name = node.get_fully_qualified_name()
-        self._context = foxglove.Context()
-        self._channels = {}
+        self._services = dict(services)
+        channels = []
         for key, (name, msg_type) in topics.items():
             definition = schemas.message_definition(_type_name(msg_type))
-            self._channels[key] = foxglove.Channel(
-                name, message_encoding='cdr', context=self._context, schema=Schema(
-                    name=definition.name, encoding=definition.encoding,
-                    data=definition.text.encode()))
-        # The SDK's own log call of each channel: Channel.log adds type checks and reads the
-        # encoding back from the SDK each time, several times the cost of the log itself.
-        self._log = {key: channel.base.log for key, channel in self._channels.items()}
-        self._latched = dict.fromkeys(latched)
-        self._latched_by_id = {self._channels[key].id(): key for key in latched}
+            channels.append((key, name, definition.name, definition.encoding, definition.text))
         self.frames_topic = node.resolve_topic_name(FRAMES_TOPIC)
-        self._frames = FrameTransformsChannel(self.frames_topic, context=self._context)
-        self._transforms = []
-        self._transforms_ns = None
-        self._frames_writer = None
+        settings = {
+            'name': f'para2body_ros {self._node_name}', 'host': host, 'port': port,
+            'channels': channels, 'latched': list(latched), 'frames_topic': self.frames_topic,
+            'record_frames': record_frames,
+            'services': [(name, _srv_name(srv_type), *_srv_texts(srv_type))
+                         for name, (srv_type, _) in self._services.items()]}
+        self._latched = frozenset(latched)
+        self._conflated = dict(conflated or {})
+        self._conflated_ns = dict.fromkeys(self._conflated, -1)
+        self._special = frozenset(self._conflated) | self._latched
+        self._plain_keys = None
         self._calls = _ExecutorCalls(node)
         self._time_sent_ns = -1
         self._time_ns = -1  # the latest sim time written (node thread only)
         self._outbox = collections.deque()
-        self._conflated = dict(conflated or {})
-        self._conflated_ns = dict.fromkeys(self._conflated, -1)
-        self._special = frozenset(self._conflated) | frozenset(latched)
-        self._plain_keys = None
-        self._pose_slots = {}
+        self._controls = collections.deque()
         self._idle = True
+        self._broken = False
+        self._lost_lock = threading.Lock()
+        self._closing = False
         self._outbox_dropped = 0
         self._outbox_reported = 0
         self._drain_lock = threading.Lock()
         self._stopping = threading.Event()
-        self._sender = None
-        self.server = None
+        self._sender = self._reader = None
         self.port = None
+        self._process, self._pipe = _start_bridge()
+        self.pid = self._process.pid
+        try:
+            self._pipe.send(('init', settings))
+            answer = self._pipe.receive(timeout=START_TIMEOUT_S)
+        except (OSError, TimeoutError) as exc:
+            answer = ('failed', f'the server process did not start ({exc})')
+        if answer is None or answer[0] != 'ready':
+            reason = 'the server process ended' if answer is None else answer[1]
+            self._end_bridge()
+            self._calls.close()
+            raise FoxgloveError(
+                f'cannot start the Foxglove server on {host}:{port}: {reason} (choose another '
+                'foxglove_port, or 0 for no server)')
+        self.port = answer[1]
+        self._reader = threading.Thread(target=self._read_loop, name='foxglove_reader',
+                                        daemon=True)
+        self._reader.start()
         if port is not None:
-            service_list = [
-                Service(name, schema=service_schema(srv_type),
-                        handler=self._service_handler(name, srv_type, callback))
-                for name, (srv_type, callback) in services.items()]
-            try:
-                self.server = foxglove.start_server(
-                    name=f'para2body_ros {self._node_name}', host=host, port=port,
-                    context=self._context,
-                    capabilities=[Capability.Time, Capability.Services, Capability.Parameters],
-                    supported_encodings=[SERVICE_ENCODING], services=service_list,
-                    server_listener=_Listener(self), message_backlog_size=MESSAGE_BACKLOG)
-            except (RuntimeError, OSError, ValueError) as exc:
-                self._calls.close()
-                reason = str(exc).removeprefix('FoxgloveError: ')
-                raise FoxgloveError(
-                    f'cannot start the Foxglove server on {host}:{port}: {reason} (choose '
-                    'another foxglove_port, or 0 for no server)') from None
-            self.port = self.server.port
-            _slow_client_log.loggers.append(self._logger)
             node.add_post_set_parameters_callback(self._parameters_set)
             self._logger.info(
                 f'Foxglove server on ws://{host}:{self.port} (commands '
@@ -348,18 +271,15 @@ class FoxgloveServer:
         Serve one published message: ``data`` (its CDR) on ``key``'s channel at ``time_ns``.
 
         Called by the node in its executor thread right after the publish. The message only
-        joins the outbox here: the sender thread hands it to the SDK (an SDK log call costs
-        several microseconds when it must wake the SDK's own sender, a burst of them a
-        fraction of that). The poses of :data:`FRAME_POSES` also make the transforms (read
-        back from their bytes there).
+        joins the outbox here: the sender thread hands the outbox to the bridge. A latched
+        topic's message joins it even while nothing listens (the bridge keeps it for a later
+        subscriber).
         """
         if key in self._conflated:
             return
         if time_ns > self._time_ns:
             self._time_ns = time_ns
-        if key in self._latched:
-            self._latched[key] = (data, time_ns)
-        if not self._idle:
+        if not self._idle or key in self._latched:
             self._enqueue(((key,), (data,), time_ns))
 
     def write_all(self, keys, datas, time_ns):
@@ -386,43 +306,20 @@ class FoxgloveServer:
         outbox.append(entry)
 
     def _send_loop(self):
-        failed = False
-        while not self._stopping.wait(SEND_PERIOD_S):
-            try:
-                self._drain()
-            except Exception as exc:  # noqa: BLE001 - the sender must outlive one bad message
-                if not failed:
-                    self._logger.error(f'Foxglove: a message could not be served: {exc}')
-                failed = True
+        while not self._stopping.wait(wire.SEND_PERIOD_S):
+            self._drain()
 
-    def _drain(self):
-        """Hand the outbox to the SDK, then send the latest sim time (sender thread)."""
+    def _drain(self, then=None):
+        """
+        Send the outbox, the latest ``/clock``, the sim time and the control items.
+
+        :param then: a message to send right after them (before any later batch).
+        """
         with self._drain_lock:
-            # Who listens now: the SDK knows which channels have a subscriber (or a file).
-            live = {key: log for key, log in self._log.items()
-                    if self._channels[key].has_sinks()}
-            frames = self._frames.has_sinks()
-            self._idle = not live and not frames
-            every_transform = frames and self._record_frames
-            poses = {}
-            outbox = self._outbox
-            while outbox:
-                keys, datas, time_ns = outbox.popleft()
-                for key, data in zip(keys, datas):
-                    log = live.get(key)
-                    if log is not None:
-                        log(data, time_ns, None)
-                if frames:
-                    for index, child in self._poses_of(keys):
-                        if every_transform:
-                            self._add_transform((child, datas[index]), time_ns)
-                        else:
-                            poses[child] = ((child, datas[index]), time_ns)
-            self._flush_transforms()
-            if poses:
-                for values, pose_ns in poses.values():
-                    self._add_transform(values, pose_ns)
-                self._flush_transforms()
+            outbox, controls = self._outbox, self._controls
+            entries = [outbox.popleft() for _ in range(len(outbox))]
+            items = [controls.popleft() for _ in range(len(controls))]
+            clocks = []
             time_ns = self._time_ns
             for key, latest in self._conflated.items():
                 value = latest()
@@ -430,12 +327,14 @@ class FoxgloveServer:
                     continue
                 data, latest_ns = value
                 self._conflated_ns[key] = latest_ns
-                if key in live:
-                    live[key](data, latest_ns, None)
+                if not self._idle:
+                    clocks.append((key, data, latest_ns))
                 time_ns = max(time_ns, latest_ns)
-            if self.server is not None and time_ns > self._time_sent_ns:
+            if entries or items or clocks or time_ns > self._time_sent_ns:
                 self._time_sent_ns = time_ns
-                self.server.broadcast_time(time_ns)
+                self._send(('batch', entries, clocks, time_ns, items))
+            if then is not None:
+                self._send(then)
         dropped = self._outbox_dropped
         if dropped > self._outbox_reported:
             self._outbox_reported = dropped
@@ -443,97 +342,112 @@ class FoxgloveServer:
                 f'Foxglove: {dropped} messages dropped so far, the oldest first (the sender '
                 f'thread fell {OUTBOX_LIMIT} publishes behind); the simulation keeps its pace')
 
-    def _poses_of(self, keys):
-        """Return ``[(index, child frame)]`` of the :data:`FRAME_POSES` among ``keys``."""
-        slots = self._pose_slots.get(keys)
-        if slots is None:
-            slots = self._pose_slots[keys] = [(i, FRAME_POSES[key]) for i, key in
-                                              enumerate(keys) if key in FRAME_POSES]
-        return slots
+    def _send(self, message):
+        if self._broken:
+            return
+        try:
+            self._pipe.send(message)
+        except OSError as exc:
+            self._lost(exc)
 
-    def _add_transform(self, pose, time_ns):
-        """
-        Collect one body's transform; log the three of one sim time as one message.
+    def _lost(self, error=None):
+        """Stop serving after the bridge process ended; say so once (unless closing)."""
+        with self._lost_lock:
+            if self._broken:
+                return
+            self._broken = True
+        self._idle = True
+        if self._closing:
+            return
+        try:
+            how = f'exit code {self._process.wait(1.0)}'
+        except subprocess.TimeoutExpired:
+            how = f'still running, but {error}'
+        self._logger.error(f'Foxglove: the server process ended ({how}); no live view from '
+                           'now on, the simulation goes on')
 
-        :param pose: ``(child frame, PoseStamped CDR)``; the pose's seven doubles end the
-            bytes, whatever the frame id's length.
-        """
-        if time_ns != self._transforms_ns:
-            self._flush_transforms()
-            self._transforms_ns = time_ns
-        child, data = pose
-        x, y, z, qx, qy, qz, qw = _POSE.unpack_from(data, len(data) - _POSE.size)
-        self._transforms.append(FrameTransform(
-            timestamp=Timestamp(*divmod(time_ns, 1_000_000_000)), parent_frame_id=PARENT_FRAME,
-            child_frame_id=child, translation=Vector3(x=x, y=y, z=z),
-            rotation=Quaternion(x=qx, y=qy, z=qz, w=qw)))
-        if len(self._transforms) == len(FRAME_POSES):
-            self._flush_transforms()
+    # The bridge's messages (reader thread).
 
-    def _flush_transforms(self):
-        if self._transforms:
-            self._frames.log(FrameTransforms(transforms=self._transforms),
-                             log_time=self._transforms_ns)
-            self._transforms = []
+    def _read_loop(self):
+        while True:
+            try:
+                message = self._pipe.receive()
+            except (OSError, ValueError, EOFError) as exc:
+                self._lost(exc)
+                return
+            if message is None:
+                self._lost('its pipe closed')
+                return
+            kind, *values = message
+            if kind == 'idle':
+                self._idle = values[0]
+            elif kind == 'log':
+                level, text = values
+                (self._logger.error if level == 'error' else self._logger.warning)(text)
+            elif kind in ('call', 'get', 'set'):
+                threading.Thread(target=self._answer, args=(kind, *values),
+                                 name='foxglove_request', daemon=True).start()
 
-    def subscribed(self, channel_id):
-        """
-        Serve a channel a client has just subscribed to (SDK thread).
+    def _answer(self, kind, request_id, *values):
+        """Answer one client request (a thread of its own: the executor may take a while)."""
+        try:
+            if kind == 'call':
+                value = self._call_service(*values)
+            elif kind == 'get':
+                value = self.get_parameters(*values)
+            else:
+                value = self.set_parameters(*values)
+        except Exception as exc:  # noqa: BLE001 - the client gets the reason
+            self._control('reply', request_id, None, str(exc) or type(exc).__name__)
+        else:
+            self._control('reply', request_id, value, None)
 
-        The node thread queues messages again at once (the sender's next period sees the new
-        subscriber); a latched channel's last message is logged again, to every subscriber
-        (they keep one).
-        """
-        self._idle = False
-        key = self._latched_by_id.get(channel_id)
-        last = None if key is None else self._latched[key]
-        if last is not None:
-            self._log[key](last[0], last[1], None)
+    def _control(self, *item):
+        """Send ``item`` with the sender thread's next message (any thread)."""
+        self._controls.append(item)
 
     # Runs.
 
     def start_run(self, bag_dir):
         """
-        Close the frames file of the last run; open this run's in ``bag_dir`` (if recorded).
+        Close the transforms file of the last run; open this run's in ``bag_dir`` (if recorded).
 
         :param bag_dir: the run's bag directory, ``None`` when the run is not recorded.
         """
-        self._drain()  # the last run's transforms into the last run's file
-        self._close_frames()
-        if not self._record_frames or bag_dir is None:
-            return
-        bag_dir = os.fspath(bag_dir)
-        path = os.path.join(bag_dir, os.path.basename(bag_dir) + FRAMES_FILE_SUFFIX)
-        topic = self.frames_topic
-        try:
-            self._frames_writer = foxglove.open_mcap(
-                path, context=self._context, channel_filter=lambda channel: channel.topic == topic)
-        except (RuntimeError, OSError) as exc:
-            self._logger.error(f'cannot record the Foxglove transforms to {path}: {exc}')
-            return
-        self._idle = False  # the file takes every transform from the first on
-
-    def _close_frames(self):
-        writer, self._frames_writer = self._frames_writer, None
-        if writer is not None:
-            writer.close()
+        path = None
+        if self._record_frames and bag_dir is not None:
+            bag_dir = os.fspath(bag_dir)
+            path = os.path.join(bag_dir, os.path.basename(bag_dir) + FRAMES_FILE_SUFFIX)
+        self._drain(then=('start_run', path))  # the last run's transforms into its file
+        if path is not None:
+            self._idle = False  # the file takes every transform from the first on
 
     def close(self):
-        """Send what is left, finish the frames file and stop the server (idempotent)."""
+        """Send what is left, finish the transforms file and stop the server (idempotent)."""
+        self._closing = True
         self._calls.close()
         self._stopping.set()
         if self._sender is not None:
             self._sender.join()
             self._sender = None
-        self._drain()
-        self._close_frames()
-        if self.server is not None:
-            server, self.server = self.server, None
-            if self._logger in _slow_client_log.loggers:
-                _slow_client_log.loggers.remove(self._logger)
-            server.stop()
+        self._drain(then=('close',))
+        self._end_bridge()
+        if self._reader is not None:
+            self._reader.join(STOP_TIMEOUT_S)
+            self._reader = None
 
-    # Services and parameters (SDK threads: handed to the executor thread).
+    def _end_bridge(self):
+        """Close the pipe to the bridge and wait for its end (kill it if it does not end)."""
+        self._closing = True
+        self._pipe.close_writing()
+        try:
+            self._process.wait(STOP_TIMEOUT_S)
+        except subprocess.TimeoutExpired:
+            self._logger.error('Foxglove: the server process did not end: killed')
+            self._process.kill()
+            self._process.wait()
+
+    # Services and parameters (request threads: handed to the executor thread).
 
     def _refusal(self, what):
         """Log and return the refusal of ``what`` while Foxglove commands are off."""
@@ -542,49 +456,47 @@ class FoxgloveServer:
         self._logger.warning(text)
         return text
 
-    def _service_handler(self, name, srv_type, callback):
-        def handle(request):
-            if not self._allow_commands:
-                raise CommandRefusedError(self._refusal(f'{name} from Foxglove'))
-            ros_request = decode_request(srv_type, request.payload)
+    def _call_service(self, name, payload):
+        """Apply a Foxglove call of service ``name``; return the response's CDR."""
+        if not self._allow_commands:
+            raise CommandRefusedError(self._refusal(f'{name} from Foxglove'))
+        srv_type, callback = self._services[name]
+        request = decode_request(srv_type, payload)
 
-            def apply(finish):
-                result = callback(ros_request, srv_type.Response())
-                if inspect.iscoroutine(result):
-                    task = self._node.executor.create_task(result)
-                    task.add_done_callback(lambda done: finish(
-                        done.result() if done.exception() is None else None, done.exception()))
-                else:
-                    finish(result)
+        def apply(finish):
+            result = callback(request, srv_type.Response())
+            if inspect.iscoroutine(result):
+                task = self._node.executor.create_task(result)
+                task.add_done_callback(lambda done: finish(
+                    done.result() if done.exception() is None else None, done.exception()))
+            else:
+                finish(result)
 
-            return serialize_message(self._calls.call(apply))
-        return handle
+        return serialize_message(self._calls.call(apply))
 
     def _parameter_values(self, names):
-        """Return the Foxglove parameters of ``names`` (all: empty); executor thread."""
+        """Return ``[(name, value)]`` of ``names`` (all: empty) for Foxglove; executor thread."""
         prefix = self._node_name + '.'
         values = {name: parameter.value for name, parameter in
                   self._node.get_parameters_by_prefix('').items()}
         wanted = [n.removeprefix(prefix) for n in names] if names else sorted(values)
-        return [foxglove.Parameter(prefix + name, value=values[name])
-                for name in wanted if values.get(name) is not None]
+        return [(prefix + name, values[name]) for name in wanted if values.get(name) is not None]
 
     def get_parameters(self, names):
-        """Return the node's parameters as Foxglove parameters, named ``/node.name``."""
+        """Return the node's parameters as ``[(name, value)]``, named ``/node.name``."""
         return self._calls.call(lambda finish: finish(self._parameter_values(names)))
 
-    def set_parameters(self, parameters):
-        """Set parameters as a ROS client would; return their values afterwards."""
-        names = [p.name for p in parameters]
+    def set_parameters(self, changes):
+        """Set ``[(name, value)]`` as a ROS client would; return their values afterwards."""
+        names = [name for name, _ in changes]
         if not self._allow_commands:
             self._status(self._refusal('setting ' + ', '.join(names) + ' from Foxglove'))
             return self.get_parameters(names)
         prefix = self._node_name + '.'
 
         def apply(finish):
-            changes = [RosParameter(p.name.removeprefix(prefix), value=p.get_value())
-                       for p in parameters]
-            for change in changes:
+            for name, value in changes:
+                change = RosParameter(name.removeprefix(prefix), value=value)
                 try:
                     result = self._node.set_parameters([change])[0]
                 except (ParameterException, ValueError, TypeError) as exc:
@@ -598,20 +510,18 @@ class FoxgloveServer:
 
     def _parameters_set(self, parameters):
         """Push the new values of parameters set (by anyone) to the subscribed clients."""
-        server = self.server
-        if server is not None:
-            prefix = self._node_name + '.'
-            server.publish_parameter_values([foxglove.Parameter(prefix + p.name, value=p.value)
-                                             for p in parameters if p.value is not None])
+        prefix = self._node_name + '.'
+        self._control('parameters', [(prefix + p.name, p.value) for p in parameters
+                                     if p.value is not None])
 
     def _status(self, text):
-        if self.server is not None:
-            self.server.publish_status(text, StatusLevel.Warning)
-
-
-_POSE = struct.Struct('<7d')
+        self._control('status', text)
 
 
 def _type_name(msg_type):
     package, kind = msg_type.__module__.split('.')[:2]
     return f'{package}/{kind}/{msg_type.__name__}'
+
+
+def _srv_name(srv_type):
+    return f'{srv_type.__module__.split(".")[0]}/srv/{srv_type.__name__}'
