@@ -1,28 +1,33 @@
 """
 Benchmark of ``sim_node``'s Foxglove server: what serving adds to the node's wall time.
 
-As fast as possible (``real_time_factor: 0``), case 1 released after 1 s, to the ground, 1 ms
-steps, state topics at 50 Hz and ``/clock`` at the default 1000 Hz, no recording. Baseline in
-the same run: the same node with ``foxglove_port: 0`` (no server). Measured: the node with the
-server on and one Foxglove client connected in another process (as the Foxglove app is),
-reading as fast as it can, subscribed either to the channels ``config/foxglove_layout.json``
-uses (plus ``/frames``, which the 3D panel takes for its transforms) or to every channel
-(``/clock`` included: the worst case).
+As fast as possible (``real_time_factor: 0``), 1 ms steps, state topics at 50 Hz and ``/clock``
+at the default 1000 Hz, no recording. Baseline in the same run: the same node with
+``foxglove_port: 0`` (no server). Measured: the node with the server on and one Foxglove client
+connected in another process (as the Foxglove app is), reading as fast as it can, subscribed
+either to the channels ``config/foxglove_layout.json`` uses (plus ``/frames``, which the 3D
+panel takes for its transforms) or to every channel (``/clock`` included: the worst case).
+Goal: at most 10 % more wall time per sim second with the client.
 
-Each round runs the three (off, layout, all) in one of their six orders, in turn, and
-gives the ratios of that round's runs to its own baseline; the figures are the medians of the
-per-round ratios, with their quartiles and extremes. Beside the wall time: the CPU time of the
-node's executor thread and of the whole node process (the sender thread and the SDK's Rust
-threads compete for the same cores), the client's CPU time, and what the machine's other
-processes used meanwhile (in cores), so a loaded run is seen as such. Goal: at most 10 % more
-wall time per sim second with the client. Also measured alone (:func:`per_publish_cost`), far
-less sensitive to the load: the node thread's CPU time per state publish handed to the server.
+``--mode slices`` (the default, :func:`sliced`): the three nodes (off, layout, all) live side
+by side in this process, in namespaces of their own, each served one with its client; each round
+flies each node a slice of sim time (``--slice``, 10 s) in one of the six orders in turn. A
+served slice's baseline is then a fraction of a second away, so the machine's slower swings
+fall on both alike; the figures are the medians of the per-round ratios, with their quartiles
+and extremes, beside the CPU of the node's thread, of the server process and of the client.
+
+``--mode runs`` (:func:`run`): whole drops (case 1 from 457 m to the ground), the three in one
+of the six orders per round, each with its client started and stopped around it; beside the
+wall time, the CPU of the node's executor thread, of the node's process, of the server process,
+of the client, and what the machine's other processes used meanwhile (in cores), so a loaded
+run is seen as such. Also measured alone (:func:`per_publish_cost`), far less sensitive to the
+load: the node thread's CPU time per state publish handed to the server.
 
 The client (``--client raw``, the default) speaks the Foxglove WebSocket protocol over a plain
 socket, parsing each frame's header only, so that it costs a small fraction of the node (about
-1.3 ms of CPU per sim s); the ``websockets`` client of the tests (``--client websockets``)
-spends four times as much, which on two cores is the machine's, not the server's, cost. Run
-``python bench/bench_foxglove.py`` (``--rounds N``, default 11).
+0.9 ms of CPU per sim s); the ``websockets`` client of the tests (``--client websockets``)
+spends four times as much. Run ``python bench/bench_foxglove.py`` (``--rounds N``: default 60
+slices, 11 runs).
 """
 
 import argparse
