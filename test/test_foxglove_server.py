@@ -533,3 +533,102 @@ def test_ctrl_c_to_the_process_group_finishes_the_transforms_file(tmp_path):
     assert len(recorded) >= 10
     assert [t for t, _ in recorded] == sorted(t for t, _ in recorded)
     assert 'Traceback' not in node.log()
+
+
+def test_a_stalled_server_process_never_stalls_the_simulation(tmp_path):
+    """The server process stopped (SIGSTOP): the node drops its oldest publishes, runs on."""
+    port = free_port()
+    params = _params(tmp_path, port, real_time_factor=0.0, release_altitude_m=5000.0,
+                     record=False)
+    node = SimNodeProcess(tmp_path, params)
+    try:
+        client = FoxgloveClient(f'ws://127.0.0.1:{port}', timeout=TIMEOUT_S)
+        try:
+            client.wait_for_channels({'/cargo/pose'}, TIMEOUT_S)
+            client.subscribe('/cargo/pose')
+            client.wait_for(lambda: len(client.times) >= 3, TIMEOUT_S, 'time messages')
+            bridge = _bridge_pid(node)
+            os.kill(bridge, signal.SIGSTOP)
+            try:
+                stalled = time.monotonic()
+                before = client.times[-1]
+                log = node.wait_for_log('messages dropped so far, the oldest first', 60.0)
+                stall_s = time.monotonic() - stalled
+            finally:
+                os.kill(bridge, signal.SIGCONT)
+            count = len(client.messages['/cargo/pose'])
+            client.wait_for(lambda: len(client.messages['/cargo/pose']) > count + 20,
+                            TIMEOUT_S, 'cargo poses after the stall')
+            # The sim ran on, flat out, while nothing was served: more sim time than wall
+            # time passed (the time messages come after the backlog's messages).
+            client.wait_for(lambda: client.times[-1] > before + stall_s * NS, TIMEOUT_S,
+                            'a sim time later than the stall')
+        finally:
+            client.close()
+        assert node.process.poll() is None, node.log()
+    finally:
+        assert node.close() == 0
+    assert 'the simulation keeps its pace' in log
+
+
+def test_a_node_stops_even_with_its_server_process_stuck(tmp_path):
+    """Ctrl-C while the server process is stopped: the node kills it and ends cleanly."""
+    port = free_port()
+    params = _params(tmp_path, port, real_time_factor=0.0, release_altitude_m=5000.0,
+                     record=False)
+    node = SimNodeProcess(tmp_path, params)
+    try:
+        client = FoxgloveClient(f'ws://127.0.0.1:{port}', timeout=TIMEOUT_S)
+        try:
+            client.wait_for_channels({'/cargo/pose'}, TIMEOUT_S)
+            client.subscribe('/cargo/pose')
+            client.wait_for(lambda: len(client.times) >= 3, TIMEOUT_S, 'time messages')
+            bridge = _bridge_pid(node)
+            os.kill(bridge, signal.SIGSTOP)
+            node.wait_for_log('messages dropped so far', 60.0)  # the pipe is full
+            started = time.monotonic()
+            node.process.send_signal(signal.SIGINT)
+            assert node.process.wait(timeout=TIMEOUT_S) == 0, node.log()
+            assert time.monotonic() - started < 30.0
+            _wait_until(lambda: _ended(bridge), 20.0, 'the end of the server process')
+        finally:
+            client.close()
+    finally:
+        node.close()
+    log = node.log()
+    assert 'Foxglove: the server process does not read: killed' in log, log
+    assert 'Traceback' not in log
+
+
+def test_each_run_has_its_own_transforms_file(tmp_path):
+    """After a reset, run 1's transforms are all in run 1's file and run 2's in run 2's."""
+    params = _params(tmp_path, 0, record_foxglove_frames=True)
+    with node_and_peer(tmp_path, params) as (node, peer):
+        peer.wait_for_node(node)
+        peer.spin_until(lambda: len(peer.received['cargo/pose']) >= 20, TIMEOUT_S,
+                        '20 cargo poses of run 1')
+        assert peer.call('reset').success
+        peer.spin_until(lambda: any(e['run'] == 2 for e in peer.events('run')), TIMEOUT_S,
+                        'the run event of run 2')
+        count = len(peer.received['cargo/pose'])
+        peer.spin_until(lambda: len(peer.received['cargo/pose']) >= count + 20, TIMEOUT_S,
+                        '20 cargo poses of run 2')
+        assert node.close() == 0
+    files = {}
+    for bag in sorted(Path(tmp_path / 'runs').iterdir()):
+        (frames_file,) = bag.glob('*_foxglove_frames.mcap')
+        with open(frames_file, 'rb') as stream:
+            reader = make_reader(stream)
+            assert reader.get_summary() is not None
+            files[bag.name] = [m.log_time for _, _, m in reader.iter_messages()]
+    assert len(files) == 2, files.keys()
+    first, second = files.values()
+    assert len(first) >= 20 and len(second) >= 10
+    assert max(first) < min(second)
+    # The recorded cargo poses of each run: every one has its transforms in that run's file.
+    for (bag, times), run_dir in zip(files.items(), sorted(Path(tmp_path / 'runs').iterdir())):
+        (log_path,) = run_dir.glob('*_0.mcap')
+        with open(log_path, 'rb') as stream:
+            poses = [m.log_time for _, _, m in
+                     make_reader(stream).iter_messages(topics=['/cargo/pose'])]
+        assert set(poses) <= set(times), bag

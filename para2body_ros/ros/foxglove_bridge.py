@@ -205,7 +205,7 @@ class Bridge:
         every_transform = frames and self._frames_writer is not None
         poses = {}
         latched = self._latched
-        for keys, datas, entry_ns in entries:
+        for keys, datas, entry_ns, _run in entries:
             for key, data in zip(keys, datas):
                 log = live.get(key)
                 if log is not None:

@@ -34,9 +34,11 @@ import collections
 import inspect
 import os
 import re
+import site
 import subprocess
 import sys
 import threading
+import time
 
 import para2body_ros
 from para2body_ros.recording import schemas
@@ -155,9 +157,13 @@ def _start_bridge():
     to_bridge, from_node = os.pipe()
     to_node, from_bridge = os.pipe()
     env = dict(os.environ)
-    # The package as this process imports it (a source tree, colcon's install or a venv).
+    # The package as this process imports it: a venv's or colcon's is found by the same
+    # interpreter as it is; a source tree's (run from the checkout) only through PYTHONPATH.
     root = os.path.dirname(os.path.dirname(os.path.abspath(para2body_ros.__file__)))
-    env['PYTHONPATH'] = os.pathsep.join(p for p in (root, env.get('PYTHONPATH')) if p)
+    found = set(site.getsitepackages()) | {site.getusersitepackages()}
+    found.update(env.get('PYTHONPATH', '').split(os.pathsep))
+    if root not in found:
+        env['PYTHONPATH'] = os.pathsep.join(p for p in (root, env.get('PYTHONPATH')) if p)
     try:
         process = subprocess.Popen(
             [sys.executable, '-m', wire.BRIDGE_MODULE, str(to_bridge), str(from_bridge)],
@@ -232,7 +238,9 @@ class FoxgloveServer:
         self._lost_lock = threading.Lock()
         self._closing = False
         self._outbox_dropped = 0
-        self._outbox_reported = 0
+        self._next_drop_warning = 0.0
+        self._run = self._sent_run = 0  # runs started (node thread), and told the bridge
+        self._run_files = {}  # {run: its transforms file, or None}, until told
         self._drain_lock = threading.Lock()
         self._stopping = threading.Event()
         self._sender = self._reader = None
@@ -247,7 +255,10 @@ class FoxgloveServer:
         if answer is None or answer[0] != 'ready':
             reason = 'the server process ended' if answer is None else answer[1]
             self._end_bridge()
+            self._pipe.close()
             self._calls.close()
+            if port is None:
+                raise FoxgloveError(f'cannot record the Foxglove transforms: {reason}')
             raise FoxgloveError(
                 f'cannot start the Foxglove server on {host}:{port}: {reason} (choose another '
                 'foxglove_port, or 0 for no server)')
@@ -279,8 +290,8 @@ class FoxgloveServer:
             return
         if time_ns > self._time_ns:
             self._time_ns = time_ns
-        if not self._idle or key in self._latched:
-            self._enqueue(((key,), (data,), time_ns))
+        if not self._idle or key in self._latched and not self._broken:
+            self._enqueue(((key,), (data,), time_ns, self._run))
 
     def write_all(self, keys, datas, time_ns):
         """
@@ -297,16 +308,24 @@ class FoxgloveServer:
                     self.write(key, data, time_ns)
                 return
             self._plain_keys = keys
-        self._enqueue((keys, datas, time_ns))
+        self._enqueue((keys, datas, time_ns, self._run))
 
     def _enqueue(self, entry):
         outbox = self._outbox
         if len(outbox) >= OUTBOX_LIMIT:
             self._outbox_dropped += len(outbox.popleft()[0])
+            now = time.monotonic()
+            if now >= self._next_drop_warning:
+                # Said here, in the node thread: the sender may be the one stuck.
+                self._next_drop_warning = now + wire.SLOW_CLIENT_WARNING_PERIOD_S
+                self._logger.warning(
+                    f'Foxglove: {self._outbox_dropped} messages dropped so far, the oldest '
+                    f'first (the server process fell {OUTBOX_LIMIT} publishes behind); the '
+                    'simulation keeps its pace')
         outbox.append(entry)
 
     def _send_loop(self):
-        while not self._stopping.wait(wire.SEND_PERIOD_S):
+        while not self._stopping.wait(wire.SEND_PERIOD_S) and not self._broken:
             self._drain()
 
     def _drain(self, then=None):
@@ -319,6 +338,15 @@ class FoxgloveServer:
             outbox, controls = self._outbox, self._controls
             entries = [outbox.popleft() for _ in range(len(outbox))]
             items = [controls.popleft() for _ in range(len(controls))]
+            # Each run's messages go before the next run's start (its transforms file).
+            while self._sent_run < self._run:
+                split = next((i for i, entry in enumerate(entries)
+                              if entry[3] > self._sent_run), len(entries))
+                if split:
+                    self._send(('batch', entries[:split], [], self._time_sent_ns, []))
+                    del entries[:split]
+                self._sent_run += 1
+                self._send(('start_run', self._run_files.pop(self._sent_run)))
             clocks = []
             time_ns = self._time_ns
             for key, latest in self._conflated.items():
@@ -335,12 +363,6 @@ class FoxgloveServer:
                 self._send(('batch', entries, clocks, time_ns, items))
             if then is not None:
                 self._send(then)
-        dropped = self._outbox_dropped
-        if dropped > self._outbox_reported:
-            self._outbox_reported = dropped
-            self._logger.warning(
-                f'Foxglove: {dropped} messages dropped so far, the oldest first (the sender '
-                f'thread fell {OUTBOX_LIMIT} publishes behind); the simulation keeps its pace')
 
     def _send(self, message):
         if self._broken:
@@ -418,7 +440,10 @@ class FoxgloveServer:
         if self._record_frames and bag_dir is not None:
             bag_dir = os.fspath(bag_dir)
             path = os.path.join(bag_dir, os.path.basename(bag_dir) + FRAMES_FILE_SUFFIX)
-        self._drain(then=('start_run', path))  # the last run's transforms into its file
+        # Told the bridge by the sender thread after the last run's messages (so the last
+        # run's transforms go into the last run's file), never waiting here for the bridge.
+        self._run_files[self._run + 1] = path
+        self._run += 1
         if path is not None:
             self._idle = False  # the file takes every transform from the first on
 
@@ -428,12 +453,18 @@ class FoxgloveServer:
         self._calls.close()
         self._stopping.set()
         if self._sender is not None:
-            self._sender.join()
+            self._sender.join(STOP_TIMEOUT_S)
+            if self._sender.is_alive():  # stuck writing to a server process that is stuck
+                self._logger.error('Foxglove: the server process does not read: killed')
+                self._process.kill()
+                self._sender.join()
             self._sender = None
         self._drain(then=('close',))
         self._end_bridge()
         if self._reader is not None:
             self._reader.join(STOP_TIMEOUT_S)
+            if not self._reader.is_alive():
+                self._pipe.close()
             self._reader = None
 
     def _end_bridge(self):
