@@ -497,18 +497,27 @@ def test_a_killed_node_ends_its_server_and_leaves_the_transforms_file_finished(t
 def test_a_lost_server_process_is_logged_and_the_simulation_goes_on(tmp_path):
     """The server process killed: one error line, and the node runs and stops as before."""
     port = free_port()
-    with node_and_peer(tmp_path, _params(tmp_path, port, record=False)) as (node, peer):
+    params = _params(tmp_path, port, record_foxglove_frames=True, real_time_factor=0.0,
+                     release_altitude_m=5000.0, publish_rate_hz=1000.0)
+    with node_and_peer(tmp_path, params) as (node, peer):
         peer.wait_for_node(node)
         os.kill(_bridge_pid(node), signal.SIGKILL)
         log = node.wait_for_log('no live view from now on', TIMEOUT_S)
         count = len(peer.received['cargo/pose'])
         peer.spin_until(lambda: len(peer.received['cargo/pose']) > count + 10, TIMEOUT_S,
                         'cargo poses after the loss')
+        # A new run (with a transforms file asked for) without a server: nothing is queued
+        # for it (flat out at 1 kHz, 10,000 publishes would be dropped with a warning
+        # within 5 s).
+        assert peer.call('reset').success
+        peer.spin_until(lambda: any(e['run'] == 2 for e in peer.events('run')), TIMEOUT_S,
+                        'the run event of run 2')
+        peer.spin_for(5.0)
         assert node.process.poll() is None
         assert node.close() == 0
     lines = [line for line in log.splitlines() if 'no live view' in line]
     assert len(lines) == 1 and 'the server process ended' in lines[0], log
-    assert 'Traceback' not in node.log()
+    assert 'Traceback' not in node.log() and 'dropped' not in node.log(), node.log()
 
 
 def test_ctrl_c_to_the_process_group_finishes_the_transforms_file(tmp_path):
@@ -624,7 +633,7 @@ def test_each_run_has_its_own_transforms_file(tmp_path):
     assert len(files) == 2, files.keys()
     first, second = files.values()
     assert len(first) >= 20 and len(second) >= 10
-    assert max(first) < min(second)
+    assert max(first) <= min(second)  # (run 2 starts at run 1's last time)
     # The recorded cargo poses of each run: every one has its transforms in that run's file.
     for (bag, times), run_dir in zip(files.items(), sorted(Path(tmp_path / 'runs').iterdir())):
         (log_path,) = run_dir.glob('*_0.mcap')
@@ -632,3 +641,16 @@ def test_each_run_has_its_own_transforms_file(tmp_path):
             poses = [m.log_time for _, _, m in
                      make_reader(stream).iter_messages(topics=['/cargo/pose'])]
         assert set(poses) <= set(times), bag
+
+
+def test_no_server_process_for_a_transforms_file_without_a_run_log(tmp_path):
+    """record_foxglove_frames without record and without a port: a warning, no process."""
+    node = SimNodeProcess(tmp_path, _params(tmp_path, 0, record=False,
+                                            record_foxglove_frames=True))
+    try:
+        node.wait_for_log('release at t =', TIMEOUT_S)
+        with pytest.raises(AssertionError, match='no Foxglove server process'):
+            _bridge_pid(node, timeout=1.0)
+    finally:
+        assert node.close() == 0
+    assert 'record_foxglove_frames: no transforms file without a run log' in node.log()

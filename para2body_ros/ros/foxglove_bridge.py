@@ -207,12 +207,12 @@ class Bridge:
         latched = self._latched
         for keys, datas, entry_ns, _run in entries:
             for key, data in zip(keys, datas):
+                if key in latched:
+                    self._latch(key, data, entry_ns)
+                    continue
                 log = live.get(key)
                 if log is not None:
                     log(data, entry_ns, None)
-                if key in latched:
-                    with self._latched_lock:
-                        latched[key] = (data, entry_ns)
             if frames:
                 for index, child in self._poses_of(keys):
                     if every_transform:
@@ -231,6 +231,13 @@ class Bridge:
             self._time_sent_ns = time_ns
             self.server.broadcast_time(time_ns)
 
+    def _latch(self, key, data, time_ns):
+        """Keep a latched topic's last message and serve it (one lock with subscribed())."""
+        with self._latched_lock:
+            self._latched[key] = (data, time_ns)
+            if self._channels[key].has_sinks():  # asked now: a subscriber of a moment ago
+                self._log[key](data, time_ns, None)
+
     def _control(self, kind, *values):
         if kind == 'reply':
             request_id, value, error = values
@@ -245,12 +252,12 @@ class Bridge:
         elif kind == 'status':
             self.server.publish_status(values[0], StatusLevel.Warning)
 
-    def _refresh_idle(self):
-        """Tell the node whether anything listens, when that changed (any thread)."""
+    def _refresh_idle(self, always=False):
+        """Tell the node whether anything listens: when that changed, or ``always``."""
         with self._idle_lock:
             idle = not self._frames.has_sinks() and not any(
                 channel.has_sinks() for channel in self._channels.values())
-            if idle != self._idle:
+            if idle != self._idle or always:
                 self._idle = idle
                 self._send(('idle', idle))
 
@@ -294,17 +301,20 @@ class Bridge:
     def _start_run(self, path):
         """Close the last run's transforms file; open ``path`` (``None``: no file)."""
         self._flush_transforms()
-        self._close_frames()
-        if path is None:
-            return
         topic = self._frames_topic
-        try:
-            self._frames_writer = foxglove.open_mcap(
-                path, context=self._context, channel_filter=lambda channel: channel.topic == topic)
-        except (RuntimeError, OSError) as exc:
-            self.log('error', f'cannot record the Foxglove transforms to {path}: {exc}')
-            return
-        self._refresh_idle()  # the file takes every transform from the first on
+        # One step for the watcher: no moment without a file between the two (it would tell
+        # the node that nothing listens, and the new file would miss the node's next messages).
+        with self._idle_lock:
+            self._close_frames()
+            if path is not None:
+                try:
+                    self._frames_writer = foxglove.open_mcap(
+                        path, context=self._context,
+                        channel_filter=lambda channel: channel.topic == topic)
+                except (RuntimeError, OSError) as exc:
+                    self.log('error', f'cannot record the Foxglove transforms to {path}: {exc}')
+        # Said even unchanged: the node, told of a file, waits for no answer and sends.
+        self._refresh_idle(always=True)
 
     def _close_frames(self):
         writer, self._frames_writer = self._frames_writer, None
@@ -350,8 +360,8 @@ class Bridge:
         if key is not None:
             with self._latched_lock:
                 last = self._latched[key]
-            if last is not None:
-                self._log[key](last[0], last[1], None)
+                if last is not None:
+                    self._log[key](last[0], last[1], None)
 
     def request(self, kind, *values):
         """
@@ -359,6 +369,8 @@ class Bridge:
 
         :raises RequestFailedError: with the node's reason, if it refused or did not answer.
         """
+        if self._closed.is_set():
+            raise RequestFailedError('sim_node is shutting down')
         request_id = next(self._request_ids)
         waiting = self._requests[request_id] = [threading.Event(), None, None]
         try:
@@ -379,13 +391,18 @@ class Bridge:
         return handle
 
 
+def _terminate(signum, frame):
+    raise SystemExit(0)  # through Bridge.serve's finally: the file finished, the server stopped
+
+
 def main(argv=None):
     """Run the bridge on the pipe of ``argv`` (``READ_FD WRITE_FD``) until the node ends it."""
     argv = sys.argv[1:] if argv is None else argv
     # Ctrl-C in a terminal reaches the node's whole process group: the node finishes, then
     # closes the pipe, which ends this process too; a signal of its own would cut it short.
     signal.signal(signal.SIGINT, signal.SIG_IGN)
-    signal.signal(signal.SIGTERM, signal.SIG_IGN)
+    # SIGTERM ends it at once, but finishing the transforms file and stopping the server.
+    signal.signal(signal.SIGTERM, _terminate)
     read_fd, write_fd = (int(fd) for fd in argv)
     pipe = wire.Pipe(read_fd, write_fd)
     message = pipe.receive()
@@ -393,8 +410,9 @@ def main(argv=None):
         return 1
     try:
         bridge = Bridge(pipe, message[1])
-    except (RuntimeError, OSError, ValueError) as exc:
-        pipe.send(('failed', str(exc).removeprefix('FoxgloveError: ')))
+    except Exception as exc:  # noqa: BLE001 - told the node, which says it in one line
+        reason = str(exc).removeprefix('FoxgloveError: ') or type(exc).__name__
+        pipe.send(('failed', reason))
         return 2
     pipe.send(('ready', bridge.port))
     bridge.serve()

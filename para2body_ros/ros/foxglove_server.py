@@ -56,6 +56,10 @@ messages of one sim time); beyond, the oldest are dropped (with a warning)."""
 START_TIMEOUT_S = 30.0
 """Longest wait for the bridge process to start its server."""
 
+BATCH_ENTRIES = 256
+"""Most outbox entries per message to the bridge (flat out a period holds some 50; after a
+stall, the outbox's 10,000 go in pieces, so no pickle holds the interpreter long)."""
+
 STOP_TIMEOUT_S = 10.0
 """Longest wait for the bridge process to finish (its transforms file) and end."""
 
@@ -64,9 +68,6 @@ FRAMES_TOPIC = 'frames'
 
 FRAMES_FILE_SUFFIX = FOXGLOVE_FRAMES_SUFFIX
 """Name of the transforms' MCAP file in a bag directory: ``<run name>_foxglove_frames.mcap``."""
-
-_POSES = frozenset({'cargo/pose', 'parachute/pose', 'aircraft/pose'})
-
 
 class FoxgloveError(Exception):
     """The Foxglove server cannot start (port in use, bad address)."""
@@ -165,9 +166,14 @@ def _start_bridge():
     if root not in found:
         env['PYTHONPATH'] = os.pathsep.join(p for p in (root, env.get('PYTHONPATH')) if p)
     try:
+        # -P: not the working directory's package, if there is one, but this one.
         process = subprocess.Popen(
-            [sys.executable, '-m', wire.BRIDGE_MODULE, str(to_bridge), str(from_bridge)],
+            [sys.executable, '-P', '-m', wire.BRIDGE_MODULE, str(to_bridge), str(from_bridge)],
             pass_fds=(to_bridge, from_bridge), stdin=subprocess.DEVNULL, env=env)
+    except OSError:
+        os.close(to_node)
+        os.close(from_node)
+        raise
     finally:
         os.close(to_bridge)
         os.close(from_bridge)
@@ -237,7 +243,8 @@ class FoxgloveServer:
         self._broken = False
         self._lost_lock = threading.Lock()
         self._closing = False
-        self._outbox_dropped = 0
+        self._outbox_dropped = self._dropped_seen = 0
+        self._latched_last = {}  # {key: its last outbox entry}
         self._next_drop_warning = 0.0
         self._run = self._sent_run = 0  # runs started (node thread), and told the bridge
         self._run_files = {}  # {run: its transforms file, or None}, until told
@@ -245,11 +252,21 @@ class FoxgloveServer:
         self._stopping = threading.Event()
         self._sender = self._reader = None
         self.port = None
-        self._process, self._pipe = _start_bridge()
+        try:
+            self._process, self._pipe = _start_bridge()
+        except OSError as exc:
+            self._calls.close()
+            raise FoxgloveError(f'cannot start the Foxglove server process: {exc}') from None
         self.pid = self._process.pid
+        early = []  # what came before 'ready' (a client may subscribe at once)
         try:
             self._pipe.send(('init', settings))
-            answer = self._pipe.receive(timeout=START_TIMEOUT_S)
+            deadline = time.monotonic() + START_TIMEOUT_S
+            while True:
+                answer = self._pipe.receive(timeout=max(0.0, deadline - time.monotonic()))
+                if answer is None or answer[0] in ('ready', 'failed'):
+                    break
+                early.append(answer)
         except (OSError, TimeoutError) as exc:
             answer = ('failed', f'the server process did not start ({exc})')
         if answer is None or answer[0] != 'ready':
@@ -263,6 +280,8 @@ class FoxgloveServer:
                 f'cannot start the Foxglove server on {host}:{port}: {reason} (choose another '
                 'foxglove_port, or 0 for no server)')
         self.port = answer[1]
+        for message in early:
+            self._dispatch(message)
         self._reader = threading.Thread(target=self._read_loop, name='foxglove_reader',
                                         daemon=True)
         self._reader.start()
@@ -290,7 +309,11 @@ class FoxgloveServer:
             return
         if time_ns > self._time_ns:
             self._time_ns = time_ns
-        if not self._idle or key in self._latched and not self._broken:
+        if key in self._latched:
+            entry = self._latched_last[key] = ((key,), (data,), time_ns, self._run)
+            if not self._broken:
+                self._enqueue(entry)
+        elif not self._idle:
             self._enqueue(((key,), (data,), time_ns, self._run))
 
     def write_all(self, keys, datas, time_ns):
@@ -313,7 +336,10 @@ class FoxgloveServer:
     def _enqueue(self, entry):
         outbox = self._outbox
         if len(outbox) >= OUTBOX_LIMIT:
-            self._outbox_dropped += len(outbox.popleft()[0])
+            try:
+                self._outbox_dropped += len(outbox.popleft()[0])
+            except IndexError:  # the sender emptied it meanwhile
+                pass
             now = time.monotonic()
             if now >= self._next_drop_warning:
                 # Said here, in the node thread: the sender may be the one stuck.
@@ -325,8 +351,14 @@ class FoxgloveServer:
         outbox.append(entry)
 
     def _send_loop(self):
-        while not self._stopping.wait(wire.SEND_PERIOD_S) and not self._broken:
-            self._drain()
+        """Drain every period; at the stop, the rest and ``close`` (the bridge then ends)."""
+        try:
+            while not self._stopping.wait(wire.SEND_PERIOD_S) and not self._broken:
+                self._drain()
+            self._drain(then=('close',))
+        except Exception as exc:  # noqa: BLE001 - a bug here must not pass unseen
+            self._logger.error(f'Foxglove: the sender thread failed: {exc!r}')
+            self._lost(exc)
 
     def _drain(self, then=None):
         """
@@ -335,16 +367,17 @@ class FoxgloveServer:
         :param then: a message to send right after them (before any later batch).
         """
         with self._drain_lock:
-            outbox, controls = self._outbox, self._controls
-            entries = [outbox.popleft() for _ in range(len(outbox))]
-            items = [controls.popleft() for _ in range(len(controls))]
+            entries, items = _take(self._outbox), _take(self._controls)
+            if self._outbox_dropped != self._dropped_seen:
+                # The latched topics' last messages may be among those dropped: again.
+                self._dropped_seen = self._outbox_dropped
+                entries.extend(self._latched_last.values())
             # Each run's messages go before the next run's start (its transforms file).
             while self._sent_run < self._run:
                 split = next((i for i, entry in enumerate(entries)
                               if entry[3] > self._sent_run), len(entries))
-                if split:
-                    self._send(('batch', entries[:split], [], self._time_sent_ns, []))
-                    del entries[:split]
+                self._send_entries(entries[:split])
+                del entries[:split]
                 self._sent_run += 1
                 self._send(('start_run', self._run_files.pop(self._sent_run)))
             clocks = []
@@ -358,11 +391,18 @@ class FoxgloveServer:
                 if not self._idle:
                     clocks.append((key, data, latest_ns))
                 time_ns = max(time_ns, latest_ns)
+            while len(entries) > BATCH_ENTRIES:
+                self._send_entries(entries[:BATCH_ENTRIES])
+                del entries[:BATCH_ENTRIES]
             if entries or items or clocks or time_ns > self._time_sent_ns:
                 self._time_sent_ns = time_ns
                 self._send(('batch', entries, clocks, time_ns, items))
             if then is not None:
                 self._send(then)
+
+    def _send_entries(self, entries):
+        if entries:
+            self._send(('batch', entries, [], self._time_sent_ns, []))
 
     def _send(self, message):
         if self._broken:
@@ -400,15 +440,18 @@ class FoxgloveServer:
             if message is None:
                 self._lost('its pipe closed')
                 return
-            kind, *values = message
-            if kind == 'idle':
-                self._idle = values[0]
-            elif kind == 'log':
-                level, text = values
-                (self._logger.error if level == 'error' else self._logger.warning)(text)
-            elif kind in ('call', 'get', 'set'):
-                threading.Thread(target=self._answer, args=(kind, *values),
-                                 name='foxglove_request', daemon=True).start()
+            self._dispatch(message)
+
+    def _dispatch(self, message):
+        kind, *values = message
+        if kind == 'idle':
+            self._idle = values[0] or self._broken
+        elif kind == 'log':
+            level, text = values
+            (self._logger.error if level == 'error' else self._logger.warning)(text)
+        elif kind in ('call', 'get', 'set'):
+            threading.Thread(target=self._answer, args=(kind, *values),
+                             name='foxglove_request', daemon=True).start()
 
     def _answer(self, kind, request_id, *values):
         """Answer one client request (a thread of its own: the executor may take a while)."""
@@ -444,7 +487,7 @@ class FoxgloveServer:
         # run's transforms go into the last run's file), never waiting here for the bridge.
         self._run_files[self._run + 1] = path
         self._run += 1
-        if path is not None:
+        if path is not None and not self._broken:
             self._idle = False  # the file takes every transform from the first on
 
     def close(self):
@@ -453,13 +496,14 @@ class FoxgloveServer:
         self._calls.close()
         self._stopping.set()
         if self._sender is not None:
+            # The sender sends the rest and 'close'; if it is stuck writing to a server
+            # process that does not read, that process is killed.
             self._sender.join(STOP_TIMEOUT_S)
-            if self._sender.is_alive():  # stuck writing to a server process that is stuck
+            if self._sender.is_alive():
                 self._logger.error('Foxglove: the server process does not read: killed')
                 self._process.kill()
                 self._sender.join()
             self._sender = None
-        self._drain(then=('close',))
         self._end_bridge()
         if self._reader is not None:
             self._reader.join(STOP_TIMEOUT_S)
@@ -547,6 +591,17 @@ class FoxgloveServer:
 
     def _status(self, text):
         self._control('status', text)
+
+
+def _take(queue):
+    """Return the items of ``queue`` (a deque others append to), taken from its left."""
+    items = []
+    try:
+        for _ in range(len(queue)):
+            items.append(queue.popleft())
+    except IndexError:  # another thread took the oldest meanwhile (the outbox when full)
+        pass
+    return items
 
 
 def _type_name(msg_type):

@@ -225,7 +225,10 @@ class SimNode(Node):
         self.create_service(SetBool, 'pause', self._on_pause)
         self._last_clock_ns = -1  # before the Foxglove server's sender thread asks for it
         self._foxglove = None
-        if settings.foxglove_port or settings.record_foxglove_frames:
+        if settings.record_foxglove_frames and not settings.record:
+            self.get_logger().warning('record_foxglove_frames: no transforms file without a '
+                                      'run log (record is false)')
+        if settings.foxglove_port or settings.record_foxglove_frames and settings.record:
             self._foxglove = self._start_foxglove(outputs)
 
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
@@ -265,9 +268,6 @@ class SimNode(Node):
     def _start_foxglove(self, outputs):
         """Start the Foxglove server on every output (README, "Foxglove live view")."""
         settings = self._settings
-        if settings.record_foxglove_frames and not settings.record:
-            self.get_logger().warning('record_foxglove_frames: no transforms file without a '
-                                      'run log (record is false)')
         services = {kind: (Trigger, lambda _req, resp, kind=kind: self._answer(
             resp, *self._received(kind, 'foxglove'))) for kind in COMMANDS}
         services.update(reset=(Trigger, self._on_reset), step=(Trigger, self._on_step),
