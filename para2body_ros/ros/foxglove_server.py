@@ -69,6 +69,7 @@ FRAMES_TOPIC = 'frames'
 FRAMES_FILE_SUFFIX = FOXGLOVE_FRAMES_SUFFIX
 """Name of the transforms' MCAP file in a bag directory: ``<run name>_foxglove_frames.mcap``."""
 
+
 class FoxgloveError(Exception):
     """The Foxglove server cannot start (port in use, bad address)."""
 
