@@ -7,6 +7,7 @@ where it compares, subscribes over DDS as a ROS peer and reads the recorded MCAP
 ``mcap`` reader.
 """
 
+import contextlib
 import copy
 import math
 import os
@@ -392,8 +393,13 @@ def test_scene_markers_pack_as_serialised():
     assert ids[-2:] == [conversions.ELLIPSE_ID, conversions.ELLIPSE_ID + 1]
 
 
-def test_a_slow_client_loses_its_oldest_messages_not_the_pace(tmp_path):
-    """A client that stops reading: its oldest messages go, the sim runs on, a warning says so."""
+@contextlib.contextmanager
+def _flat_out_and_served(tmp_path, every_channel=False):
+    """
+    Yield ``(node, client)``: a node flat out from 5000 m, its time followed by the client.
+
+    The client is subscribed to cargo/pose, or to every channel but ``/clock``.
+    """
     port = free_port()
     params = _params(tmp_path, port, real_time_factor=0.0, release_altitude_m=5000.0,
                      record=False)
@@ -402,18 +408,25 @@ def test_a_slow_client_loses_its_oldest_messages_not_the_pace(tmp_path):
         client = FoxgloveClient(f'ws://127.0.0.1:{port}', timeout=TIMEOUT_S)
         try:
             client.wait_for_channels({'/cargo/pose', '/diagnostics'}, TIMEOUT_S)
-            client.subscribe(*sorted(t for t in client.channels if t != '/clock'))
+            client.subscribe(*(sorted(t for t in client.channels if t != '/clock')
+                               if every_channel else ['/cargo/pose']))
             client.wait_for(lambda: len(client.times) >= 3, TIMEOUT_S, 'time messages')
-            before = client.times[-1]
-            stalled = time.monotonic()
-            log = node.wait_for_log('is too slow: its oldest messages are dropped', 60.0)
-            stall_s = time.monotonic() - stalled
-            client.drain(3.0)
+            yield node, client
         finally:
             client.close()
-        assert node.process.poll() is None, node.log()
     finally:
         node.close()
+
+
+def test_a_slow_client_loses_its_oldest_messages_not_the_pace(tmp_path):
+    """A client that stops reading: its oldest messages go, the sim runs on, a warning says so."""
+    with _flat_out_and_served(tmp_path, every_channel=True) as (node, client):
+        before = client.times[-1]
+        stalled = time.monotonic()
+        log = node.wait_for_log('is too slow: its oldest messages are dropped', 60.0)
+        stall_s = time.monotonic() - stalled
+        client.drain(3.0)
+        assert node.process.poll() is None, node.log()
     assert 'the simulation keeps its pace' in log
     # The sim went on while the client read nothing: more sim time than wall time passed.
     assert (client.times[-1] - before) / NS > stall_s
@@ -546,64 +559,39 @@ def test_ctrl_c_to_the_process_group_finishes_the_transforms_file(tmp_path):
 
 def test_a_stalled_server_process_never_stalls_the_simulation(tmp_path):
     """The server process stopped (SIGSTOP): the node drops its oldest publishes, runs on."""
-    port = free_port()
-    params = _params(tmp_path, port, real_time_factor=0.0, release_altitude_m=5000.0,
-                     record=False)
-    node = SimNodeProcess(tmp_path, params)
-    try:
-        client = FoxgloveClient(f'ws://127.0.0.1:{port}', timeout=TIMEOUT_S)
+    with _flat_out_and_served(tmp_path) as (node, client):
+        bridge = _bridge_pid(node)
+        os.kill(bridge, signal.SIGSTOP)
         try:
-            client.wait_for_channels({'/cargo/pose'}, TIMEOUT_S)
-            client.subscribe('/cargo/pose')
-            client.wait_for(lambda: len(client.times) >= 3, TIMEOUT_S, 'time messages')
-            bridge = _bridge_pid(node)
-            os.kill(bridge, signal.SIGSTOP)
-            try:
-                stalled = time.monotonic()
-                before = client.times[-1]
-                log = node.wait_for_log('messages dropped so far, the oldest first', 60.0)
-                stall_s = time.monotonic() - stalled
-            finally:
-                os.kill(bridge, signal.SIGCONT)
-            count = len(client.messages['/cargo/pose'])
-            client.wait_for(lambda: len(client.messages['/cargo/pose']) > count + 20,
-                            TIMEOUT_S, 'cargo poses after the stall')
-            # The sim ran on, flat out, while nothing was served: more sim time than wall
-            # time passed (the time messages come after the backlog's messages).
-            client.wait_for(lambda: client.times[-1] > before + stall_s * NS, TIMEOUT_S,
-                            'a sim time later than the stall')
+            stalled = time.monotonic()
+            before = client.times[-1]
+            log = node.wait_for_log('messages dropped so far, the oldest first', 60.0)
+            stall_s = time.monotonic() - stalled
         finally:
-            client.close()
+            os.kill(bridge, signal.SIGCONT)
+        count = len(client.messages['/cargo/pose'])
+        client.wait_for(lambda: len(client.messages['/cargo/pose']) > count + 20,
+                        TIMEOUT_S, 'cargo poses after the stall')
+        # The sim ran on, flat out, while nothing was served: more sim time than wall time
+        # passed (the time messages come after the backlog's messages).
+        client.wait_for(lambda: client.times[-1] > before + stall_s * NS, TIMEOUT_S,
+                        'a sim time later than the stall')
         assert node.process.poll() is None, node.log()
-    finally:
-        assert node.close() == 0
+    assert node.close() == 0
     assert 'the simulation keeps its pace' in log
 
 
 def test_a_node_stops_even_with_its_server_process_stuck(tmp_path):
     """Ctrl-C while the server process is stopped: the node kills it and ends cleanly."""
-    port = free_port()
-    params = _params(tmp_path, port, real_time_factor=0.0, release_altitude_m=5000.0,
-                     record=False)
-    node = SimNodeProcess(tmp_path, params)
-    try:
-        client = FoxgloveClient(f'ws://127.0.0.1:{port}', timeout=TIMEOUT_S)
-        try:
-            client.wait_for_channels({'/cargo/pose'}, TIMEOUT_S)
-            client.subscribe('/cargo/pose')
-            client.wait_for(lambda: len(client.times) >= 3, TIMEOUT_S, 'time messages')
-            bridge = _bridge_pid(node)
-            os.kill(bridge, signal.SIGSTOP)
-            node.wait_for_log('messages dropped so far', 60.0)  # the pipe is full
-            started = time.monotonic()
-            node.process.send_signal(signal.SIGINT)
-            assert node.process.wait(timeout=TIMEOUT_S) == 0, node.log()
-            assert time.monotonic() - started < 30.0
-            _wait_until(lambda: _ended(bridge), 20.0, 'the end of the server process')
-        finally:
-            client.close()
-    finally:
-        node.close()
+    with _flat_out_and_served(tmp_path) as (node, _client):
+        bridge = _bridge_pid(node)
+        os.kill(bridge, signal.SIGSTOP)
+        node.wait_for_log('messages dropped so far', 60.0)  # the pipe is full
+        started = time.monotonic()
+        node.process.send_signal(signal.SIGINT)
+        assert node.process.wait(timeout=TIMEOUT_S) == 0, node.log()
+        assert time.monotonic() - started < 30.0
+        _wait_until(lambda: _ended(bridge), 20.0, 'the end of the server process')
     log = node.log()
     assert 'Foxglove: the server process does not read: killed' in log, log
     assert 'Traceback' not in log
