@@ -54,7 +54,7 @@ class RequestFailedError(Exception):
     """A client's request the node refused or could not answer (its text is the reason)."""
 
 
-def service_schema(name, type_name, request, response):
+def service_schema(type_name, request, response):
     """Return the Foxglove :class:`ServiceSchema` of a ROS service from its definition texts."""
     return ServiceSchema(
         type_name,
@@ -148,7 +148,6 @@ class Bridge:
         self._latched_lock = threading.Lock()
         self._frames_topic = settings['frames_topic']
         self._frames = FrameTransformsChannel(self._frames_topic, context=self._context)
-        self._record_frames = settings['record_frames']
         self._frames_writer = None
         self._transforms = []
         self._transforms_ns = None
@@ -164,7 +163,7 @@ class Bridge:
         _route_sdk_logging(self)
         if settings['port'] is not None:
             services = [
-                Service(name, schema=service_schema(name, *texts),
+                Service(name, schema=service_schema(*texts),
                         handler=self._service_handler(name))
                 for name, *texts in settings['services']]
             self.server = foxglove.start_server(

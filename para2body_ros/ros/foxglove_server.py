@@ -45,6 +45,7 @@ from para2body_ros.recording import schemas
 from para2body_ros.recording.bag import FOXGLOVE_FRAMES_SUFFIX
 from para2body_ros.recording.errors import RecordingError
 from para2body_ros.ros import foxglove_wire as wire
+from para2body_ros.ros.session import type_name
 from rclpy.exceptions import ParameterException
 from rclpy.parameter import Parameter as RosParameter
 from rclpy.serialization import deserialize_message, serialize_message
@@ -78,16 +79,15 @@ class CommandRefusedError(Exception):
     """A Foxglove service call or parameter change while ``foxglove_allow_commands`` is false."""
 
 
-def _srv_texts(srv_type):
-    """Return the ``(request, response)`` definition texts of a service from its ``.srv``."""
-    package = srv_type.__module__.split('.')[0]
+def _srv_texts(name):
+    """Return the ``(request, response)`` texts of service ``pkg/srv/Type`` from its ``.srv``."""
     for share in schemas.share_directories():
-        path = share / package / 'srv' / f'{srv_type.__name__}.srv'
+        path = share / f'{name}.srv'
         if path.is_file():
             # The request, a line '---', the response (either may be empty).
             request, response = _SRV_SEPARATOR.split(path.read_text(encoding='utf-8'), 1)
             return request, response
-    raise RecordingError(f'no installed definition of {package}/srv/{srv_type.__name__}')
+    raise RecordingError(f'no installed definition of {name}')
 
 
 _SRV_SEPARATOR = re.compile(r'^---[ \t]*\n?', re.MULTILINE)
@@ -221,14 +221,13 @@ class FoxgloveServer:
         self._services = dict(services)
         channels = []
         for key, (name, msg_type) in topics.items():
-            definition = schemas.message_definition(_type_name(msg_type))
+            definition = schemas.message_definition(type_name(msg_type))
             channels.append((key, name, definition.name, definition.encoding, definition.text))
         self.frames_topic = node.resolve_topic_name(FRAMES_TOPIC)
         settings = {
             'name': f'para2body_ros {self._node_name}', 'host': host, 'port': port,
             'channels': channels, 'latched': list(latched), 'frames_topic': self.frames_topic,
-            'record_frames': record_frames,
-            'services': [(name, _srv_name(srv_type), *_srv_texts(srv_type))
+            'services': [(name, type_name(srv_type), *_srv_texts(type_name(srv_type)))
                          for name, (srv_type, _) in self._services.items()]}
         self._latched = frozenset(latched)
         self._conflated = dict(conflated or {})
@@ -603,12 +602,3 @@ def _take(queue):
     except IndexError:  # another thread took the oldest meanwhile (the outbox when full)
         pass
     return items
-
-
-def _type_name(msg_type):
-    package, kind = msg_type.__module__.split('.')[:2]
-    return f'{package}/{kind}/{msg_type.__name__}'
-
-
-def _srv_name(srv_type):
-    return f'{srv_type.__module__.split(".")[0]}/srv/{srv_type.__name__}'
