@@ -2,6 +2,7 @@
 #
 #   make run    create the venv if needed (runtime lock), install the package, run the main job
 #   make test   create the venv if needed (development lock), install, lint, run the whole suite
+#   make check  the same with the fast tier only (no `system` tests: see test/conftest.py)
 #   make lint   ruff, configured to the ament style (ruff.toml)
 #   make bench  run every bench/*.py
 #
@@ -30,10 +31,10 @@ unexport ROS_LOCALHOST_ONLY
 export PYTHONDONTWRITEBYTECODE := 1
 export PIP_DISABLE_PIP_VERSION_CHECK := 1
 
-.PHONY: help venv install run test lint bench clean
+.PHONY: help venv install run test check lint bench clean
 
 help:
-	@sed -n '3,6p' Makefile
+	@sed -n '3,7p' Makefile
 
 # $(call make_venv,STALE_STAMP): create the venv if it has no python; rebuild it from scratch if
 # STALE_STAMP exists (the venv was built from a lock that has changed since).
@@ -88,6 +89,12 @@ lint: $(DEV_STAMP)
 # tests import the installed package. Exit 5 (nothing collected) is a failure here.
 test: $(DEV_STAMP) install lint
 	@rc=0; $(BIN)/pytest || rc=$$?; \
+	if [ $$rc -eq 5 ]; then echo 'error: pytest collected no tests' >&2; fi; \
+	exit $$rc
+
+# The fast tier, for development: everything but the `system` tests, with the slowest listed.
+check: $(DEV_STAMP) install lint
+	@rc=0; $(BIN)/pytest -m 'not system' --durations=15 || rc=$$?; \
 	if [ $$rc -eq 5 ]; then echo 'error: pytest collected no tests' >&2; fi; \
 	exit $$rc
 

@@ -37,6 +37,52 @@ _DOMAIN_OFFSET = int(os.environ.get('P2B_TEST_DOMAIN_OFFSET', os.getpid()))
 _test_index = itertools.count()
 
 
+# The system tier: tests of whole installations and processes (colcon, a fresh venv, HIL runs of
+# both nodes, the Foxglove server process, Dask clusters, SIGKILL/SIGINT, fuzz campaigns) and the
+# few long sweeps. `make check` leaves them out (`-m "not system"`); `make test` runs everything.
+# A module listed here is system as a whole; a test id marks one test.
+SYSTEM_MODULES = {
+    'test_install.py': 'pip venvs and colcon builds',
+    'test_carp_release_hil.py': 'carp_release and sim_node in the loop',
+    'test_sim_node_hil.py': 'sim_node in the loop with a peer node',
+    'test_sim_node_liveness.py': 'floods and long calls over DDS',
+    'test_foxglove_server.py': 'the Foxglove server process',
+    'test_sweep_dask.py': 'a Dask scheduler and workers',
+    'test_damaged_logs.py': 'fuzzed run logs',
+    'test_recording_damage.py': 'fuzzed run logs',
+    'test_recording_signals.py': 'signals to recording processes',
+    'test_sim_node_fuzz.py': 'fuzzed parameters',
+    'test_flake8.py': 'the ament linters (make check runs ruff)',
+    'test_pep257.py': 'the ament linters (make check runs ruff)',
+}
+SYSTEM_TESTS = {
+    'test_physics_spatial_batch.py::test_results_do_not_depend_on_grouping_chunks_or_order',
+    'test_sweep_ground_batch.py::test_the_batch_engine_gives_the_single_case_cores_drops',
+    'test_montecarlo.py::test_a_worker_killed_mid_run_changes_nothing',
+    'test_montecarlo.py::test_a_dask_scheduler_and_two_workers_give_the_local_numbers',
+    'test_montecarlo.py::test_chunks_workers_and_dask_give_bit_identical_drops',
+    'test_montecarlo.py::test_a_dispersion_file_and_dask_local_give_the_local_numbers',
+    'test_montecarlo.py::test_parquet_holds_the_csv_and_json_rows',
+    'test_montecarlo.py::test_an_unreachable_scheduler_is_one_line_exit_2_within_10_s',
+    'test_sim_node_record.py::test_lockstep_runs_are_recorded_completely',
+    'test_sim_node_record.py::test_full_disk_mid_run_keeps_simulating_and_reports_on_diagnostics',
+    'test_sim_node_record.py::test_sigkill_then_recover_keeps_every_closed_chunk',
+    'test_sim_node_record.py::test_sigint_and_sigterm_finish_the_log',
+    'test_sweep_ground.py::test_fuzzed_drop_inputs_end_in_a_result_or_one_line',
+    'test_sweep_inputs.py::test_fuzzed_inputs_end_in_a_result_or_one_line',
+    'test_sim_node_inproc.py::test_every_event_carries_the_phase_after_it',
+}
+
+
+def pytest_collection_modifyitems(config, items):
+    """Mark the system tier (see SYSTEM_MODULES and SYSTEM_TESTS)."""
+    for item in items:
+        module = Path(str(item.fspath)).name
+        test_id = f'{module}::{item.originalname}'
+        if module in SYSTEM_MODULES or test_id in SYSTEM_TESTS:
+            item.add_marker(pytest.mark.system)
+
+
 def pytest_report_header(config):
     """Name the installation under test in pytest's header."""
     import para2body_ros
