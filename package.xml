@@ -31,7 +31,7 @@
        "foxglove-sdk", sim_node's live Foxglove server) have no Debian/Ubuntu packages.
        "python3-mcap-pip", "python3-rosbags-pip" and "python3-foxglove-sdk-pip" follow rosdep's
        naming for pip-installed keys; if your rosdep sources lack them, install the pinned
-       versions from requirements.txt with pip (see README.md). -->
+       versions from requirements.txt with pip (see doc/install.md). -->
   <exec_depend>python3-mcap-pip</exec_depend>
   <exec_depend>python3-rosbags-pip</exec_depend>
   <exec_depend>python3-foxglove-sdk-pip</exec_depend>

@@ -47,10 +47,10 @@ exec "$(dirname -- "$0")/../../bin/{name}" "$@"
 """
 
 
-def config_data_files():
-    """Return ``data_files`` entries installing every file under ``config/``, recursively."""
+def tree_data_files(top):
+    """Return ``data_files`` entries installing every file under ``top/``, recursively."""
     entries = []
-    for dirpath, dirnames, filenames in os.walk('config'):
+    for dirpath, dirnames, filenames in os.walk(top):
         dirnames.sort()
         if filenames:
             entries.append((
@@ -97,7 +97,7 @@ setup(
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + PACKAGE_NAME]),
         ('share/' + PACKAGE_NAME, ['package.xml', 'README.md']),
-    ] + config_data_files(),
+    ] + tree_data_files('config') + tree_data_files('doc'),
     install_requires=['setuptools'],
     # `colcon test` runs pytest only for a package with a pytest test dependency (otherwise it
     # falls back to unittest, which finds none of these tests). The `test` extra is what

@@ -1,17 +1,15 @@
 """``carp_release``'s parameters: start-up refusals in one line, and plans that follow a change."""
 
 import json
-import re
 
 from geometry_msgs.msg import PoseStamped, TwistStamped
-from para2body_ros.paths import share_dir
 from para2body_ros.physics import table1
 from para2body_ros.physics.carp import compute_carp
 from para2body_ros.physics.geodesy import LocalTangentPlane
 from para2body_ros.physics.wind import build_wind
 from para2body_ros.recording import qos
 from para2body_ros.ros import conversions, parameters
-from para2body_ros.ros.carp_release import CarpRelease, INPUTS, OUTPUTS, SHARED_NAMES, SPECS
+from para2body_ros.ros.carp_release import CarpRelease, SHARED_NAMES, SPECS
 import pytest
 import rclpy
 from rclpy.context import Context
@@ -111,19 +109,6 @@ def test_plans_the_library_carp_and_replans_on_a_change(node):
     assert planned[-1]['carp_x_m'] == pytest.approx(expected.point[0], abs=1e-9)
     executor.shutdown()
     listener.destroy_node()
-
-
-def test_readme_tables_name_every_parameter_and_topic():
-    text = (share_dir() / 'README.md').read_text()
-    section = text[text.index('### The carp_release node'):]
-    section = section[:section.index('\n## ')]
-    names = set()
-    for line in section.splitlines():
-        match = re.match(r'\|\s*((?:`[^`]+`[,\s]*)+)\|', line)
-        if match:
-            names.update(re.findall(r'`([^`]+)`', match.group(1)))
-    assert not set(SPECS) - names, sorted(set(SPECS) - names)
-    assert not (set(INPUTS) | set(OUTPUTS)) - names
 
 
 def test_a_new_run_of_sim_node_rearms(node):

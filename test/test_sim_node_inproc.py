@@ -114,7 +114,7 @@ def test_an_unknown_parameter_refuses_to_start(make_node):
     text = str(raised.value)
     assert raised.value.unknown == ['bogus', 'relase_altitude_m']
     assert 'relase_altitude_m: did you mean release_altitude_m?' in text, text
-    assert '->' not in text and 'README' in text, text
+    assert '->' not in text and 'doc/sim_node.md' in text, text
     # rclpy's own parameters are known.
     node, _ = make_node(use_sim_time=False)
     assert node.get_parameter('use_sim_time').value is False

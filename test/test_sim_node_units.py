@@ -94,7 +94,7 @@ def test_help_exits_before_ros(capsys):
 
 @pytest.mark.parametrize('args, words', [
     (['-p', 'relase_altitude_m:=100.0'], ['unknown parameter relase_altitude_m',
-                                          'release_altitude_m?', 'README']),
+                                          'release_altitude_m?', 'doc/sim_node.md']),
     (['-p', 'release_altitude_m:=high'], ["release_altitude_m = 'high' m", 'expected double',
                                           'accepted (0, 100000] m']),
 ])

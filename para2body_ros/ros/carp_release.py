@@ -148,7 +148,7 @@ class CarpRelease(Node):
         if unknown:
             raise ParameterError(f'unknown parameter{"s" if len(unknown) > 1 else ""} '
                                  f'{", ".join(unknown)}: carp_release has no such parameter; '
-                                 'see README.md, "The carp_release node"')
+                                 'see doc/release_point.md, "The carp_release node"')
         values = {}
         for name in SHARED_NAMES + tuple(spec.name for spec in OWN_PARAMS):
             spec = SPECS[name]

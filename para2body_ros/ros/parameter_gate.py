@@ -46,8 +46,8 @@ class UnknownParameterError(ParameterConfigError):
             hint = ''
         super().__init__(
             f'unknown parameter{"s" if len(unknown) > 1 else ""} {", ".join(unknown)}{hint}: '
-            'sim_node has no such parameter; see the parameter table in README.md, '
-            'section "sim_node" (a params file\'s /** section is given to every node)')
+            'sim_node has no such parameter; see the parameter table in doc/sim_node.md, '
+            'section "Parameters" (a params file\'s /** section is given to every node)')
 
 
 def unrunnable(config, release_altitude_m):
