@@ -38,12 +38,12 @@ class Block:
 
     @property
     def language(self):
-        """Return the block's language (the first info word), or ``''``."""
+        """Return the first word of the info string: the language, or ``''`` without one."""
         return self.info[0] if self.info else ''
 
     @property
     def runnable(self):
-        """Return whether the block is marked runnable (info string ``<language> runnable``)."""
+        """Return whether the info string marks the block to be run: ``<language> runnable``."""
         return 'runnable' in self.info[1:]
 
 
