@@ -19,6 +19,7 @@ loopback) and without recording (``bench_recording_node.py`` measures the record
 """
 
 import argparse
+import math
 import os
 import tempfile
 import time
@@ -115,11 +116,15 @@ def bare_timer(duration):
         node.destroy_timer(timer)
         executor.shutdown()
         node.destroy_node()
-    return np.array(stamps[500:], dtype=float)
+    # The first 0.5 s (start-up) by time: on a loaded machine the timer fires far below 1 kHz.
+    start = stamps[0] + 500 * DT * 1e9 if stamps else 0
+    return np.array([stamp for stamp in stamps if stamp >= start], dtype=float)
 
 
 def percentiles(values_ns):
-    """Return (p50, p99) of values in ns, in ms."""
+    """Return (p50, p99) of values in ns, in ms (NaN when there are none)."""
+    if len(values_ns) == 0:
+        return math.nan, math.nan
     return np.percentile(values_ns, 50) / 1e6, np.percentile(values_ns, 99) / 1e6
 
 
