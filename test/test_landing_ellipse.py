@@ -106,8 +106,8 @@ def _with(**changes):
 
 
 @pytest.mark.parametrize('text, words', [
-    (None, 'cannot be read (No such file or directory)'),
-    ('{"mean_point', 'is not JSON (line 1 column 2'),
+    (None, ': cannot read it (No such file or directory)'),
+    ('{"mean_point', ', line 1 column 2: not valid JSON ('),
     ('[1, 2]', 'holds a list, not an object'),
     (json.dumps({'ellipses': GOOD['ellipses']}), "has no 'mean_point_of_impact_m'"),
     (_with(ellipses=[]), "has no 'ellipses' (a non-empty list)"),
@@ -125,7 +125,7 @@ def test_a_bad_summary_is_refused_in_one_line_naming_the_file(tmp_path, text, wo
     with pytest.raises(DispersionFileError) as raised:
         read_summary(path)
     message = str(raised.value)
-    assert message.startswith(f'dispersion summary {path}: ') and words in message, message
+    assert message.startswith(f'dispersion summary {path}') and words in message, message
     assert '\n' not in message
 
 
@@ -216,8 +216,9 @@ def test_the_ellipses_follow_the_carp_then_the_release_and_the_file(lockstep_nod
     bad.write_text('{')
     result, = node.set_parameters([Parameter('dispersion_summary_file', value=str(bad))])
     assert not result.successful
-    assert result.reason.startswith(f"dispersion_summary_file = '{bad}' is refused: "
-                                    f'dispersion summary {bad}: is not JSON'), result.reason
+    assert result.reason.startswith(
+        f"dispersion_summary_file = '{bad}' is refused: dispersion summary {bad}, line 1 "
+        'column 2: not valid JSON'), result.reason
     assert node.get_parameter('dispersion_summary_file').value == str(other)
     _step(node)
     _check_drawn(_ellipses(seen[-1]), wider, anchor)

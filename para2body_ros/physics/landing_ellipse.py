@@ -8,13 +8,16 @@ north). :func:`read_summary` reads those back, checked, for ``sim_node`` to draw
 """
 
 import dataclasses
-import json
 import math
 
+from para2body_ros import user_files
 from para2body_ros.physics.errors import ConfigFileError
 
 MAP_EXTENT_M = 1.0e6
 """Largest |east| or |north| of the mean point, and largest semi-axis, in m."""
+
+MAX_ELLIPSES = 32
+"""Most ellipses a summary may hold (``montecarlo`` writes the 1, 2 and 3-sigma ones)."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -43,15 +46,18 @@ class LandingEllipse:
 class DispersionFileError(ConfigFileError):
     """A dispersion summary file cannot be read or lacks the ellipses; one line, naming it."""
 
-    def __init__(self, path, problem):
+    def __init__(self, path, problem, where=''):
         """
         Describe what is wrong with the file, in one line.
 
         :param path: the file.
         :param problem: what is wrong and what is accepted, as a phrase.
+        :param where: the place in it ('line 3 column 2'), or '' for the whole file.
         """
+        self.where = where
+        place = f'{path}, {where}' if where else f'{path}'
         super().__init__('dispersion_summary_file', path, problem,
-                         f'dispersion summary {path}: {problem}')
+                         f'dispersion summary {place}: {problem}')
 
 
 _HINT = 'accepted: the JSON of montecarlo --summary, with at least 2 drops landed'
@@ -61,24 +67,20 @@ def read_summary(path):
     """
     Return the landing ellipses of a ``montecarlo --summary`` file, smallest first.
 
+    Read by :mod:`para2body_ros.user_files`: a regular file of at most
+    :data:`~para2body_ros.user_files.MAX_DOCUMENT_BYTES`, nested at most
+    :data:`~para2body_ros.user_files.MAX_DEPTH` deep; at most :data:`MAX_ELLIPSES` ellipses.
+
     :raises DispersionFileError: for a file that cannot be read, is not JSON, or lacks the
         mean point of impact or the ellipses, or holds a value that is not a finite number in
         range; the message names the file and the key.
     """
     try:
-        with open(path, encoding='utf-8') as stream:
-            text = stream.read()
-    except (OSError, UnicodeDecodeError) as exc:
-        reason = exc.strerror if isinstance(exc, OSError) and exc.strerror else str(exc)
-        raise DispersionFileError(path, f'cannot be read ({reason}); {_HINT}') from None
-    try:
-        summary = json.loads(text)
-    except json.JSONDecodeError as exc:
-        raise DispersionFileError(
-            path, f'is not JSON (line {exc.lineno} column {exc.colno}: {exc.msg}); '
-            f'{_HINT}') from None
+        summary = user_files.load_json(path)
+    except user_files.UserFileError as error:
+        raise DispersionFileError(path, f'{error.problem}; {_HINT}', error.where) from None
     if not isinstance(summary, dict):
-        raise DispersionFileError(path, f'holds a {type(summary).__name__}, not an object; '
+        raise DispersionFileError(path, f'holds {user_files.kind_of(summary)}, not an object; '
                                   f'{_HINT}')
     mean = summary.get('mean_point_of_impact_m')
     if not isinstance(mean, dict):
@@ -88,6 +90,9 @@ def read_summary(path):
     ellipses = summary.get('ellipses')
     if not isinstance(ellipses, list) or not ellipses:
         raise DispersionFileError(path, f"has no 'ellipses' (a non-empty list); {_HINT}")
+    if len(ellipses) > MAX_ELLIPSES:
+        raise DispersionFileError(path, f"'ellipses' holds {len(ellipses)}: accepted at most "
+                                  f'{MAX_ELLIPSES}')
     out = []
     for i, e in enumerate(ellipses):
         where = f'ellipses[{i}]'
@@ -112,10 +117,16 @@ def _number(path, mapping, key, where, high, low=None, closed=True):
     value = mapping.get(key)
     name = f'{where}.{key}'
     if isinstance(value, bool) or not isinstance(value, (int, float)):
-        shown = 'missing' if key not in mapping else f'{value!r}, not a number'
+        shown = 'missing' if key not in mapping else f'{user_files.shown(value)}, not a number'
         raise DispersionFileError(path, f'{name} is {shown}; {_HINT}')
-    if not math.isfinite(value) or value > high or value < low or (not closed and value == low):
-        bracket = '[' if closed else '('
+    bracket = '[' if closed else '('
+    accepted = f'accepted {bracket}{low:g}, {high:g}]'
+    try:
+        number = float(value)
+    except OverflowError:
+        number = math.inf
+    if not math.isfinite(number) or number > high or number < low or (
+            not closed and number == low):
         raise DispersionFileError(
-            path, f'{name} = {value!r} is out of range: accepted {bracket}{low:g}, {high:g}]')
-    return float(value)
+            path, f'{name} = {user_files.shown(value)} is out of range: {accepted}')
+    return number

@@ -9,16 +9,14 @@ doc/physics.md, "Beyond the report: wind and atmosphere".
 
 import array
 import bisect
-import csv
-import io
 import math
 import operator
 
 import numpy as np
-import yaml
 
 from .errors import ConfigFileError, InvalidConfigError
 from .units import FT
+from .. import user_files
 
 
 def _finite(field, value, unit):
@@ -329,6 +327,11 @@ def read_profile_rows(path):
     """
     Read a wind profile file into (altitude_m, east_mps, north_mps) rows, sorted and checked.
 
+    Read by :mod:`para2body_ros.user_files`: a regular file only (a FIFO, a device or a
+    directory is refused unread), CSV up to :data:`MAX_PROFILE_BYTES`, YAML up to
+    :data:`~para2body_ros.user_files.MAX_DOCUMENT_BYTES` and nested at most
+    :data:`~para2body_ros.user_files.MAX_DEPTH` deep.
+
     :raises WindFileError: naming the file and the row (CSV: 'line N' of the file; YAML:
         'row N' of the list), for anything it cannot use.
     """
@@ -336,56 +339,32 @@ def read_profile_rows(path):
     if suffix not in ('csv', 'yaml', 'yml'):
         raise WindFileError(path, '', 'unknown file type: accepted a .csv, .yaml or .yml file')
     try:
-        with open(path, 'rb') as stream:
-            data = stream.read(MAX_PROFILE_BYTES + 1)
-    except OSError as error:
-        raise WindFileError(path, '', f'cannot read it ({error.strerror or error})') from None
-    if len(data) > MAX_PROFILE_BYTES:
-        raise WindFileError(path, '', f'larger than {MAX_PROFILE_BYTES} bytes')
-    try:
-        text = data.decode('utf-8-sig')
-    except UnicodeDecodeError as error:
-        line = data[:error.start].count(b'\n') + 1
-        raise WindFileError(path, f'line {line}',
-                            f'not UTF-8 text (byte 0x{data[error.start]:02x})') from None
-    if suffix == 'csv':
-        records = _csv_records(path, text)
-    else:
-        records = _yaml_records(path, text)
-    if not records:
-        raise WindFileError(path, '', 'no data rows: accepted at least one row')
-    if len(records) > MAX_PROFILE_ROWS:
-        raise WindFileError(path, '', f'more than {MAX_PROFILE_ROWS} rows')
-    rows = []
-    for where, keys, values in records:
-        altitude, a, b = (_file_number(path, where, key, value)
-                          for key, value in zip(keys, values))
-        if keys == _POLAR_KEYS:
-            if a < 0.0:
-                raise WindFileError(path, where, f'speed_mps = {a!r} is negative: accepted >= 0')
-            a, b = wind_from_direction(a, b)
-        if rows and altitude <= rows[-1][0]:
-            raise WindFileError(
-                path, where, f'altitude_m = {altitude!r} is not above the previous row '
-                f'({rows[-1][0]!r}): accepted rows sorted by strictly increasing altitude')
-        rows.append((altitude, a, b))
+        if suffix == 'csv':
+            records = _csv_records(path, user_files.read_text(path, MAX_PROFILE_BYTES))
+        else:
+            records = _yaml_records(path, user_files.load_yaml(path))
+        if not records:
+            raise WindFileError(path, '', 'no data rows: accepted at least one row')
+        if len(records) > MAX_PROFILE_ROWS:
+            raise WindFileError(path, '', f'more than {MAX_PROFILE_ROWS} rows: accepted at '
+                                f'most {MAX_PROFILE_ROWS}')
+        rows = []
+        for where, keys, values in records:
+            altitude, a, b = (user_files.number(path, where, key, value, text=True)
+                              for key, value in zip(keys, values))
+            if keys == _POLAR_KEYS:
+                if a < 0.0:
+                    raise WindFileError(path, where, f'speed_mps = {a!r} is negative: accepted '
+                                        '>= 0')
+                a, b = wind_from_direction(a, b)
+            if rows and altitude <= rows[-1][0]:
+                raise WindFileError(
+                    path, where, f'altitude_m = {altitude!r} is not above the previous row '
+                    f'({rows[-1][0]!r}): accepted rows sorted by strictly increasing altitude')
+            rows.append((altitude, a, b))
+    except user_files.UserFileError as error:
+        raise WindFileError(path, error.where, error.problem) from None
     return rows
-
-
-def _file_number(path, where, key, value):
-    """Return a finite float from a file's field, or raise WindFileError naming it."""
-    if isinstance(value, bool) or not isinstance(value, (int, float, str)):
-        raise WindFileError(path, where, f'{key} = {value!r} is not a number: accepted a '
-                            'finite number')
-    try:
-        number = float(value)
-    except ValueError:
-        raise WindFileError(path, where, f'{key} = {value!r} is not a number: accepted a '
-                            'finite number') from None
-    if not math.isfinite(number):
-        raise WindFileError(path, where, f'{key} = {value!r} is not finite: accepted a finite '
-                            'number')
-    return number
 
 
 def _pick_keys(path, where, names):
@@ -399,15 +378,15 @@ def _pick_keys(path, where, names):
         return _COMPONENT_KEYS
     if has_polar:
         return _POLAR_KEYS
-    shown = ','.join(str(n) for n in names)
-    raise WindFileError(path, where, f'columns {shown!r}: {_ACCEPTED_HEADERS}')
+    shown = user_files.shown(','.join(str(n) for n in names))
+    raise WindFileError(path, where, f'columns {shown}: {_ACCEPTED_HEADERS}')
 
 
 def _csv_records(path, text):
     """Split CSV text into (where, keys, values) records; check the header and row lengths."""
     records = []
     header = None
-    for line_number, row in enumerate(csv.reader(io.StringIO(text)), start=1):
+    for line_number, row in user_files.csv_rows(path, text):
         if not row or not ''.join(row).strip() or row[0].lstrip().startswith('#'):
             continue
         row = [cell.strip() for cell in row]
@@ -421,33 +400,28 @@ def _csv_records(path, text):
             raise WindFileError(path, where, f'{len(row)} fields: accepted {width}, as in the '
                                 'header')
         records.append((where, keys, [row[c] for c in columns]))
+        if len(records) > MAX_PROFILE_ROWS:
+            break
     if header is None:
         raise WindFileError(path, '', f'no header: {_ACCEPTED_HEADERS}')
     return records
 
 
-def _yaml_records(path, text):
-    """Split YAML text into (where, keys, values) records; check the structure."""
-    try:
-        document = yaml.safe_load(text)
-    except yaml.YAMLError as error:
-        mark = getattr(error, 'problem_mark', None)
-        where = f'line {mark.line + 1}' if mark is not None else ''
-        problem = getattr(error, 'problem', None) or 'invalid'
-        raise WindFileError(path, where, f'not valid YAML ({problem})') from None
+def _yaml_records(path, document):
+    """Split a YAML document into (where, keys, values) records; check the structure."""
     if isinstance(document, dict) and set(document) == {'rows'}:
         document = document['rows']
     if document is None:
         return []
     if not isinstance(document, list):
-        raise WindFileError(path, '', 'accepted a YAML list of rows, or a mapping {rows: '
-                            '[...]}')
+        raise WindFileError(path, '', f'{user_files.kind_of(document)}: accepted a YAML list '
+                            'of rows, or a mapping {rows: [...]}')
     records = []
     for i, item in enumerate(document, start=1):
         where = f'row {i}'
         if not isinstance(item, dict):
-            raise WindFileError(path, where, f'{item!r} is not a mapping: accepted '
-                                '{altitude_m: ..., east_mps: ..., north_mps: ...} or '
+            raise WindFileError(path, where, f'{user_files.shown(item)} is not a mapping: '
+                                'accepted {altitude_m: ..., east_mps: ..., north_mps: ...} or '
                                 '{altitude_m: ..., speed_mps: ..., from_deg: ...}')
         keys = _pick_keys(path, where, list(item))
         records.append((where, keys, [item[k] for k in keys]))

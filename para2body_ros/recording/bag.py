@@ -38,6 +38,7 @@ from dataclasses import dataclass, field
 import os
 from pathlib import Path
 
+from para2body_ros import user_files
 from para2body_ros.recording.errors import RecordingError
 from para2body_ros.recording.qos import dump_offered_qos_profiles, parse_offered_qos_profiles
 import yaml
@@ -256,12 +257,9 @@ def read_metadata_yaml(bag_dir):
     """
     path = Path(bag_dir) / METADATA_FILENAME
     try:
-        with open(path, 'rb') as f:
-            raw = f.read(MAX_METADATA_BYTES + 1)
-    except OSError as err:
-        raise RecordingError(f'cannot read {path}: {err.strerror or err}') from None
-    if len(raw) > MAX_METADATA_BYTES:
-        raise RecordingError(f'{path} is larger than {MAX_METADATA_BYTES >> 20} MB')
+        raw = user_files.read_bytes(path, MAX_METADATA_BYTES)  # a regular file, never a FIFO
+    except user_files.UserFileError as err:
+        raise RecordingError(f'{path}: {err.problem}') from None
     try:
         text = raw.decode('utf-8')
     except UnicodeDecodeError as err:

@@ -36,6 +36,7 @@ from mcap.opcode import Opcode
 from mcap.reader import SeekingReader
 from mcap.records import DataEnd, Metadata, Statistics
 from mcap.stream_reader import StreamReader
+from para2body_ros import user_files
 from para2body_ros.recording.bag import METADATA_FILENAME, read_metadata_yaml, TopicInfo
 from para2body_ros.recording.errors import RecordingError
 import zstandard
@@ -170,9 +171,9 @@ class RunLog:
     def __init__(self, path):
         self.path, self.bag_dir = resolve_mcap(path)
         try:
-            self._file = open(self.path, 'rb')
-        except OSError as err:
-            raise RecordingError(f'cannot open {self.path}: {err.strerror or err}') from None
+            self._file = user_files.open_regular(self.path)  # never a FIFO or a device
+        except user_files.UserFileError as err:
+            raise RecordingError(f'{self.path}: {err.problem}') from None
         try:
             self._open()
         except BaseException:

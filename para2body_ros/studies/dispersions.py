@@ -25,8 +25,8 @@ import zlib
 import numpy as np
 
 from . import scans as scanning
-from .. import cli
-from ..physics import FIELDS
+from .. import cli, user_files
+from ..physics import FIELDS, Para2BodyError
 from ..physics.config import FieldSpec
 
 KINDS = {'normal': 1, 'uniform': 2, 'triangular': 3}
@@ -72,7 +72,7 @@ NOMINAL = {'wind_speed_scale': 1.0, 'wind_direction_offset_deg': 0.0, RELEASE_DE
 _EXCLUDED = {'equilibrium_speed', 'turbulence_seed'}
 
 
-class DispersionError(ValueError):
+class DispersionError(Para2BodyError, ValueError):
     """A dispersion is not acceptable; the message is one line naming the value."""
 
 
@@ -260,6 +260,10 @@ def from_text(name, spec, profile_rows=0):
                       field)
 
 
+_PARAMETERS = {'normal': ('sigma',), 'uniform': ('low', 'high'),
+               'triangular': ('low', 'mode', 'high')}
+
+
 def load(path, profile_rows=0):
     """
     Read a YAML dispersion file: a mapping of field names to distributions.
@@ -267,45 +271,68 @@ def load(path, profile_rows=0):
     Each value is the text of the command line (``filling_time: normal:0.5``) or a mapping
     (``{distribution: normal, sigma: 0.5}``, ``{distribution: uniform, low: -3, high: 3}``,
     ``{distribution: triangular, low: 4, mode: 5, high: 7}``; numbers may be ``'10%'``). The
-    mapping may sit under a top-level ``dispersions`` key.
+    mapping may sit under a top-level ``dispersions`` key. Read by
+    :func:`para2body_ros.user_files.load_yaml` (a regular file within its limits).
 
     :raises DispersionError: naming the file and the entry.
     """
-    try:
-        data = scanning._read_yaml(path)
-    except scanning.ScanError as error:
-        raise DispersionError(str(error)) from None
     where = repr(str(path))
+    try:
+        data = user_files.load_yaml(path)
+    except user_files.UserFileError as error:
+        place = f', {error.where}' if error.where else ''
+        raise DispersionError(f'{where}{place}: {error.problem}') from None
     if isinstance(data, dict) and set(data) == {'dispersions'}:
         data = data['dispersions']
     if not isinstance(data, dict) or not data:
         raise DispersionError(f'{where} holds no mapping of field names to distributions')
     out = []
     for name, value in data.items():
-        name = str(name)
+        try:
+            field_spec(name, profile_rows)  # a known name: short, and safe to show as it is
+        except DispersionError as error:
+            raise DispersionError(f'{where}: {error}') from None
         if isinstance(value, str):
             text = value
         elif isinstance(value, dict):
-            kind = value.get('distribution')
-            keys = {'normal': ('sigma',), 'uniform': ('low', 'high'),
-                    'triangular': ('low', 'mode', 'high')}.get(kind)
-            if keys is None:
-                raise DispersionError(f'{where}: {name}: distribution {cli.shown(kind)} is '
-                                      'unknown: accepted normal, uniform or triangular')
-            extra = sorted(set(value) - set(keys) - {'distribution'})
-            missing = [k for k in keys if k not in value]
-            if extra or missing:
-                raise DispersionError(f'{where}: {name}: a {kind} distribution takes '
-                                      f'{", ".join(keys)} (got {", ".join(map(str, value))})')
-            text = ':'.join([kind] + [str(value[k]) for k in keys])
+            text = _mapping_text(where, name, value)
         else:
-            raise DispersionError(f'{where}: {name}: {cli.brief(repr(value))} is not a '
+            raise DispersionError(f'{where}: {name}: {user_files.shown(value)} is not a '
                                   'distribution: accepted text such as normal:0.5 or a mapping')
         try:
             out.append(from_text(name, text, profile_rows))
         except DispersionError as error:
             raise DispersionError(f'{where}: {error}') from None
     return out
+
+
+def _mapping_text(where, name, value):
+    """Return the command-line text of a distribution written as a mapping."""
+    kind = value.get('distribution')
+    keys = _PARAMETERS.get(kind) if isinstance(kind, str) else None
+    if keys is None:
+        shown = cli.shown(kind) if isinstance(kind, str) else user_files.shown(kind)
+        raise DispersionError(f'{where}: {name}: distribution {shown} is unknown: accepted '
+                              'normal, uniform or triangular')
+    extra = sorted(set(value) - set(keys) - {'distribution'})
+    missing = [k for k in keys if k not in value]
+    if extra or missing:
+        raise DispersionError(f'{where}: {name}: a {kind} distribution takes '
+                              f'{", ".join(keys)} (got {user_files.brief(", ".join(value))})')
+    parts = [kind]
+    for key in keys:
+        number = value[key]
+        if isinstance(number, bool) or not isinstance(number, (int, float, str)):
+            raise DispersionError(f'{where}: {name}: {key} = {user_files.shown(number)} is not '
+                                  "a number: accepted a number, or a percentage such as '10%'")
+        if isinstance(number, int) and not isinstance(number, bool):
+            try:
+                number = float(number)
+            except OverflowError:
+                raise DispersionError(f'{where}: {name}: {key} = {user_files.shown(number)} is '
+                                      'out of range: accepted a finite number') from None
+        parts.append(str(number))
+    return ':'.join(parts)
 
 
 def generator(seed, drop, name):

@@ -9,8 +9,10 @@ import dataclasses
 from dataclasses import dataclass
 import itertools
 import math
+import os
+import tempfile
 
-from .. import cli
+from .. import cli, user_files
 from ..physics import AirdropConfig, FIELDS, InvalidConfigError, table1
 from ..physics.config import FieldSpec
 from ..physics.units import FT, LBF
@@ -182,25 +184,18 @@ def is_flight(scan):
 
 
 def _read_yaml(path):
-    """Return the YAML document of ``path``, or raise :class:`ScanError` in one line."""
-    import yaml
-    name = repr(str(path))
+    """
+    Return the YAML document of ``path``, or raise :class:`ScanError` in one line.
+
+    Read by :func:`para2body_ros.user_files.load_yaml`: a regular file, at most
+    :data:`~para2body_ros.user_files.MAX_DOCUMENT_BYTES`, nested at most
+    :data:`~para2body_ros.user_files.MAX_DEPTH` deep, text keys only.
+    """
     try:
-        with open(path, 'rb') as stream:
-            text = stream.read().decode('utf-8')
-        return yaml.safe_load(text)
-    except OSError as error:
-        raise ScanError(f'cannot read {name}: {error.strerror or error}') from None
-    except UnicodeDecodeError as error:
-        raise ScanError(f'{name} is not UTF-8 text: byte 0x{error.object[error.start]:02x} at '
-                        f'offset {error.start}') from None
-    except yaml.YAMLError as error:
-        mark = getattr(error, 'problem_mark', None)
-        what = getattr(error, 'problem', None) or str(error).strip().splitlines()[0]
-        where = f' at line {mark.line + 1}, column {mark.column + 1}' if mark else ''
-        raise ScanError(f'{name} is not YAML: {what}{where}') from None
-    except RecursionError:
-        raise ScanError(f'{name} is not YAML this tool reads: nested too deeply') from None
+        return user_files.load_yaml(path)
+    except user_files.UserFileError as error:
+        where = f', {error.where}' if error.where else ''
+        raise ScanError(f'{str(path)!r}{where}: {error.problem}') from None
 
 
 def _is_ros(data):
@@ -248,8 +243,16 @@ def _ros_parameters(path, data):
     except ImportError as error:
         raise ScanError(f'{name} is a ROS params file, which needs rclpy: {error}') from None
     try:
-        messages = parameter_dict_from_yaml_file(str(path), use_wildcard=True)
+        # rclpy opens the file by name: hand it a copy of the text read here (a regular file,
+        # within the limits), never the path, which may have become a FIFO since.
+        with tempfile.TemporaryDirectory(prefix='para2body_params_') as folder:
+            copy = os.path.join(folder, 'params.yaml')
+            with open(copy, 'w', encoding='utf-8') as stream:
+                stream.write(user_files.read_text(path, user_files.MAX_DOCUMENT_BYTES))
+            messages = parameter_dict_from_yaml_file(copy, use_wildcard=True)
         values = {key: parameter_value_to_python(msg.value) for key, msg in messages.items()}
+    except user_files.UserFileError as error:
+        raise ScanError(f'{name}: {error.problem}') from None
     except (RuntimeError, AssertionError, ValueError, TypeError) as error:
         first = (str(error).strip().splitlines() or [type(error).__name__])[0]
         raise ScanError(f'{name} is not a ROS params file: {first}') from None
