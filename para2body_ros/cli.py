@@ -10,17 +10,10 @@ import argparse
 import math
 import os
 
+from .limits import format_count, MAX_STEPS, MAX_WORK  # noqa: F401 - the one step budget
+
 SHOWN_CHARS = 40
 """The longest echo of a bad value; longer ones are cut with their length given."""
-
-MAX_STEPS = 3_000_000
-"""The most steps one run may take (``t_end / dt``): a 0.1 ms step for 300 s. The batch engine
-spends about 0.25 ms per step on a lone configuration (12 minutes at this bound, unless
-equilibrium ends the run first) and the single-case core keeps every step in memory."""
-
-MAX_WORK = 10_000_000_000
-"""The most steps a batch may take over all its configurations (each ``t_end / dt``), about
-1 us each per core: a few hours on one core at worst."""
 
 
 class Parser(argparse.ArgumentParser):
@@ -45,11 +38,6 @@ def shown(text):
     if len(text) <= SHOWN_CHARS:
         return repr(text)
     return f'{text[:SHOWN_CHARS - 10]!r}... ({len(text)} characters)'
-
-
-def format_count(value):
-    """Return a count for a message: exact up to a million, then ``1.2e+09``."""
-    return f'{value:d}' if value <= 1_000_000 else f'{float(value):.3g}'
 
 
 def number(text, what='value'):

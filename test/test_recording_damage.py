@@ -142,13 +142,15 @@ def test_channels_of_a_damaged_first_chunk_come_from_metadata_yaml(sample, tmp_p
     assert _read(bag / f'{NAME}_0.mcap') == expected
     assert read_metadata_yaml(bag)['message_count'] == sum(expected.values())
     assert _rosbags_count(bag) == sum(expected.values())
-    # Without metadata.yaml nothing defines them: said, and counted as lost.
+    # Without metadata.yaml nothing defines them: said, counted as lost, and as nothing is
+    # kept, nothing is written (exit 1).
     bare = tmp_path / 'bare.mcap'
     bare.write_bytes(bytes(data))
     status, line = _run(bare, tmp_path / 'bare_out.mcap')
-    assert status == 2 and 'kept 0 messages' in line, line
+    assert status == 1 and 'nothing to recover' in line and 'no complete message' in line, line
     assert f'({sum(lost.values())} messages lost)' in line, line
     assert f'{sum(expected.values())} messages of undefined channels lost' in line, line
+    assert not (tmp_path / 'bare_out.mcap').exists()
 
 
 @pytest.mark.parametrize('byte', range(1, 9))

@@ -13,6 +13,7 @@ import time
 from mcap.reader import make_reader
 from para2body_ros.recording import RunRecorder
 from para2body_ros.recording.bag import read_metadata_yaml
+from para2body_ros.recording.errors import RecordingError
 from para2body_ros.recording.recover import recover, seal_in_place
 import pytest
 from rclpy.serialization import deserialize_message, serialize_message
@@ -78,10 +79,17 @@ def test_truncation_at_any_byte_keeps_every_complete_chunk(tmp_path):
         src = tmp_path / f'cut_{cut}.mcap'
         src.write_bytes(original[:cut])
         out = tmp_path / f'out_{cut}.mcap'
-        result = recover(src, out)
         complete = [c for c in chunks if c.chunk_start_offset + c.chunk_length <= cut]
         kept = sum(1 for m in messages if any(
             c.message_start_time <= m[1] <= c.message_end_time for c in complete))
+        if kept == 0:
+            # Cut inside the first chunk: no message to keep, so nothing is written.
+            with pytest.raises(RecordingError, match='nothing to recover'):
+                recover(src, out)
+            assert not out.exists() and src.read_bytes() == original[:cut]
+            src.unlink()
+            continue
+        result = recover(src, out)
         assert result.messages == kept, f'cut at {cut}'
         assert not result.corrupt
         _, got = _read_all(out)

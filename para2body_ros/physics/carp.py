@@ -20,9 +20,10 @@ zero on average; they scatter the landing about the mean-wind point (see doc/phy
 from dataclasses import dataclass
 import math
 
-from .errors import SimulationError
+from .errors import Para2BodyError, SimulationError
 from .spatial import air_direction, SpatialSimulator
 from .wind import CALM, WindModel
+from .. import limits
 
 DEFAULT_DT = 0.005
 """The default step of the planning drop, s (its landing point agrees with 1 ms to mm)."""
@@ -103,17 +104,55 @@ def fall_bound(config, altitude):
     return 600.0 + FALL_MARGIN_S
 
 
+class StepBudgetError(Para2BodyError, ValueError):
+    """A planning drop would take more steps than :data:`~para2body_ros.limits.MAX_STEPS`."""
+
+
+def check_steps(dt, bound, altitude=None):
+    """
+    Refuse a planning drop of more than :data:`~para2body_ros.limits.MAX_STEPS` steps.
+
+    The same budget as ``sweep``'s runs, checked before any step: ``bound / dt`` steps, where
+    ``bound`` is the drop's :func:`fall_bound` (or its ``t_end``).
+
+    :raises StepBudgetError: naming the step, the step count, the budget and the step that
+        would fit.
+    """
+    steps = limits.steps_of(dt, bound)
+    if steps <= limits.MAX_STEPS:
+        return
+    what = (f'the bound t = {bound:.4g} s of a drop from {altitude:g} m ({FALL_FACTOR:g} x '
+            f'altitude / terminal speed + {FALL_MARGIN_S:g} s)' if altitude is not None
+            else f't_end {bound:.4g} s')
+    raise StepBudgetError(
+        f'dt = {dt:g} s makes {limits.shown_steps(steps)} steps to {what}: accepted at most '
+        f'{limits.format_count(limits.MAX_STEPS)} steps per drop (dt >= '
+        f'{bound / limits.MAX_STEPS:.3g} s, or a lower altitude)')
+
+
+class PlanningCancelledError(Para2BodyError):
+    """A planning drop was given up because its ``cancelled`` callable said so."""
+
+
+CANCEL_CHECK_STEPS = 1000
+"""Steps between two calls of a planning drop's ``cancelled`` callable."""
+
+
 def simulate_drop(config, wind=None, *, altitude, heading=0.0, cut_delay=0.0, atmosphere=None,
-                  dt=DEFAULT_DT, t_end=None):
+                  dt=DEFAULT_DT, t_end=None, cancelled=None):
     """
     Fly one drop from the map origin at ``altitude`` to the ground; return its :class:`Drop`.
 
     The cargo leaves the aircraft (airspeed ``config.aircraft_speed`` at ``heading`` and
     Phi_0) at t = 0 and its reefing is cut ``cut_delay`` s later (at the first step boundary
     at or after it, as ``sim_node`` applies its automatic cut). ``wind`` is flown as given:
-    pass :func:`planning_wind` of it to plan in the mean.
+    pass :func:`planning_wind` of it to plan in the mean. ``cancelled``: a callable asked
+    every :data:`CANCEL_CHECK_STEPS` steps; when it returns true the drop is given up
+    (:class:`PlanningCancelledError`: a node shutting down).
 
-    :raises ValueError: for a bad altitude, heading, delay or step (one line).
+    :raises ValueError: for a bad altitude, heading, delay or step (one line);
+        :class:`StepBudgetError` for a step that makes more than
+        :data:`~para2body_ros.limits.MAX_STEPS` steps to the bound.
     :raises SimulationError: if the drop does not reach the ground by ``t_end`` (default
         :func:`fall_bound`), or diverges.
     """
@@ -123,9 +162,10 @@ def simulate_drop(config, wind=None, *, altitude, heading=0.0, cut_delay=0.0, at
     if not (dt > 0.0 and math.isfinite(dt)):
         raise ValueError(f'dt = {dt!r} s is out of range: accepted (0, inf) s')
     sim = SpatialSimulator(config, heading=heading, release_altitude=altitude, wind=wind,
-                           atmosphere=atmosphere, released=False)
-    sim.release()
+                           atmosphere=atmosphere, released=False)  # (checks the altitude)
     bound = fall_bound(config, altitude) if t_end is None else t_end
+    check_steps(dt, bound, altitude)
+    sim.release()
     # A whole number of steps to the cut when it is one (to 1e-6 of a step), else the next.
     cut_steps = cut_delay / dt
     cut_steps = round(cut_steps) if abs(cut_steps - round(cut_steps)) < 1e-6 else math.ceil(
@@ -136,6 +176,9 @@ def simulate_drop(config, wind=None, *, altitude, heading=0.0, cut_delay=0.0, at
             sim.reefing_cut()
         sim.step(dt)
         steps += 1
+        if cancelled is not None and steps % CANCEL_CHECK_STEPS == 0 and cancelled():
+            raise PlanningCancelledError(f'the drop from {altitude:g} m was cancelled at '
+                                         f't = {sim.t:g} s')
     touchdown = sim.touchdown
     if touchdown is None:
         raise SimulationError(f'the drop from {altitude:g} m did not reach the ground by '
@@ -216,7 +259,7 @@ class ReleasePlan:
 
 def compute_carp(config, wind=None, *, altitude, heading=0.0, target=(0.0, 0.0),
                  aircraft=None, ground_velocity_mps=None, cut_delay=0.0, atmosphere=None,
-                 dt=DEFAULT_DT, drop=None, still_air=None):
+                 dt=DEFAULT_DT, drop=None, still_air=None, cancelled=None):
     """
     Return the :class:`ReleasePlan` that puts the cargo on ``target``.
 
@@ -232,6 +275,7 @@ def compute_carp(config, wind=None, *, altitude, heading=0.0, target=(0.0, 0.0),
     :param drop: a :class:`Drop` already flown for this configuration, wind, altitude, heading
         and delay (it is translation invariant); ``None``: :func:`simulate_drop`.
     :param still_air: likewise the drop in still air (the forward throw).
+    :param cancelled: see :func:`simulate_drop`.
     :raises ValueError: for a bad input; :class:`SimulationError` from the drop.
     """
     for name, point in (('target', target), ('aircraft', aircraft)):
@@ -242,11 +286,12 @@ def compute_carp(config, wind=None, *, altitude, heading=0.0, target=(0.0, 0.0),
     planned = planning_wind(wind)
     if drop is None:
         drop = simulate_drop(config, planned, altitude=altitude, heading=heading,
-                             cut_delay=cut_delay, atmosphere=atmosphere, dt=dt)
+                             cut_delay=cut_delay, atmosphere=atmosphere, dt=dt,
+                             cancelled=cancelled)
     if still_air is None:
         still_air = drop if planned is None or planned is CALM else simulate_drop(
             config, None, altitude=altitude, heading=heading, cut_delay=cut_delay,
-            atmosphere=atmosphere, dt=dt)
+            atmosphere=atmosphere, dt=dt, cancelled=cancelled)
     target = (float(target[0]), float(target[1]))
     point = (target[0] - drop.offset[0], target[1] - drop.offset[1])
     if aircraft is None:

@@ -39,6 +39,7 @@ from mcap.records import (
 )
 from mcap.stream_reader import breakup_chunk, StreamReader
 from mcap.writer import CompressionType, IndexType, Writer
+from para2body_ros import user_files
 from para2body_ros.recording.bag import (
     BagSummary,
     FOXGLOVE_FRAMES_SUFFIX,
@@ -322,9 +323,9 @@ def _read_summary(data):
 
 def _open(path):
     try:
-        f = open(path, 'rb')
-    except OSError as err:
-        raise RecordingError(f"cannot open '{path}': {err.strerror}") from None
+        f = user_files.open_regular(path)  # never a FIFO or a device
+    except user_files.UserFileError as err:
+        raise RecordingError(f"'{path}': {err.problem}") from None
     with f:
         size = os.fstat(f.fileno()).st_size
         if size == 0:
@@ -863,7 +864,8 @@ def recover(source, destination=None, *, chunk_duration_ns=1_000_000_000, chunk_
     :param chunk_duration_ns: longest sim-time span of an output chunk, in ns.
     :param chunk_bytes: largest uncompressed output chunk, in bytes.
     :returns: a :class:`RecoveryResult`.
-    :raises RecordingError: if the input is not MCAP, is empty or unreadable, or the output
+    :raises RecordingError: if the input is not MCAP, is empty or unreadable, holds no
+        complete message (truncated inside its first chunk: nothing is written), or the output
         cannot be written (it is never overwritten if it exists, and the input is unchanged).
     """
     source = Path(source)
@@ -874,6 +876,9 @@ def recover(source, destination=None, *, chunk_duration_ns=1_000_000_000, chunk_
     scan = _scan(in_file)
     _definitions_from_bag(scan, _bag_metadata(in_file))
     _drop_orphans(scan)
+    if not scan.messages():
+        raise RecordingError(f"nothing to recover: '{in_file}' holds no complete message "
+                             f'({_nothing_kept(scan)}); nothing written, the input is unchanged')
     if destination is None:
         out_file = in_file.with_name(f'.{in_file.name}.recovering')
         backup = in_file.with_name(f'{in_file.name}.orig')
@@ -918,6 +923,18 @@ def recover(source, destination=None, *, chunk_duration_ns=1_000_000_000, chunk_
         skipped_messages=scan.skipped_messages + scan.undefined_messages,
         undefined_messages=scan.undefined_messages,
         skipped_bytes=sum(end - start for start, end in scan.damage), notes=_notes(scan))
+
+
+def _nothing_kept(scan):
+    """Say why a scan kept no message: how the input ends and what was lost."""
+    parts = [f'input {scan.problem}' if scan.problem else 'input complete, with no message']
+    lost = scan.skipped_messages
+    if scan.skipped_chunks:
+        parts.append(f'{scan.skipped_chunks} corrupt chunk{"s" if scan.skipped_chunks > 1 else ""}'
+                     f' skipped ({lost} messages lost)')
+    if scan.undefined_messages:
+        parts.append(f'{scan.undefined_messages} messages of undefined channels lost')
+    return '; '.join(parts)
 
 
 def _notes(scan):
