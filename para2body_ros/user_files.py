@@ -44,8 +44,9 @@ sounding of 10,000 levels in YAML is 0.6 MB, a dispersion summary 2 kB)."""
 MAX_DEPTH = 32
 """Deepest nesting of lists and mappings accepted (a ROS params file needs 4 or 5)."""
 
-MAX_NODES = 1_000_000
-"""Most values (scalars, lists, mappings; an alias once per use) in one document."""
+MAX_NODES = 250_000
+"""Most values (scalars, lists, mappings; an alias once per use) in one document: four times
+what a 1 MiB wind profile in YAML holds, and a quarter of a second to walk."""
 
 MAX_SHOWN = 40
 """Longest echo of a value in a message; longer ones are cut with their length given."""
