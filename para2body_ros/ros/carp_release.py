@@ -18,15 +18,17 @@ import math
 import statistics
 import sys
 
+from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PointStamped, PoseStamped, TwistStamped
 from para2body_ros.physics import InvalidConfigError, Para2BodyError, table1
-from para2body_ros.physics.carp import compute_carp, DEFAULT_DT
+from para2body_ros.physics.carp import compute_carp, DEFAULT_DT, PlanningCancelledError
 from para2body_ros.physics.geodesy import LocalTangentPlane
 from para2body_ros.recording import qos
-from para2body_ros.ros import command_line, conversions, parameters
+from para2body_ros.ros import command_line, conversions, guards, parameters
 from para2body_ros.ros.parameters import ParamSpec
 from rcl_interfaces.msg import SetParametersResult
 import rclpy
+from rclpy.clock import Clock, ClockType
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -93,6 +95,20 @@ OUTPUTS = {
 }
 """The topics ``carp_release`` publishes."""
 
+DIAGNOSTICS = ('/diagnostics', DiagnosticArray, qos.STATE.to_rclpy())
+"""The ``<node>: inputs`` status (inputs taken, dropped, failed), 1 Hz of wall time."""
+
+DIAGNOSTICS_PERIOD_S = 1.0
+
+POSE_EXTENT_M = 10.0 * parameters.MAP_EXTENT_M
+"""Largest |x|, |y| or |z| of an aircraft pose taken, m (ten times the map's extent)."""
+
+MAX_SPEED_MPS = 1000.0
+"""Largest |component| of the aircraft's velocity taken, m/s."""
+
+MAX_ARM_S = 3600.0
+"""Longest sim time to a release that is armed on a timer; a later one waits for more poses."""
+
 AGE_WINDOW = 20
 """Poses over which the latency (the age of a pose on arrival, sim time) is averaged."""
 
@@ -131,12 +147,20 @@ class CarpRelease(Node):
         self.sent_ns = None
         self._crossing = None
         self._command_latency_ns = None
+        self._last_pose_ns = None
+        self.guard = guards.InputGuard(self)
+        guards.guard_clock(self, self.guard, self._on_clock_back)
         self._plan(self._values['release_altitude_m'], 'start')
         for topic, (msg_type, profile) in INPUTS.items():
             callback = {'aircraft/pose': self._on_pose, 'aircraft/twist': self._on_twist,
                         'events': self._on_sim_event}[topic]
-            self.create_subscription(msg_type, topic, callback, profile)
+            self.create_subscription(msg_type, topic, self.guard.callback(topic, callback),
+                                     profile)
         self.add_on_set_parameters_callback(self._on_set)
+        topic, msg_type, profile = DIAGNOSTICS
+        self._diagnostics = self.create_publisher(msg_type, topic, profile)
+        self.create_timer(DIAGNOSTICS_PERIOD_S, self._publish_diagnostics,
+                          clock=Clock(clock_type=ClockType.STEADY_TIME))
 
     # Parameters.
 
@@ -214,7 +238,10 @@ class CarpRelease(Node):
             self.plan = compute_carp(
                 self._config_of(values), self._wind_of(values), altitude=altitude,
                 heading=values['heading'], target=(values['target_x'], values['target_y']),
-                cut_delay=values['reefing_cut_delay'], dt=values['planning_step_s'])
+                cut_delay=values['reefing_cut_delay'], dt=values['planning_step_s'],
+                cancelled=lambda: not self.context.ok())  # SIGTERM: given up at once
+        except PlanningCancelledError:
+            return
         except (Para2BodyError, ValueError) as error:
             self.plan = None
             self.state = 'failed'
@@ -252,24 +279,38 @@ class CarpRelease(Node):
     # Inputs.
 
     def _on_twist(self, msg):
-        v = msg.twist.linear
-        self._twist = (v.x, v.y, v.z)
+        guards.stamp_ns(msg.header.stamp, 'header.stamp')
+        self._twist = guards.point(msg.twist.linear, 'twist.linear', MAX_SPEED_MPS, 'm/s')
 
     def _on_pose(self, msg):
+        """Take a pose of the aircraft: arm, replan or release (:mod:`.guards` checks it)."""
+        stamp = guards.stamp_ns(msg.header.stamp, 'header.stamp')
+        x, y, z = guards.point(msg.pose.position, 'pose.position', POSE_EXTENT_M)
+        guards.quaternion(msg.pose.orientation, 'pose.orientation')
+        if self._last_pose_ns is not None and stamp < self._last_pose_ns:
+            raise guards.InputError(
+                f'header.stamp went back from {self._last_pose_ns / NS:.3f} s to '
+                f'{stamp / NS:.3f} s: accepted stamps that do not go back (unless /clock does)')
         now_ns = self._now_ns()
-        stamp = msg.header.stamp.sec * NS + msg.header.stamp.nanosec
-        self._ages.append(max(0, now_ns - stamp))
         if self.plan is None or self._twist is None or self.state not in ('planned', 'armed'):
+            self._last_pose_ns = stamp
+            self._ages.append(max(0, now_ns - stamp))
             return
-        p = msg.pose.position
         vx, vy, vz = self._twist
         plan = compute_carp(self._config_of(self._values), None, altitude=self.plan.drop.altitude,
                             heading=self.plan.drop.heading, target=self.plan.target,
-                            aircraft=(p.x, p.y), ground_velocity_mps=(vx, vy),
+                            aircraft=(x, y), ground_velocity_mps=(vx, vy),
                             drop=self.plan.drop, still_air=self.plan.still_air)
+        altitude = z + vz * plan.release_time if math.isfinite(plan.release_time) else z
+        spec = SPECS['release_altitude_m']
+        if not spec.low < altitude <= spec.high:
+            raise guards.InputError(
+                f'the release altitude it predicts (with aircraft/twist) is {altitude!r} m, out '
+                f'of range: accepted (0, {spec.high:g}] m')
+        self._last_pose_ns = stamp
+        self._ages.append(max(0, now_ns - stamp))
         if not math.isfinite(plan.release_time):
             return  # no ground speed: no track yet
-        altitude = p.z + vz * plan.release_time
         if abs(altitude - self.plan.drop.altitude) > self._values['replan_altitude_m']:
             self._plan(altitude, 'altitude')
             return
@@ -290,14 +331,28 @@ class CarpRelease(Node):
                 return
             self._release()
             return
-        self._arm_timer(fire_ns - now_ns)
+        if fire_ns - now_ns <= MAX_ARM_S * NS:  # else: armed by a later pose
+            self._arm_timer(fire_ns - now_ns)
+
+    def _on_clock_back(self, previous_ns, now_ns):
+        """ROS time went back (the clock source restarted): time the aircraft afresh."""
+        self._ages.clear()
+        self._last_pose_ns = None
+        self._cancel(self._timer)
+        self._timer = None  # armed again by the next pose
 
     def _on_sim_event(self, msg):
-        try:
-            fields = json.loads(msg.data)
-        except ValueError:
-            return
-        kind, run = fields.get('event'), fields.get('run')
+        """Take an event of sim_node (JSON object; :func:`.guards.json_object` checks it)."""
+        fields = guards.json_object(msg.data, 'data')
+        kind = guards.field(fields, 'event', 'data', 'text')
+        run = guards.field(fields, 'run', 'data', 'int')
+        t = guards.field(fields, 't', 'data', 'number', low=0.0, high=(2 ** 63 - 1) / NS)
+        if kind == 'ground' and fields.get('landing_x_m') is not None:
+            for key in ('landing_x_m', 'landing_y_m'):
+                guards.field(fields, key, 'data', 'number', required=True,
+                             low=-POSE_EXTENT_M, high=POSE_EXTENT_M)
+        if kind == 'release':
+            guards.field(fields, 'source', 'data', 'text')
         if kind == 'run' and run != self._run:
             # A new run of sim_node (a reset, or a change of its drop parameters): the aircraft
             # starts again. The first run seen needs no new plan unless this one was used up.
@@ -305,7 +360,7 @@ class CarpRelease(Node):
                 self._rearm()
             self._run = run
         elif kind == 'ground' and fields.get('landing_x_m') is not None:
-            self._landed(fields)
+            self._landed(fields, t)
         elif kind == 'release' and self.sent_ns is None and self.state in ('planned', 'armed'):
             # Released by someone else (sim_node's automatic release, another controller).
             self._cancel(self._timer)
@@ -317,17 +372,17 @@ class CarpRelease(Node):
             self._event('released_elsewhere', release_t=fields.get('t'),
                         source=fields.get('source'))
         elif kind == 'release' and self.sent_ns is not None and self._crossing is not None:
-            t = float(fields.get('t', math.nan))
+            t = math.nan if t is None else t
             crossing_ns, _ = self._crossing
             if math.isfinite(t):
                 self._command_latency_ns = max(0, round(t * NS) - self.sent_ns)
             self._event('release_applied', release_t=t, sent_t=self.sent_ns / NS,
                         crossing_t=crossing_ns / NS, late_s=t - crossing_ns / NS)
 
-    def _landed(self, fields):
+    def _landed(self, fields, t):
         """Publish where the cargo landed (sim_node's ground event) and the miss distance."""
         x, y = float(fields['landing_x_m']), float(fields['landing_y_m'])
-        t = float(fields.get('t', self._now_ns() / NS))
+        t = self._now_ns() / NS if t is None else t
         self._outputs['carp/landing'].publish(conversions.point_stamped(round(t * NS), x, y))
         target = (self._values['target_x'], self._values['target_y'])
         miss = math.dist((x, y), target)
@@ -405,6 +460,11 @@ class CarpRelease(Node):
 
     # Outputs.
 
+    def _publish_diagnostics(self):
+        msg = DiagnosticArray(status=[self.guard.status()])
+        msg.header.stamp = conversions.stamp(self._now_ns())
+        self._diagnostics.publish(msg)
+
     def _now_ns(self):
         return self.get_clock().now().nanoseconds
 
@@ -444,7 +504,7 @@ def main(args=None):
     executor = SingleThreadedExecutor()
     executor.add_node(node)
     try:
-        executor.spin()
+        guards.spin(executor, node.guard)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
