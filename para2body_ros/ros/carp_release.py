@@ -92,13 +92,12 @@ OUTPUTS = {
     'carp/fix': (NavSatFix, qos.LATCHED_STATE.to_rclpy()),
     'carp/landing': (PointStamped, qos.LATCHED_STATE.to_rclpy()),
     'carp/events': (String, qos.EVENTS.to_rclpy()),
+    '/diagnostics': (DiagnosticArray, qos.STATE.to_rclpy()),
 }
-"""The topics ``carp_release`` publishes."""
-
-DIAGNOSTICS = ('/diagnostics', DiagnosticArray, qos.STATE.to_rclpy())
-"""The ``<node>: inputs`` status (inputs taken, dropped, failed), 1 Hz of wall time."""
+"""The topics ``carp_release`` publishes (``/diagnostics``: its ``<node>: inputs`` status)."""
 
 DIAGNOSTICS_PERIOD_S = 1.0
+"""Wall time between two ``/diagnostics`` messages, s."""
 
 POSE_EXTENT_M = 10.0 * parameters.MAP_EXTENT_M
 """Largest |x|, |y| or |z| of an aircraft pose taken, m (ten times the map's extent)."""
@@ -157,8 +156,6 @@ class CarpRelease(Node):
             self.create_subscription(msg_type, topic, self.guard.callback(topic, callback),
                                      profile)
         self.add_on_set_parameters_callback(self._on_set)
-        topic, msg_type, profile = DIAGNOSTICS
-        self._diagnostics = self.create_publisher(msg_type, topic, profile)
         self.create_timer(DIAGNOSTICS_PERIOD_S, self._publish_diagnostics,
                           clock=Clock(clock_type=ClockType.STEADY_TIME))
 
@@ -463,7 +460,7 @@ class CarpRelease(Node):
     def _publish_diagnostics(self):
         msg = DiagnosticArray(status=[self.guard.status()])
         msg.header.stamp = conversions.stamp(self._now_ns())
-        self._diagnostics.publish(msg)
+        self._outputs['/diagnostics'].publish(msg)
 
     def _now_ns(self):
         return self.get_clock().now().nanoseconds
