@@ -654,3 +654,16 @@ def test_recover_exits_1_on_a_log_cut_inside_its_first_chunk(tmp_path, run_exe):
     _one_line_error(run_exe(['recover', str(cut_path)], timeout=120), 'recover', code=1)
     assert cut_path.read_bytes() == data[:end - 1]
     assert not (tmp_path / 'in_place.mcap.orig').exists()
+
+
+@pytest.mark.system
+def test_the_nodes_refuse_a_params_file_that_is_no_regular_file(run_exe, tmp_path):
+    log, _, _ = _recorded_log(tmp_path / 'runs')
+    for label, path in _non_regular(tmp_path / 'params', '.yaml'):
+        if label in ('link to /dev/null', 'link to /dev/tty', 'link to /dev/urandom'):
+            continue  # (the devices: one is enough here, /dev/zero)
+        for cmd, prog in ((['sim_node'], 'sim_node'), (['carp_release'], 'carp_release'),
+                          (['replay', str(log)], 'replay')):
+            result = run_exe([*cmd, '--ros-args', '--params-file', str(path)], timeout=60)
+            line = _one_line_error(result, prog)
+            assert f"cannot read the params file '{path}'" in line, (label, line)

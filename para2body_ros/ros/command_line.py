@@ -9,6 +9,7 @@ its own source locations; :func:`one_line` makes it the one line a user can act 
 import re
 import sys
 
+from para2body_ros import user_files
 import rclpy
 
 _PARAMS_FILE_ERROR = re.compile(
@@ -35,6 +36,36 @@ def one_line(exc):
     return re.sub(r', at /[^ ]+:\d+', '', text)
 
 
+def params_files(argv):
+    """Return the paths given to ``--params-file`` inside the ``--ros-args`` parts of argv."""
+    paths, in_ros = [], False
+    for i, arg in enumerate(argv):
+        if arg == '--ros-args':
+            in_ros = True
+        elif arg == '--':
+            in_ros = False
+        elif in_ros and arg == '--params-file' and i + 1 < len(argv):
+            paths.append(argv[i + 1])
+    return paths
+
+
+def params_file_refusal(argv):
+    """
+    Return why a ``--params-file`` of argv cannot be given to rcl, or ``None``.
+
+    rcl opens the file by name and reads it to its end: a FIFO would block the node before it
+    starts, ``/dev/zero`` would never end. Each must be a regular file of at most
+    :data:`~para2body_ros.user_files.MAX_DOCUMENT_BYTES` (the reader every file a user names
+    goes through).
+    """
+    for path in params_files(argv):
+        try:
+            user_files.read_bytes(path, user_files.MAX_DOCUMENT_BYTES)
+        except user_files.UserFileError as error:
+            return f"cannot read the params file '{path}': {error.problem}"
+    return None
+
+
 def check(prog, argv, usage):
     """
     Handle ``--help`` and arguments outside ``--ros-args`` before ROS starts.
@@ -48,6 +79,10 @@ def check(prog, argv, usage):
     if wants_help(argv[1:]):
         print(usage, end='')
         return 0
+    refusal = params_file_refusal(argv)  # before rcl parses the arguments (and opens them)
+    if refusal is not None:
+        print(f'{prog}: error: {refusal}', file=sys.stderr)
+        return 2
     try:
         extra = rclpy.utilities.remove_ros_args(argv)[1:]
     except Exception as exc:  # noqa: BLE001 - rcl's argument parser: any failure is the input

@@ -383,10 +383,14 @@ def _serve_foxglove(log, topics, args, commands=()):
 
 
 def _play(log, topics, args, ros_args, commands=()):
+    from para2body_ros.ros.command_line import params_file_refusal
     import rclpy
     from rclpy.exceptions import NameValidationException
     from rclpy.executors import ExternalShutdownException
-
+    refusal = params_file_refusal(ros_args)
+    if refusal is not None:
+        print(f'replay: error: --ros-args: {refusal}', file=sys.stderr)
+        return 2
     try:
         rclpy.init(args=['replay'] + ros_args)
     except Exception as err:  # noqa: BLE001 - RCLError, UnknownROSArgsError: bad --ros-args
