@@ -60,6 +60,8 @@ def finite(value, what, low=-math.inf, high=math.inf, unit=''):
 
     :param what: the field's name, for the reason (``'aircraft/pose position.x'``).
     """
+    if isinstance(value, (bool, str, bytes)):
+        raise InputError(f'{what} = {shown(value)} is not a number')
     try:
         number = float(value)
     except (TypeError, ValueError, OverflowError):
