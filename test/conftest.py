@@ -71,6 +71,7 @@ SYSTEM_TESTS = {
     'test_sweep_ground.py::test_fuzzed_drop_inputs_end_in_a_result_or_one_line',
     'test_sweep_inputs.py::test_fuzzed_inputs_end_in_a_result_or_one_line',
     'test_sim_node_inproc.py::test_every_event_carries_the_phase_after_it',
+    'test_doc_blocks.py::test_a_runnable_block_runs',
 }
 
 
