@@ -53,7 +53,8 @@ def test_ranges_lists_symbols_and_si_names():
     (['--scan', 'l'], "--scan: 'l' is not NAME=SPEC"),
     (['--scan', 'V_r=300'], 'case 1, V_r = 300 fps: release_speed = 91.44 m/s is out of range'),
     (['--cases', '1', '--params-file', 'x.yaml'], '--cases and --params-file exclude each'),
-    (['--params-file', '/nonexistent.yaml'], "--params-file: cannot read '/nonexistent.yaml'"),
+    (['--params-file', '/nonexistent.yaml'],
+     "--params-file: '/nonexistent.yaml': cannot read it (No such file"),
     (['--workers', '-1', '--scan', 'l=80'], "argument --workers: '-1' is out of range"),
     (['--engine', 'single', '--scan', 'l=80'], '--engine single runs plain --cases only'),
 ])

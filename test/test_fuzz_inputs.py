@@ -660,8 +660,9 @@ def test_recover_exits_1_on_a_log_cut_inside_its_first_chunk(tmp_path, run_exe):
 def test_the_nodes_refuse_a_params_file_that_is_no_regular_file(run_exe, tmp_path):
     log, _, _ = _recorded_log(tmp_path / 'runs')
     for label, path in _non_regular(tmp_path / 'params', '.yaml'):
-        if label in ('link to /dev/null', 'link to /dev/tty', 'link to /dev/urandom'):
-            continue  # (the devices: one is enough here, /dev/zero)
+        if label in ('link to /dev/null', 'link to /dev/tty', 'link to /dev/urandom',
+                     'dangling link', 'link loop'):
+            continue  # (one device is enough here, /dev/zero; a missing file is rcl's to name)
         for cmd, prog in ((['sim_node'], 'sim_node'), (['carp_release'], 'carp_release'),
                           (['replay', str(log)], 'replay')):
             result = run_exe([*cmd, '--ros-args', '--params-file', str(path)], timeout=60)

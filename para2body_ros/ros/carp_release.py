@@ -147,6 +147,7 @@ class CarpRelease(Node):
         self._crossing = None
         self._command_latency_ns = None
         self._last_pose_ns = None
+        self._stop_requested = False
         self.guard = guards.InputGuard(self)
         guards.guard_clock(self, self.guard, self._on_clock_back)
         self._plan(self._values['release_altitude_m'], 'start')
@@ -236,7 +237,7 @@ class CarpRelease(Node):
                 self._config_of(values), self._wind_of(values), altitude=altitude,
                 heading=values['heading'], target=(values['target_x'], values['target_y']),
                 cut_delay=values['reefing_cut_delay'], dt=values['planning_step_s'],
-                cancelled=lambda: not self.context.ok())  # SIGTERM: given up at once
+                cancelled=self._stopping)  # SIGTERM: given up at once
         except PlanningCancelledError:
             return
         except (Para2BodyError, ValueError) as error:
@@ -272,6 +273,13 @@ class CarpRelease(Node):
                     forward_throw_north_m=plan.forward_throw[1],
                     drift_east_m=plan.drift[0], drift_north_m=plan.drift[1],
                     time_of_fall_s=plan.drop.time_of_fall)
+
+    def request_stop(self):
+        """Ask the node to stop (a signal handler may call it): a plan in flight is given up."""
+        self._stop_requested = True
+
+    def _stopping(self):
+        return self._stop_requested or not self.context.ok()
 
     # Inputs.
 

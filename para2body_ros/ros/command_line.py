@@ -6,6 +6,7 @@ belongs after ``--ros-args``. rcl reports a bad argument or params file as a mul
 its own source locations; :func:`one_line` makes it the one line a user can act on.
 """
 
+import os
 import re
 import sys
 
@@ -56,9 +57,11 @@ def params_file_refusal(argv):
     rcl opens the file by name and reads it to its end: a FIFO would block the node before it
     starts, ``/dev/zero`` would never end. Each must be a regular file of at most
     :data:`~para2body_ros.user_files.MAX_DOCUMENT_BYTES` (the reader every file a user names
-    goes through).
+    goes through). A missing file is left to rcl, which names it.
     """
     for path in params_files(argv):
+        if not os.path.exists(path):
+            continue
         try:
             user_files.read_bytes(path, user_files.MAX_DOCUMENT_BYTES)
         except user_files.UserFileError as error:

@@ -36,6 +36,11 @@ def stamp(t_ns):
     return Time(sec=t_ns // NS, nanosec=t_ns % NS)
 
 
+def stamp_ns_of(msg):
+    """Return a stamped message's header stamp in ns."""
+    return msg.header.stamp.sec * NS + msg.header.stamp.nanosec
+
+
 def bad_stamp(rng):
     """Return a ``Time`` below zero or with ``nanosec`` out of range."""
     sec, nanosec = rng.choice(BAD_STAMPS)
@@ -137,9 +142,9 @@ def bad_event(rng):
             fields.update(landing_x_m=1.0, landing_y_m=2.0)
         if kind == 'release':
             fields['source'] = 'topic'
-        key = rng.choice(['event', 'run', 't'] + (['landing_x_m', 'landing_y_m']
-                                                   if kind == 'ground' else [])
-                         + (['source'] if kind == 'release' else []))
+        keys = ['event', 'run', 't']
+        keys += {'ground': ['landing_x_m', 'landing_y_m'], 'release': ['source']}.get(kind, [])
+        key = rng.choice(keys)
         bad = {'event': [1, {}, 3, True, 2.5],
                'run': ['1', 1.5, True, -1, [1], {'a': 1}, 2 ** 70],
                't': ['10', -1.0, True, [], {}, 1e300, 'NaN'],
