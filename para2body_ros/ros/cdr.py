@@ -18,6 +18,7 @@ from para2body_ros.physics.geodesy import LocalTangentPlane
 from para2body_ros.physics.spatial import air_direction
 from para2body_ros.ros import conversions
 from para2body_ros.ros.conversions import FRAME_ID, NS
+from para2body_ros.ros.frames import line_motion, yaw_pitch_quaternion
 from sensor_msgs.msg import NavSatFix, NavSatStatus
 from visualization_msgs.msg import Marker
 
@@ -123,7 +124,7 @@ class StatePacker:
         # While the bodies coincide the line is taken along the flight path, backwards.
         self._trail = tuple(-e for e in air_direction(heading, config.flight_path_angle))
         self._plane = LocalTangentPlane(origin)
-        self._aircraft_rotation = conversions.yaw_pitch_quaternion(
+        self._aircraft_rotation = yaw_pitch_quaternion(
             heading, config.flight_path_angle)
         self._crown_ratio = config.crown_ratio
         self._markers = MarkerArrayPacker()
@@ -161,7 +162,7 @@ class StatePacker:
         sec, nanosec = divmod(time_ns, NS)
         head = _HEAD.pack(ENCAPSULATION, sec, nanosec, len(_FRAME), _FRAME)
         pc, vc, pp, vp = y[0:3], y[3:6], y[6:9], y[9:12]
-        (dx, dy, dz), q, rate = conversions.line_motion(pc, vc, pp, vp, self._trail)
+        (dx, dy, dz), q, rate = line_motion(pc, vc, pp, vp, self._trail)
         pack3, pack6, pack7 = _3D.pack, _6D.pack, _7D.pack
         cargo_pose = head + pack7(*pc, *q)
         parachute_pose = head + pack7(*pp, *q)

@@ -1,31 +1,17 @@
 """
 From the physics core's samples to ROS messages, in REP-103 and SI.
 
-The core works in the report's frame: x forward along the flight path, z **down**, origin at
-the aircraft's position at the start of the run. At the ROS interfaces everything is in the
-``map`` frame of REP-103 (right-handed, z up):
-
-* a point ``(x, z)`` of the core is the map point ``(x, 0, altitude)`` with
-  ``altitude = release_altitude_m - z``: x along the release heading, y = 0 (the motion stays
-  in the vertical x-z plane), z up = altitude above ground;
-* a velocity ``(u, w)`` is ``(u, 0, -w)``;
-* the bodies' orientation is "along the line": the rotation about the map y axis by
-  ``beta = theta - pi/2`` (theta: the report's line angle from the horizontal), which takes the
-  body z axis onto the direction from the cargo to the parachute. It is the identity when the
-  parachute hangs straight above the cargo (theta = 90 deg); while the bodies coincide
-  (carried), the line is taken along the flight path (theta = Phi_0). The angular velocity is
-  ``(0, dtheta/dt, 0)``;
-* the aircraft's orientation is its pitch: the rotation about y by Phi_0 (REP-103: a positive
-  rotation about y, which points left, lowers the nose; Phi_0 > 0 is a dive).
-
-:class:`SpatialMessages` does the same for the three-dimensional model, whose samples are in
-``map`` already (x east, y north, z up), and adds the aircraft, the wind and the fixes.
+The frames (the report's, ``map``) are :mod:`.frames`. :class:`StateMessages` fills one
+reusable message per state topic of the planar model in place (five times cheaper than
+building new messages); :class:`SpatialMessages` does the same for the three-dimensional
+model, whose samples are in ``map`` already, and adds the aircraft, the wind, the fixes and
+the scene markers (target, landing point, CARP, landing ellipses). The functions build new
+messages through the same ``fill_*`` code. ``sim_node`` publishes the bytes of
+:mod:`.cdr`, which packs the same numbers; these messages are its templates and its tests'
+reference.
 
 Only message modules (and the numpy-only physics) are imported here (no ``rclpy.init`` is
 needed to use it).
-:class:`StateMessages` fills one reusable message per topic in place (five times cheaper than
-building new messages, which matters at 50 Hz of sim time in as-fast-as-possible mode); the
-functions build new messages through the same ``fill_*`` code.
 """
 
 import math
@@ -43,6 +29,17 @@ from geometry_msgs.msg import (
 from nav_msgs.msg import Path
 from para2body_ros.physics.geodesy import LocalTangentPlane
 from para2body_ros.physics.spatial import air_direction
+from para2body_ros.ros.frames import (  # noqa: F401 (line_quaternion, geodetic: public here)
+    along_line,
+    geodetic,
+    line_angle,
+    line_motion,
+    line_quaternion,
+    line_rate,
+    map_point,
+    pitch,
+    yaw_pitch_quaternion,
+)
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import NavSatFix, NavSatStatus
 from std_msgs.msg import ColorRGBA, Float64
@@ -107,55 +104,6 @@ def set_stamp(header, time_ns):
 def clock(time_ns):
     """Return a ``rosgraph_msgs/Clock`` at ``time_ns`` (ns)."""
     return Clock(clock=stamp(time_ns))
-
-
-def map_point(x, z, release_altitude):
-    """
-    Return the map point ``(x, y, z)`` of a core position.
-
-    :param x: core x (forward), in m.
-    :param z: core z (down, from the aircraft at the start of the run), in m.
-    :param release_altitude: the aircraft's altitude above ground at the start of the run, in m.
-    :returns: ``(x, 0.0, release_altitude - z)``.
-    """
-    return x, 0.0, release_altitude - z
-
-
-def line_angle(sample, flight_path_angle):
-    """
-    Return the line angle theta of a sample, in rad (the report's convention).
-
-    :param sample: a :class:`~para2body_ros.physics.Sample`.
-    :param flight_path_angle: Phi_0, in rad, used while the bodies coincide.
-    """
-    if sample.distance == 0.0:
-        return flight_path_angle
-    return sample.theta
-
-
-def line_rate(sample):
-    """Return dtheta/dt of a sample, in rad/s (0 while the bodies coincide)."""
-    dx = sample.x_c - sample.x_p
-    dz = sample.z_c - sample.z_p
-    d2 = dx * dx + dz * dz
-    if d2 == 0.0:
-        return 0.0
-    return (dx * (sample.w_c - sample.w_p) - dz * (sample.u_c - sample.u_p)) / d2
-
-
-def pitch(angle):
-    """Return ``(qy, qw)`` of the quaternion of a rotation by ``angle`` (rad) about map y."""
-    return math.sin(0.5 * angle), math.cos(0.5 * angle)
-
-
-def along_line(theta):
-    """
-    Return ``(qy, qw)`` of the orientation "along the line" for the line angle ``theta``.
-
-    The rotation about y by ``theta - pi/2`` takes the body z axis onto the direction from the
-    cargo to the parachute, ``(-cos theta, 0, sin theta)`` in the map frame.
-    """
-    return pitch(theta - 0.5 * math.pi)
 
 
 def fill_pose(msg, time_ns, x, z, release_altitude, rotation):
@@ -315,38 +263,41 @@ class StateMessages:
         if carried:
             fill_pose(self.aircraft_pose, time_ns, sample.x_c, sample.z_c, h0,
                       pitch(self.config.flight_path_angle))
-        self._fill_markers(time_ns, sample, rotation, carried)
+        cargo = map_point(sample.x_c, sample.z_c, h0)
+        qy, qw = rotation
+        self._fill_markers(time_ns, cargo, map_point(sample.x_p, sample.z_p, h0),
+                           (0.0, qy, 0.0, qw), sample.canopy_radius, carried, cargo)
 
-    def _fill_markers(self, time_ns, sample, rotation, carried):
-        h0 = self.release_altitude
+    def _fill_markers(self, time_ns, cargo, parachute, rotation, canopy_radius, carried,
+                      aircraft, scene=()):
+        """Fill the bodies' markers (``map`` points, the line's quaternion), then ``scene``."""
         canopy, line, box = self.canopy, self.line, self.cargo_box
-        for marker in (canopy, line, box):
+        set_stamp(line.header, time_ns)
+        for marker, point in ((canopy, parachute), (box, cargo)):
             set_stamp(marker.header, time_ns)
-        position = canopy.pose.position
-        position.x, position.y, position.z = map_point(sample.x_p, sample.z_p, h0)
-        canopy.pose.orientation.y, canopy.pose.orientation.w = rotation
-        diameter = 2.0 * sample.canopy_radius
+            p, q = marker.pose.position, marker.pose.orientation
+            p.x, p.y, p.z = point
+            q.x, q.y, q.z, q.w = rotation
+        diameter = 2.0 * canopy_radius
         scale = canopy.scale
         scale.x = scale.y = diameter
         scale.z = diameter * self.config.crown_ratio
         cargo_end, parachute_end = line.points
-        cargo_end.x, cargo_end.y, cargo_end.z = map_point(sample.x_c, sample.z_c, h0)
-        parachute_end.x, parachute_end.y, parachute_end.z = map_point(
-            sample.x_p, sample.z_p, h0)
-        position = box.pose.position
-        position.x, position.y, position.z = map_point(sample.x_c, sample.z_c, h0)
-        box.pose.orientation.y, box.pose.orientation.w = rotation
+        cargo_end.x, cargo_end.y, cargo_end.z = cargo
+        parachute_end.x, parachute_end.y, parachute_end.z = parachute
         markers = [canopy, line, box]
         if carried or self._aircraft_shown is not False:
             # While carried, show the aircraft; once after it, delete it.
-            aircraft = self.aircraft
-            set_stamp(aircraft.header, time_ns)
-            aircraft.action = Marker.ADD if carried else Marker.DELETE
-            position = aircraft.pose.position
-            position.x, position.y, position.z = map_point(sample.x_c, sample.z_c, h0)
-            markers.append(aircraft)
+            marker = self.aircraft
+            set_stamp(marker.header, time_ns)
+            marker.action = Marker.ADD if carried else Marker.DELETE
+            p = marker.pose.position
+            p.x, p.y, p.z = aircraft
+            markers.append(marker)
             self._aircraft_shown = carried
-        self.markers.markers = markers
+        for marker in scene:
+            set_stamp(marker.header, time_ns)
+        self.markers.markers = markers + list(scene)
 
 
 class _AtRest:
@@ -358,66 +309,6 @@ class _AtRest:
 
 # The spatial model (x east, y north, z up in ``map`` already): no frame change, only the
 # orientations, the fixes and the wind.
-
-def line_quaternion(dx, dy, dz, fallback):
-    """
-    Return ``(x, y, z, w)`` of the shortest rotation taking the body z axis onto (dx, dy, dz).
-
-    In the vertical plane of heading 0 this is :func:`along_line` (the same rotation about y).
-    ``fallback`` is the direction used while the vector is zero (the bodies coincide).
-    """
-    norm = math.sqrt(dx * dx + dy * dy + dz * dz)
-    if norm == 0.0:
-        dx, dy, dz = fallback
-        norm = math.sqrt(dx * dx + dy * dy + dz * dz)
-    dx, dy, dz = dx / norm, dy / norm, dz / norm
-    # q = (z x d, 1 + z . d), normalised; z x d = (-dy, dx, 0).
-    w = 1.0 + dz
-    size = math.sqrt(dx * dx + dy * dy + w * w)
-    if size < 1e-12:
-        return (1.0, 0.0, 0.0, 0.0)  # straight down: half a turn about x
-    return (-dy / size, dx / size, 0.0, w / size)
-
-
-def line_motion(pc, vc, pp, vp, trail):
-    """
-    Return the line's ``(d, quaternion, angular velocity)`` from the bodies' states in ``map``.
-
-    ``d`` is the vector from the cargo (position ``pc``, velocity ``vc``) to the parachute
-    (``pp``, ``vp``); the quaternion is :func:`line_quaternion` of ``d`` (``trail`` while the
-    bodies coincide); the angular velocity (d x d') / |d|^2, zero while they coincide.
-    """
-    dx, dy, dz = pp[0] - pc[0], pp[1] - pc[1], pp[2] - pc[2]
-    rotation = line_quaternion(dx, dy, dz, trail)
-    d2 = dx * dx + dy * dy + dz * dz
-    if d2 > 0.0:
-        ex, ey, ez = vp[0] - vc[0], vp[1] - vc[1], vp[2] - vc[2]
-        rate = ((dy * ez - dz * ey) / d2, (dz * ex - dx * ez) / d2, (dx * ey - dy * ex) / d2)
-    else:
-        rate = (0.0, 0.0, 0.0)
-    return (dx, dy, dz), rotation, rate
-
-
-def yaw_pitch_quaternion(heading, pitch_angle):
-    """Return ``(x, y, z, w)`` of the yaw ``heading`` about z after the pitch about y."""
-    cy, sy = math.cos(0.5 * heading), math.sin(0.5 * heading)
-    cp, sp = math.cos(0.5 * pitch_angle), math.sin(0.5 * pitch_angle)
-    return (-sy * sp, cy * sp, sy * cp, cy * cp)
-
-
-def geodetic(origin, point):
-    """
-    Return ``(latitude, longitude, altitude)`` (deg, deg, m) of a ``map`` point.
-
-    The map is the local tangent plane at ``origin`` = (latitude deg, longitude deg,
-    ellipsoidal height m) of the drop zone, taken as equirectangular with the WGS-84 radii of
-    curvature there (meridian M, prime vertical N): latitude = lat0 + y / M, longitude =
-    lon0 + x / (N cos lat0), altitude = h0 + z; good to centimetres over a drop zone of tens
-    of kilometres (the curvature of the plane is neglected). At a pole the longitude is the
-    origin's.
-    """
-    return LocalTangentPlane(origin).geodetic(*point)
-
 
 def _fix():
     msg = NavSatFix()
@@ -506,7 +397,8 @@ class SpatialMessages(StateMessages):
                            (self.aircraft_fix, position_a)):
             set_stamp(fix.header, time_ns)
             fix.latitude, fix.longitude, fix.altitude = geodetic_of(*point)
-        self._fill_spatial_markers(time_ns, sample, rotation, carried, position_a)
+        self._fill_markers(time_ns, pc, pp, rotation, sample.canopy_radius, carried, position_a,
+                           self._scene)
 
     @property
     def scene_markers(self):
@@ -548,34 +440,6 @@ class SpatialMessages(StateMessages):
                 marker.points.append(Point(x=x + c * u - s * v, y=y + s * u + c * v, z=0.3))
             scene.append(marker)
         self._scene = scene
-
-    def _fill_spatial_markers(self, time_ns, sample, rotation, carried, position_a):
-        canopy, line, box = self.canopy, self.line, self.cargo_box
-        for marker in (canopy, line, box):
-            set_stamp(marker.header, time_ns)
-        for marker, point in ((canopy, sample.position_p), (box, sample.position_c)):
-            p, q = marker.pose.position, marker.pose.orientation
-            p.x, p.y, p.z = point
-            q.x, q.y, q.z, q.w = rotation
-        diameter = 2.0 * sample.canopy_radius
-        scale = canopy.scale
-        scale.x = scale.y = diameter
-        scale.z = diameter * self.config.crown_ratio
-        cargo_end, parachute_end = line.points
-        cargo_end.x, cargo_end.y, cargo_end.z = sample.position_c
-        parachute_end.x, parachute_end.y, parachute_end.z = sample.position_p
-        markers = [canopy, line, box]
-        if carried or self._aircraft_shown is not False:
-            aircraft = self.aircraft
-            set_stamp(aircraft.header, time_ns)
-            aircraft.action = Marker.ADD if carried else Marker.DELETE
-            p = aircraft.pose.position
-            p.x, p.y, p.z = position_a
-            markers.append(aircraft)
-            self._aircraft_shown = carried
-        for marker in self._scene:
-            set_stamp(marker.header, time_ns)
-        self.markers.markers = markers + self._scene
 
 
 def _disc(marker_id, point, diameter, color):
