@@ -17,10 +17,11 @@ simulation. :class:`FoxgloveServer` gives the bridge:
   ``FrameTransforms`` on a channel of their own (:data:`FRAMES_TOPIC`), which the 3D panel
   needs to follow a body, optionally recorded in a second MCAP file of the run's bag directory;
 * the node's services ``release``, ``reefing_cut``, ``pause``, ``step`` and ``reset`` as
-  Foxglove services, and its parameters for the parameter panel. Both are answered in the
-  node's executor thread by the node's own service callbacks and parameter gate, so a call
-  from Foxglove is applied, recorded and refused exactly as the same ROS call. Unless
-  ``foxglove_allow_commands`` is true, every service call and parameter change is refused.
+  Foxglove services, and its parameters for the parameter panel. Both are answered
+  (:mod:`.foxglove_requests`) in the node's executor thread by the node's own service
+  callbacks and parameter gate, so a call from Foxglove is applied, recorded and refused
+  exactly as the same ROS call. Unless ``foxglove_allow_commands`` is true, every service call
+  and parameter change is refused.
 
 The node thread only appends each publish to an outbox (one entry for the state's 13 topics);
 a sender thread pickles the outbox into one message to the bridge every period (while nothing
@@ -31,9 +32,7 @@ live view".
 """
 
 import collections
-import inspect
 import os
-import re
 import site
 import subprocess
 import sys
@@ -43,12 +42,11 @@ import time
 import para2body_ros
 from para2body_ros.recording import schemas
 from para2body_ros.recording.bag import FOXGLOVE_FRAMES_SUFFIX
-from para2body_ros.recording.errors import RecordingError
+from para2body_ros.ros import foxglove_requests as requests
 from para2body_ros.ros import foxglove_wire as wire
+from para2body_ros.ros.foxglove_requests import CommandRefusedError  # noqa: F401 (public)
 from para2body_ros.ros.session import type_name
-from rclpy.exceptions import ParameterException
-from rclpy.parameter import Parameter as RosParameter
-from rclpy.serialization import deserialize_message, serialize_message
+from rclpy.qos import DurabilityPolicy, ReliabilityPolicy
 
 OUTBOX_LIMIT = 10_000
 """Publishes held for the sender thread (one entry for one topic's message, or for the state's
@@ -73,85 +71,6 @@ FRAMES_FILE_SUFFIX = FOXGLOVE_FRAMES_SUFFIX
 
 class FoxgloveError(Exception):
     """The Foxglove server cannot start (port in use, bad address)."""
-
-
-class CommandRefusedError(Exception):
-    """A Foxglove service call or parameter change while ``foxglove_allow_commands`` is false."""
-
-
-def _srv_texts(name):
-    """Return the ``(request, response)`` texts of service ``pkg/srv/Type`` from its ``.srv``."""
-    for share in schemas.share_directories():
-        path = share / f'{name}.srv'
-        if path.is_file():
-            # The request, a line '---', the response (either may be empty).
-            request, response = _SRV_SEPARATOR.split(path.read_text(encoding='utf-8'), 1)
-            return request, response
-    raise RecordingError(f'no installed definition of {name}')
-
-
-_SRV_SEPARATOR = re.compile(r'^---[ \t]*\n?', re.MULTILINE)
-
-
-def decode_request(srv_type, payload):
-    """
-    Return the ROS request of a Foxglove service call's CDR payload.
-
-    A request type without fields (``Trigger``) takes any payload, even an empty one.
-
-    :raises RuntimeError: (rclpy's) for a payload that does not decode.
-    """
-    request_type = srv_type.Request
-    if not request_type.get_fields_and_field_types():
-        return request_type()
-    return deserialize_message(bytes(payload), request_type)
-
-
-class _ExecutorCalls:
-    """Functions handed from the server's threads to the node's executor thread."""
-
-    def __init__(self, node):
-        self._pending = collections.deque()
-        self._closed = False
-        self._guard = node.create_guard_condition(self._run)
-
-    def call(self, function, timeout=wire.CALL_TIMEOUT_S):
-        """
-        Run ``function(finish)`` in the executor thread; return what it passes to ``finish``.
-
-        :raises TimeoutError: if the node did not answer within ``timeout`` s.
-        """
-        done = threading.Event()
-        box = {}
-
-        def finish(value=None, error=None):
-            box['value'], box['error'] = value, error
-            done.set()
-
-        if self._closed:
-            raise RuntimeError('sim_node is shutting down')
-        self._pending.append((function, finish))
-        self._guard.trigger()
-        if not done.wait(timeout):
-            raise TimeoutError(f'sim_node did not answer within {timeout:g} s')
-        if box['error'] is not None:
-            raise box['error']
-        return box['value']
-
-    def _run(self):
-        while self._pending:
-            function, finish = self._pending.popleft()
-            try:
-                function(finish)
-            except Exception as exc:  # noqa: BLE001 - handed back to the caller's thread
-                finish(error=exc)
-
-    def close(self):
-        """Fail every pending call (the node is going away)."""
-        self._closed = True
-        while self._pending:
-            _, finish = self._pending.popleft()
-            finish(error=RuntimeError('sim_node is shutting down'))
 
 
 def _start_bridge():
@@ -215,10 +134,9 @@ class FoxgloveServer:
                  port=None, allow_commands=False, record_frames=False):
         self._node = node
         self._logger = node.get_logger()
-        self._allow_commands = allow_commands
         self._record_frames = record_frames
         self._node_name = node.get_fully_qualified_name()
-        self._services = dict(services)
+        services = dict(services)
         channels = []
         for key, (name, msg_type) in topics.items():
             definition = schemas.message_definition(type_name(msg_type))
@@ -227,14 +145,16 @@ class FoxgloveServer:
         settings = {
             'name': f'para2body_ros {self._node_name}', 'host': host, 'port': port,
             'channels': channels, 'latched': list(latched), 'frames_topic': self.frames_topic,
-            'services': [(name, type_name(srv_type), *_srv_texts(type_name(srv_type)))
-                         for name, (srv_type, _) in self._services.items()]}
+            'services': [(name, type_name(srv_type), *requests.srv_texts(type_name(srv_type)))
+                         for name, (srv_type, _) in services.items()]}
         self._latched = frozenset(latched)
         self._conflated = dict(conflated or {})
         self._conflated_ns = dict.fromkeys(self._conflated, -1)
         self._special = frozenset(self._conflated) | self._latched
         self._plain_keys = None
-        self._calls = _ExecutorCalls(node)
+        self._calls = requests.ExecutorCalls(node)
+        self._requests = requests.Requests(node, services, allow_commands, self._control,
+                                           self._calls)
         self._time_sent_ns = -1
         self._time_ns = -1  # the latest sim time written (node thread only)
         self._outbox = collections.deque()
@@ -286,7 +206,7 @@ class FoxgloveServer:
                                         daemon=True)
         self._reader.start()
         if port is not None:
-            node.add_post_set_parameters_callback(self._parameters_set)
+            node.add_post_set_parameters_callback(self._requests.parameters_set)
             self._logger.info(
                 f'Foxglove server on ws://{host}:{self.port} (commands '
                 + ('allowed' if allow_commands else 'off: foxglove_allow_commands false') + ')')
@@ -450,22 +370,8 @@ class FoxgloveServer:
             level, text = values
             (self._logger.error if level == 'error' else self._logger.warning)(text)
         elif kind in ('call', 'get', 'set'):
-            threading.Thread(target=self._answer, args=(kind, *values),
+            threading.Thread(target=self._requests.answer, args=(kind, *values),
                              name='foxglove_request', daemon=True).start()
-
-    def _answer(self, kind, request_id, *values):
-        """Answer one client request (a thread of its own: the executor may take a while)."""
-        try:
-            if kind == 'call':
-                value = self._call_service(*values)
-            elif kind == 'get':
-                value = self.get_parameters(*values)
-            else:
-                value = self.set_parameters(*values)
-        except Exception as exc:  # noqa: BLE001 - the client gets the reason
-            self._control('reply', request_id, None, str(exc) or type(exc).__name__)
-        else:
-            self._control('reply', request_id, value, None)
 
     def _control(self, *item):
         """Send ``item`` with the sender thread's next message (any thread)."""
@@ -522,75 +428,36 @@ class FoxgloveServer:
             self._process.kill()
             self._process.wait()
 
-    # Services and parameters (request threads: handed to the executor thread).
+def serve(node, topics, services, settings, latest):
+    """
+    Start the Foxglove server of a node as its ``foxglove_*`` parameters say, if they ask for one.
 
-    def _refusal(self, what):
-        """Log and return the refusal of ``what`` while Foxglove commands are off."""
-        text = (f'{what} refused: Foxglove commands are off (start sim_node with '
-                '-p foxglove_allow_commands:=true to allow them)')
-        self._logger.warning(text)
-        return text
-
-    def _call_service(self, name, payload):
-        """Apply a Foxglove call of service ``name``; return the response's CDR."""
-        if not self._allow_commands:
-            raise CommandRefusedError(self._refusal(f'{name} from Foxglove'))
-        srv_type, callback = self._services[name]
-        request = decode_request(srv_type, payload)
-
-        def apply(finish):
-            result = callback(request, srv_type.Response())
-            if inspect.iscoroutine(result):
-                task = self._node.executor.create_task(result)
-                task.add_done_callback(lambda done: finish(
-                    done.result() if done.exception() is None else None, done.exception()))
-            else:
-                finish(result)
-
-        return serialize_message(self._calls.call(apply))
-
-    def _parameter_values(self, names):
-        """Return ``[(name, value)]`` of ``names`` (all: empty) for Foxglove; executor thread."""
-        prefix = self._node_name + '.'
-        values = {name: parameter.value for name, parameter in
-                  self._node.get_parameters_by_prefix('').items()}
-        wanted = [n.removeprefix(prefix) for n in names] if names else sorted(values)
-        return [(prefix + name, values[name]) for name in wanted if values.get(name) is not None]
-
-    def get_parameters(self, names):
-        """Return the node's parameters as ``[(name, value)]``, named ``/node.name``."""
-        return self._calls.call(lambda finish: finish(self._parameter_values(names)))
-
-    def set_parameters(self, changes):
-        """Set ``[(name, value)]`` as a ROS client would; return their values afterwards."""
-        names = [name for name, _ in changes]
-        if not self._allow_commands:
-            self._status(self._refusal('setting ' + ', '.join(names) + ' from Foxglove'))
-            return self.get_parameters(names)
-        prefix = self._node_name + '.'
-
-        def apply(finish):
-            for name, value in changes:
-                change = RosParameter(name.removeprefix(prefix), value=value)
-                try:
-                    result = self._node.set_parameters([change])[0]
-                except (ParameterException, ValueError, TypeError) as exc:
-                    self._status(f'{change.name} refused: {exc}')
-                    continue
-                if not result.successful:
-                    self._status(f'{change.name} refused: {result.reason}')
-            finish(self._parameter_values(names))
-
-        return self._calls.call(apply)
-
-    def _parameters_set(self, parameters):
-        """Push the new values of parameters set (by anyone) to the subscribed clients."""
-        prefix = self._node_name + '.'
-        self._control('parameters', [(prefix + p.name, p.value) for p in parameters
-                                     if p.value is not None])
-
-    def _status(self, text):
-        self._control('status', text)
+    :param topics: ``{key: (resolved name, message type, QoS profile)}`` of every output; the
+        transient-local ones are latched, the best-effort keep-last-1 ones (``/clock``)
+        conflated.
+    :param services: ``{name: (service type, callback)}`` of the node's services.
+    :param settings: the node's :class:`~.parameters.Settings`.
+    :param latest: ``{key: latest}`` of the conflated topics (see :class:`FoxgloveServer`).
+    :returns: the :class:`FoxgloveServer`, or ``None`` (no ``foxglove_port``, and no
+        transforms file to record).
+    :raises FoxgloveError: if the server cannot start.
+    """
+    if settings.record_foxglove_frames and not settings.record:
+        node.get_logger().warning('record_foxglove_frames: no transforms file without a run '
+                                  'log (record is false)')
+    if not (settings.foxglove_port or settings.record_foxglove_frames and settings.record):
+        return None
+    return FoxgloveServer(
+        node, {key: (name, msg_type) for key, (name, msg_type, _) in topics.items()},
+        {node.resolve_service_name(name): spec for name, spec in services.items()},
+        latched=[key for key, (_, _, profile) in topics.items()
+                 if profile.durability == DurabilityPolicy.TRANSIENT_LOCAL],
+        conflated={key: latest[key] for key, (_, _, profile) in topics.items()
+                   if profile.reliability == ReliabilityPolicy.BEST_EFFORT
+                   and profile.depth == 1},
+        host=settings.foxglove_address, port=settings.foxglove_port or None,
+        allow_commands=settings.foxglove_allow_commands,
+        record_frames=settings.record_foxglove_frames)
 
 
 def _take(queue):
