@@ -244,7 +244,7 @@ def run(port, topics=None, client_code=RAW_CLIENT):
         if not line.startswith('subscribed'):
             raise RuntimeError(f'the client did not subscribe: {line!r}')
         time.sleep(0.3)  # the subscriptions reach the server
-        bridge = None if node._foxglove is None else node._foxglove.pid
+        bridge = None if node._out.foxglove is None else node._out.foxglove.pid
         bridge0 = 0.0 if bridge is None else process_cpu_s(bridge)
         busy0 = machine_busy_s()
         start, thread0, cpu0 = time.perf_counter(), time.thread_time(), os.times()
@@ -296,10 +296,10 @@ def per_publish_cost(client_code=RAW_CLIENT, publishes=20_000, repeat=5):
         if not client.stdout.readline().startswith('subscribed'):
             raise RuntimeError('the client did not subscribe')
         time.sleep(0.5)
-        sim = node._sim
-        packed, _ = node._packer.pack(0, sim.state.tolist(), sim.tension, 1.0, (0.0, 0.0, 0.0),
-                                      True, sim.aircraft_state())
-        serve, keys = node._foxglove.write_all, cdr.StatePacker.TOPICS
+        sim = node.simulator
+        packed, _ = node._runs.packer.pack(0, sim.state.tolist(), sim.tension, 1.0,
+                                           (0.0, 0.0, 0.0), True, sim.aircraft_state())
+        serve, keys = node._out.foxglove.write_all, cdr.StatePacker.TOPICS
         best = math.inf
         for _ in range(repeat):
             start = time.thread_time()
@@ -340,7 +340,7 @@ def _fly(node, executor, sim_s):
     while node.now_ns < end_ns:
         executor.spin_once(timeout_sec=0.1)
     wall, thread = time.perf_counter() - wall0, time.thread_time() - thread0
-    if node._sim.phase is Phase.LANDED:
+    if node.simulator.phase is Phase.LANDED:
         raise RuntimeError('the drop landed before the last slice: fewer rounds or shorter '
                            'slices')
     flown_s = (node.now_ns - start_ns) / 1e9
@@ -400,7 +400,7 @@ def sliced(rounds, slice_sim_s, client_code, settle_s=0.05):
         for label in served:
             node = nodes[label][0]
             sim_s = (node.now_ns - sim0[label]) / 1e9
-            totals[label] = {'bridge': (process_cpu_s(node._foxglove.pid) - bridge0[label])
+            totals[label] = {'bridge': (process_cpu_s(node._out.foxglove.pid) - bridge0[label])
                              / sim_s}
         for label, client in clients.items():
             client.terminate()

@@ -112,7 +112,7 @@ def reset_cost(record_dir, seconds=5.0):
         while node.now_ns < seconds * 1e9:
             executor.spin_once(timeout_sec=0.1)
         start = time.perf_counter()
-        node._on_reset(Trigger.Request(), Trigger.Response())
+        node._runs.on_reset(Trigger.Request(), Trigger.Response())
         return time.perf_counter() - start
     finally:
         executor.shutdown()

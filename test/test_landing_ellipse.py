@@ -167,21 +167,21 @@ def lockstep_node(tmp_path):
 
 
 def _step(node):
-    coroutine = node._on_step(None, Trigger.Response())
+    coroutine = node._stepping.on_step(None, Trigger.Response())
     while True:
         try:
             coroutine.send(None)
         except StopIteration as done:
             assert done.value.success, done.value.message
             return
-        node._on_step_timer()
+        node._stepping.on_timer()
 
 
 def _carp(node, x, y, z=150.0):
     msg = PointStamped()
     msg.header.frame_id = 'map'
     msg.point.x, msg.point.y, msg.point.z = x, y, z
-    node._on_carp(msg)
+    node._scene.on_carp(msg)
 
 
 def test_the_ellipses_follow_the_carp_then_the_release_and_the_file(lockstep_node, tmp_path):
@@ -195,7 +195,7 @@ def test_the_ellipses_follow_the_carp_then_the_release_and_the_file(lockstep_nod
     _check_drawn(_ellipses(seen[-1]), summary, (-80.0, 12.0))
     # Released: about the run's own release point, the aircraft's then (the model alone here).
     _step(node)
-    assert node._received('release', 'service')[0]
+    assert node._runs.received('release', 'service')[0]
     _step(node)
     sim = SpatialSimulator(table1.case(1), release_altitude=150.0, released=False)
     for _ in range(30):
@@ -224,11 +224,11 @@ def test_the_ellipses_follow_the_carp_then_the_release_and_the_file(lockstep_nod
     # The file in use changes on disk: drawn again; then broken: the last good ones stay.
     time.sleep(0.01)
     narrower = _summary_file(other, spread=(15.0, 5.0), seed=5)
-    node._check_dispersion_file()
+    node._files.dispersion.check()
     _step(node)
     _check_drawn(_ellipses(seen[-1]), narrower, anchor)
     other.write_text('[]')
-    node._check_dispersion_file()
+    node._files.dispersion.check()
     _step(node)
     _check_drawn(_ellipses(seen[-1]), narrower, anchor)
     # '' draws none.

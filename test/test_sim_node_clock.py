@@ -92,14 +92,14 @@ def test_a_follower_refuses_step_and_waits_for_the_clock(tmp_path):
             Parameter('auto_release_time', value=0.0)])
         assert node.get_parameter('use_sim_time').value is True
         assert node.run == 0
-        ok, message = node._received('release', 'service')
+        ok, message = node._runs.received('release', 'service')
         assert not ok and 'no /clock received yet' in message
         msg = Clock()
         msg.clock.sec = 100
-        node._on_clock(msg)
+        node._stepping.on_clock(msg)
         assert node.run == 1 and node.now_ns == 100 * NS
         msg.clock.nanosec = 50_000_000
-        node._on_clock(msg)  # 50 ms: the 1 ms steps follow to the clock
+        node._stepping.on_clock(msg)  # 50 ms: the 1 ms steps follow to the clock
         # In wall-time bounded batches: what one callback leaves, the step timer does.
         executor = rclpy.executors.SingleThreadedExecutor(context=context)
         executor.add_node(node)
@@ -110,9 +110,9 @@ def test_a_follower_refuses_step_and_waits_for_the_clock(tmp_path):
         assert node.now_ns == 100 * NS + 50_000_000
         assert node.simulator.release_time == 0.0
         msg.clock.sec, msg.clock.nanosec = 99, 0  # back: the node holds
-        node._on_clock(msg)
+        node._stepping.on_clock(msg)
         assert node.now_ns == 100 * NS + 50_000_000
-        coroutine = node._on_step(None, Trigger.Response())
+        coroutine = node._stepping.on_step(None, Trigger.Response())
         try:
             coroutine.send(None)
         except StopIteration as done:

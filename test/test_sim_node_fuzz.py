@@ -58,17 +58,17 @@ def drive(node):
     if node.paused:
         # A step call of up to 1e6 steps runs in slices; leave it running after 10 of them
         # (further calls are then refused, and the next drives go on with its slices).
-        coroutine = node._on_step(None, Trigger.Response())
+        coroutine = node._stepping.on_step(None, Trigger.Response())
         for _ in range(10):
             try:
                 coroutine.send(None)
             except StopIteration:
                 break
-            node._on_step_timer()
+            node._stepping.on_timer()
     else:
         deadline = time.monotonic() + 0.003
         while time.monotonic() < deadline:
-            node._on_step_timer()
+            node._stepping.on_timer()
     return node.now_ns
 
 
@@ -109,9 +109,9 @@ def test_fuzzed_parameter_sets_never_break_the_node(context):
                 assert ('accepted' in reason or 'read-only' in reason
                         or 'clock_mode' in reason), (what, reason)
             if node.simulator.phase.value == 'landed' or rng.random() < 0.05:
-                node._on_reset(None, Trigger.Response())
+                node._runs.on_reset(None, Trigger.Response())
             if rng.random() < 0.1:
-                node._on_pause(SetBool.Request(data=not node.paused), SetBool.Response())
+                node._stepping.on_pause(SetBool.Request(data=not node.paused), SetBool.Response())
             after = drive(node)
             assert after >= now, what  # sim time never goes back
             now = after
@@ -144,7 +144,7 @@ def keeps_running(node):
     before = node.now_ns
     if drive(node) > before:
         return True
-    node._on_reset(None, Trigger.Response())  # e.g. a 1 s step diverged: the node says so
+    node._runs.on_reset(None, Trigger.Response())  # e.g. a 1 s step diverged: the node says so
     before = node.now_ns
     return drive(node) > before
 

@@ -24,9 +24,9 @@ def call(node, service):
     if service == 'step':
         return step(node)
     if service == 'reset':
-        response = node._on_reset(None, Trigger.Response())
+        response = node._runs.on_reset(None, Trigger.Response())
         return response.success, response.message
-    return node._received(service, 'service')
+    return node._runs.received(service, 'service')
 
 
 def test_step_size_changes_only_while_carried_and_starts_a_new_run(make_node):
@@ -128,26 +128,26 @@ def test_the_lag_warning_clears_once_back_on_schedule(make_node, monkeypatch):
     node, _ = make_node(start_paused=False, real_time_factor=1.0)
     wall = [time.monotonic_ns()]
     monkeypatch.setattr(time, 'monotonic_ns', lambda: wall[0])
-    node._scheduler.restart(wall[0])
+    node._stepping.scheduler.restart(wall[0])
 
     def tick(dt_s):
         wall[0] += round(dt_s * 1e9)
-        node._on_step_timer()
+        node._stepping.on_timer()
 
     arrays = []
     node.add_publish_hook(lambda topic, msg, _t: topic == '/diagnostics' and arrays.append(
         (msg.status[0].level, msg.status[0].message)))
     tick(0.01)
     tick(0.6)  # a stall longer than MAX_LAG_S: re-anchored, WARN
-    node._publish_diagnostics()
+    node._diagnostics.publish()
     assert arrays[-1][0] == DiagnosticStatus.WARN and 'cannot keep up' in arrays[-1][1]
     for _ in range(50):  # 0.5 s on schedule: still WARN
         tick(0.01)
-    node._publish_diagnostics()
+    node._diagnostics.publish()
     assert arrays[-1][0] == DiagnosticStatus.WARN
     for _ in range(60):  # 1.1 s on schedule in all
         tick(0.01)
-    node._publish_diagnostics()
+    node._diagnostics.publish()
     assert arrays[-1] == (DiagnosticStatus.OK, 'carried'), arrays[-1]
     assert node.simulator.t == pytest.approx(1.11)
 
@@ -173,7 +173,7 @@ def test_a_short_flat_out_run_records_its_final_diagnostics(make_node):
                            release_altitude_m=60.0, auto_release_time=0.0,
                            reefing_cut_delay=0.0)
     while node.simulator.landing is None:
-        node._on_step_timer()  # what the executor would call, flat out
+        node._stepping.on_timer()  # what the executor would call, flat out
     bag = node.run_log.bag_dir
     assert node.close_run_log()
     found = diagnostics_in_log(bag)
@@ -196,7 +196,7 @@ def test_every_event_carries_the_phase_after_it(make_node):
                            auto_release_time=0.5, reefing_cut_delay=1.0)
     assert not call(node, 'reefing_cut')[0]  # refused while carried
     while node.simulator.landing is None:
-        node._on_step_timer()
+        node._stepping.on_timer()
     assert call(node, 'reset')[0]
     after = {'refused': 'carried', 'release': 'reefed', 'reefing_cut': 'inflating',
              'full_open': 'open', 'equilibrium': 'equilibrium', 'ground': 'landed',
@@ -219,10 +219,10 @@ def test_after_landing_only_the_final_state_is_recorded(make_node):
                            reefing_cut_delay=0.0, step_size_s=0.001, clock_rate_hz=1000.0,
                            publish_rate_hz=50.0)
     while node.simulator.landing is None:
-        node._on_step_timer()
+        node._stepping.on_timer()
     landed_ns = node.now_ns
     while node.now_ns < landed_ns + 30 * 1_000_000_000:  # 30 s of sim time after landing
-        node._on_step_timer()
+        node._stepping.on_timer()
     bag = node.run_log.bag_dir
     assert node.close_run_log()
     (path,) = bag.glob('*.mcap')

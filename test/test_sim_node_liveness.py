@@ -36,7 +36,7 @@ def test_a_flat_out_tick_is_bounded_between_rare_publishes(node):
     longest = 0.0
     for _ in range(20):
         start = time.monotonic()
-        node._on_step_timer()
+        node._stepping.on_timer()
         longest = max(longest, time.monotonic() - start)
     assert node.now_ns > 0
     assert longest < RESPONSIVE_S, longest
@@ -44,25 +44,25 @@ def test_a_flat_out_tick_is_bounded_between_rare_publishes(node):
 
 def test_a_long_step_call_runs_in_slices(node):
     """While a step call of many steps runs, other callbacks run between its slices."""
-    node._on_pause(SetBool.Request(data=True), SetBool.Response())
+    node._stepping.on_pause(SetBool.Request(data=True), SetBool.Response())
     node.set_parameters([Parameter('steps_per_trigger', value=1_000_000)])
-    call = node._on_step(None, Trigger.Response())
+    call = node._stepping.on_step(None, Trigger.Response())
     start = time.monotonic()
     call.send(None)  # the first slice, then it waits for the stepping timer
     assert time.monotonic() - start < RESPONSIVE_S
     first = node.now_ns
     assert 0 < first < 1000 * 10**9
     # Between slices: a second step call is refused with the progress, commands apply.
-    second = node._on_step(None, Trigger.Response())
+    second = node._stepping.on_step(None, Trigger.Response())
     with pytest.raises(StopIteration) as refused:
         second.send(None)
     answer = refused.value.value
     assert not answer.success and 'still running' in answer.message, answer.message
-    ok, message = node._received('release', 'service')
+    ok, message = node._runs.received('release', 'service')
     assert ok, message
     for _ in range(3):
         start = time.monotonic()
-        node._on_step_timer()
+        node._stepping.on_timer()
         assert time.monotonic() - start < RESPONSIVE_S
     assert node.now_ns > first
     # To the end: it stops early at landing (1 ms steps, about a minute of sim time).
@@ -72,7 +72,7 @@ def test_a_long_step_call_runs_in_slices(node):
         except StopIteration as done:
             answer = done.value
             break
-        node._on_step_timer()
+        node._stepping.on_timer()
     assert answer.success and 'phase landed' in answer.message, answer.message
     assert 'of 1000000 step(s)' in answer.message
 

@@ -40,8 +40,8 @@ def make_node(tmp_path):
 
 def drop(node, seen):
     """Release and cut at once, then step to the ground; return the ``ground`` event."""
-    assert node._received('release', 'service')[0]
-    assert node._received('reefing_cut', 'service')[0]
+    assert node._runs.received('release', 'service')[0]
+    assert node._runs.received('reefing_cut', 'service')[0]
     for _ in range(10_000):
         if seen.events('ground'):
             break
@@ -91,8 +91,9 @@ def test_a_crosswind_drop_lands_downwind_by_wind_times_time_of_fall(make_node):
 
 def test_the_target_is_latched_and_gives_the_miss_distance(make_node):
     node, seen = make_node(target_x=100.0, target_y=-20.0)
-    assert node._on_reset(None, Trigger.Response()).success  # a new run, seen by the hook
-    assert node._outputs['target'].qos_profile.durability is DurabilityPolicy.TRANSIENT_LOCAL
+    assert node._runs.on_reset(None, Trigger.Response()).success  # a new run, seen by the hook
+    target_qos = node._out.publishers['target'].qos_profile
+    assert target_qos.durability is DurabilityPolicy.TRANSIENT_LOCAL
     target, = seen.of('target')
     assert (target.point.x, target.point.y, target.point.z) == (100.0, -20.0, 0.0)
     assert target.header.frame_id == 'map'
@@ -106,7 +107,7 @@ def test_fixes_for_a_known_origin(make_node):
     node, seen = make_node(drop_zone_latitude=45.0, drop_zone_longitude=7.0,
                            drop_zone_elevation=300.0, aircraft_start_x=1000.0,
                            aircraft_start_y=2000.0, heading=math.pi / 2)
-    assert node._on_reset(None, Trigger.Response()).success  # a new run, seen by the hook
+    assert node._runs.on_reset(None, Trigger.Response()).success  # a new run, seen by the hook
     fix, = seen.of('cargo/fix')
     assert fix.latitude == pytest.approx(45.0 + math.degrees(2000.0 / M_45), abs=1e-9)
     assert fix.longitude == pytest.approx(
@@ -148,8 +149,8 @@ def test_the_spatial_messages_pack_as_rclpy_serialises_them():
 
 def test_a_wind_change_takes_effect_at_the_next_step(make_node):
     node, seen = make_node()
-    assert node._received('release', 'service')[0]
-    assert node._received('reefing_cut', 'service')[0]
+    assert node._runs.received('release', 'service')[0]
+    assert node._runs.received('reefing_cut', 'service')[0]
     assert step(node)[0]
     t_change = node.simulator.t
     result, = node.set_parameters([Parameter('wind_east', value=8.0)])
@@ -212,7 +213,7 @@ def test_bad_drop_zone_and_turbulence_values_are_refused_with_the_range(
 
 def test_turbulence_changes_at_run_time_and_is_seeded(make_node):
     node, seen = make_node()
-    assert node._received('release', 'service')[0]
+    assert node._runs.received('release', 'service')[0]
     result = node.set_parameters_atomically([Parameter('turbulence', value='moderate'),
                                              Parameter('turbulence_seed', value=7)])
     assert result.successful, result.reason

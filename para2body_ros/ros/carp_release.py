@@ -24,10 +24,8 @@ from para2body_ros.physics.carp import compute_carp, DEFAULT_DT
 from para2body_ros.physics.geodesy import LocalTangentPlane
 from para2body_ros.recording import qos
 from para2body_ros.ros import command_line, conversions, parameters
-from para2body_ros.ros.parameters import ParamSpec
+from para2body_ros.ros.parameters import ParameterConfigError, ParamSpec, UnknownParameterError
 from rcl_interfaces.msg import SetParametersResult
-import rclpy
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import NavSatFix, NavSatStatus
@@ -101,16 +99,12 @@ STATES = ('planned', 'armed', 'released', 'passed', 'failed')
 (sent), passed (the track went by the CARP), failed (the plan cannot be made)."""
 
 
-class ParameterError(ValueError):
-    """A parameter value that ``carp_release`` refuses (one line)."""
-
-
 class CarpRelease(Node):
     """
     The release controller (module docstring; README, "The carp_release node").
 
     :param kwargs: passed to :class:`rclpy.node.Node` (namespace, parameter_overrides, ...).
-    :raises ParameterError: for an unknown parameter or a bad value at start-up.
+    :raises ParameterConfigError: for an unknown parameter or a bad value at start-up.
     """
 
     def __init__(self, node_name=NODE_NAME, **kwargs):
@@ -143,12 +137,11 @@ class CarpRelease(Node):
     def _declare(self):
         reason = parameters.check_overrides(self, SPECS)
         if reason is not None:
-            raise ParameterError(reason)
+            raise ParameterConfigError(reason)
         unknown = sorted(set(self._parameter_overrides) - set(SPECS) - set(self._parameters))
         if unknown:
-            raise ParameterError(f'unknown parameter{"s" if len(unknown) > 1 else ""} '
-                                 f'{", ".join(unknown)}: carp_release has no such parameter; '
-                                 'see README.md, "The carp_release node"')
+            raise UnknownParameterError(unknown, [*SPECS, *self._parameters], NODE_NAME,
+                                        'README.md, "The carp_release node"')
         values = {}
         for name in SHARED_NAMES + tuple(spec.name for spec in OWN_PARAMS):
             spec = SPECS[name]
@@ -170,7 +163,7 @@ class CarpRelease(Node):
         try:
             return parameters.config_with(table1.case(values['case']), changes)
         except InvalidConfigError as error:
-            raise ParameterError(str(error)) from None
+            raise ParameterConfigError(str(error)) from None
 
     @staticmethod
     def _wind_of(values):
@@ -179,8 +172,8 @@ class CarpRelease(Node):
         try:
             return parameters.wind_of(wind_values)
         except InvalidConfigError as error:
-            raise ParameterError(f'wind_profile_file = {values["wind_profile_file"]!r}: '
-                                 f'{error}') from None
+            raise ParameterConfigError(f'wind_profile_file = {values["wind_profile_file"]!r}: '
+                                       f'{error}') from None
 
     def _on_set(self, params):
         values = dict(self._values)
@@ -196,7 +189,7 @@ class CarpRelease(Node):
         try:
             self._config_of(values)
             self._wind_of(values)
-        except ParameterError as error:
+        except ParameterConfigError as error:
             return SetParametersResult(successful=False, reason=str(error))
         changed = any(values[name] != self._values[name] for name in values)
         self._values = values
@@ -425,33 +418,9 @@ carp/fix, carp/landing and carp/events. Parameters: README.md, "The carp_release
 
 def main(args=None):
     """Run ``carp_release`` until shut down; return the exit code (2: bad parameters)."""
-    argv = list(sys.argv if args is None else args)
-    stop_now = command_line.check('carp_release', argv, USAGE)
-    if stop_now is not None:
-        return stop_now
-    try:
-        rclpy.init(args=argv)
-    except Exception as exc:  # noqa: BLE001 - rcl reports a bad params file as RCLError
-        print('carp_release: error: cannot start ROS with these arguments: '
-              f'{command_line.one_line(exc)}', file=sys.stderr)
-        return 2
-    try:
-        node = CarpRelease()
-    except (ParameterError, InvalidConfigError) as exc:
-        print(f'carp_release: error: invalid configuration: {exc}', file=sys.stderr)
-        rclpy.try_shutdown()
-        return 2
-    executor = SingleThreadedExecutor()
-    executor.add_node(node)
-    try:
-        executor.spin()
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        executor.shutdown(timeout_sec=1.0)
-        node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    return command_line.run_node(NODE_NAME, args, USAGE, CarpRelease, [
+        ((ParameterConfigError, InvalidConfigError),
+         lambda exc: f'invalid configuration: {command_line.one_line(exc)}')])
 
 
 if __name__ == '__main__':

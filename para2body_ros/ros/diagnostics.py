@@ -1,16 +1,22 @@
 """
 ``/diagnostics`` of ``sim_node``: the ``simulation`` status, the array, and the summary text.
 
-See the README, section "sim_node" (the ``/diagnostics`` row of the topic table).
+:class:`Diagnostics` publishes them every :data:`PERIOD_S` of wall time and at the moments a
+short run needs them. See the README, section "sim_node" (the ``/diagnostics`` row of the
+topic table).
 """
 
 from dataclasses import dataclass
 import math
+import time
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from para2body_ros.ros import conversions
+from para2body_ros.ros import conversions, session
 
 HARDWARE_ID = 'para2body_ros'
+
+PERIOD_S = 1.0
+"""Wall-clock period of ``/diagnostics``."""
 
 
 def fmt(value, spec='.3f', unit=''):
@@ -120,3 +126,60 @@ class RateMeter:
         wall0, sim0 = self._mark
         self._mark = (wall_ns, sim_ns)
         return (sim_ns - sim0) / (wall_ns - wall0) if wall_ns > wall0 else 0.0
+
+
+class Diagnostics:
+    """
+    The ``/diagnostics`` of a node: its ``simulation`` status and its ``recording`` status.
+
+    :param node: the node (its name and ``settings``).
+    :param runs: its :class:`~.run.Runs`.
+    :param stepping: its :class:`~.stepping.Stepping`.
+    :param publishing: its :class:`~.publishing.Publishing` (and run log).
+    """
+
+    def __init__(self, node, runs, stepping, publishing):
+        self._node = node
+        self._runs = runs
+        self._stepping = stepping
+        self._out = publishing
+        self._key = None
+        self._rate = RateMeter(time.monotonic_ns(), 0)  # (the first run starts at sim time 0)
+
+    def _state_key(self):
+        runs, stepping = self._runs, self._stepping
+        return (runs.number, runs.now_ns, runs.sim.phase, stepping.paused,
+                stepping.scheduler.lagging)
+
+    def publish_once(self):
+        """
+        Publish ``/diagnostics`` now, unless already done for this run, sim time and state.
+
+        Called at equilibrium, at ground contact, at a failure, at pause and before a run's log
+        closes, so that a short run (flat out, shorter than the 1 s wall-clock period) still
+        has its final values on the topic and in its log.
+        """
+        if self._state_key() != self._key:
+            self.publish()
+
+    def publish(self):
+        """Publish ``/diagnostics`` now (the wall-clock timer's callback)."""
+        runs, stepping, log = self._runs, self._stepping, self._out.run_log
+        now = runs.now_ns
+        self._key = self._state_key()
+        name = self._node.get_fully_qualified_name()
+        state = SimulationState(
+            run=runs.number, phase=runs.sim.phase, paused=stepping.paused,
+            lagging=stepping.scheduler.lagging, failure=runs.failure,
+            waiting='waiting for /clock (clock_mode follow)' if runs.number == 0 else '',
+            sim_time_ns=now, run_time_s=runs.sim.t,
+            real_time_factor=self._node.settings.real_time_factor,
+            measured_real_time_factor=self._rate.read(time.monotonic_ns(), now),
+            lateness_ns=tuple(stepping.lateness_ns), summary=runs.summary())
+        if log is None:
+            recording = session.off_status(name)
+        else:
+            log.check()
+            recording = log.status(name)
+        self._out.publish('/diagnostics', now, msg=array(
+            now, [simulation_status(name, state), recording]))

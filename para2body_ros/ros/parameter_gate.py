@@ -8,46 +8,16 @@ changes per request. README, section "sim_node", paragraph "Parameters".
 """
 
 import contextlib
-import difflib
+import dataclasses
 
 from para2body_ros.physics import InvalidConfigError, Phase, Simulator, table1
 from para2body_ros.physics.landing_ellipse import DispersionFileError, read_summary
 from para2body_ros.physics.wind import WindFileError
 from para2body_ros.ros import parameters
+from para2body_ros.ros.parameters import ParameterConfigError, UnknownParameterError
 from rcl_interfaces.msg import SetParametersResult
 from rcl_interfaces.srv import SetParameters, SetParametersAtomically
 from rclpy.parameter import Parameter
-
-
-class ParameterConfigError(ValueError):
-    """A start-up parameter value (params file, ``-p``) of the wrong type or out of range."""
-
-
-class UnknownParameterError(ParameterConfigError):
-    """
-    An override (params file, ``-p``) names a parameter the node does not have.
-
-    rclpy would ignore it silently, so a misspelt name would run with the default.
-    """
-
-    def __init__(self, unknown, known):
-        hints = {}
-        for name in unknown:
-            close = difflib.get_close_matches(name, known, n=1)
-            if close:
-                hints[name] = close[0]
-        self.unknown = list(unknown)
-        if len(unknown) == 1 and hints:
-            hint = f' (did you mean {hints[unknown[0]]}?)'
-        elif hints:
-            hint = ' (' + '; '.join(f'{name}: did you mean {close}?'
-                                    for name, close in hints.items()) + ')'
-        else:
-            hint = ''
-        super().__init__(
-            f'unknown parameter{"s" if len(unknown) > 1 else ""} {", ".join(unknown)}{hint}: '
-            'sim_node has no such parameter; see the parameter table in README.md, '
-            'section "sim_node" (a params file\'s /** section is given to every node)')
 
 
 def unrunnable(config, release_altitude_m):
@@ -86,9 +56,11 @@ def declare(node):
         reason = parameters.check(spec, value)
         if reason is not None:
             raise InvalidConfigError(name, value, spec.unit, spec.accepted())
-    unknown = sorted(set(node._parameter_overrides) - set(node._parameters))
+    # rclpy ignores an override it has no parameter for, and keeps the overrides only in
+    # _parameter_overrides (Jazzy has no public accessor; see parameters.check_overrides).
+    unknown = sorted(name for name in node._parameter_overrides if not node.has_parameter(name))
     if unknown:
-        raise UnknownParameterError(unknown, node._parameters)
+        raise UnknownParameterError(unknown, list(node.get_parameters_by_prefix('')))
     if values['clock_mode'] == 'own' and node.get_parameter('use_sim_time').value:
         raise ParameterConfigError(
             'use_sim_time = true is refused with clock_mode own: sim_node publishes /clock '
@@ -115,17 +87,27 @@ class ParameterGate:
     """
     Judges every parameter set on a ``sim_node`` and batches the accepted ones.
 
-    The node's ``set_parameters`` and ``set_parameters_atomically`` run inside
-    :meth:`batch` and let :meth:`screen` take out the read-only parameters; the gate's pre-set,
-    on-set and post-set callbacks check the rest. At the end of a batch (one request of the
-    parameter services, one ``set_parameters*`` call) ``apply(changes)`` is called once with
-    the values that differ from what the simulation uses, if any.
+    The gate's pre-set, on-set and post-set callbacks (rclpy's public hooks) check and collect
+    every set. Two things no rclpy callback can do are done around rclpy's own entry points:
+    rclpy refuses a read-only parameter before any callback runs, so the node's
+    ``set_parameters_atomically`` goes through :meth:`set_atomically` (a read-only parameter
+    set to its current value is accepted, another refused with the node's reason); and rclpy
+    sets a list, and the parameter service a request, one parameter at a time, so the node's
+    ``set_parameters`` and each request of the two set services run inside :meth:`batch`. At
+    the end of a batch the values that differ from what the simulation uses, if any, are
+    taken (:attr:`settings`, :attr:`config`) and ``apply(changes)`` is called once with them:
+    one request starts at most one new run.
 
-    :param node: the node (its ``settings``, ``config``, ``simulator`` and ``clock_mode``).
+    :param node: the node (its ``simulator``); its parameters are declared here
+        (:func:`declare`, whose errors are raised).
     :param apply: ``callable({name: value})``, the node's reaction to a batch of changes.
+
+    Attributes: ``settings``, the :class:`~.parameters.Settings` in use; ``config``, the
+    :class:`~para2body_ros.physics.AirdropConfig` in use.
     """
 
     def __init__(self, node, apply):
+        self.settings, self.config = declare(node)
         self._node = node
         self._apply = apply
         self._refused = {}
@@ -135,8 +117,9 @@ class ParameterGate:
         node.add_on_set_parameters_callback(self._on_set)
         node.add_post_set_parameters_callback(self._post_set)
         for service in node.services:
-            # rclpy's set_parameters service sets the parameters of one request one at a time:
-            # one request (a loaded file) is one batch, so it starts at most one new run.
+            # rclpy's set_parameters service sets the parameters of one request one at a time,
+            # and has no hook at the end of a request: its callback (the executor calls
+            # Service.callback) is wrapped, so that one request (a loaded file) is one batch.
             if service.srv_type in (SetParameters, SetParametersAtomically):
                 service.callback = self._batched(service.callback)
 
@@ -150,6 +133,21 @@ class ParameterGate:
             self._depth -= 1
             if self._depth == 0:
                 self._flush()
+
+    def set_atomically(self, parameter_list, set_atomically):
+        """
+        Set parameters all at once, as one batch, after :meth:`screen`.
+
+        :param set_atomically: rclpy's ``Node.set_parameters_atomically`` of the node.
+        :returns: the ``SetParametersResult``.
+        """
+        with self.batch():
+            kept, refusal = self.screen(parameter_list)
+            if refusal is not None:
+                return refusal
+            if not kept:
+                return SetParametersResult(successful=True)
+            return set_atomically(kept)
 
     def screen(self, parameter_list):
         """
@@ -184,14 +182,14 @@ class ParameterGate:
         return batched
 
     def _follow(self):
-        return self._node.settings.clock_mode == 'follow'
+        return self.settings.clock_mode == 'follow'
 
     def _fixed_value(self, name):
         if name == 'use_sim_time':
             return self._follow()
         spec = parameters.SPECS.get(name)
         if spec is not None:
-            return getattr(self._node.settings, name) if spec.read_only else None
+            return getattr(self.settings, name) if spec.read_only else None
         node = self._node
         if node.has_parameter(name) and node.describe_parameter(name).read_only:
             return node.get_parameter(name).value  # rclpy's own, start_type_description_service
@@ -217,8 +215,8 @@ class ParameterGate:
     def _applied(self, name):
         """Return the value the running simulation uses."""
         if name in parameters.PHYSICS_NAMES:
-            return parameters.physics_values(self._node.config)[name]
-        return getattr(self._node.settings, name)
+            return parameters.physics_values(self.config)[name]
+        return getattr(self.settings, name)
 
     def _refusal(self, spec, value):
         """Return why ``value`` is refused for ``spec`` now (type, range, phase), or ``None``."""
@@ -292,7 +290,7 @@ class ParameterGate:
                 f'{name} = {value!r} {parameters.SPECS[name].unit}'.rstrip()
                 for name, value in physics.items())
             try:
-                config = parameters.config_with(self._node.config, {**pending, **physics})
+                config = parameters.config_with(self.config, {**pending, **physics})
             except InvalidConfigError as exc:
                 reason = str(exc)
                 if not any(reason.startswith(name) for name in physics):
@@ -330,5 +328,12 @@ class ParameterGate:
         pending, self._pending = self._pending, {}
         changes = {name: value for name, value in pending.items()
                    if not _same(self._applied(name), value)}
-        if changes:
-            self._apply(changes)
+        if not changes:
+            return
+        physics = set(changes) & parameters.PHYSICS_NAMES
+        self.settings = dataclasses.replace(
+            self.settings, **{name: changes[name] for name in set(changes) - physics})
+        if physics:
+            self.config = parameters.config_with(
+                self.config, {name: changes[name] for name in physics})
+        self._apply(changes)

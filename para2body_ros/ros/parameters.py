@@ -21,6 +21,7 @@ express an open end) and checked exactly, open ends and cross-field rules includ
 
 import dataclasses
 from dataclasses import dataclass
+import difflib
 import math
 import numbers
 import re
@@ -37,6 +38,46 @@ micrometre so that it reads back as printed (1500 * 0.3048 is 457.20000000000005
 
 CLOCK_MODES = ('own', 'follow')
 """``clock_mode`` values: publish ``/clock`` (own), or step with an external one (follow)."""
+
+
+class ParameterConfigError(ValueError):
+    """A start-up parameter value (params file, ``-p``) of the wrong type or out of range."""
+
+
+SIM_NODE_TABLE = ('the parameter table in README.md, section "sim_node" (a params file\'s /** '
+                  'section is given to every node)')
+"""Where ``sim_node``'s parameters are listed (:class:`UnknownParameterError`)."""
+
+
+class UnknownParameterError(ParameterConfigError):
+    """
+    An override (params file, ``-p``) names a parameter the node does not have.
+
+    rclpy would ignore it silently, so a misspelt name would run with the default.
+
+    :param unknown: the names of the unknown overrides.
+    :param known: the node's parameter names (for the hints).
+    :param node: the node's name, in the message.
+    :param table: where the node's parameters are listed, in the message.
+    """
+
+    def __init__(self, unknown, known, node='sim_node', table=SIM_NODE_TABLE):
+        hints = {}
+        for name in unknown:
+            close = difflib.get_close_matches(name, known, n=1)
+            if close:
+                hints[name] = close[0]
+        self.unknown = list(unknown)
+        if len(unknown) == 1 and hints:
+            hint = f' (did you mean {hints[unknown[0]]}?)'
+        elif hints:
+            hint = ' (' + '; '.join(f'{name}: did you mean {close}?'
+                                    for name, close in hints.items()) + ')'
+        else:
+            hint = ''
+        super().__init__(
+            f'unknown parameter{"s" if len(unknown) > 1 else ""} {", ".join(unknown)}{hint}: '
+            f'{node} has no such parameter; see {table}')
 
 
 @dataclass(frozen=True)
@@ -185,12 +226,10 @@ SCENE_PARAMS = (
 """Parameters that place the drop: track, map points, the drop zone on Earth, the air."""
 
 WIND_PARAMS = (
-    ParamSpec('wind_east', 0.0, 'm/s',
-              'east wind (where the air moves to), at all heights or at wind_reference_height',
-              -100.0, 100.0),
-    ParamSpec('wind_north', 0.0, 'm/s',
-              'north wind (where the air moves to), at all heights or at '
-              'wind_reference_height', -100.0, 100.0),
+    ParamSpec('wind_east', 0.0, 'm/s', 'east wind (where the air moves to), at all heights '
+              'or at wind_reference_height', -100.0, 100.0),
+    ParamSpec('wind_north', 0.0, 'm/s', 'north wind (where the air moves to), at all heights '
+              'or at wind_reference_height', -100.0, 100.0),
     ParamSpec('wind_profile_file', '', '',
               'wind profile file (CSV or YAML: altitude_m,east_mps,north_mps or '
               "altitude_m,speed_mps,from_deg), added to the wind; '' for none"),
@@ -372,6 +411,11 @@ def check(spec, value):
 
 SETTINGS_NAMES = tuple(spec.name for spec in SETTINGS_PARAMS)
 """The parameters held in :class:`Settings` (the physics ones live in the configuration)."""
+
+NEW_RUN_NAMES = PHYSICS_NAMES | {spec.name for spec in SETTINGS_PARAMS if spec.carried_only}
+"""The parameters that describe the drop (the physics ones, ``release_altitude_m``,
+``step_size_s``, the heading, the map points, the drop zone, the atmosphere): changeable only
+while carried, an accepted change starts a new run."""
 
 
 def wind_of(values):

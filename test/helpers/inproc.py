@@ -70,10 +70,10 @@ def run_service(node, coroutine):
             coroutine.send(None)
         except StopIteration as done:
             return done.value
-        node._on_step_timer()
+        node._stepping.on_timer()
 
 
 def step(node):
     """Call the node's step service in-process; return ``(success, message)``."""
-    response = run_service(node, node._on_step(None, Trigger.Response()))
+    response = run_service(node, node._stepping.on_step(None, Trigger.Response()))
     return response.success, response.message
