@@ -141,7 +141,7 @@ class CarpRelease(Node):
         unknown = sorted(set(self._parameter_overrides) - set(SPECS) - set(self._parameters))
         if unknown:
             raise UnknownParameterError(unknown, [*SPECS, *self._parameters], NODE_NAME,
-                                        'README.md, "The carp_release node"')
+                                        'doc/release_point.md, "The carp_release node"')
         values = {}
         for name in SHARED_NAMES + tuple(spec.name for spec in OWN_PARAMS):
             spec = SPECS[name]

@@ -44,8 +44,8 @@ class ParameterConfigError(ValueError):
     """A start-up parameter value (params file, ``-p``) of the wrong type or out of range."""
 
 
-SIM_NODE_TABLE = ('the parameter table in README.md, section "sim_node" (a params file\'s /** '
-                  'section is given to every node)')
+SIM_NODE_TABLE = ('the parameter table in doc/sim_node.md, section "Parameters" (a params '
+                  "file's /** section is given to every node)")
 """Where ``sim_node``'s parameters are listed (:class:`UnknownParameterError`)."""
 
 
