@@ -5,8 +5,7 @@ The CDR bytes of ``sim_node``'s small fixed-size messages, packed directly with 
 Python message to C; packing the few numbers of a ``Clock``, ``Float64`` or a ``*Stamped`` in
 the ``map`` frame takes about 1 us, and these messages go out hundreds to thousands of times
 per simulated second. The bytes are what rclpy would publish (XCDR1, little endian; padding
-zero), checked against rclpy's own deserialisation in the tests. README, section "sim_node",
-paragraph "Performance".
+zero), checked against rclpy's own deserialisation in the tests. doc/performance.md.
 """
 
 import collections

@@ -2,7 +2,7 @@
 ``/diagnostics`` of ``sim_node``: the ``simulation`` status, the array, and the summary text.
 
 :class:`Diagnostics` publishes them every :data:`PERIOD_S` of wall time and at the moments a
-short run needs them. See the README, section "sim_node" (the ``/diagnostics`` row of the
+short run needs them. See doc/sim_node.md (the ``/diagnostics`` row of the
 topic table).
 """
 

@@ -5,8 +5,7 @@ Both are answered in the node's executor thread (:class:`ExecutorCalls`) by the 
 service callbacks and parameter gate, so a call from Foxglove is applied, recorded and refused
 exactly as the same ROS call. Unless ``foxglove_allow_commands`` is true, every service call
 and parameter change is refused. :class:`~.foxglove_server.FoxgloveServer` hands each request
-of the bridge process to :meth:`Requests.answer`, in a thread of its own. README, section
-"Foxglove live view".
+of the bridge process to :meth:`Requests.answer`, in a thread of its own. doc/foxglove.md.
 """
 
 import collections

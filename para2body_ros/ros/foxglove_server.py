@@ -27,8 +27,7 @@ The node thread only appends each publish to an outbox (one entry for the state'
 a sender thread pickles the outbox into one message to the bridge every period (while nothing
 listens, the node thread skips the outbox too). A slow client loses its oldest messages (the
 SDK's per-client backlog of :data:`~.foxglove_wire.MESSAGE_BACKLOG` messages); the simulator
-never waits for it, and the node logs a warning when it happens. README, section "Foxglove
-live view".
+never waits for it, and the node logs a warning when it happens. doc/foxglove.md.
 """
 
 import collections

@@ -4,7 +4,7 @@ The parameters of ``sim_node`` at start-up and at run time: what is accepted, an
 :func:`declare` declares every parameter of :mod:`.parameters` and checks the start-up values;
 :class:`ParameterGate` judges every later set (type, exact range, phase, read-only, what the
 physics core can run) with the node's own reasons, and hands the node one batch of real
-changes per request. README, section "sim_node", paragraph "Parameters".
+changes per request. doc/sim_node.md, section "Parameters".
 """
 
 import contextlib

@@ -8,7 +8,7 @@ to DDS, into the run log (:attr:`Publishing.run_log`) and to the Foxglove server
 encoder of the state topics is :mod:`.cdr` (:class:`~.cdr.StatePacker`,
 :class:`~.cdr.PathPacker`, :func:`~.cdr.clock`, packed from the simulator's numbers); the other
 topics (``phase``, ``events``, ``target``, ``/diagnostics``) are message objects, serialised by
-rclpy once when a log or the server needs the bytes. README, section "sim_node".
+rclpy once when a log or the server needs the bytes. doc/sim_node.md ("Publish hooks").
 """
 
 from diagnostic_msgs.msg import DiagnosticArray
@@ -144,7 +144,7 @@ class Publishing:
             is serialised once, here, if the log or the Foxglove server takes it.
         :param data: the message's CDR, for a topic :mod:`.cdr` packs (``msg`` ``None``).
         :param record: ``False`` publishes without recording (``/clock`` between two state
-            publishes: README, "Recording in sim_node").
+            publishes: doc/recording.md, "Recording in sim_node").
         """
         log = self.run_log if record else None
         serve = self.foxglove

@@ -6,7 +6,7 @@ Everything the node asks of the physics core is here: :class:`Runs` makes each r
 change of the drop's parameters), steps it and publishes on the rate grids
 (:meth:`Runs.advance`, called by :mod:`.stepping`), applies ``release`` and ``reefing_cut``
 (topic, service, Foxglove, automatic), turns the core's events into ``events`` and log lines,
-and ends a run at a failure or at landing. README, section "sim_node" ("Phases", "Time").
+and ends a run at a failure or at landing. doc/sim_node.md ("Phases", "Time").
 """
 
 import dataclasses

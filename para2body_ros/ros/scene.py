@@ -4,8 +4,8 @@ The scene ``sim_node`` draws in ``markers`` after the bodies: target, CARP, land
 A CARP published on ``carp`` (carp_release's latched ``PointStamped``) stays across runs; the
 landing point is the run's own. The landing ellipses of a dispersion study
 (``dispersion_summary_file``) are about its planned release point, so they are drawn once a
-release point is known: the CARP received, then the run's own release. README, section
-"sim_node" (``markers``).
+release point is known: the CARP received, then the run's own release. doc/sim_node.md
+(``markers``).
 """
 
 

@@ -5,7 +5,7 @@ The wiring: :class:`SimNode` makes the parts and connects them: the parameters
 (:mod:`.parameter_gate`), the runs and commands (:mod:`.run`), the stepping (:mod:`.stepping`),
 the outputs (:mod:`.publishing`), the scene (:mod:`.scene`), the watched files (:mod:`.watch`),
 ``/diagnostics`` (:mod:`.diagnostics`) and the Foxglove server (:mod:`.foxglove_server`).
-Topics, services, parameters, time and recording: README, section "sim_node".
+Topics, services, parameters, time and recording: doc/sim_node.md.
 """
 
 import sys
@@ -67,13 +67,13 @@ options:
 
 Anything else on the command line, or a params file that cannot be read, is an error (exit 2).
 
-The parameters, topics and services are listed in the README, section "sim_node".
+The parameters, topics and services are listed in doc/sim_node.md.
 """
 
 
 class SimNode(Node):
     """
-    The simulator node (README, section "sim_node").
+    The simulator node (doc/sim_node.md).
 
     :param node_name: the node's name.
     :param kwargs: passed to :class:`rclpy.node.Node` (namespace, parameter_overrides, ...).

@@ -6,7 +6,7 @@ steps from the clock it publishes) and hands each tick's steps to the run
 (:meth:`~.run.Runs.advance`): as many as the wall-clock schedule of :mod:`.pacing` says are due
 (``real_time_factor``), as many as fit in a batch flat out, as many as ``/clock`` is ahead
 (``clock_mode: follow``), or a ``step`` call's ``steps_per_trigger`` while paused, in slices
-so that other callbacks are served meanwhile. README, section "sim_node" ("Time").
+so that other callbacks are served meanwhile. doc/sim_node.md ("Time").
 """
 
 import collections

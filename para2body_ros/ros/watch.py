@@ -4,8 +4,8 @@ The files ``sim_node``'s parameters name, taken again when they change on disk.
 ``wind_profile_file`` and ``dispersion_summary_file`` are each a :class:`WatchedFile`: read
 when the parameter is set (and at start-up), and again when the file's stamp (inode, size,
 modification time) changes, checked by a wall-clock timer every :data:`PERIOD_S`. A file that
-no longer reads keeps what the last good one gave, and the node says so in one line. README,
-section "sim_node" (``wind_profile_file``, ``dispersion_summary_file``).
+no longer reads keeps what the last good one gave, and the node says so in one line.
+doc/sim_node.md ("Parameters": ``wind_profile_file``, ``dispersion_summary_file``).
 """
 
 import dataclasses
