@@ -427,6 +427,7 @@ class FoxgloveServer:
             self._process.kill()
             self._process.wait()
 
+
 def serve(node, topics, services, settings, latest):
     """
     Start the Foxglove server of a node as its ``foxglove_*`` parameters say, if they ask for one.

@@ -78,7 +78,7 @@ class Publishing:
         self.outputs = {topic: spec for topic, spec in OUTPUTS.items()
                         if own_clock or topic != '/clock'}
         self.publishers = {topic: node.create_publisher(msg_type, topic, profile)
-                            for topic, (msg_type, profile) in self.outputs.items()}
+                           for topic, (msg_type, profile) in self.outputs.items()}
         # The C publishers themselves, for the messages published thousands of times per
         # second of wall time flat out: Publisher.publish(bytes) costs 2 us more per message
         # (its handle guard and type checks), as much as the publish itself; the node's one

@@ -441,7 +441,7 @@ class Runs:
         carried = sim.release_time is None
         radius = math.sqrt(sim.canopy_at(t)[0] / math.pi)
         packed, rotation = self.packer.pack(now, y, sim.tension, radius, wind_c, carried,
-                                             aircraft)
+                                            aircraft)
         self._out.publish_state(now, packed)
         if t + 0.5 * self.dt >= self._next_path_time or sim.landing is not None:
             self._path.append(now, y[0:3], rotation)
