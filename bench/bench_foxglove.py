@@ -387,7 +387,7 @@ def sliced(rounds, slice_sim_s, client_code, settle_s=0.05):
         for label in LABELS:  # warm-up: the first publishes of each
             _fly(*nodes[label], slice_sim_s)
         served = [label for label in LABELS if label in clients]
-        bridge0 = {label: process_cpu_s(nodes[label][0]._foxglove.pid) for label in served}
+        bridge0 = {label: process_cpu_s(nodes[label][0]._out.foxglove.pid) for label in served}
         sim0 = {label: nodes[label][0].now_ns for label in served}
         figures = []
         for i in range(rounds):
