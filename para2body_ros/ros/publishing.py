@@ -70,8 +70,10 @@ class Publishing:
     :param own_clock: whether the node publishes ``/clock`` (``clock_mode: own``); a follower
         offers no ``/clock`` publisher at all.
 
-    :attr:`run_log` (a :class:`~.session.RecordingSession`) and :attr:`foxglove` (a
-    :class:`~.foxglove_server.FoxgloveServer`) are ``None`` until the node sets them.
+    Attributes: ``outputs``, the node's part of :data:`OUTPUTS`; ``publishers``, their
+    publishers by topic; ``run_log`` (a :class:`~.session.RecordingSession`) and ``foxglove``
+    (a :class:`~.foxglove_server.FoxgloveServer`), ``None`` until set; ``last_clock_ns``, the
+    sim time of the last ``/clock`` published (-1 before the first).
     """
 
     def __init__(self, node, own_clock=True):
