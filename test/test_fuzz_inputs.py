@@ -518,7 +518,7 @@ def test_a_running_sim_node_keeps_its_last_good_file(tmp_path, parameter, suffix
         reader = read_profile_rows if parameter == 'wind_profile_file' else read_summary
 
         def current():
-            return node.wind if parameter == 'wind_profile_file' else node._dispersion
+            return node.wind if parameter == 'wind_profile_file' else node._files.dispersion.value
         good = current()
         assert good
         refused = 0
@@ -526,7 +526,7 @@ def test_a_running_sim_node_keeps_its_last_good_file(tmp_path, parameter, suffix
             before = len(logged)
             write(path)
             taken = 'error' not in _call(reader, path)  # some mutations are valid files
-            box = _call(node._check_files)
+            box = _call(node._files.check)
             assert 'error' not in box, (label, box)
             if taken:
                 assert current() is not good, label
@@ -545,7 +545,7 @@ def test_a_running_sim_node_keeps_its_last_good_file(tmp_path, parameter, suffix
             path.rmdir()
         path.unlink(missing_ok=True)
         path.write_text(_emit(document, 'json'))
-        node._check_files()
+        node._files.check()
         assert step(node)[0]
         result, = node.set_parameters([Parameter(parameter, value=str(tmp_path / 'gone'))])
         assert not result.successful and '\n' not in result.reason

@@ -294,3 +294,107 @@ def test_a_plan_over_the_step_budget_is_refused_at_once(tmp_path):
         peer.close()
     code, seconds = process.stop(signal.SIGTERM)
     assert code == 0 and seconds < 10.0, (code, seconds, process.log())
+
+
+# sim_node: its subscriptions (carp, /clock when it follows, the commands) and services.
+
+SIM = '/sim_node'
+
+
+class SimPeer(AircraftPeer):
+    """The test's node against sim_node: a CARP publisher, /clock, commands and services."""
+
+    def __init__(self):
+        super().__init__()
+        from geometry_msgs.msg import PointStamped
+        from std_srvs.srv import SetBool, Trigger
+        self.pub['carp'] = self.node.create_publisher(PointStamped, 'carp',
+                                                      qos.LATCHED_STATE.to_rclpy())
+        self.pub['release'] = self.node.create_publisher(Empty, 'release', RELIABLE)
+        self.poses = []
+        self.node.create_subscription(PoseStamped, 'cargo/pose', self.poses.append, 100)
+        self.pause = self.node.create_client(SetBool, 'pause')
+        self.reset = self.node.create_client(Trigger, 'reset')
+        self.get = self.node.create_client(GetParameters, f'{SIM}/get_parameters')
+
+    def inputs(self):
+        for array in reversed(self.diagnostics):
+            values = fuzz.inputs_status(array, SIM)
+            if values is not None:
+                return values
+        return None
+
+    def call(self, client, request, timeout=20.0):
+        assert client.wait_for_service(timeout_sec=timeout)
+        future = client.call_async(request)
+        self.executor.spin_until_future_complete(future, timeout_sec=timeout)
+        assert future.done(), 'no answer'
+        return future.result()
+
+
+@pytest.fixture
+def sim_and_peer(tmp_path):
+    from helpers.sim_node_harness import SimNodeProcess
+    made = []
+
+    def start(**params):
+        process = SimNodeProcess(tmp_path, {'record': False, 'auto_release_time': -1.0,
+                                            **params})
+        peer = SimPeer()
+        made.append((process, peer))
+        peer.spin_until(lambda: peer.inputs() is not None and peer.pub['carp']
+                        .get_subscription_count() >= 1, START_TIMEOUT_S,
+                        'sim_node up, with its inputs on /diagnostics')
+        return process, peer
+    yield start
+    for process, peer in made:
+        peer.close()
+        process.close()
+
+
+def test_sim_node_drops_hostile_carp_points_and_keeps_running(sim_and_peer):
+    from std_srvs.srv import SetBool
+    process, peer = sim_and_peer()
+    rng = random.Random(f'{SEED}-sim-carp')
+    good = (12.0, -7.0, 150.0)
+    for _ in range(PER_TOPIC):
+        peer.publish('carp', fuzz.bad_point(rng, 0, good), pause=0.02)
+    peer.spin_until(lambda: fuzz.count(peer.inputs(), 'carp', 'dropped') >= PER_TOPIC, 60,
+                    'every hostile CARP counted')
+    values = peer.inputs()
+    assert fuzz.count(values, 'carp', 'dropped') == PER_TOPIC, values
+    assert fuzz.count(values, 'carp', 'failed') == 0, values
+    assert process.process.poll() is None, process.log()
+    # Still answering and publishing.
+    assert peer.call(peer.pause, SetBool.Request(data=True)).success
+    count = len(peer.poses)
+    assert peer.call(peer.pause, SetBool.Request(data=False)).success
+    peer.spin_until(lambda: len(peer.poses) > count + 5, 30, 'cargo poses again')
+    log = process.log()
+    assert 'Traceback' not in log, log
+    assert 4 <= len([line for line in log.splitlines() if 'dropped:' in line]) < PER_TOPIC
+
+
+def test_a_following_sim_node_drops_clocks_below_zero_and_holds_when_it_goes_back(
+        sim_and_peer):
+    process, peer = sim_and_peer(clock_mode='follow', step_size_s=0.01)
+    t = 5 * fuzz.NS
+    peer.clock(t)
+    process.wait_for_log('following /clock from t = 5.000 s', 30)
+    rng = random.Random(f'{SEED}-sim-clock')
+    for i in range(PER_TOPIC):
+        peer.publish('/clock', fuzz.bad_clock(rng), pause=0.02)
+        if i % 10 == 0:
+            t += fuzz.NS // 10
+            peer.clock(t)  # good ones between
+    peer.spin_until(lambda: fuzz.count(peer.inputs(), '/clock', 'dropped') >= PER_TOPIC, 60,
+                    'every hostile /clock counted')
+    # Back, then on: the node holds, then follows again.
+    peer.clock(t - 2 * fuzz.NS)
+    t += fuzz.NS
+    peer.clock(t)
+    peer.spin_until(lambda: peer.poses and fuzz.stamp_ns_of(peer.poses[-1]) >= t - 0.1 * fuzz.NS,
+                    30, 'the node caught up with /clock')
+    assert process.process.poll() is None, process.log()
+    assert fuzz.count(peer.inputs(), '/clock', 'failed') == 0
+    assert 'Traceback' not in process.log()

@@ -224,10 +224,12 @@ def test_automatic_release_and_cut_and_diagnostics(tmp_path):
             return None
 
         peer.spin_until(after_the_step, 10.0, 'diagnostics after the step')
-        # One status for the simulation, one for the recording, named after the node.
-        status, recording = after_the_step().status
+        # One status for the simulation, one for the recording, one for the inputs (nothing
+        # dropped here), named after the node.
+        status, recording, inputs = after_the_step().status
         assert status.name == '/sim_node: simulation'
         assert recording.name == '/sim_node: recording'
+        assert inputs.name == '/sim_node: inputs' and inputs.level == inputs.OK
         values = {kv.key: kv.value for kv in status.values}
         assert values['phase'] == 'inflating' and values['paused'] == 'true'
         assert values['release_time_s'] == '0.25' and values['cut_time_s'] == '0.75'

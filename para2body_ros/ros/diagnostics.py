@@ -130,9 +130,9 @@ class RateMeter:
 
 class Diagnostics:
     """
-    The ``/diagnostics`` of a node: its ``simulation`` status and its ``recording`` status.
+    The ``/diagnostics`` of a node: its ``simulation``, ``recording`` and ``inputs`` statuses.
 
-    :param node: the node (its name and ``settings``).
+    :param node: the node (its name, ``settings`` and ``guard``: :class:`~.guards.InputGuard`).
     :param runs: its :class:`~.run.Runs`.
     :param stepping: its :class:`~.stepping.Stepping`.
     :param publishing: its :class:`~.publishing.Publishing` (and run log).
@@ -182,4 +182,4 @@ class Diagnostics:
             log.check()
             recording = log.status(name)
         self._out.publish('/diagnostics', now, msg=array(
-            now, [simulation_status(name, state), recording]))
+            now, [simulation_status(name, state), recording, self._node.guard.status(name)]))

@@ -312,7 +312,7 @@ class InputGuard:
         return status
 
 
-def guard_clock(node, guard, on_jump_back=None, topic='/clock'):
+def guard_clock(node, guard, on_jump_back=None, topic='/clock', quiet=False):
     """
     Check every ``/clock`` message rclpy's time source takes for the node (``use_sim_time``).
 
@@ -320,24 +320,27 @@ def guard_clock(node, guard, on_jump_back=None, topic='/clock'):
     executor); a time before the previous one is passed on (the clock source restarted: ROS
     time follows it) and counted, and ``on_jump_back(previous_ns, now_ns)`` is called after.
     Installed on the node's :class:`rclpy.time_source.TimeSource` (its subscription is made
-    again if it exists already).
+    again if it exists already). ``quiet``: neither count nor warn (a node whose own ``/clock``
+    subscription, guarded, does both for the same messages).
     """
     source = node._time_source  # rclpy's: Node has no public accessor for it
     take = type(source).clock_callback.__get__(source)
     last = [None]
 
     def checked(msg):
-        guard._count(topic, 'received')
+        if not quiet:
+            guard._count(topic, 'received')
         try:
-            now_ns = stamp_ns(msg.clock, f'{topic} clock')
+            now_ns = stamp_ns(msg.clock, 'clock')
         except InputError as reason:
-            guard.drop(topic, str(reason))
+            if not quiet:
+                guard.drop(topic, str(reason))
             return
         previous = last[0]
         last[0] = now_ns
         try:
             take(msg)
-            if previous is not None and now_ns < previous:
+            if previous is not None and now_ns < previous and not quiet:
                 guard.clock_jumps += 1
                 guard._warner.warn(('jump', topic), (
                     f'{topic} went back from {previous / NS:.3f} s to {now_ns / NS:.3f} s: '

@@ -8,6 +8,11 @@ release point is known: the CARP received, then the run's own release. doc/sim_n
 (``markers``).
 """
 
+from para2body_ros.ros import guards, parameters
+
+CARP_EXTENT_M = 10.0 * parameters.MAP_EXTENT_M
+"""Largest |x|, |y| or |z| of a CARP taken from ``carp`` (as carp_release's poses), m."""
+
 
 class Scene:
     """
@@ -46,9 +51,14 @@ class Scene:
         self._draw()
 
     def on_carp(self, msg):
-        """Draw a CARP received on ``carp`` (a ``PointStamped`` in ``map``)."""
-        p = msg.point
-        self._draw(carp=(p.x, p.y, p.z))
+        """
+        Draw a CARP received on ``carp`` (a ``PointStamped`` in ``map``).
+
+        :raises guards.InputError: for a point that is not finite or beyond
+            :data:`CARP_EXTENT_M`, or a stamp below zero (the last good CARP stays).
+        """
+        guards.stamp_ns(msg.header.stamp, 'header.stamp')
+        self._draw(carp=guards.point(msg.point, 'point', CARP_EXTENT_M))
 
     def placed_ellipses(self):
         """

@@ -17,6 +17,7 @@ from para2body_ros.ros import (
     command_line,
     diagnostics,
     foxglove_server,
+    guards,
     parameter_gate,
     parameters,
     publishing,
@@ -84,6 +85,10 @@ class SimNode(Node):
 
     def __init__(self, node_name=NODE_NAME, **kwargs):
         super().__init__(node_name, **kwargs)
+        # Every subscription and service goes through the guard (.guards): a bad message is
+        # dropped, warned about and counted on /diagnostics; no callback ends the node.
+        self.guard = guard = guards.InputGuard(self)
+        guards.guard_clock(self, guard, quiet=True)  # (counted by the node's own /clock)
         self._gate = parameter_gate.ParameterGate(self, self._apply_changes)
         settings = self._gate.settings
         follow = settings.clock_mode == 'follow'
@@ -94,26 +99,30 @@ class SimNode(Node):
         self._scene = scene.Scene()
         self._runs = runs = run.Runs(self, out, self._scene)
         self._files = watch.NodeFiles(self, runs, self._scene)
-        commands = {kind: self.create_subscription(
-            Empty, kind, lambda _msg, kind=kind: runs.received(kind, 'topic'), COMMAND_QOS)
+        commands = {kind: self.create_subscription(Empty, kind, guard.callback(
+            kind, lambda _msg, kind=kind: runs.received(kind, 'topic')), COMMAND_QOS)
             for kind in COMMANDS}
         for kind in COMMANDS:
-            self.create_service(Trigger, kind, runs.command_service(kind, 'service'))
-        self.create_subscription(PointStamped, 'carp', self._scene.on_carp, LATCHED_QOS)
+            self.create_service(Trigger, kind, guard.service(
+                kind, runs.command_service(kind, 'service')))
+        self.create_subscription(PointStamped, 'carp', guard.callback('carp', self._scene.on_carp),
+                                 LATCHED_QOS)
         if settings.record:
             out.record_to(settings.record_dir, self, {
                 kind: (subscription.topic_name, Empty, COMMAND_QOS)
                 for kind, subscription in commands.items()})
         self._stepping = steps = stepping.Stepping(self, runs)
-        services = {'reset': (Trigger, runs.on_reset), 'step': (Trigger, steps.on_step),
-                    'pause': (SetBool, steps.on_pause)}
+        services = {'reset': (Trigger, guard.service('reset', runs.on_reset)),
+                    'step': (Trigger, guard.service('step', steps.on_step)),
+                    'pause': (SetBool, guard.service('pause', steps.on_pause))}
         for name, (srv_type, callback) in services.items():
             # step in a group of its own: while a long call awaits its slices, the default
             # group's callbacks (the stepping timer among them) go on.
             self.create_service(srv_type, name, callback, callback_group=(
                 MutuallyExclusiveCallbackGroup() if name == 'step' else None))
         out.foxglove = foxglove_server.serve(self, out.topics(), {
-            **{kind: (Trigger, runs.command_service(kind, 'foxglove')) for kind in COMMANDS},
+            **{kind: (Trigger, guard.service(kind, runs.command_service(kind, 'foxglove')))
+               for kind in COMMANDS},
             **services}, settings, latest={'/clock': out.latest_clock})
         self._diagnostics = diagnostics.Diagnostics(self, runs, steps, out)
         runs.stepping, runs.diagnostics = steps, self._diagnostics
@@ -122,7 +131,8 @@ class SimNode(Node):
             if out.run_log is not None:
                 out.run_log.probe()
             runs.make()  # run 1 starts with the first /clock message
-            self.create_subscription(ClockMsg, '/clock', steps.on_clock, CLOCK_QOS)
+            self.create_subscription(ClockMsg, '/clock', guard.callback('/clock', steps.on_clock),
+                                     CLOCK_QOS)
         else:
             runs.start('start')
         steady = Clock(clock_type=ClockType.STEADY_TIME)

@@ -13,7 +13,7 @@ import collections
 import dataclasses
 import time
 
-from para2body_ros.ros import pacing
+from para2body_ros.ros import guards, pacing
 from para2body_ros.ros.conversions import NS
 from rclpy.clock import Clock, ClockType
 from rclpy.task import Future
@@ -123,7 +123,7 @@ class Stepping:
     def on_clock(self, msg):
         """Step with a ``/clock`` message (``clock_mode: follow``; the first starts run 1)."""
         runs = self._runs
-        target = msg.clock.sec * NS + msg.clock.nanosec
+        target = guards.stamp_ns(msg.clock, 'clock')  # (guarded: below zero is dropped)
         if runs.number == 0:
             runs.start('start', start_ns=target)
             self._logger.info(f'following /clock from t = {target / NS:.3f} s')
