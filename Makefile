@@ -87,14 +87,20 @@ lint: $(DEV_STAMP)
 
 # pytest from the repository root via the venv's script: the root is not on sys.path, so the
 # tests import the installed package. Exit 5 (nothing collected) is a failure here.
+# pytest-xdist: more workers than the two cores, as most tests wait (for DDS discovery, for a
+# process to start or answer); tests sharing a session fixture stay on one worker (loadgroup).
+# PYTEST_WORKERS=0 runs in one process.
+PYTEST_WORKERS ?= 3
+XDIST = $(if $(filter 0,$(PYTEST_WORKERS)),,-n $(PYTEST_WORKERS) --dist loadgroup)
+
 test: $(DEV_STAMP) install lint
-	@rc=0; $(BIN)/pytest || rc=$$?; \
+	@rc=0; $(BIN)/pytest $(XDIST) --durations=25 || rc=$$?; \
 	if [ $$rc -eq 5 ]; then echo 'error: pytest collected no tests' >&2; fi; \
 	exit $$rc
 
 # The fast tier, for development: everything but the `system` tests, with the slowest listed.
 check: $(DEV_STAMP) install lint
-	@rc=0; $(BIN)/pytest -m 'not system' --durations=15 || rc=$$?; \
+	@rc=0; $(BIN)/pytest $(XDIST) -m 'not system' --durations=15 || rc=$$?; \
 	if [ $$rc -eq 5 ]; then echo 'error: pytest collected no tests' >&2; fi; \
 	exit $$rc
 

@@ -4,9 +4,11 @@ Shared fixtures of the para2body_ros tests.
 Every test runs with DDS kept on this machine: the autouse fixture :func:`ros_isolation` sets
 ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` and gives each test its own ``ROS_DOMAIN_ID`` in
 ``os.environ``, so in-process nodes and every subprocess a test starts see only that test's
-peers. Tests import the *installed* package (run ``<venv>/bin/pytest`` from the repository root,
-as ``make test`` does, or ``colcon test``): :mod:`helpers.env` takes the source tree off
-``sys.path`` and finds the executables and data of the installation under test.
+peers; under pytest-xdist (``make test``, ``make check``) each worker draws its ids from a block
+of its own (:func:`domain_ids`). Tests import the *installed* package (run ``<venv>/bin/pytest``
+from the repository root, as ``make test`` does, or ``colcon test``): :mod:`helpers.env` takes
+the source tree off ``sys.path`` and finds the executables and data of the installation under
+test.
 
 Fixtures for tests:
 
@@ -18,29 +20,72 @@ Fixtures for tests:
     Run a program (a name resolved by :func:`helpers.env.executable`, or a path) with a timeout
     and captured text output; returns a :class:`RunResult` (``.check()`` asserts the exit code,
     ``str()`` shows everything for an assertion message).
+``run_main``
+    Run an executable of the package in the test's own process, through its console-script
+    entry point (``main()`` with ``sys.argv`` set as the script would have it); the same
+    :class:`RunResult`. For argument errors and other runs where a new process adds nothing.
+``dask_cluster``
+    The session's Dask cluster (``.client``, ``.address``): the LocalCluster of two
+    single-threaded worker processes that ``--dask local`` starts, made once per pytest
+    process and shared by every Dask test (grouped on one xdist worker).
 """
 
+import importlib.metadata
+import io
 import itertools
 import os
 from pathlib import Path
+import signal
 import subprocess
+import sys
 
-from helpers.env import DEFAULT_TIMEOUT_S, executable, make_ros_env, PACKAGE_PREFIX
+from helpers.env import DEFAULT_TIMEOUT_S, executable, make_ros_env, PACKAGE, PACKAGE_PREFIX
 import pytest
 
-# ROS_DOMAIN_IDs 1..100: clear of the default 0 and inside the range ROS 2 recommends on Linux
-# (higher ids run into the ephemeral port range). The offset spreads concurrent pytest runs on
-# one machine over different ids; set P2B_TEST_DOMAIN_OFFSET to make the ids reproducible.
+# ROS_DOMAIN_IDs 1..232: clear of the default 0, and 232 is the highest Fast DDS can map to UDP
+# ports (7400 + 250 * id + offsets). Each xdist worker takes a block of its own (gw0 the first,
+# gw1 the next, ...), so two tests running at once never share an id; inside its block a
+# process starts at an offset (its pid, or P2B_TEST_DOMAIN_OFFSET to make the ids reproducible)
+# that spreads concurrent pytest runs on one machine, and takes the next id for each test.
 DOMAIN_ID_FIRST = 1
-DOMAIN_ID_COUNT = 100
-_DOMAIN_OFFSET = int(os.environ.get('P2B_TEST_DOMAIN_OFFSET', os.getpid()))
-_test_index = itertools.count()
+DOMAIN_ID_LAST = 232
+
+
+def domain_ids(worker=None, workers=None, offset=None):
+    """
+    Return an endless iterator of the ROS_DOMAIN_IDs of one pytest process.
+
+    :param worker: the xdist worker's name (``gw0``, ``gw1``, ...), ``None`` outside xdist
+        (default: ``PYTEST_XDIST_WORKER``).
+    :param workers: how many workers there are (default: ``PYTEST_XDIST_WORKER_COUNT``, 1).
+    :param offset: where in its block the process starts (default:
+        ``P2B_TEST_DOMAIN_OFFSET``, else the pid).
+    :raises pytest.UsageError: for more workers than ids.
+    """
+    worker = os.environ.get('PYTEST_XDIST_WORKER') if worker is None else worker
+    workers = int(os.environ.get('PYTEST_XDIST_WORKER_COUNT', '1')) if workers is None \
+        else workers
+    if offset is None:
+        offset = int(os.environ.get('P2B_TEST_DOMAIN_OFFSET', os.getpid()))
+    index = int(worker[2:]) if worker and worker.startswith('gw') else 0
+    size = (DOMAIN_ID_LAST - DOMAIN_ID_FIRST + 1) // max(workers, 1)
+    if size < 1 or index >= workers:
+        raise pytest.UsageError(
+            f'xdist worker {worker} of {workers}: at most '
+            f'{DOMAIN_ID_LAST - DOMAIN_ID_FIRST + 1} workers get a ROS_DOMAIN_ID of their own')
+    first = DOMAIN_ID_FIRST + index * size
+    return (first + (offset + k) % size for k in itertools.count())
+
+
+_domain_ids = None
 
 
 # The system tier: tests of whole installations and processes (colcon, a fresh venv, HIL runs of
-# both nodes, the Foxglove server process, Dask clusters, SIGKILL/SIGINT, fuzz campaigns) and the
-# few long sweeps. `make check` leaves them out (`-m "not system"`); `make test` runs everything.
-# A module listed here is system as a whole; a test id marks one test.
+# both nodes, the Foxglove server process, Dask clusters, SIGKILL/SIGINT, tmpfs, fuzz campaigns)
+# and the long runs. `make check` leaves them out (`-m "not system"`); `make test` runs
+# everything. A module listed here is system as a whole; a test id marks one test (every
+# parametrization of it). A module may also mark itself (`pytestmark = pytest.mark.system`) or
+# one test (`@pytest.mark.system`). test_tiers.py checks that every name here exists.
 SYSTEM_MODULES = {
     'test_install.py': 'pip venvs and colcon builds',
     'test_carp_release_hil.py': 'carp_release and sim_node in the loop',
@@ -75,13 +120,24 @@ SYSTEM_TESTS = {
 }
 
 
+# Tests that share one session fixture run on one xdist worker (`--dist loadgroup`), so that
+# the fixture is made once: {fixture name: group}.
+XDIST_GROUPS = {
+    'dask_cluster': 'dask',
+}
+
+
+@pytest.hookimpl(tryfirst=True)
 def pytest_collection_modifyitems(config, items):
-    """Mark the system tier (see SYSTEM_MODULES and SYSTEM_TESTS)."""
+    """Mark the system tier (see SYSTEM_MODULES and SYSTEM_TESTS) and the xdist groups."""
     for item in items:
         module = Path(str(item.fspath)).name
         test_id = f'{module}::{item.originalname}'
         if module in SYSTEM_MODULES or test_id in SYSTEM_TESTS:
             item.add_marker(pytest.mark.system)
+        groups = [XDIST_GROUPS[f] for f in getattr(item, 'fixturenames', ()) if f in XDIST_GROUPS]
+        if groups and item.get_closest_marker('xdist_group') is None:
+            item.add_marker(pytest.mark.xdist_group(groups[0]))
 
 
 def pytest_report_header(config):
@@ -102,7 +158,10 @@ def ros_isolation(monkeypatch, tmp_path):
 
     :returns: the ROS_DOMAIN_ID of this test (an int).
     """
-    domain_id = DOMAIN_ID_FIRST + (_DOMAIN_OFFSET + next(_test_index)) % DOMAIN_ID_COUNT
+    global _domain_ids
+    if _domain_ids is None:
+        _domain_ids = domain_ids()
+    domain_id = next(_domain_ids)
     monkeypatch.setenv('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
     monkeypatch.setenv('ROS_DOMAIN_ID', str(domain_id))
     monkeypatch.delenv('ROS_LOCALHOST_ONLY', raising=False)  # deprecated; conflicts with range
@@ -170,3 +229,93 @@ def _text(data):
     if isinstance(data, bytes):
         return data.decode(errors='replace')
     return data or ''
+
+
+def console_script(name):
+    """
+    Return the entry point (``main``) of the installed package's console script ``name``.
+
+    :raises LookupError: if the package has no such executable.
+    """
+    entries = importlib.metadata.distribution(PACKAGE).entry_points
+    found = [e for e in entries if e.group == 'console_scripts' and e.name == name]
+    if not found:
+        raise LookupError(f'{PACKAGE} has no console script {name!r}')
+    return found[0].load()
+
+
+@pytest.fixture
+def run_main(ros_isolation, tmp_path, capfd, monkeypatch):
+    """
+    Return a function running an executable of the package in this process.
+
+    ``run_main(cmd, *, stdin_text=None)``: ``cmd[0]`` names a console script of the package
+    (``montecarlo``, ``sim_node``, ...); its entry point is called as the script calls it, with
+    ``sys.argv`` set to ``[<the executable's path>, *cmd[1:]]``, in the test's temporary
+    directory, with the environment :func:`make_ros_env` gives a subprocess. Standard output and
+    error are captured at the file descriptors (so what C code, such as rcl's logging, writes
+    is in them too); ``SystemExit`` and the return value become the exit code as
+    ``sys.exit(main())`` makes them. SIGINT and SIGTERM handlers a node installs are put back
+    afterwards. Returns a :class:`RunResult`, like ``run_exe``; for argument errors and other
+    runs whose subject is what ``main`` does, where a process of its own adds nothing (each
+    executable keeps tests that start it for real).
+    """
+    monkeypatch.setenv('AMENT_PREFIX_PATH', make_ros_env()['AMENT_PREFIX_PATH'])
+
+    def run(cmd, *, stdin_text=None):
+        cmd = [str(c) for c in cmd]
+        main = console_script(cmd[0])
+        monkeypatch.setattr(sys, 'argv', [str(executable(cmd[0])), *cmd[1:]])
+        monkeypatch.setattr(sys, 'stdin', io.StringIO(stdin_text or ''))
+        handlers = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
+        capfd.readouterr()
+        try:
+            code = main()
+        except SystemExit as stop:
+            code = stop.code
+        finally:
+            for signum, handler in handlers.items():
+                signal.signal(signum, handler)
+            sys.stdout.flush()
+            sys.stderr.flush()
+        out, err = capfd.readouterr()
+        if code is None:
+            code = 0
+        elif not isinstance(code, int):  # sys.exit('text'): printed, exit status 1
+            err, code = err + f'{code}\n', 1
+        return RunResult(cmd, code, out, err)
+    return run
+
+
+class _DaskCluster:
+    """The session's LocalCluster: ``client`` and ``address`` of its scheduler."""
+
+    def __init__(self):
+        from para2body_ros.studies import cluster
+        self.client, self._cluster = cluster.dask_client(workers=2)
+        self.address = self._cluster.scheduler_address
+
+    def close(self):
+        self.client.close()
+        self._cluster.close()
+
+
+@pytest.fixture(scope='session')
+def _session_dask_cluster():
+    started = _DaskCluster()
+    yield started
+    started.close()
+
+
+@pytest.fixture
+def dask_cluster(_session_dask_cluster):
+    """
+    Return the session's Dask cluster, with its two workers up.
+
+    The LocalCluster that ``--dask local`` starts (``studies.cluster.dask_client``: two
+    single-threaded worker processes under nannies, everything on 127.0.0.1, no dashboard:
+    its HTTP server on a free port), started once per pytest process; a worker a test killed
+    has been restarted by its nanny before the next test gets the cluster.
+    """
+    _session_dask_cluster.client.wait_for_workers(2, timeout=90)
+    return _session_dask_cluster

@@ -1,0 +1,50 @@
+"""The suite's own machinery: the system tier's lists, the ROS_DOMAIN_IDs of xdist workers."""
+
+import ast
+import itertools
+from pathlib import Path
+
+import conftest
+import pytest
+
+TEST_DIR = Path(__file__).resolve().parent
+
+
+def _test_functions(module):
+    tree = ast.parse((TEST_DIR / module).read_text(encoding='utf-8'))
+    return {node.name for node in tree.body
+            if isinstance(node, ast.FunctionDef) and node.name.startswith('test_')}
+
+
+def test_every_system_module_and_test_exists():
+    """A renamed test or module would leave the list silently and land in the fast tier."""
+    missing = [m for m in conftest.SYSTEM_MODULES if not (TEST_DIR / m).is_file()]
+    for test_id in sorted(conftest.SYSTEM_TESTS):
+        module, name = test_id.split('::')
+        if module in conftest.SYSTEM_MODULES:
+            missing.append(f'{test_id} (its module is system as a whole)')
+        elif not (TEST_DIR / module).is_file() or name not in _test_functions(module):
+            missing.append(test_id)
+    assert missing == []
+
+
+def test_xdist_workers_draw_from_disjoint_blocks_of_ids():
+    for workers in (1, 2, 3, 4, 8):
+        seen = []
+        for index in range(workers):
+            ids = set(itertools.islice(
+                conftest.domain_ids(f'gw{index}', workers, offset=12345), 1000))
+            assert min(ids) >= conftest.DOMAIN_ID_FIRST and max(ids) <= conftest.DOMAIN_ID_LAST
+            assert len(ids) == 232 // workers  # every id of the block, in turn
+            seen.append(ids)
+        for a, b in itertools.combinations(seen, 2):
+            assert not a & b, workers
+    # Outside xdist the process has the whole range; consecutive tests get consecutive ids.
+    ids = conftest.domain_ids(None, 1, offset=0)
+    assert [next(ids) for _ in range(3)] == [1, 2, 3]
+    assert len(set(itertools.islice(conftest.domain_ids(None, 1, offset=7), 232))) == 232
+
+
+def test_more_workers_than_ids_is_refused():
+    with pytest.raises(pytest.UsageError, match='at most 232 workers'):
+        conftest.domain_ids('gw0', 233, offset=0)
