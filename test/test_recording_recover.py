@@ -1,14 +1,12 @@
-"""Crash recovery of run logs: SIGKILL, truncation at any byte, corrupt and foreign inputs."""
+"""
+Crash recovery of run logs: truncation at any byte, corrupt and foreign inputs.
 
-import os
+A real SIGKILL and its recovery: test_sim_node_record.py (the node, then ``recover``) and
+test_recording_signals.py (what the recorder said was durable survives, at most 1 s lost).
+"""
+
 from pathlib import Path
-import select
-import shutil
-import signal
-import subprocess
 import sys
-import textwrap
-import time
 
 from mcap.reader import make_reader
 from para2body_ros.recording import RunRecorder
@@ -16,7 +14,7 @@ from para2body_ros.recording.bag import read_metadata_yaml
 from para2body_ros.recording.errors import RecordingError
 from para2body_ros.recording.recover import recover, seal_in_place
 import pytest
-from rclpy.serialization import deserialize_message, serialize_message
+from rclpy.serialization import serialize_message
 from rosbags.highlevel import AnyReader
 from std_msgs.msg import Float64, String
 
@@ -201,61 +199,6 @@ def test_a_corrupt_middle_chunk_is_skipped_and_the_rest_kept(tmp_path, run_exe):
     result = recover(path, tmp_path / 'again.mcap')
     assert (result.skipped_chunks, result.skipped_messages) == (1, len(in_bad))
     assert not result.corrupt and result.messages == len(kept)
-
-
-KILL_CHILD = textwrap.dedent("""
-    import sys, time
-    from rclpy.serialization import serialize_message
-    from std_msgs.msg import Float64
-    from para2body_ros.recording import RunRecorder
-    rec = RunRecorder(sys.argv[1], 'killed', chunk_duration_ns=200_000_000)
-    rec.add_topic('/x', 'std_msgs/msg/Float64')
-    reported = -1
-    i = 0
-    while True:
-        rec.write('/x', serialize_message(Float64(data=float(i))), i * 1_000_000)
-        i += 1
-        durable = rec.stats().durable
-        if durable != reported:
-            print('durable', durable, flush=True)
-            reported = durable
-        time.sleep(0.0002)
-""")
-
-
-def test_sigkill_then_recover_keeps_every_closed_chunk(tmp_path, ros_env):
-    record_dir = tmp_path / 'runs'
-    child = subprocess.Popen([sys.executable, '-c', KILL_CHILD, str(record_dir)], env=ros_env,
-                             cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                             text=True)
-    durable = -1
-    deadline = time.monotonic() + 120
-    try:
-        while durable < 1500 and time.monotonic() < deadline:
-            ready, _, _ = select.select([child.stdout], [], [], 1.0)
-            if ready:
-                line = child.stdout.readline()
-                if not line:
-                    break
-                durable = int(line.split()[1])
-    finally:
-        os.kill(child.pid, signal.SIGKILL)
-        child.wait(timeout=30)
-        stderr = child.stderr.read()
-        child.stdout.close()
-        child.stderr.close()
-    assert child.returncode == -signal.SIGKILL
-    assert durable >= 1500, stderr
-    bag = record_dir / 'killed'
-    assert not (bag / 'metadata.yaml').exists()
-    result = recover(bag)
-    assert result.messages >= durable
-    _, got = _read_all(bag / 'killed_0.mcap')
-    values = [deserialize_message(d, Float64).data for _, _, d in got]
-    assert values == [float(i) for i in range(len(values))]
-    assert len(values) == result.messages
-    assert _rosbags_count(bag) == result.messages
-    shutil.rmtree(record_dir)
 
 
 def test_a_corrupt_first_chunk_loses_only_what_needs_it(tmp_path):

@@ -80,7 +80,7 @@ KILLED = textwrap.dedent("""
     from para2body_ros.recording import RunRecorder
     rec = RunRecorder(sys.argv[1], 'killed')
     step_s = float(sys.argv[3])  # wall time a 1 ms step costs besides recording
-    shared = mmap.mmap(os.open(sys.argv[2], os.O_RDWR), 8)
+    shared = mmap.mmap(os.open(sys.argv[2], os.O_RDWR), 16)
     rec.add_topic('/clock', 'rosgraph_msgs/msg/Clock')
     state = [f'/body{k}/pose' for k in range(12)]
     for topic in state:
@@ -97,7 +97,8 @@ KILLED = textwrap.dedent("""
             data = serialize_message(pose)
             for topic in state:
                 rec.write(topic, data, t)
-        struct.pack_into('<Q', shared, 0, t)  # what was written, for the parent to read
+        # What was written, and how many messages the recorder says are on disk, for the parent.
+        struct.pack_into('<QQ', shared, 0, t, rec.stats().durable)
         end = time.perf_counter() + step_s
         while time.perf_counter() < end:
             pass
@@ -107,7 +108,7 @@ KILLED = textwrap.dedent("""
 @pytest.mark.parametrize('step_s', [0.0, 30e-6], ids=['flat out', 'physics-sized steps'])
 def test_sigkill_loses_at_most_one_second_of_sim_time(tmp_path, ros_env, step_s):
     shared = tmp_path / 'written'
-    shared.write_bytes(bytes(8))
+    shared.write_bytes(bytes(16))
     child = subprocess.Popen(
         [sys.executable, '-c', KILLED, str(tmp_path / 'runs'), str(shared), str(step_s)],
         env=ros_env, cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
@@ -121,12 +122,19 @@ def test_sigkill_loses_at_most_one_second_of_sim_time(tmp_path, ros_env, step_s)
             child.kill()
         child.communicate()
     assert child.returncode == -signal.SIGKILL
-    written = struct.unpack('<Q', shared.read_bytes())[0]
+    written, durable = struct.unpack('<QQ', shared.read_bytes())
     assert written > 5 * NS  # it ran faster than real time
-    result = recover(tmp_path / 'runs' / 'killed')
+    bag = tmp_path / 'runs' / 'killed'
+    assert not (bag / 'metadata.yaml').exists()
+    result = recover(bag)
     with open(result.output, 'rb') as f:
         times = sorted(m.log_time for _, _, m in make_reader(f).iter_messages())
     clock = sorted(set(times))
     assert clock == [k * 1_000_000 for k in range(1, len(clock) + 1)]  # a prefix, no gap
     lost = written - times[-1]
     assert lost <= NS, f'{lost / NS:.3f} s of sim time lost of {written / NS:.1f} s written'
+    # Every message the recorder reported durable survived the kill, and the recovered bag
+    # reads in rosbags (no ROS) as in the mcap reader.
+    assert durable > 0 and result.messages == len(times) >= durable
+    with AnyReader([bag]) as reader:
+        assert sum(1 for _ in reader.messages()) == result.messages
