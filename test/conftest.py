@@ -43,41 +43,56 @@ from helpers.env import DEFAULT_TIMEOUT_S, executable, make_ros_env, PACKAGE, PA
 import pytest
 
 # ROS_DOMAIN_IDs 1..232: clear of the default 0, and 232 is the highest Fast DDS can map to UDP
-# ports (7400 + 250 * id + offsets). Each xdist worker takes a block of its own (gw0 the first,
-# gw1 the next, ...), so two tests running at once never share an id; inside its block a
-# process starts at an offset (its pid, or P2B_TEST_DOMAIN_OFFSET to make the ids reproducible)
-# that spreads concurrent pytest runs on one machine, and takes the next id for each test.
+# ports (7400 + 250 * id + offsets). Each pytest process (each xdist worker: gw0 the first block,
+# gw1 the next, ...) takes a block of its own, so that two tests running at once never share an
+# id. The block's first id is the process's own, in os.environ from pytest_configure on: what
+# runs outside a test's own environment (module- and session-scoped fixtures, which pytest sets
+# up before the test's ros_isolation) meets no other process's nodes. Each test takes the next
+# of the other ids, starting at an offset (the pid, or P2B_TEST_DOMAIN_OFFSET to make the ids
+# reproducible) that spreads concurrent pytest runs on one machine.
 DOMAIN_ID_FIRST = 1
 DOMAIN_ID_LAST = 232
+_DOMAIN_IDS = DOMAIN_ID_LAST - DOMAIN_ID_FIRST + 1
 
 
 def domain_ids(worker=None, workers=None, offset=None):
     """
-    Return an endless iterator of the ROS_DOMAIN_IDs of one pytest process.
+    Return ``(process id, endless iterator of test ids)``: the ROS_DOMAIN_IDs of one process.
 
-    :param worker: the xdist worker's name (``gw0``, ``gw1``, ...), ``None`` outside xdist
+    :param worker: the xdist worker's name (``gw0``, ``gw1``, ...), ``''`` outside xdist
         (default: ``PYTEST_XDIST_WORKER``).
     :param workers: how many workers there are (default: ``PYTEST_XDIST_WORKER_COUNT``, 1).
-    :param offset: where in its block the process starts (default:
+    :param offset: where among its test ids the process starts (default:
         ``P2B_TEST_DOMAIN_OFFSET``, else the pid).
-    :raises pytest.UsageError: for more workers than ids.
+    :raises pytest.UsageError: for more workers than blocks of two ids.
     """
-    worker = os.environ.get('PYTEST_XDIST_WORKER') if worker is None else worker
+    worker = os.environ.get('PYTEST_XDIST_WORKER', '') if worker is None else worker
     workers = int(os.environ.get('PYTEST_XDIST_WORKER_COUNT', '1')) if workers is None \
         else workers
     if offset is None:
         offset = int(os.environ.get('P2B_TEST_DOMAIN_OFFSET', os.getpid()))
-    index = int(worker[2:]) if worker and worker.startswith('gw') else 0
-    size = (DOMAIN_ID_LAST - DOMAIN_ID_FIRST + 1) // max(workers, 1)
-    if size < 1 or index >= workers:
+    index = int(worker[2:]) if worker.startswith('gw') else 0
+    size = _DOMAIN_IDS // max(workers, 1)
+    if size < 2 or index >= workers:
         raise pytest.UsageError(
-            f'xdist worker {worker} of {workers}: at most '
-            f'{DOMAIN_ID_LAST - DOMAIN_ID_FIRST + 1} workers get a ROS_DOMAIN_ID of their own')
+            f'xdist worker {worker} of {workers}: at most {_DOMAIN_IDS // 2} workers get '
+            'ROS_DOMAIN_IDs of their own')
     first = DOMAIN_ID_FIRST + index * size
-    return (first + (offset + k) % size for k in itertools.count())
+    tests = size - 1
+    return first, (first + 1 + (offset + k) % tests for k in itertools.count())
 
 
-_domain_ids = None
+_process_domain_id, _test_domain_ids = None, None
+
+
+def pytest_configure(config):
+    """Give this pytest process its own ROS_DOMAIN_ID (see DOMAIN_ID_FIRST), on loopback."""
+    global _process_domain_id, _test_domain_ids
+    _process_domain_id, _test_domain_ids = domain_ids()
+    os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    os.environ['ROS_DOMAIN_ID'] = str(_process_domain_id)
+    os.environ.pop('ROS_LOCALHOST_ONLY', None)
+    os.environ.pop('ROS_STATIC_PEERS', None)
 
 
 # The system tier: tests of whole installations and processes (colcon, a fresh venv, HIL runs of
@@ -101,6 +116,7 @@ SYSTEM_MODULES = {
     'test_pep257.py': 'the ament linters (make check runs ruff)',
 }
 SYSTEM_TESTS = {
+    'test_analyze.py::test_on_a_log_of_the_real_node',
     'test_physics_spatial_batch.py::test_results_do_not_depend_on_grouping_chunks_or_order',
     'test_sweep_ground_batch.py::test_the_batch_engine_gives_the_single_case_cores_drops',
     'test_montecarlo.py::test_a_worker_killed_mid_run_changes_nothing',
@@ -158,10 +174,7 @@ def ros_isolation(monkeypatch, tmp_path):
 
     :returns: the ROS_DOMAIN_ID of this test (an int).
     """
-    global _domain_ids
-    if _domain_ids is None:
-        _domain_ids = domain_ids()
-    domain_id = next(_domain_ids)
+    domain_id = next(_test_domain_ids)
     monkeypatch.setenv('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
     monkeypatch.setenv('ROS_DOMAIN_ID', str(domain_id))
     monkeypatch.delenv('ROS_LOCALHOST_ONLY', raising=False)  # deprecated; conflicts with range

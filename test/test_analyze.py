@@ -54,14 +54,15 @@ def case1_bare(tmp_path_factory, truth):
     return RecordedRun(bare, mcap_path), truth
 
 
-def _summary(rec, *args, run_exe):
-    result = run_exe(['analyze', rec.bag_dir, '--json', *args]).check()
+def _summary(rec, *args, run_main):
+    # analyze in this process (run_main): test_text_summary_names_every_figure starts it for real.
+    result = run_main(['analyze', rec.bag_dir, '--json', *args]).check()
     return json.loads(result.stdout)
 
 
-def test_summary_agrees_with_the_physics_core(case1, run_exe):
+def test_summary_agrees_with_the_physics_core(case1, run_main):
     rec, truth = case1
-    s = _summary(rec, run_exe=run_exe)
+    s = _summary(rec, run_main=run_main)
     ev = truth.events
     release, equilibrium = ev[EventKind.RELEASE], ev[EventKind.EQUILIBRIUM]
     ground = ev[EventKind.GROUND]
@@ -100,9 +101,9 @@ def test_text_summary_names_every_figure(case1, run_exe):
     assert 'unknown' not in out
 
 
-def test_fallbacks_without_events_or_configuration(case1_bare, run_exe):
+def test_fallbacks_without_events_or_configuration(case1_bare, run_main):
     rec, truth = case1_bare
-    s = _summary(rec, run_exe=run_exe)
+    s = _summary(rec, run_main=run_main)
     ev = truth.events
     assert s['time_sources']['release'] == 'phase'
     for key, kind in (('release_time_s', EventKind.RELEASE),
@@ -118,9 +119,9 @@ def test_fallbacks_without_events_or_configuration(case1_bare, run_exe):
     assert truth.peak_tension * 0.99 <= s['peak_tension_n'] <= truth.peak_tension
     assert abs(s['peak_tension_time_s'] - truth.peak_tension_time) <= PUBLISH_PERIOD_S + 1e-9
     assert s['opening_shock_factor'] is None and s['cargo_weight_n'] is None
-    text = run_exe(['analyze', rec.bag_dir]).check().stdout
+    text = run_main(['analyze', rec.bag_dir]).check().stdout
     assert 'opening-shock factor:     unknown' in text and '--cargo-weight' in text
-    s = _summary(rec, '--cargo-weight', '14456.7', run_exe=run_exe)
+    s = _summary(rec, '--cargo-weight', '14456.7', run_main=run_main)
     assert s['opening_shock_factor'] == pytest.approx(s['peak_tension_n'] / 14456.7)
 
 
@@ -166,10 +167,10 @@ def _corrupt_inputs(rec, tmp_path):
 
 
 @pytest.mark.parametrize('tool', ['analyze', 'replay'])
-def test_bad_inputs_fail_with_one_line(tool, case1, tmp_path, run_exe):
+def test_bad_inputs_fail_with_one_line(tool, case1, tmp_path, run_main):
     rec, _ = case1
     for kind, path in _corrupt_inputs(rec, tmp_path).items():
-        result = run_exe([tool, path])
+        result = run_main([tool, path])
         assert result.returncode == 1, f'{kind}\n{result}'
         assert 'Traceback' not in result.stderr, f'{kind}\n{result}'
         errors = [line for line in result.stderr.splitlines() if f'{tool}: error:' in line]
@@ -177,7 +178,7 @@ def test_bad_inputs_fail_with_one_line(tool, case1, tmp_path, run_exe):
         assert str(path) in errors[0], f'{kind}\n{result}'
 
 
-def test_on_a_log_of_the_real_node(tmp_path, run_exe):
+def test_on_a_log_of_the_real_node(tmp_path, run_main):
     """Record sim_node through its publish hook; analyze agrees with the node's summary."""
     from para2body_ros.recording import QosProfile, RunRecorder
     from para2body_ros.ros.sim_node import OUTPUTS, SimNode
@@ -213,7 +214,7 @@ def test_on_a_log_of_the_real_node(tmp_path, run_exe):
         node.destroy_node()
         rclpy.shutdown(context=context)
         assert rec.close()
-    s = _summary(rec, run_exe=run_exe)
+    s = _summary(rec, run_main=run_main)
     for key in ('release_time_s', 'cut_time_s', 'time_to_equilibrium_s'):
         assert s[key] == pytest.approx(reported[key], abs=1e-9), key
     assert s['altitude_loss_to_equilibrium_m'] == pytest.approx(
@@ -267,10 +268,10 @@ def _event(fields):
     return serialize_message(String(data=json.dumps(fields)))
 
 
-def test_landing_point_and_time_of_fall_of_a_planar_log(case1, run_exe):
+def test_landing_point_and_time_of_fall_of_a_planar_log(case1, run_main):
     """Today's logs: landing point from the pose at contact, no target, so no miss distance."""
     rec, truth = case1
-    s = _summary(rec, run_exe=run_exe)
+    s = _summary(rec, run_main=run_main)
     ev = truth.events
     release, ground = ev[EventKind.RELEASE], ev[EventKind.GROUND]
     assert s['time_of_fall_s'] == pytest.approx(ground.t - release.t, abs=1e-9)
@@ -291,34 +292,34 @@ def test_landing_point_and_time_of_fall_of_a_planar_log(case1, run_exe):
         assert s['target_x_m'] is None and s['target_y_m'] is None
         assert s['miss_distance_m'] is None
         assert s['target_source'] == 'the log has no target'
-        text = run_exe(['analyze', rec.bag_dir]).check().stdout
+        text = run_main(['analyze', rec.bag_dir]).check().stdout
         assert 'miss distance:            n/a (the log has no target)' in text, text
         assert 'target:                   n/a' in text, text
         assert 'landing point:            x = ' in text and 'time of fall:' in text, text
 
 
-def test_miss_distance_to_the_recorded_target(case1, tmp_path, run_exe):
+def test_miss_distance_to_the_recorded_target(case1, tmp_path, run_main):
     rec, _ = case1
     config = {**_config(rec), 'target_x': '250.0', 'target_y': '-40.5'}
     variant = _variant(rec, tmp_path / 'target', metadata={CONFIG_METADATA_NAME: config})
-    s = _summary(variant, run_exe=run_exe)
+    s = _summary(variant, run_main=run_main)
     assert (s['target_x_m'], s['target_y_m']) == (250.0, -40.5)
     assert s['target_source'] == f'{CONFIG_METADATA_NAME} target_x, target_y'
     expected = math.hypot(s['landing_x_m'] - 250.0, s['landing_y_m'] + 40.5)
     assert expected > 1.0
     assert s['miss_distance_m'] == pytest.approx(expected, rel=1e-12)
-    text = run_exe(['analyze', variant.bag_dir]).check().stdout
+    text = run_main(['analyze', variant.bag_dir]).check().stdout
     assert f'miss distance:            {expected:.2f} m' in text, text
     assert 'target:                   x = 250.00 m east, y = -40.50 m north' in text, text
     # A target that is not a number is no target: the node's latched /target (the same
     # target_x, target_y as it ran with, 0 and 0) is taken instead; without it, none.
     config['target_x'] = 'nan'
     bad = _variant(rec, tmp_path / 'nan', metadata={CONFIG_METADATA_NAME: config})
-    s = _summary(bad, run_exe=run_exe)
+    s = _summary(bad, run_main=run_main)
     assert s['target_source'] == '/target' and (s['target_x_m'], s['target_y_m']) == (0.0, 0.0)
     bad = _variant(rec, tmp_path / 'nan_only', metadata={CONFIG_METADATA_NAME: config},
                    drop_topics=('/target',))
-    s = _summary(bad, run_exe=run_exe)
+    s = _summary(bad, run_main=run_main)
     assert s['target_x_m'] is None
     # (then the miss distance is the node's own, from its ground event: to its target 0, 0)
     assert s['miss_distance_source'] == 'events'
@@ -326,7 +327,7 @@ def test_miss_distance_to_the_recorded_target(case1, tmp_path, run_exe):
                                                  rel=1e-9)
 
 
-def test_target_topic_and_ground_event_landing_point(case1, tmp_path, run_exe):
+def test_target_topic_and_ground_event_landing_point(case1, tmp_path, run_main):
     """The ``target`` topic gives the target; a ground event's landing point wins."""
     from geometry_msgs.msg import PointStamped
     from rclpy.serialization import serialize_message
@@ -346,7 +347,7 @@ def test_target_topic_and_ground_event_landing_point(case1, tmp_path, run_exe):
         new_topics={'/target': 'geometry_msgs/msg/PointStamped'},
         add=[('/target', 0, serialize_message(target)),
              ('/events', late, _event(ground))])
-    s = _summary(variant, run_exe=run_exe)
+    s = _summary(variant, run_main=run_main)
     assert s['log']['topics']['target'] == '/target' and s['target_source'] == '/target'
     assert (s['target_x_m'], s['target_y_m']) == (-12.0, 30.0)
     assert (s['landing_x_m'], s['landing_y_m']) == (321.5, -7.25)
@@ -357,18 +358,18 @@ def test_target_topic_and_ground_event_landing_point(case1, tmp_path, run_exe):
     # Without a target in the log, the node's miss distance is reported as the node's.
     variant = _variant(rec, tmp_path / 'event', metadata={CONFIG_METADATA_NAME: config},
                        drop_topics=('/target',), add=[('/events', late, _event(ground))])
-    s = _summary(variant, run_exe=run_exe)
+    s = _summary(variant, run_main=run_main)
     assert s['target_x_m'] is None
     assert s['miss_distance_m'] == 999.0 and s['miss_distance_source'] == 'events'
     assert 'miss distance:            999.00 m (from the events)' in \
-        run_exe(['analyze', variant.bag_dir]).check().stdout
+        run_main(['analyze', variant.bag_dir]).check().stdout
 
 
-def test_landing_point_from_the_last_pose_or_none(case1, case1_bare, tmp_path, run_exe):
+def test_landing_point_from_the_last_pose_or_none(case1, case1_bare, tmp_path, run_main):
     rec, _ = case1
     # Neither events nor phases: a last pose on the ground is the landing point.
     variant = _variant(rec, tmp_path / 'poses', drop_topics=('/events', '/phase'))
-    s = _summary(variant, run_exe=run_exe)
+    s = _summary(variant, run_main=run_main)
     x, y, _ = _landed_pose(rec.mcap_path)
     assert s['landing_time_s'] is None and s['time_of_fall_s'] is None
     assert (s['landing_x_m'], s['landing_y_m']) == pytest.approx((x, y), abs=1e-9)
@@ -377,10 +378,10 @@ def test_landing_point_from_the_last_pose_or_none(case1, case1_bare, tmp_path, r
     bare, _ = case1_bare
     config = {'target_x': '100', 'target_y': '0'}
     variant = _variant(bare, tmp_path / 'air', metadata={CONFIG_METADATA_NAME: config})
-    s = _summary(variant, run_exe=run_exe)
+    s = _summary(variant, run_main=run_main)
     assert s['landing_x_m'] is None and s['landing_y_m'] is None
     assert s['target_x_m'] == 100.0 and s['miss_distance_m'] is None
-    text = run_exe(['analyze', variant.bag_dir]).check().stdout
+    text = run_main(['analyze', variant.bag_dir]).check().stdout
     assert 'landing point:            n/a' in text
     assert 'miss distance:            n/a (no landing point)' in text
 

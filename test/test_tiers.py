@@ -29,22 +29,30 @@ def test_every_system_module_and_test_exists():
 
 
 def test_xdist_workers_draw_from_disjoint_blocks_of_ids():
-    for workers in (1, 2, 3, 4, 8):
+    for workers in (1, 2, 3, 4, 8, 116):
         seen = []
         for index in range(workers):
-            ids = set(itertools.islice(
-                conftest.domain_ids(f'gw{index}', workers, offset=12345), 1000))
+            own, tests = conftest.domain_ids(f'gw{index}', workers, offset=12345)
+            ids = set(itertools.islice(tests, 1000))
+            assert own not in ids  # the process's own id (its wider fixtures) is no test's
+            ids.add(own)
             assert min(ids) >= conftest.DOMAIN_ID_FIRST and max(ids) <= conftest.DOMAIN_ID_LAST
-            assert len(ids) == 232 // workers  # every id of the block, in turn
+            assert len(ids) == 232 // workers  # every id of the block, the tests' in turn
             seen.append(ids)
         for a, b in itertools.combinations(seen, 2):
             assert not a & b, workers
     # Outside xdist the process has the whole range; consecutive tests get consecutive ids.
-    ids = conftest.domain_ids(None, 1, offset=0)
-    assert [next(ids) for _ in range(3)] == [1, 2, 3]
-    assert len(set(itertools.islice(conftest.domain_ids(None, 1, offset=7), 232))) == 232
+    own, tests = conftest.domain_ids('', 1, offset=0)
+    assert own == 1 and [next(tests) for _ in range(3)] == [2, 3, 4]
+
+
+def test_this_process_and_this_test_have_ids_of_their_own(ros_isolation):
+    import os
+    assert conftest._process_domain_id is not None  # the conftest pytest loaded
+    assert int(os.environ['ROS_DOMAIN_ID']) == ros_isolation != conftest._process_domain_id
+    assert os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] == 'LOCALHOST'
 
 
 def test_more_workers_than_ids_is_refused():
-    with pytest.raises(pytest.UsageError, match='at most 232 workers'):
-        conftest.domain_ids('gw0', 233, offset=0)
+    with pytest.raises(pytest.UsageError, match='at most 116 workers'):
+        conftest.domain_ids('gw0', 117, offset=0)
