@@ -8,7 +8,7 @@ import signal
 import threading
 import time
 
-from helpers.dask_cluster import free_port, SubprocessCluster
+from helpers.dask_cluster import free_port
 from helpers.env import TOOLS_BIN
 import numpy as np
 from para2body_ros.physics import spatial_batch, table1
@@ -125,7 +125,7 @@ def test_bad_dispersions_are_refused_in_one_line(text, message):
 
 # Reproducibility.
 
-def test_chunks_workers_and_dask_give_bit_identical_drops(profile):
+def test_chunks_workers_and_dask_give_bit_identical_drops(profile, dask_cluster):
     plan = _plan(profile, n=24)
     one = _records(mc.run_local(plan, mc.chunk_bounds(plan.n, plan.n)), plan)
     statuses = [json.loads(r)['status'] for r in one]
@@ -134,15 +134,12 @@ def test_chunks_workers_and_dask_give_bit_identical_drops(profile):
     assert four == one
     forked = _records(mc.run_local(plan, mc.chunk_bounds(plan.n, 5), workers=2), plan)
     assert forked == one
-    client, cluster = mc.dask_client(workers=2)
-    try:
-        # The nanny's MALLOC_TRIM_THRESHOLD_ (which slows the engine) is not in the workers.
-        trim = client.run(lambda: os.environ.get('MALLOC_TRIM_THRESHOLD_'))
-        assert list(trim.values()) == [None, None]
-        on_dask = _records(mc.run_dask(plan, mc.chunk_bounds(plan.n, 7), client), plan)
-    finally:
-        client.close()
-        cluster.close()
+    # The LocalCluster of --dask local (the session's): the nanny's MALLOC_TRIM_THRESHOLD_
+    # (which slows the engine) is not in the workers.
+    client = dask_cluster.client
+    trim = client.run(lambda: os.environ.get('MALLOC_TRIM_THRESHOLD_'))
+    assert list(trim.values()) == [None, None]
+    on_dask = _records(mc.run_dask(plan, mc.chunk_bounds(plan.n, 7), client), plan)
     assert on_dask == one
     # The drops differ from one another: the dispersions reach the landing points.
     east = [json.loads(r)['landing_east_m'] for r in one]
@@ -382,9 +379,6 @@ def test_parquet_holds_the_csv_and_json_rows(run_exe, tmp_path, profile):
         assert [_csv_cell(record[c]) for c in header] == cells
     # Nulls stay nulls (from 120 m no drop reaches equilibrium).
     assert all(r['z_eq_m'] is None for r in records)
-    # The same file from Dask, byte for byte the same rows.
-    _cli(run_exe, *args, '--parquet', tmp_path / 'b.parquet', '--dask', 'local').check()
-    assert pq.read_table(tmp_path / 'b.parquet').to_pylist() == records
 
 
 def test_a_parquet_path_that_cannot_be_written_is_one_line_exit_2(run_exe, tmp_path):
@@ -408,13 +402,6 @@ def test_a_dispersion_file_and_dask_local_give_the_local_numbers(run_exe, tmp_pa
     first = json.loads(local.splitlines()[0])
     assert list(first)[1:5] == ['filling_time', 'wind_north', 'release_delay_s',
                                 'turbulence_offset_s']
-
-
-@pytest.fixture
-def dask_cluster(tmp_path):
-    cluster = SubprocessCluster(tmp_path)
-    yield cluster
-    cluster.close()
 
 
 def test_a_dask_scheduler_and_two_workers_give_the_local_numbers(run_exe, tmp_path, profile,

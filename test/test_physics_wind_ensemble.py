@@ -1,6 +1,5 @@
-"""Wind ensembles in the spatial batch engine: members equal their single-case runs, any split."""
+"""Wind ensembles in the spatial batch engine: members equal their single-case runs."""
 
-import dataclasses
 import math
 
 import numpy as np
@@ -11,9 +10,6 @@ import pytest
 ROWS = ((0.0, 1.0, 2.0), (80.0, 4.0, -1.0), (200.0, 8.0, 3.0))
 DT = 0.05
 ALTITUDE = 120.0
-FIELDS = ('status', 'landing_time', 'landing_state', 't_eq', 'state_eq', 't_final',
-          'state_final', 'steps', 'peak_tension', 'peak_tension_time', 'theta_max',
-          'initial_tension')
 
 
 def _ensemble(n, seed=0, turbulence=True):
@@ -76,28 +72,3 @@ def test_batch_members_agree_with_the_single_case_core():
         assert result.landing_time[i] == pytest.approx(touchdown.time_of_fall, rel=1e-9)
         assert result.landing_point[:, i] == pytest.approx(touchdown.point, rel=1e-9, abs=1e-9)
         assert result.landing_speed[i] == pytest.approx(touchdown.speed, rel=1e-9)
-
-
-@pytest.mark.parametrize('turbulence', [False, True])
-def test_any_split_of_an_ensemble_is_bit_identical(turbulence):
-    # Different filling times and lines: the cases open, reach equilibrium and land at
-    # different steps, so chunks compact and locate events at different times.
-    n = 24
-    rng = np.random.default_rng(11)
-    base = table1.case(1)
-    configs = [dataclasses.replace(base, filling_time=t_f, line_length=l_m)
-               for t_f, l_m in zip(rng.uniform(2.0, 12.0, n), rng.uniform(10.0, 60.0, n))]
-    ens = _ensemble(n, seed=2, turbulence=turbulence)
-    kwargs = {'winds': ens, 'release_altitudes': list(rng.uniform(80.0, 160.0, n)),
-              'headings': list(rng.uniform(0.0, 6.0, n)), 't_end': 120.0}
-    one = spatial_batch.run(configs, DT, **kwargs)
-    assert (one.status == 0).all() and np.isfinite(one.t_eq).sum() >= 3
-    for chunk_size in (5, 13):
-        other = spatial_batch.run(configs, DT, chunk_size=chunk_size, **kwargs)
-        for name in FIELDS:
-            assert np.array_equal(getattr(one, name), getattr(other, name), equal_nan=True), \
-                (chunk_size, name)
-        assert other.approach == one.approach
-    forked = spatial_batch.run(configs, DT, workers=2, **kwargs)
-    for name in FIELDS:
-        assert np.array_equal(getattr(one, name), getattr(forked, name), equal_nan=True), name

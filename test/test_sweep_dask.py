@@ -1,17 +1,10 @@
-"""``sweep --scan`` on Dask: a LocalCluster and a scheduler with two workers, bit for bit."""
+"""``sweep --scan`` on Dask: a scheduler with two workers and ``--dask local``, bit for bit."""
 
 import json
-import os
 import time
 
-from helpers.dask_cluster import free_port, SubprocessCluster
-import numpy as np
-from para2body_ros.physics import batch, table1
-from para2body_ros.studies import cluster, sweep
+from helpers.dask_cluster import free_port
 import pytest
-
-FIELDS = ('status', 't_eq', 't_final', 'steps', 'peak_tension', 'peak_tension_time',
-          'theta_max', 'initial_tension', 'probe_t', 'state_eq', 'state_final', 'probe_state')
 
 SCAN = ('--cases', '1,11', '--scan', 't_f=2:12:1', '--scan', 'l=40:120:40', '--dt', '0.02',
         '--progress', 'off')
@@ -19,34 +12,6 @@ SCAN = ('--cases', '1,11', '--scan', 't_f=2:12:1', '--scan', 'l=40:120:40', '--d
 
 def _sweep(run_exe, *args, timeout=300):
     return run_exe(['sweep', *args], timeout=timeout)
-
-
-def test_chunks_on_a_local_cluster_are_the_local_engines_bit_for_bit():
-    import dataclasses
-    base = table1.case(1)
-    configs = [dataclasses.replace(base, filling_time=t_f, line_length=l_m)
-               for t_f in np.linspace(1.0, 20.0, 9) for l_m in np.linspace(10.0, 60.0, 5)]
-    plan = sweep.ScanPlan(configs, 0.03, 120.0, sweep.STATE_TIME, sweep.STATE_TIME)
-    local = batch.run(configs, plan.dt, t_end=plan.t_end, t_min=plan.t_min,
-                      probe_time=plan.probe_time)
-    bounds = [(lo, min(lo + 7, len(configs))) for lo in range(0, len(configs), 7)]
-    with cluster.Runner(local_dask=True) as runner:
-        parts = list(runner.chunks(sweep.scan_chunk, plan, bounds, 'test'))
-        # The nanny's MALLOC_TRIM_THRESHOLD_ (1.7x slower batch engines) is not set.
-        environ = runner.client.run(os.environ.get, 'MALLOC_TRIM_THRESHOLD_')
-    assert len(environ) == 2 and set(environ.values()) == {None}
-    merged = batch.BatchResult.merge(parts, [np.arange(lo, hi) for lo, hi in bounds], configs)
-    assert (local.status == 0).sum() > len(configs) // 2
-    for name in FIELDS:
-        assert np.array_equal(getattr(local, name), getattr(merged, name), equal_nan=True), name
-    assert merged.approach == local.approach and merged.errors == local.errors
-
-
-@pytest.fixture
-def dask_cluster(tmp_path):
-    started = SubprocessCluster(tmp_path)
-    yield started
-    started.close()
 
 
 def test_a_scan_on_a_scheduler_two_workers_and_dask_local(run_exe, tmp_path, dask_cluster):

@@ -50,11 +50,7 @@ def test_the_batch_engine_gives_the_single_case_cores_drops(run_exe, tmp_path, p
     assert any(r['class'] is not None for r in batch_rows)  # some reach equilibrium
     for k, (a, b) in enumerate(zip(batch_rows, single_rows)):
         _close(a, b, f'row {k}')
-    # Bit for bit on any worker count, chunking and on Dask.
-    assert _rows(run_exe, tmp_path, 'two', *args, '--workers', '2', '--chunk-size', '3') == batch
-    assert _rows(run_exe, tmp_path, 'ones', *args, '--chunk-size', '1') == batch
-    assert _rows(run_exe, tmp_path, 'dask', *args, '--dask', 'local', '--chunk-size',
-                 '5') == batch
+    # (Chunking, workers and Dask change nothing: test_montecarlo and test_sweep_dask.)
 
 
 def test_drops_of_different_bounds_in_one_chunk(run_exe, tmp_path):
