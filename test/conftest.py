@@ -30,16 +30,13 @@ Fixtures for tests:
     process and shared by every Dask test (grouped on one xdist worker).
 """
 
-import importlib.metadata
-import io
 import itertools
 import os
 from pathlib import Path
-import signal
 import subprocess
-import sys
 
-from helpers.env import DEFAULT_TIMEOUT_S, executable, make_ros_env, PACKAGE, PACKAGE_PREFIX
+from helpers import in_process
+from helpers.env import DEFAULT_TIMEOUT_S, executable, make_ros_env, PACKAGE_PREFIX
 import pytest
 
 # ROS_DOMAIN_IDs 1..232: clear of the default 0, and 232 is the highest Fast DDS can map to UDP
@@ -244,60 +241,19 @@ def _text(data):
     return data or ''
 
 
-def console_script(name):
-    """
-    Return the entry point (``main``) of the installed package's console script ``name``.
-
-    :raises LookupError: if the package has no such executable.
-    """
-    entries = importlib.metadata.distribution(PACKAGE).entry_points
-    found = [e for e in entries if e.group == 'console_scripts' and e.name == name]
-    if not found:
-        raise LookupError(f'{PACKAGE} has no console script {name!r}')
-    return found[0].load()
-
-
 @pytest.fixture
-def run_main(ros_isolation, tmp_path, capfd, monkeypatch):
+def run_main(ros_isolation):
     """
-    Return a function running an executable of the package in this process.
+    Return :func:`helpers.in_process.run_main`: an executable of the package in this process.
 
-    ``run_main(cmd, *, stdin_text=None)``: ``cmd[0]`` names a console script of the package
-    (``montecarlo``, ``sim_node``, ...); its entry point is called as the script calls it, with
-    ``sys.argv`` set to ``[<the executable's path>, *cmd[1:]]``, in the test's temporary
-    directory, with the environment :func:`make_ros_env` gives a subprocess. Standard output and
-    error are captured at the file descriptors (so what C code, such as rcl's logging, writes
-    is in them too); ``SystemExit`` and the return value become the exit code as
-    ``sys.exit(main())`` makes them. SIGINT and SIGTERM handlers a node installs are put back
-    afterwards. Returns a :class:`RunResult`, like ``run_exe``; for argument errors and other
-    runs whose subject is what ``main`` does, where a process of its own adds nothing (each
+    ``run_main(cmd, *, stdin_text=None)``, ``cmd[0]`` a console script of the package
+    (``montecarlo``, ``sim_node``, ...): its entry point called as the script calls it, in the
+    test's temporary directory and environment, output captured at the file descriptors;
+    returns the same kind of result as ``run_exe``. For argument errors and the other runs
+    whose subject is what ``main`` does, where a process of its own adds nothing (each
     executable keeps tests that start it for real).
     """
-    monkeypatch.setenv('AMENT_PREFIX_PATH', make_ros_env()['AMENT_PREFIX_PATH'])
-
-    def run(cmd, *, stdin_text=None):
-        cmd = [str(c) for c in cmd]
-        main = console_script(cmd[0])
-        monkeypatch.setattr(sys, 'argv', [str(executable(cmd[0])), *cmd[1:]])
-        monkeypatch.setattr(sys, 'stdin', io.StringIO(stdin_text or ''))
-        handlers = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
-        capfd.readouterr()
-        try:
-            code = main()
-        except SystemExit as stop:
-            code = stop.code
-        finally:
-            for signum, handler in handlers.items():
-                signal.signal(signum, handler)
-            sys.stdout.flush()
-            sys.stderr.flush()
-        out, err = capfd.readouterr()
-        if code is None:
-            code = 0
-        elif not isinstance(code, int):  # sys.exit('text'): printed, exit status 1
-            err, code = err + f'{code}\n', 1
-        return RunResult(cmd, code, out, err)
-    return run
+    return in_process.run_main
 
 
 class _DaskCluster:

@@ -37,8 +37,10 @@ def test_shared_parameters_are_sim_nodes():
     (['-p', 'wind_profile_file:=missing.csv'], 'wind profile missing.csv'),
     (['-p', 'reefing_cut_delay:=-1.0'], 'reefing_cut_delay = -1.0 s is out of range'),
 ])
-def test_bad_start_up_values_are_one_line(run_exe, args, words):
-    result = run_exe(['carp_release', '--ros-args', *args], timeout=TIMEOUT_S)
+def test_bad_start_up_values_are_one_line(run_main, args, words):
+    # In this process: the refusal comes from main() (test_help_and_stray_arguments and
+    # test_carp_release_hil.py start the executable for real).
+    result = run_main(['carp_release', '--ros-args', *args])
     assert result.returncode == 2, str(result)
     lines = result.stderr.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith('carp_release: error: '), result.stderr

@@ -100,16 +100,16 @@ def test_replay_serves_the_log_to_foxglove_with_seeking(tmp_path):
     assert times and all(start <= t <= recorded['/clock'][-1][0] for t in times)
 
 
-def test_replay_port_in_use_is_one_line(tmp_path, run_exe):
+def test_replay_port_in_use_is_one_line(tmp_path, run_main):
     """A taken port is a one-line error naming it, exit 1, no traceback."""
     bag = _record(tmp_path)
     with socket.socket() as taken:
         taken.bind(('127.0.0.1', 0))
         taken.listen()
         port = taken.getsockname()[1]
-        result = run_exe(['replay', bag, '--foxglove-port', port])
+        result = run_main(['replay', bag, '--foxglove-port', port])
     assert result.returncode == 1, str(result)
     lines = result.stderr.strip().splitlines()
     assert len(lines) == 1 and f'127.0.0.1:{port}' in lines[0], str(result)
-    bad = run_exe(['replay', bag, '--foxglove-port', '70000'])
+    bad = run_main(['replay', bag, '--foxglove-port', '70000'])
     assert bad.returncode == 2 and '70000 is not a TCP port' in bad.stderr, str(bad)

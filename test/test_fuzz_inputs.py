@@ -635,8 +635,7 @@ def _recorded_log(folder):
     return rec.mcap_path, first.chunk_start_offset, first.chunk_start_offset + first.chunk_length
 
 
-@pytest.mark.system
-def test_recover_exits_1_on_a_log_cut_inside_its_first_chunk(tmp_path, run_exe):
+def test_recover_exits_1_on_a_log_cut_inside_its_first_chunk(tmp_path, run_main):
     path, start, end = _recorded_log(tmp_path / 'runs')
     data = path.read_bytes()
     rng = random.Random(f'{SEED}-recover')
@@ -644,14 +643,14 @@ def test_recover_exits_1_on_a_log_cut_inside_its_first_chunk(tmp_path, run_exe):
         cut_path = tmp_path / f'cut_{cut}.mcap'
         cut_path.write_bytes(data[:cut])
         out = tmp_path / f'out_{cut}.mcap'
-        result = run_exe(['recover', str(cut_path), str(out)], timeout=120)
+        result = run_main(['recover', str(cut_path), str(out)])
         line = _one_line_error(result, 'recover', code=1)
         assert 'nothing to recover' in line and 'no complete message' in line, line
         assert not out.exists() and cut_path.read_bytes() == data[:cut]
     # In place too: the input stays as it was, no backup is made.
     cut_path = tmp_path / 'in_place.mcap'
     cut_path.write_bytes(data[:end - 1])
-    _one_line_error(run_exe(['recover', str(cut_path)], timeout=120), 'recover', code=1)
+    _one_line_error(run_main(['recover', str(cut_path)]), 'recover', code=1)
     assert cut_path.read_bytes() == data[:end - 1]
     assert not (tmp_path / 'in_place.mcap.orig').exists()
 

@@ -129,11 +129,11 @@ def test_a_bad_summary_is_refused_in_one_line_naming_the_file(tmp_path, text, wo
     assert '\n' not in message
 
 
-def test_sim_node_refuses_a_bad_summary_at_start_up_in_one_line(run_exe, tmp_path):
+def test_sim_node_refuses_a_bad_summary_at_start_up_in_one_line(run_main, tmp_path):
     path = tmp_path / 'summary.json'
     path.write_text(_with(ellipses=[]))
-    result = run_exe(['sim_node', '--ros-args', '-p', f'dispersion_summary_file:={path}',
-                      '-p', 'record:=false'], timeout=120)
+    result = run_main(['sim_node', '--ros-args', '-p', f'dispersion_summary_file:={path}',
+                       '-p', 'record:=false'])
     assert result.returncode == 2, str(result)
     lines = result.stderr.strip().splitlines()
     assert len(lines) == 1, str(result)

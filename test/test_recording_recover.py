@@ -6,7 +6,6 @@ test_recording_signals.py (what the recorder said was durable survives, at most 
 """
 
 from pathlib import Path
-import sys
 
 from mcap.reader import make_reader
 from para2body_ros.recording import RunRecorder
@@ -58,8 +57,9 @@ def _rosbags_count(path):
         return count
 
 
-def _recover_cli(run_exe, *args):
-    return run_exe([sys.executable, '-m', 'para2body_ros.recording.recover', *map(str, args)])
+def _recover_cli(run, *args):
+    """Run ``recover`` with ``run_exe`` (a real process) or ``run_main`` (in this process)."""
+    return run(['recover', *map(str, args)])
 
 
 def test_truncation_at_any_byte_keeps_every_complete_chunk(tmp_path):
@@ -135,10 +135,10 @@ def test_recover_bag_in_place_regenerates_metadata_yaml(tmp_path, run_exe):
     assert names['config'] == {'k': 'v'} and 'rosbag2' in names
 
 
-def test_recover_complete_file_keeps_everything(tmp_path, run_exe):
+def test_recover_complete_file_keeps_everything(tmp_path, run_main):
     rec = _record_run(tmp_path / 'runs', steps=50)
     out = tmp_path / 'copy'
-    done = _recover_cli(run_exe, rec.bag_dir, out).check()
+    done = _recover_cli(run_main, rec.bag_dir, out).check()
     assert 'input was complete' in done.stdout
     _, before = _read_all(rec.mcap_path)
     _, after = _read_all(out / 'copy_0.mcap')
@@ -161,20 +161,20 @@ def _one_line_error(done, status):
     (b'\x89MCAP0\r\n\x01\x04', 'truncated before its MCAP header'),
     (b'\x89MCAP0\r\n\x05\x00\x00\x00\x00\x00\x00\x00\x00', 'no header record'),
 ])
-def test_bad_inputs_exit_non_zero_with_one_line(tmp_path, run_exe, content, reason):
+def test_bad_inputs_exit_non_zero_with_one_line(tmp_path, run_main, content, reason):
     path = tmp_path / 'bad.mcap'
     path.write_bytes(content)
-    line = _one_line_error(_recover_cli(run_exe, path, tmp_path / 'out.mcap'), 1)
+    line = _one_line_error(_recover_cli(run_main, path, tmp_path / 'out.mcap'), 1)
     assert reason in line
     assert not (tmp_path / 'out.mcap').exists()
 
 
-def test_missing_input_exits_non_zero(tmp_path, run_exe):
-    line = _one_line_error(_recover_cli(run_exe, tmp_path / 'nothing.mcap'), 1)
+def test_missing_input_exits_non_zero(tmp_path, run_main):
+    line = _one_line_error(_recover_cli(run_main, tmp_path / 'nothing.mcap'), 1)
     assert 'does not exist' in line
 
 
-def test_a_corrupt_middle_chunk_is_skipped_and_the_rest_kept(tmp_path, run_exe):
+def test_a_corrupt_middle_chunk_is_skipped_and_the_rest_kept(tmp_path, run_main):
     """A bad chunk is skipped by its record length; every other chunk is kept; exit 2."""
     rec = _record_run(tmp_path / 'runs')
     summary, messages = _read_all(rec.mcap_path)
@@ -188,7 +188,7 @@ def test_a_corrupt_middle_chunk_is_skipped_and_the_rest_kept(tmp_path, run_exe):
     path = tmp_path / 'corrupt.mcap'
     path.write_bytes(bytes(data))
     out = tmp_path / 'out.mcap'
-    line = _one_line_error(_recover_cli(run_exe, path, out), 2)
+    line = _one_line_error(_recover_cli(run_main, path, out), 2)
     in_bad = [m for m in messages
               if bad.message_start_time <= m[1] <= bad.message_end_time]
     kept = [m for m in messages if m[1] < chunks[-1].message_start_time and m not in in_bad]

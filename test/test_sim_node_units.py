@@ -98,9 +98,9 @@ def test_help_exits_before_ros(capsys):
     (['-p', 'release_altitude_m:=high'], ["release_altitude_m = 'high' m", 'expected double',
                                           'accepted (0, 100000] m']),
 ])
-def test_a_bad_override_stops_sim_node_with_one_line(run_exe, tmp_path, args, words):
+def test_a_bad_override_stops_sim_node_with_one_line(run_main, tmp_path, args, words):
     """A misspelt or mistyped ``-p`` exits 2 with one line, before anything is recorded."""
-    done = run_exe(['sim_node', '--ros-args', *args], timeout=60)
+    done = run_main(['sim_node', '--ros-args', *args])
     assert done.returncode == 2, str(done)
     lines = [line for line in (done.stdout + done.stderr).splitlines() if line.strip()]
     assert len(lines) == 1 and 'invalid configuration' in lines[0], str(done)
@@ -117,10 +117,10 @@ def test_a_bad_override_stops_sim_node_with_one_line(run_exe, tmp_path, args, wo
     (['--bogus'], ['unrecognized arguments: --bogus', '--ros-args']),
     (['extra', '--ros-args', '-p', 'record:=false'], ['unrecognized arguments: extra']),
 ])
-def test_a_bad_command_line_stops_sim_node_with_one_line(run_exe, tmp_path, args, words):
+def test_a_bad_command_line_stops_sim_node_with_one_line(run_main, tmp_path, args, words):
     """A missing or broken params file, or a non-ROS argument: exit 2, one line, no run."""
     (tmp_path / 'broken.yaml').write_text('/**:\n  ros__parameters:\n    cargo_mass: [1,\n')
-    done = run_exe(['sim_node', *args], timeout=60)
+    done = run_main(['sim_node', *args])
     assert done.returncode == 2, str(done)
     lines = [line for line in (done.stdout + done.stderr).splitlines() if line.strip()]
     assert len(lines) == 1 and lines[0].startswith('sim_node: error: '), str(done)
