@@ -77,9 +77,8 @@ def test_cli_rejects_an_unknown_figure(tmp_path):
     (['--json', '/nonexistent/dir/f.json'], "--json: cannot write '/nonexistent/dir/f.json'"),
     (['--out', __file__], 'is a file: accepted a folder'),
 ])
-def test_cli_refuses_bad_options_before_any_work(args, message):
-    result = subprocess.run([sys.executable, '-m', 'para2body_ros.studies.figures', *args],
-                            capture_output=True, text=True, timeout=60)
+def test_cli_refuses_bad_options_before_any_work(run_main, args, message):
+    result = run_main(['figures', *args], timeout=60)  # (in-process)
     assert result.returncode == 2
     lines = result.stderr.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith('figures: error: ') and message in lines[0]

@@ -56,9 +56,8 @@ def test_cli_prints_the_optimum_and_rejects_bad_bounds():
     (['--workers', 'x'], "argument --workers: 'x' is not an integer"),
     (['--json', '/nonexistent/dir/o.json'], "--json: cannot write '/nonexistent/dir/o.json'"),
 ])
-def test_cli_refuses_bad_options_before_any_work(args, message):
-    result = subprocess.run([sys.executable, '-m', 'para2body_ros.studies.optimize', *args],
-                            capture_output=True, text=True, timeout=60)
+def test_cli_refuses_bad_options_before_any_work(run_main, args, message):
+    result = run_main(['optimize', *args], timeout=60)  # (in-process)
     assert result.returncode == 2
     lines = result.stderr.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith('optimize: error: ') and message in lines[0]

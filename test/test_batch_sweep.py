@@ -1,10 +1,11 @@
-"""``sweep --scan``: parsing, bad ranges (real subprocess, exit 2), outputs and params files."""
+"""``sweep --scan``: parsing, bad ranges (exit 2, in-process), outputs and params files."""
 
 import csv
 import json
 import subprocess
 import sys
 
+from helpers.in_process import run_main
 from para2body_ros.physics import table1
 from para2body_ros.physics.units import FT
 from para2body_ros.studies import scans
@@ -19,6 +20,11 @@ REQUIRED = {'case', 'scan', 'status', 'error', 'L', 't_f_s', 'S_De_ft', 'V_e_fps
 def _sweep(*args, timeout=120):
     return subprocess.run([sys.executable, '-m', 'para2body_ros.studies.sweep', *args],
                           capture_output=True, text=True, timeout=timeout)
+
+
+def _sweep_here(*args, timeout=120):
+    """``sweep`` in this process, for its refusals (a new process adds nothing to them)."""
+    return run_main(['sweep', *args], timeout=timeout)
 
 
 def test_ranges_lists_symbols_and_si_names():
@@ -59,7 +65,7 @@ def test_ranges_lists_symbols_and_si_names():
     (['--engine', 'single', '--scan', 'l=80'], '--engine single runs plain --cases only'),
 ])
 def test_bad_scans_exit_2_with_one_line(args, message):
-    result = _sweep(*args)
+    result = _sweep_here(*args)
     assert result.returncode == 2, result
     lines = result.stderr.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith('sweep: error: '), result.stderr

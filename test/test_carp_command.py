@@ -129,15 +129,15 @@ def test_airspeed_changes_the_forward_throw(run_exe):
     (['--reefing-cut-delay', '-1'], "--reefing-cut-delay: '-1' is out of range"),
     (['--dt', '0'], "--dt: '0' is out of range: accepted (0, 1] s"),
 ])
-def test_bad_input_is_one_line(run_exe, args, words):
-    line = _one_line_error(run_exe(['carp', *args], timeout=TIMEOUT_S))
+def test_bad_input_is_one_line(run_main, args, words):
+    line = _one_line_error(run_main(['carp', *args], timeout=TIMEOUT_S))  # (in-process)
     assert words in line, line
 
 
-def test_a_bad_profile_row_is_named(run_exe, tmp_path):
+def test_a_bad_profile_row_is_named(run_main, tmp_path):
     profile = tmp_path / 'bad.csv'
     profile.write_text('altitude_m,east_mps,north_mps\n0,1,1\n100,x,2\n')
-    line = _one_line_error(run_exe(['carp', '--wind-profile', str(profile)], timeout=TIMEOUT_S))
+    line = _one_line_error(run_main(['carp', '--wind-profile', str(profile)], timeout=TIMEOUT_S))
     assert 'line 3' in line, line
 
 

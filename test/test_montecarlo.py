@@ -381,8 +381,8 @@ def test_parquet_holds_the_csv_and_json_rows(run_exe, tmp_path, profile):
     assert all(r['z_eq_m'] is None for r in records)
 
 
-def test_a_parquet_path_that_cannot_be_written_is_one_line_exit_2(run_exe, tmp_path):
-    result = _cli(run_exe, '--n', '3', '--json', tmp_path / 'a.jsonl', '--parquet',
+def test_a_parquet_path_that_cannot_be_written_is_one_line_exit_2(run_main, tmp_path):
+    result = _cli(run_main, '--n', '3', '--json', tmp_path / 'a.jsonl', '--parquet',
                   tmp_path / 'no' / 'a.parquet')
     assert '--parquet: cannot write' in _one_line_error(result)
     assert not (tmp_path / 'a.jsonl').exists()
@@ -453,8 +453,8 @@ def test_a_worker_killed_mid_run_changes_nothing(tmp_path, profile, dask_cluster
     (['--n', '-5'], "--n: '-5' is out of range"),
     (['--geojson', '/no/such/folder/a.geojson'], "no writable folder '/no/such/folder'"),
 ])
-def test_bad_input_is_one_line_exit_2_nothing_written(run_exe, tmp_path, args, message):
-    result = _cli(run_exe, '--n', '3', *args, '--json', tmp_path / 'a.jsonl', '--csv',
+def test_bad_input_is_one_line_exit_2_nothing_written(run_main, tmp_path, args, message):
+    result = _cli(run_main, '--n', '3', *args, '--json', tmp_path / 'a.jsonl', '--csv',
                   tmp_path / 'a.csv', '--parquet', tmp_path / 'a.parquet')
     assert message in _one_line_error(result)
     assert not any(tmp_path.iterdir()), list(tmp_path.iterdir())
@@ -471,10 +471,10 @@ def test_the_example_dispersion_file_loads_and_flies():
     assert (mc.run_chunk(plan, 0, 4).status == 0).all()
 
 
-def test_a_bad_dispersion_file_is_one_line_exit_2(run_exe, tmp_path):
+def test_a_bad_dispersion_file_is_one_line_exit_2(run_main, tmp_path):
     path = tmp_path / 'd.yaml'
     path.write_text('filling_time: normal:0.5\nno_such: uniform:1:2\n')
-    line = _one_line_error(_cli(run_exe, '--n', '3', '--dispersions', path))
+    line = _one_line_error(_cli(run_main, '--n', '3', '--dispersions', path))
     assert "unknown field 'no_such'" in line and 'd.yaml' in line
 
 

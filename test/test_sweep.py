@@ -4,6 +4,7 @@ import json
 import subprocess
 import sys
 
+from helpers.in_process import run_main
 from para2body_ros.studies.sweep import run_case
 import pytest
 
@@ -14,6 +15,11 @@ REQUIRED = {'case', 'L', 't_f_s', 'S_De_ft', 'V_e_fps', 'z_eq_ft', 'z_eq_over_SD
 def _sweep(*args, timeout=300):
     return subprocess.run([sys.executable, '-m', 'para2body_ros.studies.sweep', *args],
                           capture_output=True, text=True, timeout=timeout)
+
+
+def _sweep_here(*args, timeout=300):
+    """``sweep`` in this process, for its refusals (a new process adds nothing to them)."""
+    return run_main(['sweep', *args], timeout=timeout)
 
 
 def test_json_lines_for_three_cases(tmp_path):
@@ -62,7 +68,7 @@ def test_momentum_form_option_changes_the_result():
     (['--json', '/nonexistent/dir/x.jsonl'], "--json: cannot write '/nonexistent/dir/x.jsonl'"),
 ])
 def test_bad_options_exit_2_with_one_line(args, message):
-    result = _sweep(*args, timeout=120)
+    result = _sweep_here(*args, timeout=120)
     assert result.returncode == 2
     lines = result.stderr.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith('sweep: error: '), result.stderr

@@ -6,6 +6,7 @@ import math
 import subprocess
 import sys
 
+from helpers.in_process import run_main
 from para2body_ros.physics import EventKind, Simulator, table1
 from para2body_ros.studies.sweep import run_case
 import pytest
@@ -22,6 +23,11 @@ REQUIRED = {'case', 'scan', 'status', 'error', 'L', 't_f_s', 'S_De_ft', 'V_e_fps
 def _sweep(*args, timeout=TIMEOUT_S):
     return subprocess.run([sys.executable, '-m', 'para2body_ros.studies.sweep', *args],
                           capture_output=True, text=True, timeout=timeout)
+
+
+def _sweep_here(*args, timeout=TIMEOUT_S):
+    """``sweep`` in this process, for its refusals (a new process adds nothing to them)."""
+    return run_main(['sweep', *args], timeout=timeout)
 
 
 def _rows(result, path):
@@ -278,7 +284,7 @@ def test_bad_profile_files_give_one_line_naming_file_and_row(bad_profiles, profi
      'most 1e+10'),
 ])
 def test_bad_inputs_exit_2_with_one_line(args, message):
-    assert message in _one_line_error(_sweep(*args, timeout=30))
+    assert message in _one_line_error(_sweep_here(*args, timeout=30))
 
 
 def test_the_fall_bound_follows_the_terminal_speed():

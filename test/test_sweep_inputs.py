@@ -1,10 +1,11 @@
-"""``sweep`` on edge inputs (real subprocesses): a result or a one-line error, no traceback."""
+"""``sweep`` on edge inputs: a result or a one-line error, no traceback (runs in subprocesses)."""
 
 import json
 import random
 import subprocess
 import sys
 
+from helpers.in_process import run_main
 import pytest
 
 BIG = '9' * 400
@@ -14,6 +15,11 @@ TIMEOUT_S = 60
 def _sweep(*args, timeout=TIMEOUT_S):
     return subprocess.run([sys.executable, '-m', 'para2body_ros.studies.sweep', *args],
                           capture_output=True, text=True, timeout=timeout)
+
+
+def _sweep_here(*args, timeout=TIMEOUT_S):
+    """``sweep`` in this process, for its refusals (a new process adds nothing to them)."""
+    return run_main(['sweep', *args], timeout=timeout)
 
 
 def _one_line_error(result, code=2):
@@ -82,7 +88,7 @@ def test_canopy_drag_off_has_an_infinite_penetration(tmp_path):
     (['--workers', '100000'], "'100000' is out of range: accepted 0 (one per CPU) to"),
 ])
 def test_edge_inputs_are_refused_before_any_work(args, message):
-    assert message in _one_line_error(_sweep(*args, timeout=30))
+    assert message in _one_line_error(_sweep_here(*args, timeout=30))
 
 
 @pytest.mark.parametrize('content, message', [
@@ -112,12 +118,12 @@ def test_edge_inputs_are_refused_before_any_work(args, message):
 def test_bad_params_files_give_one_line(tmp_path, content, message):
     path = tmp_path / 'params.yaml'
     path.write_bytes(content)
-    line = _one_line_error(_sweep('--params-file', str(path), timeout=30))
+    line = _one_line_error(_sweep_here('--params-file', str(path), timeout=30))
     assert line.startswith(f'sweep: error: --params-file: {str(path)!r}') and message in line
 
 
 def test_missing_params_file(tmp_path):
-    line = _one_line_error(_sweep('--params-file', str(tmp_path / 'none.yaml')))
+    line = _one_line_error(_sweep_here('--params-file', str(tmp_path / 'none.yaml')))
     assert 'cannot read' in line and 'No such file or directory' in line
 
 

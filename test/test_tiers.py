@@ -2,9 +2,14 @@
 
 import ast
 import itertools
+import os
 from pathlib import Path
+import signal
+import sys
+import time
 
 import conftest
+from helpers import in_process
 import pytest
 
 TEST_DIR = Path(__file__).resolve().parent
@@ -47,7 +52,6 @@ def test_xdist_workers_draw_from_disjoint_blocks_of_ids():
 
 
 def test_this_process_and_this_test_have_ids_of_their_own(ros_isolation):
-    import os
     assert conftest._process_domain_id is not None  # the conftest pytest loaded
     assert int(os.environ['ROS_DOMAIN_ID']) == ros_isolation != conftest._process_domain_id
     assert os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] == 'LOCALHOST'
@@ -56,3 +60,22 @@ def test_this_process_and_this_test_have_ids_of_their_own(ros_isolation):
 def test_more_workers_than_ids_is_refused():
     with pytest.raises(pytest.UsageError, match='at most 116 workers'):
         conftest.domain_ids('gw0', 117, offset=0)
+
+
+def test_run_main_gives_what_the_process_gives(run_main, run_exe):
+    """In this process and in a real one: the same exit codes and output, the state restored."""
+    argv, handler = sys.argv, signal.getsignal(signal.SIGINT)
+    for cmd in (['carp', '--help'], ['carp', '--dt', '-1'], ['recover', 'missing.mcap']):
+        here, there = run_main(cmd), run_exe(cmd)
+        assert (here.returncode, here.stdout, here.stderr) == (
+            there.returncode, there.stdout, there.stderr), (here, there)
+    assert sys.argv is argv and signal.getsignal(signal.SIGINT) is handler
+
+
+def test_a_run_in_process_past_its_timeout_fails_the_test():
+    start = time.monotonic()
+    with pytest.raises(in_process.InProcessTimeout, match='timed out after 0.2 s'):
+        with in_process._deadline(0.2, ['forever']):
+            while True:
+                time.sleep(0.01)
+    assert time.monotonic() - start < 5.0

@@ -18,8 +18,9 @@ import signal
 import subprocess
 import sys
 import tempfile
+import threading
 
-from .env import executable, make_ros_env, PACKAGE
+from .env import DEFAULT_TIMEOUT_S, executable, make_ros_env, PACKAGE
 
 
 def console_script(name):
@@ -33,6 +34,15 @@ def console_script(name):
     if not found:
         raise LookupError(f'{PACKAGE} has no console script {name!r}')
     return found[0].load()
+
+
+class InProcessTimeout(BaseException):
+    """
+    An in-process run took longer than its timeout (raised by SIGALRM in the main thread).
+
+    A ``BaseException``, as ``KeyboardInterrupt`` is: the program's own ``except Exception``
+    must not take it for one of its errors.
+    """
 
 
 class InProcessResult(subprocess.CompletedProcess):
@@ -81,7 +91,25 @@ def _captured():
             os.close(old)
 
 
-def run_main(cmd, *, stdin_text=None):
+@contextlib.contextmanager
+def _deadline(timeout, cmd):
+    """Interrupt the main thread with :class:`InProcessTimeout` after ``timeout`` s."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def expired(_signum, _frame):
+        raise InProcessTimeout(f'timed out after {timeout} s (in-process): {cmd}')
+    previous = signal.signal(signal.SIGALRM, expired)
+    signal.setitimer(signal.ITIMER_REAL, timeout)
+    try:
+        yield
+    finally:
+        signal.setitimer(signal.ITIMER_REAL, 0)
+        signal.signal(signal.SIGALRM, previous)
+
+
+def run_main(cmd, *, stdin_text=None, timeout=DEFAULT_TIMEOUT_S):
     """
     Run the package's executable ``cmd[0]`` with the arguments ``cmd[1:]`` in this process.
 
@@ -90,7 +118,9 @@ def run_main(cmd, *, stdin_text=None):
     subprocess, standard input is ``stdin_text``; all three, and the SIGINT and SIGTERM
     handlers (which the nodes and the studies install), are put back afterwards.
     ``SystemExit`` and ``main``'s return value become the exit code as ``sys.exit(main())``
-    makes them. The working directory is the caller's (a test's temporary directory).
+    makes them. The working directory is the caller's (a test's temporary directory). A run
+    still going after ``timeout`` s is interrupted (SIGALRM; where a refusal regressed into
+    the work it should have refused) and the test fails.
 
     :returns: an :class:`InProcessResult` (``returncode``, ``stdout``, ``stderr``, ``check()``).
     """
@@ -105,7 +135,8 @@ def run_main(cmd, *, stdin_text=None):
     try:
         with _captured() as (out, err):
             try:
-                code = main()
+                with _deadline(timeout, cmd):
+                    code = main()
             except SystemExit as stop:
                 code = stop.code
             if code is None:
