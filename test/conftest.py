@@ -113,22 +113,48 @@ SYSTEM_MODULES = {
     'test_pep257.py': 'the ament linters (make check runs ruff)',
 }
 SYSTEM_TESTS = {
+    # Long runs: whole drops, scans and studies (tens of seconds of CPU each).
     'test_analyze.py::test_on_a_log_of_the_real_node',
+    'test_batch.py::test_a_case_alone_shuffled_or_on_two_workers_gives_identical_numbers',
+    'test_batch_figures.py::test_every_figure_is_a_non_empty_png',
+    'test_batch_figures.py::test_fig5_loss_grows_with_line_length_and_asymptotic_below_1_5',
+    'test_batch_figures.py::test_fig7_optimum_opening_time',
+    'test_batch_figures.py::test_trajectory_figures_show_the_report_cases',
+    'test_carp.py::test_gusty_drops_scatter_about_the_mean_wind_plan',
+    'test_carp_release.py::test_replans_for_a_descending_track_and_releases_on_sim_time',
+    'test_montecarlo.py::test_parquet_holds_the_csv_and_json_rows',
     'test_physics_spatial_batch.py::test_results_do_not_depend_on_grouping_chunks_or_order',
+    'test_sim_node_inproc.py::test_every_event_carries_the_phase_after_it',
+    'test_sim_node_record.py::test_lockstep_runs_are_recorded_completely',
     'test_sweep_ground_batch.py::test_the_batch_engine_gives_the_single_case_cores_drops',
+    # Dask clusters.
     'test_montecarlo.py::test_a_worker_killed_mid_run_changes_nothing',
     'test_montecarlo.py::test_a_dask_scheduler_and_two_workers_give_the_local_numbers',
     'test_montecarlo.py::test_chunks_workers_and_dask_give_bit_identical_drops',
     'test_montecarlo.py::test_a_dispersion_file_and_dask_local_give_the_local_numbers',
-    'test_montecarlo.py::test_parquet_holds_the_csv_and_json_rows',
     'test_montecarlo.py::test_an_unreachable_scheduler_is_one_line_exit_2_within_10_s',
-    'test_sim_node_record.py::test_lockstep_runs_are_recorded_completely',
+    # Signals, a full disk (tmpfs).
+    'test_recording_faults.py::test_read_only_record_dir_is_refused',
+    'test_recording_faults.py::test_full_disk_mid_run_is_recorded_not_raised',
+    'test_recording_faults.py::test_a_long_run_on_a_small_disk_ends_sealed_with_summary_and_metadata',
     'test_sim_node_record.py::test_full_disk_mid_run_keeps_simulating_and_reports_on_diagnostics',
     'test_sim_node_record.py::test_sigkill_then_recover_keeps_every_closed_chunk',
     'test_sim_node_record.py::test_sigint_and_sigterm_finish_the_log',
+    # Several processes over DDS beyond each executable's and topic family's smoke test (which
+    # stay: test_sim_node_api, test_sim_node_record's exit_on_landing, test_replay's first,
+    # test_foxglove_replay, test_sim_node_wind_dds, test_carp_release's plans).
+    'test_landing_ellipse.py::test_the_ellipses_reach_dds_the_log_and_foxglove',
+    'test_replay.py::test_foreign_mcap_synthesised_clock_and_loop',
+    'test_replay.py::test_recorded_commands_are_left_out_by_default',
+    'test_replay.py::test_replay_of_a_sim_node_log',
+    'test_replay.py::test_topic_filter_and_start_offset',
+    'test_sim_node_clock.py::test_an_owner_and_a_follower_share_one_clock',
+    # Fuzz campaigns and generated inputs.
+    'test_fuzz_inputs.py::test_generated_csv_profiles_are_read_or_refused_in_one_line',
+    'test_fuzz_inputs.py::test_generated_documents_are_read_or_refused_in_one_line',
     'test_sweep_ground.py::test_fuzzed_drop_inputs_end_in_a_result_or_one_line',
     'test_sweep_inputs.py::test_fuzzed_inputs_end_in_a_result_or_one_line',
-    'test_sim_node_inproc.py::test_every_event_carries_the_phase_after_it',
+    # The runnable doc blocks (each a shell with the installed executables).
     'test_doc_blocks.py::test_a_runnable_block_runs',
 }
 

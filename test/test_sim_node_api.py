@@ -239,15 +239,14 @@ def test_automatic_release_and_cut_and_diagnostics(tmp_path):
         node.close()
 
 
-def test_invalid_configuration_exits_with_a_reason(tmp_path):
+def test_invalid_configuration_exits_with_a_reason(tmp_path, run_main):
     """A params file the core refuses stops the node at start with exit code 2."""
-    node = SimNodeProcess(tmp_path, {'release_speed': 500.0, 'aircraft_speed': 60.0})
-    try:
-        node.process.wait(timeout=60)
-    finally:
-        code = node.close()
-    assert code == 2
-    assert 'invalid configuration' in node.log() and 'release_speed' in node.log()
+    params = tmp_path / 'params.yaml'
+    params.write_text('/**:\n  ros__parameters:\n    release_speed: 500.0\n'
+                      '    aircraft_speed: 60.0\n')
+    done = run_main(['sim_node', '--ros-args', '--params-file', params])  # (in-process)
+    assert done.returncode == 2, str(done)
+    assert 'invalid configuration' in done.stderr and 'release_speed' in done.stderr, str(done)
 
 
 def test_the_harness_stops_the_node_when_the_peer_cannot_start(tmp_path, monkeypatch):

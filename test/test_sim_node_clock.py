@@ -68,9 +68,9 @@ def test_an_owner_and_a_follower_share_one_clock(tmp_path):
         assert owner.close() == 0, owner.log()
 
 
-def test_use_sim_time_needs_clock_mode_follow(run_exe):
-    done = run_exe(['sim_node', '--ros-args', '-p', 'use_sim_time:=true', '-p',
-                    'record:=false'], timeout=60)
+def test_use_sim_time_needs_clock_mode_follow(run_main):
+    done = run_main(['sim_node', '--ros-args', '-p', 'use_sim_time:=true', '-p',
+                     'record:=false'])  # (in-process)
     assert done.returncode == 2, str(done)
     lines = [line for line in (done.stdout + done.stderr).splitlines() if line.strip()]
     assert len(lines) == 1 and 'use_sim_time = true' in lines[0], str(done)

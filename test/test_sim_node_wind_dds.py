@@ -109,10 +109,10 @@ def test_wind_changes_and_refusals_at_run_time(tmp_path):
     ({'wind_profile_file': 'profile.csv'}, ['profile.csv', 'line 3']),
 ])
 def test_bad_wind_and_drop_zone_values_stop_sim_node_with_one_line(
-        run_exe, tmp_path, params, words):
+        run_main, tmp_path, params, words):
     (tmp_path / 'profile.csv').write_text(HEADER + '0,1,0\n100,1\n')
     args = [item for name, value in params.items() for item in ('-p', f'{name}:={value}')]
-    done = run_exe(['sim_node', '--ros-args', *args], timeout=60)
+    done = run_main(['sim_node', '--ros-args', *args], timeout=60)  # (in-process)
     assert done.returncode == 2, str(done)
     lines = [line for line in (done.stdout + done.stderr).splitlines() if line.strip()]
     assert len(lines) == 1 and 'invalid configuration' in lines[0], str(done)
