@@ -30,6 +30,7 @@ Fixtures for tests:
     process and shared by every Dask test (grouped on one xdist worker).
 """
 
+import ast
 import itertools
 import os
 from pathlib import Path
@@ -159,24 +160,83 @@ SYSTEM_TESTS = {
 }
 
 
-# Tests that share one session fixture run on one xdist worker (`--dist loadgroup`), so that
-# the fixture is made once: {fixture name: group}.
-XDIST_GROUPS = {
-    'dask_cluster': 'dask',
-}
-
-
 @pytest.hookimpl(tryfirst=True)
 def pytest_collection_modifyitems(config, items):
-    """Mark the system tier (see SYSTEM_MODULES and SYSTEM_TESTS) and the xdist groups."""
+    """Mark the system tier (see SYSTEM_MODULES and SYSTEM_TESTS)."""
     for item in items:
         module = Path(str(item.fspath)).name
         test_id = f'{module}::{item.originalname}'
         if module in SYSTEM_MODULES or test_id in SYSTEM_TESTS:
             item.add_marker(pytest.mark.system)
-        groups = [XDIST_GROUPS[f] for f in getattr(item, 'fixturenames', ()) if f in XDIST_GROUPS]
-        if groups and item.get_closest_marker('xdist_group') is None:
-            item.add_marker(pytest.mark.xdist_group(groups[0]))
+
+
+# Under pytest-xdist, tests that share a fixture wider than a test run on one worker, so that
+# the fixture is made once: every test of a module that uses one of the module's module-scoped
+# fixtures (a recorded run, a table of results) is in that module's group, and every test using
+# a session fixture named here in that fixture's group. xdist's own `--dist loadgroup` cannot
+# do it with pytest 9 (it renames the tests' node ids, which pytest 9 no longer reads), so
+# `--dist loadgroup` here is this scheduler: xdist's loadscope with these groups as scopes and
+# every other test a scope of its own (distributed one by one as `--dist load` does).
+SESSION_GROUPS = {
+    'dask_cluster': 'dask',
+}
+
+
+def _fixture_scope(decorator):
+    """Return the scope a ``@pytest.fixture(...)`` decorator gives (``'function'`` else)."""
+    if isinstance(decorator, ast.Call):
+        for keyword in decorator.keywords:
+            if keyword.arg == 'scope' and isinstance(keyword.value, ast.Constant):
+                return keyword.value.value
+    return 'function'
+
+
+def test_groups(test_dir):
+    """
+    Return ``{(module file name, test function name): group}`` for the tests of ``test_dir``.
+
+    Read from the sources: which test functions take a module-scoped fixture of their module
+    (or a fixture of the module that takes one), or a fixture of :data:`SESSION_GROUPS`.
+    """
+    groups = {}
+    for path in sorted(Path(test_dir).glob('test_*.py')):
+        functions = [node for node in ast.parse(path.read_text(encoding='utf-8')).body
+                     if isinstance(node, ast.FunctionDef)]
+        fixtures = {f.name: f for f in functions
+                    if any('fixture' in ast.unparse(d) for d in f.decorator_list)}
+        shared = {name for name, f in fixtures.items()
+                  if any(_fixture_scope(d) in ('module', 'package') for d in f.decorator_list)}
+        changed = True
+        while changed:  # fixtures of the module that take a shared one share it too
+            more = {name for name, f in fixtures.items()
+                    if {a.arg for a in f.args.args} & shared} - shared
+            shared |= more
+            changed = bool(more)
+        for f in functions:
+            if not f.name.startswith('test_'):
+                continue
+            args = {a.arg for a in f.args.args}
+            session = sorted(SESSION_GROUPS[a] for a in args & set(SESSION_GROUPS))
+            if session:
+                groups[path.name, f.name] = session[0]
+            elif args & shared:
+                groups[path.name, f.name] = path.name
+    return groups
+
+
+@pytest.hookimpl(optionalhook=True)  # (a hook of pytest-xdist: colcon test may run without it)
+def pytest_xdist_make_scheduler(config, log):
+    """Under ``--dist loadgroup``: the grouping scheduler described above test_groups."""
+    if config.getvalue('dist') != 'loadgroup':
+        return None
+    from xdist.scheduler import LoadScopeScheduling
+    groups = test_groups(Path(__file__).resolve().parent)
+
+    class GroupScheduling(LoadScopeScheduling):
+        def _split_scope(self, nodeid):
+            path, _, rest = nodeid.partition('::')
+            return groups.get((Path(path).name, rest.split('[')[0]), nodeid)
+    return GroupScheduling(config, log)
 
 
 def pytest_report_header(config):

@@ -57,6 +57,19 @@ def test_this_process_and_this_test_have_ids_of_their_own(ros_isolation):
     assert os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] == 'LOCALHOST'
 
 
+def test_tests_sharing_a_wider_fixture_are_grouped_for_xdist():
+    groups = conftest.test_groups(TEST_DIR)
+    # A module-scoped fixture (test_analyze's recorded drop), directly or through another one.
+    assert groups['test_analyze.py', 'test_summary_agrees_with_the_physics_core'] == \
+        'test_analyze.py'
+    assert ('test_analyze.py', 'test_on_a_log_of_the_real_node') not in groups
+    # The session's Dask cluster: one group across modules.
+    assert groups['test_montecarlo.py', 'test_a_worker_killed_mid_run_changes_nothing'] == \
+        groups['test_sweep_dask.py', 'test_a_scan_on_a_scheduler_two_workers_and_dask_local'] \
+        == 'dask'
+    assert ('test_cli.py', 'test_inclusive_range') not in groups
+
+
 def test_more_workers_than_ids_is_refused():
     with pytest.raises(pytest.UsageError, match='at most 116 workers'):
         conftest.domain_ids('gw0', 117, offset=0)
