@@ -114,7 +114,30 @@ SYSTEM_MODULES = {
     'test_pep257.py': 'the ament linters (make check runs ruff)',
 }
 SYSTEM_TESTS = {
-    # Long runs: whole drops, scans and studies (tens of seconds of CPU each).
+    # Long runs: whole drops, scans, studies and statistics (seconds to tens of seconds of CPU
+    # each; the fast tier keeps each executable's and module's quick cases).
+    'test_analyze.py::test_constant_wind_and_ground_track_plot',
+    'test_analyze.py::test_csv_and_plots',
+    'test_analyze.py::test_landing_point_and_time_of_fall_of_a_planar_log',
+    'test_analyze.py::test_landing_point_from_the_last_pose_or_none',
+    'test_analyze.py::test_miss_distance_to_the_recorded_target',
+    'test_analyze.py::test_target_topic_and_ground_event_landing_point',
+    'test_analyze.py::test_fallbacks_without_events_or_configuration',
+    'test_batch_optimize.py::test_cli_prints_the_optimum_and_rejects_bad_bounds',
+    'test_fuzz_inputs.py::test_a_running_sim_node_keeps_its_last_good_file',
+    'test_foxglove_replay.py::test_replay_port_in_use_is_one_line',
+    'test_montecarlo.py::test_the_command_writes_every_output',
+    'test_montecarlo.py::test_the_distributions_have_their_moments_and_stay_in_range',
+    'test_montecarlo.py::test_the_robust_optimiser_scores_every_candidate_on_the_same_drops',
+    'test_montecarlo.py::test_the_summary_is_the_same_from_any_chunking',
+    'test_physics_spatial.py::test_a_turbulent_drop_is_reproducible_from_its_seed_whatever_the_step',
+    'test_physics_spatial_batch.py::test_batch_equals_the_single_case_core_on_a_mixed_set',
+    'test_physics_spatial_batch.py::test_turbulence_per_configuration_with_seeds',
+    'test_physics_wind.py::test_dryden_variance_autocorrelation_and_spectrum_match_the_model',
+    'test_recording_faults.py::test_the_reserve_stays_ahead_of_what_finishing_the_file_needs',
+    'test_sim_node_inproc.py::test_after_landing_only_the_final_state_is_recorded',
+    'test_sweep_ground.py::test_a_profile_file_in_each_form_is_the_wind_it_tabulates',
+    'test_sweep_ground_batch.py::test_auto_flies_large_groups_on_the_batch_engine',
     'test_analyze.py::test_on_a_log_of_the_real_node',
     'test_batch.py::test_a_case_alone_shuffled_or_on_two_workers_gives_identical_numbers',
     'test_batch_figures.py::test_every_figure_is_a_non_empty_png',

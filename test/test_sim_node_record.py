@@ -443,7 +443,7 @@ def test_full_disk_mid_run_keeps_simulating_and_reports_on_diagnostics(tmp_path)
         assert by_topic(messages, '/clock')[-1][0] > 0
 
 
-def test_exit_on_landing_ends_the_node_with_a_complete_log(tmp_path, run_exe):
+def test_exit_on_landing_ends_the_node_with_a_complete_log(tmp_path, run_main):
     process, log_path = start_node(tmp_path, {**FLAT_OUT, 'exit_on_landing': True,
                                               'release_altitude_m': 150.0})
     with stopped(process):
@@ -460,7 +460,7 @@ def test_exit_on_landing_ends_the_node_with_a_complete_log(tmp_path, run_exe):
     assert by_topic(messages, '/phase')[-1][1].data == 'landed'
     assert os.path.exists(tmp_path / path / 'metadata.yaml')
     # analyze reads the node's own log, configuration record included.
-    result = run_exe(['analyze', '--json', tmp_path / path])
+    result = run_main(['analyze', '--json', tmp_path / path])
     assert result.returncode == 0, str(result)
     summary = json.loads(result.stdout)
     config = table1.case(1)
