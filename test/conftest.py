@@ -130,7 +130,8 @@ SYSTEM_TESTS = {
     'test_montecarlo.py::test_the_distributions_have_their_moments_and_stay_in_range',
     'test_montecarlo.py::test_the_robust_optimiser_scores_every_candidate_on_the_same_drops',
     'test_montecarlo.py::test_the_summary_is_the_same_from_any_chunking',
-    'test_physics_spatial.py::test_a_turbulent_drop_is_reproducible_from_its_seed_whatever_the_step',
+    'test_physics_spatial.py::test_a_turbulent_drop_is_reproducible_from_its_seed_whatever_'
+    'the_step',
     'test_physics_spatial_batch.py::test_batch_equals_the_single_case_core_on_a_mixed_set',
     'test_physics_spatial_batch.py::test_turbulence_per_configuration_with_seeds',
     'test_physics_wind.py::test_dryden_variance_autocorrelation_and_spectrum_match_the_model',
@@ -160,7 +161,8 @@ SYSTEM_TESTS = {
     # Signals, a full disk (tmpfs).
     'test_recording_faults.py::test_read_only_record_dir_is_refused',
     'test_recording_faults.py::test_full_disk_mid_run_is_recorded_not_raised',
-    'test_recording_faults.py::test_a_long_run_on_a_small_disk_ends_sealed_with_summary_and_metadata',
+    'test_recording_faults.py::test_a_long_run_on_a_small_disk_ends_sealed_with_summary_and_'
+    'metadata',
     'test_sim_node_record.py::test_full_disk_mid_run_keeps_simulating_and_reports_on_diagnostics',
     'test_sim_node_record.py::test_sigkill_then_recover_keeps_every_closed_chunk',
     'test_sim_node_record.py::test_sigint_and_sigterm_finish_the_log',
