@@ -3,12 +3,16 @@ The command-line parts the tools share: a parser whose errors are one line, and 
 
 Every refusal is one line, ``<prog>: error: <what>``, naming the value and the accepted range,
 exit status 2 (README, "The sweep command"). Standard library only: no ROS, no numpy, so a tool's
-``--help`` and its argument errors cost nothing.
+``--help`` and its argument errors cost nothing. The nodes' command line (``sim_node``,
+``carp_release``: ``--help`` before ROS starts, rcl's errors on one line) is here too, in
+:func:`check_node_arguments`, which imports rclpy when it is called.
 """
 
 import argparse
 import math
 import os
+import re
+import sys
 
 SHOWN_CHARS = 40
 """The longest echo of a bad value; longer ones are cut with their length given."""
@@ -229,3 +233,57 @@ def bounds(text, with_step=False):
         raise argparse.ArgumentTypeError(f'{shown(text)}: step {values[2]:g} is out of range: '
                                          'accepted > 0')
     return values
+
+
+_PARAMS_FILE_ERROR = re.compile(
+    r"Couldn't parse params file: '--params-file (?P<path>.*?)'\. Error: (?P<error>.*?)"
+    r'(?:, at [^ ]+:\d+)*$')
+
+
+def wants_help(argv):
+    """Return whether the non-ROS part of ``argv`` (program name excluded) asks for help."""
+    for arg in argv:
+        if arg == '--ros-args':
+            return False
+        if arg in ('-h', '--help'):
+            return True
+    return False
+
+
+def one_line(exc):
+    """Return an exception's text on one line, without rcl's source locations."""
+    text = ' '.join(str(exc).split())
+    found = _PARAMS_FILE_ERROR.search(text)
+    if found:
+        return f"cannot read the params file '{found['path']}': {found['error']}"
+    return re.sub(r', at /[^ ]+:\d+', '', text)
+
+
+def check_node_arguments(prog, argv, usage):
+    """
+    Handle a node's ``--help`` and arguments outside ``--ros-args`` before ROS starts.
+
+    The nodes take no options of their own but ``--help``; everything else belongs after
+    ``--ros-args``. rcl reports a bad argument or params file as a multi-line text with its own
+    source locations; :func:`one_line` makes it the one line a user can act on.
+
+    :param prog: the node's name, which starts every error line.
+    :param argv: the whole command line, program name first.
+    :param usage: the text ``--help`` prints.
+    :returns: the exit code when the program must stop now (0 after the usage, 2 for a bad
+        command line, the error printed on one line), else ``None``.
+    """
+    if wants_help(argv[1:]):
+        print(usage, end='')
+        return 0
+    import rclpy.utilities  # only here: the other tools' command line needs no ROS
+    try:
+        extra = rclpy.utilities.remove_ros_args(argv)[1:]
+    except Exception as exc:  # noqa: BLE001 - rcl's argument parser: any failure is the input
+        print(f'{prog}: error: {one_line(exc)}', file=sys.stderr)
+        return 2
+    if extra:
+        print(f'{prog}: error: unrecognized arguments: {" ".join(extra)} (ROS arguments go '
+              f'after --ros-args; see {prog} --help)', file=sys.stderr)
+        return 2
+    return None

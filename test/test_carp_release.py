@@ -4,7 +4,7 @@ import json
 import re
 
 from geometry_msgs.msg import PoseStamped, TwistStamped
-from para2body_ros.paths import share_dir
+from helpers.paths import share_dir
 from para2body_ros.physics import table1
 from para2body_ros.physics.carp import compute_carp
 from para2body_ros.physics.geodesy import LocalTangentPlane

@@ -474,7 +474,7 @@ def test_bad_input_is_one_line_exit_2_nothing_written(run_exe, tmp_path, args, m
 
 
 def test_the_example_dispersion_file_loads_and_flies():
-    from para2body_ros.paths import share_dir
+    from helpers.paths import share_dir
     loaded = disp.load(share_dir() / 'config' / 'dispersions.yaml')
     assert len(loaded) >= 8 and {d.kind for d in loaded} == {'normal', 'uniform', 'triangular'}
     plan = mc.Plan(config=table1.case(1), dispersions=tuple(loaded), n=4, seed=0,

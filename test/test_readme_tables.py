@@ -3,7 +3,7 @@
 from importlib import metadata
 import re
 
-from para2body_ros.paths import share_dir
+from helpers.paths import share_dir
 from para2body_ros.ros.parameters import SPECS
 from para2body_ros.ros.sim_node import COMMANDS, OUTPUTS
 

@@ -2,8 +2,9 @@
 
 import math
 
+from para2body_ros import cli
 from para2body_ros.physics import FIELDS, Simulator, table1
-from para2body_ros.ros import command_line, conversions, parameters, sim_node
+from para2body_ros.ros import conversions, parameters, sim_node
 import pytest
 
 
@@ -89,7 +90,7 @@ def test_help_exits_before_ros(capsys):
     assert sim_node.main(['sim_node', '--help']) == 0
     out = capsys.readouterr().out
     assert out.startswith('usage: sim_node') and '--ros-args' in out
-    assert not command_line.wants_help(['--ros-args', '-p', 'x:=-h'])
+    assert not cli.wants_help(['--ros-args', '-p', 'x:=-h'])
 
 
 @pytest.mark.parametrize('args, words', [

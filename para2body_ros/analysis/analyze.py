@@ -100,6 +100,11 @@ class Run:
         """Return the sorted log times of the cargo poses, in s."""
         return sorted(self.cargo)
 
+    @property
+    def heading(self):
+        """Return the aircraft's track heading, ENU yaw in rad, from the configuration (or 0)."""
+        return track_heading(self.metadata)
+
 
 def _pick_topics(topics, namespace):
     """Return ``{stream: topic}``, by name suffix and message type (see :data:`STREAM_TYPES`)."""

@@ -57,10 +57,8 @@ def plot_trajectory(run, summary, *, filename, line_interval=LINE_INTERVAL_S):
     :param line_interval: sim time between two drawings of the line, in s.
     :returns: ``filename``.
     """
-    from para2body_ros.analysis.analyze import track_heading
-
     plt = _pyplot()
-    heading = track_heading(run.metadata)
+    heading = run.heading
     c, s = math.cos(heading), math.sin(heading)
     cargo = {t: (p[0] * c + p[1] * s, p[2]) for t, p in run.cargo.items()}
     parachute = {t: (p[0] * c + p[1] * s, p[2]) for t, p in run.parachute.items()}

@@ -1,8 +1,14 @@
-"""Exceptions raised by the para2body_ros physics core (and reused by the layers above it)."""
+"""
+Exceptions raised by the para2body_ros physics core (and reused by the layers above it).
 
+:class:`Para2BodyError`, their base, lives in :mod:`para2body_ros.errors`; it is imported here
+too, where it has always been found.
+"""
 
-class Para2BodyError(Exception):
-    """Base class of every error that para2body_ros raises on purpose."""
+from para2body_ros.errors import Para2BodyError
+
+__all__ = ['CommandRejectedError', 'ConfigFileError', 'InvalidConfigError', 'Para2BodyError',
+           'SimulationError']
 
 
 class InvalidConfigError(Para2BodyError, ValueError):

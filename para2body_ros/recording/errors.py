@@ -1,6 +1,6 @@
 """Exceptions raised by the recording layer."""
 
-from para2body_ros.physics.errors import Para2BodyError
+from para2body_ros.errors import Para2BodyError
 
 
 class RecordingError(Para2BodyError):

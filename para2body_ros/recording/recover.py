@@ -76,11 +76,11 @@ class CorruptMcapError(RecordingError):
     """The MCAP file holds invalid data (bad record, chunk CRC or compression)."""
 
 
-class _TruncatedError(Exception):
+class _TruncatedError(RecordingError):
     """The record at this offset runs past the end of the file."""
 
 
-class _InvalidError(Exception):
+class _InvalidError(RecordingError):
     """The bytes at this offset are not a valid record."""
 
 

@@ -19,11 +19,12 @@ import statistics
 import sys
 
 from geometry_msgs.msg import PointStamped, PoseStamped, TwistStamped
+from para2body_ros import cli
 from para2body_ros.physics import InvalidConfigError, Para2BodyError, table1
 from para2body_ros.physics.carp import compute_carp, DEFAULT_DT
 from para2body_ros.physics.geodesy import LocalTangentPlane
 from para2body_ros.recording import qos
-from para2body_ros.ros import command_line, conversions, parameters
+from para2body_ros.ros import conversions, parameters
 from para2body_ros.ros.parameters import ParamSpec
 from rcl_interfaces.msg import SetParametersResult
 import rclpy
@@ -101,7 +102,7 @@ STATES = ('planned', 'armed', 'released', 'passed', 'failed')
 (sent), passed (the track went by the CARP), failed (the plan cannot be made)."""
 
 
-class ParameterError(ValueError):
+class ParameterError(Para2BodyError, ValueError):
     """A parameter value that ``carp_release`` refuses (one line)."""
 
 
@@ -426,14 +427,14 @@ carp/fix, carp/landing and carp/events. Parameters: README.md, "The carp_release
 def main(args=None):
     """Run ``carp_release`` until shut down; return the exit code (2: bad parameters)."""
     argv = list(sys.argv if args is None else args)
-    stop_now = command_line.check('carp_release', argv, USAGE)
+    stop_now = cli.check_node_arguments('carp_release', argv, USAGE)
     if stop_now is not None:
         return stop_now
     try:
         rclpy.init(args=argv)
     except Exception as exc:  # noqa: BLE001 - rcl reports a bad params file as RCLError
         print('carp_release: error: cannot start ROS with these arguments: '
-              f'{command_line.one_line(exc)}', file=sys.stderr)
+              f'{cli.one_line(exc)}', file=sys.stderr)
         return 2
     try:
         node = CarpRelease()

@@ -32,6 +32,7 @@ from foxglove import Capability, MessageSchema, Schema, Service, ServiceSchema
 from foxglove.channels import FrameTransformsChannel
 from foxglove.messages import FrameTransform, FrameTransforms, Quaternion, Timestamp, Vector3
 from foxglove.websocket import ServerListener, StatusLevel
+from para2body_ros.errors import Para2BodyError
 from para2body_ros.ros import foxglove_wire as wire
 
 FRAME_POSES = {'cargo/pose': 'cargo', 'parachute/pose': 'parachute', 'aircraft/pose': 'aircraft'}
@@ -50,7 +51,7 @@ _SLOW_CLIENT_LOGGER = 'foxglove.websocket.connected_client.send_lossy'
 _POSE = struct.Struct('<7d')
 
 
-class RequestFailedError(Exception):
+class RequestFailedError(Para2BodyError):
     """A client's request the node refused or could not answer (its text is the reason)."""
 
 

@@ -24,6 +24,7 @@ from foxglove.websocket import (
     PlaybackStatus,
     ServerListener,
 )
+from para2body_ros.errors import Para2BodyError
 
 TIME_PERIOD_S = 0.01
 """Shortest wall time between two time messages (they share a client's control queue)."""
@@ -32,7 +33,7 @@ SLICE_S = 0.05
 """Longest sleep: requests and Ctrl-C are served at least this often."""
 
 
-class FoxgloveReplayError(Exception):
+class FoxgloveReplayError(Para2BodyError):
     """The replay's Foxglove server cannot start."""
 
 

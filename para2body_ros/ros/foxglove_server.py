@@ -41,6 +41,7 @@ import threading
 import time
 
 import para2body_ros
+from para2body_ros.errors import Para2BodyError
 from para2body_ros.recording import schemas
 from para2body_ros.recording.bag import FOXGLOVE_FRAMES_SUFFIX
 from para2body_ros.recording.errors import RecordingError
@@ -71,11 +72,11 @@ FRAMES_FILE_SUFFIX = FOXGLOVE_FRAMES_SUFFIX
 """Name of the transforms' MCAP file in a bag directory: ``<run name>_foxglove_frames.mcap``."""
 
 
-class FoxgloveError(Exception):
+class FoxgloveError(Para2BodyError):
     """The Foxglove server cannot start (port in use, bad address)."""
 
 
-class CommandRefusedError(Exception):
+class CommandRefusedError(Para2BodyError):
     """A Foxglove service call or parameter change while ``foxglove_allow_commands`` is false."""
 
 

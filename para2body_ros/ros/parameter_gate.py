@@ -10,6 +10,7 @@ changes per request. README, section "sim_node", paragraph "Parameters".
 import contextlib
 import difflib
 
+from para2body_ros.errors import Para2BodyError
 from para2body_ros.physics import InvalidConfigError, Phase, Simulator, table1
 from para2body_ros.physics.landing_ellipse import DispersionFileError, read_summary
 from para2body_ros.physics.wind import WindFileError
@@ -19,7 +20,7 @@ from rcl_interfaces.srv import SetParameters, SetParametersAtomically
 from rclpy.parameter import Parameter
 
 
-class ParameterConfigError(ValueError):
+class ParameterConfigError(Para2BodyError, ValueError):
     """A start-up parameter value (params file, ``-p``) of the wrong type or out of range."""
 
 

@@ -25,6 +25,7 @@ from geometry_msgs.msg import (
     WrenchStamped,
 )
 from nav_msgs.msg import Path
+from para2body_ros import cli
 from para2body_ros.physics import (
     CommandRejectedError,
     EventKind,
@@ -39,7 +40,6 @@ from para2body_ros.physics.summary import RunTracker
 from para2body_ros.recording import qos, RecordingError
 from para2body_ros.ros import (
     cdr,
-    command_line,
     conversions,
     diagnostics,
     foxglove_server,
@@ -1214,7 +1214,7 @@ def main(args=None):
         command line or configuration or an unusable ``record_dir``.
     """
     argv = list(sys.argv if args is None else args)
-    stop_now = command_line.check(NODE_NAME, argv, USAGE)
+    stop_now = cli.check_node_arguments(NODE_NAME, argv, USAGE)
     if stop_now is not None:
         return stop_now
     stop = _Stop()
@@ -1223,13 +1223,13 @@ def main(args=None):
         rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
     except Exception as exc:  # noqa: BLE001 - rcl reports a bad params file as RCLError
         print('sim_node: error: cannot start ROS with these arguments: '
-              f'{command_line.one_line(exc)}', file=sys.stderr)
+              f'{cli.one_line(exc)}', file=sys.stderr)
         return 2
     try:
         node = SimNode()
     except (InvalidConfigError, ParameterConfigError, InvalidParameterValueException,
             InvalidParameterTypeException, ParameterException) as exc:
-        _start_error(f'invalid configuration: {command_line.one_line(exc)}')
+        _start_error(f'invalid configuration: {cli.one_line(exc)}')
         rclpy.try_shutdown()
         return 2
     except RecordingError as exc:

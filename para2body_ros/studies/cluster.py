@@ -14,6 +14,8 @@ import collections
 import multiprocessing
 import uuid
 
+from ..errors import Para2BodyError
+
 DASK_TIMEOUT_S = 5.0
 """How long :func:`dask_client` tries to reach a scheduler, s."""
 
@@ -71,7 +73,7 @@ def _dask_environ():
     dask.config.set({'distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_': None})
 
 
-class DaskError(RuntimeError):
+class DaskError(Para2BodyError, RuntimeError):
     """The Dask cluster cannot be reached or started; the message is one line."""
 
 

@@ -26,6 +26,7 @@ import numpy as np
 
 from . import scans as scanning
 from .. import cli
+from ..errors import Para2BodyError
 from ..physics import FIELDS
 from ..physics.config import FieldSpec
 
@@ -72,7 +73,7 @@ NOMINAL = {'wind_speed_scale': 1.0, 'wind_direction_offset_deg': 0.0, RELEASE_DE
 _EXCLUDED = {'equilibrium_speed', 'turbulence_seed'}
 
 
-class DispersionError(ValueError):
+class DispersionError(Para2BodyError, ValueError):
     """A dispersion is not acceptable; the message is one line naming the value."""
 
 

@@ -5,11 +5,13 @@ For runs too large for CSV: pandas, Dask and pyarrow read the file natively, col
 Each column has one type (``int``, ``float``, ``string`` or ``bool``); ``None`` is null.
 """
 
+from ..errors import Para2BodyError
+
 TYPES = ('int', 'float', 'string', 'bool')
 """The column kinds of :class:`ParquetTable`."""
 
 
-class ParquetUnavailableError(RuntimeError):
+class ParquetUnavailableError(Para2BodyError, RuntimeError):
     """pyarrow cannot be imported; the message is one line."""
 
 

@@ -11,6 +11,7 @@ import itertools
 import math
 
 from .. import cli
+from ..errors import Para2BodyError
 from ..physics import AirdropConfig, FIELDS, InvalidConfigError, table1
 from ..physics.config import FieldSpec
 from ..physics.units import FT, LBF
@@ -51,7 +52,7 @@ _BY_SYMBOL = {spec.symbol: spec for spec in FIELDS.values()}
 _FIELD_NAMES = {f.name for f in dataclasses.fields(AirdropConfig)}
 
 
-class ScanError(ValueError):
+class ScanError(Para2BodyError, ValueError):
     """A scan, a params file or a grid point is not acceptable; the message is one line."""
 
 
