@@ -22,9 +22,9 @@ import time
 
 import numpy as np
 from para2body_ros.physics import SpatialSimulator, table1
+from para2body_ros.physics.scenario import Scenario, WindSettings
 from para2body_ros.studies import dispersions as disp
 from para2body_ros.studies import montecarlo as mc
-from para2body_ros.studies import scans
 
 RELEASE_ALTITUDE = 457.2
 DT = 0.01
@@ -47,10 +47,10 @@ def plan(n, dt=DT):
     """Return the Monte Carlo plan of ``n`` drops at step ``dt``."""
     rows = profile_rows()
     config = table1.case(1)
+    scene = Scenario(release_altitude=RELEASE_ALTITUDE, wind=WindSettings(turbulence='light'))
     p = mc.Plan(config=config, dispersions=tuple(disp.parse(t, len(rows)) for t in DISPERSIONS),
-                n=n, seed=1, release_altitude=RELEASE_ALTITUDE, dt=dt,
-                t_end=mc.drops.fall_bound(config, RELEASE_ALTITUDE),
-                flight=dict(scans.FLIGHT_DEFAULTS), profile_rows=rows, turbulence='light')
+                n=n, seed=1, dt=dt, t_end=mc.drops.fall_bound(config, RELEASE_ALTITUDE),
+                scenario=scene, profile_rows=rows)
     mc.check(p)
     return p
 

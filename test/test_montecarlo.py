@@ -13,6 +13,7 @@ from helpers.env import TOOLS_BIN
 import numpy as np
 from para2body_ros.physics import spatial_batch, table1
 from para2body_ros.physics.geodesy import LocalTangentPlane
+from para2body_ros.physics.scenario import Scenario, WindSettings
 from para2body_ros.physics.wind import read_profile_rows
 from para2body_ros.studies import dispersions as disp
 from para2body_ros.studies import montecarlo as mc
@@ -39,11 +40,11 @@ def profile(tmp_path):
 
 def _plan(profile, n=24, seed=42, dispersions=DISPERSIONS):
     rows = [tuple(r) for r in read_profile_rows(profile)]
+    scene = Scenario(release_altitude=120.0, target=(250.0, 0.0),
+                     wind=WindSettings(turbulence='light', turbulence_seed=0))
     plan = mc.Plan(config=table1.case(1),
                    dispersions=tuple(disp.parse(t, len(rows)) for t in dispersions), n=n,
-                   seed=seed, release_altitude=120.0, dt=0.05, t_end=200.0,
-                   flight=dict(mc.scanning.FLIGHT_DEFAULTS), profile_rows=rows,
-                   turbulence='light', turbulence_seed=0, target=(250.0, 0.0))
+                   seed=seed, dt=0.05, t_end=200.0, scenario=scene, profile_rows=rows)
     mc.check(plan)
     return plan
 
@@ -178,8 +179,8 @@ def test_a_release_delay_in_still_air_moves_the_landing_along_the_track():
     # Galilean: in still air a later release is the same drop, translated by V_a x delay.
     plan = mc.Plan(config=table1.case(1), dispersions=(disp.parse('release_delay_s=uniform:'
                                                                   '-2:2'),),
-                   n=4, seed=1, release_altitude=100.0, dt=0.05, t_end=100.0,
-                   flight=dict(mc.scanning.FLIGHT_DEFAULTS, heading=0.5))
+                   n=4, seed=1, dt=0.05, t_end=100.0,
+                   scenario=Scenario(release_altitude=100.0, heading=0.5))
     chunk = mc.run_chunk(plan, 0, 4)
     nominal = spatial_batch.run([table1.case(1)], 0.05, headings=0.5, release_altitudes=100.0,
                                 t_end=100.0)
@@ -478,8 +479,7 @@ def test_the_example_dispersion_file_loads_and_flies():
     loaded = disp.load(share_dir() / 'config' / 'dispersions.yaml')
     assert len(loaded) >= 8 and {d.kind for d in loaded} == {'normal', 'uniform', 'triangular'}
     plan = mc.Plan(config=table1.case(1), dispersions=tuple(loaded), n=4, seed=0,
-                   release_altitude=100.0, dt=0.05, t_end=100.0,
-                   flight=dict(mc.scanning.FLIGHT_DEFAULTS))
+                   dt=0.05, t_end=100.0, scenario=Scenario(release_altitude=100.0))
     mc.check(plan)
     assert (mc.run_chunk(plan, 0, 4).status == 0).all()
 
@@ -529,10 +529,9 @@ def test_the_robust_optimiser_scores_every_candidate_on_the_same_drops(tmp_path)
     assert report['value'] == min(list(coarse.values()) + list(fine.values()))
     # The optimum's score is the statistic of a Monte Carlo run of that configuration.
     config = dataclasses.replace(table1.case(1), filling_time=report['t_f_s'])
-    plan = mc.Plan(config=config, dispersions=tuple(dispersions), n=12, seed=3,
-                   release_altitude=300.0, dt=0.05,
+    plan = mc.Plan(config=config, dispersions=tuple(dispersions), n=12, seed=3, dt=0.05,
                    t_end=mc.drops.fall_bound(table1.case(1), 300.0),
-                   flight=dict(mc.scanning.FLIGHT_DEFAULTS))
+                   scenario=Scenario(release_altitude=300.0))
     chunk = mc.run_chunk(plan, 0, 12)
     loss = np.where(np.isfinite(chunk.altitude_loss), chunk.altitude_loss, np.inf)
     assert report['value'] == float(np.percentile(loss, 95.0, method='inverted_cdf'))

@@ -12,9 +12,7 @@ import json
 import math
 
 from para2body_ros.physics.errors import ConfigFileError
-
-MAP_EXTENT_M = 1.0e6
-"""Largest |east| or |north| of the mean point, and largest semi-axis, in m."""
+from para2body_ros.physics.scenario import MAP_EXTENT_M  # |east|, |north|, semi-axes at most
 
 
 @dataclasses.dataclass(frozen=True)

@@ -25,15 +25,13 @@ import math
 import numbers
 import re
 
-from para2body_ros.physics import FIELDS, MOMENTUM_FORMS, table1
-from para2body_ros.physics.units import FT
+from para2body_ros.physics import FIELDS, MOMENTUM_FORMS, scenario, table1
 from para2body_ros.physics.wind import build_wind, TURBULENCE_LEVELS
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.parameter import Parameter
 
-DEFAULT_RELEASE_ALTITUDE_M = round(1500.0 * FT, 6)
-"""1500 ft, the default altitude of the aircraft at the start of a run: 457.2 m, rounded to the
-micrometre so that it reads back as printed (1500 * 0.3048 is 457.20000000000005 in binary)."""
+DEFAULT_RELEASE_ALTITUDE_M = scenario.DEFAULT_RELEASE_ALTITUDE_M
+"""1500 ft, the default altitude of the aircraft at the start of a run (the scene's: 457.2 m)."""
 
 CLOCK_MODES = ('own', 'follow')
 """``clock_mode`` values: publish ``/clock`` (own), or step with an external one (follow)."""
@@ -149,10 +147,10 @@ RUN_PARAMS = (
 )
 """Parameters that choose the drop: the Table I case and the altitude."""
 
-ATMOSPHERES = ('constant', 'isa')
+ATMOSPHERES = scenario.ATMOSPHERES
 """``atmosphere`` values: the report's constant density, or the US Standard Atmosphere 1976."""
 
-MAP_EXTENT_M = 1.0e6
+MAP_EXTENT_M = scenario.MAP_EXTENT_M
 """Largest |x| or |y| of a map point parameter (target, aircraft start), in m."""
 
 SCENE_PARAMS = (
@@ -187,10 +185,10 @@ SCENE_PARAMS = (
 WIND_PARAMS = (
     ParamSpec('wind_east', 0.0, 'm/s',
               'east wind (where the air moves to), at all heights or at wind_reference_height',
-              -100.0, 100.0),
+              -scenario.MAX_WIND_MPS, scenario.MAX_WIND_MPS),
     ParamSpec('wind_north', 0.0, 'm/s',
               'north wind (where the air moves to), at all heights or at '
-              'wind_reference_height', -100.0, 100.0),
+              'wind_reference_height', -scenario.MAX_WIND_MPS, scenario.MAX_WIND_MPS),
     ParamSpec('wind_profile_file', '', '',
               'wind profile file (CSV or YAML: altitude_m,east_mps,north_mps or '
               "altitude_m,speed_mps,from_deg), added to the wind; '' for none"),

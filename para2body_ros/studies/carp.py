@@ -12,29 +12,19 @@ import json
 import math
 import sys
 
+from . import options
 from . import scans as scanning
 from .. import cli
-from ..physics import InvalidConfigError, Para2BodyError, SimulationError, table1
+from ..physics import InvalidConfigError, Para2BodyError, scenario, SimulationError, table1
 from ..physics.carp import compute_carp, DEFAULT_DT
 from ..physics.config import MOMENTUM_FORMS
-from ..physics.geodesy import LocalTangentPlane
-from ..physics.units import FT
-from ..physics.wind import build_wind, TURBULENCE_LEVELS
+from ..physics.wind import TURBULENCE_LEVELS
 
-DEFAULT_ALTITUDE = round(1500.0 * FT, 6)
-"""The default release altitude, m (1500 ft, as ``sim_node``'s ``release_altitude_m``)."""
+DEFAULT_ALTITUDE = scenario.DEFAULT_RELEASE_ALTITUDE_M
+"""The default release altitude, m (1500 ft, the scene's, as ``sim_node``'s)."""
 
-MAX_ALTITUDE = 1.0e5
-"""The highest release altitude, m (as ``release_altitude_m``)."""
-
-MAP_EXTENT = 1.0e6
+MAP_EXTENT = scenario.MAP_EXTENT_M
 """The largest |x| or |y| of a map point, m (as ``sim_node``'s target and start)."""
-
-MAX_WIND = 100.0
-"""The largest |wind_east| or |wind_north|, m/s (as ``sim_node``)."""
-
-MAX_CUT_DELAY = 1.0e3
-"""The longest reefing-cut delay, s."""
 
 MAX_DT = 1.0
 """The longest step, s (as ``step_size_s``)."""
@@ -61,12 +51,12 @@ def build_parser():
                         help="'paper' or 'conservative' (default paper, or the params file's)")
     aircraft = parser.add_argument_group('aircraft')
     aircraft.add_argument('--altitude', '--release-altitude', dest='altitude', metavar='M',
-                          type=cli.bounded_float(0.0, MAX_ALTITUDE, 'm'), default=None,
+                          type=options.quantity_type('release_altitude_m'), default=None,
                           help='altitude of the aircraft above the drop-zone ground at release, '
                                f"m (default {DEFAULT_ALTITUDE:g}, or the params file's "
                                'release_altitude_m)')
-    aircraft.add_argument('--heading', metavar='RAD', default=None, type=cli.bounded_float(
-                              -2.0 * math.pi, 2.0 * math.pi, 'rad', low_closed=True),
+    aircraft.add_argument('--heading', metavar='RAD', default=None,
+                          type=options.quantity_type('heading'),
                           help='ENU yaw of the air velocity, rad (0 east, pi/2 north; default 0)')
     aircraft.add_argument('--airspeed', metavar='M/S', type=cli.positive_float('m/s'),
                           default=None,
@@ -77,7 +67,7 @@ def build_parser():
     aircraft.add_argument('--aircraft-y', metavar='M', type=_map_coordinate, default=None,
                           help='map y (north) of the aircraft now, m')
     aircraft.add_argument('--reefing-cut-delay', metavar='S', default=None,
-                          type=cli.bounded_float(0.0, MAX_CUT_DELAY, 's', low_closed=True),
+                          type=options.quantity_type('reefing_cut_delay'),
                           help='release to reefing cut, s (default 0: with the release)')
     wind = parser.add_argument_group('wind (planned in its mean)')
     wind.add_argument('--wind-east', metavar='M/S', type=_wind, default=None,
@@ -88,10 +78,10 @@ def build_parser():
                       help='add the wind of a CSV or YAML altitude profile (altitude_m,east_mps,'
                            'north_mps or altitude_m,speed_mps,from_deg)')
     wind.add_argument('--wind-reference-height', metavar='M', default=None,
-                      type=cli.bounded_float(0.0, 1.0e4, 'm'),
+                      type=options.quantity_type('wind_reference_height'),
                       help='height of --wind-east/--wind-north with a shear exponent, m')
     wind.add_argument('--wind-shear-exponent', metavar='ALPHA', default=None,
-                      type=cli.bounded_float(0.0, 1.0, '', low_closed=True),
+                      type=options.quantity_type('wind_shear_exponent'),
                       help='power-law boundary layer exponent (0: the same wind at all heights)')
     wind.add_argument('--turbulence', choices=TURBULENCE_LEVELS, default=None,
                       help='Dryden turbulence: accepted and named in the output, but the CARP '
@@ -108,14 +98,17 @@ def build_parser():
                         type=cli.bounded_float(-180.0, 180.0, 'deg', low_closed=True),
                         help='WGS-84 longitude of the target, deg')
     target.add_argument('--drop-zone-latitude', metavar='DEG', default=None,
-                        type=cli.bounded_float(-90.0, 90.0, 'deg', low_closed=True),
-                        help='WGS-84 latitude of the map origin, deg (default 0)')
+                        type=options.quantity_type('drop_zone_latitude'),
+                        help='WGS-84 latitude of the map origin, deg (default '
+                             f"{scenario.default('drop_zone_latitude'):g})")
     target.add_argument('--drop-zone-longitude', metavar='DEG', default=None,
-                        type=cli.bounded_float(-180.0, 180.0, 'deg', low_closed=True),
-                        help='WGS-84 longitude of the map origin, deg (default 0)')
+                        type=options.quantity_type('drop_zone_longitude'),
+                        help='WGS-84 longitude of the map origin, deg (default '
+                             f"{scenario.default('drop_zone_longitude'):g})")
     target.add_argument('--drop-zone-elevation', metavar='M', default=None,
-                        type=cli.bounded_float(-500.0, 9000.0, 'm', low_closed=True),
-                        help='ellipsoidal height of the map origin, m (default 0)')
+                        type=options.quantity_type('drop_zone_elevation'),
+                        help='ellipsoidal height of the map origin, m (default '
+                             f"{scenario.default('drop_zone_elevation'):g})")
     parser.add_argument('--dt', type=cli.bounded_float(0.0, MAX_DT, 's'), default=DEFAULT_DT,
                         help=f'step of the planning drop, s (default {DEFAULT_DT:g})')
     parser.add_argument('--json', action='store_true',
@@ -123,15 +116,8 @@ def build_parser():
     return parser
 
 
-_map_coordinate = cli.bounded_float(-MAP_EXTENT, MAP_EXTENT, 'm', low_closed=True)
-_wind = cli.bounded_float(-MAX_WIND, MAX_WIND, 'm/s', low_closed=True)
-
-DEFAULTS = {'altitude': DEFAULT_ALTITUDE, 'heading': 0.0, 'reefing_cut_delay': 0.0,
-            'wind_east': 0.0, 'wind_north': 0.0, 'wind_profile': None,
-            'wind_reference_height': 10.0, 'wind_shear_exponent': 0.0, 'turbulence': 'none',
-            'target_x': None, 'target_y': None, 'drop_zone_latitude': 0.0,
-            'drop_zone_longitude': 0.0, 'drop_zone_elevation': 0.0}
-"""The options' values when neither the command line nor a params file gives them."""
+_map_coordinate = options.quantity_type('target_x')
+_wind = options.quantity_type('wind_east')
 
 SCENE_KEYS = {'release_altitude_m': 'altitude', 'heading': 'heading',
               'reefing_cut_delay': 'reefing_cut_delay', 'wind_east': 'wind_east',
@@ -144,6 +130,11 @@ SCENE_KEYS = {'release_altitude_m': 'altitude', 'heading': 'heading',
               'drop_zone_elevation': 'drop_zone_elevation'}
 """The parameters of a sim_node or carp_release params file that give an option's default
 (``{parameter: option dest}``): one file describes the drop to the nodes and to ``carp``."""
+
+DEFAULTS = {dest: scenario.DEFAULT.parameters()[key] for key, dest in SCENE_KEYS.items()}
+DEFAULTS.update(wind_profile=None, target_x=None, target_y=None)
+"""The options' values when neither the command line nor a params file gives them: the
+default scene's (:data:`~.physics.scenario.DEFAULT`; no target: the map origin)."""
 
 
 def _scene_defaults(parser, args):
@@ -320,29 +311,49 @@ def format_text(record):
     return '\n'.join(lines)
 
 
+def scene_of(parser, args):
+    """
+    Return the :class:`~.physics.scenario.Scenario` of the options and the aircraft's position.
+
+    The options are complete (:func:`_scene_defaults`); the aircraft's position now, when
+    given, is the scene's aircraft start (``None`` when not given: no release time).
+    """
+    zone = scenario.DropZone(args.drop_zone_latitude, args.drop_zone_longitude,
+                             args.drop_zone_elevation)
+    target = _target(parser, args, zone.plane())
+    aircraft = (args.aircraft_x, args.aircraft_y)
+    if (aircraft[0] is None) != (aircraft[1] is None):
+        parser.error('--aircraft-x and --aircraft-y go together: give both')
+    try:
+        wind = scenario.WindSettings(args.wind_east, args.wind_north, args.wind_reference_height,
+                                     args.wind_shear_exponent, args.wind_profile or '',
+                                     args.turbulence)
+        scene = scenario.Scenario(
+            heading=args.heading, release_altitude=args.altitude, target=target, wind=wind,
+            drop_zone=zone, cut_delays=(args.reefing_cut_delay,),
+            aircraft_start=scenario.DEFAULT.aircraft_start if aircraft[0] is None else aircraft)
+    except InvalidConfigError as error:
+        parser.error(str(error))
+    return scene, None if aircraft[0] is None else scene.aircraft_start
+
+
 def main(argv=None):
     """Run the command line; return the exit status."""
     parser = build_parser()
     args = parser.parse_args(argv)
     case, config = _configuration(parser, args)
     _scene_defaults(parser, args)
-    plane = LocalTangentPlane((args.drop_zone_latitude, args.drop_zone_longitude,
-                               args.drop_zone_elevation))
-    target = _target(parser, args, plane)
-    aircraft = (args.aircraft_x, args.aircraft_y)
-    if (aircraft[0] is None) != (aircraft[1] is None):
-        parser.error('--aircraft-x and --aircraft-y go together: give both')
+    scene, aircraft = scene_of(parser, args)
+    plane = scene.drop_zone.plane()
     try:
-        wind = build_wind(args.wind_east, args.wind_north,
-                          reference_height_m=args.wind_reference_height,
-                          shear_exponent=args.wind_shear_exponent,
-                          profile_file=args.wind_profile or '', turbulence=args.turbulence)
+        wind = scene.wind.model()
     except InvalidConfigError as error:
         parser.error(f'--wind-profile: {error}' if args.wind_profile else str(error))
     try:
-        plan = compute_carp(config, wind, altitude=args.altitude, heading=args.heading,
-                            target=target, aircraft=None if aircraft[0] is None else aircraft,
-                            cut_delay=args.reefing_cut_delay, dt=args.dt)
+        plan = compute_carp(config, wind, altitude=scene.release_altitude, heading=scene.heading,
+                            target=scene.aimed_at, aircraft=aircraft,
+                            cut_delay=scene.cut_delay, atmosphere=scene.atmosphere_model(),
+                            dt=args.dt)
     except SimulationError as error:
         print(f'carp: error: the planning drop failed: {error.reason} at t = {error.t:.3f} s',
               file=sys.stderr)

@@ -18,6 +18,8 @@ from . import scans as scanning
 from ..physics import EventKind, Para2BodyError, SimulationError
 from ..physics.batch import step_count
 from ..physics.dynamics import tension
+from ..physics.scenario import DEFAULT as DEFAULT_SCENARIO
+from ..physics.scenario import Scenario
 from ..physics.spatial import SpatialSimulator
 from ..physics.summary import classify
 from ..physics.units import FT, LBF
@@ -46,21 +48,37 @@ class DropPlan:
     What every drop of a sweep shares.
 
     :ivar dt: the fixed step, s.
-    :ivar release_altitude: the release point's height above the ground plane, m.
+    :ivar scenario: the :class:`~.physics.scenario.Scenario` of every drop: its release
+        altitude, target (``map``, whose origin is the release point), wind profile file and
+        turbulence level; each grid point's flight fields (heading, wind) replace its own.
     :ivar t_end: the bound of every run, s; ``None``: each run's :func:`fall_bound`.
-    :ivar target: the target (east, north) relative to the release point, m, or ``None``.
-    :ivar profile_file: a wind profile file added to each run's wind ('' for none).
-    :ivar turbulence: the Dryden turbulence level ('none', 'light', 'moderate', 'severe').
     :ivar state_time: the time of the state each object reports (``state_5s``), s.
     """
 
     dt: float
-    release_altitude: float
+    scenario: Scenario = DEFAULT_SCENARIO
     t_end: object = None
-    target: object = None
-    profile_file: str = ''
-    turbulence: str = 'none'
     state_time: float = 5.0
+
+    @property
+    def release_altitude(self):
+        """Return the release point's height above the ground plane, m."""
+        return self.scenario.release_altitude
+
+    @property
+    def target(self):
+        """Return the target (x, y) in ``map``, m, or ``None``."""
+        return self.scenario.target
+
+    @property
+    def profile_file(self):
+        """Return the wind profile file added to each run's wind ('' for none)."""
+        return self.scenario.wind.profile_file
+
+    @property
+    def turbulence(self):
+        """Return the Dryden turbulence level ('none', 'light', 'moderate', 'severe')."""
+        return self.scenario.wind.turbulence
 
 
 def fall_bound(config, release_altitude):

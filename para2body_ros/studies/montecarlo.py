@@ -13,6 +13,7 @@ README, "Monte Carlo dispersion"; doc/physics.md, "Monte Carlo: dispersions and 
 import csv
 import dataclasses
 from dataclasses import dataclass
+import functools
 import json
 import math
 import os
@@ -20,12 +21,14 @@ import sys
 
 import numpy as np
 
-from . import cluster, drops, streaming
+from . import cluster, drops, options, streaming
 from . import dispersions as disp
 from . import scans as scanning
 from .. import cli
 from ..physics import InvalidConfigError, table1
 from ..physics.geodesy import LocalTangentPlane
+from ..physics.scenario import DEFAULT as DEFAULT_SCENARIO
+from ..physics.scenario import DEFAULT_RELEASE_ALTITUDE_M, Scenario, WindSettings
 from ..physics.spatial import air_direction
 from ..physics.units import FT, LBF
 from ..physics.wind import DrydenTurbulence, read_profile_rows, TURBULENCE_LEVELS, W20_HEIGHT_M
@@ -38,11 +41,11 @@ WIDEST_CHUNK = 5000
 up to a few thousand (numpy's per-call overhead is spread over more drops), and a chunk's
 arrays stay small (README, "Monte Carlo dispersion")."""
 
-DEFAULT_RELEASE_ALTITUDE = 457.2
-"""The default ``--release-altitude``, m (1500 ft)."""
+DEFAULT_RELEASE_ALTITUDE = DEFAULT_RELEASE_ALTITUDE_M
+"""The default ``--release-altitude``, m (1500 ft, the scene's)."""
 
-DEFAULT_DROP_ZONE = (42.28, -71.36)
-"""The default drop zone origin (latitude, longitude), deg: near Natick, Massachusetts."""
+DEFAULT_DROP_ZONE = (DEFAULT_SCENARIO.drop_zone.latitude, DEFAULT_SCENARIO.drop_zone.longitude)
+"""The default drop zone origin (latitude, longitude), deg: the scene's, as every tool's."""
 
 TURBULENCE_WINDOW_S = 3600.0
 """Each drop enters the shared gust history at its own time, uniform in [0, this), s."""
@@ -67,11 +70,11 @@ class Plan:
     :ivar config: the nominal :class:`~..physics.config.AirdropConfig`.
     :ivar dispersions: the :class:`.dispersions.Dispersion` list.
     :ivar n: the number of drops; ``seed`` the master seed.
-    :ivar release_altitude: m above the ground plane; ``dt``, ``t_end`` in s.
-    :ivar flight: nominal flight fields (:data:`.scans.FLIGHT_DEFAULTS` keys, SI).
-    :ivar profile_rows: the wind profile's rows, or ``None``.
-    :ivar turbulence: the Dryden level; ``turbulence_seed`` its gust history's seed.
-    :ivar target: the target (east, north) in ``map``, m, or ``None``.
+    :ivar dt: the step, s; ``t_end`` the bound of every drop, s.
+    :ivar scenario: the nominal :class:`~..physics.scenario.Scenario`: release altitude,
+        heading, wind (its turbulence level and the seed of the shared gust history), target
+        (``map``, whose origin is the nominal release point), drop zone.
+    :ivar profile_rows: the rows of the scene's wind profile (read once, here), or ``None``.
     :ivar case: the Table I case the configuration comes from (``None``: none), for the output.
     """
 
@@ -79,15 +82,36 @@ class Plan:
     dispersions: tuple
     n: int
     seed: int
-    release_altitude: float
     dt: float
     t_end: float
-    flight: dict
+    scenario: Scenario = DEFAULT_SCENARIO
     profile_rows: object = None
-    turbulence: str = 'none'
-    turbulence_seed: int = 0
-    target: object = None
     case: object = None
+
+    @property
+    def release_altitude(self):
+        """Return the nominal release altitude above the ground plane, m."""
+        return self.scenario.release_altitude
+
+    @property
+    def target(self):
+        """Return the target (x, y) in ``map``, m, or ``None``."""
+        return self.scenario.target
+
+    @property
+    def turbulence(self):
+        """Return the Dryden turbulence level."""
+        return self.scenario.wind.turbulence
+
+    @property
+    def turbulence_seed(self):
+        """Return the seed of the gust history the drops share."""
+        return self.scenario.wind.turbulence_seed
+
+    @functools.cached_property
+    def flight(self):
+        """Return the nominal flight fields (:data:`.scans.FLIGHT_DEFAULTS` keys, SI)."""
+        return scanning.flight_of(self.scenario)
 
     @property
     def drawn_names(self):
@@ -763,7 +787,7 @@ def build_parser():
                         help='start from a ROS params file of sim_node or a YAML of SI fields '
                              'instead of --cases')
     parser.add_argument('--release-altitude', metavar='M',
-                        type=cli.bounded_float(0.0, 1.0e5, 'm'),
+                        type=options.quantity_type('release_altitude_m'),
                         default=DEFAULT_RELEASE_ALTITUDE,
                         help=f'release height above the ground, m (default '
                              f'{DEFAULT_RELEASE_ALTITUDE:g})')
@@ -780,24 +804,24 @@ def build_parser():
     parser.add_argument('--wind-profile', metavar='FILE',
                         help='a CSV or YAML wind profile (altitude_m,east_mps,north_mps or '
                              'altitude_m,speed_mps,from_deg)')
-    parser.add_argument('--wind-east', type=cli.bounded_float(-100.0, 100.0, 'm/s',
-                                                              low_closed=True), default=0.0,
-                        metavar='M/S', help='nominal constant wind, east component (default 0)')
-    parser.add_argument('--wind-north', type=cli.bounded_float(-100.0, 100.0, 'm/s',
-                                                               low_closed=True), default=0.0,
-                        metavar='M/S', help='nominal constant wind, north component (default 0)')
-    parser.add_argument('--heading', type=cli.bounded_float(-2 * math.pi, 2 * math.pi, 'rad',
-                                                            low_closed=True), default=0.0,
-                        metavar='RAD', help='ENU yaw of the track (default 0: east)')
+    parser.add_argument('--wind-east', type=options.quantity_type('wind_east'),
+                        default=DEFAULT_SCENARIO.wind.east, metavar='M/S',
+                        help='nominal constant wind, east component (default 0)')
+    parser.add_argument('--wind-north', type=options.quantity_type('wind_north'),
+                        default=DEFAULT_SCENARIO.wind.north, metavar='M/S',
+                        help='nominal constant wind, north component (default 0)')
+    parser.add_argument('--heading', type=options.quantity_type('heading'),
+                        default=DEFAULT_SCENARIO.heading, metavar='RAD',
+                        help='ENU yaw of the track (default 0: east)')
     parser.add_argument('--turbulence', choices=TURBULENCE_LEVELS, default='none',
                         help='Dryden turbulence; each drop enters the gust history at its own '
                              'time (default none)')
-    parser.add_argument('--turbulence-seed', type=cli.integer_in(0, scanning.MAX_SEED),
-                        default=0, help='seed of the shared gust history (default 0)')
-    parser.add_argument('--target-east', type=cli.bounded_float(-1e6, 1e6, 'm', low_closed=True),
+    parser.add_argument('--turbulence-seed', type=options.quantity_type('turbulence_seed'),
+                        default=DEFAULT_SCENARIO.wind.turbulence_seed,
+                        help='seed of the shared gust history (default 0)')
+    parser.add_argument('--target-east', type=options.quantity_type('target_x'),
                         default=None, metavar='M', help='target east of the release point, m')
-    parser.add_argument('--target-north', type=cli.bounded_float(-1e6, 1e6, 'm',
-                                                                 low_closed=True),
+    parser.add_argument('--target-north', type=options.quantity_type('target_y'),
                         default=None, metavar='M', help='target north of the release point, m')
     parser.add_argument('--dt', type=cli.step_size, default=DEFAULT_DT,
                         help=f'integration step, s (default {DEFAULT_DT:g})')
@@ -812,13 +836,12 @@ def build_parser():
                         help='write the impact points and the ellipses as GeoJSON')
     parser.add_argument('--summary', metavar='PATH', help='write the summary as JSON')
     parser.add_argument('--plots', metavar='DIR', help='write the scatter and histograms here')
-    parser.add_argument('--drop-zone-latitude', type=cli.bounded_float(-90.0, 90.0, 'deg',
-                                                                       low_closed=True),
+    parser.add_argument('--drop-zone-latitude', type=options.quantity_type('drop_zone_latitude'),
                         default=DEFAULT_DROP_ZONE[0], metavar='DEG',
                         help=f"latitude of map's origin for --geojson (default "
                              f'{DEFAULT_DROP_ZONE[0]:g})')
-    parser.add_argument('--drop-zone-longitude', type=cli.bounded_float(-180.0, 180.0, 'deg',
-                                                                        low_closed=True),
+    parser.add_argument('--drop-zone-longitude',
+                        type=options.quantity_type('drop_zone_longitude'),
                         default=DEFAULT_DROP_ZONE[1], metavar='DEG',
                         help=f"longitude of map's origin (default {DEFAULT_DROP_ZONE[1]:g})")
     parser.add_argument('--chunk-size', type=cli.positive_int, default=None,
@@ -865,18 +888,25 @@ def _plan(parser, args):
         if d.name in seen:
             parser.error(f'{d.name} is dispersed twice: accepted one distribution per field')
         seen.add(d.name)
-    flight = dict(scanning.FLIGHT_DEFAULTS, wind_east=args.wind_east,
-                  wind_north=args.wind_north, heading=args.heading)
     target = None
     if args.target_east is not None or args.target_north is not None:
         target = (args.target_east or 0.0, args.target_north or 0.0)
+    try:
+        scene = Scenario(
+            heading=args.heading, release_altitude=args.release_altitude, target=target,
+            wind=WindSettings(args.wind_east, args.wind_north,
+                              profile_file=args.wind_profile or '', turbulence=args.turbulence,
+                              turbulence_seed=args.turbulence_seed),
+            drop_zone=dataclasses.replace(DEFAULT_SCENARIO.drop_zone,
+                                          latitude=args.drop_zone_latitude,
+                                          longitude=args.drop_zone_longitude))
+    except InvalidConfigError as error:
+        parser.error(str(error))
     t_end = args.t_end
     if t_end is None:
-        t_end = drops.fall_bound(config, args.release_altitude)
+        t_end = drops.fall_bound(config, scene.release_altitude)
     plan = Plan(config=config, dispersions=tuple(dispersions), n=args.n, seed=args.seed,
-                release_altitude=args.release_altitude, dt=args.dt, t_end=t_end,
-                flight=flight, profile_rows=rows, turbulence=args.turbulence,
-                turbulence_seed=args.turbulence_seed, target=target, case=case)
+                dt=args.dt, t_end=t_end, scenario=scene, profile_rows=rows, case=case)
     try:
         check(plan)
     except disp.DispersionError as error:

@@ -19,10 +19,11 @@ import numpy as np
 
 from . import dispersions as disp
 from . import drops as drop_plans
-from . import montecarlo
+from . import montecarlo, options
 from . import scans as scanning
 from .. import cli
 from ..physics import batch, table1
+from ..physics.scenario import DEFAULT_RELEASE_ALTITUDE_M, Scenario
 from ..physics.units import FT
 
 REFINEMENTS = 3
@@ -195,8 +196,8 @@ def _fly_slice(bounds):
 
 
 def robust(base, t_range, t_step, *, dispersions, samples, seed=0, statistic='p95_z_eq',
-           release_altitude=457.2, l_range=None, l_step=None, dt=0.01, workers=1,
-           refinements=ROBUST_REFINEMENTS, fine_points=ROBUST_FINE_POINTS):
+           release_altitude=DEFAULT_RELEASE_ALTITUDE_M, l_range=None, l_step=None, dt=0.01,
+           workers=1, refinements=ROBUST_REFINEMENTS, fine_points=ROBUST_FINE_POINTS):
     """
     Find the t_f (and l) that minimise ``statistic`` over ``samples`` dispersed drops.
 
@@ -218,6 +219,7 @@ def robust(base, t_range, t_step, *, dispersions, samples, seed=0, statistic='p9
     l_values = ([base.line_length] if l_range is None
                 else cli.inclusive_range(l_range[0], l_range[1], l_step, MAX_COARSE))
     t_end = drop_plans.fall_bound(base, release_altitude)
+    scene = Scenario(release_altitude=release_altitude)
     plans = {}
 
     def plan(length, t):
@@ -225,8 +227,7 @@ def robust(base, t_range, t_step, *, dispersions, samples, seed=0, statistic='p9
         if key not in plans:
             config = dataclasses.replace(base, line_length=length, filling_time=t)
             p = montecarlo.Plan(config=config, dispersions=tuple(dispersions), n=samples,
-                                seed=seed, release_altitude=release_altitude, dt=dt,
-                                t_end=t_end, flight=dict(scanning.FLIGHT_DEFAULTS))
+                                seed=seed, dt=dt, t_end=t_end, scenario=scene)
             montecarlo.check(p)
             plans[key] = p
         return plans[key]
@@ -403,9 +404,11 @@ def build_parser():
                               help='dispersed drops per candidate (default 100)')
     robust_group.add_argument('--seed', type=cli.integer_in(0, 2**63 - 1), default=0,
                               help='master seed of the drops (default 0)')
-    robust_group.add_argument('--release-altitude', type=cli.bounded_float(0.0, 1e5, 'm'),
-                              default=457.2, metavar='M',
-                              help='release height of the drops, m (default 457.2)')
+    robust_group.add_argument('--release-altitude',
+                              type=options.quantity_type('release_altitude_m'),
+                              default=DEFAULT_RELEASE_ALTITUDE_M, metavar='M',
+                              help='release height of the drops, m (default '
+                                   f'{DEFAULT_RELEASE_ALTITUDE_M:g})')
     return parser
 
 

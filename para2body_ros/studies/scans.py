@@ -14,37 +14,41 @@ from .. import cli
 from ..errors import Para2BodyError
 from ..physics import AirdropConfig, FIELDS, InvalidConfigError, table1
 from ..physics.config import FieldSpec
+from ..physics.scenario import DEFAULT as DEFAULT_SCENARIO
+from ..physics.scenario import MAX_TURBULENCE_SEED, QUANTITIES
 from ..physics.units import FT, LBF
 
 MAX_GRID = 1_000_000
 """The largest grid a scan may build."""
 
-MAX_SEED = 2**32 - 1
+MAX_SEED = MAX_TURBULENCE_SEED
 """The largest turbulence seed a scan accepts."""
 
-FLIGHT_FIELDS = {spec.name: spec for spec in (
-    FieldSpec('wind_east', 'm/s', 'wind_east', 'east component of a constant wind, at all '
-              'heights (where the air moves to)', -100.0, 100.0, True, True),
-    FieldSpec('wind_north', 'm/s', 'wind_north', 'north component of a constant wind, at all '
-              'heights (where the air moves to)', -100.0, 100.0, True, True),
-    FieldSpec('heading', 'rad', 'heading', 'ENU yaw of the track (0 east, pi/2 north)',
-              -2.0 * math.pi, 2.0 * math.pi, True, True),
-    FieldSpec('wind_reference_height', 'm', 'wind_reference_height',
-              'height of wind_east, wind_north when wind_shear_exponent is not 0', 0.0,
-              10000.0, False, True),
-    FieldSpec('wind_shear_exponent', '', 'wind_shear_exponent',
-              'power-law exponent of the boundary layer (0: the same wind at all heights)',
-              0.0, 1.0, True, True),
-    FieldSpec('turbulence_seed', '', 'turbulence_seed', 'seed of the Dryden gust history (an '
-              'integer)', 0.0, float(MAX_SEED), True, True),
-)}
-"""Fields of the flight, not of :class:`~.physics.config.AirdropConfig`: the wind and the
-heading, flown by the spatial core (``sweep --to-ground``). SI, no report symbols."""
 
-FLIGHT_DEFAULTS = {'wind_east': 0.0, 'wind_north': 0.0, 'heading': 0.0,
-                   'wind_reference_height': 10.0, 'wind_shear_exponent': 0.0,
-                   'turbulence_seed': 0}
-"""The flight fields' values when not scanned: still air, heading east."""
+def _flight_field(name):
+    q = QUANTITIES[name]
+    return FieldSpec(name, q.unit, name, q.description, q.low, q.high, q.low_closed,
+                     q.high_closed)
+
+
+FLIGHT_FIELDS = {name: _flight_field(name) for name in (
+    'wind_east', 'wind_north', 'heading', 'wind_reference_height', 'wind_shear_exponent',
+    'turbulence_seed')}
+"""Fields of the flight, not of :class:`~.physics.config.AirdropConfig`: the wind and the
+heading, flown by the spatial core (``sweep --to-ground``). SI, no report symbols; units,
+ranges and defaults those of the scene (:data:`~.physics.scenario.QUANTITIES`)."""
+
+
+def flight_of(scene):
+    """Return the flight fields (:data:`FLIGHT_FIELDS` keys) of a :class:`~.physics.Scenario`."""
+    wind = scene.wind
+    return {'wind_east': wind.east, 'wind_north': wind.north, 'heading': scene.heading,
+            'wind_reference_height': wind.reference_height,
+            'wind_shear_exponent': wind.shear_exponent, 'turbulence_seed': wind.turbulence_seed}
+
+
+FLIGHT_DEFAULTS = flight_of(DEFAULT_SCENARIO)
+"""The flight fields' values when not scanned: the default scene's (still air, heading east)."""
 
 _INTEGER_FIELDS = {'turbulence_seed'}
 

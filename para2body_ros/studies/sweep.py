@@ -15,10 +15,10 @@ import time
 
 import numpy as np
 
-from . import cluster, drops
+from . import cluster, drops, options
 from . import scans as scanning
 from .. import cli
-from ..physics import batch, InvalidConfigError, Para2BodyError, Simulator, table1
+from ..physics import batch, InvalidConfigError, Para2BodyError, scenario, Simulator, table1
 from ..physics.config import MOMENTUM_FORMS
 from ..physics.summary import summarize
 from ..physics.units import FT, LBF
@@ -30,14 +30,8 @@ STATE_TIME = 5.0
 T_END = 300.0
 """The default ``--t-end`` of runs to equilibrium, in s."""
 
-DEFAULT_RELEASE_ALTITUDE = 457.2
-"""The default ``--release-altitude``, in m (1500 ft)."""
-
-MAX_RELEASE_ALTITUDE = 1.0e5
-"""The highest ``--release-altitude``, in m (as the node's ``release_altitude_m``)."""
-
-MAX_TARGET_OFFSET = 1.0e6
-"""The farthest target from the release point, in m, along each axis."""
+DEFAULT_RELEASE_ALTITUDE = scenario.DEFAULT_RELEASE_ALTITUDE_M
+"""The default ``--release-altitude``, in m (1500 ft, the scene's)."""
 
 DEFAULT_CHUNK = drops.DEFAULT_CHUNK
 """Configurations (drops) per chunk at most by default: wide enough for the batch engines."""
@@ -121,21 +115,20 @@ def build_parser():
                         help='fly each run from release to the ground plane --release-altitude '
                              'below the release point')
     ground.add_argument('--release-altitude', metavar='M',
-                        type=cli.bounded_float(0.0, MAX_RELEASE_ALTITUDE, 'm'), default=None,
-                        help='height of the release point above the ground, m, in (0, '
-                             f'{MAX_RELEASE_ALTITUDE:g}] (default {DEFAULT_RELEASE_ALTITUDE:g})')
+                        type=options.quantity_type('release_altitude_m'), default=None,
+                        help='height of the release point above the ground, m, in '
+                             f"{scenario.QUANTITIES['release_altitude_m'].accepted()} (default "
+                             f'{DEFAULT_RELEASE_ALTITUDE:g})')
     ground.add_argument('--wind-profile', metavar='FILE',
                         help='add the wind of a CSV or YAML altitude profile (columns '
                              'altitude_m,east_mps,north_mps or altitude_m,speed_mps,from_deg)')
     ground.add_argument('--turbulence', choices=TURBULENCE_LEVELS, default='none',
                         help='add Dryden turbulence of this level (seed: turbulence_seed, '
                              'default 0)')
-    ground.add_argument('--target-east', metavar='M', type=cli.bounded_float(
-                            -MAX_TARGET_OFFSET, MAX_TARGET_OFFSET, 'm', low_closed=True),
+    ground.add_argument('--target-east', metavar='M', type=options.quantity_type('target_x'),
                         default=None, help='target east of the release point, m (adds '
                                            'miss_distance_m; default 0 with --target-north)')
-    ground.add_argument('--target-north', metavar='M', type=cli.bounded_float(
-                            -MAX_TARGET_OFFSET, MAX_TARGET_OFFSET, 'm', low_closed=True),
+    ground.add_argument('--target-north', metavar='M', type=options.quantity_type('target_y'),
                         default=None, help='target north of the release point, m')
     return parser
 
@@ -579,10 +572,10 @@ def _main_ground(parser, args, cases):
     scan_list = _parse_scans(parser, args)
     bases, size = _bases(parser, args, cases, scan_list)
     points = _grid(parser, bases, scan_list)
-    plan = drops.DropPlan(dt=args.dt, release_altitude=args.release_altitude,
-                          t_end=args.t_end, target=target,
-                          profile_file=args.wind_profile or '', turbulence=args.turbulence,
-                          state_time=STATE_TIME)
+    scene = scenario.Scenario(release_altitude=args.release_altitude, target=target,
+                              wind=scenario.WindSettings(profile_file=args.wind_profile or '',
+                                                         turbulence=args.turbulence))
+    plan = drops.DropPlan(dt=args.dt, scenario=scene, t_end=args.t_end, state_time=STATE_TIME)
     bounds = [plan.t_end if plan.t_end is not None
               else drops.fall_bound(p.config, plan.release_altitude) for p in points]
     _check_ground_steps(parser, args, points, bounds)
