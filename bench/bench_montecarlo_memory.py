@@ -20,7 +20,7 @@ import tempfile
 import time
 
 ARGS = ('--cases', '1', '--release-altitude', '40', '--dt', '0.05', '--seed', '3',
-        '--target-east', '60', '--disperse', 'filling_time=normal:10%',
+        '--target-x', '60', '--disperse', 'filling_time=normal:10%',
         '--disperse', 'wind_east=normal:2', '--disperse', 'release_delay_s=normal:0.5',
         '--chunk-size', '10000', '--progress', 'off', '--dask', 'local')
 """The run, but for --n and the outputs."""

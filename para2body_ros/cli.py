@@ -35,6 +35,29 @@ class Parser(argparse.ArgumentParser):
         self.exit(2, f'{self.prog}: error: {" ".join(str(message).split())}\n')
 
 
+class DeprecatedAlias(argparse.Action):
+    """
+    An old spelling of an option, kept for one release: it sets the new option's value.
+
+    Hidden from ``--help``; each use prints one note on stderr naming the spelling to use.
+    Add it as ``add_argument(OLD, dest=NEW_DEST, type=..., action=DeprecatedAlias, use=NEW)``.
+    """
+
+    def __init__(self, option_strings, dest, *, use, note='', **kwargs):
+        """Store into ``dest`` as the option ``use`` does (``note``: added to the message)."""
+        kwargs.setdefault('help', argparse.SUPPRESS)
+        super().__init__(option_strings, dest, **kwargs)
+        self.use = use
+        self.note = note
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        """Set the value and print the one-line note."""
+        note = f' ({self.note})' if self.note else ''
+        print(f'{parser.prog}: note: {option_string} is deprecated and will be removed in the '
+              f'next release: use {self.use}{note}', file=sys.stderr)
+        setattr(namespace, self.dest, values)
+
+
 def brief(text):
     """Return a value as the user wrote it, cut to :data:`SHOWN_CHARS` with its length given."""
     text = str(text).strip()

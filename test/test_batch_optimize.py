@@ -30,7 +30,7 @@ def test_short_line_has_its_optimum_at_the_bounds():
 
 
 def test_cli_prints_the_optimum_and_rejects_bad_bounds():
-    run = subprocess.run([sys.executable, '-m', 'para2body_ros.studies.optimize', '--case', '11',
+    run = subprocess.run([sys.executable, '-m', 'para2body_ros.studies.optimize', '--cases', '11',
                           '--t-f', '4:8', '--step', '0.5', '--dt', '0.02'],
                          capture_output=True, text=True, timeout=120)
     assert run.returncode == 0, run.stderr
@@ -47,7 +47,7 @@ def test_cli_prints_the_optimum_and_rejects_bad_bounds():
 
 
 @pytest.mark.parametrize('args, message', [
-    (['--case', '0'], "argument --case: '0' is out of range: accepted 1 to 58"),
+    (['--cases', '0'], 'argument --cases: case 0 is out of range: accepted 1 to 58'),
     (['--step', '1e-300'], '--t-f 1:30 with --step 1e-300: 2.9e+301 values (step 1e-300): '
                            'accepted at most 100000'),
     (['--line-length', '1:1e9:0.001'], '--line-length: 1e+12 values (step 0.001): accepted at '

@@ -28,7 +28,7 @@ def _one_line_error(result, code=2):
 
 
 def test_json_is_the_library_plan(run_exe):
-    record = _json(run_exe, '--case', '26', '--altitude', '400', '--heading', '0.7',
+    record = _json(run_exe, '--cases', '26', '--release-altitude', '400', '--heading', '0.7',
                    '--wind-east', '-4', '--wind-north', '3', '--target-x', '1200',
                    '--target-y', '-300', '--aircraft-x', '-1500', '--aircraft-y', '-900',
                    '--reefing-cut-delay', '1.5')
@@ -109,10 +109,10 @@ def test_airspeed_changes_the_forward_throw(run_exe):
 
 
 @pytest.mark.parametrize('args, words', [
-    (['--altitude', '0'], "--altitude/--release-altitude: '0' is out of range: accepted (0, "),
+    (['--release-altitude', '0'], "--release-altitude: '0' is out of range: accepted (0, "),
     (['--heading', 'north'], "--heading: 'north' is not a number"),
     (['--wind-east', '150'], "'150' is out of range: accepted [-100, 100] m/s"),
-    (['--case', '59'], "--case: '59' is out of range: accepted 1 to 58"),
+    (['--cases', '59'], '--cases: case 59 is out of range: accepted 1 to 58'),
     (['--set', 'l=abc'], "--set: l: value 'abc' is not a number"),
     (['--set', 'bogus=1'], "--set: unknown field 'bogus'"),
     (['--set', 'wind_east=3'], '--set: wind_east is not a configuration field: give it as '
@@ -122,7 +122,7 @@ def test_airspeed_changes_the_forward_throw(run_exe):
     (['--target-lat', '1'], '--target-lat and --target-lon go together'),
     (['--target-lat', '1', '--target-lon', '1', '--target-x', '3'], 'exclude each other'),
     (['--aircraft-x', '1'], '--aircraft-x and --aircraft-y go together'),
-    (['--case', '2', '--params-file', 'x.yaml'], '--case and --params-file exclude each other'),
+    (['--cases', '2', '--params-file', 'x.yaml'], '--cases and --params-file exclude each other'),
     (['--params-file', 'missing.yaml'], "--params-file: cannot read 'missing.yaml'"),
     (['--wind-profile', 'missing.csv'], '--wind-profile: wind profile missing.csv'),
     (['--reefing-cut-delay', '-1'], "--reefing-cut-delay: '-1' is out of range"),

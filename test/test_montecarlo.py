@@ -28,7 +28,7 @@ DISPERSIONS = ('filling_time=normal:10%', 'wind_north=uniform:-2:2',
                'release_delay_s=normal:0.5', 'line_length=uniform:-5%:5%',
                'reefing_cut_delay_s=uniform:0:1.5')
 COMMON = ('--cases', '1', '--release-altitude', '120', '--seed', '42', '--dt', '0.05',
-          '--turbulence', 'light', '--target-east', '250', '--progress', 'off')
+          '--turbulence', 'light', '--target-x', '250', '--progress', 'off')
 
 
 @pytest.fixture
@@ -543,7 +543,7 @@ def test_the_robust_optimiser_scores_every_candidate_on_the_same_drops(tmp_path)
 def test_optimize_dispersions_on_the_command_line(run_exe, tmp_path):
     path = tmp_path / 'd.yaml'
     path.write_text('filling_time: normal:10%\nwind_north: uniform:-2:2\n')
-    result = run_exe(['optimize', '--case', '1', '--t-f', '3:9', '--step', '3', '--dispersions',
+    result = run_exe(['optimize', '--cases', '1', '--t-f', '3:9', '--step', '3', '--dispersions',
                       path, '--samples', '8', '--release-altitude', '250', '--dt', '0.05',
                       '--statistic', 'cep95', '--json', tmp_path / 'r.json'], timeout=300)
     result.check()
@@ -552,7 +552,7 @@ def test_optimize_dispersions_on_the_command_line(run_exe, tmp_path):
     assert report['statistic'] == 'cep95' and 3.0 <= report['t_f_s'] <= 9.0
     assert math.isfinite(report['value']) and report['value'] > 0.0
     path.write_text('filling_time: uniform:3:5\n')
-    bad = run_exe(['optimize', '--case', '1', '--dispersions', path, '--json',
+    bad = run_exe(['optimize', '--cases', '1', '--dispersions', path, '--json',
                    tmp_path / 'bad.json'])
     assert bad.returncode == 2 and len(bad.stderr.strip().splitlines()) == 1, str(bad)
     assert 'would replace' in bad.stderr and not (tmp_path / 'bad.json').exists()

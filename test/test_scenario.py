@@ -86,7 +86,7 @@ def test_the_parameters_of_the_node_round_trip():
     assert Scenario.from_parameters({'target_x': 3.0}).target == (3.0, 0.0)
     assert Scenario.from_parameters({}).target is None
     assert scene.atmosphere_model().elevation_m == 80.0
-    with pytest.raises(InvalidConfigError, match="reefing_cut = 1 is out of range: accepted a "
+    with pytest.raises(InvalidConfigError, match='reefing_cut = 1 is out of range: accepted a '
                                                  'scene parameter'):
         Scenario.from_parameters({'reefing_cut': 1})
 

@@ -95,7 +95,7 @@ def test_still_air_lands_on_the_track_where_the_planar_run_lands(crosswind):
 def test_heading_turns_the_landing_point_and_a_target_gives_the_miss(tmp_path):
     out = tmp_path / 'heading.jsonl'
     rows = _rows(_sweep('--cases', '1', '--to-ground', '--scan', f'heading=0,{math.pi / 2!r}',
-                        '--target-east', '100', '--target-north', '-20', '--dt', '0.01',
+                        '--target-x', '100', '--target-y', '-20', '--dt', '0.01',
                         '--json', str(out)), out)
     east, north = rows
     distance = east['landing_east_m']
@@ -161,7 +161,7 @@ def test_shear_and_turbulence_are_seeded_and_the_same_on_any_worker_count(tmp_pa
 
 def test_csv_has_the_landing_columns(tmp_path):
     table = tmp_path / 'drops.csv'
-    result = _sweep('--cases', '1,11', '--to-ground', '--dt', '0.01', '--target-north', '0',
+    result = _sweep('--cases', '1,11', '--to-ground', '--dt', '0.01', '--target-y', '0',
                     '--csv', str(table))
     assert result.returncode == 0, result.stderr
     with table.open() as stream:
@@ -255,14 +255,14 @@ def test_bad_profile_files_give_one_line_naming_file_and_row(bad_profiles, profi
      'turbulence_seed = -1 is out of range: accepted the integers 0 to 4294967295'),
     (['--to-ground', '--scan', 'turbulence_seed=4294967296'],
      'turbulence_seed = 4294967296 is out of range: accepted the integers 0 to 4294967295'),
-    (['--to-ground', '--target-east', 'inf'],
-     "argument --target-east: 'inf' is out of range: accepted [-1e+06, 1e+06] m"),
+    (['--to-ground', '--target-x', 'inf'],
+     "argument --target-x: 'inf' is out of range: accepted [-1e+06, 1e+06] m"),
     (['--scan', 'wind_east=5'], '--scan: wind_east is a flight field, which needs --to-ground'),
     (['--scan', 'heading=1', '--cases', '2'], 'heading is a flight field'),
     (['--wind-profile', 'wind.csv'], '--wind-profile needs --to-ground'),
     (['--turbulence', 'light'], '--turbulence needs --to-ground'),
     (['--release-altitude', '100'], '--release-altitude needs --to-ground'),
-    (['--target-north', '5'], '--target-north needs --to-ground'),
+    (['--target-y', '5'], '--target-y needs --to-ground'),
     (['--to-ground', '--workers', '2', '--dask', 'local'],
      'argument --dask: not allowed with argument --workers'),
     (['--to-ground', '--t-end', '3'], '--t-end: 3 s is out of range: accepted [5, inf) s'),
@@ -311,7 +311,7 @@ def _fuzz_args(rng, tmp_path, k):
     if rng.random() < 0.3:
         args += ['--turbulence', rng.choice(['none', 'light', 'severe', 'gusty', ''])]
     if rng.random() < 0.3:
-        args += [rng.choice(['--target-east', '--target-north']), rng.choice(VALUES)]
+        args += [rng.choice(['--target-x', '--target-y']), rng.choice(VALUES)]
     if rng.random() < 0.3:
         path = tmp_path / f'fuzz{k}.{rng.choice(["csv", "yaml", "txt"])}'
         rows = ['altitude_m,east_mps,north_mps', f'0,{rng.choice(VALUES)},0',

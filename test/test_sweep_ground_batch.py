@@ -7,7 +7,7 @@ import pytest
 PROFILE = 'altitude_m,speed_mps,from_deg\n0,2,250\n80,6,270\n200,9,300\n'
 
 GRID = ('--cases', '1,11', '--to-ground', '--release-altitude', '150', '--dt', '0.02',
-        '--turbulence', 'light', '--target-east', '120', '--target-north', '-10',
+        '--turbulence', 'light', '--target-x', '120', '--target-y', '-10',
         '--scan', 'wind_north=-3,2', '--scan', 'heading=0,0.7', '--scan', 'turbulence_seed=0,4',
         '--progress', 'off')
 

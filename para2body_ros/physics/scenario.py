@@ -56,7 +56,6 @@ ATMOSPHERES = ('constant', 'isa')
 """``atmosphere`` values: the report's constant density, or the US Standard Atmosphere 1976."""
 
 
-
 @dataclass(frozen=True)
 class Quantity:
     """

@@ -18,7 +18,6 @@ from .. import cli
 from ..physics import InvalidConfigError, Para2BodyError, scenario, SimulationError, table1
 from ..physics.carp import compute_carp, DEFAULT_DT
 from ..physics.config import MOMENTUM_FORMS
-from ..physics.wind import TURBULENCE_LEVELS
 
 DEFAULT_ALTITUDE = scenario.DEFAULT_RELEASE_ALTITUDE_M
 """The default release altitude, m (1500 ft, the scene's, as ``sim_node``'s)."""
@@ -37,78 +36,43 @@ def build_parser():
         'a target: forward throw, wind drift, time of fall, release time and cross-track offset '
         'of the current track. One drop of the spatial model in the mean wind, no ROS.')
     config = parser.add_argument_group('configuration')
-    config.add_argument('--case', type=cli.integer_in(min(table1.CASES), max(table1.CASES)),
-                        default=None, help='Table I case (default 1)')
+    options.add_cases(config, one=True, old='--case')
     config.add_argument('--params-file', metavar='PATH',
                         help='a ROS params file of sim_node or carp_release (its case, fields '
                              'and the scene: release_altitude_m, heading, wind, target, drop '
                              'zone, reefing_cut_delay, as defaults of the options) or a YAML of '
-                             'SI fields, instead of --case')
+                             'SI fields, instead of --cases')
     config.add_argument('--set', action='append', default=[], metavar='NAME=VALUE',
                         help='set a configuration field: a report symbol (imperial units) or '
                              'an SI field name (SI); repeat for more')
     config.add_argument('--momentum-form', choices=MOMENTUM_FORMS, default=None,
                         help="'paper' or 'conservative' (default paper, or the params file's)")
     aircraft = parser.add_argument_group('aircraft')
-    aircraft.add_argument('--altitude', '--release-altitude', dest='altitude', metavar='M',
-                          type=options.quantity_type('release_altitude_m'), default=None,
-                          help='altitude of the aircraft above the drop-zone ground at release, '
-                               f"m (default {DEFAULT_ALTITUDE:g}, or the params file's "
-                               'release_altitude_m)')
-    aircraft.add_argument('--heading', metavar='RAD', default=None,
-                          type=options.quantity_type('heading'),
-                          help='ENU yaw of the air velocity, rad (0 east, pi/2 north; default 0)')
+    options.add_release_altitude(aircraft, old='--altitude',
+                                 text="the aircraft's altitude above the drop-zone ground at "
+                                      "release, m (or the params file's release_altitude_m)")
+    options.add_heading(aircraft, text='ENU yaw of the air velocity, rad (0 east, pi/2 north; '
+                                       'default 0)')
     aircraft.add_argument('--airspeed', metavar='M/S', type=cli.positive_float('m/s'),
                           default=None,
                           help="airspeed V_a, m/s (default the configuration's aircraft_speed)")
-    aircraft.add_argument('--aircraft-x', metavar='M', type=_map_coordinate, default=None,
+    aircraft.add_argument('--aircraft-x', metavar='M', default=None,
+                          type=options.quantity_type('aircraft_start_x'),
                           help='map x (east) of the aircraft now, m: gives the release time and '
                                'the cross-track offset (with --aircraft-y)')
-    aircraft.add_argument('--aircraft-y', metavar='M', type=_map_coordinate, default=None,
+    aircraft.add_argument('--aircraft-y', metavar='M', default=None,
+                          type=options.quantity_type('aircraft_start_y'),
                           help='map y (north) of the aircraft now, m')
     aircraft.add_argument('--reefing-cut-delay', metavar='S', default=None,
                           type=options.quantity_type('reefing_cut_delay'),
                           help='release to reefing cut, s (default 0: with the release)')
     wind = parser.add_argument_group('wind (planned in its mean)')
-    wind.add_argument('--wind-east', metavar='M/S', type=_wind, default=None,
-                      help='east component of a constant wind (where the air moves to), m/s')
-    wind.add_argument('--wind-north', metavar='M/S', type=_wind, default=None,
-                      help='north component of a constant wind, m/s')
-    wind.add_argument('--wind-profile', metavar='FILE',
-                      help='add the wind of a CSV or YAML altitude profile (altitude_m,east_mps,'
-                           'north_mps or altitude_m,speed_mps,from_deg)')
-    wind.add_argument('--wind-reference-height', metavar='M', default=None,
-                      type=options.quantity_type('wind_reference_height'),
-                      help='height of --wind-east/--wind-north with a shear exponent, m')
-    wind.add_argument('--wind-shear-exponent', metavar='ALPHA', default=None,
-                      type=options.quantity_type('wind_shear_exponent'),
-                      help='power-law boundary layer exponent (0: the same wind at all heights)')
-    wind.add_argument('--turbulence', choices=TURBULENCE_LEVELS, default=None,
-                      help='Dryden turbulence: accepted and named in the output, but the CARP '
-                           'is planned in the mean wind, where turbulence adds nothing')
+    options.add_wind(wind, turbulence_help='Dryden turbulence: accepted and named in the '
+                     'output, but the CARP is planned in the mean wind, where turbulence adds '
+                     'nothing')
     target = parser.add_argument_group('target and drop zone')
-    target.add_argument('--target-x', metavar='M', type=_map_coordinate, default=None,
-                        help='map x (east) of the target, m (default 0)')
-    target.add_argument('--target-y', metavar='M', type=_map_coordinate, default=None,
-                        help='map y (north) of the target, m (default 0)')
-    target.add_argument('--target-lat', metavar='DEG', default=None,
-                        type=cli.bounded_float(-90.0, 90.0, 'deg', low_closed=True),
-                        help='WGS-84 latitude of the target, deg (instead of --target-x/-y)')
-    target.add_argument('--target-lon', metavar='DEG', default=None,
-                        type=cli.bounded_float(-180.0, 180.0, 'deg', low_closed=True),
-                        help='WGS-84 longitude of the target, deg')
-    target.add_argument('--drop-zone-latitude', metavar='DEG', default=None,
-                        type=options.quantity_type('drop_zone_latitude'),
-                        help='WGS-84 latitude of the map origin, deg (default '
-                             f"{scenario.default('drop_zone_latitude'):g})")
-    target.add_argument('--drop-zone-longitude', metavar='DEG', default=None,
-                        type=options.quantity_type('drop_zone_longitude'),
-                        help='WGS-84 longitude of the map origin, deg (default '
-                             f"{scenario.default('drop_zone_longitude'):g})")
-    target.add_argument('--drop-zone-elevation', metavar='M', default=None,
-                        type=options.quantity_type('drop_zone_elevation'),
-                        help='ellipsoidal height of the map origin, m (default '
-                             f"{scenario.default('drop_zone_elevation'):g})")
+    options.add_target(target, geodetic=True, note=' (default 0: the map origin)')
+    options.add_drop_zone(target)
     parser.add_argument('--dt', type=cli.bounded_float(0.0, MAX_DT, 's'), default=DEFAULT_DT,
                         help=f'step of the planning drop, s (default {DEFAULT_DT:g})')
     parser.add_argument('--json', action='store_true',
@@ -116,10 +80,7 @@ def build_parser():
     return parser
 
 
-_map_coordinate = options.quantity_type('target_x')
-_wind = options.quantity_type('wind_east')
-
-SCENE_KEYS = {'release_altitude_m': 'altitude', 'heading': 'heading',
+SCENE_KEYS = {'release_altitude_m': 'release_altitude', 'heading': 'heading',
               'reefing_cut_delay': 'reefing_cut_delay', 'wind_east': 'wind_east',
               'wind_north': 'wind_north', 'wind_profile_file': 'wind_profile',
               'wind_reference_height': 'wind_reference_height',
@@ -171,15 +132,15 @@ def _scene_defaults(parser, args):
 
 def _configuration(parser, args):
     """Return ``(case, config)`` of the configuration options."""
-    if args.params_file and args.case is not None:
-        parser.error('--case and --params-file exclude each other: give one')
+    if args.params_file and args.cases is not None:
+        parser.error('--cases and --params-file exclude each other: give one')
     if args.params_file:
         try:
             case, config = scanning.base_from_params(args.params_file)
         except scanning.ScanError as error:
             parser.error(f'--params-file: {error}')
     else:
-        case = 1 if args.case is None else args.case
+        case = 1 if args.cases is None else args.cases
         config = table1.case(case)
     fields = {}
     for text in args.set:
@@ -202,25 +163,6 @@ def _configuration(parser, args):
         return case, dataclasses.replace(config, **fields)
     except InvalidConfigError as error:
         parser.error(str(error))
-
-
-def _target(parser, args, plane):
-    """Return the target's map point (x, y) from --target-x/-y or --target-lat/-lon."""
-    geodetic = (args.target_lat, args.target_lon)
-    local = (args.target_x, args.target_y)
-    if any(v is not None for v in geodetic):
-        if any(v is not None for v in local):
-            parser.error('--target-lat/--target-lon and --target-x/--target-y exclude each '
-                         'other: give the target one way')
-        if None in geodetic:
-            parser.error('--target-lat and --target-lon go together: give both')
-        x, y, _ = plane.local(*geodetic)
-        if not (abs(x) <= MAP_EXTENT and abs(y) <= MAP_EXTENT):
-            parser.error(f'--target-lat/--target-lon {geodetic[0]:g}, {geodetic[1]:g} deg is '
-                         f'{max(abs(x), abs(y)) / 1e3:.0f} km from the drop-zone origin: '
-                         f'accepted within {MAP_EXTENT / 1e3:g} km along each axis')
-        return x, y
-    return tuple(0.0 if v is None else v for v in local)
 
 
 def plan_record(case, config, args, plan, plane):
@@ -320,7 +262,7 @@ def scene_of(parser, args):
     """
     zone = scenario.DropZone(args.drop_zone_latitude, args.drop_zone_longitude,
                              args.drop_zone_elevation)
-    target = _target(parser, args, zone.plane())
+    target = options.target_of(parser, args, zone.plane())
     aircraft = (args.aircraft_x, args.aircraft_y)
     if (aircraft[0] is None) != (aircraft[1] is None):
         parser.error('--aircraft-x and --aircraft-y go together: give both')
@@ -329,7 +271,8 @@ def scene_of(parser, args):
                                      args.wind_shear_exponent, args.wind_profile or '',
                                      args.turbulence)
         scene = scenario.Scenario(
-            heading=args.heading, release_altitude=args.altitude, target=target, wind=wind,
+            heading=args.heading, release_altitude=args.release_altitude, target=target,
+            wind=wind,
             drop_zone=zone, cut_delays=(args.reefing_cut_delay,),
             aircraft_start=scenario.DEFAULT.aircraft_start if aircraft[0] is None else aircraft)
     except InvalidConfigError as error:

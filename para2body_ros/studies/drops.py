@@ -67,7 +67,7 @@ class DropPlan:
 
     @property
     def target(self):
-        """Return the target (x, y) in ``map``, m, or ``None``."""
+        """Return the target in ``map``, ``(x, y)`` in m, or ``None``."""
         return self.scenario.target
 
     @property

@@ -28,10 +28,10 @@ from .. import cli
 from ..physics import InvalidConfigError, table1
 from ..physics.geodesy import LocalTangentPlane
 from ..physics.scenario import DEFAULT as DEFAULT_SCENARIO
-from ..physics.scenario import DEFAULT_RELEASE_ALTITUDE_M, Scenario, WindSettings
+from ..physics.scenario import DEFAULT_RELEASE_ALTITUDE_M, DropZone, Scenario, WindSettings
 from ..physics.spatial import air_direction
 from ..physics.units import FT, LBF
-from ..physics.wind import DrydenTurbulence, read_profile_rows, TURBULENCE_LEVELS, W20_HEIGHT_M
+from ..physics.wind import DrydenTurbulence, read_profile_rows, W20_HEIGHT_M
 
 DEFAULT_DT = 0.01
 """The default ``--dt``, s: the landing point within a few cm of a 1 ms run (doc/physics.md)."""
@@ -95,7 +95,7 @@ class Plan:
 
     @property
     def target(self):
-        """Return the target (x, y) in ``map``, m, or ``None``."""
+        """Return the target in ``map``, ``(x, y)`` in m, or ``None``."""
         return self.scenario.target
 
     @property
@@ -636,11 +636,12 @@ def geojson_features(summary, impacts, origin, target=None):
     Yield the GeoJSON features: impact points, ellipses, mean point, target, release point.
 
     :param impacts: an iterable of blocks ``(drop, east, north)`` of the landed drops, ``map``.
-    :param origin: the drop zone origin (latitude, longitude), deg (``map``'s origin).
+    :param origin: the drop zone origin (latitude, longitude), deg, and its height above the
+        ellipsoid (m, 0 when not given): ``map``'s origin.
     """
     # The tangent plane of sim_node's NavSatFix topics and of carp: a point lands where the
     # node's fix would put it.
-    plane = LocalTangentPlane((origin[0], origin[1], 0.0))
+    plane = LocalTangentPlane((origin[0], origin[1], origin[2] if len(origin) > 2 else 0.0))
 
     def lonlat(east, north):
         return [[round(lon, 9), round(lat, 9)] for lat, lon, _ in
@@ -781,16 +782,11 @@ def build_parser():
     parser = cli.Parser(prog='montecarlo', description='Fly N drops of one configuration with '
                         'dispersed inputs from release to the ground; report the landing '
                         'dispersion (CEP, ellipses) and the loads. No ROS.')
-    parser.add_argument('--cases', type=cli.integer_in(1, 58), default=None, metavar='N',
-                        help='the Table I case to disperse (default 1)')
+    options.add_cases(parser, one=True)
     parser.add_argument('--params-file', metavar='FILE',
                         help='start from a ROS params file of sim_node or a YAML of SI fields '
                              'instead of --cases')
-    parser.add_argument('--release-altitude', metavar='M',
-                        type=options.quantity_type('release_altitude_m'),
-                        default=DEFAULT_RELEASE_ALTITUDE,
-                        help=f'release height above the ground, m (default '
-                             f'{DEFAULT_RELEASE_ALTITUDE:g})')
+    options.add_release_altitude(parser, default=DEFAULT_RELEASE_ALTITUDE)
     parser.add_argument('--n', type=cli.integer_in(1, MAX_DROPS), default=1000, metavar='COUNT',
                         help='number of drops (default 1000)')
     parser.add_argument('--seed', type=cli.integer_in(0, 2**63 - 1), default=0, metavar='S',
@@ -801,28 +797,15 @@ def build_parser():
                              'nominal); repeat for more fields')
     parser.add_argument('--dispersions', metavar='FILE',
                         help='a YAML file of NAME: DIST (or mappings); --disperse adds to it')
-    parser.add_argument('--wind-profile', metavar='FILE',
-                        help='a CSV or YAML wind profile (altitude_m,east_mps,north_mps or '
-                             'altitude_m,speed_mps,from_deg)')
-    parser.add_argument('--wind-east', type=options.quantity_type('wind_east'),
-                        default=DEFAULT_SCENARIO.wind.east, metavar='M/S',
-                        help='nominal constant wind, east component (default 0)')
-    parser.add_argument('--wind-north', type=options.quantity_type('wind_north'),
-                        default=DEFAULT_SCENARIO.wind.north, metavar='M/S',
-                        help='nominal constant wind, north component (default 0)')
-    parser.add_argument('--heading', type=options.quantity_type('heading'),
-                        default=DEFAULT_SCENARIO.heading, metavar='RAD',
-                        help='ENU yaw of the track (default 0: east)')
-    parser.add_argument('--turbulence', choices=TURBULENCE_LEVELS, default='none',
-                        help='Dryden turbulence; each drop enters the gust history at its own '
-                             'time (default none)')
+    options.add_wind(parser, defaults=True, turbulence_help='Dryden turbulence; each drop '
+                     'enters the gust history at its own time (default none)')
+    options.add_heading(parser, default=DEFAULT_SCENARIO.heading)
     parser.add_argument('--turbulence-seed', type=options.quantity_type('turbulence_seed'),
-                        default=DEFAULT_SCENARIO.wind.turbulence_seed,
+                        default=DEFAULT_SCENARIO.wind.turbulence_seed, metavar='SEED',
                         help='seed of the shared gust history (default 0)')
-    parser.add_argument('--target-east', type=options.quantity_type('target_x'),
-                        default=None, metavar='M', help='target east of the release point, m')
-    parser.add_argument('--target-north', type=options.quantity_type('target_y'),
-                        default=None, metavar='M', help='target north of the release point, m')
+    options.add_target(parser, geodetic=True, old_relative=True,
+                       note=' (the nominal release point is the map origin; adds '
+                            'miss_distance_m and the CEP about the target)')
     parser.add_argument('--dt', type=cli.step_size, default=DEFAULT_DT,
                         help=f'integration step, s (default {DEFAULT_DT:g})')
     parser.add_argument('--t-end', type=cli.positive_float('s'), default=None,
@@ -836,14 +819,7 @@ def build_parser():
                         help='write the impact points and the ellipses as GeoJSON')
     parser.add_argument('--summary', metavar='PATH', help='write the summary as JSON')
     parser.add_argument('--plots', metavar='DIR', help='write the scatter and histograms here')
-    parser.add_argument('--drop-zone-latitude', type=options.quantity_type('drop_zone_latitude'),
-                        default=DEFAULT_DROP_ZONE[0], metavar='DEG',
-                        help=f"latitude of map's origin for --geojson (default "
-                             f'{DEFAULT_DROP_ZONE[0]:g})')
-    parser.add_argument('--drop-zone-longitude',
-                        type=options.quantity_type('drop_zone_longitude'),
-                        default=DEFAULT_DROP_ZONE[1], metavar='DEG',
-                        help=f"longitude of map's origin (default {DEFAULT_DROP_ZONE[1]:g})")
+    options.add_drop_zone(parser, defaults=True, use=', for --geojson and --target-lat/-lon')
     parser.add_argument('--chunk-size', type=cli.positive_int, default=None,
                         help='drops per task (default: two tasks per worker, at most '
                              f'{WIDEST_CHUNK} drops each); the results do not depend on it')
@@ -888,18 +864,16 @@ def _plan(parser, args):
         if d.name in seen:
             parser.error(f'{d.name} is dispersed twice: accepted one distribution per field')
         seen.add(d.name)
-    target = None
-    if args.target_east is not None or args.target_north is not None:
-        target = (args.target_east or 0.0, args.target_north or 0.0)
     try:
+        zone = DropZone(args.drop_zone_latitude, args.drop_zone_longitude,
+                        args.drop_zone_elevation)
         scene = Scenario(
-            heading=args.heading, release_altitude=args.release_altitude, target=target,
-            wind=WindSettings(args.wind_east, args.wind_north,
-                              profile_file=args.wind_profile or '', turbulence=args.turbulence,
-                              turbulence_seed=args.turbulence_seed),
-            drop_zone=dataclasses.replace(DEFAULT_SCENARIO.drop_zone,
-                                          latitude=args.drop_zone_latitude,
-                                          longitude=args.drop_zone_longitude))
+            heading=args.heading, release_altitude=args.release_altitude,
+            target=options.target_of(parser, args, zone.plane()),
+            wind=WindSettings(args.wind_east, args.wind_north, args.wind_reference_height,
+                              args.wind_shear_exponent, profile_file=args.wind_profile or '',
+                              turbulence=args.turbulence, turbulence_seed=args.turbulence_seed),
+            drop_zone=zone)
     except InvalidConfigError as error:
         parser.error(str(error))
     t_end = args.t_end
@@ -1094,7 +1068,7 @@ def _write(args, plan, chunks, outputs, acc, bar, sinks):
             impacts = acc.spool.zipped(Accumulator.POINTS)
             with open(args.geojson, 'w') as stream:
                 write_geojson(stream, summary, impacts,
-                              (args.drop_zone_latitude, args.drop_zone_longitude), plan.target)
+                              dataclasses.astuple(plan.scenario.drop_zone), plan.target)
         if args.plots:
             plot(args.plots, summary, acc, plan.target)
     except OSError as error:

@@ -376,8 +376,7 @@ def build_parser():
     parser = cli.Parser(
         prog='optimize',
         description='The opening time of least altitude loss to equilibrium (scan, then refine).')
-    parser.add_argument('--case', type=cli.integer_in(min(table1.CASES), max(table1.CASES)),
-                        default=None, help='Table I case (default 11)')
+    options.add_cases(parser, one=True, default=11, old='--case')
     parser.add_argument('--params-file', metavar='PATH',
                         help='start from a ROS params file of sim_node or a YAML of SI fields')
     parser.add_argument('--t-f', type=cli.bounds, default=[1.0, 30.0],
@@ -404,11 +403,8 @@ def build_parser():
                               help='dispersed drops per candidate (default 100)')
     robust_group.add_argument('--seed', type=cli.integer_in(0, 2**63 - 1), default=0,
                               help='master seed of the drops (default 0)')
-    robust_group.add_argument('--release-altitude',
-                              type=options.quantity_type('release_altitude_m'),
-                              default=DEFAULT_RELEASE_ALTITUDE_M, metavar='M',
-                              help='release height of the drops, m (default '
-                                   f'{DEFAULT_RELEASE_ALTITUDE_M:g})')
+    options.add_release_altitude(robust_group, default=DEFAULT_RELEASE_ALTITUDE_M,
+                                 text='release height of the drops, m')
     return parser
 
 
@@ -416,8 +412,8 @@ def main(argv=None):
     """Run the command line; return the exit status."""
     parser = build_parser()
     args = parser.parse_args(argv)
-    if args.case is not None and args.params_file:
-        parser.error('--case and --params-file exclude each other: give one')
+    if args.cases is not None and args.params_file:
+        parser.error('--cases and --params-file exclude each other: give one')
     if args.params_file:
         try:
             case, base = scanning.base_from_params(args.params_file)
@@ -425,7 +421,7 @@ def main(argv=None):
             parser.error(f'--params-file: {error}')
         label = f'{args.params_file}' + (f' (case {case})' if case else '')
     else:
-        number = 11 if args.case is None else args.case
+        number = 11 if args.cases is None else args.cases
         base = table1.case(number)
         label = f'case {number}'
     l_range = l_step = None

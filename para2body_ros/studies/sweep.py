@@ -36,45 +36,18 @@ DEFAULT_RELEASE_ALTITUDE = scenario.DEFAULT_RELEASE_ALTITUDE_M
 DEFAULT_CHUNK = drops.DEFAULT_CHUNK
 """Configurations (drops) per chunk at most by default: wide enough for the batch engines."""
 
-_GROUND_ONLY = ('--release-altitude', '--wind-profile', '--turbulence', '--target-east',
-                '--target-north')
+_GROUND_ONLY = ('--release-altitude', '--wind-profile', '--turbulence', '--target-x',
+                '--target-y')
 
 
-def parse_cases(text):
-    """
-    Parse ``all``, ``N``, ``N-M`` and comma lists of them into sorted unique case numbers.
-
-    :raises ValueError: naming the bad item and the accepted range.
-    """
-    if text.strip() == 'all':
-        return list(table1.CASES)
-    cases = set()
-    for item in text.split(','):
-        item = item.strip()
-        try:
-            if '-' in item[1:]:
-                first, last = (int(part) for part in item.split('-', 1))
-                numbers = range(first, last + 1) if first <= last else []
-            else:
-                numbers = [int(item)]
-        except ValueError:
-            raise ValueError(f'case {cli.shown(item)} is not a number: accepted 1 to 58, N-M, '
-                             'or all')
-        if not numbers:
-            raise ValueError(f'case range {cli.shown(item)} is empty: accepted N-M with N <= M')
-        for number in numbers:
-            if number not in table1.CASES:
-                raise ValueError(f'case {cli.brief(number)} is out of range: accepted 1 to 58')
-            cases.add(number)
-    return sorted(cases)
+parse_cases = options.parse_cases
 
 
 def build_parser():
     """Return the command-line parser."""
     parser = cli.Parser(prog='sweep', description='Run Table I cases of the two-body model to '
                         'equilibrium, or scans of its fields, without ROS.')
-    parser.add_argument('--cases', default=None,
-                        help="case numbers: 'all', N, N-M or a comma list (default 1)")
+    options.add_cases(parser, one=False)
     parser.add_argument('--dt', type=cli.step_size, default=1e-3,
                         help='integration step in s (default 0.001)')
     parser.add_argument('--momentum-form', choices=MOMENTUM_FORMS, default=None,
@@ -114,22 +87,15 @@ def build_parser():
     ground.add_argument('--to-ground', action='store_true',
                         help='fly each run from release to the ground plane --release-altitude '
                              'below the release point')
-    ground.add_argument('--release-altitude', metavar='M',
-                        type=options.quantity_type('release_altitude_m'), default=None,
-                        help='height of the release point above the ground, m, in '
-                             f"{scenario.QUANTITIES['release_altitude_m'].accepted()} (default "
-                             f'{DEFAULT_RELEASE_ALTITUDE:g})')
+    options.add_release_altitude(ground, text='height of the release point above the ground, m')
     ground.add_argument('--wind-profile', metavar='FILE',
                         help='add the wind of a CSV or YAML altitude profile (columns '
                              'altitude_m,east_mps,north_mps or altitude_m,speed_mps,from_deg)')
     ground.add_argument('--turbulence', choices=TURBULENCE_LEVELS, default='none',
                         help='add Dryden turbulence of this level (seed: turbulence_seed, '
                              'default 0)')
-    ground.add_argument('--target-east', metavar='M', type=options.quantity_type('target_x'),
-                        default=None, help='target east of the release point, m (adds '
-                                           'miss_distance_m; default 0 with --target-north)')
-    ground.add_argument('--target-north', metavar='M', type=options.quantity_type('target_y'),
-                        default=None, help='target north of the release point, m')
+    options.add_target(ground, old_relative=True,
+                       note=' (the release point is the map origin; adds miss_distance_m)')
     return parser
 
 
@@ -566,9 +532,7 @@ def _main_ground(parser, args, cases):
             ProfileWind.from_file(args.wind_profile)
         except InvalidConfigError as error:
             parser.error(f'--wind-profile: {error}')
-    target = None
-    if args.target_east is not None or args.target_north is not None:
-        target = (args.target_east or 0.0, args.target_north or 0.0)
+    target = options.target_of(parser, args)
     scan_list = _parse_scans(parser, args)
     bases, size = _bases(parser, args, cases, scan_list)
     points = _grid(parser, bases, scan_list)
