@@ -92,3 +92,25 @@ def test_one_command_line_helper_module():
     names = set(_module_names())
     assert 'para2body_ros.cli' in names
     assert not {'para2body_ros.ros.command_line', 'para2body_ros.paths'} & names
+
+
+# The engines' own pools (physics/batch.py, physics/spatial_batch.py) go with the old engines
+# (issue 19, "one flight kernel"); the studies no longer call them with workers.
+_ENGINE_POOLS = {'physics/batch.py', 'physics/spatial_batch.py'}
+
+
+def test_one_module_splits_work_over_processes():
+    """Only studies/cluster.py forks workers or keeps a module-level hand-over (``global``)."""
+    found = set()
+    for path in sorted(PACKAGE_DIR.rglob('*.py')):
+        tree = ast.parse(path.read_text())
+        for node in ast.walk(tree):
+            names = []
+            if isinstance(node, ast.Import):
+                names = [a.name for a in node.names]
+            elif isinstance(node, ast.ImportFrom):
+                names = [node.module or '']
+            if any(n.split('.')[0] in ('multiprocessing', 'concurrent') for n in names) \
+                    or isinstance(node, ast.Global):
+                found.add(path.relative_to(PACKAGE_DIR).as_posix())
+    assert found - _ENGINE_POOLS == {'studies/cluster.py'}, sorted(found)

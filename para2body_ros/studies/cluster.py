@@ -1,13 +1,16 @@
 """
 Where the chunks of a study run: in this process, on forked local processes, or on Dask.
 
-A study (``montecarlo``, ``sweep --scan``) splits its work into wide chunks ``[lo, hi)`` of
-one shared plan and calls ``function(plan, lo, hi)`` for each, a module-level function whose
-result depends only on the plan and the bounds. :func:`run_local` and :func:`run_dask` yield
-the results in chunk order with at most a window of chunks in flight, so a client that writes
-each result and drops it holds a bounded number of them however many chunks there are. The
-same code runs on a LocalCluster (:func:`dask_client` without an address) and on a remote
-scheduler: only the address changes. Dask is imported only by these two functions.
+The one place of the package that splits work over processes. A study (``montecarlo``,
+``sweep``, ``optimize``, ``figures``) splits its work into chunks ``[lo, hi)`` of one shared
+plan, as wide as :func:`chunk_size` says, and calls ``function(plan, lo, hi)`` for each, a
+module-level function whose result depends only on the plan and the bounds (so any chunking,
+worker count and engine gives the same numbers). :class:`Runner` runs them; :func:`run_local`
+and :func:`run_dask` yield the results in chunk order with at most a window of chunks in
+flight, so a client that writes each result and drops it holds a bounded number of them
+however many chunks there are. The same code runs on a LocalCluster (:func:`dask_client`
+without an address) and on a remote scheduler: only the address changes. Dask is imported only
+by these two functions.
 """
 
 import collections
@@ -21,6 +24,40 @@ DASK_TIMEOUT_S = 5.0
 
 LOCAL_DASK_WORKERS = 2
 """Worker processes of the LocalCluster of ``--dask local``."""
+
+
+def chunk_size(total, parallelism, widest):
+    """
+    Return the items per chunk of ``total`` items run ``parallelism`` at a time: the one rule.
+
+    As wide as it can be up to ``widest`` (a wide chunk spreads the engine's per-call cost over
+    more items), with at least two chunks per worker when there are several (so that a worker
+    that finishes early takes the next one instead of waiting for a slower one); one worker
+    takes the items in as few chunks as that allows.
+    """
+    per_worker = 1 if parallelism <= 1 else 2
+    return max(1, min(widest, -(-total // (per_worker * max(1, parallelism)))))
+
+
+def chunk_bounds(total, size):
+    """Return ``[(lo, hi)]`` of consecutive chunks of at most ``size`` of ``total`` items."""
+    return [(lo, min(lo + size, total)) for lo in range(0, total, size)]
+
+
+def interleaved(total, size):
+    """
+    Return ``(order, bounds)``: chunks of at most ``size`` items that take every k-th item.
+
+    Chunk j of k holds items j, j + k, j + 2k ... (positions ``order[lo:hi]`` of its bounds),
+    so that each chunk gets a mix of the short and long runs of a list sorted by kind.
+    """
+    count = -(-total // size) if total else 0
+    order, bounds = [], []
+    for j in range(count):
+        lo = len(order)
+        order.extend(range(j, total, count))
+        bounds.append((lo, len(order)))
+    return order, bounds
 
 
 def _ordered(submit, result, tasks, window):
@@ -188,9 +225,21 @@ class Runner:
             return max(1, sum(self.client.nthreads().values()))
         return self.workers
 
-    def chunk_size(self, total, most):
-        """Return the chunk size for ``total`` items: at most ``most``, one chunk per runner."""
-        return max(1, min(most, -(-total // self.parallelism)))
+    def chunk_size(self, total, widest, given=None):
+        """
+        Return the items per chunk of ``total`` items on this runner (:func:`chunk_size`).
+
+        :param widest: the widest chunk of the default.
+        :param given: the user's chunk size (``--chunk-size``), taken as it is; ``None``: the
+            default.
+        """
+        if given:
+            return int(given)
+        return chunk_size(total, self.parallelism, widest)
+
+    def bounds(self, total, widest, given=None):
+        """Return the chunks ``[(lo, hi)]`` of ``total`` items (:meth:`chunk_size` each)."""
+        return chunk_bounds(total, self.chunk_size(total, widest, given))
 
     def chunks(self, function, plan, bounds, name='chunk'):
         """Yield ``function(plan, lo, hi)`` of each of ``bounds``, in order."""

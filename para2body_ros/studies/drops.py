@@ -447,13 +447,14 @@ def batch_groups(jobs, plan):
 
 
 def fly_all(points, plan, *, workers=1, progress=None, engine='auto',
-            chunk_size=DEFAULT_CHUNK, runner=None):
+            chunk_size=None, runner=None):
     """
     Fly every grid point (:class:`.scans.Point`) to the ground; return their DropResults.
 
     The one place where the engine of the drops is chosen. The drops are grouped by bound and
     gust history (:func:`batch_groups`); ``'batch'`` flies every group on the spatial batch
-    engine in chunks of at most ``chunk_size`` drops (:func:`fly_batch`), ``'single'`` every
+    engine in chunks of ``chunk_size`` drops (``None``: :meth:`.cluster.Runner.chunk_size`, at
+    most :data:`DEFAULT_CHUNK`) (:func:`fly_batch`), ``'single'`` every
     drop on the single-case core (:func:`fly`), ``'auto'`` a group of at least
     :data:`BATCH_MIN_DROPS` drops on the batch engine and a smaller one on the single-case
     core (a batch costs about as much as that many single drops). A drop's engine depends on
@@ -474,9 +475,10 @@ def fly_all(points, plan, *, workers=1, progress=None, engine='auto',
     for key, members in batch_groups(jobs, plan).items():
         batched = key is not None and (engine == 'batch' or (
             engine == 'auto' and len(members) >= BATCH_MIN_DROPS))
-        # The single-case core gains nothing from wide chunks: one drop per local task.
-        most = chunk_size if batched or runner.client is not None else 1
-        size = runner.chunk_size(len(members), most)
+        if batched or runner.client is not None:
+            size = runner.chunk_size(len(members), DEFAULT_CHUNK, chunk_size)
+        else:
+            size = 1  # the single-case core gains nothing from wide chunks: one drop a task
         first = len(order)
         order.extend(members)
         engines.extend(['batch' if batched else 'single'] * len(members))

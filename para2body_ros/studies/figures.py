@@ -13,9 +13,10 @@ import sys
 
 import numpy as np
 
+from . import cluster, scans
 from .scans import ScanError
 from .. import cli
-from ..physics import batch, EventKind, Simulator, table1
+from ..physics import EventKind, Simulator, table1
 from ..physics.units import FT, LBF
 
 FIGURES = ('fig4', 'fig5', 'fig6', 'fig7', 'fig8', 'fig9', 'fig10', 'fig11', 'fig12')
@@ -81,7 +82,9 @@ class Study:
 
     def run(self, configs):
         """Return the batch result of ``configs``."""
-        return batch.run(configs, self.s.dt, t_end=self.s.t_end, workers=self.s.workers)
+        return scans.run_scan(cluster.Runner(self.s.workers),
+                              scans.ScanPlan(list(configs), self.s.dt, self.s.t_end),
+                              name='figures')
 
     def cases(self, numbers):
         """Return per-case records of Table I cases."""

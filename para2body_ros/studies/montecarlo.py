@@ -113,6 +113,28 @@ class Plan:
         """Return the nominal flight fields (:data:`.scans.FLIGHT_DEFAULTS` keys, SI)."""
         return scanning.flight_of(self.scenario)
 
+    @functools.cached_property
+    def gusts(self):
+        """
+        Return the gust model the drops share (``None``: no turbulence), as build_wind sets it.
+
+        Made once per process that holds the plan (a forked worker, a Dask worker's copy): its
+        history depends only on the level, the seed and the axis (drawn lazily, block by block,
+        from the seed), so the chunks of one process share it and each drop gets the gusts a
+        new model would give it.
+        """
+        if self.turbulence == 'none':
+            return None
+        from ..physics.wind_ensemble import WindEnsemble
+        f = self.flight
+        nominal = WindEnsemble([f['wind_east']], [f['wind_north']],
+                               shear_exponent=[f['wind_shear_exponent']],
+                               reference_height=[f['wind_reference_height']],
+                               profile_rows=self.profile_rows)
+        east, north, _ = nominal.member(0).mean_velocity(W20_HEIGHT_M)
+        axis = math.atan2(north, east) if east != 0.0 or north != 0.0 else 0.0
+        return DrydenTurbulence(self.turbulence, self.turbulence_seed, axis_yaw_rad=axis)
+
     @property
     def drawn_names(self):
         """Return the names of the inputs each drop draws, in output order."""
@@ -150,30 +172,9 @@ def draw(plan, drop):
     return out
 
 
-_GUSTS = {}
-"""This process's gust models, by (level, seed, axis): each generates its history once."""
-
-
 def _turbulence(plan):
-    """Return the gust model the drops share (``None``: no turbulence), as build_wind sets it."""
-    if plan.turbulence == 'none':
-        return None
-    from ..physics.wind_ensemble import WindEnsemble
-    f = plan.flight
-    nominal = WindEnsemble([f['wind_east']], [f['wind_north']],
-                           shear_exponent=[f['wind_shear_exponent']],
-                           reference_height=[f['wind_reference_height']],
-                           profile_rows=plan.profile_rows)
-    east, north, _ = nominal.member(0).mean_velocity(W20_HEIGHT_M)
-    axis = math.atan2(north, east) if east != 0.0 or north != 0.0 else 0.0
-    key = (plan.turbulence, plan.turbulence_seed, axis)
-    if key not in _GUSTS:
-        # The history depends only on the key (drawn lazily, block by block, from the seed), so
-        # a model shared by this process's chunks gives each drop the gusts a new one would.
-        _GUSTS.clear()
-        _GUSTS[key] = DrydenTurbulence(plan.turbulence, plan.turbulence_seed,
-                                       axis_yaw_rad=axis)
-    return _GUSTS[key]
+    """Return the gust model the drops share (``None``: no turbulence): :attr:`Plan.gusts`."""
+    return plan.gusts
 
 
 def _ensemble(plan, inputs, turbulence):
@@ -402,21 +403,12 @@ def columns(plan):
 
 # Running the chunks.
 
-def chunk_bounds(n, chunk_size):
-    """Return ``[(lo, hi)]`` of consecutive chunks of at most ``chunk_size`` drops."""
-    return [(lo, min(lo + chunk_size, n)) for lo in range(0, n, chunk_size)]
+chunk_bounds = cluster.chunk_bounds
 
 
 def default_chunk_size(n, workers):
-    """
-    Return the drops per task of ``n`` drops on ``workers`` workers when none is given.
-
-    As wide as it can be up to :data:`WIDEST_CHUNK`, with at least two tasks per worker when
-    there are several (so that a worker that finishes early takes the next one instead of
-    waiting for a slower one); one worker takes the drops in as few tasks as that allows.
-    """
-    per_worker = 1 if workers <= 1 else 2
-    return max(1, min(WIDEST_CHUNK, -(-n // (per_worker * max(1, workers)))))
+    """Return the drops per task of ``n`` drops on ``workers`` workers (the runner's rule)."""
+    return cluster.chunk_size(n, workers, WIDEST_CHUNK)
 
 
 def run_local(plan, bounds, workers=1):
@@ -976,7 +968,7 @@ def main(argv=None):
         print(f'montecarlo: error: --dask-scheduler: {error}', file=sys.stderr)
         return 2
     try:
-        bounds = _bounds(plan, args, runner.parallelism)
+        bounds = _bounds(plan, args, runner)
         chunks = runner.chunks(run_chunk, plan, bounds, 'montecarlo')
         return _stream(args, plan, chunks, outputs)
     finally:
@@ -988,10 +980,9 @@ def main(argv=None):
         runner.__exit__(None, None, None)
 
 
-def _bounds(plan, args, workers):
+def _bounds(plan, args, runner):
     """Return the chunks of the run: ``--chunk-size`` drops each, or the default width."""
-    size = args.chunk_size or default_chunk_size(plan.n, workers)
-    return chunk_bounds(plan.n, size)
+    return runner.bounds(plan.n, WIDEST_CHUNK, args.chunk_size)
 
 
 def _discard(outputs, args):

@@ -11,18 +11,17 @@ percentile of the altitude loss, or CEP95) over the same dispersed drops (:func:
 import dataclasses
 import json
 import math
-import multiprocessing
 import sys
 import types
 
 import numpy as np
 
+from . import cluster, montecarlo, options
 from . import dispersions as disp
 from . import drops as drop_plans
-from . import montecarlo, options
 from . import scans as scanning
 from .. import cli
-from ..physics import batch, table1
+from ..physics import table1
 from ..physics.scenario import DEFAULT_RELEASE_ALTITUDE_M, Scenario
 from ..physics.units import FT
 
@@ -40,7 +39,8 @@ T_END = 300.0
 
 
 def _losses(configs, dt, t_end, workers):
-    result = batch.run(configs, dt, t_end=t_end, workers=workers)
+    result = scanning.run_scan(cluster.Runner(workers), scanning.ScanPlan(configs, dt, t_end),
+                               name='optimize')
     loss = result.altitude_loss
     return np.where(np.isnan(loss), np.inf, loss), result
 
@@ -172,10 +172,6 @@ def score(chunk, statistic):
     return float(np.percentile(values, q, method='inverted_cdf'))
 
 
-_SHARED = None
-"""What forked workers inherit: the drops of a robust evaluation."""
-
-
 def check_dispersions(dispersions):
     """
     Refuse a dispersion that would replace the candidates' t_f or l instead of scattering it.
@@ -190,9 +186,9 @@ def check_dispersions(dispersions):
                 'normal or a relative (%) dispersion of it')
 
 
-def _fly_slice(bounds):
-    lo, hi = bounds
-    return montecarlo.fly(_SHARED[lo:hi])
+def fly_items(items, lo, hi):
+    """Draw and fly the drops ``items[lo:hi]`` (``(plan, drop)`` pairs); a chunk task."""
+    return montecarlo.fly(items[lo:hi])
 
 
 def robust(base, t_range, t_step, *, dispersions, samples, seed=0, statistic='p95_z_eq',
@@ -232,27 +228,16 @@ def robust(base, t_range, t_step, *, dispersions, samples, seed=0, statistic='p9
             plans[key] = p
         return plans[key]
 
+    runner = cluster.Runner(workers)
+
     def evaluate(pairs):
-        global _SHARED
+        # Every candidate's drops, in chunks of the runner's rule; a candidate's drops may fall
+        # in two chunks, whose arrays are joined before it is scored.
         items = [(plan(length, t), i) for length, t in pairs for i in range(samples)]
-        size = -(-len(items) // max(1, workers))
-        bounds = [(lo, min(lo + size, len(items))) for lo in range(0, len(items), size)]
-        if workers > 1 and len(bounds) > 1:
-            _SHARED = items
-            try:
-                with multiprocessing.get_context('fork').Pool(len(bounds)) as pool:
-                    parts = pool.map(_fly_slice, bounds)
-            finally:
-                _SHARED = None
-        else:
-            parts = [montecarlo.fly(items[lo:hi]) for lo, hi in bounds]
-        out = []
-        for c in range(len(pairs)):
-            lo, hi = c * samples, (c + 1) * samples
-            part = next(p for p, (a, b) in zip(parts, bounds) if a <= lo < b)
-            offset = next(a for a, b in bounds if a <= lo < b)
-            out.append(score(_slice(part, lo - offset, hi - offset), statistic))
-        return out
+        bounds = runner.bounds(len(items), montecarlo.WIDEST_CHUNK)
+        whole = _joined(list(runner.chunks(fly_items, items, bounds, 'optimize')))
+        return [score(_slice(whole, c * samples, (c + 1) * samples), statistic)
+                for c in range(len(pairs))]
 
     coarse_pairs = [(length, t) for length in l_values for t in t_values]
     coarse = evaluate(coarse_pairs)
@@ -294,12 +279,18 @@ def robust(base, t_range, t_step, *, dispersions, samples, seed=0, statistic='p9
     }
 
 
+def _joined(chunks):
+    """Return the arrays :func:`score` reads of consecutive chunks, joined."""
+    return types.SimpleNamespace(**{name: np.concatenate([getattr(c, name) for c in chunks])
+                                    for name in _SCORED})
+
+
+_SCORED = ('status', 'altitude_loss', 'peak_tension', 'east', 'north')
+
+
 def _slice(chunk, lo, hi):
     """Return the drops ``lo`` to ``hi - 1`` of a chunk (only the arrays :func:`score` reads)."""
-    return types.SimpleNamespace(
-        status=chunk.status[lo:hi], altitude_loss=chunk.altitude_loss[lo:hi],
-        peak_tension=chunk.peak_tension[lo:hi], east=chunk.east[lo:hi],
-        north=chunk.north[lo:hi])
+    return types.SimpleNamespace(**{name: getattr(chunk, name)[lo:hi] for name in _SCORED})
 
 
 def format_robust(label, report):

@@ -13,12 +13,10 @@ import os
 import sys
 import time
 
-import numpy as np
-
 from . import cluster, drops, options
 from . import scans as scanning
 from .. import cli
-from ..physics import batch, InvalidConfigError, Para2BodyError, scenario, Simulator, table1
+from ..physics import InvalidConfigError, Para2BodyError, scenario, Simulator, table1
 from ..physics.config import MOMENTUM_FORMS
 from ..physics.summary import summarize
 from ..physics.units import FT, LBF
@@ -34,7 +32,8 @@ DEFAULT_RELEASE_ALTITUDE = scenario.DEFAULT_RELEASE_ALTITUDE_M
 """The default ``--release-altitude``, in m (1500 ft, the scene's)."""
 
 DEFAULT_CHUNK = drops.DEFAULT_CHUNK
-"""Configurations (drops) per chunk at most by default: wide enough for the batch engines."""
+"""Configurations (drops) per chunk at most by default: wide enough for the batch engines
+(:func:`.cluster.chunk_size`: two chunks per worker up to this width)."""
 
 _GROUND_ONLY = ('--release-altitude', '--wind-profile', '--turbulence', '--target-x',
                 '--target-y')
@@ -68,9 +67,9 @@ def build_parser():
                              'instead of --cases')
     parser.add_argument('--csv', metavar='PATH', help='also write a CSV table to PATH')
     cluster.add_options(parser, 'processes for the batch engine or the drops of --to-ground')
-    parser.add_argument('--chunk-size', type=cli.positive_int, default=DEFAULT_CHUNK,
-                        help='configurations per Dask task, drops per batch of --to-ground '
-                             f'(default {DEFAULT_CHUNK}); the results do not depend on it')
+    parser.add_argument('--chunk-size', type=cli.positive_int, default=None,
+                        help='configurations (drops) per task (default: two tasks per worker, '
+                             f'at most {DEFAULT_CHUNK} each); the results do not depend on it')
     parser.add_argument('--progress', choices=('auto', 'on', 'off'), default='auto',
                         help='progress bar on stderr (auto: on a terminal, for 100 or more '
                              'configurations)')
@@ -353,7 +352,8 @@ def _main_batch(parser, args, cases):
     scan_plan = ScanPlan([p.config for p in points], args.dt, args.t_end, STATE_TIME,
                          STATE_TIME)
     try:
-        result = _run_scan(args, scan_plan, bar)
+        with cluster.Runner.from_args(args) as runner:
+            result = scanning.run_scan(runner, scan_plan, args.chunk_size, bar, 'sweep')
     except cluster.DaskError as error:
         return _refuse_scheduler(outputs, error)
     finally:
@@ -399,49 +399,8 @@ def _main_batch(parser, args, cases):
     return 0
 
 
-@dataclasses.dataclass(frozen=True)
-class ScanPlan:
-    """What every chunk of a scan on the batch engine shares (sent once to each Dask worker)."""
-
-    configs: list
-    dt: float
-    t_end: float
-    t_min: float
-    probe_time: float
-
-
-def scan_chunk(plan, lo, hi):
-    """Run configurations ``lo`` to ``hi - 1`` of a :class:`ScanPlan` on the batch engine."""
-    return batch.run(plan.configs[lo:hi], plan.dt, t_end=plan.t_end, t_min=plan.t_min,
-                     probe_time=plan.probe_time)
-
-
-def _run_scan(args, plan, progress):
-    """
-    Return the :class:`~.physics.batch.BatchResult` of a scan: local workers, or Dask.
-
-    Locally, :func:`.physics.batch.run` over ``--workers`` processes; on Dask, chunks of
-    ``--chunk-size`` configurations, one task each, merged in order. Each case's numbers do not
-    depend on the other cases of its chunk, so every way gives the same numbers bit for bit.
-
-    :raises cluster.DaskError: when the scheduler cannot be reached.
-    """
-    runner = cluster.Runner.from_args(args)
-    if not runner.dask:
-        return batch.run(plan.configs, plan.dt, t_end=plan.t_end, t_min=plan.t_min,
-                         probe_time=plan.probe_time, workers=runner.workers, progress=progress)
-    n = len(plan.configs)
-    parts = []
-    with runner:
-        size = runner.chunk_size(n, args.chunk_size)
-        bounds = [(lo, min(lo + size, n)) for lo in range(0, n, size)]
-        for part in runner.chunks(scan_chunk, plan, bounds, 'sweep'):
-            parts.append(part)
-            progress(sum(len(p) for p in parts), n)
-    if len(parts) == 1:
-        return parts[0]
-    return batch.BatchResult.merge(parts, [np.arange(lo, hi) for lo, hi in bounds],
-                                   plan.configs)
+ScanPlan = scanning.ScanPlan
+scan_chunk = scanning.scan_chunk
 
 
 def _progress_bar(args, count):
