@@ -64,6 +64,7 @@ def test_a_scan_is_the_same_for_any_chunking_and_worker_count():
         assert seen[-1] == (len(configs), len(configs))
 
 
+@pytest.mark.system  # forks workers for some 20 s
 def test_a_robust_optimisation_is_the_same_on_any_worker_count():
     # 5 candidates x 3 drops on 2 workers: chunks of 4 drops, so candidates straddle chunks.
     kwargs = {'dispersions': [disp.parse('release_speed=normal:1')], 'samples': 3, 'seed': 5,
