@@ -49,6 +49,8 @@ def test_every_exception_of_the_package_derives_from_its_base_error():
     """Every exception class defined in the package is a :class:`Para2BodyError`."""
     strays, seen = [], 0
     for name in _module_names():
+        if name.endswith('.__main__'):
+            continue  # importing it runs the command
         module = importlib.import_module(name)
         for _, cls in inspect.getmembers(module, inspect.isclass):
             if cls.__module__ == name and issubclass(cls, BaseException):

@@ -1,0 +1,250 @@
+"""
+``montecarlo``'s command line: the plan from the options, the run, its outputs and summary.
+
+README, "Monte Carlo dispersion" (doc/studies.md).
+"""
+
+import csv
+import dataclasses
+import json
+import sys
+
+import numpy as np
+
+from .flight import columns, run_chunk, WIDEST_CHUNK
+from .outputs import discard, open_outputs, write_geojson
+from .plan import check, DEFAULT_DT, DEFAULT_RELEASE_ALTITUDE, MAX_DROPS, Plan
+from .plots import plot
+from .statistics import Accumulator, format_summary, summary_of
+from .. import cluster, drops, options
+from .. import dispersions as disp
+from .. import scans as scanning
+from ... import cli
+from ...physics import InvalidConfigError, table1
+from ...physics.scenario import DEFAULT as DEFAULT_SCENARIO
+from ...physics.scenario import DropZone, Scenario, WindSettings
+from ...physics.wind import read_profile_rows
+
+DaskError = cluster.DaskError
+
+def build_parser():
+    """Return the command-line parser."""
+    parser = cli.Parser(prog='montecarlo', description='Fly N drops of one configuration with '
+                        'dispersed inputs from release to the ground; report the landing '
+                        'dispersion (CEP, ellipses) and the loads. No ROS.')
+    options.add_cases(parser, one=True)
+    parser.add_argument('--params-file', metavar='FILE',
+                        help='start from a ROS params file of sim_node or a YAML of SI fields '
+                             'instead of --cases')
+    options.add_release_altitude(parser, default=DEFAULT_RELEASE_ALTITUDE)
+    parser.add_argument('--n', type=cli.integer_in(1, MAX_DROPS), default=1000, metavar='COUNT',
+                        help='number of drops (default 1000)')
+    parser.add_argument('--seed', type=cli.integer_in(0, 2**63 - 1), default=0, metavar='S',
+                        help='master seed (default 0)')
+    parser.add_argument('--disperse', action='append', default=[], metavar='NAME=DIST',
+                        help='disperse a field: normal:SIGMA, uniform:LOW:HIGH or '
+                             'triangular:LOW:MODE:HIGH (a number with %% is relative to the '
+                             'nominal); repeat for more fields')
+    parser.add_argument('--dispersions', metavar='FILE',
+                        help='a YAML file of NAME: DIST (or mappings); --disperse adds to it')
+    options.add_wind(parser, defaults=True, turbulence_help='Dryden turbulence; each drop '
+                     'enters the gust history at its own time (default none)')
+    options.add_heading(parser, default=DEFAULT_SCENARIO.heading)
+    parser.add_argument('--turbulence-seed', type=options.quantity_type('turbulence_seed'),
+                        default=DEFAULT_SCENARIO.wind.turbulence_seed, metavar='SEED',
+                        help='seed of the shared gust history (default 0)')
+    options.add_target(parser, geodetic=True, old_relative=True,
+                       note=' (the nominal release point is the map origin; adds '
+                            'miss_distance_m and the CEP about the target)')
+    parser.add_argument('--dt', type=cli.step_size, default=DEFAULT_DT,
+                        help=f'integration step, s (default {DEFAULT_DT:g})')
+    parser.add_argument('--t-end', type=cli.positive_float('s'), default=None,
+                        help='give up on a drop still in the air after this many s (default '
+                             'twice the nominal time of fall + 60 s)')
+    parser.add_argument('--json', metavar='PATH', help='write one JSON object per drop per line')
+    parser.add_argument('--csv', metavar='PATH', help='write a CSV table of the drops')
+    parser.add_argument('--parquet', metavar='PATH',
+                        help='write the same table as Parquet, one row group per chunk')
+    parser.add_argument('--geojson', metavar='PATH',
+                        help='write the impact points and the ellipses as GeoJSON')
+    parser.add_argument('--summary', metavar='PATH', help='write the summary as JSON')
+    parser.add_argument('--plots', metavar='DIR', help='write the scatter and histograms here')
+    options.add_drop_zone(parser, defaults=True, use=', for --geojson and --target-lat/-lon')
+    parser.add_argument('--chunk-size', type=cli.positive_int, default=None,
+                        help='drops per task (default: two tasks per worker, at most '
+                             f'{WIDEST_CHUNK} drops each); the results do not depend on it')
+    cluster.add_options(parser, 'local processes')
+    parser.add_argument('--progress', choices=('auto', 'on', 'off'), default='auto',
+                        help='progress bar on stderr (auto: on a terminal)')
+    return parser
+
+
+def _plan(parser, args):
+    """Build the :class:`Plan` of the command line, refusing bad input in one line."""
+    if args.params_file and args.cases is not None:
+        parser.error('--cases and --params-file exclude each other: give one')
+    if args.params_file:
+        try:
+            case, config = scanning.base_from_params(args.params_file)
+        except scanning.ScanError as error:
+            parser.error(f'--params-file: {error}')
+    else:
+        case = args.cases or 1
+        config = table1.case(case)
+    rows = None
+    if args.wind_profile:
+        try:
+            rows = read_profile_rows(args.wind_profile)
+        except InvalidConfigError as error:
+            parser.error(f'--wind-profile: {error}')
+    count = len(rows) if rows else 0
+    dispersions = []
+    try:
+        if args.dispersions:
+            dispersions.extend(disp.load(args.dispersions, count))
+        for text in args.disperse:
+            try:
+                dispersions.append(disp.parse(text, count))
+            except disp.DispersionError as error:
+                raise disp.DispersionError(f'--disperse: {error}') from None
+    except disp.DispersionError as error:
+        parser.error(str(error))
+    seen = set()
+    for d in dispersions:
+        if d.name in seen:
+            parser.error(f'{d.name} is dispersed twice: accepted one distribution per field')
+        seen.add(d.name)
+    try:
+        zone = DropZone(args.drop_zone_latitude, args.drop_zone_longitude,
+                        args.drop_zone_elevation)
+        scene = Scenario(
+            heading=args.heading, release_altitude=args.release_altitude,
+            target=options.target_of(parser, args, zone.plane()),
+            wind=WindSettings(args.wind_east, args.wind_north, args.wind_reference_height,
+                              args.wind_shear_exponent, profile_file=args.wind_profile or '',
+                              turbulence=args.turbulence, turbulence_seed=args.turbulence_seed),
+            drop_zone=zone)
+    except InvalidConfigError as error:
+        parser.error(str(error))
+    t_end = args.t_end
+    if t_end is None:
+        t_end = drops.fall_bound(config, scene.release_altitude)
+    plan = Plan(config=config, dispersions=tuple(dispersions), n=args.n, seed=args.seed,
+                dt=args.dt, t_end=t_end, scenario=scene, profile_rows=rows, case=case)
+    try:
+        check(plan)
+    except disp.DispersionError as error:
+        parser.error(str(error))
+    try:
+        cli.check_steps(args.dt, t_end, args.n, t_end_name='--t-end')
+    except ValueError as error:
+        parser.error(str(error))
+    return plan
+
+
+def main(argv=None):
+    """Run the command line; return the exit status."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    plan = _plan(parser, args)
+    outputs = open_outputs(parser, args, plan)
+    try:
+        runner = cluster.Runner.from_args(args).__enter__()
+    except DaskError as error:
+        discard(outputs, args)
+        print(f'montecarlo: error: --dask-scheduler: {error}', file=sys.stderr)
+        return 2
+    try:
+        bounds = _bounds(plan, args, runner)
+        chunks = runner.chunks(run_chunk, plan, bounds, 'montecarlo')
+        return _stream(args, plan, chunks, outputs)
+    finally:
+        for stream in outputs.values():
+            try:
+                stream.close()
+            except OSError:
+                pass
+        runner.__exit__(None, None, None)
+
+
+def _bounds(plan, args, runner):
+    """Return the chunks of the run: ``--chunk-size`` drops each, or the default width."""
+    return runner.bounds(plan.n, WIDEST_CHUNK, args.chunk_size)
+
+
+def _stream(args, plan, chunks, outputs):
+    from ..sweep import ProgressBar
+    show = args.progress == 'on' or (args.progress == 'auto' and sys.stderr.isatty())
+    bar = ProgressBar(sys.stderr, show)
+    json_out = outputs.get('--json')
+    table = outputs.get('--parquet')
+    writer = None
+    header = columns(plan)
+    if '--csv' in outputs:
+        writer = csv.writer(outputs['--csv'])
+        writer.writerow(header)
+    acc = Accumulator()
+    try:
+        return _write(args, plan, chunks, outputs, acc, bar, (json_out, writer, table, header))
+    finally:
+        acc.close()
+
+
+def _write(args, plan, chunks, outputs, acc, bar, sinks):
+    json_out, writer, table, header = sinks
+    first_failure = None
+    try:
+        for chunk in chunks:
+            acc.add(chunk)
+            failed = np.flatnonzero(chunk.status == 2)
+            if first_failure is None and failed.size:
+                first_failure = (chunk.lo + int(failed[0]), chunk.errors[int(failed[0])])
+            if outputs:
+                records = chunk.records(plan)
+                for obj in records:
+                    if json_out:
+                        json_out.write(json.dumps(obj) + '\n')
+                    if writer:
+                        writer.writerow(['' if obj.get(c) is None else obj.get(c)
+                                         for c in header])
+                if table:
+                    table.write(records)
+            for stream in outputs.values():
+                stream.flush()
+            bar(acc.total, plan.n)
+    except OSError as error:
+        bar.close()
+        print(f'montecarlo: error: cannot write the outputs: {error.strerror or error}',
+              file=sys.stderr)
+        return 1
+    bar.close()
+    summary = summary_of(acc, plan.target, acc.counts)
+    summary['n'] = plan.n
+    summary['seed'] = plan.seed
+    summary['dispersions'] = {d.name: d.text() for d in plan.dispersions}
+    for line in format_summary(summary):
+        print(line)
+    try:
+        if args.summary:
+            with open(args.summary, 'w') as stream:
+                json.dump(summary, stream, indent=1)
+        if args.geojson:
+            impacts = acc.spool.zipped(Accumulator.POINTS)
+            with open(args.geojson, 'w') as stream:
+                write_geojson(stream, summary, impacts,
+                              dataclasses.astuple(plan.scenario.drop_zone), plan.target)
+        if args.plots:
+            plot(args.plots, summary, acc, plan.target)
+    except OSError as error:
+        print(f'montecarlo: error: cannot write the outputs: {error.strerror or error}',
+              file=sys.stderr)
+        return 1
+    if first_failure is not None:
+        print(f"montecarlo: {acc.counts['failed']} of {plan.n} drops failed; first: drop "
+              f'{first_failure[0]}: {first_failure[1]}', file=sys.stderr)
+        return 1
+    if acc.counts['t_end']:
+        print(f"montecarlo: note: {acc.counts['t_end']} of {plan.n} drops did not reach the "
+              f'ground by --t-end {plan.t_end:g} s: their landing keys are null',
+              file=sys.stderr)
+    return 0
