@@ -9,9 +9,11 @@ exit status 2 (README, "The sweep command"). Standard library only: no ROS, no n
 """
 
 import argparse
+import contextlib
 import math
 import os
 import re
+import signal
 import sys
 
 SHOWN_CHARS = 40
@@ -310,3 +312,68 @@ def check_node_arguments(prog, argv, usage):
               f'after --ros-args; see {prog} --help)', file=sys.stderr)
         return 2
     return None
+
+
+class Interrupted(KeyboardInterrupt):
+    """
+    SIGINT or SIGTERM stopped a command (see :func:`interruptible`).
+
+    A ``KeyboardInterrupt``, not an error: no ``except Exception`` of the code it passes
+    through takes it for a failed drop. The command prints one line and exits with
+    :attr:`exit_code`.
+    """
+
+    def __init__(self, signum):
+        """Name the signal ``signum``."""
+        super().__init__(signum)
+        self.signum = signum
+        self.name = signal.Signals(signum).name
+
+    @property
+    def exit_code(self):
+        """Return the shell's code of a process ended by the signal: 128 + its number."""
+        return 128 + self.signum
+
+
+@contextlib.contextmanager
+def interruptible():
+    """
+    Raise :class:`Interrupted` in the main thread on SIGINT and SIGTERM, inside the block.
+
+    The first signal raises; later ones are ignored while the command cleans up (its outputs
+    removed, its workers stopped). The handlers of before are restored on leaving. Outside the
+    main thread (where no handler can be installed) the block runs as it is.
+    """
+    raised = []
+
+    def handler(signum, frame):
+        if raised:
+            return
+        raised.append(signum)
+        raise Interrupted(signum)
+    try:
+        previous = {s: signal.signal(s, handler) for s in (signal.SIGINT, signal.SIGTERM)}
+    except ValueError:  # not the main thread
+        yield
+        return
+    try:
+        yield
+    finally:
+        for signum, old in previous.items():
+            signal.signal(signum, old)
+
+
+def stopped(prog, stop, outputs=None):
+    """
+    Print the one line of a command stopped by a signal; return its exit code (130, 143).
+
+    :param outputs: the run's :class:`~.studies.output_files.OutputSet`, to say what is left.
+    """
+    if outputs is not None and outputs.committed:
+        left = ': its outputs were complete and are in place'
+    elif outputs is not None and outputs.opened:
+        left = ': no output written (nothing half-written is left)'
+    else:
+        left = ''
+    print(f'{prog}: stopped by {stop.name}{left}', file=sys.stderr)
+    return stop.exit_code

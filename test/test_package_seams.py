@@ -45,6 +45,11 @@ def _imported(module, path):
             and not module.startswith(m + '.') and not m.startswith(module + '.')}
 
 
+# Not errors: a signal that stops a command is a KeyboardInterrupt, which no `except Exception`
+# of the code it passes through may take for a failure.
+_SIGNALS = {'para2body_ros.cli.Interrupted'}
+
+
 def test_every_exception_of_the_package_derives_from_its_base_error():
     """Every exception class defined in the package is a :class:`Para2BodyError`."""
     strays, seen = [], 0
@@ -55,8 +60,11 @@ def test_every_exception_of_the_package_derives_from_its_base_error():
         for _, cls in inspect.getmembers(module, inspect.isclass):
             if cls.__module__ == name and issubclass(cls, BaseException):
                 seen += 1
-                if not issubclass(cls, Para2BodyError):
-                    strays.append(f'{name}.{cls.__qualname__}')
+                full = f'{name}.{cls.__qualname__}'
+                if full in _SIGNALS:
+                    assert issubclass(cls, KeyboardInterrupt) and not issubclass(cls, Exception)
+                elif not issubclass(cls, Para2BodyError):
+                    strays.append(full)
     assert seen >= 20, f'only {seen} exception classes found: is the package installed?'
     assert not strays, f'exceptions outside Para2BodyError: {strays}'
 

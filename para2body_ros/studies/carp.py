@@ -281,7 +281,20 @@ def scene_of(parser, args):
 
 
 def main(argv=None):
-    """Run the command line; return the exit status."""
+    """
+    Run the command line; return the exit status.
+
+    0: done; 1: the planning drop failed; 2: bad arguments; 130, 143: stopped by SIGINT,
+    SIGTERM (one line). ``carp`` writes no file: the plan goes to stdout.
+    """
+    with cli.interruptible():
+        try:
+            return _main(argv)
+        except cli.Interrupted as stop:
+            return cli.stopped('carp', stop)
+
+
+def _main(argv):
     parser = build_parser()
     args = parser.parse_args(argv)
     case, config = _configuration(parser, args)

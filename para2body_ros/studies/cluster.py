@@ -14,7 +14,13 @@ by these two functions.
 """
 
 import collections
+from concurrent.futures import CancelledError
+import contextlib
+import logging
 import multiprocessing
+import signal
+import socket
+import time
 import uuid
 
 from ..errors import Para2BodyError
@@ -24,6 +30,9 @@ DASK_TIMEOUT_S = 5.0
 
 LOCAL_DASK_WORKERS = 2
 """Worker processes of the LocalCluster of ``--dask local``."""
+
+CLOSE_TIMEOUT_S = 5.0
+"""How long closing the Dask client (and the LocalCluster) may take, s."""
 
 
 def chunk_size(total, parallelism, widest):
@@ -75,6 +84,18 @@ _SHARED = None
 """What forked workers inherit: the plan of the run."""
 
 
+def _worker_signals():
+    """
+    Leave the stopping to the parent: a worker ignores SIGINT and dies on SIGTERM.
+
+    A Ctrl-C reaches the whole process group; the parent, which turns it into one line and the
+    removal of its outputs, terminates the pool (SIGTERM) on its way out. Without this each
+    worker would print the traceback of its own KeyboardInterrupt.
+    """
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+
+
 def _call_shared(task):
     function, lo, hi = task
     return function(_SHARED, lo, hi)
@@ -95,7 +116,7 @@ def run_local(function, plan, bounds, workers=1):
         return
     _SHARED = plan
     try:
-        with multiprocessing.get_context('fork').Pool(workers) as pool:
+        with multiprocessing.get_context('fork').Pool(workers, _worker_signals) as pool:
             yield from _ordered(
                 lambda b: pool.apply_async(_call_shared, ((function, *b),)),
                 lambda pending: pending.get(), bounds, 2 * workers)
@@ -111,7 +132,50 @@ def _dask_environ():
 
 
 class DaskError(Para2BodyError, RuntimeError):
-    """The Dask cluster cannot be reached or started; the message is one line."""
+    """The Dask cluster cannot be reached or started, or was lost; the message is one line."""
+
+    def __init__(self, message, lost=False):
+        """Say what happened; ``lost``: the scheduler went away during the run."""
+        super().__init__(message)
+        self.lost = lost
+
+
+def _first_line(error):
+    return (str(error).strip().splitlines() or [type(error).__name__])[0]
+
+
+def _probe(address, timeout):
+    """
+    Refuse, within ``timeout`` s, a TCP address that accepts connections but says nothing.
+
+    A Dask scheduler sends its handshake as soon as it accepts a connection; Dask's client
+    waits for it without a time limit, so a silent listener would hang it. A refused
+    connection is left to the client (it retries until its timeout: a scheduler starting up).
+
+    :raises DaskError: for a listener silent for ``timeout`` s, or one that hangs up at once.
+    """
+    scheme, _, location = address.rpartition('://')
+    host, _, port = location.rpartition(':')
+    if scheme not in ('', 'tcp') or not port.isdigit():
+        return
+    deadline = time.monotonic() + timeout
+    try:
+        conn = socket.create_connection((host.strip('[]'), int(port)), timeout=timeout)
+    except OSError:
+        return
+    with conn:
+        conn.settimeout(max(0.01, deadline - time.monotonic()))
+        try:
+            data = conn.recv(1)
+        except socket.timeout:
+            raise DaskError(f'the Dask scheduler at {address!r} accepts connections but says '
+                            f'nothing within {timeout:g} s: is it a Dask scheduler?') from None
+        except OSError as error:
+            raise DaskError(f'cannot reach the Dask scheduler at {address!r}: '
+                            f'{_first_line(error)}') from None
+    if not data:
+        raise DaskError(f'{address!r} closed the connection without a Dask handshake: is it a '
+                        'Dask scheduler?')
 
 
 def dask_client(address=None, workers=LOCAL_DASK_WORKERS, timeout=DASK_TIMEOUT_S):
@@ -128,16 +192,20 @@ def dask_client(address=None, workers=LOCAL_DASK_WORKERS, timeout=DASK_TIMEOUT_S
     from dask.distributed import Client, LocalCluster
     if address is None:
         # Everything on loopback; the scheduler's HTTP server (dashboard_address=None would take
-        # port 8787, which another cluster may hold) on a free loopback port.
+        # port 8787, which another cluster may hold) on a free loopback port. Its processes log
+        # errors only: the tasks a stopped run cancels are no warning to its user.
         cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                               host='127.0.0.1', dashboard_address='127.0.0.1:0')
+                               host='127.0.0.1', dashboard_address='127.0.0.1:0',
+                               silence_logs=logging.ERROR)
         return Client(cluster), cluster
+    start = time.monotonic()
+    _probe(address, timeout)
+    left = max(0.5, timeout - (time.monotonic() - start))
     try:
-        return Client(address, timeout=timeout), None
+        return Client(address, timeout=left), None
     except (OSError, TimeoutError, ValueError) as error:
-        first = (str(error).strip().splitlines() or [type(error).__name__])[0]
         raise DaskError(f'cannot reach the Dask scheduler at {address!r} within '
-                        f'{timeout:g} s: {first}') from None
+                        f'{timeout:g} s: {_first_line(error)}') from None
 
 
 def run_dask(function, plan, bounds, client, name='chunk'):
@@ -147,10 +215,22 @@ def run_dask(function, plan, bounds, client, name='chunk'):
     The plan is scattered to every worker once; one task per chunk, retried on another worker
     if its worker dies (``retries``), with twice as many chunks in flight as the cluster has
     worker threads (at least 4): the rest are submitted as results come back in order.
+
+    :raises DaskError: (``lost``) when the scheduler goes away during the run.
     """
-    handle = client.scatter(plan, broadcast=True)
+    where = getattr(getattr(client, 'scheduler', None), 'address', None) or 'its address'
+
+    def lost(error):
+        why = getattr(error, 'reason', None) if isinstance(error, CancelledError) else None
+        why = why or _first_line(error)
+        return DaskError(f'lost the Dask scheduler at {where!r} during the run ({why})',
+                         lost=True)
+    try:
+        handle = client.scatter(plan, broadcast=True)
+        threads = sum(client.nthreads().values())
+    except (OSError, TimeoutError, CancelledError) as error:
+        raise lost(error) from None
     run = uuid.uuid4().hex  # task keys of this run only: a cluster never hands back old results
-    threads = sum(client.nthreads().values())
 
     def submit(b):
         lo, hi = b
@@ -158,7 +238,10 @@ def run_dask(function, plan, bounds, client, name='chunk'):
                              key=f'{name}-{run}-{lo}-{hi}')
 
     def result(future):
-        value = future.result()
+        try:
+            value = future.result()
+        except (OSError, TimeoutError, CancelledError) as error:
+            raise lost(error) from None
         future.release()
         return value
     yield from _ordered(submit, result, list(bounds), max(4, 2 * threads))
@@ -211,12 +294,24 @@ class Runner:
         return self
 
     def __exit__(self, *exc):
-        """Close the Dask client and the LocalCluster."""
-        if self.client is not None:
-            self.client.close()
-        if self.cluster is not None:
-            self.cluster.close()
-        self.client = self.cluster = None
+        """
+        Close the Dask client and the LocalCluster, within a few seconds, quietly.
+
+        After a lost scheduler (or a signal) Dask logs its reconnection attempts and their
+        cancellation as tracebacks: the command has said what happened in one line, so logging
+        is off while it closes.
+        """
+        if self.client is None and self.cluster is None:
+            return
+        logging.disable(logging.CRITICAL)
+        try:
+            for part in (self.client, self.cluster):
+                if part is not None:
+                    with contextlib.suppress(Exception):
+                        part.close(timeout=CLOSE_TIMEOUT_S)
+        finally:
+            logging.disable(logging.NOTSET)
+            self.client = self.cluster = None
 
     @property
     def parallelism(self):

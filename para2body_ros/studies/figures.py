@@ -14,6 +14,7 @@ import sys
 import numpy as np
 
 from . import cluster, scans
+from .output_files import check_paths, OutputError, OutputSet, PathClashError, Sink
 from .scans import ScanError
 from .. import cli
 from ..physics import EventKind, Simulator, table1
@@ -360,20 +361,25 @@ TITLES = {
 }
 
 
-def make_figures(out_dir, settings, only=FIGURES, data_path=None):
+def make_figures(out_dir, settings, only=FIGURES, data_path=None, paths=None, data_stream=None):
     """
     Compute and write the figures ``only`` into ``out_dir``; return their data by name.
 
     Writes ``<name>.png`` per figure, and with ``data_path`` a JSON file of all the data.
+
+    :param paths: ``{name: path}`` to write each figure to instead (the temporary files of
+        whole-or-absent outputs, :mod:`.output_files`); ``data_stream`` likewise for the JSON.
     """
-    os.makedirs(out_dir, exist_ok=True)
+    if paths is None:
+        os.makedirs(out_dir, exist_ok=True)
+        paths = {name: os.path.join(out_dir, f'{name}.png') for name in only}
     study = Study(settings)
     data = {}
     w_c = table1.case(1).cargo_mass * table1.case(1).gravity / LBF
     v_e = table1.case(1).equilibrium_test_speed / FT
     for name in only:
         data[name] = globals()[f'data_{name}'](study)
-        path = os.path.join(out_dir, f'{name}.png')
+        path = paths[name]
         title = TITLES[name]
         if name in ('fig4', 'fig6', 'fig8', 'fig10'):
             plot_trajectories(data[name], path, title)
@@ -393,7 +399,9 @@ def make_figures(out_dir, settings, only=FIGURES, data_path=None):
             plot_against(data[name], 'V_0_over_V_e', path, title,
                          '(V_a - V_r) / V_e (initial cargo speed)', top=(v_e, 'V_a - V_r (fps)'))
     data['settings'] = dataclasses.asdict(settings)
-    if data_path:
+    if data_stream is not None:
+        json.dump(data, data_stream)
+    elif data_path:
         with open(data_path, 'w') as stream:
             json.dump(data, stream)
     return data
@@ -416,7 +424,23 @@ def build_parser():
 
 
 def main(argv=None):
-    """Run the command line; return the exit status."""
+    """
+    Run the command line; return the exit status.
+
+    0: done; 1: a figure could not be made or written; 2: bad arguments; 130, 143: stopped by
+    SIGINT, SIGTERM. The figures and ``--json`` are whole or absent (:mod:`.output_files`):
+    every one written, or none.
+    """
+    files = OutputSet()
+    with cli.interruptible():
+        try:
+            with files:
+                return _main(argv, files)
+        except cli.Interrupted as stop:
+            return cli.stopped('figures', stop, files)
+
+
+def _main(argv, files):
     parser = build_parser()
     args = parser.parse_args(argv)
     only = [name.strip() for name in args.only.split(',') if name.strip()]
@@ -433,12 +457,26 @@ def main(argv=None):
         settings.dt = args.dt
     if os.path.exists(args.out) and not os.path.isdir(args.out):
         parser.error(f'--out: {args.out!r} is a file: accepted a folder (made if missing)')
-    if args.json and not os.path.isdir(os.path.dirname(os.path.abspath(args.json))):
-        parser.error(f'--json: cannot write {args.json!r}: its folder does not exist')
+    pngs = {name: os.path.join(args.out, f'{name}.png') for name in only}
     try:
-        make_figures(args.out, settings, only, args.json)
-    except (OSError, ScanError) as error:
-        print(f'figures: error: {error}', file=sys.stderr)
+        check_paths([], [*(('--out', path) for path in pngs.values()), ('--json', args.json)])
+        files.folder('--out', args.out)
+        paths = {name: files.place('--out', path) for name, path in pngs.items()}
+        data_stream = Sink(files, '--json', args.json) if args.json else None
+    except (PathClashError, OutputError) as error:
+        parser.error(str(error))
+    try:
+        make_figures(args.out, settings, only, paths=paths, data_stream=data_stream)
+        files.commit()
+    except OutputError as error:
+        print(f'figures: error: {error}: no figure written', file=sys.stderr)
+        return 1
+    except OSError as error:
+        print(f'figures: error: {OutputError("--out", args.out, error)}: no figure written',
+              file=sys.stderr)
+        return 1
+    except ScanError as error:
+        print(f'figures: error: {error}: no figure written', file=sys.stderr)
         return 1
     for name in only:
         print(os.path.join(args.out, f'{name}.png'))

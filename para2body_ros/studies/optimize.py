@@ -20,6 +20,7 @@ from . import cluster, montecarlo, options
 from . import dispersions as disp
 from . import drops as drop_plans
 from . import scans as scanning
+from .output_files import check_paths, OutputError, OutputSet, PathClashError, Sink
 from .. import cli
 from ..physics import table1
 from ..physics.scenario import DEFAULT_RELEASE_ALTITUDE_M, Scenario
@@ -400,9 +401,29 @@ def build_parser():
 
 
 def main(argv=None):
-    """Run the command line; return the exit status."""
+    """
+    Run the command line; return the exit status.
+
+    0: done; 1: no optimum, or ``--json`` could not be written; 2: bad arguments; 130, 143:
+    stopped by SIGINT, SIGTERM. ``--json`` is whole or absent (:mod:`.output_files`).
+    """
+    files = OutputSet()
+    with cli.interruptible():
+        try:
+            with files:
+                return _main(argv, files)
+        except cli.Interrupted as stop:
+            return cli.stopped('optimize', stop, files)
+
+
+def _main(argv, files):
     parser = build_parser()
     args = parser.parse_args(argv)
+    try:
+        check_paths([('--params-file', args.params_file), ('--dispersions', args.dispersions)],
+                    [('--json', args.json)])
+    except PathClashError as error:
+        parser.error(str(error))
     if args.cases is not None and args.params_file:
         parser.error('--cases and --params-file exclude each other: give one')
     if args.params_file:
@@ -455,9 +476,9 @@ def main(argv=None):
     stream = None
     if args.json:
         try:
-            stream = open(args.json, 'w')
-        except OSError as error:
-            parser.error(f'--json: cannot write {args.json!r}: {error.strerror or error}')
+            stream = Sink(files, '--json', args.json)
+        except OutputError as error:
+            parser.error(str(error))
     try:
         if dispersions is not None:
             report = robust(base, tuple(args.t_f), args.step, dispersions=dispersions,
@@ -471,13 +492,13 @@ def main(argv=None):
             print(format_report(label, report))
         if stream:
             json.dump(report, stream, indent=1)
-            stream.close()
+            files.commit()
     except (ValueError, scanning.ScanError) as error:
-        print(f'optimize: error: {error}', file=sys.stderr)
-        return 1
-    except OSError as error:
-        print(f'optimize: error: --json: cannot write {args.json!r}: {error.strerror or error}',
+        print(f'optimize: error: {error}' + (' (no output written)' if stream else ''),
               file=sys.stderr)
+        return 1
+    except OutputError as error:
+        print(f'optimize: error: {error}: no output written', file=sys.stderr)
         return 1
     return 0
 

@@ -54,3 +54,10 @@ class ParquetTable:
             self.writer.close()
         finally:
             self.stream.close()
+
+    def abort(self):
+        """Close the writer of a file that will be thrown away (quietly; the stream stays)."""
+        try:
+            self.writer.close()
+        except Exception:  # noqa: BLE001 - a file being discarded: any failure is moot
+            pass

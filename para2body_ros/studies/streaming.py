@@ -22,6 +22,8 @@ import tempfile
 
 import numpy as np
 
+from ..errors import Para2BodyError
+
 BLOCK = 1 << 16
 """Values read back from a spooled column at a time."""
 
@@ -183,20 +185,39 @@ def order_statistics(blocks, ranks, n, low, high):
     return out
 
 
+class SpoolError(Para2BodyError):
+    """The temporary folder cannot hold the spooled figures (full, or not writable)."""
+
+    def __init__(self, folder, error):
+        """Name the folder (``TMPDIR``) and the error."""
+        reason = getattr(error, 'strerror', None) or str(error)
+        super().__init__(f"the temporary folder {folder!r} (TMPDIR) cannot hold the run's "
+                         f'spooled figures: {reason} (set TMPDIR to a folder with room)')
+
+
 class Spool:
     """
     Per-drop figures appended chunk by chunk to raw float64 files; read back in blocks.
 
     Each column keeps its count, minimum and maximum as it grows. The files live in a
-    temporary folder (``TMPDIR``) removed by :meth:`close`.
+    temporary folder (``TMPDIR``) removed by :meth:`close`; a write or read there that fails
+    (a full TMPDIR) raises :class:`SpoolError`, which names that folder.
     """
 
     def __init__(self, names):
         """Start an empty column of each of ``names``."""
-        self.folder = tempfile.TemporaryDirectory(prefix='para2body-spool-')
         self.names = list(names)
-        self.files = {name: open(os.path.join(self.folder.name, name), 'w+b')
-                      for name in self.names}
+        self.files = {}
+        try:
+            self.folder = tempfile.TemporaryDirectory(prefix='para2body-spool-')
+        except OSError as error:
+            raise SpoolError(tempfile.gettempdir(), error) from None
+        try:
+            for name in self.names:
+                self.files[name] = open(os.path.join(self.folder.name, name), 'w+b')
+        except OSError as error:
+            self.close()
+            raise SpoolError(os.path.dirname(self.folder.name), error) from None
         self.count = dict.fromkeys(self.names, 0)
         self.low = dict.fromkeys(self.names, math.inf)
         self.high = dict.fromkeys(self.names, -math.inf)
@@ -207,8 +228,11 @@ class Spool:
         if not values.size:
             return
         stream = self.files[name]
-        stream.seek(0, os.SEEK_END)
-        stream.write(values.tobytes())
+        try:
+            stream.seek(0, os.SEEK_END)
+            stream.write(values.tobytes())
+        except OSError as error:
+            raise SpoolError(os.path.dirname(self.folder.name), error) from None
         self.count[name] += values.size
         self.low[name] = min(self.low[name], float(values.min()))
         self.high[name] = max(self.high[name], float(values.max()))
@@ -216,8 +240,11 @@ class Spool:
     def blocks(self, name, size=BLOCK):
         """Yield column ``name`` in blocks of at most ``size`` values, in order."""
         stream = self.files[name]
-        stream.flush()
-        stream.seek(0)
+        try:
+            stream.flush()
+            stream.seek(0)
+        except OSError as error:
+            raise SpoolError(os.path.dirname(self.folder.name), error) from None
         while True:
             data = stream.read(8 * size)
             if not data:
@@ -230,7 +257,10 @@ class Spool:
         yield from zip(*(self.blocks(name, size) for name in names))
 
     def close(self):
-        """Remove the files."""
+        """Remove the files (quietly: what a full folder could not write is lost anyway)."""
         for stream in self.files.values():
-            stream.close()
+            try:
+                stream.close()
+            except OSError:
+                pass
         self.folder.cleanup()

@@ -9,12 +9,12 @@ import csv
 import dataclasses
 import json
 import math
-import os
 import sys
 import time
 
 from . import cluster, drops, options
 from . import scans as scanning
+from .output_files import check_paths, OutputError, OutputSet, PathClashError, Sink
 from .. import cli
 from ..physics import InvalidConfigError, Para2BodyError, scenario, Simulator, table1
 from ..physics.config import MOMENTUM_FORMS
@@ -162,9 +162,30 @@ HEADER = (f"{'case':>4} {'L':>6} {'t_f s':>6} {'z_eq ft':>9} {'z/S_De':>7} {'t_e
 
 
 def main(argv=None):
-    """Run the command line; return the exit status."""
+    """
+    Run the command line; return the exit status.
+
+    0: done; 1: a run failed or an output could not be written; 2: bad arguments, refused
+    before any work; 130, 143: stopped by SIGINT, SIGTERM. ``--json`` and ``--csv`` are whole
+    or absent (:mod:`.output_files`): all the runs' rows, or no file.
+    """
+    files = OutputSet()
+    with cli.interruptible():
+        try:
+            with files:
+                return _main(argv, files)
+        except cli.Interrupted as stop:
+            return cli.stopped('sweep', stop, files)
+
+
+def _main(argv, files):
     parser = build_parser()
     args = parser.parse_args(argv)
+    try:
+        check_paths([('--params-file', args.params_file), ('--wind-profile', args.wind_profile)],
+                    [('--json', args.json), ('--csv', args.csv)])
+    except PathClashError as error:
+        parser.error(str(error))
     if args.t_end is not None and args.t_end < STATE_TIME:
         parser.error(f'--t-end: {args.t_end:g} s is out of range: accepted [{STATE_TIME:g}, '
                      f'inf) s (every run reports its state at {STATE_TIME:g} s)')
@@ -175,7 +196,7 @@ def main(argv=None):
     except ValueError as error:
         parser.error(f'--cases: {error}')
     if args.to_ground:
-        return _main_ground(parser, args, cases)
+        return _main_ground(parser, args, cases, files)
     for option in _GROUND_ONLY:
         value = getattr(args, option[2:].replace('-', '_'))
         if value is not None and value != 'none':
@@ -189,15 +210,10 @@ def main(argv=None):
         parser.error('--engine single runs plain --cases only: --scan, --params-file, --csv, '
                      '--workers and Dask need the batch engine')
     if wants_batch or args.engine == 'batch':
-        return _main_batch(parser, args, cases)
+        return _main_batch(parser, args, cases, files)
     _check_steps(parser, args, len(cases))
     args.momentum_form = args.momentum_form or 'paper'
-    out = None
-    if args.json:
-        try:
-            out = open(args.json, 'w')
-        except OSError as error:
-            parser.error(f'--json: cannot write {args.json!r}: {error.strerror}')
+    out = _open(parser, files, '--json', args.json)
     print(HEADER)
     try:
         for number in cases:
@@ -206,35 +222,24 @@ def main(argv=None):
             print(format_row(result), flush=True)
             if out:
                 out.write(json.dumps(result) + '\n')
-                out.flush()
+        files.commit()
     except InvalidConfigError as error:
         print(f'sweep: error: {error}', file=sys.stderr)
         return 2
+    except OutputError as error:
+        print(f'sweep: error: {error}: no output written', file=sys.stderr)
+        return 1
     except Para2BodyError as error:
-        print(f'sweep: case {number} failed: {error}', file=sys.stderr)
+        print(f'sweep: case {number} failed: {error}{_nothing_written(files)}', file=sys.stderr)
         return 1
-    except OSError as error:
-        print(f'sweep: error: --json: cannot write {args.json!r}: {error.strerror or error}',
-              file=sys.stderr)
-        return 1
-    finally:
-        if out:
-            _close(out)
     return 0
 
 
-def _report_write_error(args, error):
-    """Print the one-line error of a failed write to the ``--json`` / ``--csv`` outputs."""
-    paths = ', '.join(f'{o} {p!r}' for o, p in (('--json', args.json), ('--csv', args.csv))
-                      if p)
-    print(f'sweep: error: cannot write {paths}: {error.strerror or error}', file=sys.stderr)
+def _nothing_written(files):
+    """Return what a failed run says of its outputs: none written, if it had any."""
+    return ' (no output written)' if files.opened and not files.committed else ''
 
 
-def _close(stream):
-    try:
-        stream.close()
-    except OSError:
-        pass  # the write that failed has been reported
 
 
 class ProgressBar:
@@ -291,11 +296,14 @@ def _check_steps(parser, args, configurations):
         parser.error(str(error))
 
 
-def _open(parser, option, path):
+def _open(parser, files, option, path):
+    """Return the :class:`.output_files.Sink` of an output (``None`` without a path)."""
+    if not path:
+        return None
     try:
-        return open(path, 'w', newline='' if option == '--csv' else None)
-    except OSError as error:
-        parser.error(f'{option}: cannot write {path!r}: {error.strerror}')
+        return Sink(files, option, path, newline='' if option == '--csv' else None)
+    except OutputError as error:
+        parser.error(str(error))
 
 
 def _parse_scans(parser, args):
@@ -330,7 +338,7 @@ def _grid(parser, bases, scan_list):
         parser.error(f'--scan: {error}')
 
 
-def _main_batch(parser, args, cases):
+def _main_batch(parser, args, cases, files):
     """Run the grid of ``--scan`` over the cases or the params file on the batch engine."""
     scan_list = _parse_scans(parser, args)
     for scan in scan_list:
@@ -340,8 +348,8 @@ def _main_batch(parser, args, cases):
     bases, size = _bases(parser, args, cases, scan_list)
     _check_steps(parser, args, size)
     points = _grid(parser, bases, scan_list)
-    outputs = [_open(parser, '--json', args.json) if args.json else None,
-               _open(parser, '--csv', args.csv) if args.csv else None]
+    json_out = _open(parser, files, '--json', args.json)
+    csv_out = _open(parser, files, '--csv', args.csv)
     never = sum(1 for p in points if not p.config.equilibrium_test_speed > 0.0)
     if never:
         # Gravity off with the model's V_e: V_e = sqrt(g eps S_De) = 0, and the test V_c < 0 fails.
@@ -355,18 +363,16 @@ def _main_batch(parser, args, cases):
         with cluster.Runner.from_args(args) as runner:
             result = scanning.run_scan(runner, scan_plan, args.chunk_size, bar, 'sweep')
     except cluster.DaskError as error:
-        return _refuse_scheduler(outputs, error)
+        return _refuse_scheduler(files, error)
     finally:
         bar.close()
-    json_out, csv_out = outputs
-    writer = None
-    if csv_out:
-        writer = csv.writer(csv_out)
-        writer.writerow(scanning.csv_header(scan_list))
+    writer = csv.writer(csv_out) if csv_out else None
     scanned = {s.field.name for s in scan_list}
     failed = []
     print(_scan_header(scan_list))
     try:
+        if writer:
+            writer.writerow(scanning.csv_header(scan_list))
         for i, point in enumerate(points):
             reference = None
             if point.case is not None and not scanned and not args.params_file:
@@ -379,16 +385,10 @@ def _main_batch(parser, args, cases):
                 writer.writerow(scanning.csv_row(obj, scan_list))
             if obj['status'] == 'failed':
                 failed.append((point, obj))
-        for stream in outputs:
-            if stream:
-                stream.flush()
-    except OSError as error:
-        _report_write_error(args, error)
+        files.commit()
+    except OutputError as error:
+        print(f'sweep: error: {error}: no output written', file=sys.stderr)
         return 1
-    finally:
-        for stream in outputs:
-            if stream:
-                _close(stream)
     if failed:
         point, obj = failed[0]
         where = ', '.join(f'{k} = {v:g}' for k, v in obj['scan'].items())
@@ -410,22 +410,11 @@ def _progress_bar(args, count):
     return ProgressBar(sys.stderr, show)
 
 
-def _refuse_scheduler(outputs, error):
-    """Remove the opened outputs and print the unreachable scheduler's one line; return 2."""
-    for stream in outputs:
-        if stream:
-            _discard(stream)
-    print(f'sweep: error: --dask-scheduler: {error}', file=sys.stderr)
-    return 2
-
-
-def _discard(stream):
-    """Close and remove an output file opened before a refusal (nothing written half)."""
-    _close(stream)
-    try:
-        os.remove(stream.name)
-    except OSError:
-        pass
+def _refuse_scheduler(files, error):
+    """Print the one line of an unreachable (exit 2) or lost (exit 1) scheduler."""
+    files.discard()
+    print(f'sweep: error: --dask-scheduler: {error}{_nothing_written(files)}', file=sys.stderr)
+    return 1 if error.lost else 2
 
 
 GROUND_COLUMNS = drops.GROUND_COLUMNS + ('release_altitude_m',)
@@ -482,7 +471,7 @@ def _check_ground_steps(parser, args, points, bounds):
                      'lower --release-altitude, a --t-end or fewer configurations)')
 
 
-def _main_ground(parser, args, cases):
+def _main_ground(parser, args, cases, files):
     """Fly the grid of ``--scan`` over the cases or the params file from release to ground."""
     if args.release_altitude is None:
         args.release_altitude = DEFAULT_RELEASE_ALTITUDE
@@ -502,27 +491,25 @@ def _main_ground(parser, args, cases):
     bounds = [plan.t_end if plan.t_end is not None
               else drops.fall_bound(p.config, plan.release_altitude) for p in points]
     _check_ground_steps(parser, args, points, bounds)
-    outputs = [_open(parser, '--json', args.json) if args.json else None,
-               _open(parser, '--csv', args.csv) if args.csv else None]
+    json_out = _open(parser, files, '--json', args.json)
+    csv_out = _open(parser, files, '--csv', args.csv)
     bar = _progress_bar(args, len(points))
     try:
         with cluster.Runner.from_args(args) as runner:
             results = drops.fly_all(points, plan, progress=bar, engine=args.engine,
                                     chunk_size=args.chunk_size, runner=runner)
     except cluster.DaskError as error:
-        return _refuse_scheduler(outputs, error)
+        return _refuse_scheduler(files, error)
     finally:
         bar.close()
-    json_out, csv_out = outputs
     columns = scanning.CSV_COLUMNS + GROUND_COLUMNS + (('miss_distance_m',) if target else ())
-    writer = None
-    if csv_out:
-        writer = csv.writer(csv_out)
-        writer.writerow(scanning.csv_header(scan_list, columns))
+    writer = csv.writer(csv_out) if csv_out else None
     scanned = bool(scan_list)
     failed, aloft = [], 0
     print(_ground_header(scan_list, target))
     try:
+        if writer:
+            writer.writerow(scanning.csv_header(scan_list, columns))
         for point, result in zip(points, results):
             reference = None
             if point.case is not None and not scanned and not args.params_file:
@@ -537,16 +524,10 @@ def _main_ground(parser, args, cases):
                 failed.append((point, obj))
             elif obj['status'] == 't_end':
                 aloft += 1
-        for stream in outputs:
-            if stream:
-                stream.flush()
-    except OSError as error:
-        _report_write_error(args, error)
+        files.commit()
+    except OutputError as error:
+        print(f'sweep: error: {error}: no output written', file=sys.stderr)
         return 1
-    finally:
-        for stream in outputs:
-            if stream:
-                _close(stream)
     if aloft:
         print(f'sweep: note: {aloft} of {len(points)} drops did not reach the ground by their '
               'bound (--t-end, or twice the estimated time of fall + 60 s): their landing keys '

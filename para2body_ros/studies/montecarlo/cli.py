@@ -1,24 +1,23 @@
 """
 ``montecarlo``'s command line: the plan from the options, the run, its outputs and summary.
 
-README, "Monte Carlo dispersion" (doc/studies.md).
+doc/studies.md, "montecarlo: Monte Carlo dispersion".
 """
 
-import csv
-import dataclasses
-import json
 import sys
 
 import numpy as np
 
-from .flight import columns, run_chunk, WIDEST_CHUNK
-from .outputs import discard, open_outputs, write_geojson
+from .flight import run_chunk, WIDEST_CHUNK
+from .outputs import output_paths, RunOutputs
 from .plan import check, DEFAULT_DT, DEFAULT_RELEASE_ALTITUDE, MAX_DROPS, Plan
-from .plots import plot
 from .statistics import Accumulator, format_summary, summary_of
 from .. import cluster, drops, options
 from .. import dispersions as disp
 from .. import scans as scanning
+from ..output_files import check_paths, OutputError, OutputSet, PathClashError
+from ..parquet import ParquetUnavailableError
+from ..streaming import SpoolError
 from ... import cli
 from ...physics import InvalidConfigError, table1
 from ...physics.scenario import DEFAULT as DEFAULT_SCENARIO
@@ -143,28 +142,54 @@ def _plan(parser, args):
 
 
 def main(argv=None):
-    """Run the command line; return the exit status."""
+    """
+    Run the command line; return the exit status.
+
+    0: done; 1: the run failed (a drop failed, an output could not be written, the Dask
+    scheduler was lost, the temporary folder is full); 2: bad arguments, refused before any
+    work; 130, 143: stopped by SIGINT, SIGTERM. Outputs are whole or absent (:mod:`.outputs`).
+    """
+    files = OutputSet()
+    with cli.interruptible():
+        try:
+            with files:
+                return _main(argv, files)
+        except cli.Interrupted as stop:
+            return cli.stopped('montecarlo', stop, files)
+
+
+def _main(argv, files):
     parser = build_parser()
     args = parser.parse_args(argv)
+    try:
+        check_paths([('--params-file', args.params_file), ('--wind-profile', args.wind_profile),
+                     ('--dispersions', args.dispersions)], output_paths(args))
+    except PathClashError as error:
+        parser.error(str(error))
     plan = _plan(parser, args)
-    outputs = open_outputs(parser, args, plan)
     try:
-        runner = cluster.Runner.from_args(args).__enter__()
-    except DaskError as error:
-        discard(outputs, args)
-        print(f'montecarlo: error: --dask-scheduler: {error}', file=sys.stderr)
-        return 2
+        outputs = RunOutputs(files, args, plan)
+    except OutputError as error:
+        parser.error(str(error))
+    except ParquetUnavailableError as error:
+        parser.error(f'--parquet: {error} (pip install -r requirements.txt)')
     try:
-        bounds = _bounds(plan, args, runner)
-        chunks = runner.chunks(run_chunk, plan, bounds, 'montecarlo')
-        return _stream(args, plan, chunks, outputs)
-    finally:
-        for stream in outputs.values():
+        with cluster.Runner.from_args(args) as runner:
+            chunks = runner.chunks(run_chunk, plan, _bounds(plan, args, runner), 'montecarlo')
             try:
-                stream.close()
-            except OSError:
-                pass
-        runner.__exit__(None, None, None)
+                return _run(args, plan, chunks, outputs)
+            finally:
+                chunks.close()  # the local workers stop now, whatever ended the run
+    except DaskError as error:
+        # Before the run: the scheduler cannot be reached (exit 2); during it: it was lost.
+        files.discard()
+        print(f'montecarlo: error: --dask-scheduler: {error}'
+              + (': no output written' if files.opened else ''), file=sys.stderr)
+        return 1 if getattr(error, 'lost', False) else 2
+    except (OutputError, SpoolError) as error:
+        files.discard()
+        print(f'montecarlo: error: {error}: no output written', file=sys.stderr)
+        return 1
 
 
 def _bounds(plan, args, runner):
@@ -172,26 +197,12 @@ def _bounds(plan, args, runner):
     return runner.bounds(plan.n, WIDEST_CHUNK, args.chunk_size)
 
 
-def _stream(args, plan, chunks, outputs):
+def _run(args, plan, chunks, outputs):
+    """Take the chunks as they come; write the outputs, then the summary; commit them."""
     from ..sweep import ProgressBar
     show = args.progress == 'on' or (args.progress == 'auto' and sys.stderr.isatty())
     bar = ProgressBar(sys.stderr, show)
-    json_out = outputs.get('--json')
-    table = outputs.get('--parquet')
-    writer = None
-    header = columns(plan)
-    if '--csv' in outputs:
-        writer = csv.writer(outputs['--csv'])
-        writer.writerow(header)
     acc = Accumulator()
-    try:
-        return _write(args, plan, chunks, outputs, acc, bar, (json_out, writer, table, header))
-    finally:
-        acc.close()
-
-
-def _write(args, plan, chunks, outputs, acc, bar, sinks):
-    json_out, writer, table, header = sinks
     first_failure = None
     try:
         for chunk in chunks:
@@ -199,46 +210,20 @@ def _write(args, plan, chunks, outputs, acc, bar, sinks):
             failed = np.flatnonzero(chunk.status == 2)
             if first_failure is None and failed.size:
                 first_failure = (chunk.lo + int(failed[0]), chunk.errors[int(failed[0])])
-            if outputs:
-                records = chunk.records(plan)
-                for obj in records:
-                    if json_out:
-                        json_out.write(json.dumps(obj) + '\n')
-                    if writer:
-                        writer.writerow(['' if obj.get(c) is None else obj.get(c)
-                                         for c in header])
-                if table:
-                    table.write(records)
-            for stream in outputs.values():
-                stream.flush()
+            outputs.write(chunk, plan)
             bar(acc.total, plan.n)
-    except OSError as error:
         bar.close()
-        print(f'montecarlo: error: cannot write the outputs: {error.strerror or error}',
-              file=sys.stderr)
-        return 1
-    bar.close()
-    summary = summary_of(acc, plan.target, acc.counts)
-    summary['n'] = plan.n
-    summary['seed'] = plan.seed
-    summary['dispersions'] = {d.name: d.text() for d in plan.dispersions}
+        summary = summary_of(acc, plan.target, acc.counts)
+        summary['n'] = plan.n
+        summary['seed'] = plan.seed
+        summary['dispersions'] = {d.name: d.text() for d in plan.dispersions}
+        outputs.finish(summary, acc, plan)
+        outputs.files.commit()
+    finally:
+        bar.close()
+        acc.close()
     for line in format_summary(summary):
         print(line)
-    try:
-        if args.summary:
-            with open(args.summary, 'w') as stream:
-                json.dump(summary, stream, indent=1)
-        if args.geojson:
-            impacts = acc.spool.zipped(Accumulator.POINTS)
-            with open(args.geojson, 'w') as stream:
-                write_geojson(stream, summary, impacts,
-                              dataclasses.astuple(plan.scenario.drop_zone), plan.target)
-        if args.plots:
-            plot(args.plots, summary, acc, plan.target)
-    except OSError as error:
-        print(f'montecarlo: error: cannot write the outputs: {error.strerror or error}',
-              file=sys.stderr)
-        return 1
     if first_failure is not None:
         print(f"montecarlo: {acc.counts['failed']} of {plan.n} drops failed; first: drop "
               f'{first_failure[0]}: {first_failure[1]}', file=sys.stderr)

@@ -2,9 +2,15 @@
 The output files of a run: the per-drop table (JSON lines, CSV, Parquet) and the GeoJSON.
 
 The per-drop outputs stream chunk by chunk, in drop order (:func:`columns` of the plan); the
-GeoJSON of the impact points and the ellipses is written from the spooled points at the end.
+summary, the GeoJSON of the impact points and the ellipses and the plots are written from the
+spooled figures at the end. Each is whole or absent (:class:`RunOutputs`, :mod:`..output_files`):
+a JSON-lines, CSV or Parquet file of all N drops (Parquet: its footer written), a summary, a
+GeoJSON, three PNGs; a run that does not finish (an error, a full disk, a lost scheduler, a
+signal) leaves none of them, and the files of those names that were there before untouched.
 """
 
+import csv
+import dataclasses
 import json
 import math
 import os
@@ -12,6 +18,8 @@ import os
 import numpy as np
 
 from .flight import columns
+from .plots import plot, PLOT_NAMES
+from ..output_files import OutputError
 from ...physics.geodesy import LocalTangentPlane
 
 
@@ -94,47 +102,100 @@ def parquet_columns(plan):
 OUTPUT_OPTIONS = ('--json', '--csv', '--parquet')
 """The per-drop outputs, streamed chunk by chunk."""
 
+SUMMARY_OPTIONS = ('--summary', '--geojson', '--plots')
+"""The outputs of the summary, written at the end."""
 
-def open_outputs(parser, args, plan):
-    """Open the per-drop outputs and check the others' folders; refuse in one line."""
-    outputs = {}
 
-    def refuse(message):
-        discard(outputs, args)
-        parser.error(message)
-    for option in OUTPUT_OPTIONS:
-        path = getattr(args, option[2:])
-        if not path:
-            continue
-        mode, newline = {'--json': ('w', None), '--csv': ('w', ''), '--parquet': ('wb', None)}[
-            option]
+def output_paths(args):
+    """Return ``[(option, path)]`` of every file the run writes (each plot by name)."""
+    paths = [(option, getattr(args, option[2:])) for option in OUTPUT_OPTIONS + SUMMARY_OPTIONS
+             if option != '--plots' and getattr(args, option[2:])]
+    if args.plots:
+        paths += [('--plots', os.path.join(args.plots, name)) for name in PLOT_NAMES]
+    return paths
+
+
+class RunOutputs:
+    """
+    A run's output files, whole or absent: temporary files of an :class:`.OutputSet`.
+
+    Made at the start (so a folder that cannot take them is refused before any work), the
+    per-drop files take each chunk's objects as it comes (:meth:`write`), the summary's files
+    are written by :meth:`finish`; the caller commits the set then. Every write error is an
+    :class:`.OutputError` naming the option and the path.
+    """
+
+    def __init__(self, files, args, plan):
+        """
+        Create the temporary file of every output of ``args`` in ``files``.
+
+        :raises OutputError: when one cannot be made; ParquetUnavailableError without pyarrow.
+        """
+        self.files = files
+        self.paths = dict(output_paths(args))
+        self.header = columns(plan)
+        self.json = self.csv = self.parquet = self.summary = self.geojson = None
+        self.plots = {}
+        if args.json:
+            self.json = files.open('--json', args.json)
+        if args.csv:
+            self.csv_stream = files.open('--csv', args.csv, newline='')
+            self.csv = csv.writer(self.csv_stream)
+            self._guard('--csv', self.csv.writerow, self.header)
+        if args.parquet:
+            from ..parquet import ParquetTable
+            stream = files.open('--parquet', args.parquet, 'wb')
+            self.parquet = self._guard('--parquet', ParquetTable, stream, parquet_columns(plan))
+            files.on_discard(self.parquet.abort)
+        if args.summary:
+            self.summary = files.open('--summary', args.summary)
+        if args.geojson:
+            self.geojson = files.open('--geojson', args.geojson)
+        if args.plots:
+            files.folder('--plots', args.plots)
+            self.plots = {name: files.place('--plots', os.path.join(args.plots, name))
+                          for name in PLOT_NAMES}
+
+    @property
+    def per_drop(self):
+        """Return whether any output takes the drops' objects."""
+        return bool(self.json or self.csv or self.parquet)
+
+    def _guard(self, option, write, *args, **kwargs):
+        """Call ``write(*args)``; an ``OSError`` is the :class:`.OutputError` of ``option``."""
         try:
-            outputs[option] = open(path, mode, newline=newline)
+            return write(*args, **kwargs)
         except OSError as error:
-            refuse(f'{option}: cannot write {path!r}: {error.strerror}')
-        if option == '--parquet':
-            from ..parquet import ParquetTable, ParquetUnavailableError
+            path = self.paths.get(option, '')
+            raise OutputError(option, path, error) from None
+
+    def write(self, chunk, plan):
+        """Write the objects of a :class:`.flight.Chunk`'s drops to the per-drop outputs."""
+        if not self.per_drop:
+            return
+        records = chunk.records(plan)
+        if self.json:
+            self._guard('--json', self.json.write,
+                        ''.join(json.dumps(obj) + '\n' for obj in records))
+        if self.csv:
+            rows = [['' if obj.get(c) is None else obj.get(c) for c in self.header]
+                    for obj in records]
+            self._guard('--csv', self.csv.writerows, rows)
+        if self.parquet:
+            self._guard('--parquet', self.parquet.write, records)
+
+    def finish(self, summary, acc, plan):
+        """Complete the per-drop files and write the summary's (then commit the set)."""
+        if self.parquet:
+            self._guard('--parquet', self.parquet.close)
+        if self.summary:
+            self._guard('--summary', json.dump, summary, self.summary, indent=1)
+        if self.geojson:
+            impacts = acc.spool.zipped(acc.POINTS)
+            self._guard('--geojson', write_geojson, self.geojson, summary, impacts,
+                        dataclasses.astuple(plan.scenario.drop_zone), plan.target)
+        if self.plots:
             try:
-                outputs[option] = ParquetTable(outputs[option], parquet_columns(plan))
-            except ParquetUnavailableError as error:
-                refuse(f'--parquet: {error} (pip install -r requirements.txt)')
-    for option, path in (('--geojson', args.geojson), ('--summary', args.summary)):
-        if path:
-            folder = os.path.dirname(os.path.abspath(path))
-            if not os.path.isdir(folder) or not os.access(folder, os.W_OK):
-                refuse(f'{option}: cannot write {path!r}: no writable folder {folder!r}')
-    return outputs
-
-
-def discard(outputs, args):
-    """Close and remove the output files opened before a refusal (nothing written half)."""
-    for option, stream in list(outputs.items()):
-        try:
-            stream.close()
-        except OSError:
-            pass
-        try:
-            os.remove(getattr(args, option[2:]))
-        except OSError:
-            pass
-    outputs.clear()
+                plot(None, summary, acc, plan.target, paths=self.plots)
+            except OSError as error:
+                raise OutputError('--plots', self.paths['--plots'], error) from None

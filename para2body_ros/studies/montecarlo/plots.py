@@ -28,18 +28,34 @@ def _histogram(blocks, count, low, high, scale):
     return counts, edges
 
 
-def plot(directory, summary, source, target=None):
+PLOT_NAMES = ('landing_scatter.png', 'peak_tension.png', 'landing_speed.png')
+"""The files of :func:`plot`."""
+
+
+def plot(directory, summary, source, target=None, paths=None):
     """
     Write landing_scatter.png, peak_tension.png and landing_speed.png to ``directory``.
 
     :param source: the run's :class:`Accumulator` (read back in blocks).
+    :param paths: ``{name: path}`` to write each of :data:`PLOT_NAMES` to instead (PNG
+        whatever the name: the temporary files of whole-or-absent outputs).
+    :returns: the paths written.
     """
     import matplotlib
     matplotlib.use('Agg')
     from matplotlib import pyplot as plt
     from matplotlib.patches import Ellipse
-    os.makedirs(directory, exist_ok=True)
+    if paths is None:
+        os.makedirs(directory, exist_ok=True)
+        paths = {name: os.path.join(directory, name) for name in PLOT_NAMES}
     written = []
+
+    def save(fig, name):
+        try:
+            fig.savefig(paths[name], dpi=110, format='png')
+        finally:
+            plt.close(fig)
+        written.append(paths[name])
     fig, ax = plt.subplots(figsize=(7, 7))
     landed = source.landed
     step = max(1, landed // MAX_PLOTTED)
@@ -64,10 +80,7 @@ def plot(directory, summary, source, target=None):
     ax.grid(True, alpha=0.3)
     ax.legend(loc='best', fontsize=8)
     ax.set_title('Landing dispersion')
-    path = os.path.join(directory, 'landing_scatter.png')
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    written.append(path)
+    save(fig, 'landing_scatter.png')
     for name, field, scale, label in (
             ('peak_tension', 'peak_tension', 1e-3, 'peak line tension, kN'),
             ('landing_speed', 'landing_speed', 1.0, 'landing speed, m/s')):
@@ -79,9 +92,6 @@ def plot(directory, summary, source, target=None):
         ax.set_xlabel(label)
         ax.set_ylabel('drops')
         ax.grid(True, alpha=0.3)
-        path = os.path.join(directory, f'{name}.png')
         fig.tight_layout()
-        fig.savefig(path, dpi=110)
-        plt.close(fig)
-        written.append(path)
+        save(fig, f'{name}.png')
     return written
