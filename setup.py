@@ -27,15 +27,15 @@ PACKAGE_NAME = 'para2body_ros'
 # exists.
 CONSOLE_SCRIPTS = [
     'analyze = para2body_ros.analysis.analyze:main',
-    'carp = para2body_ros.studies.carp:main',
+    'carp = para2body_ros.studies.commands:carp',
     'carp_release = para2body_ros.ros.carp_release:main',
-    'figures = para2body_ros.studies.figures:main',
-    'montecarlo = para2body_ros.studies.montecarlo.cli:main',
-    'optimize = para2body_ros.studies.optimize:main',
+    'figures = para2body_ros.studies.commands:figures',
+    'montecarlo = para2body_ros.studies.commands:montecarlo',
+    'optimize = para2body_ros.studies.commands:optimize',
     'recover = para2body_ros.recording.recover:main',
     'replay = para2body_ros.ros.replay:main',
     'sim_node = para2body_ros.ros.sim_node:main',
-    'sweep = para2body_ros.studies.sweep:main',
+    'sweep = para2body_ros.studies.commands:sweep',
 ]
 
 WRAPPER_MARKER = 'para2body_ros pip wrapper'

@@ -336,12 +336,13 @@ class Interrupted(KeyboardInterrupt):
 
 
 @contextlib.contextmanager
-def interruptible():
+def interruptible(after=None):
     """
     Raise :class:`Interrupted` in the main thread on SIGINT and SIGTERM, inside the block.
 
     The first signal raises; later ones are ignored while the command cleans up (its outputs
-    removed, its workers stopped). The handlers of before are restored on leaving. Outside the
+    removed, its workers stopped). On leaving, the handlers of before are restored, or
+    ``after`` is installed for both (``signal.SIG_IGN``: a command about to exit). Outside the
     main thread (where no handler can be installed) the block runs as it is.
     """
     raised = []
@@ -360,7 +361,7 @@ def interruptible():
         yield
     finally:
         for signum, old in previous.items():
-            signal.signal(signum, old)
+            signal.signal(signum, old if after is None else after)
 
 
 def stopped(prog, stop, outputs=None):

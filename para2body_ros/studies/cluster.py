@@ -20,6 +20,7 @@ import logging
 import multiprocessing
 import signal
 import socket
+import threading
 import time
 import uuid
 
@@ -30,6 +31,9 @@ DASK_TIMEOUT_S = 5.0
 
 LOCAL_DASK_WORKERS = 2
 """Worker processes of the LocalCluster of ``--dask local``."""
+
+CONNECT_GRACE_S = 0.25
+"""How long past its own timeout the Dask client may take to connect before it is given up, s."""
 
 CLOSE_TIMEOUT_S = 5.0
 """How long closing the Dask client (and the LocalCluster) may take, s."""
@@ -201,11 +205,28 @@ def dask_client(address=None, workers=LOCAL_DASK_WORKERS, timeout=DASK_TIMEOUT_S
     start = time.monotonic()
     _probe(address, timeout)
     left = max(0.5, timeout - (time.monotonic() - start))
-    try:
-        return Client(address, timeout=left), None
-    except (OSError, TimeoutError, ValueError) as error:
+    # Dask's client reads the scheduler's handshake without a time limit: a listener that sends
+    # a few bytes and then nothing would hang it. It connects in a thread of its own; past the
+    # deadline the command goes on without it (the thread, a daemon, is left behind).
+    outcome = []
+
+    def connect():
+        try:
+            outcome.append(Client(address, timeout=left))
+        except BaseException as error:  # noqa: BLE001 - handed to the waiting thread
+            outcome.append(error)
+    thread = threading.Thread(target=connect, name='dask-connect', daemon=True)
+    thread.start()
+    thread.join(left + CONNECT_GRACE_S)
+    if not outcome:
+        raise DaskError(f'the Dask scheduler at {address!r} did not complete its handshake '
+                        f'within {timeout:g} s: is it a Dask scheduler?')
+    if isinstance(outcome[0], (OSError, TimeoutError, ValueError)):
         raise DaskError(f'cannot reach the Dask scheduler at {address!r} within '
-                        f'{timeout:g} s: {_first_line(error)}') from None
+                        f'{timeout:g} s: {_first_line(outcome[0])}') from None
+    if isinstance(outcome[0], BaseException):
+        raise outcome[0]
+    return outcome[0], None
 
 
 def run_dask(function, plan, bounds, client, name='chunk'):
