@@ -31,7 +31,7 @@ import time
 
 from helpers.dask_cluster import SubprocessCluster
 from helpers.env import make_ros_env, TOOLS_BIN
-from para2body_ros.studies import montecarlo, optimize, sweep
+from para2body_ros.studies import figures, montecarlo, optimize, sweep
 import pytest
 
 SEED = 20261222
@@ -41,7 +41,7 @@ PROFILE = 'altitude_m,east_mps,north_mps\n0,1,0\n100,3,1\n400,6,2\n'
 # A small, quick run (about 0.05 s a drop-chunk) and every output of montecarlo.
 QUICK = ('--cases', '1', '--release-altitude', '40', '--dt', '0.05', '--progress', 'off')
 PLOTS = ('landing_scatter.png', 'peak_tension.png', 'landing_speed.png')
-TOOLS = {'montecarlo': montecarlo, 'sweep': sweep, 'optimize': optimize}
+TOOLS = {'montecarlo': montecarlo, 'sweep': sweep, 'optimize': optimize, 'figures': figures}
 
 
 def _run(capsys, tool, args):
@@ -109,7 +109,7 @@ def _clash_cases(rng, folder):
     fifo = folder / 'fifo'
     os.mkfifo(fifo)
     for _ in range(12):
-        tool = rng.choice(sorted(TOOLS))
+        tool = rng.choice(['montecarlo', 'optimize', 'sweep'])
         ground = ['--to-ground'] if tool == 'sweep' else []
         kind = rng.choice(['input', 'output', 'special'])
         out = rng.choice(outputs[tool])
@@ -245,6 +245,8 @@ def small_disk(tmp_path):
 
 def _fill(mount, leave):
     """Fill ``mount`` until about ``leave`` bytes are free."""
+    with contextlib.suppress(FileNotFoundError):
+        (mount / 'filler').unlink()
     free = os.statvfs(mount).f_bavail * os.statvfs(mount).f_frsize
     with open(mount / 'filler', 'wb') as stream:
         with contextlib.suppress(OSError):
@@ -286,13 +288,24 @@ def test_a_full_tmpdir_is_named_as_the_temporary_folder(capsys, small_disk, tmp_
 
 
 @pytest.mark.system
-def test_a_full_disk_under_sweep_and_optimize(capsys, small_disk):
+def test_a_full_disk_under_sweep_optimize_and_figures(capsys, small_disk):
     _fill(small_disk, 2048)
     code, err = _run(capsys, 'sweep', ['--cases', 'all', '--dt', '0.05', '--engine', 'batch',
                                        '--json', small_disk / 'table.jsonl'])
     assert code == 1 and len(err) == 1 and 'is full' in err[0], err
     assert err[0].startswith('sweep: error: --json: cannot write'), err
     assert [p.name for p in small_disk.iterdir()] == ['filler']
+    _fill(small_disk, 256)
+    code, err = _run(capsys, 'optimize', ['--cases', '11', '--t-f', '5:7', '--step', '1',
+                                          '--dt', '0.05', '--json', small_disk / 'best.json'])
+    assert code == 1 and len(err) == 1 and 'is full' in err[0], err
+    assert err[0].startswith('optimize: error: --json: cannot write'), err
+    assert sorted(p.name for p in small_disk.iterdir()) == ['filler']
+    code, err = _run(capsys, 'figures', ['--quick', '--only', 'fig4', '--out',
+                                         small_disk / 'figures'])
+    assert code == 1 and len(err) == 1 and 'No space left on device' in err[0], err
+    assert err[0].startswith('figures: error: --out: cannot write'), err
+    assert sorted(p.name for p in small_disk.iterdir()) == ['filler']
 
 
 # Dask: a scheduler killed during the run, and listeners that do not speak Dask.
