@@ -274,7 +274,7 @@ def test_a_full_disk_under_any_output_leaves_nothing_and_says_so(capsys, small_d
 
 @pytest.mark.system
 def test_a_full_tmpdir_is_named_as_the_temporary_folder(capsys, small_disk, tmp_path,
-                                                         monkeypatch):
+                                                        monkeypatch):
     _fill(small_disk, 1024)
     monkeypatch.setattr(tempfile, 'tempdir', str(small_disk))
     out = tmp_path / 'a.csv'
@@ -382,7 +382,7 @@ def _listener(mode):
     ('close', 'closed the connection without a Dask handshake'),
 ])
 def test_an_address_that_does_not_speak_dask_is_refused_within_5_s(capsys, tmp_path, tool,
-                                                                    mode, words):
+                                                                   mode, words):
     server, held = _listener(mode)
     address = f'tcp://127.0.0.1:{server.getsockname()[1]}'
     out = tmp_path / 'a.csv'

@@ -376,6 +376,35 @@ class Scenario:
         }
 
 
+class ScenarioView:
+    """The scene's figures, read off an object (a study's plan) that holds it as ``scenario``."""
+
+    @property
+    def release_altitude(self):
+        """Return the release altitude above the ground plane, m."""
+        return self.scenario.release_altitude
+
+    @property
+    def target(self):
+        """Return the target in ``map``, ``(x, y)`` in m, or ``None``."""
+        return self.scenario.target
+
+    @property
+    def profile_file(self):
+        """Return the wind profile file added to the wind ('' for none)."""
+        return self.scenario.wind.profile_file
+
+    @property
+    def turbulence(self):
+        """Return the Dryden turbulence level."""
+        return self.scenario.wind.turbulence
+
+    @property
+    def turbulence_seed(self):
+        """Return the seed of the gust history."""
+        return self.scenario.wind.turbulence_seed
+
+
 PARAMETERS = tuple(Scenario().parameters())
 """The ``sim_node`` parameters that describe the scene (:meth:`Scenario.from_parameters`)."""
 

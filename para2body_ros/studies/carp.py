@@ -15,7 +15,7 @@ import sys
 from . import options
 from . import scans as scanning
 from .. import cli
-from ..physics import InvalidConfigError, Para2BodyError, scenario, SimulationError, table1
+from ..physics import InvalidConfigError, Para2BodyError, scenario, SimulationError
 from ..physics.carp import compute_carp, DEFAULT_DT
 from ..physics.config import MOMENTUM_FORMS
 
@@ -132,16 +132,7 @@ def _scene_defaults(parser, args):
 
 def _configuration(parser, args):
     """Return ``(case, config)`` of the configuration options."""
-    if args.params_file and args.cases is not None:
-        parser.error('--cases and --params-file exclude each other: give one')
-    if args.params_file:
-        try:
-            case, config = scanning.base_from_params(args.params_file)
-        except scanning.ScanError as error:
-            parser.error(f'--params-file: {error}')
-    else:
-        case = 1 if args.cases is None else args.cases
-        config = table1.case(case)
+    case, config = options.base_configuration(parser, args)
     fields = {}
     for text in args.set:
         try:

@@ -19,7 +19,7 @@ from ..physics import EventKind, Para2BodyError, SimulationError
 from ..physics.batch import step_count
 from ..physics.dynamics import tension
 from ..physics.scenario import DEFAULT as DEFAULT_SCENARIO
-from ..physics.scenario import Scenario
+from ..physics.scenario import Scenario, ScenarioView
 from ..physics.spatial import SpatialSimulator
 from ..physics.summary import classify
 from ..physics.units import FT, LBF
@@ -43,7 +43,7 @@ STATUSES = ('landed', 't_end', 'failed')
 
 
 @dataclass(frozen=True)
-class DropPlan:
+class DropPlan(ScenarioView):
     """
     What every drop of a sweep shares.
 
@@ -59,26 +59,6 @@ class DropPlan:
     scenario: Scenario = DEFAULT_SCENARIO
     t_end: object = None
     state_time: float = 5.0
-
-    @property
-    def release_altitude(self):
-        """Return the release point's height above the ground plane, m."""
-        return self.scenario.release_altitude
-
-    @property
-    def target(self):
-        """Return the target in ``map``, ``(x, y)`` in m, or ``None``."""
-        return self.scenario.target
-
-    @property
-    def profile_file(self):
-        """Return the wind profile file added to each run's wind ('' for none)."""
-        return self.scenario.wind.profile_file
-
-    @property
-    def turbulence(self):
-        """Return the Dryden turbulence level ('none', 'light', 'moderate', 'severe')."""
-        return self.scenario.wind.turbulence
 
 
 def fall_bound(config, release_altitude):

@@ -14,7 +14,7 @@ import sys
 import numpy as np
 
 from . import cluster, scans
-from .output_files import check_paths, OutputError, OutputSet, PathClashError, Sink
+from .output_files import check_paths, OutputError, PathClashError, run_command, Sink
 from .scans import ScanError
 from .. import cli
 from ..physics import EventKind, Simulator, table1
@@ -431,13 +431,7 @@ def main(argv=None):
     SIGINT, SIGTERM. The figures and ``--json`` are whole or absent (:mod:`.output_files`):
     every one written, or none.
     """
-    files = OutputSet()
-    with cli.interruptible():
-        try:
-            with files:
-                return _main(argv, files)
-        except cli.Interrupted as stop:
-            return cli.stopped('figures', stop, files)
+    return run_command('figures', _main, argv)
 
 
 def _main(argv, files):

@@ -20,9 +20,8 @@ from . import cluster, montecarlo, options
 from . import dispersions as disp
 from . import drops as drop_plans
 from . import scans as scanning
-from .output_files import check_paths, OutputError, OutputSet, PathClashError, Sink
+from .output_files import OutputError, refuse_clashes, run_command, Sink
 from .. import cli
-from ..physics import table1
 from ..physics.scenario import DEFAULT_RELEASE_ALTITUDE_M, Scenario
 from ..physics.units import FT
 
@@ -407,35 +406,17 @@ def main(argv=None):
     0: done; 1: no optimum, or ``--json`` could not be written; 2: bad arguments; 130, 143:
     stopped by SIGINT, SIGTERM. ``--json`` is whole or absent (:mod:`.output_files`).
     """
-    files = OutputSet()
-    with cli.interruptible():
-        try:
-            with files:
-                return _main(argv, files)
-        except cli.Interrupted as stop:
-            return cli.stopped('optimize', stop, files)
+    return run_command('optimize', _main, argv)
 
 
 def _main(argv, files):
     parser = build_parser()
     args = parser.parse_args(argv)
-    try:
-        check_paths([('--params-file', args.params_file), ('--dispersions', args.dispersions)],
-                    [('--json', args.json)])
-    except PathClashError as error:
-        parser.error(str(error))
-    if args.cases is not None and args.params_file:
-        parser.error('--cases and --params-file exclude each other: give one')
-    if args.params_file:
-        try:
-            case, base = scanning.base_from_params(args.params_file)
-        except scanning.ScanError as error:
-            parser.error(f'--params-file: {error}')
-        label = f'{args.params_file}' + (f' (case {case})' if case else '')
-    else:
-        number = 11 if args.cases is None else args.cases
-        base = table1.case(number)
-        label = f'case {number}'
+    refuse_clashes(parser, [('--params-file', args.params_file),
+                            ('--dispersions', args.dispersions)], [('--json', args.json)])
+    case, base = options.base_configuration(parser, args, default=11)
+    label = (f'case {case}' if not args.params_file
+             else f'{args.params_file}' + (f' (case {case})' if case else ''))
     l_range = l_step = None
     if args.line_length:
         l_range = (args.line_length[0] * FT, args.line_length[1] * FT)

@@ -251,3 +251,21 @@ def add_drop_zone(container, *, defaults=False, use=''):
                                default=value if defaults else None,
                                help=f"{what} of map's origin (the drop-zone ground){use} "
                                     f'(default {value:g})')
+
+
+def base_configuration(parser, args, default=1):
+    """
+    Return ``(case, config)`` of ``--cases`` (one case) or ``--params-file``, refused in one line.
+
+    :param default: the case without either.
+    """
+    if args.params_file and args.cases is not None:
+        parser.error('--cases and --params-file exclude each other: give one')
+    if args.params_file:
+        from . import scans
+        try:
+            return scans.base_from_params(args.params_file)
+        except scans.ScanError as error:
+            parser.error(f'--params-file: {error}')
+    case = default if args.cases is None else args.cases
+    return case, table1.case(case)

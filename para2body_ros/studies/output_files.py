@@ -22,6 +22,7 @@ import os
 import signal
 import tempfile
 
+from .. import cli
 from ..errors import Para2BodyError
 
 FULL_DISK = frozenset({errno.ENOSPC, errno.EDQUOT, errno.EFBIG})
@@ -179,7 +180,7 @@ class OutputSet:
         """Return whether there is any output."""
         return bool(self.pending)
 
-    def open(self, option, path, mode='w', newline=None):
+    def stream(self, option, path, mode='w', newline=None):
         """
         Create the temporary file of the output ``path`` now and return a stream on it.
 
@@ -305,7 +306,7 @@ class Sink:
         """
         self.option = option
         self.path = os.fspath(path)
-        self.stream = files.open(option, path, 'w', newline)
+        self.stream = files.stream(option, path, 'w', newline)
 
     def write(self, text):
         """Write ``text``; an ``OSError`` (a full disk) is this output's :class:`OutputError`."""
@@ -313,3 +314,27 @@ class Sink:
             return self.stream.write(text)
         except OSError as error:
             raise OutputError(self.option, self.path, error) from None
+
+
+def run_command(prog, body, argv):
+    """
+    Run ``body(argv, files)`` with a fresh :class:`OutputSet` and return its exit status.
+
+    SIGINT and SIGTERM stop it with one line and exit 130 or 143 (:func:`..cli.stopped`);
+    whatever ends it, what ``body`` did not commit is removed.
+    """
+    files = OutputSet()
+    with cli.interruptible():
+        try:
+            with files:
+                return body(argv, files)
+        except cli.Interrupted as stop:
+            return cli.stopped(prog, stop, files)
+
+
+def refuse_clashes(parser, inputs, outputs):
+    """:func:`check_paths`, a clash refused by ``parser`` (one line, exit 2)."""
+    try:
+        check_paths(inputs, outputs)
+    except PathClashError as error:
+        parser.error(str(error))

@@ -14,7 +14,7 @@ import time
 
 from . import cluster, drops, options
 from . import scans as scanning
-from .output_files import check_paths, OutputError, OutputSet, PathClashError, Sink
+from .output_files import OutputError, refuse_clashes, run_command, Sink
 from .. import cli
 from ..physics import InvalidConfigError, Para2BodyError, scenario, Simulator, table1
 from ..physics.config import MOMENTUM_FORMS
@@ -169,23 +169,15 @@ def main(argv=None):
     before any work; 130, 143: stopped by SIGINT, SIGTERM. ``--json`` and ``--csv`` are whole
     or absent (:mod:`.output_files`): all the runs' rows, or no file.
     """
-    files = OutputSet()
-    with cli.interruptible():
-        try:
-            with files:
-                return _main(argv, files)
-        except cli.Interrupted as stop:
-            return cli.stopped('sweep', stop, files)
+    return run_command('sweep', _main, argv)
 
 
 def _main(argv, files):
     parser = build_parser()
     args = parser.parse_args(argv)
-    try:
-        check_paths([('--params-file', args.params_file), ('--wind-profile', args.wind_profile)],
-                    [('--json', args.json), ('--csv', args.csv)])
-    except PathClashError as error:
-        parser.error(str(error))
+    refuse_clashes(parser, [('--params-file', args.params_file),
+                            ('--wind-profile', args.wind_profile)],
+                   [('--json', args.json), ('--csv', args.csv)])
     if args.t_end is not None and args.t_end < STATE_TIME:
         parser.error(f'--t-end: {args.t_end:g} s is out of range: accepted [{STATE_TIME:g}, '
                      f'inf) s (every run reports its state at {STATE_TIME:g} s)')
@@ -238,8 +230,6 @@ def _main(argv, files):
 def _nothing_written(files):
     """Return what a failed run says of its outputs: none written, if it had any."""
     return ' (no output written)' if files.opened and not files.committed else ''
-
-
 
 
 class ProgressBar:

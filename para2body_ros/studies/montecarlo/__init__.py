@@ -13,10 +13,12 @@ Carlo: dispersions and statistics".
 """
 
 from .cli import build_parser, main
-from .flight import (
-    _config_of,  # noqa: F401 (bench/bench_montecarlo.py times the single-case path)
-    _ensemble,  # noqa: F401
-    _turbulence,  # noqa: F401
+
+# bench/bench_montecarlo.py times the single-case path with these three.
+from .flight import (  # noqa: F401
+    _config_of,
+    _ensemble,
+    _turbulence,
     Chunk,
     chunk_bounds,
     columns,

@@ -14,17 +14,17 @@ from .plan import check, DEFAULT_DT, DEFAULT_RELEASE_ALTITUDE, MAX_DROPS, Plan
 from .statistics import Accumulator, format_summary, summary_of
 from .. import cluster, drops, options
 from .. import dispersions as disp
-from .. import scans as scanning
-from ..output_files import check_paths, OutputError, OutputSet, PathClashError
+from ..output_files import OutputError, refuse_clashes, run_command
 from ..parquet import ParquetUnavailableError
 from ..streaming import SpoolError
 from ... import cli
-from ...physics import InvalidConfigError, table1
+from ...physics import InvalidConfigError
 from ...physics.scenario import DEFAULT as DEFAULT_SCENARIO
 from ...physics.scenario import DropZone, Scenario, WindSettings
 from ...physics.wind import read_profile_rows
 
 DaskError = cluster.DaskError
+
 
 def build_parser():
     """Return the command-line parser."""
@@ -80,16 +80,7 @@ def build_parser():
 
 def _plan(parser, args):
     """Build the :class:`Plan` of the command line, refusing bad input in one line."""
-    if args.params_file and args.cases is not None:
-        parser.error('--cases and --params-file exclude each other: give one')
-    if args.params_file:
-        try:
-            case, config = scanning.base_from_params(args.params_file)
-        except scanning.ScanError as error:
-            parser.error(f'--params-file: {error}')
-    else:
-        case = args.cases or 1
-        config = table1.case(case)
+    case, config = options.base_configuration(parser, args)
     rows = None
     if args.wind_profile:
         try:
@@ -149,23 +140,15 @@ def main(argv=None):
     scheduler was lost, the temporary folder is full); 2: bad arguments, refused before any
     work; 130, 143: stopped by SIGINT, SIGTERM. Outputs are whole or absent (:mod:`.outputs`).
     """
-    files = OutputSet()
-    with cli.interruptible():
-        try:
-            with files:
-                return _main(argv, files)
-        except cli.Interrupted as stop:
-            return cli.stopped('montecarlo', stop, files)
+    return run_command('montecarlo', _main, argv)
 
 
 def _main(argv, files):
     parser = build_parser()
     args = parser.parse_args(argv)
-    try:
-        check_paths([('--params-file', args.params_file), ('--wind-profile', args.wind_profile),
-                     ('--dispersions', args.dispersions)], output_paths(args))
-    except PathClashError as error:
-        parser.error(str(error))
+    refuse_clashes(parser, [('--params-file', args.params_file),
+                            ('--wind-profile', args.wind_profile),
+                            ('--dispersions', args.dispersions)], output_paths(args))
     plan = _plan(parser, args)
     try:
         outputs = RunOutputs(files, args, plan)

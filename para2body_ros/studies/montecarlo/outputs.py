@@ -137,20 +137,20 @@ class RunOutputs:
         self.json = self.csv = self.parquet = self.summary = self.geojson = None
         self.plots = {}
         if args.json:
-            self.json = files.open('--json', args.json)
+            self.json = files.stream('--json', args.json)
         if args.csv:
-            self.csv_stream = files.open('--csv', args.csv, newline='')
+            self.csv_stream = files.stream('--csv', args.csv, newline='')
             self.csv = csv.writer(self.csv_stream)
             self._guard('--csv', self.csv.writerow, self.header)
         if args.parquet:
             from ..parquet import ParquetTable
-            stream = files.open('--parquet', args.parquet, 'wb')
+            stream = files.stream('--parquet', args.parquet, 'wb')
             self.parquet = self._guard('--parquet', ParquetTable, stream, parquet_columns(plan))
             files.on_discard(self.parquet.abort)
         if args.summary:
-            self.summary = files.open('--summary', args.summary)
+            self.summary = files.stream('--summary', args.summary)
         if args.geojson:
-            self.geojson = files.open('--geojson', args.geojson)
+            self.geojson = files.stream('--geojson', args.geojson)
         if args.plots:
             files.folder('--plots', args.plots)
             self.plots = {name: files.place('--plots', os.path.join(args.plots, name))

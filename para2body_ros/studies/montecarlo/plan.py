@@ -13,7 +13,7 @@ from .. import dispersions as disp
 from .. import drops
 from .. import scans as scanning
 from ...physics.scenario import DEFAULT as DEFAULT_SCENARIO
-from ...physics.scenario import DEFAULT_RELEASE_ALTITUDE_M, Scenario
+from ...physics.scenario import DEFAULT_RELEASE_ALTITUDE_M, Scenario, ScenarioView
 from ...physics.wind import DrydenTurbulence, W20_HEIGHT_M
 
 DEFAULT_DT = 0.01
@@ -36,7 +36,7 @@ STATUSES = drops.STATUSES
 
 
 @dataclass(frozen=True)
-class Plan:
+class Plan(ScenarioView):
     """
     Everything a Monte Carlo run needs, small enough to send to every worker.
 
@@ -60,26 +60,6 @@ class Plan:
     scenario: Scenario = DEFAULT_SCENARIO
     profile_rows: object = None
     case: object = None
-
-    @property
-    def release_altitude(self):
-        """Return the nominal release altitude above the ground plane, m."""
-        return self.scenario.release_altitude
-
-    @property
-    def target(self):
-        """Return the target in ``map``, ``(x, y)`` in m, or ``None``."""
-        return self.scenario.target
-
-    @property
-    def turbulence(self):
-        """Return the Dryden turbulence level."""
-        return self.scenario.wind.turbulence
-
-    @property
-    def turbulence_seed(self):
-        """Return the seed of the gust history the drops share."""
-        return self.scenario.wind.turbulence_seed
 
     @functools.cached_property
     def flight(self):

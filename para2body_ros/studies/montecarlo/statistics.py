@@ -202,7 +202,6 @@ def summarize(points, target=None, loads=None, counts=None):
     return summary_of(source, target, counts, {name: name for name in (loads or {})})
 
 
-
 def format_summary(summary):
     """Return the summary as lines of text."""
     lines = []
