@@ -18,17 +18,17 @@ import math
 import statistics
 import sys
 
+from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PointStamped, PoseStamped, TwistStamped
 from para2body_ros import cli
-from para2body_ros.physics import InvalidConfigError, Para2BodyError, table1
-from para2body_ros.physics.carp import compute_carp, DEFAULT_DT
+from para2body_ros.physics import InvalidConfigError, Para2BodyError, scenario, table1
+from para2body_ros.physics.carp import compute_carp, DEFAULT_DT, PlanningCancelledError
 from para2body_ros.physics.geodesy import LocalTangentPlane
 from para2body_ros.recording import qos
-from para2body_ros.ros import conversions, parameters
-from para2body_ros.ros.parameters import ParamSpec
+from para2body_ros.ros import conversions, guards, parameters
+from para2body_ros.ros.parameters import ParameterConfigError, ParamSpec, UnknownParameterError
 from rcl_interfaces.msg import SetParametersResult
-import rclpy
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import NavSatFix, NavSatStatus
@@ -52,7 +52,7 @@ WIND_NAMES = ('wind_east', 'wind_north', 'wind_profile_file', 'wind_reference_he
 OWN_PARAMS = (
     ParamSpec('reefing_cut_delay', 0.0, 's',
               "release to reefing cut that the CARP is planned for (as sim_node's automatic "
-              'cut)', 0.0, 1.0e6),
+              'cut)', 0.0, scenario.MAX_CUT_DELAY_S),
     ParamSpec('send_reefing_cut', False, '',
               'publish reefing_cut reefing_cut_delay after the release (run sim_node with '
               'reefing_cut_delay:=-1.0 then)'),
@@ -91,8 +91,21 @@ OUTPUTS = {
     'carp/fix': (NavSatFix, qos.LATCHED_STATE.to_rclpy()),
     'carp/landing': (PointStamped, qos.LATCHED_STATE.to_rclpy()),
     'carp/events': (String, qos.EVENTS.to_rclpy()),
+    '/diagnostics': (DiagnosticArray, qos.STATE.to_rclpy()),
 }
-"""The topics ``carp_release`` publishes."""
+"""The topics ``carp_release`` publishes (``/diagnostics``: its ``<node>: inputs`` status)."""
+
+DIAGNOSTICS_PERIOD_S = 1.0
+"""Wall time between two ``/diagnostics`` messages, s."""
+
+POSE_EXTENT_M = 10.0 * parameters.MAP_EXTENT_M
+"""Largest |x|, |y| or |z| of an aircraft pose taken, m (ten times the map's extent)."""
+
+MAX_SPEED_MPS = 1000.0
+"""Largest |component| of the aircraft's velocity taken, m/s."""
+
+MAX_ARM_S = 3600.0
+"""Longest sim time to a release that is armed on a timer; a later one waits for more poses."""
 
 AGE_WINDOW = 20
 """Poses over which the latency (the age of a pose on arrival, sim time) is averaged."""
@@ -102,16 +115,12 @@ STATES = ('planned', 'armed', 'released', 'passed', 'failed')
 (sent), passed (the track went by the CARP), failed (the plan cannot be made)."""
 
 
-class ParameterError(Para2BodyError, ValueError):
-    """A parameter value that ``carp_release`` refuses (one line)."""
-
-
 class CarpRelease(Node):
     """
     The release controller (module docstring; README, "The carp_release node").
 
     :param kwargs: passed to :class:`rclpy.node.Node` (namespace, parameter_overrides, ...).
-    :raises ParameterError: for an unknown parameter or a bad value at start-up.
+    :raises ParameterConfigError: for an unknown parameter or a bad value at start-up.
     """
 
     def __init__(self, node_name=NODE_NAME, **kwargs):
@@ -132,24 +141,30 @@ class CarpRelease(Node):
         self.sent_ns = None
         self._crossing = None
         self._command_latency_ns = None
+        self._last_pose_ns = None
+        self._stop_requested = False
+        self.guard = guards.InputGuard(self)
+        guards.guard_clock(self, self.guard, self._on_clock_back)
         self._plan(self._values['release_altitude_m'], 'start')
         for topic, (msg_type, profile) in INPUTS.items():
             callback = {'aircraft/pose': self._on_pose, 'aircraft/twist': self._on_twist,
                         'events': self._on_sim_event}[topic]
-            self.create_subscription(msg_type, topic, callback, profile)
+            self.create_subscription(msg_type, topic, self.guard.callback(topic, callback),
+                                     profile)
         self.add_on_set_parameters_callback(self._on_set)
+        self.create_timer(DIAGNOSTICS_PERIOD_S, self._publish_diagnostics,
+                          clock=Clock(clock_type=ClockType.STEADY_TIME))
 
     # Parameters.
 
     def _declare(self):
         reason = parameters.check_overrides(self, SPECS)
         if reason is not None:
-            raise ParameterError(reason)
+            raise ParameterConfigError(reason)
         unknown = sorted(set(self._parameter_overrides) - set(SPECS) - set(self._parameters))
         if unknown:
-            raise ParameterError(f'unknown parameter{"s" if len(unknown) > 1 else ""} '
-                                 f'{", ".join(unknown)}: carp_release has no such parameter; '
-                                 'see doc/release_point.md, "The carp_release node"')
+            raise UnknownParameterError(unknown, [*SPECS, *self._parameters], NODE_NAME,
+                                        'doc/release_point.md, "The carp_release node"')
         values = {}
         for name in SHARED_NAMES + tuple(spec.name for spec in OWN_PARAMS):
             spec = SPECS[name]
@@ -171,7 +186,7 @@ class CarpRelease(Node):
         try:
             return parameters.config_with(table1.case(values['case']), changes)
         except InvalidConfigError as error:
-            raise ParameterError(str(error)) from None
+            raise ParameterConfigError(str(error)) from None
 
     @staticmethod
     def _wind_of(values):
@@ -180,8 +195,8 @@ class CarpRelease(Node):
         try:
             return parameters.wind_of(wind_values)
         except InvalidConfigError as error:
-            raise ParameterError(f'wind_profile_file = {values["wind_profile_file"]!r}: '
-                                 f'{error}') from None
+            raise ParameterConfigError(f'wind_profile_file = {values["wind_profile_file"]!r}: '
+                                       f'{error}') from None
 
     def _on_set(self, params):
         values = dict(self._values)
@@ -197,7 +212,7 @@ class CarpRelease(Node):
         try:
             self._config_of(values)
             self._wind_of(values)
-        except ParameterError as error:
+        except ParameterConfigError as error:
             return SetParametersResult(successful=False, reason=str(error))
         changed = any(values[name] != self._values[name] for name in values)
         self._values = values
@@ -215,7 +230,10 @@ class CarpRelease(Node):
             self.plan = compute_carp(
                 self._config_of(values), self._wind_of(values), altitude=altitude,
                 heading=values['heading'], target=(values['target_x'], values['target_y']),
-                cut_delay=values['reefing_cut_delay'], dt=values['planning_step_s'])
+                cut_delay=values['reefing_cut_delay'], dt=values['planning_step_s'],
+                cancelled=self._stopping)  # SIGTERM: given up at once
+        except PlanningCancelledError:
+            return
         except (Para2BodyError, ValueError) as error:
             self.plan = None
             self.state = 'failed'
@@ -250,27 +268,48 @@ class CarpRelease(Node):
                     drift_east_m=plan.drift[0], drift_north_m=plan.drift[1],
                     time_of_fall_s=plan.drop.time_of_fall)
 
+    def request_stop(self):
+        """Ask the node to stop (a signal handler may call it): a plan in flight is given up."""
+        self._stop_requested = True
+
+    def _stopping(self):
+        return self._stop_requested or not self.context.ok()
+
     # Inputs.
 
     def _on_twist(self, msg):
-        v = msg.twist.linear
-        self._twist = (v.x, v.y, v.z)
+        guards.stamp_ns(msg.header.stamp, 'header.stamp')
+        self._twist = guards.point(msg.twist.linear, 'twist.linear', MAX_SPEED_MPS, 'm/s')
 
     def _on_pose(self, msg):
+        """Take a pose of the aircraft: arm, replan or release (:mod:`.guards` checks it)."""
+        stamp = guards.stamp_ns(msg.header.stamp, 'header.stamp')
+        x, y, z = guards.point(msg.pose.position, 'pose.position', POSE_EXTENT_M)
+        guards.quaternion(msg.pose.orientation, 'pose.orientation')
+        if self._last_pose_ns is not None and stamp < self._last_pose_ns:
+            raise guards.InputError(
+                f'header.stamp went back from {self._last_pose_ns / NS:.3f} s to '
+                f'{stamp / NS:.3f} s: accepted stamps that do not go back (unless /clock does)')
         now_ns = self._now_ns()
-        stamp = msg.header.stamp.sec * NS + msg.header.stamp.nanosec
-        self._ages.append(max(0, now_ns - stamp))
         if self.plan is None or self._twist is None or self.state not in ('planned', 'armed'):
+            self._last_pose_ns = stamp
+            self._ages.append(max(0, now_ns - stamp))
             return
-        p = msg.pose.position
         vx, vy, vz = self._twist
         plan = compute_carp(self._config_of(self._values), None, altitude=self.plan.drop.altitude,
                             heading=self.plan.drop.heading, target=self.plan.target,
-                            aircraft=(p.x, p.y), ground_velocity_mps=(vx, vy),
+                            aircraft=(x, y), ground_velocity_mps=(vx, vy),
                             drop=self.plan.drop, still_air=self.plan.still_air)
+        altitude = z + vz * plan.release_time if math.isfinite(plan.release_time) else z
+        spec = SPECS['release_altitude_m']
+        if not spec.low < altitude <= spec.high:
+            raise guards.InputError(
+                f'the release altitude it predicts (with aircraft/twist) is {altitude!r} m, out '
+                f'of range: accepted (0, {spec.high:g}] m')
+        self._last_pose_ns = stamp
+        self._ages.append(max(0, now_ns - stamp))
         if not math.isfinite(plan.release_time):
             return  # no ground speed: no track yet
-        altitude = p.z + vz * plan.release_time
         if abs(altitude - self.plan.drop.altitude) > self._values['replan_altitude_m']:
             self._plan(altitude, 'altitude')
             return
@@ -291,14 +330,28 @@ class CarpRelease(Node):
                 return
             self._release()
             return
-        self._arm_timer(fire_ns - now_ns)
+        if fire_ns - now_ns <= MAX_ARM_S * NS:  # else: armed by a later pose
+            self._arm_timer(fire_ns - now_ns)
+
+    def _on_clock_back(self, previous_ns, now_ns):
+        """ROS time went back (the clock source restarted): time the aircraft afresh."""
+        self._ages.clear()
+        self._last_pose_ns = None
+        self._cancel(self._timer)
+        self._timer = None  # armed again by the next pose
 
     def _on_sim_event(self, msg):
-        try:
-            fields = json.loads(msg.data)
-        except ValueError:
-            return
-        kind, run = fields.get('event'), fields.get('run')
+        """Take an event of sim_node (JSON object; :func:`.guards.json_object` checks it)."""
+        fields = guards.json_object(msg.data, 'data')
+        kind = guards.field(fields, 'event', 'data', 'text')
+        run = guards.field(fields, 'run', 'data', 'int')
+        t = guards.field(fields, 't', 'data', 'number', low=0.0, high=(2 ** 63 - 1) / NS)
+        if kind == 'ground' and fields.get('landing_x_m') is not None:
+            for key in ('landing_x_m', 'landing_y_m'):
+                guards.field(fields, key, 'data', 'number', required=True,
+                             low=-POSE_EXTENT_M, high=POSE_EXTENT_M)
+        if kind == 'release':
+            guards.field(fields, 'source', 'data', 'text')
         if kind == 'run' and run != self._run:
             # A new run of sim_node (a reset, or a change of its drop parameters): the aircraft
             # starts again. The first run seen needs no new plan unless this one was used up.
@@ -306,7 +359,7 @@ class CarpRelease(Node):
                 self._rearm()
             self._run = run
         elif kind == 'ground' and fields.get('landing_x_m') is not None:
-            self._landed(fields)
+            self._landed(fields, t)
         elif kind == 'release' and self.sent_ns is None and self.state in ('planned', 'armed'):
             # Released by someone else (sim_node's automatic release, another controller).
             self._cancel(self._timer)
@@ -318,17 +371,17 @@ class CarpRelease(Node):
             self._event('released_elsewhere', release_t=fields.get('t'),
                         source=fields.get('source'))
         elif kind == 'release' and self.sent_ns is not None and self._crossing is not None:
-            t = float(fields.get('t', math.nan))
+            t = math.nan if t is None else t
             crossing_ns, _ = self._crossing
             if math.isfinite(t):
                 self._command_latency_ns = max(0, round(t * NS) - self.sent_ns)
             self._event('release_applied', release_t=t, sent_t=self.sent_ns / NS,
                         crossing_t=crossing_ns / NS, late_s=t - crossing_ns / NS)
 
-    def _landed(self, fields):
+    def _landed(self, fields, t):
         """Publish where the cargo landed (sim_node's ground event) and the miss distance."""
         x, y = float(fields['landing_x_m']), float(fields['landing_y_m'])
-        t = float(fields.get('t', self._now_ns() / NS))
+        t = self._now_ns() / NS if t is None else t
         self._outputs['carp/landing'].publish(conversions.point_stamped(round(t * NS), x, y))
         target = (self._values['target_x'], self._values['target_y'])
         miss = math.dist((x, y), target)
@@ -406,6 +459,11 @@ class CarpRelease(Node):
 
     # Outputs.
 
+    def _publish_diagnostics(self):
+        msg = DiagnosticArray(status=[self.guard.status()])
+        msg.header.stamp = conversions.stamp(self._now_ns())
+        self._outputs['/diagnostics'].publish(msg)
+
     def _now_ns(self):
         return self.get_clock().now().nanoseconds
 
@@ -426,33 +484,10 @@ carp/fix, carp/landing and carp/events. Parameters: README.md, "The carp_release
 
 def main(args=None):
     """Run ``carp_release`` until shut down; return the exit code (2: bad parameters)."""
-    argv = list(sys.argv if args is None else args)
-    stop_now = cli.check_node_arguments('carp_release', argv, USAGE)
-    if stop_now is not None:
-        return stop_now
-    try:
-        rclpy.init(args=argv)
-    except Exception as exc:  # noqa: BLE001 - rcl reports a bad params file as RCLError
-        print('carp_release: error: cannot start ROS with these arguments: '
-              f'{cli.one_line(exc)}', file=sys.stderr)
-        return 2
-    try:
-        node = CarpRelease()
-    except (ParameterError, InvalidConfigError) as exc:
-        print(f'carp_release: error: invalid configuration: {exc}', file=sys.stderr)
-        rclpy.try_shutdown()
-        return 2
-    executor = SingleThreadedExecutor()
-    executor.add_node(node)
-    try:
-        executor.spin()
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        executor.shutdown(timeout_sec=1.0)
-        node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    return cli.run_node(NODE_NAME, args, USAGE, CarpRelease, [
+        ((ParameterConfigError, InvalidConfigError),
+         lambda exc: f'invalid configuration: {cli.one_line(exc)}')],
+        on_signal=CarpRelease.request_stop)  # a plan in flight is given up at once
 
 
 if __name__ == '__main__':
