@@ -42,10 +42,10 @@ def test_an_owner_and_a_follower_share_one_clock(tmp_path):
         follower.wait_for_log('clock_mode follow', 60.0)
         peer.spin_until(lambda: poses['b'] and poses['b'][-1] > 3 * NS, 60.0,
                         'the follower at 3 s of sim time')
-        peer.spin_for(0.5)
+        # At least half a second of the owner's 100 Hz /clock seen (slower on a loaded machine).
+        peer.spin_until(lambda: len(clock) > 50, 30.0, 'more than 50 /clock messages')
         # One /clock publisher (the owner), and the clock never goes back.
         assert peer.node.count_publishers('/clock') == 1
-        assert len(clock) > 50
         assert all(a <= b for a, b in zip(clock, clock[1:]))
         # Both advance together, as far as the peer sees them (its view of each topic lags by
         # the delivery time, up to about 0.1 s of wall time = 0.2 s of sim time on a loaded
