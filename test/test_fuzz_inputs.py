@@ -586,8 +586,8 @@ def test_commands_refuse_hostile_files_in_one_line(run_exe, tmp_path):
 @pytest.mark.system
 @pytest.mark.parametrize('args, words', [
     (['--dt', '1e-300'], 'dt = 1e-300 s makes 1.9e+302 steps'),
-    (['--altitude', '100000', '--dt', '0.0001'], 'accepted at most 3e+06 steps per drop'),
-    (['--altitude', '100000'], 'steps to the bound t = '),
+    (['--release-altitude', '100000', '--dt', '0.0001'], 'accepted at most 3e+06 steps per drop'),
+    (['--release-altitude', '100000'], 'steps to the bound t = '),
 ])
 def test_carp_refuses_a_drop_over_the_step_budget_before_any_work(run_exe, args, words):
     line = _one_line_error(run_exe(['carp', *args], timeout=120), 'carp')
