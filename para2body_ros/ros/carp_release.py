@@ -20,11 +20,12 @@ import sys
 
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PointStamped, PoseStamped, TwistStamped
-from para2body_ros.physics import InvalidConfigError, Para2BodyError, table1
+from para2body_ros import cli
+from para2body_ros.physics import InvalidConfigError, Para2BodyError, scenario, table1
 from para2body_ros.physics.carp import compute_carp, DEFAULT_DT, PlanningCancelledError
 from para2body_ros.physics.geodesy import LocalTangentPlane
 from para2body_ros.recording import qos
-from para2body_ros.ros import command_line, conversions, guards, parameters
+from para2body_ros.ros import conversions, guards, parameters
 from para2body_ros.ros.parameters import ParameterConfigError, ParamSpec, UnknownParameterError
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
@@ -51,7 +52,7 @@ WIND_NAMES = ('wind_east', 'wind_north', 'wind_profile_file', 'wind_reference_he
 OWN_PARAMS = (
     ParamSpec('reefing_cut_delay', 0.0, 's',
               "release to reefing cut that the CARP is planned for (as sim_node's automatic "
-              'cut)', 0.0, 1.0e6),
+              'cut)', 0.0, scenario.MAX_CUT_DELAY_S),
     ParamSpec('send_reefing_cut', False, '',
               'publish reefing_cut reefing_cut_delay after the release (run sim_node with '
               'reefing_cut_delay:=-1.0 then)'),
@@ -483,9 +484,9 @@ carp/fix, carp/landing and carp/events. Parameters: README.md, "The carp_release
 
 def main(args=None):
     """Run ``carp_release`` until shut down; return the exit code (2: bad parameters)."""
-    return command_line.run_node(NODE_NAME, args, USAGE, CarpRelease, [
+    return cli.run_node(NODE_NAME, args, USAGE, CarpRelease, [
         ((ParameterConfigError, InvalidConfigError),
-         lambda exc: f'invalid configuration: {command_line.one_line(exc)}')],
+         lambda exc: f'invalid configuration: {cli.one_line(exc)}')],
         on_signal=CarpRelease.request_stop)  # a plan in flight is given up at once
 
 

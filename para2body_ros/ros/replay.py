@@ -383,7 +383,7 @@ def _serve_foxglove(log, topics, args, commands=()):
 
 
 def _play(log, topics, args, ros_args, commands=()):
-    from para2body_ros.ros.command_line import params_file_refusal
+    from para2body_ros.cli import params_file_refusal
     import rclpy
     from rclpy.exceptions import NameValidationException
     from rclpy.executors import ExternalShutdownException

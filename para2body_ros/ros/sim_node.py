@@ -11,10 +11,10 @@ Topics, services, parameters, time and recording: doc/sim_node.md.
 import sys
 
 from geometry_msgs.msg import PointStamped
+from para2body_ros import cli
 from para2body_ros.physics import InvalidConfigError
 from para2body_ros.recording import RecordingError
 from para2body_ros.ros import (
-    command_line,
     diagnostics,
     foxglove_server,
     guards,
@@ -296,9 +296,9 @@ def main(args=None):
     :returns: the exit code: 0; 1 if a run could not be recorded completely; 2 for an invalid
         command line or configuration or an unusable ``record_dir``.
     """
-    return command_line.run_node(NODE_NAME, args, USAGE, SimNode, [
+    return cli.run_node(NODE_NAME, args, USAGE, SimNode, [
         ((InvalidConfigError, ParameterConfigError, ParameterException),
-         lambda exc: f'invalid configuration: {command_line.one_line(exc)}'),
+         lambda exc: f'invalid configuration: {cli.one_line(exc)}'),
         ((RecordingError,), lambda exc: f'cannot start: {exc} (set record_dir to a writable '
                                         'directory, or record:=false)'),
         ((foxglove_server.FoxgloveError,), str),
