@@ -67,8 +67,7 @@ options:
                --ros-args -r __ns:=/drop2 -p clock_mode:=follow   (step with another /clock)
 
 Anything else on the command line, or a params file that cannot be read, is an error (exit 2).
-
-The parameters, topics and services are listed in doc/sim_node.md.
+Parameters, topics and services: doc/sim_node.md.
 """
 
 
@@ -159,12 +158,7 @@ class SimNode(Node):
         return self._gate.config
 
     def summary(self):
-        """
-        Return the current run's summary so far (``None`` for what has not happened).
-
-        Keys as :meth:`~para2body_ros.physics.summary.RunTracker.summary`, plus the landing
-        (:func:`~.run.landing_fields`); times are sim time.
-        """
+        """Return the run's summary so far: RunTracker.summary's keys and the landing, sim time."""
         return self._runs.summary()
 
     @property
@@ -197,11 +191,7 @@ class SimNode(Node):
         return self._stop_requested
 
     def request_stop(self):
-        """
-        Ask the node to stop: the current batch of steps ends, :attr:`stop_requested` is set.
-
-        Safe to call from a signal handler (it only sets flags).
-        """
+        """Ask the node to stop after the current batch of steps (only sets flags: signal-safe)."""
         self._runs.stop_batch = True
         self._stop_requested = True
 
@@ -223,11 +213,7 @@ class SimNode(Node):
         return self._out.run_log
 
     def close_run_log(self):
-        """
-        Finish the current run log (idempotent; also done by :meth:`destroy_node`).
-
-        :returns: ``True`` if nothing is recorded or every run's log was finished without fault.
-        """
+        """Finish the run log (idempotent); ``True`` if nothing recorded or all without fault."""
         log = self._out.run_log
         if log is None:
             return True
