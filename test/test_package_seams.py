@@ -1,5 +1,5 @@
 """
-The package's seams: one base error, no import circles, one command-line helper module.
+The package's seams: one base error, no import circles, one command-line helper module, sizes.
 
 Read from the installed package's own files (every module imported, every ``import`` statement
 parsed), so a new module or class is checked without being listed here.
@@ -124,3 +124,11 @@ def test_one_module_splits_work_over_processes():
                     or isinstance(node, ast.Global):
                 found.add(path.relative_to(PACKAGE_DIR).as_posix())
     assert found - _ENGINE_POOLS == {'studies/cluster.py'}, sorted(found)
+
+
+def test_sim_node_is_the_wiring_and_no_room_of_ros_is_large():
+    """``sim_node.py`` stays the wiring (≤ 300 lines); no module of ``ros/`` over 500."""
+    ros = PACKAGE_DIR / 'ros'
+    lines = {path.name: len(path.read_text().splitlines()) for path in ros.glob('*.py')}
+    assert lines['sim_node.py'] <= 300, lines['sim_node.py']
+    assert {name: n for name, n in lines.items() if n > 500} == {}
