@@ -356,10 +356,16 @@ def loads_yaml(path, text, *, max_depth=MAX_DEPTH, max_nodes=MAX_NODES):
             raise UserFileError(path, where, f'nested deeper than {max_depth} levels: accepted '
                                 f'at most {max_depth}') from None
         raise UserFileError(path, where, f'not valid YAML ({problem})') from None
-    except (ValueError, TypeError, OverflowError, RecursionError) as error:
-        # A timestamp that is no date, an integer of over 4300 digits, an unhashable key.
-        raise UserFileError(path, '', f'not YAML this reader takes '
-                            f'({_first_line(error)})') from None
+    except Exception as error:  # noqa: BLE001 - PyYAML's constructors on hostile scalars
+        # A timestamp that is no date, an integer of over 4300 digits, an unhashable key; an
+        # explicit tag on a scalar its constructor cannot take raises what that constructor
+        # meets: '!!int ""' an IndexError, '!!timestamp x' an AttributeError, '!!bool x' a
+        # KeyError.
+        text = _first_line(error)
+        if not isinstance(error, (ValueError, TypeError, OverflowError, RecursionError)):
+            text = f'{type(error).__name__}: {text}'
+        raise UserFileError(path, '', f'not YAML this reader takes ({text}): accepted '
+                            'plain YAML scalars, or standard tags on values they fit') from None
     return check_tree(path, document, max_depth=max_depth, max_nodes=max_nodes)
 
 

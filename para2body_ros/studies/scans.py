@@ -253,7 +253,11 @@ def _ros_parameters(path, data):
         values = {key: parameter_value_to_python(msg.value) for key, msg in messages.items()}
     except user_files.UserFileError as error:
         raise ScanError(f'{name}: {error.problem}') from None
-    except (RuntimeError, AssertionError, ValueError, TypeError) as error:
+    except Exception as error:  # noqa: BLE001 - rclpy's reader on a hostile value's text
+        # rclpy parses each value's text again with PyYAML and catches only its ParserError: a
+        # text value holding a control character, an undefined alias or a bad tag raises
+        # another YAMLError (or what a tag's constructor meets: '!!timestamp x' an
+        # AttributeError); an integer array beyond int64 raises OverflowError.
         first = (str(error).strip().splitlines() or [type(error).__name__])[0]
         raise ScanError(f'{name} is not a ROS params file: {first}') from None
     # rclpy rebuilds each value from its text, so a double such as 0.00001 (text '1e-05', which
