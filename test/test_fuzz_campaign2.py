@@ -93,3 +93,77 @@ def test_an_explicit_tag_on_any_scalar_is_a_one_line_refusal_in_every_yaml_reade
         scans.load_params(params)  # ('!!int 1_0' is ten)
     except scans.ScanError as error:
         assert '\n' not in str(error)
+
+
+@pytest.fixture
+def carp_node():
+    from para2body_ros.ros.carp_release import CarpRelease
+    import rclpy
+    from rclpy.context import Context
+    from rclpy.parameter import Parameter
+    context = Context()
+    rclpy.init(context=context)
+    node = CarpRelease(context=context, parameter_overrides=[
+        Parameter('release_altitude_m', value=300.0)])
+    yield node, context
+    node.destroy_node()
+    rclpy.try_shutdown(context=context)
+
+
+def test_a_pose_predicting_a_far_altitude_neither_freezes_nor_fails_carp_release(carp_node):
+    # A pose whose predicted release altitude is in range (0, 100 km] but far above the plan:
+    # the replan would run in the callback, 13 s for 45 km (the node deaf, no /diagnostics)
+    # and a failed plan (over the step budget) at 99,999 m. Dropped instead, the plan kept.
+    import time
+
+    from geometry_msgs.msg import PoseStamped, TwistStamped
+    from para2body_ros.recording import qos
+    from para2body_ros.ros import conversions
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from rosgraph_msgs.msg import Clock
+    carp, context = carp_node
+    rng = random.Random(SEED + 3)
+    peer = rclpy.create_node('hostile_aircraft', context=context)
+    clock = peer.create_publisher(Clock, '/clock', qos.CLOCK.to_rclpy())
+    pose_pub = peer.create_publisher(PoseStamped, 'aircraft/pose', 10)
+    twist_pub = peer.create_publisher(TwistStamped, 'aircraft/twist', 10)
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(carp)
+    executor.add_node(peer)
+    for _ in range(500):
+        if pose_pub.get_subscription_count() and twist_pub.get_subscription_count():
+            break
+        executor.spin_once(timeout_sec=0.01)
+    x0 = carp.plan.point[0] - 67.0 * 30.0  # 30 s short of the CARP
+    hostile = 0
+    slowest = 0.0
+    for i in range(60):
+        ns = 10 ** 9 + i * 50_000_000
+        clock.publish(conversions.clock(ns))
+        twist = TwistStamped()
+        conversions.set_stamp(twist.header, ns)
+        twist.twist.linear.x = 67.0
+        twist_pub.publish(twist)
+        pose = PoseStamped()
+        conversions.set_stamp(pose.header, ns)
+        pose.pose.orientation.w = 1.0
+        pose.pose.position.x = x0 + 67.0 * i * 0.05
+        z = 300.0
+        if i >= 10 and i % 3 == 0:
+            z = rng.choice([rng.uniform(5000.0, 100000.0), 99999.0, 100000.0, 45000.0])
+            hostile += 1
+        pose.pose.position.z = z
+        pose_pub.publish(pose)
+        for _ in range(4):
+            start = time.monotonic()
+            executor.spin_once(timeout_sec=0.02)
+            slowest = max(slowest, time.monotonic() - start)
+        assert carp.state in ('planned', 'armed'), carp.state
+    assert carp.plan is not None and carp.plan.drop.altitude == pytest.approx(300.0)
+    counts = carp.guard.counts['aircraft/pose']
+    assert counts['dropped'] >= hostile and counts['failed'] == 0, counts
+    assert 'needs a planning drop of' in carp.guard.last_reason
+    assert 'accepted a replan of at most 200000 steps' in carp.guard.last_reason
+    assert slowest < 5.0, slowest  # (a replan for 45 km takes 13 s on a loaded core)
+    peer.destroy_node()

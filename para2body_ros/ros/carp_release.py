@@ -20,8 +20,9 @@ import sys
 
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PointStamped, PoseStamped, TwistStamped
+from para2body_ros import limits
 from para2body_ros.physics import InvalidConfigError, Para2BodyError, table1
-from para2body_ros.physics.carp import compute_carp, DEFAULT_DT, PlanningCancelledError
+from para2body_ros.physics.carp import compute_carp, DEFAULT_DT, fall_bound, PlanningCancelledError
 from para2body_ros.physics.geodesy import LocalTangentPlane
 from para2body_ros.recording import qos
 from para2body_ros.ros import command_line, conversions, guards, parameters
@@ -105,6 +106,12 @@ MAX_SPEED_MPS = 1000.0
 
 MAX_ARM_S = 3600.0
 """Longest sim time to a release that is armed on a timer; a later one waits for more poses."""
+
+MAX_REPLAN_STEPS = 200_000
+"""Fewest steps (to the planning drop's bound) a replan for a pose's predicted altitude may take,
+whatever the current plan; at most twice the current plan's otherwise. A plan runs inside the
+pose's callback (about 10 us a step: 2 s here), so a pose predicting 45 km under a plan for 300 m
+would hold the node deaf for a quarter of a minute, and one at 99,999 m would fail the plan."""
 
 AGE_WINDOW = 20
 """Poses over which the latency (the age of a pose on arrival, sim time) is averaged."""
@@ -310,6 +317,7 @@ class CarpRelease(Node):
         if not math.isfinite(plan.release_time):
             return  # no ground speed: no track yet
         if abs(altitude - self.plan.drop.altitude) > self._values['replan_altitude_m']:
+            self._check_replan(altitude)
             self._plan(altitude, 'altitude')
             return
         crossing_ns = stamp + round(plan.release_time * NS)
@@ -331,6 +339,21 @@ class CarpRelease(Node):
             return
         if fire_ns - now_ns <= MAX_ARM_S * NS:  # else: armed by a later pose
             self._arm_timer(fire_ns - now_ns)
+
+    def _check_replan(self, altitude):
+        """Refuse a replan at ``altitude`` over the steps a pose may ask (MAX_REPLAN_STEPS)."""
+        config, dt = self._config_of(self._values), self._values['planning_step_s']
+        steps = limits.steps_of(dt, fall_bound(config, altitude))
+        current = math.ceil(limits.steps_of(dt, fall_bound(config, self.plan.drop.altitude)))
+        allowed = min(limits.MAX_STEPS, max(MAX_REPLAN_STEPS, 2 * current))
+        if steps > allowed:
+            raise guards.InputError(
+                f'the release altitude it predicts, {altitude:.6g} m, needs a planning drop of '
+                f'{limits.shown_steps(steps)} steps (planning_step_s {dt:g} s): accepted a '
+                f'replan of at most {limits.format_count(allowed)} steps (twice the '
+                f'{limits.format_count(current)} of the plan at {self.plan.drop.altitude:.6g} m, '
+                f'at least {limits.format_count(MAX_REPLAN_STEPS)}, at most the budget); set '
+                'release_altitude_m near it')
 
     def _on_clock_back(self, previous_ns, now_ns):
         """ROS time went back (the clock source restarted): time the aircraft afresh."""
