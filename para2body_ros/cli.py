@@ -1,12 +1,12 @@
 """
 The command-line parts the tools share: a parser whose errors are one line, and argument types.
 
-Every refusal is one line, ``<prog>: error: <what>``, naming the value and the accepted range,
-exit status 2 (README, "The sweep command"). Standard library only: no ROS, no numpy, so a tool's
-``--help`` and its argument errors cost nothing. The nodes' command line (``sim_node``,
-``carp_release``: ``--help`` before ROS starts, rcl's errors on one line, the run and its
-signals) is here too, in :func:`check_node_arguments` and :func:`run_node`, which import rclpy
-when they are called.
+Every refusal is one line, ``<prog>: error: <what>``, naming the value and the accepted range, exit
+status 2 (doc/studies.md, "Outputs are whole or absent; exit codes"). Standard library only: no
+ROS, no numpy, so a tool's ``--help`` and its argument errors cost nothing. The nodes' command line
+(``sim_node``, ``carp_release``: ``--help`` before ROS starts, rcl's errors on one line, the run
+and its signals) is here too, in :func:`check_node_arguments` and :func:`run_node`, which import
+rclpy when they are called.
 """
 
 import argparse

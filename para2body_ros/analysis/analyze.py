@@ -2,7 +2,7 @@
 ``analyze``: the summary of a recorded ``sim_node`` run, its time series as CSV, and PNG plots.
 
 It reads the log alone, with no ROS and no physics core. The figures, where each comes from and
-the exit status: README.md, section "Recording, replay and analysis" (analyze).
+the exit status: doc/recording.md, "analyze".
 """
 
 import argparse
@@ -295,7 +295,7 @@ def _speed(v):
 
 def summarize(run, weight_override=None):
     """
-    Return the run summary (README: analyze); ``None`` for what did not happen or is unknown.
+    Return the run summary (doc/recording.md, "analyze"); ``None`` for what did not happen.
 
     :param run: a :class:`Run`.
     :param weight_override: W_c in N from the command line, or ``None``.

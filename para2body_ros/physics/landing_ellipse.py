@@ -4,7 +4,7 @@ The landing ellipses of a dispersion study, read back from its summary file.
 ``montecarlo --summary PATH`` writes, among the figures of a Monte Carlo dispersion, the mean
 point of impact and the 1, 2 and 3-sigma ellipses of the landing points in ``map`` (east,
 north). :func:`read_summary` reads those back, checked, for ``sim_node`` to draw on the ground
-(its ``dispersion_summary_file`` parameter; README, "Foxglove live view"). No ROS.
+(its ``dispersion_summary_file`` parameter; doc/foxglove.md, "Landing ellipse"). No ROS.
 """
 
 import dataclasses

@@ -1,8 +1,8 @@
 """
 The run recorder: one run as a rosbag2 bag directory holding one ROS 2 MCAP file, no rclpy.
 
-See the README sections "Recording, replay and analysis" (the file layout) and "Recording in
-sim_node" (crash safety, full disks).
+See doc/recording.md, "Log layout" (the file layout) and "Recording in sim_node" (crash
+safety, full disks).
 """
 
 import atexit

@@ -2,7 +2,7 @@
 Recover a truncated or damaged MCAP run log; ``seal_in_place`` finishes a cut one.
 
 Command line: ``recover IN [OUT]`` (also ``python -m para2body_ros.recording.recover``); see
-the README section "Recording in sim_node".
+doc/recording.md, "recover".
 """
 
 import argparse

@@ -10,7 +10,7 @@ seeking come back as playback control requests and are applied at once (a seek r
 last message of each latched topic before the new time, as a late subscriber would get it).
 At the end the player pauses (Foxglove shows the end; a seek plays again) unless it loops. No
 ROS is involved: a pip user without any ROS peer can watch a log. Playing starts when the first
-client subscribes. README, section "Foxglove live view".
+client subscribes. doc/foxglove.md, "Replay a log to Foxglove".
 """
 
 import threading

@@ -1,8 +1,8 @@
 """
 The step schedule of ``sim_node``: when steps are due on the wall clock, and how many per tick.
 
-Pure Python (no rclpy), so it is tested on its own with a fake wall clock. See the README,
-section "sim_node", paragraph "Time".
+Pure Python (no rclpy), so it is tested on its own with a fake wall clock. See doc/sim_node.md,
+"Time".
 """
 
 from dataclasses import dataclass

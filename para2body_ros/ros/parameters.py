@@ -87,7 +87,7 @@ class ParamSpec:
     :ivar name: the parameter name.
     :ivar default: the default value; its Python type (bool, int, float, str) is the type.
     :ivar unit: the SI unit ('' when dimensionless).
-    :ivar description: one line for ``ros2 param describe`` and the README.
+    :ivar description: one line for ``ros2 param describe`` and doc/sim_node.md.
     :ivar low: lower end of the range (``None``: no range).
     :ivar high: upper end of the range.
     :ivar low_closed: whether ``low`` itself is accepted.
@@ -287,7 +287,7 @@ FOXGLOVE_PARAMS = (
               "FrameTransform) in a second MCAP file of each run's bag directory",
               read_only=True),
 )
-"""The live view in Foxglove (README, section "Foxglove live view")."""
+"""The live view in Foxglove (doc/foxglove.md, "Live from sim_node")."""
 
 SETTINGS_PARAMS = NODE_PARAMS + RUN_PARAMS + SCENE_PARAMS + WIND_PARAMS + FOXGLOVE_PARAMS
 """The parameters held in :class:`Settings` (every one but the physics ones)."""

@@ -2,8 +2,8 @@
 ``replay``: publish a recorded run back onto its topics, with the original timing and QoS.
 
 Messages go out as the recorded CDR bytes (``Publisher.publish(bytes)``), never deserialised;
-``/clock`` follows the log. Options, timing, commands and exit status: README.md, section
-"Recording, replay and analysis" (replay).
+``/clock`` follows the log. Options, timing, commands and exit status: doc/recording.md,
+"replay".
 """
 
 import argparse

@@ -5,7 +5,7 @@ The recording session of ``sim_node``: one rosbag2 MCAP run log per run.
 node's current run and takes every message the node publishes and every command it receives, in
 the executor thread. The node serialises each message once and both publishes and records those
 bytes, so the log holds exactly what went on the wire. Layout, run names, the configuration
-record and fault handling: README, section "Recording in sim_node".
+record and fault handling: doc/recording.md, "Recording in sim_node".
 """
 
 from dataclasses import fields

@@ -1,8 +1,8 @@
 """
 ``carp``: the computed air release point of one drop, from the command line, no ROS.
 
-README, "The carp command". The computation is :func:`~.physics.carp.compute_carp`; this
-module reads the configuration, the wind, the aircraft and the target, and prints the plan as
+doc/release_point.md, "The carp command". The computation is :func:`~.physics.carp.compute_carp`;
+this module reads the configuration, the wind, the aircraft and the target, and prints the plan as
 text or as one JSON object.
 """
 

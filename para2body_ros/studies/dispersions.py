@@ -8,7 +8,7 @@ field such as ``wind_east``, ``release_delay_s`` or ``reefing_cut_delay_s``) and
 A number ending in ``%`` is relative to the nominal value: ``normal:10%`` has a sigma of 10 % of
 the nominal's magnitude, ``uniform:-5%:5%`` spans the nominal -5 % to +5 % (of its magnitude).
 Draws are truncated to the field's accepted range (a normal draw outside it is drawn again; a
-uniform or triangular range outside it is refused). README, "Monte Carlo dispersion";
+uniform or triangular range outside it is refused). doc/studies.md, "What may be dispersed";
 doc/physics.md, "Monte Carlo: dispersions and statistics".
 
 Every drop draws from its own generator, seeded by the master seed, the drop's index and the

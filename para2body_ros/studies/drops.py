@@ -4,7 +4,7 @@ Drops to the ground: each configuration of a sweep flown from release to ground 
 Used by ``sweep --to-ground``: the spatial batch engine (:mod:`~.physics.spatial_batch`, wide
 chunks of drops) or the spatial single-case core (:class:`~.physics.spatial.SpatialSimulator`,
 one drop at a time) flies each grid point in its wind, at its heading, from the release
-altitude to the ground plane, in worker processes or on Dask. README, "The sweep command",
+altitude to the ground plane, in worker processes or on Dask. doc/studies.md, "sweep",
 "Drops to the ground in the wind".
 """
 

@@ -1,7 +1,7 @@
 """
 ``figures``: the report's Figs 4-12 regenerated from the model as PNG files, without ROS.
 
-README, "Parameter scans, the batch engine, the report's figures and the optimiser";
+doc/studies.md, "figures";
 ``doc/reproduce.md`` compares the figures with the report.
 """
 

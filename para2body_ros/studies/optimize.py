@@ -3,7 +3,7 @@
 
 The objective is discontinuous in t_f and l (each extra oscillation before equilibrium adds a
 step), so the optimiser scans, refines inside the best bracket and reports the neighbouring
-steps. README, "Parameter scans, the batch engine, the report's figures and the optimiser".
+steps. doc/studies.md, "optimize".
 With ``--dispersions`` it is robust: each candidate is scored by a statistic (e.g. the 95th
 percentile of the altitude loss, or CEP95) over the same dispersed drops (:func:`robust`).
 """

@@ -2,7 +2,7 @@
 Parameter scans without ROS: ``NAME=SPEC`` parsing, params files, grids and their reports.
 
 Used by ``sweep --scan``, ``figures`` and ``optimize``. Names, units, ranges and params files:
-README, "Parameter scans, the batch engine, the report's figures and the optimiser".
+doc/studies.md, "Parameter scans and the batch engine".
 """
 
 import dataclasses

@@ -1,8 +1,8 @@
 """
 ``sweep``: Table I cases, parameter scans and drops to the ground of the two-body model, no ROS.
 
-README, "The sweep command", "Parameter scans, the batch engine, the report's figures and the
-optimiser" and "Drops to the ground in the wind".
+doc/studies.md, "sweep", "Parameter scans and the batch engine" and "Drops to the ground in
+the wind".
 """
 
 import csv

@@ -24,7 +24,7 @@ from ...physics.units import FT, LBF
 WIDEST_CHUNK = 5000
 """The widest task by default, drops: the batch engine's cost per drop falls with the width
 up to a few thousand (numpy's per-call overhead is spread over more drops), and a chunk's
-arrays stay small (README, "Monte Carlo dispersion")."""
+arrays stay small (doc/studies.md, "Memory")."""
 
 
 def _turbulence(plan):

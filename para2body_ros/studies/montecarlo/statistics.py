@@ -161,7 +161,7 @@ def _percentiles(blocks, count, low, high):
 
 def summary_of(source, target=None, counts=None, loads=None):
     """
-    Return the summary of an :class:`Accumulator`'s drops (README, "Monte Carlo dispersion").
+    Return the summary of an :class:`Accumulator`'s drops (doc/studies.md, "montecarlo").
 
     The mean point and the covariance of the ellipses come from the streamed moments; the CEPs
     and the load percentiles are exact order statistics of the spooled figures (numpy's
