@@ -1,9 +1,9 @@
 """
-The two-body simulator: phases, commands, the Runge-Kutta-Gill stepper and events.
+The two-body simulator: phases, commands, the time base and events, over the flight kernel.
 
-A :class:`Simulator` owns one run. ``step(dt)`` advances it by one fixed step (what a ROS node
-calls from its timer); :meth:`Simulator.run` steps until an event or a time for batch use and
-returns a :class:`Trajectory`. Commands (:meth:`Simulator.release`,
+A :class:`Simulator` owns one run of the report's planar model. ``step(dt)`` advances it by one
+fixed step (what a ROS node calls from its timer); :meth:`Simulator.run` steps until an event or
+a time for batch use and returns a :class:`Trajectory`. Commands (:meth:`Simulator.release`,
 :meth:`Simulator.reefing_cut`) apply at the current step boundary and are refused, with the
 reason, in a phase where they make no sense.
 
@@ -12,15 +12,12 @@ Phases: ``carried`` (cargo in the aircraft, moving with it at V_a along Phi_0), 
 ``equilibrium`` (reached; the motion goes on) and ``landed`` (ground contact; the state holds).
 The report's t = 0 is release and cut together, which is the default.
 
-Events are located inside the step: equilibrium (D7) and ground contact by bisection on the
-step's cubic Hermite interpolant; full open is a step breakpoint (the area law has a kink there,
-and stepping across it would cost the method its fourth order).
-
-``step`` is the node's inner loop, so it does no more than it must per step: the unrolled stepper
-of :mod:`.stepper`, the canopy from :func:`.canopy.scalar_canopy` (only while it inflates), a
-finiteness and a speed check, and the two event tests; derivatives for the interpolant and
-:class:`Sample` objects are built only when an event happens or :meth:`Simulator.sample` is
-called. See the README section "Physics core".
+The stepping, the full-open breakpoint and the events (equilibrium and ground contact located
+by bisection on the step's cubic Hermite interpolant) are the flight kernel's
+(:mod:`.kernel`, through :class:`.engine.Flight`): the planar run is the kernel's drop at
+heading 0 in still air and the constant density, in ``map`` with its origin at the release
+point (the report's z down is -z, exactly). :class:`Sample` objects are built only when an
+event happens or :meth:`Simulator.sample` is called. See doc/physics.md.
 """
 
 from dataclasses import dataclass
@@ -29,14 +26,28 @@ import math
 
 import numpy as np
 
-from . import canopy
-from .dynamics import constants, derivatives, STATE_NAMES, tension
+from . import canopy, engine, kernel
+from . import state as layout
 from .errors import CommandRejectedError, SimulationError
-from .integrator import hermite
-from .stepper import planar_rk_gill
 
-_BISECTIONS = 48
-_TIME_EPS = 1e-9
+_TIME_EPS = kernel.TIME_EPS
+_RECORD_ROWS = 4096
+"""The most steps :meth:`Simulator.run` asks the kernel for at once."""
+
+STATE_NAMES = ('x_c', 'z_c', 'u_c', 'w_c', 'x_p', 'z_p', 'u_p', 'w_p')
+"""The planar state's components: the report's frame, x forward, z down."""
+
+# The planar state's components in the kernel's state, and their signs (z and w: up is -down).
+_PLANAR = np.array([0, 2, 3, 5, 6, 8, 9, 11])
+_SIGN = np.array([1.0, -1.0, 1.0, -1.0, 1.0, -1.0, 1.0, -1.0])
+_KIND = {layout.EVENT_FULL_OPEN: 'full_open', layout.EVENT_EQUILIBRIUM: 'equilibrium',
+         layout.EVENT_GROUND: 'ground'}
+
+
+def tension(distance, line_stiffness, line_length):
+    """Return the line tension T = k (d - l) for d > l, else 0 (a slack line carries no load)."""
+    stretch = distance - line_length
+    return line_stiffness * 0.5 * (stretch + abs(stretch))
 
 
 class Phase(enum.Enum):
@@ -120,7 +131,7 @@ def _wrap(angle):
 
 class Simulator:
     """
-    One run of the two-body model.
+    One run of the two-body model in the report's plane.
 
     :param config: an :class:`~.config.AirdropConfig`.
     :param released: start released with the reefing line cut at the start, as the report does;
@@ -138,13 +149,8 @@ class Simulator:
         self.config = config
         self.initial_altitude = initial_altitude
         self.t0 = t0
-        self.divergence_speed = divergence_speed or 20.0 * max(
-            config.aircraft_speed, config.equilibrium_test_speed)
-        self._c = constants(config)
-        self._planar_step = planar_rk_gill(self._c)
-        self._canopy_formula = canopy.scalar_canopy(
-            config, config.momentum_form == 'conservative')
-        self._v_eq = config.equilibrium_speed_factor * config.equilibrium_test_speed
+        self.divergence_speed = divergence_speed or engine.default_divergence_speed(config)
+        self._flight = self._make_flight()
         # Time is t_base + n dt, never accumulated, so a long run does not drift; a new dt
         # starts a new base. _t is that time, kept for the readers of t.
         self._t_base = t0
@@ -152,13 +158,6 @@ class Simulator:
         self._dt = None
         self._t = t0
         self._y = self._carried_state(t0)
-        self._cache = {}
-        # The canopy of the stepper: one state while it does not change (reefed, open), else
-        # evaluated at the stage times, the last step's end kept for the next step's start.
-        self._steady = None
-        self._last_stage = None
-        self._opening = config.opening_duration
-        self._t_open = None  # the full-open breakpoint, from the cut until it is passed
         self._failed = None
         self.release_time = None
         self.cut_time = None
@@ -169,6 +168,26 @@ class Simulator:
         if released:
             self.release()
             self.reefing_cut()
+
+    def _make_flight(self):
+        """Return the kernel's drop: heading 0, still air, the ground at z = -h0."""
+        ground = -math.inf if self.initial_altitude is None else -self.initial_altitude
+        return engine.Flight(engine.parameters(self.config, ground_z=ground,
+                                               divergence_speed=self.divergence_speed))
+
+    # The frame: the report's planar state and the kernel's.
+
+    @staticmethod
+    def _from_kernel(y):
+        """Return the planar state of kernel states ``y`` (the last axis is the state)."""
+        return np.asarray(y)[..., _PLANAR] * _SIGN
+
+    @staticmethod
+    def _to_kernel(y):
+        """Return the kernel's state of a planar state."""
+        out = np.zeros(layout.STATE_SIZE)
+        out[_PLANAR] = np.asarray(y, dtype=float) * _SIGN
+        return out
 
     # Time, phase and state.
 
@@ -207,9 +226,7 @@ class Simulator:
         """Return the line tension now, in N (cheaper than :meth:`sample`)."""
         if self.release_time is None or self.landing is not None:
             return 0.0
-        y = self._y
-        return tension(math.hypot(y[0] - y[4], y[1] - y[5]), self.config.line_stiffness,
-                       self.config.line_length)
+        return self._flight.tension()
 
     def sample(self):
         """Return the :class:`Sample` at the current time."""
@@ -231,16 +248,15 @@ class Simulator:
                 f'release refused at t = {self.t:.3f} s: the cargo was already released at '
                 f't = {self.release_time:.3f} s (phase {self.phase.value})')
         t = self.t
-        cfg = self.config
-        x, z, _, _, _, _, _, _ = self._carried_state(t)
-        speed = cfg.aircraft_speed - cfg.release_speed
-        cos, sin = math.cos(cfg.flight_path_angle), math.sin(cfg.flight_path_angle)
-        separation = cfg.line_length + self.initial_tension() / cfg.line_stiffness
-        self._y = [x, z, speed * cos, speed * sin,
-                   x - separation * cos, z - separation * sin, speed * cos, speed * sin]
+        self._flight.release(t, self._release_position(t))
+        self._y = self._user_state()
         self.release_time = t
-        self._invalidate()
         self._record(EventKind.RELEASE, t)
+
+    def _release_position(self, t):
+        """Return the aircraft's position in the kernel's frame at ``t``."""
+        y = self._to_kernel(self._carried_state(t))
+        return y[0:3]
 
     def reefing_cut(self):
         """
@@ -261,8 +277,7 @@ class Simulator:
                 f'reefing_cut refused at t = {self.t:.3f} s: the reefing line was already cut '
                 f'at t = {self.cut_time:.3f} s (phase {self.phase.value})')
         self.cut_time = self.t
-        self._t_open = self.cut_time + self._opening
-        self._invalidate()
+        self._flight.cut(self.cut_time)
         self._record(EventKind.REEFING_CUT, self.t)
 
     def initial_tension(self):
@@ -272,17 +287,14 @@ class Simulator:
         Both bodies have the same acceleration a along the flight path:
         m_c a = -D_c - T_0 + m_c g sin(Phi_0), m_p a = -D_p,reef + T_0 + m'_p g sin(Phi_0).
         """
-        cfg = self.config
-        speed = cfg.aircraft_speed - cfg.release_speed
-        area, _ = canopy.projected_area(0.0, cfg.nominal_area, cfg.filling_time, cfg.reef_time)
-        _, m_p, _ = canopy.canopy_mass(area, 0.0, cfg)
-        drag_c = self._c.cargo_drag * speed**2
-        drag_p = self._c.half_rho * canopy.drag_area(area, cfg.canopy_drag_coefficient) * speed**2
-        g_sin = cfg.gravity * math.sin(cfg.flight_path_angle)
-        m_c = cfg.cargo_mass
-        t0 = (drag_p / m_p - drag_c / m_c + g_sin * (1.0 - cfg.canopy_mass / m_p)) \
-            / (1.0 / m_c + 1.0 / m_p)
-        return max(t0, 0.0)
+        return float(kernel.initial_tension(self._flight.P, self.density_at(self._release_z())))
+
+    def _release_z(self):
+        return 0.0
+
+    def density_at(self, altitude):
+        """Return the air density at ``altitude`` (m above the ground plane), kg/m^3."""
+        return self.config.air_density
 
     # Stepping.
 
@@ -295,6 +307,12 @@ class Simulator:
         """
         if not (dt > 0.0 and math.isfinite(dt)):
             raise ValueError(f'dt = {dt!r} s is out of range: accepted (0, inf) s')
+        before = len(self.events)
+        self._advance(dt, 1)
+        return self.events[before:]
+
+    def _advance(self, dt, count, record=None):
+        """Take up to ``count`` steps (fewer after an event); return the steps taken."""
         if self._failed is not None:
             raise self._failed
         if dt != self._dt:
@@ -302,19 +320,51 @@ class Simulator:
             self._n = 0
             self._dt = dt
         n = self._n
-        t1 = self._t_base + (n + 1) * dt
-        events = self.events
-        before = len(events)
-        if self.release_time is None:
-            self._y = self._carried_state(t1)
-        elif self.landing is None:
-            if self._t_open is None:
-                self._substep(self._t_base + n * dt, t1)
+        if self.release_time is None or self.landing is not None:
+            count = 1
+            if self.release_time is None:
+                self._y = self._carried_state(self._t_base + (n + 1) * dt)
+            if record is not None:
+                record[0] = self._to_kernel(self._y)
+        else:
+            count = self._flight.advance(self._t_base, n, dt, count, record)
+            failure = self._flight.failure
+            # The events are those of the last step tried; phases as at its start.
+            self._take_log(self._t_base + (n + count - (failure is None)) * dt)
+            if failure is not None:
+                t, reason, y = failure
+                self._failed = SimulationError(reason, t, self._error_state(y))
+                self._n = n + count
+                self._t = self._t_base + self._n * dt
+                raise self._failed
+            self._y = self._user_state()
+        self._n = n + count
+        self._t = self._t_base + self._n * dt
+        return count
+
+    def _user_state(self):
+        """Return the kernel's state now in this API's frame, as a list."""
+        return self._from_kernel(self._flight.y).tolist()
+
+    def _error_state(self, y):
+        return self._from_kernel(y).tolist()
+
+    def _take_log(self, t_before):
+        """Record the events the kernel logged in the last step, in their order."""
+        for kind, t, y in self._flight.log():
+            if kind == layout.EVENT_FULL_OPEN:
+                self.open_time = t
+            elif kind == layout.EVENT_EQUILIBRIUM:
+                self.equilibrium = t
             else:
-                self._step_to_full_open(self._t_base + n * dt, t1)
-        self._n = n + 1
-        self._t = t1
-        return events[before:]
+                self.landing = t
+            phase = Phase.LANDED if kind == layout.EVENT_GROUND else self.phase_at(t_before)
+            self._record(EventKind(_KIND[kind]), t, self._from_kernel(y).tolist(), phase)
+            if kind == layout.EVENT_GROUND:
+                self._touch_down(t, y)
+
+    def _touch_down(self, t, y):
+        """Take ground contact at ``t`` (the kernel's state ``y`` there)."""
 
     def run(self, dt, *, t_end=math.inf, stop_on=(EventKind.EQUILIBRIUM,), t_min=None):
         """
@@ -327,128 +377,38 @@ class Simulator:
         :param t_min: do not stop on an event before this time, in s.
         :returns: a :class:`Trajectory` of the steps of this call.
         """
+        if not (dt > 0.0 and math.isfinite(dt)):
+            raise ValueError(f'dt = {dt!r} s is out of range: accepted (0, inf) s')
         stop = set(stop_on)
         times = [self.t]
-        states = [list(self._y)]
+        states = [self._to_kernel(self._y)]
         remaining = (t_end - self.t) / dt
         if math.isfinite(remaining):
             whole = round(remaining)
             n_steps = whole if abs(remaining - whole) < 1e-6 else math.ceil(remaining)
         else:
             n_steps = math.inf
+        record = np.empty((_RECORD_ROWS, layout.STATE_SIZE))
         stopping = False
         count = 0
         while count < n_steps:
-            events = self.step(dt)
-            count += 1
-            times.append(self.t)
-            states.append(list(self._y))
-            if events and not stopping:
-                stopping = any(event.kind in stop for event in events)
+            before = len(self.events)
+            steps = self._advance(dt, int(min(n_steps - count, _RECORD_ROWS)), record)
+            base, n0 = self._t_base, self._n - steps
+            count += steps
+            times.extend(base + (n0 + k + 1) * dt for k in range(steps))
+            states.append(record[:steps].copy())
+            if len(self.events) > before and not stopping:
+                stopping = any(event.kind in stop for event in self.events[before:])
             if stopping and (t_min is None or self.t >= t_min - _TIME_EPS):
                 break
-        return Trajectory(self.config, np.array(times), np.array(states).T, list(self.events),
-                          self)
+        y = np.concatenate([np.atleast_2d(s) for s in states])
+        return self._trajectory(np.array(times), y)
 
-    def _step_to_full_open(self, t0, t1):
-        """Step from ``t0`` to ``t1`` while the canopy inflates: full open may be inside."""
-        t_open = self._t_open
-        # The step (or part of it) that ends at full open sees the left-hand rate of eq 1; the
-        # canopy is open, with its steady full-open state, from the breakpoint on.
-        if t0 + _TIME_EPS < t_open < t1 - _TIME_EPS:
-            self._substep(t0, t_open, closing=True)
-            self._open(t_open)
-            self._substep(t_open, t1)
-        else:
-            closing = t_open <= t1 + _TIME_EPS
-            self._substep(t0, t1, closing=closing)
-            if closing:
-                self._open(t_open)
+    def _trajectory(self, t, y):
+        return Trajectory(self.config, t, self._from_kernel(y).T, list(self.events), self)
 
-    def _open(self, t_open):
-        self.open_time = t_open
-        self._t_open = None
-        self._invalidate()
-        self._record(EventKind.FULL_OPEN, t_open)
-
-    def _substep(self, t0, t1, closing=False):
-        if self.landing is not None:
-            return
-        h = t1 - t0
-        y0 = self._y
-        p1 = p2 = p4 = self._steady
-        if p1 is None:
-            # Inflating: the canopy at the stage times t, t + h/2 and t + h of rk_gill_step.
-            p1 = self._stage_canopy(t0, closing)
-            p2 = self._stage_canopy(t0 + 0.5 * h, closing)
-            p4 = self._stage_canopy(t0 + h, closing)
-            self._last_stage = (t0 + h, closing, p4)
-        y1 = self._planar_step(y0, h, p1, p2, p4)
-        self._check(t0, y1)
-        self._y = y1
-        at_equilibrium = (self.equilibrium is None and self.cut_time is not None
-                          and self._at_equilibrium(y1))
-        grounded = self.initial_altitude is not None and y1[1] >= self.initial_altitude
-        if not (at_equilibrium or grounded):
-            return
-        # An event in this step: the derivatives at both ends make its Hermite interpolant.
-        f0 = derivatives(y0, self._c, p1)
-        p_end = self._steady if self._steady is not None else self._stage_canopy(t1, False)
-        f1 = derivatives(y1, self._c, p_end)
-        if at_equilibrium:
-            s = self._first_true(self._at_equilibrium, h, y0, f0, y1, f1)
-            t_eq = t0 + s * h
-            self.equilibrium = t_eq
-            self._record(EventKind.EQUILIBRIUM, t_eq, hermite(s, h, y0, f0, y1, f1))
-        if grounded:
-            s = self._first_true(lambda y: y[1] >= self.initial_altitude, h, y0, f0, y1, f1)
-            y_ground = hermite(s, h, y0, f0, y1, f1)
-            t_ground = t0 + s * h
-            self.landing = t_ground
-            self._record(EventKind.GROUND, t_ground, y_ground, Phase.LANDED)
-            self._y = y_ground[:2] + [0.0, 0.0] + y_ground[4:6] + [0.0, 0.0]
-
-    @staticmethod
-    def _first_true(predicate, h, y0, f0, y1, f1):
-        """Bisect for the first fraction of the step where ``predicate`` turns true."""
-        lo, hi = 0.0, 1.0
-        for _ in range(_BISECTIONS):
-            mid = 0.5 * (lo + hi)
-            if predicate(hermite(mid, h, y0, f0, y1, f1)):
-                hi = mid
-            else:
-                lo = mid
-        return hi
-
-    def _at_equilibrium(self, y):
-        # D7: V_c < 1.05 V_e and |theta - 90 deg| < 5 deg; the cheaper test first.
-        return ((y[2] * y[2] + y[3] * y[3]) ** 0.5 < self._v_eq
-                and abs(math.atan2(y[1] - y[5], y[0] - y[4]) - 0.5 * math.pi)
-                < self.config.equilibrium_band)
-
-    def _check(self, t0, y):
-        if not math.isfinite(sum(y)):  # any NaN or inf (or an overflowing state)
-            self._failed = SimulationError('non-finite state after the step', t0, y)
-            raise self._failed
-        limit = self.divergence_speed
-        limit2 = limit * limit
-        if y[2] * y[2] + y[3] * y[3] > limit2 or y[6] * y[6] + y[7] * y[7] > limit2:
-            self._failed = SimulationError(
-                f'diverging state (a body faster than {limit:.6g} m/s) after the step', t0, y)
-            raise self._failed
-
-    # The right-hand side and the canopy.
-
-    def _invalidate(self):
-        """Forget cached canopy values: the canopy's phase has changed."""
-        self._cache.clear()
-        self._last_stage = None
-        # Reefed and fully open, the canopy does not change: one state serves every step.
-        self._steady = None
-        if self.release_time is not None and self.cut_time is None:
-            self._steady = self._stage_canopy(self.t, False)
-        elif self.open_time is not None:
-            self._steady = self._stage_canopy(self.open_time, False)
+    # The canopy.
 
     def canopy_at(self, t):
         """
@@ -457,48 +417,13 @@ class Simulator:
         :returns: ``(area, area_rate, included_mass, parachute_mass, mass_rate)``: S_p (m^2),
             dS_p/dt (m^2/s), m_ia (kg), m_p (kg) and dm_p/dt (kg/s).
         """
-        return self._canopy(t, False)
-
-    def _since_cut(self, t):
-        """Return the time since the reefing cut that eq 1 sees at ``t``."""
-        # Before the cut: any negative time holds the reefed area (canopy.projected_area). From
-        # the full-open breakpoint on, exactly the opening duration: t - t_cut can miss it by an
-        # ulp either way, and eq 1 would then be inflating after full open, or (at the end of
-        # the step that closes on it) lose its left-hand rate.
-        cut = self.cut_time
-        if cut is None or t < cut:
-            return -1.0
-        if t >= cut + self._opening:
-            return self._opening
-        return t - cut
-
-    def _canopy(self, t, closing):
-        # Keyed by the time since the cut: reefed and open, every t hits the same entry.
-        key = (self._since_cut(t), closing)
-        hit = self._cache.get(key)
-        if hit is not None:
-            return hit
         cfg = self.config
-        since = key[0]
-        area, rate = canopy.projected_area(since, cfg.nominal_area, cfg.filling_time,
-                                           cfg.reef_time, closing)
-        values = (area, rate) + canopy.canopy_mass(area, rate, cfg)
-        if len(self._cache) > 4:
-            self._cache.clear()
-        self._cache[key] = values
-        return values
-
-    def _stage_canopy(self, t, closing):
-        """
-        Return the canopy ``(m_p, dm_p/dt, (C_D S)_p)`` that the stepper sees at ``t``.
-
-        A :class:`~.dynamics.CanopyState` as a plain tuple; the rate is 0 for the paper's
-        momentum form (D6). ``closing``: the left-hand rate of eq 1 at full open.
-        """
-        last = self._last_stage
-        if last is not None and last[0] == t and last[1] == closing:
-            return last[2]
-        return self._canopy_formula(self._since_cut(t), closing)
+        since = kernel.since_cut(self._flight.P, self._flight.R, t)
+        area, rate, m_ia, m_p, m_rate, _ = canopy.canopy_state(
+            since, False, cfg.nominal_area, cfg.filling_time, cfg.reef_time, cfg.nominal_radius,
+            cfg.suspension_line_length, cfg.crown_ratio, cfg.air_density,
+            cfg.added_mass_factor, cfg.canopy_mass, cfg.canopy_drag_coefficient, True)
+        return area, rate, m_ia, m_p, m_rate
 
     def _carried_state(self, t):
         cfg = self.config

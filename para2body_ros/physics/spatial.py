@@ -18,35 +18,14 @@ import math
 
 import numpy as np
 
-from . import canopy
-from .dynamics import tension
-from .errors import CommandRejectedError, SimulationError
-from .integrator import hermite, rk_gill_step
-from .simulator import EventKind, Phase, Simulator
-from .spatial_stepper import (
-    spatial_constants,
-    spatial_derivatives,
-    spatial_rk_gill,
-    SPATIAL_STATE_NAMES,
-)
+from . import canopy, engine, kernel
+from . import state as layout
+from .engine import air_direction
+from .simulator import Phase, Simulator, tension
 from .wind import CALM, ConstantWind
-
-_BISECTIONS = 48
 
 AIRCRAFT_STEP = 0.01
 """The aircraft's own integration grid, in s (its path is independent of the run's dt)."""
-
-
-def air_direction(heading, flight_path_angle):
-    """
-    Return the unit vector (east, north, up) of a flight path in ``map``.
-
-    ``heading`` is the ENU yaw (0 east, pi/2 north), ``flight_path_angle`` Phi_0 positive
-    below the horizontal (the report's convention).
-    """
-    horizontal = math.cos(flight_path_angle)
-    return (horizontal * math.cos(heading), horizontal * math.sin(heading),
-            -math.sin(flight_path_angle))
 
 
 def from_planar(y, heading, origin):
@@ -90,15 +69,27 @@ class Aircraft:
         self.direction = air_direction(heading, flight_path_angle)
         self.air_velocity = tuple(airspeed * e for e in self.direction)
         self.step = step
-        # Segments (t_start, position, wind), each with its last grid point (t, position).
-        self._segments = [(t0, tuple(start), wind)]
-        self._grid = [(t0, list(start))]
-        self._constant = [self._constant_velocity(wind, start, t0)]
+        # Segments (t_start, position, wind), each with its path on the grid (a kernel drop
+        # record: the parameters, the wind data, the grid state and its step).
+        self._segments = []
+        self._paths = []
+        self._constant = []
+        self._start_segment(t0, tuple(start), wind)
 
     @property
     def segments(self):
         """Return the path's segments ``(t_start, position, wind)``, one per wind flown."""
         return list(self._segments)
+
+    def _start_segment(self, t, position, wind):
+        row = np.zeros(layout.PARAMETER_SIZE)
+        row[layout.PARAMETERS['aircraft_speed']] = self.airspeed
+        for a, name in enumerate(('direction_x', 'direction_y', 'direction_z')):
+            row[layout.PARAMETERS[name]] = self.direction[a]
+        self._segments.append((t, tuple(position), wind))
+        self._paths.append({'flight': engine.Flight(row, wind, t), 'y': np.array(position),
+                            'n': 0})
+        self._constant.append(self._constant_velocity(wind, position, t))
 
     def set_wind(self, wind, t):
         """Fly in ``wind`` from time ``t`` on (the path before ``t`` keeps the old wind)."""
@@ -106,10 +97,8 @@ class Aircraft:
         index = self._segment(t)
         if self._segments[index][0] == t and index > 0:
             index -= 1  # a second change at the same time replaces the first
-        del self._segments[index + 1:], self._grid[index + 1:], self._constant[index + 1:]
-        self._segments.append((t, tuple(position), wind))
-        self._grid.append((t, list(position)))
-        self._constant.append(self._constant_velocity(wind, position, t))
+        del self._segments[index + 1:], self._paths[index + 1:], self._constant[index + 1:]
+        self._start_segment(t, position, wind)
 
     def _constant_velocity(self, wind, start, t0):
         """Return the ground velocity if it stays the same in ``wind`` from ``start``, or None."""
@@ -131,27 +120,18 @@ class Aircraft:
             s = t - t_start
             return (start[0] + s * velocity[0], start[1] + s * velocity[1],
                     start[2] + s * velocity[2]), velocity
-        air = self.air_velocity
-        t_grid, y = self._grid[index]
-
-        def rate(s, y):
-            east, north, up = wind.velocity(y[2], s)
-            return [air[0] + east, air[1] + north, air[2] + up]
-
-        # Whole grid steps from the segment's start to the grid point nearest t, then the
-        # part step (either way) to t, not kept.
+        # Whole grid steps from the segment's start to the grid point nearest t (kept), then
+        # the part step (either way) to t, not kept.
+        path = self._paths[index]
         n = round((t - t_start) / self.step)
-        n_grid = round((t_grid - t_start) / self.step)
-        if n_grid > n:  # asked for an earlier time: from the segment's start again
-            t_grid, y, n_grid = t_start, list(start), 0
-        for i in range(n_grid, n):
-            y, _ = rk_gill_step(rate, t_start + i * self.step, y, self.step)
-        if n > n_grid:
-            t_grid = t_start + n * self.step
-            self._grid[index] = (t_grid, y)
-        if t != t_grid:
-            y, _ = rk_gill_step(rate, t_grid, y, t - t_grid)
-        return tuple(y), tuple(rate(t, y))
+        if path['n'] > n:  # asked for an earlier time: from the segment's start again
+            path['y'], path['n'] = np.array(start), 0
+        flight = path['flight']
+        flight.cover(t + self.step)
+        position, rate = kernel.aircraft_path(flight.P, *flight.data, flight.hints, t_start,
+                                              path['y'], path['n'], n, self.step, t)
+        path['n'] = n
+        return tuple(position.tolist()), tuple(rate.tolist())
 
     def _segment(self, t):
         index = 0
@@ -204,7 +184,7 @@ class SpatialSample:
 
     @property
     def state(self):
-        """Return the 12 components as a vector (:data:`.spatial_stepper.SPATIAL_STATE_NAMES`)."""
+        """Return the 12 components as a vector (:data:`.state.STATE_NAMES`)."""
         return np.array(self.position_c + self.velocity_c + self.position_p + self.velocity_p)
 
 
@@ -268,14 +248,11 @@ class SpatialSimulator(Simulator):
         self.target = tuple(float(v) for v in target)
         self.ground = ground
         self.atmosphere = atmosphere
-        self._wind = CALM if wind is None else wind
-        self._sc = spatial_constants(config)
-        self._density = None if atmosphere is None else atmosphere.density
-        self._spatial_step = spatial_rk_gill(self._sc, self._wind, self._density)
+        self._wind = CALM if engine.check_wind(wind) is None else wind
+        engine.check_atmosphere(atmosphere)
         self.aircraft = Aircraft(
             (float(aircraft_start[0]), float(aircraft_start[1]), release_altitude), t0,
             config.aircraft_speed, heading, config.flight_path_angle, self._wind)
-        self._tan_band = math.tan(config.equilibrium_band)
         self.wind_changes = []
         self.touchdown = None
         super().__init__(config, released=False, initial_altitude=None,
@@ -283,6 +260,30 @@ class SpatialSimulator(Simulator):
         if released:
             self.release()
             self.reefing_cut()
+
+    def _make_flight(self):
+        """Return the kernel's drop: the heading, the wind, the atmosphere, the ground z = 0."""
+        row = engine.parameters(self.config, heading=self.heading,
+                                ground_z=0.0 if self.ground else -math.inf,
+                                atmosphere=self.atmosphere,
+                                divergence_speed=self.divergence_speed)
+        return engine.Flight(row, self._wind, self.t0)
+
+    # The frame: the kernel's own.
+
+    @staticmethod
+    def _from_kernel(y):
+        return np.asarray(y)
+
+    @staticmethod
+    def _to_kernel(y):
+        return np.array(y, dtype=float)
+
+    def _user_state(self):
+        return self._flight.y.tolist()
+
+    def _error_state(self, y):
+        return list(y)
 
     # Air.
 
@@ -297,34 +298,24 @@ class SpatialSimulator(Simulator):
 
         Each change is kept in :attr:`wind_changes` as ``(t, wind)``.
         """
-        wind = CALM if wind is None else wind
+        wind = CALM if engine.check_wind(wind) is None else wind
         self._wind = wind
-        self._spatial_step = spatial_rk_gill(self._sc, wind, self._density)
+        self._flight.set_wind(wind, self.t)
         self.aircraft.set_wind(wind, self.t)
         self.wind_changes.append((self.t, wind))
 
     def density_at(self, altitude):
         """Return the air density at ``altitude`` (m above the ground plane), kg/m^3."""
-        if self._density is None:
+        if self.atmosphere is None:
             return self.config.air_density
-        return self._density(altitude)
+        return self.atmosphere.density(altitude)
 
     # State.
 
     @property
     def state(self):
-        """Return a copy of the 12 components (:data:`.spatial_stepper.SPATIAL_STATE_NAMES`)."""
+        """Return a copy of the 12 components (:data:`.state.STATE_NAMES`)."""
         return np.array(self._y, dtype=float)
-
-    @property
-    def tension(self):
-        """Return the line tension now, in N."""
-        if self.release_time is None or self.landing is not None:
-            return 0.0
-        y = self._y
-        # (math.hypot of the differences is math.dist of the points, without the slices)
-        return tension(math.hypot(y[6] - y[0], y[7] - y[1], y[8] - y[2]),
-                       self.config.line_stiffness, self.config.line_length)
 
     def aircraft_state(self, t=None):
         """Return the aircraft's ``(position, velocity)`` in ``map`` at ``t`` (default now)."""
@@ -346,103 +337,26 @@ class SpatialSimulator(Simulator):
 
         :raises CommandRejectedError: if the cargo has already been released.
         """
-        if self.release_time is not None:
-            raise CommandRejectedError(
-                f'release refused at t = {self.t:.3f} s: the cargo was already released at '
-                f't = {self.release_time:.3f} s (phase {self.phase.value})')
-        t = self.t
-        cfg = self.config
-        position, _ = self.aircraft.state(t)
-        e = self.aircraft.direction
-        speed = cfg.aircraft_speed - cfg.release_speed
-        separation = cfg.line_length + self.initial_tension() / cfg.line_stiffness
-        parachute = tuple(p - separation * ei for p, ei in zip(position, e))
-        wind_c = self._wind.velocity(position[2], t)
-        wind_p = self._wind.velocity(parachute[2], t)
-        self._y = (list(position) + [speed * ei + wi for ei, wi in zip(e, wind_c)]
-                   + list(parachute) + [speed * ei + wi for ei, wi in zip(e, wind_p)])
-        self.release_time = t
-        self._invalidate()
-        self._record(EventKind.RELEASE, t)
+        super().release()
+
+    def _release_position(self, t):
+        return self.aircraft.state(t)[0]
+
+    def _release_z(self):
+        return self.aircraft.state(self.t)[0][2]
 
     def initial_tension(self):
         """Return T_0 (D5), in N, with the density at the aircraft's altitude."""
-        if self._density is None:
-            return super().initial_tension()
-        position, _ = self.aircraft.state(self.t)
-        local = dataclasses.replace(self.config, air_density=self._density(position[2]))
-        return Simulator(local, released=False).initial_tension()
+        return super().initial_tension()
 
     # Stepping.
 
     def run(self, dt, **kwargs):
         """Step as :meth:`Simulator.run`; return a :class:`SpatialTrajectory`."""
-        trajectory = super().run(dt, **kwargs)
-        return SpatialTrajectory(self.config, trajectory.t, trajectory.y, trajectory.events,
-                                 self)
+        return super().run(dt, **kwargs)
 
-    def _substep(self, t0, t1, closing=False):
-        if self.landing is not None:
-            return
-        h = t1 - t0
-        y0 = self._y
-        p1 = p2 = p4 = self._steady
-        if p1 is None:
-            p1 = self._stage_canopy(t0, closing)
-            p2 = self._stage_canopy(t0 + 0.5 * h, closing)
-            p4 = self._stage_canopy(t0 + h, closing)
-            self._last_stage = (t0 + h, closing, p4)
-        y1 = self._spatial_step(y0, t0, h, p1, p2, p4)
-        self._check(t0, y1)
-        self._y = y1
-        at_equilibrium = (self.equilibrium is None and self.cut_time is not None
-                          and self._at_equilibrium(t1, y1))
-        grounded = self.ground and y1[2] <= 0.0
-        if not (at_equilibrium or grounded):
-            return
-        # An event in this step: the derivatives at both ends make its Hermite interpolant.
-        wind, density = self._wind, self._density
-        f0 = spatial_derivatives(y0, t0, self._sc, p1, wind, density)
-        p_end = self._steady if self._steady is not None else self._stage_canopy(t1, False)
-        f1 = spatial_derivatives(y1, t1, self._sc, p_end, wind, density)
-        if at_equilibrium:
-            s = self._locate(self._at_equilibrium, t0, h, y0, f0, y1, f1)
-            t_eq = t0 + s * h
-            self.equilibrium = t_eq
-            self._record(EventKind.EQUILIBRIUM, t_eq, hermite(s, h, y0, f0, y1, f1))
-        if grounded:
-            s = self._locate(lambda t, y: y[2] <= 0.0, t0, h, y0, f0, y1, f1)
-            y_ground = hermite(s, h, y0, f0, y1, f1)
-            t_ground = t0 + s * h
-            self.landing = t_ground
-            self._record(EventKind.GROUND, t_ground, y_ground, Phase.LANDED)
-            self._touch_down(t_ground, y_ground)
-            self._y = y_ground[0:3] + [0.0, 0.0, 0.0] + y_ground[6:9] + [0.0, 0.0, 0.0]
-
-    @staticmethod
-    def _locate(predicate, t0, h, y0, f0, y1, f1):
-        """Bisect for the first fraction of the step where ``predicate(t, y)`` turns true."""
-        lo, hi = 0.0, 1.0
-        for _ in range(_BISECTIONS):
-            mid = 0.5 * (lo + hi)
-            if predicate(t0 + mid * h, hermite(mid, h, y0, f0, y1, f1)):
-                hi = mid
-            else:
-                lo = mid
-        return hi
-
-    def _at_equilibrium(self, t, y):
-        # D7 in the air: the line within the band of the vertical (parachute above), then
-        # (it needs the wind) the cargo's air-relative speed below 1.05 V_e.
-        # The angle test as a comparison of squares (no atan2 at every step): the line is
-        # within the band when the parachute is above and |horizontal| < dz tan(band).
-        dx, dy, dz = y[6] - y[0], y[7] - y[1], y[8] - y[2]
-        reach = dz * self._tan_band
-        if not (dz > 0.0 and dx * dx + dy * dy < reach * reach):
-            return False
-        east, north, up = self._wind.velocity(y[2], t)
-        u, v, w = y[3] - east, y[4] - north, y[5] - up
-        return (u * u + v * v + w * w) ** 0.5 < self._v_eq
+    def _trajectory(self, t, y):
+        return SpatialTrajectory(self.config, t, y.T, list(self.events), self)
 
     def _touch_down(self, t, y):
         velocity = tuple(float(v) for v in y[3:6])
@@ -451,18 +365,6 @@ class SpatialSimulator(Simulator):
             t=t, time_of_fall=t - self.release_time, point=point, velocity=velocity,
             speed=math.hypot(*velocity), target=self.target,
             miss_distance=math.dist(point, self.target))
-
-    def _check(self, t0, y):
-        if not math.isfinite(sum(y)):
-            self._failed = SimulationError('non-finite state after the step', t0, y)
-            raise self._failed
-        limit2 = self.divergence_speed * self.divergence_speed
-        if (y[3] * y[3] + y[4] * y[4] + y[5] * y[5] > limit2
-                or y[9] * y[9] + y[10] * y[10] + y[11] * y[11] > limit2):
-            self._failed = SimulationError(
-                f'diverging state (a body faster than {self.divergence_speed:.6g} m/s) after '
-                'the step', t0, y)
-            raise self._failed
 
     # Samples.
 
@@ -501,7 +403,7 @@ class SpatialTrajectory:
     A recorded spatial run: times, states and events (as :class:`~.simulator.Trajectory`).
 
     :ivar t: times, shape (N,), in s.
-    :ivar y: states, shape (12, N) (see :data:`.spatial_stepper.SPATIAL_STATE_NAMES`).
+    :ivar y: states, shape (12, N) (see :data:`.state.STATE_NAMES`).
     :ivar events: the run's :class:`~.simulator.Event` list (samples are
         :class:`SpatialSample`).
     """
@@ -519,7 +421,7 @@ class SpatialTrajectory:
 
     def __getitem__(self, name):
         """Return a state component by name (``'x_c'`` ... ``'w_p'``)."""
-        return self.y[SPATIAL_STATE_NAMES.index(name)]
+        return self.y[layout.STATE_NAMES.index(name)]
 
     @property
     def distance(self):

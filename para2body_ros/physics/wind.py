@@ -1,14 +1,15 @@
 """
 Wind models: constant, altitude profile, boundary layer, Dryden turbulence, discrete gust.
 
-A wind model is any object with ``velocity(altitude_m, t) -> (east, north, up)``: the velocity
-of the air (where it moves to), m/s, in the drop zone's ENU frame (``map``), at ``altitude_m``
-above the drop-zone ground and sim time ``t`` (s). Models add up with ``+``. See
-doc/physics.md, "Beyond the report: wind and atmosphere".
+A wind model gives ``velocity(altitude_m, t) -> (east, north, up)``: the velocity of the air
+(where it moves to), m/s, in the drop zone's ENU frame (``map``), at ``altitude_m`` above the
+drop-zone ground and sim time ``t`` (s). Models add up with ``+``. Each model is data for the
+flight kernel: :meth:`WindModel.terms` lists its terms (:mod:`.state`), which the kernel
+evaluates inside its step and which ``velocity`` evaluates here with the same code
+(:func:`.kernel.wind_velocity`). See doc/physics.md, "Beyond the report: wind and atmosphere".
 """
 
 import array
-import bisect
 import csv
 import io
 import math
@@ -17,8 +18,21 @@ import operator
 import numpy as np
 import yaml
 
+from . import kernel
+from . import state as layout
 from .errors import ConfigFileError, InvalidConfigError
+from .kernel import (  # noqa: F401 (the Dryden tables, here since before the kernel)
+    HIGH_ALTITUDE_FT,
+    HIGH_ALTITUDE_SCALE_FT,
+    LOW_ALTITUDE_TOP_FT,
+    LOWEST_SCALE_ALTITUDE_FT,
+    MEDIUM_ALTITUDE_BOTTOM_FT,
+    TURBULENCE_LEVELS,
+)
 from .units import FT
+
+MAX_HISTORY_S = 1e7
+"""The longest gust history generated, s (a run past it sees NaN gusts)."""
 
 
 def _finite(field, value, unit):
@@ -32,43 +46,112 @@ def _finite(field, value, unit):
     return value
 
 
+class WindData:
+    """
+    The kernel's form of the winds of one drop or many: terms, their floats, shared histories.
+
+    :meth:`add` appends a model's terms and returns ``(first, count)``, the drop's term range;
+    :meth:`arrays` gives ``(kinds, starts, values)`` for the kernel. A gust history is stored
+    once however many terms (drops) read it, each at its own time offset.
+    """
+
+    def __init__(self):
+        self.kinds = []
+        self.starts = []
+        self._chunks = []
+        self._size = 0
+        self._histories = {}
+
+    def put(self, values):
+        start = self._size
+        chunk = np.asarray(values, dtype=float)
+        self._chunks.append(chunk)
+        self._size += chunk.size
+        return start
+
+    def history(self, model, until):
+        """Return ``(start, samples)`` of ``model``'s gust history in the values, stored once."""
+        key = id(model)
+        if key not in self._histories:
+            history = model.history(until)
+            self._histories[key] = (model, self.put(history), history.size // 3)
+        _, start, samples = self._histories[key]
+        return start, samples
+
+    def add(self, model, until=0.0, steady_only=False, offset=0.0):
+        """
+        Append the terms of ``model`` (``None``: still air), gust histories covering ``until``.
+
+        :param offset: a time offset added to the Dryden terms' own (a member's place in the
+            shared history), s.
+        :returns: ``(first, count)`` of the terms added.
+        """
+        first = len(self.kinds)
+        for term in ([] if model is None else model.terms(steady_only)):
+            kind, values = term[0], list(term[1])
+            if kind == layout.WIND_DRYDEN:
+                values[7] += offset
+                values[0], values[1] = self.history(term[2], until + values[7])
+            self.kinds.append(kind)
+            self.starts.append(self.put(values))
+        return first, len(self.kinds) - first
+
+    def arrays(self):
+        """Return ``(kinds, starts, values)``: int64, int64 and float64 arrays."""
+        values = np.concatenate(self._chunks) if self._chunks else np.zeros(1)
+        return (np.array(self.kinds, dtype=np.int64), np.array(self.starts, dtype=np.int64),
+                values)
+
+
 class WindModel:
     """
-    Base of the wind models: composition with ``+`` and the steady flag.
+    Base of the wind models: evaluation, composition with ``+`` and the steady flag.
 
     ``steady`` is True when the velocity does not depend on time; then ``mean_velocity`` is the
-    velocity itself. Subclasses implement ``velocity(altitude_m, t)`` and
-    ``mean_velocity(altitude_m)``.
+    velocity itself. Subclasses implement :meth:`terms`.
     """
 
     steady = True
+    _cached = None
+
+    def terms(self, steady_only=False):
+        """
+        Return the model's kernel terms: ``[(kind, [floats])]`` (a gust history's: + model).
+
+        :param steady_only: only the time-averaged part (no gusts, no turbulence).
+        """
+        raise NotImplementedError
+
+    def _data(self, t, steady_only):
+        """Return this model's kernel data as ``velocity`` evaluates it, covering time ``t``."""
+        cached = self._cached or {}
+        entry = cached.get(steady_only)
+        if entry is None or t > entry[0]:
+            until = max(2.0 * t, 60.0) if math.isfinite(t) else 60.0
+            if self.steady or steady_only:
+                until = math.inf
+            data = WindData()
+            first, count = data.add(self, 0.0 if until == math.inf else until, steady_only)
+            entry = (until, (*data.arrays(), first, count, np.zeros(2 * count + 2, np.int64)))
+            cached[steady_only] = entry
+            self._cached = cached
+        return entry[1]
 
     def velocity(self, altitude_m, t):
         """Return the air velocity: (east, north, up), m/s, at altitude_m (m) and time t (s)."""
-        raise NotImplementedError
+        kinds, starts, values, first, count, hints = self._data(t, False)
+        return tuple(float(v) for v in kernel.wind_velocity(
+            kinds, starts, values, first, count, hints, 0, float(altitude_m), float(t)))
 
     def mean_velocity(self, altitude_m):
         """Return the time-averaged air velocity: (east, north, up), m/s, at altitude_m (m)."""
-        raise NotImplementedError
-
-    def velocity_array(self, altitude_m, t):
-        """
-        Return the air velocity at many points as an array of shape (3, ...): east, north, up.
-
-        The vectorised form of ``velocity`` for the batch engine: altitude_m (m) and t (s) are
-        arrays or scalars broadcast together. This default loops over ``velocity``; the models
-        here override it with numpy and agree with ``velocity`` to rounding.
-        """
-        h, t = np.broadcast_arrays(np.asarray(altitude_m, dtype=float),
-                                   np.asarray(t, dtype=float))
-        out = np.empty((3,) + h.shape)
-        for index in np.ndindex(h.shape):
-            out[(slice(None),) + index] = self.velocity(float(h[index]), float(t[index]))
-        return out
+        kinds, starts, values, first, count, hints = self._data(0.0, True)
+        return tuple(float(v) for v in kernel.wind_velocity(
+            kinds, starts, values, first, count, hints, 0, float(altitude_m), 0.0))
 
     def __add__(self, other):
         """Sum two wind models."""
-        if not hasattr(other, 'velocity'):
+        if not isinstance(other, WindModel):
             return NotImplemented
         return CompositeWind([self, other])
 
@@ -95,6 +178,12 @@ class ConstantWind(WindModel):
         self.up = _finite('wind_up', up, 'm/s')
         self._v = (self.east, self.north, self.up)
 
+    def terms(self, steady_only=False):
+        """Return one constant term (none for still air)."""
+        if self._v == (0.0, 0.0, 0.0):
+            return []
+        return [(layout.WIND_CONSTANT, list(self._v))]
+
     def velocity(self, altitude_m, t):
         """Return the constant velocity: (east, north, up), m/s."""
         return self._v
@@ -102,12 +191,6 @@ class ConstantWind(WindModel):
     def mean_velocity(self, altitude_m):
         """Return the constant velocity: (east, north, up), m/s."""
         return self._v
-
-    def velocity_array(self, altitude_m, t):
-        """Return the constant velocity at many points, shape (3, ...)."""
-        shape = np.broadcast(np.asarray(altitude_m), np.asarray(t)).shape
-        return np.broadcast_to(np.array(self._v).reshape((3,) + (1,) * len(shape)),
-                               (3,) + shape).copy()
 
     def __repr__(self):
         """Show the components."""
@@ -125,47 +208,23 @@ class CompositeWind(WindModel):
         """
         Sum the given models; nested composites are flattened.
 
-        :param parts: wind models (objects with ``velocity`` and ``mean_velocity``).
+        :param parts: wind models of this module.
         """
         flat = []
         for part in parts:
             if isinstance(part, CompositeWind):
                 flat.extend(part.parts)
-            elif hasattr(part, 'velocity'):
+            elif isinstance(part, WindModel):
                 flat.append(part)
             else:
-                raise TypeError(f'not a wind model: {part!r}')
+                raise TypeError(f'not a wind model: {part!r} (accepted the models of '
+                                'para2body_ros.physics.wind and their sums)')
         self.parts = tuple(flat)
         self.steady = all(getattr(p, 'steady', False) for p in self.parts)
 
-    def velocity(self, altitude_m, t):
-        """Return the sum of the parts' velocities (east, north, up), m/s."""
-        e = n = u = 0.0
-        for part in self.parts:
-            de, dn, du = part.velocity(altitude_m, t)
-            e += de
-            n += dn
-            u += du
-        return e, n, u
-
-    def mean_velocity(self, altitude_m):
-        """Return the sum of the parts' mean velocities (east, north, up), m/s."""
-        e = n = u = 0.0
-        for part in self.parts:
-            de, dn, du = part.mean_velocity(altitude_m)
-            e += de
-            n += dn
-            u += du
-        return e, n, u
-
-    def velocity_array(self, altitude_m, t):
-        """Return the sum of the parts' velocities at many points, shape (3, ...)."""
-        total = self.parts[0].velocity_array(altitude_m, t) if self.parts else None
-        for part in self.parts[1:]:
-            total = total + part.velocity_array(altitude_m, t)
-        if total is None:
-            return CALM.velocity_array(altitude_m, t)
-        return total
+    def terms(self, steady_only=False):
+        """Return the parts' terms, in order."""
+        return [term for part in self.parts for term in part.terms(steady_only)]
 
     def __repr__(self):
         """Show the parts."""
@@ -246,8 +305,6 @@ class ProfileWind(WindModel):
         self._z = [r[0] for r in table]
         self._e = [r[1] for r in table]
         self._n = [r[2] for r in table]
-        self._bottom = (self._e[0], self._n[0], 0.0)
-        self._top = (self._e[-1], self._n[-1], 0.0)
 
     @classmethod
     def from_speed_direction(cls, rows):
@@ -274,50 +331,9 @@ class ProfileWind(WindModel):
         """
         return cls(read_profile_rows(path))
 
-    def velocity(self, altitude_m, t):
-        """Return the interpolated air velocity: (east, north, 0), m/s, at altitude_m (m)."""
-        z = self._z
-        if altitude_m <= z[0]:
-            return self._bottom
-        if not altitude_m < z[-1]:  # above the table (or NaN: the simulator flags the state)
-            return self._top
-        i = bisect.bisect_right(z, altitude_m)
-        z0 = z[i - 1]
-        f = (altitude_m - z0) / (z[i] - z0)
-        e0, n0 = self._e[i - 1], self._n[i - 1]
-        return e0 + f * (self._e[i] - e0), n0 + f * (self._n[i] - n0), 0.0
-
-    def piece(self, altitude_m):
-        """
-        Return the linear piece of the table around ``altitude_m``, as the step inlines it.
-
-        :returns: ``(lo, hi, z0, span, e0, de, n0, dn)``: for every altitude z with
-            ``lo <= z < hi``, :meth:`velocity` is exactly ``(e0 + (z - z0) / span * de,
-            n0 + (z - z0) / span * dn, 0.0)``: the same floats it interpolates with. Below
-            the table (down to and with its first row) and above it the piece is constant
-            (``de = dn = 0``); a NaN altitude gets the piece above the table, as in
-            :meth:`velocity`.
-        """
-        z = self._z
-        if altitude_m <= z[0]:
-            return (-math.inf, math.nextafter(z[0], math.inf), z[0], 1.0,
-                    self._e[0], 0.0, self._n[0], 0.0)
-        if not altitude_m < z[-1]:
-            return (z[-1], math.inf, z[-1], 1.0, self._e[-1], 0.0, self._n[-1], 0.0)
-        i = bisect.bisect_right(z, altitude_m)
-        e0, n0 = self._e[i - 1], self._n[i - 1]
-        return (z[i - 1], z[i], z[i - 1], z[i] - z[i - 1],
-                e0, self._e[i] - e0, n0, self._n[i] - n0)
-
-    def mean_velocity(self, altitude_m):
-        """Return the profile's velocity: (east, north, 0), m/s, at altitude_m (m)."""
-        return self.velocity(altitude_m, 0.0)
-
-    def velocity_array(self, altitude_m, t):
-        """Return the interpolated velocity at many points, shape (3, ...)."""
-        h, _ = np.broadcast_arrays(np.asarray(altitude_m, dtype=float), np.asarray(t))
-        return np.stack([np.interp(h, self._z, self._e), np.interp(h, self._z, self._n),
-                         np.zeros(h.shape)])
+    def terms(self, steady_only=False):
+        """Return the table as one profile term (:data:`.state.WIND_PROFILE`)."""
+        return [(layout.WIND_PROFILE, [float(len(self.rows))] + self._z + self._e + self._n)]
 
     def __repr__(self):
         """Show the table's extent."""
@@ -453,7 +469,6 @@ def _yaml_records(path, text):
         records.append((where, keys, [item[k] for k in keys]))
     return records
 
-
 class BoundaryLayerWind(WindModel):
     """
     Wind that grows with height in the surface layer, in a fixed direction.
@@ -507,38 +522,21 @@ class BoundaryLayerWind(WindModel):
                 raise InvalidConfigError('wind_ceiling', ceiling_m, 'm', f'> {self._floor!r}')
         self.ceiling_m = ceiling_m
 
+    def terms(self, steady_only=False):
+        """Return the law as one power-law or log-law term (:mod:`.state`)."""
+        return [self._term(self.east_ref, self.north_ref)]
+
+    def _term(self, east, north):
+        ceiling = math.inf if self.ceiling_m is None else self.ceiling_m
+        if self.law == 'power':
+            return (layout.WIND_POWER, [east, north, self.reference_height_m, self.exponent,
+                                        ceiling])
+        return (layout.WIND_LOG, [east, north, self.roughness_length_m, self._log_ref, ceiling])
+
     def factor(self, altitude_m):
         """Return u(z) / u_ref at altitude_m (m): 0 at and below the ground."""
-        if self.ceiling_m is not None and altitude_m > self.ceiling_m:
-            altitude_m = self.ceiling_m
-        if altitude_m <= self._floor:
-            return 0.0
-        if self.law == 'power':
-            return (altitude_m / self.reference_height_m) ** self.exponent
-        return math.log(altitude_m / self.roughness_length_m) / self._log_ref
-
-    def velocity(self, altitude_m, t):
-        """Return the air velocity: (east, north, 0), m/s, at altitude_m (m)."""
-        f = self.factor(altitude_m)
-        return f * self.east_ref, f * self.north_ref, 0.0
-
-    def mean_velocity(self, altitude_m):
-        """Return the air velocity: (east, north, 0), m/s, at altitude_m (m)."""
-        return self.velocity(altitude_m, 0.0)
-
-    def velocity_array(self, altitude_m, t):
-        """Return the air velocity at many points, shape (3, ...)."""
-        h, _ = np.broadcast_arrays(np.asarray(altitude_m, dtype=float), np.asarray(t))
-        if self.ceiling_m is not None:
-            h = np.where(h > self.ceiling_m, self.ceiling_m, h)
-        above = h > self._floor
-        safe = np.where(above, h, self.reference_height_m)
-        if self.law == 'power':
-            f = (safe / self.reference_height_m) ** self.exponent
-        else:
-            f = np.log(safe / self.roughness_length_m) / self._log_ref
-        f = np.where(np.isnan(h), np.nan, np.where(above, f, 0.0))
-        return np.stack([f * self.east_ref, f * self.north_ref, np.zeros(h.shape)])
+        kind, values = self._term(1.0, 0.0)
+        return float(kernel.term_velocity(kind, values, 0, None, 0, altitude_m, 0.0)[0])
 
     def __repr__(self):
         """Show the law and its parameters."""
@@ -551,39 +549,11 @@ class BoundaryLayerWind(WindModel):
 KNOT = 1852.0 / 3600.0
 """Metres per second in one knot (exact)."""
 
-TURBULENCE_LEVELS = ('none', 'light', 'moderate', 'severe')
-"""Accepted turbulence levels (MIL-F-8785C section 3.7: light, moderate, severe)."""
-
 W20_KNOTS = {'light': 15.0, 'moderate': 30.0, 'severe': 45.0}
 """Wind speed at 20 ft of each level, kt (MIL-F-8785C section 3.7, low-altitude model)."""
 
-# MIL-F-8785C Figure 7, medium/high altitude: rms turbulence
-# intensity (ft/s) against altitude (ft) for the probabilities of exceedance 1e-2 (light), 1e-3
-# (moderate) and 1e-5 (severe), as tabulated in JSBSim's FGWinds (POE_Table rows 3, 4 and 6).
-HIGH_ALTITUDE_FT = (500.0, 1750.0, 3750.0, 7500.0, 15000.0, 25000.0, 35000.0, 45000.0,
-                    55000.0, 65000.0, 75000.0, 80000.0)
-HIGH_ALTITUDE_SIGMA_FTPS = {
-    'light': (6.6, 6.9, 7.4, 6.7, 4.6, 2.7, 0.4, 0.0, 0.0, 0.0, 0.0, 0.0),
-    'moderate': (8.6, 9.6, 10.6, 10.1, 8.0, 6.6, 5.0, 4.2, 2.7, 0.0, 0.0, 0.0),
-    'severe': (15.6, 17.6, 23.0, 23.6, 22.1, 20.0, 16.0, 15.1, 12.1, 7.9, 6.2, 5.1),
-}
-HIGH_ALTITUDE_SCALE_FT = 1750.0
-"""MIL-F-8785C medium/high-altitude scale length L_u = L_v = L_w, ft (above 2000 ft)."""
-LOW_ALTITUDE_TOP_FT = 1000.0
-MEDIUM_ALTITUDE_BOTTOM_FT = 2000.0
-LOWEST_SCALE_ALTITUDE_FT = 10.0
-"""Below this height the scales and intensities are those at 10 ft (L_w = h -> 0 otherwise)."""
-
-
-def _interp(x, xs, ys):
-    """Interpolate linearly in a sorted table, holding the end values outside it."""
-    if x <= xs[0]:
-        return ys[0]
-    if x >= xs[-1]:
-        return ys[-1]
-    i = bisect.bisect_right(xs, x)
-    f = (x - xs[i - 1]) / (xs[i] - xs[i - 1])
-    return ys[i - 1] + f * (ys[i] - ys[i - 1])
+HIGH_ALTITUDE_SIGMA_FTPS = dict(zip(TURBULENCE_LEVELS[1:], kernel.HIGH_ALTITUDE_SIGMA_FTPS))
+"""MIL-F-8785C Figure 7: rms intensity (ft/s) at :data:`HIGH_ALTITUDE_FT` of each level."""
 
 
 def dryden_parameters(altitude_m, w20_mps, level='moderate'):
@@ -595,89 +565,30 @@ def dryden_parameters(altitude_m, w20_mps, level='moderate'):
     in ft, L_w = h, L_u = L_v = h / (0.177 + 0.000823 h)^1.2, sigma_w = 0.1 W20 and sigma_u =
     sigma_v = sigma_w / (0.177 + 0.000823 h)^0.4; above 2000 ft, L = 1750 ft and sigma_u =
     sigma_v = sigma_w from Figure 7 at the level's probability of exceedance; linear in h
-    between 1000 ft and 2000 ft. Heights below 10 ft use the values at 10 ft.
+    between 1000 ft and 2000 ft. Heights below 10 ft use the values at 10 ft. The intensities
+    are the kernel's (:func:`.kernel.dryden_sigmas`).
 
     :param altitude_m: height above the ground, m.
     :param w20_mps: mean wind speed at 20 ft (6.1 m), m/s.
     :param level: 'light', 'moderate' or 'severe' (selects the high-altitude intensity).
     """
+    sigma_uv, sigma_w = kernel.dryden_sigmas(altitude_m, w20_mps,
+                                             TURBULENCE_LEVELS.index(level))
     h = altitude_m / FT
-    if not h > LOWEST_SCALE_ALTITUDE_FT:  # also NaN: the simulator flags the state itself
+    if not h > LOWEST_SCALE_ALTITUDE_FT:
         h = LOWEST_SCALE_ALTITUDE_FT
+    L_uv_low = min(h, LOW_ALTITUDE_TOP_FT) / (0.177 + 0.000823 * min(
+        h, LOW_ALTITUDE_TOP_FT)) ** 1.2 * FT
+    L_w_low = min(h, LOW_ALTITUDE_TOP_FT) * FT
+    L_high = HIGH_ALTITUDE_SCALE_FT * FT
     if h <= LOW_ALTITUDE_TOP_FT:
-        return _low_altitude(h, w20_mps)
-    high = _high_altitude(max(h, MEDIUM_ALTITUDE_BOTTOM_FT), level)
-    if h >= MEDIUM_ALTITUDE_BOTTOM_FT:
-        return high
-    low = _low_altitude(LOW_ALTITUDE_TOP_FT, w20_mps)
-    f = (h - LOW_ALTITUDE_TOP_FT) / (MEDIUM_ALTITUDE_BOTTOM_FT - LOW_ALTITUDE_TOP_FT)
-    return tuple(a + f * (b - a) for a, b in zip(low, high))
-
-
-def dryden_parameters_array(altitude_m, w20_mps, level='moderate'):
-    """Return dryden_parameters for an array of altitudes: six arrays (L in m, sigma in m/s)."""
-    h = np.asarray(altitude_m, dtype=float) / FT
-    h = np.where(h > LOWEST_SCALE_ALTITUDE_FT, h, LOWEST_SCALE_ALTITUDE_FT)
-    low = _low_altitude(np.minimum(h, LOW_ALTITUDE_TOP_FT), w20_mps)
-    sigma = np.interp(np.maximum(h, MEDIUM_ALTITUDE_BOTTOM_FT), HIGH_ALTITUDE_FT,
-                      HIGH_ALTITUDE_SIGMA_FTPS[level]) * FT
-    L = HIGH_ALTITUDE_SCALE_FT * FT
-    high = (L, L, L, sigma, sigma, sigma)
-    f = np.clip((h - LOW_ALTITUDE_TOP_FT) / (MEDIUM_ALTITUDE_BOTTOM_FT - LOW_ALTITUDE_TOP_FT),
-                0.0, 1.0)
-    return tuple(np.where(f > 0.0, a + f * (b - a), a) for a, b in zip(low, high))
-
-
-def dryden_sigmas_array(altitude_m, w20_mps, level='moderate'):
-    """
-    Return dryden_parameters' intensities (sigma_u = sigma_v, sigma_w), m/s, at many altitudes.
-
-    The same arithmetic as :func:`dryden_parameters_array` on the intensities only (the scales
-    are not needed at a query), in place where it can: the blend between 1000 ft and 2000 ft
-    is done only when a height is above 1000 ft (with weight 0 below, which leaves the low-
-    altitude value as it is), and the medium/high-altitude table is looked up only when a
-    height is above 2000 ft. ``sigma_w`` is a float when every height is below 1000 ft.
-    """
-    h = np.asarray(altitude_m, dtype=float) / FT
-    np.fmax(h, LOWEST_SCALE_ALTITUDE_FT, out=h)  # also NaN, as dryden_parameters does
-    sigma_w = 0.1 * w20_mps
-    base = np.minimum(h, LOW_ALTITUDE_TOP_FT)
-    base *= 0.000823
-    base += 0.177
-    base **= 0.4
-    uv = np.divide(sigma_w, base, out=base)
-    f = h - LOW_ALTITUDE_TOP_FT
-    if not (f > 0.0).any():
-        return uv, sigma_w
-    f /= MEDIUM_ALTITUDE_BOTTOM_FT - LOW_ALTITUDE_TOP_FT
-    np.clip(f, 0.0, 1.0, out=f)
-    table = HIGH_ALTITUDE_SIGMA_FTPS[level]
-    if (h > MEDIUM_ALTITUDE_BOTTOM_FT).any():
-        high = np.interp(np.maximum(h, MEDIUM_ALTITUDE_BOTTOM_FT), HIGH_ALTITUDE_FT, table) * FT
+        L_uv, L_w = L_uv_low, L_w_low
+    elif h >= MEDIUM_ALTITUDE_BOTTOM_FT:
+        L_uv = L_w = L_high
     else:
-        high = float(np.interp(MEDIUM_ALTITUDE_BOTTOM_FT, HIGH_ALTITUDE_FT, table)) * FT
-    w = f * (high - sigma_w)
-    w += sigma_w
-    high = high - uv
-    high *= f
-    uv += high
-    return uv, w
-
-
-def _low_altitude(h_ft, w20_mps):
-    """Return MIL-F-8785C's low-altitude (L_u, L_v, L_w) in m and sigmas in m/s at h_ft."""
-    base = 0.177 + 0.000823 * h_ft
-    L_uv = h_ft / base**1.2 * FT
-    sigma_w = 0.1 * w20_mps
-    sigma_uv = sigma_w / base**0.4
-    return L_uv, L_uv, h_ft * FT, sigma_uv, sigma_uv, sigma_w
-
-
-def _high_altitude(h_ft, level):
-    """Return MIL-F-8785C's medium/high-altitude scales (m) and intensities (m/s) at h_ft."""
-    sigma = _interp(h_ft, HIGH_ALTITUDE_FT, HIGH_ALTITUDE_SIGMA_FTPS[level]) * FT
-    L = HIGH_ALTITUDE_SCALE_FT * FT
-    return L, L, L, sigma, sigma, sigma
+        f = (h - LOW_ALTITUDE_TOP_FT) / (MEDIUM_ALTITUDE_BOTTOM_FT - LOW_ALTITUDE_TOP_FT)
+        L_uv, L_w = L_uv_low + f * (L_high - L_uv_low), L_w_low + f * (L_high - L_w_low)
+    return L_uv, L_uv, L_w, float(sigma_uv), float(sigma_uv), float(sigma_w)
 
 
 def dryden_autocorrelation(kind, lag_s, time_scale_s):
@@ -777,7 +688,6 @@ class _SecondOrder:
         """Return the filter output of a state."""
         return math.sqrt(3.0) * state[0] + (1.0 - math.sqrt(3.0)) * state[1]
 
-
 class DrydenTurbulence(WindModel):
     """
     Dryden turbulence (MIL-F-8785C / MIL-HDBK-1797), seeded and independent of the step size.
@@ -848,7 +758,7 @@ class DrydenTurbulence(WindModel):
         self._rng = None
         self._states = None
         self._series = (array.array('d'), array.array('d'), array.array('d'))  # 24 B/sample
-        self._enu = None  # the history as an ENU lookup table (_enu_table)
+        self._history = np.empty(0)  # the series interleaved (u, v, w) as the kernel reads it
         self._inv_dt = 1.0 / dt
 
     def _extend(self, count):
@@ -871,115 +781,39 @@ class DrydenTurbulence(WindModel):
                                               self._series):
                 f.run(state, rows, series)
 
-    def unit_gusts(self, t):
-        """Return the unit-variance gust components (u, v, w) at time t (s), interpolated."""
-        x = t * self._inv_dt
-        if not x > 0.0:
-            if x != x:  # NaN time: NaN gusts, which the simulator reports as a bad state
-                return _NAN3
-            k, f = 0, 0.0
-        elif x == math.inf:
-            return _NAN3
-        else:
-            k = int(x)
-            f = x - k
-        if k + 1 >= len(self._series[0]):
-            self._extend(k + 2)
-        u, v, w = self._series
-        return (u[k] + f * (u[k + 1] - u[k]), v[k] + f * (v[k + 1] - v[k]),
-                w[k] + f * (w[k + 1] - w[k]))
-
     def grid(self, count):
         """Return the first count grid samples of (u, v, w), unit variance, as numpy arrays."""
         self._extend(count)
         return tuple(np.asarray(s[:count]) for s in self._series)
 
-    def velocity(self, altitude_m, t):
-        """Return the gust velocity: (east, north, up), m/s, at altitude_m (m) and time t (s)."""
-        u, v, w = self.unit_gusts(t)
-        sigma_u, sigma_v, sigma_w = dryden_parameters(altitude_m, self.w20_mps, self.level)[3:]
-        u *= sigma_u
-        v *= sigma_v
-        return (u * self._cos - v * self._sin, u * self._sin + v * self._cos, w * sigma_w)
-
-    def mean_velocity(self, altitude_m):
-        """Return zero: turbulence has no mean."""
-        return (0.0, 0.0, 0.0)
-
-    def unit_gusts_array(self, t):
-        """Return the unit gusts at many times as an array of shape (3, ...)."""
-        x = np.asarray(t, dtype=float) * self._inv_dt
-        finite = np.isfinite(x)
-        x = np.where(finite & (x > 0.0), x, 0.0)
-        k = np.floor(x).astype(np.int64)
-        f = x - k
-        if k.size:
-            needed = int(k.max()) + 2
-            if needed > len(self._series[0]):
-                self._extend(needed)
-        out = np.empty((3,) + x.shape)
-        for i, series in enumerate(self._series):
-            grid = np.frombuffer(series, dtype=float)  # a view, dropped before the next append
-            a = grid[k]
-            out[i] = a + f * (grid[k + 1] - a)
-            del grid
-        out[:, ~finite] = np.nan
-        return out
-
-    def velocity_array(self, altitude_m, t):
-        """Return the gust velocity at many points, shape (3, ...)."""
-        h, t = np.broadcast_arrays(np.asarray(altitude_m, dtype=float),
-                                   np.asarray(t, dtype=float))
-        out = np.zeros((3,) + h.shape)
-        self.add_gusts(out, h, t)
-        return out
-
-    def _enu_table(self, count):
+    def history(self, until):
         """
-        Return the grid's gusts in ENU with their increments, shape (rows, 6), rows >= count - 1.
+        Return the gust history interleaved (u0, v0, w0, u1, ...), covering times up to ``until``.
 
-        Row k: (east, north, up) at sample k (unit intensities, u along the axis) and the change
-        from sample k to k + 1, for linear interpolation in one lookup; kept and rebuilt only
-        when the history has grown.
+        Generated as far as needed (the same samples whenever they are generated).
         """
-        cached = self._enu
-        if cached is not None and cached.shape[0] >= count - 1:
-            return cached
-        self._extend(count)
-        u, v, w = (np.frombuffer(s, dtype=float).copy() for s in self._series)
-        enu = np.stack([u * self._cos - v * self._sin, u * self._sin + v * self._cos, w],
-                       axis=-1)
-        self._enu = np.concatenate([enu[:-1], np.diff(enu, axis=0)], axis=1)
-        return self._enu
+        count = int(min(max(until, 0.0), MAX_HISTORY_S) * self._inv_dt) + 3
+        if self._history.size < 3 * count:
+            self._extend(count)
+            n = len(self._series[0])
+            history = np.empty(3 * n)
+            for i, series in enumerate(self._series):
+                history[i::3] = np.frombuffer(series, dtype=float)
+            self._history = history
+        return self._history
 
-    def enu_unit_gusts(self, t):
-        """Return the unit-intensity gusts (east, north, up) at times ``t``, shape (..., 3)."""
-        x = np.asarray(t, dtype=float) * self._inv_dt
-        finite = np.isfinite(x)
-        x = np.where(finite & (x > 0.0), x, 0.0)
-        k = x.astype(np.intp)
-        x -= k
-        table = self._enu_table(int(k.max()) + 2 if k.size else 2)
-        row = np.take(table, k, axis=0)
-        unit = row[..., 0:3] + x[..., None] * row[..., 3:6]
-        if not finite.all():
-            unit[~finite] = np.nan
-        return unit
+    def terms(self, steady_only=False):
+        """Return the gusts as one Dryden term (none when only the steady part is asked for)."""
+        if steady_only:
+            return []
+        return [(layout.WIND_DRYDEN, [0.0, 0.0, self._inv_dt, self.w20_mps,
+                                      float(TURBULENCE_LEVELS.index(self.level)), self._cos,
+                                      self._sin, 0.0], self)]
 
-    def add_gusts(self, out, altitude_m, t, unit=None):
-        """
-        Add the gust velocity at altitudes of shape (..., M) and times ``t`` to ``out``, (3, ...).
-
-        ``t`` broadcasts against the altitudes' last axes (shape (M,): one time per column, as
-        the two bodies of a drop share it); the unit gusts are interpolated once per time
-        (``unit``: :meth:`enu_unit_gusts` of ``t``, when the caller has them).
-        """
-        if unit is None:
-            unit = self.enu_unit_gusts(t)
-        sigma_uv, sigma_w = dryden_sigmas_array(altitude_m, self.w20_mps, self.level)
-        out[0] += sigma_uv * unit[..., 0]
-        out[1] += sigma_uv * unit[..., 1]
-        out[2] += sigma_w * unit[..., 2]
+    def unit_gusts(self, t):
+        """Return the unit-variance gust components (u, v, w) at time t (s), interpolated."""
+        _, starts, values, first, _, _ = self._data(t, False)
+        return tuple(float(v) for v in kernel.dryden_unit(values, starts[first], t))
 
     def __repr__(self):
         """Show the level and the seed."""
@@ -1032,43 +866,17 @@ class DiscreteGust(WindModel):
             raise InvalidConfigError('gust_shape', shape, '', "one of 'ramp', 'pulse'")
         self.shape = shape
         self.end_s = self.start_s + (2.0 * self.rise_s if shape == 'pulse' else math.inf)
-        self._zero = (0.0, 0.0, 0.0)
+
+    def terms(self, steady_only=False):
+        """Return the gust as one gust term (none when only the steady part is asked for)."""
+        if steady_only:
+            return []
+        return [(layout.WIND_GUST, [*self.peak, self.start_s, self.rise_s,
+                                    float(self.shape == 'pulse')])]
 
     def factor(self, t):
         """Return v / v_m at time t (s): 0 before the start, 1 at the peak."""
-        tau = t - self.start_s
-        if tau <= 0.0:
-            return 0.0
-        if self.shape == 'ramp':
-            if tau >= self.rise_s:
-                return 1.0
-        elif tau >= 2.0 * self.rise_s:
-            return 0.0
-        return 0.5 * (1.0 - math.cos(math.pi * tau / self.rise_s))
-
-    def velocity(self, altitude_m, t):
-        """Return the gust velocity: (east, north, up), m/s, at time t (s)."""
-        f = self.factor(t)
-        if f == 0.0:
-            return self._zero
-        e, n, u = self.peak
-        return f * e, f * n, f * u
-
-    def mean_velocity(self, altitude_m):
-        """Return zero: a discrete gust is a transient, not part of the mean wind."""
-        return self._zero
-
-    def velocity_array(self, altitude_m, t):
-        """Return the gust velocity at many points, shape (3, ...)."""
-        _, t = np.broadcast_arrays(np.asarray(altitude_m), np.asarray(t, dtype=float))
-        tau = t - self.start_s
-        f = 0.5 * (1.0 - np.cos(np.pi * tau / self.rise_s))
-        f = np.where(tau <= 0.0, 0.0, f)
-        if self.shape == 'ramp':
-            f = np.where(tau >= self.rise_s, 1.0, f)
-        else:
-            f = np.where(tau >= 2.0 * self.rise_s, 0.0, f)
-        return np.stack([f * c for c in self.peak])
+        return float(kernel.gust_factor(self.terms()[0][1], 0, t))
 
     def __repr__(self):
         """Show the gust."""

@@ -1,13 +1,12 @@
 """
-Many winds at once: one wind per member of an ensemble of drops, vectorised for the batch engine.
+Many winds at once: one wind per member of an ensemble of drops, as data for the kernel.
 
 A Monte Carlo run gives every drop its own wind (its own constant wind, shear, profile speeds
-and directions, its own stretch of turbulence). One wind model object per drop would make the
-spatial batch engine evaluate the wind once per drop per stage; a :class:`WindEnsemble` holds
-the members' parameters as arrays and evaluates any set of members in one numpy pass
-(:meth:`WindEnsemble.velocity_members`), element by element, so a member's wind does not
-depend on the other members evaluated with it. :meth:`WindEnsemble.member` gives the same wind
-of one member as an ordinary wind model, for the single-case core.
+and directions, its own stretch of turbulence). A :class:`WindEnsemble` holds the members'
+parameters as arrays and writes the kernel terms of any set of members in one numpy pass
+(:meth:`WindEnsemble.add_to`): each member's own profile table, already turned and scaled, and
+its place in one shared gust history. :meth:`WindEnsemble.member` gives the same wind of one
+member as an ordinary wind model (the same terms, so the same numbers).
 
 Member ``i``'s wind at altitude z (m above the ground) and time t::
 
@@ -21,17 +20,18 @@ Member ``i``'s wind at altitude z (m above the ground) and time t::
   ``layer_turn_deg[k, i]``;
 - ``s_i``, ``d_i``: the whole mean wind's speed scale and direction turn (degrees clockwise
   seen from above, as a wind's meteorological direction turns: 270 + 10 = 280);
-- ``g``: one shared turbulence model (``None``: none), sampled at the member's own time offset
-  ``tau_i``, so that the members fly through different stretches of one seeded gust history.
-"""
+- ``g``: one shared :class:`.wind.DrydenTurbulence` (``None``: none), sampled at the member's
+  own time offset ``tau_i``, so that the members fly through different stretches of one seeded
+  gust history.
 
-import math
+The rotation and scale are linear, so they are applied once to the constant wind and to the
+table rows (a member without shear has its constant wind folded into its table).
+"""
 
 import numpy as np
 
+from . import state as layout
 from .wind import WindModel
-
-_UNIT = (0.0, 0.0, 0.0)
 
 
 def _turn(east, north, degrees):
@@ -51,7 +51,7 @@ class WindEnsemble:
     :param profile_rows: the profile's ``(altitude_m, east_mps, north_mps)`` rows, or ``None``.
     :param layer_scale, layer_turn_deg: shape (rows, M); ``None``: 1 and 0.
     :param speed_scale, turn_deg: s_i and d_i, shape (M,); ``None``: 1 and 0.
-    :param turbulence: a wind model shared by the members (``velocity_array``), or ``None``.
+    :param turbulence: a :class:`.wind.DrydenTurbulence` shared by the members, or ``None``.
     :param time_offset: tau_i, s, shape (M,); ``None``: 0.
     """
 
@@ -76,174 +76,101 @@ class WindEnsemble:
         self.scale = member_array(speed_scale, 1.0)
         self.turn = member_array(turn_deg, 0.0)
         self.tau = member_array(time_offset, 0.0)
+        if turbulence is not None and not hasattr(turbulence, 'history'):
+            raise TypeError(f'the turbulence of an ensemble is a DrydenTurbulence: not '
+                            f'{turbulence!r}')
         self.turbulence = turbulence
-        self.rows = None if profile_rows is None else tuple(tuple(r) for r in profile_rows)
-        if self.rows is not None:
-            z, e, n = (np.array(c, dtype=float) for c in zip(*self.rows))
-            k = z.size
-            scale = np.ones((k, m)) if layer_scale is None else np.asarray(layer_scale, float)
-            turn = (np.zeros((k, m)) if layer_turn_deg is None
-                    else np.asarray(layer_turn_deg, float))
-            if scale.shape != (k, m) or turn.shape != (k, m):
-                raise ValueError(f'the layer arrays have shapes {scale.shape}, {turn.shape}: '
-                                 f'accepted ({k}, {m})')
-            self.z = z
-            self.table_east, self.table_north = _turn(e[:, None] * scale, n[:, None] * scale,
-                                                      turn)
-        # The mean wind's rotation and scale, once per member.
-        a = np.radians(self.turn)
-        self._cos = self.scale * np.cos(a)
-        self._sin = self.scale * np.sin(a)
         self.steady = turbulence is None
-        self._gust_cache = None
-        self._members_cache = None
-        self._tables()
-
-    def _tables(self):
-        """
-        Precompute what :meth:`velocity_members` looks up: the mean wind, rotated, per member.
-
-        The rotation and scale are linear, so they are applied once to the constant wind and to
-        the table rows instead of at every query; a member without shear has its constant wind
-        folded into its profile table. Each table interval k of member i holds the intercept and
-        slope of the rotated (east, north) line, so that the wind at a height hc clamped to the
-        table is ``b + hc s``: one lookup of four numbers. The results equal the per-query form
-        to rounding.
-        """
-        c, s = self._cos, self._sin
+        self.rows = None if profile_rows is None else tuple(tuple(r) for r in profile_rows)
+        a = np.radians(self.turn)
+        c, s = self.scale * np.cos(a), self.scale * np.sin(a)
         sheared = self.alpha > 0.0
-        self._sheared = sheared
         self._any_sheared = bool(sheared.any())
         # The rotated constant wind: kept apart for the sheared members (it scales with f(z)).
         const_e = self.east * c + self.north * s
         const_n = self.north * c - self.east * s
-        self._shear_e = np.where(sheared, const_e, 0.0)
-        self._shear_n = np.where(sheared, const_n, 0.0)
+        self._shear = (np.where(sheared, const_e, 0.0), np.where(sheared, const_n, 0.0))
         flat_e = np.where(sheared, 0.0, const_e)
         flat_n = np.where(sheared, 0.0, const_n)
-        self._intervals = 0
         if self.rows is None:
             self._flat = (flat_e, flat_n)
             return
-        te = self.table_east * c + self.table_north * s + flat_e
-        tn = self.table_north * c - self.table_east * s + flat_n
-        k = self.z.size
-        if k == 1:
-            self._flat = (te[0], tn[0])
-            return
-        dz = np.diff(self.z)[:, None]
-        slope_e = (te[1:] - te[:-1]) / dz
-        slope_n = (tn[1:] - tn[:-1]) / dz
-        zk = self.z[:-1, None]
-        table = np.stack([te[:-1] - zk * slope_e, slope_e, tn[:-1] - zk * slope_n, slope_n],
-                         axis=-1)  # (k - 1, M, 4)
-        self._table = np.ascontiguousarray(np.swapaxes(table, 0, 1)).reshape(-1, 4)
-        self._intervals = k - 1
-        self._base = np.arange(self.size) * (k - 1)
-        step = self.z[1] - self.z[0]
-        self._uniform = bool(np.array_equal(self.z, self.z[0] + step * np.arange(k)))
-        self._inv_step = 1.0 / step
+        z, e, n = (np.array(col, dtype=float) for col in zip(*self.rows))
+        k = z.size
+        scale = np.ones((k, m)) if layer_scale is None else np.asarray(layer_scale, float)
+        turn = np.zeros((k, m)) if layer_turn_deg is None else np.asarray(layer_turn_deg, float)
+        if scale.shape != (k, m) or turn.shape != (k, m):
+            raise ValueError(f'the layer arrays have shapes {scale.shape}, {turn.shape}: '
+                             f'accepted ({k}, {m})')
+        self.z = z
+        self.table_east, self.table_north = _turn(e[:, None] * scale, n[:, None] * scale, turn)
+        self._tables = (self.table_east * c + self.table_north * s + flat_e,
+                        self.table_north * c - self.table_east * s + flat_n)
 
     def __len__(self):
         """Return the number of members."""
         return self.size
 
-    def velocity_members(self, members, altitude_m, t):
-        """
-        Return the winds of ``members`` (shape (M,)) at altitudes of shape (..., M), (3, ...).
-
-        ``t`` is a scalar or shape (M,); column j is member ``members[j]``. Every operation is
-        element-wise: a column's wind does not depend on the other columns.
-        """
-        h = np.asarray(altitude_m, dtype=float)
-        i = np.asarray(members)
-        base, tau, sheared = self._gathered(members)
-        out = np.empty((3,) + h.shape)
-        east, north = out[0], out[1]
-        if self._intervals:
-            self._profile(base, h, east, north)
+    def _terms(self, members):
+        """Return ``(kinds, block)``: the term kinds (one list for all) and the floats, (m, w)."""
+        i = np.asarray(members, dtype=np.intp)
+        m = i.size
+        kinds, parts = [], []
+        if self.rows is None:
+            kinds.append(layout.WIND_CONSTANT)
+            parts.append(np.stack([self._flat[0][i], self._flat[1][i], np.zeros(m)], axis=1))
         else:
-            flat_e, flat_n = self._flat
-            east[...] = flat_e[i]
-            north[...] = flat_n[i]
-            if np.isnan(h).any():
-                east[np.isnan(h)] = np.nan
-                north[np.isnan(h)] = np.nan
-        if sheared:
-            # The power law f(z) = (z / z_ref)^alpha, 0 at and below the ground, NaN for NaN.
-            alpha = self.alpha[i]
-            z_ref = self.z_ref[i]
-            above = h > 0.0
-            f = np.where(above, h, z_ref)
-            f /= z_ref
-            f **= alpha
-            f[~above] = 0.0
-            f[np.isnan(h)] = np.nan
-            east += f * self._shear_e[i]
-            north += f * self._shear_n[i]
-        out[2] = 0.0
-        if self.turbulence is None:
-            return out
-        if hasattr(self.turbulence, 'add_gusts'):
-            # The gusts at the members' own times: once per member, whatever the altitudes,
-            # and kept for the next query at the same time of the same members (the two middle
-            # stages of a Runge-Kutta step share it).
-            cached = self._gust_cache
-            if (cached is not None and cached[0] is members and np.ndim(t) == 0
-                    and cached[1] == t):
-                unit = cached[2]
-            else:
-                unit = self.turbulence.enu_unit_gusts(np.asarray(t, dtype=float) + tau)
-                self._gust_cache = (members, t, unit) if np.ndim(t) == 0 else None
-            self.turbulence.add_gusts(out, h, None, unit)
-            return out
-        time = np.asarray(t, dtype=float) + tau
-        return out + self.turbulence.velocity_array(h, np.broadcast_to(time, h.shape))
+            k = self.z.size
+            kinds.append(layout.WIND_PROFILE)
+            parts.append(np.concatenate([np.full((m, 1), float(k)), np.broadcast_to(self.z, (
+                m, k)), self._tables[0][:, i].T, self._tables[1][:, i].T], axis=1))
+        if self._any_sheared:
+            kinds.append(layout.WIND_POWER)
+            parts.append(np.stack([self._shear[0][i], self._shear[1][i], self.z_ref[i],
+                                   self.alpha[i], np.full(m, np.inf)], axis=1))
+        if self.turbulence is not None:
+            _, params, _ = self.turbulence.terms()[0]
+            kinds.append(layout.WIND_DRYDEN)
+            block = np.tile(np.asarray(params, dtype=float), (m, 1))
+            block[:, 7] = self.tau[i]
+            parts.append(block)
+        return kinds, np.concatenate(parts, axis=1)
 
-    def _gathered(self, members):
+    def add_to(self, data, members, until):
         """
-        Return ``(table offsets, tau, any sheared)`` of ``members``, kept for the same array.
+        Append the terms of ``members`` to the :class:`.wind.WindData` ``data``.
 
-        The batch engine asks again and again for the same columns (one array until it drops
-        the finished cases), so their lookups are gathered once.
+        :param until: the latest sim time any member flies to, s (the gust history covers it
+            at every member's offset).
+        :returns: ``(first, count)``, int arrays of shape (m,): each member's term range.
         """
-        cached = self._members_cache
-        if cached is None or cached[0] is not members:
-            i = np.asarray(members)
-            base = self._base[i] if self._intervals else None
-            sheared = self._any_sheared and bool(self._sheared[i].any())
-            cached = (members, base, self.tau[i], sheared)
-            self._members_cache = cached
-        return cached[1:]
+        kinds, block = self._terms(members)
+        m, width = block.shape
+        widths = [self._width(kind) for kind in kinds]
+        if self.turbulence is not None:
+            start, samples = data.history(self.turbulence, until + float(self.tau.max()))
+            column = sum(widths[:-1])
+            block[:, column] = start
+            block[:, column + 1] = samples
+        base = data.put(block.ravel())
+        offsets = np.cumsum([0] + widths[:-1])
+        first = len(data.kinds) + len(kinds) * np.arange(m)
+        starts = base + width * np.arange(m)[:, None] + offsets[None, :]
+        data.kinds.extend(kinds * m)
+        data.starts.extend(starts.ravel().tolist())
+        return first, np.full(m, len(kinds))
 
-    def _profile(self, base, h, east, north):
-        """Write the members' profile winds (east, north) at ``h`` (linear, held outside)."""
-        z = self.z
-        hc = np.clip(h, z[0], z[-1])  # NaN stays NaN
-        if self._uniform:
-            u = hc - z[0]
-            u *= self._inv_step
-        else:
-            u = np.searchsorted(z, hc, side='right').astype(float)
-            u -= 1.0
-        # The interval of each height (NaN: the first, its value stays NaN through hc).
-        np.fmax(u, 0.0, out=u)
-        np.minimum(u, self._intervals - 1, out=u)
-        k = u.astype(np.intp)
-        k += base
-        row = np.take(self._table, k, axis=0)
-        np.multiply(hc, row[..., 1], out=east)
-        east += row[..., 0]
-        np.multiply(hc, row[..., 3], out=north)
-        north += row[..., 2]
+    def _width(self, kind):
+        return {layout.WIND_CONSTANT: 3, layout.WIND_POWER: 5, layout.WIND_DRYDEN: 8,
+                layout.WIND_PROFILE: 1 + 3 * (0 if self.rows is None else len(self.rows))}[kind]
 
     def member(self, index):
-        """Return member ``index``'s wind as a wind model (``velocity``) for the single case."""
+        """Return member ``index``'s wind as a wind model, for the single-drop API."""
         return EnsembleMember(self, int(index))
 
 
 class EnsembleMember(WindModel):
-    """One member of a :class:`WindEnsemble` as an ordinary wind model (its scalar form)."""
+    """One member of a :class:`WindEnsemble` as an ordinary wind model (its own terms)."""
 
     def __init__(self, ensemble, index):
         """Take member ``index`` of ``ensemble``."""
@@ -252,57 +179,21 @@ class EnsembleMember(WindModel):
         self.ensemble = ensemble
         self.index = index
         self.steady = ensemble.steady
-        e = ensemble
-        self._alpha = float(e.alpha[index])
-        self._z_ref = float(e.z_ref[index])
-        self._ref = (float(e.east[index]), float(e.north[index]))
-        self._cos = float(e._cos[index])
-        self._sin = float(e._sin[index])
-        self._tau = float(e.tau[index])
-        if e.rows is not None:
-            self._z = [float(v) for v in e.z]
-            self._e = [float(v) for v in e.table_east[:, index]]
-            self._n = [float(v) for v in e.table_north[:, index]]
 
-    def mean_velocity(self, altitude_m):
-        """Return the member's mean wind (east, north, 0), m/s, at altitude_m (m)."""
-        h = altitude_m
-        if self._alpha > 0.0:
-            f = (h / self._z_ref) ** self._alpha if h > 0.0 else (math.nan if h != h else 0.0)
-        else:
-            f = 1.0
-        east = f * self._ref[0]
-        north = f * self._ref[1]
-        if self.ensemble.rows is not None:
-            z = self._z
-            if len(z) == 1 or h <= z[0]:
-                pe, pn = self._e[0], self._n[0]
-            elif not h < z[-1]:
-                pe, pn = self._e[-1], self._n[-1]
+    def terms(self, steady_only=False):
+        """Return the member's terms (its gust history term refers to the shared model)."""
+        kinds, block = self.ensemble._terms([self.index])
+        out, at = [], 0
+        for kind in kinds:
+            width = self.ensemble._width(kind)
+            values = block[0, at:at + width].tolist()
+            at += width
+            if kind == layout.WIND_DRYDEN:
+                if not steady_only:
+                    out.append((kind, values, self.ensemble.turbulence))
             else:
-                k = int(np.searchsorted(z, h, side='right'))
-                frac = (h - z[k - 1]) / (z[k] - z[k - 1])
-                pe = self._e[k - 1] + frac * (self._e[k] - self._e[k - 1])
-                pn = self._n[k - 1] + frac * (self._n[k] - self._n[k - 1])
-            east = east + pe
-            north = north + pn
-        c, s = self._cos, self._sin
-        return east * c + north * s, north * c - east * s, 0.0
-
-    def velocity(self, altitude_m, t):
-        """Return the member's wind (east, north, up), m/s, at altitude_m (m) and time t (s)."""
-        mean = self.mean_velocity(altitude_m)
-        gusts = self.ensemble.turbulence
-        if gusts is None:
-            return mean
-        g = gusts.velocity(altitude_m, t + self._tau)
-        return mean[0] + g[0], mean[1] + g[1], mean[2] + g[2]
-
-    def velocity_array(self, altitude_m, t):
-        """Return the member's wind at many points, shape (3, ...)."""
-        h = np.asarray(altitude_m, dtype=float)
-        return self.ensemble.velocity_members(np.full(h.shape[-1:] if h.ndim else (), self.index),
-                                              h, t)
+                out.append((kind, values))
+        return out
 
     def __repr__(self):
         """Name the member."""

@@ -1,0 +1,307 @@
+"""
+The flight engine: one drop and M drops on the flight kernel (:mod:`.kernel`).
+
+:func:`parameters` turns a configuration and its scene (heading, start, ground, atmosphere)
+into the kernel's parameter row (:data:`.state.PARAMETERS`); :func:`wind_data` turns the drops'
+wind models into the kernel's wind data. :class:`Flight` is one drop stepped by its owner (the
+single-drop API of :mod:`.simulator` and :mod:`.spatial`, which ``sim_node`` steps in sim time
+and commands at run time); :func:`fly` flies M drops to their ends in one call of the kernel
+and returns their figures as arrays (:class:`Flights`). Every drop's numbers depend only on its
+own inputs, so any grouping or split of the drops gives the same numbers bit for bit.
+"""
+
+from dataclasses import dataclass
+import math
+
+import numpy as np
+
+from . import kernel
+from . import state as layout
+from .wind import WindData
+
+_P = layout.PARAMETERS
+_R = layout.RECORD
+N = layout.STATE_SIZE
+
+HISTORY_HORIZON_S = 600.0
+"""A single drop's gust history is generated this far ahead of the time stepped to, s."""
+
+
+def air_direction(heading, flight_path_angle):
+    """
+    Return the unit vector (east, north, up) of a flight path in ``map``.
+
+    ``heading`` is the ENU yaw (0 east, pi/2 north), ``flight_path_angle`` Phi_0 positive
+    below the horizontal (the report's convention).
+    """
+    horizontal = math.cos(flight_path_angle)
+    return (horizontal * math.cos(heading), horizontal * math.sin(heading),
+            -math.sin(flight_path_angle))
+
+
+def default_divergence_speed(config):
+    """Return the speed no body reaches in a sane run: 20 times the larger of V_a and V_e, m/s."""
+    return 20.0 * max(config.aircraft_speed, config.equilibrium_test_speed)
+
+
+def parameters(config, *, heading=0.0, start=(0.0, 0.0, 0.0), ground_z=-math.inf,
+               atmosphere=None, divergence_speed=None):
+    """
+    Return the kernel's parameter row of one drop (:data:`.state.PARAMETERS`), float64.
+
+    :param config: an :class:`~.config.AirdropConfig` (its density is the reference one).
+    :param heading: the ENU yaw of the aircraft's air velocity, rad.
+    :param start: the aircraft's (x, y, z) in ``map`` when a drop is released at t = 0.
+    :param ground_z: the ground plane's z (-inf: no ground).
+    :param atmosphere: ``None`` (the configuration's density) or a standard atmosphere
+        (``kernel_kind`` and ``elevation_m``).
+    :param divergence_speed: the speed that fails a step, m/s (default
+        :func:`default_divergence_speed`).
+    """
+    c = config
+    limit = divergence_speed or default_divergence_speed(c)
+    e = air_direction(heading, c.flight_path_angle)
+    values = {
+        'line_stiffness': c.line_stiffness, 'line_length': c.line_length,
+        'cargo_mass': c.cargo_mass, 'cargo_drag': 0.5 * c.air_density * c.cargo_drag_area,
+        'cargo_drag_area': c.cargo_drag_area, 'gravity': c.gravity,
+        'canopy_weight': c.canopy_mass * c.gravity, 'half_rho': 0.5 * c.air_density,
+        'canopy_mass': c.canopy_mass, 'air_density': c.air_density,
+        'nominal_area': c.nominal_area, 'filling_time': c.filling_time,
+        'reef_time': c.reef_time, 'opening': c.opening_duration,
+        'nominal_radius': c.nominal_radius, 'suspension_line_length': c.suspension_line_length,
+        'crown_ratio': c.crown_ratio, 'added_mass_factor': c.added_mass_factor,
+        'canopy_drag_coefficient': c.canopy_drag_coefficient,
+        'conservative': float(c.momentum_form == 'conservative'),
+        'equilibrium_speed': c.equilibrium_speed_factor * c.equilibrium_test_speed,
+        'equilibrium_band': c.equilibrium_band, 'tan_band': math.tan(c.equilibrium_band),
+        'limit2': limit * limit, 'ground_z': ground_z,
+        'cos_heading': math.cos(heading), 'sin_heading': math.sin(heading),
+        'aircraft_speed': c.aircraft_speed,
+        'release_speed_air': c.aircraft_speed - c.release_speed,
+        'direction_x': e[0], 'direction_y': e[1], 'direction_z': e[2],
+        'start_x': start[0], 'start_y': start[1], 'start_z': start[2],
+        'atmosphere': float(getattr(atmosphere, 'kernel_kind', layout.ATMOSPHERE_CONSTANT)),
+        'elevation': getattr(atmosphere, 'elevation_m', 0.0),
+        'wind_first': 0.0, 'wind_count': 0.0,
+    }
+    row = np.empty(layout.PARAMETER_SIZE)
+    for name, offset in _P.items():
+        row[offset] = values[name]
+    return row
+
+
+def check_atmosphere(atmosphere):
+    """Return ``atmosphere`` if the kernel flies it (``None`` or a standard one), else raise."""
+    if atmosphere is not None and getattr(atmosphere, 'kernel_kind', None) is None:
+        raise TypeError(f'atmosphere {atmosphere!r} is not one the kernel flies: accepted None '
+                        "(the configuration's density), ConstantDensity or StandardAtmosphere "
+                        '(para2body_ros.physics.atmosphere)')
+    return atmosphere
+
+
+def check_wind(wind):
+    """Return ``wind`` if the kernel flies it (``None`` or a model of .wind), else raise."""
+    if wind is not None and not callable(getattr(wind, 'terms', None)):
+        raise TypeError(f'wind {wind!r} is not one the kernel flies: accepted the models of '
+                        'para2body_ros.physics.wind (and their sums), or None for still air')
+    return wind
+
+
+class Flight:
+    """
+    One drop on the kernel: its parameters, its record, its wind data; stepped by its owner.
+
+    :param row: the drop's :func:`parameters`.
+    :param wind: its wind model (``None``: still air).
+    :param t: the sim time from which the wind is flown, s.
+    """
+
+    def __init__(self, row, wind=None, t=0.0):
+        self.P = row
+        self.R = np.zeros(layout.RECORD_SIZE)
+        self.R[_R['cut']] = self.R[_R['open_at']] = math.nan
+        self.W = np.zeros((layout.WORK_ROWS, N))
+        self.set_wind(wind, t)
+
+    def set_wind(self, wind, t):
+        """Fly in ``wind`` from ``t`` on; the gust histories cover a horizon beyond ``t``."""
+        self.wind = check_wind(wind)
+        self._until = t + HISTORY_HORIZON_S if wind is not None and not wind.steady \
+            else math.inf
+        data = WindData()
+        first, count = data.add(wind, 0.0 if self._until == math.inf else self._until)
+        self.data = data.arrays()
+        self.P[_P['wind_first']] = first
+        self.P[_P['wind_count']] = count
+        self.hints = np.zeros(2 * count + 2, dtype=np.int64)
+
+    def cover(self, t):
+        """Make sure the wind data reaches time ``t`` (a longer gust history if needed)."""
+        if t > self._until - 1.0:
+            self.set_wind(self.wind, max(t, 2.0 * self._until - HISTORY_HORIZON_S))
+
+    @property
+    def y(self):
+        """Return the state, a view of the record (:data:`.state.STATE_NAMES`)."""
+        return self.R[0:N]
+
+    def release(self, t, position):
+        """Release the drop at ``t`` from the aircraft at ``position`` (D5)."""
+        self.cover(t)
+        kernel.release_drop(self.P, self.R, *self.data, self.hints, float(t), *map(
+            float, position))
+
+    def cut(self, t):
+        """Cut the reefing line at ``t``."""
+        self.R[_R['cut']] = t
+        self.R[_R['open_at']] = t + self.P[_P['opening']]
+
+    def advance(self, t_base, n0, dt, count, record=None):
+        """
+        Step ``count`` times from step ``n0`` of the time base ``t_base`` (stops at an event).
+
+        :returns: the steps done; fewer than ``count`` after an event, or a failed step (then
+            :attr:`failure` is set).
+        """
+        self.cover(t_base + (n0 + count + 1) * dt)
+        if record is None:
+            record = _NO_RECORD
+        return kernel.advance(self.P, self.R, self.W, *self.data, self.hints, float(t_base),
+                              int(n0), float(dt), int(count), record)
+
+    def log(self):
+        """Return the last step's events: ``[(kind, t, state)]`` (:data:`.state.EVENT_*`)."""
+        R = self.R
+        out = []
+        for k in range(int(R[_R['log_count']])):
+            at = _R['log_y'] + k * N
+            out.append((int(R[_R['log_kind'] + k]), float(R[_R['log_t'] + k]),
+                        R[at:at + N].tolist()))
+        return out
+
+    @property
+    def failure(self):
+        """Return ``(t, reason, state)`` of a failed step, or ``None``."""
+        R = self.R
+        if not R[_R['failed']]:
+            return None
+        reason = layout.FAIL_REASONS[int(R[_R['fail_reason']])].format(
+            limit=math.sqrt(self.P[_P['limit2']]))
+        return (float(R[_R['fail_t']]), reason,
+                R[_R['fail_y']:_R['fail_y'] + N].tolist())
+
+    def clear_failure(self):
+        """Forget a failed step (the state is the last good one)."""
+        self.R[_R['failed']] = 0.0
+
+    def tension(self):
+        """Return the line tension now, N."""
+        return float(kernel.tension(self.P, self.R))
+
+
+_NO_RECORD = np.zeros((0, N))
+
+
+def wind_data(winds, until, offsets=None):
+    """
+    Return the kernel's wind data of M drops and each drop's term range.
+
+    :param winds: one wind model (or ``None``) for all, a sequence of one per drop, or a
+        :class:`~.wind_ensemble.WindEnsemble` of M members (member i for drop i).
+    :param until: the latest sim time a drop flies to, s (gust histories cover it).
+    :returns: ``((kinds, starts, values), first, count)``; ``first`` and ``count`` shape (M,).
+    """
+    data = WindData()
+    if hasattr(winds, 'add_to'):
+        first, count = winds.add_to(data, np.arange(len(winds)), until)
+        return data.arrays(), first, count
+    models = winds if isinstance(winds, (list, tuple)) else None
+    if models is None:
+        first, count = data.add(check_wind(winds), until)
+        return data.arrays(), first, count
+    seen, firsts, counts = {}, [], []
+    for model in models:
+        key = id(model)
+        if key not in seen:  # drops that share a model object share its terms
+            seen[key] = data.add(check_wind(model), until)
+        firsts.append(seen[key][0])
+        counts.append(seen[key][1])
+    return data.arrays(), np.array(firsts), np.array(counts)
+
+
+@dataclass
+class Flights:
+    """
+    The figures of M drops flown by :func:`fly`, one row per drop (SI, ``map``).
+
+    ``out`` holds :data:`.state.RESULT`, ``counts`` :data:`.state.COUNTS` and ``states``
+    :data:`.state.STATES` (each a full state). Fields a drop did not reach are NaN.
+    """
+
+    out: np.ndarray
+    counts: np.ndarray
+    states: np.ndarray
+    rows: np.ndarray
+
+    def __getattr__(self, name):
+        """Return a figure (``peak_tension``) or a state (``landing_state``) of every drop."""
+        if name in layout.RESULT:
+            return self.out[:, layout.RESULT[name]]
+        if name in layout.COUNTS:
+            return self.counts[:, layout.COUNTS[name]]
+        if name.endswith('_state') and name[:-6] in layout.STATES:
+            return self.states[:, layout.STATES[name[:-6]]]
+        raise AttributeError(name)
+
+    def failure(self, i):
+        """Return drop ``i``'s failure ``(t, reason, state)``, or ``None``."""
+        if self.counts[i, layout.COUNTS['status']] != layout.STATUS_FAILED:
+            return None
+        reason = layout.FAIL_REASONS[int(self.counts[i, layout.COUNTS['fail_reason']])]
+        limit = math.sqrt(self.rows[i, _P['limit2']])
+        return (float(self.fail_t[i]), reason.format(limit=limit),
+                self.states[i, layout.STATES['fail']].tolist())
+
+
+def fly(rows, cut_steps, winds, dt, n_steps, *, stop_on_equilibrium=False, t_min=None,
+        probe_step=-1):
+    """
+    Fly M drops from release at t = 0 to their ends (:func:`.kernel.fly`); return their figures.
+
+    :param rows: the drops' :func:`parameters`, shape (M, PARAMETER_SIZE).
+    :param cut_steps: each drop's reefing cut, in whole steps after release, shape (M,).
+    :param winds: as :func:`wind_data`.
+    :param dt: the step, s; ``n_steps`` the most steps a drop takes.
+    :param stop_on_equilibrium: end a drop at equilibrium (once t >= ``t_min``).
+    :param probe_step: keep each drop's state after this many steps (-1: none).
+    :returns: a :class:`Flights`.
+    """
+    rows = np.array(rows, dtype=float, ndmin=2)
+    m = rows.shape[0]
+    (kinds, starts, values), first, count = wind_data(winds, 0.0 + n_steps * dt)
+    rows[:, _P['wind_first']] = first
+    rows[:, _P['wind_count']] = count
+    out = np.empty((m, layout.RESULT_SIZE))
+    counts = np.empty((m, layout.COUNTS_SIZE), dtype=np.int64)
+    states = np.empty((m, layout.STATES_SIZE, N))
+    kernel.fly(rows, np.asarray(cut_steps, dtype=np.int64).reshape(m), kinds, starts, values,
+               float(dt), int(n_steps), bool(stop_on_equilibrium),
+               -math.inf if t_min is None else float(t_min), int(probe_step), out, counts,
+               states)
+    return Flights(out, counts, states, rows)
+
+
+def warm_up(config):
+    """Run every entry point of the kernel once on tiny inputs (compiles or loads them)."""
+    from .wind import ConstantWind, DrydenTurbulence, ProfileWind
+    wind = (ProfileWind([(0.0, 1.0, 2.0), (100.0, 3.0, 4.0)]) + ConstantWind(1.0, 0.0)
+            + DrydenTurbulence('light', 0))
+    row = parameters(config, start=(0.0, 0.0, 100.0), ground_z=0.0)
+    fly(row[None, :], [0], wind, 0.05, 3, probe_step=1)
+    flight = Flight(row.copy(), wind)
+    flight.release(0.0, (0.0, 0.0, 100.0))
+    flight.cut(0.0)
+    flight.advance(0.0, 0, 0.05, 2, np.zeros((2, N)))
+    kernel.aircraft_path(row, *flight.data, flight.hints, 0.0, np.zeros(3), 0, 2, 0.01, 0.025)
+    kernel.classify_history(np.zeros(3), 0.1)

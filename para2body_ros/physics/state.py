@@ -1,0 +1,109 @@
+"""
+The flight kernel's data layout: the state's named slices per body and the drop's records.
+
+The state of a drop is Cartesian in the drop zone's ENU frame ``map`` (x east, y north, z up),
+ground-relative, SI: each body has a slice of :data:`BODY_SIZE` components, position then
+velocity::
+
+    y = [x_c, y_c, z_c, u_c, v_c, w_c,   x_p, y_p, z_p, u_p, v_p, w_p]
+         cargo (CARGO)                    parachute (PARACHUTE)
+
+The report's planar runs are the special case: heading 0 (x forward), y = 0, and the report's
+z down is -z from an origin at the release point.
+
+A drop's inputs are one row of :data:`PARAMETERS` (floats: the configuration's constants,
+its canopy, the events' thresholds, the air and where the drop starts); its mutable record
+while it flies is one row of :data:`RECORD` (the state, the canopy's phase, the events found,
+the event log of the last step). Each name below is the offset of its field; the kernel reads
+them as compile-time constants. A field that spans several floats (a state) is a
+``(offset, size)`` entry of :data:`SPANS`. More bodies or canopy stages are more slices and
+fields here, not new code paths.
+"""
+
+BODIES = ('cargo', 'parachute')
+BODY_SIZE = 6
+POSITION = 0
+VELOCITY = 3
+CARGO = 0
+PARACHUTE = BODY_SIZE
+STATE_SIZE = BODY_SIZE * len(BODIES)
+STATE_NAMES = ('x_c', 'y_c', 'z_c', 'u_c', 'v_c', 'w_c',
+               'x_p', 'y_p', 'z_p', 'u_p', 'v_p', 'w_p')
+
+
+def _offsets(names):
+    """Return ``{name: offset}`` for a list of names and ``(name, size)`` pairs, and the size."""
+    offsets, at = {}, 0
+    for entry in names:
+        name, size = entry if isinstance(entry, tuple) else (entry, 1)
+        offsets[name] = at
+        at += size
+    return offsets, at
+
+
+PARAMETERS, PARAMETER_SIZE = _offsets((
+    # The equations of motion (D4, D6).
+    'line_stiffness', 'line_length', 'cargo_mass', 'cargo_drag', 'cargo_drag_area', 'gravity',
+    'canopy_weight', 'half_rho', 'canopy_mass', 'air_density',
+    # The canopy (eq 1, D1-D3).
+    'nominal_area', 'filling_time', 'reef_time', 'opening', 'nominal_radius',
+    'suspension_line_length', 'crown_ratio', 'added_mass_factor', 'canopy_drag_coefficient',
+    'conservative',
+    # The events: equilibrium (D7), divergence, the ground plane (z of map; -inf: none).
+    'equilibrium_speed', 'equilibrium_band', 'tan_band', 'limit2', 'ground_z',
+    # The track, for the report's theta in its vertical plane, and the release (D5).
+    'cos_heading', 'sin_heading', 'aircraft_speed', 'release_speed_air', 'direction_x',
+    'direction_y', 'direction_z', 'start_x', 'start_y', 'start_z',
+    # The air: the atmosphere (0: the configuration's density; 1: US Standard 1976 at an
+    # elevation) and the wind's terms (first, count) in the wind data.
+    'atmosphere', 'elevation', 'wind_first', 'wind_count',
+))
+"""The drop's inputs, one float64 row."""
+
+LOG_SIZE = 6
+"""The most events one step can log (two substeps at full open)."""
+
+RECORD, RECORD_SIZE = _offsets((
+    ('y', STATE_SIZE),
+    # The canopy's phase: cut time and the full-open breakpoint still to pass (NaN: none).
+    'cut', 'open_at', 'opened', 'equilibrium', 'landed', 'failed',
+    # The last canopy the stepper evaluated, kept for the next stage at the same time.
+    'last_since', 'last_closed', 'last_mass', 'last_rate', 'last_drag',
+    # The event log of the last step: count, then kinds, times and states.
+    'log_count', ('log_kind', LOG_SIZE), ('log_t', LOG_SIZE), ('log_y', LOG_SIZE * STATE_SIZE),
+    # A failed step: its start time, the reason (FAIL_*) and the bad state.
+    'fail_t', 'fail_reason', ('fail_y', STATE_SIZE),
+))
+"""The drop's mutable record while it flies, one float64 row."""
+
+WORK_ROWS = 9
+"""Rows of STATE_SIZE scratch floats the kernel steps in (four stages, stage state, ends)."""
+
+# Event kinds of the log (in the order of physics.simulator.EventKind's kernel events).
+EVENT_FULL_OPEN, EVENT_EQUILIBRIUM, EVENT_GROUND = 1, 2, 3
+
+FAIL_NONE, FAIL_NON_FINITE, FAIL_DIVERGING = 0, 1, 2
+FAIL_REASONS = {FAIL_NON_FINITE: 'non-finite state after the step',
+                FAIL_DIVERGING: 'diverging state (a body faster than {limit:.6g} m/s) after '
+                                'the step'}
+
+# Wind terms (kind codes; each term's floats follow at its start in the wind values).
+WIND_CONSTANT = 0    # east, north, up
+WIND_PROFILE = 1     # rows, altitudes..., east..., north... (linear, held outside the table)
+WIND_POWER = 2       # east_ref, north_ref, z_ref, exponent, ceiling (inf: none)
+WIND_LOG = 3         # east_ref, north_ref, z0, ln(z_ref / z0), ceiling
+WIND_GUST = 4        # east, north, up, start, rise, pulse (0: ramp, 1: pulse)
+WIND_DRYDEN = 5      # history start, samples, 1/period, w20, level, cos axis, sin axis, offset
+UNSTEADY_TERMS = (WIND_GUST, WIND_DRYDEN)
+
+ATMOSPHERE_CONSTANT, ATMOSPHERE_STANDARD = 0, 1
+
+# The results of a drop flown by the M-drop loop (physics.engine.fly): floats, ints, states.
+RESULT, RESULT_SIZE = _offsets((
+    't_final', 'landing_t', 'equilibrium_t', 'peak_tension', 'peak_tension_t',
+    'contact_tension', 'theta_max', 'initial_tension', 'probe_t', 'fail_t', 'full_open_t',
+))
+COUNTS, COUNTS_SIZE = _offsets(('status', 'steps', 'passed_far', 'oscillating', 'fail_reason'))
+STATES, STATES_SIZE = _offsets(('initial', 'landing', 'equilibrium', 'final', 'probe', 'fail'))
+
+STATUS_LANDED, STATUS_T_END, STATUS_FAILED, STATUS_EQUILIBRIUM = range(4)
