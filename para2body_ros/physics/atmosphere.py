@@ -7,7 +7,8 @@ drop-zone ground. See doc/physics.md, "Beyond the report: wind and atmosphere".
 
 import math
 
-from . import kernel, state as layout
+from . import kernel
+from . import state as layout
 from .errors import InvalidConfigError
 from .units import RHO_REPORT
 

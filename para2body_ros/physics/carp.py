@@ -43,13 +43,9 @@ class MeanWind(WindModel):
     def __init__(self, model):
         self.model = model
 
-    def velocity(self, altitude_m, t):
-        """Return the mean air velocity at ``altitude_m``, whatever ``t``."""
-        return self.model.mean_velocity(altitude_m)
-
-    def mean_velocity(self, altitude_m):
-        """Return the mean air velocity at ``altitude_m``."""
-        return self.model.mean_velocity(altitude_m)
+    def terms(self, steady_only=False):
+        """Return the model's steady terms (no gusts, no turbulence)."""
+        return self.model.terms(steady_only=True)
 
     def __repr__(self):
         return f'MeanWind({self.model!r})'

@@ -12,6 +12,9 @@ own inputs, so any grouping or split of the drops gives the same numbers bit for
 
 from dataclasses import dataclass
 import math
+import multiprocessing
+import numbers
+import os
 
 import numpy as np
 
@@ -207,12 +210,16 @@ def wind_data(winds, until, offsets=None):
     """
     Return the kernel's wind data of M drops and each drop's term range.
 
-    :param winds: one wind model (or ``None``) for all, a sequence of one per drop, or a
-        :class:`~.wind_ensemble.WindEnsemble` of M members (member i for drop i).
+    :param winds: one wind model (or ``None``) for all, a sequence of one per drop, a
+        :class:`~.wind_ensemble.WindEnsemble` of M members (member i for drop i), or a pair
+        ``(ensemble, members)`` (member ``members[i]`` for drop i).
     :param until: the latest sim time a drop flies to, s (gust histories cover it).
     :returns: ``((kinds, starts, values), first, count)``; ``first`` and ``count`` shape (M,).
     """
     data = WindData()
+    if isinstance(winds, tuple) and len(winds) == 2 and hasattr(winds[0], 'add_to'):
+        first, count = winds[0].add_to(data, winds[1], until)  # (ensemble, members)
+        return data.arrays(), first, count
     if hasattr(winds, 'add_to'):
         first, count = winds.add_to(data, np.arange(len(winds)), until)
         return data.arrays(), first, count
@@ -305,3 +312,58 @@ def warm_up(config):
     flight.advance(0.0, 0, 0.05, 2, np.zeros((2, N)))
     kernel.aircraft_path(row, *flight.data, flight.hints, 0.0, np.zeros(3), 0, 2, 0.01, 0.025)
     kernel.classify_history(np.zeros(3), 0.1)
+
+
+def workers_of(workers):
+    """Return the processes ``workers`` asks for (``0``: one per CPU)."""
+    if not (isinstance(workers, numbers.Integral) and workers >= 0):
+        raise ValueError(f'workers = {workers!r} is out of range: accepted an integer >= 0 '
+                         '(0: one per CPU)')
+    return (os.cpu_count() or 1) if workers == 0 else int(workers)
+
+
+def chunks_for(n, workers):
+    """Return the chunks (``range``) that ``n`` drops split into for ``workers`` processes."""
+    return range(max(1, min(workers_of(workers), n)))
+
+
+_TASKS = None
+"""What forked workers inherit: the function and the tasks of :func:`fan_out`."""
+
+
+def _call(index):
+    function, tasks = _TASKS
+    return function(tasks[index])
+
+
+def fan_out(function, tasks, workers=1, progress=None, sizes=None):
+    """
+    Return ``[function(task) for task in tasks]``, on ``workers`` forked processes.
+
+    Fork, so that a worker does not start a new interpreter, and inherits the compiled kernel
+    and the tasks. ``progress(done, total)`` is called as tasks finish, counting ``sizes``
+    (drops per task; default 1 each).
+    """
+    global _TASKS
+    sizes = [1] * len(tasks) if sizes is None else list(sizes)
+    total = sum(sizes)
+    workers = max(1, min(workers_of(workers), len(tasks)))
+    out, done = [], 0
+    if workers == 1:
+        results = map(function, tasks)
+    else:
+        _TASKS = (function, tasks)
+        pool = multiprocessing.get_context('fork').Pool(workers)
+        results = pool.imap(_call, range(len(tasks)))
+    try:
+        for result, size in zip(results, sizes):
+            out.append(result)
+            done += size
+            if progress:
+                progress(done, total)
+    finally:
+        if workers > 1:
+            pool.close()
+            pool.join()
+            _TASKS = None
+    return out

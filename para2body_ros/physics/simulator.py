@@ -463,7 +463,7 @@ class Trajectory:
     A recorded run: times, states and events, with derived quantities computed on demand.
 
     :ivar t: times, shape (N,), in s.
-    :ivar y: states, shape (8, N) (see :mod:`.dynamics`).
+    :ivar y: states, shape (8, N) (see :data:`STATE_NAMES`).
     :ivar events: the run's :class:`Event` list.
     """
 

@@ -2,9 +2,9 @@
 The two-body simulator in three dimensions, in moving air, over a drop zone.
 
 :class:`SpatialSimulator` is the planar :class:`~.simulator.Simulator` (its phases, commands,
-time base, canopy and event machinery, the same API) on the 12-component state of
-:mod:`.spatial_stepper` in the drop zone's ENU frame ``map`` (x east, y north, z up = altitude
-above the ground plane, origin on the ground). The :class:`Aircraft` flies a straight heading
+time base, canopy and event machinery, the same API) on the kernel's 12-component state
+(:mod:`.state`) in the drop zone's ENU frame ``map`` (x east, y north, z up = altitude above
+the ground plane, origin on the ground). The :class:`Aircraft` flies a straight heading
 in the wind before and after the release; the cargo lands on the ground plane z = 0, and the
 run reports a :class:`Touchdown` (landing point, velocity, time of fall, miss distance to a
 target). With no wind and the constant density it is the planar run, rotated onto the heading
@@ -50,7 +50,7 @@ class Aircraft:
     The aircraft: airspeed V_a along ``air_direction(heading, Phi_0)``, carried by the wind.
 
     Its ground velocity is that air velocity plus the wind at its altitude, so its path is
-    integrated (RK-Gill, :func:`.integrator.rk_gill_step`) on its own grid of
+    integrated (RK-Gill, :func:`.kernel.aircraft_path`) on its own grid of
     :data:`AIRCRAFT_STEP` from the start, whatever steps the run takes: :meth:`state` at a
     time is the same however often it was asked before. Where the ground velocity cannot
     change (a :class:`~.wind.ConstantWind`, still air too; or a steady wind and a level track,

@@ -19,6 +19,7 @@ import math
 
 import numpy as np
 
+from . import kernel
 from .simulator import EventKind
 
 CLASSES = ('asymptotic', 'slight', 'oscillatory')
@@ -45,17 +46,13 @@ def classify(theta, band):
     """
     Return the approach class of a line-angle history ``theta`` (rad) up to equilibrium.
 
+    The kernel's classification (:func:`.kernel.approach_update`), sample by sample.
+
     :param theta: theta samples from release to equilibrium.
     :param band: the half-width of the equilibrium band, in rad.
     """
-    far = 0.5 * math.pi + band
-    near = 0.5 * math.pi - band
-    over = np.flatnonzero(theta > far)
-    if over.size == 0:
-        return 'asymptotic'
-    if np.any(theta[over[0]:] < near):
-        return 'oscillatory'
-    return 'slight'
+    history = np.ascontiguousarray(theta, dtype=float).reshape(-1)
+    return CLASSES[kernel.classify_history(history, float(band))]
 
 
 def summarize(trajectory):

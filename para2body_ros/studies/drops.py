@@ -17,7 +17,7 @@ import numpy as np
 from . import scans as scanning
 from ..physics import EventKind, Para2BodyError, SimulationError
 from ..physics.batch import step_count
-from ..physics.dynamics import tension
+from ..physics.simulator import tension
 from ..physics.spatial import SpatialSimulator
 from ..physics.summary import classify
 from ..physics.units import FT, LBF

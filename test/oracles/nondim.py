@@ -29,10 +29,9 @@ the dM_p/dtau term only in the conservative momentum form (D6), and M'_p (not M_
 import math
 
 import numpy as np
+from para2body_ros.physics import canopy, Simulator
 
-from . import canopy
-from .integrator import rk_gill_step
-from .simulator import Simulator
+from oracles.integrator import rk_gill_step
 
 
 class NondimensionalModel:
