@@ -2,6 +2,7 @@
 
 import math
 
+from helpers.kernel_step import standard_states
 import numpy as np
 from para2body_ros.physics import InvalidConfigError, table1
 from para2body_ros.physics.atmosphere import (
@@ -107,14 +108,13 @@ def test_nan_altitude_gives_nan_not_an_exception():
     assert all(math.isnan(v) for v in StandardAtmosphere(100.0).state(math.nan))
 
 
-def test_density_array_equals_the_scalar_path():
-    altitudes = np.linspace(-400.0, 30000.0, 3000).reshape(3, -1)
-    for atmosphere in (StandardAtmosphere(350.0), ConstantDensity(1.1)):
-        vectorised = atmosphere.density_array(altitudes)
-        assert vectorised.shape == altitudes.shape
-        scalar = [[atmosphere.density(float(a)) for a in row] for row in altitudes]
-        assert np.allclose(vectorised, scalar, rtol=1e-12, atol=0.0)
-    T, p, _ = StandardAtmosphere().state_array([0.0, 11000.0 * 6356766.0 / (6356766.0 - 11000.0)])
+def test_the_kernel_computes_the_standard_atmosphere_as_the_model_does():
+    """The compiled kernel's density is StandardAtmosphere's, bit for bit (one source)."""
+    altitudes = np.linspace(-400.0, 30000.0, 3000)
+    atmosphere = StandardAtmosphere(350.0)
+    compiled = standard_states(altitudes + 350.0)
+    assert [tuple(row) for row in compiled.tolist()] == [atmosphere.state(float(a))
+                                                         for a in altitudes]
+    T, p, _ = standard_states(np.array([0.0, 11000.0 * 6356766.0 / (6356766.0 - 11000.0)])).T
     assert T.tolist() == pytest.approx([288.15, 216.65]) and p[0] == 101325.0
-    with pytest.raises(InvalidConfigError, match='US Standard Atmosphere 1976'):
-        StandardAtmosphere().density_array([0.0, 1e5])
+    assert np.isnan(standard_states(np.array([1e5, -6000.0, math.nan]))).all()

@@ -4,8 +4,9 @@ import dataclasses
 import math
 import random
 
+from helpers.kernel_step import canopy_state
 import numpy as np
-from para2body_ros.physics import AirdropConfig, canopy, FIELDS, InvalidConfigError, table1
+from para2body_ros.physics import AirdropConfig, canopy, engine, FIELDS, InvalidConfigError, table1
 from para2body_ros.physics.units import FT, LBF, SLUG
 import pytest
 
@@ -158,14 +159,11 @@ def test_area_law_ends_and_rate():
     assert rate == pytest.approx((plus - minus) / (2 * h), rel=1e-7)
 
 
-def test_included_volume_derivative_and_array_form():
+def test_included_volume_derivative():
     cfg = table1.case(1)
     args = (cfg.nominal_radius, cfg.suspension_line_length, cfg.crown_ratio)
-    radii = np.linspace(cfg.reefed_radius, cfg.full_open_radius, 7)
-    volume, dvolume = canopy.included_volume(radii, *args)
-    for r, v, dv in zip(radii, volume, dvolume):
-        v1, dv1 = canopy.included_volume(float(r), *args)
-        assert (v1, dv1) == (pytest.approx(v, rel=1e-14), pytest.approx(dv, rel=1e-14))
+    for r in np.linspace(cfg.reefed_radius, cfg.full_open_radius, 7):
+        _, dv = canopy.included_volume(r, *args)
         h = 1e-6 * r
         numeric = (canopy.included_volume(r + h, *args)[0]
                    - canopy.included_volume(r - h, *args)[0]) / (2 * h)
@@ -174,10 +172,10 @@ def test_included_volume_derivative_and_array_form():
 
 @pytest.mark.parametrize('number', [1, 26, 41, 58])
 @pytest.mark.parametrize('form', ['paper', 'conservative'])
-def test_scalar_canopy_equals_the_formulas_bit_for_bit(number, form):
-    """canopy.scalar_canopy is projected_area, canopy_mass and drag_area, bound once."""
+def test_the_kernels_canopy_is_the_formulas_bit_for_bit(number, form):
+    """The compiled canopy of the kernel is projected_area, included_mass and drag_area."""
     cfg = table1.case(number, momentum_form=form)
-    state = canopy.scalar_canopy(cfg, form == 'conservative')
+    P = engine.parameters(cfg)
     rng = random.Random(number)
     opening = cfg.opening_duration
     times = [rng.uniform(-1.0, opening + 1.0) for _ in range(500)]
@@ -186,10 +184,10 @@ def test_scalar_canopy_equals_the_formulas_bit_for_bit(number, form):
         for closed in (False, True):
             area, rate = canopy.projected_area(since, cfg.nominal_area, cfg.filling_time,
                                                cfg.reef_time, closed)
-            _, m_p, m_rate = canopy.canopy_mass(area, rate, cfg)
-            expected = (m_p, m_rate if form == 'conservative' else 0.0,
+            m_ia, m_p, m_rate = canopy.canopy_mass(area, rate, cfg)
+            expected = (area, rate, m_ia, m_p, m_rate if form == 'conservative' else 0.0,
                         canopy.drag_area(area, cfg.canopy_drag_coefficient))
-            assert state(since, closed) == expected, (since, closed)
+            assert canopy_state(since, closed, P) == expected, (since, closed)
 
 
 def test_imperial_inputs_are_named_in_errors():

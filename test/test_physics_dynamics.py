@@ -1,4 +1,4 @@
-"""The equations of motion and the integrator: equivalences, closed forms, order of accuracy."""
+"""The kernel's equations of motion and step: equivalences, closed forms, order of accuracy."""
 
 import dataclasses
 import math
@@ -6,12 +6,12 @@ import random
 import subprocess
 import sys
 
+from helpers.kernel_step import Drop, map_to_planar, planar_to_map
 import numpy as np
+from oracles.dynamics import CanopyState, constants, derivatives, polar_rates
+from oracles.integrator import rk_gill_step
+from oracles.nondim import NondimensionalModel
 from para2body_ros.physics import canopy, EventKind, Simulator, table1
-from para2body_ros.physics.dynamics import CanopyState, constants, derivatives, polar_rates
-from para2body_ros.physics.integrator import rk_gill_step
-from para2body_ros.physics.nondim import NondimensionalModel
-from para2body_ros.physics.stepper import planar_rk_gill
 import pytest
 
 
@@ -21,6 +21,7 @@ def test_cartesian_accelerations_project_onto_eqs_2_to_6(form):
     rng = random.Random(69_80)
     cfg = table1.case(1, momentum_form=form)
     c = constants(cfg)
+    drop = Drop(cfg)
     for _ in range(200):
         area = rng.uniform(math.pi * cfg.reefed_radius**2, cfg.full_open_area)
         rate = rng.uniform(0.0, 500.0)
@@ -35,7 +36,8 @@ def test_cartesian_accelerations_project_onto_eqs_2_to_6(form):
         y = [x_p + distance * math.cos(theta), z_p + distance * math.sin(theta),
              speed_c * math.cos(phi_c), speed_c * math.sin(phi_c), x_p, z_p,
              speed_p * math.cos(phi_p), speed_p * math.sin(phi_p)]
-        dy = derivatives(y, c, p)
+        dy = map_to_planar(drop.rates(planar_to_map(y), 0.0, p))  # the kernel's
+        assert dy == derivatives(y, c, p)  # the reference's, bit for bit
         dv_c, dphi_c, dv_p, dphi_p, dtheta = polar_rates(
             speed_c, phi_c, speed_p, phi_p, theta, distance, c, p)
         # Tangential and normal projections of each body's acceleration.
@@ -73,16 +75,21 @@ def test_nondimensional_conservative_form_agrees_too():
 
 
 @pytest.mark.parametrize('number', [1, 26, 41, 58])
-def test_unrolled_step_equals_the_generic_step_bit_for_bit(number):
-    """stepper.planar_rk_gill is integrator.rk_gill_step on dynamics.derivatives, unrolled."""
+def test_the_kernels_step_equals_the_reference_step_bit_for_bit(number):
+    """
+    The compiled RK-Gill step is the pure-Python reference step bit for bit.
+
+    And its own source run by Python: no fused multiply-add, no reassociation, the same square
+    roots.
+    """
     rng = random.Random(number)
     cfg = table1.case(number)
     c = constants(cfg)
-    step = planar_rk_gill(c)
+    drop = Drop(cfg)
     reefed = math.pi * cfg.reefed_radius**2
     for _ in range(300):
-        # A different canopy at each stage time, as while the canopy inflates: the unrolled
-        # step must use the one of t for k1, of t + h/2 for k2 and k3, of t + h for k4.
+        # A different canopy at each stage time, as while the canopy inflates: the step must
+        # use the one of t for k1, of t + h/2 for k2 and k3, of t + h for k4.
         stages = []
         for _ in range(3):
             area = rng.uniform(reefed, cfg.full_open_area)
@@ -97,7 +104,9 @@ def test_unrolled_step_equals_the_generic_step_bit_for_bit(number):
              rng.uniform(-80, 80), rng.uniform(-80, 80), x_p, z_p,
              rng.uniform(-80, 80), rng.uniform(-80, 80)]
         expected, _ = rk_gill_step(lambda s, y: derivatives(y, c, at[s]), t, y, h)
-        assert step(y, h, *stages) == expected
+        compiled = drop.step(planar_to_map(y), t, h, *stages)
+        assert map_to_planar(compiled) == expected
+        assert list(drop.python_step(planar_to_map(y), t, h, *stages)) == list(compiled)
 
 
 def test_rk_gill_is_fourth_order_on_a_linear_system():
@@ -134,15 +143,16 @@ def _inert(cfg, **changes):
 
 
 def test_lone_bodies_reach_their_terminal_speeds():
-    """A slack line: each body falls on its own drag to sqrt(2 W / (rho C_D S))."""
+    """A slack line: each body falls on its own drag to sqrt(2 W / (rho C_D S)) (kernel step)."""
     cfg = dataclasses.replace(table1.case(1), line_length=1e7)
-    c = constants(cfg)
+    drop = Drop(cfg)
     _, m_p, _ = canopy.canopy_mass(cfg.full_open_area, 0.0, cfg)
     p = CanopyState(m_p, 0.0, cfg.canopy_drag_coefficient * cfg.nominal_area)
-    y = [10.0, 0.0, 60.0, 0.0, 0.0, 0.0, 60.0, 0.0]
+    y = planar_to_map([10.0, 0.0, 60.0, 0.0, 0.0, 0.0, 60.0, 0.0])
     h = 0.01
     for i in range(12000):
-        y, _ = rk_gill_step(lambda t, y: derivatives(y, c, p), i * h, y, h)
+        y = drop.step(y, i * h, h, p, p, p)
+    y = map_to_planar(y)
     cargo = math.sqrt(2 * cfg.cargo_mass * cfg.gravity / (cfg.air_density * cfg.cargo_drag_area))
     canopy_ = math.sqrt(2 * cfg.canopy_mass * cfg.gravity / (cfg.air_density * p.drag_area))
     assert math.hypot(y[2], y[3]) == pytest.approx(cargo, rel=1e-9)
@@ -179,34 +189,34 @@ def test_conservative_form_conserves_momentum_while_the_canopy_fills():
 
 
 def test_line_oscillates_at_the_spring_mass_period():
-    """Taut, drag- and gravity-free: stretch s0 falls to 0 in a quarter period."""
+    """Taut, drag- and gravity-free: stretch s0 falls to 0 in a quarter period (kernel step)."""
     cfg = _inert(table1.case(1))
-    c = constants(cfg)
+    drop = Drop(cfg)
     m_p = 40.0
     p = CanopyState(m_p, 0.0, 0.0)
     s0 = 2.0
-    y = [cfg.line_length + s0, 0.0, 5.0, 0.0, 0.0, 0.0, 5.0, 0.0]
+    y = planar_to_map([cfg.line_length + s0, 0.0, 5.0, 0.0, 0.0, 0.0, 5.0, 0.0])
     reduced = cfg.cargo_mass * m_p / (cfg.cargo_mass + m_p)
     omega = math.sqrt(cfg.line_stiffness / reduced)
     h = 1e-4
     t = 0.0
     while True:
         previous = y
-        y, _ = rk_gill_step(lambda t, y: derivatives(y, c, p), t, y, h)
+        y = drop.step(y, t, h, p, p, p)
         t += h
-        if y[0] - y[4] - cfg.line_length <= 0.0:
+        if y[0] - y[6] - cfg.line_length <= 0.0:
             break
-    s_prev = previous[0] - previous[4] - cfg.line_length
-    s_now = y[0] - y[4] - cfg.line_length
+    s_prev = previous[0] - previous[6] - cfg.line_length
+    s_now = y[0] - y[6] - cfg.line_length
     t_zero = t - h * s_now / (s_now - s_prev)
     assert t_zero == pytest.approx(0.5 * math.pi / omega, rel=1e-6)
-    closing = (y[6] - y[2]) - (previous[6] - previous[2])
+    closing = (y[9] - y[3]) - (previous[9] - previous[3])
     assert abs(closing) < 1.0  # finite relative-velocity change over one step
-    assert (y[2] - y[6]) == pytest.approx(-s0 * omega, rel=1e-4)
+    assert (y[3] - y[9]) == pytest.approx(-s0 * omega, rel=1e-4)
 
 
 def test_physics_core_imports_no_ros():
-    code = ('import sys; import para2body_ros.physics, para2body_ros.physics.nondim, '
+    code = ('import sys; import para2body_ros.physics, para2body_ros.physics.kernel, '
             'para2body_ros.physics.summary, para2body_ros.studies.sweep; '
             "bad = [m for m in sys.modules if m.split('.')[0] in "
             "('rclpy', 'rosidl_runtime_py', 'std_msgs', 'geometry_msgs')]; "

@@ -4,6 +4,7 @@ import math
 import subprocess
 import sys
 
+from helpers.kernel_step import wind_velocities
 import numpy as np
 from para2body_ros.physics import InvalidConfigError
 from para2body_ros.physics.units import FT
@@ -471,11 +472,11 @@ def test_non_finite_queries_give_non_finite_or_held_values_never_an_exception():
     assert math.isnan(BoundaryLayerWind(1.0, 0.0).velocity(math.nan, 0.0)[0])
 
 
-def test_velocity_array_equals_the_scalar_path():
-    # The batch engine's vectorised form: the same numbers as velocity() point by point.
+def test_the_kernel_evaluates_every_model_as_velocity_does():
+    # The kernel's wind inside the step: the same numbers as velocity(), bit for bit.
     rng = np.random.default_rng(8)
-    altitudes = rng.uniform(-50.0, 1500.0, (4, 50))
-    times = rng.uniform(-1.0, 120.0, (4, 50))
+    altitudes = rng.uniform(-50.0, 1500.0, 200)
+    times = rng.uniform(-1.0, 120.0, 200)
     models = [
         CALM, ConstantWind(1.0, -2.0, 0.25), ProfileWind(PROFILE),
         BoundaryLayerWind(3.0, 1.0, 10.0, exponent=0.2, ceiling_m=800.0),
@@ -486,14 +487,6 @@ def test_velocity_array_equals_the_scalar_path():
     ]
     models.append(CompositeWind(models[1:]))
     for model in models:
-        vectorised = model.velocity_array(altitudes, times)
-        assert vectorised.shape == (3, 4, 50)
-        scalar = np.array([[model.velocity(h, t) for h, t in zip(hs, ts)]
-                           for hs, ts in zip(altitudes, times)])
-        assert np.allclose(np.moveaxis(vectorised, 0, -1), scalar, rtol=1e-12, atol=1e-12), model
-        one_time = model.velocity_array(altitudes[0], 42.0)  # a scalar time broadcasts
-        assert np.allclose(one_time[:, 3], model.velocity(altitudes[0, 3], 42.0), atol=1e-12)
-    # The generic loop of the base class agrees too.
-    gust = DiscreteGust(1.0, 2.0, -0.5, start_s=30.0, rise_s=10.0)
-    generic = super(DiscreteGust, gust).velocity_array(altitudes, times)
-    assert np.allclose(generic, gust.velocity_array(altitudes, times), atol=1e-12)
+        compiled = wind_velocities(model, altitudes, times)
+        scalar = [model.velocity(h, t) for h, t in zip(altitudes, times)]
+        assert [tuple(row) for row in compiled.tolist()] == scalar, model

@@ -441,7 +441,7 @@ class Simulator:
         area, _, m_ia, m_p, _ = self.canopy_at(t)
         x_c, z_c, u_c, w_c, x_p, z_p, u_p, w_p = (float(v) for v in y)
         dx, dz = x_c - x_p, z_c - z_p
-        distance = math.hypot(dx, dz)
+        distance = math.sqrt(dx * dx + dz * dz)  # as the kernel's tension
         theta = math.atan2(dz, dx)
         phi_c = math.atan2(w_c, u_c)
         phi_p = math.atan2(w_p, u_p)

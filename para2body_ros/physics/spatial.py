@@ -381,7 +381,7 @@ class SpatialSimulator(Simulator):
         rho_c, rho_p = self.density_at(position_c[2]), self.density_at(position_p[2])
         scale = rho_p / cfg.air_density
         dx, dy, dz = (p - c for p, c in zip(position_p, position_c))
-        distance = math.dist(position_c, position_p)
+        distance = math.sqrt(dx * dx + dy * dy + dz * dz)  # as the kernel's tension
         taut = self.release_time is not None and phase is not Phase.LANDED
         return SpatialSample(
             t=t, phase=phase, position_c=position_c, velocity_c=velocity_c,

@@ -1,15 +1,17 @@
 """
-Equations of motion of the two bodies (eqs 2-11 with D4 and D6), in Cartesian form.
+A second implementation of the planar equations of motion (eqs 2-11 with D4 and D6), a check.
 
-The integrated state is Cartesian, in the report's frame (x forward along the flight path, z
-**down**, origin at the aircraft's position at t = 0), SI units::
+78c5ff8's planar single-case core, kept under ``test/`` as the reference that the flight
+kernel's step is checked against: Cartesian, in the report's frame (x forward along the flight
+path, z **down**, origin at the aircraft's position at t = 0), SI units::
 
     y = [x_c, z_c, u_c, w_c, x_p, z_p, u_p, w_p]
 
 positions (m) and velocities (m/s) of the cargo (c) and the parachute (p). Forces are vectors, so
 there is no 1/V singularity; :func:`polar_rates` gives the report's eqs 2-6 for the same physics,
-and the tests prove the two agree by projection at random states. Like :mod:`.canopy`, the
-functions use only arithmetic, so components may be floats or numpy arrays.
+and the tests prove the two agree by projection at random states. Square roots are
+``math.sqrt`` (correctly rounded), as in the kernel; with :mod:`.integrator` it is the pure-Python
+reference step.
 """
 
 from collections import namedtuple
@@ -64,8 +66,8 @@ def derivatives(y, c, p):
     :param c: :class:`Constants`.
     :param p: :class:`CanopyState`.
 
-    :func:`.stepper.planar_rk_gill` repeats these operations, in this order, inside its unrolled
-    step: change both together (``test/test_physics_dynamics.py`` compares them bit for bit).
+    The kernel's :func:`~para2body_ros.physics.kernel.rates` does these operations in this order
+    on the state in ``map`` (``test/test_physics_dynamics.py`` compares the steps bit for bit).
     """
     x_c, z_c, u_c, w_c, x_p, z_p, u_p, w_p = y
     # Unpacked once: this is the innermost loop of every run (tuple unpacking beats
@@ -74,11 +76,11 @@ def derivatives(y, c, p):
     m_p, mass_rate, drag_area = p
     dx = x_c - x_p
     dz = z_c - z_p
-    distance = (dx * dx + dz * dz) ** 0.5
+    distance = math.sqrt(dx * dx + dz * dz)
     stretch = distance - length
     force = stiffness * 0.5 * (stretch + abs(stretch)) / distance  # tension(distance) / d
-    speed_c = (u_c * u_c + w_c * w_c) ** 0.5
-    speed_p = (u_p * u_p + w_p * w_p) ** 0.5
+    speed_c = math.sqrt(u_c * u_c + w_c * w_c)
+    speed_p = math.sqrt(u_p * u_p + w_p * w_p)
     drag_c = cargo_drag * speed_c
     drag_p = half_rho * drag_area * speed_p + mass_rate
     return [

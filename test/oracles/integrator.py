@@ -1,10 +1,9 @@
 """
-The Runge-Kutta-Gill step (D8) and cubic Hermite interpolation inside a step.
+A second implementation of the Runge-Kutta-Gill step (D8) and the Hermite interpolant, a check.
 
-A state is a list of components; each component is a float (one case) or a numpy array (many
-cases at once), so the same step serves batch runs and any right-hand side; the single-case
-simulator takes the same step unrolled for its state (:mod:`.stepper`, equal bit for bit). Gill's
-coefficients are those of the classic fourth-order method that the report used (its ref. 10):
+78c5ff8's generic step, kept under ``test/`` as the reference the kernel's step is checked
+against. A state is a list of components, any right-hand side. Gill's coefficients are those of
+the classic fourth-order method that the report used (its ref. 10):
 
     k1 = f(t, y)
     k2 = f(t + h/2, y + h/2 k1)
