@@ -4,7 +4,6 @@ import math
 
 import numpy as np
 from para2body_ros.physics import batch, Simulator, table1
-from para2body_ros.physics.dynamics import CanopyState, Constants, constants, derivatives
 from para2body_ros.physics.summary import summarize
 import pytest
 
@@ -22,20 +21,6 @@ def _single(config, dt, **kwargs):
 def table_batch():
     configs = [table1.case(n) for n in table1.CASES]
     return configs, batch.run(configs, DT, t_end=T_END)
-
-
-def test_fused_derivatives_equal_the_core_bit_for_bit():
-    rng = np.random.default_rng(7)
-    configs = [table1.case(n) for n in table1.CASES]
-    c = Constants(*(np.array(v) for v in zip(*(constants(x) for x in configs))))
-    m = len(configs)
-    y = rng.normal(size=(8, m)) * 50.0
-    y[4:6] -= rng.uniform(30.0, 60.0, size=(2, m))
-    for rate in (0.0, rng.uniform(0.0, 10.0, m)):
-        state = CanopyState(rng.uniform(100.0, 500.0, m), rate, rng.uniform(1.0, 500.0, m))
-        expected = np.array(derivatives(y, c, state))
-        got = batch.fused_derivatives(y, c, batch.stage_arrays(c, state))
-        assert np.array_equal(expected, got)
 
 
 def test_all_58_cases_equal_the_single_case_core(table_batch):

@@ -5,68 +5,39 @@ import math
 import random
 import re
 
+from helpers.kernel_step import Drop
+from oracles import spatial as reference
+from oracles.dynamics import CanopyState
+from oracles.integrator import rk_gill_step
 from para2body_ros.physics import atmosphere, canopy, EventKind, Phase, Simulator, table1, wind
-from para2body_ros.physics.dynamics import CanopyState
-from para2body_ros.physics.integrator import rk_gill_step
 from para2body_ros.physics.spatial import (
     air_direction,
     Aircraft,
     from_planar,
     SpatialSimulator,
 )
-from para2body_ros.physics.spatial_stepper import (
-    spatial_constants,
-    spatial_derivatives,
-    spatial_rk_gill,
-)
 from para2body_ros.physics.summary import RunTracker
 import pytest
 
 TIMES = (0.0, 2.0, 5.0, 10.0, 20.0)
 HEADINGS = (0.0, 1.0, math.pi, -2.5)
+ConstantWind = wind.ConstantWind
 
 
-class ConstantWind:
-    """A local stand-in of the wind protocol: the same air velocity everywhere."""
+def sheared_wind(base, gradient, gust=None):
+    """
+    Return a wind linear in altitude (east and north) with a constant vertical part.
 
-    def __init__(self, east, north, up=0.0):
-        self.vector = (float(east), float(north), float(up))
-
-    def velocity(self, altitude_m, t):
-        return self.vector
-
-
-class ShearWind:
-    """A smooth stand-in: each component linear in altitude, optionally varying in time."""
-
-    def __init__(self, base, gradient, period=0.0):
-        self.base = base
-        self.gradient = gradient
-        self.period = period
-
-    def velocity(self, altitude_m, t):
-        gust = 1.0 + 0.2 * math.sin(2.0 * math.pi * t / self.period) if self.period else 1.0
-        return tuple((b + g * altitude_m) * gust for b, g in zip(self.base, self.gradient))
-
-
-class ConstantDensity:
-    """A local stand-in of the atmosphere protocol."""
-
-    def __init__(self, rho):
-        self.rho = rho
-
-    def density(self, altitude_m):
-        return self.rho
-
-
-class ExponentialAtmosphere:
-    """A smooth stand-in: density falling with a scale height of 8.5 km."""
-
-    def __init__(self, rho0):
-        self.rho0 = rho0
-
-    def density(self, altitude_m):
-        return self.rho0 * math.exp(-altitude_m / 8500.0)
+    ``base`` and ``gradient`` per component: a two-row profile far outside every drop (so
+    linear throughout, no kink), plus the constant up component and, if given, a pulse gust
+    ``(start_s, rise_s)`` of a fifth of the base wind (it starts and ends on step boundaries).
+    """
+    rows = [(z, base[0] + gradient[0] * z, base[1] + gradient[1] * z) for z in (-1e4, 1e5)]
+    parts = [wind.ProfileWind(rows), ConstantWind(0.0, 0.0, base[2])]
+    if gust is not None:
+        parts.append(wind.DiscreteGust(0.2 * base[0], 0.2 * base[1], 0.2 * base[2],
+                                       start_s=gust[0], rise_s=gust[1], shape='pulse'))
+    return sum(parts)
 
 
 def _close(actual, expected, rel=1e-9):
@@ -81,8 +52,8 @@ def _bodies_close(actual, expected, rel=1e-9):
 
 
 def _random_wind(rng, trial):
-    """One of the kinds of wind the unrolled step specialises on, in turn, or any other."""
-    kind = trial % 5
+    """One of the kinds of wind the kernel evaluates, in turn, and their sums."""
+    kind = trial % 6
     if kind == 0:
         return wind.CALM
     if kind == 1:
@@ -94,27 +65,30 @@ def _random_wind(rng, trial):
         altitudes = sorted(rng.sample(rows, 6))
         return wind.ProfileWind([(float(z), rng.uniform(-20, 20), rng.uniform(-20, 20))
                                  for z in altitudes])
-    return ShearWind([rng.uniform(-20, 20) for _ in range(3)],
-                     [rng.uniform(-0.05, 0.05) for _ in range(3)], period=7.0)
+    if kind == 4:
+        return (wind.BoundaryLayerWind(rng.uniform(-9, 9), rng.uniform(-9, 9), exponent=0.2)
+                + wind.DrydenTurbulence('severe', trial))
+    return (wind.BoundaryLayerWind(rng.uniform(-9, 9), 2.0, roughness_length_m=0.1)
+            + wind.DiscreteGust(1.0, -2.0, 0.5, start_s=rng.uniform(0, 100), rise_s=2.0))
 
 
-def test_unrolled_step_equals_the_generic_step_bit_for_bit():
-    """spatial_rk_gill is integrator.rk_gill_step on spatial_derivatives, unrolled."""
+def test_the_kernels_step_equals_the_reference_step_bit_for_bit():
+    """The compiled spatial step is the pure-Python reference step, in every kind of air."""
     rng = random.Random(8)
     for number in (1, 26, 44):
         cfg = table1.case(number, momentum_form='conservative')
-        c = spatial_constants(cfg)
+        c = reference.constants(cfg)
         reefed = math.pi * cfg.reefed_radius**2
-        for trial in range(100):
+        for trial in range(60):
             stages = []
             for _ in range(3):
                 area = rng.uniform(reefed, cfg.full_open_area)
                 _, m_p, m_rate = canopy.canopy_mass(area, rng.uniform(0.0, 500.0), cfg)
                 stages.append(CanopyState(m_p, rng.choice([0.0, m_rate]),
                                           canopy.drag_area(area, cfg.canopy_drag_coefficient)))
-            wind = _random_wind(rng, trial)
-            density = ExponentialAtmosphere(cfg.air_density).density if trial % 2 else None
-            step = spatial_rk_gill(c, wind, density)
+            air = _random_wind(rng, trial)
+            isa = atmosphere.StandardAtmosphere(300.0) if trial % 2 else None
+            drop = Drop(cfg, air, isa)
             t, h = rng.uniform(0.0, 100.0), rng.choice([1e-3, 1e-2, rng.uniform(1e-5, 0.2)])
             at = {t: stages[0], t + 0.5 * h: stages[1], t + h: stages[2]}
             distance = cfg.line_length + rng.uniform(-3.0, 6.0)  # slack and taut
@@ -124,9 +98,10 @@ def test_unrolled_step_equals_the_generic_step_bit_for_bit():
             y = ([a + distance * b / norm for a, b in zip(p, e)]
                  + [rng.uniform(-80, 80) for _ in range(3)]
                  + p + [rng.uniform(-80, 80) for _ in range(3)])
+            density = None if isa is None else isa.density
             expected, _ = rk_gill_step(
-                lambda s, y: spatial_derivatives(y, s, c, at[s], wind, density), t, y, h)
-            assert step(y, t, h, *stages) == expected
+                lambda s, y: reference.derivatives(y, s, c, at[s], air, density), t, y, h)
+            assert list(drop.step(y, t, h, *stages)) == expected, (number, trial, air)
 
 
 @pytest.mark.parametrize('number', table1.CASES)
@@ -298,15 +273,14 @@ def test_a_vertical_wind_component_shifts_the_trajectory_too():
 def test_a_lone_body_reaches_the_wind_plus_its_terminal_velocity():
     """A slack line: each body falls at W + (0, 0, -sqrt(2 W / (rho C_D S)))."""
     cfg = dataclasses.replace(table1.case(1), line_length=1e7)
-    c = spatial_constants(cfg)
     _, m_p, _ = canopy.canopy_mass(cfg.full_open_area, 0.0, cfg)
     p = CanopyState(m_p, 0.0, cfg.canopy_drag_coefficient * cfg.nominal_area)
     W = (6.0, -9.0, 0.0)
-    step = spatial_rk_gill(c, ConstantWind(*W))
+    drop = Drop(cfg, ConstantWind(*W))
     y = [10.0, 0.0, 5000.0, 60.0, 0.0, 0.0, 0.0, 0.0, 5000.0, 60.0, 0.0, 0.0]
     h = 0.01
     for i in range(30000):  # 300 s: about 50 time constants V_t / g of the cargo
-        y = step(y, i * h, h, p, p, p)
+        y = drop.step(y, i * h, h, p, p, p)
     cargo = math.sqrt(2 * cfg.cargo_mass * cfg.gravity / (cfg.air_density * cfg.cargo_drag_area))
     canopy_ = math.sqrt(2 * cfg.canopy_mass * cfg.gravity / (cfg.air_density * p.drag_area))
     assert _close(y[3:6], (W[0], W[1], -cargo), rel=1e-9)
@@ -322,8 +296,8 @@ def test_left_and_right_crosswinds_give_mirrored_drifts():
 
     def sheared(side):
         # Headwind and crosswind, each sheared with altitude.
-        return ShearWind([-3.0 * track[i] + side * 6.0 * left[i] for i in range(3)],
-                         [-0.01 * track[i] + side * 0.02 * left[i] for i in range(3)])
+        return sheared_wind([-3.0 * track[i] + side * 6.0 * left[i] for i in range(3)],
+                            [-0.01 * track[i] + side * 0.02 * left[i] for i in range(3)])
 
     runs = [_drop(cfg, sheared(side), heading=heading, target=(30.0 * track[0], 30.0 * track[1]))
             for side in (1.0, -1.0)]
@@ -344,11 +318,11 @@ def test_left_and_right_crosswinds_give_mirrored_drifts():
 def test_fourth_order_convergence_in_a_wind_shear():
     """Error ratio ~16 per halving of dt, 0-8 s of case 1 in a sheared, varying wind."""
     cfg = table1.case(1, momentum_form='conservative')
-    wind = ShearWind((4.0, -2.0, 0.5), (0.02, 0.03, -0.001), period=5.0)
+    air = sheared_wind((4.0, -2.0, 0.5), (0.02, 0.03, 0.0), gust=(2.0, 1.0))
 
     def final(dt):
-        sim = SpatialSimulator(cfg, heading=0.4, release_altitude=600.0, wind=wind,
-                               atmosphere=ExponentialAtmosphere(cfg.air_density))
+        sim = SpatialSimulator(cfg, heading=0.4, release_altitude=600.0, wind=air,
+                               atmosphere=atmosphere.StandardAtmosphere(1500.0))
         return sim.run(dt, t_end=8.0, stop_on=()).y[:, -1]
 
     reference = final(0.04 / 32)
@@ -360,9 +334,9 @@ def test_fourth_order_convergence_in_a_wind_shear():
 
 def test_ground_contact_is_on_the_trajectory():
     cfg = table1.case(1)
-    wind = ShearWind((5.0, 2.0, 0.0), (0.01, -0.01, 0.0))
+    air = sheared_wind((5.0, 2.0, 0.0), (0.01, -0.01, 0.0))
     sim = SpatialSimulator(cfg, heading=2.0, release_altitude=300.0, aircraft_start=(-40, 60),
-                           target=(-200.0, 150.0), wind=wind)
+                           target=(-200.0, 150.0), wind=air)
     trajectory = sim.run(5e-3, stop_on=(EventKind.GROUND,), t_end=300.0)
     touchdown = sim.touchdown
     before, after = trajectory.y[:, -2], trajectory.y[:, -1]
@@ -380,7 +354,7 @@ def test_ground_contact_is_on_the_trajectory():
     assert touchdown.miss_distance == math.dist(touchdown.point, (-200.0, 150.0))
     # A finer step lands at the same point (the event is located inside the step).
     fine = SpatialSimulator(cfg, heading=2.0, release_altitude=300.0, aircraft_start=(-40, 60),
-                            target=(-200.0, 150.0), wind=wind)
+                            target=(-200.0, 150.0), wind=air)
     fine.run(1e-3, stop_on=(EventKind.GROUND,), t_end=300.0)
     assert _close(fine.touchdown.point, touchdown.point, rel=1e-8)
     assert fine.touchdown.time_of_fall == pytest.approx(touchdown.time_of_fall, rel=1e-8)
@@ -391,20 +365,20 @@ def test_ground_contact_is_on_the_trajectory():
 
 def test_aircraft_flies_on_in_the_wind_and_its_path_ignores_the_step():
     cfg = table1.case(1, flight_path_angle=math.radians(5.0))
-    wind = ShearWind((3.0, -4.0, 0.0), (0.0, 0.01, 0.0), period=3.0)
+    air = sheared_wind((3.0, -4.0, 0.0), (0.0, 0.01, 0.0), gust=(4.0, 3.0))
     sim = SpatialSimulator(cfg, heading=1.2, release_altitude=800.0, aircraft_start=(5, 6),
-                           wind=wind)
+                           wind=air)
     sim.run(7e-3, t_end=20.0, stop_on=())
     position, velocity = sim.aircraft_state()
     other = Aircraft((5.0, 6.0, 800.0), 0.0, cfg.aircraft_speed, 1.2, cfg.flight_path_angle,
-                     wind)
+                     air)
     assert sim.t > 20.0  # 20 s is not a whole number of steps
     assert _close(other.state(sim.t)[0], position, rel=1e-12)
     assert other.state(3.0) == sim.aircraft_state(3.0)  # back in time: the same grid
     e = air_direction(1.2, cfg.flight_path_angle)
     assert position[2] == pytest.approx(800.0 - sim.t * cfg.aircraft_speed * math.sin(
         cfg.flight_path_angle), rel=1e-12)
-    expected = [cfg.aircraft_speed * a + w for a, w in zip(e, wind.velocity(position[2], sim.t))]
+    expected = [cfg.aircraft_speed * a + w for a, w in zip(e, air.velocity(position[2], sim.t))]
     assert _close(velocity, expected, rel=1e-12)
 
 
@@ -452,19 +426,16 @@ def test_an_atmosphere_of_constant_density_is_the_default_density():
     cfg = table1.case(26)
     default = SpatialSimulator(cfg, heading=-1.0, release_altitude=900.0)
     constant = SpatialSimulator(cfg, heading=-1.0, release_altitude=900.0,
-                                atmosphere=ConstantDensity(cfg.air_density))
+                                atmosphere=atmosphere.ConstantDensity(cfg.air_density))
     a = default.run(5e-3, t_end=15.0, stop_on=()).y[:, -1]
     b = constant.run(5e-3, t_end=15.0, stop_on=()).y[:, -1]
-    assert _bodies_close(b, a, rel=1e-12)
-    # The models' own constant density (uniform): the configuration's density, fast path.
+    assert list(b) == list(a)
+    # The model's own constant density (uniform): the configuration's density.
     thin = SpatialSimulator(cfg, heading=-1.0, release_altitude=900.0,
                             atmosphere=atmosphere.ConstantDensity(1.0))
     assert thin.config.air_density == 1.0 and thin.atmosphere is None
-    general = SpatialSimulator(cfg, heading=-1.0, release_altitude=900.0,
-                               atmosphere=ConstantDensity(1.0))
     c = thin.run(5e-3, t_end=15.0, stop_on=()).y[:, -1]
-    d = general.run(5e-3, t_end=15.0, stop_on=()).y[:, -1]
-    assert _bodies_close(c, d, rel=1e-12) and not _bodies_close(c, a, rel=1e-3)
+    assert not _bodies_close(c, a, rel=1e-3)
 
 
 def test_the_wind_and_atmosphere_models_plug_in():
@@ -491,23 +462,38 @@ def test_the_wind_and_atmosphere_models_plug_in():
 def test_thinner_air_falls_faster_at_the_local_density():
     """With an atmosphere, drag, included air and T_0 use the density at each body."""
     cfg = table1.case(1)
-    atmosphere = ExponentialAtmosphere(cfg.air_density)
-    high = SpatialSimulator(cfg, release_altitude=4000.0, atmosphere=atmosphere)
+    air = atmosphere.StandardAtmosphere(0.0)
+    high = SpatialSimulator(cfg, release_altitude=4000.0, atmosphere=air)
     low = SpatialSimulator(cfg, release_altitude=4000.0)
-    rho = atmosphere.density(4000.0)
+    rho = air.density(4000.0)
     local = dataclasses.replace(cfg, air_density=rho)
     assert high.initial_tension() == Simulator(local).initial_tension()
     sample = high.sample()
     assert sample.density_c == rho
     _, _, m_ia, _, _ = high.canopy_at(0.0)
     assert sample.included_mass == pytest.approx(
-        m_ia * atmosphere.density(sample.position_p[2]) / cfg.air_density, rel=1e-12)
+        m_ia * air.density(sample.position_p[2]) / cfg.air_density, rel=1e-12)
     high.run(5e-3, t_end=40.0, stop_on=())
     low.run(5e-3, t_end=40.0, stop_on=())
     # Fully open and near steady: the descent speed scales about as 1/sqrt(rho).
     ratio = high.state[5] / low.state[5]
-    expected = math.sqrt(cfg.air_density / atmosphere.density(high.state[2]))
+    expected = math.sqrt(cfg.air_density / air.density(high.state[2]))
     assert ratio == pytest.approx(expected, rel=0.02)
+
+
+def test_winds_and_atmospheres_the_kernel_cannot_fly_are_refused_in_one_line():
+    class Breeze:
+        def velocity(self, altitude_m, t):
+            return (1.0, 0.0, 0.0)
+
+    class Exponential:
+        def density(self, altitude_m):
+            return 1.2 * math.exp(-altitude_m / 8500.0)
+
+    for kwargs, says in (({'wind': Breeze()}, 'wind'), ({'atmosphere': Exponential()},
+                                                        'atmosphere')):
+        with pytest.raises(TypeError, match=f'^{says} .* is not one the kernel flies: accepted'):
+            SpatialSimulator(table1.case(1), **kwargs)
 
 
 @pytest.mark.parametrize('bad, message', [
@@ -544,7 +530,7 @@ def test_the_run_tracker_reads_spatial_events():
 def test_the_trajectory_agrees_with_its_samples():
     cfg = table1.case(3)
     sim = SpatialSimulator(cfg, heading=2.2, release_altitude=700.0,
-                           wind=ShearWind((3.0, 1.0, 0.0), (0.01, 0.0, 0.0)))
+                           wind=sheared_wind((3.0, 1.0, 0.0), (0.01, 0.0, 0.0)))
     trajectory = sim.run(1e-2, t_end=25.0, stop_on=())
     i = trajectory.index(12.0)
     sample = trajectory.sample(i)
@@ -574,25 +560,6 @@ def test_a_turbulent_drop_is_reproducible_from_its_seed_whatever_the_step():
     finer = land(3, 1e-3)
     assert math.dist(finer.point, first.point) < 1e-6
     assert finer.time_of_fall == pytest.approx(first.time_of_fall, abs=1e-6)
-
-
-def test_a_profile_piece_is_what_its_velocity_interpolates_with():
-    """ProfileWind.piece: the inlined interpolation equals velocity() bit for bit."""
-    rng = random.Random(81)
-    profile = wind.ProfileWind([(0.0, 3.0, -1.0), (10.0, 5.5, 0.25), (250.0, -7.125, 9.0),
-                                (1000.0, 0.3, 0.7)])
-    probes = [0.0, 10.0, 250.0, 1000.0, -5.0, 5000.0, math.nextafter(10.0, 0.0),
-              math.nextafter(1000.0, 0.0)] + [rng.uniform(-100.0, 1200.0) for _ in range(2000)]
-    for z in probes:
-        lo, hi, z0, span, e0, de, n0, dn = profile.piece(z)
-        assert lo <= z < hi
-        f = (z - z0) / span
-        assert (e0 + f * de, n0 + f * dn, 0.0) == profile.velocity(z, 0.0), z
-        # The piece holds for every altitude in it, at its ends too.
-        for inside in (lo, math.nextafter(hi, -math.inf)):
-            if math.isfinite(inside):
-                f = (inside - z0) / span
-                assert (e0 + f * de, n0 + f * dn, 0.0) == profile.velocity(inside, 0.0)
 
 
 @pytest.mark.parametrize('flight_path_angle, air', [
