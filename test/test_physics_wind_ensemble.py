@@ -3,6 +3,7 @@
 import dataclasses
 import math
 
+from helpers.kernel_step import wind_velocities
 import numpy as np
 from para2body_ros.physics import spatial_batch, SpatialSimulator, table1, wind
 from para2body_ros.physics.wind_ensemble import WindEnsemble
@@ -41,8 +42,10 @@ def test_members_equal_the_wind_models_they_stand_for():
         for h in heights:
             want = model.velocity(float(h), 0.0)
             assert ens.member(i).velocity(float(h), 0.0) == pytest.approx(want, abs=1e-12)
-        got = ens.velocity_members(np.full(heights.size, i), heights, 0.0)
-        assert np.allclose(got, model.velocity_array(heights, 0.0), rtol=0, atol=1e-12)
+        # The kernel flies the member's own terms: the same numbers as its velocity().
+        got = wind_velocities(ens.member(i), heights, np.zeros(heights.size))
+        assert [tuple(row) for row in got.tolist()] == [ens.member(i).velocity(float(h), 0.0)
+                                                        for h in heights]
 
 
 def test_the_turn_is_clockwise_and_the_scale_multiplies():
@@ -73,9 +76,11 @@ def test_batch_members_agree_with_the_single_case_core():
         while sim.touchdown is None:
             sim.step(DT)
         touchdown = sim.touchdown
-        assert result.landing_time[i] == pytest.approx(touchdown.time_of_fall, rel=1e-9)
-        assert result.landing_point[:, i] == pytest.approx(touchdown.point, rel=1e-9, abs=1e-9)
-        assert result.landing_speed[i] == pytest.approx(touchdown.speed, rel=1e-9)
+        # One kernel, the member's own terms in both: the same numbers bit for bit.
+        assert result.landing_time[i] == touchdown.time_of_fall
+        assert tuple(result.landing_point[:, i]) == touchdown.point
+        assert tuple(result.landing_velocity[:, i]) == touchdown.velocity
+        assert result.landing_speed[i] == pytest.approx(touchdown.speed, rel=1e-15)
 
 
 @pytest.mark.parametrize('turbulence', [False, True])

@@ -393,7 +393,10 @@ class Simulator:
         count = 0
         while count < n_steps:
             before = len(self.events)
-            steps = self._advance(dt, int(min(n_steps - count, _RECORD_ROWS)), record)
+            chunk = min(n_steps - count, _RECORD_ROWS)
+            if stopping:  # waiting for t_min: no step past it
+                chunk = min(chunk, max(1, math.floor((t_min - _TIME_EPS - self.t) / dt)))
+            steps = self._advance(dt, int(chunk), record)
             base, n0 = self._t_base, self._n - steps
             count += steps
             times.extend(base + (n0 + k + 1) * dt for k in range(steps))
