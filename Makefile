@@ -75,6 +75,9 @@ install: $(INSTALL_STAMP)
 	$(BIN)/python -m pip install --no-build-isolation --no-deps --force-reinstall --quiet .
 	rm -rf build/lib build/bdist.* build/ros_lib_wrappers para2body_ros.egg-info
 	@rmdir build 2>/dev/null || true
+	@# The flight kernel compiles once per installation, here (numba's cache), not in a node;
+	@# -P: the installed package, not this source tree.
+	$(BIN)/python -P -c 'from para2body_ros.physics import kernel; kernel.main()'
 
 # The main job: sim_node on the default drop (config/sim_node.yaml, real time), recorded to
 # runs/<run>/; it exits by itself when the cargo lands (about a minute).

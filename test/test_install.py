@@ -283,6 +283,7 @@ ROSDEP_KEYS = {
     'matplotlib': 'python3-matplotlib',
     'foxglove': 'python3-foxglove-sdk-pip',
     'mcap': 'python3-mcap-pip',
+    'numba': 'python3-numba',
     'numpy': 'python3-numpy',
     'pyarrow': 'python3-pyarrow',  # montecarlo --parquet
     'rosbags': 'python3-rosbags-pip',

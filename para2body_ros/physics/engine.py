@@ -20,7 +20,7 @@ import numpy as np
 
 from . import kernel
 from . import state as layout
-from .wind import WindData
+from .wind import hints_for, WindData
 
 _P = layout.PARAMETERS
 _R = layout.RECORD
@@ -86,11 +86,11 @@ def parameters(config, *, heading=0.0, start=(0.0, 0.0, 0.0), ground_z=-math.inf
         'start_x': start[0], 'start_y': start[1], 'start_z': start[2],
         'atmosphere': float(getattr(atmosphere, 'kernel_kind', layout.ATMOSPHERE_CONSTANT)),
         'elevation': getattr(atmosphere, 'elevation_m', 0.0),
-        'wind_first': 0.0, 'wind_count': 0.0,
     }
-    row = np.empty(layout.PARAMETER_SIZE)
-    for name, offset in _P.items():
-        row[offset] = values[name]
+    row = np.zeros(layout.PARAMETER_SIZE)  # still air: WindData.add fills the wind's slots
+    row[_P['profile']] = -1.0
+    for name, value in values.items():
+        row[_P[name]] = value
     return row
 
 
@@ -133,11 +133,9 @@ class Flight:
         self._until = t + HISTORY_HORIZON_S if wind is not None and not wind.steady \
             else math.inf
         data = WindData()
-        first, count = data.add(wind, 0.0 if self._until == math.inf else self._until)
+        data.add(wind, self.P, 0.0 if self._until == math.inf else self._until)
         self.data = data.arrays()
-        self.P[_P['wind_first']] = first
-        self.P[_P['wind_count']] = count
-        self.hints = np.zeros(2 * count + 2, dtype=np.int64)
+        self.hints = hints_for(self.P)
 
     def cover(self, t):
         """Make sure the wind data reaches time ``t`` (a longer gust history if needed)."""
@@ -206,35 +204,40 @@ class Flight:
 _NO_RECORD = np.zeros((0, N))
 
 
-def wind_data(winds, until, offsets=None):
+def wind_data(winds, rows, until):
     """
-    Return the kernel's wind data of M drops and each drop's term range.
+    Write the winds of M drops into their parameter rows; return the kernel's wind data.
 
     :param winds: one wind model (or ``None``) for all, a sequence of one per drop, a
         :class:`~.wind_ensemble.WindEnsemble` of M members (member i for drop i), or a pair
         ``(ensemble, members)`` (member ``members[i]`` for drop i).
+    :param rows: the drops' parameter rows, shape (M, PARAMETER_SIZE), written in place.
     :param until: the latest sim time a drop flies to, s (gust histories cover it).
-    :returns: ``((kinds, starts, values), first, count)``; ``first`` and ``count`` shape (M,).
+    :returns: ``(kinds, starts, values)``.
     """
     data = WindData()
-    if isinstance(winds, tuple) and len(winds) == 2 and hasattr(winds[0], 'add_to'):
-        first, count = winds[0].add_to(data, winds[1], until)  # (ensemble, members)
-        return data.arrays(), first, count
-    if hasattr(winds, 'add_to'):
-        first, count = winds.add_to(data, np.arange(len(winds)), until)
-        return data.arrays(), first, count
-    models = winds if isinstance(winds, (list, tuple)) else None
-    if models is None:
-        first, count = data.add(check_wind(winds), until)
-        return data.arrays(), first, count
-    seen, firsts, counts = {}, [], []
-    for model in models:
-        key = id(model)
-        if key not in seen:  # drops that share a model object share its terms
-            seen[key] = data.add(check_wind(model), until)
-        firsts.append(seen[key][0])
-        counts.append(seen[key][1])
-    return data.arrays(), np.array(firsts), np.array(counts)
+    if isinstance(winds, tuple) and len(winds) == 2 and hasattr(winds[0], 'fill'):
+        winds[0].fill(data, rows, winds[1], until)  # (ensemble, members)
+    elif hasattr(winds, 'fill'):
+        winds.fill(data, rows, np.arange(len(winds)), until)
+    elif not isinstance(winds, (list, tuple)):
+        check_wind(winds)
+        data.add(winds, rows[0], until)
+        rows[1:, _WIND] = rows[0, _WIND]
+    else:
+        seen = {}
+        for row, model in zip(rows, winds):
+            key = id(model)
+            if key in seen:  # drops that share a model object share its data
+                row[_WIND] = seen[key][_WIND]
+            else:
+                data.add(check_wind(model), row, until)
+                seen[key] = row
+    return data.arrays()
+
+
+_WIND = slice(_P['windy'], _P['wind_count'] + 1)
+"""The wind's fields of a parameter row (:data:`.state.PARAMETERS`)."""
 
 
 @dataclass
@@ -286,9 +289,7 @@ def fly(rows, cut_steps, winds, dt, n_steps, *, stop_on_equilibrium=False, t_min
     """
     rows = np.array(rows, dtype=float, ndmin=2)
     m = rows.shape[0]
-    (kinds, starts, values), first, count = wind_data(winds, 0.0 + n_steps * dt)
-    rows[:, _P['wind_first']] = first
-    rows[:, _P['wind_count']] = count
+    kinds, starts, values = wind_data(winds, rows, 0.0 + n_steps * dt)
     out = np.empty((m, layout.RESULT_SIZE))
     counts = np.empty((m, layout.COUNTS_SIZE), dtype=np.int64)
     states = np.empty((m, layout.STATES_SIZE, N))

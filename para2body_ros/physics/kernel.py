@@ -19,10 +19,10 @@ scans, ``--to-ground``, ``carp``, ``optimize``, ``montecarlo``, through :mod:`.e
   substep that ends at full open sees eq 1's left-hand rate), equilibrium (D7 in the air: the
   line within the band of the vertical, the cargo's air-relative speed below 1.05 V_e) and
   ground contact, each located by 48 bisections of the step's cubic Hermite interpolant.
-- The air reaches it as data (:func:`wind_velocity`, :func:`density_scale`): sums of wind
-  terms (constant, profile table, power and log laws, 1-cosine gusts, a Dryden gust history
-  sampled at the drop's own time offset) and the US Standard Atmosphere 1976. No Python is
-  called from inside the kernel.
+- The air reaches it as data (:func:`air`, :func:`density_scale`): a drop's wind in slots of
+  its parameters (a profile table, the constant wind, a power or log law, a 1-cosine gust, a
+  Dryden gust history sampled at the drop's own time offset; any further term in a list) and
+  the US Standard Atmosphere 1976. No Python is called from inside the kernel.
 
 The kernel compiles once per installation (``make install`` calls :func:`warm_up`); where the
 package directory is not writable numba keeps the cache in its user cache directory
@@ -32,8 +32,10 @@ in each process.
 
 import math
 import time
+import warnings
 
 import numba
+from numba.core.errors import NumbaIRAssumptionWarning
 from numba.extending import register_jitable
 import numpy as np
 
@@ -42,12 +44,17 @@ from . import state as layout
 from .units import FT
 
 
+# numba's inliner (inline='always', below) trips a pedantic self-check on branches that bind
+# variables; the compiled code is right (test_physics_dynamics and test_golden check it).
+warnings.filterwarnings('ignore', category=NumbaIRAssumptionWarning)
+
+
 def _jit(function):
     """Compile ``function`` with numba, cached on disk where numba can write its cache."""
     try:
-        return numba.njit(cache=True, nogil=True)(function)
+        return numba.njit(cache=True, nogil=True, error_model='numpy')(function)
     except RuntimeError:  # no writable cache location at all: compiled in every process
-        return numba.njit(nogil=True)(function)
+        return numba.njit(nogil=True, error_model='numpy')(function)
 
 
 # The layout's offsets as module constants (numba freezes them into the compiled code).
@@ -67,6 +74,10 @@ P_COS_H, P_SIN_H, P_AIRSPEED, P_SPEED, P_EX, P_EY, P_EZ, P_X0, P_Y0, P_Z0 = (_P[
     'direction_y', 'direction_z', 'start_x', 'start_y', 'start_z'))
 P_ATMOSPHERE, P_ELEVATION, P_WIND_FIRST, P_WIND_COUNT = (_P[k] for k in (
     'atmosphere', 'elevation', 'wind_first', 'wind_count'))
+P_WINDY = _P['windy']
+P_PROFILE, P_CONSTANT, P_SHEAR, P_SHEAR_TERM, P_GUST, P_GUST_TERM, P_DRYDEN, P_DRYDEN_TERM = (
+    _P[k] for k in ('profile', 'constant', 'shear', 'shear_term', 'gust', 'gust_term',
+                    'dryden', 'dryden_term'))
 _R = layout.RECORD
 R_Y, R_CUT, R_OPEN_AT, R_OPENED, R_EQ, R_LANDED, R_FAILED = (_R[k] for k in (
     'y', 'cut', 'open_at', 'opened', 'equilibrium', 'landed', 'failed'))
@@ -210,7 +221,7 @@ LOWEST_SCALE_ALTITUDE_FT = 10.0
 """Below this height the scales and intensities are those at 10 ft (L_w = h -> 0 otherwise)."""
 
 
-@register_jitable
+@register_jitable(inline='always')
 def high_altitude_sigma(h_ft, level):
     """Return MIL-F-8785C's medium/high-altitude intensity, m/s, at h_ft for level 1, 2, 3."""
     ys = HIGH_ALTITUDE_SIGMA_FTPS[level - 1]
@@ -226,7 +237,7 @@ def high_altitude_sigma(h_ft, level):
     return (ys[i - 1] + f * (ys[i] - ys[i - 1])) * FT
 
 
-@register_jitable
+@register_jitable(inline='always')
 def low_altitude_sigmas(h_ft, w20_mps):
     """Return MIL-F-8785C's low-altitude intensities (sigma_u = sigma_v, sigma_w), m/s."""
     base = 0.177 + 0.000823 * h_ft
@@ -234,7 +245,7 @@ def low_altitude_sigmas(h_ft, w20_mps):
     return sigma_w / base**0.4, sigma_w
 
 
-@register_jitable
+@register_jitable(inline='always')
 def dryden_sigmas(altitude_m, w20_mps, level):
     """
     Return the Dryden intensities (sigma_u = sigma_v, sigma_w), m/s, at a height above ground.
@@ -255,7 +266,7 @@ def dryden_sigmas(altitude_m, w20_mps, level):
     return uv + f * (high - uv), w + f * (high - w)
 
 
-@register_jitable
+@register_jitable(inline='always')
 def profile_velocity(values, o, hints, slot, z):
     """
     Return a profile term's (east, north) at altitude ``z``: linear in the table, held outside.
@@ -290,7 +301,7 @@ def profile_velocity(values, o, hints, slot, z):
     return e0 + f * (values[es + i] - e0), n0 + f * (values[ns + i] - n0)
 
 
-@register_jitable
+@register_jitable(inline='always')
 def gust_factor(values, o, t):
     """Return a 1-cosine gust term's v / v_m at time ``t``: 0 before its start, 1 at its peak."""
     tau = t - values[o + 3]
@@ -305,17 +316,18 @@ def gust_factor(values, o, t):
     return 0.5 * (1.0 - math.cos(math.pi * tau / rise))
 
 
-@register_jitable
-def dryden_unit(values, o, t):
+@register_jitable(inline='always')
+def dryden_unit(params, o, history, t):
     """
     Return a Dryden term's unit-variance gusts (u, v, w) at time ``t`` plus its time offset.
 
-    The history (u, v, w interleaved on a grid of 1/``values[o + 2]`` s, from its start
-    ``values[o]``, ``values[o + 1]`` samples) interpolated linearly; before the grid's start
-    its first sample. A NaN time, or one past the history (which the caller sizes to the
-    flight), gives NaN.
+    The term's floats are at ``params[o:]``: the history's start in ``history`` and its
+    samples (u, v, w interleaved on a grid of 1/``params[o + 2]`` s), the rate, w20, the level,
+    the axis's cos and sin, the time offset. Interpolated linearly; before the grid's start its
+    first sample. A NaN time, or one past the history (which the caller sizes to the flight),
+    gives NaN.
     """
-    x = (t + values[o + 7]) * values[o + 2]
+    x = (t + params[o + 7]) * params[o + 2]
     if not x > 0.0:
         if x != x:
             return math.nan, math.nan, math.nan
@@ -325,29 +337,38 @@ def dryden_unit(values, o, t):
     else:
         k = int(x)
         f = x - k
-    if k + 1 >= values[o + 1]:
+    if k + 1 >= params[o + 1]:
         return math.nan, math.nan, math.nan
-    a = int(values[o]) + 3 * k
-    return (values[a] + f * (values[a + 3] - values[a]),
-            values[a + 1] + f * (values[a + 4] - values[a + 1]),
-            values[a + 2] + f * (values[a + 5] - values[a + 2]))
+    a = int(params[o]) + 3 * k
+    return (history[a] + f * (history[a + 3] - history[a]),
+            history[a + 1] + f * (history[a + 4] - history[a + 1]),
+            history[a + 2] + f * (history[a + 5] - history[a + 2]))
 
 
-@register_jitable
-def dryden_velocity(values, o, z, t):
+@register_jitable(inline='always')
+def dryden_scaled(params, o, u, v, w, z):
     """
-    Return a Dryden term's gust velocity (east, north, up) at altitude ``z`` and time ``t``.
+    Return unit gusts (u, v, w) as a Dryden term's gust velocity (east, north, up) at ``z``.
 
-    The unit gusts (:func:`dryden_unit`) scaled by the intensities at ``z`` (w20 at
-    ``values[o + 3]``, the level at ``values[o + 4]``) and turned from the axis (u; cos and
-    sin at ``values[o + 5]``, ``values[o + 6]``) to east and north.
+    Scaled by the intensities at ``z`` (MIL-F-8785C) and turned from the axis (u) to east and
+    north.
     """
-    u, v, w = dryden_unit(values, o, t)
-    sigma_uv, sigma_w = dryden_sigmas(z, values[o + 3], int(values[o + 4]))
+    sigma_uv, sigma_w = dryden_sigmas(z, params[o + 3], int(params[o + 4]))
     u *= sigma_uv
     v *= sigma_uv
-    cos, sin = values[o + 5], values[o + 6]
+    cos, sin = params[o + 5], params[o + 6]
     return u * cos - v * sin, u * sin + v * cos, w * sigma_w
+
+
+@register_jitable(inline='always')
+def shear_factor(kind, params, o, z):
+    """Return a power-law or log-law term's u(z) / u_ref: 0 at and below its floor."""
+    ceiling = params[o + 4]
+    if z > ceiling:
+        z = ceiling
+    if kind == WIND_POWER:
+        return 0.0 if z <= 0.0 else (z / params[o + 2]) ** params[o + 3]
+    return 0.0 if z <= params[o + 2] else math.log(z / params[o + 2]) / params[o + 3]
 
 
 @register_jitable
@@ -359,40 +380,89 @@ def term_velocity(kind, values, o, hints, slot, z, t):
         east, north = profile_velocity(values, o, hints, slot, z)
         return east, north, 0.0
     if kind == WIND_POWER or kind == WIND_LOG:
-        ceiling = values[o + 4]
-        if z > ceiling:
-            z = ceiling
-        if kind == WIND_POWER:
-            f = 0.0 if z <= 0.0 else (z / values[o + 2]) ** values[o + 3]
-        else:
-            f = 0.0 if z <= values[o + 2] else math.log(z / values[o + 2]) / values[o + 3]
+        f = shear_factor(kind, values, o, z)
         return f * values[o], f * values[o + 1], 0.0
     if kind == WIND_GUST:
         f = gust_factor(values, o, t)
         if f == 0.0:
             return 0.0, 0.0, 0.0
         return f * values[o], f * values[o + 1], f * values[o + 2]
-    return dryden_velocity(values, o, z, t)
+    u, v, w = dryden_unit(values, o, values, t)
+    return dryden_scaled(values, o, u, v, w, z)
 
 
 @register_jitable
-def wind_velocity(kinds, starts, values, first, count, hints, body, z, t):
+def air(P, kinds, starts, values, hints, both, z_c, z_p, t):
     """
-    Return the sum of the wind terms ``first`` to ``first + count - 1`` at (``z``, ``t``).
+    Return the wind (east, north, up) at the cargo's and (``both``) the parachute's altitude.
 
-    ``hints`` has a slot per body and term (``body * count + j``) for the profile tables.
-    No terms: still air.
+    The drop's wind slots (:data:`.state.PARAMETERS`), summed in the order profile, constant,
+    power or log law, gust, Dryden gusts (interpolated once for both bodies), then the terms
+    that found no slot. Without ``both`` the parachute's three are zero.
     """
-    east = north = up = 0.0
-    for j in range(count):
-        de, dn, du = term_velocity(kinds[first + j], values, starts[first + j], hints,
-                                   body * count + j, z, t)
-        if j == 0:
-            east, north, up = de, dn, du
-        else:
-            east += de
-            north += dn
-            up += du
+    e_c = n_c = u_c = e_p = n_p = u_p = 0.0
+    o = int(P[P_PROFILE])
+    if o >= 0:
+        e_c, n_c = profile_velocity(values, o, hints, 0, z_c)
+        if both:
+            e_p, n_p = profile_velocity(values, o, hints, 1, z_p)
+    e_c += P[P_CONSTANT]
+    n_c += P[P_CONSTANT + 1]
+    u_c += P[P_CONSTANT + 2]
+    if both:
+        e_p += P[P_CONSTANT]
+        n_p += P[P_CONSTANT + 1]
+        u_p += P[P_CONSTANT + 2]
+    kind = int(P[P_SHEAR])
+    if kind:
+        f = shear_factor(kind, P, P_SHEAR_TERM, z_c)
+        e_c += f * P[P_SHEAR_TERM]
+        n_c += f * P[P_SHEAR_TERM + 1]
+        if both:
+            f = shear_factor(kind, P, P_SHEAR_TERM, z_p)
+            e_p += f * P[P_SHEAR_TERM]
+            n_p += f * P[P_SHEAR_TERM + 1]
+    if P[P_GUST] != 0.0:
+        f = gust_factor(P, P_GUST_TERM, t)
+        if f != 0.0:
+            e_c += f * P[P_GUST_TERM]
+            n_c += f * P[P_GUST_TERM + 1]
+            u_c += f * P[P_GUST_TERM + 2]
+            if both:
+                e_p += f * P[P_GUST_TERM]
+                n_p += f * P[P_GUST_TERM + 1]
+                u_p += f * P[P_GUST_TERM + 2]
+    if P[P_DRYDEN] != 0.0:
+        u, v, w = dryden_unit(P, P_DRYDEN_TERM, values, t)
+        a, b, c = dryden_scaled(P, P_DRYDEN_TERM, u, v, w, z_c)
+        e_c += a
+        n_c += b
+        u_c += c
+        if both:
+            a, b, c = dryden_scaled(P, P_DRYDEN_TERM, u, v, w, z_p)
+            e_p += a
+            n_p += b
+            u_p += c
+    first = int(P[P_WIND_FIRST])
+    for j in range(int(P[P_WIND_COUNT])):
+        a, b, c = term_velocity(kinds[first + j], values, starts[first + j], hints, 2 + 2 * j,
+                                z_c, t)
+        e_c += a
+        n_c += b
+        u_c += c
+        if both:
+            a, b, c = term_velocity(kinds[first + j], values, starts[first + j], hints,
+                                    3 + 2 * j, z_p, t)
+            e_p += a
+            n_p += b
+            u_p += c
+    return e_c, n_c, u_c, e_p, n_p, u_p
+
+
+@register_jitable
+def air_velocity(P, kinds, starts, values, hints, z, t):
+    """Return the drop's wind (east, north, up) at altitude ``z`` and time ``t`` (one body)."""
+    east, north, up, _, _, _ = air(P, kinds, starts, values, hints, False, z, z, t)
     return east, north, up
 
 
@@ -422,7 +492,7 @@ def canopy_values(P, since, closed, rho):
         P[P_MU], P[P_CANOPY_MASS], P[P_CDP], P[P_CONSERVATIVE] != 0.0)
 
 
-@register_jitable
+@register_jitable(inline='always')
 def since_cut(P, R, t):
     """
     Return the time since the reefing cut that eq 1 sees at ``t`` (-1: not cut yet).
@@ -457,26 +527,27 @@ def stage_canopy(P, R, t, closed):
 
 # The equations of motion and the step.
 
-@register_jitable
+@register_jitable(inline='always')
 def rates(P, kinds, starts, values, hints, y, t, m_p, mass_rate, drag_area, out):
     """
     Write dy/dt of the state ``y`` at time ``t`` into ``out``, for the canopy given.
 
     ``m_p``, ``mass_rate`` and ``drag_area`` are the canopy at the configuration's density; at
     a local density rho each of m_p's air, the rate and the drag scale by rho / rho_config.
+    (Compiled inline into the step: it is the kernel's innermost code.)
     """
     x_c, y_c, z_c, u_c, v_c, w_c = y[0], y[1], y[2], y[3], y[4], y[5]
     x_p, y_p, z_p, u_p, v_p, w_p = y[6], y[7], y[8], y[9], y[10], y[11]
-    first = int(P[P_WIND_FIRST])
-    count = int(P[P_WIND_COUNT])
-    east, north, up = wind_velocity(kinds, starts, values, first, count, hints, 0, z_c, t)
-    ru_c = u_c - east
-    rv_c = v_c - north
-    rw_c = w_c - up
-    east, north, up = wind_velocity(kinds, starts, values, first, count, hints, 1, z_p, t)
-    ru_p = u_p - east
-    rv_p = v_p - north
-    rw_p = w_p - up
+    ru_c, rv_c, rw_c, ru_p, rv_p, rw_p = u_c, v_c, w_c, u_p, v_p, w_p
+    if P[P_WINDY] != 0.0:  # still air: nothing to evaluate, nothing to subtract
+        e_c, n_c, up_c, e_p, n_p, up_p = air(P, kinds, starts, values, hints, True, z_c, z_p,
+                                             t)
+        ru_c = u_c - e_c
+        rv_c = v_c - n_c
+        rw_c = w_c - up_c
+        ru_p = u_p - e_p
+        rv_p = v_p - n_p
+        rw_p = w_p - up_p
     dx = x_c - x_p
     dy = y_c - y_p
     dz = z_c - z_p
@@ -518,7 +589,7 @@ SYSTEM_DROP, SYSTEM_AIRCRAFT = 0, 1
 """What :func:`rk_gill` integrates: a drop (STATE_SIZE components) or an aircraft's position."""
 
 
-@register_jitable
+@register_jitable(inline='always')
 def derivatives(system, P, kinds, starts, values, hints, y, t, c, out):
     """
     Write dy/dt of ``system`` at (``t``, ``y``) into ``out``; ``c``: the canopy of a drop.
@@ -527,8 +598,7 @@ def derivatives(system, P, kinds, starts, values, hints, y, t, c, out):
     the wind at its altitude.
     """
     if system == SYSTEM_AIRCRAFT:
-        wind = wind_velocity(kinds, starts, values, int(P[P_WIND_FIRST]), int(P[P_WIND_COUNT]),
-                             hints, 0, y[2], t)
+        wind = air_velocity(P, kinds, starts, values, hints, y[2], t)
         for a in range(3):
             out[a] = P[P_AIRSPEED] * P[P_EX + a] + wind[a]
     else:
@@ -542,23 +612,31 @@ def rk_gill(system, P, kinds, starts, values, hints, y, t, h, c1, c2, c4, W, out
 
     ``c1``, ``c2``, ``c4``: a drop's canopy at t, t + h/2 and t + h. ``W`` holds the stages
     (rows 0-3: k1 to k4, k1 = dy/dt at the start, kept for the Hermite interpolant; row 4: the
-    stage state).
+    stage state). The four stages in one loop (one copy of the equations in the compiled code).
     """
     n = y.shape[0]
-    k1, k2, k3, k4, s = W[0], W[1], W[2], W[3], W[4]
+    s = W[4]
     half = 0.5 * h
-    derivatives(system, P, kinds, starts, values, hints, y, t, c1, k1)
+    for stage in range(4):
+        if stage == 0:
+            for i in range(n):
+                s[i] = y[i]
+            ts, c = t, c1
+        elif stage == 1:
+            for i in range(n):
+                s[i] = y[i] + half * W[0, i]
+            ts, c = t + half, c2
+        elif stage == 2:
+            for i in range(n):
+                s[i] = y[i] + h * (A31 * W[0, i] + A32 * W[1, i])
+            ts, c = t + half, c2
+        else:
+            for i in range(n):
+                s[i] = y[i] + h * (A42 * W[1, i] + A43 * W[2, i])
+            ts, c = t + h, c4
+        derivatives(system, P, kinds, starts, values, hints, s[:n], ts, c, W[stage])
     for i in range(n):
-        s[i] = y[i] + half * k1[i]
-    derivatives(system, P, kinds, starts, values, hints, s[:n], t + half, c2, k2)
-    for i in range(n):
-        s[i] = y[i] + h * (A31 * k1[i] + A32 * k2[i])
-    derivatives(system, P, kinds, starts, values, hints, s[:n], t + half, c2, k3)
-    for i in range(n):
-        s[i] = y[i] + h * (A42 * k2[i] + A43 * k3[i])
-    derivatives(system, P, kinds, starts, values, hints, s[:n], t + h, c4, k4)
-    for i in range(n):
-        out[i] = y[i] + h * (B1 * k1[i] + B2 * k2[i] + B3 * k3[i] + B4 * k4[i])
+        out[i] = y[i] + h * (B1 * W[0, i] + B2 * W[1, i] + B3 * W[2, i] + B4 * W[3, i])
 
 
 @register_jitable
@@ -576,7 +654,7 @@ def hermite(s, h, y0, f0, y1, f1, out):
 
 # The events.
 
-@register_jitable
+@register_jitable(inline='always')
 def at_equilibrium(P, kinds, starts, values, hints, t, y):
     """
     Return D7 in the air: the line within the band of the vertical, the cargo slow enough.
@@ -590,8 +668,7 @@ def at_equilibrium(P, kinds, starts, values, hints, t, y):
     reach = dz * P[P_TAN_BAND]
     if not (dz > 0.0 and dx * dx + dy * dy < reach * reach):
         return False
-    east, north, up = wind_velocity(kinds, starts, values, int(P[P_WIND_FIRST]),
-                                    int(P[P_WIND_COUNT]), hints, 0, y[2], t)
+    east, north, up = air_velocity(P, kinds, starts, values, hints, y[2], t)
     u = y[3] - east
     v = y[4] - north
     w = y[5] - up
@@ -766,14 +843,12 @@ def release(P, R, kinds, starts, values, hints, t, x, y, z):
     e = (P[P_EX], P[P_EY], P[P_EZ])
     speed = P[P_SPEED]
     separation = P[P_L] + initial_tension(P, density(P, z)) / P[P_K]
-    first = int(P[P_WIND_FIRST])
-    count = int(P[P_WIND_COUNT])
     position = (x, y, z)
     for body in range(2):
         o = R_Y + 6 * body
         for a in range(3):
             R[o + a] = position[a] - separation * e[a] if body else position[a]
-        wind = wind_velocity(kinds, starts, values, first, count, hints, body, R[o + 2], t)
+        wind = air(P, kinds, starts, values, hints, False, R[o + 2], R[o + 2], t)
         for a in range(3):
             R[o + 3 + a] = speed * e[a] + wind[a]
     R[R_CUT] = math.nan
@@ -995,3 +1070,25 @@ def warm_up():
     misses = sum(sum(d.stats.cache_misses.values()) for d in dispatchers)
     cache = next((d.stats.cache_path for d in dispatchers if d.stats.cache_path), None)
     return {'warm': misses == 0, 'seconds': time.perf_counter() - start, 'cache': cache}
+
+
+def cold_start_note():
+    """
+    Warm the kernel up (:func:`warm_up`); return a one-line note if it had to compile.
+
+    For a node's log at start: ``None`` when everything came from numba's cache (the usual
+    case after ``make install``), else how long the compile took and where its cache is kept.
+    """
+    info = warm_up()
+    if info['warm']:
+        return None
+    where = info['cache'] or 'nowhere (no writable cache directory: compiled in each process)'
+    return (f"flight kernel compiled in {info['seconds']:.1f} s: numba's cache was cold "
+            f'(kept in {where}; later starts load it)')
+
+
+def main():
+    """Warm the kernel up and say how (``make install`` runs this)."""
+    info = warm_up()
+    how = 'loaded from' if info['warm'] else 'compiled into'
+    print(f"flight kernel {how} numba's cache in {info['seconds']:.1f} s ({info['cache']})")

@@ -55,8 +55,13 @@ PARAMETERS, PARAMETER_SIZE = _offsets((
     'cos_heading', 'sin_heading', 'aircraft_speed', 'release_speed_air', 'direction_x',
     'direction_y', 'direction_z', 'start_x', 'start_y', 'start_z',
     # The air: the atmosphere (0: the configuration's density; 1: US Standard 1976 at an
-    # elevation) and the wind's terms (first, count) in the wind data.
-    'atmosphere', 'elevation', 'wind_first', 'wind_count',
+    # elevation), whether there is any wind (0: still air), then the wind in slots (each a
+    # term's floats, as WIND_* below; a slot whose flag or offset is -1/0 is empty): a profile
+    # table (its offset in the wind values), the constant wind, a power or log law, a gust, a
+    # Dryden history, and the terms that found no slot (first, count in the term list).
+    'atmosphere', 'elevation', 'windy',
+    'profile', ('constant', 3), 'shear', ('shear_term', 5), 'gust', ('gust_term', 6),
+    'dryden', ('dryden_term', 8), 'wind_first', 'wind_count',
 ))
 """The drop's inputs, one float64 row."""
 
@@ -94,6 +99,9 @@ WIND_POWER = 2       # east_ref, north_ref, z_ref, exponent, ceiling (inf: none)
 WIND_LOG = 3         # east_ref, north_ref, z0, ln(z_ref / z0), ceiling
 WIND_GUST = 4        # east, north, up, start, rise, pulse (0: ramp, 1: pulse)
 WIND_DRYDEN = 5      # history start, samples, 1/period, w20, level, cos axis, sin axis, offset
+SLOTS = {WIND_CONSTANT: 'constant', WIND_PROFILE: 'profile', WIND_POWER: 'shear_term',
+         WIND_LOG: 'shear_term', WIND_GUST: 'gust_term', WIND_DRYDEN: 'dryden_term'}
+"""The parameter slot of each kind of wind term (the first term of a kind goes there)."""
 UNSTEADY_TERMS = (WIND_GUST, WIND_DRYDEN)
 
 ATMOSPHERE_CONSTANT, ATMOSPHERE_STANDARD = 0, 1

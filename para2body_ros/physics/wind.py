@@ -6,7 +6,7 @@ A wind model gives ``velocity(altitude_m, t) -> (east, north, up)``: the velocit
 drop-zone ground and sim time ``t`` (s). Models add up with ``+``. Each model is data for the
 flight kernel: :meth:`WindModel.terms` lists its terms (:mod:`.state`), which the kernel
 evaluates inside its step and which ``velocity`` evaluates here with the same code
-(:func:`.kernel.wind_velocity`). See doc/physics.md, "Beyond the report: wind and atmosphere".
+(:func:`.kernel.air`). See doc/physics.md, "Beyond the report: wind and atmosphere".
 """
 
 import array
@@ -46,13 +46,19 @@ def _finite(field, value, unit):
     return value
 
 
+_WIND_FIELDS = ('windy', 'profile', 'constant', 'shear', 'shear_term', 'gust', 'gust_term',
+                'dryden', 'dryden_term', 'wind_first', 'wind_count')
+
+
 class WindData:
     """
-    The kernel's form of the winds of one drop or many: terms, their floats, shared histories.
+    The kernel's form of the winds of one drop or many: slots, term lists, tables, histories.
 
-    :meth:`add` appends a model's terms and returns ``(first, count)``, the drop's term range;
-    :meth:`arrays` gives ``(kinds, starts, values)`` for the kernel. A gust history is stored
-    once however many terms (drops) read it, each at its own time offset.
+    :meth:`add` writes a model into a drop's parameter row: the first term of each kind into
+    its slot (:data:`.state.SLOTS`; constant terms add up in theirs), the tables into the
+    values, any further term into the term list; :meth:`arrays` gives ``(kinds, starts,
+    values)`` for the kernel. A gust history is stored once however many drops read it, each
+    at its own time offset.
     """
 
     def __init__(self):
@@ -63,6 +69,7 @@ class WindData:
         self._histories = {}
 
     def put(self, values):
+        """Append floats to the values; return where they start."""
         start = self._size
         chunk = np.asarray(values, dtype=float)
         self._chunks.append(chunk)
@@ -78,29 +85,58 @@ class WindData:
         _, start, samples = self._histories[key]
         return start, samples
 
-    def add(self, model, until=0.0, steady_only=False, offset=0.0):
+    def add(self, model, row, until=0.0, steady_only=False, offset=0.0):
         """
-        Append the terms of ``model`` (``None``: still air), gust histories covering ``until``.
+        Write the terms of ``model`` (``None``: still air) into the parameter row ``row``.
 
+        :param until: the latest sim time the drop flies to, s (gust histories cover it).
         :param offset: a time offset added to the Dryden terms' own (a member's place in the
             shared history), s.
-        :returns: ``(first, count)`` of the terms added.
         """
-        first = len(self.kinds)
+        P = layout.PARAMETERS
+        for name in _WIND_FIELDS:
+            row[P[name]:P[name] + (3 if name == 'constant' else 5 if name == 'shear_term'
+                                   else 6 if name == 'gust_term'
+                                   else 8 if name == 'dryden_term' else 1)] = 0.0
+        row[P['profile']] = -1.0
+        extra = []
         for term in ([] if model is None else model.terms(steady_only)):
             kind, values = term[0], list(term[1])
             if kind == layout.WIND_DRYDEN:
                 values[7] += offset
                 values[0], values[1] = self.history(term[2], until + values[7])
+            row[P['windy']] = 1.0
+            if kind == layout.WIND_CONSTANT:
+                row[P['constant']:P['constant'] + 3] += values
+            elif kind == layout.WIND_PROFILE and row[P['profile']] < 0.0:
+                row[P['profile']] = self.put(values)
+            elif kind in (layout.WIND_POWER, layout.WIND_LOG) and not row[P['shear']]:
+                row[P['shear']] = kind
+                row[P['shear_term']:P['shear_term'] + 5] = values
+            elif kind == layout.WIND_GUST and not row[P['gust']]:
+                row[P['gust']] = 1.0
+                row[P['gust_term']:P['gust_term'] + 6] = values
+            elif kind == layout.WIND_DRYDEN and not row[P['dryden']]:
+                row[P['dryden']] = 1.0
+                row[P['dryden_term']:P['dryden_term'] + 8] = values
+            else:
+                extra.append((kind, values))
+        row[P['wind_first']] = len(self.kinds)
+        row[P['wind_count']] = len(extra)
+        for kind, values in extra:
             self.kinds.append(kind)
             self.starts.append(self.put(values))
-        return first, len(self.kinds) - first
 
     def arrays(self):
         """Return ``(kinds, starts, values)``: int64, int64 and float64 arrays."""
         values = np.concatenate(self._chunks) if self._chunks else np.zeros(1)
         return (np.array(self.kinds, dtype=np.int64), np.array(self.starts, dtype=np.int64),
                 values)
+
+
+def hints_for(row):
+    """Return the profile-row hints a drop's parameter row needs (two per table)."""
+    return np.zeros(2 + 2 * int(row[layout.PARAMETERS['wind_count']]), dtype=np.int64)
 
 
 class WindModel:
@@ -131,23 +167,22 @@ class WindModel:
             if self.steady or steady_only:
                 until = math.inf
             data = WindData()
-            first, count = data.add(self, 0.0 if until == math.inf else until, steady_only)
-            entry = (until, (*data.arrays(), first, count, np.zeros(2 * count + 2, np.int64)))
+            row = np.zeros(layout.PARAMETER_SIZE)
+            data.add(self, row, 0.0 if until == math.inf else until, steady_only)
+            entry = (until, (row, *data.arrays(), hints_for(row)))
             cached[steady_only] = entry
             self._cached = cached
         return entry[1]
 
     def velocity(self, altitude_m, t):
         """Return the air velocity: (east, north, up), m/s, at altitude_m (m) and time t (s)."""
-        kinds, starts, values, first, count, hints = self._data(t, False)
-        return tuple(float(v) for v in kernel.wind_velocity(
-            kinds, starts, values, first, count, hints, 0, float(altitude_m), float(t)))
+        return tuple(float(v) for v in kernel.air_velocity(*self._data(t, False),
+                                                           float(altitude_m), float(t)))
 
     def mean_velocity(self, altitude_m):
         """Return the time-averaged air velocity: (east, north, up), m/s, at altitude_m (m)."""
-        kinds, starts, values, first, count, hints = self._data(0.0, True)
-        return tuple(float(v) for v in kernel.wind_velocity(
-            kinds, starts, values, first, count, hints, 0, float(altitude_m), 0.0))
+        return tuple(float(v) for v in kernel.air_velocity(*self._data(0.0, True),
+                                                           float(altitude_m), 0.0))
 
     def __add__(self, other):
         """Sum two wind models."""
@@ -536,7 +571,7 @@ class BoundaryLayerWind(WindModel):
     def factor(self, altitude_m):
         """Return u(z) / u_ref at altitude_m (m): 0 at and below the ground."""
         kind, values = self._term(1.0, 0.0)
-        return float(kernel.term_velocity(kind, values, 0, None, 0, altitude_m, 0.0)[0])
+        return float(kernel.shear_factor(kind, values, 0, altitude_m))
 
     def __repr__(self):
         """Show the law and its parameters."""
@@ -812,8 +847,9 @@ class DrydenTurbulence(WindModel):
 
     def unit_gusts(self, t):
         """Return the unit-variance gust components (u, v, w) at time t (s), interpolated."""
-        _, starts, values, first, _, _ = self._data(t, False)
-        return tuple(float(v) for v in kernel.dryden_unit(values, starts[first], t))
+        row, _, _, values, _ = self._data(t, False)
+        return tuple(float(v) for v in kernel.dryden_unit(
+            row, layout.PARAMETERS['dryden_term'], values, t))
 
     def __repr__(self):
         """Show the level and the seed."""

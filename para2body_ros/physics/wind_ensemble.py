@@ -4,7 +4,7 @@ Many winds at once: one wind per member of an ensemble of drops, as data for the
 A Monte Carlo run gives every drop its own wind (its own constant wind, shear, profile speeds
 and directions, its own stretch of turbulence). A :class:`WindEnsemble` holds the members'
 parameters as arrays and writes the kernel terms of any set of members in one numpy pass
-(:meth:`WindEnsemble.add_to`): each member's own profile table, already turned and scaled, and
+(:meth:`WindEnsemble.fill`): each member's own profile table, already turned and scaled, and
 its place in one shared gust history. :meth:`WindEnsemble.member` gives the same wind of one
 member as an ordinary wind model (the same terms, so the same numbers).
 
@@ -27,6 +27,8 @@ Member ``i``'s wind at altitude z (m above the ground) and time t::
 The rotation and scale are linear, so they are applied once to the constant wind and to the
 table rows (a member without shear has its constant wind folded into its table).
 """
+
+import math
 
 import numpy as np
 
@@ -111,58 +113,68 @@ class WindEnsemble:
         """Return the number of members."""
         return self.size
 
-    def _terms(self, members):
-        """Return ``(kinds, block)``: the term kinds (one list for all) and the floats, (m, w)."""
-        i = np.asarray(members, dtype=np.intp)
-        m = i.size
-        kinds, parts = [], []
+    def _member_terms(self, i):
+        """Return member ``i``'s kernel terms, as :meth:`fill` writes them for many."""
+        terms = []
         if self.rows is None:
-            kinds.append(layout.WIND_CONSTANT)
-            parts.append(np.stack([self._flat[0][i], self._flat[1][i], np.zeros(m)], axis=1))
+            terms.append((layout.WIND_CONSTANT, [float(self._flat[0][i]),
+                                                 float(self._flat[1][i]), 0.0]))
         else:
-            k = self.z.size
-            kinds.append(layout.WIND_PROFILE)
-            parts.append(np.concatenate([np.full((m, 1), float(k)), np.broadcast_to(self.z, (
-                m, k)), self._tables[0][:, i].T, self._tables[1][:, i].T], axis=1))
-        if self._any_sheared:
-            kinds.append(layout.WIND_POWER)
-            parts.append(np.stack([self._shear[0][i], self._shear[1][i], self.z_ref[i],
-                                   self.alpha[i], np.full(m, np.inf)], axis=1))
+            terms.append((layout.WIND_PROFILE, [float(self.z.size)] + self.z.tolist()
+                          + self._tables[0][:, i].tolist() + self._tables[1][:, i].tolist()))
+        if self.alpha[i] > 0.0:
+            terms.append((layout.WIND_POWER, [float(self._shear[0][i]),
+                                              float(self._shear[1][i]), float(self.z_ref[i]),
+                                              float(self.alpha[i]), math.inf]))
         if self.turbulence is not None:
-            _, params, _ = self.turbulence.terms()[0]
-            kinds.append(layout.WIND_DRYDEN)
-            block = np.tile(np.asarray(params, dtype=float), (m, 1))
-            block[:, 7] = self.tau[i]
-            parts.append(block)
-        return kinds, np.concatenate(parts, axis=1)
+            _, params, model = self.turbulence.terms()[0]
+            params[7] = float(self.tau[i])
+            terms.append((layout.WIND_DRYDEN, params, model))
+        return terms
 
-    def add_to(self, data, members, until):
+    def fill(self, data, rows, members, until):
         """
-        Append the terms of ``members`` to the :class:`.wind.WindData` ``data``.
+        Write the winds of ``members`` into the parameter rows ``rows`` (one numpy pass).
 
+        The same slots as :meth:`.wind.WindData.add` gives each member's own terms: the
+        profile table (turned, scaled, with the constant wind folded in) or the constant wind,
+        the power law of a sheared member, its place in the shared gust history.
+
+        :param data: the :class:`.wind.WindData` the tables and the history go to.
         :param until: the latest sim time any member flies to, s (the gust history covers it
             at every member's offset).
-        :returns: ``(first, count)``, int arrays of shape (m,): each member's term range.
         """
-        kinds, block = self._terms(members)
-        m, width = block.shape
-        widths = [self._width(kind) for kind in kinds]
+        P = layout.PARAMETERS
+        i = np.asarray(members, dtype=np.intp)
+        m = i.size
+        rows[:, P['windy']:P['wind_count'] + 1] = 0.0
+        rows[:, P['windy']] = 1.0
+        rows[:, P['profile']] = -1.0
+        if self.rows is None:
+            rows[:, P['constant']] = self._flat[0][i]
+            rows[:, P['constant'] + 1] = self._flat[1][i]
+        else:
+            k = self.z.size
+            block = np.concatenate([np.full((m, 1), float(k)), np.broadcast_to(self.z, (m, k)),
+                                    self._tables[0][:, i].T, self._tables[1][:, i].T], axis=1)
+            rows[:, P['profile']] = data.put(block.ravel()) + block.shape[1] * np.arange(m)
+        sheared = self.alpha[i] > 0.0
+        if sheared.any():
+            term = P['shear_term']
+            rows[:, P['shear']] = np.where(sheared, layout.WIND_POWER, 0.0)
+            rows[:, term] = self._shear[0][i]
+            rows[:, term + 1] = self._shear[1][i]
+            rows[:, term + 2] = self.z_ref[i]
+            rows[:, term + 3] = self.alpha[i]
+            rows[:, term + 4] = math.inf
         if self.turbulence is not None:
-            start, samples = data.history(self.turbulence, until + float(self.tau.max()))
-            column = sum(widths[:-1])
-            block[:, column] = start
-            block[:, column + 1] = samples
-        base = data.put(block.ravel())
-        offsets = np.cumsum([0] + widths[:-1])
-        first = len(data.kinds) + len(kinds) * np.arange(m)
-        starts = base + width * np.arange(m)[:, None] + offsets[None, :]
-        data.kinds.extend(kinds * m)
-        data.starts.extend(starts.ravel().tolist())
-        return first, np.full(m, len(kinds))
-
-    def _width(self, kind):
-        return {layout.WIND_CONSTANT: 3, layout.WIND_POWER: 5, layout.WIND_DRYDEN: 8,
-                layout.WIND_PROFILE: 1 + 3 * (0 if self.rows is None else len(self.rows))}[kind]
+            _, params, model = self.turbulence.terms()[0]
+            term = P['dryden_term']
+            rows[:, P['dryden']] = 1.0
+            rows[:, term:term + 8] = params
+            rows[:, term] = data.history(model, until + float(self.tau[i].max()))[0]
+            rows[:, term + 1] = data.history(model, 0.0)[1]
+            rows[:, term + 7] = self.tau[i]
 
     def member(self, index):
         """Return member ``index``'s wind as a wind model, for the single-drop API."""
@@ -182,18 +194,8 @@ class EnsembleMember(WindModel):
 
     def terms(self, steady_only=False):
         """Return the member's terms (its gust history term refers to the shared model)."""
-        kinds, block = self.ensemble._terms([self.index])
-        out, at = [], 0
-        for kind in kinds:
-            width = self.ensemble._width(kind)
-            values = block[0, at:at + width].tolist()
-            at += width
-            if kind == layout.WIND_DRYDEN:
-                if not steady_only:
-                    out.append((kind, values, self.ensemble.turbulence))
-            else:
-                out.append((kind, values))
-        return out
+        terms = self.ensemble._member_terms(self.index)
+        return [t for t in terms if not (steady_only and t[0] == layout.WIND_DRYDEN)]
 
     def __repr__(self):
         """Name the member."""

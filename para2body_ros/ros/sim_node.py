@@ -29,6 +29,7 @@ from para2body_ros.physics import (
     CommandRejectedError,
     EventKind,
     InvalidConfigError,
+    kernel,
     Phase,
     SimulationError,
 )
@@ -291,6 +292,8 @@ class SimNode(Node):
             pacing_text = 'clock_mode follow: stepping with /clock (waiting for it)'
         else:
             pacing_text = f'real_time_factor {settings.real_time_factor:g}'
+        if (note := kernel.cold_start_note()) is not None:
+            self.get_logger().info(note)
         self.get_logger().info(
             f'case {settings.case}, release altitude {settings.release_altitude_m:.1f} m, '
             f'step {settings.step_size_s:g} s, {pacing_text}')

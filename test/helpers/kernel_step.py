@@ -12,7 +12,7 @@ import numba
 import numpy as np
 from para2body_ros.physics import engine, kernel, Simulator
 from para2body_ros.physics import state as layout
-from para2body_ros.physics.wind import WindData
+from para2body_ros.physics.wind import hints_for, WindData
 
 N = layout.STATE_SIZE
 
@@ -45,14 +45,11 @@ class Drop:
     def __init__(self, config, wind=None, atmosphere=None, until=600.0):
         self.P = engine.parameters(config, atmosphere=atmosphere)
         data = WindData()
-        first, count = data.add(wind, until)
-        self.P[layout.PARAMETERS['wind_first']] = first
-        self.P[layout.PARAMETERS['wind_count']] = count
+        data.add(wind, self.P, until)
         self.data = data.arrays()
-        self.count = count
 
     def _hints(self):
-        return np.zeros(2 * self.count + 2, dtype=np.int64)
+        return hints_for(self.P)
 
     def step(self, y, t, h, c1, c2, c4):
         """Return the compiled kernel's step of the map state ``y`` (canopies: 3-tuples)."""
@@ -85,19 +82,20 @@ def map_to_planar(y):
 
 
 @numba.njit
-def _wind(kinds, starts, values, first, count, hints, z, t):
+def _wind(P, kinds, starts, values, hints, z, t):
     out = np.empty((z.size, 3))
     for i in range(z.size):
-        out[i] = kernel.wind_velocity(kinds, starts, values, first, count, hints, 0, z[i], t[i])
+        out[i] = kernel.air_velocity(P, kinds, starts, values, hints, z[i], t[i])
     return out
 
 
 def wind_velocities(model, altitudes, times, until=600.0):
     """Return the compiled kernel's wind of ``model`` at each (altitude, time), shape (n, 3)."""
     data = WindData()
-    first, count = data.add(model, until)
-    return _wind(*data.arrays(), first, count, np.zeros(2 * count + 2, dtype=np.int64),
-                 np.asarray(altitudes, dtype=float), np.asarray(times, dtype=float))
+    row = np.zeros(layout.PARAMETER_SIZE)
+    data.add(model, row, until)
+    return _wind(row, *data.arrays(), hints_for(row), np.asarray(altitudes, dtype=float),
+                 np.asarray(times, dtype=float))
 
 
 @numba.njit
