@@ -43,7 +43,6 @@ from . import canopy
 from . import state as layout
 from .units import FT
 
-
 # numba's inliner (inline='always', below) trips a pedantic self-check on branches that bind
 # variables; the compiled code is right (test_physics_dynamics and test_golden check it).
 warnings.filterwarnings('ignore', category=NumbaIRAssumptionWarning)
