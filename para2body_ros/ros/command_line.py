@@ -8,10 +8,12 @@ its own source locations; :func:`one_line` makes it the one line a user can act 
 ...``, exit status 2; SIGINT and SIGTERM stop it cleanly.
 """
 
+import os
 import re
 import signal
 import sys
 
+from para2body_ros import user_files
 import rclpy
 
 _PARAMS_FILE_ERROR = re.compile(
@@ -38,6 +40,38 @@ def one_line(exc):
     return re.sub(r', at /[^ ]+:\d+', '', text)
 
 
+def params_files(argv):
+    """Return the paths given to ``--params-file`` inside the ``--ros-args`` parts of argv."""
+    paths, in_ros = [], False
+    for i, arg in enumerate(argv):
+        if arg == '--ros-args':
+            in_ros = True
+        elif arg == '--':
+            in_ros = False
+        elif in_ros and arg == '--params-file' and i + 1 < len(argv):
+            paths.append(argv[i + 1])
+    return paths
+
+
+def params_file_refusal(argv):
+    """
+    Return why a ``--params-file`` of argv cannot be given to rcl, or ``None``.
+
+    rcl opens the file by name and reads it to its end: a FIFO would block the node before it
+    starts, ``/dev/zero`` would never end. Each must be a regular file of at most
+    :data:`~para2body_ros.user_files.MAX_DOCUMENT_BYTES` (the reader every file a user names
+    goes through). A missing file is left to rcl, which names it.
+    """
+    for path in params_files(argv):
+        if not os.path.exists(path):
+            continue
+        try:
+            user_files.read_bytes(path, user_files.MAX_DOCUMENT_BYTES)
+        except user_files.UserFileError as error:
+            return f"cannot read the params file '{path}': {error.problem}"
+    return None
+
+
 def check(prog, argv, usage):
     """
     Handle ``--help`` and arguments outside ``--ros-args`` before ROS starts.
@@ -51,6 +85,10 @@ def check(prog, argv, usage):
     if wants_help(argv[1:]):
         print(usage, end='')
         return 0
+    refusal = params_file_refusal(argv)  # before rcl parses the arguments (and opens them)
+    if refusal is not None:
+        print(f'{prog}: error: {refusal}', file=sys.stderr)
+        return 2
     try:
         extra = rclpy.utilities.remove_ros_args(argv)[1:]
     except Exception as exc:  # noqa: BLE001 - rcl's argument parser: any failure is the input
@@ -106,6 +144,9 @@ def run_node(prog, args, usage, make_node, refusals, *, on_signal=None, done=Non
     :param finish: ``finish(node)`` before the node is destroyed: ``False`` makes the exit
         status 1 (something the node had to save is incomplete).
     :returns: 0; 1 when ``finish`` says so; 2 for a refused command line or start-up.
+
+    A node with a ``guard`` (:class:`~.guards.InputGuard`) is spun by :func:`.guards.spin`: an
+    exception that escapes a callback is logged and counted there, never the end of the node.
     """
     from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
     from rclpy.signals import SignalHandlerOptions
@@ -132,8 +173,15 @@ def run_node(prog, args, usage, make_node, refusals, *, on_signal=None, done=Non
     executor = SingleThreadedExecutor()
     executor.add_node(node)
     clean = True
+
+    def stopped():
+        return stop.signal is not None or (done is not None and done(node))
     try:
-        while stop.signal is None and not (done is not None and done(node)):
+        guard = getattr(node, 'guard', None)
+        if guard is not None:
+            from para2body_ros.ros import guards
+            guards.spin(executor, guard, until=stopped)
+        while not stopped():  # (a node without a guard)
             executor.spin_once(timeout_sec=0.1)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
