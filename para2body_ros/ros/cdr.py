@@ -167,7 +167,7 @@ class StatePacker:
         parachute_pose = head + pack7(*pp, *q)
         cargo_twist = head + pack6(*vc, *rate)
         parachute_twist = head + pack6(*vp, *rate)
-        distance = math.dist(pc, pp)
+        distance = math.sqrt(dx * dx + dy * dy + dz * dz)  # as the sample's and the kernel's
         if distance > 0.0 and tension > 0.0:
             scale = tension / distance
             wrench = head + pack6(scale * dx, scale * dy, scale * dz, 0.0, 0.0, 0.0)
