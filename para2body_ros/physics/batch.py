@@ -40,19 +40,21 @@ _EQUILIBRIUM, _T_END, _FAILED = range(3)
 
 
 @dataclass
-class BatchResult:
+class Outcomes:
     """
-    The outcome of :func:`run`, one element per configuration (SI, z down from the release).
+    What the M-drop entry points report per drop, one element per configuration.
 
-    Equilibrium fields are NaN for a case that did not reach it; ``errors`` holds the message of
-    a failed case (``None`` otherwise).
+    The figures that :func:`run` and :func:`.spatial_batch.run` share (each in its own frame:
+    :class:`BatchResult` the report's, z down; :class:`~.spatial_batch.SpatialBatchResult`
+    ``map``, z up). Equilibrium fields are NaN for a case that did not reach it; ``errors`` holds
+    the message of a failed case (``None`` otherwise); ``status`` indexes :attr:`statuses`.
     """
+
+    statuses = ()
 
     configs: list
     dt: float
     t_end: float
-    t_min: float
-    probe_time: float
     status: np.ndarray
     errors: list
     t_eq: np.ndarray
@@ -65,21 +67,77 @@ class BatchResult:
     theta_max: np.ndarray
     approach: list
     initial_tension: np.ndarray
-    probe_state: np.ndarray
-    probe_t: np.ndarray
 
     def __len__(self):
         """Return the number of cases."""
         return len(self.configs)
 
+    def status_name(self, i):
+        """Return the status of case ``i`` as one of :attr:`statuses`."""
+        return self.statuses[int(self.status[i])]
+
+
+_SCALARS = ('t_eq', 'peak_tension', 'peak_tension_time', 'theta_max', 't_final')
+_STATES = ('state_eq', 'state_final')
+
+
+def outcomes(flights, frame, from_kernel):
+    """
+    Return the :class:`Outcomes` fields of the kernel's ``flights`` but ``status``, as keywords.
+
+    :param frame: ``frame(states)`` gives kernel states (one row per drop) as the result keeps
+        them (one column per drop, in its frame).
+    :param from_kernel: maps one kernel state into that frame (for the failure messages).
+    """
+    return {
+        't_eq': flights.equilibrium_t, 'state_eq': frame(flights.equilibrium_state),
+        't_final': flights.t_final, 'state_final': frame(flights.final_state),
+        'steps': flights.steps, 'peak_tension': flights.peak_tension,
+        'peak_tension_time': flights.peak_tension_t, 'theta_max': flights.theta_max,
+        'initial_tension': flights.initial_tension, 'errors': failures(flights, from_kernel),
+        'approach': approach_names(flights.passed_far, flights.oscillating)}
+
+
+def blank_failed(out, failed, scalars=(), states=()):
+    """Set NaN, in place, the figures of the failed drops: the shared ones and those named."""
+    for name in _SCALARS + tuple(scalars):
+        out[name] = np.where(failed, math.nan, out[name])
+    for name in _STATES + tuple(states):
+        out[name][:, failed] = math.nan
+    return out
+
+
+def check_run(configs, dt, t_end):
+    """Return ``(the configurations as a list, the steps to t_end)``; refuse bad ones in a line."""
+    configs = list(configs)
+    if not (dt > 0.0 and math.isfinite(dt)):
+        raise ValueError(f'dt = {dt!r} s is out of range: accepted (0, inf) s')
+    n_steps = step_count(t_end, dt)
+    if not configs:
+        raise ValueError('no configurations to run')
+    return configs, n_steps
+
+
+@dataclass
+class BatchResult(Outcomes):
+    """
+    The outcome of :func:`run`, one element per configuration (SI, z down from the release).
+
+    The :class:`Outcomes`, with the run's ``t_min`` and ``probe_time`` and the state at the
+    recorded step nearest the probe time.
+    """
+
+    statuses = STATUSES
+
+    t_min: float
+    probe_time: float
+    probe_state: np.ndarray
+    probe_t: np.ndarray
+
     @property
     def altitude_loss(self):
         """Cargo altitude loss to equilibrium, z_c at equilibrium, in m (NaN: not reached)."""
         return self.state_eq[1]
-
-    def status_name(self, i):
-        """Return the status of case ``i`` as one of :data:`STATUSES`."""
-        return STATUSES[int(self.status[i])]
 
     @staticmethod
     def merge(parts, order, configs):
@@ -151,12 +209,7 @@ def run(configs, dt, *, t_end=DEFAULT_T_END, t_min=None, probe_time=None, worker
     :param progress: ``progress(done, total)``, called as chunks of cases finish.
     :returns: a :class:`BatchResult`.
     """
-    configs = list(configs)
-    if not (dt > 0.0 and math.isfinite(dt)):
-        raise ValueError(f'dt = {dt!r} s is out of range: accepted (0, inf) s')
-    n_steps = step_count(t_end, dt)
-    if not configs:
-        raise ValueError('no configurations to run')
+    configs, n_steps = check_run(configs, dt, t_end)
     args = (dt, t_end, n_steps, t_min, probe_time)
     # Interleave the cases over the chunks so that each gets a mix of short and long runs.
     chunks = engine.chunks_for(len(configs), workers)
@@ -175,21 +228,11 @@ def _run_chunk(task):
     planar = Simulator._from_kernel
     status = flights.status
     failed = status == layout.STATUS_FAILED
-    out = {
+    out = blank_failed({
         'status': np.where(failed, _FAILED, np.where(
             status == layout.STATUS_EQUILIBRIUM, _EQUILIBRIUM, _T_END)),
-        't_eq': flights.equilibrium_t, 'state_eq': planar(flights.equilibrium_state).T,
-        't_final': flights.t_final, 'state_final': planar(flights.final_state).T,
-        'steps': flights.steps, 'peak_tension': flights.peak_tension,
-        'peak_tension_time': flights.peak_tension_t, 'theta_max': flights.theta_max,
-        'initial_tension': flights.initial_tension, 'probe_state': planar(flights.probe_state).T,
-        'probe_t': flights.probe_t,
-    }
-    for name in ('t_eq', 'peak_tension', 'peak_tension_time', 'theta_max', 't_final'):
-        out[name] = np.where(failed, math.nan, out[name])
-    for name in ('state_eq', 'state_final', 'probe_state'):
-        out[name][:, failed] = math.nan
-    return BatchResult(
-        configs=configs, dt=dt, t_end=t_end, t_min=t_min, probe_time=probe_time,
-        errors=failures(flights, planar),
-        approach=approach_names(flights.passed_far, flights.oscillating), **out)
+        **outcomes(flights, lambda states: planar(states).T, planar),
+        'probe_state': planar(flights.probe_state).T, 'probe_t': flights.probe_t,
+    }, failed, states=('probe_state',))
+    return BatchResult(configs=configs, dt=dt, t_end=t_end, t_min=t_min, probe_time=probe_time,
+                       **out)

@@ -72,7 +72,37 @@ class EventKind(enum.Enum):
 
 
 @dataclass(frozen=True)
-class Sample:
+class LineAndCanopy:
+    """
+    The line and the canopy at one instant, SI: the part of a sample both frames share.
+
+    ``distance`` between the bodies, its ``stretch`` past the line length and the ``tension``;
+    the canopy's projected area, radius r and drag area, its included mass and the parachute's
+    mass (:func:`line_and_canopy`).
+    """
+
+    distance: float
+    stretch: float
+    tension: float
+    projected_area: float
+    canopy_radius: float
+    drag_area: float
+    included_mass: float
+    parachute_mass: float
+
+
+def line_and_canopy(config, distance, taut, area, included_mass, parachute_mass):
+    """Return the :class:`LineAndCanopy` fields of a sample as keywords (no tension if slack)."""
+    return {
+        'distance': distance, 'stretch': distance - config.line_length,
+        'tension': tension(distance, config.line_stiffness, config.line_length) if taut else 0.0,
+        'projected_area': area, 'canopy_radius': math.sqrt(area / math.pi),
+        'drag_area': canopy.drag_area(area, config.canopy_drag_coefficient),
+        'included_mass': included_mass, 'parachute_mass': parachute_mass}
+
+
+@dataclass(frozen=True)
+class Sample(LineAndCanopy):
     """
     Everything the model knows at one instant, in SI and the report's frame (z down).
 
@@ -99,14 +129,6 @@ class Sample:
     theta: float
     alpha_c: float
     alpha_p: float
-    distance: float
-    stretch: float
-    tension: float
-    projected_area: float
-    canopy_radius: float
-    drag_area: float
-    included_mass: float
-    parachute_mass: float
     altitude_c: float
     altitude_p: float
 
@@ -453,22 +475,21 @@ class Simulator:
             t=t, phase=phase, x_c=x_c, z_c=z_c, u_c=u_c, w_c=w_c, x_p=x_p, z_p=z_p, u_p=u_p,
             w_p=w_p, speed_c=math.hypot(u_c, w_c), speed_p=math.hypot(u_p, w_p), phi_c=phi_c,
             phi_p=phi_p, theta=theta, alpha_c=_wrap(phi_c - theta), alpha_p=_wrap(phi_p - theta),
-            distance=distance, stretch=distance - cfg.line_length,
-            tension=tension(distance, cfg.line_stiffness, cfg.line_length)
-            if self.release_time is not None and phase is not Phase.LANDED else 0.0,
-            projected_area=area, canopy_radius=math.sqrt(area / math.pi),
-            drag_area=canopy.drag_area(area, cfg.canopy_drag_coefficient),
-            included_mass=m_ia, parachute_mass=m_p, altitude_c=h0 - z_c, altitude_p=h0 - z_p)
+            altitude_c=h0 - z_c, altitude_p=h0 - z_p, **line_and_canopy(
+                cfg, distance, self.release_time is not None and phase is not Phase.LANDED,
+                area, m_ia, m_p))
 
 
-class Trajectory:
+class Recording:
     """
-    A recorded run: times, states and events, with derived quantities computed on demand.
+    A recorded run: times, states and events (:class:`Trajectory`, the spatial one).
 
     :ivar t: times, shape (N,), in s.
-    :ivar y: states, shape (8, N) (see :data:`STATE_NAMES`).
+    :ivar y: states, one row per component of :attr:`names`, shape (len(names), N).
     :ivar events: the run's :class:`Event` list.
     """
+
+    names = STATE_NAMES
 
     def __init__(self, config, t, y, events, simulator):
         self.config = config
@@ -483,18 +504,36 @@ class Trajectory:
 
     def __getitem__(self, name):
         """Return a state component by name (``'x_c'`` ... ``'w_p'``)."""
-        return self.y[STATE_NAMES.index(name)]
-
-    @property
-    def distance(self):
-        """Distance between the bodies, in m."""
-        return np.hypot(self['x_c'] - self['x_p'], self['z_c'] - self['z_p'])
+        return self.y[self.names.index(name)]
 
     @property
     def tension(self):
         """Line tension, in N."""
         cfg = self.config
         return tension(self.distance, cfg.line_stiffness, cfg.line_length)
+
+    def index(self, t):
+        """Return the index of the recorded time nearest ``t``."""
+        return int(np.argmin(np.abs(self.t - t)))
+
+    def sample(self, index):
+        """Return the sample at recorded step ``index``."""
+        t = float(self.t[index])
+        sim = self.simulator
+        return sim._sample(t, self.y[:, index], sim.phase_at(t))
+
+
+class Trajectory(Recording):
+    """
+    A recorded planar run (:class:`Recording`): ``y`` has the 8 rows of :data:`STATE_NAMES`.
+
+    Its samples are :class:`Sample` objects.
+    """
+
+    @property
+    def distance(self):
+        """Distance between the bodies, in m."""
+        return np.hypot(self['x_c'] - self['x_p'], self['z_c'] - self['z_p'])
 
     @property
     def theta(self):
@@ -505,13 +544,3 @@ class Trajectory:
     def speed_c(self):
         """Cargo speed, in m/s."""
         return np.hypot(self['u_c'], self['w_c'])
-
-    def index(self, t):
-        """Return the index of the recorded time nearest ``t``."""
-        return int(np.argmin(np.abs(self.t - t)))
-
-    def sample(self, index):
-        """Return the :class:`Sample` at recorded step ``index``."""
-        t = float(self.t[index])
-        sim = self.simulator
-        return sim._sample(t, self.y[:, index], sim.phase_at(t))

@@ -18,10 +18,10 @@ import math
 
 import numpy as np
 
-from . import canopy, engine, kernel
+from . import engine, kernel
 from . import state as layout
 from .engine import air_direction
-from .simulator import Phase, Simulator, tension
+from .simulator import line_and_canopy, LineAndCanopy, Phase, Recording, Simulator
 from .wind import CALM, ConstantWind
 
 AIRCRAFT_STEP = 0.01
@@ -142,7 +142,7 @@ class Aircraft:
 
 
 @dataclass(frozen=True)
-class SpatialSample:
+class SpatialSample(LineAndCanopy):
     """
     Everything the spatial model knows at one instant, SI, in ``map`` (z up = altitude).
 
@@ -168,14 +168,6 @@ class SpatialSample:
     density_c: float
     density_p: float
     line_angle: float
-    distance: float
-    stretch: float
-    tension: float
-    projected_area: float
-    canopy_radius: float
-    drag_area: float
-    included_mass: float
-    parachute_mass: float
 
     @property
     def altitude_c(self):
@@ -389,39 +381,19 @@ class SpatialSimulator(Simulator):
             air_velocity_c=air_c, air_velocity_p=air_p, speed_c=math.hypot(*velocity_c),
             air_speed_c=math.hypot(*air_c), air_speed_p=math.hypot(*air_p),
             density_c=rho_c, density_p=rho_p,
-            line_angle=math.atan2(math.hypot(dx, dy), dz), distance=distance,
-            stretch=distance - cfg.line_length,
-            tension=tension(distance, cfg.line_stiffness, cfg.line_length) if taut else 0.0,
-            projected_area=area, canopy_radius=math.sqrt(area / math.pi),
-            drag_area=canopy.drag_area(area, cfg.canopy_drag_coefficient),
-            included_mass=m_ia * scale,
-            parachute_mass=cfg.canopy_mass + (m_p - cfg.canopy_mass) * scale)
+            line_angle=math.atan2(math.hypot(dx, dy), dz), **line_and_canopy(
+                cfg, distance, taut, area, m_ia * scale,
+                cfg.canopy_mass + (m_p - cfg.canopy_mass) * scale))
 
 
-class SpatialTrajectory:
+class SpatialTrajectory(Recording):
     """
-    A recorded spatial run: times, states and events (as :class:`~.simulator.Trajectory`).
+    A recorded spatial run (:class:`~.simulator.Recording`) in ``map``.
 
-    :ivar t: times, shape (N,), in s.
-    :ivar y: states, shape (12, N) (see :data:`.state.STATE_NAMES`).
-    :ivar events: the run's :class:`~.simulator.Event` list (samples are
-        :class:`SpatialSample`).
+    ``y`` has the 12 rows of :data:`.state.STATE_NAMES`; its samples are :class:`SpatialSample`.
     """
 
-    def __init__(self, config, t, y, events, simulator):
-        self.config = config
-        self.t = t
-        self.y = y
-        self.events = events
-        self.simulator = simulator
-
-    def event(self, kind):
-        """Return the first event of ``kind``, or ``None``."""
-        return next((e for e in self.events if e.kind is kind), None)
-
-    def __getitem__(self, name):
-        """Return a state component by name (``'x_c'`` ... ``'w_p'``)."""
-        return self.y[layout.STATE_NAMES.index(name)]
+    names = layout.STATE_NAMES
 
     @property
     def distance(self):
@@ -429,23 +401,7 @@ class SpatialTrajectory:
         return np.linalg.norm(self.y[0:3] - self.y[6:9], axis=0)
 
     @property
-    def tension(self):
-        """Line tension, in N."""
-        cfg = self.config
-        return tension(self.distance, cfg.line_stiffness, cfg.line_length)
-
-    @property
     def line_angle(self):
         """Angle of the line (cargo to parachute) from the vertical, in rad."""
         d = self.y[6:9] - self.y[0:3]
         return np.arctan2(np.hypot(d[0], d[1]), d[2])
-
-    def index(self, t):
-        """Return the index of the recorded time nearest ``t``."""
-        return int(np.argmin(np.abs(self.t - t)))
-
-    def sample(self, index):
-        """Return the :class:`SpatialSample` at recorded step ``index``."""
-        t = float(self.t[index])
-        sim = self.simulator
-        return sim._sample(t, self.y[:, index], sim.phase_at(t))

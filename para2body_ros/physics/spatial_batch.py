@@ -22,7 +22,7 @@ import numpy as np
 
 from . import engine
 from . import state as layout
-from .batch import approach_names, failures, step_count
+from .batch import blank_failed, check_run, Outcomes, outcomes
 from .spatial import Touchdown
 from .wind_ensemble import WindEnsemble
 
@@ -36,47 +36,25 @@ _LANDED, _T_END, _FAILED = range(3)
 
 
 @dataclass
-class SpatialBatchResult:
+class SpatialBatchResult(Outcomes):
     """
     The outcome of :func:`run`, one element per configuration (SI, ``map``: z up, altitude).
 
-    ``landing_state`` is the 12-component state at ground contact (velocities ground-relative,
-    just before contact), ``state_final`` the state where the case ended (at rest on the ground
-    after contact, as the single-case core holds it). Equilibrium and landing fields are NaN for
-    a case that did not reach them; ``errors`` holds the message of a failed case (``None``
-    otherwise). ``theta_max`` and ``approach`` are those of the planar batch for the line angle
-    from the horizontal in the vertical plane of the heading (the report's theta in still air),
-    up to equilibrium.
+    The :class:`~.batch.Outcomes` and the landing: ``landing_state`` is the 12-component state
+    at ground contact (velocities ground-relative, just before contact), ``state_final`` the
+    state where the case ended (at rest on the ground after contact, as the single-case core
+    holds it). Landing fields are NaN for a case that did not land. ``theta_max`` and
+    ``approach`` are those of the planar batch for the line angle from the horizontal in the
+    vertical plane of the heading (the report's theta in still air), up to equilibrium.
     """
 
-    configs: list
-    dt: float
-    t_end: float
+    statuses = STATUSES
+
     headings: np.ndarray
     release_altitudes: np.ndarray
     targets: np.ndarray
-    status: np.ndarray
-    errors: list
     landing_time: np.ndarray
     landing_state: np.ndarray
-    t_eq: np.ndarray
-    state_eq: np.ndarray
-    t_final: np.ndarray
-    state_final: np.ndarray
-    steps: np.ndarray
-    peak_tension: np.ndarray
-    peak_tension_time: np.ndarray
-    theta_max: np.ndarray
-    approach: list
-    initial_tension: np.ndarray
-
-    def __len__(self):
-        """Return the number of cases."""
-        return len(self.configs)
-
-    def status_name(self, i):
-        """Return the status of case ``i`` as one of :data:`STATUSES`."""
-        return STATUSES[int(self.status[i])]
 
     @property
     def landing_point(self):
@@ -192,12 +170,7 @@ def run(configs, dt, *, headings=0.0, release_altitudes=457.2, aircraft_starts=(
         (:func:`.engine.fan_out`). The results do not depend on it.
     :returns: a :class:`SpatialBatchResult`.
     """
-    configs = list(configs)
-    if not (dt > 0.0 and math.isfinite(dt)):
-        raise ValueError(f'dt = {dt!r} s is out of range: accepted (0, inf) s')
-    n_steps = step_count(t_end, dt)
-    if not configs:
-        raise ValueError('no configurations to run')
+    configs, n_steps = check_run(configs, dt, t_end)
     n = len(configs)
     if isinstance(winds, WindEnsemble):
         if len(winds) != n:
@@ -267,25 +240,15 @@ def _run_chunk(task):
     landed = status == layout.STATUS_LANDED
     # The peak counts the tension at the contact point at the end of the step of contact.
     contact = landed & (flights.contact_tension > flights.peak_tension)
-    out = {
+    out = outcomes(flights, lambda states: states.T.copy(), np.asarray)
+    out.update({
         'status': np.where(failed, _FAILED, np.where(landed, _LANDED, _T_END)),
         'landing_time': flights.landing_t, 'landing_state': flights.landing_state.T.copy(),
-        't_eq': flights.equilibrium_t, 'state_eq': flights.equilibrium_state.T.copy(),
-        't_final': flights.t_final, 'state_final': flights.final_state.T.copy(),
-        'steps': flights.steps,
         'peak_tension': np.where(contact, flights.contact_tension, flights.peak_tension),
-        'peak_tension_time': np.where(contact, flights.t_final, flights.peak_tension_t),
-        'theta_max': flights.theta_max, 'initial_tension': flights.initial_tension,
-    }
-    for name in ('t_eq', 'peak_tension', 'peak_tension_time', 'theta_max', 't_final',
-                 'landing_time'):
-        out[name] = np.where(failed, math.nan, out[name])
-    for name in ('state_eq', 'state_final', 'landing_state'):
-        out[name][:, failed] = math.nan
+        'peak_tension_time': np.where(contact, flights.t_final, flights.peak_tension_t)})
+    blank_failed(out, failed, ('landing_time',), ('landing_state',))
     return SpatialBatchResult(
         configs=[c[0] for c in cases], dt=dt, t_end=t_end,
         headings=np.array([c[1] for c in cases], dtype=float),
         release_altitudes=np.array([c[2] for c in cases], dtype=float),
-        targets=np.array([c[4] for c in cases], dtype=float).T.copy(),
-        errors=failures(flights, np.asarray),
-        approach=approach_names(flights.passed_far, flights.oscillating), **out)
+        targets=np.array([c[4] for c in cases], dtype=float).T.copy(), **out)
