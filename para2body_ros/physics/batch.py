@@ -24,12 +24,6 @@ from .errors import SimulationError
 from .simulator import Simulator
 from .summary import CLASSES
 
-BISECTIONS = 48
-"""Bisections of the Hermite interpolant per located event, as in the single-case core."""
-
-TIME_EPS = 1e-9
-"""The single-case core's time tolerance for breakpoints and ``t_min``, in s."""
-
 DEFAULT_T_END = 300.0
 """Give up on equilibrium after this many seconds unless told otherwise."""
 
