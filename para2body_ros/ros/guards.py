@@ -30,6 +30,7 @@ import time
 
 from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
 from para2body_ros import user_files
+from para2body_ros.errors import Para2BodyError
 
 NS = 1_000_000_000
 
@@ -45,7 +46,7 @@ MAX_JSON_DEPTH = 8
 HARDWARE_ID = 'para2body_ros'
 
 
-class InputError(Exception):
+class InputError(Para2BodyError):
     """An input that a node does not take; ``str()`` says what and why, as a phrase."""
 
 

@@ -26,7 +26,8 @@ import numpy as np
 
 from . import scans as scanning
 from .. import cli, user_files
-from ..physics import FIELDS, Para2BodyError
+from ..errors import Para2BodyError
+from ..physics import FIELDS
 from ..physics.config import FieldSpec
 
 KINDS = {'normal': 1, 'uniform': 2, 'triangular': 3}

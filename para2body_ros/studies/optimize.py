@@ -11,18 +11,18 @@ percentile of the altitude loss, or CEP95) over the same dispersed drops (:func:
 import dataclasses
 import json
 import math
-import multiprocessing
 import sys
 import types
 
 import numpy as np
 
+from . import cluster, montecarlo, options
 from . import dispersions as disp
 from . import drops as drop_plans
-from . import montecarlo
 from . import scans as scanning
+from .output_files import OutputError, refuse_clashes, run_command, Sink
 from .. import cli
-from ..physics import batch, table1
+from ..physics.scenario import DEFAULT_RELEASE_ALTITUDE_M, Scenario
 from ..physics.units import FT
 
 REFINEMENTS = 3
@@ -39,7 +39,8 @@ T_END = 300.0
 
 
 def _losses(configs, dt, t_end, workers):
-    result = batch.run(configs, dt, t_end=t_end, workers=workers)
+    result = scanning.run_scan(cluster.Runner(workers), scanning.ScanPlan(configs, dt, t_end),
+                               name='optimize')
     loss = result.altitude_loss
     return np.where(np.isnan(loss), np.inf, loss), result
 
@@ -171,10 +172,6 @@ def score(chunk, statistic):
     return float(np.percentile(values, q, method='inverted_cdf'))
 
 
-_SHARED = None
-"""What forked workers inherit: the drops of a robust evaluation."""
-
-
 def check_dispersions(dispersions):
     """
     Refuse a dispersion that would replace the candidates' t_f or l instead of scattering it.
@@ -189,14 +186,14 @@ def check_dispersions(dispersions):
                 'normal or a relative (%) dispersion of it')
 
 
-def _fly_slice(bounds):
-    lo, hi = bounds
-    return montecarlo.fly(_SHARED[lo:hi])
+def fly_items(items, lo, hi):
+    """Draw and fly the drops ``items[lo:hi]`` (``(plan, drop)`` pairs); a chunk task."""
+    return montecarlo.fly(items[lo:hi])
 
 
 def robust(base, t_range, t_step, *, dispersions, samples, seed=0, statistic='p95_z_eq',
-           release_altitude=457.2, l_range=None, l_step=None, dt=0.01, workers=1,
-           refinements=ROBUST_REFINEMENTS, fine_points=ROBUST_FINE_POINTS):
+           release_altitude=DEFAULT_RELEASE_ALTITUDE_M, l_range=None, l_step=None, dt=0.01,
+           workers=1, refinements=ROBUST_REFINEMENTS, fine_points=ROBUST_FINE_POINTS):
     """
     Find the t_f (and l) that minimise ``statistic`` over ``samples`` dispersed drops.
 
@@ -218,6 +215,7 @@ def robust(base, t_range, t_step, *, dispersions, samples, seed=0, statistic='p9
     l_values = ([base.line_length] if l_range is None
                 else cli.inclusive_range(l_range[0], l_range[1], l_step, MAX_COARSE))
     t_end = drop_plans.fall_bound(base, release_altitude)
+    scene = Scenario(release_altitude=release_altitude)
     plans = {}
 
     def plan(length, t):
@@ -225,33 +223,21 @@ def robust(base, t_range, t_step, *, dispersions, samples, seed=0, statistic='p9
         if key not in plans:
             config = dataclasses.replace(base, line_length=length, filling_time=t)
             p = montecarlo.Plan(config=config, dispersions=tuple(dispersions), n=samples,
-                                seed=seed, release_altitude=release_altitude, dt=dt,
-                                t_end=t_end, flight=dict(scanning.FLIGHT_DEFAULTS))
+                                seed=seed, dt=dt, t_end=t_end, scenario=scene)
             montecarlo.check(p)
             plans[key] = p
         return plans[key]
 
+    runner = cluster.Runner(workers)
+
     def evaluate(pairs):
-        global _SHARED
+        # Every candidate's drops, in chunks of the runner's rule; a candidate's drops may fall
+        # in two chunks, whose arrays are joined before it is scored.
         items = [(plan(length, t), i) for length, t in pairs for i in range(samples)]
-        size = -(-len(items) // max(1, workers))
-        bounds = [(lo, min(lo + size, len(items))) for lo in range(0, len(items), size)]
-        if workers > 1 and len(bounds) > 1:
-            _SHARED = items
-            try:
-                with multiprocessing.get_context('fork').Pool(len(bounds)) as pool:
-                    parts = pool.map(_fly_slice, bounds)
-            finally:
-                _SHARED = None
-        else:
-            parts = [montecarlo.fly(items[lo:hi]) for lo, hi in bounds]
-        out = []
-        for c in range(len(pairs)):
-            lo, hi = c * samples, (c + 1) * samples
-            part = next(p for p, (a, b) in zip(parts, bounds) if a <= lo < b)
-            offset = next(a for a, b in bounds if a <= lo < b)
-            out.append(score(_slice(part, lo - offset, hi - offset), statistic))
-        return out
+        bounds = runner.bounds(len(items), montecarlo.WIDEST_CHUNK)
+        whole = _joined(list(runner.chunks(fly_items, items, bounds, 'optimize')))
+        return [score(_slice(whole, c * samples, (c + 1) * samples), statistic)
+                for c in range(len(pairs))]
 
     coarse_pairs = [(length, t) for length in l_values for t in t_values]
     coarse = evaluate(coarse_pairs)
@@ -293,12 +279,18 @@ def robust(base, t_range, t_step, *, dispersions, samples, seed=0, statistic='p9
     }
 
 
+def _joined(chunks):
+    """Return the arrays :func:`score` reads of consecutive chunks, joined."""
+    return types.SimpleNamespace(**{name: np.concatenate([getattr(c, name) for c in chunks])
+                                    for name in _SCORED})
+
+
+_SCORED = ('status', 'altitude_loss', 'peak_tension', 'east', 'north')
+
+
 def _slice(chunk, lo, hi):
     """Return the drops ``lo`` to ``hi - 1`` of a chunk (only the arrays :func:`score` reads)."""
-    return types.SimpleNamespace(
-        status=chunk.status[lo:hi], altitude_loss=chunk.altitude_loss[lo:hi],
-        peak_tension=chunk.peak_tension[lo:hi], east=chunk.east[lo:hi],
-        north=chunk.north[lo:hi])
+    return types.SimpleNamespace(**{name: getattr(chunk, name)[lo:hi] for name in _SCORED})
 
 
 def format_robust(label, report):
@@ -375,8 +367,7 @@ def build_parser():
     parser = cli.Parser(
         prog='optimize',
         description='The opening time of least altitude loss to equilibrium (scan, then refine).')
-    parser.add_argument('--case', type=cli.integer_in(min(table1.CASES), max(table1.CASES)),
-                        default=None, help='Table I case (default 11)')
+    options.add_cases(parser, one=True, default=11, old='--case')
     parser.add_argument('--params-file', metavar='PATH',
                         help='start from a ROS params file of sim_node or a YAML of SI fields')
     parser.add_argument('--t-f', type=cli.bounds, default=[1.0, 30.0],
@@ -403,28 +394,29 @@ def build_parser():
                               help='dispersed drops per candidate (default 100)')
     robust_group.add_argument('--seed', type=cli.integer_in(0, 2**63 - 1), default=0,
                               help='master seed of the drops (default 0)')
-    robust_group.add_argument('--release-altitude', type=cli.bounded_float(0.0, 1e5, 'm'),
-                              default=457.2, metavar='M',
-                              help='release height of the drops, m (default 457.2)')
+    options.add_release_altitude(robust_group, default=DEFAULT_RELEASE_ALTITUDE_M,
+                                 text='release height of the drops, m')
     return parser
 
 
 def main(argv=None):
-    """Run the command line; return the exit status."""
+    """
+    Run the command line; return the exit status.
+
+    0: done; 1: no optimum, or ``--json`` could not be written; 2: bad arguments; 130, 143:
+    stopped by SIGINT, SIGTERM. ``--json`` is whole or absent (:mod:`.output_files`).
+    """
+    return run_command('optimize', _main, argv)
+
+
+def _main(argv, files):
     parser = build_parser()
     args = parser.parse_args(argv)
-    if args.case is not None and args.params_file:
-        parser.error('--case and --params-file exclude each other: give one')
-    if args.params_file:
-        try:
-            case, base = scanning.base_from_params(args.params_file)
-        except scanning.ScanError as error:
-            parser.error(f'--params-file: {error}')
-        label = f'{args.params_file}' + (f' (case {case})' if case else '')
-    else:
-        number = 11 if args.case is None else args.case
-        base = table1.case(number)
-        label = f'case {number}'
+    refuse_clashes(parser, [('--params-file', args.params_file),
+                            ('--dispersions', args.dispersions)], [('--json', args.json)])
+    case, base = options.base_configuration(parser, args, default=11)
+    label = (f'case {case}' if not args.params_file
+             else f'{args.params_file}' + (f' (case {case})' if case else ''))
     l_range = l_step = None
     if args.line_length:
         l_range = (args.line_length[0] * FT, args.line_length[1] * FT)
@@ -465,9 +457,9 @@ def main(argv=None):
     stream = None
     if args.json:
         try:
-            stream = open(args.json, 'w')
-        except OSError as error:
-            parser.error(f'--json: cannot write {args.json!r}: {error.strerror or error}')
+            stream = Sink(files, '--json', args.json)
+        except OutputError as error:
+            parser.error(str(error))
     try:
         if dispersions is not None:
             report = robust(base, tuple(args.t_f), args.step, dispersions=dispersions,
@@ -481,13 +473,13 @@ def main(argv=None):
             print(format_report(label, report))
         if stream:
             json.dump(report, stream, indent=1)
-            stream.close()
+            files.commit()
     except (ValueError, scanning.ScanError) as error:
-        print(f'optimize: error: {error}', file=sys.stderr)
-        return 1
-    except OSError as error:
-        print(f'optimize: error: --json: cannot write {args.json!r}: {error.strerror or error}',
+        print(f'optimize: error: {error}' + (' (no output written)' if stream else ''),
               file=sys.stderr)
+        return 1
+    except OutputError as error:
+        print(f'optimize: error: {error}: no output written', file=sys.stderr)
         return 1
     return 0
 
