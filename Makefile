@@ -78,7 +78,7 @@ install: $(INSTALL_STAMP)
 	@rmdir build 2>/dev/null || true
 	@# The flight kernel compiles once per installation, here (numba's cache), not in a node;
 	@# -P: the installed package, not this source tree.
-	$(BIN)/python -P -c 'from para2body_ros.physics import kernel; kernel.main()'
+	$(BIN)/python -P -c 'from para2body_ros.physics import engine; engine.main()'
 
 # The main job: sim_node on the default drop (config/sim_node.yaml, real time), recorded to
 # runs/<run>/; it exits by itself when the cargo lands (about a minute).

@@ -229,8 +229,8 @@ def main():
     with tempfile.TemporaryDirectory() as directory:
         old = extract(args.baseline, directory)
         new = REPO
-        run(new, 'import json; from para2body_ros.physics import kernel; '
-                 'print(json.dumps(kernel.warm_up()))')
+        run(new, 'import json; from para2body_ros.physics import engine; '
+                 'print(json.dumps(engine.warm_up()))')
         if 'kernel' in parts:
             figures = run(new, KERNEL % {'drops': 200, 'repeats': args.repeats})
             print('kernel, CPU time per drop-step of the M-drop loop (case 1 from 457.2 m, '

@@ -104,11 +104,6 @@ def test_one_command_line_helper_module():
     assert not {'para2body_ros.ros.command_line', 'para2body_ros.paths'} & names
 
 
-# The engines' own pools (physics/batch.py, physics/spatial_batch.py) go with the old engines
-# (issue 19, "one flight kernel"); the studies no longer call them with workers.
-_ENGINE_POOLS = {'physics/batch.py', 'physics/spatial_batch.py'}
-
-
 def test_one_module_splits_work_over_processes():
     """Only studies/cluster.py forks workers or keeps a module-level hand-over (``global``)."""
     found = set()
@@ -123,7 +118,7 @@ def test_one_module_splits_work_over_processes():
             if any(n.split('.')[0] in ('multiprocessing', 'concurrent') for n in names) \
                     or isinstance(node, ast.Global):
                 found.add(path.relative_to(PACKAGE_DIR).as_posix())
-    assert found - _ENGINE_POOLS == {'studies/cluster.py'}, sorted(found)
+    assert found == {'studies/cluster.py'}, sorted(found)
 
 
 def test_sim_node_is_the_wiring_and_no_room_of_ros_is_large():

@@ -10,9 +10,12 @@ time, the largest theta up to equilibrium, the approach class) and the state at 
 step nearest a probe time. A case's numbers do not depend on the other cases of the batch, nor
 on the workers (``test/test_batch.py``); they equal the single-case core's.
 
-``workers > 1`` splits the cases over forked processes (:func:`.engine.fan_out`).
+Chunks of cases run where a :class:`~para2body_ros.studies.cluster.Runner` puts them (the one
+fan-out of the package: ``workers`` forked processes, or Dask), by its one chunk rule
+(:func:`run_on`); ``workers > 1`` in :func:`run` is such a Runner.
 """
 
+import dataclasses
 from dataclasses import dataclass
 import math
 
@@ -23,9 +26,14 @@ from . import state as layout
 from .errors import SimulationError
 from .simulator import Simulator
 from .summary import CLASSES
+from ..studies import cluster
 
 DEFAULT_T_END = 300.0
 """Give up on equilibrium after this many seconds unless told otherwise."""
+
+WIDEST = 2000
+"""Cases per chunk at most by default (:func:`.cluster.chunk_size`): wide arrays for the
+kernel's loop, a few chunks per worker."""
 
 STATUSES = ('equilibrium', 't_end', 'failed')
 """How a case ended: equilibrium reached, ``t_end`` reached without it, or a failed step."""
@@ -189,6 +197,17 @@ def failures(flights, from_kernel):
     return out
 
 
+@dataclass(frozen=True)
+class Plan:
+    """What every chunk of a batch shares (forked workers inherit it, Dask sends it once)."""
+
+    configs: list
+    dt: float
+    t_end: float = DEFAULT_T_END
+    t_min: object = None
+    probe_time: object = None
+
+
 def run(configs, dt, *, t_end=DEFAULT_T_END, t_min=None, probe_time=None, workers=1,
         progress=None):
     """
@@ -199,22 +218,50 @@ def run(configs, dt, *, t_end=DEFAULT_T_END, t_min=None, probe_time=None, worker
     :param t_end: the latest time, in s (as :meth:`.simulator.Simulator.run`).
     :param t_min: do not stop a case on equilibrium before this time, in s.
     :param probe_time: also keep the state at the recorded step nearest this time, in s.
-    :param workers: processes to use (``0``: one per CPU).
+    :param workers: processes to use (``0``: one per CPU), through a
+        :class:`~para2body_ros.studies.cluster.Runner` (:func:`run_on`).
     :param progress: ``progress(done, total)``, called as chunks of cases finish.
     :returns: a :class:`BatchResult`.
     """
-    configs, n_steps = check_run(configs, dt, t_end)
-    args = (dt, t_end, n_steps, t_min, probe_time)
-    # Interleave the cases over the chunks so that each gets a mix of short and long runs.
-    chunks = engine.chunks_for(len(configs), workers)
-    order = [np.arange(k, len(configs), len(chunks)) for k in range(len(chunks))]
-    parts = engine.fan_out(_run_chunk, [([configs[i] for i in o], args) for o in order],
-                           workers, progress, [len(o) for o in order])
-    return parts[0] if len(parts) == 1 else BatchResult.merge(parts, order, configs)
+    configs, _ = check_run(configs, dt, t_end)
+    with cluster.Runner(workers) as runner:
+        return run_on(runner, Plan(configs, dt, t_end, t_min, probe_time), progress=progress)
 
 
-def _run_chunk(task):
-    configs, (dt, t_end, n_steps, t_min, probe_time) = task
+def run_on(runner, plan, chunk_size=None, progress=None, name='batch', widest=WIDEST):
+    """
+    Return the :class:`BatchResult` of a :class:`Plan`, its chunks run by ``runner``.
+
+    Chunks of :meth:`.cluster.Runner.chunk_size` cases (``chunk_size`` when given, else at most
+    ``widest``), each taking every k-th case (:func:`.cluster.interleaved`: a grid sorted by a
+    field spreads its long runs over the chunks), merged back into the plan's order. A case's
+    numbers do not depend on the others of its chunk, so any runner and chunking gives the same
+    numbers bit for bit.
+
+    :param runner: an entered :class:`~para2body_ros.studies.cluster.Runner`.
+    :param progress: ``progress(done, total)``, called as the chunks finish.
+    :raises cluster.DaskError: when the scheduler is lost.
+    """
+    configs, _ = check_run(plan.configs, plan.dt, plan.t_end)
+    n = len(configs)
+    order, bounds = cluster.interleaved(n, runner.chunk_size(n, widest, chunk_size))
+    shared = dataclasses.replace(plan, configs=[configs[k] for k in order])
+    parts, done = [], 0
+    for (lo, hi), part in zip(bounds, runner.chunks(run_chunk, shared, bounds, name)):
+        parts.append(part)
+        done += hi - lo
+        if progress:
+            progress(done, n)
+    if len(parts) == 1:
+        return parts[0]
+    return BatchResult.merge(parts, [np.asarray(order[lo:hi]) for lo, hi in bounds], configs)
+
+
+def run_chunk(plan, lo, hi):
+    """Run cases ``lo`` to ``hi - 1`` of a :class:`Plan`; return their :class:`BatchResult`."""
+    configs = plan.configs[lo:hi]
+    dt, t_end, t_min, probe_time = plan.dt, plan.t_end, plan.t_min, plan.probe_time
+    n_steps = step_count(t_end, dt)
     probe = -1 if probe_time is None else nearest_step(probe_time, dt, n_steps)
     rows = np.array([engine.parameters(c) for c in configs])
     flights = engine.fly(rows, np.zeros(len(configs), dtype=np.int64), None, dt, n_steps,

@@ -12,9 +12,7 @@ own inputs, so any grouping or split of the drops gives the same numbers bit for
 
 from dataclasses import dataclass
 import math
-import multiprocessing
-import numbers
-import os
+import time
 
 import numpy as np
 
@@ -300,7 +298,7 @@ def fly(rows, cut_steps, winds, dt, n_steps, *, stop_on_equilibrium=False, t_min
     return Flights(out, counts, states, rows)
 
 
-def warm_up(config):
+def exercise(config):
     """Run every entry point of the kernel once on tiny inputs (compiles or loads them)."""
     from .wind import ConstantWind, DrydenTurbulence, ProfileWind
     wind = (ProfileWind([(0.0, 1.0, 2.0), (100.0, 3.0, 4.0)]) + ConstantWind(1.0, 0.0)
@@ -315,56 +313,43 @@ def warm_up(config):
     kernel.classify_history(np.zeros(3), 0.1)
 
 
-def workers_of(workers):
-    """Return the processes ``workers`` asks for (``0``: one per CPU)."""
-    if not (isinstance(workers, numbers.Integral) and workers >= 0):
-        raise ValueError(f'workers = {workers!r} is out of range: accepted an integer >= 0 '
-                         '(0: one per CPU)')
-    return (os.cpu_count() or 1) if workers == 0 else int(workers)
-
-
-def chunks_for(n, workers):
-    """Return the chunks (``range``) that ``n`` drops split into for ``workers`` processes."""
-    return range(max(1, min(workers_of(workers), n)))
-
-
-_TASKS = None
-"""What forked workers inherit: the function and the tasks of :func:`fan_out`."""
-
-
-def _call(index):
-    function, tasks = _TASKS
-    return function(tasks[index])
-
-
-def fan_out(function, tasks, workers=1, progress=None, sizes=None):
+def warm_up():
     """
-    Return ``[function(task) for task in tasks]``, on ``workers`` forked processes.
+    Compile (or load from numba's cache) every entry point of the kernel; say which it was.
 
-    Fork, so that a worker does not start a new interpreter, and inherits the compiled kernel
-    and the tasks. ``progress(done, total)`` is called as tasks finish, counting ``sizes``
-    (drops per task; default 1 each).
+    ``make install`` calls this (:func:`main`), so that a node or a study never waits for the
+    compiler.
+
+    :returns: ``{'warm': whether everything came from the cache, 'seconds': the time taken,
+        'cache': where numba keeps the cache}``.
     """
-    global _TASKS
-    sizes = [1] * len(tasks) if sizes is None else list(sizes)
-    total = sum(sizes)
-    workers = max(1, min(workers_of(workers), len(tasks)))
-    out, done = [], 0
-    if workers == 1:
-        results = map(function, tasks)
-    else:
-        _TASKS = (function, tasks)
-        pool = multiprocessing.get_context('fork').Pool(workers)
-        results = pool.imap(_call, range(len(tasks)))
-    try:
-        for result, size in zip(results, sizes):
-            out.append(result)
-            done += size
-            if progress:
-                progress(done, total)
-    finally:
-        if workers > 1:
-            pool.close()
-            pool.join()
-            _TASKS = None
-    return out
+    from . import table1
+    start = time.perf_counter()
+    exercise(table1.case(1))
+    dispatchers = (kernel.advance, kernel.release_drop, kernel.fly, kernel.aircraft_path,
+                   kernel.classify_history)
+    misses = sum(sum(d.stats.cache_misses.values()) for d in dispatchers)
+    cache = next((d.stats.cache_path for d in dispatchers if d.stats.cache_path), None)
+    return {'warm': misses == 0, 'seconds': time.perf_counter() - start, 'cache': cache}
+
+
+def cold_start_note():
+    """
+    Warm the kernel up (:func:`warm_up`); return a one-line note if it had to compile.
+
+    For a node's log at start: ``None`` when everything came from numba's cache (the usual
+    case after ``make install``), else how long the compile took and where its cache is kept.
+    """
+    info = warm_up()
+    if info['warm']:
+        return None
+    where = info['cache'] or 'nowhere (no writable cache directory: compiled in each process)'
+    return (f"flight kernel compiled in {info['seconds']:.1f} s: numba's cache was cold "
+            f'(kept in {where}; later starts load it)')
+
+
+def main():
+    """Warm the kernel up and say how (``make install`` runs this)."""
+    info = warm_up()
+    how = 'loaded from' if info['warm'] else 'compiled into'
+    print(f"flight kernel {how} numba's cache in {info['seconds']:.1f} s ({info['cache']})")

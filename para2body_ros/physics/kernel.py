@@ -24,14 +24,14 @@ scans, ``--to-ground``, ``carp``, ``optimize``, ``montecarlo``, through :mod:`.e
   Dryden gust history sampled at the drop's own time offset; any further term in a list) and
   the US Standard Atmosphere 1976. No Python is called from inside the kernel.
 
-The kernel compiles once per installation (``make install`` calls :func:`warm_up`); where the
+The kernel compiles once per installation (``make install`` calls :func:`.engine.warm_up`); where
+the
 package directory is not writable numba keeps the cache in its user cache directory
 (``NUMBA_CACHE_DIR`` or ``~/.cache/numba``), and where nothing is writable the kernel compiles
 in each process.
 """
 
 import math
-import time
 import warnings
 
 import numba
@@ -1051,43 +1051,3 @@ def aircraft_path(P, kinds, starts, values, hints, t_start, y, n0, n1, grid_step
     rate = np.empty(3)
     derivatives(SYSTEM_AIRCRAFT, P, kinds, starts, values, hints, position, t_end, none, rate)
     return position, rate
-
-
-def warm_up():
-    """
-    Compile (or load from numba's cache) every entry point of the kernel; say which it was.
-
-    ``make install`` calls this, so that a node or a study never waits for the compiler.
-
-    :returns: ``{'warm': whether everything came from the cache, 'seconds': the time taken,
-        'cache': where numba keeps the cache}``.
-    """
-    start = time.perf_counter()
-    from . import engine, table1
-    engine.warm_up(table1.case(1))
-    dispatchers = (advance, release_drop, fly, aircraft_path, classify_history)
-    misses = sum(sum(d.stats.cache_misses.values()) for d in dispatchers)
-    cache = next((d.stats.cache_path for d in dispatchers if d.stats.cache_path), None)
-    return {'warm': misses == 0, 'seconds': time.perf_counter() - start, 'cache': cache}
-
-
-def cold_start_note():
-    """
-    Warm the kernel up (:func:`warm_up`); return a one-line note if it had to compile.
-
-    For a node's log at start: ``None`` when everything came from numba's cache (the usual
-    case after ``make install``), else how long the compile took and where its cache is kept.
-    """
-    info = warm_up()
-    if info['warm']:
-        return None
-    where = info['cache'] or 'nowhere (no writable cache directory: compiled in each process)'
-    return (f"flight kernel compiled in {info['seconds']:.1f} s: numba's cache was cold "
-            f'(kept in {where}; later starts load it)')
-
-
-def main():
-    """Warm the kernel up and say how (``make install`` runs this)."""
-    info = warm_up()
-    how = 'loaded from' if info['warm'] else 'compiled into'
-    print(f"flight kernel {how} numba's cache in {info['seconds']:.1f} s ({info['cache']})")

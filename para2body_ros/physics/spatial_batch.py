@@ -22,9 +22,10 @@ import numpy as np
 
 from . import engine
 from . import state as layout
-from .batch import blank_failed, check_run, Outcomes, outcomes
+from .batch import blank_failed, check_run, Outcomes, outcomes, WIDEST
 from .spatial import Touchdown
 from .wind_ensemble import WindEnsemble
+from ..studies import cluster
 
 DEFAULT_T_END = 3600.0
 """Give up on ground contact after this many seconds unless told otherwise."""
@@ -165,9 +166,10 @@ def run(configs, dt, *, headings=0.0, release_altitudes=457.2, aircraft_starts=(
         core applies a command at a step boundary. The reefed canopy holds its area until then.
     :param t_end: give up on a case still in the air at this time, in s.
     :param chunk_size: run the cases in consecutive chunks of at most this many (memory);
-        ``None``: all at once (one chunk per worker). The results do not depend on it.
-    :param workers: processes to run the chunks on (``0``: one per CPU), forked
-        (:func:`.engine.fan_out`). The results do not depend on it.
+        ``None``: the one chunk rule (:func:`.cluster.chunk_size`, at most
+        :data:`.batch.WIDEST`). The results do not depend on it.
+    :param workers: processes to run the chunks on (``0``: one per CPU), forked by a
+        :class:`~para2body_ros.studies.cluster.Runner`. The results do not depend on it.
     :returns: a :class:`SpatialBatchResult`.
     """
     configs, n_steps = check_run(configs, dt, t_end)
@@ -188,16 +190,13 @@ def run(configs, dt, *, headings=0.0, release_altitudes=457.2, aircraft_starts=(
         [_cut_steps(d, dt) for d in _per_case('cut_delays', cut_delays, n)]))
     for _, heading, altitude, start, target, _, _ in cases:
         _check_scene(heading, altitude, start, target)
-    workers = engine.workers_of(workers)
-    if chunk_size is None:
-        chunk_size = -(-n // max(1, min(workers, n)))
-    if not (isinstance(chunk_size, numbers.Integral) and chunk_size >= 1):
+    if not (chunk_size is None or isinstance(chunk_size, numbers.Integral) and chunk_size >= 1):
         raise ValueError(f'chunk_size = {chunk_size!r} is out of range: accepted an integer '
                          '>= 1 or None')
-    bounds = [(k, min(k + chunk_size, n)) for k in range(0, n, chunk_size)]
-    tasks = [(cases[lo:hi], (winds, np.arange(lo, hi)) if isinstance(winds, WindEnsemble)
-              else winds[lo:hi], dt, t_end, n_steps) for lo, hi in bounds]
-    parts = engine.fan_out(_run_chunk, tasks, workers)
+    plan = Plan(cases, winds, dt, t_end, n_steps)
+    with cluster.Runner(workers) as runner:
+        parts = list(runner.chunks(run_chunk, plan, runner.bounds(n, WIDEST, chunk_size),
+                                   'spatial_batch'))
     return parts[0] if len(parts) == 1 else SpatialBatchResult.merge(parts)
 
 
@@ -221,9 +220,22 @@ def _cut_steps(delay, dt):
     return round(delay / dt)
 
 
-def _run_chunk(task):
-    """Fly one chunk of cases on the kernel; return its :class:`SpatialBatchResult`."""
-    cases, winds, dt, t_end, n_steps = task
+@dataclass(frozen=True)
+class Plan:
+    """What every chunk of a :func:`run` shares: the checked cases, their winds, the step."""
+
+    cases: list
+    winds: object
+    dt: float
+    t_end: float
+    n_steps: int
+
+
+def run_chunk(plan, lo, hi):
+    """Fly cases ``lo`` to ``hi - 1`` of a :class:`Plan`; return a :class:`SpatialBatchResult`."""
+    winds = plan.winds
+    winds = (winds, np.arange(lo, hi)) if isinstance(winds, WindEnsemble) else winds[lo:hi]
+    cases, dt, t_end, n_steps = plan.cases[lo:hi], plan.dt, plan.t_end, plan.n_steps
     rows, flown = [], []
     for config, heading, altitude, start, _, atmosphere, _ in cases:
         if atmosphere is not None and getattr(atmosphere, 'uniform', False):

@@ -12,7 +12,7 @@ import sys
 
 from geometry_msgs.msg import PointStamped
 from para2body_ros import cli
-from para2body_ros.physics import InvalidConfigError, kernel
+from para2body_ros.physics import engine, InvalidConfigError
 from para2body_ros.recording import RecordingError
 from para2body_ros.ros import (
     diagnostics,
@@ -138,7 +138,7 @@ class SimNode(Node):
         self.create_timer(diagnostics.PERIOD_S, self._diagnostics.publish, clock=steady)
         self.create_timer(watch.PERIOD_S, self._files.check, clock=steady)
         steps.reschedule()
-        if (note := kernel.cold_start_note()) is not None:  # the flight kernel compiled now
+        if (note := engine.cold_start_note()) is not None:  # the flight kernel compiled now
             self.get_logger().info(note)
         runs.log_start(steps.paused)
 

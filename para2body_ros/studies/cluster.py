@@ -295,8 +295,17 @@ class Runner:
     """
 
     def __init__(self, workers=1, address=None, local_dask=False):
-        """Run on ``workers`` processes (``0``: one per CPU), or on Dask at ``address``/local."""
+        """
+        Run on ``workers`` processes (``0``: one per CPU), or on Dask at ``address``/local.
+
+        :raises ValueError: for a worker count that is not a whole number >= 0 (one line).
+        """
+        import numbers
         import os
+        if isinstance(workers, bool) or not (isinstance(workers, numbers.Integral)
+                                             and workers >= 0):
+            raise ValueError(f'workers = {workers!r} is out of range: accepted an integer >= 0 '
+                             '(0: one per CPU)')
         self.workers = (os.cpu_count() or 1) if workers == 0 else int(workers)
         self.address = address
         self.dask = bool(address) or local_dask

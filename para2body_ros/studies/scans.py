@@ -12,10 +12,9 @@ import math
 import os
 import tempfile
 
-from . import cluster
 from .. import cli, user_files
 from ..errors import Para2BodyError
-from ..physics import AirdropConfig, FIELDS, InvalidConfigError, table1
+from ..physics import AirdropConfig, batch, FIELDS, InvalidConfigError, table1
 from ..physics.config import FieldSpec
 from ..physics.scenario import DEFAULT as DEFAULT_SCENARIO
 from ..physics.scenario import MAX_TURBULENCE_SEED, QUANTITIES
@@ -486,56 +485,28 @@ def csv_row(obj, scans, columns=CSV_COLUMNS):
     return cells + ['' if obj[c] is None else obj[c] for c in columns]
 
 
-WIDEST_SCAN = 2000
+WIDEST_SCAN = batch.WIDEST
 """Configurations per chunk of a scan at most by default: wide arrays for the batch engine, a
 few chunks per worker."""
 
+ScanPlan = batch.Plan
+"""What every chunk of a scan on the batch engine shares (sent once to each worker)."""
 
-@dataclass(frozen=True)
-class ScanPlan:
-    """What every chunk of a scan on the batch engine shares (sent once to each worker)."""
-
-    configs: list
-    dt: float
-    t_end: float
-    t_min: object = None
-    probe_time: object = None
-
-
-def scan_chunk(plan, lo, hi):
-    """Run configurations ``lo`` to ``hi - 1`` of a :class:`ScanPlan` on the batch engine."""
-    from ..physics import batch
-    return batch.run(plan.configs[lo:hi], plan.dt, t_end=plan.t_end, t_min=plan.t_min,
-                     probe_time=plan.probe_time)
+scan_chunk = batch.run_chunk
+"""Run configurations ``lo`` to ``hi - 1`` of a :class:`ScanPlan` on the batch engine."""
 
 
 def run_scan(runner, plan, chunk_size=None, progress=None, name='scan'):
     """
     Return the :class:`~.physics.batch.BatchResult` of a scan, its chunks run by ``runner``.
 
-    Chunks of :meth:`.cluster.Runner.chunk_size` configurations (``chunk_size`` when given,
-    else at most :data:`WIDEST_SCAN`), each taking every k-th configuration
-    (:func:`.cluster.interleaved`: a grid sorted by a field spreads its long runs over the
-    chunks), merged back into the plan's order. Each configuration's numbers do not depend on
-    the others of its chunk, so any runner and chunking gives the same numbers bit for bit.
+    :func:`.physics.batch.run_on`: chunks of :meth:`.cluster.Runner.chunk_size` configurations
+    (``chunk_size`` when given, else at most :data:`WIDEST_SCAN`), each taking every k-th
+    configuration, merged back into the plan's order; any runner and chunking gives the same
+    numbers bit for bit.
 
     :param runner: an entered :class:`.cluster.Runner`.
     :param progress: ``progress(done, total)``, called as the chunks finish.
     :raises cluster.DaskError: when the scheduler is lost.
     """
-    import numpy as np
-
-    from ..physics import batch
-    n = len(plan.configs)
-    order, bounds = cluster.interleaved(n, runner.chunk_size(n, WIDEST_SCAN, chunk_size))
-    shared = dataclasses.replace(plan, configs=[plan.configs[k] for k in order])
-    parts, done = [], 0
-    for (lo, hi), part in zip(bounds, runner.chunks(scan_chunk, shared, bounds, name)):
-        parts.append(part)
-        done += hi - lo
-        if progress:
-            progress(done, n)
-    if len(parts) == 1:
-        return parts[0]
-    return batch.BatchResult.merge(parts, [np.asarray(order[lo:hi]) for lo, hi in bounds],
-                                   plan.configs)
+    return batch.run_on(runner, plan, chunk_size, progress, name, WIDEST_SCAN)

@@ -18,9 +18,12 @@ installed (``make install``), from the repository root::
 
     .venv/bin/python test/oracles/make_golden.py test/data/golden
 
-It imports the engines that the flight kernel replaced (``physics.batch``,
-``physics.spatial_batch``), so it runs only there; ``test/test_golden.py`` checks the kernel
-against what it wrote.
+It wrote the files with the engines that the flight kernel replaced; ``test/test_golden.py``
+computes the same figures with this module on today's package and checks them against what it
+wrote. Where the studies' API has changed since (a drop's scene is a
+:class:`~para2body_ros.physics.scenario.Scenario` since h-structure), its calls follow today's
+API for the same scenes: run on 78c5ff8 it needs the calls of that tree (``git show
+72c21e3:test/oracles/make_golden.py``).
 """
 
 import json
@@ -41,6 +44,7 @@ from para2body_ros.physics import (
     wind,
 )
 from para2body_ros.physics.carp import compute_carp
+from para2body_ros.physics.scenario import Scenario, WindSettings
 from para2body_ros.physics.summary import summarize
 from para2body_ros.studies import dispersions as disp
 from para2body_ros.studies import drops, scans
@@ -284,8 +288,8 @@ def to_ground_golden():
         flight.update(heading=0.4 * k, wind_east=-3.0 + k, wind_north=2.0 - 0.5 * k,
                       wind_shear_exponent=(0.0, 0.14, 0.3)[k % 3], turbulence_seed=k % 2)
         flights.append(flight)
-    plan = drops.DropPlan(dt=1e-2, release_altitude=457.2, target=(30.0, 10.0),
-                          turbulence='light')
+    scene = Scenario(release_altitude=457.2, target=(30.0, 10.0)).with_wind(turbulence='light')
+    plan = drops.DropPlan(dt=1e-2, scenario=scene)
     jobs = [(table1.case((1, 26, 44)[k % 3]), f) for k, f in enumerate(flights)]
     return {
         'flights': flights,
@@ -315,10 +319,11 @@ def montecarlo_plan(n, turbulence):
     texts = ('filling_time=normal:10%', 'wind_east=normal:1.5', 'wind_north=normal:1.5',
              'wind_speed_scale=normal:10%', 'release_delay_s=normal:0.5')
     config = table1.case(1)
+    scene = Scenario(release_altitude=457.2, target=(50.0, 20.0),
+                     wind=WindSettings(turbulence=turbulence))
     plan = mc.Plan(config=config, dispersions=tuple(disp.parse(t, len(rows)) for t in texts),
-                   n=n, seed=1, release_altitude=457.2, dt=1e-2,
-                   t_end=mc.drops.fall_bound(config, 457.2), flight=dict(scans.FLIGHT_DEFAULTS),
-                   profile_rows=rows, turbulence=turbulence, target=(50.0, 20.0))
+                   n=n, seed=1, dt=1e-2, t_end=mc.drops.fall_bound(config, 457.2),
+                   scenario=scene, profile_rows=rows)
     mc.check(plan)
     return plan
 
