@@ -9,6 +9,9 @@ from numba's cache, before anything is timed). Parts (``--parts``, default all):
 - ``kernel``: CPU time per drop-step of the kernel's M-drop loop (:func:`.engine.fly`) on
   case 1 from 457.2 m in still air, a 17-row profile, and the profile with light Dryden
   turbulence, and the floating-point work of one step (counted from the source).
+- ``flops``: the floating-point operations of one RK-Gill step of the equations, counted by
+  running the pure-Python reference step (``test/oracles``, which the compiled step equals
+  bit for bit, so it does the same operations) on a float type that counts them.
 - ``montecarlo``: N dispersed drops (default 10,000) of ``bench_montecarlo``'s scene (17-row
   veering profile, light turbulence, five dispersions) to the ground on two local workers at
   dt 10 ms and 50 ms, wall time, both trees (``montecarlo``'s chunks for two workers).
@@ -37,7 +40,7 @@ import textwrap
 
 REPO = Path(__file__).resolve().parents[1]
 DEFAULT_BASELINE = '78c5ff8'
-PARTS = ('kernel', 'montecarlo', 'sweep', 'scan', 'table', 'startup')
+PARTS = ('kernel', 'flops', 'montecarlo', 'sweep', 'scan', 'table', 'startup')
 
 
 def extract(commit, directory):
@@ -54,8 +57,13 @@ def extract(commit, directory):
 
 
 def run(tree, code, timeout=3600):
-    """Run ``code`` with ``tree`` first on the path in a fresh interpreter; return its JSON."""
-    env = dict(os.environ, PYTHONPATH=f'{tree}{os.pathsep}{REPO / "bench"}')
+    """
+    Run ``code`` in a fresh interpreter with ``tree`` and its ``bench/`` on the path.
+
+    Each tree brings its own helpers (``bench_montecarlo``'s scene, written to its own API).
+    :returns: the JSON of the last line it prints.
+    """
+    env = dict(os.environ, PYTHONPATH=f'{tree}{os.pathsep}{Path(tree) / "bench"}')
     result = subprocess.run([sys.executable, '-c', textwrap.dedent(code)], env=env,
                             capture_output=True, text=True, timeout=timeout,
                             cwd=tempfile.gettempdir())
@@ -112,6 +120,61 @@ for dt in (0.01, 0.05):
     out[repr(dt)] = {'seconds': seconds, 'landed': int(np.isfinite(fall).sum()),
                      'drop_steps': float(np.nansum(fall) / dt)}
 print(json.dumps(out))
+"""
+
+FLOPS = """
+import collections, json, math, sys
+sys.path.insert(0, %(test)r)
+from oracles import integrator
+from oracles import spatial as reference
+from para2body_ros.physics import canopy, table1
+count = collections.Counter()
+
+
+class Counted(float):
+    def _op(name):
+        def op(a, b):
+            count[name.strip('r')] += 1
+            return Counted(getattr(float, '__%%s__' %% name)(a, b))
+        return op
+    __add__, __radd__ = _op('add'), _op('radd')
+    __sub__, __rsub__ = _op('sub'), _op('rsub')
+    __mul__, __rmul__ = _op('mul'), _op('rmul')
+    __truediv__, __rtruediv__ = _op('truediv'), _op('rtruediv')
+
+    def __neg__(a):
+        count['neg'] += 1
+        return Counted(-float(a))
+
+
+class CountedMath:
+    def __getattr__(self, name):
+        return getattr(math, name)
+
+    def sqrt(self, x):
+        count['sqrt'] += 1
+        return Counted(math.sqrt(x))
+
+
+class StillAir:
+    def velocity(self, z, t):
+        return (0.0, 0.0, 0.0)
+
+
+reference.math = CountedMath()
+cfg = table1.case(1)
+c = reference.constants(cfg)
+area = cfg.full_open_area
+_, m_p, _ = canopy.canopy_mass(area, 0.0, cfg)
+p = (Counted(m_p), Counted(0.0), Counted(canopy.drag_area(area, cfg.canopy_drag_coefficient)))
+y = [Counted(v) for v in (0.0, 0.0, 400.0, 5.0, 0.0, -20.0, 0.5, 0.2,
+                          400.0 + cfg.line_length + 0.3, 5.0, 0.0, -20.0)]
+reference.derivatives(y, Counted(3.0), c, p, StillAir())
+one = dict(count)
+count.clear()
+integrator.rk_gill_step(lambda s, y: reference.derivatives(y, s, c, p, StillAir()),
+                        Counted(3.0), y, Counted(0.01))
+print(json.dumps({'evaluation': one, 'step': dict(count)}))
 """
 
 SWEEP = """
@@ -237,10 +300,22 @@ def main():
                   'dt 10 ms, 200 drops):')
             for name, us in figures.items():
                 print(f'  {name:28s} {us:6.3f} us')
-            print('  one step of a drop: 4 evaluations of the equations (each about 40 '
-                  'additions and multiplications, 6 divisions, 3 square roots), the stage '
-                  'states (4 x 12 multiply-adds), the canopy (2 powers, while it inflates), '
-                  'the events (a square root, an arctangent)')
+        if 'flops' in parts:
+            counts = run(new, FLOPS % {'test': str(REPO / 'test')})
+            for name, what in (('evaluation', 'one evaluation of the equations'),
+                               ('step', 'one RK-Gill step (4 evaluations and the stages)')):
+                k = counts[name]
+                arithmetic = k.get('add', 0) + k.get('sub', 0) + k.get('mul', 0)
+                print(f'floating-point work of {what}, still air, canopy open: '
+                      f"{arithmetic} additions and multiplications, {k.get('truediv', 0)} "
+                      f"divisions, {k.get('sqrt', 0)} square roots ({k.get('neg', 0)} sign "
+                      'changes)')
+            print('  the kernel adds per step, read from its source (kernel.substep, fly): '
+                  'the finite and divergence checks (22), the equilibrium band test (8), the '
+                  'tension (12 and a square root), theta and the approach test (8 and an '
+                  'arctangent), the times and the canopy look-ups (about 12): about 62 more; '
+                  'a wind adds its look-ups per body and stage; an event step adds the end '
+                  'derivatives and 48 bisections of the interpolant')
         if 'montecarlo' in parts:
             code = MONTECARLO % {'drops': args.drops}
             a, b = run(new, code), run(old, code)
