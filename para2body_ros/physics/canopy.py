@@ -83,6 +83,94 @@ def unclamped_reef_time(reefed_area, diameter, filling_time):
 
 
 @register_jitable
+def reef_tau(area, s0, filling_time):
+    """
+    Return the time on eq 1's curve of filling time ``filling_time`` at which it has ``area``.
+
+    t_f log_118.4((S / S0 - 0.002) / 0.0034), the D2 inversion (the same operations as
+    :func:`unclamped_reef_time`); NaN where S / S0 <= 0.002 (below the curve's asymptote).
+    """
+    fraction = area / s0
+    argument = (fraction - AREA_LAW_OFFSET) / AREA_LAW_GAIN
+    if argument <= 0.0:
+        return math.nan
+    return filling_time * math.log(argument) / _LN_BASE
+
+
+@register_jitable
+def eq1_area(t_since_cut, s0, filling_time, reef_time, opening, closed_end=False):
+    """
+    Return eq 1's area and rate ``t_since_cut`` after a cut, for an opening of ``opening`` s.
+
+    :func:`projected_area` with the opening given: eq 1's curve from its time ``reef_time`` on,
+    held after ``opening`` s (the opening to full open is t_f - t_r; a reefed stage's is
+    shorter, to the time its curve reaches the next stage's size).
+    """
+    t = _minimum(_maximum(t_since_cut, 0.0), opening)
+    power = AREA_LAW_BASE ** ((t + reef_time) / filling_time)
+    area = s0 * (AREA_LAW_OFFSET + AREA_LAW_GAIN * power)
+    before_open = t_since_cut <= opening if closed_end else t_since_cut < opening
+    inflating = (t_since_cut >= 0.0) * before_open
+    rate = inflating * (s0 * AREA_LAW_GAIN * _LN_BASE / filling_time) * power
+    return area, rate
+
+
+@register_jitable
+def power_area(t_since_cut, start_area, end_area, filling_time, exponent, closed_end=False):
+    """
+    Return the power law's area and rate ``t_since_cut`` after a cut (Knacke's form).
+
+    S = S_start + (S_end - S_start) (t / t_f)^e over 0 <= t <= t_f, then S_end held; before the
+    cut S_start with rate 0. e = 2 solid cloth, 1 ribbon, 0.5 reefed extended skirt. The rate
+    at t = 0 is infinite for e < 1 (the paper's momentum form does not use it).
+    """
+    t = _minimum(_maximum(t_since_cut, 0.0), filling_time)
+    x = t / filling_time
+    growth = end_area - start_area
+    area = start_area + growth * x ** exponent
+    before_open = t_since_cut <= filling_time if closed_end else t_since_cut < filling_time
+    if not (t_since_cut >= 0.0 and before_open):
+        return area, 0.0
+    if x == 0.0:
+        return area, (growth / filling_time if exponent == 1.0 else
+                      (math.inf if exponent < 1.0 else 0.0))
+    return area, growth * exponent * x ** (exponent - 1.0) / filling_time
+
+
+@register_jitable
+def fill_span(law, start_area, end_area, full_area, s0, filling_time):
+    """
+    Return ``(tau_0, duration)`` of an opening from ``start_area`` to ``end_area``.
+
+    ``law`` 0 is eq 1: tau_0 is the time on its curve of filling time t_f at the start area
+    (clamped at 0 where the curve cannot start there, D2), and the opening lasts until the
+    curve reaches the end area (t_f itself when that is the full-open area, so that one stage
+    is the report's t_f - t_r exactly). ``law`` > 0 is the power law of that exponent: the
+    opening lasts t_f. A duration of 0: nothing to open.
+    """
+    if law > 0.0:
+        return 0.0, filling_time
+    tau = reef_tau(start_area, s0, filling_time)
+    if not tau >= 0.0:
+        tau = 0.0
+    if end_area >= full_area:
+        end = filling_time
+    else:
+        end = reef_tau(end_area, s0, filling_time)
+        if not end >= 0.0:
+            end = 0.0
+    return tau, _maximum(end - tau, 0.0)
+
+
+@register_jitable
+def fill_area(since, law, s0, filling_time, tau, duration, start_area, end_area, closed_end):
+    """Return ``(area, rate)`` of an opening (:func:`fill_span`) ``since`` s after its cut."""
+    if law > 0.0:
+        return power_area(since, start_area, end_area, duration, law, closed_end)
+    return eq1_area(since, s0, filling_time, tau, duration, closed_end)
+
+
+@register_jitable
 def projected_area(t_since_cut, s0, filling_time, reef_time, closed_end=False):
     """
     Return the projected area S_p and its rate dS_p/dt at ``t_since_cut`` after the reefing cut.
@@ -96,14 +184,8 @@ def projected_area(t_since_cut, s0, filling_time, reef_time, closed_end=False):
 
     :returns: ``(area, rate)`` in m^2 and m^2/s.
     """
-    opening = filling_time - reef_time
-    t = _minimum(_maximum(t_since_cut, 0.0), opening)
-    power = AREA_LAW_BASE ** ((t + reef_time) / filling_time)
-    area = s0 * (AREA_LAW_OFFSET + AREA_LAW_GAIN * power)
-    before_open = t_since_cut <= opening if closed_end else t_since_cut < opening
-    inflating = (t_since_cut >= 0.0) * before_open
-    rate = inflating * (s0 * AREA_LAW_GAIN * _LN_BASE / filling_time) * power
-    return area, rate
+    return eq1_area(t_since_cut, s0, filling_time, reef_time, filling_time - reef_time,
+                    closed_end)
 
 
 @register_jitable

@@ -14,7 +14,7 @@ import functools
 import math
 import numbers
 
-from . import canopy
+from . import canopy, reefing
 from .errors import InvalidConfigError
 from .units import FT, G_REPORT, LBF, LBF_PER_FT, RHO_REPORT
 
@@ -138,6 +138,7 @@ class AirdropConfig:
     equilibrium_band: float = math.radians(5.0)
     equilibrium_speed_factor: float = 1.05
     momentum_form: str = 'paper'
+    reefing_stages: tuple = ()
 
     def __post_init__(self):
         """Validate every field and the geometry they imply together."""
@@ -160,6 +161,10 @@ class AirdropConfig:
                 f'in [0, aircraft_speed = {self.aircraft_speed:g}) m/s, so that the cargo '
                 'leaves the aircraft moving forward')
         self._check_geometry()
+        stages = reefing.stages_from(self.reefing_stages)
+        object.__setattr__(self, 'reefing_stages', tuple(
+            stage.validate(f'reefing_stages[{i}]') for i, stage in enumerate(stages, 1)))
+        self.stages  # the sequence, checked together (cached)
 
     def _check_geometry(self):
         r_max = self.full_open_radius
@@ -225,6 +230,21 @@ class AirdropConfig:
         return cls(**values)
 
     # Derived quantities (D1-D3, and the report's S_De / V_e definitions).
+
+    @functools.cached_property
+    def stages(self):
+        """
+        Return the canopy's reefing stages as the kernel flies them (:class:`.reefing.Stage`).
+
+        Without ``reefing_stages``: one stage, the report's (the reefing line's size, the
+        filling time, eq 1, cut by command).
+        """
+        return reefing.resolve(self)
+
+    @functools.cached_property
+    def reefed_area(self):
+        """The projected area the canopy holds from release to its first disreef, in m^2."""
+        return reefing.reefed_area(self, self.stages)
 
     @property
     def nominal_radius(self):

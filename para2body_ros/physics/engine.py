@@ -91,6 +91,15 @@ def parameters(config, *, heading=0.0, start=(0.0, 0.0, 0.0), ground_z=-math.inf
     row[_P['profile']] = -1.0
     for name, value in values.items():
         row[_P[name]] = value
+    stages = c.stages
+    row[_P['stages']] = len(stages)
+    for name, field in (('stage_area', 'area'), ('stage_fill_time', 'fill_time'),
+                        ('stage_fill_constant', 'fill_constant'), ('stage_law', 'law'),
+                        ('stage_cutter', 'cut_delay')):
+        row[_P[name]:_P[name] + layout.MAX_STAGES] = math.nan
+        row[_P[name]:_P[name] + len(stages)] = [getattr(stage, field) for stage in stages]
+    row[_P['reefed_area']] = c.reefed_area
+    row[_P['full_area']] = c.full_open_area
     return row
 
 
@@ -154,9 +163,34 @@ class Flight:
             float, position))
 
     def cut(self, t):
-        """Cut the reefing line at ``t``."""
-        self.R[_R['cut']] = t
-        self.R[_R['open_at']] = t + self.P[_P['opening']]
+        """
+        Cut the next stage's reefing line at ``t`` (a ``reefing_cut`` command; :meth:`log`).
+
+        :returns: the stages cut (0: none was left; more than 1: later stages whose cutters had
+            fired, skipped).
+        """
+        self.cover(t)
+        return int(kernel.cut_drop(self.P, self.R, *self.data, self.hints, float(t)))
+
+    @property
+    def stages_cut(self):
+        """Return how many stages have been disreefed."""
+        return int(self.R[_R['stage']])
+
+    def fills(self):
+        """
+        Return the openings started so far, in order: one dict each.
+
+        Keys: ``start`` (its cut, s), ``law`` (0: eq 1, else the exponent), ``filling_time``,
+        ``tau`` (eq 1's time at the start), ``duration``, ``from_area`` and ``to_area``
+        (m^2), ``target`` (the stage it opens to; N + 1: full open).
+        """
+        R = self.R
+        names = (('start', 'fill_start'), ('law', 'fill_law'), ('filling_time', 'fill_time'),
+                 ('tau', 'fill_tau'), ('duration', 'fill_duration'), ('from_area', 'fill_from'),
+                 ('to_area', 'fill_to'), ('target', 'fill_target'))
+        return [{key: float(R[_R[field] + f]) for key, field in names}
+                for f in range(int(R[_R['fills']]))]
 
     def advance(self, t_base, n0, dt, count, record=None):
         """
@@ -180,6 +214,11 @@ class Flight:
             out.append((int(R[_R['log_kind'] + k]), float(R[_R['log_t'] + k]),
                         R[at:at + N].tolist()))
         return out
+
+    def log_stages(self):
+        """Return the stage of each event of :meth:`log` (0: an event of no stage)."""
+        R = self.R
+        return [int(R[_R['log_stage'] + k]) for k in range(int(R[_R['log_count']]))]
 
     @property
     def failure(self):
@@ -256,6 +295,9 @@ class Flights:
 
     def __getattr__(self, name):
         """Return a figure (``peak_tension``) or a state (``landing_state``) of every drop."""
+        if name in layout.RESULT_SPANS:  # per stage: shape (M, MAX_STAGES [+ 1])
+            o = layout.RESULT[name]
+            return self.out[:, o:o + layout.RESULT_SPANS[name]]
         if name in layout.RESULT:
             return self.out[:, layout.RESULT[name]]
         if name in layout.COUNTS:

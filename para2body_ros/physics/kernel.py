@@ -66,6 +66,10 @@ P_S0, P_TF, P_TR, P_OPENING, P_RNOM, P_FLINE, P_CROWN, P_MU, P_CDP, P_CONSERVATI
     _P[k] for k in ('nominal_area', 'filling_time', 'reef_time', 'opening', 'nominal_radius',
                     'suspension_line_length', 'crown_ratio', 'added_mass_factor',
                     'canopy_drag_coefficient', 'conservative'))
+P_STAGES, P_STAGE_AREA, P_STAGE_TF, P_STAGE_N, P_STAGE_LAW, P_STAGE_CUTTER, P_REEFED_AREA, \
+    P_FULL_AREA = (_P[k] for k in (
+        'stages', 'stage_area', 'stage_fill_time', 'stage_fill_constant', 'stage_law',
+        'stage_cutter', 'reefed_area', 'full_area'))
 P_VEQ, P_BAND, P_TAN_BAND, P_LIMIT2, P_GROUND = (_P[k] for k in (
     'equilibrium_speed', 'equilibrium_band', 'tan_band', 'limit2', 'ground_z'))
 P_COS_H, P_SIN_H, P_AIRSPEED, P_SPEED, P_EX, P_EY, P_EZ, P_X0, P_Y0, P_Z0 = (_P[k] for k in (
@@ -80,23 +84,32 @@ P_PROFILE, P_CONSTANT, P_SHEAR, P_SHEAR_TERM, P_GUST, P_GUST_TERM, P_DRYDEN, P_D
 _R = layout.RECORD
 R_Y, R_CUT, R_OPEN_AT, R_OPENED, R_EQ, R_LANDED, R_FAILED = (_R[k] for k in (
     'y', 'cut', 'open_at', 'opened', 'equilibrium', 'landed', 'failed'))
-R_LAST_SINCE, R_LAST_CLOSED, R_LAST_MASS, R_LAST_RATE, R_LAST_DRAG = (_R[k] for k in (
-    'last_since', 'last_closed', 'last_mass', 'last_rate', 'last_drag'))
-R_LOG_N, R_LOG_KIND, R_LOG_T, R_LOG_Y, R_FAIL_T, R_FAIL_REASON, R_FAIL_Y = (_R[k] for k in (
-    'log_count', 'log_kind', 'log_t', 'log_y', 'fail_t', 'fail_reason', 'fail_y'))
+R_RELEASED_AT, R_STAGE, R_CUT_AT, R_FILLS, R_FILL_START, R_FILL_LAW, R_FILL_TF, R_FILL_TAU, \
+    R_FILL_DUR, R_FILL_FROM, R_FILL_TO, R_FILL_TARGET = (_R[k] for k in (
+        'released_at', 'stage', 'cut_at', 'fills', 'fill_start', 'fill_law', 'fill_time',
+        'fill_tau', 'fill_duration', 'fill_from', 'fill_to', 'fill_target'))
+R_LAST_FILL, R_LAST_SINCE, R_LAST_CLOSED, R_LAST_MASS, R_LAST_RATE, R_LAST_DRAG = (
+    _R[k] for k in ('last_fill', 'last_since', 'last_closed', 'last_mass', 'last_rate',
+                    'last_drag'))
+R_LOG_N, R_LOG_KIND, R_LOG_STAGE, R_LOG_T, R_LOG_Y, R_FAIL_T, R_FAIL_REASON, R_FAIL_Y = (
+    _R[k] for k in ('log_count', 'log_kind', 'log_stage', 'log_t', 'log_y', 'fail_t',
+                    'fail_reason', 'fail_y'))
 N = layout.STATE_SIZE
 LOG_SIZE = layout.LOG_SIZE
+MAX_STAGES = layout.MAX_STAGES
 _RES, _CNT, _ST = layout.RESULT, layout.COUNTS, layout.STATES
 O_T_FINAL, O_LANDING_T, O_EQ_T, O_PEAK, O_PEAK_T, O_CONTACT, O_THETA_MAX, O_T0, O_PROBE_T, \
-    O_FAIL_T, O_OPEN_T = (_RES[k] for k in (
+    O_FAIL_T, O_OPEN_T, O_STAGE_PEAK, O_STAGE_PEAK_T, O_DISREEF_T = (_RES[k] for k in (
         't_final', 'landing_t', 'equilibrium_t', 'peak_tension', 'peak_tension_t',
-        'contact_tension', 'theta_max', 'initial_tension', 'probe_t', 'fail_t', 'full_open_t'))
+        'contact_tension', 'theta_max', 'initial_tension', 'probe_t', 'fail_t', 'full_open_t',
+        'stage_peak_tension', 'stage_peak_tension_t', 'disreef_t'))
 C_STATUS, C_STEPS, C_PASSED_FAR, C_OSCILLATING, C_FAIL = (_CNT[k] for k in (
     'status', 'steps', 'passed_far', 'oscillating', 'fail_reason'))
 S_INITIAL, S_LANDING, S_EQ, S_FINAL, S_PROBE, S_FAIL = (_ST[k] for k in (
     'initial', 'landing', 'equilibrium', 'final', 'probe', 'fail'))
-EVENT_FULL_OPEN, EVENT_EQUILIBRIUM, EVENT_GROUND = (
-    layout.EVENT_FULL_OPEN, layout.EVENT_EQUILIBRIUM, layout.EVENT_GROUND)
+EVENT_FULL_OPEN, EVENT_EQUILIBRIUM, EVENT_GROUND, EVENT_DISREEF, EVENT_STAGE_OPEN = (
+    layout.EVENT_FULL_OPEN, layout.EVENT_EQUILIBRIUM, layout.EVENT_GROUND,
+    layout.EVENT_DISREEF, layout.EVENT_STAGE_OPEN)
 FAIL_NON_FINITE, FAIL_DIVERGING = layout.FAIL_NON_FINITE, layout.FAIL_DIVERGING
 STATUS_LANDED, STATUS_T_END, STATUS_FAILED, STATUS_EQUILIBRIUM = (
     layout.STATUS_LANDED, layout.STATUS_T_END, layout.STATUS_FAILED, layout.STATUS_EQUILIBRIUM)
@@ -491,31 +504,79 @@ def canopy_values(P, since, closed, rho):
         P[P_MU], P[P_CANOPY_MASS], P[P_CDP], P[P_CONSERVATIVE] != 0.0)
 
 
-@register_jitable(inline='always')
-def since_cut(P, R, t):
+@register_jitable
+def fill_of(R, t):
     """
-    Return the time since the reefing cut that eq 1 sees at ``t`` (-1: not cut yet).
+    Return the index of the opening in effect at ``t`` (-1: none yet, the reefed area).
 
-    From the full-open instant on, exactly the opening duration: t - t_cut can miss it by an
-    ulp either way, and eq 1 would then be inflating after full open, or (at the end of the
-    step that closes on it) lose its left-hand rate.
+    The openings are kept in the order of their cuts; the stepper asks at the time of the last
+    one or later (one comparison), a sample of the past searches back.
     """
-    cut = R[R_CUT]
-    if not cut <= t:  # not cut (NaN), or cut later
-        return -1.0
-    if t >= cut + P[P_OPENING]:
-        return P[P_OPENING]
-    return t - cut
+    f = int(R[R_FILLS]) - 1
+    while f >= 0 and not R[R_FILL_START + f] <= t:
+        f -= 1
+    return f
+
+
+@register_jitable(inline='always')
+def fill_since(R, f, t):
+    """
+    Return the time since opening ``f``'s cut that its law sees at ``t``.
+
+    From the opening's end on, exactly its duration: t - t_cut can miss it by an ulp either
+    way, and the law would then be inflating after its end, or (at the end of the step that
+    closes on it) lose its left-hand rate.
+    """
+    start = R[R_FILL_START + f]
+    duration = R[R_FILL_DUR + f]
+    if t >= start + duration:
+        return duration
+    return t - start
+
+
+@register_jitable
+def fill_canopy(P, R, f, since, closed, rho, with_rate):
+    """
+    Return the canopy of opening ``f`` ``since`` s after its cut, at density ``rho``.
+
+    ``f`` < 0: the reefed area held from release to the first disreef (rate 0). ``closed``:
+    the left-hand rate at the opening's end; ``with_rate``: compute dm_p/dt (else 0).
+    :returns: ``(area, area_rate, m_ia, m_p, dm_p_dt, drag_area)``, as
+    :func:`.canopy.canopy_state`.
+    """
+    if f < 0:
+        area, rate = P[P_REEFED_AREA], 0.0
+    else:
+        area, rate = canopy.fill_area(since, R[R_FILL_LAW + f], P[P_S0], R[R_FILL_TF + f],
+                                      R[R_FILL_TAU + f], R[R_FILL_DUR + f], R[R_FILL_FROM + f],
+                                      R[R_FILL_TO + f], closed)
+    m_ia, m_p, m_rate = canopy.included_mass(area, rate, P[P_RNOM], P[P_FLINE], P[P_CROWN],
+                                             rho, P[P_MU], P[P_CANOPY_MASS], with_rate)
+    return area, rate, m_ia, m_p, m_rate, canopy.drag_area(area, P[P_CDP])
+
+
+@register_jitable
+def canopy_at(P, R, t, rho):
+    """
+    Return the canopy at ``t`` of a drop's record (:func:`fill_canopy`), for samples.
+
+    The right-hand rate, and dm_p/dt in either momentum form.
+    """
+    f = fill_of(R, t)
+    return fill_canopy(P, R, f, fill_since(R, f, t) if f >= 0 else -1.0, False, rho, True)
 
 
 @register_jitable
 def stage_canopy(P, R, t, closed):
     """Return the canopy (m_p, dm_p/dt, (C_D S)_p) the step sees at ``t``; the last is kept."""
-    since = since_cut(P, R, t)
+    f = fill_of(R, t)
+    since = fill_since(R, f, t) if f >= 0 else -1.0
     flag = 1.0 if closed else 0.0
-    if since == R[R_LAST_SINCE] and flag == R[R_LAST_CLOSED]:
+    if f == R[R_LAST_FILL] and since == R[R_LAST_SINCE] and flag == R[R_LAST_CLOSED]:
         return R[R_LAST_MASS], R[R_LAST_RATE], R[R_LAST_DRAG]
-    _, _, _, m_p, rate, drag = canopy_values(P, since, closed, P[P_RHO])
+    _, _, _, m_p, rate, drag = fill_canopy(P, R, f, since, closed, P[P_RHO],
+                                           P[P_CONSERVATIVE] != 0.0)
+    R[R_LAST_FILL] = f
     R[R_LAST_SINCE] = since
     R[R_LAST_CLOSED] = flag
     R[R_LAST_MASS] = m_p
@@ -698,10 +759,11 @@ def locate(ground, P, kinds, starts, values, hints, t0, h, y0, f0, y1, f1, out):
 
 
 @register_jitable
-def log_event(R, kind, t, y):
-    """Append an event of ``kind`` at ``t`` with state ``y`` to the step's log."""
+def log_event(R, kind, t, y, stage=0):
+    """Append an event of ``kind`` (of ``stage``, 0: none) at ``t`` with state ``y`` to the log."""
     k = int(R[R_LOG_N])
     R[R_LOG_KIND + k] = kind
+    R[R_LOG_STAGE + k] = stage
     R[R_LOG_T + k] = t
     for i in range(N):
         R[R_LOG_Y + k * N + i] = y[i]
@@ -769,46 +831,159 @@ def substep(P, R, W, kinds, starts, values, hints, t0, t1, closing):
     return True
 
 
+# The stages: disreefs and the ends of openings, the breakpoints of the step.
+
 @register_jitable
-def full_open(R, t_open):
-    """Pass the full-open breakpoint: log it with the state as it is now."""
+def next_cutter(P, R):
+    """Return the time the next stage's cutter fires (inf: it has none; NaN: no stage left)."""
+    k = int(R[R_STAGE])
+    if k >= int(P[P_STAGES]):
+        return math.nan
+    return R[R_RELEASED_AT] + P[P_STAGE_CUTTER + k]
+
+
+@register_jitable
+def parachute_airspeed(P, kinds, starts, values, hints, t, y):
+    """Return the parachute's speed relative to the air at ``t`` in state ``y``, m/s."""
+    u, v, w = y[9], y[10], y[11]
+    if P[P_WINDY] != 0.0:
+        _, _, _, e, n, up = air(P, kinds, starts, values, hints, True, y[2], y[8], t)
+        u -= e
+        v -= n
+        w -= up
+    return math.sqrt(u * u + v * v + w * w)
+
+
+@register_jitable
+def disreef(P, R, kinds, starts, values, hints, t):
+    """
+    Cut the next stage's reefing line at ``t``, and every later one whose cutter has fired.
+
+    Logs a disreef event per stage cut. The canopy opens from its area now (the size it holds,
+    or where an opening under way has got to) towards the next stage's size (full open after
+    the last) by the law and filling time of the last stage cut; with a fill constant
+    t_f = n D0 / v, v the parachute's air-relative speed now. A canopy already at that size
+    holds. :returns: the stages cut (0: none was left).
+    """
+    n = int(P[P_STAGES])
+    first = int(R[R_STAGE])
+    if first >= n:
+        return 0
+    k = first + 1
+    while k < n and P[P_STAGE_CUTTER + k] + R[R_RELEASED_AT] <= t + TIME_EPS:
+        k += 1
+    y = R[R_Y:R_Y + N]
+    for j in range(first, k):
+        R[R_CUT_AT + j] = t
+        log_event(R, EVENT_DISREEF, t, y, j + 1)
+    R[R_STAGE] = k
+    if R[R_CUT] != R[R_CUT]:
+        R[R_CUT] = t
+    full = P[P_FULL_AREA]
+    target = P[P_STAGE_AREA + k] if k < n else full
+    f = int(R[R_FILLS]) - 1
+    t_open = R[R_OPEN_AT]
+    if f >= 0 and t < t_open:  # an opening under way: from where it has got to
+        start, _, _, _, _, _ = fill_canopy(P, R, f, fill_since(R, f, t), False, P[P_RHO],
+                                           False)
+    elif f < 0:
+        start = P[P_STAGE_AREA]
+    else:  # held at the size the last opening reached
+        reached = int(R[R_FILL_TARGET + f])
+        start = P[P_STAGE_AREA + reached - 1] if reached <= n else full
+    if not target > start:
+        return k - first
+    law = P[P_STAGE_LAW + k - 1]
+    filling_time = P[P_STAGE_TF + k - 1]
+    if filling_time != filling_time:  # from the fill constant: t_f = n D0 / v
+        filling_time = P[P_STAGE_N + k - 1] * (2.0 * P[P_RNOM]) / parachute_airspeed(
+            P, kinds, starts, values, hints, t, y)
+        if not (0.0 < filling_time < math.inf):
+            return k - first
+    tau, duration = canopy.fill_span(law, start, target, full, P[P_S0], filling_time)
+    if not duration > TIME_EPS:
+        return k - first
+    g = f + 1
+    R[R_FILLS] = g + 1
+    R[R_FILL_START + g] = t
+    R[R_FILL_LAW + g] = law
+    R[R_FILL_TF + g] = filling_time
+    R[R_FILL_TAU + g] = tau
+    R[R_FILL_DUR + g] = duration
+    R[R_FILL_FROM + g] = start
+    R[R_FILL_TO + g] = target
+    R[R_FILL_TARGET + g] = k + 1
+    R[R_OPEN_AT] = t + duration
+    return k - first
+
+
+@register_jitable
+def opening_end(P, R, t_open):
+    """Pass the end of the opening under way: full open, or a reefed stage's size reached."""
+    f = int(R[R_FILLS]) - 1
     R[R_OPEN_AT] = math.nan
-    R[R_OPENED] = 1.0
-    log_event(R, EVENT_FULL_OPEN, t_open, R[R_Y:R_Y + N])
+    y = R[R_Y:R_Y + N]
+    if R[R_FILL_TO + f] >= P[P_FULL_AREA]:
+        R[R_OPENED] = 1.0
+        log_event(R, EVENT_FULL_OPEN, t_open, y, R[R_FILL_TARGET + f])
+    else:
+        log_event(R, EVENT_STAGE_OPEN, t_open, y, R[R_FILL_TARGET + f])
+
+
+@register_jitable
+def breakpoints(P, R, kinds, starts, values, hints, t):
+    """Pass every breakpoint due by ``t`` (the state is at ``t``): an opening's end, cutters."""
+    t_open = R[R_OPEN_AT]
+    if t_open <= t + TIME_EPS:
+        opening_end(P, R, t_open)
+    if next_cutter(P, R) <= t + TIME_EPS:
+        disreef(P, R, kinds, starts, values, hints, t)
 
 
 @register_jitable
 def step(P, R, W, kinds, starts, values, hints, t0, t1):
     """
-    Advance a released drop from ``t0`` to ``t1``, splitting the step at full open.
+    Advance a released drop from ``t0`` to ``t1``, split at every breakpoint inside.
 
-    The events go to the log in ``R`` in the order they happened. :returns: False if the step
-    failed (see :func:`substep`).
+    The breakpoints are the end of the opening under way (eq 1 or the power law has a kink
+    there; the substep that ends on it sees the law's left-hand rate) and the next cutter.
+    One within TIME_EPS of ``t1`` is passed at the step's end. The events go to the log in
+    ``R`` in the order they happened. :returns: False if the step failed (see
+    :func:`substep`).
     """
     R[R_LOG_N] = 0.0
-    t_open = R[R_OPEN_AT]
-    if t_open != t_open:  # no breakpoint ahead: reefed, or open
-        return substep(P, R, W, kinds, starts, values, hints, t0, t1, False)
-    if t0 + TIME_EPS < t_open < t1 - TIME_EPS:
-        if not substep(P, R, W, kinds, starts, values, hints, t0, t_open, True):
-            return False
-        full_open(R, t_open)
-        return substep(P, R, W, kinds, starts, values, hints, t_open, t1, False)
-    closing = t_open <= t1 + TIME_EPS
-    if not substep(P, R, W, kinds, starts, values, hints, t0, t1, closing):
-        return False
-    if closing:
-        full_open(R, t_open)
-    return True
+    t = t0
+    for _ in range(2 * MAX_STAGES + 2):
+        t_open = R[R_OPEN_AT]
+        t_next = math.inf if t_open != t_open else t_open
+        t_cut = next_cutter(P, R)
+        if t_cut < t_next:
+            t_next = t_cut
+        if not t_next <= t1 + TIME_EPS:  # nothing (more) in this step
+            break
+        if t + TIME_EPS < t_next < t1 - TIME_EPS:
+            if not substep(P, R, W, kinds, starts, values, hints, t, t_next,
+                           t_next == t_open):
+                return False
+            breakpoints(P, R, kinds, starts, values, hints, t_next)
+            t = t_next
+        elif t_next > t + TIME_EPS:  # at the step's end
+            if not substep(P, R, W, kinds, starts, values, hints, t, t1,
+                           t_open <= t1 + TIME_EPS):
+                return False
+            breakpoints(P, R, kinds, starts, values, hints, t1)
+            return True
+        else:  # at the start of what is left of the step
+            breakpoints(P, R, kinds, starts, values, hints, t)
+    return substep(P, R, W, kinds, starts, values, hints, t, t1, False)
 
 
 # Commands and figures.
 
 @register_jitable
-def cut(P, R, t):
-    """Cut the reefing line at ``t``: eq 1 runs from here, full open after t_f - t_r."""
-    R[R_CUT] = t
-    R[R_OPEN_AT] = t + P[P_OPENING]
+def command_cut(P, R, kinds, starts, values, hints, t):
+    """Take a ``reefing_cut`` command at ``t``: disreef the next stage (:func:`disreef`)."""
+    return disreef(P, R, kinds, starts, values, hints, t)
 
 
 @register_jitable
@@ -820,7 +995,10 @@ def initial_tension(P, rho):
     m_c a = -D_c - T_0 + m_c g sin(Phi_0), m_p a = -D_p,reef + T_0 + m'_p g sin(Phi_0).
     """
     speed = P[P_SPEED]
-    area, _, _, m_p, _, drag = canopy_values(P, 0.0, False, rho)
+    area = P[P_REEFED_AREA]  # the reefed canopy (D2), as the step sees it before a disreef
+    _, m_p, _ = canopy.included_mass(area, 0.0, P[P_RNOM], P[P_FLINE], P[P_CROWN], rho, P[P_MU],
+                                     P[P_CANOPY_MASS], False)
+    drag = canopy.drag_area(area, P[P_CDP])
     drag_c = 0.5 * rho * P[P_CDA] * speed**2
     drag_p = 0.5 * rho * drag * speed**2
     g_sin = P[P_G] * -P[P_EZ]  # g sin(Phi_0): direction_z is -sin(Phi_0)
@@ -855,6 +1033,13 @@ def release(P, R, kinds, starts, values, hints, t, x, y, z):
     R[R_OPENED] = R[R_EQ] = R[R_LANDED] = R[R_FAILED] = 0.0
     R[R_LAST_SINCE] = math.nan
     R[R_LOG_N] = 0.0
+    R[R_RELEASED_AT] = t
+    R[R_STAGE] = 0.0
+    R[R_FILLS] = 0.0
+    for j in range(MAX_STAGES):
+        R[R_CUT_AT + j] = math.nan
+    if next_cutter(P, R) <= t + TIME_EPS:  # a cutter of no delay: disreef at release
+        disreef(P, R, kinds, starts, values, hints, t)
 
 
 @register_jitable
@@ -929,18 +1114,29 @@ def release_drop(P, R, kinds, starts, values, hints, t, x, y, z):
 
 
 @_jit
+def cut_drop(P, R, kinds, starts, values, hints, t):
+    """Give one drop a ``reefing_cut`` command at ``t`` (:func:`command_cut`, for the API)."""
+    R[R_LOG_N] = 0.0
+    return command_cut(P, R, kinds, starts, values, hints, t)
+
+
+@_jit
 def fly(Ps, cut_steps, kinds, starts, values, dt, n_steps, stop_on_equilibrium, t_min,
         probe_step, out, counts, states):
     """
     Fly M drops, each released at t = 0 from its start and cut ``cut_steps`` steps later.
+
+    ``cut_steps[i]`` is the step at whose start drop i gets a ``reefing_cut`` command (-1:
+    none; its stages' cutters still fire).
 
     Drop i ends at ground contact, at equilibrium (``stop_on_equilibrium``, once t >= t_min),
     at ``n_steps`` steps or at a failed step. Its figures go to row i of ``out``
     (:data:`.state.RESULT`), ``counts`` (:data:`.state.COUNTS`) and ``states``
     (:data:`.state.STATES` by STATE_SIZE): the figures of merit over the step ends from the
     release on (peak tension without the step of ground contact, whose tension at contact is
-    kept apart; theta statistics up to equilibrium), the states at the events, at the end and
-    at step ``probe_step``. Each drop's numbers depend only on its own inputs.
+    kept apart; theta statistics up to equilibrium; the peak per stage, each step end counted
+    in the stage the canopy is in at its end), the states at the events, at the end and at step
+    ``probe_step``. Each drop's numbers depend only on its own inputs.
     """
     M = Ps.shape[0]
     R = np.empty(layout.RECORD_SIZE)
@@ -962,6 +1158,8 @@ def fly(Ps, cut_steps, kinds, starts, values, dt, n_steps, stop_on_equilibrium, 
         peak = tension(P, y)
         peak_t = 0.0
         o[O_T0] = peak
+        o[O_STAGE_PEAK + int(R[R_STAGE])] = peak
+        o[O_STAGE_PEAK_T + int(R[R_STAGE])] = 0.0
         theta_max = theta(P, y)
         passed_far = theta_max > _HALF_PI + band
         oscillating = False
@@ -974,7 +1172,7 @@ def fly(Ps, cut_steps, kinds, starts, values, dt, n_steps, stop_on_equilibrium, 
             t0 = 0.0 + n * dt
             t1 = 0.0 + (n + 1) * dt
             if n == cut_steps[d]:
-                cut(P, R, t0)
+                command_cut(P, R, kinds, starts, values, hints, t0)
             seeking = R[R_EQ] == 0.0
             if not step(P, R, W, kinds, starts, values, hints, t0, t1):
                 status = STATUS_FAILED
@@ -993,15 +1191,20 @@ def fly(Ps, cut_steps, kinds, starts, values, dt, n_steps, stop_on_equilibrium, 
                 elif kind == EVENT_GROUND:
                     o[O_LANDING_T] = R[R_LOG_T + k]
                     st[S_LANDING, :] = at
-                else:
+                elif kind == EVENT_FULL_OPEN:
                     o[O_OPEN_T] = R[R_LOG_T + k]
             landed = R[R_LANDED] != 0.0
             force = tension(P, y)
             if landed:
                 o[O_CONTACT] = force
-            elif force > peak:
-                peak = force
-                peak_t = t1
+            else:
+                if force > peak:
+                    peak = force
+                    peak_t = t1
+                s = int(R[R_STAGE])
+                if not force <= o[O_STAGE_PEAK + s]:  # also the stage's first sample (NaN)
+                    o[O_STAGE_PEAK + s] = force
+                    o[O_STAGE_PEAK_T + s] = t1
             # theta runs to equilibrium; the equilibrium step's own sample when not after it.
             if seeking and t1 <= t_eq:
                 value = theta(P, y)
@@ -1026,6 +1229,8 @@ def fly(Ps, cut_steps, kinds, starts, values, dt, n_steps, stop_on_equilibrium, 
         o[O_PEAK] = peak
         o[O_PEAK_T] = peak_t
         o[O_THETA_MAX] = theta_max
+        for j in range(MAX_STAGES):
+            o[O_DISREEF_T + j] = R[R_CUT_AT + j]
         st[S_FINAL, :] = y
 
 
@@ -1065,7 +1270,7 @@ def warm_up():
     start = time.perf_counter()
     from . import engine, table1
     engine.warm_up(table1.case(1))
-    dispatchers = (advance, release_drop, fly, aircraft_path, classify_history)
+    dispatchers = (advance, release_drop, cut_drop, fly, aircraft_path, classify_history)
     misses = sum(sum(d.stats.cache_misses.values()) for d in dispatchers)
     cache = next((d.stats.cache_path for d in dispatchers if d.stats.cache_path), None)
     return {'warm': misses == 0, 'seconds': time.perf_counter() - start, 'cache': cache}

@@ -41,7 +41,8 @@ STATE_NAMES = ('x_c', 'z_c', 'u_c', 'w_c', 'x_p', 'z_p', 'u_p', 'w_p')
 _PLANAR = np.array([0, 2, 3, 5, 6, 8, 9, 11])
 _SIGN = np.array([1.0, -1.0, 1.0, -1.0, 1.0, -1.0, 1.0, -1.0])
 _KIND = {layout.EVENT_FULL_OPEN: 'full_open', layout.EVENT_EQUILIBRIUM: 'equilibrium',
-         layout.EVENT_GROUND: 'ground'}
+         layout.EVENT_GROUND: 'ground', layout.EVENT_DISREEF: 'reefing_cut',
+         layout.EVENT_STAGE_OPEN: 'stage_open'}
 
 
 def tension(distance, line_stiffness, line_length):
@@ -69,6 +70,8 @@ class EventKind(enum.Enum):
     FULL_OPEN = 'full_open'
     EQUILIBRIUM = 'equilibrium'
     GROUND = 'ground'
+    STAGE_OPEN = 'stage_open'
+    """A reefed stage's size reached (staged reefing; the last opening ends in FULL_OPEN)."""
 
 
 @dataclass(frozen=True)
@@ -109,6 +112,8 @@ class Sample:
     parachute_mass: float
     altitude_c: float
     altitude_p: float
+    stage: int = 1
+    """The reefing stage the canopy is in: 1 + the disreefs so far (N + 1: no line left)."""
 
     @property
     def state(self):
@@ -118,11 +123,17 @@ class Sample:
 
 @dataclass(frozen=True)
 class Event:
-    """One event: its kind, its (located) time and the sample there."""
+    """
+    One event: its kind, its (located) time and the sample there.
+
+    ``stage``: the reefing stage a ``reefing_cut`` disreefs, or a ``stage_open`` or
+    ``full_open`` reaches (N + 1: full open); ``None`` for the others.
+    """
 
     kind: EventKind
     t: float
     sample: Sample
+    stage: int | None = None
 
 
 def _wrap(angle):
@@ -161,12 +172,18 @@ class Simulator:
         self._failed = None
         self.release_time = None
         self.cut_time = None
+        self.cut_times = [None] * len(config.stages)
         self.open_time = None
         self.equilibrium = None
         self.landing = None
         self.events = []
         if released:
-            self.release()
+            self._start_released()
+
+    def _start_released(self):
+        """Release now; cut now too when stage 1 has no cutter (the report's t = 0)."""
+        self.release()
+        if self.cut_time is None and not math.isfinite(self.config.stages[0].cut_delay):
             self.reefing_cut()
 
     def _make_flight(self):
@@ -211,10 +228,24 @@ class Simulator:
         if self.cut_time is None or t < self.cut_time:
             return Phase.REEFED
         if self.open_time is None or t < self.open_time:
-            return Phase.INFLATING
+            return Phase.INFLATING if self._opening_at(t) else Phase.REEFED
         if self.equilibrium is not None and t >= self.equilibrium:
             return Phase.EQUILIBRIUM
         return Phase.OPEN
+
+    def _opening_at(self, t):
+        """Return whether an opening is under way at ``t`` (else held at a stage's size)."""
+        fills = self._flight.fills()
+        if len(self.cut_times) == 1:
+            return True  # one stage: from the cut to full open
+        for fill in reversed(fills):
+            if fill['start'] <= t:
+                return t < fill['start'] + fill['duration']
+        return False
+
+    def stage_at(self, t):
+        """Return the reefing stage at ``t``: 1 + the disreefs by then (N + 1: none left)."""
+        return 1 + sum(1 for cut in self.cut_times if cut is not None and cut <= t)
 
     @property
     def state(self):
@@ -252,6 +283,7 @@ class Simulator:
         self._y = self._user_state()
         self.release_time = t
         self._record(EventKind.RELEASE, t)
+        self._take_log(t)  # stages whose cutters have no delay, disreefed at release
 
     def _release_position(self, t):
         """Return the aircraft's position in the kernel's frame at ``t``."""
@@ -260,9 +292,13 @@ class Simulator:
 
     def reefing_cut(self):
         """
-        Cut the reefing line now: the canopy inflates from its reefed area by eq 1.
+        Cut the next stage's reefing line now: the canopy opens towards the next size.
 
-        :raises CommandRejectedError: before release, or if the line was already cut.
+        With one stage (the report's) it inflates from its reefed area by eq 1 to full open.
+        Stages after it whose cutters have already fired are cut with it (skipped).
+
+        :raises CommandRejectedError: before release, after landing, or if every stage's
+            line was already cut.
         """
         if self.release_time is None:
             raise CommandRejectedError(
@@ -272,13 +308,17 @@ class Simulator:
             raise CommandRejectedError(
                 f'reefing_cut refused at t = {self.t:.3f} s: the cargo landed at '
                 f't = {self.landing:.3f} s (phase landed)')
-        if self.cut_time is not None:
+        if self.cut_times[-1] is not None:
+            if len(self.cut_times) == 1:
+                raise CommandRejectedError(
+                    f'reefing_cut refused at t = {self.t:.3f} s: the reefing line was already '
+                    f'cut at t = {self.cut_time:.3f} s (phase {self.phase.value})')
             raise CommandRejectedError(
-                f'reefing_cut refused at t = {self.t:.3f} s: the reefing line was already cut '
-                f'at t = {self.cut_time:.3f} s (phase {self.phase.value})')
-        self.cut_time = self.t
-        self._flight.cut(self.cut_time)
-        self._record(EventKind.REEFING_CUT, self.t)
+                f'reefing_cut refused at t = {self.t:.3f} s: every reefing stage '
+                f'({len(self.cut_times)}) was already cut, the last at '
+                f't = {self.cut_times[-1]:.3f} s (phase {self.phase.value})')
+        self._flight.cut(self.t)
+        self._take_log(self.t)
 
     def initial_tension(self):
         """
@@ -350,16 +390,26 @@ class Simulator:
         return self._from_kernel(y).tolist()
 
     def _take_log(self, t_before):
-        """Record the events the kernel logged in the last step, in their order."""
-        for kind, t, y in self._flight.log():
+        """Record the events the kernel logged in the last step (or command), in their order."""
+        for (kind, t, y), stage in zip(self._flight.log(), self._flight.log_stages()):
             if kind == layout.EVENT_FULL_OPEN:
                 self.open_time = t
             elif kind == layout.EVENT_EQUILIBRIUM:
                 self.equilibrium = t
-            else:
+            elif kind == layout.EVENT_GROUND:
                 self.landing = t
-            phase = Phase.LANDED if kind == layout.EVENT_GROUND else self.phase_at(t_before)
-            self._record(EventKind(_KIND[kind]), t, self._from_kernel(y).tolist(), phase)
+            elif kind == layout.EVENT_DISREEF:
+                self.cut_times[stage - 1] = t
+                if self.cut_time is None:
+                    self.cut_time = t
+            if kind == layout.EVENT_GROUND:
+                phase = Phase.LANDED
+            elif kind == layout.EVENT_DISREEF:
+                phase = self.phase_at(t)  # the disreef's own phase: the opening it starts
+            else:
+                phase = self.phase_at(t_before)
+            self._record(EventKind(_KIND[kind]), t, self._from_kernel(y).tolist(), phase,
+                         stage if stage else None)
             if kind == layout.EVENT_GROUND:
                 self._touch_down(t, y)
 
@@ -420,12 +470,8 @@ class Simulator:
         :returns: ``(area, area_rate, included_mass, parachute_mass, mass_rate)``: S_p (m^2),
             dS_p/dt (m^2/s), m_ia (kg), m_p (kg) and dm_p/dt (kg/s).
         """
-        cfg = self.config
-        since = kernel.since_cut(self._flight.P, self._flight.R, t)
-        area, rate, m_ia, m_p, m_rate, _ = canopy.canopy_state(
-            since, False, cfg.nominal_area, cfg.filling_time, cfg.reef_time, cfg.nominal_radius,
-            cfg.suspension_line_length, cfg.crown_ratio, cfg.air_density,
-            cfg.added_mass_factor, cfg.canopy_mass, cfg.canopy_drag_coefficient, True)
+        area, rate, m_ia, m_p, m_rate, _ = kernel.canopy_at(
+            self._flight.P, self._flight.R, t, self.config.air_density)
         return area, rate, m_ia, m_p, m_rate
 
     def _carried_state(self, t):
@@ -435,9 +481,9 @@ class Simulator:
         v = cfg.aircraft_speed
         return [s * cos, s * sin, v * cos, v * sin, s * cos, s * sin, v * cos, v * sin]
 
-    def _record(self, kind, t, y=None, phase=None):
+    def _record(self, kind, t, y=None, phase=None, stage=None):
         y = self._y if y is None else y
-        self.events.append(Event(kind, t, self._sample(t, y, phase or self.phase)))
+        self.events.append(Event(kind, t, self._sample(t, y, phase or self.phase), stage))
 
     def _sample(self, t, y, phase):
         cfg = self.config
@@ -458,7 +504,8 @@ class Simulator:
             if self.release_time is not None and phase is not Phase.LANDED else 0.0,
             projected_area=area, canopy_radius=math.sqrt(area / math.pi),
             drag_area=canopy.drag_area(area, cfg.canopy_drag_coefficient),
-            included_mass=m_ia, parachute_mass=m_p, altitude_c=h0 - z_c, altitude_p=h0 - z_p)
+            included_mass=m_ia, parachute_mass=m_p, altitude_c=h0 - z_c, altitude_p=h0 - z_p,
+            stage=self.stage_at(t))
 
 
 class Trajectory:

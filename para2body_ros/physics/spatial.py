@@ -176,6 +176,8 @@ class SpatialSample:
     drag_area: float
     included_mass: float
     parachute_mass: float
+    stage: int = 1
+    """The reefing stage the canopy is in: 1 + the disreefs so far (N + 1: no line left)."""
 
     @property
     def altitude_c(self):
@@ -258,8 +260,7 @@ class SpatialSimulator(Simulator):
         super().__init__(config, released=False, initial_altitude=None,
                          divergence_speed=divergence_speed, t0=t0)
         if released:
-            self.release()
-            self.reefing_cut()
+            self._start_released()
 
     def _make_flight(self):
         """Return the kernel's drop: the heading, the wind, the atmosphere, the ground z = 0."""
@@ -395,7 +396,8 @@ class SpatialSimulator(Simulator):
             projected_area=area, canopy_radius=math.sqrt(area / math.pi),
             drag_area=canopy.drag_area(area, cfg.canopy_drag_coefficient),
             included_mass=m_ia * scale,
-            parachute_mass=cfg.canopy_mass + (m_p - cfg.canopy_mass) * scale)
+            parachute_mass=cfg.canopy_mass + (m_p - cfg.canopy_mass) * scale,
+            stage=self.stage_at(t))
 
 
 class SpatialTrajectory:

@@ -20,6 +20,9 @@ them as compile-time constants. A field that spans several floats (a state) is a
 fields here, not new code paths.
 """
 
+MAX_STAGES = 8
+"""The most reefing stages a canopy has (:data:`.reefing.MAX_STAGES`)."""
+
 BODIES = ('cargo', 'parachute')
 BODY_SIZE = 6
 POSITION = 0
@@ -49,6 +52,13 @@ PARAMETERS, PARAMETER_SIZE = _offsets((
     'nominal_area', 'filling_time', 'reef_time', 'opening', 'nominal_radius',
     'suspension_line_length', 'crown_ratio', 'added_mass_factor', 'canopy_drag_coefficient',
     'conservative',
+    # The reefing stages (physics.reefing): their count, each stage's reefed area, filling time
+    # (NaN: from the fill constant), fill constant (NaN: none), growth law (0: eq 1; > 0: the
+    # power law's exponent) and cutter delay from release (inf: none); the area held from
+    # release to the first disreef and the full-open area.
+    'stages', ('stage_area', MAX_STAGES), ('stage_fill_time', MAX_STAGES),
+    ('stage_fill_constant', MAX_STAGES), ('stage_law', MAX_STAGES),
+    ('stage_cutter', MAX_STAGES), 'reefed_area', 'full_area',
     # The events: equilibrium (D7), divergence, the ground plane (z of map; -inf: none).
     'equilibrium_speed', 'equilibrium_band', 'tan_band', 'limit2', 'ground_z',
     # The track, for the report's theta in its vertical plane, and the release (D5).
@@ -65,17 +75,28 @@ PARAMETERS, PARAMETER_SIZE = _offsets((
 ))
 """The drop's inputs, one float64 row."""
 
-LOG_SIZE = 6
-"""The most events one step can log (two substeps at full open)."""
+LOG_SIZE = 2 * MAX_STAGES + 4
+"""The most events one step can log (every disreef and opening end, equilibrium, ground)."""
 
 RECORD, RECORD_SIZE = _offsets((
     ('y', STATE_SIZE),
-    # The canopy's phase: cut time and the full-open breakpoint still to pass (NaN: none).
+    # The canopy's phase: the first disreef's time, the end of the opening under way (NaN:
+    # none), full open passed, and the events found.
     'cut', 'open_at', 'opened', 'equilibrium', 'landed', 'failed',
+    # The stages: the release time (the cutters' origin), the stages cut so far, each stage's
+    # disreef time (NaN: not yet), the openings started (the last one is under way or done)
+    # and each opening's cut time, law, filling time, tau_0 (eq 1), duration, start and end
+    # areas and the stage it opens to (N + 1: full open).
+    'released_at', 'stage', ('cut_at', MAX_STAGES), 'fills', ('fill_start', MAX_STAGES),
+    ('fill_law', MAX_STAGES), ('fill_time', MAX_STAGES), ('fill_tau', MAX_STAGES),
+    ('fill_duration', MAX_STAGES), ('fill_from', MAX_STAGES), ('fill_to', MAX_STAGES),
+    ('fill_target', MAX_STAGES),
     # The last canopy the stepper evaluated, kept for the next stage at the same time.
-    'last_since', 'last_closed', 'last_mass', 'last_rate', 'last_drag',
-    # The event log of the last step: count, then kinds, times and states.
-    'log_count', ('log_kind', LOG_SIZE), ('log_t', LOG_SIZE), ('log_y', LOG_SIZE * STATE_SIZE),
+    'last_fill', 'last_since', 'last_closed', 'last_mass', 'last_rate', 'last_drag',
+    # The event log of the last step: count, then kinds, stages (of a disreef or an opening's
+    # end; 0: none), times and states.
+    'log_count', ('log_kind', LOG_SIZE), ('log_stage', LOG_SIZE), ('log_t', LOG_SIZE),
+    ('log_y', LOG_SIZE * STATE_SIZE),
     # A failed step: its start time, the reason (FAIL_*) and the bad state.
     'fail_t', 'fail_reason', ('fail_y', STATE_SIZE),
 ))
@@ -84,8 +105,11 @@ RECORD, RECORD_SIZE = _offsets((
 WORK_ROWS = 9
 """Rows of STATE_SIZE scratch floats the kernel steps in (four stages, stage state, ends)."""
 
-# Event kinds of the log (in the order of physics.simulator.EventKind's kernel events).
-EVENT_FULL_OPEN, EVENT_EQUILIBRIUM, EVENT_GROUND = 1, 2, 3
+# Event kinds of the log (in the order of physics.simulator.EventKind's kernel events): full
+# open, equilibrium, ground contact, a disreef (stage i's line cut) and the end of an opening
+# at a reefed stage's size (stage i reached).
+EVENT_FULL_OPEN, EVENT_EQUILIBRIUM, EVENT_GROUND, EVENT_DISREEF, EVENT_STAGE_OPEN = \
+    1, 2, 3, 4, 5
 
 FAIL_NONE, FAIL_NON_FINITE, FAIL_DIVERGING = 0, 1, 2
 FAIL_REASONS = {FAIL_NON_FINITE: 'non-finite state after the step',
@@ -107,10 +131,14 @@ UNSTEADY_TERMS = (WIND_GUST, WIND_DRYDEN)
 ATMOSPHERE_CONSTANT, ATMOSPHERE_STANDARD = 0, 1
 
 # The results of a drop flown by the M-drop loop (physics.engine.fly): floats, ints, states.
+# Per stage j = 1 .. N + 1 (the canopy held or opening towards stage j; N + 1: full open, no
+# line left), the peak tension over the step ends in it and its time; each disreef's time.
+RESULT_SPANS = {'stage_peak_tension': MAX_STAGES + 1, 'stage_peak_tension_t': MAX_STAGES + 1,
+                'disreef_t': MAX_STAGES}
 RESULT, RESULT_SIZE = _offsets((
     't_final', 'landing_t', 'equilibrium_t', 'peak_tension', 'peak_tension_t',
     'contact_tension', 'theta_max', 'initial_tension', 'probe_t', 'fail_t', 'full_open_t',
-))
+) + tuple(RESULT_SPANS.items()))
 COUNTS, COUNTS_SIZE = _offsets(('status', 'steps', 'passed_far', 'oscillating', 'fail_reason'))
 STATES, STATES_SIZE = _offsets(('initial', 'landing', 'equilibrium', 'final', 'probe', 'fail'))
 
