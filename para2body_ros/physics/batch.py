@@ -170,7 +170,7 @@ def _run_chunk(task):
     configs, (dt, t_end, n_steps, t_min, probe_time) = task
     probe = -1 if probe_time is None else nearest_step(probe_time, dt, n_steps)
     rows = np.array([engine.parameters(c) for c in configs])
-    flights = engine.fly(rows, np.zeros(len(configs), dtype=np.int64), None, dt, n_steps,
+    flights = engine.fly(rows, [engine.release_cut_step(c) for c in configs], None, dt, n_steps,
                          stop_on_equilibrium=True, t_min=t_min, probe_step=probe)
     planar = Simulator._from_kernel
     status = flights.status

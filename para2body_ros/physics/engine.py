@@ -103,6 +103,16 @@ def parameters(config, *, heading=0.0, start=(0.0, 0.0, 0.0), ground_z=-math.inf
     return row
 
 
+def release_cut_step(config):
+    """
+    Return the step of the ``reefing_cut`` command of a drop cut as the report cuts it.
+
+    0 (with the release, the report's t = 0) for a canopy whose first stage has no cutter;
+    -1 (no command: the cutters disreef it) for one whose first stage has one.
+    """
+    return 0 if not math.isfinite(config.stages[0].cut_delay) else -1
+
+
 def check_atmosphere(atmosphere):
     """Return ``atmosphere`` if the kernel flies it (``None`` or a standard one), else raise."""
     if atmosphere is not None and getattr(atmosphere, 'kernel_kind', None) is None:

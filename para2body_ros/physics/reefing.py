@@ -161,8 +161,8 @@ def from_arrays(ratios=(), fill_times=(), cut_delays=(), fill_constants=(), grow
             raise InvalidConfigError(name, arrays[name], '',
                                      f'{n} entries, one per stage, as {longest} has (or empty)')
     if n > MAX_STAGES:
-        raise InvalidConfigError('reefing_stage_ratios', arrays['reefing_stage_ratios'], '',
-                                 f'at most {MAX_STAGES} stages')
+        longest = max(lengths, key=lengths.get)
+        raise InvalidConfigError(longest, arrays[longest], '', f'at most {MAX_STAGES} stages')
 
     def pick(name, i, positive=True):
         values = arrays[name]

@@ -69,6 +69,9 @@ class SpatialBatchResult:
     theta_max: np.ndarray
     approach: list
     initial_tension: np.ndarray
+    stage_peak_tension: np.ndarray = None
+    stage_peak_tension_time: np.ndarray = None
+    disreef_time: np.ndarray = None
 
     def __len__(self):
         """Return the number of cases."""
@@ -136,7 +139,8 @@ class SpatialBatchResult:
                      'peak_tension', 'peak_tension_time', 'theta_max', 'initial_tension',
                      'release_altitudes'):
             arrays[name] = np.concatenate([getattr(p, name) for p in parts])
-        for name in ('targets', 'landing_state', 'state_eq', 'state_final'):
+        for name in ('targets', 'landing_state', 'state_eq', 'state_final',
+                     'stage_peak_tension', 'stage_peak_tension_time', 'disreef_time'):
             arrays[name] = np.concatenate([getattr(p, name) for p in parts], axis=1)
         return SpatialBatchResult(
             configs=[c for p in parts for c in p.configs], dt=first.dt, t_end=first.t_end,
@@ -147,8 +151,8 @@ class SpatialBatchResult:
 def _per_case(name, value, n, width=None):
     """Return ``value`` as one entry per case: a scalar (or pair) for all, or a sequence of n."""
     if width is None:
-        if isinstance(value, numbers.Real):
-            return [float(value)] * n
+        if value is None or isinstance(value, numbers.Real):
+            return [None if value is None else float(value)] * n
     elif len(value) == width and all(isinstance(v, numbers.Real) for v in value):
         return [tuple(float(v) for v in value)] * n
     values = list(value)
@@ -170,7 +174,7 @@ def _models(name, value, n, attribute):
 
 
 def run(configs, dt, *, headings=0.0, release_altitudes=457.2, aircraft_starts=(0.0, 0.0),
-        targets=(0.0, 0.0), winds=None, atmospheres=None, cut_delays=0.0,
+        targets=(0.0, 0.0), winds=None, atmospheres=None, cut_delays=None,
         t_end=DEFAULT_T_END, chunk_size=None, workers=1):
     """
     Fly every configuration of ``configs`` from release to the ground with step ``dt``.
@@ -182,9 +186,12 @@ def run(configs, dt, *, headings=0.0, release_altitudes=457.2, aircraft_starts=(
     :class:`.wind_ensemble.WindEnsemble` of n members gives case i member i's wind.
 
     :param dt: the fixed step, in s, for every case.
-    :param cut_delays: the reefing cut's delay after release, in s, one for all or one per case
-        (0: cut at release, as the report has it); rounded to whole steps, as the single-case
-        core applies a command at a step boundary. The reefed canopy holds its area until then.
+    :param cut_delays: the delay after release of a ``reefing_cut`` command, in s, one for all
+        or one per case; rounded to whole steps, as the single-case core applies a command at
+        a step boundary (it cuts the next stage: the first, unless a cutter has fired). The
+        reefed canopy holds its area until then. ``None`` (or a ``None`` entry): as the
+        single-case core starts a released drop, a command at release (the report's cut) for
+        a canopy whose first stage has no cutter, none for one whose cutters disreef it.
     :param t_end: give up on a case still in the air at this time, in s.
     :param chunk_size: run the cases in consecutive chunks of at most this many (memory);
         ``None``: all at once (one chunk per worker). The results do not depend on it.
@@ -212,7 +219,8 @@ def run(configs, dt, *, headings=0.0, release_altitudes=457.2, aircraft_starts=(
         _per_case('release_altitudes', release_altitudes, n),
         _per_case('aircraft_starts', aircraft_starts, n, 2),
         _per_case('targets', targets, n, 2), atmospheres,
-        [_cut_steps(d, dt) for d in _per_case('cut_delays', cut_delays, n)]))
+        [_cut_steps(d, dt, c) for d, c in zip(_per_case('cut_delays', cut_delays, n),
+                                               configs)]))
     for _, heading, altitude, start, target, _, _ in cases:
         _check_scene(heading, altitude, start, target)
     workers = engine.workers_of(workers)
@@ -241,8 +249,10 @@ def _check_scene(heading, altitude, start, target):
                              'two finite numbers in m')
 
 
-def _cut_steps(delay, dt):
-    """Return the whole steps from release to a reefing cut ``delay`` s after it."""
+def _cut_steps(delay, dt, config):
+    """Return the whole steps from release to a reefing cut ``delay`` s after it (-1: none)."""
+    if delay is None:
+        return engine.release_cut_step(config)
     if not (delay >= 0.0 and math.isfinite(delay)):
         raise ValueError(f'cut delay = {delay!r} s is out of range: accepted [0, inf) s')
     return round(delay / dt)
@@ -276,11 +286,22 @@ def _run_chunk(task):
         'peak_tension': np.where(contact, flights.contact_tension, flights.peak_tension),
         'peak_tension_time': np.where(contact, flights.t_final, flights.peak_tension_t),
         'theta_max': flights.theta_max, 'initial_tension': flights.initial_tension,
+        'stage_peak_tension': flights.stage_peak_tension.T.copy(),
+        'stage_peak_tension_time': flights.stage_peak_tension_t.T.copy(),
+        'disreef_time': flights.disreef_t.T.copy(),
     }
+    # The contact tension counts in the stage the canopy is in at contact, as in the peak.
+    final = np.sum(np.isfinite(out['disreef_time']), axis=0)
+    drops = np.arange(len(rows))
+    held = out['stage_peak_tension'][final, drops]
+    higher = landed & ~(flights.contact_tension <= held)
+    out['stage_peak_tension'][final[higher], drops[higher]] = flights.contact_tension[higher]
+    out['stage_peak_tension_time'][final[higher], drops[higher]] = flights.t_final[higher]
     for name in ('t_eq', 'peak_tension', 'peak_tension_time', 'theta_max', 't_final',
                  'landing_time'):
         out[name] = np.where(failed, math.nan, out[name])
-    for name in ('state_eq', 'state_final', 'landing_state'):
+    for name in ('state_eq', 'state_final', 'landing_state', 'stage_peak_tension',
+                 'stage_peak_tension_time'):
         out[name][:, failed] = math.nan
     return SpatialBatchResult(
         configs=[c[0] for c in cases], dt=dt, t_end=t_end,
