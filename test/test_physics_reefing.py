@@ -44,9 +44,10 @@ def flown(config, dt=5e-3, t_end=30.0, **kwargs):
     return sim, sim.run(dt, t_end=t_end, stop_on=())
 
 
-def events(sim):
-    """Return the run's events as ``(kind, t, stage)``."""
-    return [(e.kind.value, e.t, e.stage) for e in sim.events]
+def events(sim, equilibrium=True):
+    """Return the run's events as ``(kind, t, stage)`` (``equilibrium``: with D7's)."""
+    return [(e.kind.value, e.t, e.stage) for e in sim.events
+            if equilibrium or e.kind is not EventKind.EQUILIBRIUM]
 
 
 def assert_same_run(a, b):
@@ -69,8 +70,9 @@ def test_one_explicit_stage_is_todays_canopy_bit_for_bit(number, form):
     sim_b, b = flown(one, t_end=t_end)
     assert_same_run(a, b)
     assert events(sim_a) == events(sim_b)
-    assert [e.kind for e in sim_a.events] == [EventKind.RELEASE, EventKind.REEFING_CUT,
-                                              EventKind.FULL_OPEN]
+    kinds = [e.kind for e in sim_a.events]
+    assert kinds[:2] == [EventKind.RELEASE, EventKind.REEFING_CUT]
+    assert EventKind.FULL_OPEN in kinds
     assert sim_a.open_time == pytest.approx(today.opening_duration, abs=1e-9)
 
 
@@ -96,7 +98,7 @@ def test_a_second_stage_of_ratio_1_with_no_delay_is_one_stage(form):
     sim_a, a = flown(today)
     sim_b, b = flown(two)
     assert_same_run(a, b)
-    assert events(sim_b) == [('release', 0.0, None), ('reefing_cut', 0.0, 1),
+    assert events(sim_b, False) == [('release', 0.0, None), ('reefing_cut', 0.0, 1),
                              ('reefing_cut', 0.0, 2), ('full_open', sim_a.open_time, 3)]
 
 
@@ -120,7 +122,7 @@ def test_a_second_stage_of_ratio_1_cut_later_is_one_stage(delay, form):
         scale = np.maximum(np.abs(a.y), 1.0)
         assert np.max(np.abs(a.y - b.y) / scale) < 1e-9
         assert sim_b.open_time == pytest.approx(sim_a.open_time, abs=1e-9)
-    assert [(k, s) for k, _, s in events(sim_b)][1:] == (
+    assert [(k, s) for k, _, s in events(sim_b, False)][1:] == (
         [('reefing_cut', 1), ('reefing_cut', 2), ('full_open', 3)] if delay < sim_a.open_time
         else [('reefing_cut', 1), ('full_open', 2), ('reefing_cut', 2)])
 
@@ -203,7 +205,8 @@ def test_the_power_law_is_its_closed_form_between_stages(exponent):
     assert times[('stage_open', 2)] == pytest.approx(0.5003 + 1.5, abs=1e-12)
     assert times[('stage_open', 3)] == pytest.approx(4.00071 + 2.0, abs=1e-12)
     assert times[('full_open', 4)] == pytest.approx(7.1 + 1.25, abs=1e-12)
-    pieces = ((0.5003, 0.05, 0.4, 1.5), (4.00071, 0.4, 0.7, 2.0), (7.1, 0.7, 1.0, 1.25))
+    cuts = [times[('reefing_cut', k)] for k in (1, 2, 3)]  # the last at the step's end
+    pieces = ((cuts[0], 0.05, 0.4, 1.5), (cuts[1], 0.4, 0.7, 2.0), (cuts[2], 0.7, 1.0, 1.25))
     for t in np.linspace(0.0, 12.0, 241):
         expected = 0.05 * full
         for cut, lo, hi, fill_time in pieces:
@@ -251,22 +254,23 @@ def test_eq1_between_stages_is_its_curve_from_size_to_size():
 def test_a_fill_constant_gives_t_f_n_d0_over_the_canopys_airspeed(law):
     """t_f = n D0 / v, v the parachute's air-relative speed at the disreef, in a wind."""
     n = 8.0
-    cfg = staged(1, Stage(ratio=0.05, growth=law, fill_constant=n, cut_delay=0.3),
+    cfg = staged(1, Stage(ratio=0.05, growth=law, fill_constant=n / 2.0, cut_delay=0.3),
                  Stage(ratio=0.4, growth=law, fill_constant=n, cut_delay=5.0))
     sim = SpatialSimulator(cfg, heading=0.7, release_altitude=1500.0,
                            wind=ConstantWind(6.0, -4.0))
-    sim.run(1e-2, t_end=15.0, stop_on=())
+    sim.run(1e-2, t_end=30.0, stop_on=())
     cuts = [e for e in sim.events if e.kind is EventKind.REEFING_CUT]
     fills = sim._flight.fills()
     assert [e.t for e in cuts] == pytest.approx([0.3, 5.0], abs=1e-12) and len(fills) == 2
     s0, full, d0 = cfg.nominal_area, cfg.full_open_area, cfg.canopy_diameter
     ends = {e.stage: e.t for e in sim.events if e.kind in (EventKind.STAGE_OPEN,
                                                            EventKind.FULL_OPEN)}
-    for cut, fill, (lo, hi) in zip(cuts, fills, ((0.05, 0.4), (0.4, 1.0))):
+    for cut, fill, (lo, hi), constant in zip(cuts, fills, ((0.05, 0.4), (0.4, 1.0)),
+                                             (n / 2.0, n)):
         airspeed = cut.sample.air_speed_p
         ground = math.hypot(*cut.sample.velocity_p)
         assert abs(airspeed - ground) > 1.0  # the wind matters
-        fill_time = n * d0 / airspeed
+        fill_time = constant * d0 / airspeed
         assert fill['filling_time'] == pytest.approx(fill_time, rel=1e-12)
         if law == 'report':
             start = fill_time * math.log((lo * full / s0 - A) / B) / math.log(BASE)
@@ -308,13 +312,17 @@ def closed_form_speed(cfg, v0, pieces, t_end, nodes=64):
     return 1.0 / total
 
 
-@pytest.mark.parametrize('exponent', [2.0, 1.0, 0.5])
-def test_a_lone_canopy_slows_as_the_closed_form_through_three_stages(exponent):
+@pytest.mark.parametrize('exponent, rtol', [(2.0, 1e-11), (1.0, 1e-11), (0.5, 2e-6)])
+def test_a_lone_canopy_slows_as_the_closed_form_through_three_stages(exponent, rtol):
     """
     A lone canopy's speed is the closed-form solution of its equation through three stages.
 
     m_p dv/dt = -(rho/2) (C_D S)_p(t) v^2 (the paper's form, no gravity, slack line): the
     kernel's speed at several times is 1/(1/v0 + int ...) of the stages' closed-form areas.
+    At 1 ms: 6e-13 for e = 1 and 2 (RK-Gill's fourth order, the breakpoints exact); 1e-6 for
+    e = 0.5, whose area grows as sqrt(t - t_cut): the first steps after a disreef sample an
+    infinite dS/dt, a local error of order h^1.5 (measured: 1.0e-6, 1.7e-7, 1.6e-7, 3.7e-8,
+    4.3e-9 at 1, 0.5, 0.25, 0.125, 0.0625 ms, 0.25 s after the disreef).
     """
     cfg = lone_canopy(Stage(ratio=0.05, growth=exponent, fill_time=1.5, cut_delay=0.5003),
                       Stage(ratio=0.4, growth=exponent, fill_time=2.0, cut_delay=4.00071),
@@ -324,11 +332,10 @@ def test_a_lone_canopy_slows_as_the_closed_form_through_three_stages(exponent):
     v0 = sim.sample().speed_p
     trajectory = sim.run(1e-3, t_end=10.0, stop_on=())
     assert np.all(trajectory.tension[1:] == 0.0)  # slack: the canopy alone
-    pieces = [(0.0, 0.5003, lambda t: 0.05 * full)]
-    cuts = (0.5003, 4.00071, 7.1, math.inf)
-    for (cut, lo, hi, fill_time), after in zip(
-            ((0.5003, 0.05, 0.4, 1.5), (4.00071, 0.4, 0.7, 2.0), (7.1, 0.7, 1.0, 1.25)),
-            cuts[1:]):
+    cuts = [e.t for e in sim.events if e.kind is EventKind.REEFING_CUT] + [math.inf]
+    pieces = [(0.0, cuts[0], lambda t: 0.05 * full)]
+    for (lo, hi, fill_time), cut, after in zip(
+            ((0.05, 0.4, 1.5), (0.4, 0.7, 2.0), (0.7, 1.0, 1.25)), cuts, cuts[1:]):
         pieces.append((cut, cut + fill_time, lambda t, c=cut, a=lo, b=hi, f=fill_time:
                        power_area(t, c, a * full, b * full, f, exponent)))
         pieces.append((cut + fill_time, after, lambda t, b=hi: b * full))
@@ -336,7 +343,7 @@ def test_a_lone_canopy_slows_as_the_closed_form_through_three_stages(exponent):
     for t in (0.5003 + 0.25, 3.0, 5.0, 7.5, 10.0):
         i = trajectory.index(t)
         expected = closed_form_speed(cfg, v0, pieces, float(trajectory.t[i]))
-        assert speed[i] == pytest.approx(expected, rel=2e-8), t
+        assert speed[i] == pytest.approx(expected, rel=rtol), t
 
 
 # Numerics and engines.
