@@ -31,7 +31,7 @@ import os
 import re
 import stat
 
-from para2body_ros.physics.errors import Para2BodyError
+from para2body_ros.errors import Para2BodyError
 
 MAX_FILE_BYTES = 16 * 1024 * 1024
 """Largest CSV file read, in bytes (a wind profile of 100,000 rows is about 4 MB)."""

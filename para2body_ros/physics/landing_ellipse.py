@@ -12,9 +12,7 @@ import math
 
 from para2body_ros import user_files
 from para2body_ros.physics.errors import ConfigFileError
-
-MAP_EXTENT_M = 1.0e6
-"""Largest |east| or |north| of the mean point, and largest semi-axis, in m."""
+from para2body_ros.physics.scenario import MAP_EXTENT_M  # |east|, |north|, semi-axes at most
 
 MAX_ELLIPSES = 32
 """Most ellipses a summary may hold (``montecarlo`` writes the 1, 2 and 3-sigma ones)."""

@@ -39,6 +39,7 @@ import threading
 import time
 
 import para2body_ros
+from para2body_ros.errors import Para2BodyError
 from para2body_ros.recording import schemas
 from para2body_ros.recording.bag import FOXGLOVE_FRAMES_SUFFIX
 from para2body_ros.ros import foxglove_requests as requests
@@ -68,7 +69,7 @@ FRAMES_FILE_SUFFIX = FOXGLOVE_FRAMES_SUFFIX
 """Name of the transforms' MCAP file in a bag directory: ``<run name>_foxglove_frames.mcap``."""
 
 
-class FoxgloveError(Exception):
+class FoxgloveError(Para2BodyError):
     """The Foxglove server cannot start (port in use, bad address)."""
 
 

@@ -26,21 +26,20 @@ import math
 import numbers
 import re
 
-from para2body_ros.physics import FIELDS, MOMENTUM_FORMS, table1
-from para2body_ros.physics.units import FT
+from para2body_ros.errors import Para2BodyError
+from para2body_ros.physics import FIELDS, MOMENTUM_FORMS, scenario, table1
 from para2body_ros.physics.wind import build_wind, TURBULENCE_LEVELS
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.parameter import Parameter
 
-DEFAULT_RELEASE_ALTITUDE_M = round(1500.0 * FT, 6)
-"""1500 ft, the default altitude of the aircraft at the start of a run: 457.2 m, rounded to the
-micrometre so that it reads back as printed (1500 * 0.3048 is 457.20000000000005 in binary)."""
+DEFAULT_RELEASE_ALTITUDE_M = scenario.DEFAULT_RELEASE_ALTITUDE_M
+"""1500 ft, the default altitude of the aircraft at the start of a run (the scene's: 457.2 m)."""
 
 CLOCK_MODES = ('own', 'follow')
 """``clock_mode`` values: publish ``/clock`` (own), or step with an external one (follow)."""
 
 
-class ParameterConfigError(ValueError):
+class ParameterConfigError(Para2BodyError, ValueError):
     """A start-up parameter value (params file, ``-p``) of the wrong type or out of range."""
 
 
@@ -142,6 +141,19 @@ class ParamSpec:
         return descriptor
 
 
+
+def _scene(name, description, **flags):
+    """
+    Return the spec of the scene quantity ``name``: its default, unit and range are the scene's.
+
+    :data:`~para2body_ros.physics.scenario.QUANTITIES` holds each once; the node adds its own
+    description (the parameter table's words) and flags (``carried_only``, ...).
+    """
+    quantity = scenario.QUANTITIES[name]
+    return ParamSpec(name, quantity.default, quantity.unit, description, quantity.low,
+                     quantity.high, quantity.low_closed, quantity.high_closed, **flags)
+
+
 NODE_PARAMS = (
     ParamSpec('step_size_s', 0.001, 's', 'physics step (fixed; sim time advances by it)',
               1.0e-6, 1.0, carried_only=True),
@@ -176,46 +188,39 @@ NODE_PARAMS = (
               -1.0e6, 1.0e6),
     ParamSpec('reefing_cut_delay', 0.0, 's',
               'delay from release to an automatic reefing cut (0: with the release, as in the '
-              'report); negative: wait for the reefing_cut command', -1.0e6, 1.0e6),
+              'report); negative: wait for the reefing_cut command',
+              -scenario.MAX_CUT_DELAY_S, scenario.MAX_CUT_DELAY_S),
 )
 """Parameters of the node itself (time, rates, lockstep, automatic commands, recording)."""
 
 RUN_PARAMS = (
     ParamSpec('case', 1, '', 'Table I case the physics parameters start from',
               min(table1.CASES), max(table1.CASES), read_only=True),
-    ParamSpec('release_altitude_m', DEFAULT_RELEASE_ALTITUDE_M, 'm',
-              'altitude above ground of the aircraft (and the cargo in it) at the start of a '
-              'run; with Phi_0 = 0 it is the release altitude', 0.0, 1.0e5, low_closed=False,
-              carried_only=True),
+    _scene('release_altitude_m',
+           'altitude above ground of the aircraft (and the cargo in it) at the start of a '
+           'run; with Phi_0 = 0 it is the release altitude', carried_only=True),
 )
 """Parameters that choose the drop: the Table I case and the altitude."""
 
-ATMOSPHERES = ('constant', 'isa')
+ATMOSPHERES = scenario.ATMOSPHERES
 """``atmosphere`` values: the report's constant density, or the US Standard Atmosphere 1976."""
 
-MAP_EXTENT_M = 1.0e6
+MAP_EXTENT_M = scenario.MAP_EXTENT_M
 """Largest |x| or |y| of a map point parameter (target, aircraft start), in m."""
 
 SCENE_PARAMS = (
-    ParamSpec('heading', 0.0, 'rad',
-              'ENU yaw of the aircraft track (0 east, pi/2 north)',
-              -2.0 * math.pi, 2.0 * math.pi, carried_only=True),
-    ParamSpec('aircraft_start_x', 0.0, 'm', 'map x (east) of the aircraft at the start of a run',
-              -MAP_EXTENT_M, MAP_EXTENT_M, carried_only=True),
-    ParamSpec('aircraft_start_y', 0.0, 'm',
-              'map y (north) of the aircraft at the start of a run',
-              -MAP_EXTENT_M, MAP_EXTENT_M, carried_only=True),
-    ParamSpec('target_x', 0.0, 'm', 'map x (east) of the target point (miss distance)',
-              -MAP_EXTENT_M, MAP_EXTENT_M, carried_only=True),
-    ParamSpec('target_y', 0.0, 'm', 'map y (north) of the target point (miss distance)',
-              -MAP_EXTENT_M, MAP_EXTENT_M, carried_only=True),
-    ParamSpec('drop_zone_latitude', 0.0, 'deg', 'WGS-84 latitude of the map origin',
-              -90.0, 90.0, carried_only=True),
-    ParamSpec('drop_zone_longitude', 0.0, 'deg', 'WGS-84 longitude of the map origin',
-              -180.0, 180.0, carried_only=True),
-    ParamSpec('drop_zone_elevation', 0.0, 'm',
-              'height of the map origin (the ground plane) above the WGS-84 ellipsoid; the '
-              'isa atmosphere starts there', -500.0, 9000.0, carried_only=True),
+    _scene('heading', 'ENU yaw of the aircraft track (0 east, pi/2 north)', carried_only=True),
+    _scene('aircraft_start_x', 'map x (east) of the aircraft at the start of a run',
+           carried_only=True),
+    _scene('aircraft_start_y', 'map y (north) of the aircraft at the start of a run',
+           carried_only=True),
+    _scene('target_x', 'map x (east) of the target point (miss distance)', carried_only=True),
+    _scene('target_y', 'map y (north) of the target point (miss distance)', carried_only=True),
+    _scene('drop_zone_latitude', 'WGS-84 latitude of the map origin', carried_only=True),
+    _scene('drop_zone_longitude', 'WGS-84 longitude of the map origin', carried_only=True),
+    _scene('drop_zone_elevation',
+           'height of the map origin (the ground plane) above the WGS-84 ellipsoid; the '
+           'isa atmosphere starts there', carried_only=True),
     ParamSpec('atmosphere', 'constant', '',
               "'constant': the report's density (air_density); 'isa': US Standard Atmosphere "
               '1976 from drop_zone_elevation', carried_only=True, choices=ATMOSPHERES),
@@ -226,19 +231,16 @@ SCENE_PARAMS = (
 """Parameters that place the drop: track, map points, the drop zone on Earth, the air."""
 
 WIND_PARAMS = (
-    ParamSpec('wind_east', 0.0, 'm/s', 'east wind (where the air moves to), at all heights '
-              'or at wind_reference_height', -100.0, 100.0),
-    ParamSpec('wind_north', 0.0, 'm/s', 'north wind (where the air moves to), at all heights '
-              'or at wind_reference_height', -100.0, 100.0),
+    _scene('wind_east',
+           'east wind (where the air moves to), at all heights or at wind_reference_height'),
+    _scene('wind_north',
+           'north wind (where the air moves to), at all heights or at wind_reference_height'),
     ParamSpec('wind_profile_file', '', '',
               'wind profile file (CSV or YAML: altitude_m,east_mps,north_mps or '
               "altitude_m,speed_mps,from_deg), added to the wind; '' for none"),
-    ParamSpec('wind_reference_height', 10.0, 'm',
-              'height of wind_east, wind_north with a shear exponent', 0.0, 1.0e4,
-              low_closed=False),
-    ParamSpec('wind_shear_exponent', 0.0, '',
-              'power-law shear exponent of wind_east, wind_north (0: the same at all heights)',
-              0.0, 1.0),
+    _scene('wind_reference_height', 'height of wind_east, wind_north with a shear exponent'),
+    _scene('wind_shear_exponent',
+           'power-law shear exponent of wind_east, wind_north (0: the same at all heights)'),
     ParamSpec('turbulence', 'none', '', 'Dryden turbulence level (MIL-F-8785C)',
               choices=TURBULENCE_LEVELS),
     ParamSpec('turbulence_seed', 0, '', 'seed of the turbulence (same seed: same gusts)',

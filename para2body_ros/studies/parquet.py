@@ -5,11 +5,13 @@ For runs too large for CSV: pandas, Dask and pyarrow read the file natively, col
 Each column has one type (``int``, ``float``, ``string`` or ``bool``); ``None`` is null.
 """
 
+from ..errors import Para2BodyError
+
 TYPES = ('int', 'float', 'string', 'bool')
 """The column kinds of :class:`ParquetTable`."""
 
 
-class ParquetUnavailableError(RuntimeError):
+class ParquetUnavailableError(Para2BodyError, RuntimeError):
     """pyarrow cannot be imported; the message is one line."""
 
 
@@ -52,3 +54,10 @@ class ParquetTable:
             self.writer.close()
         finally:
             self.stream.close()
+
+    def abort(self):
+        """Close the writer of a file that will be thrown away (quietly; the stream stays)."""
+        try:
+            self.writer.close()
+        except Exception:  # noqa: BLE001 - a file being discarded: any failure is moot
+            pass
