@@ -89,13 +89,26 @@ class RunTracker:
     Feed it every step's end (:meth:`step`, with the events :meth:`Simulator.step` returned)
     and every event a command made (:meth:`add`); :meth:`summary` gives the figures so far.
     The peak tension is the largest step-end or event tension (ground contact excluded: the
-    line goes slack there by definition), with the run time where it occurred.
+    line goes slack there by definition), with the run time where it occurred; likewise per
+    reefing stage (stage j = 1 .. N + 1: the canopy held by line j or opening towards its
+    size, N + 1: no line left; a disreef's own sample ends the stage it cuts).
+
+    :param stages: the canopy's reefing stages N.
     """
 
-    def __init__(self):
+    def __init__(self, stages=1):
         self.peak_tension = 0.0
         self.peak_tension_time = None
         self.events = {}
+        self.stage = 1
+        self.stage_peaks = [None] * (stages + 1)
+        self.cut_times = [None] * stages
+
+    @property
+    def threshold(self):
+        """Return the tension a step's end must pass to change a figure (-inf: any)."""
+        peak = self.stage_peaks[self.stage - 1]
+        return -math.inf if peak is None else min(peak, self.peak_tension)
 
     def step(self, t, tension, events=()):
         """Take the end of a step at run time ``t`` with line tension ``tension`` (N)."""
@@ -104,12 +117,23 @@ class RunTracker:
             self.peak_tension_time = t
         for event in events:
             self.add(event)
+        self._stage_sample(tension)
+
+    def _stage_sample(self, tension):
+        peaks, j = self.stage_peaks, self.stage - 1
+        if peaks[j] is None or tension > peaks[j]:
+            peaks[j] = tension
 
     def add(self, event):
         """Take one :class:`~.simulator.Event` (the first of each kind counts)."""
         if event.kind is not EventKind.GROUND and event.sample.tension > self.peak_tension:
             self.peak_tension = event.sample.tension
             self.peak_tension_time = event.t
+        if event.kind is not EventKind.GROUND:
+            self._stage_sample(event.sample.tension)
+        if event.kind is EventKind.REEFING_CUT and event.stage is not None:
+            self.cut_times[event.stage - 1] = event.t
+            self.stage = event.stage + 1
         self.events.setdefault(event.kind, event)
 
     def event(self, kind):
@@ -123,7 +147,9 @@ class RunTracker:
         Keys: ``release_time_s`` and ``cut_time_s``, ``altitude_loss_to_equilibrium_m`` (cargo
         altitude at release minus at equilibrium), ``time_to_equilibrium_s`` (from release),
         ``peak_tension_n``, ``peak_tension_time_s`` and ``landing_speed_m_s`` (cargo speed at
-        ground contact).
+        ground contact); ``reefing_stage`` (the stage now, 1 .. N + 1),
+        ``stage_cut_times_s`` (each stage's disreef) and ``stage_peak_tension_n`` (each stage's
+        peak, N + 1 of them; ``None``: not flown).
 
         :param to_time: turns a run time (s) into the time reported (a node's sim time).
         """
@@ -147,4 +173,7 @@ class RunTracker:
             'peak_tension_n': self.peak_tension,
             'peak_tension_time_s': at(self.peak_tension_time),
             'landing_speed_m_s': None if ground is None else ground.sample.speed_c,
+            'reefing_stage': self.stage,
+            'stage_cut_times_s': [at(t) for t in self.cut_times],
+            'stage_peak_tension_n': list(self.stage_peaks),
         }

@@ -134,7 +134,7 @@ class Runs:
             aircraft_start=(settings.aircraft_start_x, settings.aircraft_start_y),
             target=(settings.target_x, settings.target_y), wind=node.wind,
             atmosphere=atmosphere, released=False)
-        self.tracker = RunTracker()
+        self.tracker = RunTracker(len(node.config.stages))
         self._steps = 0
         self.failure = None
         self._final_published = False
@@ -275,7 +275,7 @@ class Runs:
             done += 1
             self._steps += 1
             tension = sim.tension
-            if events or tension > tracker.peak_tension:
+            if events or tension > tracker.threshold:
                 tracker.step(sim.t, tension, events)
             if events:
                 self._on_events(events)
@@ -299,6 +299,8 @@ class Runs:
         sim, settings = self.sim, self._node.settings
         if sim.cut_time is not None or sim.landing is not None:
             return float('inf')
+        if sim.release_time is not None and not self._automatic_cut():
+            return float('inf')
         if sim.release_time is None:
             at = settings.auto_release_time
         else:
@@ -315,11 +317,20 @@ class Runs:
             release_at = settings.auto_release_time
             if 0.0 <= release_at <= due:
                 self.command('release', 'auto')  # which checks the cut in turn
-        elif sim.cut_time is None and sim.landing is None:
+        elif sim.cut_time is None and sim.landing is None and self._automatic_cut():
             delay = settings.reefing_cut_delay
             if 0.0 <= delay and sim.release_time + delay <= due:
                 self.command('reefing_cut', 'auto')
         self.auto_at = self._next_auto_time()
+
+    def _automatic_cut(self):
+        """
+        Return whether ``reefing_cut_delay`` applies: the canopy's stage 1 has no cutter.
+
+        A staged canopy whose first stage has a cutter is disreefed by its cutters (and the
+        ``reefing_cut`` command); the automatic cut would cut its stage 1 early.
+        """
+        return not math.isfinite(self.sim.config.stages[0].cut_delay)
 
     # Commands.
 
@@ -344,6 +355,7 @@ class Runs:
         sim = self.sim
         t = self.now_ns / NS
         reason = None
+        before = len(sim.events)
         if self.number == 0:
             reason = (f'{kind} refused: clock_mode follow and no /clock received yet (the run '
                       'starts with the first /clock message)')
@@ -362,18 +374,23 @@ class Runs:
             self.emit({'event': 'refused', 'command': kind, 'source': source,
                        'run': self.number, 't': t, 'phase': sim.phase.value, 'reason': reason})
             return False, reason
-        event = sim.events[-1]
-        self.tracker.add(event)
-        self._on_events([event], source)
+        events = sim.events[before:]  # a skipped stage, a cutter of no delay: more than one
+        for event in events:
+            self.tracker.add(event)
+        self._on_events(events, source, kind)
         self._check_automatic()
         return True, (f'{kind} applied at t = {t:.6f} s (run {self.number}, run time '
                       f'{sim.t:.6f} s); phase {sim.phase.value}')
 
     # Events and outputs.
 
-    def _on_events(self, events, source=None):
+    def _on_events(self, events, source=None, command=None):
+        """Emit the events of a step (``source`` None) or of a ``command`` from ``source``."""
         for event in events:
-            self._on_event(event, source)
+            # A disreef is the command's when a reefing_cut made it, else its stage's cutter.
+            by = source if command == event.kind.value or event.kind is EventKind.RELEASE \
+                else 'cutter'
+            self._on_event(event, by)
         self._publish_phase()
 
     def _on_event(self, event, source):
@@ -385,6 +402,8 @@ class Runs:
                   'phase': sim.phase_at(event.t).value}
         if kind in (EventKind.RELEASE, EventKind.REEFING_CUT):
             fields['source'] = source or 'auto'
+        if event.stage is not None:  # a disreef, a stage's size reached, full open
+            fields['stage'] = event.stage
         if kind is EventKind.RELEASE:
             fields['altitude_m'] = event.sample.altitude_c
             self._scene.released(tuple(event.sample.position_c[:2]))
