@@ -17,7 +17,8 @@ from para2body_ros.ros import carp_release, parameters
 from para2body_ros.ros.sim_node import COMMANDS, OUTPUTS
 import pytest
 
-TYPE_NAMES = {bool: 'bool', int: 'integer', float: 'double', str: 'string'}
+TYPE_NAMES = {bool: 'bool', int: 'integer', float: 'double', str: 'string',
+              list: 'double array'}
 
 
 def _default_text(value):
@@ -25,10 +26,14 @@ def _default_text(value):
         return 'true' if value else 'false'
     if isinstance(value, str):
         return f'`{value}`' if value else "`''`"
+    if isinstance(value, list):
+        return '`[' + ', '.join(f'{v:g}' for v in value) + ']`'
     return f'{value:g}'
 
 
 def _range_text(spec):
+    if spec.is_array:
+        return spec.accepted()
     if spec.choices:
         return 'one of ' + ', '.join(repr(choice) for choice in spec.choices)
     if spec.low is None or isinstance(spec.default, bool):

@@ -3,7 +3,8 @@
 import math
 
 from para2body_ros import cli
-from para2body_ros.physics import FIELDS, Simulator, table1
+from para2body_ros.physics import FIELDS, InvalidConfigError, Simulator, table1
+from para2body_ros.physics.reefing import ReefingStage
 from para2body_ros.ros import conversions, parameters, sim_node
 import pytest
 
@@ -58,7 +59,7 @@ def test_map_frame_of_a_released_sample():
 def test_physics_parameters_come_from_the_core_fields():
     """One parameter per AirdropConfig field with its range (step 0), changeable while carried."""
     specs = {spec.name: spec for spec in parameters.PHYSICS_PARAMS}
-    assert set(specs) == set(FIELDS) | {'momentum_form'}
+    assert set(specs) == set(FIELDS) | {'momentum_form'} | parameters.REEFING_NAMES
     for name, field in FIELDS.items():
         descriptor = specs[name].descriptor()
         fp_range, = descriptor.floating_point_range
@@ -71,6 +72,35 @@ def test_physics_parameters_come_from_the_core_fields():
     config = table1.case(26)
     values = parameters.physics_values(config)
     assert parameters.config_with(table1.case(1), values) == config
+    staged = table1.case(26, reefing_stages=(
+        ReefingStage(cut_delay=1.0), ReefingStage(ratio=0.4, fill_time=2.0, growth=2.0,
+                                                  cut_delay=4.0),
+        ReefingStage(ratio=0.7, fill_constant=9.0)))
+    values = parameters.physics_values(staged)
+    assert values['reefing_stage_ratios'] == [0.0, 0.4, 0.7]
+    assert values['reefing_stage_cut_delays'] == [1.0, 4.0, -1.0]
+    assert parameters.config_with(table1.case(1), values) == staged
+
+
+def test_reefing_stage_arrays_are_checked_and_applied_together():
+    """A list of numbers per stage; arrays of unequal length refused naming the array."""
+    spec = parameters.SPECS['reefing_stage_ratios']
+    assert spec.is_array and spec.carried_only
+    assert parameters.check(spec, [0.3, 1.0]) is None
+    assert parameters.check(spec, []) is None
+    assert 'a list of finite numbers' in parameters.check(spec, [0.3, math.nan])
+    assert 'at most 8 stages' in parameters.check(spec, [0.1] * 9)
+    assert parameters.coerce(spec, [1, 2]) == [1.0, 2.0]
+    config = parameters.config_with(table1.case(1), {'reefing_stage_ratios': [0.0, 0.3],
+                                                     'reefing_stage_cut_delays': [0.0, 5.0]})
+    assert [s.cut_delay for s in config.stages] == [0.0, 5.0]
+    with pytest.raises(InvalidConfigError, match=r'^reefing_stage_cut_delays = \[1\.0\] is out '
+                                                 r'of range: accepted 2 entries'):
+        parameters.config_with(config, {'reefing_stage_cut_delays': [1.0]})
+    with pytest.raises(InvalidConfigError, match=r'reefing_stages\[2\]\.ratio = 0\.01'):
+        parameters.config_with(config, {'reefing_stage_ratios': [0.0, 0.01]})
+    assert parameters.config_with(config, {name: [] for name in parameters.REEFING_NAMES}) \
+        == table1.case(1)
 
 
 def test_exact_range_checks():

@@ -144,8 +144,9 @@ def from_arrays(ratios=(), fill_times=(), cut_delays=(), fill_constants=(), grow
 
     Empty arrays: no stages (today's single stage). The arrays given must have one entry per
     stage; a ratio, fill time or fill constant <= 0 and a negative cut delay mean "not given"
-    (a stage-1 ratio from the reefing line, the configuration's filling time, no cutter), since
-    ROS array parameters hold no ``None``.
+    (a stage-1 ratio from the reefing line, the configuration's filling time, no cutter), and a
+    growth <= 0 eq 1, since ROS array parameters hold no ``None``. :func:`to_arrays` is the
+    inverse.
     """
     arrays = {'reefing_stage_ratios': list(ratios), 'reefing_stage_fill_times': list(fill_times),
               'reefing_stage_cut_delays': list(cut_delays),
@@ -183,11 +184,49 @@ def from_arrays(ratios=(), fill_times=(), cut_delays=(), fill_constants=(), grow
                 growth = float(growth)
             except ValueError:
                 pass
+        if isinstance(growth, numbers.Real) and not isinstance(growth, bool) and growth <= 0.0:
+            growth = REPORT  # 0 (or less): eq 1
         stages.append(ReefingStage(
             ratio=pick('reefing_stage_ratios', i), fill_time=pick('reefing_stage_fill_times', i),
             fill_constant=pick('reefing_stage_fill_constants', i), growth=growth,
             cut_delay=pick('reefing_stage_cut_delays', i, positive=False)))
     return tuple(stages)
+
+
+ARRAY_NAMES = ('reefing_stage_ratios', 'reefing_stage_fill_times', 'reefing_stage_cut_delays',
+               'reefing_stage_fill_constants', 'reefing_stage_growths')
+"""The parallel arrays of :func:`from_arrays`, as ``sim_node`` and ``carp_release`` name them."""
+
+
+def to_arrays(stages):
+    """
+    Return ``{array name: list of floats}`` of stages (:data:`ARRAY_NAMES`; all empty: none).
+
+    The inverse of :func:`from_arrays`: ``None`` is 0 (-1 for a cut delay), eq 1 is 0.
+    """
+    if not stages:
+        return {name: [] for name in ARRAY_NAMES}
+    return {
+        'reefing_stage_ratios': [0.0 if s.ratio is None else float(s.ratio) for s in stages],
+        'reefing_stage_fill_times': [0.0 if s.fill_time is None else float(s.fill_time)
+                                     for s in stages],
+        'reefing_stage_cut_delays': [-1.0 if s.cut_delay is None else float(s.cut_delay)
+                                     for s in stages],
+        'reefing_stage_fill_constants': [0.0 if s.fill_constant is None
+                                         else float(s.fill_constant) for s in stages],
+        'reefing_stage_growths': [float(law_code(s.growth)) for s in stages],
+    }
+
+
+def from_named_arrays(arrays):
+    """Return the stages of ``{array name: values}`` (:data:`ARRAY_NAMES`; missing: empty)."""
+    unknown = sorted(set(arrays) - set(ARRAY_NAMES))
+    if unknown:
+        raise InvalidConfigError(unknown[0], arrays[unknown[0]], '',
+                                 'one of ' + ', '.join(ARRAY_NAMES))
+    return from_arrays(*(arrays.get(name, ()) for name in (
+        'reefing_stage_ratios', 'reefing_stage_fill_times', 'reefing_stage_cut_delays',
+        'reefing_stage_fill_constants', 'reefing_stage_growths')))
 
 
 @dataclass(frozen=True)

@@ -173,8 +173,7 @@ class CarpRelease(Node):
             values[name] = self.declare_parameter(name, spec.default, descriptor).value
         defaults = parameters.physics_values(table1.case(values['case']))
         for spec in parameters.PHYSICS_PARAMS:
-            values[spec.name] = self.declare_parameter(
-                spec.name, defaults[spec.name], spec.descriptor()).value
+            values[spec.name] = parameters.declare(self, spec, defaults[spec.name])
         self._defaults = defaults
         self._config_of(values)  # refuse a configuration the core refuses
         self._wind_of(values)

@@ -7,6 +7,7 @@ physics core can run) with the node's own reasons, and hands the node one batch 
 changes per request. doc/sim_node.md, section "Parameters".
 """
 
+import array
 import contextlib
 import dataclasses
 
@@ -17,7 +18,6 @@ from para2body_ros.ros import parameters
 from para2body_ros.ros.parameters import ParameterConfigError, UnknownParameterError
 from rcl_interfaces.msg import SetParametersResult
 from rcl_interfaces.srv import SetParameters, SetParametersAtomically
-from rclpy.parameter import Parameter
 
 
 def unrunnable(config, release_altitude_m):
@@ -49,8 +49,7 @@ def declare(node):
     base = table1.case(values['case'])
     defaults = parameters.physics_values(base)
     for spec in parameters.PHYSICS_PARAMS:
-        values[spec.name] = node.declare_parameter(
-            spec.name, defaults[spec.name], spec.descriptor()).value
+        values[spec.name] = parameters.declare(node, spec, defaults[spec.name])
     for name, value in values.items():
         spec = parameters.SPECS[name]
         reason = parameters.check(spec, value)
@@ -80,6 +79,8 @@ def declare(node):
 
 
 def _same(a, b):
+    if isinstance(a, (list, array.array)) and isinstance(b, (list, array.array)):
+        return list(a) == list(b)  # a double array (rclpy gives lists or array.array)
     return type(a) is type(b) and a == b
 
 
@@ -255,7 +256,7 @@ class ParameterGate:
             if reason is not None:
                 self._refused[param.name] = reason
                 value = self._current(param.name)
-            out.append(param if value is param.value else Parameter(param.name, value=value))
+            out.append(param if value is param.value else parameters.parameter(spec, value))
         return out
 
     def _on_set(self, params):

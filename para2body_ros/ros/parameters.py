@@ -27,9 +27,10 @@ import numbers
 import re
 
 from para2body_ros.errors import Para2BodyError
-from para2body_ros.physics import FIELDS, MOMENTUM_FORMS, scenario, table1
+from para2body_ros.physics import FIELDS, MOMENTUM_FORMS, reefing, scenario, table1
 from para2body_ros.physics.wind import build_wind, TURBULENCE_LEVELS
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+from rclpy.node import Node as RclpyNode
 from rclpy.parameter import Parameter
 
 DEFAULT_RELEASE_ALTITUDE_M = scenario.DEFAULT_RELEASE_ALTITUDE_M
@@ -109,8 +110,16 @@ class ParamSpec:
     carried_only: bool = False
     choices: tuple = ()
 
+    @property
+    def is_array(self):
+        """Return whether this is a double-array parameter (its default is a list)."""
+        return isinstance(self.default, list)
+
     def accepted(self):
         """Return the accepted values as a phrase, e.g. ``'in (0, 1] s'``."""
+        if self.is_array:
+            return ('a list of finite numbers, one per reefing stage (as long as the other '
+                    "reefing_stage_* lists that are set); [] for the report's single stage")
         if self.choices:
             return 'one of ' + ', '.join(repr(c) for c in self.choices)
         if self.low is None:
@@ -128,7 +137,7 @@ class ParamSpec:
         if self.carried_only:
             text += '; changes only while carried (starts a new run)'
         descriptor = ParameterDescriptor(description=text, read_only=self.read_only)
-        if self.choices:
+        if self.choices or self.is_array:
             descriptor.additional_constraints = self.accepted()
         if self.low is None or isinstance(self.default, bool):
             pass
@@ -265,12 +274,37 @@ def _physics_spec(field):
                      field.low_closed, field.high_closed, carried_only=True)
 
 
+REEFING_PARAMS = (
+    ParamSpec('reefing_stage_ratios', [], '',
+              'reefing stages: each reefed projected (= drag) area over full open, increasing '
+              'to 1; 0: stage 1 from reefing_line_length', carried_only=True),
+    ParamSpec('reefing_stage_fill_times', [], 's',
+              "each stage's filling time of the opening its disreef starts; 0: filling_time "
+              '(or its fill constant)', carried_only=True),
+    ParamSpec('reefing_stage_cut_delays', [], 's',
+              "each stage's cutter delay from release; negative: no cutter (reefing_cut "
+              'command only)', carried_only=True),
+    ParamSpec('reefing_stage_fill_constants', [], '',
+              "each stage's fill constant n instead of a fill time (t_f = n D0 / v at the "
+              'disreef); 0: none', carried_only=True),
+    ParamSpec('reefing_stage_growths', [], '',
+              "each stage's growth law: 0 eq 1 (the report's), else the exponent e of "
+              '(t/t_f)^e (2 solid cloth, 1 ribbon, 0.5 reefed extended skirt)',
+              carried_only=True),
+)
+"""The reefing stages as parallel arrays (:func:`.reefing.from_arrays`); all empty: today's
+single stage."""
+
+REEFING_NAMES = frozenset(spec.name for spec in REEFING_PARAMS)
+"""The names of the reefing-stage array parameters."""
+
 PHYSICS_PARAMS = tuple(_physics_spec(field) for field in FIELDS.values()) + (
     ParamSpec('momentum_form', 'paper', '',
               "parachute momentum equation: 'paper' m_p dV_p/dt (eq 4), 'conservative' "
               'd(m_p V_p)/dt (D6)', carried_only=True, choices=MOMENTUM_FORMS),
-)
-"""One parameter per :class:`AirdropConfig` field, same name; defaults from ``case``."""
+) + REEFING_PARAMS
+"""One parameter per :class:`AirdropConfig` field, same name; defaults from ``case``; the
+reefing stages as arrays."""
 
 FOXGLOVE_PARAMS = (
     ParamSpec('foxglove_port', 0, '',
@@ -299,8 +333,33 @@ PHYSICS_NAMES = frozenset(spec.name for spec in PHYSICS_PARAMS)
 """The names of the physics parameters (the :class:`AirdropConfig` fields)."""
 
 
-ROS_TYPE_NAMES = {bool: 'bool', int: 'integer', float: 'double', str: 'string'}
+ROS_TYPE_NAMES = {bool: 'bool', int: 'integer', float: 'double', str: 'string',
+                  list: 'double array'}
 """The ROS parameter type name of each Python type of a default."""
+
+
+def parameter(spec, value):
+    """Return an rclpy ``Parameter`` of ``spec`` holding ``value`` (a double array typed)."""
+    if spec.is_array:
+        return Parameter(spec.name, Parameter.Type.DOUBLE_ARRAY, list(value))
+    return Parameter(spec.name, value=value)
+
+
+def declare(node, spec, default, descriptor=None):
+    """
+    Declare ``spec`` on ``node`` with ``default``; return its value.
+
+    A double array with an empty default is declared with its type (rclpy would take ``[]``
+    for a byte array) and, when no override set it, set to ``[]``.
+    """
+    descriptor = spec.descriptor() if descriptor is None else descriptor
+    if not (spec.is_array and not default):
+        return node.declare_parameter(spec.name, default, descriptor).value
+    value = node.declare_parameter(spec.name, Parameter.Type.DOUBLE_ARRAY, descriptor).value
+    if value is None:
+        RclpyNode.set_parameters(node, [Parameter(spec.name, Parameter.Type.DOUBLE_ARRAY, [])])
+        value = []
+    return list(value)
 
 
 def coerce(spec, value):
@@ -314,12 +373,24 @@ def coerce(spec, value):
     if (isinstance(spec.default, float) and isinstance(value, int)
             and not isinstance(value, bool)):
         return float(value)
+    if spec.is_array and not isinstance(value, (str, bytes)) and hasattr(value, '__iter__'):
+        items = list(value)
+        if all(isinstance(v, numbers.Real) and not isinstance(v, bool) for v in items):
+            return [float(v) for v in items]  # an integer array, an array.array
     return value
 
 
 def _check(spec, value):
     shown = f'{value!r} {spec.unit}'.rstrip()
     expected = type(spec.default)
+    if spec.is_array:
+        if not isinstance(value, list) or not all(
+                isinstance(v, float) and math.isfinite(v) for v in value):
+            return (f'{spec.name} = {shown} is not accepted: accepted {spec.accepted()}')
+        if len(value) > reefing.MAX_STAGES:
+            return (f'{spec.name} = {shown} is out of range: accepted at most '
+                    f'{reefing.MAX_STAGES} stages')
+        return None
     if expected is float and isinstance(value, numbers.Real) and not isinstance(value, bool):
         value = float(value)
     elif not isinstance(value, expected) or (expected is int and isinstance(value, bool)):
@@ -359,7 +430,7 @@ def check_overrides(node, specs):
             continue
         value = coerce(spec, param.value)
         if value is not param.value:
-            overrides[name] = Parameter(name, value=value)
+            overrides[name] = parameter(spec, value)
         reason = check(spec, value)
         if reason is not None:
             return reason
@@ -368,8 +439,10 @@ def check_overrides(node, specs):
 
 def physics_values(config):
     """Return ``{name: ROS parameter value}`` of a configuration (SI; V_e None -> 0)."""
-    values = {}
+    values = reefing.to_arrays(config.reefing_stages)
     for spec in PHYSICS_PARAMS:
+        if spec.is_array:
+            continue
         value = getattr(config, spec.name)
         if spec.name == 'equilibrium_speed' and value is None:
             value = EQUILIBRIUM_SPEED_MODEL
@@ -386,10 +459,18 @@ def config_with(config, changes):
         or a combination (e.g. ``release_speed >= aircraft_speed``) the core refuses.
     """
     fields = {}
+    arrays = {}
     for name, value in changes.items():
+        if name in REEFING_NAMES:
+            arrays[name] = value
+            continue
         if name == 'equilibrium_speed' and value == EQUILIBRIUM_SPEED_MODEL:
             value = None
         fields[name] = value
+    if arrays:  # the stages as the arrays will be: the changed ones, the others as they are
+        current = reefing.to_arrays(config.reefing_stages)
+        current.update(arrays)
+        fields['reefing_stages'] = reefing.from_named_arrays(current)
     return dataclasses.replace(config, **fields)
 
 
