@@ -379,8 +379,7 @@ def test_the_m_drop_loop_flies_the_single_drop_apis_staged_drops():
         trajectory = sim.run(dt, stop_on=(EventKind.GROUND,))
         assert batch.touchdown(i) == sim.touchdown
         tension = trajectory.tension  # its last: at the contact point, as the batch counts it
-        stage = np.array([sim.stage_at(t) for t in trajectory.t])
-        stage[0] = 1  # the release's sample: before the command that cuts at release
+        stage = np.array([sim.stage_at(t) for t in trajectory.t])  # the release's too
         for j in range(1, len(cfg.stages) + 2):
             peak = tension[stage == j].max() if np.any(stage == j) else math.nan
             got = batch.stage_peak_tension[j - 1, i]

@@ -1127,7 +1127,8 @@ def fly(Ps, cut_steps, kinds, starts, values, dt, n_steps, stop_on_equilibrium, 
     Fly M drops, each released at t = 0 from its start and cut ``cut_steps`` steps later.
 
     ``cut_steps[i]`` is the step at whose start drop i gets a ``reefing_cut`` command (-1:
-    none; its stages' cutters still fire).
+    none; its stages' cutters still fire). The release's sample counts in the stage the
+    canopy is in just after the release (a cutter or a command at release included).
 
     Drop i ends at ground contact, at equilibrium (``stop_on_equilibrium``, once t >= t_min),
     at ``n_steps`` steps or at a failed step. Its figures go to row i of ``out``
@@ -1152,6 +1153,8 @@ def fly(Ps, cut_steps, kinds, starts, values, dt, n_steps, stop_on_equilibrium, 
         st = states[d]
         st[:, :] = math.nan
         release(P, R, kinds, starts, values, hints, 0.0, P[P_X0], P[P_Y0], P[P_Z0])
+        if cut_steps[d] == 0:  # a command at release: before the release's figures
+            command_cut(P, R, kinds, starts, values, hints, 0.0)
         y = R[R_Y:R_Y + N]
         st[S_INITIAL, :] = y
         band = P[P_BAND]
@@ -1171,7 +1174,7 @@ def fly(Ps, cut_steps, kinds, starts, values, dt, n_steps, stop_on_equilibrium, 
         for n in range(n_steps):
             t0 = 0.0 + n * dt
             t1 = 0.0 + (n + 1) * dt
-            if n == cut_steps[d]:
+            if n == cut_steps[d] and n > 0:
                 command_cut(P, R, kinds, starts, values, hints, t0)
             seeking = R[R_EQ] == 0.0
             if not step(P, R, W, kinds, starts, values, hints, t0, t1):

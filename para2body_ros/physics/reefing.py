@@ -202,11 +202,14 @@ def to_arrays(stages):
     """
     Return ``{array name: list of floats}`` of stages (:data:`ARRAY_NAMES`; all empty: none).
 
-    The inverse of :func:`from_arrays`: ``None`` is 0 (-1 for a cut delay), eq 1 is 0.
+    The inverse of :func:`from_arrays`: ``None`` is 0 (-1 for a cut delay), eq 1 is 0; an
+    array that says nothing (every entry "not given") is empty, so a node's parameters show
+    only the arrays that were set (a single stage of the report's values: all empty, the same
+    canopy).
     """
     if not stages:
         return {name: [] for name in ARRAY_NAMES}
-    return {
+    arrays = {
         'reefing_stage_ratios': [0.0 if s.ratio is None else float(s.ratio) for s in stages],
         'reefing_stage_fill_times': [0.0 if s.fill_time is None else float(s.fill_time)
                                      for s in stages],
@@ -216,6 +219,9 @@ def to_arrays(stages):
                                          else float(s.fill_constant) for s in stages],
         'reefing_stage_growths': [float(law_code(s.growth)) for s in stages],
     }
+    nothing = {'reefing_stage_cut_delays': -1.0}
+    return {name: values if any(v != nothing.get(name, 0.0) for v in values) else []
+            for name, values in arrays.items()}
 
 
 def from_named_arrays(arrays):

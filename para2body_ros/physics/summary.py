@@ -89,9 +89,10 @@ class RunTracker:
     Feed it every step's end (:meth:`step`, with the events :meth:`Simulator.step` returned)
     and every event a command made (:meth:`add`); :meth:`summary` gives the figures so far.
     The peak tension is the largest step-end or event tension (ground contact excluded: the
-    line goes slack there by definition), with the run time where it occurred; likewise per
-    reefing stage (stage j = 1 .. N + 1: the canopy held by line j or opening towards its
-    size, N + 1: no line left; a disreef's own sample ends the stage it cuts).
+    line goes slack there by definition), with the run time where it occurred. Per reefing
+    stage (stage j = 1 .. N + 1: the canopy held by line j or opening towards its size, N + 1:
+    no line left) the peak over the step ends in it and the release's tension, in the stage
+    the canopy is in just after the release, as the kernel's M-drop loop counts them.
 
     :param stages: the canopy's reefing stages N.
     """
@@ -103,34 +104,47 @@ class RunTracker:
         self.stage = 1
         self.stage_peaks = [None] * (stages + 1)
         self.cut_times = [None] * stages
+        self._release = None  # the release's tension, until the stage after it is known
 
     @property
     def threshold(self):
         """Return the tension a step's end must pass to change a figure (-inf: any)."""
         peak = self.stage_peaks[self.stage - 1]
-        return -math.inf if peak is None else min(peak, self.peak_tension)
+        if EventKind.RELEASE not in self.events:
+            return self.peak_tension
+        if self._release is not None or peak is None:
+            return -math.inf
+        return min(peak, self.peak_tension)
 
     def step(self, t, tension, events=()):
         """Take the end of a step at run time ``t`` with line tension ``tension`` (N)."""
+        self._settle()
         if tension > self.peak_tension:
             self.peak_tension = tension
             self.peak_tension_time = t
         for event in events:
             self.add(event)
-        self._stage_sample(tension)
+        if EventKind.RELEASE in self.events:  # (carried: no stage flies yet)
+            self._stage_sample(tension)
 
     def _stage_sample(self, tension):
         peaks, j = self.stage_peaks, self.stage - 1
         if peaks[j] is None or tension > peaks[j]:
             peaks[j] = tension
 
+    def _settle(self):
+        """Count the release's tension in the stage after it (its disreefs at release taken)."""
+        if self._release is not None:
+            self._stage_sample(self._release)
+            self._release = None
+
     def add(self, event):
         """Take one :class:`~.simulator.Event` (the first of each kind counts)."""
         if event.kind is not EventKind.GROUND and event.sample.tension > self.peak_tension:
             self.peak_tension = event.sample.tension
             self.peak_tension_time = event.t
-        if event.kind is not EventKind.GROUND:
-            self._stage_sample(event.sample.tension)
+        if event.kind is EventKind.RELEASE:
+            self._release = event.sample.tension
         if event.kind is EventKind.REEFING_CUT and event.stage is not None:
             self.cut_times[event.stage - 1] = event.t
             self.stage = event.stage + 1
@@ -153,6 +167,7 @@ class RunTracker:
 
         :param to_time: turns a run time (s) into the time reported (a node's sim time).
         """
+        self._settle()
         release = self.events.get(EventKind.RELEASE)
         cut = self.events.get(EventKind.REEFING_CUT)
         equilibrium = self.events.get(EventKind.EQUILIBRIUM)

@@ -10,6 +10,7 @@ environment must already keep DDS on loopback with a per-test ``ROS_DOMAIN_ID`` 
 fixture of ``conftest.py``).
 """
 
+import array
 import contextlib
 import copy
 import json
@@ -46,6 +47,18 @@ def stamp_ns(msg):
     """Return the header stamp of a message in ns."""
     return msg.header.stamp.sec * NS + msg.header.stamp.nanosec
 
+
+
+def _parameter(name, value):
+    """
+    Return the message of a parameter as ``ros2 param load`` sends it (a list for an array).
+
+    A double array read back (``get_parameters``) is an ``array.array``, whose empty form
+    rclpy cannot type; a dump's YAML holds a plain list.
+    """
+    if isinstance(value, array.array):
+        value = list(value)
+    return Parameter(name, value=value).to_parameter_msg()
 
 class SimNodeProcess:
     """
@@ -186,15 +199,13 @@ class Peer:
     def set_parameters(self, **values):
         """Set parameters of the node, one request; return the list of results."""
         request = SetParameters.Request(
-            parameters=[Parameter(name, value=value).to_parameter_msg()
-                        for name, value in values.items()])
+            parameters=[_parameter(name, value) for name, value in values.items()])
         return self.call('set_parameters', request).results
 
     def set_parameters_atomically(self, **values):
         """Set parameters of the node atomically, one request; return the result."""
         request = SetParametersAtomically.Request(
-            parameters=[Parameter(name, value=value).to_parameter_msg()
-                        for name, value in values.items()])
+            parameters=[_parameter(name, value) for name, value in values.items()])
         return self.call('set_parameters_atomically', request).result
 
     def get_parameters(self, *names):
