@@ -141,10 +141,11 @@ def simulate_drop(config, wind=None, *, altitude, heading=0.0, cut_delay=0.0, at
 
     The cargo leaves the aircraft (airspeed ``config.aircraft_speed`` at ``heading`` and
     Phi_0) at t = 0 and its reefing is cut ``cut_delay`` s later (at the first step boundary
-    at or after it, as ``sim_node`` applies its automatic cut). ``wind`` is flown as given:
-    pass :func:`planning_wind` of it to plan in the mean. ``cancelled``: a callable asked
-    every :data:`CANCEL_CHECK_STEPS` steps; when it returns true the drop is given up
-    (:class:`PlanningCancelledError`: a node shutting down).
+    at or after it, as ``sim_node`` applies its automatic cut); a staged canopy whose stage 1
+    has a cutter is disreefed by its cutters instead, as ``sim_node`` flies it. ``wind`` is
+    flown as given: pass :func:`planning_wind` of it to plan in the mean. ``cancelled``: a
+    callable asked every :data:`CANCEL_CHECK_STEPS` steps; when it returns true the drop is
+    given up (:class:`PlanningCancelledError`: a node shutting down).
 
     :raises ValueError: for a bad altitude, heading, delay or step (one line);
         :class:`StepBudgetError` for a step that makes more than
@@ -166,6 +167,8 @@ def simulate_drop(config, wind=None, *, altitude, heading=0.0, cut_delay=0.0, at
     cut_steps = cut_delay / dt
     cut_steps = round(cut_steps) if abs(cut_steps - round(cut_steps)) < 1e-6 else math.ceil(
         cut_steps)
+    if math.isfinite(config.stages[0].cut_delay):
+        cut_steps = -1  # its cutters disreef it (sim_node's automatic cut does not apply)
     steps = 0
     while sim.touchdown is None and sim.t < bound:
         if steps == cut_steps:

@@ -67,6 +67,36 @@ LAYER_FIELDS = {
 }
 """Per-layer fields: the prefix, then the profile row number K (1 = the file's first row)."""
 
+STAGE_FIELDS = {
+    'reefing_stage_ratio_': FieldSpec(
+        'reefing_stage_ratio_K', '', 'reefing_stage_ratio_K',
+        "reefing stage K's reefed area over the full-open area", 0.0, 1.0, False, True),
+    'reefing_stage_fill_time_': FieldSpec(
+        'reefing_stage_fill_time_K', 's', 'reefing_stage_fill_time_K',
+        "reefing stage K's filling time", 0.0, math.inf, False, False),
+    'reefing_stage_fill_constant_': FieldSpec(
+        'reefing_stage_fill_constant_K', '', 'reefing_stage_fill_constant_K',
+        "reefing stage K's fill constant n (t_f = n D0 / v)", 0.0, math.inf, False, False),
+    'reefing_stage_cut_delay_': FieldSpec(
+        'reefing_stage_cut_delay_K', 's', 'reefing_stage_cut_delay_K',
+        "reefing stage K's cutter delay from release", 0.0, 1.0e6, True, True),
+}
+"""Per-stage fields: the prefix, then the reefing stage number K (1 = the first stage)."""
+
+STAGE_ATTRIBUTES = {'reefing_stage_ratio_': 'ratio', 'reefing_stage_fill_time_': 'fill_time',
+                    'reefing_stage_fill_constant_': 'fill_constant',
+                    'reefing_stage_cut_delay_': 'cut_delay'}
+"""The :class:`~..physics.reefing.ReefingStage` field each per-stage prefix disperses."""
+
+
+def stage_field(name):
+    """Return ``(prefix, stage K)`` of a per-stage field name, or ``None``."""
+    for prefix in STAGE_FIELDS:
+        if name.startswith(prefix) and name[len(prefix):].isdigit():
+            return prefix, int(name[len(prefix):])
+    return None
+
+
 NOMINAL = {'wind_speed_scale': 1.0, 'wind_direction_offset_deg': 0.0, RELEASE_DELAY: 0.0,
            CUT_DELAY: 0.0}
 
@@ -180,13 +210,21 @@ def _acceptance(mean, sigma, spec):
     return cdf(spec.high) - cdf(spec.low)
 
 
-def field_spec(name, profile_rows=0):
+def field_spec(name, profile_rows=0, stages=0):
     """
     Return the :class:`FieldSpec` of a dispersable name.
 
     :param profile_rows: the rows of the wind profile (for the per-layer names).
+    :param stages: the canopy's reefing stages (for the per-stage names).
     :raises DispersionError: for an unknown name, listing what is accepted.
     """
+    staged = stage_field(name)
+    if staged is not None:
+        prefix, stage = staged
+        if not 1 <= stage <= stages:
+            raise DispersionError(f'{name}: stage {stage} is out of range: accepted 1 to '
+                                  f'{stages} (the reefing stages of the configuration)')
+        return STAGE_FIELDS[prefix]
     if name in FIELDS and name not in _EXCLUDED:
         return FIELDS[name]
     if name in scanning.FLIGHT_FIELDS and name not in _EXCLUDED:
@@ -208,8 +246,9 @@ def field_spec(name, profile_rows=0):
     raise DispersionError(
         f'unknown field {cli.shown(name)}: accepted the configuration fields '
         f'({", ".join(fields)}), the flight fields ({", ".join(flight)}), '
-        f'{", ".join(WIND_FIELDS)} or wind_speed_scale_K, wind_direction_offset_deg_K (K: a '
-        'row of --wind-profile)')
+        f'{", ".join(WIND_FIELDS)}, wind_speed_scale_K, wind_direction_offset_deg_K (K: a '
+        'row of --wind-profile) or reefing_stage_ratio_K, reefing_stage_fill_time_K, '
+        'reefing_stage_fill_constant_K, reefing_stage_cut_delay_K (K: a reefing stage)')
 
 
 def _number(text, what):
@@ -223,7 +262,7 @@ def _number(text, what):
     return (value / 100.0 if relative else value), relative
 
 
-def parse(text, profile_rows=0):
+def parse(text, profile_rows=0, stages=0):
     """
     Parse ``NAME=normal:SIGMA``, ``NAME=uniform:LOW:HIGH`` or ``NAME=triangular:LOW:MODE:HIGH``.
 
@@ -234,12 +273,12 @@ def parse(text, profile_rows=0):
     if not sep or not name:
         raise DispersionError(f'{cli.shown(text)} is not NAME=DISTRIBUTION (e.g. '
                               'filling_time=normal:0.5 or wind_east=uniform:-3:3)')
-    return from_text(name, spec, profile_rows)
+    return from_text(name, spec, profile_rows, stages)
 
 
-def from_text(name, spec, profile_rows=0):
+def from_text(name, spec, profile_rows=0, stages=0):
     """Return the :class:`Dispersion` of ``name`` with the distribution text ``spec``."""
-    field = field_spec(name, profile_rows)
+    field = field_spec(name, profile_rows, stages)
     parts = spec.strip().split(':')
     kind = parts[0].strip()
     if kind not in KINDS:
@@ -265,7 +304,7 @@ _PARAMETERS = {'normal': ('sigma',), 'uniform': ('low', 'high'),
                'triangular': ('low', 'mode', 'high')}
 
 
-def load(path, profile_rows=0):
+def load(path, profile_rows=0, stages=0):
     """
     Read a YAML dispersion file: a mapping of field names to distributions.
 
@@ -290,7 +329,7 @@ def load(path, profile_rows=0):
     out = []
     for name, value in data.items():
         try:
-            field_spec(name, profile_rows)  # a known name: short, and safe to show as it is
+            field_spec(name, profile_rows, stages)  # a known name: short, safe to show
         except DispersionError as error:
             raise DispersionError(f'{where}: {error}') from None
         if isinstance(value, str):
@@ -301,7 +340,7 @@ def load(path, profile_rows=0):
             raise DispersionError(f'{where}: {name}: {user_files.shown(value)} is not a '
                                   'distribution: accepted text such as normal:0.5 or a mapping')
         try:
-            out.append(from_text(name, text, profile_rows))
+            out.append(from_text(name, text, profile_rows, stages))
         except DispersionError as error:
             raise DispersionError(f'{where}: {error}') from None
     return out

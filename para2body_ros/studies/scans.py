@@ -15,7 +15,7 @@ import tempfile
 from . import cluster
 from .. import cli, user_files
 from ..errors import Para2BodyError
-from ..physics import AirdropConfig, FIELDS, InvalidConfigError, table1
+from ..physics import AirdropConfig, FIELDS, InvalidConfigError, reefing, table1
 from ..physics.config import FieldSpec
 from ..physics.scenario import DEFAULT as DEFAULT_SCENARIO
 from ..physics.scenario import MAX_TURBULENCE_SEED, QUANTITIES
@@ -302,12 +302,26 @@ def _field_value(name, key, value):
     return value
 
 
+def _array(name, key, value):
+    """Return a reefing-stage array of a params file as a list, or raise a one-line ScanError."""
+    if not isinstance(value, (list, tuple)) or not all(
+            isinstance(v, (int, float)) and not isinstance(v, bool) for v in value):
+        shown = cli.shown(value) if isinstance(value, str) else cli.brief(repr(value))
+        raise ScanError(f'{name}: {key} = {shown} is not accepted: accepted a list of numbers, '
+                        'one per reefing stage')
+    return list(value)
+
+
 def load_params(path):
     """
     Read a params file: ROS 2 params of ``sim_node``, or a plain YAML mapping of SI fields.
 
     A ROS file is read with rclpy (imported only then); node settings in it (rates, altitude)
-    are ignored. ``equilibrium_speed: 0`` means the model's V_e, as for the node.
+    are ignored. ``equilibrium_speed: 0`` means the model's V_e, as for the node. The reefing
+    stages are the node's ``reefing_stage_*`` arrays (:func:`.reefing.from_arrays`); a plain
+    YAML may give them so too, or as ``reefing_stages``, a list of mappings of
+    :class:`~..physics.reefing.ReefingStage` fields (``ratio``, ``fill_time``,
+    ``fill_constant``, ``growth``, ``cut_delay``).
 
     :returns: ``(case, overrides)``: the Table I case to start from (``None``: none given) and
         ``{field: SI value}``.
@@ -328,15 +342,33 @@ def load_params(path):
     if case is not None and case not in table1.CASES:
         raise ScanError(f'{name}: case = {cli.brief(case)} is out of range: accepted 1 to 58')
     overrides = {}
+    arrays = {}
     for key, value in values.items():
-        if key in _FIELD_NAMES:
+        if key in reefing.ARRAY_NAMES:
+            arrays[key] = value
+        elif key == 'reefing_stages':
+            if ros:
+                raise ScanError(f'{name}: reefing_stages is no sim_node parameter: accepted the '
+                                f'arrays {", ".join(reefing.ARRAY_NAMES)}')
+            overrides[key] = value
+        elif key in _FIELD_NAMES:
             value = _field_value(name, key, value)
             if key == 'equilibrium_speed' and value == 0:
                 value = None
             overrides[key] = value
         elif not ros:
-            raise ScanError(f'{name}: unknown key {cli.shown(key)}: accepted case and the SI '
-                            f'fields {", ".join(sorted(_FIELD_NAMES))}')
+            raise ScanError(f'{name}: unknown key {cli.shown(key)}: accepted case, the SI '
+                            f'fields {", ".join(sorted(_FIELD_NAMES))} and the arrays '
+                            f'{", ".join(reefing.ARRAY_NAMES)}')
+    if arrays:
+        if 'reefing_stages' in overrides:
+            raise ScanError(f'{name}: reefing_stages and the {", ".join(sorted(arrays))} '
+                            'arrays exclude each other: give the stages one way')
+        try:
+            overrides['reefing_stages'] = reefing.from_named_arrays(
+                {key: _array(name, key, value) for key, value in arrays.items()})
+        except InvalidConfigError as error:
+            raise ScanError(f'{name}: {error}') from None
     if case is None and not overrides:
         raise ScanError(f'{name} sets neither case nor any field')
     return case, overrides

@@ -88,13 +88,14 @@ def _plan(parser, args):
         except InvalidConfigError as error:
             parser.error(f'--wind-profile: {error}')
     count = len(rows) if rows else 0
+    stages = len(config.stages)
     dispersions = []
     try:
         if args.dispersions:
-            dispersions.extend(disp.load(args.dispersions, count))
+            dispersions.extend(disp.load(args.dispersions, count, stages))
         for text in args.disperse:
             try:
-                dispersions.append(disp.parse(text, count))
+                dispersions.append(disp.parse(text, count, stages))
             except disp.DispersionError as error:
                 raise disp.DispersionError(f'--disperse: {error}') from None
     except disp.DispersionError as error:
@@ -185,7 +186,7 @@ def _run(args, plan, chunks, outputs):
     from ..sweep import ProgressBar
     show = args.progress == 'on' or (args.progress == 'auto' and sys.stderr.isatty())
     bar = ProgressBar(sys.stderr, show)
-    acc = Accumulator()
+    acc = Accumulator(plan.stage_count)
     first_failure = None
     try:
         for chunk in chunks:

@@ -18,6 +18,7 @@ from .. import cluster
 from .. import dispersions as disp
 from .. import scans as scanning
 from ...physics import InvalidConfigError
+from ...physics.reefing import MAX_STAGES, ReefingStage
 from ...physics.spatial import air_direction
 from ...physics.units import FT, LBF
 
@@ -56,6 +57,18 @@ def _ensemble(plan, inputs, turbulence):
 
 def _config_of(plan, inputs):
     changes = {k: v for k, v in inputs.items() if k in plan.config.__dataclass_fields__}
+    stages = None
+    for name, value in inputs.items():
+        staged = disp.stage_field(name)
+        if staged is None:
+            continue
+        if stages is None:  # the nominal stages, or the report's one stage made explicit
+            stages = list(plan.config.reefing_stages or (ReefingStage(),))
+        prefix, k = staged
+        stages[k - 1] = dataclasses.replace(stages[k - 1],
+                                            **{disp.STAGE_ATTRIBUTES[prefix]: value})
+    if stages is not None:
+        changes['reefing_stages'] = tuple(stages)
     return dataclasses.replace(plan.config, **changes) if changes else plan.config
 
 
@@ -119,7 +132,7 @@ def fly(items, lo=0):
         result = spatial_batch.run([configs[k] for k in flying], first.dt, headings=headings,
                                    release_altitudes=altitudes, aircraft_starts=starts,
                                    targets=target, winds=ensemble, t_end=first.t_end,
-                                   cut_delays=[inputs[k].get(disp.CUT_DELAY, 0.0)
+                                   cut_delays=[inputs[k].get(disp.CUT_DELAY)
                                                for k in flying])
         chunk.fill(flying, [configs[k] for k in flying], result)
     chunk.configs = configs
@@ -152,6 +165,8 @@ class Chunk:
     weight: np.ndarray
     approach: list
     configs: list = None
+    stage_peak_tension: np.ndarray = None
+    disreef_time: np.ndarray = None
 
     @classmethod
     def empty(cls, lo, hi, inputs, errors):
@@ -160,8 +175,11 @@ class Chunk:
 
         def nan():
             return np.full(n, math.nan)
-        return cls(lo, hi, inputs, list(errors), np.full(n, 2, dtype=int), nan(), nan(), nan(),
-                   nan(), nan(), nan(), nan(), nan(), nan(), nan(), nan(), [None] * n)
+        chunk = cls(lo, hi, inputs, list(errors), np.full(n, 2, dtype=int), nan(), nan(),
+                    nan(), nan(), nan(), nan(), nan(), nan(), nan(), nan(), nan(), [None] * n)
+        chunk.stage_peak_tension = np.full((n, MAX_STAGES + 1), math.nan)
+        chunk.disreef_time = np.full((n, MAX_STAGES), math.nan)
+        return chunk
 
     def fill(self, rows, configs, result):
         """Take the :class:`~..physics.spatial_batch.SpatialBatchResult` of drops ``rows``."""
@@ -179,6 +197,8 @@ class Chunk:
         self.equilibrium_time[rows] = result.equilibrium_time
         self.theta_max[rows] = result.theta_max
         self.initial_tension[rows] = result.initial_tension
+        self.stage_peak_tension[rows] = result.stage_peak_tension.T
+        self.disreef_time[rows] = result.disreef_time.T
         self.weight[rows] = [c.cargo_mass * c.gravity for c in configs]
         for j, k in enumerate(rows):
             self.errors[k] = result.errors[j]
@@ -235,6 +255,10 @@ class Chunk:
                                              if weight > 0.0 else None),
                 'class': self.approach[k],
             })
+            for j in range(1, plan.stage_count + 1):  # a staged canopy's stages
+                obj[f'stage_{j}_cut_time_s'] = finite(self.disreef_time[k, j - 1])
+            for j in range(1, plan.stage_count + 2 if plan.stage_count else 1):
+                obj[f'stage_{j}_peak_tension_n'] = finite(self.stage_peak_tension[k, j - 1])
             out.append(obj)
         return out
 
@@ -249,10 +273,19 @@ RESULT_COLUMNS = ('status', 'error', 'case', 'L', 't_f_s', 'momentum_form', 'dt_
 
 
 def columns(plan):
-    """Return the CSV columns: ``drop``, the drawn inputs, the results."""
+    """
+    Return the CSV columns: ``drop``, the drawn inputs, the results.
+
+    A staged canopy adds each stage's disreef time and peak tension (``stage_K_cut_time_s``,
+    K = 1 .. N; ``stage_K_peak_tension_n``, K = 1 .. N + 1, N + 1 the open canopy).
+    """
     results = list(RESULT_COLUMNS)
     if plan.target is not None:
         results.insert(results.index('landing_speed_mps') + 1, 'miss_distance_m')
+    n = plan.stage_count
+    if n:
+        results += [f'stage_{j}_cut_time_s' for j in range(1, n + 1)]
+        results += [f'stage_{j}_peak_tension_n' for j in range(1, n + 2)]
     return ['drop'] + plan.drawn_names + results
 
 

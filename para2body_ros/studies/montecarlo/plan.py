@@ -89,6 +89,11 @@ class Plan(ScenarioView):
         return DrydenTurbulence(self.turbulence, self.turbulence_seed, axis_yaw_rad=axis)
 
     @property
+    def stage_count(self):
+        """Return the reefing stages N of a staged canopy (0: the report's single stage)."""
+        return len(self.config.stages) if self.config.reefing_stages else 0
+
+    @property
     def drawn_names(self):
         """Return the names of the inputs each drop draws, in output order."""
         names = [d.name for d in self.dispersions]
@@ -105,13 +110,38 @@ def nominal_value(plan, name):
         return disp.NOMINAL[name]
     if name.startswith(tuple(disp.LAYER_FIELDS)):
         return 1.0 if name.startswith('wind_speed_scale_') else 0.0
+    staged = disp.stage_field(name)
+    if staged is not None:
+        return stage_nominal(plan.config, *staged)
     return float(getattr(plan.config, name))
+
+
+def stage_nominal(config, prefix, stage):
+    """
+    Return reefing stage ``stage``'s nominal value of a per-stage field (NaN: it has none).
+
+    Its area ratio (stage 1's from the reefing line when it gives none), filling time (NaN
+    with a fill constant), fill constant (NaN without one) or cutter delay (inf: no cutter).
+    """
+    s = config.stages[stage - 1]
+    return {'reefing_stage_ratio_': s.area / config.full_open_area,
+            'reefing_stage_fill_time_': s.fill_time,
+            'reefing_stage_fill_constant_': s.fill_constant,
+            'reefing_stage_cut_delay_': s.cut_delay}[prefix]
 
 
 def check(plan):
     """Refuse dispersions that cannot give values in range (:meth:`.Dispersion.check`)."""
     for d in plan.dispersions:
-        d.check(nominal_value(plan, d.name))
+        nominal = nominal_value(plan, d.name)
+        staged = disp.stage_field(d.name)
+        if staged is not None and not math.isfinite(nominal):
+            what = {'reefing_stage_fill_time_': 'filling time (it has a fill constant)',
+                    'reefing_stage_fill_constant_': 'fill constant (it has a filling time)',
+                    'reefing_stage_cut_delay_': 'cutter (it is cut by command)'}
+            raise disp.DispersionError(f'{d.name}: reefing stage {staged[1]} has no '
+                                       f'{what[staged[0]]} to disperse')
+        d.check(nominal)
 
 
 def draw(plan, drop):

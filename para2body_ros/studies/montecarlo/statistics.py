@@ -26,6 +26,11 @@ LOADS = (('peak_tension_n', 'peak_tension'), ('landing_speed_mps', 'landing_spee
 """The summary's load figures: (summary key, :class:`Chunk` field)."""
 
 
+def stage_fields(stages):
+    """Return the spooled per-stage peak-tension fields of N reefing stages (N + 1 of them)."""
+    return tuple(f'stage_peak_tension_{j}' for j in range(1, stages + 2)) if stages else ()
+
+
 class Accumulator:
     """
     The summary's inputs, taken from the chunks as they stream, in bounded memory.
@@ -39,12 +44,19 @@ class Accumulator:
 
     POINTS = ('drop', 'east', 'north')
 
-    def __init__(self):
-        """Start empty."""
+    def __init__(self, stages=0):
+        """
+        Start empty.
+
+        :param stages: a staged canopy's reefing stages N (0: none): the peak tension of each
+            stage 1 .. N + 1 is spooled too (``stage_peak_tension_K``).
+        """
         self.counts = dict.fromkeys(STATUSES, 0)
         self.total = 0
         self.moments = streaming.PointMoments()
-        self.spool = streaming.Spool(self.POINTS + tuple(field for _, field in LOADS))
+        self.stages = stages
+        self.spool = streaming.Spool(self.POINTS + tuple(field for _, field in LOADS)
+                                     + stage_fields(stages))
 
     def add(self, chunk):
         """Take a :class:`Chunk`'s numbers (not its objects)."""
@@ -62,6 +74,9 @@ class Accumulator:
                              ('landing_speed', chunk.landing_speed[landed]),
                              ('time_of_fall', chunk.time_of_fall[landed]),
                              ('altitude_loss', chunk.altitude_loss[flown])):
+            self.spool.append(name, values[np.isfinite(values)])
+        for j, name in enumerate(stage_fields(self.stages)):
+            values = chunk.stage_peak_tension[flown, j]
             self.spool.append(name, values[np.isfinite(values)])
 
     @property
@@ -185,6 +200,11 @@ def summary_of(source, target=None, counts=None, loads=None):
         out['ellipses'] = [ellipse(covariance, k) for k in ELLIPSE_SIGMAS]
     for name, field in (dict(LOADS) if loads is None else loads).items():
         out[name] = _percentiles(*source.values(field))
+    stages = getattr(source, 'stages', 0) if loads is None else 0
+    if stages:  # a staged canopy: the peak tension's percentiles per stage (None: not flown)
+        out['stage_peak_tension_n'] = {
+            f'stage_{j}': _percentiles(*source.values(field))
+            for j, field in enumerate(stage_fields(stages), 1)}
     return out
 
 
@@ -228,4 +248,7 @@ def format_summary(summary):
         if p:
             parts = ', '.join(f'{k} {v:.4g}' for k, v in p.items())
             lines.append(f'{name} ({unit}): {parts}')
+    for stage, p in (summary.get('stage_peak_tension_n') or {}).items():
+        parts = ', '.join(f'{k} {v:.4g}' for k, v in p.items()) if p else 'not flown'
+        lines.append(f'{stage} peak_tension_n (N): {parts}')
     return lines
