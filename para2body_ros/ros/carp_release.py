@@ -25,7 +25,7 @@ from para2body_ros.physics import InvalidConfigError, Para2BodyError, scenario, 
 from para2body_ros.physics.carp import compute_carp, DEFAULT_DT, PlanningCancelledError
 from para2body_ros.physics.geodesy import LocalTangentPlane
 from para2body_ros.recording import qos
-from para2body_ros.ros import conversions, guards, parameters
+from para2body_ros.ros import conversions, guards, parameter_gate, parameters
 from para2body_ros.ros.parameters import ParameterConfigError, ParamSpec, UnknownParameterError
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
@@ -173,7 +173,7 @@ class CarpRelease(Node):
             values[name] = self.declare_parameter(name, spec.default, descriptor).value
         defaults = parameters.physics_values(table1.case(values['case']))
         for spec in parameters.PHYSICS_PARAMS:
-            values[spec.name] = parameters.declare(self, spec, defaults[spec.name])
+            values[spec.name] = parameter_gate.declare_one(self, spec, defaults[spec.name])
         self._defaults = defaults
         self._config_of(values)  # refuse a configuration the core refuses
         self._wind_of(values)

@@ -18,6 +18,8 @@ from para2body_ros.ros import parameters
 from para2body_ros.ros.parameters import ParameterConfigError, UnknownParameterError
 from rcl_interfaces.msg import SetParametersResult
 from rcl_interfaces.srv import SetParameters, SetParametersAtomically
+from rclpy.node import Node as RclpyNode
+from rclpy.parameter import Parameter
 
 
 def unrunnable(config, release_altitude_m):
@@ -27,6 +29,30 @@ def unrunnable(config, release_altitude_m):
     except (ArithmeticError, ValueError) as exc:
         return f'the physics core cannot run this configuration ({type(exc).__name__}: {exc})'
     return None
+
+
+def parameter(spec, value):
+    """Return an rclpy ``Parameter`` of ``spec`` holding ``value`` (a double array typed)."""
+    if spec.is_array:
+        return Parameter(spec.name, Parameter.Type.DOUBLE_ARRAY, list(value))
+    return Parameter(spec.name, value=value)
+
+
+def declare_one(node, spec, default, descriptor=None):
+    """
+    Declare ``spec`` on ``node`` with ``default``; return its value.
+
+    A double array with an empty default is declared with its type (rclpy would take ``[]``
+    for a byte array) and, when no override set it, set to ``[]``.
+    """
+    descriptor = spec.descriptor() if descriptor is None else descriptor
+    if not (spec.is_array and not default):
+        return node.declare_parameter(spec.name, default, descriptor).value
+    value = node.declare_parameter(spec.name, Parameter.Type.DOUBLE_ARRAY, descriptor).value
+    if value is None:
+        RclpyNode.set_parameters(node, [Parameter(spec.name, Parameter.Type.DOUBLE_ARRAY, [])])
+        value = []
+    return list(value)
 
 
 def declare(node):
@@ -49,7 +75,7 @@ def declare(node):
     base = table1.case(values['case'])
     defaults = parameters.physics_values(base)
     for spec in parameters.PHYSICS_PARAMS:
-        values[spec.name] = parameters.declare(node, spec, defaults[spec.name])
+        values[spec.name] = declare_one(node, spec, defaults[spec.name])
     for name, value in values.items():
         spec = parameters.SPECS[name]
         reason = parameters.check(spec, value)
@@ -256,7 +282,7 @@ class ParameterGate:
             if reason is not None:
                 self._refused[param.name] = reason
                 value = self._current(param.name)
-            out.append(param if value is param.value else parameters.parameter(spec, value))
+            out.append(param if value is param.value else parameter(spec, value))
         return out
 
     def _on_set(self, params):

@@ -30,7 +30,6 @@ from para2body_ros.errors import Para2BodyError
 from para2body_ros.physics import FIELDS, MOMENTUM_FORMS, reefing, scenario, table1
 from para2body_ros.physics.wind import build_wind, TURBULENCE_LEVELS
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
-from rclpy.node import Node as RclpyNode
 from rclpy.parameter import Parameter
 
 DEFAULT_RELEASE_ALTITUDE_M = scenario.DEFAULT_RELEASE_ALTITUDE_M
@@ -338,30 +337,6 @@ ROS_TYPE_NAMES = {bool: 'bool', int: 'integer', float: 'double', str: 'string',
 """The ROS parameter type name of each Python type of a default."""
 
 
-def parameter(spec, value):
-    """Return an rclpy ``Parameter`` of ``spec`` holding ``value`` (a double array typed)."""
-    if spec.is_array:
-        return Parameter(spec.name, Parameter.Type.DOUBLE_ARRAY, list(value))
-    return Parameter(spec.name, value=value)
-
-
-def declare(node, spec, default, descriptor=None):
-    """
-    Declare ``spec`` on ``node`` with ``default``; return its value.
-
-    A double array with an empty default is declared with its type (rclpy would take ``[]``
-    for a byte array) and, when no override set it, set to ``[]``.
-    """
-    descriptor = spec.descriptor() if descriptor is None else descriptor
-    if not (spec.is_array and not default):
-        return node.declare_parameter(spec.name, default, descriptor).value
-    value = node.declare_parameter(spec.name, Parameter.Type.DOUBLE_ARRAY, descriptor).value
-    if value is None:
-        RclpyNode.set_parameters(node, [Parameter(spec.name, Parameter.Type.DOUBLE_ARRAY, [])])
-        value = []
-    return list(value)
-
-
 def coerce(spec, value):
     """
     Return ``value`` as the parameter's type where that loses nothing: an int for a double.
@@ -430,7 +405,8 @@ def check_overrides(node, specs):
             continue
         value = coerce(spec, param.value)
         if value is not param.value:
-            overrides[name] = parameter(spec, value)
+            overrides[name] = (Parameter(name, Parameter.Type.DOUBLE_ARRAY, value)
+                               if spec.is_array else Parameter(name, value=value))
         reason = check(spec, value)
         if reason is not None:
             return reason
