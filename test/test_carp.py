@@ -259,3 +259,27 @@ def test_the_release_point_modules_import_no_ros():
     result = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
                             timeout=120)
     assert result.returncode == 0, result.stdout + result.stderr
+
+
+def test_a_staged_canopy_released_at_its_carp_lands_on_the_target():
+    """Cutters at 0.7 and 4.3 s after release, in the veering profile: the plan flies them."""
+    from para2body_ros.physics.reefing import ReefingStage
+    heading, wind = WINDS['veering profile']
+    config = table1.case(1, reefing_stages=(
+        ReefingStage(growth=2.0, fill_time=2.0, cut_delay=0.7),
+        ReefingStage(ratio=0.3, growth=2.0, fill_time=3.0, cut_delay=4.3)))
+    target = (350.0, -120.0)
+    plan = compute_carp(config, wind, altitude=ALTITUDE, heading=heading, target=target,
+                        cut_delay=0.0)  # an automatic cut does not apply: the cutters do
+    vx, vy = ground_velocity(config, wind, ALTITUDE, heading)
+    start = (plan.point[0] - vx * CARRIED_S, plan.point[1] - vy * CARRIED_S)
+    sim = SpatialSimulator(config, heading=heading, release_altitude=ALTITUDE,
+                           aircraft_start=start, target=target, wind=wind, released=False)
+    sim.run(CHECK_DT, t_end=CARRIED_S)
+    sim.release()
+    sim.run(CHECK_DT, t_end=CARRIED_S + 600.0, stop_on=(EventKind.GROUND,))
+    assert [round(t - CARRIED_S, 9) for t in sim.cut_times] == [0.7, 4.3]
+    assert sim.touchdown.miss_distance < 0.5
+    single = compute_carp(table1.case(1), wind, altitude=ALTITUDE, heading=heading,
+                          target=target)
+    assert math.dist(plan.point, single.point) > 5.0  # the stages change where to release
