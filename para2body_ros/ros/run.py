@@ -415,7 +415,9 @@ class Runs:
             self._scene.landed(sim.touchdown.point[:2])
         self.emit(fields)
         if summary is None:
-            self._logger.info(f'{kind.value} at t = {t:.3f} s (run {self.number})')
+            staged = event.stage is not None and len(sim.config.stages) > 1
+            stage = f' (stage {event.stage})' if staged else ''
+            self._logger.info(f'{kind.value}{stage} at t = {t:.3f} s (run {self.number})')
             return
         label = 'equilibrium' if kind is EventKind.EQUILIBRIUM else 'landed'
         self._logger.info(f'{label} (run {self.number}): ' + summary_line(summary))
