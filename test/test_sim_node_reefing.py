@@ -7,6 +7,7 @@ size reached a ``stage_open`` event, and the summary (events at equilibrium and 
 ``/diagnostics``) has the stage and each stage's peak tension.
 """
 
+from helpers.env import CONFIG_DIR
 from helpers.inproc import node_factory
 import pytest
 from rclpy.parameter import Parameter
@@ -109,3 +110,14 @@ def test_the_stage_arrays_change_while_carried_and_bad_ones_are_one_line(make_no
     assert call(node, 'release')[0]
     result, = node.set_parameters([Parameter('reefing_stage_ratios', value=[0.0, 0.4])])
     assert not result.successful and 'phase reefed' in result.reason
+
+
+def test_the_staged_preset_flies_its_two_stages(make_node):
+    """config/sim_node_staged.yaml: its parameters on a node, flown to the ground."""
+    import yaml
+    values = yaml.safe_load((CONFIG_DIR / 'sim_node_staged.yaml').read_text())
+    node, seen = make_node(start_paused=False, real_time_factor=0.0, release_altitude_m=200.0,
+                           **values['/**']['ros__parameters'])
+    assert [s.cut_delay for s in node.config.stages] == [0.0, 4.0]
+    fly(node)
+    assert [(e['stage'], e['t']) for e in seen.events('reefing_cut')] == [(1, 1.0), (2, 5.0)]
