@@ -440,10 +440,12 @@ def _main(argv, files):
     dispersions = None
     if args.dispersions:
         try:
-            dispersions = disp.load(args.dispersions)
+            dispersions = disp.load(args.dispersions, 0, len(base.stages))
             check_dispersions(dispersions)
             for d in dispersions:
-                d.check(getattr(base, d.name) if hasattr(base, d.name) else
+                staged = disp.stage_field(d.name)
+                d.check(montecarlo.stage_nominal(base, *staged) if staged else
+                        getattr(base, d.name) if hasattr(base, d.name) else
                         disp.NOMINAL.get(d.name, scanning.FLIGHT_DEFAULTS.get(d.name, 0.0)))
         except disp.DispersionError as error:
             parser.error(f'--dispersions: {error}')

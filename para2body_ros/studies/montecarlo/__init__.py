@@ -42,6 +42,7 @@ from .plan import (
     MAX_DROPS,
     nominal_value,
     Plan,
+    stage_nominal,
     STATUSES,
     TURBULENCE_WINDOW_S,
 )
@@ -65,6 +66,6 @@ __all__ = [
     'DEFAULT_RELEASE_ALTITUDE', 'draw', 'drops', 'ELLIPSE_SIGMAS', 'ellipse', 'fly',
     'format_summary', 'geojson', 'geojson_features', 'LOAD_PERCENTILES', 'LOADS', 'main',
     'MAX_DROPS', 'nominal_value', 'Plan', 'plot', 'RESULT_COLUMNS', 'run_chunk', 'run_dask',
-    'run_local', 'STATUSES', 'summarize', 'summary_of', 'TURBULENCE_WINDOW_S', 'WIDEST_CHUNK',
-    'write_geojson',
+    'run_local', 'stage_nominal', 'STATUSES', 'summarize', 'summary_of',
+    'TURBULENCE_WINDOW_S', 'WIDEST_CHUNK', 'write_geojson',
 ]
