@@ -264,7 +264,7 @@ def run_chunk(plan, lo, hi):
     n_steps = step_count(t_end, dt)
     probe = -1 if probe_time is None else nearest_step(probe_time, dt, n_steps)
     rows = np.array([engine.parameters(c) for c in configs])
-    flights = engine.fly(rows, np.zeros(len(configs), dtype=np.int64), None, dt, n_steps,
+    flights = engine.fly(rows, [engine.release_cut_step(c) for c in configs], None, dt, n_steps,
                          stop_on_equilibrium=True, t_min=t_min, probe_step=probe)
     planar = Simulator._from_kernel
     status = flights.status

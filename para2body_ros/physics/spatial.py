@@ -168,6 +168,8 @@ class SpatialSample(LineAndCanopy):
     density_c: float
     density_p: float
     line_angle: float
+    stage: int = 1
+    """The reefing stage the canopy is in: 1 + the disreefs so far (N + 1: no line left)."""
 
     @property
     def altitude_c(self):
@@ -250,8 +252,7 @@ class SpatialSimulator(Simulator):
         super().__init__(config, released=False, initial_altitude=None,
                          divergence_speed=divergence_speed, t0=t0)
         if released:
-            self.release()
-            self.reefing_cut()
+            self._start_released()
 
     def _make_flight(self):
         """Return the kernel's drop: the heading, the wind, the atmosphere, the ground z = 0."""
@@ -383,7 +384,7 @@ class SpatialSimulator(Simulator):
             density_c=rho_c, density_p=rho_p,
             line_angle=math.atan2(math.hypot(dx, dy), dz), **line_and_canopy(
                 cfg, distance, taut, area, m_ia * scale,
-                cfg.canopy_mass + (m_p - cfg.canopy_mass) * scale))
+                cfg.canopy_mass + (m_p - cfg.canopy_mass) * scale), stage=self.stage_at(t))
 
 
 class SpatialTrajectory(Recording):
