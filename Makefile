@@ -76,6 +76,9 @@ install: $(INSTALL_STAMP)
 	$(BIN)/python -m pip install --no-build-isolation --no-deps --force-reinstall --quiet .
 	rm -rf build/lib build/bdist.* build/ros_lib_wrappers para2body_ros.egg-info
 	@rmdir build 2>/dev/null || true
+	@# The flight kernel compiles once per installation, here (numba's cache), not in a node;
+	@# -P: the installed package, not this source tree.
+	$(BIN)/python -P -c 'from para2body_ros.physics import engine; engine.main()'
 
 # The main job: sim_node on the default drop (config/sim_node.yaml, real time), recorded to
 # runs/<run>/; it exits by itself when the cargo lands (about a minute).
@@ -93,10 +96,15 @@ lint: $(DEV_STAMP)
 PYTEST_WORKERS ?= 3
 XDIST = $(if $(filter 0,$(PYTEST_WORKERS)),,-n $(PYTEST_WORKERS) --dist loadgroup)
 
+# The whole suite in two runs: everything but the `realtime` tests on the workers, then those
+# (wall-clock tolerances) in one process with the cores to themselves; both always run.
 test: $(DEV_STAMP) install lint
-	@rc=0; $(BIN)/pytest $(XDIST) --durations=25 || rc=$$?; \
+	@rc=0; $(BIN)/pytest $(XDIST) -m 'not realtime' --durations=25 || rc=$$?; \
 	if [ $$rc -eq 5 ]; then echo 'error: pytest collected no tests' >&2; fi; \
-	exit $$rc
+	rt=0; $(BIN)/pytest -m realtime --durations=10 || rt=$$?; \
+	if [ $$rt -eq 5 ]; then echo 'error: pytest collected no realtime tests' >&2; fi; \
+	if [ $$rc -ne 0 ]; then exit $$rc; fi; \
+	exit $$rt
 
 # The fast tier, for development: everything but the `system` tests, with the slowest listed.
 check: $(DEV_STAMP) install lint

@@ -36,3 +36,27 @@ def steps_of(dt, t_end):
 def shown_steps(steps):
     """Return a step count for a message (``inf`` when it is none)."""
     return format_count(math.ceil(steps)) if math.isfinite(steps) else 'inf'
+
+
+MAX_REPLAN_STEPS = 200_000
+"""Fewest steps (to the step budget) a replan of the ``carp_release`` node for a pose's
+predicted altitude may take, whatever the current plan; at most twice the current plan's
+otherwise. A plan runs inside the pose's callback (about 10 us a step: 2 s here), so a pose
+predicting 45 km under a plan for 300 m would hold the node deaf for a quarter of a minute, and
+one at 99,999 m would fail the plan."""
+
+
+def replan_refusal(dt, t_end, current_t_end):
+    """
+    Return why a replan to ``t_end`` at step ``dt`` is refused (``None`` if it is not).
+
+    :param current_t_end: the fall bound (s) of the current plan, at the same step.
+    """
+    steps, current = steps_of(dt, t_end), math.ceil(steps_of(dt, current_t_end))
+    allowed = min(MAX_STEPS, max(MAX_REPLAN_STEPS, 2 * current))
+    if steps <= allowed:
+        return None
+    return (f'needs a planning drop of {shown_steps(steps)} steps (planning_step_s {dt:g} s): '
+            f'accepted a replan of at most {format_count(allowed)} steps (twice the '
+            f'{format_count(current)} of the current plan, at least '
+            f'{format_count(MAX_REPLAN_STEPS)}, at most the budget)')

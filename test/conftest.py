@@ -185,14 +185,33 @@ SYSTEM_TESTS = {
 }
 
 
+# Tests with wall-clock tolerances (a release within 20 ms, a pace kept while a client stalls,
+# a flood answered in time): `make test` runs them after the others, in one process, so that no
+# other test of the suite competes with them for the two cores. All are system tests too.
+REALTIME_MODULES = {
+    'test_carp_release_hil.py': 'releases in real time, within 20 ms',
+    'test_sim_node_hil.py': 'commands at sim times over DDS, real-time pacing',
+    'test_sim_node_liveness.py': 'answers within deadlines under floods',
+    'test_foxglove_server.py': 'the pace kept while the server process stalls',
+    'test_fuzz_topics.py': 'hostile topics counted within deadlines',
+}
+REALTIME_TESTS = {
+    'test_recording_signals.py::test_sigkill_loses_at_most_one_second_of_sim_time',
+    'test_sim_node_clock.py::test_an_owner_and_a_follower_share_one_clock',
+}
+
+
 @pytest.hookimpl(tryfirst=True)
 def pytest_collection_modifyitems(config, items):
-    """Mark the system tier (see SYSTEM_MODULES and SYSTEM_TESTS)."""
+    """Mark the system tier and its realtime part (the lists above)."""
     for item in items:
         module = Path(str(item.fspath)).name
         test_id = f'{module}::{item.originalname}'
-        if module in SYSTEM_MODULES or test_id in SYSTEM_TESTS:
+        realtime = module in REALTIME_MODULES or test_id in REALTIME_TESTS
+        if realtime or module in SYSTEM_MODULES or test_id in SYSTEM_TESTS:
             item.add_marker(pytest.mark.system)
+        if realtime:
+            item.add_marker(pytest.mark.realtime)
 
 
 # Under pytest-xdist, tests that share a fixture wider than a test run on one worker, so that

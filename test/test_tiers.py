@@ -23,10 +23,11 @@ def _test_functions(module):
 
 def test_every_system_module_and_test_exists():
     """A renamed test or module would leave the list silently and land in the fast tier."""
-    missing = [m for m in conftest.SYSTEM_MODULES if not (TEST_DIR / m).is_file()]
-    for test_id in sorted(conftest.SYSTEM_TESTS):
+    modules = {**conftest.SYSTEM_MODULES, **conftest.REALTIME_MODULES}
+    missing = [m for m in modules if not (TEST_DIR / m).is_file()]
+    for test_id in sorted(conftest.SYSTEM_TESTS | conftest.REALTIME_TESTS):
         module, name = test_id.split('::')
-        if module in conftest.SYSTEM_MODULES:
+        if module in modules:
             missing.append(f'{test_id} (its module is system as a whole)')
         elif not (TEST_DIR / module).is_file() or name not in _test_functions(module):
             missing.append(test_id)

@@ -4,7 +4,7 @@ The landing ellipses of a dispersion study, read back from its summary file.
 ``montecarlo --summary PATH`` writes, among the figures of a Monte Carlo dispersion, the mean
 point of impact and the 1, 2 and 3-sigma ellipses of the landing points in ``map`` (east,
 north). :func:`read_summary` reads those back, checked, for ``sim_node`` to draw on the ground
-(its ``dispersion_summary_file`` parameter; README, "Foxglove live view"). No ROS.
+(its ``dispersion_summary_file`` parameter; doc/foxglove.md, "Landing ellipse"). No ROS.
 """
 
 import dataclasses
@@ -12,9 +12,7 @@ import math
 
 from para2body_ros import user_files
 from para2body_ros.physics.errors import ConfigFileError
-
-MAP_EXTENT_M = 1.0e6
-"""Largest |east| or |north| of the mean point, and largest semi-axis, in m."""
+from para2body_ros.physics.scenario import MAP_EXTENT_M  # |east|, |north|, semi-axes at most
 
 MAX_ELLIPSES = 32
 """Most ellipses a summary may hold (``montecarlo`` writes the 1, 2 and 3-sigma ones)."""

@@ -19,6 +19,7 @@ import math
 
 import numpy as np
 
+from . import kernel
 from .simulator import EventKind
 
 CLASSES = ('asymptotic', 'slight', 'oscillatory')
@@ -45,17 +46,13 @@ def classify(theta, band):
     """
     Return the approach class of a line-angle history ``theta`` (rad) up to equilibrium.
 
+    The kernel's classification (:func:`.kernel.approach_update`), sample by sample.
+
     :param theta: theta samples from release to equilibrium.
     :param band: the half-width of the equilibrium band, in rad.
     """
-    far = 0.5 * math.pi + band
-    near = 0.5 * math.pi - band
-    over = np.flatnonzero(theta > far)
-    if over.size == 0:
-        return 'asymptotic'
-    if np.any(theta[over[0]:] < near):
-        return 'oscillatory'
-    return 'slight'
+    history = np.ascontiguousarray(theta, dtype=float).reshape(-1)
+    return CLASSES[kernel.classify_history(history, float(band))]
 
 
 def summarize(trajectory):
@@ -92,27 +89,65 @@ class RunTracker:
     Feed it every step's end (:meth:`step`, with the events :meth:`Simulator.step` returned)
     and every event a command made (:meth:`add`); :meth:`summary` gives the figures so far.
     The peak tension is the largest step-end or event tension (ground contact excluded: the
-    line goes slack there by definition), with the run time where it occurred.
+    line goes slack there by definition), with the run time where it occurred. Per reefing
+    stage (stage j = 1 .. N + 1: the canopy held by line j or opening towards its size, N + 1:
+    no line left) the peak over the step ends in it and the release's tension, in the stage
+    the canopy is in just after the release, as the kernel's M-drop loop counts them.
+
+    :param stages: the canopy's reefing stages N.
     """
 
-    def __init__(self):
+    def __init__(self, stages=1):
         self.peak_tension = 0.0
         self.peak_tension_time = None
         self.events = {}
+        self.stage = 1
+        self.stage_peaks = [None] * (stages + 1)
+        self.cut_times = [None] * stages
+        self._release = None  # the release's tension, until the stage after it is known
+
+    @property
+    def threshold(self):
+        """Return the tension a step's end must pass to change a figure (-inf: any)."""
+        peak = self.stage_peaks[self.stage - 1]
+        if EventKind.RELEASE not in self.events:
+            return self.peak_tension
+        if self._release is not None or peak is None:
+            return -math.inf
+        return min(peak, self.peak_tension)
 
     def step(self, t, tension, events=()):
         """Take the end of a step at run time ``t`` with line tension ``tension`` (N)."""
+        self._settle()
         if tension > self.peak_tension:
             self.peak_tension = tension
             self.peak_tension_time = t
         for event in events:
             self.add(event)
+        if EventKind.RELEASE in self.events:  # (carried: no stage flies yet)
+            self._stage_sample(tension)
+
+    def _stage_sample(self, tension):
+        peaks, j = self.stage_peaks, self.stage - 1
+        if peaks[j] is None or tension > peaks[j]:
+            peaks[j] = tension
+
+    def _settle(self):
+        """Count the release's tension in the stage after it (its disreefs at release taken)."""
+        if self._release is not None:
+            self._stage_sample(self._release)
+            self._release = None
 
     def add(self, event):
         """Take one :class:`~.simulator.Event` (the first of each kind counts)."""
         if event.kind is not EventKind.GROUND and event.sample.tension > self.peak_tension:
             self.peak_tension = event.sample.tension
             self.peak_tension_time = event.t
+        if event.kind is EventKind.RELEASE:
+            self._release = event.sample.tension
+        if event.kind is EventKind.REEFING_CUT and event.stage is not None:
+            self.cut_times[event.stage - 1] = event.t
+            self.stage = event.stage + 1
         self.events.setdefault(event.kind, event)
 
     def event(self, kind):
@@ -126,10 +161,13 @@ class RunTracker:
         Keys: ``release_time_s`` and ``cut_time_s``, ``altitude_loss_to_equilibrium_m`` (cargo
         altitude at release minus at equilibrium), ``time_to_equilibrium_s`` (from release),
         ``peak_tension_n``, ``peak_tension_time_s`` and ``landing_speed_m_s`` (cargo speed at
-        ground contact).
+        ground contact); ``reefing_stage`` (the stage now, 1 .. N + 1),
+        ``stage_cut_times_s`` (each stage's disreef) and ``stage_peak_tension_n`` (each stage's
+        peak, N + 1 of them; ``None``: not flown).
 
         :param to_time: turns a run time (s) into the time reported (a node's sim time).
         """
+        self._settle()
         release = self.events.get(EventKind.RELEASE)
         cut = self.events.get(EventKind.REEFING_CUT)
         equilibrium = self.events.get(EventKind.EQUILIBRIUM)
@@ -150,4 +188,7 @@ class RunTracker:
             'peak_tension_n': self.peak_tension,
             'peak_tension_time_s': at(self.peak_tension_time),
             'landing_speed_m_s': None if ground is None else ground.sample.speed_c,
+            'reefing_stage': self.stage,
+            'stage_cut_times_s': [at(t) for t in self.cut_times],
+            'stage_peak_tension_n': list(self.stage_peaks),
         }

@@ -10,7 +10,7 @@ seeking come back as playback control requests and are applied at once (a seek r
 last message of each latched topic before the new time, as a late subscriber would get it).
 At the end the player pauses (Foxglove shows the end; a seek plays again) unless it loops. No
 ROS is involved: a pip user without any ROS peer can watch a log. Playing starts when the first
-client subscribes. README, section "Foxglove live view".
+client subscribes. doc/foxglove.md, "Replay a log to Foxglove".
 """
 
 import threading
@@ -24,6 +24,7 @@ from foxglove.websocket import (
     PlaybackStatus,
     ServerListener,
 )
+from para2body_ros.errors import Para2BodyError
 
 TIME_PERIOD_S = 0.01
 """Shortest wall time between two time messages (they share a client's control queue)."""
@@ -32,7 +33,7 @@ SLICE_S = 0.05
 """Longest sleep: requests and Ctrl-C are served at least this often."""
 
 
-class FoxgloveReplayError(Exception):
+class FoxgloveReplayError(Para2BodyError):
     """The replay's Foxglove server cannot start."""
 
 

@@ -13,6 +13,7 @@ import inspect
 import re
 import threading
 
+from para2body_ros.errors import Para2BodyError
 from para2body_ros.recording import schemas
 from para2body_ros.recording.errors import RecordingError
 from para2body_ros.ros import foxglove_wire as wire
@@ -21,7 +22,7 @@ from rclpy.parameter import Parameter as RosParameter
 from rclpy.serialization import deserialize_message, serialize_message
 
 
-class CommandRefusedError(Exception):
+class CommandRefusedError(Para2BodyError):
     """A Foxglove service call or parameter change while ``foxglove_allow_commands`` is false."""
 
 

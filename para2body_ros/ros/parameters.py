@@ -26,21 +26,20 @@ import math
 import numbers
 import re
 
-from para2body_ros.physics import FIELDS, MOMENTUM_FORMS, table1
-from para2body_ros.physics.units import FT
+from para2body_ros.errors import Para2BodyError
+from para2body_ros.physics import FIELDS, MOMENTUM_FORMS, reefing, scenario, table1
 from para2body_ros.physics.wind import build_wind, TURBULENCE_LEVELS
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.parameter import Parameter
 
-DEFAULT_RELEASE_ALTITUDE_M = round(1500.0 * FT, 6)
-"""1500 ft, the default altitude of the aircraft at the start of a run: 457.2 m, rounded to the
-micrometre so that it reads back as printed (1500 * 0.3048 is 457.20000000000005 in binary)."""
+DEFAULT_RELEASE_ALTITUDE_M = scenario.DEFAULT_RELEASE_ALTITUDE_M
+"""1500 ft, the default altitude of the aircraft at the start of a run (the scene's: 457.2 m)."""
 
 CLOCK_MODES = ('own', 'follow')
 """``clock_mode`` values: publish ``/clock`` (own), or step with an external one (follow)."""
 
 
-class ParameterConfigError(ValueError):
+class ParameterConfigError(Para2BodyError, ValueError):
     """A start-up parameter value (params file, ``-p``) of the wrong type or out of range."""
 
 
@@ -88,7 +87,7 @@ class ParamSpec:
     :ivar name: the parameter name.
     :ivar default: the default value; its Python type (bool, int, float, str) is the type.
     :ivar unit: the SI unit ('' when dimensionless).
-    :ivar description: one line for ``ros2 param describe`` and the README.
+    :ivar description: one line for ``ros2 param describe`` and doc/sim_node.md.
     :ivar low: lower end of the range (``None``: no range).
     :ivar high: upper end of the range.
     :ivar low_closed: whether ``low`` itself is accepted.
@@ -110,8 +109,16 @@ class ParamSpec:
     carried_only: bool = False
     choices: tuple = ()
 
+    @property
+    def is_array(self):
+        """Return whether this is a double-array parameter (its default is a list)."""
+        return isinstance(self.default, list)
+
     def accepted(self):
         """Return the accepted values as a phrase, e.g. ``'in (0, 1] s'``."""
+        if self.is_array:
+            return ('a list of finite numbers, one per reefing stage (as long as the other '
+                    "reefing_stage_* lists that are set); [] for the report's single stage")
         if self.choices:
             return 'one of ' + ', '.join(repr(c) for c in self.choices)
         if self.low is None:
@@ -129,7 +136,7 @@ class ParamSpec:
         if self.carried_only:
             text += '; changes only while carried (starts a new run)'
         descriptor = ParameterDescriptor(description=text, read_only=self.read_only)
-        if self.choices:
+        if self.choices or self.is_array:
             descriptor.additional_constraints = self.accepted()
         if self.low is None or isinstance(self.default, bool):
             pass
@@ -140,6 +147,19 @@ class ParamSpec:
             descriptor.floating_point_range = [FloatingPointRange(
                 from_value=float(self.low), to_value=float(self.high), step=0.0)]
         return descriptor
+
+
+
+def _scene(name, description, **flags):
+    """
+    Return the spec of the scene quantity ``name``: its default, unit and range are the scene's.
+
+    :data:`~para2body_ros.physics.scenario.QUANTITIES` holds each once; the node adds its own
+    description (the parameter table's words) and flags (``carried_only``, ...).
+    """
+    quantity = scenario.QUANTITIES[name]
+    return ParamSpec(name, quantity.default, quantity.unit, description, quantity.low,
+                     quantity.high, quantity.low_closed, quantity.high_closed, **flags)
 
 
 NODE_PARAMS = (
@@ -176,46 +196,39 @@ NODE_PARAMS = (
               -1.0e6, 1.0e6),
     ParamSpec('reefing_cut_delay', 0.0, 's',
               'delay from release to an automatic reefing cut (0: with the release, as in the '
-              'report); negative: wait for the reefing_cut command', -1.0e6, 1.0e6),
+              'report); negative: wait for the reefing_cut command',
+              -scenario.MAX_CUT_DELAY_S, scenario.MAX_CUT_DELAY_S),
 )
 """Parameters of the node itself (time, rates, lockstep, automatic commands, recording)."""
 
 RUN_PARAMS = (
     ParamSpec('case', 1, '', 'Table I case the physics parameters start from',
               min(table1.CASES), max(table1.CASES), read_only=True),
-    ParamSpec('release_altitude_m', DEFAULT_RELEASE_ALTITUDE_M, 'm',
-              'altitude above ground of the aircraft (and the cargo in it) at the start of a '
-              'run; with Phi_0 = 0 it is the release altitude', 0.0, 1.0e5, low_closed=False,
-              carried_only=True),
+    _scene('release_altitude_m',
+           'altitude above ground of the aircraft (and the cargo in it) at the start of a '
+           'run; with Phi_0 = 0 it is the release altitude', carried_only=True),
 )
 """Parameters that choose the drop: the Table I case and the altitude."""
 
-ATMOSPHERES = ('constant', 'isa')
+ATMOSPHERES = scenario.ATMOSPHERES
 """``atmosphere`` values: the report's constant density, or the US Standard Atmosphere 1976."""
 
-MAP_EXTENT_M = 1.0e6
+MAP_EXTENT_M = scenario.MAP_EXTENT_M
 """Largest |x| or |y| of a map point parameter (target, aircraft start), in m."""
 
 SCENE_PARAMS = (
-    ParamSpec('heading', 0.0, 'rad',
-              'ENU yaw of the aircraft track (0 east, pi/2 north)',
-              -2.0 * math.pi, 2.0 * math.pi, carried_only=True),
-    ParamSpec('aircraft_start_x', 0.0, 'm', 'map x (east) of the aircraft at the start of a run',
-              -MAP_EXTENT_M, MAP_EXTENT_M, carried_only=True),
-    ParamSpec('aircraft_start_y', 0.0, 'm',
-              'map y (north) of the aircraft at the start of a run',
-              -MAP_EXTENT_M, MAP_EXTENT_M, carried_only=True),
-    ParamSpec('target_x', 0.0, 'm', 'map x (east) of the target point (miss distance)',
-              -MAP_EXTENT_M, MAP_EXTENT_M, carried_only=True),
-    ParamSpec('target_y', 0.0, 'm', 'map y (north) of the target point (miss distance)',
-              -MAP_EXTENT_M, MAP_EXTENT_M, carried_only=True),
-    ParamSpec('drop_zone_latitude', 0.0, 'deg', 'WGS-84 latitude of the map origin',
-              -90.0, 90.0, carried_only=True),
-    ParamSpec('drop_zone_longitude', 0.0, 'deg', 'WGS-84 longitude of the map origin',
-              -180.0, 180.0, carried_only=True),
-    ParamSpec('drop_zone_elevation', 0.0, 'm',
-              'height of the map origin (the ground plane) above the WGS-84 ellipsoid; the '
-              'isa atmosphere starts there', -500.0, 9000.0, carried_only=True),
+    _scene('heading', 'ENU yaw of the aircraft track (0 east, pi/2 north)', carried_only=True),
+    _scene('aircraft_start_x', 'map x (east) of the aircraft at the start of a run',
+           carried_only=True),
+    _scene('aircraft_start_y', 'map y (north) of the aircraft at the start of a run',
+           carried_only=True),
+    _scene('target_x', 'map x (east) of the target point (miss distance)', carried_only=True),
+    _scene('target_y', 'map y (north) of the target point (miss distance)', carried_only=True),
+    _scene('drop_zone_latitude', 'WGS-84 latitude of the map origin', carried_only=True),
+    _scene('drop_zone_longitude', 'WGS-84 longitude of the map origin', carried_only=True),
+    _scene('drop_zone_elevation',
+           'height of the map origin (the ground plane) above the WGS-84 ellipsoid; the '
+           'isa atmosphere starts there', carried_only=True),
     ParamSpec('atmosphere', 'constant', '',
               "'constant': the report's density (air_density); 'isa': US Standard Atmosphere "
               '1976 from drop_zone_elevation', carried_only=True, choices=ATMOSPHERES),
@@ -226,19 +239,16 @@ SCENE_PARAMS = (
 """Parameters that place the drop: track, map points, the drop zone on Earth, the air."""
 
 WIND_PARAMS = (
-    ParamSpec('wind_east', 0.0, 'm/s', 'east wind (where the air moves to), at all heights '
-              'or at wind_reference_height', -100.0, 100.0),
-    ParamSpec('wind_north', 0.0, 'm/s', 'north wind (where the air moves to), at all heights '
-              'or at wind_reference_height', -100.0, 100.0),
+    _scene('wind_east',
+           'east wind (where the air moves to), at all heights or at wind_reference_height'),
+    _scene('wind_north',
+           'north wind (where the air moves to), at all heights or at wind_reference_height'),
     ParamSpec('wind_profile_file', '', '',
               'wind profile file (CSV or YAML: altitude_m,east_mps,north_mps or '
               "altitude_m,speed_mps,from_deg), added to the wind; '' for none"),
-    ParamSpec('wind_reference_height', 10.0, 'm',
-              'height of wind_east, wind_north with a shear exponent', 0.0, 1.0e4,
-              low_closed=False),
-    ParamSpec('wind_shear_exponent', 0.0, '',
-              'power-law shear exponent of wind_east, wind_north (0: the same at all heights)',
-              0.0, 1.0),
+    _scene('wind_reference_height', 'height of wind_east, wind_north with a shear exponent'),
+    _scene('wind_shear_exponent',
+           'power-law shear exponent of wind_east, wind_north (0: the same at all heights)'),
     ParamSpec('turbulence', 'none', '', 'Dryden turbulence level (MIL-F-8785C)',
               choices=TURBULENCE_LEVELS),
     ParamSpec('turbulence_seed', 0, '', 'seed of the turbulence (same seed: same gusts)',
@@ -263,12 +273,37 @@ def _physics_spec(field):
                      field.low_closed, field.high_closed, carried_only=True)
 
 
+REEFING_PARAMS = (
+    ParamSpec('reefing_stage_ratios', [], '',
+              'reefing stages: each reefed projected (= drag) area over full open, increasing '
+              'to 1; 0: stage 1 from reefing_line_length', carried_only=True),
+    ParamSpec('reefing_stage_fill_times', [], 's',
+              "each stage's filling time of the opening its disreef starts; 0: filling_time "
+              '(or its fill constant)', carried_only=True),
+    ParamSpec('reefing_stage_cut_delays', [], 's',
+              "each stage's cutter delay from release; negative: no cutter (reefing_cut "
+              'command only)', carried_only=True),
+    ParamSpec('reefing_stage_fill_constants', [], '',
+              "each stage's fill constant n instead of a fill time (t_f = n D0 / v at the "
+              'disreef); 0: none', carried_only=True),
+    ParamSpec('reefing_stage_growths', [], '',
+              "each stage's growth law: 0 eq 1 (the report's), else the exponent e of "
+              '(t/t_f)^e (2 solid cloth, 1 ribbon, 0.5 reefed extended skirt)',
+              carried_only=True),
+)
+"""The reefing stages as parallel arrays (:func:`.reefing.from_arrays`); all empty: today's
+single stage."""
+
+REEFING_NAMES = frozenset(spec.name for spec in REEFING_PARAMS)
+"""The names of the reefing-stage array parameters."""
+
 PHYSICS_PARAMS = tuple(_physics_spec(field) for field in FIELDS.values()) + (
     ParamSpec('momentum_form', 'paper', '',
               "parachute momentum equation: 'paper' m_p dV_p/dt (eq 4), 'conservative' "
               'd(m_p V_p)/dt (D6)', carried_only=True, choices=MOMENTUM_FORMS),
-)
-"""One parameter per :class:`AirdropConfig` field, same name; defaults from ``case``."""
+) + REEFING_PARAMS
+"""One parameter per :class:`AirdropConfig` field, same name; defaults from ``case``; the
+reefing stages as arrays."""
 
 FOXGLOVE_PARAMS = (
     ParamSpec('foxglove_port', 0, '',
@@ -285,7 +320,7 @@ FOXGLOVE_PARAMS = (
               "FrameTransform) in a second MCAP file of each run's bag directory",
               read_only=True),
 )
-"""The live view in Foxglove (README, section "Foxglove live view")."""
+"""The live view in Foxglove (doc/foxglove.md, "Live from sim_node")."""
 
 SETTINGS_PARAMS = NODE_PARAMS + RUN_PARAMS + SCENE_PARAMS + WIND_PARAMS + FOXGLOVE_PARAMS
 """The parameters held in :class:`Settings` (every one but the physics ones)."""
@@ -297,7 +332,8 @@ PHYSICS_NAMES = frozenset(spec.name for spec in PHYSICS_PARAMS)
 """The names of the physics parameters (the :class:`AirdropConfig` fields)."""
 
 
-ROS_TYPE_NAMES = {bool: 'bool', int: 'integer', float: 'double', str: 'string'}
+ROS_TYPE_NAMES = {bool: 'bool', int: 'integer', float: 'double', str: 'string',
+                  list: 'double array'}
 """The ROS parameter type name of each Python type of a default."""
 
 
@@ -312,12 +348,24 @@ def coerce(spec, value):
     if (isinstance(spec.default, float) and isinstance(value, int)
             and not isinstance(value, bool)):
         return float(value)
+    if spec.is_array and not isinstance(value, (str, bytes)) and hasattr(value, '__iter__'):
+        items = list(value)
+        if all(isinstance(v, numbers.Real) and not isinstance(v, bool) for v in items):
+            return [float(v) for v in items]  # an integer array, an array.array
     return value
 
 
 def _check(spec, value):
     shown = f'{value!r} {spec.unit}'.rstrip()
     expected = type(spec.default)
+    if spec.is_array:
+        if not isinstance(value, list) or not all(
+                isinstance(v, float) and math.isfinite(v) for v in value):
+            return (f'{spec.name} = {shown} is not accepted: accepted {spec.accepted()}')
+        if len(value) > reefing.MAX_STAGES:
+            return (f'{spec.name} = {shown} is out of range: accepted at most '
+                    f'{reefing.MAX_STAGES} stages')
+        return None
     if expected is float and isinstance(value, numbers.Real) and not isinstance(value, bool):
         value = float(value)
     elif not isinstance(value, expected) or (expected is int and isinstance(value, bool)):
@@ -357,7 +405,8 @@ def check_overrides(node, specs):
             continue
         value = coerce(spec, param.value)
         if value is not param.value:
-            overrides[name] = Parameter(name, value=value)
+            overrides[name] = (Parameter(name, Parameter.Type.DOUBLE_ARRAY, value)
+                               if spec.is_array else Parameter(name, value=value))
         reason = check(spec, value)
         if reason is not None:
             return reason
@@ -366,8 +415,10 @@ def check_overrides(node, specs):
 
 def physics_values(config):
     """Return ``{name: ROS parameter value}`` of a configuration (SI; V_e None -> 0)."""
-    values = {}
+    values = reefing.to_arrays(config.reefing_stages)
     for spec in PHYSICS_PARAMS:
+        if spec.is_array:
+            continue
         value = getattr(config, spec.name)
         if spec.name == 'equilibrium_speed' and value is None:
             value = EQUILIBRIUM_SPEED_MODEL
@@ -384,10 +435,18 @@ def config_with(config, changes):
         or a combination (e.g. ``release_speed >= aircraft_speed``) the core refuses.
     """
     fields = {}
+    arrays = {}
     for name, value in changes.items():
+        if name in REEFING_NAMES:
+            arrays[name] = value
+            continue
         if name == 'equilibrium_speed' and value == EQUILIBRIUM_SPEED_MODEL:
             value = None
         fields[name] = value
+    if arrays:  # the stages as the arrays will be: the changed ones, the others as they are
+        current = reefing.to_arrays(config.reefing_stages)
+        current.update(arrays)
+        fields['reefing_stages'] = reefing.from_named_arrays(current)
     return dataclasses.replace(config, **fields)
 
 

@@ -2,8 +2,8 @@
 ``replay``: publish a recorded run back onto its topics, with the original timing and QoS.
 
 Messages go out as the recorded CDR bytes (``Publisher.publish(bytes)``), never deserialised;
-``/clock`` follows the log. Options, timing, commands and exit status: README.md, section
-"Recording, replay and analysis" (replay).
+``/clock`` follows the log. Options, timing, commands and exit status: doc/recording.md,
+"replay".
 """
 
 import argparse
@@ -383,7 +383,7 @@ def _serve_foxglove(log, topics, args, commands=()):
 
 
 def _play(log, topics, args, ros_args, commands=()):
-    from para2body_ros.ros.command_line import params_file_refusal
+    from para2body_ros.cli import params_file_refusal
     import rclpy
     from rclpy.exceptions import NameValidationException
     from rclpy.executors import ExternalShutdownException

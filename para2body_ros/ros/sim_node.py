@@ -11,10 +11,10 @@ Topics, services, parameters, time and recording: doc/sim_node.md.
 import sys
 
 from geometry_msgs.msg import PointStamped
-from para2body_ros.physics import InvalidConfigError
+from para2body_ros import cli
+from para2body_ros.physics import engine, InvalidConfigError
 from para2body_ros.recording import RecordingError
 from para2body_ros.ros import (
-    command_line,
     diagnostics,
     foxglove_server,
     guards,
@@ -67,8 +67,7 @@ options:
                --ros-args -r __ns:=/drop2 -p clock_mode:=follow   (step with another /clock)
 
 Anything else on the command line, or a params file that cannot be read, is an error (exit 2).
-
-The parameters, topics and services are listed in doc/sim_node.md.
+Parameters, topics and services: doc/sim_node.md.
 """
 
 
@@ -139,6 +138,8 @@ class SimNode(Node):
         self.create_timer(diagnostics.PERIOD_S, self._diagnostics.publish, clock=steady)
         self.create_timer(watch.PERIOD_S, self._files.check, clock=steady)
         steps.reschedule()
+        if (note := engine.cold_start_note()) is not None:  # the flight kernel compiled now
+            self.get_logger().info(note)
         runs.log_start(steps.paused)
 
     # Public API.
@@ -159,12 +160,7 @@ class SimNode(Node):
         return self._gate.config
 
     def summary(self):
-        """
-        Return the current run's summary so far (``None`` for what has not happened).
-
-        Keys as :meth:`~para2body_ros.physics.summary.RunTracker.summary`, plus the landing
-        (:func:`~.run.landing_fields`); times are sim time.
-        """
+        """Return the run's summary so far: RunTracker.summary's keys and the landing, sim time."""
         return self._runs.summary()
 
     @property
@@ -197,11 +193,7 @@ class SimNode(Node):
         return self._stop_requested
 
     def request_stop(self):
-        """
-        Ask the node to stop: the current batch of steps ends, :attr:`stop_requested` is set.
-
-        Safe to call from a signal handler (it only sets flags).
-        """
+        """Ask the node to stop after the current batch of steps (only sets flags: signal-safe)."""
         self._runs.stop_batch = True
         self._stop_requested = True
 
@@ -223,11 +215,7 @@ class SimNode(Node):
         return self._out.run_log
 
     def close_run_log(self):
-        """
-        Finish the current run log (idempotent; also done by :meth:`destroy_node`).
-
-        :returns: ``True`` if nothing is recorded or every run's log was finished without fault.
-        """
+        """Finish the run log (idempotent); ``True`` if nothing recorded or all without fault."""
         log = self._out.run_log
         if log is None:
             return True
@@ -296,9 +284,9 @@ def main(args=None):
     :returns: the exit code: 0; 1 if a run could not be recorded completely; 2 for an invalid
         command line or configuration or an unusable ``record_dir``.
     """
-    return command_line.run_node(NODE_NAME, args, USAGE, SimNode, [
+    return cli.run_node(NODE_NAME, args, USAGE, SimNode, [
         ((InvalidConfigError, ParameterConfigError, ParameterException),
-         lambda exc: f'invalid configuration: {command_line.one_line(exc)}'),
+         lambda exc: f'invalid configuration: {cli.one_line(exc)}'),
         ((RecordingError,), lambda exc: f'cannot start: {exc} (set record_dir to a writable '
                                         'directory, or record:=false)'),
         ((foxglove_server.FoxgloveError,), str),

@@ -4,7 +4,7 @@ Drops to the ground: each configuration of a sweep flown from release to ground 
 Used by ``sweep --to-ground``: the spatial batch engine (:mod:`~.physics.spatial_batch`, wide
 chunks of drops) or the spatial single-case core (:class:`~.physics.spatial.SpatialSimulator`,
 one drop at a time) flies each grid point in its wind, at its heading, from the release
-altitude to the ground plane, in worker processes or on Dask. README, "The sweep command",
+altitude to the ground plane, in worker processes or on Dask. doc/studies.md, "sweep",
 "Drops to the ground in the wind".
 """
 
@@ -17,7 +17,9 @@ import numpy as np
 from . import scans as scanning
 from ..physics import EventKind, Para2BodyError, SimulationError
 from ..physics.batch import step_count
-from ..physics.dynamics import tension
+from ..physics.scenario import DEFAULT as DEFAULT_SCENARIO
+from ..physics.scenario import Scenario, ScenarioView
+from ..physics.simulator import tension
 from ..physics.spatial import SpatialSimulator
 from ..physics.summary import classify
 from ..physics.units import FT, LBF
@@ -41,25 +43,21 @@ STATUSES = ('landed', 't_end', 'failed')
 
 
 @dataclass(frozen=True)
-class DropPlan:
+class DropPlan(ScenarioView):
     """
     What every drop of a sweep shares.
 
     :ivar dt: the fixed step, s.
-    :ivar release_altitude: the release point's height above the ground plane, m.
+    :ivar scenario: the :class:`~.physics.scenario.Scenario` of every drop: its release
+        altitude, target (``map``, whose origin is the release point), wind profile file and
+        turbulence level; each grid point's flight fields (heading, wind) replace its own.
     :ivar t_end: the bound of every run, s; ``None``: each run's :func:`fall_bound`.
-    :ivar target: the target (east, north) relative to the release point, m, or ``None``.
-    :ivar profile_file: a wind profile file added to each run's wind ('' for none).
-    :ivar turbulence: the Dryden turbulence level ('none', 'light', 'moderate', 'severe').
     :ivar state_time: the time of the state each object reports (``state_5s``), s.
     """
 
     dt: float
-    release_altitude: float
+    scenario: Scenario = DEFAULT_SCENARIO
     t_end: object = None
-    target: object = None
-    profile_file: str = ''
-    turbulence: str = 'none'
     state_time: float = 5.0
 
 
@@ -429,13 +427,14 @@ def batch_groups(jobs, plan):
 
 
 def fly_all(points, plan, *, workers=1, progress=None, engine='auto',
-            chunk_size=DEFAULT_CHUNK, runner=None):
+            chunk_size=None, runner=None):
     """
     Fly every grid point (:class:`.scans.Point`) to the ground; return their DropResults.
 
     The one place where the engine of the drops is chosen. The drops are grouped by bound and
     gust history (:func:`batch_groups`); ``'batch'`` flies every group on the spatial batch
-    engine in chunks of at most ``chunk_size`` drops (:func:`fly_batch`), ``'single'`` every
+    engine in chunks of ``chunk_size`` drops (``None``: :meth:`.cluster.Runner.chunk_size`, at
+    most :data:`DEFAULT_CHUNK`) (:func:`fly_batch`), ``'single'`` every
     drop on the single-case core (:func:`fly`), ``'auto'`` a group of at least
     :data:`BATCH_MIN_DROPS` drops on the batch engine and a smaller one on the single-case
     core (a batch costs about as much as that many single drops). A drop's engine depends on
@@ -456,9 +455,10 @@ def fly_all(points, plan, *, workers=1, progress=None, engine='auto',
     for key, members in batch_groups(jobs, plan).items():
         batched = key is not None and (engine == 'batch' or (
             engine == 'auto' and len(members) >= BATCH_MIN_DROPS))
-        # The single-case core gains nothing from wide chunks: one drop per local task.
-        most = chunk_size if batched or runner.client is not None else 1
-        size = runner.chunk_size(len(members), most)
+        if batched or runner.client is not None:
+            size = runner.chunk_size(len(members), DEFAULT_CHUNK, chunk_size)
+        else:
+            size = 1  # the single-case core gains nothing from wide chunks: one drop a task
         first = len(order)
         order.extend(members)
         engines.extend(['batch' if batched else 'single'] * len(members))

@@ -2,7 +2,7 @@
 Parameter scans without ROS: ``NAME=SPEC`` parsing, params files, grids and their reports.
 
 Used by ``sweep --scan``, ``figures`` and ``optimize``. Names, units, ranges and params files:
-README, "Parameter scans, the batch engine, the report's figures and the optimiser".
+doc/studies.md, "Parameter scans and the batch engine".
 """
 
 import dataclasses
@@ -13,39 +13,44 @@ import os
 import tempfile
 
 from .. import cli, user_files
-from ..physics import AirdropConfig, FIELDS, InvalidConfigError, table1
+from ..errors import Para2BodyError
+from ..physics import AirdropConfig, batch, FIELDS, InvalidConfigError, reefing, table1
 from ..physics.config import FieldSpec
+from ..physics.scenario import DEFAULT as DEFAULT_SCENARIO
+from ..physics.scenario import MAX_TURBULENCE_SEED, QUANTITIES
 from ..physics.units import FT, LBF
 
 MAX_GRID = 1_000_000
 """The largest grid a scan may build."""
 
-MAX_SEED = 2**32 - 1
+MAX_SEED = MAX_TURBULENCE_SEED
 """The largest turbulence seed a scan accepts."""
 
-FLIGHT_FIELDS = {spec.name: spec for spec in (
-    FieldSpec('wind_east', 'm/s', 'wind_east', 'east component of a constant wind, at all '
-              'heights (where the air moves to)', -100.0, 100.0, True, True),
-    FieldSpec('wind_north', 'm/s', 'wind_north', 'north component of a constant wind, at all '
-              'heights (where the air moves to)', -100.0, 100.0, True, True),
-    FieldSpec('heading', 'rad', 'heading', 'ENU yaw of the track (0 east, pi/2 north)',
-              -2.0 * math.pi, 2.0 * math.pi, True, True),
-    FieldSpec('wind_reference_height', 'm', 'wind_reference_height',
-              'height of wind_east, wind_north when wind_shear_exponent is not 0', 0.0,
-              10000.0, False, True),
-    FieldSpec('wind_shear_exponent', '', 'wind_shear_exponent',
-              'power-law exponent of the boundary layer (0: the same wind at all heights)',
-              0.0, 1.0, True, True),
-    FieldSpec('turbulence_seed', '', 'turbulence_seed', 'seed of the Dryden gust history (an '
-              'integer)', 0.0, float(MAX_SEED), True, True),
-)}
-"""Fields of the flight, not of :class:`~.physics.config.AirdropConfig`: the wind and the
-heading, flown by the spatial core (``sweep --to-ground``). SI, no report symbols."""
 
-FLIGHT_DEFAULTS = {'wind_east': 0.0, 'wind_north': 0.0, 'heading': 0.0,
-                   'wind_reference_height': 10.0, 'wind_shear_exponent': 0.0,
-                   'turbulence_seed': 0}
-"""The flight fields' values when not scanned: still air, heading east."""
+def _flight_field(name):
+    q = QUANTITIES[name]
+    return FieldSpec(name, q.unit, name, q.description, q.low, q.high, q.low_closed,
+                     q.high_closed)
+
+
+FLIGHT_FIELDS = {name: _flight_field(name) for name in (
+    'wind_east', 'wind_north', 'heading', 'wind_reference_height', 'wind_shear_exponent',
+    'turbulence_seed')}
+"""Fields of the flight, not of :class:`~.physics.config.AirdropConfig`: the wind and the
+heading, flown by the spatial core (``sweep --to-ground``). SI, no report symbols; units,
+ranges and defaults those of the scene (:data:`~.physics.scenario.QUANTITIES`)."""
+
+
+def flight_of(scene):
+    """Return the flight fields (:data:`FLIGHT_FIELDS` keys) of a :class:`~.physics.Scenario`."""
+    wind = scene.wind
+    return {'wind_east': wind.east, 'wind_north': wind.north, 'heading': scene.heading,
+            'wind_reference_height': wind.reference_height,
+            'wind_shear_exponent': wind.shear_exponent, 'turbulence_seed': wind.turbulence_seed}
+
+
+FLIGHT_DEFAULTS = flight_of(DEFAULT_SCENARIO)
+"""The flight fields' values when not scanned: the default scene's (still air, heading east)."""
 
 _INTEGER_FIELDS = {'turbulence_seed'}
 
@@ -53,7 +58,7 @@ _BY_SYMBOL = {spec.symbol: spec for spec in FIELDS.values()}
 _FIELD_NAMES = {f.name for f in dataclasses.fields(AirdropConfig)}
 
 
-class ScanError(ValueError):
+class ScanError(Para2BodyError, ValueError):
     """A scan, a params file or a grid point is not acceptable; the message is one line."""
 
 
@@ -253,7 +258,11 @@ def _ros_parameters(path, data):
         values = {key: parameter_value_to_python(msg.value) for key, msg in messages.items()}
     except user_files.UserFileError as error:
         raise ScanError(f'{name}: {error.problem}') from None
-    except (RuntimeError, AssertionError, ValueError, TypeError) as error:
+    except Exception as error:  # noqa: BLE001 - rclpy's reader on a hostile value's text
+        # rclpy parses each value's text again with PyYAML and catches only its ParserError: a
+        # text value holding a control character, an undefined alias or a bad tag raises
+        # another YAMLError (or what a tag's constructor meets: '!!timestamp x' an
+        # AttributeError); an integer array beyond int64 raises OverflowError.
         first = (str(error).strip().splitlines() or [type(error).__name__])[0]
         raise ScanError(f'{name} is not a ROS params file: {first}') from None
     # rclpy rebuilds each value from its text, so a double such as 0.00001 (text '1e-05', which
@@ -296,12 +305,26 @@ def _field_value(name, key, value):
     return value
 
 
+def _array(name, key, value):
+    """Return a reefing-stage array of a params file as a list, or raise a one-line ScanError."""
+    if not isinstance(value, (list, tuple)) or not all(
+            isinstance(v, (int, float)) and not isinstance(v, bool) for v in value):
+        shown = cli.shown(value) if isinstance(value, str) else cli.brief(repr(value))
+        raise ScanError(f'{name}: {key} = {shown} is not accepted: accepted a list of numbers, '
+                        'one per reefing stage')
+    return list(value)
+
+
 def load_params(path):
     """
     Read a params file: ROS 2 params of ``sim_node``, or a plain YAML mapping of SI fields.
 
     A ROS file is read with rclpy (imported only then); node settings in it (rates, altitude)
-    are ignored. ``equilibrium_speed: 0`` means the model's V_e, as for the node.
+    are ignored. ``equilibrium_speed: 0`` means the model's V_e, as for the node. The reefing
+    stages are the node's ``reefing_stage_*`` arrays (:func:`.reefing.from_arrays`); a plain
+    YAML may give them so too, or as ``reefing_stages``, a list of mappings of
+    :class:`~..physics.reefing.ReefingStage` fields (``ratio``, ``fill_time``,
+    ``fill_constant``, ``growth``, ``cut_delay``).
 
     :returns: ``(case, overrides)``: the Table I case to start from (``None``: none given) and
         ``{field: SI value}``.
@@ -322,15 +345,33 @@ def load_params(path):
     if case is not None and case not in table1.CASES:
         raise ScanError(f'{name}: case = {cli.brief(case)} is out of range: accepted 1 to 58')
     overrides = {}
+    arrays = {}
     for key, value in values.items():
-        if key in _FIELD_NAMES:
+        if key in reefing.ARRAY_NAMES:
+            arrays[key] = value
+        elif key == 'reefing_stages':
+            if ros:
+                raise ScanError(f'{name}: reefing_stages is no sim_node parameter: accepted the '
+                                f'arrays {", ".join(reefing.ARRAY_NAMES)}')
+            overrides[key] = value
+        elif key in _FIELD_NAMES:
             value = _field_value(name, key, value)
             if key == 'equilibrium_speed' and value == 0:
                 value = None
             overrides[key] = value
         elif not ros:
-            raise ScanError(f'{name}: unknown key {cli.shown(key)}: accepted case and the SI '
-                            f'fields {", ".join(sorted(_FIELD_NAMES))}')
+            raise ScanError(f'{name}: unknown key {cli.shown(key)}: accepted case, the SI '
+                            f'fields {", ".join(sorted(_FIELD_NAMES))} and the arrays '
+                            f'{", ".join(reefing.ARRAY_NAMES)}')
+    if arrays:
+        if 'reefing_stages' in overrides:
+            raise ScanError(f'{name}: reefing_stages and the {", ".join(sorted(arrays))} '
+                            'arrays exclude each other: give the stages one way')
+        try:
+            overrides['reefing_stages'] = reefing.from_named_arrays(
+                {key: _array(name, key, value) for key, value in arrays.items()})
+        except InvalidConfigError as error:
+            raise ScanError(f'{name}: {error}') from None
     if case is None and not overrides:
         raise ScanError(f'{name} sets neither case nor any field')
     return case, overrides
@@ -478,3 +519,30 @@ def csv_row(obj, scans, columns=CSV_COLUMNS):
     """Return the CSV cells of a :func:`record` object."""
     cells = [obj['scan'][s.label] for s in scans]
     return cells + ['' if obj[c] is None else obj[c] for c in columns]
+
+
+WIDEST_SCAN = batch.WIDEST
+"""Configurations per chunk of a scan at most by default: wide arrays for the batch engine, a
+few chunks per worker."""
+
+ScanPlan = batch.Plan
+"""What every chunk of a scan on the batch engine shares (sent once to each worker)."""
+
+scan_chunk = batch.run_chunk
+"""Run configurations ``lo`` to ``hi - 1`` of a :class:`ScanPlan` on the batch engine."""
+
+
+def run_scan(runner, plan, chunk_size=None, progress=None, name='scan'):
+    """
+    Return the :class:`~.physics.batch.BatchResult` of a scan, its chunks run by ``runner``.
+
+    :func:`.physics.batch.run_on`: chunks of :meth:`.cluster.Runner.chunk_size` configurations
+    (``chunk_size`` when given, else at most :data:`WIDEST_SCAN`), each taking every k-th
+    configuration, merged back into the plan's order; any runner and chunking gives the same
+    numbers bit for bit.
+
+    :param runner: an entered :class:`.cluster.Runner`.
+    :param progress: ``progress(done, total)``, called as the chunks finish.
+    :raises cluster.DaskError: when the scheduler is lost.
+    """
+    return batch.run_on(runner, plan, chunk_size, progress, name, WIDEST_SCAN)

@@ -1,24 +1,22 @@
 """
 ``sweep``: Table I cases, parameter scans and drops to the ground of the two-body model, no ROS.
 
-README, "The sweep command", "Parameter scans, the batch engine, the report's figures and the
-optimiser" and "Drops to the ground in the wind".
+doc/studies.md, "sweep", "Parameter scans and the batch engine" and "Drops to the ground in
+the wind".
 """
 
 import csv
 import dataclasses
 import json
 import math
-import os
 import sys
 import time
 
-import numpy as np
-
-from . import cluster, drops
+from . import cluster, drops, options
 from . import scans as scanning
+from .output_files import OutputError, refuse_clashes, run_command, Sink
 from .. import cli
-from ..physics import batch, InvalidConfigError, Para2BodyError, Simulator, table1
+from ..physics import InvalidConfigError, Para2BodyError, scenario, Simulator, table1
 from ..physics.config import MOMENTUM_FORMS
 from ..physics.summary import summarize
 from ..physics.units import FT, LBF
@@ -30,57 +28,25 @@ STATE_TIME = 5.0
 T_END = 300.0
 """The default ``--t-end`` of runs to equilibrium, in s."""
 
-DEFAULT_RELEASE_ALTITUDE = 457.2
-"""The default ``--release-altitude``, in m (1500 ft)."""
-
-MAX_RELEASE_ALTITUDE = 1.0e5
-"""The highest ``--release-altitude``, in m (as the node's ``release_altitude_m``)."""
-
-MAX_TARGET_OFFSET = 1.0e6
-"""The farthest target from the release point, in m, along each axis."""
+DEFAULT_RELEASE_ALTITUDE = scenario.DEFAULT_RELEASE_ALTITUDE_M
+"""The default ``--release-altitude``, in m (1500 ft, the scene's)."""
 
 DEFAULT_CHUNK = drops.DEFAULT_CHUNK
-"""Configurations (drops) per chunk at most by default: wide enough for the batch engines."""
+"""Configurations (drops) per chunk at most by default: wide enough for the batch engines
+(:func:`.cluster.chunk_size`: two chunks per worker up to this width)."""
 
-_GROUND_ONLY = ('--release-altitude', '--wind-profile', '--turbulence', '--target-east',
-                '--target-north')
+_GROUND_ONLY = ('--release-altitude', '--wind-profile', '--turbulence', '--target-x',
+                '--target-y')
 
 
-def parse_cases(text):
-    """
-    Parse ``all``, ``N``, ``N-M`` and comma lists of them into sorted unique case numbers.
-
-    :raises ValueError: naming the bad item and the accepted range.
-    """
-    if text.strip() == 'all':
-        return list(table1.CASES)
-    cases = set()
-    for item in text.split(','):
-        item = item.strip()
-        try:
-            if '-' in item[1:]:
-                first, last = (int(part) for part in item.split('-', 1))
-                numbers = range(first, last + 1) if first <= last else []
-            else:
-                numbers = [int(item)]
-        except ValueError:
-            raise ValueError(f'case {cli.shown(item)} is not a number: accepted 1 to 58, N-M, '
-                             'or all')
-        if not numbers:
-            raise ValueError(f'case range {cli.shown(item)} is empty: accepted N-M with N <= M')
-        for number in numbers:
-            if number not in table1.CASES:
-                raise ValueError(f'case {cli.brief(number)} is out of range: accepted 1 to 58')
-            cases.add(number)
-    return sorted(cases)
+parse_cases = options.parse_cases
 
 
 def build_parser():
     """Return the command-line parser."""
     parser = cli.Parser(prog='sweep', description='Run Table I cases of the two-body model to '
                         'equilibrium, or scans of its fields, without ROS.')
-    parser.add_argument('--cases', default=None,
-                        help="case numbers: 'all', N, N-M or a comma list (default 1)")
+    options.add_cases(parser, one=False)
     parser.add_argument('--dt', type=cli.step_size, default=1e-3,
                         help='integration step in s (default 0.001)')
     parser.add_argument('--momentum-form', choices=MOMENTUM_FORMS, default=None,
@@ -101,9 +67,9 @@ def build_parser():
                              'instead of --cases')
     parser.add_argument('--csv', metavar='PATH', help='also write a CSV table to PATH')
     cluster.add_options(parser, 'processes for the batch engine or the drops of --to-ground')
-    parser.add_argument('--chunk-size', type=cli.positive_int, default=DEFAULT_CHUNK,
-                        help='configurations per Dask task, drops per batch of --to-ground '
-                             f'(default {DEFAULT_CHUNK}); the results do not depend on it')
+    parser.add_argument('--chunk-size', type=cli.positive_int, default=None,
+                        help='configurations (drops) per task (default: two tasks per worker, '
+                             f'at most {DEFAULT_CHUNK} each); the results do not depend on it')
     parser.add_argument('--progress', choices=('auto', 'on', 'off'), default='auto',
                         help='progress bar on stderr (auto: on a terminal, for 100 or more '
                              'configurations)')
@@ -120,23 +86,15 @@ def build_parser():
     ground.add_argument('--to-ground', action='store_true',
                         help='fly each run from release to the ground plane --release-altitude '
                              'below the release point')
-    ground.add_argument('--release-altitude', metavar='M',
-                        type=cli.bounded_float(0.0, MAX_RELEASE_ALTITUDE, 'm'), default=None,
-                        help='height of the release point above the ground, m, in (0, '
-                             f'{MAX_RELEASE_ALTITUDE:g}] (default {DEFAULT_RELEASE_ALTITUDE:g})')
+    options.add_release_altitude(ground, text='height of the release point above the ground, m')
     ground.add_argument('--wind-profile', metavar='FILE',
                         help='add the wind of a CSV or YAML altitude profile (columns '
                              'altitude_m,east_mps,north_mps or altitude_m,speed_mps,from_deg)')
     ground.add_argument('--turbulence', choices=TURBULENCE_LEVELS, default='none',
                         help='add Dryden turbulence of this level (seed: turbulence_seed, '
                              'default 0)')
-    ground.add_argument('--target-east', metavar='M', type=cli.bounded_float(
-                            -MAX_TARGET_OFFSET, MAX_TARGET_OFFSET, 'm', low_closed=True),
-                        default=None, help='target east of the release point, m (adds '
-                                           'miss_distance_m; default 0 with --target-north)')
-    ground.add_argument('--target-north', metavar='M', type=cli.bounded_float(
-                            -MAX_TARGET_OFFSET, MAX_TARGET_OFFSET, 'm', low_closed=True),
-                        default=None, help='target north of the release point, m')
+    options.add_target(ground, old_relative=True,
+                       note=' (the release point is the map origin; adds miss_distance_m)')
     return parser
 
 
@@ -204,9 +162,22 @@ HEADER = (f"{'case':>4} {'L':>6} {'t_f s':>6} {'z_eq ft':>9} {'z/S_De':>7} {'t_e
 
 
 def main(argv=None):
-    """Run the command line; return the exit status."""
+    """
+    Run the command line; return the exit status.
+
+    0: done; 1: a run failed or an output could not be written; 2: bad arguments, refused
+    before any work; 130, 143: stopped by SIGINT, SIGTERM. ``--json`` and ``--csv`` are whole
+    or absent (:mod:`.output_files`): all the runs' rows, or no file.
+    """
+    return run_command('sweep', _main, argv)
+
+
+def _main(argv, files):
     parser = build_parser()
     args = parser.parse_args(argv)
+    refuse_clashes(parser, [('--params-file', args.params_file),
+                            ('--wind-profile', args.wind_profile)],
+                   [('--json', args.json), ('--csv', args.csv)])
     if args.t_end is not None and args.t_end < STATE_TIME:
         parser.error(f'--t-end: {args.t_end:g} s is out of range: accepted [{STATE_TIME:g}, '
                      f'inf) s (every run reports its state at {STATE_TIME:g} s)')
@@ -217,7 +188,7 @@ def main(argv=None):
     except ValueError as error:
         parser.error(f'--cases: {error}')
     if args.to_ground:
-        return _main_ground(parser, args, cases)
+        return _main_ground(parser, args, cases, files)
     for option in _GROUND_ONLY:
         value = getattr(args, option[2:].replace('-', '_'))
         if value is not None and value != 'none':
@@ -231,15 +202,10 @@ def main(argv=None):
         parser.error('--engine single runs plain --cases only: --scan, --params-file, --csv, '
                      '--workers and Dask need the batch engine')
     if wants_batch or args.engine == 'batch':
-        return _main_batch(parser, args, cases)
+        return _main_batch(parser, args, cases, files)
     _check_steps(parser, args, len(cases))
     args.momentum_form = args.momentum_form or 'paper'
-    out = None
-    if args.json:
-        try:
-            out = open(args.json, 'w')
-        except OSError as error:
-            parser.error(f'--json: cannot write {args.json!r}: {error.strerror}')
+    out = _open(parser, files, '--json', args.json)
     print(HEADER)
     try:
         for number in cases:
@@ -248,35 +214,22 @@ def main(argv=None):
             print(format_row(result), flush=True)
             if out:
                 out.write(json.dumps(result) + '\n')
-                out.flush()
+        files.commit()
     except InvalidConfigError as error:
         print(f'sweep: error: {error}', file=sys.stderr)
         return 2
+    except OutputError as error:
+        print(f'sweep: error: {error}: no output written', file=sys.stderr)
+        return 1
     except Para2BodyError as error:
-        print(f'sweep: case {number} failed: {error}', file=sys.stderr)
+        print(f'sweep: case {number} failed: {error}{_nothing_written(files)}', file=sys.stderr)
         return 1
-    except OSError as error:
-        print(f'sweep: error: --json: cannot write {args.json!r}: {error.strerror or error}',
-              file=sys.stderr)
-        return 1
-    finally:
-        if out:
-            _close(out)
     return 0
 
 
-def _report_write_error(args, error):
-    """Print the one-line error of a failed write to the ``--json`` / ``--csv`` outputs."""
-    paths = ', '.join(f'{o} {p!r}' for o, p in (('--json', args.json), ('--csv', args.csv))
-                      if p)
-    print(f'sweep: error: cannot write {paths}: {error.strerror or error}', file=sys.stderr)
-
-
-def _close(stream):
-    try:
-        stream.close()
-    except OSError:
-        pass  # the write that failed has been reported
+def _nothing_written(files):
+    """Return what a failed run says of its outputs: none written, if it had any."""
+    return ' (no output written)' if files.opened and not files.committed else ''
 
 
 class ProgressBar:
@@ -333,11 +286,14 @@ def _check_steps(parser, args, configurations):
         parser.error(str(error))
 
 
-def _open(parser, option, path):
+def _open(parser, files, option, path):
+    """Return the :class:`.output_files.Sink` of an output (``None`` without a path)."""
+    if not path:
+        return None
     try:
-        return open(path, 'w', newline='' if option == '--csv' else None)
-    except OSError as error:
-        parser.error(f'{option}: cannot write {path!r}: {error.strerror}')
+        return Sink(files, option, path, newline='' if option == '--csv' else None)
+    except OutputError as error:
+        parser.error(str(error))
 
 
 def _parse_scans(parser, args):
@@ -372,7 +328,7 @@ def _grid(parser, bases, scan_list):
         parser.error(f'--scan: {error}')
 
 
-def _main_batch(parser, args, cases):
+def _main_batch(parser, args, cases, files):
     """Run the grid of ``--scan`` over the cases or the params file on the batch engine."""
     scan_list = _parse_scans(parser, args)
     for scan in scan_list:
@@ -382,8 +338,8 @@ def _main_batch(parser, args, cases):
     bases, size = _bases(parser, args, cases, scan_list)
     _check_steps(parser, args, size)
     points = _grid(parser, bases, scan_list)
-    outputs = [_open(parser, '--json', args.json) if args.json else None,
-               _open(parser, '--csv', args.csv) if args.csv else None]
+    json_out = _open(parser, files, '--json', args.json)
+    csv_out = _open(parser, files, '--csv', args.csv)
     never = sum(1 for p in points if not p.config.equilibrium_test_speed > 0.0)
     if never:
         # Gravity off with the model's V_e: V_e = sqrt(g eps S_De) = 0, and the test V_c < 0 fails.
@@ -394,20 +350,19 @@ def _main_batch(parser, args, cases):
     scan_plan = ScanPlan([p.config for p in points], args.dt, args.t_end, STATE_TIME,
                          STATE_TIME)
     try:
-        result = _run_scan(args, scan_plan, bar)
+        with cluster.Runner.from_args(args) as runner:
+            result = scanning.run_scan(runner, scan_plan, args.chunk_size, bar, 'sweep')
     except cluster.DaskError as error:
-        return _refuse_scheduler(outputs, error)
+        return _refuse_scheduler(files, error)
     finally:
         bar.close()
-    json_out, csv_out = outputs
-    writer = None
-    if csv_out:
-        writer = csv.writer(csv_out)
-        writer.writerow(scanning.csv_header(scan_list))
+    writer = csv.writer(csv_out) if csv_out else None
     scanned = {s.field.name for s in scan_list}
     failed = []
     print(_scan_header(scan_list))
     try:
+        if writer:
+            writer.writerow(scanning.csv_header(scan_list))
         for i, point in enumerate(points):
             reference = None
             if point.case is not None and not scanned and not args.params_file:
@@ -420,16 +375,10 @@ def _main_batch(parser, args, cases):
                 writer.writerow(scanning.csv_row(obj, scan_list))
             if obj['status'] == 'failed':
                 failed.append((point, obj))
-        for stream in outputs:
-            if stream:
-                stream.flush()
-    except OSError as error:
-        _report_write_error(args, error)
+        files.commit()
+    except OutputError as error:
+        print(f'sweep: error: {error}: no output written', file=sys.stderr)
         return 1
-    finally:
-        for stream in outputs:
-            if stream:
-                _close(stream)
     if failed:
         point, obj = failed[0]
         where = ', '.join(f'{k} = {v:g}' for k, v in obj['scan'].items())
@@ -440,49 +389,8 @@ def _main_batch(parser, args, cases):
     return 0
 
 
-@dataclasses.dataclass(frozen=True)
-class ScanPlan:
-    """What every chunk of a scan on the batch engine shares (sent once to each Dask worker)."""
-
-    configs: list
-    dt: float
-    t_end: float
-    t_min: float
-    probe_time: float
-
-
-def scan_chunk(plan, lo, hi):
-    """Run configurations ``lo`` to ``hi - 1`` of a :class:`ScanPlan` on the batch engine."""
-    return batch.run(plan.configs[lo:hi], plan.dt, t_end=plan.t_end, t_min=plan.t_min,
-                     probe_time=plan.probe_time)
-
-
-def _run_scan(args, plan, progress):
-    """
-    Return the :class:`~.physics.batch.BatchResult` of a scan: local workers, or Dask.
-
-    Locally, :func:`.physics.batch.run` over ``--workers`` processes; on Dask, chunks of
-    ``--chunk-size`` configurations, one task each, merged in order. Each case's numbers do not
-    depend on the other cases of its chunk, so every way gives the same numbers bit for bit.
-
-    :raises cluster.DaskError: when the scheduler cannot be reached.
-    """
-    runner = cluster.Runner.from_args(args)
-    if not runner.dask:
-        return batch.run(plan.configs, plan.dt, t_end=plan.t_end, t_min=plan.t_min,
-                         probe_time=plan.probe_time, workers=runner.workers, progress=progress)
-    n = len(plan.configs)
-    parts = []
-    with runner:
-        size = runner.chunk_size(n, args.chunk_size)
-        bounds = [(lo, min(lo + size, n)) for lo in range(0, n, size)]
-        for part in runner.chunks(scan_chunk, plan, bounds, 'sweep'):
-            parts.append(part)
-            progress(sum(len(p) for p in parts), n)
-    if len(parts) == 1:
-        return parts[0]
-    return batch.BatchResult.merge(parts, [np.arange(lo, hi) for lo, hi in bounds],
-                                   plan.configs)
+ScanPlan = scanning.ScanPlan
+scan_chunk = scanning.scan_chunk
 
 
 def _progress_bar(args, count):
@@ -492,22 +400,11 @@ def _progress_bar(args, count):
     return ProgressBar(sys.stderr, show)
 
 
-def _refuse_scheduler(outputs, error):
-    """Remove the opened outputs and print the unreachable scheduler's one line; return 2."""
-    for stream in outputs:
-        if stream:
-            _discard(stream)
-    print(f'sweep: error: --dask-scheduler: {error}', file=sys.stderr)
-    return 2
-
-
-def _discard(stream):
-    """Close and remove an output file opened before a refusal (nothing written half)."""
-    _close(stream)
-    try:
-        os.remove(stream.name)
-    except OSError:
-        pass
+def _refuse_scheduler(files, error):
+    """Print the one line of an unreachable (exit 2) or lost (exit 1) scheduler."""
+    files.discard()
+    print(f'sweep: error: --dask-scheduler: {error}{_nothing_written(files)}', file=sys.stderr)
+    return 1 if error.lost else 2
 
 
 GROUND_COLUMNS = drops.GROUND_COLUMNS + ('release_altitude_m',)
@@ -564,7 +461,7 @@ def _check_ground_steps(parser, args, points, bounds):
                      'lower --release-altitude, a --t-end or fewer configurations)')
 
 
-def _main_ground(parser, args, cases):
+def _main_ground(parser, args, cases, files):
     """Fly the grid of ``--scan`` over the cases or the params file from release to ground."""
     if args.release_altitude is None:
         args.release_altitude = DEFAULT_RELEASE_ALTITUDE
@@ -573,40 +470,36 @@ def _main_ground(parser, args, cases):
             ProfileWind.from_file(args.wind_profile)
         except InvalidConfigError as error:
             parser.error(f'--wind-profile: {error}')
-    target = None
-    if args.target_east is not None or args.target_north is not None:
-        target = (args.target_east or 0.0, args.target_north or 0.0)
+    target = options.target_of(parser, args)
     scan_list = _parse_scans(parser, args)
     bases, size = _bases(parser, args, cases, scan_list)
     points = _grid(parser, bases, scan_list)
-    plan = drops.DropPlan(dt=args.dt, release_altitude=args.release_altitude,
-                          t_end=args.t_end, target=target,
-                          profile_file=args.wind_profile or '', turbulence=args.turbulence,
-                          state_time=STATE_TIME)
+    scene = scenario.Scenario(release_altitude=args.release_altitude, target=target,
+                              wind=scenario.WindSettings(profile_file=args.wind_profile or '',
+                                                         turbulence=args.turbulence))
+    plan = drops.DropPlan(dt=args.dt, scenario=scene, t_end=args.t_end, state_time=STATE_TIME)
     bounds = [plan.t_end if plan.t_end is not None
               else drops.fall_bound(p.config, plan.release_altitude) for p in points]
     _check_ground_steps(parser, args, points, bounds)
-    outputs = [_open(parser, '--json', args.json) if args.json else None,
-               _open(parser, '--csv', args.csv) if args.csv else None]
+    json_out = _open(parser, files, '--json', args.json)
+    csv_out = _open(parser, files, '--csv', args.csv)
     bar = _progress_bar(args, len(points))
     try:
         with cluster.Runner.from_args(args) as runner:
             results = drops.fly_all(points, plan, progress=bar, engine=args.engine,
                                     chunk_size=args.chunk_size, runner=runner)
     except cluster.DaskError as error:
-        return _refuse_scheduler(outputs, error)
+        return _refuse_scheduler(files, error)
     finally:
         bar.close()
-    json_out, csv_out = outputs
     columns = scanning.CSV_COLUMNS + GROUND_COLUMNS + (('miss_distance_m',) if target else ())
-    writer = None
-    if csv_out:
-        writer = csv.writer(csv_out)
-        writer.writerow(scanning.csv_header(scan_list, columns))
+    writer = csv.writer(csv_out) if csv_out else None
     scanned = bool(scan_list)
     failed, aloft = [], 0
     print(_ground_header(scan_list, target))
     try:
+        if writer:
+            writer.writerow(scanning.csv_header(scan_list, columns))
         for point, result in zip(points, results):
             reference = None
             if point.case is not None and not scanned and not args.params_file:
@@ -621,16 +514,10 @@ def _main_ground(parser, args, cases):
                 failed.append((point, obj))
             elif obj['status'] == 't_end':
                 aloft += 1
-        for stream in outputs:
-            if stream:
-                stream.flush()
-    except OSError as error:
-        _report_write_error(args, error)
+        files.commit()
+    except OutputError as error:
+        print(f'sweep: error: {error}: no output written', file=sys.stderr)
         return 1
-    finally:
-        for stream in outputs:
-            if stream:
-                _close(stream)
     if aloft:
         print(f'sweep: note: {aloft} of {len(points)} drops did not reach the ground by their '
               'bound (--t-end, or twice the estimated time of fall + 60 s): their landing keys '
