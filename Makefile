@@ -79,6 +79,17 @@ install: $(INSTALL_STAMP)
 	@# The flight kernel compiles once per installation, here (numba's cache), not in a node;
 	@# -P: the installed package, not this source tree.
 	$(BIN)/python -P -c 'from para2body_ros.physics import engine; engine.main()'
+	@touch $(INSTALLED)
+
+# `make test` and `make check` reinstall only when something that is installed changed since
+# the last install (the package, its data, the docs, setup files, the venv): a reinstall
+# rewrites the modules, and numba's cache of the flight kernel with them (a minute to compile).
+INSTALLED := $(VENV)/.para2body_ros-installed.stamp
+INSTALLED_FROM := $(shell find para2body_ros config doc resource -type f \
+  -not -path '*/__pycache__/*' 2>/dev/null) setup.py setup.cfg package.xml README.md
+
+$(INSTALLED): $(INSTALL_STAMP) $(INSTALLED_FROM)
+	@$(MAKE) --no-print-directory install
 
 # The main job: sim_node on the default drop (config/sim_node.yaml, real time), recorded to
 # runs/<run>/; it exits by itself when the cargo lands (about a minute).
@@ -98,7 +109,7 @@ XDIST = $(if $(filter 0,$(PYTEST_WORKERS)),,-n $(PYTEST_WORKERS) --dist loadgrou
 
 # The whole suite in two runs: everything but the `realtime` tests on the workers, then those
 # (wall-clock tolerances) in one process with the cores to themselves; both always run.
-test: $(DEV_STAMP) install lint
+test: $(DEV_STAMP) $(INSTALLED) lint
 	@rc=0; $(BIN)/pytest $(XDIST) -m 'not realtime' --durations=25 || rc=$$?; \
 	if [ $$rc -eq 5 ]; then echo 'error: pytest collected no tests' >&2; fi; \
 	rt=0; $(BIN)/pytest -m realtime --durations=10 || rt=$$?; \
@@ -107,7 +118,7 @@ test: $(DEV_STAMP) install lint
 	exit $$rt
 
 # The fast tier, for development: everything but the `system` tests, with the slowest listed.
-check: $(DEV_STAMP) install lint
+check: $(DEV_STAMP) $(INSTALLED) lint
 	@rc=0; $(BIN)/pytest $(XDIST) -m 'not system' --durations=15 || rc=$$?; \
 	if [ $$rc -eq 5 ]; then echo 'error: pytest collected no tests' >&2; fi; \
 	exit $$rc

@@ -110,12 +110,23 @@ SYSTEM_MODULES = {
     'test_recording_damage.py': 'fuzzed run logs',
     'test_recording_signals.py': 'signals to recording processes',
     'test_sim_node_fuzz.py': 'fuzzed parameters',
+    'test_golden.py': "the kernel against every golden figure of 78c5ff8's engines",
     'test_flake8.py': 'the ament linters (make check runs ruff)',
     'test_pep257.py': 'the ament linters (make check runs ruff)',
 }
 SYSTEM_TESTS = {
     # Long runs: whole drops, scans, studies and statistics (seconds to tens of seconds of CPU
     # each; the fast tier keeps each executable's and module's quick cases).
+    'test_physics_atmosphere.py::test_the_kernel_computes_the_standard_atmosphere_as_the_'
+    'model_does',
+    'test_physics_dynamics.py::test_cartesian_accelerations_project_onto_eqs_2_to_6',
+    'test_physics_dynamics.py::test_the_kernels_step_equals_the_reference_step_bit_for_bit',
+    'test_physics_spatial.py::test_the_kernels_step_equals_the_reference_step_bit_for_bit',
+    'test_physics_wind.py::test_the_kernel_evaluates_every_model_as_velocity_does',
+    'test_sim_node_reefing.py::test_the_cutters_disreef_and_the_events_name_the_stages',
+    'test_sim_node_reefing.py::test_the_staged_preset_flies_its_two_stages',
+    'test_sweep_ground.py::test_shear_and_turbulence_are_seeded_and_the_same_on_any_worker_'
+    'count',
     'test_analyze.py::test_constant_wind_and_ground_track_plot',
     'test_analyze.py::test_csv_and_plots',
     'test_analyze.py::test_landing_point_and_time_of_fall_of_a_planar_log',

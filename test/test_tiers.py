@@ -27,7 +27,8 @@ def test_every_system_module_and_test_exists():
     missing = [m for m in modules if not (TEST_DIR / m).is_file()]
     for test_id in sorted(conftest.SYSTEM_TESTS | conftest.REALTIME_TESTS):
         module, name = test_id.split('::')
-        if module in modules:
+        listed = conftest.REALTIME_MODULES if test_id in conftest.REALTIME_TESTS else modules
+        if module in listed:
             missing.append(f'{test_id} (its module is system as a whole)')
         elif not (TEST_DIR / module).is_file() or name not in _test_functions(module):
             missing.append(test_id)
