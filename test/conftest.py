@@ -120,6 +120,9 @@ SYSTEM_TESTS = {
     'test_physics_atmosphere.py::test_the_kernel_computes_the_standard_atmosphere_as_the_'
     'model_does',
     'test_physics_dynamics.py::test_cartesian_accelerations_project_onto_eqs_2_to_6',
+    'test_physics_dynamics.py::test_line_oscillates_at_the_spring_mass_period',
+    'test_physics_dynamics.py::test_lone_bodies_reach_their_terminal_speeds',
+    'test_physics_spatial.py::test_a_lone_body_reaches_the_wind_plus_its_terminal_velocity',
     'test_physics_dynamics.py::test_the_kernels_step_equals_the_reference_step_bit_for_bit',
     'test_physics_spatial.py::test_the_kernels_step_equals_the_reference_step_bit_for_bit',
     'test_physics_wind.py::test_the_kernel_evaluates_every_model_as_velocity_does',
