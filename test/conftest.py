@@ -238,6 +238,12 @@ def pytest_collection_modifyitems(config, items):
 SESSION_GROUPS = {
     'dask_cluster': 'dask',
 }
+# Helper modules whose numba functions compile in each process that calls them (not cached:
+# the cache would go into the source tree): the tests calling them share one worker, so they
+# compile once. {helper module: group}.
+COMPILING_HELPERS = {
+    'helpers.kernel_step': 'numba',
+}
 
 
 def _fixture_scope(decorator):
@@ -254,12 +260,17 @@ def test_groups(test_dir):
     Return ``{(module file name, test function name): group}`` for the tests of ``test_dir``.
 
     Read from the sources: which test functions take a module-scoped fixture of their module
-    (or a fixture of the module that takes one), or a fixture of :data:`SESSION_GROUPS`.
+    (or a fixture of the module that takes one), or a fixture of :data:`SESSION_GROUPS`, or
+    call a function of :data:`COMPILING_HELPERS`.
     """
     groups = {}
     for path in sorted(Path(test_dir).glob('test_*.py')):
-        functions = [node for node in ast.parse(path.read_text(encoding='utf-8')).body
-                     if isinstance(node, ast.FunctionDef)]
+        tree = ast.parse(path.read_text(encoding='utf-8'))
+        functions = [node for node in tree.body if isinstance(node, ast.FunctionDef)]
+        compiled = {alias.asname or alias.name: COMPILING_HELPERS[node.module]
+                    for node in tree.body
+                    if isinstance(node, ast.ImportFrom) and node.module in COMPILING_HELPERS
+                    for alias in node.names}
         fixtures = {f.name: f for f in functions
                     if any('fixture' in ast.unparse(d) for d in f.decorator_list)}
         shared = {name for name, f in fixtures.items()
@@ -279,6 +290,10 @@ def test_groups(test_dir):
                 groups[path.name, f.name] = session[0]
             elif args & shared:
                 groups[path.name, f.name] = path.name
+            else:
+                used = {n.id for n in ast.walk(f) if isinstance(n, ast.Name)} & set(compiled)
+                if used:
+                    groups[path.name, f.name] = compiled[min(used)]
     return groups
 
 
