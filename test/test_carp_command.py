@@ -12,8 +12,9 @@ import pytest
 TIMEOUT_S = 120
 
 
-def _json(run_exe, *args):
-    result = run_exe(['carp', '--json', *args], timeout=TIMEOUT_S)
+def _json(run, *args):
+    # run: run_exe (the executable, as a user runs it) or run_main (the same main in-process).
+    result = run(['carp', '--json', *args], timeout=TIMEOUT_S)
     assert result.returncode == 0, str(result)
     assert 'Traceback' not in result.stderr
     return json.loads(result.stdout)
@@ -67,14 +68,14 @@ def test_text_names_every_figure(run_exe):
     assert 'give --aircraft-x and --aircraft-y' in no_track.stdout
 
 
-def test_target_by_latitude_and_longitude(run_exe):
+def test_target_by_latitude_and_longitude(run_main):
     origin = ('--drop-zone-latitude', '47.25', '--drop-zone-longitude', '8.75',
               '--drop-zone-elevation', '420')
     plane = LocalTangentPlane((47.25, 8.75, 420.0))
     lat, lon, _ = plane.geodetic(640.0, -210.0)
-    by_geo = _json(run_exe, *origin, '--target-lat', repr(lat), '--target-lon', repr(lon),
+    by_geo = _json(run_main, *origin, '--target-lat', repr(lat), '--target-lon', repr(lon),
                    '--wind-east', '3')
-    by_map = _json(run_exe, *origin, '--target-x', '640', '--target-y', '-210',
+    by_map = _json(run_main, *origin, '--target-x', '640', '--target-y', '-210',
                    '--wind-east', '3')
     assert by_geo['carp_x_m'] == pytest.approx(by_map['carp_x_m'], abs=1e-6)
     assert by_geo['carp_y_m'] == pytest.approx(by_map['carp_y_m'], abs=1e-6)
@@ -83,26 +84,26 @@ def test_target_by_latitude_and_longitude(run_exe):
         plane.geodetic(by_map['carp_x_m'], by_map['carp_y_m'])[:2], abs=1e-12)
 
 
-def test_profile_file_params_file_and_fields(run_exe, tmp_path):
+def test_profile_file_params_file_and_fields(run_main, tmp_path):
     profile = tmp_path / 'veer.csv'
     profile.write_text('altitude_m,speed_mps,from_deg\n0,3,180\n200,8,250\n600,12,300\n')
     params = tmp_path / 'drop.yaml'
     params.write_text('/**:\n  ros__parameters:\n    case: 26\n    filling_time: 5.0\n')
-    record = _json(run_exe, '--params-file', str(params), '--set', 'l=90',
+    record = _json(run_main, '--params-file', str(params), '--set', 'l=90',
                    '--wind-profile', str(profile), '--heading', '-1.2')
     config = table1.case(26, filling_time=5.0, line_length=90 * 0.3048)
     plan = compute_carp(config, ProfileWind.from_file(profile), altitude=457.2, heading=-1.2)
     assert (record['carp_x_m'], record['carp_y_m']) == pytest.approx(plan.point, abs=1e-9)
     assert record['case'] == 26
     # Turbulence is planned in the mean: the same CARP.
-    gusty = _json(run_exe, '--params-file', str(params), '--set', 'l=90', '--wind-profile',
+    gusty = _json(run_main, '--params-file', str(params), '--set', 'l=90', '--wind-profile',
                   str(profile), '--heading', '-1.2', '--turbulence', 'severe')
     assert gusty['carp_x_m'] == record['carp_x_m'] and gusty['turbulence'] == 'severe'
 
 
-def test_airspeed_changes_the_forward_throw(run_exe):
-    slow = _json(run_exe, '--airspeed', '50')
-    fast = _json(run_exe, '--airspeed', '80')
+def test_airspeed_changes_the_forward_throw(run_main):
+    slow = _json(run_main, '--airspeed', '50')
+    fast = _json(run_main, '--airspeed', '80')
     assert slow['airspeed_mps'] == 50.0
     assert fast['forward_throw_along_m'] > slow['forward_throw_along_m'] + 5.0
     assert math.isclose(fast['drift_m'], 0.0, abs_tol=1e-9)
@@ -150,14 +151,14 @@ def test_the_command_imports_no_ros(run_exe):
     assert result.returncode == 0, str(result)
 
 
-def test_the_params_file_of_the_nodes_gives_the_scene(run_exe, tmp_path):
+def test_the_params_file_of_the_nodes_gives_the_scene(run_main, tmp_path):
     # One params file describes the drop to sim_node, carp_release and carp.
     params = tmp_path / 'drop.yaml'
     params.write_text('/**:\n  ros__parameters:\n    case: 7\n    release_altitude_m: 320.0\n'
                       '    heading: 1.2\n    wind_east: -3.5\n    wind_north: 2\n'
                       '    target_x: 150.0\n    target_y: 75.0\n    reefing_cut_delay: 1.5\n'
                       '    drop_zone_latitude: 51.5\n    auto_release_time: -1.0\n')
-    record = _json(run_exe, '--params-file', str(params))
+    record = _json(run_main, '--params-file', str(params))
     plan = compute_carp(table1.case(7), build_wind(-3.5, 2.0), altitude=320.0, heading=1.2,
                         target=(150.0, 75.0), cut_delay=1.5)
     assert (record['carp_x_m'], record['carp_y_m']) == pytest.approx(plan.point, abs=1e-9)
@@ -165,12 +166,12 @@ def test_the_params_file_of_the_nodes_gives_the_scene(run_exe, tmp_path):
     lat, _, _ = LocalTangentPlane((51.5, 0.0, 0.0)).geodetic(*plan.point)
     assert record['carp_latitude_deg'] == pytest.approx(lat, abs=1e-12)
     # An option on the command line wins over the file.
-    calm = _json(run_exe, '--params-file', str(params), '--wind-east', '0', '--wind-north', '0')
+    calm = _json(run_main, '--params-file', str(params), '--wind-east', '0', '--wind-north', '0')
     assert math.isclose(calm['drift_m'], 0.0, abs_tol=1e-9)
     # sim_node's "wait for the cut command" plans no delay.
     params.write_text(params.read_text().replace('reefing_cut_delay: 1.5',
                                                  'reefing_cut_delay: -1.0'))
-    assert _json(run_exe, '--params-file', str(params))['reefing_cut_delay_s'] == 0.0
+    assert _json(run_main, '--params-file', str(params))['reefing_cut_delay_s'] == 0.0
     params.write_text(params.read_text().replace('heading: 1.2', 'heading: 9.0'))
-    line = _one_line_error(run_exe(['carp', '--params-file', str(params)], timeout=TIMEOUT_S))
+    line = _one_line_error(run_main(['carp', '--params-file', str(params)], timeout=TIMEOUT_S))
     assert "--params-file: heading: '9.0' is out of range" in line, line
