@@ -79,6 +79,17 @@ install: $(INSTALL_STAMP)
 	@# The flight kernel compiles once per installation, here (numba's cache), not in a node;
 	@# -P: the installed package, not this source tree.
 	$(BIN)/python -P -c 'from para2body_ros.physics import engine; engine.main()'
+	@touch $(INSTALLED)
+
+# `make test` and `make check` reinstall only when something that is installed changed since
+# the last install (the package, its data, the docs, setup files, the venv): a reinstall
+# rewrites the modules, and numba's cache of the flight kernel with them (a minute to compile).
+INSTALLED := $(VENV)/.para2body_ros-installed.stamp
+INSTALLED_FROM := $(shell find para2body_ros config doc resource -type f \
+  -not -path '*/__pycache__/*' 2>/dev/null) setup.py setup.cfg package.xml README.md
+
+$(INSTALLED): $(INSTALL_STAMP) $(INSTALLED_FROM)
+	@$(MAKE) --no-print-directory install
 
 # The main job: sim_node on the default drop (config/sim_node.yaml, real time), recorded to
 # runs/<run>/; it exits by itself when the cargo lands (about a minute).
@@ -90,14 +101,25 @@ lint: $(DEV_STAMP)
 
 # pytest from the repository root via the venv's script: the root is not on sys.path, so the
 # tests import the installed package. Exit 5 (nothing collected) is a failure here.
-test: $(DEV_STAMP) install lint
-	@rc=0; $(BIN)/pytest || rc=$$?; \
+# pytest-xdist: more workers than the two cores, as most tests wait (for DDS discovery, for a
+# process to start or answer); tests sharing a session fixture stay on one worker (loadgroup).
+# PYTEST_WORKERS=0 runs in one process.
+PYTEST_WORKERS ?= 3
+XDIST = $(if $(filter 0,$(PYTEST_WORKERS)),,-n $(PYTEST_WORKERS) --dist loadgroup)
+
+# The whole suite in two runs: everything but the `realtime` tests on the workers, then those
+# (wall-clock tolerances) in one process with the cores to themselves; both always run.
+test: $(DEV_STAMP) $(INSTALLED) lint
+	@rc=0; $(BIN)/pytest $(XDIST) -m 'not realtime' --durations=25 || rc=$$?; \
 	if [ $$rc -eq 5 ]; then echo 'error: pytest collected no tests' >&2; fi; \
-	exit $$rc
+	rt=0; $(BIN)/pytest -m realtime --durations=10 || rt=$$?; \
+	if [ $$rt -eq 5 ]; then echo 'error: pytest collected no realtime tests' >&2; fi; \
+	if [ $$rc -ne 0 ]; then exit $$rc; fi; \
+	exit $$rt
 
 # The fast tier, for development: everything but the `system` tests, with the slowest listed.
-check: $(DEV_STAMP) install lint
-	@rc=0; $(BIN)/pytest -m 'not system' --durations=15 || rc=$$?; \
+check: $(DEV_STAMP) $(INSTALLED) lint
+	@rc=0; $(BIN)/pytest $(XDIST) -m 'not system' --durations=15 || rc=$$?; \
 	if [ $$rc -eq 5 ]; then echo 'error: pytest collected no tests' >&2; fi; \
 	exit $$rc
 

@@ -1,14 +1,11 @@
-"""Crash recovery of run logs: SIGKILL, truncation at any byte, corrupt and foreign inputs."""
+"""
+Crash recovery of run logs: truncation at any byte, corrupt and foreign inputs.
 
-import os
+A real SIGKILL and its recovery: test_sim_node_record.py (the node, then ``recover``) and
+test_recording_signals.py (what the recorder said was durable survives, at most 1 s lost).
+"""
+
 from pathlib import Path
-import select
-import shutil
-import signal
-import subprocess
-import sys
-import textwrap
-import time
 
 from mcap.reader import make_reader
 from para2body_ros.recording import RunRecorder
@@ -16,7 +13,7 @@ from para2body_ros.recording.bag import read_metadata_yaml
 from para2body_ros.recording.errors import RecordingError
 from para2body_ros.recording.recover import recover, seal_in_place
 import pytest
-from rclpy.serialization import deserialize_message, serialize_message
+from rclpy.serialization import serialize_message
 from rosbags.highlevel import AnyReader
 from std_msgs.msg import Float64, String
 
@@ -60,8 +57,9 @@ def _rosbags_count(path):
         return count
 
 
-def _recover_cli(run_exe, *args):
-    return run_exe([sys.executable, '-m', 'para2body_ros.recording.recover', *map(str, args)])
+def _recover_cli(run, *args):
+    """Run ``recover`` with ``run_exe`` (a real process) or ``run_main`` (in this process)."""
+    return run(['recover', *map(str, args)])
 
 
 def test_truncation_at_any_byte_keeps_every_complete_chunk(tmp_path):
@@ -137,10 +135,10 @@ def test_recover_bag_in_place_regenerates_metadata_yaml(tmp_path, run_exe):
     assert names['config'] == {'k': 'v'} and 'rosbag2' in names
 
 
-def test_recover_complete_file_keeps_everything(tmp_path, run_exe):
+def test_recover_complete_file_keeps_everything(tmp_path, run_main):
     rec = _record_run(tmp_path / 'runs', steps=50)
     out = tmp_path / 'copy'
-    done = _recover_cli(run_exe, rec.bag_dir, out).check()
+    done = _recover_cli(run_main, rec.bag_dir, out).check()
     assert 'input was complete' in done.stdout
     _, before = _read_all(rec.mcap_path)
     _, after = _read_all(out / 'copy_0.mcap')
@@ -163,20 +161,20 @@ def _one_line_error(done, status):
     (b'\x89MCAP0\r\n\x01\x04', 'truncated before its MCAP header'),
     (b'\x89MCAP0\r\n\x05\x00\x00\x00\x00\x00\x00\x00\x00', 'no header record'),
 ])
-def test_bad_inputs_exit_non_zero_with_one_line(tmp_path, run_exe, content, reason):
+def test_bad_inputs_exit_non_zero_with_one_line(tmp_path, run_main, content, reason):
     path = tmp_path / 'bad.mcap'
     path.write_bytes(content)
-    line = _one_line_error(_recover_cli(run_exe, path, tmp_path / 'out.mcap'), 1)
+    line = _one_line_error(_recover_cli(run_main, path, tmp_path / 'out.mcap'), 1)
     assert reason in line
     assert not (tmp_path / 'out.mcap').exists()
 
 
-def test_missing_input_exits_non_zero(tmp_path, run_exe):
-    line = _one_line_error(_recover_cli(run_exe, tmp_path / 'nothing.mcap'), 1)
+def test_missing_input_exits_non_zero(tmp_path, run_main):
+    line = _one_line_error(_recover_cli(run_main, tmp_path / 'nothing.mcap'), 1)
     assert 'does not exist' in line
 
 
-def test_a_corrupt_middle_chunk_is_skipped_and_the_rest_kept(tmp_path, run_exe):
+def test_a_corrupt_middle_chunk_is_skipped_and_the_rest_kept(tmp_path, run_main):
     """A bad chunk is skipped by its record length; every other chunk is kept; exit 2."""
     rec = _record_run(tmp_path / 'runs')
     summary, messages = _read_all(rec.mcap_path)
@@ -190,7 +188,7 @@ def test_a_corrupt_middle_chunk_is_skipped_and_the_rest_kept(tmp_path, run_exe):
     path = tmp_path / 'corrupt.mcap'
     path.write_bytes(bytes(data))
     out = tmp_path / 'out.mcap'
-    line = _one_line_error(_recover_cli(run_exe, path, out), 2)
+    line = _one_line_error(_recover_cli(run_main, path, out), 2)
     in_bad = [m for m in messages
               if bad.message_start_time <= m[1] <= bad.message_end_time]
     kept = [m for m in messages if m[1] < chunks[-1].message_start_time and m not in in_bad]
@@ -201,61 +199,6 @@ def test_a_corrupt_middle_chunk_is_skipped_and_the_rest_kept(tmp_path, run_exe):
     result = recover(path, tmp_path / 'again.mcap')
     assert (result.skipped_chunks, result.skipped_messages) == (1, len(in_bad))
     assert not result.corrupt and result.messages == len(kept)
-
-
-KILL_CHILD = textwrap.dedent("""
-    import sys, time
-    from rclpy.serialization import serialize_message
-    from std_msgs.msg import Float64
-    from para2body_ros.recording import RunRecorder
-    rec = RunRecorder(sys.argv[1], 'killed', chunk_duration_ns=200_000_000)
-    rec.add_topic('/x', 'std_msgs/msg/Float64')
-    reported = -1
-    i = 0
-    while True:
-        rec.write('/x', serialize_message(Float64(data=float(i))), i * 1_000_000)
-        i += 1
-        durable = rec.stats().durable
-        if durable != reported:
-            print('durable', durable, flush=True)
-            reported = durable
-        time.sleep(0.0002)
-""")
-
-
-def test_sigkill_then_recover_keeps_every_closed_chunk(tmp_path, ros_env):
-    record_dir = tmp_path / 'runs'
-    child = subprocess.Popen([sys.executable, '-c', KILL_CHILD, str(record_dir)], env=ros_env,
-                             cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                             text=True)
-    durable = -1
-    deadline = time.monotonic() + 120
-    try:
-        while durable < 1500 and time.monotonic() < deadline:
-            ready, _, _ = select.select([child.stdout], [], [], 1.0)
-            if ready:
-                line = child.stdout.readline()
-                if not line:
-                    break
-                durable = int(line.split()[1])
-    finally:
-        os.kill(child.pid, signal.SIGKILL)
-        child.wait(timeout=30)
-        stderr = child.stderr.read()
-        child.stdout.close()
-        child.stderr.close()
-    assert child.returncode == -signal.SIGKILL
-    assert durable >= 1500, stderr
-    bag = record_dir / 'killed'
-    assert not (bag / 'metadata.yaml').exists()
-    result = recover(bag)
-    assert result.messages >= durable
-    _, got = _read_all(bag / 'killed_0.mcap')
-    values = [deserialize_message(d, Float64).data for _, _, d in got]
-    assert values == [float(i) for i in range(len(values))]
-    assert len(values) == result.messages
-    assert _rosbags_count(bag) == result.messages
-    shutil.rmtree(record_dir)
 
 
 def test_a_corrupt_first_chunk_loses_only_what_needs_it(tmp_path):
