@@ -41,7 +41,6 @@ def test_the_old_batch_error_is_gone_the_drop_flies_as_the_single_core_did():
     got = mg.plain(mg.spatial_batch_run(1e-2, profile, None, 2.0))
     ground = single['events'][-1]
     assert ground['kind'] == 'ground'
-    tally = golden.compare([got['landing_time'][index]] + [row[index] for row in
-                                                            got['landing_state']],
-                           [ground['t']] + ground['state'])
+    landing = [got['landing_time'][index]] + [row[index] for row in got['landing_state']]
+    tally = golden.compare(landing, [ground['t']] + ground['state'])
     assert not tally.far, tally

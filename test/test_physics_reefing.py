@@ -83,8 +83,8 @@ def test_todays_canopy_has_one_stage_cut_by_command():
     assert stage.fill_time == cfg.filling_time and stage.law == 0.0
     assert stage.cut_delay == math.inf
     sim = Simulator(cfg)
-    assert [(e.kind, e.stage) for e in sim.events] == [(EventKind.RELEASE, None),
-                                                      (EventKind.REEFING_CUT, 1)]
+    assert [(e.kind, e.stage) for e in sim.events] == [
+        (EventKind.RELEASE, None), (EventKind.REEFING_CUT, 1)]
     assert sim.sample().stage == 2
 
 
@@ -98,8 +98,9 @@ def test_a_second_stage_of_ratio_1_with_no_delay_is_one_stage(form):
     sim_a, a = flown(today)
     sim_b, b = flown(two)
     assert_same_run(a, b)
-    assert events(sim_b, False) == [('release', 0.0, None), ('reefing_cut', 0.0, 1),
-                             ('reefing_cut', 0.0, 2), ('full_open', sim_a.open_time, 3)]
+    assert events(sim_b, False) == [
+        ('release', 0.0, None), ('reefing_cut', 0.0, 1), ('reefing_cut', 0.0, 2),
+        ('full_open', sim_a.open_time, 3)]
 
 
 @pytest.mark.parametrize('delay', [3.0, 12.0])
@@ -409,8 +410,8 @@ def test_a_command_before_a_cutter_cuts_that_stage_and_the_cutter_then_cuts_noth
     sim, _ = flown(cfg, dt=1e-2, t_end=3.0)
     sim.reefing_cut()
     sim.run(1e-2, t_end=10.0, stop_on=())
-    assert [(k, s) for k, _, s in events(sim) if k == 'reefing_cut'] == [('reefing_cut', 1),
-                                                                        ('reefing_cut', 2)]
+    cuts = [(k, s) for k, _, s in events(sim) if k == 'reefing_cut']
+    assert cuts == [('reefing_cut', 1), ('reefing_cut', 2)]
     assert sim.cut_times == pytest.approx([0.0, 3.0], abs=1e-12)
 
 

@@ -225,7 +225,6 @@ def included_volume(r, nominal_radius, suspension_line_length, crown_ratio):
     return volume, dvolume
 
 
-
 @register_jitable
 def included_mass(area, rate, nominal_radius, suspension_line_length, crown_ratio, air_density,
                   added_mass_factor, canopy_mass_, with_rate=True):

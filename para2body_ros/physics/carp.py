@@ -45,7 +45,7 @@ class MeanWind(WindModel):
         self.model = model
 
     def terms(self, steady_only=False):
-        """Return the model's steady terms (no gusts, no turbulence)."""
+        """Return the model's steady terms: no gusts, no turbulence."""
         return self.model.terms(steady_only=True)
 
     def __repr__(self):

@@ -243,7 +243,7 @@ class AirdropConfig:
 
     @functools.cached_property
     def reefed_area(self):
-        """The projected area the canopy holds from release to its first disreef, in m^2."""
+        """Return the projected area the canopy holds from release to its first disreef, m^2."""
         return reefing.reefed_area(self, self.stages)
 
     @property

@@ -111,7 +111,7 @@ class ReefingStage:
 
     @property
     def law(self):
-        """Return the kernel's code of the growth law (0: eq 1; > 0: the exponent)."""
+        """Return the kernel's code of the growth law: 0 for eq 1, > 0 the exponent."""
         return law_code(self.growth)
 
 

@@ -199,8 +199,8 @@ def run(configs, dt, *, headings=0.0, release_altitudes=457.2, aircraft_starts=(
         _per_case('release_altitudes', release_altitudes, n),
         _per_case('aircraft_starts', aircraft_starts, n, 2),
         _per_case('targets', targets, n, 2), atmospheres,
-        [_cut_steps(d, dt, c) for d, c in zip(_per_case('cut_delays', cut_delays, n),
-                                               configs)]))
+        [_cut_steps(d, dt, c)
+         for d, c in zip(_per_case('cut_delays', cut_delays, n), configs)]))
     for _, heading, altitude, start, target, _, _ in cases:
         _check_scene(heading, altitude, start, target)
     if not (chunk_size is None or isinstance(chunk_size, numbers.Integral) and chunk_size >= 1):

@@ -193,7 +193,7 @@ class EnsembleMember(WindModel):
         self.steady = ensemble.steady
 
     def terms(self, steady_only=False):
-        """Return the member's terms (its gust history term refers to the shared model)."""
+        """Return the member's terms; its gust history term refers to the shared model."""
         terms = self.ensemble._member_terms(self.index)
         return [t for t in terms if not (steady_only and t[0] == layout.WIND_DRYDEN)]
 

@@ -149,7 +149,6 @@ class ParamSpec:
         return descriptor
 
 
-
 def _scene(name, description, **flags):
     """
     Return the spec of the scene quantity ``name``: its default, unit and range are the scene's.

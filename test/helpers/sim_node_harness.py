@@ -48,7 +48,6 @@ def stamp_ns(msg):
     return msg.header.stamp.sec * NS + msg.header.stamp.nanosec
 
 
-
 def _parameter(name, value):
     """
     Return the message of a parameter as ``ros2 param load`` sends it (a list for an array).
@@ -59,6 +58,7 @@ def _parameter(name, value):
     if isinstance(value, array.array):
         value = list(value)
     return Parameter(name, value=value).to_parameter_msg()
+
 
 class SimNodeProcess:
     """

@@ -29,9 +29,8 @@ the dM_p/dtau term only in the conservative momentum form (D6), and M'_p (not M_
 import math
 
 import numpy as np
-from para2body_ros.physics import canopy, Simulator
-
 from oracles.integrator import rk_gill_step
+from para2body_ros.physics import canopy, Simulator
 
 
 class NondimensionalModel:

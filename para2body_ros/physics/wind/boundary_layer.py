@@ -41,8 +41,8 @@ class BoundaryLayerWind(WindModel):
             raise InvalidConfigError('wind_shear_exponent', exponent, '',
                                      'None when a roughness length (log law) is given')
         if roughness_length_m is None:
-            alpha = 1.0 / 7.0 if exponent is None else finite('wind_shear_exponent',
-                                                               exponent, '')
+            alpha = (1.0 / 7.0 if exponent is None
+                     else finite('wind_shear_exponent', exponent, ''))
             if not 0.0 <= alpha <= 1.0:
                 raise InvalidConfigError('wind_shear_exponent', alpha, '', 'in [0, 1]')
             self.law, self.exponent, self.roughness_length_m = 'power', alpha, None

@@ -88,6 +88,7 @@ class _SecondOrder:
         """Return the filter output of a state."""
         return math.sqrt(3.0) * state[0] + (1.0 - math.sqrt(3.0)) * state[1]
 
+
 class DrydenTurbulence(WindModel):
     """
     Dryden turbulence (MIL-F-8785C / MIL-HDBK-1797), seeded and independent of the step size.
