@@ -21,7 +21,6 @@
   <exec_depend>rosgraph_msgs</exec_depend>
   <exec_depend>std_srvs</exec_depend>
   <exec_depend>diagnostic_msgs</exec_depend>
-  <exec_depend>ament_index_python</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <!-- numba compiles the flight kernel (physics/kernel.py); Debian/Ubuntu python3-numba. -->
   <exec_depend>python3-numba</exec_depend>
