@@ -43,8 +43,8 @@ def build_wind(east=0.0, north=0.0, *, reference_height_m=10.0, shear_exponent=0
             raise InvalidConfigError(
                 'turbulence', turbulence, '',
                 f"'none' while the mean wind at {W20_HEIGHT_M:g} m, its axis, is not finite "
-                f'({mean[0]!r}, {mean[1]!r} m/s: see wind_reference_height and '
-                'wind_shear_exponent)')
+                f'({mean[0]!r}, {mean[1]!r} m/s: wind_reference_height '
+                f'{reference_height_m!r} m, wind_shear_exponent {shear_exponent!r})')
         if mean[0] != 0.0 or mean[1] != 0.0:
             turbulence_options.setdefault('axis_yaw_rad', math.atan2(mean[1], mean[0]))
         parts.append(DrydenTurbulence(turbulence, turbulence_seed, **turbulence_options))
