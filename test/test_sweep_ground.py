@@ -11,7 +11,8 @@ from para2body_ros.physics import EventKind, Simulator, table1
 from para2body_ros.studies.sweep import run_case
 import pytest
 
-TIMEOUT_S = 120
+TIMEOUT_S = 600  # a bound on a hang, not a speed test: a kernel specialisation not yet in
+# numba's cache compiles in the process (a minute or more on two loaded cores)
 ALTITUDE_M = 457.2
 
 REQUIRED = {'case', 'scan', 'status', 'error', 'L', 't_f_s', 'S_De_ft', 'V_e_fps', 'z_eq_ft',
