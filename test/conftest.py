@@ -18,12 +18,12 @@ Fixtures for tests:
     :func:`helpers.env.make_ros_env`).
 ``run_exe``
     Run a program (a name resolved by :func:`helpers.env.executable`, or a path) with a timeout
-    and captured text output; returns a :class:`RunResult` (``.check()`` asserts the exit code,
-    ``str()`` shows everything for an assertion message).
+    and captured text output; returns a :class:`~helpers.in_process.RunResult` (``.check()``
+    asserts the exit code, ``str()`` shows everything for an assertion message).
 ``run_main``
     Run an executable of the package in the test's own process, through its console-script
     entry point (``main()`` with ``sys.argv`` set as the script would have it); the same
-    :class:`RunResult`. For argument errors and other runs where a new process adds nothing.
+    kind of result. For argument errors and other runs where a new process adds nothing.
 ``dask_cluster``
     The session's Dask cluster (``.client``, ``.address``): the LocalCluster of two
     single-threaded worker processes that ``--dask local`` starts, made once per pytest
@@ -346,25 +346,6 @@ def ros_env(ros_isolation):
     return make_ros_env()
 
 
-class RunResult(subprocess.CompletedProcess):
-    """A finished process whose ``str()`` shows command, exit code and output."""
-
-    def __str__(self):
-        """Return the command, exit code, stdout and stderr, for assertion messages."""
-        return (f'command: {self.args}\nexit code: {self.returncode}\n'
-                f'stdout:\n{self.stdout}\nstderr:\n{self.stderr}')
-
-    def check(self, returncode=0):
-        """
-        Fail the test unless the process exited with ``returncode``.
-
-        :param returncode: the expected exit code.
-        :returns: this result, for chaining.
-        """
-        assert self.returncode == returncode, str(self)
-        return self
-
-
 @pytest.fixture
 def run_exe(ros_isolation, tmp_path):
     """
@@ -375,8 +356,9 @@ def run_exe(ros_isolation, tmp_path):
     installation under test, or a tool such as ``ruff``: :func:`helpers.env.executable`);
     ``env`` defaults to :func:`make_ros_env`; ``cwd`` defaults to the test's temporary
     directory (never the source tree, so ``python -c`` cannot import it). Output is captured as
-    text. A timeout fails the test with the output seen so far. Returns a :class:`RunResult`;
-    the exit code is not checked: call ``.check()`` or assert with ``str(result)`` as message.
+    text. A timeout fails the test with the output seen so far. Returns a
+    :class:`~helpers.in_process.RunResult`; the exit code is not checked: call ``.check()`` or
+    assert with ``str(result)`` as message.
     """
     def run(cmd, *, env=None, cwd=None, timeout=DEFAULT_TIMEOUT_S, stdin_text=None):
         cmd = [str(c) for c in cmd]
@@ -390,7 +372,7 @@ def run_exe(ros_isolation, tmp_path):
         except subprocess.TimeoutExpired as exc:
             pytest.fail(f'timed out after {timeout} s: {cmd}\n'
                         f'stdout:\n{_text(exc.stdout)}\nstderr:\n{_text(exc.stderr)}')
-        return RunResult(done.args, done.returncode, done.stdout, done.stderr)
+        return in_process.RunResult(done.args, done.returncode, done.stdout, done.stderr)
     return run
 
 

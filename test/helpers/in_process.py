@@ -45,12 +45,14 @@ class InProcessTimeout(BaseException):
     """
 
 
-class InProcessResult(subprocess.CompletedProcess):
-    """A finished in-process run whose ``str()`` shows command, exit code and output."""
+class RunResult(subprocess.CompletedProcess):
+    """A finished run whose ``str()`` shows command, exit code and output."""
+
+    label = 'command'
 
     def __str__(self):
         """Return the command, exit code, stdout and stderr, for assertion messages."""
-        return (f'command (in-process): {self.args}\nexit code: {self.returncode}\n'
+        return (f'{self.label}: {self.args}\nexit code: {self.returncode}\n'
                 f'stdout:\n{self.stdout}\nstderr:\n{self.stderr}')
 
     def check(self, returncode=0):
@@ -62,6 +64,12 @@ class InProcessResult(subprocess.CompletedProcess):
         """
         assert self.returncode == returncode, str(self)
         return self
+
+
+class InProcessResult(RunResult):
+    """A finished in-process run (:func:`run_main`)."""
+
+    label = 'command (in-process)'
 
 
 @contextlib.contextmanager
