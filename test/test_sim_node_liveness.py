@@ -105,7 +105,13 @@ def test_a_flood_of_commands_and_a_hundred_resets(tmp_path):
         for _ in range(40_000):
             publisher.publish(Empty())
         peer.wait_event('release', timeout=60.0)
-        peer.spin_until(lambda: len(peer.events('refused')) >= 100, 60.0, 'refusals')
+        # How many of the burst reach the node depends on the load (keep-last 10 on both
+        # sides): go on publishing, one per spin, until a hundred refusals are back.
+        deadline = time.monotonic() + 120.0
+        while len(peer.events('refused')) < 100:
+            assert time.monotonic() < deadline, len(peer.events('refused'))
+            publisher.publish(Empty())
+            peer.spin_for(0.002)
         assert len(peer.events('release')) == 1
         answer = peer.call('reset', timeout=60.0)  # still answering after the flood
         assert answer.success, answer.message
