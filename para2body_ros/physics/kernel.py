@@ -508,6 +508,18 @@ def since_cut(P, R, t):
     return t - cut
 
 
+@register_jitable(inline='always')
+def canopy_kept(P, R, t, closed):
+    """Return whether the canopy kept by :func:`stage_canopy` is the one at ``t``."""
+    return since_cut(P, R, t) == R[R_LAST_SINCE] and (1.0 if closed else 0.0) == R[R_LAST_CLOSED]
+
+
+@register_jitable(inline='always')
+def kept_canopy(R):
+    """Return the canopy kept by :func:`stage_canopy`."""
+    return R[R_LAST_MASS], R[R_LAST_RATE], R[R_LAST_DRAG]
+
+
 @register_jitable
 def stage_canopy(P, R, t, closed):
     """Return the canopy (m_p, dm_p/dt, (C_D S)_p) the step sees at ``t``; the last is kept."""
@@ -526,21 +538,45 @@ def stage_canopy(P, R, t, closed):
 
 # The equations of motion and the step.
 
-@register_jitable(inline='always')
+_STILL = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+
+
+@register_jitable
 def rates(P, kinds, starts, values, hints, y, t, m_p, mass_rate, drag_area, out):
     """
     Write dy/dt of the state ``y`` at time ``t`` into ``out``, for the canopy given.
 
     ``m_p``, ``mass_rate`` and ``drag_area`` are the canopy at the configuration's density; at
     a local density rho each of m_p's air, the rate and the drag scale by rho / rho_config.
+    The air (the wind at both bodies, the density scales) is evaluated here, only where there
+    is any, and handed to :func:`motion` as numbers: no array reaches the inlined equations
+    but the parameters and the states (an array argument of a call inlined in a branch costs
+    numba reference counting on every pass, taken or not: 5x the equations' own time).
+    """
+    wind = _STILL
+    if P[P_WINDY] != 0.0:  # still air: nothing to evaluate, nothing to subtract
+        wind = air(P, kinds, starts, values, hints, True, y[2], y[8], t)
+    scale_c = scale_p = 1.0
+    if P[P_ATMOSPHERE] == ATMOSPHERE_STANDARD:
+        scale_c = density_scale(P, y[2])
+        scale_p = density_scale(P, y[8])
+    motion(P, y, m_p, mass_rate, drag_area, wind, scale_c, scale_p, out)
+
+
+@register_jitable(inline='always')
+def motion(P, y, m_p, mass_rate, drag_area, wind, scale_c, scale_p, out):
+    """
+    Write dy/dt into ``out``: the equations of motion, given the air at both bodies.
+
+    ``wind``: (east, north, up) at the cargo, then at the parachute (ignored in still air);
+    ``scale_c``, ``scale_p``: rho / rho_config at each (used in the standard atmosphere).
     (Compiled inline into the step: it is the kernel's innermost code.)
     """
     x_c, y_c, z_c, u_c, v_c, w_c = y[0], y[1], y[2], y[3], y[4], y[5]
     x_p, y_p, z_p, u_p, v_p, w_p = y[6], y[7], y[8], y[9], y[10], y[11]
     ru_c, rv_c, rw_c, ru_p, rv_p, rw_p = u_c, v_c, w_c, u_p, v_p, w_p
-    if P[P_WINDY] != 0.0:  # still air: nothing to evaluate, nothing to subtract
-        e_c, n_c, up_c, e_p, n_p, up_p = air(P, kinds, starts, values, hints, True, z_c, z_p,
-                                             t)
+    if P[P_WINDY] != 0.0:
+        e_c, n_c, up_c, e_p, n_p, up_p = wind
         ru_c = u_c - e_c
         rv_c = v_c - n_c
         rw_c = w_c - up_c
@@ -560,8 +596,6 @@ def rates(P, kinds, starts, values, hints, y, t, m_p, mass_rate, drag_area, out)
     speed_c = math.sqrt(ru_c * ru_c + rv_c * rv_c + rw_c * rw_c)
     speed_p = math.sqrt(ru_p * ru_p + rv_p * rv_p + rw_p * rw_p)
     if P[P_ATMOSPHERE] == ATMOSPHERE_STANDARD:
-        scale_c = density_scale(P, z_c)
-        scale_p = density_scale(P, z_p)
         mass_p = P[P_CANOPY_MASS] + (m_p - P[P_CANOPY_MASS]) * scale_p
         drag_c = P[P_CARGO_DRAG] * scale_c * speed_c
         drag_p = drag_factor * scale_p * speed_p + mass_rate * scale_p
@@ -588,13 +622,13 @@ SYSTEM_DROP, SYSTEM_AIRCRAFT = 0, 1
 """What :func:`rk_gill` integrates: a drop (STATE_SIZE components) or an aircraft's position."""
 
 
-@register_jitable(inline='always')
+@register_jitable
 def derivatives(system, P, kinds, starts, values, hints, y, t, c, out):
     """
     Write dy/dt of ``system`` at (``t``, ``y``) into ``out``; ``c``: the canopy of a drop.
 
     An aircraft's ground velocity is its air velocity (V_a along the flight path of ``P``) plus
-    the wind at its altitude.
+    the wind at its altitude. (:func:`rk_gill` writes the same inline.)
     """
     if system == SYSTEM_AIRCRAFT:
         wind = air_velocity(P, kinds, starts, values, hints, y[2], t)
@@ -611,7 +645,9 @@ def rk_gill(system, P, kinds, starts, values, hints, y, t, h, c1, c2, c4, W, out
 
     ``c1``, ``c2``, ``c4``: a drop's canopy at t, t + h/2 and t + h. ``W`` holds the stages
     (rows 0-3: k1 to k4, k1 = dy/dt at the start, kept for the Hermite interpolant; row 4: the
-    stage state). The four stages in one loop (one copy of the equations in the compiled code).
+    stage state). The four stages in one loop (one copy of the equations in the compiled code);
+    the air at each stage is evaluated here and handed to :func:`motion` as numbers (see
+    :func:`rates`).
     """
     n = y.shape[0]
     s = W[4]
@@ -633,7 +669,20 @@ def rk_gill(system, P, kinds, starts, values, hints, y, t, h, c1, c2, c4, W, out
             for i in range(n):
                 s[i] = y[i] + h * (A42 * W[1, i] + A43 * W[2, i])
             ts, c = t + h, c4
-        derivatives(system, P, kinds, starts, values, hints, s[:n], ts, c, W[stage])
+        k = W[stage]
+        if system == SYSTEM_AIRCRAFT:
+            wind3 = air_velocity(P, kinds, starts, values, hints, s[2], ts)
+            for a in range(3):
+                k[a] = P[P_AIRSPEED] * P[P_EX + a] + wind3[a]
+        else:
+            wind = _STILL
+            if P[P_WINDY] != 0.0:
+                wind = air(P, kinds, starts, values, hints, True, s[2], s[8], ts)
+            scale_c = scale_p = 1.0
+            if P[P_ATMOSPHERE] == ATMOSPHERE_STANDARD:
+                scale_c = density_scale(P, s[2])
+                scale_p = density_scale(P, s[8])
+            motion(P, s, c[0], c[1], c[2], wind, scale_c, scale_p, k)
     for i in range(n):
         out[i] = y[i] + h * (B1 * W[0, i] + B2 * W[1, i] + B3 * W[2, i] + B4 * W[3, i])
 
@@ -654,24 +703,33 @@ def hermite(s, h, y0, f0, y1, f1, out):
 # The events.
 
 @register_jitable(inline='always')
-def at_equilibrium(P, kinds, starts, values, hints, t, y):
+def in_band(P, y):
     """
-    Return D7 in the air: the line within the band of the vertical, the cargo slow enough.
+    Return D7's angle test: the parachute above, the line within the band of the vertical.
 
-    The angle test as a comparison of squares (the parachute above and |horizontal| < dz tan
-    band), then (it needs the wind) the cargo's air-relative speed below 1.05 V_e.
+    A comparison of squares: |horizontal| < dz tan band. (Inline in the step: no call.)
     """
     dx = y[6] - y[0]
     dy = y[7] - y[1]
     dz = y[8] - y[2]
     reach = dz * P[P_TAN_BAND]
-    if not (dz > 0.0 and dx * dx + dy * dy < reach * reach):
-        return False
+    return dz > 0.0 and dx * dx + dy * dy < reach * reach
+
+
+@register_jitable
+def slow_enough(P, kinds, starts, values, hints, t, y):
+    """Return D7's speed test: the cargo's air-relative speed below 1.05 V_e (needs the wind)."""
     east, north, up = air_velocity(P, kinds, starts, values, hints, y[2], t)
     u = y[3] - east
     v = y[4] - north
     w = y[5] - up
     return math.sqrt(u * u + v * v + w * w) < P[P_VEQ]
+
+
+@register_jitable
+def at_equilibrium(P, kinds, starts, values, hints, t, y):
+    """Return D7 in the air: :func:`in_band`, then :func:`slow_enough`."""
+    return in_band(P, y) and slow_enough(P, kinds, starts, values, hints, t, y)
 
 
 @register_jitable
@@ -720,9 +778,12 @@ def substep(P, R, W, kinds, starts, values, hints, t0, t1, closing):
         return True
     h = t1 - t0
     y = R[R_Y:R_Y + N]
-    c1 = stage_canopy(P, R, t0, closing)
-    c2 = stage_canopy(P, R, t0 + 0.5 * h, closing)
-    c4 = stage_canopy(P, R, t0 + h, closing)
+    # The canopy kept from the last stage, checked inline; evaluated only when it changed.
+    c1 = kept_canopy(R) if canopy_kept(P, R, t0, closing) else stage_canopy(P, R, t0, closing)
+    t = t0 + 0.5 * h
+    c2 = kept_canopy(R) if canopy_kept(P, R, t, closing) else stage_canopy(P, R, t, closing)
+    t = t0 + h
+    c4 = kept_canopy(R) if canopy_kept(P, R, t, closing) else stage_canopy(P, R, t, closing)
     y1, f1, ym = W[5], W[6], W[7]
     y0 = W[8]
     for i in range(N):
@@ -746,8 +807,10 @@ def substep(P, R, W, kinds, starts, values, hints, t0, t1, closing):
         return False
     for i in range(N):
         y[i] = y1[i]
-    found = (R[R_EQ] == 0.0 and R[R_CUT] == R[R_CUT]
-             and at_equilibrium(P, kinds, starts, values, hints, t1, y1))
+    # (the band test inline, the speed test called only inside the band: a call in the step's
+    # own code passes its arrays as they are, one inlined in a branch costs their counting)
+    found = (R[R_EQ] == 0.0 and R[R_CUT] == R[R_CUT] and in_band(P, y1)
+             and slow_enough(P, kinds, starts, values, hints, t1, y1))
     grounded = y1[2] <= P[P_GROUND]
     if not (found or grounded):
         return True
