@@ -14,7 +14,8 @@ once and driven alternately, run by run, so that the machine's load falls on bot
 per configuration: the median RTF of each and the median of the per-pair ratios, of the RTF
 (wall time, the figure the goals are about) and of sim time per CPU time of the process (all
 its threads: the log's writer too), which another load on the machine disturbs less. Run
-``python bench/bench_node_wind.py`` (``--repeat N`` pairs per configuration, default 5).
+``python bench/bench_node_wind.py`` (``--repeat N`` pairs per configuration, default 5;
+``--baseline 78c5ff8 --same-air``: against a spatial node, in the same air).
 """
 
 import argparse
@@ -139,6 +140,9 @@ def main():
                         help=f'commit of the baseline node (default {DEFAULT_BASELINE})')
     parser.add_argument('--only', default='', help='run only the configurations whose label '
                         'contains this text')
+    parser.add_argument('--same-air', action='store_true',
+                        help='fly the baseline in the same air (its wind profile too): for a '
+                             'baseline node that has wind')
     parser.add_argument('--worker', action='store_true', help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.worker:
@@ -155,8 +159,9 @@ def main():
         profile = write_profile(directory)
         old, new = Worker(old_tree, domain), Worker(REPO, domain)
         try:
+            air = 'in the same air' if args.same_air else 'in still air'
             print(f'As fast as possible, case 1 to the ground, step 1 ms: the node of this tree '
-                  f'against the planar node of {args.baseline} (median of {args.repeat} '
+                  f'against the node of {args.baseline} ({air}; median of {args.repeat} '
                   'interleaved pairs)')
             for label, clock, record, wind in CONFIGURATIONS:
                 if args.only not in label:
@@ -164,7 +169,7 @@ def main():
                 extra = {'wind_profile_file': profile} if wind else {}
                 pairs = []
                 for _ in range(args.repeat):
-                    base = old.fly(clock, record, {})
+                    base = old.fly(clock, record, extra if args.same_air else {})
                     pairs.append((base, new.fly(clock, record, extra)))
                 base = statistics.median(b[0] for b, _ in pairs)
                 rtf = statistics.median(n[0] for _, n in pairs)

@@ -8,7 +8,7 @@ import sys
 
 import numpy as np
 
-from .flight import run_chunk, WIDEST_CHUNK
+from .flight import run_chunk, share_gusts, WIDEST_CHUNK
 from .outputs import output_paths, RunOutputs
 from .plan import check, DEFAULT_DT, DEFAULT_RELEASE_ALTITUDE, MAX_DROPS, Plan
 from .statistics import Accumulator, format_summary, summary_of
@@ -158,6 +158,8 @@ def _main(argv, files):
         parser.error(f'--parquet: {error} (pip install -r requirements.txt)')
     try:
         with cluster.Runner.from_args(args) as runner:
+            if runner.client is None:
+                share_gusts(plan)  # drawn once, inherited by the forked workers
             chunks = runner.chunks(run_chunk, plan, _bounds(plan, args, runner), 'montecarlo')
             try:
                 return _run(args, plan, chunks, outputs)

@@ -13,7 +13,7 @@ import math
 
 import numpy as np
 
-from .plan import draw, nominal_value, STATUSES
+from .plan import draw, nominal_value, STATUSES, TURBULENCE_WINDOW_S
 from .. import cluster
 from .. import dispersions as disp
 from .. import scans as scanning
@@ -266,8 +266,21 @@ def default_chunk_size(n, workers):
     return cluster.chunk_size(n, workers, WIDEST_CHUNK)
 
 
+def share_gusts(plan):
+    """
+    Draw the gust history the drops share, in this process, as far as any drop reads it.
+
+    Before local workers fork, so that they inherit it instead of each drawing it again (the
+    history of the turbulence window, some 180,000 samples, is seconds of Python); the samples
+    are the same whoever draws them. A Dask worker draws its own from its copy of the plan.
+    """
+    if plan.gusts is not None:
+        plan.gusts.history(TURBULENCE_WINDOW_S + plan.t_end)
+
+
 def run_local(plan, bounds, workers=1):
     """Yield the :class:`Chunk` of each of ``bounds`` in order, on ``workers`` forked processes."""
+    share_gusts(plan)
     yield from cluster.run_local(run_chunk, plan, bounds, workers)
 
 
