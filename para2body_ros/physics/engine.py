@@ -326,8 +326,9 @@ def warm_up():
     from . import table1
     start = time.perf_counter()
     exercise(table1.case(1))
+    from .wind import turbulence
     dispatchers = (kernel.advance, kernel.release_drop, kernel.fly, kernel.aircraft_path,
-                   kernel.classify_history)
+                   kernel.classify_history, *turbulence.COMPILED)
     misses = sum(sum(d.stats.cache_misses.values()) for d in dispatchers)
     cache = next((d.stats.cache_path for d in dispatchers if d.stats.cache_path), None)
     return {'warm': misses == 0, 'seconds': time.perf_counter() - start, 'cache': cache}

@@ -56,6 +56,10 @@ def _jit(function):
         return numba.njit(nogil=True, error_model='numpy')(function)
 
 
+jit = _jit
+"""numba's ``njit`` as the kernel compiles (cached, no fastmath): for the kernel's helpers."""
+
+
 # The layout's offsets as module constants (numba freezes them into the compiled code).
 _P = layout.PARAMETERS
 P_K, P_L, P_MC, P_CARGO_DRAG, P_CDA = (_P[k] for k in (

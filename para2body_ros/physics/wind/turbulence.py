@@ -16,9 +16,32 @@ from .dryden import dryden_parameters, KNOT, TURBULENCE_LEVELS, W20_KNOTS
 from .. import kernel
 from .. import state as layout
 from ..errors import InvalidConfigError
+from ..kernel import jit
 
 MAX_HISTORY_S = 1e7
 """The longest gust history generated, s (a run past it sees NaN gusts)."""
+
+
+@jit
+def _first_order(phi, gain, x, z, out):
+    """Run x <- phi x + gain z through the noise ``z`` into ``out``; return the last x."""
+    for i in range(z.shape[0]):
+        x = phi * x + gain * z[i]
+        out[i] = x
+    return x
+
+
+@jit
+def _second_order(phi, phi_r, l11, l21, l22, c1, c2, x1, x2, z1, z2, out):
+    """Run the two lags of :class:`_SecondOrder` through ``z1``, ``z2`` into ``out``."""
+    for i in range(z1.shape[0]):
+        x1, x2 = phi * x1 + l11 * z1[i], phi_r * x1 + phi * x2 + l21 * z1[i] + l22 * z2[i]
+        out[i] = c1 * x1 + c2 * x2
+    return x1, x2
+
+
+COMPILED = (_first_order, _second_order)
+"""The compiled filter loops (:func:`.engine.warm_up` compiles or loads them with the kernel)."""
 
 
 class _FirstOrder:
@@ -34,13 +57,11 @@ class _FirstOrder:
         return [z[0]]
 
     def run(self, state, z, out):
-        """Advance the state through the noise rows z, appending the outputs to out."""
-        phi, gain = self.phi, self.gain
-        x = state[0]
-        for (z0,) in z:
-            x = phi * x + gain * z0
-            out.append(x)
-        state[0] = x
+        """Advance the state through the noise rows z ((n, 1)), appending the outputs to out."""
+        outputs = np.empty(z.shape[0])
+        state[0] = _first_order(self.phi, self.gain, state[0], np.ascontiguousarray(z[:, 0]),
+                                outputs)
+        out.frombytes(outputs.tobytes())
 
 
 class _SecondOrder:
@@ -74,14 +95,13 @@ class _SecondOrder:
         return [x1, x2]
 
     def run(self, state, z, out):
-        """Advance the state through the noise rows z, appending the outputs to out."""
-        phi, phi_r, l11, l21, l22 = self.phi, self.phi_r, self.l11, self.l21, self.l22
-        c1, c2 = math.sqrt(3.0), 1.0 - math.sqrt(3.0)
-        x1, x2 = state
-        for z1, z2 in z:
-            x1, x2 = phi * x1 + l11 * z1, phi_r * x1 + phi * x2 + l21 * z1 + l22 * z2
-            out.append(c1 * x1 + c2 * x2)
-        state[0], state[1] = x1, x2
+        """Advance the state through the noise rows z ((n, 2)), appending the outputs to out."""
+        outputs = np.empty(z.shape[0])
+        state[0], state[1] = _second_order(
+            self.phi, self.phi_r, self.l11, self.l21, self.l22, math.sqrt(3.0),
+            1.0 - math.sqrt(3.0), state[0], state[1], np.ascontiguousarray(z[:, 0]),
+            np.ascontiguousarray(z[:, 1]), outputs)
+        out.frombytes(outputs.tobytes())
 
     @staticmethod
     def output(state):
@@ -175,8 +195,8 @@ class DrydenTurbulence(WindModel):
                 self._states.append(state)
                 series.append(state[0] if f.noise_dims == 1 else _SecondOrder.output(state))
         while len(self._series[0]) < count:
-            z = self._rng.standard_normal((self.block_size, 5)).tolist()
-            columns = ([row[0:1] for row in z], [row[1:3] for row in z], [row[3:5] for row in z])
+            z = self._rng.standard_normal((self.block_size, 5))
+            columns = (z[:, 0:1], z[:, 1:3], z[:, 3:5])
             for f, state, rows, series in zip(self._filters, self._states, columns,
                                               self._series):
                 f.run(state, rows, series)
