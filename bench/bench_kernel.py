@@ -8,7 +8,8 @@ from numba's cache, before anything is timed). Parts (``--parts``, default all):
 
 - ``kernel``: CPU time per drop-step of the kernel's M-drop loop (:func:`.engine.fly`) on
   case 1 from 457.2 m in still air, a 17-row profile, and the profile with light Dryden
-  turbulence, and the floating-point work of one step (counted from the source).
+  turbulence, against a bare RK4 loop of the same equations compiled in the same process (the
+  machine's figure for that work, however loaded the machine is).
 - ``flops``: the floating-point operations of one RK-Gill step of the equations, counted by
   running the pure-Python reference step (``test/oracles``, which the compiled step equals
   bit for bit, so it does the same operations) on a float type that counts them.
@@ -79,6 +80,7 @@ def load():
 
 KERNEL = """
 import json, math, time
+import numba
 import numpy as np
 from para2body_ros.physics import engine, table1, wind
 cfg = table1.case(1)
@@ -90,6 +92,54 @@ scenes = {'still air': None, 'profile': wind.ProfileWind(rows),
 row = engine.parameters(cfg, start=(0.0, 0.0, 457.2), ground_z=0.0)
 out = {}
 engine.fly(row[None, :], [0], scenes['profile + light turbulence'], 0.01, 10)
+
+
+@numba.njit
+def deriv(y, out, k, l, m_c, cd, g, m_p, dp, w_p):
+    dx, dy, dz = y[0] - y[6], y[1] - y[7], y[2] - y[8]
+    d = math.sqrt(dx * dx + dy * dy + dz * dz)
+    f = k * (d - l) / d if d > l else 0.0
+    vc = cd * math.sqrt(y[3] * y[3] + y[4] * y[4] + y[5] * y[5])
+    vp = dp * math.sqrt(y[9] * y[9] + y[10] * y[10] + y[11] * y[11])
+    for a in range(3):
+        out[a], out[6 + a] = y[3 + a], y[9 + a]
+        out[3 + a] = (-vc * y[3 + a] - f * (dx, dy, dz)[a]) / m_c
+        out[9 + a] = (-vp * y[9 + a] + f * (dx, dy, dz)[a]) / m_p
+    out[5] -= g
+    out[11] -= w_p / m_p
+
+
+@numba.njit
+def bare(drops, steps, h):
+    k1, k2, k3, k4, s = np.zeros(12), np.zeros(12), np.zeros(12), np.zeros(12), np.zeros(12)
+    total = 0.0
+    for m in range(drops):
+        y = np.zeros(12)
+        y[2], y[8], y[3], y[9] = 457.2, 467.2, 50.0, 50.0
+        for n in range(steps):
+            deriv(y, k1, 1e5, 10.0, 1000.0, 0.5, 9.81, 20.0, 30.0, 196.0)
+            for j in range(12):
+                s[j] = y[j] + 0.5 * h * k1[j]
+            deriv(s, k2, 1e5, 10.0, 1000.0, 0.5, 9.81, 20.0, 30.0, 196.0)
+            for j in range(12):
+                s[j] = y[j] + 0.5 * h * k2[j]
+            deriv(s, k3, 1e5, 10.0, 1000.0, 0.5, 9.81, 20.0, 30.0, 196.0)
+            for j in range(12):
+                s[j] = y[j] + h * k3[j]
+            deriv(s, k4, 1e5, 10.0, 1000.0, 0.5, 9.81, 20.0, 30.0, 196.0)
+            for j in range(12):
+                y[j] += h / 6.0 * (k1[j] + 2.0 * k2[j] + 2.0 * k3[j] + k4[j])
+        total += y[2]
+    return total
+
+
+bare(1, 10, 0.01)
+best = math.inf
+for _ in range(%(repeats)d):
+    start = time.process_time()
+    bare(%(drops)d, 30000, 0.001)
+    best = min(best, (time.process_time() - start) / (%(drops)d * 30000))
+out['bare RK4 loop (reference)'] = best * 1e6
 for name, air in scenes.items():
     best = math.inf
     for _ in range(%(repeats)d):
@@ -189,8 +239,9 @@ print(json.dumps({'seconds': best}))
 """
 
 DOP853 = """
-import json, math, time
+import json, math, sys, time
 import numpy as np
+sys.path.extend(%(scipy_path)r)  # after this venv's numpy, already imported
 from scipy.integrate import solve_ivp
 from para2body_ros.physics import batch, canopy, Simulator, table1
 configs = [table1.case(n) for n in table1.CASES]
@@ -282,6 +333,9 @@ def main():
     parser.add_argument('--drops', type=int, default=10_000)
     parser.add_argument('--repeats', type=int, default=2)
     parser.add_argument('--quick', action='store_true')
+    parser.add_argument('--scipy-path', action='append', metavar='DIR',
+                        help='a site-packages folder with scipy, for the DOP853 loop when this '
+                             "venv has none (the lock has no scipy; the venv's numpy is used)")
     args = parser.parse_args()
     parts = args.parts.split(',')
     if args.quick:
@@ -296,8 +350,12 @@ def main():
             figures = run(new, KERNEL % {'drops': 200, 'repeats': args.repeats})
             print('kernel, CPU time per drop-step of the M-drop loop (case 1 from 457.2 m, '
                   'dt 10 ms, 200 drops):')
+            bare = figures.pop('bare RK4 loop (reference)')
             for name, us in figures.items():
-                print(f'  {name:28s} {us:6.3f} us')
+                print(f'  {name:28s} {us:6.3f} us ({us / bare:.1f} x the bare loop)')
+            print(f'  {"a bare RK4 loop, same run":28s} {bare:6.3f} us (the same two-body '
+                  'equations with constants for arguments, still air, a fixed canopy: the '
+                  "machine's figure for this work)")
         if 'flops' in parts:
             counts = run(new, FLOPS % {'test': str(REPO / 'test')})
             for name, what in (('evaluation', 'one evaluation of the equations'),
@@ -332,7 +390,8 @@ def main():
             print(f"sweep --cases all (25 ms, 2 workers, whole process): {a['seconds']:.2f} s "
                   f"(baseline {b['seconds']:.2f} s, {ratio(a['seconds'], b['seconds'])})")
             try:
-                c = run(new, DOP853 % {'repeats': args.repeats})
+                c = run(new, DOP853 % {'repeats': args.repeats,
+                                       'scipy_path': args.scipy_path or []})
                 print(f"  scipy DOP853 per-case loop of the same cases: {c['seconds']:.2f} s: "
                       f"sweep is {ratio(a['seconds'], c['seconds'])} that (baseline "
                       f"{ratio(b['seconds'], c['seconds'])})")
