@@ -8,8 +8,7 @@ compute_carp`, and publishes ``release`` when the aircraft reaches the CARP, ear
 latency it measures (the age of the poses it receives) plus ``command_latency_s``; optionally
 ``reefing_cut`` ``reefing_cut_delay`` later. It publishes its CARP (``carp``, ``carp/fix``) and
 its state as JSON on ``carp/events``. Shared parameters have ``sim_node``'s names, ranges and
-meaning, so one set of ``-p`` values describes the drop to both. README, "The carp_release
-node".
+meaning, so one set of ``-p`` values describes the drop to both. doc/release_point.md.
 """
 
 import collections
@@ -20,12 +19,17 @@ import sys
 
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PointStamped, PoseStamped, TwistStamped
-from para2body_ros import cli
+from para2body_ros import cli, limits
 from para2body_ros.physics import InvalidConfigError, Para2BodyError, scenario, table1
-from para2body_ros.physics.carp import compute_carp, DEFAULT_DT, PlanningCancelledError
+from para2body_ros.physics.carp import (
+    compute_carp,
+    DEFAULT_DT,
+    fall_bound,
+    PlanningCancelledError,
+)
 from para2body_ros.physics.geodesy import LocalTangentPlane
 from para2body_ros.recording import qos
-from para2body_ros.ros import conversions, guards, parameters
+from para2body_ros.ros import conversions, guards, parameter_gate, parameters
 from para2body_ros.ros.parameters import ParameterConfigError, ParamSpec, UnknownParameterError
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
@@ -117,7 +121,7 @@ STATES = ('planned', 'armed', 'released', 'passed', 'failed')
 
 class CarpRelease(Node):
     """
-    The release controller (module docstring; README, "The carp_release node").
+    The release controller (module docstring; doc/release_point.md).
 
     :param kwargs: passed to :class:`rclpy.node.Node` (namespace, parameter_overrides, ...).
     :raises ParameterConfigError: for an unknown parameter or a bad value at start-up.
@@ -173,8 +177,7 @@ class CarpRelease(Node):
             values[name] = self.declare_parameter(name, spec.default, descriptor).value
         defaults = parameters.physics_values(table1.case(values['case']))
         for spec in parameters.PHYSICS_PARAMS:
-            values[spec.name] = self.declare_parameter(
-                spec.name, defaults[spec.name], spec.descriptor()).value
+            values[spec.name] = parameter_gate.declare_one(self, spec, defaults[spec.name])
         self._defaults = defaults
         self._config_of(values)  # refuse a configuration the core refuses
         self._wind_of(values)
@@ -311,6 +314,7 @@ class CarpRelease(Node):
         if not math.isfinite(plan.release_time):
             return  # no ground speed: no track yet
         if abs(altitude - self.plan.drop.altitude) > self._values['replan_altitude_m']:
+            self._check_replan(altitude)
             self._plan(altitude, 'altitude')
             return
         crossing_ns = stamp + round(plan.release_time * NS)
@@ -332,6 +336,15 @@ class CarpRelease(Node):
             return
         if fire_ns - now_ns <= MAX_ARM_S * NS:  # else: armed by a later pose
             self._arm_timer(fire_ns - now_ns)
+
+    def _check_replan(self, altitude):
+        """Refuse a replan at ``altitude`` over what a pose may ask (limits.replan_refusal)."""
+        config, dt = self._config_of(self._values), self._values['planning_step_s']
+        why = limits.replan_refusal(dt, fall_bound(config, altitude),
+                                    fall_bound(config, self.plan.drop.altitude))
+        if why:
+            raise guards.InputError(f'the release altitude it predicts, {altitude:.6g} m, '
+                                    f'{why}; set release_altitude_m near it')
 
     def _on_clock_back(self, previous_ns, now_ns):
         """ROS time went back (the clock source restarted): time the aircraft afresh."""
@@ -393,13 +406,7 @@ class CarpRelease(Node):
     # Commands.
 
     def latency_ns(self):
-        """
-        Return the latency allowed for, ns, in sim time.
-
-        The larger of the mean age of the poses on arrival (the way in) and the command
-        latency measured at the last release (sent to applied, from sim_node's events: the way
-        out, with sim_node's step batching), plus ``command_latency_s``.
-        """
+        """Return the latency allowed for, ns (poses' mean age or last command latency, + own)."""
         measured = statistics.fmean(self._ages) if self._ages else 0.0
         if self._command_latency_ns is not None:
             measured = max(measured, self._command_latency_ns)
@@ -410,14 +417,12 @@ class CarpRelease(Node):
         self._timer = self.create_timer(delay_ns / NS, self._on_timer)
 
     def _on_timer(self):
-        self._cancel(self._timer)
-        self._timer = None
+        self._timer = self._cancel(self._timer)
         if self.state == 'armed':
             self._release()
 
     def _release(self):
-        self._cancel(self._timer)
-        self._timer = None
+        self._timer = self._cancel(self._timer)
         now_ns = self._now_ns()
         self._outputs['release'].publish(Empty())
         self.sent_ns = now_ns
@@ -437,25 +442,24 @@ class CarpRelease(Node):
                 self._cut_timer = self.create_timer(delay, self._cut)
 
     def _cut(self):
-        self._cancel(self._cut_timer)
-        self._cut_timer = None
+        self._cut_timer = self._cancel(self._cut_timer)
         self._outputs['reefing_cut'].publish(Empty())
         self._event('reefing_cut_sent')
 
     def _rearm(self):
         """Plan for a new run of sim_node and wait for the aircraft again."""
-        self._cancel(self._timer)
-        self._cancel(self._cut_timer)
-        self._timer = self._cut_timer = None
+        self._timer = self._cut_timer = self._cancel(self._timer, self._cut_timer)
         self.sent_ns = None
         self.state = 'planned'
         self._ages.clear()
         self._plan(self._values['release_altitude_m'], 'new run')
 
-    def _cancel(self, timer):
-        if timer is not None:
-            timer.cancel()
-            self.destroy_timer(timer)
+    def _cancel(self, *timers):
+        """Cancel and destroy the timers given (``None``: none); return ``None``."""
+        for timer in timers:
+            if timer is not None:
+                timer.cancel()
+                self.destroy_timer(timer)
 
     # Outputs.
 
@@ -478,7 +482,7 @@ USAGE = """usage: carp_release [--help] [--ros-args -p NAME:=VALUE ... --params-
 
 Release the cargo at the computed air release point: subscribes aircraft/pose, aircraft/twist
 and events (of sim_node), publishes release (and reefing_cut with send_reefing_cut), carp,
-carp/fix, carp/landing and carp/events. Parameters: README.md, "The carp_release node".
+carp/fix, carp/landing and carp/events. Parameters: doc/release_point.md.
 """
 
 

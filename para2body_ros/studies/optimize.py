@@ -3,7 +3,7 @@
 
 The objective is discontinuous in t_f and l (each extra oscillation before equilibrium adds a
 step), so the optimiser scans, refines inside the best bracket and reports the neighbouring
-steps. README, "Parameter scans, the batch engine, the report's figures and the optimiser".
+steps. doc/studies.md, "optimize".
 With ``--dispersions`` it is robust: each candidate is scored by a statistic (e.g. the 95th
 percentile of the altitude loss, or CEP95) over the same dispersed drops (:func:`robust`).
 """
@@ -440,10 +440,12 @@ def _main(argv, files):
     dispersions = None
     if args.dispersions:
         try:
-            dispersions = disp.load(args.dispersions)
+            dispersions = disp.load(args.dispersions, 0, len(base.stages))
             check_dispersions(dispersions)
             for d in dispersions:
-                d.check(getattr(base, d.name) if hasattr(base, d.name) else
+                staged = disp.stage_field(d.name)
+                d.check(montecarlo.stage_nominal(base, *staged) if staged else
+                        getattr(base, d.name) if hasattr(base, d.name) else
                         disp.NOMINAL.get(d.name, scanning.FLIGHT_DEFAULTS.get(d.name, 0.0)))
         except disp.DispersionError as error:
             parser.error(f'--dispersions: {error}')
