@@ -3,8 +3,9 @@ The one fan-out (studies/cluster.py): its chunk rule, and results that do not de
 
 Scans (``sweep``, ``figures``, ``optimize``) and robust optimisations run their chunks through
 :class:`~para2body_ros.studies.cluster.Runner`; every way of splitting them gives the numbers
-of one batch over everything, bit for bit. (Monte Carlo and drops to the ground: the same
-property in test_montecarlo.py and test_sweep_ground_batch.py; Dask: test_sweep_dask.py.)
+of one batch over everything, bit for bit. (Monte Carlo, whose chunks are drops to the ground:
+the same property in test_montecarlo.py, on forked workers and Dask too; each command's Dask
+options: test_montecarlo.py and test_sweep_dask.py.)
 """
 
 import dataclasses
