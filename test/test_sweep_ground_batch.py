@@ -82,3 +82,47 @@ def test_auto_flies_large_groups_on_the_batch_engine(run_exe, tmp_path):
     assert len(rows) == 82 and all(r['status'] == 'landed' for r in rows)
     for k, (a, b) in enumerate(zip(rows, (json.loads(line) for line in single.splitlines()))):
         _close(a, b, f'row {k}')
+
+
+STAGED = """\
+/**:
+  ros__parameters:
+    case: 1
+    reefing_stage_ratios: [0.0, 0.3]
+    reefing_stage_cut_delays: [1.5, 4.0]
+    reefing_stage_fill_times: [2.0, 3.0]
+    reefing_stage_growths: [2.0, 2.0]
+"""
+
+
+def test_a_staged_canopy_reports_each_stages_peak_on_either_engine(run_exe, tmp_path):
+    params = tmp_path / 'staged.yaml'
+    params.write_text(STAGED)
+    args = ('--params-file', params, '--to-ground', '--release-altitude', '300', '--dt', '0.01',
+            '--scan', 'wind_east=0,3', '--progress', 'off')
+    rows = {}
+    for engine in ('batch', 'single'):
+        csv_path = tmp_path / f'{engine}.csv'
+        rows[engine] = [json.loads(line) for line in _rows(
+            run_exe, tmp_path, engine, *args, '--engine', engine, '--csv', csv_path).splitlines()]
+        header = csv_path.read_text().splitlines()[0].split(',')
+        assert header[-5:] == ['stage_1_cut_time_s', 'stage_2_cut_time_s',
+                               'stage_1_peak_tension_lbf', 'stage_2_peak_tension_lbf',
+                               'stage_3_peak_tension_lbf'], header
+    for k, (a, b) in enumerate(zip(rows['batch'], rows['single'])):
+        _close(a, b, f'row {k}')
+    for row in rows['batch']:
+        assert (row['stage_1_cut_time_s'], row['stage_2_cut_time_s']) == pytest.approx(
+            (1.5, 4.0), abs=0.011)
+        peaks = [row[f'stage_{j}_peak_tension_lbf'] for j in (1, 2, 3)]
+        assert all(p > 0.0 for p in peaks), peaks
+        assert max(peaks) == row['peak_tension_lbf']
+        assert len(set(peaks)) == 3, peaks
+
+
+def test_the_reports_single_stage_adds_no_stage_keys(run_exe, tmp_path):
+    (row,) = [json.loads(line) for line in _rows(
+        run_exe, tmp_path, 'one', '--cases', '1', '--to-ground', '--release-altitude', '150',
+        '--dt', '0.02', '--progress', 'off').splitlines()]
+    assert row['status'] == 'landed'
+    assert not [key for key in row if key.startswith('stage_')], row

@@ -21,7 +21,7 @@ from ..physics.scenario import DEFAULT as DEFAULT_SCENARIO
 from ..physics.scenario import Scenario, ScenarioView
 from ..physics.simulator import tension
 from ..physics.spatial import SpatialSimulator
-from ..physics.summary import classify
+from ..physics.summary import classify, RunTracker
 from ..physics.units import FT, LBF
 from ..physics.wind import build_wind, DrydenTurbulence, read_profile_rows, W20_HEIGHT_M
 
@@ -98,7 +98,9 @@ class DropResult:
     parachute, 90 deg: below it). ``state`` is the state nearest ``plan.state_time`` in that
     plane (``sweep``'s ``state_5s`` keys, imperial, plus the lateral offsets ``y_c_ft`` and
     ``y_p_ft`` to the left of the track), or ``None``. ``landing`` is the landing point
-    (east, north) relative to the cargo's position at release, m.
+    (east, north) relative to the cargo's position at release, m. A staged canopy (N
+    ``reefing_stages``) adds ``stage_peak_tension`` (each stage's peak, N + 1 of them, N + 1 the
+    open canopy; NaN: not flown) and ``stage_cut_time`` (each disreef, from release), s.
     """
 
     status: str
@@ -116,6 +118,13 @@ class DropResult:
     time_of_fall: float = math.nan
     landing_speed: float = math.nan
     miss_distance: float = math.nan
+    stage_peak_tension: tuple = ()
+    stage_cut_time: tuple = ()
+
+
+def stage_count(config):
+    """Return the reefing stages N of a staged canopy (0: the report's single stage)."""
+    return len(config.stages) if config.reefing_stages else 0
 
 
 class _Tracker:
@@ -207,6 +216,9 @@ def fly(config, flight, plan):
     release = next(e for e in sim.events if e.kind is EventKind.RELEASE).sample
     tracker = _Tracker(config, heading, release.position_c, plan.state_time)
     tracker.step(sim.t, sim.state, sim.tension)
+    stages = RunTracker(max(stage_count(config), 1))
+    for event in sim.events:
+        stages.add(event)
     equilibrium = None
     try:
         for _ in range(step_count(t_end, dt)):
@@ -217,6 +229,7 @@ def fly(config, flight, plan):
                     equilibrium = event
                     t_eq = event.t
             tracker.step(sim.t, sim.state, sim.tension, t_eq)
+            stages.step(sim.t, sim.tension, events)
             if sim.touchdown is not None:
                 break
     except SimulationError as error:
@@ -238,7 +251,19 @@ def fly(config, flight, plan):
         equilibrium_time=equilibrium.t - sim.release_time if equilibrium else math.nan,
         peak_tension=tracker.peak_tension, peak_tension_time=tracker.peak_tension_time,
         theta_max=float(theta.max()), approach=classify(theta, config.equilibrium_band),
-        state=tracker.state(dt), **landed)
+        state=tracker.state(dt), **_stage_figures(config, stages, sim.release_time), **landed)
+
+
+def _stage_figures(config, tracker, release_time):
+    """Return a staged canopy's ``stage_peak_tension`` and ``stage_cut_time`` of a run."""
+    if not stage_count(config):
+        return {}
+    summary = tracker.summary()
+    return {
+        'stage_peak_tension': tuple(math.nan if v is None else v
+                                    for v in summary['stage_peak_tension_n']),
+        'stage_cut_time': tuple(math.nan if v is None else v - release_time
+                                for v in summary['stage_cut_times_s'])}
 
 
 DEFAULT_CHUNK = 2000
@@ -381,8 +406,17 @@ def _fly_group(jobs, winds, plan, t_end):
             peak_tension=float(full.peak_tension[i]),
             peak_tension_time=float(full.peak_tension_time[i]),
             theta_max=float(full.theta_max[i]), approach=full.approach[i], state=state,
-            **landed))
+            **_batch_stage_figures(config, full, i), **landed))
     return out
+
+
+def _batch_stage_figures(config, full, i):
+    """Return a staged canopy's stage figures of drop ``i`` of a spatial batch result."""
+    n = stage_count(config)
+    if not n:
+        return {}
+    return {'stage_peak_tension': tuple(float(v) for v in full.stage_peak_tension[:n + 1, i]),
+            'stage_cut_time': tuple(float(v) for v in full.disreef_time[:n, i])}
 
 
 def fly_chunk(shared, lo, hi):
@@ -523,4 +557,23 @@ def record(point, scans, result, plan, reference=None):
     }
     if plan.target is not None:
         obj['miss_distance_m'] = finite(result.miss_distance) if landed else None
+    for j, t in enumerate(result.stage_cut_time, 1):  # a staged canopy's stages
+        obj[f'stage_{j}_cut_time_s'] = finite(t)
+    for j, peak in enumerate(result.stage_peak_tension, 1):
+        obj[f'stage_{j}_peak_tension_lbf'] = finite(peak, LBF)
     return obj
+
+
+def stage_columns(configs):
+    """
+    Return the CSV columns of the stages of the most-staged canopy of ``configs``.
+
+    ``stage_K_cut_time_s``, K = 1 .. N, and ``stage_K_peak_tension_lbf``, K = 1 .. N + 1 (N + 1
+    the open canopy); none for the report's single stage. A drop of fewer stages leaves the
+    cells of the stages it has not empty.
+    """
+    n = max((stage_count(c) for c in configs), default=0)
+    if not n:
+        return ()
+    return (tuple(f'stage_{j}_cut_time_s' for j in range(1, n + 1))
+            + tuple(f'stage_{j}_peak_tension_lbf' for j in range(1, n + 2)))

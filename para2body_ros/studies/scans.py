@@ -516,9 +516,9 @@ def csv_header(scans, columns=CSV_COLUMNS):
 
 
 def csv_row(obj, scans, columns=CSV_COLUMNS):
-    """Return the CSV cells of a :func:`record` object."""
+    """Return the CSV cells of a :func:`record` object (empty: ``None`` or not in it)."""
     cells = [obj['scan'][s.label] for s in scans]
-    return cells + ['' if obj[c] is None else obj[c] for c in columns]
+    return cells + ['' if obj.get(c) is None else obj[c] for c in columns]
 
 
 WIDEST_SCAN = batch.WIDEST

@@ -492,7 +492,8 @@ def _main_ground(parser, args, cases, files):
         return _refuse_scheduler(files, error)
     finally:
         bar.close()
-    columns = scanning.CSV_COLUMNS + GROUND_COLUMNS + (('miss_distance_m',) if target else ())
+    columns = (scanning.CSV_COLUMNS + GROUND_COLUMNS + (('miss_distance_m',) if target else ())
+               + drops.stage_columns(p.config for p in points))
     writer = csv.writer(csv_out) if csv_out else None
     scanned = bool(scan_list)
     failed, aloft = [], 0
