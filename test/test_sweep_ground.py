@@ -215,7 +215,13 @@ def bad_profiles(tmp_path):
     header.write_text('height,u,v\n0,1,0\n')
     yaml_row = tmp_path / 'bad.yaml'
     yaml_row.write_text('- {altitude_m: 0, speed_mps: -2, from_deg: 90}\n')
-    return {'bad_row': bad_row, 'unsorted': unsorted, 'header': header, 'yaml_row': yaml_row}
+    gale = tmp_path / 'gale.csv'
+    gale.write_text('altitude_m,east_mps,north_mps\n0,1,0\n100,1e5,0\n')
+    space = tmp_path / 'space.yaml'
+    space.write_text('- {altitude_m: 0, speed_mps: 2, from_deg: 90}\n'
+                     '- {altitude_m: 1e6, speed_mps: 2, from_deg: 90}\n')
+    return {'bad_row': bad_row, 'unsorted': unsorted, 'header': header, 'yaml_row': yaml_row,
+            'gale': gale, 'space': space}
 
 
 @pytest.mark.parametrize('profile, message', [
@@ -224,7 +230,9 @@ def bad_profiles(tmp_path):
                  'rows sorted by strictly increasing altitude'),
     ('header', "line 1: columns 'height,u,v': accepted columns altitude_m,east_mps,north_mps "
                'or altitude_m,speed_mps,from_deg'),
-    ('yaml_row', 'row 1: speed_mps = -2.0 is negative: accepted >= 0'),
+    ('yaml_row', 'row 1: speed_mps = -2.0 is out of range: accepted [0, 100] m/s'),
+    ('gale', 'line 3: east_mps = 100000.0 is out of range: accepted [-100, 100] m/s'),
+    ('space', 'row 2: altitude_m = 1000000.0 is out of range: accepted [-100000, 100000] m'),
 ])
 def test_bad_profile_files_give_one_line_naming_file_and_row(bad_profiles, profile, message):
     path = bad_profiles[profile]

@@ -36,6 +36,11 @@ MAX_PROFILE_ROWS = 100000
 """Most rows a profile file may have (a sounding has a few hundred)."""
 MAX_PROFILE_BYTES = 16 * 1024 * 1024
 """Largest profile file read, in bytes."""
+MAX_PROFILE_WIND_MPS = 100.0
+"""The largest wind speed and |east| or |north| component of a row, m/s (the nominal wind's
+bound, ``scenario.MAX_WIND_MPS``; a jet stream's core is about 100 m/s)."""
+MAX_PROFILE_ALTITUDE_M = 1.0e5
+"""The largest |altitude_m| of a row, m (the highest release altitude)."""
 
 
 def wind_from_direction(speed_mps, from_deg):
@@ -79,11 +84,21 @@ def read_profile_rows(path):
         for where, keys, values in records:
             altitude, a, b = (user_files.number(path, where, key, value, text=True)
                               for key, value in zip(keys, values))
+            if not abs(altitude) <= MAX_PROFILE_ALTITUDE_M:
+                raise WindFileError(path, where, f'altitude_m = {altitude!r} is out of range: '
+                                    f'accepted [-{MAX_PROFILE_ALTITUDE_M:g}, '
+                                    f'{MAX_PROFILE_ALTITUDE_M:g}] m')
             if keys == _POLAR_KEYS:
-                if a < 0.0:
-                    raise WindFileError(path, where, f'speed_mps = {a!r} is negative: accepted '
-                                        '>= 0')
+                if not 0.0 <= a <= MAX_PROFILE_WIND_MPS:
+                    raise WindFileError(path, where, f'speed_mps = {a!r} is out of range: '
+                                        f'accepted [0, {MAX_PROFILE_WIND_MPS:g}] m/s')
                 a, b = wind_from_direction(a, b)
+            else:
+                for key, value in (('east_mps', a), ('north_mps', b)):
+                    if not abs(value) <= MAX_PROFILE_WIND_MPS:
+                        raise WindFileError(path, where, f'{key} = {value!r} is out of range: '
+                                            f'accepted [-{MAX_PROFILE_WIND_MPS:g}, '
+                                            f'{MAX_PROFILE_WIND_MPS:g}] m/s')
             if rows and altitude <= rows[-1][0]:
                 raise WindFileError(
                     path, where, f'altitude_m = {altitude!r} is not above the previous row '
