@@ -379,13 +379,13 @@ def csv_rows(path, text):
     Yield ``(line_number, fields)`` of CSV text (the line a row starts on).
 
     Fields may be as long as the file (the csv module's own limit of 131,072 characters is
-    raised to :data:`MAX_FILE_BYTES`).
+    raised to :data:`MAX_FILE_BYTES`); lines may end in LF, CRLF or CR alone.
 
     :raises UserFileError: for text the csv module refuses (a NUL byte), naming the line.
     """
     if csv.field_size_limit() < MAX_FILE_BYTES:
         csv.field_size_limit(MAX_FILE_BYTES)
-    reader = csv.reader(io.StringIO(text))
+    reader = csv.reader(io.StringIO(text, newline=None))  # CR, LF or CRLF line ends
     line = 1
     while True:
         try:
@@ -394,7 +394,8 @@ def csv_rows(path, text):
             return
         except csv.Error as error:
             raise UserFileError(path, f'line {reader.line_num}',
-                                f'not CSV ({_first_line(error)})') from None
+                                f'not CSV ({_first_line(error)}): accepted comma-separated '
+                                'rows, one per line') from None
         yield line, row
         line = reader.line_num + 1
 

@@ -103,7 +103,10 @@ def test_csv_and_yaml_in_both_forms_give_the_same_wind(tmp_path):
     nested.write_text('rows:\n' + ''.join(
         f'  - altitude_m: {a!r}\n    speed_mps: {s!r}\n    from_deg: {d!r}\n'
         for a, s, d in _polar(PROFILE)))
-    winds = [ProfileWind.from_file(p) for p in (components, polar, listed, nested)]
+    crlf, cr = tmp_path / 'crlf.csv', tmp_path / 'cr.csv'
+    crlf.write_bytes(components.read_bytes().replace(b'\n', b'\r\n'))
+    cr.write_bytes(components.read_bytes().replace(b'\n', b'\r'))
+    winds = [ProfileWind.from_file(p) for p in (components, polar, listed, nested, crlf, cr)]
     for altitude in (-5.0, 0.0, 33.3, 100.0, 299.0, 777.0, 1e4):
         reference = ProfileWind(PROFILE).velocity(altitude, 0.0)
         for wind in winds:
@@ -122,7 +125,12 @@ def test_csv_and_yaml_in_both_forms_give_the_same_wind(tmp_path):
     ('nan.csv', 'altitude_m,speed_mps,from_deg\n0,nan,1\n', 'line 2', 'not finite'),
     ('short.csv', 'altitude_m,east_mps,north_mps\n0,1,1\n10,2\n', 'line 3', '2 fields'),
     ('missing.csv', 'altitude_m,east_mps\n0,1\n', 'line 1', 'accepted columns'),
-    ('negative.csv', 'altitude_m,speed_mps,from_deg\n0,-3,90\n', 'line 2', 'negative'),
+    ('negative.csv', 'altitude_m,speed_mps,from_deg\n0,-3,90\n', 'line 2',
+     r'speed_mps = -3.0 is out of range: accepted \[0, 100\] m/s'),
+    ('gale.csv', 'altitude_m,east_mps,north_mps\n0,1,1\n10,2,-101\n', 'line 3',
+     r'north_mps = -101.0 is out of range: accepted \[-100, 100\] m/s'),
+    ('deep.csv', 'altitude_m,east_mps,north_mps\n-1e5,1,1\n-100001,2,2\n', 'line 3',
+     r'altitude_m = -100001.0 is out of range: accepted \[-100000, 100000\] m'),
     ('empty.csv', '', '', 'no header'),
     ('header_only.csv', 'altitude_m,east_mps,north_mps\n', '', 'no data rows'),
     ('both.csv', 'altitude_m,east_mps,north_mps,speed_mps,from_deg\n', 'line 1', 'not both'),
