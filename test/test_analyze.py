@@ -10,6 +10,7 @@ times come from the phase topic, exact to one physics step (1 ms).
 """
 
 import csv
+import dataclasses
 import json
 import math
 import time
@@ -23,7 +24,7 @@ from helpers.run_log_samples import (
 )
 from mcap.reader import make_reader
 from para2body_ros.analysis import analyze
-from para2body_ros.physics import EventKind
+from para2body_ros.physics import EventKind, reefing, Simulator, table1
 from para2body_ros.recording import CONFIG_METADATA_NAME
 import pytest
 
@@ -414,3 +415,36 @@ def test_constant_wind_and_ground_track_plot(case1, tmp_path):
         t = float(row['t_s'])
         assert float(row['cargo_y_m']) == run.cargo[t][1]
         assert float(row['cargo_vy_m_s']) == run.cargo_velocity[t][1]
+
+
+def test_a_staged_canopys_peak_tension_per_stage(tmp_path, run_main):
+    """Each stage's peak from the node's events; the core's tensions split at the disreefs."""
+    arrays = {'reefing_stage_ratios': [0.0, 0.3], 'reefing_stage_cut_delays': [1.0, 3.0],
+              'reefing_stage_fill_times': [1.0, 2.0], 'reefing_stage_growths': [2.0, 2.0]}
+    rec = record_node_run(tmp_path / 'runs', auto_release_time=0.5, reefing_cut_delay=-1.0,
+                          release_altitude_m=120.0, **arrays)
+    s = _summary(rec, run_main=run_main)
+    assert s['stage_cut_times_s'] == pytest.approx([1.5, 3.5], abs=1e-9)
+    # The core, flown apart: the largest step-end tension between release and the first
+    # disreef, between the disreefs, and after the last (to ground contact).
+    config = dataclasses.replace(table1.case(1),
+                                 reefing_stages=reefing.from_named_arrays(arrays))
+    sim = Simulator(config, released=False, initial_altitude=120.0)
+    while sim.t < 0.5 - 1e-9:
+        sim.step(0.001)
+    sim.release()
+    peaks = [0.0, 0.0, 0.0]
+    while sim.landing is None:
+        sim.step(0.001)
+        if sim.landing is None:
+            stage = sum(sim.t > t + 1e-9 for t in (1.5, 3.5))
+            peaks[stage] = max(peaks[stage], sim.tension)
+    # Stage 1's peak is its last step, still loading when its cutter fires: the node's cut at
+    # 1.5 s of integer-ns sim time and the core's at a sum of 1 ms steps differ in the last
+    # bits, 1e-8 of the peak; the later stages peak inside their stage.
+    assert s['stage_peak_tension_n'][0] == pytest.approx(peaks[0], rel=1e-6)
+    assert s['stage_peak_tension_n'][1:] == pytest.approx(peaks[1:], rel=1e-9)
+    assert max(s['stage_peak_tension_n']) == pytest.approx(s['peak_tension_n'], rel=1e-12)
+    text = run_main(['analyze', rec.bag_dir]).check().stdout
+    assert 'peak tension per stage:   1 ' in text and '(the last: full open)' in text, text
+    assert 'stage disreefs:           1 t = 1.500 s, 2 t = 3.500 s' in text, text

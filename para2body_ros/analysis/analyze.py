@@ -258,6 +258,23 @@ def _node_reported(run):
     return reported
 
 
+def _stage_figures(run):
+    """
+    Return the canopy's ``(stage_cut_times_s, stage_peak_tension_n)`` from the node's events.
+
+    From the last equilibrium or ground event, lists of N and N + 1 (N + 1 the open canopy; the
+    report's canopy is N = 1, its reefed stage and full open), a number or ``None`` where not
+    reached; ``(None, None)`` for a log whose events lack them.
+    """
+    cuts = peaks = None
+    for fields in run.events:
+        if fields['event'] in ('equilibrium', 'ground'):
+            c, p = fields.get('stage_cut_times_s'), fields.get('stage_peak_tension_n')
+            if isinstance(c, list) and isinstance(p, list) and len(p) == len(c) + 1:
+                cuts, peaks = [_number(v) for v in c], [_number(v) for v in p]
+    return cuts, peaks
+
+
 def cargo_weight(metadata, override=None):
     """
     Return ``(W_c in N, source)`` from the run configuration, or ``(None, reason)``.
@@ -394,6 +411,7 @@ def summarize(run, weight_override=None):
         swing = math.degrees(max(tail)) if tail else None
     out['max_swing_deg'] = swing
     out['node_reported'] = reported
+    out['stage_cut_times_s'], out['stage_peak_tension_n'] = _stage_figures(run)
     if out['miss_distance_m'] is None and reported.get('miss_distance_m') is not None:
         # The node knew its target even if this log does not say where it is.
         out['miss_distance_m'] = reported['miss_distance_m']
@@ -536,6 +554,12 @@ def format_summary(path, summary):
                 'no line/tension sample after release in the log)' if sample is None else
                 f'largest published sample {_fmt(sample, ".0f", " N")})'))
     lines.append(peak_line)
+    if s['stage_peak_tension_n'] is not None:
+        lines.append('  peak tension per stage:   ' + ', '.join(
+            f'{j} {_fmt(v, ".0f", " N")}' for j, v in enumerate(s['stage_peak_tension_n'], 1))
+            + ' (the last: full open)')
+        lines.append('  stage disreefs:           ' + ', '.join(
+            f'{j} t = {_fmt(v, ".3f", " s")}' for j, v in enumerate(s['stage_cut_times_s'], 1)))
     if s['peak_tension_n'] is None:
         lines.append(f'  opening-shock factor:     n/a ({s["peak_tension_missing"]})')
     elif s['opening_shock_factor'] is None:
