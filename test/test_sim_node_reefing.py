@@ -121,3 +121,34 @@ def test_the_staged_preset_flies_its_two_stages(make_node):
     assert [s.cut_delay for s in node.config.stages] == [0.0, 4.0]
     fly(node)
     assert [(e['stage'], e['t']) for e in seen.events('reefing_cut')] == [(1, 1.0), (2, 5.0)]
+
+
+@pytest.mark.parametrize('node_class', ['sim_node', 'carp_release'])
+def test_empty_stage_lists_in_a_params_file_are_the_single_stage(tmp_path, node_class):
+    """rcl's params-file reader gives `[]` no type and no value: the node takes it as []."""
+    import rclpy
+    from para2body_ros.ros.carp_release import CarpRelease
+    from para2body_ros.ros.sim_node import SimNode
+    params = tmp_path / 'params.yaml'
+    params.write_text('/**:\n  ros__parameters:\n' + ''.join(
+        f'    {name}: []\n' for name in STAGED))
+    context = rclpy.Context()
+    rclpy.init(context=context, args=['--ros-args', '--params-file', str(params)])
+    try:
+        if node_class == 'sim_node':
+            node = SimNode(context=context, parameter_overrides=[Parameter('record', value=False)])
+        else:
+            node = CarpRelease(context=context)
+        try:
+            for name in STAGED:
+                assert list(node.get_parameter(name).value) == [], name
+                assert node.get_parameter(name).type_ is Parameter.Type.DOUBLE_ARRAY, name
+            result = node.set_parameters_atomically(
+                [Parameter(name, value=value) for name, value in STAGED.items()])
+            assert result.successful, result.reason  # and the lists set later fly
+            if node_class == 'sim_node':
+                assert len(node.config.stages) == 2
+        finally:
+            node.destroy_node()
+    finally:
+        rclpy.shutdown(context=context)

@@ -391,8 +391,10 @@ def check_overrides(node, specs):
     ``declare_parameter``, where a mismatch raises with neither range nor unit. Checked here
     first, each as a set at run time is: an int for a double is taken as that double (the
     override replaced), anything else refused naming the parameter, the value, the expected
-    type and the accepted range. The node keeps the overrides in ``_parameter_overrides``
-    (Jazzy has no public accessor). Overrides of names not in ``specs`` are left alone.
+    type and the accepted range; an empty list for a double array (``[]`` in a params file,
+    which rcl's reader leaves untyped and without a value) is the default ``[]``. The node keeps
+    the overrides in ``_parameter_overrides`` (Jazzy has no public accessor). Overrides of names
+    not in ``specs`` are left alone.
 
     :param specs: ``{name: ParamSpec}`` of the parameters the node declares.
     :returns: the reason of the first refused value, or ``None``.
@@ -401,6 +403,11 @@ def check_overrides(node, specs):
     for name, param in list(overrides.items()):
         spec = specs.get(name)
         if spec is None:
+            continue
+        if spec.is_array and param.type_ is Parameter.Type.NOT_SET:
+            # `[]` in a params file: rcl's reader has no element to type it and gives no value.
+            # The arrays' default is [] (a case has one stage): the node declares that.
+            del overrides[name]
             continue
         value = coerce(spec, param.value)
         if value is not param.value:
