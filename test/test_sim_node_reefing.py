@@ -126,9 +126,9 @@ def test_the_staged_preset_flies_its_two_stages(make_node):
 @pytest.mark.parametrize('node_class', ['sim_node', 'carp_release'])
 def test_empty_stage_lists_in_a_params_file_are_the_single_stage(tmp_path, node_class):
     """A params file's `[]` (rcl's reader gives it no type and no value) is taken as []."""
-    import rclpy
     from para2body_ros.ros.carp_release import CarpRelease
     from para2body_ros.ros.sim_node import SimNode
+    import rclpy
     params = tmp_path / 'params.yaml'
     params.write_text('/**:\n  ros__parameters:\n' + ''.join(
         f'    {name}: []\n' for name in STAGED))
