@@ -293,9 +293,15 @@ def to_ground_golden():
     jobs = [(table1.case((1, 26, 44)[k % 3]), f) for k, f in enumerate(flights)]
     return {
         'flights': flights,
-        'single': [drops.fly(c, f, plan).__dict__ for c, f in jobs],
-        'batch': [r.__dict__ for r in drops.fly_batch(jobs, plan)],
+        'single': [_drop_fields(drops.fly(c, f, plan)) for c, f in jobs],
+        'batch': [_drop_fields(r) for r in drops.fly_batch(jobs, plan)],
     }
+
+
+def _drop_fields(result):
+    """Return a DropResult's fields; a staged canopy's (empty for these drops) are later."""
+    return {k: v for k, v in result.__dict__.items()
+            if not (k in ('stage_peak_tension', 'stage_cut_time') and v == ())}
 
 
 def carp_golden():
