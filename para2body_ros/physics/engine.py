@@ -247,6 +247,19 @@ class Flight:
         """Return the line tension now, N."""
         return float(kernel.tension(self.P, self.R))
 
+    def tensions(self, states):
+        """
+        Return the line tension of each row of ``states`` (the kernel's layout), N.
+
+        :func:`.kernel.tension`'s operations in its order, elementwise: the same bits.
+        """
+        P = self.P
+        dx = states[:, 6] - states[:, 0]
+        dy = states[:, 7] - states[:, 1]
+        dz = states[:, 8] - states[:, 2]
+        stretch = np.sqrt(dx * dx + dy * dy + dz * dz) - P[kernel.P_L]
+        return P[kernel.P_K] * 0.5 * (stretch + np.abs(stretch))
+
 
 _NO_RECORD = np.zeros((0, N))
 

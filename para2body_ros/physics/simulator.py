@@ -373,6 +373,37 @@ class Simulator:
         self._advance(dt, 1)
         return self.events[before:]
 
+    def advance(self, dt, count, record):
+        """
+        Take up to ``count`` steps of ``dt``, fewer when a step has events (it is the last).
+
+        For a caller that steps in batches (``sim_node``): :meth:`step` ``count`` times, with
+        the state after each step in the first rows of ``record`` (``count`` rows or more of
+        :data:`.state.STATE_SIZE`, the kernel's layout) and its line tension from
+        :meth:`tensions`. The events are those of :attr:`events` after the call.
+
+        :returns: the run time at the end of each step taken (as :attr:`t` after it).
+        :raises SimulationError: as :meth:`step`; its ``steps_done`` is the steps taken before
+            the failed one (their states are in ``record``).
+        """
+        if not (dt > 0.0 and math.isfinite(dt)):
+            raise ValueError(f'dt = {dt!r} s is out of range: accepted (0, inf) s')
+        return self.step_times(self._advance(dt, int(count), record))
+
+    def step_times(self, steps):
+        """Return the run time at the end of each of the last ``steps`` steps (as :attr:`t`)."""
+        base, n0, dt = self._t_base, self._n - steps, self._dt
+        return [base + (n0 + k + 1) * dt for k in range(steps)]
+
+    def tensions(self, record, steps):
+        """Return the line tension after each of :meth:`advance`'s ``steps`` (a numpy array)."""
+        if self.release_time is None or (self.landing is not None and steps == 1):
+            return np.zeros(steps)
+        out = self._flight.tensions(record[:steps])
+        if self.landing is not None:
+            out[-1] = 0.0  # the step of ground contact: the cargo is down, as :attr:`tension`
+        return out
+
     def _advance(self, dt, count, record=None):
         """Take up to ``count`` steps (fewer after an event); return the steps taken."""
         if self._failed is not None:
@@ -396,6 +427,7 @@ class Simulator:
             if failure is not None:
                 t, reason, y = failure
                 self._failed = SimulationError(reason, t, self._error_state(y))
+                self._failed.steps_done = count
                 self._n = n + count
                 self._t = self._t_base + self._n * dt
                 raise self._failed

@@ -14,6 +14,7 @@ import json
 import math
 import time
 
+import numpy as np
 from para2body_ros.physics import (
     CommandRejectedError,
     EventKind,
@@ -23,6 +24,7 @@ from para2body_ros.physics import (
 )
 from para2body_ros.physics.atmosphere import StandardAtmosphere
 from para2body_ros.physics.spatial import SpatialSimulator
+from para2body_ros.physics.state import STATE_SIZE
 from para2body_ros.physics.summary import RunTracker
 from para2body_ros.ros import cdr, conversions, pacing, session
 from para2body_ros.ros.conversions import NS
@@ -31,6 +33,10 @@ from rclpy.serialization import serialize_message
 from std_msgs.msg import Empty, String
 
 COMMANDS = ('release', 'reefing_cut')
+
+MAX_BATCH = 64
+"""The most steps :meth:`Run.advance` hands the kernel in one call (a deadline is checked
+between calls: 64 steps are well under a millisecond)."""
 """The command topics (``std_msgs/Empty``) and Trigger services of the same names."""
 
 PATH_MAX_POSES = 10_000
@@ -135,6 +141,7 @@ class Runs:
             target=(settings.target_x, settings.target_y), wind=node.wind,
             atmosphere=atmosphere, released=False)
         self.tracker = RunTracker(len(node.config.stages))
+        self._record = np.empty((MAX_BATCH, STATE_SIZE))
         self._steps = 0
         self.failure = None
         self._final_published = False
@@ -255,44 +262,74 @@ class Runs:
 
         Stops at ``deadline_ns`` of wall time (:func:`time.monotonic_ns`) if given, and early
         at a failure, at landing, at a pause or at a stop request (:attr:`stop_batch`).
+
+        The steps go to the kernel in batches (:meth:`.Simulator.advance`) that end at the next
+        state publish, an automatic command's step or after :data:`MAX_BATCH` steps; a batch
+        also ends after a step with events. Each step's ``/clock`` and tension are then taken
+        in order, as one step at a time would (the same messages, the same figures).
         """
-        sim, tracker, dt = self.sim, self.tracker, self.dt
+        sim, dt, record = self.sim, self.dt, self._record
         half_dt = 0.5 * dt
-        clock_every, publish_every = self._clock_every, self._publish_every
-        publish_clock = self._out.publish_clock
+        publish_every = self._publish_every
         monotonic_ns = time.monotonic_ns
         self.stop_batch = False
         done = 0
         while done < count:
             if sim.t + half_dt >= self.auto_at:
                 self._check_automatic()
+            n = self._steps
+            batch = min(count - done, publish_every - n % publish_every, MAX_BATCH)
+            if self.auto_at < math.inf:
+                batch = min(batch, max(1, math.floor((self.auto_at - half_dt - sim.t) / dt)))
+            before = len(sim.events)
             try:
-                events = sim.step(dt)
+                times = sim.advance(dt, batch, record)
             except (SimulationError, ArithmeticError, InvalidConfigError) as exc:
                 # InvalidConfigError: the air left the atmosphere's table (a diverging state).
+                # The steps before the failed one count, as one step at a time.
+                good = getattr(exc, 'steps_done', 0)
+                done += good
+                self._take_steps(n, sim.step_times(good), (), record)
                 self._fail(exc)
                 break
-            done += 1
-            self._steps += 1
-            tension = sim.tension
-            if events or tension > tracker.threshold:
-                tracker.step(sim.t, tension, events)
-            if events:
-                self._on_events(events)
-            n = self._steps
-            # After landing the state holds: the next grid boundary publishes it once, then
-            # only /clock goes on (and is no longer recorded).
-            state = n % publish_every == 0 and not self._final_published
-            if n % clock_every == 0:
-                publish_clock(self.now_ns, state)
-            if state:
-                self.publish_state()
-                self._final_published = sim.landing is not None
+            done += len(times)
+            self._take_steps(n, times, sim.events[before:], record)
             if self.stop_batch or (deadline_ns is not None and monotonic_ns() >= deadline_ns):
                 break
         if self._exit_pending:
             self._finish()
         return done
+
+    def _take_steps(self, n, times, events, record):
+        """
+        Take a batch's steps after step ``n``: the tensions, the events, ``/clock``, the state.
+
+        ``times`` are the steps' ends (run time), ``events`` those of the last step.
+        """
+        sim, tracker = self.sim, self.tracker
+        clock_every, publish_every = self._clock_every, self._publish_every
+        publish_clock = self._out.publish_clock
+        steps = len(times)
+        self._steps = n + steps
+        tensions = sim.tensions(record, steps)
+        threshold = tracker.threshold  # it only rises between events: a first filter
+        last = steps - 1
+        for k in range(steps):
+            tension = tensions[k]
+            if k == last and events:
+                tracker.step(times[k], tension, events)
+                self._on_events(events)
+            elif tension > threshold and tension > tracker.threshold:
+                tracker.step(times[k], tension)
+            step = n + k + 1
+            # After landing the state holds: the next grid boundary publishes it once, then
+            # only /clock goes on (and is no longer recorded).
+            state = k == last and step % publish_every == 0 and not self._final_published
+            if step % clock_every == 0:
+                publish_clock(self.offset_ns + round(times[k] * NS), state)
+            if state:
+                self.publish_state()
+                self._final_published = sim.landing is not None
 
     def _next_auto_time(self):
         """Return the run time at which an automatic command is next due (``inf``: none)."""
