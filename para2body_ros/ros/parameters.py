@@ -13,10 +13,9 @@ Three kinds of parameters:
 
 ``release_altitude_m``, ``step_size_s`` and the physics parameters describe a drop: they may
 change only while the cargo is ``carried``, and a change starts a new run with the new
-configuration. Ranges are
-given to rclpy as ``FloatingPointRange``/``IntegerRange`` with step 0 (closed; rclpy cannot
-express an open end) and checked exactly, open ends and cross-field rules included, by
-:func:`check` and :func:`config_with`.
+configuration. Ranges are given to rclpy as ``FloatingPointRange``/``IntegerRange`` with step 0
+(closed; rclpy cannot express an open end) and checked exactly, open ends and cross-field rules
+included, by :func:`check` and :func:`config_with`.
 """
 
 import dataclasses
@@ -387,14 +386,11 @@ def check_overrides(node, specs):
     """
     Check the start-up values given to ``node`` before it declares its parameters.
 
-    rclpy applies the overrides (params files, ``-p``, ``parameter_overrides``) inside
-    ``declare_parameter``, where a mismatch raises with neither range nor unit. Checked here
-    first, each as a set at run time is: an int for a double is taken as that double (the
-    override replaced), anything else refused naming the parameter, the value, the expected
-    type and the accepted range; an empty list for a double array (``[]`` in a params file,
-    which rcl's reader leaves untyped and without a value) is the default ``[]``. The node keeps
-    the overrides in ``_parameter_overrides`` (Jazzy has no public accessor). Overrides of names
-    not in ``specs`` are left alone.
+    rclpy applies the overrides (params files, ``-p``) inside ``declare_parameter``, where a
+    mismatch raises with neither range nor unit. Checked here first, each as a set at run time
+    is: an int for a double is taken as that double, anything else refused naming the value, the
+    type and the range; a params file's ``[]`` for an array (rcl's reader gives it no type) is
+    the default ``[]``. The overrides are ``_parameter_overrides`` (Jazzy has no accessor).
 
     :param specs: ``{name: ParamSpec}`` of the parameters the node declares.
     :returns: the reason of the first refused value, or ``None``.
@@ -405,9 +401,7 @@ def check_overrides(node, specs):
         if spec is None:
             continue
         if spec.is_array and param.type_ is Parameter.Type.NOT_SET:
-            # `[]` in a params file: rcl's reader has no element to type it and gives no value.
-            # The arrays' default is [] (a case has one stage): the node declares that.
-            del overrides[name]
+            del overrides[name]  # a params file's []: untyped, no value; the default is []
             continue
         value = coerce(spec, param.value)
         if value is not param.value:

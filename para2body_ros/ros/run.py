@@ -261,12 +261,10 @@ class Runs:
         Step up to ``count`` times, publishing on the rate grids; return the steps done.
 
         Stops at ``deadline_ns`` of wall time (:func:`time.monotonic_ns`) if given, and early
-        at a failure, at landing, at a pause or at a stop request (:attr:`stop_batch`).
-
-        The steps go to the kernel in batches (:meth:`.Simulator.advance`) that end at the next
-        state publish, an automatic command's step or after :data:`MAX_BATCH` steps; a batch
-        also ends after a step with events. Each step's ``/clock`` and tension are then taken
-        in order, as one step at a time would (the same messages, the same figures).
+        at a failure, at landing, at a pause or at a stop request (:attr:`stop_batch`). The
+        kernel takes the steps in batches (:meth:`.Simulator.advance`) up to the next state
+        publish, automatic command, step with events or :data:`MAX_BATCH` steps; each step's
+        ``/clock`` and tension are then taken in order, as one step at a time would.
         """
         sim, dt, record = self.sim, self.dt, self._record
         half_dt = 0.5 * dt
@@ -301,11 +299,7 @@ class Runs:
         return done
 
     def _take_steps(self, n, times, events, record):
-        """
-        Take a batch's steps after step ``n``: the tensions, the events, ``/clock``, the state.
-
-        ``times`` are the steps' ends (run time), ``events`` those of the last step.
-        """
+        """Take a batch's steps after step ``n`` (ends ``times``; ``events`` of the last)."""
         sim, tracker = self.sim, self.tracker
         clock_every, publish_every = self._clock_every, self._publish_every
         publish_clock = self._out.publish_clock
@@ -322,8 +316,7 @@ class Runs:
             elif tension > threshold and tension > tracker.threshold:
                 tracker.step(times[k], tension)
             step = n + k + 1
-            # After landing the state holds: the next grid boundary publishes it once, then
-            # only /clock goes on (and is no longer recorded).
+            # After landing the state holds: published once more, then only /clock (unlogged).
             state = k == last and step % publish_every == 0 and not self._final_published
             if step % clock_every == 0:
                 publish_clock(self.offset_ns + round(times[k] * NS), state)
