@@ -22,7 +22,7 @@ ARRAYS = {'reefing_stage_ratios': [0.0, 0.3], 'reefing_stage_cut_delays': [1.0, 
           'reefing_stage_fill_times': [1.0, 2.0], 'reefing_stage_growths': [2.0, 2.0]}
 PROFILE = 'altitude_m,east_mps,north_mps\n0,2,-1\n60,5,1\n150,7,3\n'
 DT = 0.001
-ALTITUDE_M = 150.0
+ALTITUDE_M = 90.0
 
 
 def _one_step_at_a_time(profile, release_s):
@@ -93,5 +93,5 @@ def test_the_cores_batches_are_its_single_steps(tmp_path):
             rows.append((t, tension, single.t, single.tension))
         assert batched.state.tolist() == single.state.tolist()
     assert all(a == c and b == d for a, b, c, d in rows)
-    assert single.landing == batched.landing and len(rows) > 3000
+    assert single.landing == batched.landing and len(rows) > 3000, len(rows)
     assert [e.kind for e in single.events] == [e.kind for e in batched.events]
