@@ -40,13 +40,61 @@ def air_direction(heading, flight_path_angle):
             -math.sin(flight_path_angle))
 
 
+AIRCRAFT_TRACKS = ('ground', 'air')
+"""The run-ins the aircraft flies (``aircraft_track``): 'ground' holds its ground track along the
+heading by crabbing into the mean wind at its altitude; 'air' flies its airspeed along the
+heading and drifts with the wind (the model's original flight)."""
+
+
+def check_track(track):
+    """Return ``track`` if it is one of :data:`AIRCRAFT_TRACKS`, else raise (one line)."""
+    if track not in AIRCRAFT_TRACKS:
+        raise ValueError(f'aircraft_track = {track!r} is not a run-in: accepted '
+                         + ' or '.join(repr(t) for t in AIRCRAFT_TRACKS))
+    return track
+
+
+def crab(config, wind_east, wind_north, heading, altitude=None):
+    """
+    Return the aircraft's horizontal air velocity (east, north) holding its ground track.
+
+    The air velocity a_h of magnitude V_a cos(Phi_0) for which a_h + w lies along the heading
+    h, in the horizontal wind w (m/s): a_h = sqrt(|a_h|^2 - (w.n)^2) h - (w.n) n, n left of h.
+
+    :raises ValueError: (one line) if the crosswind w.n is at least |a_h|, or the ground speed
+        along h would not be positive.
+    """
+    level = config.aircraft_speed * math.cos(config.flight_path_angle)
+    cos, sin = math.cos(heading), math.sin(heading)
+    cross = wind_north * cos - wind_east * sin + 0.0
+    head = 0.0 - (wind_east * cos + wind_north * sin)
+    if abs(cross) >= level or math.sqrt(max(level * level - cross * cross, 0.0)) <= head:
+        where = '' if altitude is None else f' at {altitude:.6g} m'
+        raise ValueError(
+            f"aircraft_track = 'ground' cannot be flown in the mean wind ({wind_east:.6g}, "
+            f'{wind_north:.6g}) m/s{where}, heading {heading:.6g} rad: crosswind {cross:.6g} '
+            f'm/s, headwind {head:.6g} m/s; '
+            f'headwind {head:.6g} m/s; accepted |crosswind| < the horizontal airspeed '
+            f'{level:.6g} m/s and headwind < sqrt(airspeed^2 - crosswind^2) (or '
+            "aircraft_track 'air')")
+    along = math.sqrt(level * level - cross * cross)
+    return (along * cos + cross * sin, along * sin - cross * cos)
+
+
+def check_flyable(config, wind, heading, altitude, track):
+    """Raise ValueError (one line) if ``track`` cannot be flown in ``wind``'s mean there."""
+    if check_track(track) == 'ground' and wind is not None:
+        east, north, _ = wind.mean_velocity(altitude)
+        crab(config, east, north, heading, altitude)
+
+
 def default_divergence_speed(config):
     """Return the speed no body reaches in a sane run: 20 times the larger of V_a and V_e, m/s."""
     return 20.0 * max(config.aircraft_speed, config.equilibrium_test_speed)
 
 
 def parameters(config, *, heading=0.0, start=(0.0, 0.0, 0.0), ground_z=-math.inf,
-               atmosphere=None, divergence_speed=None):
+               atmosphere=None, divergence_speed=None, track='air'):
     """
     Return the kernel's parameter row of one drop (:data:`.state.PARAMETERS`), float64.
 
@@ -58,6 +106,8 @@ def parameters(config, *, heading=0.0, start=(0.0, 0.0, 0.0), ground_z=-math.inf
         (``kernel_kind`` and ``elevation_m``).
     :param divergence_speed: the speed that fails a step, m/s (default
         :func:`default_divergence_speed`).
+    :param track: the aircraft's run-in, one of :data:`AIRCRAFT_TRACKS` (the release's air
+        velocity; with 'ground' the aircraft crabs into the mean wind).
     """
     c = config
     limit = divergence_speed or default_divergence_speed(c)
@@ -82,6 +132,7 @@ def parameters(config, *, heading=0.0, start=(0.0, 0.0, 0.0), ground_z=-math.inf
         'release_speed_air': c.aircraft_speed - c.release_speed,
         'direction_x': e[0], 'direction_y': e[1], 'direction_z': e[2],
         'start_x': start[0], 'start_y': start[1], 'start_z': start[2],
+        'ground_track': float(check_track(track) == 'ground'),
         'atmosphere': float(getattr(atmosphere, 'kernel_kind', layout.ATMOSPHERE_CONSTANT)),
         'elevation': getattr(atmosphere, 'elevation_m', 0.0),
     }

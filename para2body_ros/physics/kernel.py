@@ -79,6 +79,7 @@ P_VEQ, P_BAND, P_TAN_BAND, P_LIMIT2, P_GROUND = (_P[k] for k in (
 P_COS_H, P_SIN_H, P_AIRSPEED, P_SPEED, P_EX, P_EY, P_EZ, P_X0, P_Y0, P_Z0 = (_P[k] for k in (
     'cos_heading', 'sin_heading', 'aircraft_speed', 'release_speed_air', 'direction_x',
     'direction_y', 'direction_z', 'start_x', 'start_y', 'start_z'))
+P_GROUND_TRACK = _P['ground_track']
 P_ATMOSPHERE, P_ELEVATION, P_WIND_FIRST, P_WIND_COUNT = (_P[k] for k in (
     'atmosphere', 'elevation', 'wind_first', 'wind_count'))
 P_WINDY = _P['windy']
@@ -114,7 +115,8 @@ S_INITIAL, S_LANDING, S_EQ, S_FINAL, S_PROBE, S_FAIL = (_ST[k] for k in (
 EVENT_FULL_OPEN, EVENT_EQUILIBRIUM, EVENT_GROUND, EVENT_DISREEF, EVENT_STAGE_OPEN = (
     layout.EVENT_FULL_OPEN, layout.EVENT_EQUILIBRIUM, layout.EVENT_GROUND,
     layout.EVENT_DISREEF, layout.EVENT_STAGE_OPEN)
-FAIL_NON_FINITE, FAIL_DIVERGING = layout.FAIL_NON_FINITE, layout.FAIL_DIVERGING
+FAIL_NON_FINITE, FAIL_DIVERGING, FAIL_TRACK = (
+    layout.FAIL_NON_FINITE, layout.FAIL_DIVERGING, layout.FAIL_TRACK)
 STATUS_LANDED, STATUS_T_END, STATUS_FAILED, STATUS_EQUILIBRIUM = (
     layout.STATUS_LANDED, layout.STATUS_T_END, layout.STATUS_FAILED, layout.STATUS_EQUILIBRIUM)
 WIND_CONSTANT, WIND_PROFILE, WIND_POWER, WIND_LOG, WIND_GUST, WIND_DRYDEN = (
@@ -483,6 +485,90 @@ def air_velocity(P, kinds, starts, values, hints, z, t):
 
 
 @register_jitable
+def mean_air_velocity(P, kinds, starts, values, hints, z):
+    """
+    Return the drop's mean wind (east, north, up) at altitude ``z``: its steady terms.
+
+    As :func:`air` for one body without the 1-cosine gusts and the Dryden gusts (what
+    ``mean_velocity`` of the wind models gives): in a steady wind, :func:`air_velocity`.
+    """
+    east = north = up = 0.0
+    o = int(P[P_PROFILE])
+    if o >= 0:
+        east, north = profile_velocity(values, o, hints, 0, z)
+    east += P[P_CONSTANT]
+    north += P[P_CONSTANT + 1]
+    up += P[P_CONSTANT + 2]
+    kind = int(P[P_SHEAR])
+    if kind:
+        f = shear_factor(kind, P, P_SHEAR_TERM, z)
+        east += f * P[P_SHEAR_TERM]
+        north += f * P[P_SHEAR_TERM + 1]
+    first = int(P[P_WIND_FIRST])
+    for j in range(int(P[P_WIND_COUNT])):
+        kind = kinds[first + j]
+        if kind != WIND_GUST and kind != WIND_DRYDEN:
+            a, b, c = term_velocity(kind, values, starts[first + j], hints, 2 + 2 * j, z, 0.0)
+            east += a
+            north += b
+            up += c
+    return east, north, up
+
+
+@register_jitable
+def track_direction(P, east, north):
+    """
+    Return the unit vector of the aircraft's air velocity holding its ground track.
+
+    ``aircraft_track`` 'ground' (``P``'s ground_track): the horizontal air velocity a_h of
+    magnitude V_a cos(Phi_0) such that a_h + w_h lies along the heading h in the horizontal wind
+    w_h = (``east``, ``north``): with n the unit vector left of h,
+    a_h = sqrt(|a_h|^2 - (w.n)^2) h - (w.n) n; its vertical part is the flight path's. NaN
+    where that cannot be flown (a crosswind w.n of at least |a_h|, or no ground speed along h).
+    Without a crosswind (still air too) it is the flight path's ``direction`` of ``P`` exactly;
+    'air': always that.
+    """
+    if P[P_GROUND_TRACK] == 0.0:
+        return P[P_EX], P[P_EY], P[P_EZ]
+    cos, sin = P[P_COS_H], P[P_SIN_H]
+    level = math.sqrt(P[P_EX] * P[P_EX] + P[P_EY] * P[P_EY])  # cos(Phi_0)
+    speed = P[P_AIRSPEED]
+    cross = (north * cos - east * sin) / speed  # w.n in units of V_a
+    if cross == 0.0:
+        ex, ey, along = P[P_EX], P[P_EY], level
+    else:
+        along2 = level * level - cross * cross
+        if not along2 > 0.0:
+            return math.nan, math.nan, math.nan
+        along = math.sqrt(along2)
+        ex = along * cos + cross * sin
+        ey = along * sin - cross * cos
+    if not along * speed + (east * cos + north * sin) > 0.0:  # the ground speed along h
+        return math.nan, math.nan, math.nan
+    return ex, ey, P[P_EZ]
+
+
+@register_jitable
+def aircraft_velocity(P, kinds, starts, values, hints, z, t, out):
+    """
+    Write the aircraft's ground velocity at altitude ``z`` and time ``t`` into ``out``.
+
+    'air': its air velocity (V_a along the flight path) plus the wind there; 'ground': V_a along
+    :func:`track_direction` in the mean wind there, plus the mean wind (crews hold the track
+    against the mean wind: the gusts do not move it; NaN where the track cannot be flown).
+    """
+    if P[P_GROUND_TRACK] == 0.0:
+        wind = air_velocity(P, kinds, starts, values, hints, z, t)
+        for a in range(3):
+            out[a] = P[P_AIRSPEED] * P[P_EX + a] + wind[a]
+    else:
+        wind = mean_air_velocity(P, kinds, starts, values, hints, z)
+        e = track_direction(P, wind[0], wind[1])
+        for a in range(3):
+            out[a] = P[P_AIRSPEED] * e[a] + wind[a]
+
+
+@register_jitable
 def density(P, z):
     """Return the air density at altitude ``z`` of ``map``, kg/m^3."""
     if P[P_ATMOSPHERE] != ATMOSPHERE_STANDARD:
@@ -699,9 +785,7 @@ def derivatives(system, P, kinds, starts, values, hints, y, t, c, out):
     the wind at its altitude. (:func:`rk_gill` writes the same inline.)
     """
     if system == SYSTEM_AIRCRAFT:
-        wind = air_velocity(P, kinds, starts, values, hints, y[2], t)
-        for a in range(3):
-            out[a] = P[P_AIRSPEED] * P[P_EX + a] + wind[a]
+        aircraft_velocity(P, kinds, starts, values, hints, y[2], t, out)
     else:
         rates(P, kinds, starts, values, hints, y, t, c[0], c[1], c[2], out)
 
@@ -739,9 +823,7 @@ def rk_gill(system, P, kinds, starts, values, hints, y, t, h, c1, c2, c4, W, out
             ts, c = t + h, c4
         k = W[stage]
         if system == SYSTEM_AIRCRAFT:
-            wind3 = air_velocity(P, kinds, starts, values, hints, s[2], ts)
-            for a in range(3):
-                k[a] = P[P_AIRSPEED] * P[P_EX + a] + wind3[a]
+            aircraft_velocity(P, kinds, starts, values, hints, s[2], ts, k)
         else:
             wind = _STILL
             if P[P_WINDY] != 0.0:
@@ -1083,11 +1165,16 @@ def release(P, R, kinds, starts, values, hints, t, x, y, z):
     """
     Release the drop at ``t`` from the aircraft at (x, y, z), reefed (D5 in the air).
 
-    The cargo leaves with the air-relative speed V_a - V_r along the flight path (the unit
-    vector ``direction`` of ``P``); the parachute trails on that line at l + T_0/k with the
-    same air-relative velocity; each ground velocity adds the wind at that body.
+    The cargo leaves with the air-relative speed V_a - V_r along the aircraft's air velocity
+    (the flight path's unit vector ``direction`` of ``P``; with ``aircraft_track`` 'ground',
+    :func:`track_direction` in the mean wind at the release); the parachute trails on that line
+    at l + T_0/k with the same air-relative velocity; each ground velocity adds the wind at that
+    body. A track that cannot be flown there fails the drop (FAIL_TRACK in ``R``).
     """
     e = (P[P_EX], P[P_EY], P[P_EZ])
+    if P[P_GROUND_TRACK] != 0.0:
+        mean = mean_air_velocity(P, kinds, starts, values, hints, z)
+        e = track_direction(P, mean[0], mean[1])
     speed = P[P_SPEED]
     separation = P[P_L] + initial_tension(P, density(P, z)) / P[P_K]
     position = (x, y, z)
@@ -1108,6 +1195,13 @@ def release(P, R, kinds, starts, values, hints, t, x, y, z):
     R[R_FILLS] = 0.0
     for j in range(MAX_STAGES):
         R[R_CUT_AT + j] = math.nan
+    if e[0] != e[0]:
+        R[R_FAILED] = 1.0
+        R[R_FAIL_T] = t
+        R[R_FAIL_REASON] = FAIL_TRACK
+        for i in range(N):
+            R[R_FAIL_Y + i] = R[R_Y + i]
+        return
     if next_cutter(P, R) <= t + TIME_EPS:  # a cutter of no delay: disreef at release
         disreef(P, R, kinds, starts, values, hints, t)
 
@@ -1223,6 +1317,15 @@ def fly(Ps, cut_steps, kinds, starts, values, dt, n_steps, stop_on_equilibrium, 
         st = states[d]
         st[:, :] = math.nan
         release(P, R, kinds, starts, values, hints, 0.0, P[P_X0], P[P_Y0], P[P_Z0])
+        if R[R_FAILED] != 0.0:  # a ground track that cannot be flown at the release
+            o[O_FAIL_T] = 0.0
+            o[O_T_FINAL] = 0.0
+            c[C_STATUS] = STATUS_FAILED
+            c[C_FAIL] = FAIL_TRACK
+            st[S_INITIAL, :] = R[R_Y:R_Y + N]
+            st[S_FAIL, :] = R[R_Y:R_Y + N]
+            st[S_FINAL, :] = R[R_Y:R_Y + N]
+            continue
         if cut_steps[d] == 0:  # a command at release: before the release's figures
             command_cut(P, R, kinds, starts, values, hints, 0.0)
         y = R[R_Y:R_Y + N]

@@ -302,6 +302,10 @@ class Simulator:
                 f't = {self.release_time:.3f} s (phase {self.phase.value})')
         t = self.t
         self._flight.release(t, self._release_position(t))
+        failure = self._flight.failure
+        if failure is not None:  # a ground track that cannot be flown at the release
+            self._flight.clear_failure()
+            raise SimulationError(failure[1], failure[0], self._error_state(failure[2]))
         self._y = self._user_state()
         self.release_time = t
         self._record(EventKind.RELEASE, t)

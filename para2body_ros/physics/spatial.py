@@ -21,6 +21,7 @@ import numpy as np
 from . import engine, kernel
 from . import state as layout
 from .engine import air_direction
+from .errors import SimulationError
 from .simulator import line_and_canopy, LineAndCanopy, Phase, Recording, Simulator
 from .wind import CALM, ConstantWind
 
@@ -59,13 +60,19 @@ class Aircraft:
     """
 
     def __init__(self, start, t0, airspeed, heading, flight_path_angle, wind,
-                 step=AIRCRAFT_STEP):
+                 step=AIRCRAFT_STEP, track='air'):
         """
         Start the aircraft at ``start`` = (x, y, z) in ``map`` at time ``t0`` in ``wind``.
 
         :param airspeed: V_a, m/s; ``heading`` and ``flight_path_angle`` in rad.
+        :param track: its run-in (:data:`.engine.AIRCRAFT_TRACKS`): 'air' flies the airspeed
+            along the heading, drifting with the wind; 'ground' holds the ground track along
+            the heading, crabbing into the mean wind at its altitude
+            (:func:`.kernel.aircraft_velocity`).
         """
         self.airspeed = airspeed
+        self.heading = heading
+        self.track = engine.check_track(track)
         self.direction = air_direction(heading, flight_path_angle)
         self.air_velocity = tuple(airspeed * e for e in self.direction)
         self.step = step
@@ -86,10 +93,16 @@ class Aircraft:
         row[layout.PARAMETERS['aircraft_speed']] = self.airspeed
         for a, name in enumerate(('direction_x', 'direction_y', 'direction_z')):
             row[layout.PARAMETERS[name]] = self.direction[a]
+        row[layout.PARAMETERS['cos_heading']] = math.cos(self.heading)
+        row[layout.PARAMETERS['sin_heading']] = math.sin(self.heading)
+        row[layout.PARAMETERS['ground_track']] = float(self.track == 'ground')
         self._segments.append((t, tuple(position), wind))
-        self._paths.append({'flight': engine.Flight(row, wind, t), 'y': np.array(position),
-                            'n': 0})
-        self._constant.append(self._constant_velocity(wind, position, t))
+        path = {'flight': engine.Flight(row, wind, t), 'y': np.array(position), 'n': 0}
+        self._paths.append(path)
+        if self.track == 'ground':
+            self._constant.append(self._constant_track(wind, position, t, path['flight']))
+        else:
+            self._constant.append(self._constant_velocity(wind, position, t))
 
     def set_wind(self, wind, t):
         """Fly in ``wind`` from time ``t`` on (the path before ``t`` keeps the old wind)."""
@@ -110,8 +123,37 @@ class Aircraft:
             return None  # climbing or descending through a wind that varies with altitude
         return (air[0] + east, air[1] + north, air[2] + up)
 
+    def _constant_track(self, wind, start, t0, flight):
+        """
+        Return the ground velocity holding the track if it stays the same, or None.
+
+        It is the kernel's (:func:`.kernel.aircraft_velocity`) at the start; it stays the same
+        in a constant wind, or on a level track (the mean wind at one altitude does not change:
+        the gusts do not move an aircraft holding its track).
+        """
+        _, rate = kernel.aircraft_path(flight.P, *flight.data, flight.hints, t0,
+                                       np.array(start, dtype=float), 0, 0, self.step, t0)
+        velocity = tuple(rate.tolist())
+        self._check_track(velocity, t0, start)
+        if type(wind) is ConstantWind or velocity[2] == 0.0:
+            return velocity
+        return None
+
+    def _check_track(self, velocity, t, position):
+        if not all(math.isfinite(v) for v in velocity):
+            raise SimulationError(
+                "the aircraft cannot hold its ground track (aircraft_track 'ground'): the mean "
+                f'wind at its altitude {position[2]:.6g} m has a crosswind of at least its '
+                'horizontal airspeed, or a headwind that leaves no ground speed', t,
+                list(position))
+
     def state(self, t):
-        """Return ``(position, velocity)`` at time ``t``, ground-relative, in ``map``."""
+        """
+        Return ``(position, velocity)`` at time ``t``, ground-relative, in ``map``.
+
+        :raises SimulationError: where a ground track cannot be flown (it reached a mean wind
+            it cannot crab into).
+        """
         index = self._segment(t)
         t_start, start, wind = self._segments[index]
         velocity = self._constant[index]
@@ -131,7 +173,10 @@ class Aircraft:
         position, rate = kernel.aircraft_path(flight.P, *flight.data, flight.hints, t_start,
                                               path['y'], path['n'], n, self.step, t)
         path['n'] = n
-        return tuple(position.tolist()), tuple(rate.tolist())
+        position, rate = tuple(position.tolist()), tuple(rate.tolist())
+        if self.track == 'ground':
+            self._check_track(rate, t, position)
+        return position, rate
 
     def _segment(self, t):
         index = 0
@@ -217,12 +262,17 @@ class SpatialSimulator(Simulator):
         configuration's constant density (the report's). One with a true ``uniform``
         attribute (a constant density) becomes the configuration's ``air_density``.
     :param ground: whether the ground plane ends the run (ground contact) at z = 0.
+    :param aircraft_track: the aircraft's run-in (:data:`.engine.AIRCRAFT_TRACKS`): 'air'
+        (the default here: the model's original flight) flies the airspeed along ``heading``
+        and drifts; 'ground' holds the ground track along ``heading`` by crabbing into the mean
+        wind at its altitude, and the cargo leaves with that air velocity. Refused (one line)
+        where the mean wind at the start cannot be crabbed into.
     :param released, divergence_speed, t0: as for :class:`~.simulator.Simulator`.
     """
 
     def __init__(self, config, *, heading=0.0, release_altitude=457.2, aircraft_start=(0.0, 0.0),
                  target=(0.0, 0.0), wind=None, atmosphere=None, ground=True, released=True,
-                 divergence_speed=None, t0=0.0):
+                 divergence_speed=None, t0=0.0, aircraft_track='air'):
         if not math.isfinite(heading):
             raise ValueError(f'heading = {heading!r} rad is out of range: accepted a finite '
                              'number')
@@ -237,6 +287,8 @@ class SpatialSimulator(Simulator):
             # One density everywhere: the configuration's constant density, the fast path.
             config = dataclasses.replace(config, air_density=atmosphere.density(0.0))
             atmosphere = None
+        engine.check_flyable(config, wind, heading, release_altitude, aircraft_track)
+        self.aircraft_track = aircraft_track
         self.heading = heading
         self.release_altitude = release_altitude
         self.target = tuple(float(v) for v in target)
@@ -246,7 +298,8 @@ class SpatialSimulator(Simulator):
         engine.check_atmosphere(atmosphere)
         self.aircraft = Aircraft(
             (float(aircraft_start[0]), float(aircraft_start[1]), release_altitude), t0,
-            config.aircraft_speed, heading, config.flight_path_angle, self._wind)
+            config.aircraft_speed, heading, config.flight_path_angle, self._wind,
+            track=aircraft_track)
         self.wind_changes = []
         self.touchdown = None
         super().__init__(config, released=False, initial_altitude=None,
@@ -259,7 +312,8 @@ class SpatialSimulator(Simulator):
         row = engine.parameters(self.config, heading=self.heading,
                                 ground_z=0.0 if self.ground else -math.inf,
                                 atmosphere=self.atmosphere,
-                                divergence_speed=self.divergence_speed)
+                                divergence_speed=self.divergence_speed,
+                                track=self.aircraft_track)
         return engine.Flight(row, self._wind, self.t0)
 
     # The frame: the kernel's own.
@@ -290,8 +344,13 @@ class SpatialSimulator(Simulator):
         Fly in ``wind`` from the next step on (``None``: still air); the aircraft too.
 
         Each change is kept in :attr:`wind_changes` as ``(t, wind)``.
+
+        :raises ValueError: (one line, nothing changed) if the aircraft holds a ground track
+            that the new wind's mean at its altitude does not let it fly.
         """
         wind = CALM if engine.check_wind(wind) is None else wind
+        engine.check_flyable(self.config, wind, self.heading, self.aircraft.state(self.t)[0][2],
+                             self.aircraft_track)
         self._wind = wind
         self._flight.set_wind(wind, self.t)
         self.aircraft.set_wind(wind, self.t)

@@ -64,6 +64,9 @@ PARAMETERS, PARAMETER_SIZE = _offsets((
     # The track, for the report's theta in its vertical plane, and the release (D5).
     'cos_heading', 'sin_heading', 'aircraft_speed', 'release_speed_air', 'direction_x',
     'direction_y', 'direction_z', 'start_x', 'start_y', 'start_z',
+    # The run-in (aircraft_track): 0 'air', the airspeed along the heading, drifting; 1
+    # 'ground', the ground track held along the heading by crabbing into the mean wind.
+    'ground_track',
     # The air: the atmosphere (0: the configuration's density; 1: US Standard 1976 at an
     # elevation), whether there is any wind (0: still air), then the wind in slots (each a
     # term's floats, as WIND_* below; a slot whose flag or offset is -1/0 is empty): a profile
@@ -111,10 +114,13 @@ WORK_ROWS = 9
 EVENT_FULL_OPEN, EVENT_EQUILIBRIUM, EVENT_GROUND, EVENT_DISREEF, EVENT_STAGE_OPEN = \
     1, 2, 3, 4, 5
 
-FAIL_NONE, FAIL_NON_FINITE, FAIL_DIVERGING = 0, 1, 2
+FAIL_NONE, FAIL_NON_FINITE, FAIL_DIVERGING, FAIL_TRACK = 0, 1, 2, 3
 FAIL_REASONS = {FAIL_NON_FINITE: 'non-finite state after the step',
                 FAIL_DIVERGING: 'diverging state (a body faster than {limit:.6g} m/s) after '
-                                'the step'}
+                                'the step',
+                FAIL_TRACK: "aircraft_track 'ground' cannot be flown at the release: the "
+                            'mean wind there has a crosswind of at least the horizontal '
+                            'airspeed, or a headwind that leaves no ground speed'}
 
 # Wind terms (kind codes; each term's floats follow at its start in the wind values).
 WIND_CONSTANT = 0    # east, north, up
