@@ -20,6 +20,7 @@ zero on average; they scatter the landing about the mean-wind point (see doc/phy
 from dataclasses import dataclass
 import math
 
+from . import engine
 from .errors import Para2BodyError, SimulationError
 from .spatial import air_direction, SpatialSimulator
 from .wind import CALM, WindModel
@@ -71,6 +72,7 @@ class Drop:
     :ivar cut_delay: release to reefing cut, s.
     :ivar landing_velocity: ground-relative cargo velocity at contact (east, north, up), m/s.
     :ivar dt: the step flown, s.
+    :ivar aircraft_track: the aircraft's run-in it was released from ('air' or 'ground').
     """
 
     offset: tuple
@@ -80,6 +82,7 @@ class Drop:
     cut_delay: float
     landing_velocity: tuple
     dt: float
+    aircraft_track: str = 'air'
 
     @property
     def landing_speed(self):
@@ -135,7 +138,7 @@ CANCEL_CHECK_STEPS = 1000
 
 
 def simulate_drop(config, wind=None, *, altitude, heading=0.0, cut_delay=0.0, atmosphere=None,
-                  dt=DEFAULT_DT, t_end=None, cancelled=None):
+                  dt=DEFAULT_DT, t_end=None, cancelled=None, aircraft_track='air'):
     """
     Fly one drop from the map origin at ``altitude`` to the ground; return its :class:`Drop`.
 
@@ -145,7 +148,9 @@ def simulate_drop(config, wind=None, *, altitude, heading=0.0, cut_delay=0.0, at
     has a cutter is disreefed by its cutters instead, as ``sim_node`` flies it. ``wind`` is
     flown as given: pass :func:`planning_wind` of it to plan in the mean. ``cancelled``: a
     callable asked every :data:`CANCEL_CHECK_STEPS` steps; when it returns true the drop is
-    given up (:class:`PlanningCancelledError`: a node shutting down).
+    given up (:class:`PlanningCancelledError`: a node shutting down). ``aircraft_track``: the
+    aircraft's run-in (:class:`~.spatial.SpatialSimulator`; 'ground': the cargo leaves with the
+    air velocity that holds the track along ``heading`` in the mean wind).
 
     :raises ValueError: for a bad altitude, heading, delay or step (one line);
         :class:`StepBudgetError` for a step that makes more than
@@ -159,7 +164,8 @@ def simulate_drop(config, wind=None, *, altitude, heading=0.0, cut_delay=0.0, at
     if not (dt > 0.0 and math.isfinite(dt)):
         raise ValueError(f'dt = {dt!r} s is out of range: accepted (0, inf) s')
     sim = SpatialSimulator(config, heading=heading, release_altitude=altitude, wind=wind,
-                           atmosphere=atmosphere, released=False)  # (checks the altitude)
+                           atmosphere=atmosphere, released=False,
+                           aircraft_track=aircraft_track)  # (checks the altitude, the track)
     bound = fall_bound(config, altitude) if t_end is None else t_end
     check_steps(dt, bound, altitude)
     sim.release()
@@ -185,18 +191,23 @@ def simulate_drop(config, wind=None, *, altitude, heading=0.0, cut_delay=0.0, at
     return Drop(
         offset=tuple(touchdown.point), time_of_fall=touchdown.time_of_fall,
         altitude=float(altitude), heading=float(heading), cut_delay=float(cut_delay),
-        landing_velocity=touchdown.velocity, dt=float(dt))
+        landing_velocity=touchdown.velocity, dt=float(dt), aircraft_track=aircraft_track)
 
 
-def ground_velocity(config, wind, altitude, heading):
+def ground_velocity(config, wind, altitude, heading, aircraft_track='air'):
     """
     Return the aircraft's horizontal ground velocity (east, north), m/s, at ``altitude``.
 
-    Its air velocity (airspeed V_a along the heading and Phi_0) plus the mean wind there: the
-    track of :class:`~.spatial.Aircraft`, which flies without crab.
+    Its air velocity plus the mean wind there, as :class:`~.spatial.Aircraft` flies it: with
+    ``aircraft_track`` 'air' the airspeed V_a along the heading and Phi_0, without crab; with
+    'ground' the crab that holds the track (:func:`.engine.crab`), so the ground velocity lies
+    along the heading.
     """
-    e = air_direction(heading, config.flight_path_angle)
     w = (0.0, 0.0, 0.0) if wind is None else wind.mean_velocity(altitude)
+    if engine.check_track(aircraft_track) == 'ground':
+        a = engine.crab(config, w[0], w[1], heading, altitude)
+        return (a[0] + w[0], a[1] + w[1])
+    e = air_direction(heading, config.flight_path_angle)
     return (config.aircraft_speed * e[0] + w[0], config.aircraft_speed * e[1] + w[1])
 
 
@@ -258,7 +269,7 @@ class ReleasePlan:
 
 def compute_carp(config, wind=None, *, altitude, heading=0.0, target=(0.0, 0.0),
                  aircraft=None, ground_velocity_mps=None, cut_delay=0.0, atmosphere=None,
-                 dt=DEFAULT_DT, drop=None, still_air=None, cancelled=None):
+                 dt=DEFAULT_DT, drop=None, still_air=None, cancelled=None, aircraft_track='air'):
     """
     Return the :class:`ReleasePlan` that puts the cargo on ``target``.
 
@@ -275,6 +286,9 @@ def compute_carp(config, wind=None, *, altitude, heading=0.0, target=(0.0, 0.0),
         and delay (it is translation invariant); ``None``: :func:`simulate_drop`.
     :param still_air: likewise the drop in still air (the forward throw).
     :param cancelled: see :func:`simulate_drop`.
+    :param aircraft_track: the aircraft's run-in, as it flies (:func:`simulate_drop`,
+        :func:`ground_velocity`): 'ground' plans the release with the crabbed air velocity and
+        the track along the heading; 'air' (the default here) with the drifting one.
     :raises ValueError: for a bad input; :class:`SimulationError` from the drop.
     """
     for name, point in (('target', target), ('aircraft', aircraft)):
@@ -286,7 +300,7 @@ def compute_carp(config, wind=None, *, altitude, heading=0.0, target=(0.0, 0.0),
     if drop is None:
         drop = simulate_drop(config, planned, altitude=altitude, heading=heading,
                              cut_delay=cut_delay, atmosphere=atmosphere, dt=dt,
-                             cancelled=cancelled)
+                             cancelled=cancelled, aircraft_track=aircraft_track)
     if still_air is None:
         still_air = drop if planned is None or planned is CALM else simulate_drop(
             config, None, altitude=altitude, heading=heading, cut_delay=cut_delay,
@@ -296,7 +310,8 @@ def compute_carp(config, wind=None, *, altitude, heading=0.0, target=(0.0, 0.0),
     if aircraft is None:
         return ReleasePlan(point=point, target=target, drop=drop, still_air=still_air)
     if ground_velocity_mps is None:
-        ground_velocity_mps = ground_velocity(config, planned, altitude, heading)
+        ground_velocity_mps = ground_velocity(config, planned, altitude, heading,
+                                              aircraft_track)
     vx, vy = (float(v) for v in ground_velocity_mps)
     speed = math.hypot(vx, vy)
     aircraft = (float(aircraft[0]), float(aircraft[1]))

@@ -73,8 +73,7 @@ def crab(config, wind_east, wind_north, heading, altitude=None):
         raise ValueError(
             f"aircraft_track = 'ground' cannot be flown in the mean wind ({wind_east:.6g}, "
             f'{wind_north:.6g}) m/s{where}, heading {heading:.6g} rad: crosswind {cross:.6g} '
-            f'm/s, headwind {head:.6g} m/s; '
-            f'headwind {head:.6g} m/s; accepted |crosswind| < the horizontal airspeed '
+            f'm/s, headwind {head:.6g} m/s: accepted |crosswind| < the horizontal airspeed '
             f'{level:.6g} m/s and headwind < sqrt(airspeed^2 - crosswind^2) (or '
             "aircraft_track 'air')")
     along = math.sqrt(level * level - cross * cross)
@@ -86,6 +85,22 @@ def check_flyable(config, wind, heading, altitude, track):
     if check_track(track) == 'ground' and wind is not None:
         east, north, _ = wind.mean_velocity(altitude)
         crab(config, east, north, heading, altitude)
+
+
+def air_heading(config, wind, heading, altitude, track):
+    """
+    Return the ENU yaw of the aircraft's air velocity (its nose) at ``altitude``, rad.
+
+    ``heading`` itself for 'air', and for 'ground' without a crosswind in the mean wind there;
+    else the yaw of the crab (:func:`crab`), into the wind.
+    """
+    if check_track(track) == 'air' or wind is None:
+        return heading
+    east, north, _ = wind.mean_velocity(altitude)
+    if north * math.cos(heading) - east * math.sin(heading) == 0.0:
+        return heading
+    a = crab(config, east, north, heading, altitude)
+    return math.atan2(a[1], a[0])
 
 
 def default_divergence_speed(config):

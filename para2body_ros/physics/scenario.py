@@ -52,6 +52,11 @@ MAX_CUT_DELAY_S = 1.0e6
 MAX_TURBULENCE_SEED = 2**32 - 1
 """The largest seed of a gust history."""
 
+AIRCRAFT_TRACKS = ('ground', 'air')
+"""``aircraft_track`` values (:data:`.engine.AIRCRAFT_TRACKS`): hold the ground track along
+``heading`` by crabbing into the mean wind (as crews fly a run-in), or fly the airspeed along
+``heading`` and drift with the wind."""
+
 ATMOSPHERES = ('constant', 'isa')
 """``atmosphere`` values: the report's constant density, or the US Standard Atmosphere 1976."""
 
@@ -258,6 +263,9 @@ class Scenario:
     :ivar drop_zone: the :class:`DropZone`.
     :ivar cut_delays: the delay from release to each reefing cut, s, one per reefed stage
         (today one); ``None`` for a cut left to a command.
+    :ivar aircraft_track: the aircraft's run-in, one of :data:`AIRCRAFT_TRACKS` ('ground': its
+        ground track along ``heading``, crabbing into the mean wind; 'air': its airspeed
+        along ``heading``, drifting). The same in still air.
     """
 
     heading: float = default('heading')
@@ -268,6 +276,7 @@ class Scenario:
     atmosphere: str = 'constant'
     drop_zone: DropZone = DropZone()
     cut_delays: tuple = (default('reefing_cut_delay'),)
+    aircraft_track: str = 'ground'
 
     def __post_init__(self):
         """Check every value, one line naming the first bad one and the accepted range."""
@@ -283,6 +292,7 @@ class Scenario:
         if not isinstance(self.wind, WindSettings):
             raise InvalidConfigError('wind', self.wind, '', 'a WindSettings')
         _choice('atmosphere', self.atmosphere, ATMOSPHERES)
+        _choice('aircraft_track', self.aircraft_track, AIRCRAFT_TRACKS)
         if not isinstance(self.drop_zone, DropZone):
             raise InvalidConfigError('drop_zone', self.drop_zone, '', 'a DropZone')
         try:
@@ -354,7 +364,7 @@ class Scenario:
             atmosphere=flat['atmosphere'],
             drop_zone=DropZone(flat['drop_zone_latitude'], flat['drop_zone_longitude'],
                                flat['drop_zone_elevation']),
-            cut_delays=(delay,))
+            cut_delays=(delay,), aircraft_track=flat['aircraft_track'])
 
     def parameters(self):
         """Return the scene as ``sim_node`` parameter values ``{name: value}`` (SI)."""
@@ -373,6 +383,7 @@ class Scenario:
             'drop_zone_longitude': self.drop_zone.longitude,
             'drop_zone_elevation': self.drop_zone.elevation,
             'reefing_cut_delay': -1.0 if self.cut_delay is None else self.cut_delay,
+            'aircraft_track': self.aircraft_track,
         }
 
 

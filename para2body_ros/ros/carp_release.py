@@ -20,7 +20,7 @@ import sys
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PointStamped, PoseStamped, TwistStamped
 from para2body_ros import cli, limits
-from para2body_ros.physics import InvalidConfigError, Para2BodyError, scenario, table1
+from para2body_ros.physics import engine, InvalidConfigError, Para2BodyError, scenario, table1
 from para2body_ros.physics.carp import (
     compute_carp,
     DEFAULT_DT,
@@ -42,7 +42,7 @@ NODE_NAME = 'carp_release'
 
 NS = 1_000_000_000
 
-SHARED_NAMES = ('case', 'release_altitude_m', 'heading', 'target_x', 'target_y',
+SHARED_NAMES = ('case', 'release_altitude_m', 'heading', 'aircraft_track', 'target_x', 'target_y',
                 'drop_zone_latitude', 'drop_zone_longitude', 'drop_zone_elevation',
                 'wind_east', 'wind_north', 'wind_profile_file', 'wind_reference_height',
                 'wind_shear_exponent')
@@ -179,8 +179,7 @@ class CarpRelease(Node):
         for spec in parameters.PHYSICS_PARAMS:
             values[spec.name] = parameter_gate.declare_one(self, spec, defaults[spec.name])
         self._defaults = defaults
-        self._config_of(values)  # refuse a configuration the core refuses
-        self._wind_of(values)
+        self._check_track(self._config_of(values), values)  # refuse what the core refuses
         return values
 
     def _config_of(self, values):
@@ -201,6 +200,14 @@ class CarpRelease(Node):
             raise ParameterConfigError(f'wind_profile_file = {values["wind_profile_file"]!r}: '
                                        f'{error}') from None
 
+    def _check_track(self, config, values):
+        """Refuse (one line) a ground track the forecast's mean wind does not let it hold."""
+        try:
+            engine.check_flyable(config, self._wind_of(values), values['heading'],
+                                 values['release_altitude_m'], values['aircraft_track'])
+        except ValueError as error:
+            raise ParameterConfigError(str(error)) from None
+
     def _on_set(self, params):
         values = dict(self._values)
         for param in params:
@@ -213,8 +220,7 @@ class CarpRelease(Node):
                 return SetParametersResult(successful=False, reason=reason)
             values[param.name] = value
         try:
-            self._config_of(values)
-            self._wind_of(values)
+            self._check_track(self._config_of(values), values)
         except ParameterConfigError as error:
             return SetParametersResult(successful=False, reason=str(error))
         changed = any(values[name] != self._values[name] for name in values)
@@ -234,7 +240,8 @@ class CarpRelease(Node):
                 self._config_of(values), self._wind_of(values), altitude=altitude,
                 heading=values['heading'], target=(values['target_x'], values['target_y']),
                 cut_delay=values['reefing_cut_delay'], dt=values['planning_step_s'],
-                cancelled=self._stopping)  # SIGTERM: given up at once
+                cancelled=self._stopping,  # SIGTERM: given up at once
+                aircraft_track=values['aircraft_track'])
         except PlanningCancelledError:
             return
         except (Para2BodyError, ValueError) as error:
@@ -302,7 +309,8 @@ class CarpRelease(Node):
         plan = compute_carp(self._config_of(self._values), None, altitude=self.plan.drop.altitude,
                             heading=self.plan.drop.heading, target=self.plan.target,
                             aircraft=(x, y), ground_velocity_mps=(vx, vy),
-                            drop=self.plan.drop, still_air=self.plan.still_air)
+                            drop=self.plan.drop, still_air=self.plan.still_air,
+                            aircraft_track=self.plan.drop.aircraft_track)
         altitude = z + vz * plan.release_time if math.isfinite(plan.release_time) else z
         spec = SPECS['release_altitude_m']
         if not spec.low < altitude <= spec.high:

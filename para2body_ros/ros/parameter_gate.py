@@ -11,7 +11,8 @@ import array
 import contextlib
 import dataclasses
 
-from para2body_ros.physics import InvalidConfigError, Phase, Simulator, table1
+from para2body_ros.physics import engine, InvalidConfigError, Para2BodyError, Phase, Simulator, \
+    table1
 from para2body_ros.physics.landing_ellipse import DispersionFileError, read_summary
 from para2body_ros.physics.wind import WindFileError
 from para2body_ros.ros import parameters
@@ -28,6 +29,30 @@ def unrunnable(config, release_altitude_m):
         Simulator(config, released=False, initial_altitude=release_altitude_m)
     except (ArithmeticError, ValueError) as exc:
         return f'the physics core cannot run this configuration ({type(exc).__name__}: {exc})'
+    return None
+
+
+TRACK_NAMES = frozenset({'aircraft_track', 'heading', 'release_altitude_m'})
+"""The parameters besides the wind and the physics that decide whether the track can be held."""
+
+
+def untrackable(config, wind_values, heading, altitude, track):
+    """
+    Return why the aircraft cannot fly ``track`` at ``altitude`` (one line), or ``None``.
+
+    'ground' cannot be flown where the mean wind's crosswind is at least the horizontal
+    airspeed or its headwind leaves no ground speed (:func:`.engine.check_flyable`).
+    """
+    if track != 'ground':
+        return None
+    try:
+        wind = parameters.wind_of(wind_values)
+    except (InvalidConfigError, WindFileError):
+        return None  # refused as a wind, with its own reason
+    try:
+        engine.check_flyable(config, wind, heading, altitude, track)
+    except ValueError as exc:
+        return str(exc)
     return None
 
 
@@ -97,7 +122,9 @@ def declare(node):
     changes = {name: values[name] for name in parameters.PHYSICS_NAMES
                if values[name] != defaults[name]}
     config = parameters.config_with(base, changes)
-    reason = unrunnable(config, values['release_altitude_m'])
+    reason = unrunnable(config, values['release_altitude_m']) or untrackable(
+        config, {name: values[name] for name in parameters.WIND_NAMES}, values['heading'],
+        values['release_altitude_m'], values['aircraft_track'])
     if reason is not None:
         raise ParameterConfigError(reason)
     settings = parameters.Settings(**{name: values[name] for name in parameters.SETTINGS_NAMES})
@@ -342,7 +369,38 @@ class ParameterGate:
                                            reason=f'{shown} is refused: {exc}')
             except InvalidConfigError as exc:
                 return SetParametersResult(successful=False, reason=str(exc))
+        names = {param.name for param in params}
+        if names & (TRACK_NAMES | parameters.WIND_NAMES | parameters.PHYSICS_NAMES):
+            reason = self._track_refusal(params, altitude)
+            if reason is not None:
+                return SetParametersResult(successful=False, reason=reason)
         return SetParametersResult(successful=True)
+
+    def _track_refusal(self, params, altitude):
+        """
+        Return why the track could not be held with ``params`` set, or ``None``.
+
+        At the release altitude of the run a change of the drop starts; at the aircraft's
+        altitude now for a change of the wind alone (it applies to the run under way).
+        """
+        given = {param.name: param.value for param in params
+                 if param.name in parameters.SPECS}
+        values = {name: given.get(name, self._current(name))
+                  for name in TRACK_NAMES | parameters.WIND_NAMES}
+        physics = {name: value for name, value in {**self._pending, **given}.items()
+                   if name in parameters.PHYSICS_NAMES}
+        try:
+            config = parameters.config_with(self.config, physics)
+        except InvalidConfigError:
+            return None  # refused as physics, with its own reason
+        if not set(given) - parameters.WIND_NAMES:
+            simulator = self._node.simulator
+            try:
+                altitude = simulator.aircraft_state()[0][2]
+            except (AttributeError, Para2BodyError):
+                pass  # no aircraft, or one that already failed: the release altitude
+        return untrackable(config, {name: values[name] for name in parameters.WIND_NAMES},
+                           values['heading'], altitude, values['aircraft_track'])
 
     def _post_set(self, params):
         for param in params:

@@ -217,6 +217,10 @@ MAP_EXTENT_M = scenario.MAP_EXTENT_M
 
 SCENE_PARAMS = (
     _scene('heading', 'ENU yaw of the aircraft track (0 east, pi/2 north)', carried_only=True),
+    ParamSpec('aircraft_track', scenario.DEFAULT.aircraft_track, '',
+              "'ground': hold the ground track along heading, crabbing into the mean wind at "
+              "the aircraft's altitude; 'air': airspeed along heading, drifting with the wind",
+              carried_only=True, choices=scenario.AIRCRAFT_TRACKS),
     _scene('aircraft_start_x', 'map x (east) of the aircraft at the start of a run',
            carried_only=True),
     _scene('aircraft_start_y', 'map y (north) of the aircraft at the start of a run',

@@ -21,6 +21,7 @@ from para2body_ros.physics import (
     Phase,
     SimulationError,
 )
+from para2body_ros.physics import engine
 from para2body_ros.physics.atmosphere import StandardAtmosphere
 from para2body_ros.physics.spatial import SpatialSimulator
 from para2body_ros.physics.summary import RunTracker
@@ -133,7 +134,7 @@ class Runs:
             release_altitude=settings.release_altitude_m,
             aircraft_start=(settings.aircraft_start_x, settings.aircraft_start_y),
             target=(settings.target_x, settings.target_y), wind=node.wind,
-            atmosphere=atmosphere, released=False)
+            atmosphere=atmosphere, released=False, aircraft_track=settings.aircraft_track)
         self.tracker = RunTracker(len(node.config.stages))
         self._steps = 0
         self.failure = None
@@ -144,7 +145,11 @@ class Runs:
         self._phase = None
         origin = (settings.drop_zone_latitude, settings.drop_zone_longitude,
                   settings.drop_zone_elevation)
-        self.packer = cdr.StatePacker(node.config, settings.heading, origin)
+        # The aircraft's nose (and the carried bodies' trail) along its air velocity: into the
+        # wind by the crab angle on a ground track (at the start's mean wind).
+        nose = engine.air_heading(node.config, node.wind, settings.heading,
+                                  settings.release_altitude_m, settings.aircraft_track)
+        self.packer = cdr.StatePacker(node.config, nose, origin)
         self._scene.new_run(self.packer, (settings.target_x, settings.target_y))
         self.auto_at = self._next_auto_time()
 
@@ -216,7 +221,11 @@ class Runs:
         if self.number == 0:
             return  # (clock_mode follow, no /clock yet: the first run starts in it)
         wind = self._node.wind
-        self.sim.set_wind(wind)
+        try:
+            self.sim.set_wind(wind)
+        except ValueError as exc:  # a reloaded profile whose mean wind the track cannot hold
+            self._fail(exc)
+            return
         self.emit({'event': 'wind', 'run': self.number, 't': self.now_ns / NS,
                    'run_time': self.sim.t, 'phase': self.sim.phase.value,
                    'wind': repr(wind), 'changes': changes, 'reason': reason})
@@ -454,7 +463,7 @@ class Runs:
             y = sim.state.tolist()
             wind_c = sim.wind.velocity(y[2], t)
             aircraft = sim.aircraft_state()
-        except InvalidConfigError as exc:
+        except (InvalidConfigError, SimulationError) as exc:
             # The state left the atmosphere's table (-5 km to 86 km): the run has diverged.
             if self.failure is None:
                 self._fail(exc)
