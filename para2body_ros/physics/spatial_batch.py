@@ -159,7 +159,7 @@ def _models(name, value, n, attribute):
 
 def run(configs, dt, *, headings=0.0, release_altitudes=457.2, aircraft_starts=(0.0, 0.0),
         targets=(0.0, 0.0), winds=None, atmospheres=None, cut_delays=None,
-        t_end=DEFAULT_T_END, chunk_size=None, workers=1):
+        t_end=DEFAULT_T_END, chunk_size=None, workers=1, aircraft_tracks='air'):
     """
     Fly every configuration of ``configs`` from release to the ground with step ``dt``.
 
@@ -177,6 +177,10 @@ def run(configs, dt, *, headings=0.0, release_altitudes=457.2, aircraft_starts=(
         single-case core starts a released drop, a command at release (the report's cut) for
         a canopy whose first stage has no cutter, none for one whose cutters disreef it.
     :param t_end: give up on a case still in the air at this time, in s.
+    :param aircraft_tracks: the aircraft's run-in (:data:`.engine.AIRCRAFT_TRACKS`), one for
+        all or one per case: 'ground' releases with the air velocity that holds the track
+        along the heading in the mean wind at the release (a case whose mean wind it cannot
+        crab into fails, with that reason).
     :param chunk_size: run the cases in consecutive chunks of at most this many (memory);
         ``None``: the one chunk rule (:func:`.cluster.chunk_size`, at most
         :data:`.batch.WIDEST`). The results do not depend on it.
@@ -203,10 +207,17 @@ def run(configs, dt, *, headings=0.0, release_altitudes=457.2, aircraft_starts=(
          for d, c in zip(_per_case('cut_delays', cut_delays, n), configs)]))
     for _, heading, altitude, start, target, _, _ in cases:
         _check_scene(heading, altitude, start, target)
+    tracks = [aircraft_tracks] * n if isinstance(aircraft_tracks, str) else list(
+        aircraft_tracks)
+    if len(tracks) != n:
+        raise ValueError(f'aircraft_tracks has {len(tracks)} entries: accepted one, or one per '
+                         f'configuration ({n})')
+    for track in tracks:
+        engine.check_track(track)
     if not (chunk_size is None or isinstance(chunk_size, numbers.Integral) and chunk_size >= 1):
         raise ValueError(f'chunk_size = {chunk_size!r} is out of range: accepted an integer '
                          '>= 1 or None')
-    plan = Plan(cases, winds, dt, t_end, n_steps)
+    plan = Plan(cases, winds, dt, t_end, n_steps, tracks)
     with cluster.Runner(workers) as runner:
         parts = list(runner.chunks(run_chunk, plan, runner.bounds(n, WIDEST, chunk_size),
                                    'spatial_batch'))
@@ -244,6 +255,7 @@ class Plan:
     dt: float
     t_end: float
     n_steps: int
+    tracks: list = None
 
 
 def run_chunk(plan, lo, hi):
@@ -252,7 +264,8 @@ def run_chunk(plan, lo, hi):
     winds = (winds, np.arange(lo, hi)) if isinstance(winds, WindEnsemble) else winds[lo:hi]
     cases, dt, t_end, n_steps = plan.cases[lo:hi], plan.dt, plan.t_end, plan.n_steps
     rows, flown = [], []
-    for config, heading, altitude, start, _, atmosphere, _ in cases:
+    tracks = ['air'] * (hi - lo) if plan.tracks is None else plan.tracks[lo:hi]
+    for (config, heading, altitude, start, _, atmosphere, _), track in zip(cases, tracks):
         if atmosphere is not None and getattr(atmosphere, 'uniform', False):
             # One density everywhere: the configuration's constant density, as the core has it.
             config = dataclasses.replace(config, air_density=atmosphere.density(0.0))
@@ -260,7 +273,7 @@ def run_chunk(plan, lo, hi):
         flown.append(config)
         rows.append(engine.parameters(config, heading=heading,
                                       start=(start[0], start[1], altitude), ground_z=0.0,
-                                      atmosphere=atmosphere))
+                                      atmosphere=atmosphere, track=track))
     flights = engine.fly(np.array(rows), [c[-1] for c in cases], winds, dt, n_steps)
     status = flights.status
     failed = status == layout.STATUS_FAILED

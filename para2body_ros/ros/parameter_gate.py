@@ -11,8 +11,14 @@ import array
 import contextlib
 import dataclasses
 
-from para2body_ros.physics import engine, InvalidConfigError, Para2BodyError, Phase, Simulator, \
-    table1
+from para2body_ros.physics import (
+    engine,
+    InvalidConfigError,
+    Para2BodyError,
+    Phase,
+    Simulator,
+    table1,
+)
 from para2body_ros.physics.landing_ellipse import DispersionFileError, read_summary
 from para2body_ros.physics.wind import WindFileError
 from para2body_ros.ros import parameters

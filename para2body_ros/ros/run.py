@@ -16,12 +16,12 @@ import time
 
 from para2body_ros.physics import (
     CommandRejectedError,
+    engine,
     EventKind,
     InvalidConfigError,
     Phase,
     SimulationError,
 )
-from para2body_ros.physics import engine
 from para2body_ros.physics.atmosphere import StandardAtmosphere
 from para2body_ros.physics.spatial import SpatialSimulator
 from para2body_ros.physics.summary import RunTracker

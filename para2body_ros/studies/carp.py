@@ -51,8 +51,10 @@ def build_parser():
     options.add_release_altitude(aircraft, old='--altitude',
                                  text="the aircraft's altitude above the drop-zone ground at "
                                       "release, m (or the params file's release_altitude_m)")
-    options.add_heading(aircraft, text='ENU yaw of the air velocity, rad (0 east, pi/2 north; '
-                                       'default 0)')
+    options.add_heading(aircraft, text='ENU yaw of the track, rad (0 east, pi/2 north; '
+                                       'default 0): the ground track, or with --aircraft-track '
+                                       'air the air velocity')
+    options.add_aircraft_track(aircraft)
     aircraft.add_argument('--airspeed', metavar='M/S', type=cli.positive_float('m/s'),
                           default=None,
                           help="airspeed V_a, m/s (default the configuration's aircraft_speed)")
@@ -81,6 +83,7 @@ def build_parser():
 
 
 SCENE_KEYS = {'release_altitude_m': 'release_altitude', 'heading': 'heading',
+              'aircraft_track': 'aircraft_track',
               'reefing_cut_delay': 'reefing_cut_delay', 'wind_east': 'wind_east',
               'wind_north': 'wind_north', 'wind_profile_file': 'wind_profile',
               'wind_reference_height': 'wind_reference_height',
@@ -171,6 +174,7 @@ def plan_record(case, config, args, plan, plane):
     record = {
         'case': case,
         'release_altitude_m': drop.altitude, 'heading_rad': drop.heading,
+        'aircraft_track': drop.aircraft_track,
         'airspeed_mps': config.aircraft_speed, 'reefing_cut_delay_s': drop.cut_delay,
         'turbulence': args.turbulence, 'wind': 'mean', 'dt_s': drop.dt,
         'target_x_m': plan.target[0], 'target_y_m': plan.target[1],
@@ -208,7 +212,8 @@ def format_text(record):
     lines = [
         f"CARP: {case}, release at {r['release_altitude_m']:.1f} m, heading "
         f"{r['heading_rad']:.4f} rad ({heading_deg:.1f} deg), airspeed "
-        f"{r['airspeed_mps']:.2f} m/s, reefing cut {r['reefing_cut_delay_s']:g} s after release",
+        f"{r['airspeed_mps']:.2f} m/s ({r['aircraft_track']} track), reefing cut "
+        f"{r['reefing_cut_delay_s']:g} s after release",
         f"  target         x {r['target_x_m']:10.2f} m  y {r['target_y_m']:10.2f} m   "
         f"lat {r['target_latitude_deg']:.7f}  lon {r['target_longitude_deg']:.7f} deg",
         f"  release point  x {r['carp_x_m']:10.2f} m  y {r['carp_y_m']:10.2f} m   "
@@ -265,6 +270,7 @@ def scene_of(parser, args):
             heading=args.heading, release_altitude=args.release_altitude, target=target,
             wind=wind,
             drop_zone=zone, cut_delays=(args.reefing_cut_delay,),
+            aircraft_track=args.aircraft_track,
             aircraft_start=scenario.DEFAULT.aircraft_start if aircraft[0] is None else aircraft)
     except InvalidConfigError as error:
         parser.error(str(error))
@@ -300,7 +306,7 @@ def _main(argv):
         plan = compute_carp(config, wind, altitude=scene.release_altitude, heading=scene.heading,
                             target=scene.aimed_at, aircraft=aircraft,
                             cut_delay=scene.cut_delay, atmosphere=scene.atmosphere_model(),
-                            dt=args.dt)
+                            dt=args.dt, aircraft_track=scene.aircraft_track)
     except SimulationError as error:
         print(f'carp: error: the planning drop failed: {error.reason} at t = {error.t:.3f} s',
               file=sys.stderr)

@@ -201,7 +201,8 @@ def fly(config, flight, plan):
     target = plan.target if plan.target is not None else (0.0, 0.0)
     try:
         sim = SpatialSimulator(config, heading=heading, release_altitude=plan.release_altitude,
-                               target=target, wind=wind_of(flight, plan))
+                               target=target, wind=wind_of(flight, plan),
+                               aircraft_track=plan.scenario.aircraft_track)
     except (Para2BodyError, ValueError) as error:
         return DropResult('failed', str(error), t_end)
     release = next(e for e in sim.events if e.kind is EventKind.RELEASE).sample
@@ -338,7 +339,8 @@ def _fly_group(jobs, winds, plan, t_end):
     def run(until):
         return spatial_batch.run(configs, plan.dt, headings=headings,
                                  release_altitudes=plan.release_altitude, targets=target,
-                                 winds=winds, t_end=until)
+                                 winds=winds, t_end=until,
+                                 aircraft_tracks=plan.scenario.aircraft_track)
     full = run(t_end)
     k_state = _state_step(plan)
     probe = run(k_state * plan.dt) if 0 < k_state * plan.dt <= t_end else None

@@ -20,7 +20,13 @@ import argparse
 
 from .. import cli
 from ..physics import table1
-from ..physics.scenario import DEFAULT, DEFAULT_RELEASE_ALTITUDE_M, MAP_EXTENT_M, QUANTITIES
+from ..physics.scenario import (
+    AIRCRAFT_TRACKS,
+    DEFAULT,
+    DEFAULT_RELEASE_ALTITUDE_M,
+    MAP_EXTENT_M,
+    QUANTITIES,
+)
 from ..physics.wind import TURBULENCE_LEVELS
 
 
@@ -193,6 +199,20 @@ def add_heading(container, *, default=None,
     """Add ``--heading RAD`` (dest ``heading``), typed by the scene's range."""
     container.add_argument('--heading', metavar='RAD', default=default,
                            type=quantity_type('heading'), help=text)
+
+
+def add_aircraft_track(container, *, defaults=False):
+    """
+    Add ``--aircraft-track {ground,air}`` (dest ``aircraft_track``), the scene's run-in.
+
+    :param defaults: give it the scene's default (else ``None``: the tool fills it in).
+    """
+    track = DEFAULT.aircraft_track
+    container.add_argument(
+        '--aircraft-track', choices=AIRCRAFT_TRACKS, default=track if defaults else None,
+        help="'ground': the aircraft holds its ground track along --heading, crabbing into the "
+             "mean wind at its altitude (the cargo leaves with that air velocity); 'air': its "
+             f'airspeed along --heading, drifting with the wind (default {track})')
 
 
 def add_wind(container, *, defaults=False, turbulence_help=None):

@@ -95,6 +95,7 @@ def build_parser():
                              'default 0)')
     options.add_target(ground, old_relative=True,
                        note=' (the release point is the map origin; adds miss_distance_m)')
+    options.add_aircraft_track(ground, defaults=True)
     return parser
 
 
@@ -476,7 +477,8 @@ def _main_ground(parser, args, cases, files):
     points = _grid(parser, bases, scan_list)
     scene = scenario.Scenario(release_altitude=args.release_altitude, target=target,
                               wind=scenario.WindSettings(profile_file=args.wind_profile or '',
-                                                         turbulence=args.turbulence))
+                                                         turbulence=args.turbulence),
+                              aircraft_track=args.aircraft_track)
     plan = drops.DropPlan(dt=args.dt, scenario=scene, t_end=args.t_end, state_time=STATE_TIME)
     bounds = [plan.t_end if plan.t_end is not None
               else drops.fall_bound(p.config, plan.release_altitude) for p in points]

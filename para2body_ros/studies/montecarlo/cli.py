@@ -49,6 +49,7 @@ def build_parser():
     options.add_wind(parser, defaults=True, turbulence_help='Dryden turbulence; each drop '
                      'enters the gust history at its own time (default none)')
     options.add_heading(parser, default=DEFAULT_SCENARIO.heading)
+    options.add_aircraft_track(parser, defaults=True)
     parser.add_argument('--turbulence-seed', type=options.quantity_type('turbulence_seed'),
                         default=DEFAULT_SCENARIO.wind.turbulence_seed, metavar='SEED',
                         help='seed of the shared gust history (default 0)')
@@ -114,7 +115,7 @@ def _plan(parser, args):
             wind=WindSettings(args.wind_east, args.wind_north, args.wind_reference_height,
                               args.wind_shear_exponent, profile_file=args.wind_profile or '',
                               turbulence=args.turbulence, turbulence_seed=args.turbulence_seed),
-            drop_zone=zone)
+            drop_zone=zone, aircraft_track=args.aircraft_track)
     except InvalidConfigError as error:
         parser.error(str(error))
     t_end = args.t_end

@@ -18,6 +18,7 @@ from .. import cluster
 from .. import dispersions as disp
 from .. import scans as scanning
 from ...physics import InvalidConfigError
+from ...physics.engine import crab
 from ...physics.reefing import MAX_STAGES, ReefingStage
 from ...physics.spatial import air_direction
 from ...physics.units import FT, LBF
@@ -105,6 +106,7 @@ def fly(items, lo=0):
     flying, headings, altitudes, starts = [], [], [], []
     # Every drop's wind in one ensemble (a member's numbers do not depend on the others).
     everyone = _ensemble(first, inputs, turbulence)
+    track = first.scenario.aircraft_track
     for k, x in enumerate(inputs):
         config = configs[k]
         if config is None:
@@ -120,11 +122,17 @@ def fly(items, lo=0):
                                f'{disp.RELEASE_DELAY} = {delay:g} s is out of range: accepted '
                                '(0, inf) m')
             continue
+        air = (config.aircraft_speed * direction[0], config.aircraft_speed * direction[1])
+        if track == 'ground':  # its drawn wind's mean: the crab that holds the track
+            try:
+                air = crab(config, wind[0], wind[1], heading, first.release_altitude)
+            except ValueError as error:
+                chunk.errors[k] = str(error)
+                continue
         flying.append(k)
         headings.append(heading)
         altitudes.append(altitude)
-        starts.append(tuple(delay * (config.aircraft_speed * direction[a] + wind[a])
-                            for a in (0, 1)))
+        starts.append(tuple(delay * (air[a] + wind[a]) for a in (0, 1)))
     if flying:
         ensemble = (everyone if len(flying) == len(inputs)
                     else _ensemble(first, [inputs[k] for k in flying], turbulence))
@@ -133,7 +141,7 @@ def fly(items, lo=0):
                                    release_altitudes=altitudes, aircraft_starts=starts,
                                    targets=target, winds=ensemble, t_end=first.t_end,
                                    cut_delays=[inputs[k].get(disp.CUT_DELAY)
-                                               for k in flying])
+                                               for k in flying], aircraft_tracks=track)
         chunk.fill(flying, [configs[k] for k in flying], result)
     chunk.configs = configs
     return chunk
