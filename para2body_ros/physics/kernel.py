@@ -1417,13 +1417,19 @@ def aircraft_path(P, kinds, starts, values, hints, t_start, y, n0, n1, grid_step
 
     The grid is t_start + n grid_step (so the path does not depend on who asks when). Then,
     when ``t_end`` is not the grid point reached, a part step to it (``y`` keeps the grid
-    state). :returns: (position at ``t_end``, ground velocity there).
+    state). :returns: (position at ``t_end``, ground velocity there). A grid step whose
+    position is not finite (a ground track it cannot hold, NaN) stops there: (the last finite
+    position, NaN), ``y`` at it.
     """
     W = np.empty((5, 3))
     none = (0.0, 0.0, 0.0)
+    y1 = np.empty(3)
     for n in range(n0, n1):
         rk_gill(SYSTEM_AIRCRAFT, P, kinds, starts, values, hints, y, t_start + n * grid_step,
-                grid_step, none, none, none, W, y)
+                grid_step, none, none, none, W, y1)
+        if not math.isfinite(y1[0] + y1[1] + y1[2]):
+            return y.copy(), np.full(3, math.nan)
+        y[:] = y1
     t_grid = t_start + n1 * grid_step
     position = y.copy()
     if t_end != t_grid:

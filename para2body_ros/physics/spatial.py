@@ -174,7 +174,8 @@ class Aircraft:
                                               path['y'], path['n'], n, self.step, t)
         path['n'] = n
         position, rate = tuple(position.tolist()), tuple(rate.tolist())
-        if self.track == 'ground':
+        if self.track == 'ground' and not all(math.isfinite(v) for v in rate):
+            path['y'], path['n'] = np.array(start), 0  # (stopped short of n)
             self._check_track(rate, t, position)
         return position, rate
 
