@@ -87,9 +87,12 @@ class _Listener:
         rclpy.try_shutdown(context=self.context)
 
 
-def _fly(tmp_path, true_wind_params, forecast_params, start, sim_extra=None):
+def _fly(tmp_path, true_wind_params, forecast_params, start, sim_extra=None, track='air'):
     """
     Run sim_node (true wind) and carp_release (forecast) until the cargo lands.
+
+    Both fly (and plan for) ``aircraft_track`` ``track``: 'air' for the tests of the drifting
+    aircraft (the model's original flight, whose start is computed from its drift).
 
     Both run in NAMESPACE, so that no other graph's commands reach them.
 
@@ -98,7 +101,7 @@ def _fly(tmp_path, true_wind_params, forecast_params, start, sim_extra=None):
         message and its log.
     """
     shared = {'release_altitude_m': ALTITUDE, 'heading': HEADING, 'target_x': TARGET[0],
-              'target_y': TARGET[1]}
+              'target_y': TARGET[1], 'aircraft_track': track}
     sim_params = dict(shared, **true_wind_params, auto_release_time=-1.0,
                       real_time_factor=RTF, aircraft_start_x=start[0],
                       aircraft_start_y=start[1], start_paused=True, exit_on_landing=True,
@@ -233,3 +236,26 @@ def test_a_wrong_forecast_misses_by_what_the_core_predicts(tmp_path):
     landing = (analysis['landing_x_m'], analysis['landing_y_m'])
     assert analysis['miss_distance_m'] == pytest.approx(predicted_miss, abs=1.0), analysis
     assert math.dist(landing, predicted) < 1.0, (landing, predicted)
+
+
+def test_a_ground_track_through_the_carp_lands_on_the_target_in_a_crosswind(tmp_path):
+    # Both nodes at their default aircraft_track (ground): the aircraft crabs into an 8 m/s
+    # crosswind and holds its track along the heading, so the run-in is simply laid through the
+    # CARP (a start 400 m before it along the heading; no drift, crab or ground speed computed
+    # by hand), and carp_release plans the CARP for the crabbed release.
+    wind = {'wind_east': 2.0, 'wind_north': 8.0}
+    model = build_wind(2.0, 8.0)
+    plan = compute_carp(table1.case(1), model, altitude=ALTITUDE, heading=HEADING,
+                        target=TARGET, aircraft_track='ground')
+    start = (plan.point[0] - 400.0 * math.cos(HEADING), plan.point[1] - 400.0 * math.sin(HEADING))
+    analysis, events, carp, log = _fly(tmp_path, wind, wind, start, track='ground')
+    _check_release(analysis, events, log)
+    assert (carp.point.x, carp.point.y) == pytest.approx(plan.point, abs=1e-6)
+    (armed,) = [e for e in events if e['event'] == 'armed']
+    assert armed['cross_track_m'] == pytest.approx(0.0, abs=0.01), armed
+    assert analysis['miss_distance_m'] < 2.0, (analysis, events)
+    print(f"ground track in a crosswind: miss {analysis['miss_distance_m']:.3f} m")
+    # The same start flown 'air' drifts 8 m/s north for the ~6 s run-in: ~50 m off the track.
+    drifting = compute_carp(table1.case(1), model, altitude=ALTITUDE, heading=HEADING,
+                            target=TARGET, aircraft=start, aircraft_track='air')
+    assert abs(drifting.cross_track) > 40.0
