@@ -72,7 +72,6 @@ class Drop:
     :ivar cut_delay: release to reefing cut, s.
     :ivar landing_velocity: ground-relative cargo velocity at contact (east, north, up), m/s.
     :ivar dt: the step flown, s.
-    :ivar aircraft_track: the aircraft's run-in it was released from ('air' or 'ground').
     """
 
     offset: tuple
@@ -82,7 +81,6 @@ class Drop:
     cut_delay: float
     landing_velocity: tuple
     dt: float
-    aircraft_track: str = 'air'
 
     @property
     def landing_speed(self):
@@ -191,7 +189,7 @@ def simulate_drop(config, wind=None, *, altitude, heading=0.0, cut_delay=0.0, at
     return Drop(
         offset=tuple(touchdown.point), time_of_fall=touchdown.time_of_fall,
         altitude=float(altitude), heading=float(heading), cut_delay=float(cut_delay),
-        landing_velocity=touchdown.velocity, dt=float(dt), aircraft_track=aircraft_track)
+        landing_velocity=touchdown.velocity, dt=float(dt))
 
 
 def ground_velocity(config, wind, altitude, heading, aircraft_track='air'):

@@ -310,7 +310,7 @@ class CarpRelease(Node):
                             heading=self.plan.drop.heading, target=self.plan.target,
                             aircraft=(x, y), ground_velocity_mps=(vx, vy),
                             drop=self.plan.drop, still_air=self.plan.still_air,
-                            aircraft_track=self.plan.drop.aircraft_track)
+                            aircraft_track=self._values['aircraft_track'])
         altitude = z + vz * plan.release_time if math.isfinite(plan.release_time) else z
         spec = SPECS['release_altitude_m']
         if not spec.low < altitude <= spec.high:

@@ -174,7 +174,7 @@ def plan_record(case, config, args, plan, plane):
     record = {
         'case': case,
         'release_altitude_m': drop.altitude, 'heading_rad': drop.heading,
-        'aircraft_track': drop.aircraft_track,
+        'aircraft_track': args.aircraft_track,
         'airspeed_mps': config.aircraft_speed, 'reefing_cut_delay_s': drop.cut_delay,
         'turbulence': args.turbulence, 'wind': 'mean', 'dt_s': drop.dt,
         'target_x_m': plan.target[0], 'target_y_m': plan.target[1],

@@ -288,7 +288,9 @@ def to_ground_golden():
         flight.update(heading=0.4 * k, wind_east=-3.0 + k, wind_north=2.0 - 0.5 * k,
                       wind_shear_exponent=(0.0, 0.14, 0.3)[k % 3], turbulence_seed=k % 2)
         flights.append(flight)
-    scene = Scenario(release_altitude=457.2, target=(30.0, 10.0)).with_wind(turbulence='light')
+    # aircraft_track 'air': 78c5ff8's aircraft, which drifts (the scene's default is 'ground').
+    scene = Scenario(release_altitude=457.2, target=(30.0, 10.0),
+                     aircraft_track='air').with_wind(turbulence='light')
     plan = drops.DropPlan(dt=1e-2, scenario=scene)
     jobs = [(table1.case((1, 26, 44)[k % 3]), f) for k, f in enumerate(flights)]
     return {
@@ -320,7 +322,7 @@ def montecarlo_plan(n, turbulence):
              'wind_speed_scale=normal:10%', 'release_delay_s=normal:0.5')
     config = table1.case(1)
     scene = Scenario(release_altitude=457.2, target=(50.0, 20.0),
-                     wind=WindSettings(turbulence=turbulence))
+                     wind=WindSettings(turbulence=turbulence), aircraft_track='air')
     plan = mc.Plan(config=config, dispersions=tuple(disp.parse(t, len(rows)) for t in texts),
                    n=n, seed=1, dt=1e-2, t_end=mc.drops.fall_bound(config, 457.2),
                    scenario=scene, profile_rows=rows)
