@@ -28,13 +28,19 @@ def _one_line_error(result, code=2):
     return lines[0]
 
 
-def test_json_is_the_library_plan(run_exe):
+@pytest.mark.parametrize('track', [None, 'ground', 'air'])
+def test_json_is_the_library_plan(run_exe, track):
+    # The command's default run-in is 'ground' (the scene's); the library's is 'air'.
+    chosen = () if track is None else ('--aircraft-track', track)
     record = _json(run_exe, '--cases', '26', '--release-altitude', '400', '--heading', '0.7',
                    '--wind-east', '-4', '--wind-north', '3', '--target-x', '1200',
                    '--target-y', '-300', '--aircraft-x', '-1500', '--aircraft-y', '-900',
-                   '--reefing-cut-delay', '1.5')
+                   '--reefing-cut-delay', '1.5', *chosen)
+    track = track or 'ground'
+    assert record['aircraft_track'] == track
     plan = compute_carp(table1.case(26), build_wind(-4.0, 3.0), altitude=400.0, heading=0.7,
-                        target=(1200.0, -300.0), aircraft=(-1500.0, -900.0), cut_delay=1.5)
+                        target=(1200.0, -300.0), aircraft=(-1500.0, -900.0), cut_delay=1.5,
+                        aircraft_track=track)
     assert (record['carp_x_m'], record['carp_y_m']) == pytest.approx(plan.point, abs=1e-9)
     assert (record['forward_throw_east_m'], record['forward_throw_north_m']) == pytest.approx(
         plan.forward_throw, abs=1e-9)
@@ -92,7 +98,8 @@ def test_profile_file_params_file_and_fields(run_main, tmp_path):
     record = _json(run_main, '--params-file', str(params), '--set', 'l=90',
                    '--wind-profile', str(profile), '--heading', '-1.2')
     config = table1.case(26, filling_time=5.0, line_length=90 * 0.3048)
-    plan = compute_carp(config, ProfileWind.from_file(profile), altitude=457.2, heading=-1.2)
+    plan = compute_carp(config, ProfileWind.from_file(profile), altitude=457.2, heading=-1.2,
+                        aircraft_track='ground')  # the command's default
     assert (record['carp_x_m'], record['carp_y_m']) == pytest.approx(plan.point, abs=1e-9)
     assert record['case'] == 26
     # Turbulence is planned in the mean: the same CARP.
@@ -129,6 +136,11 @@ def test_airspeed_changes_the_forward_throw(run_main):
     (['--wind-profile', 'missing.csv'], '--wind-profile: wind profile missing.csv'),
     (['--reefing-cut-delay', '-1'], "--reefing-cut-delay: '-1' is out of range"),
     (['--dt', '0'], "--dt: '0' is out of range: accepted (0, 1] s"),
+    (['--aircraft-track', 'crab'],
+     "--aircraft-track: invalid choice: 'crab' (choose from 'ground', 'air')"),
+    (['--wind-north', '70'], "aircraft_track = 'ground' cannot be flown in the mean wind (0, 70) "
+                             'm/s at 457.2 m, heading 0 rad: crosswind 70 m/s, headwind 0 m/s: '
+                             'accepted |crosswind| < the horizontal airspeed 67.056 m/s'),
 ])
 def test_bad_input_is_one_line(run_main, args, words):
     line = _one_line_error(run_main(['carp', *args], timeout=TIMEOUT_S))  # (in-process)
@@ -160,9 +172,17 @@ def test_the_params_file_of_the_nodes_gives_the_scene(run_main, tmp_path):
                       '    drop_zone_latitude: 51.5\n    auto_release_time: -1.0\n')
     record = _json(run_main, '--params-file', str(params))
     plan = compute_carp(table1.case(7), build_wind(-3.5, 2.0), altitude=320.0, heading=1.2,
-                        target=(150.0, 75.0), cut_delay=1.5)
+                        target=(150.0, 75.0), cut_delay=1.5, aircraft_track='ground')
     assert (record['carp_x_m'], record['carp_y_m']) == pytest.approx(plan.point, abs=1e-9)
     assert record['release_altitude_m'] == 320.0 and record['reefing_cut_delay_s'] == 1.5
+    # The nodes' aircraft_track too.
+    params.write_text(params.read_text() + '    aircraft_track: air\n')
+    drifting = _json(run_main, '--params-file', str(params))
+    assert drifting['aircraft_track'] == 'air'
+    plan_air = compute_carp(table1.case(7), build_wind(-3.5, 2.0), altitude=320.0, heading=1.2,
+                            target=(150.0, 75.0), cut_delay=1.5)
+    assert (drifting['carp_x_m'], drifting['carp_y_m']) == pytest.approx(plan_air.point,
+                                                                         abs=1e-9)
     lat, _, _ = LocalTangentPlane((51.5, 0.0, 0.0)).geodetic(*plan.point)
     assert record['carp_latitude_deg'] == pytest.approx(lat, abs=1e-12)
     # An option on the command line wins over the file.

@@ -48,8 +48,10 @@ def _one_line_error(result, code=2):
 @pytest.fixture(scope='module')
 def crosswind(tmp_path_factory):
     out = tmp_path_factory.mktemp('crosswind') / 'drops.jsonl'
+    # --aircraft-track air: the drifting aircraft, whose release is the still-air one carried
+    # by the wind (Galilean invariance below); test_physics_track checks the crabbing one.
     result = _sweep('--cases', '1', '--to-ground', '--release-altitude', str(ALTITUDE_M),
-                    '--scan', 'wind_north=-5:5:5', '--json', str(out))
+                    '--scan', 'wind_north=-5:5:5', '--aircraft-track', 'air', '--json', str(out))
     return result, _rows(result, out)
 
 
@@ -351,3 +353,18 @@ def test_fuzzed_drop_inputs_end_in_a_result_or_one_line(tmp_path):
         else:
             assert 'landed' in result.stdout, (args, result.stdout)
     assert outcomes == {0, 2}  # the generator makes both good and bad inputs
+
+
+def test_the_aircraft_track_changes_only_windy_drops(tmp_path):
+    # Still air: the two run-ins are one flight (the same JSON); in a crosswind the crabbing
+    # aircraft (the default) releases the cargo along its nose, into the wind: less drift.
+    def rows(track, name):
+        out = tmp_path / f'{name}.jsonl'
+        return _rows(_sweep('--cases', '1', '--to-ground', '--release-altitude', '200',
+                            '--dt', '0.01', '--scan', 'wind_north=0,8', *track, '--json',
+                            str(out)), out)
+    default, ground, air = rows((), 'default'), rows(('--aircraft-track', 'ground'), 'g'), rows(
+        ('--aircraft-track', 'air'), 'a')
+    assert default == ground
+    assert ground[0] == air[0]
+    assert ground[1]['landing_north_m'] < air[1]['landing_north_m'] - 1.0
