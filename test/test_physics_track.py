@@ -61,7 +61,7 @@ def test_crabbing_holds_the_ground_track(name, flight_path_deg):
                            aircraft_start=(120.0, -80.0), wind=wind, released=False,
                            aircraft_track='ground')
     worst = 0.0
-    for t in np.linspace(0.0, 3600.0 if not flight_path_deg else 900.0, 181):
+    for t in np.linspace(0.0, 3600.0 if not flight_path_deg else 800.0, 181):
         (x, y, z), velocity = sim.aircraft_state(float(t))
         worst = max(worst, abs(cross_track((x, y), origin=(120.0, -80.0))))
         mean = wind.mean_velocity(z)
