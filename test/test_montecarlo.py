@@ -147,9 +147,11 @@ def test_chunks_workers_and_dask_give_bit_identical_drops(profile, dask_cluster)
     assert np.std(east) > 1.0
 
 
-def test_the_batch_flies_each_drop_as_the_single_case_core_does(profile):
-    from para2body_ros.physics import SpatialSimulator
+@pytest.mark.parametrize('track', ['ground', 'air'])
+def test_the_batch_flies_each_drop_as_the_single_case_core_does(profile, track):
+    from para2body_ros.physics import engine, SpatialSimulator
     plan = _plan(profile, n=3)
+    plan = dataclasses.replace(plan, scenario=plan.scenario.replace(aircraft_track=track))
     chunk = mc.run_chunk(plan, 0, 3)
     gusts = mc._turbulence(plan)
     for k in range(3):
@@ -158,9 +160,16 @@ def test_the_batch_flies_each_drop_as_the_single_case_core_does(profile):
         member = mc._ensemble(plan, [inputs], gusts).member(0)
         delay = inputs['release_delay_s']
         wind = member.mean_velocity(plan.release_altitude)
-        start = (delay * (config.aircraft_speed + wind[0]), delay * wind[1])
+        # Released late (or early): the aircraft flew its ground velocity for the delay, along
+        # the heading (east) on a ground track, drifting with the mean wind on an air one.
+        air = (engine.crab(config, wind[0], wind[1], 0.0) if track == 'ground'
+               else (config.aircraft_speed, 0.0))
+        start = (delay * (air[0] + wind[0]), delay * (air[1] + wind[1]))
+        if track == 'ground':
+            assert start[1] == pytest.approx(0.0, abs=1e-12)
         sim = SpatialSimulator(config, release_altitude=plan.release_altitude,
-                               aircraft_start=start, wind=member, released=False)
+                               aircraft_start=start, wind=member, released=False,
+                               aircraft_track=track)
         sim.release()
         for _ in range(round(inputs['reefing_cut_delay_s'] / plan.dt)):
             sim.step(plan.dt)
@@ -453,6 +462,8 @@ def test_a_worker_killed_mid_run_changes_nothing(tmp_path, profile, dask_cluster
     (['--n', '0'], "--n: '0' is out of range"),
     (['--n', '-5'], "--n: '-5' is out of range"),
     (['--geojson', '/no/such/folder/a.geojson'], "no writable folder '/no/such/folder'"),
+    (['--aircraft-track', 'drift'],
+     "--aircraft-track: invalid choice: 'drift' (choose from 'ground', 'air')"),
 ])
 def test_bad_input_is_one_line_exit_2_nothing_written(run_main, tmp_path, args, message):
     result = _cli(run_main, '--n', '3', *args, '--json', tmp_path / 'a.jsonl', '--csv',
@@ -552,3 +563,24 @@ def test_the_default_chunks_are_wide_and_two_per_worker():
     assert mc.default_chunk_size(600, 1) == 600
     assert mc.default_chunk_size(9_000, 1) == mc.WIDEST_CHUNK
     assert mc.default_chunk_size(3, 4) == 1
+
+
+def test_a_drawn_wind_the_track_cannot_crab_into_fails_that_drop_alone():
+    # wind_north drawn uniform in [0, 100] m/s: the drops above the horizontal airspeed (67 m/s)
+    # fail with the crab's one-line reason, the others land; 'air' flies them all (drifting).
+    dispersions = (disp.parse('wind_north=uniform:0:100'),)
+    for track in ('ground', 'air'):
+        plan = mc.Plan(config=table1.case(1), dispersions=dispersions, n=12, seed=5, dt=0.05,
+                       t_end=200.0, scenario=Scenario(release_altitude=150.0,
+                                                      aircraft_track=track))
+        mc.check(plan)
+        chunk = mc.run_chunk(plan, 0, plan.n)
+        north = [x['wind_north'] for x in chunk.inputs]
+        for k, wind in enumerate(north):
+            error = chunk.errors[k]
+            if track == 'ground' and wind >= table1.case(1).aircraft_speed:
+                assert error is not None and "aircraft_track = 'ground' cannot be flown" in error
+                assert '\n' not in error and 'crosswind' in error
+            else:
+                assert error is None and chunk.status[k] == 0, (track, wind, error)
+        assert any(w >= 67.056 for w in north) and any(w < 67.056 for w in north)
