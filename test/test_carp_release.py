@@ -76,8 +76,9 @@ def test_plans_the_library_carp_and_replans_on_a_change(node):
     carp = make(case=26, release_altitude_m=350.0, heading=0.5, wind_east=3.0, target_x=120.0,
                 target_y=-40.0, reefing_cut_delay=1.0)
     assert carp.get_parameter('use_sim_time').value is True
+    # carp_release plans for its aircraft_track, ground by default (as sim_node flies it).
     expected = compute_carp(table1.case(26), build_wind(3.0, 0.0), altitude=350.0, heading=0.5,
-                            target=(120.0, -40.0), cut_delay=1.0)
+                            target=(120.0, -40.0), cut_delay=1.0, aircraft_track='ground')
     assert carp.plan.point == pytest.approx(expected.point, abs=1e-9)
     assert carp.state == 'planned'
     seen = []
@@ -94,7 +95,22 @@ def test_plans_the_library_carp_and_replans_on_a_change(node):
     result = carp.set_parameters([Parameter('wind_north', value=-2.0)])[0]
     assert result.successful, result.reason
     expected = compute_carp(table1.case(26), build_wind(3.0, -2.0), altitude=350.0,
+                            heading=0.5, target=(120.0, -40.0), cut_delay=1.0,
+                            aircraft_track='ground')
+    assert carp.plan.point == pytest.approx(expected.point, abs=1e-9)
+    drifting = compute_carp(table1.case(26), build_wind(3.0, -2.0), altitude=350.0,
                             heading=0.5, target=(120.0, -40.0), cut_delay=1.0)
+    assert carp.set_parameters([Parameter('aircraft_track', value='air')])[0].successful
+    assert carp.plan.point == pytest.approx(drifting.point, abs=1e-9)
+    assert carp.set_parameters([Parameter('aircraft_track', value='ground')])[0].successful
+    assert carp.plan.point == pytest.approx(expected.point, abs=1e-9)
+    # A crosswind the ground track cannot be held in, or an unknown track: one line, no change.
+    for name, value, words in (('wind_north', -90.0, "aircraft_track = 'ground' cannot be "
+                                                     'flown in the mean wind (3, -90) m/s'),
+                               ('aircraft_track', 'crab', "one of 'ground', 'air'")):
+        result = carp.set_parameters([Parameter(name, value=value)])[0]
+        assert not result.successful and words in result.reason, result.reason
+        assert '\n' not in result.reason
     assert carp.plan.point == pytest.approx(expected.point, abs=1e-9)
     # A refused value leaves the plan as it was.
     result = carp.set_parameters([Parameter('heading', value=9.0)])[0]

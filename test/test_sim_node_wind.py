@@ -50,9 +50,10 @@ def drop(node, seen):
     return ground
 
 
-def spatial_drop(wind=None):
+def spatial_drop(wind=None, track='air'):
     """Run the spatial model alone, released and cut at t = 0, stepped by DT to the ground."""
-    sim = SpatialSimulator(table1.case(1), release_altitude=ALTITUDE, wind=wind, released=False)
+    sim = SpatialSimulator(table1.case(1), release_altitude=ALTITUDE, wind=wind, released=False,
+                           aircraft_track=track)
     sim.release()
     sim.reefing_cut()
     while sim.landing is None:
@@ -61,9 +62,11 @@ def spatial_drop(wind=None):
 
 
 def test_a_crosswind_drop_lands_downwind_by_wind_times_time_of_fall(make_node):
+    # aircraft_track air: the drifting aircraft, whose drop is the still-air one carried by the
+    # wind (Galilean invariance below); the next test flies the node's default, ground.
     still_node, still_seen = make_node()
     still = drop(still_node, still_seen)
-    node, seen = make_node(wind_north=5.0)
+    node, seen = make_node(wind_north=5.0, aircraft_track='air')
     ground = drop(node, seen)
     # The node's landing is the spatial model's, to 1e-9.
     core = spatial_drop(ConstantWind(0.0, 5.0)).touchdown
@@ -87,6 +90,33 @@ def test_a_crosswind_drop_lands_downwind_by_wind_times_time_of_fall(make_node):
     values = {kv.key: kv.value for kv in diagnostics.status[0].values}
     assert float(values['miss_distance_m']) == pytest.approx(ground['miss_distance_m'],
                                                              rel=1e-5)  # printed with %g
+
+
+def test_the_default_ground_track_is_the_core_crabbing_into_the_wind(make_node):
+    # The node's default aircraft_track (ground): its landing is the spatial model's crabbing
+    # drop to 1e-9; the aircraft stays on its track (y = 0), its nose turned into the wind.
+    node, seen = make_node(wind_north=5.0)
+    assert node.settings.aircraft_track == 'ground'
+    landed = drop(node, seen)
+    core = spatial_drop(ConstantWind(0.0, 5.0), 'ground').touchdown
+    for key, expected in (('landing_x_m', core.point[0]), ('landing_y_m', core.point[1]),
+                          ('time_of_fall_s', core.time_of_fall)):
+        assert landed[key] == pytest.approx(expected, rel=1e-9, abs=1e-9), key
+    drifting = spatial_drop(ConstantWind(0.0, 5.0)).touchdown
+    assert landed['landing_y_m'] < drifting.point[1] - 5.0  # released along the nose
+    poses = seen.of('aircraft/pose')
+    assert poses and all(p.pose.position.y == pytest.approx(0.0, abs=1e-9) for p in poses)
+    q = poses[-1].pose.orientation
+    yaw = 2.0 * math.atan2(q.z, q.w)
+    assert yaw == pytest.approx(-math.asin(5.0 / table1.case(1).aircraft_speed), abs=1e-12)
+    # A crosswind it cannot crab into is refused in one line; the run keeps its wind.
+    result = node.set_parameters([Parameter('wind_north', value=80.0)])[0]
+    assert not result.successful
+    assert "aircraft_track = 'ground' cannot be flown" in result.reason, result.reason
+    assert 'crosswind 80 m/s' in result.reason and '\n' not in result.reason
+    assert node.get_parameter('wind_north').value == 5.0
+    result = node.set_parameters([Parameter('aircraft_track', value='sideways')])[0]
+    assert not result.successful and "one of 'ground', 'air'" in result.reason, result.reason
 
 
 def test_the_target_is_latched_and_gives_the_miss_distance(make_node):
@@ -308,3 +338,15 @@ def test_the_path_packer_packs_what_the_path_serialises_to():
         poses.append(conversions.spatial_pose(time_ns, position, quaternion))
         packer.append(time_ns, position, quaternion)
         assert len(packer) == min(k + 1, 5)
+
+
+def test_a_crosswind_the_ground_track_cannot_hold_is_refused_at_start_up(make_node):
+    from para2body_ros.ros.parameters import ParameterConfigError
+    with pytest.raises(ParameterConfigError) as error:
+        make_node(wind_north=-70.0, heading=0.0)
+    message = str(error.value)
+    assert "aircraft_track = 'ground' cannot be flown in the mean wind (0, -70) m/s" in message
+    assert 'accepted |crosswind| < the horizontal airspeed 67.056 m/s' in message
+    assert '\n' not in message
+    node, _ = make_node(wind_north=-70.0, aircraft_track='air')  # it drifts
+    assert node.settings.aircraft_track == 'air'
