@@ -7,6 +7,7 @@
   ros__parameters:
     case: 1
     release_altitude_m: 457.2
+    aircraft_track: ground    # hold the ground track along heading, crabbing (air: drift)
     auto_release_time: 1.0
     reefing_cut_delay: 0.0
     step_size_s: 0.001

@@ -264,7 +264,7 @@ def test_the_config_record_has_the_drop_zone_and_wind_keys(make_node):
                 'drop_zone_elevation': '0.0', 'wind_east': '0.0', 'wind_north': '4.0',
                 'wind_profile_file': '', 'wind_reference_height': '10.0',
                 'wind_shear_exponent': '0.0', 'turbulence': 'light', 'turbulence_seed': '0',
-                'atmosphere': 'isa'}
+                'atmosphere': 'isa', 'aircraft_track': 'ground'}
     assert {key: record[key] for key in expected} == expected
     # The isa atmosphere: the density at the cargo falls with altitude.
     assert node.simulator.density_at(1000.0) == pytest.approx(1.1117, abs=1e-4)

@@ -25,7 +25,7 @@ TIMING_KEYS = ('real_time_factor', 'publish_rate_hz', 'clock_rate_hz', 'path_int
 SCENE_KEYS = ('heading', 'target_x', 'target_y', 'aircraft_start_x', 'aircraft_start_y',
               'drop_zone_latitude', 'drop_zone_longitude', 'drop_zone_elevation', 'wind_east',
               'wind_north', 'wind_profile_file', 'wind_reference_height', 'wind_shear_exponent',
-              'turbulence', 'turbulence_seed', 'atmosphere')
+              'turbulence', 'turbulence_seed', 'atmosphere', 'aircraft_track')
 """The drop's place and air in the configuration record (the wind as at the run's start)."""
 
 
