@@ -57,6 +57,10 @@ AIRCRAFT_TRACKS = ('ground', 'air')
 ``heading`` by crabbing into the mean wind (as crews fly a run-in), or fly the airspeed along
 ``heading`` and drift with the wind."""
 
+TRACK_TEXT = ("'ground': hold the ground track along heading, crabbing into the mean wind at "
+              "the aircraft's altitude; 'air': airspeed along heading, drifting with the wind")
+"""What ``aircraft_track`` means, in the nodes' parameter tables."""
+
 ATMOSPHERES = ('constant', 'isa')
 """``atmosphere`` values: the report's constant density, or the US Standard Atmosphere 1976."""
 

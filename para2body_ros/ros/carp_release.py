@@ -20,7 +20,7 @@ import sys
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PointStamped, PoseStamped, TwistStamped
 from para2body_ros import cli, limits
-from para2body_ros.physics import engine, InvalidConfigError, Para2BodyError, scenario, table1
+from para2body_ros.physics import InvalidConfigError, Para2BodyError, scenario, table1
 from para2body_ros.physics.carp import (
     compute_carp,
     DEFAULT_DT,
@@ -179,7 +179,8 @@ class CarpRelease(Node):
         for spec in parameters.PHYSICS_PARAMS:
             values[spec.name] = parameter_gate.declare_one(self, spec, defaults[spec.name])
         self._defaults = defaults
-        self._check_track(self._config_of(values), values)  # refuse what the core refuses
+        # Refuse what the core refuses: the configuration, the wind, a track it cannot hold.
+        parameter_gate.refuse_untrackable(self._config_of(values), self._wind_of(values), values)
         return values
 
     def _config_of(self, values):
@@ -200,14 +201,6 @@ class CarpRelease(Node):
             raise ParameterConfigError(f'wind_profile_file = {values["wind_profile_file"]!r}: '
                                        f'{error}') from None
 
-    def _check_track(self, config, values):
-        """Refuse (one line) a ground track the forecast's mean wind does not let it hold."""
-        try:
-            engine.check_flyable(config, self._wind_of(values), values['heading'],
-                                 values['release_altitude_m'], values['aircraft_track'])
-        except ValueError as error:
-            raise ParameterConfigError(str(error)) from None
-
     def _on_set(self, params):
         values = dict(self._values)
         for param in params:
@@ -220,7 +213,8 @@ class CarpRelease(Node):
                 return SetParametersResult(successful=False, reason=reason)
             values[param.name] = value
         try:
-            self._check_track(self._config_of(values), values)
+            parameter_gate.refuse_untrackable(self._config_of(values), self._wind_of(values),
+                                              values)
         except ParameterConfigError as error:
             return SetParametersResult(successful=False, reason=str(error))
         changed = any(values[name] != self._values[name] for name in values)
@@ -309,8 +303,7 @@ class CarpRelease(Node):
         plan = compute_carp(self._config_of(self._values), None, altitude=self.plan.drop.altitude,
                             heading=self.plan.drop.heading, target=self.plan.target,
                             aircraft=(x, y), ground_velocity_mps=(vx, vy),
-                            drop=self.plan.drop, still_air=self.plan.still_air,
-                            aircraft_track=self._values['aircraft_track'])
+                            drop=self.plan.drop, still_air=self.plan.still_air)
         altitude = z + vz * plan.release_time if math.isfinite(plan.release_time) else z
         spec = SPECS['release_altitude_m']
         if not spec.low < altitude <= spec.high:

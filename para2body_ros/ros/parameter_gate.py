@@ -62,6 +62,15 @@ def untrackable(config, wind_values, heading, altitude, track):
     return None
 
 
+def refuse_untrackable(config, wind, values):
+    """Raise ParameterConfigError (one line) if ``values``' ground track cannot be held."""
+    try:
+        engine.check_flyable(config, wind, values['heading'], values['release_altitude_m'],
+                             values['aircraft_track'])
+    except ValueError as exc:
+        raise ParameterConfigError(str(exc)) from None
+
+
 def parameter(spec, value):
     """Return an rclpy ``Parameter`` of ``spec`` holding ``value`` (a double array typed)."""
     if spec.is_array:

@@ -13,10 +13,9 @@ Three kinds of parameters:
 
 ``release_altitude_m``, ``step_size_s`` and the physics parameters describe a drop: they may
 change only while the cargo is ``carried``, and a change starts a new run with the new
-configuration. Ranges are
-given to rclpy as ``FloatingPointRange``/``IntegerRange`` with step 0 (closed; rclpy cannot
-express an open end) and checked exactly, open ends and cross-field rules included, by
-:func:`check` and :func:`config_with`.
+configuration. Ranges are given to rclpy as ``FloatingPointRange``/``IntegerRange`` with step
+0 (closed; rclpy cannot express an open end) and checked exactly, open ends and cross-field
+rules included, by :func:`check` and :func:`config_with`.
 """
 
 import dataclasses
@@ -217,9 +216,7 @@ MAP_EXTENT_M = scenario.MAP_EXTENT_M
 
 SCENE_PARAMS = (
     _scene('heading', 'ENU yaw of the aircraft track (0 east, pi/2 north)', carried_only=True),
-    ParamSpec('aircraft_track', scenario.DEFAULT.aircraft_track, '',
-              "'ground': hold the ground track along heading, crabbing into the mean wind at "
-              "the aircraft's altitude; 'air': airspeed along heading, drifting with the wind",
+    ParamSpec('aircraft_track', scenario.DEFAULT.aircraft_track, '', scenario.TRACK_TEXT,
               carried_only=True, choices=scenario.AIRCRAFT_TRACKS),
     _scene('aircraft_start_x', 'map x (east) of the aircraft at the start of a run',
            carried_only=True),
