@@ -174,8 +174,9 @@ class AircraftPeer:
 def _plan():
     config = table1.case(1)
     wind = build_wind(*WIND)
-    plan = compute_carp(config, wind, altitude=ALTITUDE, target=TARGET)
-    return plan, ground_velocity(config, wind, ALTITUDE, 0.0)
+    # carp_release's default aircraft_track: the CARP and the aircraft's track it flies.
+    plan = compute_carp(config, wind, altitude=ALTITUDE, target=TARGET, aircraft_track='ground')
+    return plan, ground_velocity(config, wind, ALTITUDE, 0.0, 'ground')
 
 
 @pytest.fixture
