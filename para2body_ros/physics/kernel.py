@@ -781,8 +781,9 @@ def derivatives(system, P, kinds, starts, values, hints, y, t, c, out):
     """
     Write dy/dt of ``system`` at (``t``, ``y``) into ``out``; ``c``: the canopy of a drop.
 
-    An aircraft's ground velocity is its air velocity (V_a along the flight path of ``P``) plus
-    the wind at its altitude. (:func:`rk_gill` writes the same inline.)
+    An aircraft's ground velocity is :func:`aircraft_velocity` ('air': V_a along the flight path
+    of ``P`` plus the wind at its altitude; 'ground': crabbing into the mean wind there).
+    (:func:`rk_gill` calls the same.)
     """
     if system == SYSTEM_AIRCRAFT:
         aircraft_velocity(P, kinds, starts, values, hints, y[2], t, out)

@@ -50,7 +50,9 @@ class Aircraft:
     """
     The aircraft: airspeed V_a along ``air_direction(heading, Phi_0)``, carried by the wind.
 
-    Its ground velocity is that air velocity plus the wind at its altitude, so its path is
+    Its ground velocity is that air velocity plus the wind at its altitude ('air'; with
+    ``track`` 'ground' the air velocity crabs into the mean wind there so that the ground
+    velocity lies along the heading: :func:`.kernel.aircraft_velocity`), so its path is
     integrated (RK-Gill, :func:`.kernel.aircraft_path`) on its own grid of
     :data:`AIRCRAFT_STEP` from the start, whatever steps the run takes: :meth:`state` at a
     time is the same however often it was asked before. Where the ground velocity cannot
