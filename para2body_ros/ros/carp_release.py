@@ -42,7 +42,7 @@ NODE_NAME = 'carp_release'
 
 NS = 1_000_000_000
 
-SHARED_NAMES = ('case', 'release_altitude_m', 'heading', 'target_x', 'target_y',
+SHARED_NAMES = ('case', 'release_altitude_m', 'heading', 'aircraft_track', 'target_x', 'target_y',
                 'drop_zone_latitude', 'drop_zone_longitude', 'drop_zone_elevation',
                 'wind_east', 'wind_north', 'wind_profile_file', 'wind_reference_height',
                 'wind_shear_exponent')
@@ -179,8 +179,8 @@ class CarpRelease(Node):
         for spec in parameters.PHYSICS_PARAMS:
             values[spec.name] = parameter_gate.declare_one(self, spec, defaults[spec.name])
         self._defaults = defaults
-        self._config_of(values)  # refuse a configuration the core refuses
-        self._wind_of(values)
+        # Refuse what the core refuses: the configuration, the wind, a track it cannot hold.
+        parameter_gate.refuse_untrackable(self._config_of(values), self._wind_of(values), values)
         return values
 
     def _config_of(self, values):
@@ -213,8 +213,8 @@ class CarpRelease(Node):
                 return SetParametersResult(successful=False, reason=reason)
             values[param.name] = value
         try:
-            self._config_of(values)
-            self._wind_of(values)
+            parameter_gate.refuse_untrackable(self._config_of(values), self._wind_of(values),
+                                              values)
         except ParameterConfigError as error:
             return SetParametersResult(successful=False, reason=str(error))
         changed = any(values[name] != self._values[name] for name in values)
@@ -234,7 +234,8 @@ class CarpRelease(Node):
                 self._config_of(values), self._wind_of(values), altitude=altitude,
                 heading=values['heading'], target=(values['target_x'], values['target_y']),
                 cut_delay=values['reefing_cut_delay'], dt=values['planning_step_s'],
-                cancelled=self._stopping)  # SIGTERM: given up at once
+                cancelled=self._stopping,  # SIGTERM: given up at once
+                aircraft_track=values['aircraft_track'])
         except PlanningCancelledError:
             return
         except (Para2BodyError, ValueError) as error:
