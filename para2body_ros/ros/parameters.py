@@ -7,9 +7,8 @@ Three kinds of parameters:
 * **run** parameters (:data:`RUN_PARAMS`): ``case`` (read-only: the Table I case the physics
   starts from) and ``release_altitude_m``;
 * **physics** parameters: one per field of :class:`~para2body_ros.physics.AirdropConfig`,
-  with the same name, SI unit and range (built from :data:`~para2body_ros.physics.FIELDS`, so
-  the ranges live in one place), plus ``momentum_form``. Their defaults are the values of the
-  Table I case ``case``.
+  its name, SI unit and range (from :data:`~para2body_ros.physics.FIELDS`), plus
+  ``momentum_form``; defaults from the Table I case ``case``.
 
 ``release_altitude_m``, ``step_size_s`` and the physics parameters describe a drop: they may
 change only while the cargo is ``carried``, and a change starts a new run with the new
@@ -152,8 +151,7 @@ def _scene(name, description, **flags):
     """
     Return the spec of the scene quantity ``name``: its default, unit and range are the scene's.
 
-    :data:`~para2body_ros.physics.scenario.QUANTITIES` holds each once; the node adds its own
-    description (the parameter table's words) and flags (``carried_only``, ...).
+    (:data:`~para2body_ros.physics.scenario.QUANTITIES`); the node adds its words and flags.
     """
     quantity = scenario.QUANTITIES[name]
     return ParamSpec(name, quantity.default, quantity.unit, description, quantity.low,

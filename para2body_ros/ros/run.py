@@ -34,11 +34,10 @@ from rclpy.serialization import serialize_message
 from std_msgs.msg import Empty, String
 
 COMMANDS = ('release', 'reefing_cut')
+"""The command topics (``std_msgs/Empty``) and Trigger services of the same names."""
 
 MAX_BATCH = 64
-"""The most steps :meth:`Run.advance` hands the kernel in one call (a deadline is checked
-between calls: 64 steps are well under a millisecond)."""
-"""The command topics (``std_msgs/Empty``) and Trigger services of the same names."""
+"""Most steps :meth:`Runs.advance` hands the kernel per call (well under 1 ms of wall time)."""
 
 PATH_MAX_POSES = 10_000
 """Longest ``cargo/path``; older poses are dropped."""
@@ -53,12 +52,10 @@ _EMPTY_CDR = serialize_message(Empty())
 
 def landing_fields(touchdown):
     """
-    Return the landing's figures of a :class:`~para2body_ros.physics.spatial.Touchdown`.
+    Return the :data:`LANDING_KEYS` of a :class:`~para2body_ros.physics.spatial.Touchdown`.
 
-    ``landing_x_m``, ``landing_y_m`` (map), ``landing_velocity_east_mps``,
-    ``landing_velocity_north_mps``, ``landing_velocity_up_mps`` (ground-relative),
-    ``time_of_fall_s`` (release to contact) and ``miss_distance_m`` to (target_x, target_y);
-    all ``None`` before the landing.
+    Map x, y; the ground-relative velocity; release to contact; the miss to (target_x,
+    target_y); all ``None`` before the landing.
     """
     if touchdown is None:
         return dict.fromkeys(LANDING_KEYS)
@@ -81,9 +78,8 @@ class Runs:
     (:class:`~.diagnostics.Diagnostics`) before the first run starts.
 
     Attributes: ``number``, the run's number (0 while a follower waits for ``/clock``);
-    ``sim``, its simulator; ``tracker``, its
-    :class:`~para2body_ros.physics.summary.RunTracker`; ``packer``, its
-    :class:`~.cdr.StatePacker`; ``failure``, the exception that ended it, or ``None``;
+    ``sim``, ``tracker`` (:class:`~para2body_ros.physics.summary.RunTracker`), ``packer``
+    (:class:`~.cdr.StatePacker`); ``failure``, the exception that ended it, or ``None``;
     ``finished``, whether the node is done (``exit_on_landing``); ``stop_batch``, set to end
     the current batch of steps (a pause, a landing, a failure, a stop request).
     """
@@ -152,8 +148,7 @@ class Runs:
         self._phase = None
         origin = (settings.drop_zone_latitude, settings.drop_zone_longitude,
                   settings.drop_zone_elevation)
-        # The aircraft's nose (and the carried bodies' trail) along its air velocity: into the
-        # wind by the crab angle on a ground track (at the start's mean wind).
+        # The aircraft's nose along its air velocity: crabbed into the start's mean wind.
         nose = engine.air_heading(node.config, node.wind, settings.heading,
                                   settings.release_altitude_m, settings.aircraft_track)
         self.packer = cdr.StatePacker(node.config, nose, origin)
@@ -275,10 +270,8 @@ class Runs:
         publish, automatic command, step with events or :data:`MAX_BATCH` steps; each step's
         ``/clock`` and tension are then taken in order, as one step at a time would.
         """
-        sim, dt, record = self.sim, self.dt, self._record
-        half_dt = 0.5 * dt
-        publish_every = self._publish_every
-        monotonic_ns = time.monotonic_ns
+        sim, dt, record, publish_every = self.sim, self.dt, self._record, self._publish_every
+        half_dt, monotonic_ns = 0.5 * dt, time.monotonic_ns
         self.stop_batch = False
         done = 0
         while done < count:
@@ -293,8 +286,7 @@ class Runs:
                 times = sim.advance(dt, batch, record)
             except (SimulationError, ArithmeticError, InvalidConfigError) as exc:
                 # InvalidConfigError: the air left the atmosphere's table (a diverging state).
-                # The steps before the failed one count, as one step at a time.
-                good = getattr(exc, 'steps_done', 0)
+                good = getattr(exc, 'steps_done', 0)  # the steps before the failed one count
                 done += good
                 self._take_steps(n, sim.step_times(good), (), record)
                 self._fail(exc)
@@ -309,9 +301,8 @@ class Runs:
 
     def _take_steps(self, n, times, events, record):
         """Take a batch's steps after step ``n`` (ends ``times``; ``events`` of the last)."""
-        sim, tracker = self.sim, self.tracker
+        sim, tracker, publish_clock = self.sim, self.tracker, self._out.publish_clock
         clock_every, publish_every = self._clock_every, self._publish_every
-        publish_clock = self._out.publish_clock
         steps = len(times)
         self._steps = n + steps
         tensions = sim.tensions(record, steps)
@@ -336,9 +327,8 @@ class Runs:
     def _next_auto_time(self):
         """Return the run time at which an automatic command is next due (``inf``: none)."""
         sim, settings = self.sim, self._node.settings
-        if sim.cut_time is not None or sim.landing is not None:
-            return float('inf')
-        if sim.release_time is not None and not self._automatic_cut():
+        if sim.cut_time is not None or sim.landing is not None or (
+                sim.release_time is not None and not self._automatic_cut()):
             return float('inf')
         if sim.release_time is None:
             at = settings.auto_release_time
