@@ -30,7 +30,8 @@ def _one_step_at_a_time(profile, release_s):
     config = dataclasses.replace(table1.case(1),
                                  reefing_stages=reefing.from_named_arrays(ARRAYS))
     sim = SpatialSimulator(config, release_altitude=ALTITUDE_M, target=(0.0, 0.0),
-                           wind=ProfileWind.from_file(profile), released=False)
+                           wind=ProfileWind.from_file(profile), released=False,
+                           aircraft_track='ground')  # the node's default
     tracker = RunTracker(len(config.stages))
     steps = 0
     while sim.landing is None:

@@ -17,7 +17,7 @@ from para2body_ros.physics.wind import hints_for, WindData
 N = layout.STATE_SIZE
 
 
-@numba.njit(cache=True)
+@numba.njit
 def _step(P, kinds, starts, values, hints, y, t, h, c1, c2, c4):
     W = np.empty((layout.WORK_ROWS, N))
     out = np.empty(N)
@@ -26,7 +26,7 @@ def _step(P, kinds, starts, values, hints, y, t, h, c1, c2, c4):
     return out
 
 
-@numba.njit(cache=True)
+@numba.njit
 def _rates(P, kinds, starts, values, hints, y, t, c):
     out = np.empty(N)
     kernel.rates(P, kinds, starts, values, hints, y, t, c[0], c[1], c[2], out)
@@ -81,7 +81,7 @@ def map_to_planar(y):
     return Simulator._from_kernel(np.asarray(y)).tolist()
 
 
-@numba.njit(cache=True)
+@numba.njit
 def _wind(P, kinds, starts, values, hints, z, t):
     out = np.empty((z.size, 3))
     for i in range(z.size):
@@ -98,7 +98,7 @@ def wind_velocities(model, altitudes, times, until=600.0):
                  np.asarray(times, dtype=float))
 
 
-@numba.njit(cache=True)
+@numba.njit
 def standard_states(z):
     """Return the compiled kernel's (T, p, rho) of the standard atmosphere at each ``z`` MSL."""
     out = np.empty((z.size, 3))
@@ -107,7 +107,7 @@ def standard_states(z):
     return out
 
 
-@numba.njit(cache=True)
+@numba.njit
 def canopy_state(since, closed, P):
     """Return the compiled kernel's canopy (area, rate, m_ia, m_p, dm_p/dt, drag area)."""
     return kernel.canopy_values(P, since, closed, P[kernel.P_RHO])
