@@ -46,18 +46,19 @@ def default_divergence_speed(config):
 
 
 def parameters(config, *, heading=0.0, start=(0.0, 0.0, 0.0), ground_z=-math.inf,
-               atmosphere=None, divergence_speed=None):
+               atmosphere=None, divergence_speed=None, start_t=0.0):
     """
     Return the kernel's parameter row of one drop (:data:`.state.PARAMETERS`), float64.
 
     :param config: an :class:`~.config.AirdropConfig` (its density is the reference one).
     :param heading: the ENU yaw of the aircraft's air velocity, rad.
-    :param start: the aircraft's (x, y, z) in ``map`` when a drop is released at t = 0.
+    :param start: the aircraft's (x, y, z) in ``map`` when a drop is released (:func:`fly`).
     :param ground_z: the ground plane's z (-inf: no ground).
     :param atmosphere: ``None`` (the configuration's density) or a standard atmosphere
         (``kernel_kind`` and ``elevation_m``).
     :param divergence_speed: the speed that fails a step, m/s (default
         :func:`default_divergence_speed`).
+    :param start_t: when :func:`fly` releases the drop, s (0; a bundle's exit in a stick).
     """
     c = config
     limit = divergence_speed or default_divergence_speed(c)
@@ -81,7 +82,7 @@ def parameters(config, *, heading=0.0, start=(0.0, 0.0, 0.0), ground_z=-math.inf
         'aircraft_speed': c.aircraft_speed,
         'release_speed_air': c.aircraft_speed - c.release_speed,
         'direction_x': e[0], 'direction_y': e[1], 'direction_z': e[2],
-        'start_x': start[0], 'start_y': start[1], 'start_z': start[2],
+        'start_x': start[0], 'start_y': start[1], 'start_z': start[2], 'start_t': start_t,
         'atmosphere': float(getattr(atmosphere, 'kernel_kind', layout.ATMOSPHERE_CONSTANT)),
         'elevation': getattr(atmosphere, 'elevation_m', 0.0),
     }
@@ -327,7 +328,10 @@ class Flights:
 def fly(rows, cut_steps, winds, dt, n_steps, *, stop_on_equilibrium=False, t_min=None,
         probe_step=-1):
     """
-    Fly M drops from release at t = 0 to their ends (:func:`.kernel.fly`); return their figures.
+    Fly M drops from release to their ends (:func:`.kernel.fly`); return their figures.
+
+    Each drop is released at its row's ``start_t`` (0 unless it is a later bundle of a stick,
+    :mod:`.stick`), and its times (events, ``t_final``) are sim times from there on.
 
     :param rows: the drops' :func:`parameters`, shape (M, PARAMETER_SIZE).
     :param cut_steps: each drop's reefing cut, in whole steps after release, shape (M,).
@@ -339,7 +343,8 @@ def fly(rows, cut_steps, winds, dt, n_steps, *, stop_on_equilibrium=False, t_min
     """
     rows = np.array(rows, dtype=float, ndmin=2)
     m = rows.shape[0]
-    kinds, starts, values = wind_data(winds, rows, 0.0 + n_steps * dt)
+    latest = float(rows[:, _P['start_t']].max()) if m else 0.0
+    kinds, starts, values = wind_data(winds, rows, latest + n_steps * dt)
     out = np.empty((m, layout.RESULT_SIZE))
     counts = np.empty((m, layout.COUNTS_SIZE), dtype=np.int64)
     states = np.empty((m, layout.STATES_SIZE, N))

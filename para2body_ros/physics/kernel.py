@@ -79,6 +79,7 @@ P_VEQ, P_BAND, P_TAN_BAND, P_LIMIT2, P_GROUND = (_P[k] for k in (
 P_COS_H, P_SIN_H, P_AIRSPEED, P_SPEED, P_EX, P_EY, P_EZ, P_X0, P_Y0, P_Z0 = (_P[k] for k in (
     'cos_heading', 'sin_heading', 'aircraft_speed', 'release_speed_air', 'direction_x',
     'direction_y', 'direction_z', 'start_x', 'start_y', 'start_z'))
+P_T0 = _P['start_t']
 P_ATMOSPHERE, P_ELEVATION, P_WIND_FIRST, P_WIND_COUNT = (_P[k] for k in (
     'atmosphere', 'elevation', 'wind_first', 'wind_count'))
 P_WINDY = _P['windy']
@@ -1194,7 +1195,10 @@ def cut_drop(P, R, kinds, starts, values, hints, t):
 def fly(Ps, cut_steps, kinds, starts, values, dt, n_steps, stop_on_equilibrium, t_min,
         probe_step, out, counts, states):
     """
-    Fly M drops, each released at t = 0 from its start and cut ``cut_steps`` steps later.
+    Fly M drops, each released at its ``start_t`` from its start, cut ``cut_steps`` later.
+
+    ``start_t`` is 0, or a bundle's exit time in a stick: drop i's step n runs from
+    start_t + n dt (``0.0 + n dt`` for a drop released at 0, as before stick offsets).
 
     ``cut_steps[i]`` is the step at whose start drop i gets a ``reefing_cut`` command (-1:
     none; its stages' cutters still fire). The release's sample counts in the stage the
@@ -1222,28 +1226,29 @@ def fly(Ps, cut_steps, kinds, starts, values, dt, n_steps, stop_on_equilibrium, 
         c[:] = 0
         st = states[d]
         st[:, :] = math.nan
-        release(P, R, kinds, starts, values, hints, 0.0, P[P_X0], P[P_Y0], P[P_Z0])
+        t_r = P[P_T0]
+        release(P, R, kinds, starts, values, hints, t_r, P[P_X0], P[P_Y0], P[P_Z0])
         if cut_steps[d] == 0:  # a command at release: before the release's figures
-            command_cut(P, R, kinds, starts, values, hints, 0.0)
+            command_cut(P, R, kinds, starts, values, hints, t_r)
         y = R[R_Y:R_Y + N]
         st[S_INITIAL, :] = y
         band = P[P_BAND]
         peak = tension(P, y)
-        peak_t = 0.0
+        peak_t = t_r
         o[O_T0] = peak
         o[O_STAGE_PEAK + int(R[R_STAGE])] = peak
-        o[O_STAGE_PEAK_T + int(R[R_STAGE])] = 0.0
+        o[O_STAGE_PEAK_T + int(R[R_STAGE])] = t_r
         theta_max = theta(P, y)
         passed_far = theta_max > _HALF_PI + band
         oscillating = False
         if probe_step == 0:
             st[S_PROBE, :] = y
-            o[O_PROBE_T] = 0.0
+            o[O_PROBE_T] = t_r
         status = STATUS_T_END
         steps = 0
         for n in range(n_steps):
-            t0 = 0.0 + n * dt
-            t1 = 0.0 + (n + 1) * dt
+            t0 = t_r + n * dt
+            t1 = t_r + (n + 1) * dt
             if n == cut_steps[d] and n > 0:
                 command_cut(P, R, kinds, starts, values, hints, t0)
             seeking = R[R_EQ] == 0.0
@@ -1298,7 +1303,7 @@ def fly(Ps, cut_steps, kinds, starts, values, dt, n_steps, stop_on_equilibrium, 
         c[C_STEPS] = steps
         c[C_PASSED_FAR] = passed_far
         c[C_OSCILLATING] = oscillating
-        o[O_T_FINAL] = 0.0 + steps * dt
+        o[O_T_FINAL] = t_r + steps * dt
         o[O_PEAK] = peak
         o[O_PEAK_T] = peak_t
         o[O_THETA_MAX] = theta_max

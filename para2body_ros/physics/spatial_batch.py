@@ -64,6 +64,9 @@ class SpatialBatchResult(Outcomes):
     stage_peak_tension: np.ndarray = None
     stage_peak_tension_time: np.ndarray = None
     disreef_time: np.ndarray = None
+    release_times: np.ndarray = None
+    """Each case's release time, s (0; a later bundle's exit in a stick, :mod:`.stick`): its
+    times (``landing_time``, ``t_eq``, peaks, disreefs) are sim times from the green light."""
 
     @property
     def landing_point(self):
@@ -83,8 +86,10 @@ class SpatialBatchResult(Outcomes):
 
     @property
     def time_of_fall(self):
-        """Release (t = 0) to ground contact, s."""
-        return self.landing_time
+        """Release to ground contact, s."""
+        if self.release_times is None:
+            return self.landing_time
+        return self.landing_time - self.release_times
 
     @property
     def miss_distance(self):
@@ -99,8 +104,10 @@ class SpatialBatchResult(Outcomes):
 
     @property
     def equilibrium_time(self):
-        """Release (t = 0) to equilibrium, s (NaN: not reached)."""
-        return self.t_eq
+        """Release to equilibrium, s (NaN: not reached)."""
+        if self.release_times is None:
+            return self.t_eq
+        return self.t_eq - self.release_times
 
     def touchdown(self, i):
         """Return case ``i``'s :class:`~.spatial.Touchdown`, or ``None`` if it did not land."""
@@ -110,7 +117,8 @@ class SpatialBatchResult(Outcomes):
         velocity = tuple(float(v) for v in self.landing_velocity[:, i])
         target = tuple(float(v) for v in self.targets[:, i])
         t = float(self.landing_time[i])
-        return Touchdown(t=t, time_of_fall=t, point=point, velocity=velocity,
+        fall = t if self.release_times is None else t - float(self.release_times[i])
+        return Touchdown(t=t, time_of_fall=fall, point=point, velocity=velocity,
                          speed=math.hypot(*velocity), target=target,
                          miss_distance=math.dist(point, target))
 
@@ -121,7 +129,7 @@ class SpatialBatchResult(Outcomes):
         arrays = {}
         for name in ('headings', 'status', 'landing_time', 't_eq', 't_final', 'steps',
                      'peak_tension', 'peak_tension_time', 'theta_max', 'initial_tension',
-                     'release_altitudes'):
+                     'release_altitudes', 'release_times'):
             arrays[name] = np.concatenate([getattr(p, name) for p in parts])
         for name in ('targets', 'landing_state', 'state_eq', 'state_final',
                      'stage_peak_tension', 'stage_peak_tension_time', 'disreef_time'):
@@ -159,7 +167,7 @@ def _models(name, value, n, attribute):
 
 def run(configs, dt, *, headings=0.0, release_altitudes=457.2, aircraft_starts=(0.0, 0.0),
         targets=(0.0, 0.0), winds=None, atmospheres=None, cut_delays=None,
-        t_end=DEFAULT_T_END, chunk_size=None, workers=1):
+        t_end=DEFAULT_T_END, chunk_size=None, workers=1, release_times=0.0):
     """
     Fly every configuration of ``configs`` from release to the ground with step ``dt``.
 
@@ -176,7 +184,11 @@ def run(configs, dt, *, headings=0.0, release_altitudes=457.2, aircraft_starts=(
         reefed canopy holds its area until then. ``None`` (or a ``None`` entry): as the
         single-case core starts a released drop, a command at release (the report's cut) for
         a canopy whose first stage has no cutter, none for one whose cutters disreef it.
-    :param t_end: give up on a case still in the air at this time, in s.
+    :param t_end: give up on a case still in the air at this time after its release, in s.
+    :param release_times: when each case leaves the aircraft, s (one for all or one per case;
+        default 0): a later bundle of a stick (:mod:`.stick`), which flies from then on
+        through the air of then (a gust history's time). Its ``aircraft_starts`` and
+        ``release_altitudes`` are where the aircraft is then.
     :param chunk_size: run the cases in consecutive chunks of at most this many (memory);
         ``None``: the one chunk rule (:func:`.cluster.chunk_size`, at most
         :data:`.batch.WIDEST`). The results do not depend on it.
@@ -200,9 +212,13 @@ def run(configs, dt, *, headings=0.0, release_altitudes=457.2, aircraft_starts=(
         _per_case('aircraft_starts', aircraft_starts, n, 2),
         _per_case('targets', targets, n, 2), atmospheres,
         [_cut_steps(d, dt, c)
-         for d, c in zip(_per_case('cut_delays', cut_delays, n), configs)]))
-    for _, heading, altitude, start, target, _, _ in cases:
+         for d, c in zip(_per_case('cut_delays', cut_delays, n), configs)],
+        _per_case('release_times', release_times, n)))
+    for _, heading, altitude, start, target, _, _, t_release in cases:
         _check_scene(heading, altitude, start, target)
+        if not (t_release >= 0.0 and math.isfinite(t_release)):
+            raise ValueError(f'release time = {t_release!r} s is out of range: accepted '
+                             '[0, inf) s')
     if not (chunk_size is None or isinstance(chunk_size, numbers.Integral) and chunk_size >= 1):
         raise ValueError(f'chunk_size = {chunk_size!r} is out of range: accepted an integer '
                          '>= 1 or None')
@@ -252,7 +268,7 @@ def run_chunk(plan, lo, hi):
     winds = (winds, np.arange(lo, hi)) if isinstance(winds, WindEnsemble) else winds[lo:hi]
     cases, dt, t_end, n_steps = plan.cases[lo:hi], plan.dt, plan.t_end, plan.n_steps
     rows, flown = [], []
-    for config, heading, altitude, start, _, atmosphere, _ in cases:
+    for config, heading, altitude, start, _, atmosphere, _, t_release in cases:
         if atmosphere is not None and getattr(atmosphere, 'uniform', False):
             # One density everywhere: the configuration's constant density, as the core has it.
             config = dataclasses.replace(config, air_density=atmosphere.density(0.0))
@@ -260,8 +276,8 @@ def run_chunk(plan, lo, hi):
         flown.append(config)
         rows.append(engine.parameters(config, heading=heading,
                                       start=(start[0], start[1], altitude), ground_z=0.0,
-                                      atmosphere=atmosphere))
-    flights = engine.fly(np.array(rows), [c[-1] for c in cases], winds, dt, n_steps)
+                                      atmosphere=atmosphere, start_t=t_release))
+    flights = engine.fly(np.array(rows), [c[6] for c in cases], winds, dt, n_steps)
     status = flights.status
     failed = status == layout.STATUS_FAILED
     landed = status == layout.STATUS_LANDED
@@ -289,4 +305,5 @@ def run_chunk(plan, lo, hi):
         configs=[c[0] for c in cases], dt=dt, t_end=t_end,
         headings=np.array([c[1] for c in cases], dtype=float),
         release_altitudes=np.array([c[2] for c in cases], dtype=float),
+        release_times=np.array([c[7] for c in cases], dtype=float),
         targets=np.array([c[4] for c in cases], dtype=float).T.copy(), **out)

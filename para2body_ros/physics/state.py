@@ -61,9 +61,10 @@ PARAMETERS, PARAMETER_SIZE = _offsets((
     ('stage_cutter', MAX_STAGES), 'reefed_area', 'full_area',
     # The events: equilibrium (D7), divergence, the ground plane (z of map; -inf: none).
     'equilibrium_speed', 'equilibrium_band', 'tan_band', 'limit2', 'ground_z',
-    # The track, for the report's theta in its vertical plane, and the release (D5).
+    # The track, for the report's theta in its vertical plane, and the release (D5); the
+    # M-drop loop releases a drop at start_t (0, or a bundle's exit in a stick) from start_*.
     'cos_heading', 'sin_heading', 'aircraft_speed', 'release_speed_air', 'direction_x',
-    'direction_y', 'direction_z', 'start_x', 'start_y', 'start_z',
+    'direction_y', 'direction_z', 'start_x', 'start_y', 'start_z', 'start_t',
     # The air: the atmosphere (0: the configuration's density; 1: US Standard 1976 at an
     # elevation), whether there is any wind (0: still air), then the wind in slots (each a
     # term's floats, as WIND_* below; a slot whose flag or offset is -1/0 is empty): a profile

@@ -1,0 +1,250 @@
+"""
+A stick of bundles: K two-body drops leaving one aircraft in sequence, on the flight kernel.
+
+One ``release`` (the green light, t = 0) starts the stick: bundle 1 leaves then, bundle k at
+the sum of the first k - 1 exit intervals. Each bundle is the kernel's drop of its own
+configuration (all the same case, or one case each) released from the one aircraft path
+(:class:`~.spatial.Aircraft`) at its exit time, with its own reefing schedule from its own exit,
+flying through the air of its own times (a gust history is read at the bundle's sim time): K
+rows of the kernel's M-drop loop with exit-time offsets (:func:`.spatial_batch.run`'s
+``release_times``), not a new engine. Bundles do not interact (no wake, no collision).
+
+The stick's footprint (:func:`footprint`) is measured in the frame of the aircraft's mean
+ground track (its air velocity plus the mean wind at the release altitude): ``stick_length`` is the extent of the landing points along the track
+(first bundle to last in order of exit), ``stick_width`` their extent across it, and the
+centre is the centre of that rectangle. See doc/physics.md, "A stick of bundles".
+"""
+
+from dataclasses import dataclass
+import math
+import numbers
+
+import numpy as np
+
+from . import spatial_batch
+from .errors import InvalidConfigError
+from .scenario import Quantity
+from .spatial import Aircraft
+from .wind import CALM
+
+MAX_BUNDLES = 64
+"""The most bundles in a stick (container delivery drops up to 8 in a row, 16 in two)."""
+
+MAX_EXIT_INTERVAL_S = 600.0
+"""The longest interval between two exits, s."""
+
+BUNDLES = Quantity('bundles', '', 'bundles in the stick, leaving in sequence from the green '
+                   'light', 1, 1, MAX_BUNDLES, integer=True)
+EXIT_INTERVAL = Quantity('exit_interval_s', 's', "time from one bundle's exit to the next",
+                         0.0, 0.0, MAX_EXIT_INTERVAL_S)
+
+
+def check_intervals(exit_intervals, bundles=None):
+    """
+    Return the K - 1 exit intervals of a stick as a tuple of floats, s.
+
+    :param exit_intervals: one interval for every pair of bundles (a number, with
+        ``bundles``) or a sequence of K - 1 intervals (``bundles`` ``None`` or K).
+    :param bundles: K, the bundles (:data:`BUNDLES`); ``None``: one more than the intervals.
+    :raises InvalidConfigError: one line naming the value and the accepted range.
+    """
+    if bundles is not None:
+        bundles = BUNDLES.check(bundles)
+    if isinstance(exit_intervals, numbers.Real) and not isinstance(exit_intervals, bool):
+        value = EXIT_INTERVAL.check(exit_intervals)
+        return (value,) * ((bundles or 1) - 1)
+    try:
+        values = list(exit_intervals)
+    except TypeError:
+        raise InvalidConfigError('exit_interval_s', exit_intervals, 's',
+                                 'a number or a sequence of intervals in s') from None
+    if bundles is not None and len(values) not in (bundles - 1, 1 if bundles > 1 else 0):
+        raise InvalidConfigError('exit_interval_s', values, 's',
+                                 f'one interval or {bundles - 1} (one per pair of the '
+                                 f'{bundles} bundles)')
+    if bundles is not None and len(values) == 1 and bundles > 2:
+        values = values * (bundles - 1)
+    if len(values) + 1 > MAX_BUNDLES:
+        raise InvalidConfigError('exit_interval_s', values, 's',
+                                 f'at most {MAX_BUNDLES - 1} intervals ({MAX_BUNDLES} bundles)')
+    return tuple(EXIT_INTERVAL.check(v, f'exit_interval_s[{i}]') for i, v in enumerate(values))
+
+
+def exit_times(exit_intervals):
+    """Return each bundle's exit time from the green light, s: 0, then the running sums."""
+    times, t = [0.0], 0.0
+    for interval in exit_intervals:
+        t = t + interval
+        times.append(t)
+    return times
+
+
+def bundle_configs(configs, bundles):
+    """
+    Return one configuration per bundle: one for all, or a sequence of ``bundles``.
+
+    The bundles leave one aircraft: every configuration must have the first one's aircraft
+    speed and flight-path angle (what the aircraft flies), else one line says which differs.
+    """
+    if hasattr(configs, 'aircraft_speed'):
+        return [configs] * bundles
+    configs = list(configs)
+    if len(configs) != bundles:
+        raise InvalidConfigError('bundle_cases', len(configs), 'configurations',
+                                 f'one for all or one per bundle ({bundles})')
+    first = configs[0]
+    for k, c in enumerate(configs[1:], start=2):
+        for name, unit in (('aircraft_speed', 'm/s'), ('flight_path_angle', 'rad')):
+            if getattr(c, name) != getattr(first, name):
+                raise InvalidConfigError(
+                    f'bundle {k} {name}', getattr(c, name), unit,
+                    f"bundle 1's {getattr(first, name)!r} {unit} (one aircraft flies the stick)")
+    return configs
+
+
+def exit_points(config, times, *, heading=0.0, release_altitude=457.2,
+                aircraft_start=(0.0, 0.0), wind=None):
+    """
+    Return the aircraft's position at each exit time and its mean ground velocity.
+
+    The one aircraft path of :class:`~.spatial.Aircraft` (the single-drop API's), from
+    ``aircraft_start`` at the green light (t = 0): ``(points, velocity)``, points a list of
+    (x, y, z) in ``map``, velocity the aircraft's air velocity plus the mean wind
+    (``mean_velocity``, without gusts) at the release altitude: its ground velocity in a
+    steady wind, and the stick's track (:func:`track_direction`).
+    """
+    wind = CALM if wind is None else wind
+    aircraft = Aircraft((float(aircraft_start[0]), float(aircraft_start[1]),
+                         float(release_altitude)), 0.0, config.aircraft_speed, heading,
+                        config.flight_path_angle, wind)
+    mean = wind.mean_velocity(float(release_altitude))
+    velocity = tuple(a + w for a, w in zip(aircraft.air_velocity, mean))
+    return [aircraft.state(t)[0] for t in times], velocity
+
+
+def track_direction(velocity, heading):
+    """Return the unit vector (east, north) of a ground track: the velocity's, else heading's."""
+    speed = math.hypot(velocity[0], velocity[1])
+    if speed > 0.0:
+        return (velocity[0] / speed, velocity[1] / speed)
+    return (math.cos(heading), math.sin(heading))
+
+
+def footprint(points, track):
+    """
+    Return the stick's ``(length, width, centre_x, centre_y)`` from its landing points, m.
+
+    :param points: the landing points, shape (2, K) (x row, y row), or (2, K, M) for M sticks;
+        a stick with a NaN point (a bundle that did not land) gives NaN.
+    :param track: the track's unit vector (east, north); shape (2,) or (2, M).
+    """
+    points = np.asarray(points, dtype=float)
+    ux, uy = (np.asarray(v, dtype=float) for v in track)
+    x0, y0 = points[0, 0], points[1, 0]  # from the first bundle: exact for equal points
+    dx, dy = points[0] - x0, points[1] - y0
+    along = dx * ux + dy * uy
+    across = dy * ux - dx * uy  # positive to the left of the track
+    lo, hi = along.min(axis=0), along.max(axis=0)
+    left, right = across.max(axis=0), across.min(axis=0)
+    mid_along, mid_across = 0.5 * (lo + hi), 0.5 * (left + right)
+    return (hi - lo, left - right, x0 + (mid_along * ux - mid_across * uy),
+            y0 + (mid_along * uy + mid_across * ux))
+
+
+def in_zone(points, track, target, length, width):
+    """
+    Return whether every landing point lies in the drop-zone rectangle (edges count).
+
+    The rectangle is ``length`` along the track by ``width`` across it, centred on
+    ``target``; ``points`` (2, K) or (2, K, M), ``track`` (2,) or (2, M) as :func:`footprint`.
+    A NaN point is outside.
+    """
+    points = np.asarray(points, dtype=float)
+    ux, uy = (np.asarray(v, dtype=float) for v in track)
+    dx, dy = points[0] - target[0], points[1] - target[1]
+    along = dx * ux + dy * uy
+    across = dy * ux - dx * uy
+    inside = (np.abs(along) <= 0.5 * length) & (np.abs(across) <= 0.5 * width)
+    return inside.all(axis=0)
+
+
+@dataclass
+class StickResult:
+    """
+    The outcome of :func:`run`: every bundle's drop and the stick's footprint (SI, ``map``).
+
+    ``drops`` is the :class:`~.spatial_batch.SpatialBatchResult` of the K bundles, in order of
+    exit (its times are sim times from the green light; ``time_of_fall`` from each exit);
+    ``exit_times`` (s) and ``exit_points`` ((x, y, z), m) say where each left the aircraft;
+    ``track`` is the unit vector of the aircraft's mean ground track (:func:`exit_points`).
+    """
+
+    drops: spatial_batch.SpatialBatchResult
+    exit_times: list
+    exit_points: list
+    track: tuple
+    target: tuple
+
+    @property
+    def bundles(self):
+        """Return K."""
+        return len(self.exit_times)
+
+    @property
+    def landing_points(self):
+        """Return the landing points, shape (2, K), m (NaN: did not land)."""
+        landed = self.drops.status == 0
+        return np.where(landed, self.drops.landing_point, math.nan)
+
+    @property
+    def footprint(self):
+        """Return ``(length, width, centre_x, centre_y)`` (:func:`footprint`), m."""
+        return tuple(float(v) for v in footprint(self.landing_points, self.track))
+
+    def records(self):
+        """Return one dict per bundle: ``bundle`` (1..K), landing point, time of fall, miss."""
+        points = self.landing_points
+        falls = self.drops.time_of_fall
+        out = []
+        for k in range(self.bundles):
+            x, y = float(points[0, k]), float(points[1, k])
+            landed = math.isfinite(x)
+            out.append({
+                'bundle': k + 1, 'exit_time_s': self.exit_times[k],
+                'landing_x_m': x if landed else None, 'landing_y_m': y if landed else None,
+                'time_of_fall_s': float(falls[k]) if landed else None,
+                'miss_distance_m': (math.dist((x, y), self.target) if landed else None)})
+        return out
+
+
+def run(configs, dt, *, exit_intervals=(), heading=0.0, release_altitude=457.2,
+        aircraft_start=(0.0, 0.0), target=(0.0, 0.0), wind=None, atmosphere=None,
+        cut_delays=None, t_end=spatial_batch.DEFAULT_T_END):
+    """
+    Fly a stick: K = len(exit_intervals) + 1 bundles from the green light at t = 0.
+
+    :param configs: one :class:`~.config.AirdropConfig` for every bundle, or one per bundle.
+    :param exit_intervals: the K - 1 intervals between exits, s (:func:`check_intervals`).
+    :param cut_delays: as :func:`.spatial_batch.run`'s, from each bundle's own exit (one for
+        all or one per bundle).
+    :param t_end: give up on a bundle still in the air this long after its exit, s.
+    The other arguments are :class:`~.spatial.SpatialSimulator`'s, for the aircraft (its start
+    at the green light) and every bundle. :returns: a :class:`StickResult`.
+    """
+    intervals = check_intervals(exit_intervals)
+    times = exit_times(intervals)
+    configs = bundle_configs(configs, len(times))
+    points, velocity = exit_points(configs[0], times, heading=heading,
+                                   release_altitude=release_altitude,
+                                   aircraft_start=aircraft_start, wind=wind)
+    for k, point in enumerate(points):
+        if not point[2] > 0.0:
+            raise InvalidConfigError(f'bundle {k + 1} exit altitude', point[2], 'm',
+                                     '(0, inf) m (the aircraft reaches the ground first)')
+    drops = spatial_batch.run(
+        configs, dt, headings=heading, release_altitudes=[p[2] for p in points],
+        aircraft_starts=[(p[0], p[1]) for p in points], targets=target, winds=wind,
+        atmospheres=atmosphere, cut_delays=cut_delays, t_end=t_end, release_times=times)
+    return StickResult(drops=drops, exit_times=times, exit_points=points,
+                       track=track_direction(velocity, heading),
+                       target=tuple(float(v) for v in target))
