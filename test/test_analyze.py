@@ -15,6 +15,7 @@ import math
 import time
 
 from helpers.run_log_samples import (
+    merge_logs,
     message_counts,
     physics_truth,
     record_node_run,
@@ -414,3 +415,67 @@ def test_constant_wind_and_ground_track_plot(case1, tmp_path):
         t = float(row['t_s'])
         assert float(row['cargo_y_m']) == run.cargo[t][1]
         assert float(row['cargo_vy_m_s']) == run.cargo_velocity[t][1]
+
+
+@pytest.fixture(scope='module')
+def stick2(tmp_path_factory, case1):
+    """Return a stick of two bundles: case 1 released at 1 s and at 2.5 s, under bundle_k/."""
+    later = record_node_run(tmp_path_factory.mktemp('runs'), auto_release_time=2.5)
+    directory = tmp_path_factory.mktemp('stick')
+    mcap_path = merge_logs([(case1[0].mcap_path, '/bundle_1'), (later.mcap_path, '/bundle_2')],
+                           directory / 'stick_0.mcap')
+    return RecordedRun(directory, mcap_path), case1[0], later
+
+
+def test_one_bundle_is_a_stick_of_one(case1, run_main):
+    rec, truth = case1
+    s = _summary(rec, run_main=run_main)
+    (bundle,) = s['bundles']
+    assert bundle['bundle'] == 1
+    for key in ('landing_x_m', 'landing_y_m', 'time_of_fall_s', 'miss_distance_m'):
+        assert bundle[key] == s[key], key
+    assert (s['stick_length_m'], s['stick_width_m']) == (0.0, 0.0)
+    assert (s['stick_centre_x_m'], s['stick_centre_y_m']) == (s['landing_x_m'], s['landing_y_m'])
+    text = run_main(['analyze', rec.bag_dir]).check().stdout
+    assert 'stick:' not in text  # a single drop's text summary is today's
+
+
+def test_a_stick_log_reports_every_bundle_and_the_footprint(stick2, run_main):
+    rec, first, later = stick2
+    s = _summary(rec, run_main=run_main)
+    one, two = (_summary(r, run_main=run_main) for r in (first, later))
+    assert [b['bundle'] for b in s['bundles']] == [1, 2]
+    for bundle, alone in zip(s['bundles'], (one, two)):
+        for key in ('landing_x_m', 'landing_y_m', 'time_of_fall_s', 'miss_distance_m',
+                    'release_time_s'):
+            assert bundle[key] == alone[key], key
+    assert s['release_time_s'] == one['release_time_s']  # the green light: bundle 1's exit
+    # Still air, level: bundle 2 is bundle 1's drop 1.5 s later, 1.5 s x 67.056 m/s on.
+    assert s['stick_length_m'] == pytest.approx(1.5 * 67.056, abs=1e-6)
+    assert abs(s['stick_width_m']) < 1e-9
+    assert s['stick_centre_x_m'] == pytest.approx(0.5 * (one['landing_x_m'] + two['landing_x_m']),
+                                                  abs=1e-9)
+    assert s['stick_track'] == pytest.approx([1.0, 0.0])
+    text = run_main(['analyze', rec.bag_dir]).check().stdout
+    assert 'stick:                    2 bundles, length 100.58 m along the track' in text
+    assert text.count('  bundle ') == 2
+    alone = _summary(rec, '--namespace', '/bundle_2', run_main=run_main)
+    assert alone['landing_x_m'] == two['landing_x_m'] and len(alone['bundles']) == 1
+
+
+def test_stick_footprint_in_plain_python_is_the_cores():
+    import numpy as np
+    from para2body_ros.physics import stick
+
+    points = [(0.0, 0.0), (10.0, 4.0), (30.0, -2.0), (12.0, 7.5)]
+    for track in ((1.0, 0.0), (0.0, 1.0), (math.cos(0.7), math.sin(0.7))):
+        core = stick.footprint(np.array(points).T, track)
+        assert analyze.footprint(points, track) == pytest.approx(core, abs=1e-12)
+    assert analyze.footprint([(0.0, 0.0), None], (1.0, 0.0)) == (None,) * 4
+    assert analyze.bundle_namespaces(['/cargo/pose']) == []
+    assert analyze.bundle_namespaces(['/a/bundle_2/cargo/pose', '/a/bundle_10/cargo/pose']) \
+        == [(2, '/a/bundle_2'), (10, '/a/bundle_10')]
+    with pytest.raises(analyze.AnalysisError, match='bundles of 2 simulators'):
+        analyze.bundle_namespaces(['/a/bundle_1/cargo/pose', '/b/bundle_1/cargo/pose'])
+    assert analyze.bundle_namespaces(['/a/bundle_1/cargo/pose', '/b/bundle_1/cargo/pose'],
+                                     '/b') == [(1, '/b/bundle_1')]

@@ -12,6 +12,7 @@ import json
 import math
 import os
 from pathlib import Path
+import re
 import sys
 
 from para2body_ros.recording import CONFIG_METADATA_NAME
@@ -56,6 +57,9 @@ CSV_COLUMNS = (
 """Columns of ``--csv``, one row per published cargo pose (map frame: x east, y north).
 
 The y columns come last so that the columns of a planar run keep their places."""
+
+BUNDLE_POSE = re.compile(r'^(.*)/bundle_([1-9][0-9]*)/cargo/pose$')
+"""A stick's bundle k publishes under ``<namespace>/bundle_<k>/`` (sim_node with K > 1)."""
 
 ON_GROUND_M = 0.01
 """Highest cargo altitude (m) at which the last pose of a log counts as on the ground."""
@@ -399,7 +403,7 @@ def summarize(run, weight_override=None):
         out['miss_distance_m'] = reported['miss_distance_m']
         out['miss_distance_source'] = 'events'
     out['unreadable_events'] = run.unreadable_events
-    return out
+    return add_stick(out, [out], run.heading)  # a stick of one (summarize_log: of K)
 
 
 def _config_number(config, key):
@@ -491,6 +495,108 @@ def _ground_track(run, t_rel, t_land):
     return out
 
 
+def bundle_namespaces(topics, namespace=None):
+    """
+    Return ``[(k, namespace of bundle k)]`` of a stick's log, by k; ``[]`` for one bundle.
+
+    :param topics: the log's topics (names).
+    :param namespace: the node's namespace (``--namespace``), ``None`` for any; a namespace
+        that is itself a bundle's (``/sim/bundle_2``) picks that bundle alone: ``[]``.
+    :raises AnalysisError: if bundles of several nodes are in the log and none was chosen.
+    """
+    prefix = None if namespace is None else '/' + namespace.strip('/')
+    found = {}
+    for name in topics:
+        match = BUNDLE_POSE.match(name)
+        if match and (prefix is None or match.group(1) == prefix.rstrip('/')):
+            found.setdefault(match.group(1), []).append(int(match.group(2)))
+    if len(found) > 1:
+        raise AnalysisError(f'the log has the bundles of {len(found)} simulators '
+                            f'({", ".join(sorted(p or "/" for p in found))}); choose one with '
+                            '--namespace')
+    if not found:
+        return []
+    (node, ks), = found.items()
+    return [(k, f'{node}/bundle_{k}') for k in sorted(ks)]
+
+
+def footprint(points, track):
+    """
+    Return a stick's ``(length, width, centre_x, centre_y)`` from its landing points, m.
+
+    The extent of the points along the track's unit vector ``track`` (east, north) and across
+    it, and the centre of that rectangle: the physics core's ``stick.footprint``, here in plain
+    Python (analyze has no physics core). Any missing point gives ``None`` for all four.
+    """
+    if not points or any(p is None or None in p for p in points):
+        return None, None, None, None
+    ux, uy = track
+    x0, y0 = points[0]
+    along = [(x - x0) * ux + (y - y0) * uy for x, y in points]
+    across = [(y - y0) * ux - (x - x0) * uy for x, y in points]
+    lo, hi, right, left = min(along), max(along), min(across), max(across)
+    mid_along, mid_across = 0.5 * (lo + hi), 0.5 * (left + right)
+    return (hi - lo, left - right, x0 + (mid_along * ux - mid_across * uy),
+            y0 + (mid_along * uy + mid_across * ux))
+
+
+def stick_track(summaries, heading):
+    """
+    Return the unit vector (east, north) of a stick's track: first exit to last, else heading.
+
+    The exits are the release points of the bundles' summaries (the aircraft's ground track
+    between them); with one bundle, or exits at one point, the configuration's heading.
+    """
+    first, last = summaries[0], summaries[-1]
+    points = [(s['release_x_m'], s['release_y_m']) for s in (first, last)]
+    if None not in points[0] + points[1]:
+        dx, dy = points[1][0] - points[0][0], points[1][1] - points[0][1]
+        length = math.hypot(dx, dy)
+        if length > 1e-6:
+            return dx / length, dy / length
+    return math.cos(heading), math.sin(heading)
+
+
+def add_stick(summary, summaries, heading):
+    """
+    Add the stick to ``summary``: ``bundles`` (one object per bundle) and its footprint.
+
+    :param summaries: each bundle's :func:`summarize` (one: the run itself).
+    :param heading: the track heading of the configuration (ENU yaw, rad).
+    """
+    summary['bundles'] = [
+        {'bundle': k, 'landing_x_m': s['landing_x_m'], 'landing_y_m': s['landing_y_m'],
+         'time_of_fall_s': s['time_of_fall_s'], 'miss_distance_m': s['miss_distance_m'],
+         'release_time_s': s['release_time_s'], 'peak_tension_n': s['peak_tension_n']}
+        for k, s in enumerate(summaries, start=1)]
+    points = [None if s['landing_x_m'] is None else (s['landing_x_m'], s['landing_y_m'])
+              for s in summaries]
+    track = stick_track(summaries, heading)
+    (summary['stick_length_m'], summary['stick_width_m'], summary['stick_centre_x_m'],
+     summary['stick_centre_y_m']) = footprint(points, track)
+    summary['stick_track'] = list(track)
+    return summary
+
+
+def summarize_log(path, namespace=None, weight_override=None):
+    """
+    Return ``(run, summary)`` of a log: one bundle's run, or a stick's (K > 1 bundles).
+
+    A stick's summary is its first bundle's (its release is the green light), with every
+    bundle in ``bundles`` and the stick's footprint; ``run`` is the first bundle's.
+    """
+    with RunLog(path) as log:
+        topics = list(log.topics)
+    bundles = bundle_namespaces(topics, namespace)
+    if not bundles:
+        run = read_run(path, namespace)
+        return run, summarize(run, weight_override)
+    runs = [read_run(path, ns) for _, ns in bundles]
+    summaries = [summarize(r, weight_override) for r in runs]
+    summary = dict(summaries[0])
+    return runs[0], add_stick(summary, summaries, runs[0].heading)
+
+
 def _fmt(value, spec, unit=''):
     if value is None or not math.isfinite(value):
         return 'n/a'
@@ -563,6 +669,17 @@ def format_summary(path, summary):
         f'  theta max (to equil.):    {_fmt(s["theta_max_deg"], ".2f", " deg")}',
         f'  max swing from vertical:  {_fmt(s["max_swing_deg"], ".2f", " deg")}',
     ]
+    if len(s.get('bundles', ())) > 1:
+        lines.append(f'  stick:                    {len(s["bundles"])} bundles, length '
+                     f'{_fmt(s["stick_length_m"], ".2f", " m")} along the track, width '
+                     f'{_fmt(s["stick_width_m"], ".2f", " m")}, centre '
+                     + _point(s['stick_centre_x_m'], s['stick_centre_y_m']))
+        for b in s['bundles']:
+            lines.append(f'  bundle {b["bundle"]:<3d}               exit t = '
+                         f'{_fmt(b["release_time_s"], ".3f", " s")}, landing '
+                         + _point(b['landing_x_m'], b['landing_y_m'])
+                         + f', fall {_fmt(b["time_of_fall_s"], ".3f", " s")}, miss '
+                         + _fmt(b['miss_distance_m'], '.2f', ' m'))
     if s['unreadable_events']:
         lines.append(f'  events:                   {s["unreadable_events"]} message(s) on '
                      f'{s["log"]["topics"]["events"]} are not a JSON event (ignored)')
@@ -661,8 +778,7 @@ def main(argv=None):
               file=sys.stderr)
         return 2
     try:
-        run = read_run(args.log, args.namespace)
-        summary = summarize(run, args.cargo_weight)
+        run, summary = summarize_log(args.log, args.namespace, args.cargo_weight)
         if args.csv:
             write_csv(run, args.csv)
         if args.plots:

@@ -206,3 +206,40 @@ def rewrite_log(source, target, *, drop_topics=(), drop_metadata=(), add=(), ren
             writer.add_message(topics[topic], log_time, data, log_time)
         writer.finish()
     return Path(target)
+
+
+def merge_logs(sources, target):
+    """
+    Write the logs ``sources`` into one MCAP file, each log's topics under its own prefix.
+
+    :param sources: ``[(mcap path, topic prefix)]``, e.g. ``[(a, '/bundle_1'), (b,
+        '/bundle_2')]``: a stick's log as ``sim_node`` lays it out (each bundle's topics under
+        ``bundle_<k>/``) made of single runs. The metadata records are the first log's.
+    :returns: ``target``, a :class:`~pathlib.Path`.
+    """
+    with open(target, 'wb') as out:
+        writer = Writer(out, index_types=IndexType.ALL, compression=CompressionType.ZSTD)
+        started = False
+        for n, (source, prefix) in enumerate(sources):
+            with open(source, 'rb') as stream:
+                records = list(StreamReader(stream).records)
+            if not started:
+                header = next(r for r in records if isinstance(r, Header))
+                writer.start(header.profile, header.library)
+                started = True
+            schema_ids, channels = {}, {}
+            for record in records:
+                if isinstance(record, Schema) and record.id not in schema_ids:
+                    schema_ids[record.id] = writer.register_schema(record.name, record.encoding,
+                                                                   record.data)
+                elif isinstance(record, Channel) and record.id not in channels:
+                    channels[record.id] = writer.register_channel(
+                        prefix + record.topic, record.message_encoding,
+                        schema_ids[record.schema_id], record.metadata)
+                elif isinstance(record, Message) and record.channel_id in channels:
+                    writer.add_message(channels[record.channel_id], record.log_time,
+                                       record.data, record.publish_time, record.sequence)
+                elif isinstance(record, Metadata) and n == 0:
+                    writer.add_metadata(record.name, record.metadata)
+        writer.finish()
+    return Path(target)
