@@ -175,3 +175,43 @@ def test_the_params_file_of_the_nodes_gives_the_scene(run_main, tmp_path):
     params.write_text(params.read_text().replace('heading: 1.2', 'heading: 9.0'))
     line = _one_line_error(run_main(['carp', '--params-file', str(params)], timeout=TIMEOUT_S))
     assert "--params-file: heading: '9.0' is out of range" in line, line
+
+
+def test_a_sticks_green_light_puts_its_centre_on_the_target(run_main):
+    """carp --bundles K: flying the stick from the green-light point centres it on the target."""
+    from para2body_ros.physics import stick, wind as winds
+
+    config = table1.case(1)
+    for wind_args, model in (((), None), (('--wind-north', '5', '--wind-east', '-3'),
+                                          winds.ConstantWind(-3.0, 5.0))):
+        record = _json(run_main, '--bundles', '4', '--exit-interval', '1.5', '--target-x', '900',
+                       '--target-y', '-40', '--heading', '0.3', *wind_args)
+        assert record['bundles'] == 4 and record['exit_intervals_s'] == [1.5] * 3
+        flown = stick.run(config, 0.005, exit_intervals=(1.5,) * 3, heading=0.3,
+                          release_altitude=457.2,
+                          aircraft_start=(record['carp_x_m'], record['carp_y_m']), wind=model)
+        length, width, cx, cy = flown.footprint
+        assert math.dist((cx, cy), (900.0, -40.0)) < 1e-6
+        assert record['stick_length_m'] == pytest.approx(length, abs=1e-6)
+        assert record['stick_width_m'] == pytest.approx(width, abs=1e-6)
+        landings = [c for b in record['stick_bundles'] for c in (b['landing_x_m'],
+                                                                 b['landing_y_m'])]
+        assert landings == pytest.approx(flown.landing_points.T.ravel().tolist(), abs=1e-6)
+    # One bundle is today's plan, key for key.
+    one = _json(run_main, '--bundles', '1', '--target-x', '900')
+    assert one == _json(run_main, '--target-x', '900')
+    assert 'bundles' not in one
+    text = run_main(['carp', '--bundles', '3', '--exit-interval', '1,2']).check().stdout
+    assert 'green light' in text and 'stick          3 bundles' in text
+
+
+@pytest.mark.parametrize('args, words', [
+    (('--bundles', '0'), "argument --bundles: '0' is out of range: accepted 1 to 64"),
+    (('--bundles', '3', '--exit-interval', '-1'), "argument --exit-interval: '-1' is out of "
+                                                  'range: accepted [0, 600] s'),
+    (('--bundles', '4', '--exit-interval', '1,2'), '--exit-interval: exit_interval_s = [1.0, '
+                                                   '2.0] s is out of range: accepted one '
+                                                   'interval or 3'),
+])
+def test_a_bad_stick_is_one_line(run_main, args, words):
+    assert words in _one_line_error(run_main(['carp', *args]))

@@ -10,9 +10,10 @@ rows of the kernel's M-drop loop with exit-time offsets (:func:`.spatial_batch.r
 ``release_times``), not a new engine. Bundles do not interact (no wake, no collision).
 
 The stick's footprint (:func:`footprint`) is measured in the frame of the aircraft's mean
-ground track (its air velocity plus the mean wind at the release altitude): ``stick_length`` is the extent of the landing points along the track
-(first bundle to last in order of exit), ``stick_width`` their extent across it, and the
-centre is the centre of that rectangle. See doc/physics.md, "A stick of bundles".
+ground track (its air velocity plus the mean wind at the release altitude): ``stick_length``
+is the extent of the landing points along the track (first bundle to last in order of exit),
+``stick_width`` their extent across it, and the centre is the centre of that rectangle.
+See doc/physics.md, "A stick of bundles".
 """
 
 from dataclasses import dataclass
@@ -58,11 +59,12 @@ def check_intervals(exit_intervals, bundles=None):
     except TypeError:
         raise InvalidConfigError('exit_interval_s', exit_intervals, 's',
                                  'a number or a sequence of intervals in s') from None
-    if bundles is not None and len(values) not in (bundles - 1, 1 if bundles > 1 else 0):
+    if bundles is not None and len(values) not in (bundles - 1, 1):
         raise InvalidConfigError('exit_interval_s', values, 's',
                                  f'one interval or {bundles - 1} (one per pair of the '
                                  f'{bundles} bundles)')
-    if bundles is not None and len(values) == 1 and bundles > 2:
+    if bundles is not None and len(values) == 1:  # one for every pair (none for one bundle)
+        EXIT_INTERVAL.check(values[0])
         values = values * (bundles - 1)
     if len(values) + 1 > MAX_BUNDLES:
         raise InvalidConfigError('exit_interval_s', values, 's',
@@ -248,3 +250,71 @@ def run(configs, dt, *, exit_intervals=(), heading=0.0, release_altitude=457.2,
     return StickResult(drops=drops, exit_times=times, exit_points=points,
                        track=track_direction(velocity, heading),
                        target=tuple(float(v) for v in target))
+
+
+def stick_drop(config, wind=None, *, altitude, exit_intervals, heading=0.0, cut_delay=0.0,
+               atmosphere=None, dt=0.005, t_end=None):
+    """
+    Fly a stick from the map origin; return ``(carp.Drop of its centre, StickResult)``.
+
+    The :class:`~.carp.Drop`'s offset is the stick centre's from the green-light point (the
+    aircraft's position at the first exit); its time of fall and landing velocity are bundle
+    1's. A stick, like one drop, is translation invariant in a wind of altitude and time only,
+    so the offset is the same from any green-light point (:func:`compute_stick_carp`).
+    ``cut_delay`` applies as :func:`.carp.simulate_drop` applies it (none for a canopy whose
+    first stage has a cutter), rounded to a whole step from each bundle's exit.
+
+    :raises SimulationError: if a bundle does not reach the ground by ``t_end`` (default
+        :func:`.carp.fall_bound`) after its exit.
+    """
+    from . import carp
+    from .errors import SimulationError
+    if not (cut_delay >= 0.0 and math.isfinite(cut_delay)):
+        raise ValueError(f'reefing cut delay = {cut_delay!r} s is out of range: accepted '
+                         '[0, inf) s')
+    bound = carp.fall_bound(config, altitude) if t_end is None else t_end
+    carp.check_steps(dt, bound, altitude)
+    delay = None if math.isfinite(config.stages[0].cut_delay) else cut_delay
+    result = run(config, dt, exit_intervals=exit_intervals, heading=heading,
+                 release_altitude=altitude, wind=wind, atmosphere=atmosphere, cut_delays=delay,
+                 t_end=bound)
+    drops = result.drops
+    for k in range(result.bundles):
+        if drops.status[k] != 0:
+            error = drops.errors[k]
+            raise SimulationError(
+                f'bundle {k + 1} of the stick from {altitude:g} m did not reach the ground by '
+                f't = {bound:g} s after its exit' + (f' ({error})' if error else ''),
+                float(drops.t_final[k]), drops.state_final[:, k].tolist())
+    _, _, cx, cy = result.footprint
+    velocity = tuple(float(v) for v in drops.landing_velocity[:, 0])
+    drop = carp.Drop(offset=(cx, cy), time_of_fall=float(drops.time_of_fall[0]),
+                     altitude=float(altitude), heading=float(heading),
+                     cut_delay=float(cut_delay), landing_velocity=velocity, dt=float(dt))
+    return drop, result
+
+
+def compute_stick_carp(config, wind=None, *, altitude, exit_intervals, heading=0.0,
+                       target=(0.0, 0.0), aircraft=None, cut_delay=0.0, atmosphere=None,
+                       dt=0.005):
+    """
+    Return ``(plan, stick)``: the green-light point that puts the stick's centre on ``target``.
+
+    ``plan`` is :func:`.carp.compute_carp`'s :class:`~.carp.ReleasePlan` for the stick's
+    :func:`stick_drop` (planned in the mean wind, :func:`.carp.planning_wind`): its ``point``
+    is the green-light point (bundle 1's exit), its ``release_time`` when the aircraft is
+    abeam it; ``stick`` the :class:`StickResult` flown from the map origin (every bundle's
+    landing relative to the green-light point, the stick's length and width). With no exit
+    interval (one bundle) use :func:`.carp.compute_carp` itself: today's plan, bit for bit.
+    """
+    from . import carp
+    planned = carp.planning_wind(wind)
+    kwargs = {'altitude': altitude, 'exit_intervals': exit_intervals, 'heading': heading,
+              'cut_delay': cut_delay, 'atmosphere': atmosphere, 'dt': dt}
+    drop, result = stick_drop(config, planned, **kwargs)
+    still_air = drop if planned is None or planned is CALM else stick_drop(config, None,
+                                                                           **kwargs)[0]
+    plan = carp.compute_carp(config, wind, altitude=altitude, heading=heading, target=target,
+                             aircraft=aircraft, cut_delay=cut_delay, atmosphere=atmosphere,
+                             dt=dt, drop=drop, still_air=still_air)
+    return plan, result

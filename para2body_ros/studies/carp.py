@@ -15,7 +15,7 @@ import sys
 from . import options
 from . import scans as scanning
 from .. import cli
-from ..physics import InvalidConfigError, Para2BodyError, scenario, SimulationError
+from ..physics import InvalidConfigError, Para2BodyError, scenario, SimulationError, stick
 from ..physics.carp import compute_carp, DEFAULT_DT
 from ..physics.config import MOMENTUM_FORMS
 
@@ -73,6 +73,9 @@ def build_parser():
     target = parser.add_argument_group('target and drop zone')
     options.add_target(target, geodetic=True, note=' (default 0: the map origin)')
     options.add_drop_zone(target)
+    stick = parser.add_argument_group('a stick of bundles (the release point is the green '
+                                      "light's, the stick's centre on the target)")
+    options.add_stick(stick)
     parser.add_argument('--dt', type=cli.bounded_float(0.0, MAX_DT, 's'), default=DEFAULT_DT,
                         help=f'step of the planning drop, s (default {DEFAULT_DT:g})')
     parser.add_argument('--json', action='store_true',
@@ -200,6 +203,28 @@ def plan_record(case, config, args, plan, plane):
     return record
 
 
+def stick_record(record, intervals, result):
+    """
+    Add a stick's figures to a plan's record (K > 1): its bundles' landings from the CARP.
+
+    ``carp_x_m``, ``carp_y_m`` are the green-light point; ``bundles`` the count,
+    ``exit_intervals_s``, ``stick_length_m``, ``stick_width_m`` and ``stick_bundles``: each
+    bundle's exit time and its exit and landing points for a green light at the CARP.
+    """
+    gx, gy = record['carp_x_m'], record['carp_y_m']
+    length, width, _, _ = result.footprint
+    record.update({'bundles': result.bundles, 'exit_intervals_s': list(intervals),
+                   'stick_length_m': length, 'stick_width_m': width, 'stick_bundles': [
+                       {'bundle': k + 1, 'exit_time_s': result.exit_times[k],
+                        'exit_x_m': gx + result.exit_points[k][0],
+                        'exit_y_m': gy + result.exit_points[k][1],
+                        'landing_x_m': gx + float(result.landing_points[0, k]),
+                        'landing_y_m': gy + float(result.landing_points[1, k]),
+                        'time_of_fall_s': float(result.drops.time_of_fall[k])}
+                       for k in range(result.bundles)]})
+    return record
+
+
 def format_text(record):
     """Return the plan as lines of text."""
     r = record
@@ -223,6 +248,17 @@ def format_text(record):
         f"  time of fall   {r['time_of_fall_s']:.2f} s, landing at "
         f"{r['landing_speed_mps']:.2f} m/s",
     ]
+    if 'bundles' in r:
+        intervals = ', '.join(f'{v:g}' for v in sorted(set(r['exit_intervals_s'])))
+        lines[2] = lines[2].replace('release point ', 'green light   ')
+        lines.insert(3, f"  stick          {r['bundles']} bundles, exits {intervals} s apart: "
+                        f"length {r['stick_length_m']:.2f} m along the track, width "
+                        f"{r['stick_width_m']:.2f} m, its centre on the target (throw and drift "
+                        "below: the centre's; time of fall: bundle 1's)")
+        for b in r['stick_bundles']:
+            lines.insert(3 + b['bundle'],
+                         f"  bundle {b['bundle']:<3d}     exit t {b['exit_time_s']:.2f} s, lands "
+                         f"x {b['landing_x_m']:.2f} m, y {b['landing_y_m']:.2f} m")
     if r['aircraft_x_m'] is None:
         lines.append('  release time   not computed: give --aircraft-x and --aircraft-y')
     elif r['release_time_s'] is None:
@@ -296,11 +332,17 @@ def _main(argv):
         wind = scene.wind.model()
     except InvalidConfigError as error:
         parser.error(f'--wind-profile: {error}' if args.wind_profile else str(error))
+    intervals = options.stick_intervals(parser, args)
+    result = None
     try:
-        plan = compute_carp(config, wind, altitude=scene.release_altitude, heading=scene.heading,
-                            target=scene.aimed_at, aircraft=aircraft,
-                            cut_delay=scene.cut_delay, atmosphere=scene.atmosphere_model(),
-                            dt=args.dt)
+        kwargs = {'altitude': scene.release_altitude, 'heading': scene.heading,
+                  'target': scene.aimed_at, 'aircraft': aircraft, 'cut_delay': scene.cut_delay,
+                  'atmosphere': scene.atmosphere_model(), 'dt': args.dt}
+        if intervals:
+            plan, result = stick.compute_stick_carp(config, wind, exit_intervals=intervals,
+                                                    **kwargs)
+        else:
+            plan = compute_carp(config, wind, **kwargs)
     except SimulationError as error:
         print(f'carp: error: the planning drop failed: {error.reason} at t = {error.t:.3f} s',
               file=sys.stderr)
@@ -308,6 +350,8 @@ def _main(argv):
     except (Para2BodyError, ValueError) as error:
         parser.error(str(error))
     record = plan_record(case, config, args, plan, plane)
+    if result is not None:
+        stick_record(record, intervals, result)
     print(json.dumps(record) if args.json else format_text(record))
     return 0
 

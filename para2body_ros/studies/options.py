@@ -269,3 +269,43 @@ def base_configuration(parser, args, default=1):
             parser.error(f'--params-file: {error}')
     case = default if args.cases is None else args.cases
     return case, table1.case(case)
+
+
+def exit_intervals_type(text):
+    """Argparse type of ``--exit-interval``: one interval, or K - 1 separated by commas, s."""
+    from ..physics import stick
+    q = stick.EXIT_INTERVAL
+    accepted = f'accepted {q.accepted()} (one for every pair of bundles, or one per pair, ' \
+               'separated by commas)'
+    values = []
+    for part in str(text).split(','):
+        try:
+            value = float(part)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f'{cli.shown(part)} is not a number: {accepted}')
+        if not q.contains(value):
+            raise argparse.ArgumentTypeError(f'{cli.shown(part)} is out of range: {accepted}')
+        values.append(value)
+    return tuple(values)
+
+
+def add_stick(container):
+    """Add ``--bundles K`` (dest ``bundles``) and ``--exit-interval S`` (``exit_interval``)."""
+    from ..physics import stick
+    container.add_argument('--bundles', metavar='K', default=1,
+                           type=cli.integer_in(1, stick.MAX_BUNDLES),
+                           help='bundles in the stick, leaving in sequence from the green light '
+                                f'(1 to {stick.MAX_BUNDLES}; default 1: one drop)')
+    container.add_argument('--exit-interval', metavar='S', default=(1.0,),
+                           type=exit_intervals_type,
+                           help='time from one exit to the next, s: one for all, or K - 1 '
+                                'separated by commas (default 1)')
+
+
+def stick_intervals(parser, args):
+    """Return the K - 1 exit intervals of ``--bundles`` and ``--exit-interval`` (checked)."""
+    from ..physics import InvalidConfigError, stick
+    try:
+        return stick.check_intervals(args.exit_interval, args.bundles)
+    except InvalidConfigError as error:
+        parser.error(f'--exit-interval: {error}')
