@@ -170,6 +170,7 @@ SYSTEM_TESTS = {
     'test_montecarlo.py::test_a_worker_killed_mid_run_changes_nothing',
     'test_montecarlo.py::test_a_dask_scheduler_and_two_workers_give_the_local_numbers',
     'test_montecarlo.py::test_chunks_workers_and_dask_give_bit_identical_drops',
+    'test_montecarlo_stick.py::test_dask_gives_the_local_sticks',
     'test_montecarlo.py::test_a_dispersion_file_and_dask_local_give_the_local_numbers',
     'test_montecarlo.py::test_an_unreachable_scheduler_is_one_line_exit_2_within_10_s',
     # Signals, a full disk (tmpfs).

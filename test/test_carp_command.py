@@ -178,8 +178,9 @@ def test_the_params_file_of_the_nodes_gives_the_scene(run_main, tmp_path):
 
 
 def test_a_sticks_green_light_puts_its_centre_on_the_target(run_main):
-    """carp --bundles K: flying the stick from the green-light point centres it on the target."""
-    from para2body_ros.physics import stick, wind as winds
+    """Fly the stick from the green-light point of carp --bundles K: centred on the target."""
+    from para2body_ros.physics import stick
+    from para2body_ros.physics import wind as winds
 
     config = table1.case(1)
     for wind_args, model in (((), None), (('--wind-north', '5', '--wind-east', '-3'),

@@ -162,3 +162,41 @@ def test_bundles_of_one_aircraft_share_its_speed():
         stick.bundle_configs([table1.case(1), table1.case(30)], 2)
     with pytest.raises(InvalidConfigError, match='^bundle_cases = 3 configurations is out'):
         stick.bundle_configs([table1.case(1)] * 3, 2)
+
+
+def test_the_green_light_of_a_stick_in_a_crosswind_lands_its_centre_on_the_target():
+    """
+    K = 4 two-stage bundles in a crosswind, flown by the single-drop API as sim_node flies.
+
+    Each bundle is its own SpatialSimulator, carried from the aircraft's start and released at
+    the step boundary of the green light (compute_stick_carp's release time) plus its exit
+    time; the stick's centre lands within 5 m of the target (the release on the step grid
+    moves it by up to V_g dt).
+    """
+    from para2body_ros.physics.spatial import SpatialSimulator
+
+    config, dt, intervals = _two_stage(), 0.02, (1.0, 1.0, 1.0)
+    crosswind = wind.ConstantWind(0.0, 6.0)
+    target = (1500.0, 800.0)
+    plan, _ = stick.compute_stick_carp(config, crosswind, altitude=457.2,
+                                       exit_intervals=intervals, target=target,
+                                       aircraft=(0.0, 0.0))
+    # Start the aircraft on its ground track through the green-light point, 30.013 s before
+    # it (off the step grid: each release comes up to a step late).
+    vx, vy = plan.ground_velocity
+    start = (plan.point[0] - 30.013 * vx, plan.point[1] - 30.013 * vy)
+    sims = [SpatialSimulator(config, release_altitude=457.2, aircraft_start=start,
+                             target=target, wind=crosswind, released=False) for _ in range(4)]
+    exits = [30.013 + t for t in stick.exit_times(intervals)]
+    while any(s.touchdown is None for s in sims):
+        for s, t_exit in zip(sims, exits):
+            if s.release_time is None and s.t + 0.5 * dt >= t_exit:
+                s.release()  # its cutters disreef it from its own exit
+            if s.touchdown is None:
+                s.step(dt)
+    points = np.array([s.touchdown.point for s in sims]).T
+    track = stick.track_direction((vx, vy), 0.0)
+    length, width, cx, cy = stick.footprint(points, track)
+    assert math.dist((cx, cy), target) < 5.0
+    assert length == pytest.approx(math.hypot(vx, vy) * 3.0, abs=2.0)
+    assert [s.release_time for s in sims] == pytest.approx(exits, abs=dt)

@@ -42,6 +42,7 @@ MAX_REDRAWS = 100_000
 RELEASE_DELAY = 'release_delay_s'
 CUT_DELAY = 'reefing_cut_delay_s'
 TURBULENCE_OFFSET = 'turbulence_offset_s'
+EXIT_INTERVAL = 'exit_interval_s'
 
 WIND_FIELDS = {spec.name: spec for spec in (
     FieldSpec('wind_speed_scale', '', 'wind_speed_scale', 'factor on the speed of the whole '
@@ -54,6 +55,8 @@ WIND_FIELDS = {spec.name: spec for spec in (
               True),
     FieldSpec(CUT_DELAY, 's', CUT_DELAY, 'cut the reefing line this many s after release '
               '(rounded to whole steps; 0: at release, as the report)', 0.0, 60.0, True, True),
+    FieldSpec(EXIT_INTERVAL, 's', EXIT_INTERVAL, "a stick's exit intervals (--bundles K > 1): "
+              'each of the K - 1 draws its own (exit_interval_I_s)', 0.0, 600.0, True, True),
 )}
 """Fields of the Monte Carlo run beside the configuration's and the flight's."""
 
@@ -87,6 +90,11 @@ STAGE_ATTRIBUTES = {'reefing_stage_ratio_': 'ratio', 'reefing_stage_fill_time_':
                     'reefing_stage_fill_constant_': 'fill_constant',
                     'reefing_stage_cut_delay_': 'cut_delay'}
 """The :class:`~..physics.reefing.ReefingStage` field each per-stage prefix disperses."""
+
+
+def interval_name(i):
+    """Return the drawn name of a stick's exit interval ``i`` (1: bundle 1 to bundle 2)."""
+    return f'exit_interval_{i}_s'
 
 
 def stage_field(name):

@@ -8,7 +8,7 @@ import sys
 
 import numpy as np
 
-from .flight import run_chunk, share_gusts, WIDEST_CHUNK
+from .flight import nominal_track, run_chunk, share_gusts, WIDEST_CHUNK
 from .outputs import output_paths, RunOutputs
 from .plan import check, DEFAULT_DT, DEFAULT_RELEASE_ALTITUDE, MAX_DROPS, Plan
 from .statistics import Accumulator, format_summary, summary_of
@@ -55,6 +55,15 @@ def build_parser():
     options.add_target(parser, geodetic=True, old_relative=True,
                        note=' (the nominal release point is the map origin; adds '
                             'miss_distance_m and the CEP about the target)')
+    options.add_stick(parser)
+    parser.add_argument('--drop-zone-length', metavar='M', default=None,
+                        type=cli.bounded_float(0.0, 1.0e5, 'm'),
+                        help='length of the drop-zone rectangle along the nominal track, m, '
+                             'centred on the target: the summary gives the probability that all '
+                             'K bundles land in it (with --drop-zone-width)')
+    parser.add_argument('--drop-zone-width', metavar='M', default=None,
+                        type=cli.bounded_float(0.0, 1.0e5, 'm'),
+                        help='width of the drop-zone rectangle across the track, m')
     parser.add_argument('--dt', type=cli.step_size, default=DEFAULT_DT,
                         help=f'integration step, s (default {DEFAULT_DT:g})')
     parser.add_argument('--t-end', type=cli.positive_float('s'), default=None,
@@ -120,14 +129,27 @@ def _plan(parser, args):
     t_end = args.t_end
     if t_end is None:
         t_end = drops.fall_bound(config, scene.release_altitude)
+    intervals = options.stick_intervals(parser, args)
+    zone = (args.drop_zone_length, args.drop_zone_width)
+    if (zone[0] is None) != (zone[1] is None):
+        parser.error('--drop-zone-length and --drop-zone-width go together: give both')
+    if zone[0] is None:
+        zone = None
+    elif scene.target is None:
+        parser.error('--drop-zone-length: the drop zone is centred on the target: give '
+                     '--target-x and --target-y (or --target-lat and --target-lon)')
+    elif not intervals:
+        parser.error('--drop-zone-length: the in-zone probability is of a stick: give '
+                     '--bundles K > 1')
     plan = Plan(config=config, dispersions=tuple(dispersions), n=args.n, seed=args.seed,
-                dt=args.dt, t_end=t_end, scenario=scene, profile_rows=rows, case=case)
+                dt=args.dt, t_end=t_end, scenario=scene, profile_rows=rows, case=case,
+                exit_intervals=intervals, drop_zone_size=zone)
     try:
         check(plan)
     except disp.DispersionError as error:
         parser.error(str(error))
     try:
-        cli.check_steps(args.dt, t_end, args.n, t_end_name='--t-end')
+        cli.check_steps(args.dt, t_end, args.n * plan.bundles, t_end_name='--t-end')
     except ValueError as error:
         parser.error(str(error))
     return plan
@@ -188,7 +210,7 @@ def _run(args, plan, chunks, outputs):
     from ..sweep import ProgressBar
     show = args.progress == 'on' or (args.progress == 'auto' and sys.stderr.isatty())
     bar = ProgressBar(sys.stderr, show)
-    acc = Accumulator(plan.stage_count)
+    acc = Accumulator(plan.stage_count, plan.bundles, plan.drop_zone_size)
     first_failure = None
     try:
         for chunk in chunks:
@@ -203,6 +225,8 @@ def _run(args, plan, chunks, outputs):
         summary['n'] = plan.n
         summary['seed'] = plan.seed
         summary['dispersions'] = {d.name: d.text() for d in plan.dispersions}
+        if plan.drop_zone_size is not None:  # the zone's length axis, for the GeoJSON
+            summary['stick']['drop_zone_track'] = list(nominal_track(plan))
         outputs.finish(summary, acc, plan)
         outputs.files.commit()
     finally:

@@ -101,7 +101,9 @@ def fly(items, lo=0):
             configs.append(None)
             errors[k] = str(error)
     turbulence = _turbulence(first)
-    chunk = Chunk.empty(lo, lo + len(items), inputs, errors)
+    chunk = Chunk.empty(lo, lo + len(items), inputs, errors, first.bundles)
+    if first.bundles > 1:
+        return _fly_sticks(items, first, inputs, configs, chunk, turbulence)
     flying, headings, altitudes, starts = [], [], [], []
     # Every drop's wind in one ensemble (a member's numbers do not depend on the others).
     everyone = _ensemble(first, inputs, turbulence)
@@ -139,6 +141,117 @@ def fly(items, lo=0):
     return chunk
 
 
+def _fly_sticks(items, first, inputs, configs, chunk, turbulence):
+    """
+    Fly every drop's stick of K bundles (:mod:`...physics.stick`) in one batch; fill ``chunk``.
+
+    Bundle j of a drop leaves at the drop's release (its ``release_delay_s``) plus its first
+    j - 1 exit intervals (each drawn, or nominal), where the aircraft is then at its ground
+    velocity in the drop's mean wind, and flies from that time on (``release_times``: the gusts
+    of its own time); every bundle of a drop has the drop's configuration, wind and cut. The
+    drop's own figures are bundle 1's; the chunk adds every bundle's landing and the stick's
+    length, width and whether all K landed in the drop zone.
+    """
+    from ...physics import spatial_batch, stick
+    k_bundles = first.bundles
+    everyone = _ensemble(first, inputs, turbulence)
+    flying, rows, headings, altitudes, starts, times, tracks = [], [], [], [], [], [], []
+    for k, x in enumerate(inputs):
+        config = configs[k]
+        if config is None:
+            continue
+        heading = x.get('heading', first.flight['heading'])
+        delay = x.get(disp.RELEASE_DELAY, 0.0)
+        direction = air_direction(heading, config.flight_path_angle)
+        wind = everyone.member(k).mean_velocity(first.release_altitude)
+        velocity = tuple(config.aircraft_speed * direction[a] + wind[a] for a in (0, 1))
+        exits = stick.exit_times([x.get(disp.interval_name(i), nominal) for i, nominal in
+                                  enumerate(first.exit_intervals, 1)])
+        lowest = first.release_altitude + (delay + exits[-1]) * config.aircraft_speed \
+            * direction[2]
+        if not min(lowest, first.release_altitude + delay * config.aircraft_speed
+                   * direction[2]) > 0.0:
+            chunk.errors[k] = (f'release_altitude = {lowest:g} m at the last exit is out of '
+                               'range: accepted (0, inf) m')
+            continue
+        flying.append(k)
+        tracks.append(stick.track_direction(velocity, heading))
+        for t in exits:
+            rows.append(k)
+            headings.append(heading)
+            altitudes.append(first.release_altitude
+                             + (delay + t) * config.aircraft_speed * direction[2])
+            starts.append(tuple((delay + t) * velocity[a] for a in (0, 1)))
+            times.append(t)
+    if flying:
+        ensemble = _ensemble(first, [inputs[k] for k in rows], turbulence)
+        target = first.target if first.target is not None else (0.0, 0.0)
+        result = spatial_batch.run([configs[k] for k in rows], first.dt, headings=headings,
+                                   release_altitudes=altitudes, aircraft_starts=starts,
+                                   targets=target, winds=ensemble, t_end=first.t_end,
+                                   cut_delays=[inputs[k].get(disp.CUT_DELAY) for k in rows],
+                                   release_times=times)
+        m = len(flying)
+        lead = np.arange(m) * k_bundles  # bundle 1 of each drop
+        chunk.fill(flying, [configs[k] for k in flying], _take(result, lead))
+        landed = (result.status == 0).reshape(m, k_bundles)
+        points = result.landing_point.reshape(2, m, k_bundles)
+        points = np.where(landed[None], points, math.nan)
+        falls = np.where(landed, result.time_of_fall.reshape(m, k_bundles), math.nan)
+        track = np.array(tracks, dtype=float).T  # (2, m)
+        length, width, _, _ = stick.footprint(points.transpose(0, 2, 1), track)
+        rows_of = np.asarray(flying)
+        chunk.bundle_east[rows_of] = points[0]
+        chunk.bundle_north[rows_of] = points[1]
+        chunk.bundle_time_of_fall[rows_of] = falls
+        chunk.stick_length[rows_of] = length
+        chunk.stick_width[rows_of] = width
+        if first.drop_zone_size is not None:
+            zone_track = np.array(nominal_track(first))[:, None] * np.ones((1, m))
+            inside = stick.in_zone(points.transpose(0, 2, 1), zone_track, target,
+                                   *first.drop_zone_size)
+            chunk.in_zone[rows_of] = inside.astype(float)
+        for j, k in enumerate(flying):  # a drop failed if any of its bundles did
+            bad = [(b, result.errors[j * k_bundles + b]) for b in range(k_bundles)
+                   if result.status[j * k_bundles + b] == 2]
+            if bad:
+                chunk.status[k] = 2
+                chunk.errors[k] = f'bundle {bad[0][0] + 1}: {bad[0][1]}'
+            elif not landed[j].all() and chunk.status[k] == 0:
+                chunk.status[k] = 1  # a bundle still in the air at --t-end
+    chunk.configs = configs
+    return chunk
+
+
+def nominal_track(plan):
+    """Return the unit vector of the nominal ground track: the drop zone's length axis."""
+    from ...physics import stick
+    from ...physics.wind_ensemble import WindEnsemble
+    f = plan.flight
+    nominal = WindEnsemble([f['wind_east']], [f['wind_north']],
+                           shear_exponent=[f['wind_shear_exponent']],
+                           reference_height=[f['wind_reference_height']],
+                           profile_rows=plan.profile_rows)
+    wind = nominal.member(0).mean_velocity(plan.release_altitude)
+    direction = air_direction(f['heading'], plan.config.flight_path_angle)
+    speed = plan.config.aircraft_speed
+    return stick.track_direction((speed * direction[0] + wind[0],
+                                  speed * direction[1] + wind[1]), f['heading'])
+
+
+def _take(result, index):
+    """Return the drops ``index`` of a :class:`~...physics.spatial_batch.SpatialBatchResult`."""
+    fields = {}
+    for field in dataclasses.fields(result):
+        value = getattr(result, field.name)
+        if isinstance(value, np.ndarray):
+            value = value[..., index] if value.ndim > 1 else value[index]
+        elif isinstance(value, list):
+            value = [value[i] for i in index]
+        fields[field.name] = value
+    return type(result)(**fields)
+
+
 @dataclass
 class Chunk:
     """
@@ -167,9 +280,15 @@ class Chunk:
     configs: list = None
     stage_peak_tension: np.ndarray = None
     disreef_time: np.ndarray = None
+    bundle_east: np.ndarray = None
+    bundle_north: np.ndarray = None
+    bundle_time_of_fall: np.ndarray = None
+    stick_length: np.ndarray = None
+    stick_width: np.ndarray = None
+    in_zone: np.ndarray = None
 
     @classmethod
-    def empty(cls, lo, hi, inputs, errors):
+    def empty(cls, lo, hi, inputs, errors, bundles=1):
         """Return a chunk of failed drops (each filled in by :meth:`fill`)."""
         n = hi - lo
 
@@ -179,6 +298,11 @@ class Chunk:
                     nan(), nan(), nan(), nan(), nan(), nan(), nan(), nan(), nan(), [None] * n)
         chunk.stage_peak_tension = np.full((n, MAX_STAGES + 1), math.nan)
         chunk.disreef_time = np.full((n, MAX_STAGES), math.nan)
+        if bundles > 1:  # a stick's: every bundle's landing, the footprint, in the zone
+            chunk.bundle_east = np.full((n, bundles), math.nan)
+            chunk.bundle_north = np.full((n, bundles), math.nan)
+            chunk.bundle_time_of_fall = np.full((n, bundles), math.nan)
+            chunk.stick_length, chunk.stick_width, chunk.in_zone = nan(), nan(), nan()
         return chunk
 
     def fill(self, rows, configs, result):
@@ -255,6 +379,20 @@ class Chunk:
                                              if weight > 0.0 else None),
                 'class': self.approach[k],
             })
+            if plan.bundles > 1:  # a stick: every bundle's landing, the footprint
+                for b in range(plan.bundles):
+                    down = math.isfinite(self.bundle_east[k, b])
+                    obj[f'bundle_{b + 1}_landing_east_m'] = (
+                        finite(self.bundle_east[k, b]) if down else None)
+                    obj[f'bundle_{b + 1}_landing_north_m'] = (
+                        finite(self.bundle_north[k, b]) if down else None)
+                    obj[f'bundle_{b + 1}_time_of_fall_s'] = (
+                        finite(self.bundle_time_of_fall[k, b]) if down else None)
+                obj['stick_length_m'] = finite(self.stick_length[k])
+                obj['stick_width_m'] = finite(self.stick_width[k])
+                if plan.drop_zone_size is not None:
+                    inside = self.in_zone[k]
+                    obj['stick_in_zone'] = bool(inside) if math.isfinite(inside) else None
             for j in range(1, plan.stage_count + 1):  # a staged canopy's stages
                 obj[f'stage_{j}_cut_time_s'] = finite(self.disreef_time[k, j - 1])
             for j in range(1, plan.stage_count + 2 if plan.stage_count else 1):
@@ -282,11 +420,22 @@ def columns(plan):
     results = list(RESULT_COLUMNS)
     if plan.target is not None:
         results.insert(results.index('landing_speed_mps') + 1, 'miss_distance_m')
+    results += stick_columns(plan)
     n = plan.stage_count
     if n:
         results += [f'stage_{j}_cut_time_s' for j in range(1, n + 1)]
         results += [f'stage_{j}_peak_tension_n' for j in range(1, n + 2)]
     return ['drop'] + plan.drawn_names + results
+
+
+def stick_columns(plan):
+    """Return a stick's columns (K > 1): every bundle's landing and fall, the footprint."""
+    if plan.bundles == 1:
+        return []
+    out = [f'bundle_{b}_{key}' for b in range(1, plan.bundles + 1)
+           for key in ('landing_east_m', 'landing_north_m', 'time_of_fall_s')]
+    out += ['stick_length_m', 'stick_width_m']
+    return out + (['stick_in_zone'] if plan.drop_zone_size is not None else [])
 
 
 # Running the chunks (studies/cluster.py splits them).

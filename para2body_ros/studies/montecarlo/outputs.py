@@ -37,6 +37,9 @@ def geojson_features(summary, impacts, origin, target=None):
     """
     Yield the GeoJSON features: impact points, ellipses, mean point, target, release point.
 
+    A stick's run with a drop zone adds the zone's rectangle (``kind`` ``drop_zone``, with its
+    in-zone probability); its impact points are bundle 1's.
+
     :param impacts: an iterable of blocks ``(drop, east, north)`` of the landed drops, ``map``.
     :param origin: the drop zone origin (latitude, longitude), deg, and its height above the
         ellipsoid (m, 0 when not given): ``map``'s origin.
@@ -64,6 +67,19 @@ def geojson_features(summary, impacts, origin, target=None):
         yield {'type': 'Feature', 'geometry': {
             'type': 'Point', 'coordinates': lonlat(np.array([c[0]]), np.array([c[1]]))[0]},
             'properties': {'kind': 'mean_point_of_impact'}}
+    zone = summary.get('stick') or {}
+    if target is not None and zone.get('drop_zone_track'):  # a stick's drop-zone rectangle
+        ux, uy = zone['drop_zone_track']
+        half_l, half_w = 0.5 * zone['drop_zone_length_m'], 0.5 * zone['drop_zone_width_m']
+        corners = [(a * half_l, b * half_w) for a, b in ((-1, -1), (1, -1), (1, 1), (-1, 1),
+                                                         (-1, -1))]
+        east = np.array([target[0] + a * ux - b * uy for a, b in corners])
+        north = np.array([target[1] + a * uy + b * ux for a, b in corners])
+        yield {'type': 'Feature', 'geometry': {'type': 'Polygon',
+                                               'coordinates': [lonlat(east, north)]},
+               'properties': {'kind': 'drop_zone', 'length_m': zone['drop_zone_length_m'],
+                              'width_m': zone['drop_zone_width_m'],
+                              'in_zone_probability': zone['in_zone_probability']}}
     marks = [('release_point', (0.0, 0.0))]
     if target is not None:
         marks.append(('target', target))
@@ -95,6 +111,7 @@ def write_geojson(stream, summary, impacts, origin, target=None):
 def parquet_columns(plan):
     """Return the Parquet columns ``[(name, kind)]``: :func:`columns`, each with its type."""
     kinds = {'drop': 'int', 'case': 'int', 'reef_time_clamped': 'bool', 'status': 'string',
+             'stick_in_zone': 'bool',
              'error': 'string', 'momentum_form': 'string', 'class': 'string'}
     return [(name, kinds.get(name, 'float')) for name in columns(plan)]
 

@@ -49,6 +49,9 @@ class Plan(ScenarioView):
         (``map``, whose origin is the nominal release point), drop zone.
     :ivar profile_rows: the rows of the scene's wind profile (read once, here), or ``None``.
     :ivar case: the Table I case the configuration comes from (``None``: none), for the output.
+    :ivar exit_intervals: a stick's K - 1 nominal exit intervals, s (``()``: one bundle).
+    :ivar drop_zone_size: the drop-zone rectangle ``(length, width)`` in m, centred on the
+        target along the nominal track, for the stick's in-zone probability (``None``: none).
     """
 
     config: object
@@ -60,6 +63,13 @@ class Plan(ScenarioView):
     scenario: Scenario = DEFAULT_SCENARIO
     profile_rows: object = None
     case: object = None
+    exit_intervals: tuple = ()
+    drop_zone_size: object = None
+
+    @property
+    def bundles(self):
+        """Return K, the bundles of each drop's stick (1: a single drop)."""
+        return len(self.exit_intervals) + 1
 
     @functools.cached_property
     def flight(self):
@@ -96,7 +106,12 @@ class Plan(ScenarioView):
     @property
     def drawn_names(self):
         """Return the names of the inputs each drop draws, in output order."""
-        names = [d.name for d in self.dispersions]
+        names = []
+        for d in self.dispersions:
+            if d.name == disp.EXIT_INTERVAL:  # each interval draws its own
+                names += [disp.interval_name(i) for i in range(1, self.bundles)]
+            else:
+                names.append(d.name)
         if self.turbulence != 'none':
             names.append(disp.TURBULENCE_OFFSET)
         return names
@@ -104,6 +119,8 @@ class Plan(ScenarioView):
 
 def nominal_value(plan, name):
     """Return the nominal value of a dispersable field."""
+    if name == disp.EXIT_INTERVAL:
+        return plan.exit_intervals[0] if plan.exit_intervals else math.nan
     if name in plan.flight:
         return float(plan.flight[name])
     if name in disp.NOMINAL:
@@ -133,6 +150,13 @@ def stage_nominal(config, prefix, stage):
 def check(plan):
     """Refuse dispersions that cannot give values in range (:meth:`.Dispersion.check`)."""
     for d in plan.dispersions:
+        if d.name == disp.EXIT_INTERVAL:
+            if not plan.exit_intervals:
+                raise disp.DispersionError(f'{d.name} disperses the exit intervals of a stick, '
+                                           'which needs --bundles K > 1')
+            for nominal in plan.exit_intervals:
+                d.check(nominal)
+            continue
         nominal = nominal_value(plan, d.name)
         staged = disp.stage_field(d.name)
         if staged is not None and not math.isfinite(nominal):
@@ -148,6 +172,11 @@ def draw(plan, drop):
     """Return drop ``drop``'s drawn inputs, ``{name: value}`` in :attr:`Plan.drawn_names` order."""
     out = {}
     for d in plan.dispersions:
+        if d.name == disp.EXIT_INTERVAL:  # each interval its own stream
+            for i, nominal in enumerate(plan.exit_intervals, 1):
+                name = disp.interval_name(i)
+                out[name] = d.draw(disp.generator(plan.seed, drop, name), nominal)
+            continue
         out[d.name] = d.draw(disp.generator(plan.seed, drop, d.name), nominal_value(plan, d.name))
     if plan.turbulence != 'none':
         rng = disp.generator(plan.seed, drop, disp.TURBULENCE_OFFSET)

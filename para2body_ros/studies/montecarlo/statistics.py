@@ -26,6 +26,10 @@ LOADS = (('peak_tension_n', 'peak_tension'), ('landing_speed_mps', 'landing_spee
 """The summary's load figures: (summary key, :class:`Chunk` field)."""
 
 
+STICK_FIELDS = ('stick_length', 'stick_width')
+"""The spooled figures of a stick's footprint (:class:`Chunk` fields, m)."""
+
+
 def stage_fields(stages):
     """Return the spooled per-stage peak-tension fields of N reefing stages (N + 1 of them)."""
     return tuple(f'stage_peak_tension_{j}' for j in range(1, stages + 2)) if stages else ()
@@ -44,19 +48,25 @@ class Accumulator:
 
     POINTS = ('drop', 'east', 'north')
 
-    def __init__(self, stages=0):
+    def __init__(self, stages=0, bundles=1, zone=None):
         """
         Start empty.
 
         :param stages: a staged canopy's reefing stages N (0: none): the peak tension of each
             stage 1 .. N + 1 is spooled too (``stage_peak_tension_K``).
+        :param bundles: K, the bundles of a stick (1: none): its length and width are spooled
+            too, and with a drop ``zone`` ``(length, width)`` the sticks all in it counted.
         """
         self.counts = dict.fromkeys(STATUSES, 0)
         self.total = 0
         self.moments = streaming.PointMoments()
         self.stages = stages
+        self.bundles = bundles
+        self.zone = zone
+        self.in_zone = 0
         self.spool = streaming.Spool(self.POINTS + tuple(field for _, field in LOADS)
-                                     + stage_fields(stages))
+                                     + stage_fields(stages) + (STICK_FIELDS if bundles > 1
+                                                               else ()))
 
     def add(self, chunk):
         """Take a :class:`Chunk`'s numbers (not its objects)."""
@@ -78,6 +88,11 @@ class Accumulator:
         for j, name in enumerate(stage_fields(self.stages)):
             values = chunk.stage_peak_tension[flown, j]
             self.spool.append(name, values[np.isfinite(values)])
+        if self.bundles > 1:
+            for name in STICK_FIELDS:
+                values = getattr(chunk, name)
+                self.spool.append(name, values[np.isfinite(values)])
+            self.in_zone += int(np.nansum(chunk.in_zone))
 
     @property
     def landed(self):
@@ -205,6 +220,17 @@ def summary_of(source, target=None, counts=None, loads=None):
         out['stage_peak_tension_n'] = {
             f'stage_{j}': _percentiles(*source.values(field))
             for j, field in enumerate(stage_fields(stages), 1)}
+    bundles = getattr(source, 'bundles', 1) if loads is None else 1
+    if bundles > 1:  # a stick: its footprint, and the sticks all inside the drop zone
+        stick = {'bundles': bundles,
+                 'stick_length_m': _percentiles(*source.values('stick_length')),
+                 'stick_width_m': _percentiles(*source.values('stick_width'))}
+        if source.zone is not None:
+            total = source.total
+            stick.update({'drop_zone_length_m': source.zone[0],
+                          'drop_zone_width_m': source.zone[1], 'in_zone': source.in_zone,
+                          'in_zone_probability': source.in_zone / total if total else None})
+        out['stick'] = stick
     return out
 
 
@@ -248,6 +274,18 @@ def format_summary(summary):
         if p:
             parts = ', '.join(f'{k} {v:.4g}' for k, v in p.items())
             lines.append(f'{name} ({unit}): {parts}')
+    stick = summary.get('stick')
+    if stick:
+        for name in ('stick_length_m', 'stick_width_m'):
+            p = stick[name]
+            parts = ', '.join(f'{k} {v:.4g}' for k, v in p.items()) if p else 'none landed'
+            lines.append(f"{name} (m, {stick['bundles']} bundles): {parts}")
+        if 'in_zone' in stick:
+            probability = stick['in_zone_probability']
+            lines.append(f"all {stick['bundles']} bundles in the {stick['drop_zone_length_m']:g} "
+                         f"x {stick['drop_zone_width_m']:g} m drop zone: {stick['in_zone']} "
+                         f"drops, probability "
+                         + ('n/a' if probability is None else f'{probability:.4f}'))
     for stage, p in (summary.get('stage_peak_tension_n') or {}).items():
         parts = ', '.join(f'{k} {v:.4g}' for k, v in p.items()) if p else 'not flown'
         lines.append(f'{stage} peak_tension_n (N): {parts}')
