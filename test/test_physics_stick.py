@@ -200,3 +200,43 @@ def test_the_green_light_of_a_stick_in_a_crosswind_lands_its_centre_on_the_targe
     assert math.dist((cx, cy), target) < 5.0
     assert length == pytest.approx(math.hypot(vx, vy) * 3.0, abs=2.0)
     assert [s.release_time for s in sims] == pytest.approx(exits, abs=dt)
+
+
+def test_the_stick_simulator_is_the_batch_stick_and_one_bundle_the_single_drop():
+    """The node's stepper of K bundles: exits on the step grid land as stick.run's bundles."""
+    config, dt = _two_stage(), 0.01
+    crosswind = wind.ConstantWind(1.5, 6.0)
+    scene = {'heading': 0.2, 'release_altitude': 400.0, 'aircraft_start': (10.0, -30.0),
+             'target': (800.0, 300.0), 'wind': crosswind}
+    sim = stick.StickSimulator(config, exit_intervals=(1.0, 0.5, 2.0), **scene)
+    for _ in range(150):  # carried 1.5 s, then the green light
+        sim.step(dt)
+    exits = sim.release()
+    assert [(k, e.kind.value) for k, e in exits] == [(0, 'release'), (0, 'reefing_cut')]
+    events = []
+    while not sim.landed:
+        events += sim.step(dt)
+    released = [(k, round(e.t, 9)) for k, e in events if e.kind.value == 'release']
+    assert released == [(1, 2.5), (2, 3.0), (3, 5.0)]
+    # The batch stick from the aircraft's position at the green light, at the same step.
+    start = sim.sims[0].aircraft_state(1.5)[0]
+    batch = stick.run(config, dt, exit_intervals=(1.0, 0.5, 2.0), heading=0.2,
+                      release_altitude=start[2], aircraft_start=start[:2], wind=crosswind,
+                      target=scene['target'])
+    points = np.array([t.point for t in sim.touchdowns()]).T
+    assert np.allclose(points, batch.landing_points, rtol=0.0, atol=1e-6)
+    length, width, cx, cy = sim.footprint()
+    assert (length, width, cx, cy) == pytest.approx(batch.footprint, abs=1e-6)
+    with pytest.raises(InvalidConfigError):
+        stick.StickSimulator(config, exit_intervals=(-1.0,), **scene)
+    one = stick.StickSimulator(config, **scene)
+    alone = SpatialSimulator(config, released=False, **scene)
+    for _ in range(150):
+        one.step(dt)
+        alone.step(dt)
+    one.release()
+    alone.release()
+    while one.sims[0].touchdown is None:
+        one.step(dt)
+        alone.step(dt)
+    assert one.sims[0].touchdown == alone.touchdown

@@ -318,3 +318,149 @@ def compute_stick_carp(config, wind=None, *, altitude, exit_intervals, heading=0
                              aircraft=aircraft, cut_delay=cut_delay, atmosphere=atmosphere,
                              dt=dt, drop=drop, still_air=still_air)
     return plan, result
+
+
+class StickSimulator:
+    """
+    A stick on the single-drop API: K :class:`~.spatial.SpatialSimulator` stepped together.
+
+    What ``sim_node`` steps for a stick: one simulator per bundle (its own configuration, the
+    one aircraft path of the scene), carried until the green light (:meth:`release`), then
+    bundle k released at the first step boundary at or after green light + its exit time
+    (half a step early counts, as the node's automatic commands), each with its own reefing
+    (its stage cutters, and the report's cut ``cut_delay`` after its own exit for a canopy whose
+    first stage has none; ``None``: by command, :meth:`reefing_cut`). Every bundle steps every
+    step (a landed one holds), so all share one time. With K = 1 it is one
+    :class:`~.spatial.SpatialSimulator` driven as the node drives it.
+
+    :param configs: one configuration for all or one per bundle (:func:`bundle_configs`).
+    :param exit_intervals: the K - 1 intervals (:func:`check_intervals`).
+    :param cut_delay: the report's cut after each exit, s, or ``None``.
+    :param scene: :class:`~.spatial.SpatialSimulator`'s keywords (heading, release altitude,
+        aircraft start, target, wind, atmosphere, t0).
+    """
+
+    def __init__(self, configs, *, exit_intervals=(), cut_delay=0.0, **scene):
+        from .spatial import SpatialSimulator
+        self.exit_offsets = exit_times(check_intervals(exit_intervals))
+        configs = bundle_configs(configs, len(self.exit_offsets))
+        scene['released'] = False
+        self.sims = [SpatialSimulator(c, **scene) for c in configs]
+        self.cut_delay = cut_delay
+        self.green_light = None
+        self._cut_at = [None] * len(self.sims)
+
+    @property
+    def t(self):
+        """Return the run time, s."""
+        return self.sims[0].t
+
+    @property
+    def bundles(self):
+        """Return K."""
+        return len(self.sims)
+
+    @property
+    def landed(self):
+        """Return whether every bundle is on the ground."""
+        return all(s.touchdown is not None for s in self.sims)
+
+    def exit_time(self, k):
+        """Return bundle ``k``'s (0-based) due exit time, s, or ``None`` before the green light."""
+        return None if self.green_light is None else self.green_light + self.exit_offsets[k]
+
+    def release(self):
+        """
+        Give the green light now: bundle 1 (and any of zero exit offset) leaves; the rest follow.
+
+        :returns: ``[(bundle index, event)]`` of the exits now.
+        :raises CommandRejectedError: if the stick has already been given it.
+        """
+        from .errors import CommandRejectedError
+        if self.green_light is not None:
+            raise CommandRejectedError(
+                f'release refused at t = {self.t:.3f} s: the stick was already released at '
+                f't = {self.green_light:.3f} s')
+        self.green_light = self.t
+        return self._exits(0.0)
+
+    def _exits(self, half_step):
+        out = []
+        for k, sim in enumerate(self.sims):
+            due = self.exit_time(k)
+            if sim.release_time is None and due is not None and sim.t + half_step >= due - 1e-9:
+                before = len(sim.events)
+                sim.release()
+                if self.cut_delay is not None and not math.isfinite(
+                        sim.config.stages[0].cut_delay):
+                    self._cut_at[k] = sim.t + self.cut_delay
+                out += [(k, e) for e in sim.events[before:]]
+            out += self._cuts(k, sim, half_step)
+        return out
+
+    def _cuts(self, k, sim, half_step):
+        at = self._cut_at[k]
+        if at is None or sim.t + half_step < at - 1e-9 or sim.landing is not None:
+            return []
+        self._cut_at[k] = None
+        before = len(sim.events)
+        sim.reefing_cut()
+        return [(k, e) for e in sim.events[before:]]
+
+    def reefing_cut(self):
+        """
+        Cut the next stage of every released bundle in the air now (a ``reefing_cut`` command).
+
+        :returns: ``[(bundle index, event)]``.
+        :raises CommandRejectedError: if no bundle has a stage left to cut.
+        """
+        from .errors import CommandRejectedError
+        out, reasons = [], []
+        for k, sim in enumerate(self.sims):
+            before = len(sim.events)
+            try:
+                sim.reefing_cut()
+            except CommandRejectedError as error:
+                reasons.append(f'bundle {k + 1}: {error}')
+                continue
+            self._cut_at[k] = None
+            out += [(k, e) for e in sim.events[before:]]
+        if not out:
+            raise CommandRejectedError('; '.join(reasons))
+        return out
+
+    def set_wind(self, wind):
+        """Fly every bundle (and the aircraft) in ``wind`` from the next step on."""
+        for sim in self.sims:
+            sim.set_wind(wind)
+
+    def step(self, dt):
+        """
+        Step every bundle by ``dt`` (the exits and cuts due at this boundary first).
+
+        :returns: ``[(bundle index, event)]`` in bundle order, exits and cuts first.
+        """
+        out = self._exits(0.5 * dt)
+        for k, sim in enumerate(self.sims):
+            out += [(k, e) for e in sim.step(dt)]
+        return out
+
+    def touchdowns(self):
+        """Return each bundle's :class:`~.spatial.Touchdown` (``None``: in the air)."""
+        return [s.touchdown for s in self.sims]
+
+    def footprint(self):
+        """
+        Return the stick's ``(length, width, centre_x, centre_y)`` of the landings so far.
+
+        In the frame of the aircraft's mean ground track (:func:`exit_points`); NaN while a
+        bundle is in the air.
+        """
+        first = self.sims[0]
+        _, velocity = exit_points(first.config, [0.0], heading=first.heading,
+                                  release_altitude=first.release_altitude,
+                                  aircraft_start=(0.0, 0.0), wind=first.wind)
+        points = np.array([t.point if t is not None else (math.nan, math.nan)
+                           for t in self.touchdowns()]).T
+        return tuple(float(v) for v in footprint(points, track_direction(velocity,
+                                                                         first.heading)))
