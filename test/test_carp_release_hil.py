@@ -233,3 +233,34 @@ def test_a_wrong_forecast_misses_by_what_the_core_predicts(tmp_path):
     landing = (analysis['landing_x_m'], analysis['landing_y_m'])
     assert analysis['miss_distance_m'] == pytest.approx(predicted_miss, abs=1.0), analysis
     assert math.dist(landing, predicted) < 1.0, (landing, predicted)
+
+
+def test_a_stick_of_two_stage_bundles_in_a_crosswind_is_centred_on_the_target(tmp_path):
+    """
+    K = 4 two-stage bundles 1 s apart in a crosswind: carp_release gives the green light.
+
+    The aircraft (``aircraft_track: air``, today's: it drifts) starts on its ground track
+    through the green-light point, as the single-drop tests place it; the stick's centre lands
+    within 5 m of the target.
+    """
+    from para2body_ros.physics import reefing, stick
+
+    staged = {'reefing_stage_ratios': [0.0, 0.3], 'reefing_stage_cut_delays': [0.0, 3.0],
+              'reefing_stage_fill_times': [2.0, 3.0], 'reefing_stage_growths': [2.0, 2.0]}
+    wind = {'wind_east': 1.0, 'wind_north': 5.0}
+    model = build_wind(1.0, 5.0)
+    config = table1.case(1, reefing_stages=reefing.from_named_arrays(staged))
+    plan, _ = stick.compute_stick_carp(config, model, altitude=ALTITUDE, heading=HEADING,
+                                       target=TARGET, exit_intervals=(1.0, 1.0, 1.0))
+    the_stick = {'bundles': 4, 'exit_interval_s': [1.0]}
+    analysis, events, carp, log = _fly(tmp_path, wind, {**wind, **staged, **the_stick},
+                                       _start_for(plan.point, model), {**staged, **the_stick})
+    assert 'release sent at t = ' in log, log
+    assert (carp.point.x, carp.point.y) == pytest.approx(plan.point, abs=1e-6)
+    assert [b['bundle'] for b in analysis['bundles']] == [1, 2, 3, 4]
+    exits = [b['release_time_s'] - analysis['release_time_s'] for b in analysis['bundles']]
+    assert exits == pytest.approx([0.0, 1.0, 2.0, 3.0], abs=1e-6)
+    centre = (analysis['stick_centre_x_m'], analysis['stick_centre_y_m'])
+    assert math.dist(centre, TARGET) < 5.0, (centre, analysis['bundles'])
+    (landed,) = [e for e in events if e['event'] == 'landed']
+    assert (landed['landing_x_m'], landed['landing_y_m']) == pytest.approx(centre, abs=1e-6)

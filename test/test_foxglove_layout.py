@@ -57,8 +57,14 @@ def _check_fields(msg_type, fields, path):
     return msg
 
 
+LAYOUT_BUNDLES = 8
+"""The layout shows the bundles of sticks up to this long (a single row: 5 to 8)."""
+
+
 def _outputs():
-    outputs = {('/' + name.lstrip('/')): msg_type for name, (msg_type, _) in OUTPUTS.items()}
+    from para2body_ros.ros.publishing import bundle_outputs
+    outputs = {('/' + name.lstrip('/')): msg_type for name, (msg_type, _) in {
+        **OUTPUTS, **bundle_outputs(LAYOUT_BUNDLES)}.items()}
     for name, (msg_type, _) in carp_release.OUTPUTS.items():
         assert outputs.setdefault('/' + name, msg_type) is msg_type, name
     for topic, msg_type in DROP_ZONE_TOPICS.items():
@@ -115,7 +121,8 @@ def test_plot_paths_resolve_on_the_node_types(layout):
 def test_map_panel_shows_the_three_fixes(layout):
     (panel,) = [c for k, c in layout['configById'].items() if k.startswith('map!')]
     shown = set(panel['topicColors']) - set(panel['disabledTopics'])
-    assert shown == FIXES | {'/carp/fix'}
+    assert shown == FIXES | {'/carp/fix'} | {f'/bundle_{k}/cargo/fix'
+                                             for k in range(1, LAYOUT_BUNDLES + 1)}
     assert panel['followTopic'] in FIXES
     for topic in set(panel['topicColors']) | set(panel['disabledTopics']):
         assert _published(topic) is NavSatFix, topic
@@ -132,3 +139,17 @@ def test_target_carp_and_landing_point_are_shown(layout):
     assert carp_release.OUTPUTS['carp/fix'][0] is CARP_TOPICS['/carp/fix']
     raw = {c['topicPath'] for k, c in layout['configById'].items() if k.startswith('RawMessages!')}
     assert raw == {'/events.data', '/carp/events.data'}
+
+
+def test_every_bundle_of_a_stick_is_shown(layout):
+    """A stick of up to 8 bundles: each bundle's cargo and canopy in 3D, its cargo on the map."""
+    (panel,) = [c for k, c in layout['configById'].items() if k.startswith('3D!')]
+    (map_panel,) = [c for k, c in layout['configById'].items() if k.startswith('map!')]
+    colours = set()
+    for k in range(1, LAYOUT_BUNDLES + 1):
+        for body in ('cargo', 'parachute'):
+            topic = f'/bundle_{k}/{body}/pose'
+            assert panel['topics'][topic]['visible'], topic
+        colours.add(panel['topics'][f'/bundle_{k}/cargo/pose']['color'])
+        assert f'/bundle_{k}/cargo/fix' in map_panel['topicColors']
+    assert len(colours) == LAYOUT_BUNDLES  # one colour each

@@ -20,7 +20,7 @@ import sys
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PointStamped, PoseStamped, TwistStamped
 from para2body_ros import cli, limits
-from para2body_ros.physics import InvalidConfigError, Para2BodyError, scenario, table1
+from para2body_ros.physics import InvalidConfigError, Para2BodyError, scenario, stick, table1
 from para2body_ros.physics.carp import (
     compute_carp,
     DEFAULT_DT,
@@ -45,9 +45,10 @@ NS = 1_000_000_000
 SHARED_NAMES = ('case', 'release_altitude_m', 'heading', 'target_x', 'target_y',
                 'drop_zone_latitude', 'drop_zone_longitude', 'drop_zone_elevation',
                 'wind_east', 'wind_north', 'wind_profile_file', 'wind_reference_height',
-                'wind_shear_exponent')
+                'wind_shear_exponent', 'bundles', 'exit_interval_s')
 """The parameters ``carp_release`` shares with ``sim_node`` (same spec), besides the physics
-ones: the drop, the scene and the (forecast) wind."""
+ones: the drop, the scene, the (forecast) wind and a stick's bundles and exit intervals (its
+release is then the green light that puts the stick's centre on the target)."""
 
 WIND_NAMES = ('wind_east', 'wind_north', 'wind_profile_file', 'wind_reference_height',
               'wind_shear_exponent')
@@ -174,13 +175,16 @@ class CarpRelease(Node):
             spec = SPECS[name]
             descriptor = spec.descriptor()
             descriptor.read_only = name in READ_ONLY
-            values[name] = self.declare_parameter(name, spec.default, descriptor).value
+            values[name] = parameter_gate.declare_one(self, spec, spec.default, descriptor)
         defaults = parameters.physics_values(table1.case(values['case']))
         for spec in parameters.PHYSICS_PARAMS:
             values[spec.name] = parameter_gate.declare_one(self, spec, defaults[spec.name])
         self._defaults = defaults
         self._config_of(values)  # refuse a configuration the core refuses
         self._wind_of(values)
+        reason = parameters.stick_reason(values['bundles'], values['exit_interval_s'], [])
+        if reason is not None:
+            raise ParameterConfigError(reason)
         return values
 
     def _config_of(self, values):
@@ -217,6 +221,9 @@ class CarpRelease(Node):
             self._wind_of(values)
         except ParameterConfigError as error:
             return SetParametersResult(successful=False, reason=str(error))
+        reason = parameters.stick_reason(values['bundles'], values['exit_interval_s'], [])
+        if reason is not None:
+            return SetParametersResult(successful=False, reason=reason)
         changed = any(values[name] != self._values[name] for name in values)
         self._values = values
         if changed and self.state in ('planned', 'armed', 'failed'):
@@ -230,11 +237,19 @@ class CarpRelease(Node):
         """Plan the CARP at ``altitude``; publish it and a ``planned`` event."""
         values = self._values
         try:
-            self.plan = compute_carp(
-                self._config_of(values), self._wind_of(values), altitude=altitude,
-                heading=values['heading'], target=(values['target_x'], values['target_y']),
-                cut_delay=values['reefing_cut_delay'], dt=values['planning_step_s'],
-                cancelled=self._stopping)  # SIGTERM: given up at once
+            kwargs = {'altitude': altitude, 'heading': values['heading'],
+                      'target': (values['target_x'], values['target_y']),
+                      'cut_delay': values['reefing_cut_delay'], 'dt': values['planning_step_s']}
+            if values['bundles'] > 1:  # a stick: the green light that centres it on the target
+                intervals = list(values['exit_interval_s'])
+                self.plan, _ = stick.compute_stick_carp(
+                    self._config_of(values), self._wind_of(values),
+                    exit_intervals=intervals * (values['bundles'] - 1) if len(intervals) == 1
+                    else intervals, **kwargs)
+            else:
+                self.plan = compute_carp(self._config_of(values), self._wind_of(values),
+                                         cancelled=self._stopping,  # SIGTERM: given up at once
+                                         **kwargs)
         except PlanningCancelledError:
             return
         except (Para2BodyError, ValueError) as error:
@@ -372,7 +387,14 @@ class CarpRelease(Node):
                 self._rearm()
             self._run = run
         elif kind == 'ground' and fields.get('landing_x_m') is not None:
-            self._landed(fields, t)
+            if self._values['bundles'] == 1:  # (a stick's: its first bundle's)
+                self._landed(fields, t)
+        elif kind == 'stick_landed' and fields.get('stick_centre_x_m') is not None:
+            for key in ('stick_centre_x_m', 'stick_centre_y_m'):
+                guards.field(fields, key, 'data', 'number', required=True,
+                             low=-POSE_EXTENT_M, high=POSE_EXTENT_M)
+            self._landed({'landing_x_m': fields['stick_centre_x_m'],
+                          'landing_y_m': fields['stick_centre_y_m']}, t)
         elif kind == 'release' and self.sent_ns is None and self.state in ('planned', 'armed'):
             # Released by someone else (sim_node's automatic release, another controller).
             self._cancel(self._timer)

@@ -47,7 +47,8 @@ def declare_one(node, spec, default, descriptor=None):
     """
     descriptor = spec.descriptor() if descriptor is None else descriptor
     if not (spec.is_array and not default):
-        return node.declare_parameter(spec.name, default, descriptor).value
+        value = node.declare_parameter(spec.name, default, descriptor).value
+        return list(value) if spec.is_array else value
     value = node.declare_parameter(spec.name, Parameter.Type.DOUBLE_ARRAY, descriptor).value
     if value is None:
         RclpyNode.set_parameters(node, [Parameter(spec.name, Parameter.Type.DOUBLE_ARRAY, [])])
@@ -70,8 +71,7 @@ def declare(node):
         raise ParameterConfigError(reason)
     values = {}
     for spec in parameters.SETTINGS_PARAMS:
-        values[spec.name] = node.declare_parameter(
-            spec.name, spec.default, spec.descriptor()).value
+        values[spec.name] = declare_one(node, spec, spec.default)
     base = table1.case(values['case'])
     defaults = parameters.physics_values(base)
     for spec in parameters.PHYSICS_PARAMS:
@@ -100,8 +100,24 @@ def declare(node):
     reason = unrunnable(config, values['release_altitude_m'])
     if reason is not None:
         raise ParameterConfigError(reason)
+    reason = _stick_refusal(values['bundles'], values['exit_interval_s'],
+                            values['bundle_cases'], config)
+    if reason is not None:
+        raise ParameterConfigError(reason)
     settings = parameters.Settings(**{name: values[name] for name in parameters.SETTINGS_NAMES})
     return settings, config
+
+
+def _stick_refusal(bundles, intervals, cases, config):
+    """Return why the stick's parameters are refused together (one line), or ``None``."""
+    reason = parameters.stick_reason(bundles, list(intervals), list(cases))
+    if reason is not None:
+        return reason
+    try:
+        parameters.bundle_configs(config, bundles, list(cases))
+    except InvalidConfigError as exc:
+        return f'bundle_cases = {list(cases)!r} is refused: {exc}'
+    return None
 
 
 def _same(a, b):
@@ -329,6 +345,21 @@ class ParameterGate:
                                      for name in physics)
                 return SetParametersResult(successful=False,
                                            reason=f'{shown}: {reason} ({accepted})')
+        stick = {param.name: param.value for param in params
+                 if param.name in parameters.STICK_NAMES}
+        if stick or physics:
+            values = {name: stick.get(name, self._current(name))
+                      for name in ('exit_interval_s', 'bundle_cases')}
+            try:
+                config = parameters.config_with(self.config, {**{
+                    name: value for name, value in self._pending.items()
+                    if name in parameters.PHYSICS_NAMES}, **physics})
+            except InvalidConfigError:
+                config = self.config  # (refused above already)
+            reason = _stick_refusal(self.settings.bundles, values['exit_interval_s'],
+                                    values['bundle_cases'], config)
+            if reason is not None:
+                return SetParametersResult(successful=False, reason=reason)
         if wind:
             # The wind as it would be: a profile file is read (again) now, so that a file that
             # no longer parses is refused here and the running sim keeps its wind.

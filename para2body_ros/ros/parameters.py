@@ -108,6 +108,8 @@ class ParamSpec:
     read_only: bool = False
     carried_only: bool = False
     choices: tuple = ()
+    items: str = ''
+    """An array's accepted values as a phrase ('': the reefing stages')."""
 
     @property
     def is_array(self):
@@ -117,8 +119,9 @@ class ParamSpec:
     def accepted(self):
         """Return the accepted values as a phrase, e.g. ``'in (0, 1] s'``."""
         if self.is_array:
-            return ('a list of finite numbers, one per reefing stage (as long as the other '
-                    "reefing_stage_* lists that are set); [] for the report's single stage")
+            return self.items or ('a list of finite numbers, one per reefing stage (as long as '
+                                  "the other reefing_stage_* lists that are set); [] for the "
+                                  "report's single stage")
         if self.choices:
             return 'one of ' + ', '.join(repr(c) for c in self.choices)
         if self.low is None:
@@ -304,6 +307,23 @@ PHYSICS_PARAMS = tuple(_physics_spec(field) for field in FIELDS.values()) + (
 """One parameter per :class:`AirdropConfig` field, same name; defaults from ``case``; the
 reefing stages as arrays."""
 
+STICK_PARAMS = (
+    ParamSpec('bundles', 1, '', 'bundles in the stick: they leave in sequence from one release '
+              "(the green light); K > 1 publishes each bundle's topics under bundle_<k>/", 1,
+              64, read_only=True),
+    ParamSpec('exit_interval_s', [1.0], 's', "time from one bundle's exit to the next: one "
+              'for every pair, or one per pair', carried_only=True,
+              items='a list of 1 or bundles - 1 intervals in [0, 600] s'),
+    ParamSpec('bundle_cases', [], '', "each bundle's Table I case (the node's reefing stages "
+              "and momentum form); [] every bundle the node's configuration", carried_only=True,
+              items="[] or bundles whole numbers in [1, 58], cases of the node's aircraft speed "
+                    'and flight-path angle'),
+)
+"""A stick of bundles (physics.stick): K, the exit intervals, each bundle's case."""
+
+STICK_NAMES = frozenset(spec.name for spec in STICK_PARAMS)
+"""The names of the stick's parameters."""
+
 FOXGLOVE_PARAMS = (
     ParamSpec('foxglove_port', 0, '',
               'TCP port of the Foxglove WebSocket server (0: no server; e.g. 8765)', 0, 65535,
@@ -321,7 +341,8 @@ FOXGLOVE_PARAMS = (
 )
 """The live view in Foxglove (doc/foxglove.md, "Live from sim_node")."""
 
-SETTINGS_PARAMS = NODE_PARAMS + RUN_PARAMS + SCENE_PARAMS + WIND_PARAMS + FOXGLOVE_PARAMS
+SETTINGS_PARAMS = (NODE_PARAMS + RUN_PARAMS + SCENE_PARAMS + WIND_PARAMS + FOXGLOVE_PARAMS
+                   + STICK_PARAMS)
 """The parameters held in :class:`Settings` (every one but the physics ones)."""
 
 SPECS = {spec.name: spec for spec in SETTINGS_PARAMS + PHYSICS_PARAMS}
@@ -361,6 +382,8 @@ def _check(spec, value):
         if not isinstance(value, list) or not all(
                 isinstance(v, float) and math.isfinite(v) for v in value):
             return (f'{spec.name} = {shown} is not accepted: accepted {spec.accepted()}')
+        if spec.name in STICK_NAMES:
+            return _check_stick_items(spec, value, shown)
         if len(value) > reefing.MAX_STAGES:
             return (f'{spec.name} = {shown} is out of range: accepted at most '
                     f'{reefing.MAX_STAGES} stages')
@@ -381,6 +404,54 @@ def _check(spec, value):
     if not (above and below):
         return f'{spec.name} = {shown} is out of range: accepted {spec.accepted()}'
     return None
+
+
+def _check_stick_items(spec, value, shown):
+    """Return why a stick array (``exit_interval_s``, ``bundle_cases``) is refused, or None."""
+    from para2body_ros.physics import stick
+    if spec.name == 'exit_interval_s':
+        if not 1 <= len(value) <= stick.MAX_BUNDLES - 1:
+            return f'{spec.name} = {shown} is out of range: accepted {spec.accepted()}'
+        for v in value:
+            if not stick.EXIT_INTERVAL.contains(v):
+                return (f'{spec.name} = {shown} is out of range: {v!r} s; accepted '
+                        f'{spec.accepted()}')
+        return None
+    for v in value:
+        if not (float(v).is_integer() and int(v) in table1.CASES):
+            return f'{spec.name} = {shown} is out of range: {v!r}; accepted {spec.accepted()}'
+    return None
+
+
+def stick_reason(bundles, intervals, cases):
+    """
+    Return why ``bundles``, ``exit_interval_s`` and ``bundle_cases`` do not go together, or None.
+
+    One line naming the value and what is accepted: 1 or K - 1 intervals, no case or K.
+    """
+    if len(intervals) not in (1, bundles - 1):
+        return (f'exit_interval_s = {list(intervals)!r} s is refused with bundles = {bundles}: '
+                f'accepted 1 interval or {bundles - 1} (one per pair of bundles)')
+    if cases and len(cases) != bundles:
+        return (f'bundle_cases = {list(cases)!r} is refused with bundles = {bundles}: accepted '
+                f'[] or {bundles} cases (one per bundle)')
+    return None
+
+
+def bundle_configs(config, bundles, cases):
+    """
+    Return the stick's configurations: ``config`` for every bundle, or one per case.
+
+    A bundle of ``bundle_cases`` flies its Table I case with ``config``'s reefing stages and
+    momentum form. :raises InvalidConfigError: for a case of another aircraft speed or
+    flight-path angle (:func:`~para2body_ros.physics.stick.bundle_configs`).
+    """
+    from para2body_ros.physics import stick
+    if not cases:
+        return [config] * bundles
+    configs = [dataclasses.replace(table1.case(int(n)), reefing_stages=config.reefing_stages,
+                                   momentum_form=config.momentum_form) for n in cases]
+    return stick.bundle_configs(configs, bundles)
 
 
 def check_overrides(node, specs):

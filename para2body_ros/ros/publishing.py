@@ -61,6 +61,21 @@ OUTPUTS = {
 STATE_TOPICS = cdr.StatePacker.TOPICS
 """The topics of one state publish (:meth:`Publishing.publish_state`), in the packer's order."""
 
+BUNDLE_STATE_TOPICS = ('cargo/pose', 'parachute/pose', 'cargo/twist', 'parachute/twist',
+                       'line/tension', 'cargo/fix', 'parachute/fix')
+"""A stick's bundle's state topics, each under ``bundle_<k>/`` (K > 1)."""
+
+BUNDLE_TOPICS = BUNDLE_STATE_TOPICS + ('phase', 'events')
+"""Every topic of a stick's bundle under ``bundle_<k>/``."""
+
+
+def bundle_outputs(bundles):
+    """Return the outputs of a stick's bundles (none for K = 1): ``bundle_<k>/<topic>``."""
+    if bundles < 2:
+        return {}
+    return {f'bundle_{k}/{topic}': OUTPUTS[topic] for k in range(1, bundles + 1)
+            for topic in BUNDLE_TOPICS}
+
 
 class Publishing:
     """
@@ -76,9 +91,10 @@ class Publishing:
     sim time of the last ``/clock`` published (-1 before the first).
     """
 
-    def __init__(self, node, own_clock=True):
+    def __init__(self, node, own_clock=True, bundles=1):
         self.outputs = {topic: spec for topic, spec in OUTPUTS.items()
                         if own_clock or topic != '/clock'}
+        self.outputs.update(bundle_outputs(bundles))
         self.publishers = {topic: node.create_publisher(msg_type, topic, profile)
                            for topic, (msg_type, profile) in self.outputs.items()}
         # The C publishers themselves, for the messages published thousands of times per

@@ -94,7 +94,8 @@ class SimNode(Node):
         if follow:
             super().set_parameters_atomically([Parameter('use_sim_time', value=True)])
         self._stop_requested = False
-        self._out = out = publishing.Publishing(self, own_clock=not follow)
+        self._out = out = publishing.Publishing(self, own_clock=not follow,
+                                                bundles=settings.bundles)
         self._scene = scene.Scene()
         self._runs = runs = run.Runs(self, out, self._scene)
         self._files = watch.NodeFiles(self, runs, self._scene)

@@ -39,7 +39,8 @@ class RecordedRun:
     mcap_path: Path
 
 
-def record_node_run(record_dir, *, t_end=None, trigger_s=0.5, max_t=300.0, **parameters):
+def record_node_run(record_dir, *, t_end=None, trigger_s=0.5, max_t=300.0, stop_on_landing=True,
+                    **parameters):
     """
     Record one run of ``sim_node`` (in this process, lockstep) and return its log.
 
@@ -47,6 +48,8 @@ def record_node_run(record_dir, *, t_end=None, trigger_s=0.5, max_t=300.0, **par
     :param t_end: stop at this sim time, in s (default: when the cargo has landed).
     :param trigger_s: sim time one ``step`` call advances, in s.
     :param max_t: give up (fail) past this sim time.
+    :param stop_on_landing: stop when the node's phase is ``landed`` (``False``: at ``t_end``;
+        a stick's phase is its first bundle's).
     :param parameters: further node parameters (``auto_release_time=0.5``...); by default
         ``exit_on_landing`` is true, as for a single drop from ``ros2 run``, so that the log
         ends with the state at ground contact.
@@ -77,7 +80,8 @@ def record_node_run(record_dir, *, t_end=None, trigger_s=0.5, max_t=300.0, **par
             assert answer is not None and answer.success, answer
             t += values['steps_per_trigger'] * step
             # The step answer names the phase; the latched phase topic says it too.
-            landed = 'phase landed' in answer.message or phases[-1:] == ['landed']
+            landed = stop_on_landing and ('phase landed' in answer.message
+                                          or phases[-1:] == ['landed'])
             if (t_end is not None and t >= t_end - 0.5 * step) or landed:
                 break
             assert t < max_t, f'no landing by t = {t} s: {answer.message}'
