@@ -20,7 +20,7 @@ import sys
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PointStamped, PoseStamped, TwistStamped
 from para2body_ros import cli, limits
-from para2body_ros.physics import InvalidConfigError, Para2BodyError, scenario, stick, table1
+from para2body_ros.physics import InvalidConfigError, Para2BodyError, scenario, table1
 from para2body_ros.physics.carp import (
     compute_carp,
     DEFAULT_DT,
@@ -29,7 +29,7 @@ from para2body_ros.physics.carp import (
 )
 from para2body_ros.physics.geodesy import LocalTangentPlane
 from para2body_ros.recording import qos
-from para2body_ros.ros import conversions, guards, parameter_gate, parameters
+from para2body_ros.ros import conversions, guards, parameter_gate, parameters, stick_params
 from para2body_ros.ros.parameters import ParameterConfigError, ParamSpec, UnknownParameterError
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
@@ -47,8 +47,7 @@ SHARED_NAMES = ('case', 'release_altitude_m', 'heading', 'target_x', 'target_y',
                 'wind_east', 'wind_north', 'wind_profile_file', 'wind_reference_height',
                 'wind_shear_exponent', 'bundles', 'exit_interval_s')
 """The parameters ``carp_release`` shares with ``sim_node`` (same spec), besides the physics
-ones: the drop, the scene, the (forecast) wind and a stick's bundles and exit intervals (its
-release is then the green light that puts the stick's centre on the target)."""
+ones: the drop, the scene, the (forecast) wind and a stick (its release: the green light)."""
 
 WIND_NAMES = ('wind_east', 'wind_north', 'wind_profile_file', 'wind_reference_height',
               'wind_shear_exponent')
@@ -182,12 +181,10 @@ class CarpRelease(Node):
         self._defaults = defaults
         self._config_of(values)  # refuse a configuration the core refuses
         self._wind_of(values)
-        reason = parameters.stick_reason(values['bundles'], values['exit_interval_s'], [])
-        if reason is not None:
-            raise ParameterConfigError(reason)
         return values
 
     def _config_of(self, values):
+        stick_params.check(values)  # bundles and exit_interval_s together
         changes = {name: values[name] for name in parameters.PHYSICS_NAMES
                    if values[name] != self._defaults[name]}
         try:
@@ -221,9 +218,6 @@ class CarpRelease(Node):
             self._wind_of(values)
         except ParameterConfigError as error:
             return SetParametersResult(successful=False, reason=str(error))
-        reason = parameters.stick_reason(values['bundles'], values['exit_interval_s'], [])
-        if reason is not None:
-            return SetParametersResult(successful=False, reason=reason)
         changed = any(values[name] != self._values[name] for name in values)
         self._values = values
         if changed and self.state in ('planned', 'armed', 'failed'):
@@ -237,19 +231,8 @@ class CarpRelease(Node):
         """Plan the CARP at ``altitude``; publish it and a ``planned`` event."""
         values = self._values
         try:
-            kwargs = {'altitude': altitude, 'heading': values['heading'],
-                      'target': (values['target_x'], values['target_y']),
-                      'cut_delay': values['reefing_cut_delay'], 'dt': values['planning_step_s']}
-            if values['bundles'] > 1:  # a stick: the green light that centres it on the target
-                intervals = list(values['exit_interval_s'])
-                self.plan, _ = stick.compute_stick_carp(
-                    self._config_of(values), self._wind_of(values),
-                    exit_intervals=intervals * (values['bundles'] - 1) if len(intervals) == 1
-                    else intervals, **kwargs)
-            else:
-                self.plan = compute_carp(self._config_of(values), self._wind_of(values),
-                                         cancelled=self._stopping,  # SIGTERM: given up at once
-                                         **kwargs)
+            self.plan = stick_params.plan(values, self._config_of(values), self._wind_of(values),
+                                          altitude, self._stopping)  # SIGTERM: given up
         except PlanningCancelledError:
             return
         except (Para2BodyError, ValueError) as error:
@@ -374,9 +357,10 @@ class CarpRelease(Node):
         kind = guards.field(fields, 'event', 'data', 'text')
         run = guards.field(fields, 'run', 'data', 'int')
         t = guards.field(fields, 't', 'data', 'number', low=0.0, high=(2 ** 63 - 1) / NS)
-        if kind == 'ground' and fields.get('landing_x_m') is not None:
+        landing = stick_params.landing(kind, fields, self._values['bundles'])
+        if landing is not None:  # one drop's ground, or a stick's centre
             for key in ('landing_x_m', 'landing_y_m'):
-                guards.field(fields, key, 'data', 'number', required=True,
+                guards.field(landing, key, 'data', 'number', required=True,
                              low=-POSE_EXTENT_M, high=POSE_EXTENT_M)
         if kind == 'release':
             guards.field(fields, 'source', 'data', 'text')
@@ -386,15 +370,8 @@ class CarpRelease(Node):
             if self._run is not None or self.state not in ('planned', 'armed'):
                 self._rearm()
             self._run = run
-        elif kind == 'ground' and fields.get('landing_x_m') is not None:
-            if self._values['bundles'] == 1:  # (a stick's: its first bundle's)
-                self._landed(fields, t)
-        elif kind == 'stick_landed' and fields.get('stick_centre_x_m') is not None:
-            for key in ('stick_centre_x_m', 'stick_centre_y_m'):
-                guards.field(fields, key, 'data', 'number', required=True,
-                             low=-POSE_EXTENT_M, high=POSE_EXTENT_M)
-            self._landed({'landing_x_m': fields['stick_centre_x_m'],
-                          'landing_y_m': fields['stick_centre_y_m']}, t)
+        elif landing is not None:
+            self._landed(landing, t)
         elif kind == 'release' and self.sent_ns is None and self.state in ('planned', 'armed'):
             # Released by someone else (sim_node's automatic release, another controller).
             self._cancel(self._timer)

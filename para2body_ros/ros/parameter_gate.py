@@ -14,7 +14,7 @@ import dataclasses
 from para2body_ros.physics import InvalidConfigError, Phase, Simulator, table1
 from para2body_ros.physics.landing_ellipse import DispersionFileError, read_summary
 from para2body_ros.physics.wind import WindFileError
-from para2body_ros.ros import parameters
+from para2body_ros.ros import parameters, stick_params
 from para2body_ros.ros.parameters import ParameterConfigError, UnknownParameterError
 from rcl_interfaces.msg import SetParametersResult
 from rcl_interfaces.srv import SetParameters, SetParametersAtomically
@@ -110,11 +110,11 @@ def declare(node):
 
 def _stick_refusal(bundles, intervals, cases, config):
     """Return why the stick's parameters are refused together (one line), or ``None``."""
-    reason = parameters.stick_reason(bundles, list(intervals), list(cases))
+    reason = stick_params.stick_reason(bundles, list(intervals), list(cases))
     if reason is not None:
         return reason
     try:
-        parameters.bundle_configs(config, bundles, list(cases))
+        stick_params.bundle_configs(config, bundles, list(cases))
     except InvalidConfigError as exc:
         return f'bundle_cases = {list(cases)!r} is refused: {exc}'
     return None

@@ -20,7 +20,6 @@ express an open end) and checked exactly, open ends and cross-field rules includ
 """
 
 import dataclasses
-from dataclasses import dataclass
 import difflib
 import math
 import numbers
@@ -29,7 +28,7 @@ import re
 from para2body_ros.errors import Para2BodyError
 from para2body_ros.physics import FIELDS, MOMENTUM_FORMS, reefing, scenario, table1
 from para2body_ros.physics.wind import build_wind, TURBULENCE_LEVELS
-from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+from para2body_ros.ros.param_spec import ParamSpec
 from rclpy.parameter import Parameter
 
 DEFAULT_RELEASE_ALTITUDE_M = scenario.DEFAULT_RELEASE_ALTITUDE_M
@@ -77,79 +76,6 @@ class UnknownParameterError(ParameterConfigError):
         super().__init__(
             f'unknown parameter{"s" if len(unknown) > 1 else ""} {", ".join(unknown)}{hint}: '
             f'{node} has no such parameter; see {table}')
-
-
-@dataclass(frozen=True)
-class ParamSpec:
-    """
-    One ROS parameter of ``sim_node``.
-
-    :ivar name: the parameter name.
-    :ivar default: the default value; its Python type (bool, int, float, str) is the type.
-    :ivar unit: the SI unit ('' when dimensionless).
-    :ivar description: one line for ``ros2 param describe`` and doc/sim_node.md.
-    :ivar low: lower end of the range (``None``: no range).
-    :ivar high: upper end of the range.
-    :ivar low_closed: whether ``low`` itself is accepted.
-    :ivar high_closed: whether ``high`` itself is accepted.
-    :ivar read_only: set once at start-up (``--ros-args -p`` or a params file).
-    :ivar carried_only: may change only while the cargo is carried; a change starts a new run.
-    :ivar choices: the accepted strings of a string parameter.
-    """
-
-    name: str
-    default: object
-    unit: str
-    description: str
-    low: float | None = None
-    high: float | None = None
-    low_closed: bool = True
-    high_closed: bool = True
-    read_only: bool = False
-    carried_only: bool = False
-    choices: tuple = ()
-    items: str = ''
-    """An array's accepted values as a phrase ('': the reefing stages')."""
-
-    @property
-    def is_array(self):
-        """Return whether this is a double-array parameter (its default is a list)."""
-        return isinstance(self.default, list)
-
-    def accepted(self):
-        """Return the accepted values as a phrase, e.g. ``'in (0, 1] s'``."""
-        if self.is_array:
-            return self.items or ('a list of finite numbers, one per reefing stage (as long as '
-                                  "the other reefing_stage_* lists that are set); [] for the "
-                                  "report's single stage")
-        if self.choices:
-            return 'one of ' + ', '.join(repr(c) for c in self.choices)
-        if self.low is None:
-            return 'true or false' if isinstance(self.default, bool) else 'any value'
-        lo = '[' if self.low_closed else '('
-        hi = ']' if self.high_closed else ')'
-        return f'{lo}{self.low:g}, {self.high:g}{hi} {self.unit}'.rstrip()
-
-    def descriptor(self):
-        """Return the ``ParameterDescriptor`` (description, range with step 0, read-only)."""
-        text = self.description
-        if self.unit:
-            text += f' [{self.unit}]'
-        text += f'; accepted {self.accepted()}'
-        if self.carried_only:
-            text += '; changes only while carried (starts a new run)'
-        descriptor = ParameterDescriptor(description=text, read_only=self.read_only)
-        if self.choices or self.is_array:
-            descriptor.additional_constraints = self.accepted()
-        if self.low is None or isinstance(self.default, bool):
-            pass
-        elif isinstance(self.default, int):
-            descriptor.integer_range = [IntegerRange(
-                from_value=int(self.low), to_value=int(self.high), step=0)]
-        else:
-            descriptor.floating_point_range = [FloatingPointRange(
-                from_value=float(self.low), to_value=float(self.high), step=0.0)]
-        return descriptor
 
 
 def _scene(name, description, **flags):
@@ -421,37 +347,6 @@ def _check_stick_items(spec, value, shown):
         if not (float(v).is_integer() and int(v) in table1.CASES):
             return f'{spec.name} = {shown} is out of range: {v!r}; accepted {spec.accepted()}'
     return None
-
-
-def stick_reason(bundles, intervals, cases):
-    """
-    Return why ``bundles``, ``exit_interval_s`` and ``bundle_cases`` do not go together, or None.
-
-    One line naming the value and what is accepted: 1 or K - 1 intervals, no case or K.
-    """
-    if len(intervals) not in (1, bundles - 1):
-        return (f'exit_interval_s = {list(intervals)!r} s is refused with bundles = {bundles}: '
-                f'accepted 1 interval or {bundles - 1} (one per pair of bundles)')
-    if cases and len(cases) != bundles:
-        return (f'bundle_cases = {list(cases)!r} is refused with bundles = {bundles}: accepted '
-                f'[] or {bundles} cases (one per bundle)')
-    return None
-
-
-def bundle_configs(config, bundles, cases):
-    """
-    Return the stick's configurations: ``config`` for every bundle, or one per case.
-
-    A bundle of ``bundle_cases`` flies its Table I case with ``config``'s reefing stages and
-    momentum form. :raises InvalidConfigError: for a case of another aircraft speed or
-    flight-path angle (:func:`~para2body_ros.physics.stick.bundle_configs`).
-    """
-    from para2body_ros.physics import stick
-    if not cases:
-        return [config] * bundles
-    configs = [dataclasses.replace(table1.case(int(n)), reefing_stages=config.reefing_stages,
-                                   momentum_form=config.momentum_form) for n in cases]
-    return stick.bundle_configs(configs, bundles)
 
 
 def check_overrides(node, specs):

@@ -23,12 +23,11 @@ from para2body_ros.physics import (
 )
 from para2body_ros.physics.atmosphere import StandardAtmosphere
 from para2body_ros.physics.spatial import SpatialSimulator
-from para2body_ros.physics.stick import StickSimulator
 from para2body_ros.physics.summary import RunTracker
-from para2body_ros.ros import cdr, conversions, pacing, parameters, session
+from para2body_ros.ros import cdr, conversions, pacing, session
+from para2body_ros.ros.bundles import Bundles
 from para2body_ros.ros.conversions import NS
 from para2body_ros.ros.diagnostics import summary_line
-from para2body_ros.ros.publishing import BUNDLE_STATE_TOPICS
 from rclpy.serialization import serialize_message
 from std_msgs.msg import Empty, String
 
@@ -137,23 +136,13 @@ class Runs:
                  'atmosphere': atmosphere}
         origin = (settings.drop_zone_latitude, settings.drop_zone_longitude,
                   settings.drop_zone_elevation)
-        self.stick = None
+        self.stick = self.bundles = None
         if settings.bundles > 1:
             # A stick: bundle 1 is the run's simulator (its topics, phase and summary are the
             # node's own, as for one drop); every bundle also has its own under bundle_<k>/.
-            configs = parameters.bundle_configs(node.config, settings.bundles,
-                                                list(settings.bundle_cases))
-            intervals = list(settings.exit_interval_s)
-            delay = settings.reefing_cut_delay
-            self.stick = StickSimulator(
-                configs, exit_intervals=intervals * (settings.bundles - 1)
-                if len(intervals) == 1 else intervals,
-                cut_delay=delay if delay >= 0.0 else None, **scene)
+            self.bundles = Bundles(self, node.config, settings, scene, origin, landing_fields)
+            self.stick = self.bundles.stick
             self.sim = self.stick.sims[0]
-            self._bundle_packers = [cdr.StatePacker(c, settings.heading, origin)
-                                    for c in configs]
-            self._bundle_trackers = [RunTracker(len(c.stages)) for c in configs]
-            self._bundle_phases = [None] * settings.bundles
         else:
             self.sim = SpatialSimulator(node.config, released=False, **scene)
         self.tracker = RunTracker(len(node.config.stages))
@@ -290,7 +279,7 @@ class Runs:
                 if self.stick is None:
                     events = sim.step(dt)
                 else:
-                    events = self._bundle_events(self.stick.step(dt), stepped=True)
+                    events = self.bundles.events(self.stick.step(dt), stepped=True)
             except (SimulationError, ArithmeticError, InvalidConfigError) as exc:
                 # InvalidConfigError: the air left the atmosphere's table (a diverging state).
                 self._fail(exc)
@@ -390,24 +379,19 @@ class Runs:
                       f'({self.failure}); call reset')
         elif sim.phase is Phase.LANDED:
             reason = f'{kind} refused at t = {t:.3f} s: the cargo has landed (phase landed)'
-        elif self.stick is not None:
+        else:
             try:
-                stick_events = getattr(self.stick, kind)()
+                done = getattr(self.stick or sim, kind)()  # a stick's: [(bundle, event)]
             except CommandRejectedError as exc:
                 reason = str(exc)
             else:
-                events = self._bundle_events(stick_events)
-        else:
-            try:
-                getattr(sim, kind)()
-            except CommandRejectedError as exc:
-                reason = str(exc)
+                events = self.bundles.events(done) if self.stick is not None else None
         if reason is not None:
             self._logger.warning(f'{reason} ({kind} from {source})')
             self.emit({'event': 'refused', 'command': kind, 'source': source,
                        'run': self.number, 't': t, 'phase': sim.phase.value, 'reason': reason})
             return False, reason
-        if self.stick is None:
+        if events is None:
             events = sim.events[before:]  # a skipped stage, a cutter of no delay: more
         for event in events:
             self.tracker.add(event)
@@ -461,7 +445,7 @@ class Runs:
         self._landed()
 
     def _landed(self):
-        """End the run at the (last) landing: pause or exit as the parameters say."""
+        """End the run at the (last bundle's) landing: pause or exit as the parameters say."""
         settings = self._node.settings
         if self.stick is not None and not self.stick.landed:
             return  # the stick's run ends when its last bundle lands
@@ -470,82 +454,6 @@ class Runs:
         if settings.exit_on_landing:
             self._exit_pending = True
         self.stop_batch = True
-
-    # A stick's bundles (K > 1).
-
-    def _bundle_events(self, bundle_events, stepped=False):
-        """
-        Emit every bundle's events on its ``bundle_<k>/events``; return bundle 1's.
-
-        Bundle 1's events go on as the run's own (``events``, the summary, the landing); each
-        bundle's equilibrium and ground carry its own summary (its tracker takes every step,
-        ``stepped``, or the events of a command), and its exit is its release.
-        """
-        ours = [event for k, event in bundle_events if k == 0]
-        for k, (sim, tracker) in enumerate(zip(self.stick.sims, self._bundle_trackers)):
-            mine = [event for j, event in bundle_events if j == k]
-            if not stepped:
-                for event in mine:
-                    tracker.add(event)
-                continue
-            tension = sim.tension
-            if mine or tension > tracker.threshold:
-                tracker.step(sim.t, tension, mine)
-        for k, event in bundle_events:
-            tracker = self._bundle_trackers[k]
-            fields = {'event': event.kind.value, 'bundle': k + 1, 'run': self.number,
-                      't': self._sim_time(event.t), 'run_time': event.t,
-                      'phase': self.stick.sims[k].phase_at(event.t).value}
-            if event.stage is not None:
-                fields['stage'] = event.stage
-            if event.kind is EventKind.RELEASE:
-                fields['altitude_m'] = event.sample.altitude_c
-                fields['exit_time_s'] = self.stick.exit_offsets[k]
-            if event.kind in (EventKind.EQUILIBRIUM, EventKind.GROUND):
-                fields.update(tracker.summary(self._sim_time))
-                fields.update(landing_fields(self.stick.sims[k].touchdown))
-            if event.kind is EventKind.GROUND and self.stick.landed:
-                fields.update(self._stick_fields())
-                # The node's own events say so too: the stick's footprint and every landing.
-                self.emit({'event': 'stick_landed', 'run': self.number, 't': fields['t'],
-                           'phase': self.sim.phase.value, **self._stick_fields(),
-                           'bundles': [landing_fields(s.touchdown) for s in self.stick.sims]})
-            self._out.publish(f'bundle_{k + 1}/events', self.now_ns,
-                              msg=String(data=json.dumps(fields)))
-            if k > 0:
-                self._logger.info(f'bundle {k + 1}: {event.kind.value} at t = '
-                                  f"{fields['t']:.3f} s (run {self.number})")
-                if event.kind is EventKind.GROUND:
-                    self._landed()
-        self._publish_bundle_phases()
-        return ours
-
-    def _stick_fields(self):
-        length, width, cx, cy = self.stick.footprint()
-        target = (self._node.settings.target_x, self._node.settings.target_y)
-        return {'stick_length_m': length, 'stick_width_m': width, 'stick_centre_x_m': cx,
-                'stick_centre_y_m': cy, 'stick_miss_distance_m': math.dist((cx, cy), target)}
-
-    def _publish_bundle_phases(self):
-        for k, sim in enumerate(self.stick.sims):
-            phase = sim.phase
-            if phase is not self._bundle_phases[k]:
-                self._bundle_phases[k] = phase
-                self._out.publish(f'bundle_{k + 1}/phase', self.now_ns,
-                                  msg=String(data=phase.value))
-
-    def _publish_bundles(self, now):
-        """Publish every bundle's state topics under ``bundle_<k>/``."""
-        topics = cdr.StatePacker.TOPICS
-        for k, (sim, packer) in enumerate(zip(self.stick.sims, self._bundle_packers)):
-            t = sim.t
-            y = sim.state.tolist()
-            radius = math.sqrt(sim.canopy_at(t)[0] / math.pi)
-            packed, _ = packer.pack(now, y, sim.tension, radius, sim.wind.velocity(y[2], t),
-                                    sim.release_time is None, sim.aircraft_state())
-            for topic, data in zip(topics, packed):
-                if topic in BUNDLE_STATE_TOPICS:
-                    self._out.publish(f'bundle_{k + 1}/{topic}', now, data=data)
 
     def emit(self, fields):
         """Publish one ``events`` message (a JSON object)."""
@@ -581,8 +489,8 @@ class Runs:
         packed, rotation = self.packer.pack(now, y, sim.tension, radius, wind_c, carried,
                                             aircraft)
         self._out.publish_state(now, packed)
-        if self.stick is not None:
-            self._publish_bundles(now)
+        if self.bundles is not None:
+            self.bundles.publish_state(now)
         if t + 0.5 * self.dt >= self._next_path_time or sim.landing is not None:
             self._path.append(now, y[0:3], rotation)
             self._next_path_time = t + self._node.settings.path_interval_s
