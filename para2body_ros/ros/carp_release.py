@@ -29,7 +29,7 @@ from para2body_ros.physics.carp import (
 )
 from para2body_ros.physics.geodesy import LocalTangentPlane
 from para2body_ros.recording import qos
-from para2body_ros.ros import conversions, guards, parameter_gate, parameters
+from para2body_ros.ros import conversions, guards, parameter_gate, parameters, stick_params
 from para2body_ros.ros.parameters import ParameterConfigError, ParamSpec, UnknownParameterError
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
@@ -45,9 +45,9 @@ NS = 1_000_000_000
 SHARED_NAMES = ('case', 'release_altitude_m', 'heading', 'aircraft_track', 'target_x', 'target_y',
                 'drop_zone_latitude', 'drop_zone_longitude', 'drop_zone_elevation',
                 'wind_east', 'wind_north', 'wind_profile_file', 'wind_reference_height',
-                'wind_shear_exponent')
+                'wind_shear_exponent', 'bundles', 'exit_interval_s')
 """The parameters ``carp_release`` shares with ``sim_node`` (same spec), besides the physics
-ones: the drop, the scene and the (forecast) wind."""
+ones: the drop, the scene, the (forecast) wind and a stick (its release: the green light)."""
 
 WIND_NAMES = ('wind_east', 'wind_north', 'wind_profile_file', 'wind_reference_height',
               'wind_shear_exponent')
@@ -174,7 +174,7 @@ class CarpRelease(Node):
             spec = SPECS[name]
             descriptor = spec.descriptor()
             descriptor.read_only = name in READ_ONLY
-            values[name] = self.declare_parameter(name, spec.default, descriptor).value
+            values[name] = parameter_gate.declare_one(self, spec, spec.default, descriptor)
         defaults = parameters.physics_values(table1.case(values['case']))
         for spec in parameters.PHYSICS_PARAMS:
             values[spec.name] = parameter_gate.declare_one(self, spec, defaults[spec.name])
@@ -184,6 +184,7 @@ class CarpRelease(Node):
         return values
 
     def _config_of(self, values):
+        stick_params.check(values)  # bundles and exit_interval_s together
         changes = {name: values[name] for name in parameters.PHYSICS_NAMES
                    if values[name] != self._defaults[name]}
         try:
@@ -230,12 +231,8 @@ class CarpRelease(Node):
         """Plan the CARP at ``altitude``; publish it and a ``planned`` event."""
         values = self._values
         try:
-            self.plan = compute_carp(
-                self._config_of(values), self._wind_of(values), altitude=altitude,
-                heading=values['heading'], target=(values['target_x'], values['target_y']),
-                cut_delay=values['reefing_cut_delay'], dt=values['planning_step_s'],
-                cancelled=self._stopping,  # SIGTERM: given up at once
-                aircraft_track=values['aircraft_track'])
+            self.plan = stick_params.plan(values, self._config_of(values), self._wind_of(values),
+                                          altitude, self._stopping)  # SIGTERM: given up
         except PlanningCancelledError:
             return
         except (Para2BodyError, ValueError) as error:
@@ -360,9 +357,10 @@ class CarpRelease(Node):
         kind = guards.field(fields, 'event', 'data', 'text')
         run = guards.field(fields, 'run', 'data', 'int')
         t = guards.field(fields, 't', 'data', 'number', low=0.0, high=(2 ** 63 - 1) / NS)
-        if kind == 'ground' and fields.get('landing_x_m') is not None:
+        landing = stick_params.landing(kind, fields, self._values['bundles'])
+        if landing is not None:  # one drop's ground, or a stick's centre
             for key in ('landing_x_m', 'landing_y_m'):
-                guards.field(fields, key, 'data', 'number', required=True,
+                guards.field(landing, key, 'data', 'number', required=True,
                              low=-POSE_EXTENT_M, high=POSE_EXTENT_M)
         if kind == 'release':
             guards.field(fields, 'source', 'data', 'text')
@@ -372,8 +370,8 @@ class CarpRelease(Node):
             if self._run is not None or self.state not in ('planned', 'armed'):
                 self._rearm()
             self._run = run
-        elif kind == 'ground' and fields.get('landing_x_m') is not None:
-            self._landed(fields, t)
+        elif landing is not None:
+            self._landed(landing, t)
         elif kind == 'release' and self.sent_ns is None and self.state in ('planned', 'armed'):
             # Released by someone else (sim_node's automatic release, another controller).
             self._cancel(self._timer)

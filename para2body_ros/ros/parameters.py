@@ -18,7 +18,6 @@ included, by :func:`check` and :func:`config_with`.
 """
 
 import dataclasses
-from dataclasses import dataclass
 import difflib
 import math
 import numbers
@@ -27,7 +26,7 @@ import re
 from para2body_ros.errors import Para2BodyError
 from para2body_ros.physics import FIELDS, MOMENTUM_FORMS, reefing, scenario, table1
 from para2body_ros.physics.wind import build_wind, TURBULENCE_LEVELS
-from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+from para2body_ros.ros.param_spec import ParamSpec
 from rclpy.parameter import Parameter
 
 DEFAULT_RELEASE_ALTITUDE_M = scenario.DEFAULT_RELEASE_ALTITUDE_M
@@ -75,76 +74,6 @@ class UnknownParameterError(ParameterConfigError):
         super().__init__(
             f'unknown parameter{"s" if len(unknown) > 1 else ""} {", ".join(unknown)}{hint}: '
             f'{node} has no such parameter; see {table}')
-
-
-@dataclass(frozen=True)
-class ParamSpec:
-    """
-    One ROS parameter of ``sim_node``.
-
-    :ivar name: the parameter name.
-    :ivar default: the default value; its Python type (bool, int, float, str) is the type.
-    :ivar unit: the SI unit ('' when dimensionless).
-    :ivar description: one line for ``ros2 param describe`` and doc/sim_node.md.
-    :ivar low: lower end of the range (``None``: no range).
-    :ivar high: upper end of the range.
-    :ivar low_closed: whether ``low`` itself is accepted.
-    :ivar high_closed: whether ``high`` itself is accepted.
-    :ivar read_only: set once at start-up (``--ros-args -p`` or a params file).
-    :ivar carried_only: may change only while the cargo is carried; a change starts a new run.
-    :ivar choices: the accepted strings of a string parameter.
-    """
-
-    name: str
-    default: object
-    unit: str
-    description: str
-    low: float | None = None
-    high: float | None = None
-    low_closed: bool = True
-    high_closed: bool = True
-    read_only: bool = False
-    carried_only: bool = False
-    choices: tuple = ()
-
-    @property
-    def is_array(self):
-        """Return whether this is a double-array parameter (its default is a list)."""
-        return isinstance(self.default, list)
-
-    def accepted(self):
-        """Return the accepted values as a phrase, e.g. ``'in (0, 1] s'``."""
-        if self.is_array:
-            return ('a list of finite numbers, one per reefing stage (as long as the other '
-                    "reefing_stage_* lists that are set); [] for the report's single stage")
-        if self.choices:
-            return 'one of ' + ', '.join(repr(c) for c in self.choices)
-        if self.low is None:
-            return 'true or false' if isinstance(self.default, bool) else 'any value'
-        lo = '[' if self.low_closed else '('
-        hi = ']' if self.high_closed else ')'
-        return f'{lo}{self.low:g}, {self.high:g}{hi} {self.unit}'.rstrip()
-
-    def descriptor(self):
-        """Return the ``ParameterDescriptor`` (description, range with step 0, read-only)."""
-        text = self.description
-        if self.unit:
-            text += f' [{self.unit}]'
-        text += f'; accepted {self.accepted()}'
-        if self.carried_only:
-            text += '; changes only while carried (starts a new run)'
-        descriptor = ParameterDescriptor(description=text, read_only=self.read_only)
-        if self.choices or self.is_array:
-            descriptor.additional_constraints = self.accepted()
-        if self.low is None or isinstance(self.default, bool):
-            pass
-        elif isinstance(self.default, int):
-            descriptor.integer_range = [IntegerRange(
-                from_value=int(self.low), to_value=int(self.high), step=0)]
-        else:
-            descriptor.floating_point_range = [FloatingPointRange(
-                from_value=float(self.low), to_value=float(self.high), step=0.0)]
-        return descriptor
 
 
 def _scene(name, description, **flags):
@@ -303,6 +232,23 @@ PHYSICS_PARAMS = tuple(_physics_spec(field) for field in FIELDS.values()) + (
 """One parameter per :class:`AirdropConfig` field, same name; defaults from ``case``; the
 reefing stages as arrays."""
 
+STICK_PARAMS = (
+    ParamSpec('bundles', 1, '', 'bundles in the stick: they leave in sequence from one release '
+              "(the green light); K > 1 publishes each bundle's topics under bundle_<k>/", 1,
+              64, read_only=True),
+    ParamSpec('exit_interval_s', [1.0], 's', "time from one bundle's exit to the next: one "
+              'for every pair, or one per pair', carried_only=True,
+              items='a list of 1 or bundles - 1 intervals in [0, 600] s'),
+    ParamSpec('bundle_cases', [], '', "each bundle's Table I case (the node's reefing stages "
+              "and momentum form); [] every bundle the node's configuration", carried_only=True,
+              items="[] or bundles whole numbers in [1, 58], cases of the node's aircraft speed "
+                    'and flight-path angle'),
+)
+"""A stick of bundles (physics.stick): K, the exit intervals, each bundle's case."""
+
+STICK_NAMES = frozenset(spec.name for spec in STICK_PARAMS)
+"""The names of the stick's parameters."""
+
 FOXGLOVE_PARAMS = (
     ParamSpec('foxglove_port', 0, '',
               'TCP port of the Foxglove WebSocket server (0: no server; e.g. 8765)', 0, 65535,
@@ -320,7 +266,8 @@ FOXGLOVE_PARAMS = (
 )
 """The live view in Foxglove (doc/foxglove.md, "Live from sim_node")."""
 
-SETTINGS_PARAMS = NODE_PARAMS + RUN_PARAMS + SCENE_PARAMS + WIND_PARAMS + FOXGLOVE_PARAMS
+SETTINGS_PARAMS = (NODE_PARAMS + RUN_PARAMS + SCENE_PARAMS + WIND_PARAMS + FOXGLOVE_PARAMS
+                   + STICK_PARAMS)
 """The parameters held in :class:`Settings` (every one but the physics ones)."""
 
 SPECS = {spec.name: spec for spec in SETTINGS_PARAMS + PHYSICS_PARAMS}
@@ -360,6 +307,8 @@ def _check(spec, value):
         if not isinstance(value, list) or not all(
                 isinstance(v, float) and math.isfinite(v) for v in value):
             return (f'{spec.name} = {shown} is not accepted: accepted {spec.accepted()}')
+        if spec.name in STICK_NAMES:
+            return _check_stick_items(spec, value, shown)
         if len(value) > reefing.MAX_STAGES:
             return (f'{spec.name} = {shown} is out of range: accepted at most '
                     f'{reefing.MAX_STAGES} stages')
@@ -379,6 +328,23 @@ def _check(spec, value):
     below = value <= spec.high if spec.high_closed else value < spec.high
     if not (above and below):
         return f'{spec.name} = {shown} is out of range: accepted {spec.accepted()}'
+    return None
+
+
+def _check_stick_items(spec, value, shown):
+    """Return why a stick array (``exit_interval_s``, ``bundle_cases``) is refused, or None."""
+    from para2body_ros.physics import stick
+    if spec.name == 'exit_interval_s':
+        if not 1 <= len(value) <= stick.MAX_BUNDLES - 1:
+            return f'{spec.name} = {shown} is out of range: accepted {spec.accepted()}'
+        for v in value:
+            if not stick.EXIT_INTERVAL.contains(v):
+                return (f'{spec.name} = {shown} is out of range: {v!r} s; accepted '
+                        f'{spec.accepted()}')
+        return None
+    for v in value:
+        if not (float(v).is_integer() and int(v) in table1.CASES):
+            return f'{spec.name} = {shown} is out of range: {v!r}; accepted {spec.accepted()}'
     return None
 
 

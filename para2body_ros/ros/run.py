@@ -28,6 +28,7 @@ from para2body_ros.physics.spatial import SpatialSimulator
 from para2body_ros.physics.state import STATE_SIZE
 from para2body_ros.physics.summary import RunTracker
 from para2body_ros.ros import cdr, conversions, pacing, session
+from para2body_ros.ros.bundles import Bundles
 from para2body_ros.ros.conversions import NS
 from para2body_ros.ros.diagnostics import summary_line
 from rclpy.serialization import serialize_message
@@ -94,6 +95,7 @@ class Runs:
         self.number = 0
         self.offset_ns = 0
         self.sim = self.tracker = self.failure = None
+        self.stick = None
         self.finished = False
         self.stop_batch = False
         self._exit_pending = False
@@ -131,12 +133,21 @@ class Runs:
         atmosphere = None
         if settings.atmosphere == 'isa':
             atmosphere = StandardAtmosphere(settings.drop_zone_elevation)
-        self.sim = SpatialSimulator(
-            node.config, heading=settings.heading,
-            release_altitude=settings.release_altitude_m,
-            aircraft_start=(settings.aircraft_start_x, settings.aircraft_start_y),
-            target=(settings.target_x, settings.target_y), wind=node.wind,
-            atmosphere=atmosphere, released=False, aircraft_track=settings.aircraft_track)
+        scene = {'heading': settings.heading, 'release_altitude': settings.release_altitude_m,
+                 'aircraft_start': (settings.aircraft_start_x, settings.aircraft_start_y),
+                 'target': (settings.target_x, settings.target_y), 'wind': node.wind,
+                 'atmosphere': atmosphere, 'aircraft_track': settings.aircraft_track}
+        origin = (settings.drop_zone_latitude, settings.drop_zone_longitude,
+                  settings.drop_zone_elevation)
+        self.stick = self.bundles = None
+        if settings.bundles > 1:
+            # A stick: bundle 1 is the run's simulator (its topics, phase and summary are the
+            # node's own, as for one drop); every bundle also has its own under bundle_<k>/.
+            self.bundles = Bundles(self, node.config, settings, scene, origin, landing_fields)
+            self.stick = self.bundles.stick
+            self.sim = self.stick.sims[0]
+        else:
+            self.sim = SpatialSimulator(node.config, released=False, **scene)
         self.tracker = RunTracker(len(node.config.stages))
         self._record = np.empty((MAX_BATCH, STATE_SIZE))
         self._steps = 0
@@ -146,8 +157,6 @@ class Runs:
         self._path = cdr.PathPacker(PATH_MAX_POSES)
         self._next_path_time = 0.0
         self._phase = None
-        origin = (settings.drop_zone_latitude, settings.drop_zone_longitude,
-                  settings.drop_zone_elevation)
         # The aircraft's nose along its air velocity: crabbed into the start's mean wind.
         nose = engine.air_heading(node.config, node.wind, settings.heading,
                                   settings.release_altitude_m, settings.aircraft_track)
@@ -224,7 +233,7 @@ class Runs:
             return  # (clock_mode follow, no /clock yet: the first run starts in it)
         wind = self._node.wind
         try:
-            self.sim.set_wind(wind)
+            (self.stick or self.sim).set_wind(wind)
         except ValueError as exc:  # a reloaded profile whose mean wind the track cannot hold
             self._fail(exc)
             return
@@ -283,29 +292,34 @@ class Runs:
                 batch = min(batch, max(1, math.floor((self.auto_at - half_dt - sim.t) / dt)))
             before = len(sim.events)
             try:
-                times = sim.advance(dt, batch, record)
+                if self.stick is None:
+                    times = sim.advance(dt, batch, record)
+                    events = sim.events[before:]
+                    tensions = sim.tensions(record, len(times))
+                else:  # a stick steps its bundles together, one step at a time
+                    events = self.bundles.events(self.stick.step(dt), stepped=True)
+                    times, tensions = [sim.t], [sim.tension]
             except (SimulationError, ArithmeticError, InvalidConfigError) as exc:
                 # InvalidConfigError: the air left the atmosphere's table (a diverging state).
                 good = getattr(exc, 'steps_done', 0)  # the steps before the failed one count
                 done += good
-                self._take_steps(n, sim.step_times(good), (), record)
+                self._take_steps(n, sim.step_times(good), (), sim.tensions(record, good))
                 self._fail(exc)
                 break
             done += len(times)
-            self._take_steps(n, times, sim.events[before:], record)
+            self._take_steps(n, times, events, tensions)
             if self.stop_batch or (deadline_ns is not None and monotonic_ns() >= deadline_ns):
                 break
         if self._exit_pending:
             self._finish()
         return done
 
-    def _take_steps(self, n, times, events, record):
+    def _take_steps(self, n, times, events, tensions):
         """Take a batch's steps after step ``n`` (ends ``times``; ``events`` of the last)."""
         sim, tracker, publish_clock = self.sim, self.tracker, self._out.publish_clock
         clock_every, publish_every = self._clock_every, self._publish_every
         steps = len(times)
         self._steps = n + steps
-        tensions = sim.tensions(record, steps)
         threshold = tracker.threshold  # it only rises between events: a first filter
         last = steps - 1
         for k in range(steps):
@@ -322,13 +336,17 @@ class Runs:
                 publish_clock(self.offset_ns + round(times[k] * NS), state)
             if state:
                 self.publish_state()
-                self._final_published = sim.landing is not None
+                self._final_published = (sim.landing is not None if self.stick is None
+                                         else self.stick.landed)
 
     def _next_auto_time(self):
         """Return the run time at which an automatic command is next due (``inf``: none)."""
         sim, settings = self.sim, self._node.settings
-        if sim.cut_time is not None or sim.landing is not None or (
-                sim.release_time is not None and not self._automatic_cut()):
+        if self.stick is not None and sim.release_time is not None:
+            return float('inf')  # the stick cuts each bundle from its own exit
+        if sim.cut_time is not None or sim.landing is not None:
+            return float('inf')
+        if sim.release_time is not None and not self._automatic_cut():
             return float('inf')
         if sim.release_time is None:
             at = settings.auto_release_time
@@ -395,15 +413,18 @@ class Runs:
             reason = f'{kind} refused at t = {t:.3f} s: the cargo has landed (phase landed)'
         else:
             try:
-                getattr(sim, kind)()
+                done = getattr(self.stick or sim, kind)()  # a stick's: [(bundle, event)]
             except CommandRejectedError as exc:
                 reason = str(exc)
+            else:
+                events = self.bundles.events(done) if self.stick is not None else None
         if reason is not None:
             self._logger.warning(f'{reason} ({kind} from {source})')
             self.emit({'event': 'refused', 'command': kind, 'source': source,
                        'run': self.number, 't': t, 'phase': sim.phase.value, 'reason': reason})
             return False, reason
-        events = sim.events[before:]  # a skipped stage, a cutter of no delay: more than one
+        if events is None:
+            events = sim.events[before:]  # a skipped stage, a cutter of no delay: more
         for event in events:
             self.tracker.add(event)
         self._on_events(events, source, kind)
@@ -423,7 +444,7 @@ class Runs:
         self._publish_phase()
 
     def _on_event(self, event, source):
-        kind, sim, settings = event.kind, self.sim, self._node.settings
+        kind, sim = event.kind, self.sim
         t = self._sim_time(event.t)
         # The phase after the event, as for every event (the sample's own phase is the one
         # before a full open or an equilibrium, the one after a release).
@@ -453,6 +474,13 @@ class Runs:
         self.diagnostics.publish_once()
         if kind is not EventKind.GROUND:
             return
+        self._landed()
+
+    def _landed(self):
+        """End the run at the (last bundle's) landing: pause or exit as the parameters say."""
+        settings = self._node.settings
+        if self.stick is not None and not self.stick.landed:
+            return  # the stick's run ends when its last bundle lands
         if settings.pause_at_landing and not self.stepping.paused:
             self.stepping.set_paused(True)
         if settings.exit_on_landing:
@@ -493,6 +521,8 @@ class Runs:
         packed, rotation = self.packer.pack(now, y, sim.tension, radius, wind_c, carried,
                                             aircraft)
         self._out.publish_state(now, packed)
+        if self.bundles is not None:
+            self.bundles.publish_state(now)
         if t + 0.5 * self.dt >= self._next_path_time or sim.landing is not None:
             self._path.append(now, y[0:3], rotation)
             self._next_path_time = t + self._node.settings.path_interval_s

@@ -39,7 +39,8 @@ class RecordedRun:
     mcap_path: Path
 
 
-def record_node_run(record_dir, *, t_end=None, trigger_s=0.5, max_t=300.0, **parameters):
+def record_node_run(record_dir, *, t_end=None, trigger_s=0.5, max_t=300.0, stop_on_landing=True,
+                    **parameters):
     """
     Record one run of ``sim_node`` (in this process, lockstep) and return its log.
 
@@ -47,6 +48,8 @@ def record_node_run(record_dir, *, t_end=None, trigger_s=0.5, max_t=300.0, **par
     :param t_end: stop at this sim time, in s (default: when the cargo has landed).
     :param trigger_s: sim time one ``step`` call advances, in s.
     :param max_t: give up (fail) past this sim time.
+    :param stop_on_landing: stop when the node's phase is ``landed`` (``False``: at ``t_end``;
+        a stick's phase is its first bundle's).
     :param parameters: further node parameters (``auto_release_time=0.5``...); by default
         ``exit_on_landing`` is true, as for a single drop from ``ros2 run``, so that the log
         ends with the state at ground contact.
@@ -77,7 +80,8 @@ def record_node_run(record_dir, *, t_end=None, trigger_s=0.5, max_t=300.0, **par
             assert answer is not None and answer.success, answer
             t += values['steps_per_trigger'] * step
             # The step answer names the phase; the latched phase topic says it too.
-            landed = 'phase landed' in answer.message or phases[-1:] == ['landed']
+            landed = stop_on_landing and ('phase landed' in answer.message
+                                          or phases[-1:] == ['landed'])
             if (t_end is not None and t >= t_end - 0.5 * step) or landed:
                 break
             assert t < max_t, f'no landing by t = {t} s: {answer.message}'
@@ -204,5 +208,42 @@ def rewrite_log(source, target, *, drop_topics=(), drop_metadata=(), add=(), ren
             topics[topic] = writer.register_channel(topic, 'cdr', schema_id, {})
         for topic, log_time, data in add:
             writer.add_message(topics[topic], log_time, data, log_time)
+        writer.finish()
+    return Path(target)
+
+
+def merge_logs(sources, target):
+    """
+    Write the logs ``sources`` into one MCAP file, each log's topics under its own prefix.
+
+    :param sources: ``[(mcap path, topic prefix)]``, e.g. ``[(a, '/bundle_1'), (b,
+        '/bundle_2')]``: a stick's log as ``sim_node`` lays it out (each bundle's topics under
+        ``bundle_<k>/``) made of single runs. The metadata records are the first log's.
+    :returns: ``target``, a :class:`~pathlib.Path`.
+    """
+    with open(target, 'wb') as out:
+        writer = Writer(out, index_types=IndexType.ALL, compression=CompressionType.ZSTD)
+        started = False
+        for n, (source, prefix) in enumerate(sources):
+            with open(source, 'rb') as stream:
+                records = list(StreamReader(stream).records)
+            if not started:
+                header = next(r for r in records if isinstance(r, Header))
+                writer.start(header.profile, header.library)
+                started = True
+            schema_ids, channels = {}, {}
+            for record in records:
+                if isinstance(record, Schema) and record.id not in schema_ids:
+                    schema_ids[record.id] = writer.register_schema(record.name, record.encoding,
+                                                                   record.data)
+                elif isinstance(record, Channel) and record.id not in channels:
+                    channels[record.id] = writer.register_channel(
+                        prefix + record.topic, record.message_encoding,
+                        schema_ids[record.schema_id], record.metadata)
+                elif isinstance(record, Message) and record.channel_id in channels:
+                    writer.add_message(channels[record.channel_id], record.log_time,
+                                       record.data, record.publish_time, record.sequence)
+                elif isinstance(record, Metadata) and n == 0:
+                    writer.add_metadata(record.name, record.metadata)
         writer.finish()
     return Path(target)
