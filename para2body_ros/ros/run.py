@@ -31,6 +31,7 @@ from para2body_ros.ros import cdr, conversions, pacing, session
 from para2body_ros.ros.bundles import Bundles
 from para2body_ros.ros.conversions import NS
 from para2body_ros.ros.diagnostics import summary_line
+from para2body_ros.ros.landing import landing_fields
 from rclpy.serialization import serialize_message
 from std_msgs.msg import Empty, String
 
@@ -43,28 +44,7 @@ MAX_BATCH = 64
 PATH_MAX_POSES = 10_000
 """Longest ``cargo/path``; older poses are dropped."""
 
-LANDING_KEYS = ('landing_x_m', 'landing_y_m', 'landing_velocity_east_mps',
-                'landing_velocity_north_mps', 'landing_velocity_up_mps', 'time_of_fall_s',
-                'miss_distance_m')
-"""The landing figures of the ``ground`` event, ``/diagnostics`` and the landing log line."""
-
 _EMPTY_CDR = serialize_message(Empty())
-
-
-def landing_fields(touchdown):
-    """
-    Return the :data:`LANDING_KEYS` of a :class:`~para2body_ros.physics.spatial.Touchdown`.
-
-    Map x, y; the ground-relative velocity; release to contact; the miss to (target_x,
-    target_y); all ``None`` before the landing.
-    """
-    if touchdown is None:
-        return dict.fromkeys(LANDING_KEYS)
-    east, north, up = touchdown.velocity
-    return {'landing_x_m': touchdown.point[0], 'landing_y_m': touchdown.point[1],
-            'landing_velocity_east_mps': east, 'landing_velocity_north_mps': north,
-            'landing_velocity_up_mps': up, 'time_of_fall_s': touchdown.time_of_fall,
-            'miss_distance_m': touchdown.miss_distance}
 
 
 class Runs:
@@ -140,23 +120,15 @@ class Runs:
         origin = (settings.drop_zone_latitude, settings.drop_zone_longitude,
                   settings.drop_zone_elevation)
         self.stick = self.bundles = None
-        if settings.bundles > 1:
-            # A stick: bundle 1 is the run's simulator (its topics, phase and summary are the
-            # node's own, as for one drop); every bundle also has its own under bundle_<k>/.
+        if settings.bundles > 1:  # bundle 1 is the run's simulator, its topics the node's own
             self.bundles = Bundles(self, node.config, settings, scene, origin, landing_fields)
-            self.stick = self.bundles.stick
-            self.sim = self.stick.sims[0]
+            self.stick, self.sim = self.bundles.stick, self.bundles.stick.sims[0]
         else:
             self.sim = SpatialSimulator(node.config, released=False, **scene)
         self.tracker = RunTracker(len(node.config.stages))
         self._record = np.empty((MAX_BATCH, STATE_SIZE))
-        self._steps = 0
-        self.failure = None
-        self._final_published = False
-        self._state_ns = None
-        self._path = cdr.PathPacker(PATH_MAX_POSES)
-        self._next_path_time = 0.0
-        self._phase = None
+        self._steps, self.failure, self._final_published, self._state_ns = 0, None, False, None
+        self._path, self._next_path_time, self._phase = cdr.PathPacker(PATH_MAX_POSES), 0.0, None
         # The aircraft's nose along its air velocity: crabbed into the start's mean wind.
         nose = engine.air_heading(node.config, node.wind, settings.heading,
                                   settings.release_altitude_m, settings.aircraft_track)
@@ -342,13 +314,11 @@ class Runs:
     def _next_auto_time(self):
         """Return the run time at which an automatic command is next due (``inf``: none)."""
         sim, settings = self.sim, self._node.settings
-        if self.stick is not None and sim.release_time is not None:
-            return float('inf')  # the stick cuts each bundle from its own exit
-        if sim.cut_time is not None or sim.landing is not None:
-            return float('inf')
-        if sim.release_time is not None and not self._automatic_cut():
-            return float('inf')
-        if sim.release_time is None:
+        released = sim.release_time is not None
+        if sim.cut_time is not None or sim.landing is not None or (
+                released and (self.stick is not None or not self._automatic_cut())):
+            return float('inf')  # (a stick cuts each bundle from its own exit)
+        if not released:
             at = settings.auto_release_time
         else:
             at = sim.release_time + settings.reefing_cut_delay
