@@ -156,7 +156,7 @@ def test_one_interval_for_all_and_the_exit_times():
 
 
 def test_bundles_of_one_aircraft_share_its_speed():
-    with pytest.raises(InvalidConfigError, match=r"^bundle 2 aircraft_speed = 33.528 m/s is "
+    with pytest.raises(InvalidConfigError, match=r'^bundle 2 aircraft_speed = 33.528 m/s is '
                                                  r"out of range: accepted bundle 1's 67.056 m/s "
                                                  r'\(one aircraft flies the stick\)$'):
         stick.bundle_configs([table1.case(1), table1.case(30)], 2)

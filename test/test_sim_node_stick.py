@@ -42,8 +42,8 @@ def test_a_stick_flies_its_bundles_from_one_release(make_node):
                            target_x=200.0, **STAGED)
     assert call(node, 'release')[0]
     fly(node)
-    exits = [(e['bundle'], e['t']) for topic in ('bundle_1/events', 'bundle_2/events',
-                                                  'bundle_3/events')
+    topics = ('bundle_1/events', 'bundle_2/events', 'bundle_3/events')
+    exits = [(e['bundle'], e['t']) for topic in topics
              for e in map(_json, seen.of(topic)) if e['event'] == 'release']
     assert exits == [(1, pytest.approx(0.0)), (2, pytest.approx(1.0)), (3, pytest.approx(3.0))]
     # Each bundle's cutters from its own exit: stage 2 cut 3 s after it.

@@ -217,7 +217,8 @@ class CarpRelease(Node):
             parameter_gate.refuse_untrackable(self._config_of(values), self._wind_of(values),
                                               values)
         except ParameterConfigError as error:
-            return SetParametersResult(successful=False, reason=str(error))
+            named = ', '.join(f'{p.name} = {p.value!r}' for p in params if p.name in SPECS)
+            return SetParametersResult(successful=False, reason=f'{named} refused: {error}')
         changed = any(values[name] != self._values[name] for name in values)
         self._values = values
         if changed and self.state in ('planned', 'armed', 'failed'):

@@ -51,7 +51,7 @@ class ParamSpec:
         """Return the accepted values as a phrase, e.g. ``'in (0, 1] s'``."""
         if self.is_array:
             return self.items or ('a list of finite numbers, one per reefing stage (as long as '
-                                  "the other reefing_stage_* lists that are set); [] for the "
+                                  'the other reefing_stage_* lists that are set); [] for the '
                                   "report's single stage")
         if self.choices:
             return 'one of ' + ', '.join(repr(c) for c in self.choices)

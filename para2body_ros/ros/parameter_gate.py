@@ -445,8 +445,12 @@ class ParameterGate:
                 altitude = simulator.aircraft_state()[0][2]
             except (AttributeError, Para2BodyError):
                 pass  # no aircraft, or one that already failed: the release altitude
-        return untrackable(config, {name: values[name] for name in parameters.WIND_NAMES},
-                           values['heading'], altitude, values['aircraft_track'])
+        reason = untrackable(config, {name: values[name] for name in parameters.WIND_NAMES},
+                             values['heading'], altitude, values['aircraft_track'])
+        if reason is None:
+            return None
+        named = ', '.join(f'{name} = {value!r}' for name, value in given.items())
+        return f'{named} refused: {reason}'  # the values set, then why
 
     def _post_set(self, params):
         for param in params:

@@ -386,6 +386,8 @@ class Runs:
                 done = getattr(self.stick or sim, kind)()  # a stick's: [(bundle, event)]
             except CommandRejectedError as exc:
                 reason = str(exc)
+            except (SimulationError, ArithmeticError, InvalidConfigError) as exc:
+                return self._fail(exc) or (False, f'{kind} at t = {t:.3f} s failed: {exc}')
             else:
                 events = self.bundles.events(done) if self.stick is not None else None
         if reason is not None:
@@ -393,8 +395,7 @@ class Runs:
             self.emit({'event': 'refused', 'command': kind, 'source': source,
                        'run': self.number, 't': t, 'phase': sim.phase.value, 'reason': reason})
             return False, reason
-        if events is None:
-            events = sim.events[before:]  # a skipped stage, a cutter of no delay: more
+        events = sim.events[before:] if events is None else events  # (a skipped stage: more)
         for event in events:
             self.tracker.add(event)
         self._on_events(events, source, kind)

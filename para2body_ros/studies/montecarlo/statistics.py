@@ -284,7 +284,7 @@ def format_summary(summary):
             probability = stick['in_zone_probability']
             lines.append(f"all {stick['bundles']} bundles in the {stick['drop_zone_length_m']:g} "
                          f"x {stick['drop_zone_width_m']:g} m drop zone: {stick['in_zone']} "
-                         f"drops, probability "
+                         'drops, probability '
                          + ('n/a' if probability is None else f'{probability:.4f}'))
     for stage, p in (summary.get('stage_peak_tension_n') or {}).items():
         parts = ', '.join(f'{k} {v:.4g}' for k, v in p.items()) if p else 'not flown'
