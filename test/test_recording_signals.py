@@ -114,7 +114,13 @@ def test_sigkill_loses_at_most_one_second_of_sim_time(tmp_path, ros_env, step_s)
         env=ros_env, cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
         assert child.stdout.readline().strip() == 'ready', child.stderr.read()
-        time.sleep(3.0)
+        # Killed once it has written 5 s of sim time at least 3 s into the run (a loaded
+        # machine may give it the cores late: wait for the writes, not for a time).
+        start, deadline = time.monotonic(), time.monotonic() + 120.0
+        while time.monotonic() < deadline and (
+                time.monotonic() - start < 3.0
+                or struct.unpack('<QQ', shared.read_bytes())[0] <= 5 * NS):
+            time.sleep(0.05)
         child.send_signal(signal.SIGKILL)
         child.wait(timeout=30)
     finally:
