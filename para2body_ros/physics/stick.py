@@ -9,10 +9,15 @@ flying through the air of its own times (a gust history is read at the bundle's 
 rows of the kernel's M-drop loop with exit-time offsets (:func:`.spatial_batch.run`'s
 ``release_times``), not a new engine. Bundles do not interact (no wake, no collision).
 
-The stick's footprint (:func:`footprint`) is measured in the frame of the aircraft's mean
-ground track (its air velocity plus the mean wind at the release altitude): ``stick_length``
-is the extent of the landing points along the track (first bundle to last in order of exit),
-``stick_width`` their extent across it, and the centre is the centre of that rectangle.
+The aircraft flies its run-in as the single drop's does (``aircraft_track``): 'air' drifts with
+the wind, 'ground' crabs into the mean wind to hold its ground track along the heading, so the
+exits lie on that line and every bundle leaves with the crabbed air velocity (the kernel's
+``ground_track`` parameter, as one drop's). The stick's footprint (:func:`footprint`) is
+measured in the frame of the aircraft's mean ground track (its air velocity, crabbed on a
+ground track, plus the mean wind at the release altitude: the heading on a ground track):
+``stick_length`` is the extent of the landing points along the track (first bundle to last in
+order of exit), ``stick_width`` their extent across it, and the centre is the centre of that
+rectangle.
 See doc/physics.md, "A stick of bundles".
 """
 
@@ -22,7 +27,7 @@ import numbers
 
 import numpy as np
 
-from . import spatial_batch
+from . import engine, spatial_batch
 from .errors import InvalidConfigError
 from .scenario import Quantity
 from .spatial import Aircraft
@@ -105,22 +110,32 @@ def bundle_configs(configs, bundles):
 
 
 def exit_points(config, times, *, heading=0.0, release_altitude=457.2,
-                aircraft_start=(0.0, 0.0), wind=None):
+                aircraft_start=(0.0, 0.0), wind=None, aircraft_track='air'):
     """
     Return the aircraft's position at each exit time and its mean ground velocity.
 
-    The one aircraft path of :class:`~.spatial.Aircraft` (the single-drop API's), from
-    ``aircraft_start`` at the green light (t = 0): ``(points, velocity)``, points a list of
-    (x, y, z) in ``map``, velocity the aircraft's air velocity plus the mean wind
+    The one aircraft path of :class:`~.spatial.Aircraft` (the single-drop API's, with its
+    ``aircraft_track``), from ``aircraft_start`` at the green light (t = 0): ``(points,
+    velocity)``, points a list of (x, y, z) in ``map``, velocity the aircraft's air velocity
+    (crabbed into the mean wind on a 'ground' track, :func:`.engine.crab`) plus the mean wind
     (``mean_velocity``, without gusts) at the release altitude: its ground velocity in a
-    steady wind, and the stick's track (:func:`track_direction`).
+    steady wind, and the stick's track (:func:`track_direction`: the heading on a ground
+    track).
+
+    :raises ValueError: (one line) for a 'ground' track the mean wind at the release altitude
+        does not let the aircraft fly (:func:`.engine.check_flyable`).
     """
     wind = CALM if wind is None else wind
+    engine.check_flyable(config, wind, heading, float(release_altitude), aircraft_track)
     aircraft = Aircraft((float(aircraft_start[0]), float(aircraft_start[1]),
                          float(release_altitude)), 0.0, config.aircraft_speed, heading,
-                        config.flight_path_angle, wind)
+                        config.flight_path_angle, wind, track=aircraft_track)
     mean = wind.mean_velocity(float(release_altitude))
-    velocity = tuple(a + w for a, w in zip(aircraft.air_velocity, mean))
+    air = aircraft.air_velocity
+    if aircraft.track == 'ground':
+        air = engine.crab(config, mean[0], mean[1], heading, float(release_altitude)) + (
+            air[2],)
+    velocity = tuple(a + w for a, w in zip(air, mean))
     return [aircraft.state(t)[0] for t in times], velocity
 
 
@@ -221,7 +236,7 @@ class StickResult:
 
 def run(configs, dt, *, exit_intervals=(), heading=0.0, release_altitude=457.2,
         aircraft_start=(0.0, 0.0), target=(0.0, 0.0), wind=None, atmosphere=None,
-        cut_delays=None, t_end=spatial_batch.DEFAULT_T_END):
+        cut_delays=None, t_end=spatial_batch.DEFAULT_T_END, aircraft_track='air'):
     """
     Fly a stick: K = len(exit_intervals) + 1 bundles from the green light at t = 0.
 
@@ -230,6 +245,12 @@ def run(configs, dt, *, exit_intervals=(), heading=0.0, release_altitude=457.2,
     :param cut_delays: as :func:`.spatial_batch.run`'s, from each bundle's own exit (one for
         all or one per bundle).
     :param t_end: give up on a bundle still in the air this long after its exit, s.
+    :param aircraft_track: the aircraft's run-in (:data:`.engine.AIRCRAFT_TRACKS`), for its
+        path and every bundle's exit: 'air' (the default here, as the single-drop API) flies
+        the airspeed along ``heading`` and drifts; 'ground' holds the ground track along
+        ``heading`` by crabbing into the mean wind, so the exit points lie on that line and
+        each bundle leaves with the crabbed air velocity. Refused in one line where the mean
+        wind at the release altitude cannot be crabbed into.
     The other arguments are :class:`~.spatial.SpatialSimulator`'s, for the aircraft (its start
     at the green light) and every bundle. :returns: a :class:`StickResult`.
     """
@@ -238,7 +259,8 @@ def run(configs, dt, *, exit_intervals=(), heading=0.0, release_altitude=457.2,
     configs = bundle_configs(configs, len(times))
     points, velocity = exit_points(configs[0], times, heading=heading,
                                    release_altitude=release_altitude,
-                                   aircraft_start=aircraft_start, wind=wind)
+                                   aircraft_start=aircraft_start, wind=wind,
+                                   aircraft_track=aircraft_track)
     for k, point in enumerate(points):
         if not point[2] > 0.0:
             raise InvalidConfigError(f'bundle {k + 1} exit altitude', point[2], 'm',
@@ -246,14 +268,15 @@ def run(configs, dt, *, exit_intervals=(), heading=0.0, release_altitude=457.2,
     drops = spatial_batch.run(
         configs, dt, headings=heading, release_altitudes=[p[2] for p in points],
         aircraft_starts=[(p[0], p[1]) for p in points], targets=target, winds=wind,
-        atmospheres=atmosphere, cut_delays=cut_delays, t_end=t_end, release_times=times)
+        atmospheres=atmosphere, cut_delays=cut_delays, t_end=t_end, release_times=times,
+        aircraft_tracks=aircraft_track)
     return StickResult(drops=drops, exit_times=times, exit_points=points,
                        track=track_direction(velocity, heading),
                        target=tuple(float(v) for v in target))
 
 
 def stick_drop(config, wind=None, *, altitude, exit_intervals, heading=0.0, cut_delay=0.0,
-               atmosphere=None, dt=0.005, t_end=None):
+               atmosphere=None, dt=0.005, t_end=None, aircraft_track='air'):
     """
     Fly a stick from the map origin; return ``(carp.Drop of its centre, StickResult)``.
 
@@ -263,6 +286,7 @@ def stick_drop(config, wind=None, *, altitude, exit_intervals, heading=0.0, cut_
     so the offset is the same from any green-light point (:func:`compute_stick_carp`).
     ``cut_delay`` applies as :func:`.carp.simulate_drop` applies it (none for a canopy whose
     first stage has a cutter), rounded to a whole step from each bundle's exit.
+    ``aircraft_track`` as :func:`run` (and :func:`.carp.simulate_drop`) fly it.
 
     :raises SimulationError: if a bundle does not reach the ground by ``t_end`` (default
         :func:`.carp.fall_bound`) after its exit.
@@ -277,7 +301,7 @@ def stick_drop(config, wind=None, *, altitude, exit_intervals, heading=0.0, cut_
     delay = None if math.isfinite(config.stages[0].cut_delay) else cut_delay
     result = run(config, dt, exit_intervals=exit_intervals, heading=heading,
                  release_altitude=altitude, wind=wind, atmosphere=atmosphere, cut_delays=delay,
-                 t_end=bound)
+                 t_end=bound, aircraft_track=aircraft_track)
     drops = result.drops
     for k in range(result.bundles):
         if drops.status[k] != 0:
@@ -296,7 +320,7 @@ def stick_drop(config, wind=None, *, altitude, exit_intervals, heading=0.0, cut_
 
 def compute_stick_carp(config, wind=None, *, altitude, exit_intervals, heading=0.0,
                        target=(0.0, 0.0), aircraft=None, cut_delay=0.0, atmosphere=None,
-                       dt=0.005):
+                       dt=0.005, aircraft_track='air'):
     """
     Return ``(plan, stick)``: the green-light point that puts the stick's centre on ``target``.
 
@@ -306,17 +330,21 @@ def compute_stick_carp(config, wind=None, *, altitude, exit_intervals, heading=0
     abeam it; ``stick`` the :class:`StickResult` flown from the map origin (every bundle's
     landing relative to the green-light point, the stick's length and width). With no exit
     interval (one bundle) use :func:`.carp.compute_carp` itself: today's plan, bit for bit.
+    ``aircraft_track``: the run-in the stick is flown and planned with (:func:`run`,
+    :func:`.carp.compute_carp`; 'ground': the green light on the track along the heading).
     """
     from . import carp
     planned = carp.planning_wind(wind)
     kwargs = {'altitude': altitude, 'exit_intervals': exit_intervals, 'heading': heading,
-              'cut_delay': cut_delay, 'atmosphere': atmosphere, 'dt': dt}
+              'cut_delay': cut_delay, 'atmosphere': atmosphere, 'dt': dt,
+              'aircraft_track': aircraft_track}
     drop, result = stick_drop(config, planned, **kwargs)
     still_air = drop if planned is None or planned is CALM else stick_drop(config, None,
                                                                            **kwargs)[0]
     plan = carp.compute_carp(config, wind, altitude=altitude, heading=heading, target=target,
                              aircraft=aircraft, cut_delay=cut_delay, atmosphere=atmosphere,
-                             dt=dt, drop=drop, still_air=still_air)
+                             dt=dt, drop=drop, still_air=still_air,
+                             aircraft_track=aircraft_track)
     return plan, result
 
 
@@ -337,7 +365,8 @@ class StickSimulator:
     :param exit_intervals: the K - 1 intervals (:func:`check_intervals`).
     :param cut_delay: the report's cut after each exit, s, or ``None``.
     :param scene: :class:`~.spatial.SpatialSimulator`'s keywords (heading, release altitude,
-        aircraft start, target, wind, atmosphere, t0).
+        aircraft start, target, wind, atmosphere, t0, ``aircraft_track``: every bundle's
+        simulator flies the one aircraft's track).
     """
 
     def __init__(self, configs, *, exit_intervals=(), cut_delay=0.0, **scene):
@@ -459,7 +488,8 @@ class StickSimulator:
         first = self.sims[0]
         _, velocity = exit_points(first.config, [0.0], heading=first.heading,
                                   release_altitude=first.release_altitude,
-                                  aircraft_start=(0.0, 0.0), wind=first.wind)
+                                  aircraft_start=(0.0, 0.0), wind=first.wind,
+                                  aircraft_track=first.aircraft_track)
         points = np.array([t.point if t is not None else (math.nan, math.nan)
                            for t in self.touchdowns()]).T
         return tuple(float(v) for v in footprint(points, track_direction(velocity,

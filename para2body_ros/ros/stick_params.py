@@ -60,16 +60,17 @@ def plan(values, config, wind, altitude, cancelled):
     Return ``carp_release``'s plan at ``altitude``: one drop's CARP, or a stick's green light.
 
     :param values: the node's parameter values (heading, target, cut delay, planning step,
-        ``bundles``, ``exit_interval_s``); ``cancelled``: a drop's planning is given up when it
+        ``aircraft_track``, ``bundles``, ``exit_interval_s``: one drop and a stick are planned
+        on the same run-in); ``cancelled``: a drop's planning is given up when it
         returns true (a stick's is one batch, quick).
     """
     from para2body_ros.physics.carp import compute_carp
     kwargs = {'altitude': altitude, 'heading': values['heading'],
               'target': (values['target_x'], values['target_y']),
-              'cut_delay': values['reefing_cut_delay'], 'dt': values['planning_step_s']}
+              'cut_delay': values['reefing_cut_delay'], 'dt': values['planning_step_s'],
+              'aircraft_track': values['aircraft_track']}
     if values['bundles'] == 1:
-        return compute_carp(config, wind, cancelled=cancelled,
-                            aircraft_track=values['aircraft_track'], **kwargs)
+        return compute_carp(config, wind, cancelled=cancelled, **kwargs)
     return stick.compute_stick_carp(config, wind, exit_intervals=intervals(
         values['bundles'], values['exit_interval_s']), **kwargs)[0]
 

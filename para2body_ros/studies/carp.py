@@ -343,12 +343,13 @@ def _main(argv):
     try:
         kwargs = {'altitude': scene.release_altitude, 'heading': scene.heading,
                   'target': scene.aimed_at, 'aircraft': aircraft, 'cut_delay': scene.cut_delay,
-                  'atmosphere': scene.atmosphere_model(), 'dt': args.dt}
-        if intervals:
+                  'atmosphere': scene.atmosphere_model(), 'dt': args.dt,
+                  'aircraft_track': scene.aircraft_track}
+        if intervals:  # a stick, on the same run-in as one drop
             plan, result = stick.compute_stick_carp(config, wind, exit_intervals=intervals,
                                                     **kwargs)
         else:
-            plan = compute_carp(config, wind, aircraft_track=scene.aircraft_track, **kwargs)
+            plan = compute_carp(config, wind, **kwargs)
     except SimulationError as error:
         print(f'carp: error: the planning drop failed: {error.reason} at t = {error.t:.3f} s',
               file=sys.stderr)

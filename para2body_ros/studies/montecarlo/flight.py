@@ -156,7 +156,9 @@ def _fly_sticks(items, first, inputs, configs, chunk, turbulence):
     Bundle j of a drop leaves at the drop's release (its ``release_delay_s``) plus its first
     j - 1 exit intervals (each drawn, or nominal), where the aircraft is then at its ground
     velocity in the drop's mean wind, and flies from that time on (``release_times``: the gusts
-    of its own time); every bundle of a drop has the drop's configuration, wind and cut. The
+    of its own time); every bundle of a drop has the drop's configuration, wind and cut, and
+    the aircraft flies the scene's run-in (``--aircraft-track``, as one drop's: 'ground' crabs
+    into the drop's mean wind, so its exits lie on the track along its heading). The
     drop's own figures are bundle 1's; the chunk adds every bundle's landing and the stick's
     length, width and whether all K landed in the drop zone.
     """
@@ -164,6 +166,7 @@ def _fly_sticks(items, first, inputs, configs, chunk, turbulence):
     k_bundles = first.bundles
     everyone = _ensemble(first, inputs, turbulence)
     flying, rows, headings, altitudes, starts, times, tracks = [], [], [], [], [], [], []
+    track = first.scenario.aircraft_track
     for k, x in enumerate(inputs):
         config = configs[k]
         if config is None:
@@ -172,7 +175,14 @@ def _fly_sticks(items, first, inputs, configs, chunk, turbulence):
         delay = x.get(disp.RELEASE_DELAY, 0.0)
         direction = air_direction(heading, config.flight_path_angle)
         wind = everyone.member(k).mean_velocity(first.release_altitude)
-        velocity = tuple(config.aircraft_speed * direction[a] + wind[a] for a in (0, 1))
+        air = (config.aircraft_speed * direction[0], config.aircraft_speed * direction[1])
+        if track == 'ground':  # its drawn wind's mean: the crab that holds the track
+            try:
+                air = crab(config, wind[0], wind[1], heading, first.release_altitude)
+            except ValueError as error:
+                chunk.errors[k] = str(error)
+                continue
+        velocity = tuple(air[a] + wind[a] for a in (0, 1))
         exits = stick.exit_times([x.get(disp.interval_name(i), nominal) for i, nominal in
                                   enumerate(first.exit_intervals, 1)])
         lowest = first.release_altitude + (delay + exits[-1]) * config.aircraft_speed \
@@ -198,7 +208,7 @@ def _fly_sticks(items, first, inputs, configs, chunk, turbulence):
                                    release_altitudes=altitudes, aircraft_starts=starts,
                                    targets=target, winds=ensemble, t_end=first.t_end,
                                    cut_delays=[inputs[k].get(disp.CUT_DELAY) for k in rows],
-                                   release_times=times)
+                                   release_times=times, aircraft_tracks=track)
         m = len(flying)
         lead = np.arange(m) * k_bundles  # bundle 1 of each drop
         chunk.fill(flying, [configs[k] for k in flying], _take(result, lead))
@@ -232,8 +242,15 @@ def _fly_sticks(items, first, inputs, configs, chunk, turbulence):
 
 
 def nominal_track(plan):
-    """Return the unit vector of the nominal ground track: the drop zone's length axis."""
+    """
+    Return the unit vector of the nominal ground track: the drop zone's length axis.
+
+    The heading on a 'ground' track (``--aircraft-track``); the airspeed along the heading
+    plus the nominal mean wind at the release altitude on an 'air' track.
+    """
     from ...physics import stick
+    if plan.scenario.aircraft_track == 'ground':
+        return (math.cos(plan.flight['heading']), math.sin(plan.flight['heading']))
     from ...physics.wind_ensemble import WindEnsemble
     f = plan.flight
     nominal = WindEnsemble([f['wind_east']], [f['wind_north']],
