@@ -36,10 +36,15 @@ def fly(node):
         node._stepping.on_timer()
 
 
-def test_a_stick_flies_its_bundles_from_one_release(make_node):
+@pytest.mark.parametrize('track', [None, 'air', 'ground'], ids=['default', 'air', 'ground'])
+def test_a_stick_flies_its_bundles_from_one_release(make_node, track):
+    extra = {} if track is None else {'aircraft_track': track}
     node, seen = make_node(start_paused=False, real_time_factor=0.0, release_altitude_m=300.0,
                            bundles=3, exit_interval_s=[1.0, 2.0], wind_north=4.0,
-                           target_x=200.0, **STAGED)
+                           target_x=200.0, **STAGED, **extra)
+    # The node's default run-in is the ground track, and every bundle flies the node's track.
+    assert node.settings.aircraft_track == (track or 'ground')
+    assert {s.aircraft_track for s in node._runs.stick.sims} == {track or 'ground'}
     assert call(node, 'release')[0]
     fly(node)
     exits = [(e['bundle'], e['t']) for topic in ('bundle_1/events', 'bundle_2/events',
@@ -54,15 +59,24 @@ def test_a_stick_flies_its_bundles_from_one_release(make_node):
     grounds = [_json(m) for k in (1, 2, 3) for m in seen.of(f'bundle_{k}/events')
                if _json(m)['event'] == 'ground']
     assert [g['bundle'] for g in grounds] == [1, 2, 3]
-    # The physics core's stick: the same landings (exits on the step grid).
+    # The physics core's stick on the node's track: the same landings (exits on the step
+    # grid), and not the other track's (a 4 m/s crosswind).
     config = node.config
     start = node._runs.stick.sims[0].aircraft_state(0.0)[0]
-    batch = stick.run(config, node.settings.step_size_s, exit_intervals=(1.0, 2.0),
-                      release_altitude=start[2], aircraft_start=start[:2],
-                      wind=node.wind, target=(200.0, 0.0))
+    kwargs = {'exit_intervals': (1.0, 2.0), 'release_altitude': start[2],
+              'aircraft_start': start[:2], 'wind': node.wind, 'target': (200.0, 0.0)}
+    batch = stick.run(config, node.settings.step_size_s,
+                      aircraft_track=node.settings.aircraft_track, **kwargs)
     points = np.array([(g['landing_x_m'], g['landing_y_m']) for g in grounds]).T
     assert np.allclose(points, batch.landing_points, rtol=0.0, atol=1e-6)
     assert grounds[-1]['stick_length_m'] == pytest.approx(batch.footprint[0], abs=1e-6)
+    assert grounds[-1]['stick_width_m'] == pytest.approx(batch.footprint[1], abs=1e-6)
+    other = stick.run(config, node.settings.step_size_s, aircraft_track=(
+        'air' if node.settings.aircraft_track == 'ground' else 'ground'), **kwargs)
+    assert not np.allclose(points, other.landing_points, rtol=0.0, atol=1.0)
+    if node.settings.aircraft_track == 'ground':  # the exits on the track line y = 0
+        exits = [s.aircraft_state(s.release_time)[0] for s in node._runs.stick.sims]
+        assert max(abs(p[1]) for p in exits) < 1e-6, exits
     # Every bundle's state topics, and the node's own topics (bundle 1's).
     for k in (1, 2, 3):
         for topic in ('cargo/pose', 'parachute/pose', 'cargo/twist', 'line/tension',
