@@ -197,20 +197,30 @@ def test_the_params_file_of_the_nodes_gives_the_scene(run_main, tmp_path):
     assert "--params-file: heading: '9.0' is out of range" in line, line
 
 
-def test_a_sticks_green_light_puts_its_centre_on_the_target(run_main):
-    """Fly the stick from the green-light point of carp --bundles K: centred on the target."""
+@pytest.mark.parametrize('track', [None, 'ground', 'air'])
+def test_a_sticks_green_light_puts_its_centre_on_the_target(run_main, track):
+    """
+    Fly the stick from the green-light point of carp --bundles K: centred on the target.
+
+    On the command's ``--aircraft-track`` (default 'ground', as for one drop): flown back on
+    that track by the physics core, in still air and in a crosswind.
+    """
     from para2body_ros.physics import stick
     from para2body_ros.physics import wind as winds
 
     config = table1.case(1)
+    chosen = () if track is None else ('--aircraft-track', track)
+    track = track or 'ground'
     for wind_args, model in (((), None), (('--wind-north', '5', '--wind-east', '-3'),
                                           winds.ConstantWind(-3.0, 5.0))):
         record = _json(run_main, '--bundles', '4', '--exit-interval', '1.5', '--target-x', '900',
-                       '--target-y', '-40', '--heading', '0.3', *wind_args)
+                       '--target-y', '-40', '--heading', '0.3', *wind_args, *chosen)
         assert record['bundles'] == 4 and record['exit_intervals_s'] == [1.5] * 3
+        assert record['aircraft_track'] == track
         flown = stick.run(config, 0.005, exit_intervals=(1.5,) * 3, heading=0.3,
                           release_altitude=457.2,
-                          aircraft_start=(record['carp_x_m'], record['carp_y_m']), wind=model)
+                          aircraft_start=(record['carp_x_m'], record['carp_y_m']), wind=model,
+                          aircraft_track=track)
         length, width, cx, cy = flown.footprint
         assert math.dist((cx, cy), (900.0, -40.0)) < 1e-6
         assert record['stick_length_m'] == pytest.approx(length, abs=1e-6)
@@ -219,11 +229,53 @@ def test_a_sticks_green_light_puts_its_centre_on_the_target(run_main):
                                                                  b['landing_y_m'])]
         assert landings == pytest.approx(flown.landing_points.T.ravel().tolist(), abs=1e-6)
     # One bundle is today's plan, key for key.
-    one = _json(run_main, '--bundles', '1', '--target-x', '900')
-    assert one == _json(run_main, '--target-x', '900')
+    one = _json(run_main, '--bundles', '1', '--target-x', '900', *chosen)
+    assert one == _json(run_main, '--target-x', '900', *chosen)
     assert 'bundles' not in one
-    text = run_main(['carp', '--bundles', '3', '--exit-interval', '1,2']).check().stdout
+    text = run_main(['carp', '--bundles', '3', '--exit-interval', '1,2', *chosen]).check().stdout
     assert 'green light' in text and 'stick          3 bundles' in text
+
+
+def test_a_ground_track_stick_in_a_crosswind_flown_back_is_centred_on_the_target(run_main):
+    """
+    The stick of ``carp --bundles 4 --aircraft-track ground`` in a crosswind, flown back.
+
+    The green light and every exit lie on the track through it along the heading, an aircraft
+    on that line has no cross-track offset, and the stick flown back from the green light on
+    its ground track lands its centre on the target; the drifting plan is another point.
+    """
+    from para2body_ros.physics import stick
+    from para2body_ros.physics import wind as winds
+
+    config, heading, target = table1.case(1), 0.3, (900.0, -40.0)
+    crosswind = ('--wind-east', '2', '--wind-north', '9', '--heading', str(heading),
+                 '--target-x', str(target[0]), '--target-y', str(target[1]))
+    record = _json(run_main, '--bundles', '4', '--exit-interval', '1.5',
+                   '--aircraft-track', 'ground', *crosswind)
+    gx, gy = record['carp_x_m'], record['carp_y_m']
+    for b in record['stick_bundles']:  # every exit on the track through the green light
+        assert abs(-(b['exit_x_m'] - gx) * math.sin(heading)
+                   + (b['exit_y_m'] - gy) * math.cos(heading)) < 1e-6, b
+    start = (gx - 2000.0 * math.cos(heading), gy - 2000.0 * math.sin(heading))
+    timed = _json(run_main, '--bundles', '4', '--exit-interval', '1.5', '--aircraft-track',
+                  'ground', '--aircraft-x', repr(start[0]), '--aircraft-y', repr(start[1]),
+                  *crosswind)
+    assert timed['cross_track_m'] == pytest.approx(0.0, abs=1e-6)
+    assert (timed['carp_x_m'], timed['carp_y_m']) == pytest.approx((gx, gy), abs=1e-9)
+    assert timed['release_time_s'] > 0.0
+    flown = stick.run(config, 0.005, exit_intervals=(1.5,) * 3, heading=heading,
+                      release_altitude=457.2, aircraft_start=(gx, gy),
+                      wind=winds.ConstantWind(2.0, 9.0), aircraft_track='ground')
+    _, _, cx, cy = flown.footprint
+    assert math.dist((cx, cy), target) < 1e-6
+    drifting = _json(run_main, '--bundles', '4', '--exit-interval', '1.5',
+                     '--aircraft-track', 'air', *crosswind)
+    assert math.dist((drifting['carp_x_m'], drifting['carp_y_m']), (gx, gy)) > 1.0
+    # A crosswind it cannot crab into: one line, as for one drop.
+    gale = ('--wind-north', '80', '--aircraft-track', 'ground')
+    single = _one_line_error(run_main(['carp', *gale]))
+    assert single == _one_line_error(run_main(['carp', '--bundles', '4', *gale]))
+    assert 'crosswind' in single
 
 
 @pytest.mark.parametrize('args, words', [
