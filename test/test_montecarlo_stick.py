@@ -57,21 +57,50 @@ def test_dask_gives_the_local_sticks(dask_cluster):
                     plan) == one
 
 
-def test_each_bundle_is_the_physics_sticks_bundle():
-    """No dispersion, a constant wind: drop 0's bundles are stick.run's, to 1e-9 m."""
-    plan = _plan(n=1, dispersions=(), turbulence='none', heading=0.4)
+@pytest.mark.parametrize('track', ['ground', 'air'])
+def test_each_bundle_is_the_physics_sticks_bundle(track):
+    """No dispersion, a constant crosswind: drop 0's bundles are stick.run's on its track."""
+    plan = _plan(n=1, dispersions=(), turbulence='none', heading=0.4, aircraft_track=track)
     chunk = mc.run_chunk(plan, 0, 1)
     flown = stick.run(table1.case(1), plan.dt, exit_intervals=plan.exit_intervals,
                       heading=0.4, release_altitude=150.0, wind=wind.ConstantWind(3.0, 0.0),
-                      target=(300.0, 0.0), cut_delays=0.0, t_end=200.0)
+                      target=(300.0, 0.0), cut_delays=0.0, t_end=200.0, aircraft_track=track)
     points = flown.landing_points
     assert np.allclose(chunk.bundle_east[0], points[0], rtol=0.0, atol=1e-9)
     assert np.allclose(chunk.bundle_north[0], points[1], rtol=0.0, atol=1e-9)
     length, width, _, _ = flown.footprint
     assert chunk.stick_length[0] == pytest.approx(length, abs=1e-9)
     assert chunk.stick_width[0] == pytest.approx(width, abs=1e-9)
-    track = mc.flight.nominal_track(plan)
-    assert chunk.in_zone[0] == float(stick.in_zone(points, track, (300.0, 0.0), *ZONE))
+    track_vector = mc.flight.nominal_track(plan)
+    assert track_vector == pytest.approx(flown.track, abs=1e-12)
+    if track == 'ground':  # the zone's length axis is the heading, and so the stick's track
+        assert track_vector == pytest.approx((math.cos(0.4), math.sin(0.4)), abs=1e-12)
+    assert chunk.in_zone[0] == float(stick.in_zone(points, track_vector, (300.0, 0.0), *ZONE))
+    # The other track is another stick (the 3 m/s east wind has a crosswind of 1.2 m/s).
+    other = stick.run(table1.case(1), plan.dt, exit_intervals=plan.exit_intervals,
+                      heading=0.4, release_altitude=150.0, wind=wind.ConstantWind(3.0, 0.0),
+                      target=(300.0, 0.0), cut_delays=0.0, t_end=200.0,
+                      aircraft_track='air' if track == 'ground' else 'ground')
+    assert not np.allclose(chunk.bundle_east[0], other.landing_points[0], rtol=0.0, atol=0.1)
+
+
+def test_a_drawn_wind_a_ground_track_stick_cannot_crab_into_fails_that_drop_alone():
+    dispersions = ('wind_north=uniform:0:100',)
+    for track in ('ground', 'air'):
+        plan = _plan(n=12, dispersions=dispersions, turbulence='none', zone=None,
+                     aircraft_track=track)
+        chunk = mc.run_chunk(plan, 0, plan.n)
+        north = [x['wind_north'] for x in chunk.inputs]
+        for k, value in enumerate(north):
+            error = chunk.errors[k]
+            if track == 'ground' and value >= table1.case(1).aircraft_speed:
+                assert error is not None and "aircraft_track = 'ground' cannot be flown" in error
+                assert '\n' not in error and 'crosswind' in error
+                assert math.isnan(chunk.stick_length[k])
+            else:
+                assert error is None and chunk.status[k] == 0, (track, value, error)
+                assert math.isfinite(chunk.stick_length[k])
+        assert any(w >= 67.056 for w in north) and any(w < 67.056 for w in north)
 
 
 def test_the_summary_counts_the_sticks_all_in_the_zone():
@@ -125,6 +154,42 @@ def test_one_bundle_is_todays_run_byte_for_byte(run_main, tmp_path):
     assert summary['stick']['drop_zone_length_m'] == 457.2
     assert summary['stick']['drop_zone_track'] == pytest.approx([1.0, 0.0])  # east, 2 m/s tail
     assert 'stick' not in json.loads(today['summary.json'])
+
+
+@pytest.mark.parametrize('track', [None, 'ground', 'air'])
+def test_each_drop_of_a_stick_flies_the_aircraft_track(run_main, tmp_path, track):
+    """
+    ``montecarlo --bundles 3`` in a crosswind on ``--aircraft-track`` (default ground).
+
+    Every drop's stick is the physics core's on that track (its drawn wind), and the drop
+    zone lies along the heading on a ground track, along the drifting track on an air one.
+    """
+    chosen = () if track is None else ('--aircraft-track', track)
+    out = _outputs(run_main, tmp_path, 'run', '--bundles', '3', '--exit-interval', '1.5',
+                   '--wind-north', '6', '--drop-zone-length', '457.2', '--drop-zone-width',
+                   '365.76', *chosen)
+    track = track or 'ground'
+    summary = json.loads(out['summary.json'])
+    config = table1.case(1)
+    if track == 'ground':
+        expected = (1.0, 0.0)
+    else:
+        speed = math.hypot(config.aircraft_speed + 2.0, 6.0)
+        expected = ((config.aircraft_speed + 2.0) / speed, 6.0 / speed)
+    assert summary['stick']['drop_zone_track'] == pytest.approx(expected, abs=1e-12)
+    drops = [json.loads(line) for line in out['drops.jsonl'].decode().splitlines()]
+    assert [d['status'] for d in drops] == ['landed'] * 6
+    for d in drops:
+        model = wind.ConstantWind(2.0, d['wind_north'])
+        flown = stick.run(config, 0.05, exit_intervals=(1.5, 1.5), release_altitude=150.0,
+                          wind=model, target=(300.0, 0.0), cut_delays=0.0,
+                          aircraft_track=track)
+        landings = [(d[f'bundle_{b}_landing_east_m'], d[f'bundle_{b}_landing_north_m'])
+                    for b in (1, 2, 3)]
+        assert np.allclose(np.array(landings).T, flown.landing_points, rtol=0.0, atol=1e-9)
+        assert d['stick_width_m'] == pytest.approx(flown.footprint[1], abs=1e-9)
+        if track == 'ground':  # a constant wind, on the track: the bundles in a line east
+            assert abs(d['stick_width_m']) < 1e-9
 
 
 @pytest.mark.parametrize('args, words', [
