@@ -92,7 +92,8 @@ def _fly(tmp_path, true_wind_params, forecast_params, start, sim_extra=None, tra
     Run sim_node (true wind) and carp_release (forecast) until the cargo lands.
 
     Both fly (and plan for) ``aircraft_track`` ``track``: 'air' for the tests of the drifting
-    aircraft (the model's original flight, whose start is computed from its drift).
+    aircraft (the model's original flight, whose start is computed from its drift); ``None``:
+    not given, both nodes at their default ('ground').
 
     Both run in NAMESPACE, so that no other graph's commands reach them.
 
@@ -101,7 +102,9 @@ def _fly(tmp_path, true_wind_params, forecast_params, start, sim_extra=None, tra
         message and its log.
     """
     shared = {'release_altitude_m': ALTITUDE, 'heading': HEADING, 'target_x': TARGET[0],
-              'target_y': TARGET[1], 'aircraft_track': track}
+              'target_y': TARGET[1]}
+    if track is not None:
+        shared['aircraft_track'] = track
     sim_params = dict(shared, **true_wind_params, auto_release_time=-1.0,
                       real_time_factor=RTF, aircraft_start_x=start[0],
                       aircraft_start_y=start[1], start_paused=True, exit_on_landing=True,
@@ -290,3 +293,50 @@ def test_a_stick_of_two_stage_bundles_in_a_crosswind_is_centred_on_the_target(tm
     assert math.dist(centre, TARGET) < 5.0, (centre, analysis['bundles'])
     (landed,) = [e for e in events if e['event'] == 'landed']
     assert (landed['landing_x_m'], landed['landing_y_m']) == pytest.approx(centre, abs=1e-6)
+
+
+def test_a_ground_track_stick_laid_through_the_green_light_is_centred_on_the_target(tmp_path):
+    """
+    K = 4 two-stage bundles 1 s apart in a crosswind, both nodes at ``aircraft_track: ground``.
+
+    The nodes' default: the aircraft crabs into a 7 m/s crosswind and holds its track along the
+    heading, so its run-in is simply laid through the green-light point (400 m before it along
+    the heading: no drift, crab or ground speed computed by hand); carp_release plans the
+    stick's green light on that track and the stick's centre lands within 5 m of the target.
+    """
+    from para2body_ros.physics import reefing, stick
+
+    staged = {'reefing_stage_ratios': [0.0, 0.3], 'reefing_stage_cut_delays': [0.0, 3.0],
+              'reefing_stage_fill_times': [2.0, 3.0], 'reefing_stage_growths': [2.0, 2.0]}
+    wind = {'wind_east': 1.5, 'wind_north': 7.0}
+    model = build_wind(1.5, 7.0)
+    config = table1.case(1, reefing_stages=reefing.from_named_arrays(staged))
+    plan, planned = stick.compute_stick_carp(config, model, altitude=ALTITUDE, heading=HEADING,
+                                             target=TARGET, exit_intervals=(1.0, 1.0, 1.0),
+                                             aircraft_track='ground')
+    start = (plan.point[0] - 400.0 * math.cos(HEADING), plan.point[1] - 400.0 * math.sin(HEADING))
+    the_stick = {'bundles': 4, 'exit_interval_s': [1.0]}
+    analysis, events, carp, log = _fly(tmp_path, wind, {**wind, **staged, **the_stick}, start,
+                                       {**staged, **the_stick}, track=None)
+    assert 'release sent at t = ' in log, log
+    assert (carp.point.x, carp.point.y) == pytest.approx(plan.point, abs=1e-6)
+    (armed,) = [e for e in events if e['event'] == 'armed']
+    assert armed['cross_track_m'] == pytest.approx(0.0, abs=0.01), armed
+    assert [b['bundle'] for b in analysis['bundles']] == [1, 2, 3, 4]
+    exits = [b['release_time_s'] - analysis['release_time_s'] for b in analysis['bundles']]
+    assert exits == pytest.approx([0.0, 1.0, 2.0, 3.0], abs=1e-6)
+    # The exits on the track along the heading (analyze's track: first exit to last).
+    assert analysis['stick_track'] == pytest.approx([math.cos(HEADING), math.sin(HEADING)],
+                                                    abs=1e-6)
+    centre = (analysis['stick_centre_x_m'], analysis['stick_centre_y_m'])
+    miss = math.dist(centre, TARGET)
+    print(f'ground-track stick of 4 two-stage bundles in a crosswind: centre miss {miss:.3f} m, '
+          f"length {analysis['stick_length_m']:.1f} m (planned {planned.footprint[0]:.1f})")
+    assert miss < 5.0, (centre, analysis['bundles'])
+    assert analysis['stick_length_m'] == pytest.approx(planned.footprint[0], abs=2.0)
+    (landed,) = [e for e in events if e['event'] == 'landed']
+    assert (landed['landing_x_m'], landed['landing_y_m']) == pytest.approx(centre, abs=1e-6)
+    # Planned for the drifting aircraft instead, the green light is tens of metres away.
+    drifting, _ = stick.compute_stick_carp(config, model, altitude=ALTITUDE, heading=HEADING,
+                                           target=TARGET, exit_intervals=(1.0, 1.0, 1.0))
+    assert math.dist(drifting.point, plan.point) > 5.0
