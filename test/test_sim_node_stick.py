@@ -77,6 +77,16 @@ def test_a_stick_flies_its_bundles_from_one_release(make_node, track):
     if node.settings.aircraft_track == 'ground':  # the exits on the track line y = 0
         exits = [s.aircraft_state(s.release_time)[0] for s in node._runs.stick.sims]
         assert max(abs(p[1]) for p in exits) < 1e-6, exits
+    # Carried, every bundle's bodies trail along the one aircraft's nose (crabbed by
+    # asin(4 / 67) = 0.06 rad on 'ground'): the orientation of the node's own cargo/pose (bundle
+    # 1's, released at the first stamp: it has turned by 1e-5 since).
+    first = seen.of('cargo/pose')[0]
+    q = first.pose.orientation
+    for k in (1, 2, 3):
+        carried = seen.of(f'bundle_{k}/cargo/pose')[0]
+        assert carried.header.stamp == first.header.stamp
+        o = carried.pose.orientation
+        assert (o.x, o.y, o.z, o.w) == pytest.approx((q.x, q.y, q.z, q.w), abs=1e-4), k
     # Every bundle's state topics, and the node's own topics (bundle 1's).
     for k in (1, 2, 3):
         for topic in ('cargo/pose', 'parachute/pose', 'cargo/twist', 'line/tension',

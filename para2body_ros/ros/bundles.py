@@ -13,7 +13,7 @@ bundles".
 import json
 import math
 
-from para2body_ros.physics import EventKind
+from para2body_ros.physics import engine, EventKind
 from para2body_ros.physics.stick import StickSimulator
 from para2body_ros.physics.summary import RunTracker
 from para2body_ros.ros import cdr, stick_params
@@ -42,7 +42,10 @@ class Bundles:
                                                            settings.exit_interval_s),
             cut_delay=delay if delay >= 0.0 else None, **scene)
         self._target = (settings.target_x, settings.target_y)
-        self._packers = [cdr.StatePacker(c, settings.heading, origin) for c in configs]
+        # Every bundle's nose is the one aircraft's: crabbed into the start's mean wind.
+        nose = engine.air_heading(configs[0], scene['wind'], settings.heading,
+                                  settings.release_altitude_m, settings.aircraft_track)
+        self._packers = [cdr.StatePacker(c, nose, origin) for c in configs]
         self._trackers = [RunTracker(len(c.stages)) for c in configs]
         self._phases = [None] * settings.bundles
 
