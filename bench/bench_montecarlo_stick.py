@@ -28,9 +28,15 @@ YARD = 0.9144
 
 
 def nominal_centre(bundles, interval):
-    """Return the nominal stick's centre from the map origin in the mean wind: the target."""
+    """
+    Return the nominal stick's centre from the map origin in the mean wind: the target.
+
+    On the scene's run-in (``aircraft_track``, default 'ground': crabbing into the crosswind),
+    as montecarlo flies every drop's stick.
+    """
     flown = stick.run(table1.case(1), DT, exit_intervals=(interval,) * (bundles - 1),
-                      release_altitude=RELEASE_ALTITUDE, wind=ConstantWind(0.0, 5.0))
+                      release_altitude=RELEASE_ALTITUDE, wind=ConstantWind(0.0, 5.0),
+                      aircraft_track=Scenario().aircraft_track)
     return flown.footprint[2:]
 
 
