@@ -150,6 +150,15 @@ def test_one_bundle_is_todays_run_byte_for_byte(run_main, tmp_path):
     assert header[-6:] == ['bundle_3_landing_east_m', 'bundle_3_landing_north_m',
                            'bundle_3_time_of_fall_s', 'stick_length_m', 'stick_width_m',
                            'stick_in_zone']
+    # Every bundle's impact point, each naming its drop and bundle: the rows' landings.
+    rows = [json.loads(line) for line in stick_run['drops.jsonl'].decode().splitlines()]
+    impacts = {(f['properties']['drop'], f['properties']['bundle']):
+               (f['properties']['east_m'], f['properties']['north_m'])
+               for f in features if f['properties']['kind'] == 'impact'}
+    want = {(row['drop'], b): (row[f'bundle_{b}_landing_east_m'],
+                               row[f'bundle_{b}_landing_north_m'])
+            for row in rows if row['status'] == 'landed' for b in (1, 2, 3)}
+    assert len(want) == 18 and impacts == want
     summary = json.loads(stick_run['summary.json'])
     assert summary['stick']['drop_zone_length_m'] == 457.2
     assert summary['stick']['drop_zone_track'] == pytest.approx([1.0, 0.0])  # east, 2 m/s tail

@@ -11,6 +11,7 @@ signal) leaves none of them, and the files of those names that were there before
 
 import csv
 import dataclasses
+import itertools
 import json
 import math
 import os
@@ -33,12 +34,13 @@ def _ellipse_ring(centre, e, steps=72):
             centre[1] + u * math.sin(a) + v * math.cos(a))
 
 
-def geojson_features(summary, impacts, origin, target=None):
+def geojson_features(summary, impacts, origin, target=None, bundle_impacts=None):
     """
     Yield the GeoJSON features: impact points, ellipses, mean point, target, release point.
 
-    A stick's run with a drop zone adds the zone's rectangle (``kind`` ``drop_zone``, with its
-    in-zone probability); its impact points are bundle 1's.
+    A stick's run has every bundle's impact points (``bundle_impacts``: blocks ``(drop,
+    bundle, east, north)`` of bundles 2 .. K; each impact then has its ``bundle``) and, with a
+    drop zone, the zone's rectangle (``kind`` ``drop_zone``, with its in-zone probability).
 
     :param impacts: an iterable of blocks ``(drop, east, north)`` of the landed drops, ``map``.
     :param origin: the drop zone origin (latitude, longitude), deg, and its height above the
@@ -52,11 +54,17 @@ def geojson_features(summary, impacts, origin, target=None):
         return [[round(lon, 9), round(lat, 9)] for lat, lon, _ in
                 (plane.geodetic(float(x), float(y)) for x, y in zip(east, north))]
 
-    for drops_landed, east, north in impacts:
-        for drop, x, y, xy in zip(drops_landed, east, north, lonlat(east, north)):
+    stick = bundle_impacts is not None
+    blocks = ((drops, [1.0] * len(drops) if stick else None, east, north)
+              for drops, east, north in impacts)
+    for drops_landed, bundles, east, north in itertools.chain(blocks, bundle_impacts or ()):
+        for k, (drop, x, y, xy) in enumerate(zip(drops_landed, east, north, lonlat(east, north))):
+            properties = {'kind': 'impact', 'drop': int(drop), 'east_m': float(x),
+                          'north_m': float(y)}
+            if stick:
+                properties['bundle'] = int(bundles[k])
             yield {'type': 'Feature', 'geometry': {'type': 'Point', 'coordinates': xy},
-                   'properties': {'kind': 'impact', 'drop': int(drop), 'east_m': float(x),
-                                  'north_m': float(y)}}
+                   'properties': properties}
     centre = summary.get('mean_point_of_impact_m')
     if centre:
         c = (centre['east'], centre['north'])
@@ -100,10 +108,11 @@ def geojson(summary, drops_landed, points, origin, target=None):
             'features': list(geojson_features(summary, impacts, origin, target))}
 
 
-def write_geojson(stream, summary, impacts, origin, target=None):
+def write_geojson(stream, summary, impacts, origin, target=None, bundle_impacts=None):
     """Write the FeatureCollection of :func:`geojson_features` to ``stream``, one by one."""
     stream.write('{"type": "FeatureCollection", "features": [')
-    for k, feature in enumerate(geojson_features(summary, impacts, origin, target)):
+    for k, feature in enumerate(geojson_features(summary, impacts, origin, target,
+                                                 bundle_impacts)):
         stream.write((', ' if k else '') + json.dumps(feature))
     stream.write(']}')
 
@@ -209,8 +218,9 @@ class RunOutputs:
             self._guard('--summary', json.dump, summary, self.summary, indent=1)
         if self.geojson:
             impacts = acc.spool.zipped(acc.POINTS)
+            bundles = acc.spool.zipped(acc.BUNDLE_POINTS) if acc.bundles > 1 else None
             self._guard('--geojson', write_geojson, self.geojson, summary, impacts,
-                        dataclasses.astuple(plan.scenario.drop_zone), plan.target)
+                        dataclasses.astuple(plan.scenario.drop_zone), plan.target, bundles)
         if self.plots:
             try:
                 plot(None, summary, acc, plan.target, paths=self.plots)

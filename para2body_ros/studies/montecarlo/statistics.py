@@ -47,6 +47,8 @@ class Accumulator:
     """
 
     POINTS = ('drop', 'east', 'north')
+    BUNDLE_POINTS = ('bundle_drop', 'bundle', 'bundle_east', 'bundle_north')
+    """A stick's bundles 2 .. K of the landed drops: drop, bundle, landing point (drop order)."""
 
     def __init__(self, stages=0, bundles=1, zone=None):
         """
@@ -65,8 +67,8 @@ class Accumulator:
         self.zone = zone
         self.in_zone = 0
         self.spool = streaming.Spool(self.POINTS + tuple(field for _, field in LOADS)
-                                     + stage_fields(stages) + (STICK_FIELDS if bundles > 1
-                                                               else ()))
+                                     + stage_fields(stages) + ((STICK_FIELDS + self.BUNDLE_POINTS)
+                                                               if bundles > 1 else ()))
 
     def add(self, chunk):
         """Take a :class:`Chunk`'s numbers (not its objects)."""
@@ -93,6 +95,14 @@ class Accumulator:
                 values = getattr(chunk, name)
                 self.spool.append(name, values[np.isfinite(values)])
             self.in_zone += int(np.nansum(chunk.in_zone))
+            east_k, north_k = chunk.bundle_east[:, 1:], chunk.bundle_north[:, 1:]
+            down = np.isfinite(east_k) & landed[:, None]
+            drops = np.arange(chunk.lo, chunk.hi, dtype=float)[:, None]
+            self.spool.append('bundle_drop', np.broadcast_to(drops, east_k.shape)[down])
+            self.spool.append('bundle', np.broadcast_to(
+                np.arange(2.0, self.bundles + 1.0), east_k.shape)[down])
+            self.spool.append('bundle_east', east_k[down])
+            self.spool.append('bundle_north', north_k[down])
 
     @property
     def landed(self):
