@@ -155,7 +155,10 @@ class FoxglovePlayer:
                 with self._lock:
                     self._paused = True
                     self._current_ns = self.end_ns
-                    self.server.broadcast_playback_state(self._state(ended=True))
+                    state = self._state(ended=True)
+                # Outside the lock: an SDK thread in control() waits for it while it may hold
+                # what the broadcast needs.
+                self.server.broadcast_playback_state(state)
         return self.played
 
     def _resend_latched(self, start_ns):
