@@ -215,7 +215,17 @@ def test_lockstep_runs_are_recorded_completely(tmp_path):
         assert peer.call('reset').success
         for _ in range(3):
             step()
-        peer.spin_for(0.3)
+        # Until nothing more arrives for half a second (a loaded machine delivers late: a
+        # fixed 0.3 s once missed the last twist).
+        def counts():  # (/clock and /diagnostics go on, on their own)
+            return {topic: len(msgs) for topic, msgs in peer.received.items()
+                    if 'clock' not in topic and 'diagnostics' not in topic}
+        deadline = time.monotonic() + 20.0
+        while time.monotonic() < deadline:
+            before = counts()
+            peer.spin_for(0.5)
+            if before == counts():
+                break
         received = {topic: len(msgs) for topic, msgs in peer.received.items()}
         received_events = list(peer.received['events'])
         code = node.close()  # the exit code (the context manager's close is then a no-op)
