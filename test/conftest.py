@@ -213,9 +213,6 @@ REALTIME_MODULES = {
 REALTIME_TESTS = {
     'test_recording_signals.py::test_sigkill_loses_at_most_one_second_of_sim_time',
     'test_sim_node_clock.py::test_an_owner_and_a_follower_share_one_clock',
-    # Plays at twice real time and waits on the wall clock; in CI's parallel run its replay
-    # twice did not stop on SIGINT within 30 s (it always does alone: under investigation).
-    'test_foxglove_replay.py::test_replay_serves_the_log_to_foxglove_with_seeking',
 }
 
 

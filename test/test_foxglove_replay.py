@@ -113,3 +113,22 @@ def test_replay_port_in_use_is_one_line(tmp_path, run_main):
     assert len(lines) == 1 and f'127.0.0.1:{port}' in lines[0], str(result)
     bad = run_main(['replay', bag, '--foxglove-port', '70000'])
     assert bad.returncode == 2 and '70000 is not a TCP port' in bad.stderr, str(bad)
+
+
+def test_sigint_stops_a_replay_started_with_sigint_ignored(tmp_path):
+    """A script's `replay ... &` starts it with SIGINT ignored: SIGINT still stops it."""
+    bag = _record(tmp_path)
+    replay = subprocess.Popen(
+        [str(PACKAGE_LIB / 'replay'), str(bag), '--foxglove-port', str(free_port())],
+        env=make_ros_env(), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_IGN))
+    try:
+        assert 'serving' in replay.stdout.readline()
+        replay.send_signal(signal.SIGINT)
+        out, err = replay.communicate(timeout=30)
+    finally:
+        if replay.poll() is None:
+            replay.kill()
+            replay.communicate()
+    assert replay.returncode == 0, out + err
+    assert 'served' in err and 'Traceback' not in err

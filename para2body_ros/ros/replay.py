@@ -10,6 +10,7 @@ import argparse
 import fnmatch
 import importlib
 import re
+import signal
 import sys
 import time
 
@@ -356,6 +357,9 @@ def main(argv=None):
 def _serve_foxglove(log, topics, args, commands=()):
     """Serve the log to Foxglove until Ctrl-C (``--foxglove-port``)."""
     from para2body_ros.ros.foxglove_player import FoxglovePlayer, FoxgloveReplayError
+    # SIGINT stops it even when started with SIGINT ignored (a shell script's `replay ... &`:
+    # Python then leaves KeyboardInterrupt off, and the replay would serve on after the signal).
+    signal.signal(signal.SIGINT, signal.default_int_handler)
 
     latched = [t for t in topics if combine_offers(
         list(log.topics[t].offered_qos_profiles)).durability == 'transient_local']
