@@ -123,7 +123,10 @@ def test_sigint_stops_a_replay_started_with_sigint_ignored(tmp_path):
         env=make_ros_env(), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
         preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_IGN))
     try:
-        assert 'serving' in replay.stdout.readline()
+        line = replay.stdout.readline()
+        while line and not line.startswith('replay: serving '):  # (the commands' note first)
+            line = replay.stdout.readline()
+        assert line.startswith('replay: serving '), line
         replay.send_signal(signal.SIGINT)
         out, err = replay.communicate(timeout=30)
     finally:

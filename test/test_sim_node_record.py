@@ -217,6 +217,7 @@ def test_lockstep_runs_are_recorded_completely(tmp_path):
             step()
         # Until nothing more arrives for half a second (a loaded machine delivers late: a
         # fixed 0.3 s once missed the last twist).
+
         def counts():  # (/clock and /diagnostics go on, on their own)
             return {topic: len(msgs) for topic, msgs in peer.received.items()
                     if 'clock' not in topic and 'diagnostics' not in topic}

@@ -369,14 +369,14 @@ def _serve_foxglove(log, topics, args, commands=()):
                                 start_offset=args.start_offset, loop=args.loop)
     except FoxgloveReplayError as err:
         return _error(err)
-    if commands:
-        print(f'replay: not serving the commands {", ".join(commands)} '
-              '(--include-commands serves them)', flush=True)
-    print(f'replay: serving {log.path} to Foxglove on ws://{args.foxglove_address}:'
-          f'{player.port} ({len(topics)} topics, rate {args.rate:g}'
-          + (', loop' if args.loop else '') + '); it plays when a client subscribes; Ctrl-C '
-          'stops', flush=True)
     try:
+        if commands:
+            print(f'replay: not serving the commands {", ".join(commands)} '
+                  '(--include-commands serves them)', flush=True)
+        print(f'replay: serving {log.path} to Foxglove on ws://{args.foxglove_address}:'
+              f'{player.port} ({len(topics)} topics, rate {args.rate:g}'
+              + (', loop' if args.loop else '') + '); it plays when a client subscribes; '
+              'Ctrl-C stops', flush=True)
         player.play()
     except KeyboardInterrupt:
         pass
