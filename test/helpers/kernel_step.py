@@ -6,10 +6,21 @@ The kernel compiles :func:`~para2body_ros.physics.kernel.rk_gill` and
 the same functions on their own, so that a test can step a state it chose, with the canopy
 and the wind it chose, and compare the bits with a reference. ``python_*`` run the very same
 source as Python (numba's ``register_jitable`` leaves it callable as it is).
+
+The wrappers themselves are :mod:`helpers.kernel_jit`, compiled once and kept in numba's cache
+(:func:`load_compiled`): a change of the installed kernel compiles them anew.
 """
+
+import hashlib
+import importlib.util
+import os
+from pathlib import Path
+import shutil
+import sys
 
 import numba
 import numpy as np
+import para2body_ros.physics
 from para2body_ros.physics import engine, kernel, Simulator
 from para2body_ros.physics import state as layout
 from para2body_ros.physics.wind import hints_for, WindData
@@ -17,20 +28,42 @@ from para2body_ros.physics.wind import hints_for, WindData
 N = layout.STATE_SIZE
 
 
-@numba.njit
-def _step(P, kinds, starts, values, hints, y, t, h, c1, c2, c4):
-    W = np.empty((layout.WORK_ROWS, N))
-    out = np.empty(N)
-    kernel.rk_gill(kernel.SYSTEM_DROP, P, kinds, starts, values, hints, y, t, h, c1, c2, c4, W,
-                   out)
-    return out
+def load_compiled():
+    """
+    Import :mod:`helpers.kernel_jit` from a folder of its own kernel, its numba cache beside it.
+
+    numba checks a cached function against its own file only, so a cache of these wrappers in
+    the test tree would be read after the kernel they inline has changed. The copy's folder is
+    named by a hash of every source file of the installed physics package, of ``kernel_jit.py``
+    and of numba's version, under the venv (``sys.prefix``): a new kernel is a new folder.
+    """
+    source = Path(__file__).with_name('kernel_jit.py')
+    digest = hashlib.sha256(numba.__version__.encode())
+    physics = Path(para2body_ros.physics.__file__).parent
+    for path in [source, *sorted(physics.rglob('*.py'))]:
+        digest.update(path.name.encode() + b'\0' + path.read_bytes())
+    folder = Path(sys.prefix) / '.para2body_ros-test-cache' / digest.hexdigest()[:16]
+    copy = folder / 'kernel_jit.py'
+    if not copy.exists():
+        for old in folder.parent.glob('*'):  # the wrappers of kernels installed before
+            shutil.rmtree(old, ignore_errors=True)
+        folder.mkdir(parents=True, exist_ok=True)
+        part = folder / f'.kernel_jit.{os.getpid()}.tmp'
+        part.write_bytes(source.read_bytes())
+        try:  # never replaces a copy another process made: its cache keys on the copy's mtime
+            os.link(part, copy)
+        except FileExistsError:
+            pass
+        finally:
+            part.unlink()
+    spec = importlib.util.spec_from_file_location('p2b_test_kernel_jit', copy)
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = module  # numba's cache imports it by name on loading
+    spec.loader.exec_module(module)
+    return module
 
 
-@numba.njit
-def _rates(P, kinds, starts, values, hints, y, t, c):
-    out = np.empty(N)
-    kernel.rates(P, kinds, starts, values, hints, y, t, c[0], c[1], c[2], out)
-    return out
+_jit = load_compiled()
 
 
 class Drop:
@@ -53,9 +86,9 @@ class Drop:
 
     def step(self, y, t, h, c1, c2, c4):
         """Return the compiled kernel's step of the map state ``y`` (canopies: 3-tuples)."""
-        return _step(self.P, *self.data, self._hints(), np.asarray(y, dtype=float), float(t),
-                     float(h), tuple(map(float, c1)), tuple(map(float, c2)),
-                     tuple(map(float, c4)))
+        return _jit.step(self.P, *self.data, self._hints(), np.asarray(y, dtype=float),
+                         float(t), float(h), tuple(map(float, c1)), tuple(map(float, c2)),
+                         tuple(map(float, c4)))
 
     def python_step(self, y, t, h, c1, c2, c4):
         """Return the same step run by Python (the kernel's source, not compiled)."""
@@ -67,8 +100,8 @@ class Drop:
 
     def rates(self, y, t, c):
         """Return the compiled kernel's dy/dt of the map state ``y`` with canopy ``c``."""
-        return _rates(self.P, *self.data, self._hints(), np.asarray(y, dtype=float), float(t),
-                      tuple(map(float, c)))
+        return _jit.rates(self.P, *self.data, self._hints(), np.asarray(y, dtype=float),
+                          float(t), tuple(map(float, c)))
 
 
 def planar_to_map(y):
@@ -81,33 +114,16 @@ def map_to_planar(y):
     return Simulator._from_kernel(np.asarray(y)).tolist()
 
 
-@numba.njit
-def _wind(P, kinds, starts, values, hints, z, t):
-    out = np.empty((z.size, 3))
-    for i in range(z.size):
-        out[i] = kernel.air_velocity(P, kinds, starts, values, hints, z[i], t[i])
-    return out
-
-
 def wind_velocities(model, altitudes, times, until=600.0):
     """Return the compiled kernel's wind of ``model`` at each (altitude, time), shape (n, 3)."""
     data = WindData()
     row = np.zeros(layout.PARAMETER_SIZE)
     data.add(model, row, until)
-    return _wind(row, *data.arrays(), hints_for(row), np.asarray(altitudes, dtype=float),
-                 np.asarray(times, dtype=float))
+    return _jit.wind(row, *data.arrays(), hints_for(row), np.asarray(altitudes, dtype=float),
+                     np.asarray(times, dtype=float))
 
 
-@numba.njit
-def standard_states(z):
-    """Return the compiled kernel's (T, p, rho) of the standard atmosphere at each ``z`` MSL."""
-    out = np.empty((z.size, 3))
-    for i in range(z.size):
-        out[i] = kernel.standard_state(z[i])
-    return out
-
-
-@numba.njit
-def canopy_state(since, closed, P):
-    """Return the compiled kernel's canopy (area, rate, m_ia, m_p, dm_p/dt, drag area)."""
-    return kernel.canopy_values(P, since, closed, P[kernel.P_RHO])
+standard_states = _jit.standard_states
+"""The kernel's (T, p, rho) of the standard atmosphere at each altitude MSL of an array."""
+canopy_state = _jit.canopy_state
+"""The kernel's canopy (area, rate, m_ia, m_p, dm_p/dt, drag area) at ``(since, closed, P)``."""
