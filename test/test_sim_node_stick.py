@@ -103,10 +103,10 @@ def _json(msg):
 
 def test_a_recorded_stick_is_analyzed_bundle_by_bundle(tmp_path):
     rec = record_node_run(tmp_path / 'runs', bundles=3, exit_interval_s=[1.5], trigger_s=2.0,
-                          t_end=70.0, stop_on_landing=False)
+                          t_end=40.0, stop_on_landing=False, release_altitude_m=150.0)
     counts = message_counts(rec.mcap_path)
     for k in (1, 2, 3):
-        assert counts[f'/bundle_{k}/cargo/pose'] > 1000
+        assert counts[f'/bundle_{k}/cargo/pose'] > 500
         assert counts[f'/bundle_{k}/events'] >= 4
     _, s = analyze.summarize_log(rec.bag_dir)
     assert [b['bundle'] for b in s['bundles']] == [1, 2, 3]
@@ -117,7 +117,7 @@ def test_a_recorded_stick_is_analyzed_bundle_by_bundle(tmp_path):
     assert abs(s['stick_width_m']) < 1e-9
     assert all(math.isfinite(b['time_of_fall_s']) for b in s['bundles'])
     # The run ended when the last bundle landed (exit_on_landing): the state topics end there
-    # (bundle 1's too, on the ground since 58.9 s), not at bundle 1's landing.
+    # (bundle 1's too, on the ground 4 s before the last), not at bundle 1's landing.
     last = 4.0 + s['bundles'][2]['time_of_fall_s']
     with RunLog(rec.bag_dir) as log:
         ends = {}

@@ -148,29 +148,47 @@ def read_run(path, namespace=None):
     :returns: a :class:`Run`.
     :raises RecordingError: if the log cannot be read or is not a run log.
     """
-    run = Run()
+    return read_runs(path, [namespace])[0]
+
+
+def read_runs(path, namespaces):
+    """
+    Read the time series of several runs of one log in one pass (a stick's bundles).
+
+    :param namespaces: the namespace of each run (as :func:`read_run`'s).
+    :returns: a :class:`Run` per namespace, in order.
+    :raises RecordingError: if the log cannot be read or is not a run log.
+    """
+    runs = [Run() for _ in namespaces]
     with RunLog(path) as log:
         if log.message_count == 0:
             raise AnalysisError(f'{log.path} holds no messages: nothing to analyze')
-        run.topics = _pick_topics(log.topics, namespace)
-        run.metadata = log.metadata()
+        metadata = log.metadata()
+        streams_of = {}  # topic: [(run, suffix)]
+        for run, namespace in zip(runs, namespaces):
+            run.topics = _pick_topics(log.topics, namespace)
+            run.metadata = metadata
+            for suffix, topic in run.topics.items():
+                streams_of.setdefault(topic, []).append((run, suffix))
         decoder = MessageDecoder(log)
-        stream_of = {topic: suffix for suffix, topic in run.topics.items()}
-        for message in log.messages(topics=list(stream_of)):
+        for message in log.messages(topics=list(streams_of)):
             msg = decoder.decode(message)
+            t = message.log_time_ns / _NS
             try:
-                _add_message(run, stream_of[message.topic], message.log_time_ns / _NS, msg)
+                for run, suffix in streams_of[message.topic]:
+                    _add_message(run, suffix, t, msg)
             except (AttributeError, TypeError) as err:
                 # Decoded with the log's own schema text: a damaged schema can still parse.
                 raise AnalysisError(
                     f'{message.topic} at {message.log_time_ns} ns is not a usable '
                     f'{message.type_name} ({err}): the schema in the log is damaged') from None
-        run.start = None if log.start_ns is None else log.start_ns / _NS
-        run.end = None if log.end_ns is None else log.end_ns / _NS
-    if not run.cargo:
-        raise AnalysisError(f'{run.topics["cargo/pose"]} holds no message')
-
-    return run
+        for run in runs:
+            run.start = None if log.start_ns is None else log.start_ns / _NS
+            run.end = None if log.end_ns is None else log.end_ns / _NS
+    for run in runs:
+        if not run.cargo:
+            raise AnalysisError(f'{run.topics["cargo/pose"]} holds no message')
+    return runs
 
 
 def _add_message(run, stream, t, msg):
@@ -609,7 +627,7 @@ def summarize_log(path, namespace=None, weight_override=None):
     if not bundles:
         run = read_run(path, namespace)
         return run, summarize(run, weight_override)
-    runs = [read_run(path, ns) for _, ns in bundles]
+    runs = read_runs(path, [ns for _, ns in bundles])
     summaries = [summarize(r, weight_override) for r in runs]
     summary = dict(summaries[0])
     return runs[0], add_stick(summary, summaries, runs[0].heading)

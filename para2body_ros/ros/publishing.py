@@ -146,13 +146,18 @@ class Publishing:
         if self.run_log is not None:
             self.run_log.write(topic, data, time_ns)
 
-    def add_hook(self, hook):
-        """Call ``hook(topic, message, time_ns)`` for every message published from now on."""
-        self._hooks.append(hook)
+    def add_hook(self, hook, raw=False):
+        """
+        Call ``hook(topic, message, time_ns)`` for every message published from now on.
+
+        ``raw``: ``hook(topic, data, time_ns)`` with the message's CDR (the bytes published)
+        instead of the decoded message.
+        """
+        self._hooks.append((hook, raw))
 
     def remove_hook(self, hook):
         """Stop calling a hook added with :meth:`add_hook`."""
-        self._hooks.remove(hook)
+        self._hooks = [(h, raw) for h, raw in self._hooks if h is not hook]
 
     def publish(self, topic, time_ns, msg=None, data=None, record=True):
         """
@@ -219,7 +224,12 @@ class Publishing:
         return cdr.clock(*divmod(now, NS)), now
 
     def _call_hooks(self, topic, msg, data, time_ns):
-        if msg is None:
-            msg = deserialize_message(data, self.outputs[topic][0])
-        for hook in self._hooks:
-            hook(topic, msg, time_ns)
+        for hook, raw in self._hooks:
+            if raw:
+                if data is None:
+                    data = serialize_message(msg)
+                hook(topic, data, time_ns)
+            else:
+                if msg is None:
+                    msg = deserialize_message(data, self.outputs[topic][0])
+                hook(topic, msg, time_ns)

@@ -225,15 +225,16 @@ class SimNode(Node):
         log.close()
         return log.faults == 0
 
-    def add_publish_hook(self, hook):
+    def add_publish_hook(self, hook, raw=False):
         """
         Call ``hook(topic, message, time_ns)`` for every message the node publishes.
 
         ``topic`` is a key of :data:`OUTPUTS`; ``time_ns`` the sim time of the message (the
-        recorder's log time); ``message`` what the published bytes decode to. Hooks run in the
-        executor thread, right after the publish.
+        recorder's log time); ``message`` what the published bytes decode to, or with ``raw``
+        the bytes themselves (CDR: decoding is left to the hook). Hooks run in the executor
+        thread, right after the publish.
         """
-        self._out.add_hook(hook)
+        self._out.add_hook(hook, raw)
 
     def remove_publish_hook(self, hook):
         """Stop calling a hook added with :meth:`add_publish_hook`."""

@@ -6,7 +6,7 @@ import json
 from para2body_ros.ros.sim_node import SimNode
 import rclpy
 from rclpy.parameter import Parameter
-from rclpy.serialization import deserialize_message, serialize_message
+from rclpy.serialization import deserialize_message
 from std_srvs.srv import Trigger
 
 LOCKSTEP = {'start_paused': True, 'auto_release_time': -1.0, 'reefing_cut_delay': -1.0,
@@ -15,27 +15,44 @@ LOCKSTEP = {'start_paused': True, 'auto_release_time': -1.0, 'reefing_cut_delay'
 
 
 class Seen:
-    """Everything a node published, as ``(topic, time_ns, payload)``; events decoded."""
+    """
+    Everything a node published, as ``(topic, time_ns, payload)``; events decoded.
+
+    Kept as the published bytes (a raw publish hook) and decoded when asked for: a flat-out
+    run publishes tens of thousands of messages that most tests never read.
+    """
 
     def __init__(self, node):
-        self.messages = []
-        node.add_publish_hook(self._hook)
+        self._node = node
+        self._types = {}
+        self._raw = []
+        self._decoded = {}
+        node.add_publish_hook(self._hook, raw=True)
 
-    def _hook(self, topic, msg, time_ns):
-        if topic == 'events':
-            payload = json.loads(msg.data)
-        else:
-            payload = deserialize_message(serialize_message(msg), type(msg))  # a copy
-        self.messages.append((topic, time_ns, payload))
+    def _hook(self, topic, data, time_ns):
+        if topic not in self._types:  # (a new run may have topics the last had not)
+            self._types.update((t, spec[0]) for t, spec in self._node._out.outputs.items())
+        self._raw.append((topic, time_ns, data))
+
+    def _payload(self, k):
+        if k not in self._decoded:
+            topic, _, data = self._raw[k]
+            msg = deserialize_message(data, self._types[topic])
+            self._decoded[k] = json.loads(msg.data) if topic == 'events' else msg
+        return self._decoded[k]
+
+    @property
+    def messages(self):
+        """Return every ``(topic, time_ns, payload)`` so far, in order."""
+        return [(t, ns, self._payload(k)) for k, (t, ns, _) in enumerate(self._raw)]
 
     def events(self, kind=None):
         """Return the decoded ``events`` of one kind (all of them for ``None``), in order."""
-        return [p for t, _, p in self.messages
-                if t == 'events' and (kind is None or p['event'] == kind)]
+        return [p for p in self.of('events') if kind is None or p['event'] == kind]
 
     def of(self, topic):
         """Return the messages published on ``topic``, in order."""
-        return [p for t, _, p in self.messages if t == topic]
+        return [self._payload(k) for k, (t, _, _) in enumerate(self._raw) if t == topic]
 
 
 @contextlib.contextmanager
