@@ -81,6 +81,8 @@ def test_one_encoding_goes_to_dds_the_log_foxglove_and_the_hooks(context, tmp_pa
     out.foxglove = served = Served()
     hooked = []
     out.add_hook(lambda topic, msg, time_ns: hooked.append((topic, msg, time_ns)))
+    raw = []
+    out.add_hook(lambda topic, data, time_ns: raw.append((topic, data, time_ns)), raw=True)
     log.start(1, lambda name: {'run_name': name}, strict=True)
     try:
         state = packed_state(2 * NS)
@@ -114,6 +116,8 @@ def test_one_encoding_goes_to_dds_the_log_foxglove_and_the_hooks(context, tmp_pa
         assert deserialize_message(data, type(msg)) == msg, topic
     assert {topic for topic, _, _ in hooked} == set(publishing.STATE_TOPICS) | {
         '/clock', 'events'}
+    # A raw hook sees the bytes themselves (the events' too, published as a message object).
+    assert raw == served.messages
 
 
 def test_clock_once_per_time_and_none_for_a_follower(context):
