@@ -27,7 +27,8 @@ LINT_PATHS = $(wildcard para2body_ros test bench setup.py)
 export ROS_AUTOMATIC_DISCOVERY_RANGE := LOCALHOST
 export ROS_DOMAIN_ID ?= 42
 unexport ROS_LOCALHOST_ONLY
-# Keep the source tree free of __pycache__ while testing the installed package.
+# Keep the source tree free of __pycache__ while testing the installed package (pytest's own
+# processes keep their rewritten test modules under the venv: test/conftest.py).
 export PYTHONDONTWRITEBYTECODE := 1
 export PIP_DISABLE_PIP_VERSION_CHECK := 1
 

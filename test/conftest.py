@@ -35,10 +35,21 @@ import itertools
 import os
 from pathlib import Path
 import subprocess
+import sys
 
 from helpers import in_process
 from helpers.env import DEFAULT_TIMEOUT_S, executable, make_ros_env, PACKAGE_PREFIX
 import pytest
+
+# pytest rewrites every test module's asserts on import, 4 s of a pytest process's start-up,
+# and caches the result as bytecode unless told to write none (PYTHONDONTWRITEBYTECODE, which
+# the Makefile sets to keep the source tree free of __pycache__). This process (and each xdist
+# worker) writes its bytecode under the venv instead, beside nothing of the source tree; the
+# processes the tests start still write none (a test may start one with a file-size limit, and
+# a bytecode file cut short breaks every later import of that module).
+if sys.dont_write_bytecode and sys.pycache_prefix is None:
+    sys.pycache_prefix = str(Path(sys.prefix) / '.para2body_ros-pycache')
+    sys.dont_write_bytecode = False
 
 # ROS_DOMAIN_IDs 1..232: clear of the default 0, and 232 is the highest Fast DDS can map to UDP
 # ports (7400 + 250 * id + offsets). Each pytest process (each xdist worker: gw0 the first block,
