@@ -22,6 +22,8 @@ from para2body_ros.physics.carp import compute_carp, ground_velocity, simulate_d
 from para2body_ros.physics.wind import build_wind
 from para2body_ros.recording import qos
 import pytest
+from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
+from rcl_interfaces.srv import SetParameters
 import rclpy
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
@@ -63,12 +65,16 @@ class _Listener:
                                       context=self.context)
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
-        self.events, self.carps = [], []
+        self.events, self.carps, self.sim_events = [], [], []
         self.node.create_subscription(String, 'carp/events',
                                       lambda msg: self.events.append(json.loads(msg.data)), 100)
+        self.node.create_subscription(
+            String, 'events', lambda msg: self.sim_events.append(json.loads(msg.data)['event']),
+            qos.EVENTS.to_rclpy())
         self.node.create_subscription(PointStamped, 'carp', self.carps.append,
                                       qos.LATCHED_STATE.to_rclpy())
         self.pause = self.node.create_client(SetBool, 'pause')
+        self.set_parameters = self.node.create_client(SetParameters, 'sim_node/set_parameters')
 
     def spin_for(self, duration):
         deadline = time.monotonic() + duration
@@ -80,6 +86,15 @@ class _Listener:
         future = self.pause.call_async(SetBool.Request(data=False))
         self.executor.spin_until_future_complete(future, timeout_sec=10.0)
         assert future.done() and future.result().success, future.result()
+
+    def flat_out(self):
+        """Let sim_node fly as fast as it can (real_time_factor 0) from now on."""
+        value = ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=0.0)
+        request = SetParameters.Request(parameters=[Parameter(name='real_time_factor',
+                                                              value=value)])
+        future = self.set_parameters.call_async(request)
+        self.executor.spin_until_future_complete(future, timeout_sec=10.0)
+        assert future.done() and future.result().results[0].successful, future.result()
 
     def close(self):
         self.executor.shutdown(timeout_sec=1.0)
@@ -139,8 +154,16 @@ def _fly(tmp_path, true_wind_params, forecast_params, start, sim_extra=None, tra
                         f'{carp_log.read_text()}\n{sim.log()}')
         listener.resume()
         deadline = time.monotonic() + RUN_TIMEOUT_S
+        # Real time while carp_release has a command to send (the release, and the cut if it
+        # sends one); after that, nothing of the loop is timed: sim_node flies flat out to the
+        # ground (the fall, 10-20 s of each test's wall time otherwise).
+        waits = {'release', 'reefing_cut'} if forecast_params.get('send_reefing_cut') else {
+            'release'}
         while sim.process.poll() is None and time.monotonic() < deadline:
-            listener.spin_for(0.2)
+            listener.spin_for(0.05)
+            if waits is not None and waits <= set(listener.sim_events):
+                listener.flat_out()
+                waits = None
         assert sim.process.poll() == 0, sim.log()
         listener.spin_for(0.5)
     finally:
