@@ -49,8 +49,12 @@ class FoxgloveClient:
         deadline = time.monotonic() + timeout
         while True:
             try:
+                # close_timeout: sim_node's server (the SDK's) did not answer the closing
+                # handshake within websockets' default 10 s, seen every time; the client then
+                # drops the TCP connection, all that a closing client needs.
                 self._connection = connect(url, subprotocols=[SUBPROTOCOL], max_size=None,
-                                           open_timeout=5.0, compression=None)
+                                           open_timeout=5.0, close_timeout=0.5,
+                                           compression=None)
                 break
             except (OSError, InvalidHandshake, TimeoutError):
                 if time.monotonic() > deadline:
