@@ -200,24 +200,23 @@ def _physics_spec(field):
                      field.low_closed, field.high_closed, carried_only=True)
 
 
-REEFING_PARAMS = (
-    ParamSpec('reefing_stage_ratios', [], '',
-              'reefing stages: each reefed projected (= drag) area over full open, increasing '
-              'to 1; 0: stage 1 from reefing_line_length', carried_only=True),
-    ParamSpec('reefing_stage_fill_times', [], 's',
-              "each stage's filling time of the opening its disreef starts; 0: filling_time "
-              '(or its fill constant)', carried_only=True),
-    ParamSpec('reefing_stage_cut_delays', [], 's',
-              "each stage's cutter delay from release; negative: no cutter (reefing_cut "
-              'command only)', carried_only=True),
-    ParamSpec('reefing_stage_fill_constants', [], '',
-              "each stage's fill constant n instead of a fill time (t_f = n D0 / v at the "
-              'disreef); 0: none', carried_only=True),
-    ParamSpec('reefing_stage_growths', [], '',
-              "each stage's growth law: 0 eq 1 (the report's), else the exponent e of "
-              '(t/t_f)^e (2 solid cloth, 1 ribbon, 0.5 reefed extended skirt)',
-              carried_only=True),
-)
+REEFING_PARAMS = tuple(ParamSpec(name, [], unit, description, carried_only=True)
+                       for name, unit, description in (
+    ('reefing_stage_ratios', '',
+     'reefing stages: each reefed projected (= drag) area over full open, increasing to 1; 0: '
+     'stage 1 from reefing_line_length'),
+    ('reefing_stage_fill_times', 's',
+     "each stage's filling time of the opening its disreef starts; 0: filling_time (or its "
+     'fill constant)'),
+    ('reefing_stage_cut_delays', 's',
+     "each stage's cutter delay from release; negative: no cutter (reefing_cut command only)"),
+    ('reefing_stage_fill_constants', '',
+     "each stage's fill constant n instead of a fill time (t_f = n D0 / v at the disreef); 0: "
+     'none'),
+    ('reefing_stage_growths', '',
+     "each stage's growth law: 0 eq 1 (the report's), else the exponent e of (t/t_f)^e (2 "
+     'solid cloth, 1 ribbon, 0.5 reefed extended skirt)'),
+))
 """The reefing stages as parallel arrays (:func:`.reefing.from_arrays`); all empty: today's
 single stage."""
 
