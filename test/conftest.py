@@ -24,6 +24,10 @@ Fixtures for tests:
     Run an executable of the package in the test's own process, through its console-script
     entry point (``main()`` with ``sys.argv`` set as the script would have it); the same
     kind of result. For argument errors and other runs where a new process adds nothing.
+``make_node``
+    ``make(**params) -> (node, seen)``: in-process SimNodes on a private context
+    (:func:`helpers.inproc.node_factory`, :data:`~helpers.inproc.LOCKSTEP` under the test's
+    parameters, run logs under the test's directory), destroyed after the test.
 ``dask_cluster``
     The session's Dask cluster (``.client``, ``.address``): the LocalCluster of two
     single-threaded worker processes that ``--dask local`` starts, made once per pytest
@@ -407,6 +411,14 @@ def run_main(ros_isolation):
     executable keeps tests that start it for real).
     """
     return in_process.run_main
+
+
+@pytest.fixture
+def make_node(tmp_path):
+    """Yield ``make(**params) -> (node, seen)``: in-process SimNodes, destroyed after the test."""
+    from helpers.inproc import node_factory  # (rclpy and the node: only where a test asks)
+    with node_factory(tmp_path / 'runs') as make:
+        yield make
 
 
 class _DaskCluster:

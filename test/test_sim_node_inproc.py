@@ -7,26 +7,9 @@ publishes is seen through :meth:`SimNode.add_publish_hook`.
 """
 
 
-from helpers.inproc import node_factory, step
+from helpers.inproc import call
 import pytest
 from rclpy.parameter import Parameter
-from std_srvs.srv import Trigger
-
-
-@pytest.fixture
-def make_node(tmp_path):
-    with node_factory(tmp_path / 'runs') as make:
-        yield make
-
-
-def call(node, service):
-    """Call one of the node's Trigger services in-process; return ``(success, message)``."""
-    if service == 'step':
-        return step(node)
-    if service == 'reset':
-        response = node._runs.on_reset(None, Trigger.Response())
-        return response.success, response.message
-    return node._runs.received(service, 'service')
 
 
 def test_step_size_changes_only_while_carried_and_starts_a_new_run(make_node):

@@ -8,20 +8,9 @@ size reached a ``stage_open`` event, and the summary (events at equilibrium and 
 """
 
 from helpers.env import CONFIG_DIR
-from helpers.inproc import node_factory
+from helpers.inproc import call, STAGED
 import pytest
 from rclpy.parameter import Parameter
-from test_sim_node_inproc import call
-
-STAGED = {'reefing_stage_ratios': [0.0, 0.3], 'reefing_stage_cut_delays': [0.0, 3.0],
-          'reefing_stage_fill_times': [2.0, 3.0], 'reefing_stage_growths': [2.0, 2.0]}
-"""Case 1: stage 1 the reefing line's size, cut at release; stage 2 at 0.3, cut 3 s later."""
-
-
-@pytest.fixture
-def make_node(tmp_path):
-    with node_factory(tmp_path / 'runs') as make:
-        yield make
 
 
 def fly(node):

@@ -9,7 +9,7 @@ core's stick puts it; the run ends when the last bundle lands; the log has every
 
 import math
 
-from helpers.inproc import node_factory
+from helpers.inproc import call, STAGED
 from helpers.run_log_samples import message_counts, record_node_run
 import numpy as np
 from para2body_ros.analysis import analyze
@@ -17,16 +17,6 @@ from para2body_ros.physics import stick, table1
 from para2body_ros.recording.reader import RunLog
 import pytest
 from rclpy.parameter import Parameter
-from test_sim_node_inproc import call
-
-STAGED = {'reefing_stage_ratios': [0.0, 0.3], 'reefing_stage_cut_delays': [0.0, 3.0],
-          'reefing_stage_fill_times': [2.0, 3.0], 'reefing_stage_growths': [2.0, 2.0]}
-
-
-@pytest.fixture
-def make_node(tmp_path):
-    with node_factory(tmp_path / 'runs') as make:
-        yield make
 
 
 def fly(node):

@@ -13,6 +13,11 @@ LOCKSTEP = {'start_paused': True, 'auto_release_time': -1.0, 'reefing_cut_delay'
             'step_size_s': 0.01, 'steps_per_trigger': 10, 'record': False}
 """Paused, nothing automatic, 0.1 s of sim time per ``step``, no log: the test drives the run."""
 
+STAGED = {'reefing_stage_ratios': [0.0, 0.3], 'reefing_stage_cut_delays': [0.0, 3.0],
+          'reefing_stage_fill_times': [2.0, 3.0], 'reefing_stage_growths': [2.0, 2.0]}
+"""Case 1 in two stages: stage 1 the reefing line's size, cut at release; stage 2 at 0.3, cut 3 s
+later (node parameters)."""
+
 
 class Seen:
     """
@@ -94,3 +99,13 @@ def step(node):
     """Call the node's step service in-process; return ``(success, message)``."""
     response = run_service(node, node._stepping.on_step(None, Trigger.Response()))
     return response.success, response.message
+
+
+def call(node, service):
+    """Call one of the node's Trigger services in-process; return ``(success, message)``."""
+    if service == 'step':
+        return step(node)
+    if service == 'reset':
+        response = node._runs.on_reset(None, Trigger.Response())
+        return response.success, response.message
+    return node._runs.received(service, 'service')
