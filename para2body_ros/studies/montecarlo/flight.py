@@ -113,28 +113,23 @@ def fly(items, lo=0):
         config = configs[k]
         if config is None:
             continue
-        heading = x.get('heading', first.flight['heading'])
-        delay = x.get(disp.RELEASE_DELAY, 0.0)
         # Released late (or early): the aircraft flew on for the delay at its ground velocity.
-        direction = air_direction(heading, config.flight_path_angle)
-        wind = everyone.member(k).mean_velocity(first.release_altitude)
+        heading, delay, direction = _aircraft(first, x, config)
         altitude = first.release_altitude + delay * config.aircraft_speed * direction[2]
         if not altitude > 0.0:
             chunk.errors[k] = (f'release_altitude = {altitude:g} m after '
                                f'{disp.RELEASE_DELAY} = {delay:g} s is out of range: accepted '
                                '(0, inf) m')
             continue
-        air = (config.aircraft_speed * direction[0], config.aircraft_speed * direction[1])
-        if track == 'ground':  # its drawn wind's mean: the crab that holds the track
-            try:
-                air = crab(config, wind[0], wind[1], heading, first.release_altitude)
-            except ValueError as error:
-                chunk.errors[k] = str(error)
-                continue
+        try:
+            velocity = _ground_velocity(first, config, heading, direction, everyone.member(k))
+        except ValueError as error:
+            chunk.errors[k] = str(error)
+            continue
         flying.append(k)
         headings.append(heading)
         altitudes.append(altitude)
-        starts.append(tuple(delay * (air[a] + wind[a]) for a in (0, 1)))
+        starts.append(tuple(delay * velocity[a] for a in (0, 1)))
     if flying:
         ensemble = (everyone if len(flying) == len(inputs)
                     else _ensemble(first, [inputs[k] for k in flying], turbulence))
@@ -171,18 +166,12 @@ def _fly_sticks(items, first, inputs, configs, chunk, turbulence):
         config = configs[k]
         if config is None:
             continue
-        heading = x.get('heading', first.flight['heading'])
-        delay = x.get(disp.RELEASE_DELAY, 0.0)
-        direction = air_direction(heading, config.flight_path_angle)
-        wind = everyone.member(k).mean_velocity(first.release_altitude)
-        air = (config.aircraft_speed * direction[0], config.aircraft_speed * direction[1])
-        if track == 'ground':  # its drawn wind's mean: the crab that holds the track
-            try:
-                air = crab(config, wind[0], wind[1], heading, first.release_altitude)
-            except ValueError as error:
-                chunk.errors[k] = str(error)
-                continue
-        velocity = tuple(air[a] + wind[a] for a in (0, 1))
+        heading, delay, direction = _aircraft(first, x, config)
+        try:
+            velocity = _ground_velocity(first, config, heading, direction, everyone.member(k))
+        except ValueError as error:
+            chunk.errors[k] = str(error)
+            continue
         exits = stick.exit_times([x.get(disp.interval_name(i), nominal) for i, nominal in
                                   enumerate(first.exit_intervals, 1)])
         lowest = first.release_altitude + (delay + exits[-1]) * config.aircraft_speed \
@@ -239,6 +228,30 @@ def _fly_sticks(items, first, inputs, configs, chunk, turbulence):
                 chunk.status[k] = 1  # a bundle still in the air at --t-end
     chunk.configs = configs
     return chunk
+
+
+def _aircraft(first, x, config):
+    """Return a drop's ``(heading, release delay, unit air direction)`` (its draws ``x``)."""
+    heading = x.get('heading', first.flight['heading'])
+    return (heading, x.get(disp.RELEASE_DELAY, 0.0),
+            air_direction(heading, config.flight_path_angle))
+
+
+def _ground_velocity(first, config, heading, direction, member):
+    """
+    Return the aircraft's horizontal ground velocity ``(east, north)`` in a drop's mean wind.
+
+    On a 'ground' run-in it crabs into the drawn wind's mean at the release altitude, holding
+    the track along its heading; on an 'air' one it flies along its heading, drifting.
+
+    :raises ValueError: for a wind the aircraft cannot crab against (:func:`.engine.crab`).
+    """
+    wind = member.mean_velocity(first.release_altitude)
+    if first.scenario.aircraft_track == 'ground':
+        air = crab(config, wind[0], wind[1], heading, first.release_altitude)
+    else:
+        air = (config.aircraft_speed * direction[0], config.aircraft_speed * direction[1])
+    return tuple(air[a] + wind[a] for a in (0, 1))
 
 
 def nominal_track(plan):
