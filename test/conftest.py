@@ -231,9 +231,30 @@ REALTIME_TESTS = {
 }
 
 
+# The longest tests (tens of seconds to two minutes each: a colcon build and test, a cold
+# kernel compile, fuzz campaigns, fresh venvs) go first, so that under xdist they run beside
+# the many short ones instead of alone at the end; otherwise the order is pytest's.
+LONGEST_FIRST = (
+    'test_install.py::test_colcon_test_runs_the_suite_on_the_colcon_install',
+    'test_kernel_cache.py::test_a_read_only_package_compiles_once_into_the_user_cache_and_says_so',
+    'test_recording_damage.py::test_fuzzed_damage_never_crashes_hangs_or_loses_an_intact_chunk',
+    'test_install.py::test_makefile_keeps_the_venv_equal_to_the_locks',
+    'test_flake8.py::test_flake8',
+    'test_sweep_ground.py::test_fuzzed_drop_inputs_end_in_a_result_or_one_line',
+    'test_carp_release.py::test_replans_for_a_descending_track_and_releases_on_sim_time',
+    'test_sweep_inputs.py::test_fuzzed_inputs_end_in_a_result_or_one_line',
+    'test_fuzz_inputs.py::test_the_nodes_refuse_a_params_file_that_is_no_regular_file',
+    'test_outputs_fuzz.py::test_a_signal_at_a_random_point_leaves_every_output_whole_or_absent',
+    'test_install.py::test_colcon_build_serves_ros2_run',
+    'test_install.py::test_pip_install_serves_ros2_run',
+)
+
+
 @pytest.hookimpl(tryfirst=True)
 def pytest_collection_modifyitems(config, items):
-    """Mark the system tier and its realtime part (the lists above)."""
+    """Mark the system tier and its realtime part (the lists above); the longest first."""
+    first = {test_id: k for k, test_id in enumerate(LONGEST_FIRST)}
+    rank = {}
     for item in items:
         module = Path(str(item.fspath)).name
         test_id = f'{module}::{item.originalname}'
@@ -242,6 +263,8 @@ def pytest_collection_modifyitems(config, items):
             item.add_marker(pytest.mark.system)
         if realtime:
             item.add_marker(pytest.mark.realtime)
+        rank[item.nodeid] = first.get(test_id, len(first))
+    items.sort(key=lambda item: rank[item.nodeid])  # (stable: the rest keep their order)
 
 
 # Under pytest-xdist, tests that share a fixture wider than a test run on one worker, so that

@@ -32,6 +32,10 @@ def test_every_system_module_and_test_exists():
             missing.append(f'{test_id} (its module is system as a whole)')
         elif not (TEST_DIR / module).is_file() or name not in _test_functions(module):
             missing.append(test_id)
+    for test_id in conftest.LONGEST_FIRST:
+        module, name = test_id.split('::')
+        if not (TEST_DIR / module).is_file() or name not in _test_functions(module):
+            missing.append(f'{test_id} (LONGEST_FIRST)')
     assert missing == []
 
 
