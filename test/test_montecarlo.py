@@ -546,6 +546,7 @@ def test_optimize_dispersions_on_the_command_line(run_exe, tmp_path):
                       '--statistic', 'cep95', '--json', tmp_path / 'r.json'], timeout=300)
     result.check()
     assert 'robust: cep95' in result.stdout and '<- best' in result.stdout
+    assert 'released at 250 m on the ground track' in result.stdout  # the scene's default
     report = json.loads((tmp_path / 'r.json').read_text())
     assert report['statistic'] == 'cep95' and 3.0 <= report['t_f_s'] <= 9.0
     assert math.isfinite(report['value']) and report['value'] > 0.0
@@ -554,6 +555,25 @@ def test_optimize_dispersions_on_the_command_line(run_exe, tmp_path):
                    tmp_path / 'bad.json'])
     assert bad.returncode == 2 and len(bad.stderr.strip().splitlines()) == 1, str(bad)
     assert 'would replace' in bad.stderr and not (tmp_path / 'bad.json').exists()
+
+
+def test_the_robust_optimiser_flies_the_aircraft_track_it_is_given():
+    # A crosswind: the crabbing aircraft ('ground') and the drifting one ('air') release the
+    # cargo with other air velocities, so the scores differ; in still air the two are the same
+    # flight, bit for bit.
+    from para2body_ros.studies import optimize
+    base = table1.case(1)
+
+    def scores(text, track):
+        report = optimize.robust(base, (3.0, 9.0), 3.0, dispersions=[disp.parse(text)],
+                                 samples=6, seed=3, statistic='cep95', release_altitude=200.0,
+                                 dt=0.05, refinements=0, aircraft_track=track)
+        assert report['aircraft_track'] == track
+        return [v for _, _, v in report['scans'][0]['candidates']]
+    windy = 'wind_north=uniform:8:12'
+    assert scores(windy, 'ground') != scores(windy, 'air')
+    still = 'line_stiffness=normal:5%'
+    assert scores(still, 'ground') == scores(still, 'air')
 
 
 def test_the_default_chunks_are_wide_and_two_per_worker():

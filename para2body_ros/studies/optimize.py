@@ -22,6 +22,7 @@ from . import drops as drop_plans
 from . import scans as scanning
 from .output_files import OutputError, refuse_clashes, run_command, Sink
 from .. import cli
+from ..physics.scenario import DEFAULT as DEFAULT_SCENE
 from ..physics.scenario import DEFAULT_RELEASE_ALTITUDE_M, Scenario
 from ..physics.units import FT
 
@@ -193,14 +194,17 @@ def fly_items(items, lo, hi):
 
 def robust(base, t_range, t_step, *, dispersions, samples, seed=0, statistic='p95_z_eq',
            release_altitude=DEFAULT_RELEASE_ALTITUDE_M, l_range=None, l_step=None, dt=0.01,
-           workers=1, refinements=ROBUST_REFINEMENTS, fine_points=ROBUST_FINE_POINTS):
+           workers=1, refinements=ROBUST_REFINEMENTS, fine_points=ROBUST_FINE_POINTS,
+           aircraft_track=DEFAULT_SCENE.aircraft_track):
     """
     Find the t_f (and l) that minimise ``statistic`` over ``samples`` dispersed drops.
 
     Every candidate flies the same drops (drop i draws each field from its own generator of
     ``seed``, :func:`.dispersions.generator`): common random numbers, so two candidates differ
     by their t_f and l, not by their luck. A coarse scan, then ``refinements`` scans of
-    ``fine_points`` around the best. Drops are flown to the ground from ``release_altitude``.
+    ``fine_points`` around the best. Drops are flown to the ground from ``release_altitude``,
+    the aircraft on its ``aircraft_track`` run-in ('ground': crabbed into each drop's drawn mean
+    wind, as ``montecarlo --aircraft-track``; 'air': drifting with it).
 
     :param dispersions: :class:`.dispersions.Dispersion` list; a dispersion of ``filling_time``
         or ``line_length`` must be about the candidate (normal, or relative numbers).
@@ -215,7 +219,7 @@ def robust(base, t_range, t_step, *, dispersions, samples, seed=0, statistic='p9
     l_values = ([base.line_length] if l_range is None
                 else cli.inclusive_range(l_range[0], l_range[1], l_step, MAX_COARSE))
     t_end = drop_plans.fall_bound(base, release_altitude)
-    scene = Scenario(release_altitude=release_altitude)
+    scene = Scenario(release_altitude=release_altitude, aircraft_track=aircraft_track)
     plans = {}
 
     def plan(length, t):
@@ -272,7 +276,7 @@ def robust(base, t_range, t_step, *, dispersions, samples, seed=0, statistic='p9
         'statistic': statistic, 'statistic_meaning': STATISTICS[statistic],
         't_f_s': best_t, 'l_ft': best_l / FT, 'value': best,
         'nominal_z_eq_ft': _ft(nominal), 'samples': samples, 'seed': seed,
-        'release_altitude_m': release_altitude, 'dt_s': dt,
+        'release_altitude_m': release_altitude, 'aircraft_track': aircraft_track, 'dt_s': dt,
         'dispersions': {d.name: d.text() for d in dispersions},
         't_f_range_s': [t_lo, t_hi], 'scans': scans,
         'runs': samples * sum(len(s['candidates']) for s in scans),
@@ -298,7 +302,8 @@ def format_robust(label, report):
     unit = 'N' if report['statistic'] == 'p95_peak_tension' else 'm'
     lines = [f"optimize: {label}, robust: {report['statistic']} ({report['statistic_meaning']}) "
              f"over {report['samples']} dispersed drops per candidate (seed {report['seed']}, "
-             f"the same drops for every candidate), {report['runs']} drops in all"]
+             f"the same drops for every candidate), {report['runs']} drops in all, released at "
+             f"{report['release_altitude_m']:g} m on the {report['aircraft_track']} track"]
     lines.append(f"optimum: t_f = {report['t_f_s']:.4f} s, l = {report['l_ft']:.1f} ft: "
                  f"{report['statistic']} = {report['value']:.4g} {unit}"
                  + ('' if report['nominal_z_eq_ft'] is None else
@@ -396,6 +401,7 @@ def build_parser():
                               help='master seed of the drops (default 0)')
     options.add_release_altitude(robust_group, default=DEFAULT_RELEASE_ALTITUDE_M,
                                  text='release height of the drops, m')
+    options.add_aircraft_track(robust_group, defaults=True)
     return parser
 
 
@@ -467,7 +473,8 @@ def _main(argv, files):
             report = robust(base, tuple(args.t_f), args.step, dispersions=dispersions,
                             samples=args.samples, seed=args.seed, statistic=args.statistic,
                             release_altitude=args.release_altitude, l_range=l_range,
-                            l_step=l_step, dt=args.dt, workers=args.workers)
+                            l_step=l_step, dt=args.dt, workers=args.workers,
+                            aircraft_track=args.aircraft_track)
             print(format_robust(label, report))
         else:
             report = optimize(base, tuple(args.t_f), args.step, l_range=l_range,
