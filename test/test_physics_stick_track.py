@@ -196,6 +196,26 @@ def test_the_stick_simulator_flies_its_scene_track_as_the_batch_stick():
     assert not np.allclose(points, drifting.landing_points, rtol=0.0, atol=1.0)
 
 
+def test_the_footprint_keeps_the_track_of_the_green_light_when_the_wind_changes():
+    # A drifting aircraft's track turns with the wind. A wind set after the green light moves
+    # the bundles in the air; their footprint stays in the frame they were laid along.
+    config, dt = table1.case(1), 0.02
+    scene = {'heading': HEADING, 'release_altitude': 150.0, 'wind': CROSSWIND}
+    sim = stick.StickSimulator(config, exit_intervals=(1.0, 1.0), **scene)
+    laid = stick.track_direction(stick.exit_points(config, [0.0], **scene)[1], HEADING)
+    sim.release()
+    for _ in range(50):
+        sim.step(dt)
+    sim.set_wind(ConstantWind(-6.0, 2.0))
+    while not sim.landed:
+        sim.step(dt)
+    points = np.array([t.point for t in sim.touchdowns()]).T
+    assert sim.footprint() == pytest.approx(stick.footprint(points, laid), abs=1e-9)
+    turned = stick.track_direction(stick.exit_points(
+        config, [0.0], **{**scene, 'wind': ConstantWind(-6.0, 2.0)})[1], HEADING)
+    assert sim.footprint() != pytest.approx(stick.footprint(points, turned), abs=1e-3)
+
+
 def test_a_crosswind_the_aircraft_cannot_crab_into_is_refused_as_for_one_drop():
     gale = ConstantWind(0.0, 80.0)  # more than case 1's 67 m/s airspeed
     config = table1.case(1)

@@ -377,6 +377,7 @@ class StickSimulator:
         self.sims = [SpatialSimulator(c, **scene) for c in configs]
         self.cut_delay = cut_delay
         self.green_light = None
+        self._track = None  # the stick's track, fixed at the green light
         self._cut_at = [None] * len(self.sims)
 
     @property
@@ -411,6 +412,7 @@ class StickSimulator:
                 f'release refused at t = {self.t:.3f} s: the stick was already released at '
                 f't = {self.green_light:.3f} s')
         self.green_light = self.t
+        self._track = self._track_now()
         return self._exits(0.0)
 
     def _exits(self, half_step):
@@ -482,15 +484,20 @@ class StickSimulator:
         """
         Return the stick's ``(length, width, centre_x, centre_y)`` of the landings so far.
 
-        In the frame of the aircraft's mean ground track (:func:`exit_points`); NaN while a
+        In the frame of the aircraft's mean ground track at the green light (:func:`exit_points`:
+        a wind set later moves the bundles, not the track they were laid along); NaN while a
         bundle is in the air.
         """
+        track = self._track if self._track is not None else self._track_now()
+        points = np.array([t.point if t is not None else (math.nan, math.nan)
+                           for t in self.touchdowns()]).T
+        return tuple(float(v) for v in footprint(points, track))
+
+    def _track_now(self):
+        """Return the unit vector of the aircraft's mean ground track in the wind it flies now."""
         first = self.sims[0]
         _, velocity = exit_points(first.config, [0.0], heading=first.heading,
                                   release_altitude=first.release_altitude,
                                   aircraft_start=(0.0, 0.0), wind=first.wind,
                                   aircraft_track=first.aircraft_track)
-        points = np.array([t.point if t is not None else (math.nan, math.nan)
-                           for t in self.touchdowns()]).T
-        return tuple(float(v) for v in footprint(points, track_direction(velocity,
-                                                                         first.heading)))
+        return track_direction(velocity, first.heading)
