@@ -169,6 +169,9 @@ SYSTEM_TESTS = {
     'test_sweep_ground.py::test_a_profile_file_in_each_form_is_the_wind_it_tabulates',
     'test_sweep_ground_batch.py::test_auto_flies_large_groups_on_the_batch_engine',
     'test_analyze.py::test_on_a_log_of_the_real_node',
+    # (a merged log of two whole runs, analyzed five ways; the fast tier keeps the stick's
+    # analysis in test_sim_node_stick's recorded stick)
+    'test_analyze.py::test_a_stick_log_reports_every_bundle_and_the_footprint',
     'test_batch.py::test_a_case_alone_shuffled_or_on_two_workers_gives_identical_numbers',
     'test_batch_figures.py::test_every_figure_is_a_non_empty_png',
     'test_batch_figures.py::test_fig5_loss_grows_with_line_length_and_asymptotic_below_1_5',

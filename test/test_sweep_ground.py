@@ -1,4 +1,10 @@
-"""``sweep --to-ground``: drops from release to the ground in the wind (real subprocesses)."""
+"""
+``sweep --to-ground``: drops from release to the ground in the wind.
+
+The runs go through ``sweep``'s ``main`` in this process (a process of its own adds 1 s of
+start-up to each and nothing to what is checked: test_sweep starts the command for real); the
+fuzz campaign runs each input in a real process, under a wall-clock bound.
+"""
 
 import csv
 import json
@@ -21,13 +27,13 @@ REQUIRED = {'case', 'scan', 'status', 'error', 'L', 't_f_s', 'S_De_ft', 'V_e_fps
             'landing_north_m', 'time_of_fall_s', 'landing_speed_mps'}
 
 
-def _sweep(*args, timeout=TIMEOUT_S):
+def _sweep_process(*args, timeout=TIMEOUT_S):
     return subprocess.run([sys.executable, '-m', 'para2body_ros.studies.sweep', *args],
                           capture_output=True, text=True, timeout=timeout)
 
 
-def _sweep_here(*args, timeout=TIMEOUT_S):
-    """``sweep`` in this process, for its refusals (a new process adds nothing to them)."""
+def _sweep(*args, timeout=TIMEOUT_S):
+    """``sweep`` in this process (module docstring)."""
     return run_main(['sweep', *args], timeout=timeout)
 
 
@@ -295,7 +301,7 @@ def test_bad_profile_files_give_one_line_naming_file_and_row(bad_profiles, profi
      'most 1e+10'),
 ])
 def test_bad_inputs_exit_2_with_one_line(args, message):
-    assert message in _one_line_error(_sweep_here(*args, timeout=30))
+    assert message in _one_line_error(_sweep(*args, timeout=30))
 
 
 def test_the_fall_bound_follows_the_terminal_speed():
@@ -349,7 +355,7 @@ def test_fuzzed_drop_inputs_end_in_a_result_or_one_line(tmp_path):
     for k in range(24):
         args = _fuzz_args(rng, tmp_path, k)
         try:
-            result = _sweep(*args, timeout=30)
+            result = _sweep_process(*args, timeout=30)
         except subprocess.TimeoutExpired:
             pytest.fail(f'sweep hangs on {args}')
         assert 'Traceback' not in result.stderr, (args, result.stderr)
