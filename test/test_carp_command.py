@@ -1,4 +1,9 @@
-"""The ``carp`` command, run as a user runs it: the installed executable, in a subprocess."""
+"""
+The ``carp`` command, in a subprocess as a user runs it, and in this process.
+
+Its ``main`` runs in this process where a process of its own would add only its start-up
+(about 1.5 s).
+"""
 
 import json
 import math
@@ -29,10 +34,12 @@ def _one_line_error(result, code=2):
 
 
 @pytest.mark.parametrize('track', [None, 'ground', 'air'])
-def test_json_is_the_library_plan(run_exe, track):
-    # The command's default run-in is 'ground' (the scene's); the library's is 'air'.
+def test_json_is_the_library_plan(run_exe, run_main, track):
+    # The command's default run-in is 'ground' (the scene's); the library's is 'air'. The
+    # default in a process of its own, the tracks chosen in this one.
     chosen = () if track is None else ('--aircraft-track', track)
-    record = _json(run_exe, '--cases', '26', '--release-altitude', '400', '--heading', '0.7',
+    run = run_exe if track is None else run_main
+    record = _json(run, '--cases', '26', '--release-altitude', '400', '--heading', '0.7',
                    '--wind-east', '-4', '--wind-north', '3', '--target-x', '1200',
                    '--target-y', '-300', '--aircraft-x', '-1500', '--aircraft-y', '-900',
                    '--reefing-cut-delay', '1.5', *chosen)
@@ -61,7 +68,7 @@ def test_json_is_the_library_plan(run_exe, track):
         (lat, lon), abs=1e-12)
 
 
-def test_text_names_every_figure(run_exe):
+def test_text_names_every_figure(run_exe, run_main):
     result = run_exe(['carp', '--wind-north', '5', '--target-x', '800', '--aircraft-x', '-1000',
                       '--aircraft-y', '50'], timeout=TIMEOUT_S)
     assert result.returncode == 0, str(result)
@@ -70,7 +77,7 @@ def test_text_names_every_figure(run_exe):
                   'release time', 'cross-track'):
         assert f'  {label} ' in text, text
     assert 'right of the track' in text or 'left of the track' in text
-    no_track = run_exe(['carp'], timeout=TIMEOUT_S)
+    no_track = run_main(['carp'], timeout=TIMEOUT_S)
     assert 'give --aircraft-x and --aircraft-y' in no_track.stdout
 
 
