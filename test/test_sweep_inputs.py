@@ -1,4 +1,4 @@
-"""``sweep`` on edge inputs: a result or a one-line error, no traceback (runs in subprocesses)."""
+"""``sweep`` on edge inputs: a result or a one-line error, no traceback (fuzz: real processes)."""
 
 import json
 import random
@@ -36,7 +36,8 @@ def _rows(path):
 
 def test_gravity_off_runs_and_has_no_weight_ratio(tmp_path):
     out = tmp_path / 'g.jsonl'
-    result = _sweep('--scan', 'gravity=0', '--dt', '0.05', '--t-end', '20', '--json', str(out))
+    result = _sweep_here('--scan', 'gravity=0', '--dt', '0.05', '--t-end', '20', '--json',
+                         str(out))
     assert result.returncode == 0 and not result.stderr, result.stderr
     row, = _rows(out)
     assert row['initial_tension_over_W_c'] is None  # W_c = m_c g = 0
@@ -46,8 +47,8 @@ def test_gravity_off_runs_and_has_no_weight_ratio(tmp_path):
     params = tmp_path / 'g.yaml'
     params.write_text('/**:\n  ros__parameters:\n    case: 11\n    gravity: 0.0\n'
                       '    equilibrium_speed: 0.0\n')
-    result = _sweep('--params-file', str(params), '--dt', '0.05', '--t-end', '20', '--json',
-                    str(out))
+    result = _sweep_here('--params-file', str(params), '--dt', '0.05', '--t-end', '20', '--json',
+                         str(out))
     assert result.returncode == 0, result.stderr
     assert result.stderr == ('sweep: note: 1 of 1 configurations have V_e = 0 (gravity off, no '
                              'equilibrium_speed given) and cannot reach equilibrium: they run to '
@@ -57,8 +58,8 @@ def test_gravity_off_runs_and_has_no_weight_ratio(tmp_path):
 
 def test_canopy_drag_off_has_an_infinite_penetration(tmp_path):
     out = tmp_path / 'c.jsonl'
-    result = _sweep('--scan', 'canopy_drag_coefficient=0,0.7', '--dt', '0.05', '--t-end', '20',
-                    '--json', str(out), '--csv', str(tmp_path / 'c.csv'))
+    result = _sweep_here('--scan', 'canopy_drag_coefficient=0,0.7', '--dt', '0.05', '--t-end',
+                         '20', '--json', str(out), '--csv', str(tmp_path / 'c.csv'))
     assert result.returncode == 0, result.stderr
     off, on = _rows(out)
     assert off['S_De_ft'] is None and off['V_e_fps'] is None and off['L'] == 0.0
