@@ -234,9 +234,10 @@ REALTIME_TESTS = {
 }
 
 
-# The longest tests (tens of seconds to two minutes each: a colcon build and test, a cold
-# kernel compile, fuzz campaigns, fresh venvs) go first, so that under xdist they run beside
-# the many short ones instead of alone at the end; otherwise the order is pytest's.
+# Under xdist, the longest tests (tens of seconds to two minutes each: a colcon build and test,
+# a cold kernel compile, fuzz campaigns, fresh venvs) go first, so that they run beside the many
+# short ones instead of alone at the end. In one process the order is pytest's (a test moved
+# away from its module would make the module's fixtures twice).
 LONGEST_FIRST = (
     'test_install.py::test_colcon_test_runs_the_suite_on_the_colcon_install',
     'test_kernel_cache.py::test_a_read_only_package_compiles_once_into_the_user_cache_and_says_so',
@@ -267,7 +268,8 @@ def pytest_collection_modifyitems(config, items):
         if realtime:
             item.add_marker(pytest.mark.realtime)
         rank[item.nodeid] = first.get(test_id, len(first))
-    items.sort(key=lambda item: rank[item.nodeid])  # (stable: the rest keep their order)
+    if getattr(config.option, 'numprocesses', None):  # (in one process: a module's order)
+        items.sort(key=lambda item: rank[item.nodeid])  # (stable: the rest keep their order)
 
 
 # Under pytest-xdist, tests that share a fixture wider than a test run on one worker, so that
@@ -280,8 +282,8 @@ def pytest_collection_modifyitems(config, items):
 SESSION_GROUPS = {
     'dask_cluster': 'dask',
 }
-# Helper modules whose numba functions compile in each process that calls them (not cached:
-# the cache would go into the source tree): the tests calling them share one worker, so they
+# Helper modules whose numba functions compile where their cache is cold (a new venv, a changed
+# kernel: helpers.kernel_step.load_compiled): the tests calling them share one worker, so they
 # compile once. {helper module: group}.
 COMPILING_HELPERS = {
     'helpers.kernel_step': 'numba',

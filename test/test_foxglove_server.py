@@ -318,7 +318,10 @@ def test_transforms_follow_the_poses_and_are_recorded_beside_the_log(tmp_path):
     # The three poses of each state publish are one message of three transforms, encoded as
     # the SDK encodes them; every one is served when they are recorded too.
     served = client.messages['/frames']
-    expected = _expected_transforms(client)
+    # Up to the last transforms served: the poses of the closing moments may have reached the
+    # client before their transforms did (seen once in a loaded CI run).
+    last = max(log_time for log_time, _ in served)
+    expected = {t: data for t, data in _expected_transforms(client).items() if t <= last}
     assert len(expected) >= 20
     assert set(expected.items()) <= set(served)
     # The second MCAP of the bag directory: the transforms only, readable by the mcap reader;

@@ -118,6 +118,20 @@ def test_one_encoding_goes_to_dds_the_log_foxglove_and_the_hooks(context, tmp_pa
         '/clock', 'events'}
     # A raw hook sees the bytes themselves (the events' too, published as a message object).
     assert raw == served.messages
+    # A hook goes by equality (a bound method is a new object each time it is looked up).
+    class Counter:
+        calls = 0
+
+        def hook(self, topic, msg, time_ns):
+            self.calls += 1
+    counter = Counter()
+    out.add_hook(counter.hook)
+    out._call_hooks('events', String(data='{}'), None, 0)
+    out.remove_hook(counter.hook)
+    out._call_hooks('events', String(data='{}'), None, 0)
+    assert counter.calls == 1
+    with pytest.raises(ValueError, match='is not a publish hook'):
+        out.remove_hook(counter.hook)
 
 
 def test_clock_once_per_time_and_none_for_a_follower(context):

@@ -411,8 +411,8 @@ class StickSimulator:
             raise CommandRejectedError(
                 f'release refused at t = {self.t:.3f} s: the stick was already released at '
                 f't = {self.green_light:.3f} s')
+        self._track = self._track_now()  # (first: it may raise, and nothing is released)
         self.green_light = self.t
-        self._track = self._track_now()
         return self._exits(0.0)
 
     def _exits(self, half_step):

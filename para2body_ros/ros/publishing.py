@@ -156,8 +156,16 @@ class Publishing:
         self._hooks.append((hook, raw))
 
     def remove_hook(self, hook):
-        """Stop calling a hook added with :meth:`add_hook`."""
-        self._hooks = [(h, raw) for h, raw in self._hooks if h is not hook]
+        """
+        Stop calling a hook added with :meth:`add_hook` (its first registration).
+
+        :raises ValueError: if ``hook`` was not added.
+        """
+        for k, (added, _) in enumerate(self._hooks):
+            if added == hook:  # (a bound method is a new object each time: equal, not same)
+                del self._hooks[k]
+                return
+        raise ValueError(f'{hook!r} is not a publish hook of this node')
 
     def publish(self, topic, time_ns, msg=None, data=None, record=True):
         """

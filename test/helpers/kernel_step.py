@@ -17,6 +17,7 @@ import os
 from pathlib import Path
 import shutil
 import sys
+import tempfile
 
 import numba
 import numpy as np
@@ -35,18 +36,21 @@ def load_compiled():
     numba checks a cached function against its own file only, so a cache of these wrappers in
     the test tree would be read after the kernel they inline has changed. The copy's folder is
     named by a hash of every source file of the installed physics package, of ``kernel_jit.py``
-    and of numba's version, under the venv (``sys.prefix``): a new kernel is a new folder.
+    and of numba's version, under the venv (``sys.prefix``; a temporary folder where that is not
+    writable): a new kernel is a new folder, and the folders of other kernels go.
     """
     source = Path(__file__).with_name('kernel_jit.py')
     digest = hashlib.sha256(numba.__version__.encode())
     physics = Path(para2body_ros.physics.__file__).parent
     for path in [source, *sorted(physics.rglob('*.py'))]:
         digest.update(path.name.encode() + b'\0' + path.read_bytes())
-    folder = Path(sys.prefix) / '.para2body_ros-test-cache' / digest.hexdigest()[:16]
+    name = digest.hexdigest()[:16]
+    root = Path(sys.prefix) / '.para2body_ros-test-cache'
+    if not os.access(sys.prefix, os.W_OK):  # (a system Python's prefix)
+        root = Path(tempfile.gettempdir()) / f'para2body_ros-test-cache-{os.getuid()}'
+    folder = root / name
     copy = folder / 'kernel_jit.py'
     if not copy.exists():
-        for old in folder.parent.glob('*'):  # the wrappers of kernels installed before
-            shutil.rmtree(old, ignore_errors=True)
         folder.mkdir(parents=True, exist_ok=True)
         part = folder / f'.kernel_jit.{os.getpid()}.tmp'
         part.write_bytes(source.read_bytes())
@@ -55,7 +59,10 @@ def load_compiled():
         except FileExistsError:
             pass
         finally:
-            part.unlink()
+            part.unlink(missing_ok=True)
+        for old in root.iterdir():  # the wrappers of kernels installed before (never this one)
+            if old.name != name:
+                shutil.rmtree(old, ignore_errors=True)
     spec = importlib.util.spec_from_file_location('p2b_test_kernel_jit', copy)
     module = importlib.util.module_from_spec(spec)
     sys.modules[spec.name] = module  # numba's cache imports it by name on loading
