@@ -119,6 +119,7 @@ def test_one_encoding_goes_to_dds_the_log_foxglove_and_the_hooks(context, tmp_pa
     # A raw hook sees the bytes themselves (the events' too, published as a message object).
     assert raw == served.messages
     # A hook goes by equality (a bound method is a new object each time it is looked up).
+
     class Counter:
         calls = 0
 
