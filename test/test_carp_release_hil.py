@@ -16,13 +16,12 @@ import time
 
 from geometry_msgs.msg import PointStamped
 from helpers.env import executable, make_ros_env
-from helpers.sim_node_harness import SimNodeProcess
+from helpers.sim_node_harness import parameter_msg, SimNodeProcess
 from para2body_ros.physics import table1
 from para2body_ros.physics.carp import compute_carp, ground_velocity, simulate_drop
 from para2body_ros.physics.wind import build_wind
 from para2body_ros.recording import qos
 import pytest
-from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
 from rcl_interfaces.srv import SetParameters
 import rclpy
 from rclpy.context import Context
@@ -89,9 +88,7 @@ class _Listener:
 
     def flat_out(self):
         """Let sim_node fly as fast as it can (real_time_factor 0) from now on."""
-        value = ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=0.0)
-        request = SetParameters.Request(parameters=[Parameter(name='real_time_factor',
-                                                              value=value)])
+        request = SetParameters.Request(parameters=[parameter_msg('real_time_factor', 0.0)])
         future = self.set_parameters.call_async(request)
         self.executor.spin_until_future_complete(future, timeout_sec=10.0)
         assert future.done() and future.result().results[0].successful, future.result()

@@ -48,7 +48,7 @@ def stamp_ns(msg):
     return msg.header.stamp.sec * NS + msg.header.stamp.nanosec
 
 
-def _parameter(name, value):
+def parameter_msg(name, value):
     """
     Return the message of a parameter as ``ros2 param load`` sends it (a list for an array).
 
@@ -199,13 +199,13 @@ class Peer:
     def set_parameters(self, **values):
         """Set parameters of the node, one request; return the list of results."""
         request = SetParameters.Request(
-            parameters=[_parameter(name, value) for name, value in values.items()])
+            parameters=[parameter_msg(name, value) for name, value in values.items()])
         return self.call('set_parameters', request).results
 
     def set_parameters_atomically(self, **values):
         """Set parameters of the node atomically, one request; return the result."""
         request = SetParametersAtomically.Request(
-            parameters=[_parameter(name, value) for name, value in values.items()])
+            parameters=[parameter_msg(name, value) for name, value in values.items()])
         return self.call('set_parameters_atomically', request).result
 
     def get_parameters(self, *names):
