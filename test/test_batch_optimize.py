@@ -55,6 +55,8 @@ def test_cli_prints_the_optimum_and_rejects_bad_bounds():
     (['--dt', '5e-324'], '--dt 4.94066e-324 s makes inf steps to t_end 300 s'),
     (['--workers', 'x'], "argument --workers: 'x' is not an integer"),
     (['--json', '/nonexistent/dir/o.json'], "--json: cannot write '/nonexistent/dir/o.json'"),
+    (['--aircraft-track', 'sideways'], "argument --aircraft-track: invalid choice: 'sideways' "
+                                       "(choose from 'ground', 'air')"),
 ])
 def test_cli_refuses_bad_options_before_any_work(run_main, args, message):
     result = run_main(['optimize', *args], timeout=60)  # (in-process)
